@@ -1,0 +1,1 @@
+"""chromaticity stage."""

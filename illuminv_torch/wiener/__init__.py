@@ -1,0 +1,1 @@
+"""wiener stage."""
