@@ -5,7 +5,18 @@ Recognition* (IROS 2016): Wiener reflectance, entropy-minimising shadow-free inv
 """
 
 from ._checks import checks_disabled, checks_enabled, set_checks
+from .linalg import solve_tridiagonal
+from .wiener import WienerReflectance, WienerResult, log_image, wiener_decompose
 
 __version__ = "0.1.0"
 
-__all__ = ["checks_disabled", "checks_enabled", "set_checks"]
+__all__ = [
+    "WienerReflectance",
+    "WienerResult",
+    "checks_disabled",
+    "checks_enabled",
+    "log_image",
+    "set_checks",
+    "solve_tridiagonal",
+    "wiener_decompose",
+]

@@ -1,1 +1,5 @@
-"""wiener stage."""
+"""Stage 1: Wiener reflectance (Section III-A, eq. 2-7)."""
+
+from .decompose import WienerReflectance, WienerResult, log_image, wiener_decompose
+
+__all__ = ["WienerReflectance", "WienerResult", "log_image", "wiener_decompose"]

@@ -1,0 +1,213 @@
+r"""Wiener reflectance :math:`\nu` (Shakeri & Zhang, IROS 2016, Section III-A).
+
+The log image :math:`f = \log(\mathrm{grey}(I) + \epsilon)` is split into illuminance :math:`\mu` and
+reflectance :math:`\nu = f - \mu` (eq. 2) by the Wiener filter of eq. 4, solved in the spatial domain along
+every row (:math:`\mu_x`) and every column (:math:`\mu_y`) by eq. 7, and the two 1-D reflectances are summed
+(Section III-C): :math:`\nu = (f - \mu_x) + (f - \mu_y)`.
+"""
+
+from __future__ import annotations
+
+from typing import Literal, NamedTuple
+
+import kornia
+import torch
+from torch import nn
+
+from .._checks import check_image, compute_dtype
+from .spectral_path import solve_axis_spectral
+from .tridiagonal_path import solve_axis_tridiagonal
+
+__all__ = ["WienerResult", "log_image", "wiener_decompose", "WienerReflectance", "GREY_WEIGHTS"]
+
+#: Rec. 601 luma weights (those of ``kornia.color.rgb_to_grayscale``), applied to (optionally linearised) RGB.
+GREY_WEIGHTS = (0.299, 0.587, 0.114)
+
+Method = Literal["auto", "tridiagonal", "spectral"]
+
+
+class WienerResult(NamedTuple):
+    """Output of :func:`wiener_decompose`; every field has shape :math:`(B, 1, H, W)`.
+
+    Attributes:
+        f: the log image :math:`f = \\log(\\mathrm{grey} + \\epsilon)`.
+        mu_x: illuminance estimated along rows (eq. 7 on each row).
+        mu_y: illuminance estimated along columns (eq. 7 on each column).
+        nu: reflectance :math:`\\nu = (f - \\mu_x) + (f - \\mu_y)`.
+    """
+
+    f: torch.Tensor
+    mu_x: torch.Tensor
+    mu_y: torch.Tensor
+    nu: torch.Tensor
+
+
+def log_image(image: torch.Tensor, eps: float = 1.0 / 255.0, linearize: bool = False) -> torch.Tensor:
+    r"""The log grey image :math:`f` of eq. 2.
+
+    Args:
+        image: RGB :math:`(B, 3, H, W)` or grey :math:`(B, 1, H, W)` in :math:`[0, 1]`.
+        eps: added before the log, :math:`f = \log(g + \epsilon)`. The default, one 8-bit step (1/255), bounds
+            :math:`f` below by :math:`\log \epsilon \approx -5.5` and keeps the quantisation noise of black
+            pixels from being amplified; it must be positive so that black input stays finite.
+        linearize: undo the sRGB transfer curve (``kornia.color.rgb_to_linear_rgb``) before the grey
+            conversion, so that :math:`g` is proportional to scene radiance, as eq. 1 assumes.
+
+    Returns:
+        :math:`f`, shape :math:`(B, 1, H, W)`, in the compute dtype (float32 for half inputs).
+    """
+    x = image.to(compute_dtype(image.dtype))
+    if linearize:
+        x = kornia.color.rgb_to_linear_rgb(x) if x.shape[1] == 3 else _srgb_to_linear(x)
+    if x.shape[1] == 3:
+        r, g, b = GREY_WEIGHTS
+        grey = x[:, 0:1] * r + x[:, 1:2] * g + x[:, 2:3] * b
+    else:
+        grey = x
+    return torch.log(grey + eps)
+
+
+def _srgb_to_linear(x: torch.Tensor) -> torch.Tensor:
+    """The sRGB decoding curve for one channel (kornia's conversion expects three)."""
+    return torch.where(x > 0.04045, ((x + 0.055) / 1.055) ** 2.4, x / 12.92)
+
+
+def _check_parameter(value: float | torch.Tensor, name: str, batch: int) -> None:
+    if isinstance(value, torch.Tensor):
+        if value.ndim > 1 or (value.ndim == 1 and value.shape[0] not in (1, batch)):
+            raise ValueError(f"{name} must be a float, a 0-d tensor or a ({batch},) tensor, got {tuple(value.shape)}")
+        if not value.dtype.is_floating_point:
+            raise TypeError(f"{name} must be a floating-point tensor, got {value.dtype}")
+        if torch.compiler.is_compiling():
+            return
+        bad = ~torch.isfinite(value) | (value <= 0)
+        if bool(bad.any()):
+            raise ValueError(f"{name} must be finite and > 0, got {value.detach().cpu().tolist()}")
+    elif not isinstance(value, (int, float)) or not (value > 0 and value < float("inf")):
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+
+
+def _resolve_method(method: str, gamma: float | torch.Tensor, device: torch.device) -> str:
+    if method not in ("auto", "tridiagonal", "spectral"):
+        raise ValueError(f"method must be 'auto', 'tridiagonal' or 'spectral', got {method!r}")
+    gamma_is_two = not isinstance(gamma, torch.Tensor) and float(gamma) == 2.0
+    if method == "tridiagonal" and not gamma_is_two:
+        raise ValueError("method='tridiagonal' solves eq. 7, which is gamma = 2; use method='spectral' for gamma != 2")
+    if method != "auto":
+        return method
+    # Measured (benchmarks/bench_wiener.py): on the CPU the cached banded sweep beats the FFT path by ~3-5x;
+    # on CUDA each sweep step is a kernel launch, so the FFT path wins; torch.compile traces FFTs, not loops.
+    if gamma_is_two and device.type == "cpu" and not torch.compiler.is_compiling():
+        return "tridiagonal"
+    return "spectral"
+
+
+def wiener_decompose(
+    image: torch.Tensor,
+    lam: float | torch.Tensor = 0.5,
+    gamma: float | torch.Tensor = 2.0,
+    eps: float = 1.0 / 255.0,
+    linearize: bool = False,
+    method: Method = "auto",
+) -> WienerResult:
+    r"""Decompose an image into log illuminance and log reflectance with the Wiener filter.
+
+    For each row and each column of :math:`f = \log(\mathrm{grey}(I) + \epsilon)` solve (eq. 7)
+
+    .. math::
+        (\lambda I + D^\top D)\,\mu = \lambda f,
+
+    with :math:`D` the :math:`(n-1) \times n` forward difference (Neumann ends), and return
+    :math:`\nu = (f - \mu_x) + (f - \mu_y)`. In the frequency domain this is eq. 4,
+    :math:`\mu = \mathcal{F}^{-1}[\lambda / (\lambda + \omega^\gamma)\, \mathcal{F} f]` with
+    :math:`\omega_k = 2 \sin(\pi k / 2n)`; :math:`\gamma = 2` is eq. 7 exactly.
+
+    The filter has unit DC gain, so :math:`\nu(kI) = \nu(I)` for a global intensity scale :math:`k` (exactly
+    when :math:`\epsilon \ll kI`).
+
+    Args:
+        image: RGB :math:`(B, 3, H, W)` or grey :math:`(B, 1, H, W)` in :math:`[0, 1]`.
+        lam: :math:`\lambda > 0` (paper: 0.5), a float or a per-image :math:`(B,)` tensor, may require grad.
+            It is a squared cut-off frequency in cycles per pixel, so it depends on the resolution.
+        gamma: :math:`\gamma > 0` (paper: 2), a float or a :math:`(B,)` tensor; :math:`\gamma \ne 2` or a
+            tensor needs the spectral path.
+        eps: offset inside the log, see :func:`log_image`.
+        linearize: undo the sRGB curve before the grey conversion, see :func:`log_image`.
+        method: ``"tridiagonal"`` (batched banded solves of eq. 7), ``"spectral"`` (exact DCT-domain eq. 4)
+            or ``"auto"``: tridiagonal on the CPU for :math:`\gamma = 2`, spectral otherwise.
+
+    Returns:
+        :class:`WienerResult` ``(f, mu_x, mu_y, nu)``, each :math:`(B, 1, H, W)` in the input dtype.
+
+    Shape:
+        - Input: :math:`(B, 3, H, W)` or :math:`(B, 1, H, W)`.
+        - Output: four tensors of shape :math:`(B, 1, H, W)`.
+
+    Example:
+        >>> out = wiener_decompose(torch.rand(2, 3, 32, 48))
+        >>> out.nu.shape
+        torch.Size([2, 1, 32, 48])
+    """
+    check_image(image, "image", channels=(1, 3))
+    _check_parameter(lam, "lam", image.shape[0])
+    _check_parameter(gamma, "gamma", image.shape[0])
+    if not (isinstance(eps, (int, float)) and 0 < eps < float("inf")):
+        raise ValueError(f"eps must be finite and > 0, got {eps!r}")
+    solver = _resolve_method(method, gamma, image.device)
+    f = log_image(image, eps=eps, linearize=linearize)
+    if solver == "tridiagonal":
+        mu_x = solve_axis_tridiagonal(f, lam, dim=-1)
+        mu_y = solve_axis_tridiagonal(f, lam, dim=-2)
+    else:
+        mu_x = solve_axis_spectral(f, lam, gamma, dim=-1)
+        mu_y = solve_axis_spectral(f, lam, gamma, dim=-2)
+    nu = 2.0 * f - mu_x - mu_y
+    out_dtype = image.dtype
+    if out_dtype != f.dtype:
+        return WienerResult(*(t.to(out_dtype) for t in (f, mu_x, mu_y, nu)))
+    return WienerResult(f, mu_x.contiguous(), mu_y.contiguous(), nu)
+
+
+class WienerReflectance(nn.Module):
+    r"""Module form of :func:`wiener_decompose`, returning :math:`\nu` (or the whole result).
+
+    Args:
+        lam: :math:`\lambda` of eq. 7 (paper: 0.5).
+        gamma: :math:`\gamma` of eq. 4 (paper: 2).
+        eps: offset inside the log.
+        linearize: undo the sRGB curve first.
+        method: solver, see :func:`wiener_decompose`.
+        return_all: return the :class:`WienerResult` instead of :math:`\nu` alone.
+
+    Shape:
+        - Input: :math:`(B, 3, H, W)` or :math:`(B, 1, H, W)` in :math:`[0, 1]`.
+        - Output: :math:`(B, 1, H, W)`.
+
+    Example:
+        >>> WienerReflectance()(torch.rand(1, 3, 16, 16)).shape
+        torch.Size([1, 1, 16, 16])
+    """
+
+    def __init__(
+        self,
+        lam: float = 0.5,
+        gamma: float = 2.0,
+        eps: float = 1.0 / 255.0,
+        linearize: bool = False,
+        method: Method = "auto",
+        return_all: bool = False,
+    ) -> None:
+        super().__init__()
+        self.lam = lam
+        self.gamma = gamma
+        self.eps = eps
+        self.linearize = linearize
+        self.method = method
+        self.return_all = return_all
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor | WienerResult:
+        out = wiener_decompose(image, self.lam, self.gamma, self.eps, self.linearize, self.method)
+        return out if self.return_all else out.nu
+
+    def extra_repr(self) -> str:
+        return f"lam={self.lam}, gamma={self.gamma}, eps={self.eps:.4g}, linearize={self.linearize}, method={self.method!r}"

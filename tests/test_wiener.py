@@ -1,0 +1,264 @@
+"""wiener_decompose / WienerReflectance against SciPy oracles, closed forms and real images."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import scipy.fft
+import scipy.linalg
+import torch
+
+from illuminv_torch import WienerReflectance, wiener_decompose
+
+METHODS = ["tridiagonal", "spectral"]
+
+
+def _neumann_banded(n: int, lam: float) -> np.ndarray:
+    """(lam I + D^T D) in LAPACK banded storage, D the (n-1) x n forward difference of eq. 7."""
+    ab = np.zeros((3, n))
+    ab[0, 1:] = -1.0
+    ab[2, :-1] = -1.0
+    ab[1, :] = lam + 2.0
+    ab[1, 0] = ab[1, -1] = lam + 1.0
+    if n == 1:
+        ab[1, 0] = lam
+    return ab
+
+
+def _scipy_mu(f: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """mu_x (each row) and mu_y (each column) of one (H, W) log image, by LAPACK banded solves."""
+    h, w = f.shape
+    mu_x = scipy.linalg.solve_banded((1, 1), _neumann_banded(w, lam), lam * f.T).T
+    mu_y = scipy.linalg.solve_banded((1, 1), _neumann_banded(h, lam), lam * f)
+    return mu_x, mu_y
+
+
+def _scipy_mu_symmetric(f: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """The same with the symmetric positive-definite solver (Cholesky, solveh_banded)."""
+    h, w = f.shape
+    mu_x = scipy.linalg.solveh_banded(_neumann_banded(w, lam)[:2], lam * f.T).T
+    mu_y = scipy.linalg.solveh_banded(_neumann_banded(h, lam)[:2], lam * f)
+    return mu_x, mu_y
+
+
+def _dct_mu(f: np.ndarray, lam: float, gamma: float, axis: int) -> np.ndarray:
+    """Eq. 4 with SciPy's orthonormal DCT-II: gain lam / (lam + (4 sin^2(pi k / 2n))^(gamma / 2))."""
+    n = f.shape[axis]
+    omega2 = 4.0 * np.sin(np.pi * np.arange(n) / (2 * n)) ** 2
+    gain = lam / (lam + omega2 ** (gamma / 2))
+    shape = [1, 1]
+    shape[axis] = n
+    coeff = scipy.fft.dct(f, type=2, norm="ortho", axis=axis)
+    return scipy.fft.idct(coeff * gain.reshape(shape), type=2, norm="ortho", axis=axis)
+
+
+def _rel_err(a: torch.Tensor, b: np.ndarray) -> float:
+    return float(np.abs(a.detach().double().numpy() - b).max() / max(np.abs(b).max(), 1e-30))
+
+
+def _load_rgb(path: Path, size: tuple[int, int] | None = None) -> torch.Tensor:
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    assert bgr is not None, path
+    if size is not None:
+        bgr = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA)
+    rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return torch.from_numpy(rgb).permute(2, 0, 1).double().div(255.0)[None]
+
+
+class TestWienerDecompose:
+    def test_smoke_fields(self):
+        out = wiener_decompose(torch.rand(2, 3, 12, 17))
+        assert out._fields == ("f", "mu_x", "mu_y", "nu")
+        for t in out:
+            assert t.shape == (2, 1, 12, 17) and t.dtype == torch.float32
+        assert torch.allclose(out.nu, (out.f - out.mu_x) + (out.f - out.mu_y), atol=1e-6)
+
+    @pytest.mark.parametrize("method", METHODS)
+    @pytest.mark.parametrize("dtype,rtol", [(torch.float32, 1e-5), (torch.float64, 1e-10)])
+    @pytest.mark.parametrize("hw", [(1, 1), (1, 7), (2, 3), (3, 2), (16, 33), (31, 24)])
+    def test_against_scipy_random(self, method, dtype, rtol, hw):
+        img = torch.rand(2, 3, *hw, dtype=dtype)
+        out = wiener_decompose(img, method=method)
+        for b in range(2):
+            f = out.f[b, 0].double().numpy()
+            mu_x, mu_y = _scipy_mu(f, 0.5)
+            assert _rel_err(out.mu_x[b, 0], mu_x) <= rtol
+            assert _rel_err(out.mu_y[b, 0], mu_y) <= rtol
+            assert _rel_err(out.nu[b, 0], 2 * f - mu_x - mu_y) <= rtol * 10
+
+    def test_against_cholesky_solver(self):
+        img = torch.rand(1, 1, 20, 29, dtype=torch.float64)
+        out = wiener_decompose(img, lam=0.2)
+        mu_x, mu_y = _scipy_mu_symmetric(out.f[0, 0].numpy(), 0.2)
+        assert _rel_err(out.mu_x[0, 0], mu_x) <= 1e-10
+        assert _rel_err(out.mu_y[0, 0], mu_y) <= 1e-10
+
+    @pytest.mark.data
+    @pytest.mark.parametrize("method", METHODS)
+    @pytest.mark.parametrize("dtype,rtol", [(torch.float32, 1e-5), (torch.float64, 1e-10)])
+    def test_against_scipy_real_images(self, shared_data, method, dtype, rtol):
+        root = shared_data / "gardens_point" / "PR_bench" / "GardensPointWalking"
+        paths = [root / "day_right" / "Image050.jpg", root / "night_right" / "Image050.jpg"]
+        for path in paths:
+            img = _load_rgb(path).to(dtype)
+            out = wiener_decompose(img, method=method)
+            f = out.f[0, 0].double().numpy()
+            mu_x, mu_y = _scipy_mu(f, 0.5)
+            assert _rel_err(out.mu_x[0, 0], mu_x) <= rtol
+            assert _rel_err(out.mu_y[0, 0], mu_y) <= rtol
+
+    @pytest.mark.parametrize("gamma", [1.0, 1.5, 2.0, 3.0])
+    def test_spectral_against_scipy_dct(self, gamma):
+        img = torch.rand(1, 1, 18, 25, dtype=torch.float64)
+        out = wiener_decompose(img, lam=0.7, gamma=gamma, method="spectral")
+        f = out.f[0, 0].numpy()
+        assert _rel_err(out.mu_x[0, 0], _dct_mu(f, 0.7, gamma, axis=1)) <= 1e-10
+        assert _rel_err(out.mu_y[0, 0], _dct_mu(f, 0.7, gamma, axis=0)) <= 1e-10
+
+    def test_paths_agree(self):
+        img = torch.rand(3, 3, 40, 57, dtype=torch.float64)
+        a = wiener_decompose(img, method="tridiagonal")
+        b = wiener_decompose(img, method="spectral")
+        for x, y in zip(a, b):
+            assert torch.allclose(x, y, rtol=0, atol=1e-12)
+
+    @pytest.mark.parametrize("method", METHODS)
+    def test_tensor_lambda_per_image(self, method):
+        img = torch.rand(2, 3, 9, 14, dtype=torch.float64)
+        lam = torch.tensor([0.25, 2.0], dtype=torch.float64)
+        out = wiener_decompose(img, lam=lam, method=method)
+        for b in range(2):
+            ref = wiener_decompose(img[b : b + 1], lam=float(lam[b]), method="tridiagonal")
+            assert torch.allclose(out.nu[b], ref.nu[0], atol=1e-12)
+
+    @pytest.mark.parametrize("method", METHODS)
+    def test_batch_consistency(self, method):
+        img = torch.rand(4, 3, 15, 22)
+        out = wiener_decompose(img, method=method)
+        for b in range(4):
+            assert torch.allclose(out.nu[b : b + 1], wiener_decompose(img[b : b + 1], method=method).nu, atol=1e-6)
+
+    def test_non_contiguous_and_channels_last(self):
+        img = torch.rand(2, 3, 21, 30, dtype=torch.float64)
+        ref = wiener_decompose(img).nu
+        assert torch.allclose(wiener_decompose(img.contiguous(memory_format=torch.channels_last)).nu, ref, atol=1e-12)
+        flipped = torch.rand(2, 3, 30, 21, dtype=torch.float64).transpose(-1, -2)  # strided view
+        f_ref = wiener_decompose(flipped.contiguous()).nu
+        assert torch.allclose(wiener_decompose(flipped).nu, f_ref, atol=1e-12)
+
+    @pytest.mark.parametrize("method", METHODS)
+    @pytest.mark.parametrize("k", [0.25, 0.5, 3.0])
+    def test_global_scale_invariance(self, method, k):
+        # The filter's unit DC gain makes mu(f + c) = mu(f) + c, so nu(k I) = nu(I) exactly when eps << k I.
+        img = 0.05 + 0.25 * torch.rand(2, 3, 24, 31, dtype=torch.float64)
+        a = wiener_decompose(img, eps=1e-12, method=method).nu
+        b = wiener_decompose(k * img, eps=1e-12, method=method).nu
+        assert torch.allclose(a, b, atol=1e-9)
+
+    def test_constant_image_has_zero_reflectance(self):
+        out = wiener_decompose(torch.full((1, 3, 8, 11), 0.4, dtype=torch.float64))
+        assert torch.allclose(out.nu, torch.zeros_like(out.nu), atol=1e-12)
+        assert torch.allclose(out.mu_x, out.f, atol=1e-12)
+
+    def test_grey_equals_rgb_with_equal_channels(self):
+        grey = torch.rand(2, 1, 10, 13, dtype=torch.float64)
+        a = wiener_decompose(grey).nu
+        b = wiener_decompose(grey.expand(2, 3, 10, 13)).nu
+        assert torch.allclose(a, b, atol=1e-12)
+
+    def test_linearize_uses_srgb_curve(self):
+        img = torch.rand(1, 3, 6, 7, dtype=torch.float64)
+        lin = torch.where(img > 0.04045, ((img + 0.055) / 1.055) ** 2.4, img / 12.92)
+        grey = 0.299 * lin[:, 0:1] + 0.587 * lin[:, 1:2] + 0.114 * lin[:, 2:3]
+        out = wiener_decompose(img, linearize=True, eps=0.01)
+        assert torch.allclose(out.f, torch.log(grey + 0.01), atol=1e-12)
+
+    @pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])
+    def test_half_precision_returns_input_dtype(self, dtype):
+        img = torch.rand(1, 3, 16, 16)
+        out = wiener_decompose(img.to(dtype))
+        ref = wiener_decompose(img.to(dtype).float())
+        assert out.nu.dtype == dtype
+        assert torch.allclose(out.nu.float(), ref.nu, atol=0.05)
+
+    def test_black_and_white_are_finite(self):
+        for value in (0.0, 1.0):
+            out = wiener_decompose(torch.full((1, 3, 5, 5), value))
+            assert all(torch.isfinite(t).all() for t in out)
+
+    @pytest.mark.parametrize("method", METHODS)
+    def test_gradcheck_image_and_lambda(self, method):
+        img = (0.1 + 0.8 * torch.rand(2, 3, 5, 6, dtype=torch.float64)).requires_grad_()
+        lam = torch.tensor([0.5, 1.3], dtype=torch.float64, requires_grad=True)
+        assert torch.autograd.gradcheck(lambda i, lm: wiener_decompose(i, lam=lm, method=method).nu, (img, lam))
+
+    def test_gradcheck_float_lambda_cached_path(self):
+        img = (0.1 + 0.8 * torch.rand(1, 3, 6, 4, dtype=torch.float64)).requires_grad_()
+        assert torch.autograd.gradcheck(lambda i: wiener_decompose(i, method="tridiagonal").nu, (img,))
+        assert torch.autograd.gradgradcheck(lambda i: wiener_decompose(i, method="tridiagonal").nu, (img,))
+
+    def test_gradcheck_gamma(self):
+        img = 0.1 + 0.8 * torch.rand(2, 1, 5, 7, dtype=torch.float64)
+        gamma = torch.tensor([1.7, 2.4], dtype=torch.float64, requires_grad=True)
+        assert torch.autograd.gradcheck(lambda g: wiener_decompose(img, gamma=g).nu, (gamma,))
+
+    def test_lambda_gradient_matches_closed_form(self):
+        # d mu / d lam = A^{-1} (f - mu) from differentiating (lam I + D^T D) mu = lam f.
+        img = torch.rand(1, 1, 1, 9, dtype=torch.float64)
+        lam = torch.tensor([0.6], dtype=torch.float64, requires_grad=True)
+        out = wiener_decompose(img, lam=lam, method="tridiagonal")
+        out.mu_x.sum().backward()
+        f = out.f[0, 0, 0].detach().numpy()
+        mu = out.mu_x[0, 0, 0].detach().numpy()
+        dmu = scipy.linalg.solve_banded((1, 1), _neumann_banded(9, 0.6), f - mu)
+        assert abs(float(lam.grad) - dmu.sum()) < 1e-10
+
+    def test_errors(self):
+        img = torch.rand(1, 3, 4, 4)
+        with pytest.raises(TypeError, match="image must be a torch.Tensor"):
+            wiener_decompose(np.zeros((1, 3, 4, 4)))
+        with pytest.raises(ValueError, match=r"image must have shape \(B, C, H, W\)"):
+            wiener_decompose(torch.rand(3, 4, 4))
+        with pytest.raises(ValueError, match="image must have 1 or 3 channels, got 2"):
+            wiener_decompose(torch.rand(1, 2, 4, 4))
+        with pytest.raises(ValueError, match="empty batch"):
+            wiener_decompose(torch.rand(0, 3, 4, 4))
+        with pytest.raises(ValueError, match="at least 1x1 pixels"):
+            wiener_decompose(torch.rand(1, 3, 0, 4))
+        with pytest.raises(TypeError, match=r"convert 8-bit images with image.float\(\) / 255"):
+            wiener_decompose((img * 255).to(torch.uint8))
+        with pytest.raises(ValueError, match=r"values outside \[0, 1\]"):
+            wiener_decompose(img * 2)
+        with pytest.raises(ValueError, match="non-finite"):
+            wiener_decompose(torch.full((1, 3, 4, 4), float("nan")))
+        with pytest.raises(ValueError, match="lam must be finite and > 0"):
+            wiener_decompose(img, lam=0.0)
+        with pytest.raises(ValueError, match="lam must be finite and > 0"):
+            wiener_decompose(img, lam=torch.tensor([-1.0]))
+        with pytest.raises(ValueError, match=r"lam must be a float, a 0-d tensor or a \(1,\) tensor"):
+            wiener_decompose(img, lam=torch.ones(3))
+        with pytest.raises(ValueError, match="gamma must be finite and > 0"):
+            wiener_decompose(img, gamma=float("inf"))
+        with pytest.raises(ValueError, match="eps must be finite and > 0"):
+            wiener_decompose(img, eps=0.0)
+        with pytest.raises(ValueError, match="method must be 'auto', 'tridiagonal' or 'spectral'"):
+            wiener_decompose(img, method="dense")
+        with pytest.raises(ValueError, match="use method='spectral' for gamma != 2"):
+            wiener_decompose(img, gamma=1.5, method="tridiagonal")
+
+
+class TestWienerReflectance:
+    def test_module_equals_functional(self):
+        img = torch.rand(2, 3, 10, 12)
+        module = WienerReflectance(lam=0.8, gamma=1.5)
+        assert torch.equal(module(img), wiener_decompose(img, lam=0.8, gamma=1.5).nu)
+        assert isinstance(WienerReflectance(return_all=True)(img), tuple)
+        assert "lam=0.8" in repr(module)
+
+    def test_auto_method_is_tridiagonal_on_cpu(self):
+        img = torch.rand(1, 3, 9, 9, dtype=torch.float64)
+        a = WienerReflectance()(img)
+        assert torch.equal(a, wiener_decompose(img, method="tridiagonal").nu)
