@@ -15,13 +15,11 @@ import torch
 from torch import nn
 
 from .._checks import check_image, compute_dtype
+from .._color import to_grey
 from .spectral_path import solve_axis_spectral
 from .tridiagonal_path import solve_axis_tridiagonal
 
-__all__ = ["WienerResult", "log_image", "wiener_decompose", "WienerReflectance", "GREY_WEIGHTS"]
-
-#: Rec. 601 luma weights (those of ``kornia.color.rgb_to_grayscale``), applied to (optionally linearised) RGB.
-GREY_WEIGHTS = (0.299, 0.587, 0.114)
+__all__ = ["WienerResult", "log_image", "wiener_decompose", "WienerReflectance"]
 
 Method = Literal["auto", "tridiagonal", "spectral"]
 
@@ -43,7 +41,7 @@ class WienerResult(NamedTuple):
 
 
 def log_image(image: torch.Tensor, eps: float = 1.0 / 255.0, linearize: bool = False) -> torch.Tensor:
-    r"""The log grey image :math:`f` of eq. 2.
+    r"""The log grey image :math:`f` of eq. 2 (grey: Rec. 601 luma weights 0.299, 0.587, 0.114).
 
     Args:
         image: RGB :math:`(B, 3, H, W)` or grey :math:`(B, 1, H, W)` in :math:`[0, 1]`.
@@ -59,12 +57,7 @@ def log_image(image: torch.Tensor, eps: float = 1.0 / 255.0, linearize: bool = F
     x = image.to(compute_dtype(image.dtype))
     if linearize:
         x = kornia.color.rgb_to_linear_rgb(x) if x.shape[1] == 3 else _srgb_to_linear(x)
-    if x.shape[1] == 3:
-        r, g, b = GREY_WEIGHTS
-        grey = x[:, 0:1] * r + x[:, 1:2] * g + x[:, 2:3] * b
-    else:
-        grey = x
-    return torch.log(grey + eps)
+    return torch.log(to_grey(x) + eps)
 
 
 def _srgb_to_linear(x: torch.Tensor) -> torch.Tensor:

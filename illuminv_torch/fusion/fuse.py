@@ -1,0 +1,88 @@
+r"""Fusion of the reflectance and the shadow-free invariant, eq. 14.
+
+.. math::
+    I''(x, y) = \nu(x, y)\,(1 - M(x, y)) + I'(x, y)\,M(x, y).
+
+The paper is silent on the scales of :math:`\nu` (a log reflectance, zero mean by construction, spread about
+0.1-1) and :math:`I'` (a projected log-chromaticity with an arbitrary offset set by the surfaces and the
+camera). Mixed as they are, the offset of :math:`I'` would dominate wherever :math:`M` is large and the fused
+image would mostly show the mask. So each is standardised per image first (zero mean, unit standard deviation
+over the image, :math:`\sigma` floored at 1e-6 so a constant image gives 0 with finite gradients), which makes
+the two terms commensurate and the result independent of the arbitrary offset of :math:`I'`. Optional weights
+:math:`w_\nu, w_{I'}` scale the two terms (learnable in :class:`~illuminv_torch.IlluminationInvariant`).
+
+Achromatic images (no chromaticity, e.g. R = G = B night frames) have no :math:`I'` to fuse: for them the
+output is the standardised :math:`\nu` alone, never a mix with a meaningless zero :math:`I'`.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from .._checks import check_finite
+
+__all__ = ["standardize", "fuse"]
+
+_STD_FLOOR = 1e-6
+
+
+def standardize(x: torch.Tensor) -> torch.Tensor:
+    """Per-image zero mean and unit standard deviation of a :math:`(B, 1, H, W)` tensor (floor 1e-6)."""
+    mean = x.mean(dim=(-3, -2, -1), keepdim=True)
+    centred = x - mean
+    var = centred.square().mean(dim=(-3, -2, -1), keepdim=True)
+    return centred / torch.sqrt(var + _STD_FLOOR**2)
+
+
+def fuse(
+    nu: torch.Tensor,
+    shadow_free: torch.Tensor,
+    mask: torch.Tensor,
+    weights: tuple[float, float] | torch.Tensor = (1.0, 1.0),
+    normalize: bool = True,
+    achromatic: torch.Tensor | None = None,
+) -> torch.Tensor:
+    r"""Fuse :math:`\nu` and :math:`I'` with the brightness mask :math:`M` (eq. 14).
+
+    Args:
+        nu: reflectance :math:`\nu`, shape :math:`(B, 1, H, W)`.
+        shadow_free: shadow-free invariant :math:`I'`, shape :math:`(B, 1, H, W)`.
+        mask: :math:`M` in :math:`[0, 1]`, shape :math:`(B, 1, H, W)`.
+        weights: :math:`(w_\nu, w_{I'})` multiplying the two terms, a pair of floats or a ``(2,)`` tensor.
+        normalize: standardise :math:`\nu` and :math:`I'` per image before mixing (default, see module doc);
+            ``False`` mixes them as given (the paper's literal eq. 14).
+        achromatic: optional ``(B,)`` bool; where true the output is the (standardised) :math:`w_\nu \nu`.
+
+    Returns:
+        :math:`I''`, shape :math:`(B, 1, H, W)`.
+
+    Shape:
+        - nu, shadow_free, mask: :math:`(B, 1, H, W)`.
+        - Output: :math:`(B, 1, H, W)`.
+
+    Example:
+        >>> nu, sf, m = torch.randn(2, 1, 8, 8), torch.randn(2, 1, 8, 8), torch.rand(2, 1, 8, 8)
+        >>> fuse(nu, sf, m).shape
+        torch.Size([2, 1, 8, 8])
+    """
+    for name, t in (("nu", nu), ("shadow_free", shadow_free), ("mask", mask)):
+        if not isinstance(t, torch.Tensor):
+            raise TypeError(f"{name} must be a torch.Tensor, got {type(t).__name__}")
+        if t.ndim != 4 or t.shape[1] != 1:
+            raise ValueError(f"{name} must have shape (B, 1, H, W), got {tuple(t.shape)}")
+        check_finite(t, name)
+    if not (nu.shape == shadow_free.shape == mask.shape):
+        raise ValueError(
+            f"nu, shadow_free and mask must have the same shape, got {tuple(nu.shape)}, "
+            f"{tuple(shadow_free.shape)}, {tuple(mask.shape)}"
+        )
+    w = torch.as_tensor(weights, dtype=nu.dtype, device=nu.device)
+    if w.shape != (2,):
+        raise ValueError(f"weights must be two numbers (w_nu, w_shadow_free), got shape {tuple(w.shape)}")
+    if normalize:
+        nu, shadow_free = standardize(nu), standardize(shadow_free)
+    nu_term = w[0] * nu
+    fused = nu_term * (1.0 - mask) + (w[1] * shadow_free) * mask
+    if achromatic is not None:
+        fused = torch.where(achromatic.to(torch.bool).view(-1, 1, 1, 1), nu_term, fused)
+    return fused

@@ -1,0 +1,144 @@
+"""brightness_mask against OpenCV's Gaussian blur; fuse against eq. 14 written out; error cases."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from illuminv_torch.fusion import brightness_mask, fuse, standardize
+from illuminv_torch.fusion.mask import gaussian_blur_large
+
+
+def _grey_np(x: torch.Tensor) -> np.ndarray:
+    return (0.299 * x[0, 0] + 0.587 * x[0, 1] + 0.114 * x[0, 2]).double().numpy()
+
+
+class TestBrightnessMask:
+    def test_smoke_shape_range(self):
+        m = brightness_mask(torch.rand(3, 3, 40, 64))
+        assert m.shape == (3, 1, 40, 64) and m.dtype == torch.float32
+        assert float(m.min()) >= 0.0 and float(m.max()) <= 1.0
+
+    @pytest.mark.parametrize("sigma", [0.01, 0.05, 0.1, 0.3])
+    def test_matches_opencv_gaussian_on_noise(self, sigma):
+        torch.manual_seed(3)
+        x = torch.rand(1, 3, 120, 170, dtype=torch.float64)
+        x[..., 30:60, 40:100] = 0.95  # a bright block: sharp edges are the worst case
+        m = brightness_mask(x, sigma=sigma)
+        ref = cv2.GaussianBlur(_grey_np(x), (0, 0), sigma * 120, borderType=cv2.BORDER_REFLECT)
+        assert np.abs(m[0, 0].numpy() - ref).max() < 0.015
+
+    @pytest.mark.data
+    def test_matches_opencv_gaussian_on_photo(self, shared_data):
+        path = shared_data / "gardens_point" / "PR_bench" / "GardensPointWalking" / "day_right" / "Image010.jpg"
+        rgb = cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
+        x = torch.from_numpy(rgb).permute(2, 0, 1)[None].double() / 255
+        m = brightness_mask(x, sigma=0.1)
+        ref = cv2.GaussianBlur(_grey_np(x), (0, 0), 0.1 * min(rgb.shape[:2]), borderType=cv2.BORDER_REFLECT)
+        assert np.abs(m[0, 0].numpy() - ref).max() < 0.005
+
+    def test_sigma_is_relative_to_image_size(self):
+        # The same scene at two resolutions gives the same mask, resampled.
+        big = torch.zeros(1, 1, 160, 240, dtype=torch.float64)
+        big[..., 40:120, 60:180] = 1.0
+        small = torch.nn.functional.interpolate(big, size=(80, 120), mode="area")
+        m_big = torch.nn.functional.interpolate(brightness_mask(big), size=(80, 120), mode="area")
+        assert torch.allclose(m_big, brightness_mask(small), atol=0.01)
+
+    def test_constant_image_gives_constant_mask(self):
+        m = brightness_mask(torch.full((1, 3, 33, 47), 0.3, dtype=torch.float64))
+        assert torch.allclose(m, torch.full_like(m, 0.3), atol=1e-12)
+
+    @pytest.mark.parametrize("hw", [(1, 1), (1, 9), (9, 1), (2, 2)])
+    def test_tiny_images(self, hw):
+        m = brightness_mask(torch.rand(2, 3, *hw), sigma=0.5)
+        assert m.shape == (2, 1, *hw) and torch.isfinite(m).all()
+
+    def test_batch_consistency(self):
+        x = torch.rand(3, 3, 50, 70)
+        m = brightness_mask(x)
+        for b in range(3):
+            assert torch.allclose(m[b : b + 1], brightness_mask(x[b : b + 1]), atol=1e-6)
+
+    def test_gradcheck_image_and_sigma(self):
+        x = torch.rand(1, 3, 24, 30, dtype=torch.float64, requires_grad=True)
+        sigma = torch.tensor(0.2, dtype=torch.float64, requires_grad=True)
+        # keep away from the [0, 1] clamp so the function is smooth
+        assert torch.autograd.gradcheck(lambda i, s: brightness_mask(0.2 + 0.6 * i, s), (x, sigma))
+
+    def test_blur_preserves_mean_of_constant_and_is_linear(self):
+        a, b = torch.rand(1, 1, 40, 50, dtype=torch.float64), torch.rand(1, 1, 40, 50, dtype=torch.float64)
+        lhs = gaussian_blur_large(2 * a + 3 * b, 8.0)
+        assert torch.allclose(lhs, 2 * gaussian_blur_large(a, 8.0) + 3 * gaussian_blur_large(b, 8.0), atol=1e-12)
+
+    def test_errors(self):
+        with pytest.raises(ValueError, match="sigma must be finite and > 0"):
+            brightness_mask(torch.rand(1, 3, 8, 8), sigma=0.0)
+        with pytest.raises(ValueError, match="sigma must be finite and > 0"):
+            brightness_mask(torch.rand(1, 3, 8, 8), sigma=torch.tensor(-1.0))
+        with pytest.raises(ValueError, match="sigma must be a float or a one-element tensor"):
+            brightness_mask(torch.rand(1, 3, 8, 8), sigma=torch.ones(2))
+        with pytest.raises(ValueError, match="image must have 1 or 3 channels"):
+            brightness_mask(torch.rand(1, 2, 8, 8))
+
+
+class TestFuse:
+    def test_eq14_without_normalisation(self):
+        nu, sf, m = torch.randn(2, 1, 6, 7), torch.randn(2, 1, 6, 7), torch.rand(2, 1, 6, 7)
+        out = fuse(nu, sf, m, normalize=False)
+        assert torch.allclose(out, nu * (1 - m) + sf * m)
+
+    def test_normalised_terms(self):
+        nu = 5.0 + 3.0 * torch.randn(2, 1, 16, 16, dtype=torch.float64)
+        sf = -2.0 + 0.1 * torch.randn(2, 1, 16, 16, dtype=torch.float64)
+        m = torch.rand(2, 1, 16, 16, dtype=torch.float64)
+        z_nu = (nu - nu.mean((1, 2, 3), keepdim=True)) / nu.std((1, 2, 3), unbiased=False, keepdim=True)
+        z_sf = (sf - sf.mean((1, 2, 3), keepdim=True)) / sf.std((1, 2, 3), unbiased=False, keepdim=True)
+        assert torch.allclose(fuse(nu, sf, m), z_nu * (1 - m) + z_sf * m, atol=1e-9)
+        # the arbitrary offset of I' does not matter
+        assert torch.allclose(fuse(nu, sf + 7.0, m), fuse(nu, sf, m), atol=1e-9)
+
+    def test_mask_extremes(self):
+        nu, sf = torch.randn(1, 1, 5, 5, dtype=torch.float64), torch.randn(1, 1, 5, 5, dtype=torch.float64)
+        assert torch.allclose(fuse(nu, sf, torch.zeros_like(nu)), standardize(nu))
+        assert torch.allclose(fuse(nu, sf, torch.ones_like(nu)), standardize(sf))
+
+    def test_weights(self):
+        nu, sf, m = torch.randn(1, 1, 5, 5), torch.randn(1, 1, 5, 5), torch.rand(1, 1, 5, 5)
+        out = fuse(nu, sf, m, weights=(2.0, 0.5), normalize=False)
+        assert torch.allclose(out, 2 * nu * (1 - m) + 0.5 * sf * m)
+
+    def test_achromatic_falls_back_to_nu(self):
+        nu, sf, m = torch.randn(3, 1, 5, 5), torch.randn(3, 1, 5, 5), torch.rand(3, 1, 5, 5)
+        out = fuse(nu, sf, m, achromatic=torch.tensor([False, True, False]))
+        assert torch.allclose(out[1], standardize(nu)[1])
+        assert torch.allclose(out[0], fuse(nu, sf, m)[0])
+
+    def test_constant_inputs_are_finite_with_finite_gradients(self):
+        nu = torch.zeros(1, 1, 4, 4, requires_grad=True)
+        sf = torch.full((1, 1, 4, 4), 3.0, requires_grad=True)
+        out = fuse(nu, sf, torch.full((1, 1, 4, 4), 0.5))
+        out.sum().backward()
+        assert torch.isfinite(out).all() and torch.isfinite(nu.grad).all() and torch.isfinite(sf.grad).all()
+
+    def test_gradcheck(self):
+        nu, sf = torch.randn(2, 1, 4, 5, dtype=torch.float64), torch.randn(2, 1, 4, 5, dtype=torch.float64)
+        m = torch.rand(2, 1, 4, 5, dtype=torch.float64)
+        w = torch.tensor([1.2, 0.7], dtype=torch.float64)
+        inputs = tuple(t.requires_grad_() for t in (nu, sf, m, w))
+        assert torch.autograd.gradcheck(lambda a, b, c, d: fuse(a, b, c, weights=d), inputs)
+
+    def test_errors(self):
+        x = torch.randn(1, 1, 4, 4)
+        with pytest.raises(ValueError, match=r"nu must have shape \(B, 1, H, W\)"):
+            fuse(torch.randn(1, 3, 4, 4), x, x)
+        with pytest.raises(ValueError, match="must have the same shape"):
+            fuse(x, torch.randn(1, 1, 4, 5), x)
+        with pytest.raises(TypeError, match="mask must be a torch.Tensor"):
+            fuse(x, x, 0.5)
+        with pytest.raises(ValueError, match="weights must be two numbers"):
+            fuse(x, x, x, weights=(1.0, 2.0, 3.0))
+        with pytest.raises(ValueError, match="shadow_free contains non-finite"):
+            fuse(x, torch.full((1, 1, 4, 4), float("inf")), x)
