@@ -20,7 +20,7 @@ from collections.abc import Iterator, Sequence
 
 import torch
 
-__all__ = ["set_checks", "checks_enabled", "checks_disabled", "check_image", "compute_dtype"]
+__all__ = ["check_image", "checks_disabled", "checks_enabled", "compute_dtype", "set_checks"]
 
 _VALUE_CHECKS = True
 

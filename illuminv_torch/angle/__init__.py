@@ -1,1 +1,57 @@
-"""angle stage."""
+"""Angle stage: entropy of the projected log-chromaticity, the invariant-angle search, and its tracking.
+
+Angles are in degrees; ``theta`` is the projection direction of eq. 13 that removes illumination (see
+:mod:`illuminv_torch.chromaticity.projection`).
+"""
+
+from .entropy import (
+    DEFAULT_BINS,
+    DEFAULT_ESTIMATOR,
+    DEFAULT_FINE_BINS,
+    DEFAULT_MAX_PIXELS,
+    DEFAULT_SPAN,
+    ESTIMATORS,
+    METHODS,
+    ChromaHistogram,
+    chroma_histogram,
+    entropy_curve,
+    entropy_from_histogram,
+)
+from .search import (
+    DEFAULT_COARSE_STEP,
+    DEFAULT_FALLBACK_ANGLE,
+    DEFAULT_REFINE,
+    DEFAULT_STEP,
+    DEFAULT_TEMPERATURE,
+    DEFAULT_WINDOW,
+    AngleEstimate,
+    full_sweep_size,
+    invariant_angle,
+)
+from .tracking import TRACKING_MODES, AngleTracker, estimate_camera_angle
+
+__all__ = [
+    "DEFAULT_BINS",
+    "DEFAULT_COARSE_STEP",
+    "DEFAULT_ESTIMATOR",
+    "DEFAULT_FALLBACK_ANGLE",
+    "DEFAULT_FINE_BINS",
+    "DEFAULT_MAX_PIXELS",
+    "DEFAULT_REFINE",
+    "DEFAULT_SPAN",
+    "DEFAULT_STEP",
+    "DEFAULT_TEMPERATURE",
+    "DEFAULT_WINDOW",
+    "ESTIMATORS",
+    "METHODS",
+    "TRACKING_MODES",
+    "AngleEstimate",
+    "AngleTracker",
+    "ChromaHistogram",
+    "chroma_histogram",
+    "entropy_curve",
+    "entropy_from_histogram",
+    "estimate_camera_angle",
+    "full_sweep_size",
+    "invariant_angle",
+]

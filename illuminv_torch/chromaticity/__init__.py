@@ -1,1 +1,39 @@
-"""chromaticity stage."""
+"""Chromaticity stage: log-chromaticity (eq. 11-12), its validity mask, and the invariant projection (eq. 13)."""
+
+from .log_chromaticity import (
+    CHROMATICITY_KINDS,
+    DEFAULT_ACHROMATIC_TOL,
+    DEFAULT_DARK,
+    DEFAULT_EPS,
+    DEFAULT_MIN_CHROMATIC_FRACTION,
+    DEFAULT_SATURATED,
+    GEOMETRIC_MEAN_BASIS,
+    chromaticity_mask,
+    is_achromatic,
+    log_chromaticity,
+)
+from .projection import (
+    invariant_angle_from_wavelengths,
+    maddern_alpha,
+    maddern_angle,
+    maddern_invariant,
+    shadow_free,
+)
+
+__all__ = [
+    "CHROMATICITY_KINDS",
+    "DEFAULT_ACHROMATIC_TOL",
+    "DEFAULT_DARK",
+    "DEFAULT_EPS",
+    "DEFAULT_MIN_CHROMATIC_FRACTION",
+    "DEFAULT_SATURATED",
+    "GEOMETRIC_MEAN_BASIS",
+    "chromaticity_mask",
+    "invariant_angle_from_wavelengths",
+    "is_achromatic",
+    "log_chromaticity",
+    "maddern_alpha",
+    "maddern_angle",
+    "maddern_invariant",
+    "shadow_free",
+]

@@ -1,0 +1,454 @@
+"""Differentiable entropy of the projected log-chromaticity, for many angles at once (Finlayson et al. 2009).
+
+The paper (Shakeri & Zhang 2016, Sec. III-B) finds the invariant direction of eq. 13 by minimising the Shannon
+entropy of the projected image ``I'(theta)``. Two differentiable soft-histogram estimates are provided
+(``method=``), neither of which builds a ``(pixels x angles x bins)`` tensor:
+
+* ``"histogram"`` (cost ``bins^2 x angles``, independent of the image size; used for sweeps): one 2-D soft
+  histogram of ``chi'`` per image (:func:`chroma_histogram`: bilinear assignment of every pixel, weighted by
+  :func:`~illuminv_torch.chromaticity.chromaticity_mask`, to a ``bins x bins`` grid of square cells centred on
+  the weighted mean with half-width ``span`` total standard deviations; pixels outside are dropped), then its
+  Radon transform: each cell's mass is projected onto each angle and assigned linearly (triangular kernel) to
+  1-D bins as wide as the cells;
+* ``"pixels"`` (cost ``pixels x angles``; used to refine a few angles): every pixel's ``I'`` is assigned
+  linearly to 1-D bins ``2 half_width / fine_bins`` wide (default 512 bins, about 0.006 log units), a
+  resolution the 2-D grid cannot afford and that the narrow clusters of textured materials need.
+
+Both are piecewise linear in the chromaticity and the angle, hence differentiable w.r.t. the image and the
+angle.
+
+Estimators (``estimator=``):
+
+* ``"fixed"`` (default): the differential entropy ``-sum p log p + log h`` with one absolute bin width ``h``
+  for every angle of an image. A consistent bandwidth is what makes entropies at different angles comparable:
+  with a width that follows the spread of each projection, the entropy no longer sees the spread that
+  collapses at the invariant angle. On the synthetic Planckian scenes of the tests it finds the true angle
+  far more often than the baseline (see the printed distributions).
+* ``"finlayson"``: the faithful baseline of Finlayson, Drew & Lu (IJCV 2009), on the 2-D histogram: per angle
+  the middle 90 % of the projected mass is kept (the 5 % tails are dropped, not clipped), the bin width follows
+  Scott's rule ``h = 3.5 sigma N^(-1/3)`` from the trimmed standard deviation ``sigma`` and count ``N``, and
+  the discrete Shannon entropy ``-sum p log p`` of that histogram is returned.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import warnings
+from typing import NamedTuple
+
+import torch
+
+from .._checks import check_finite, check_image, compute_dtype
+from ..chromaticity.log_chromaticity import (
+    DEFAULT_DARK,
+    DEFAULT_EPS,
+    DEFAULT_SATURATED,
+    _check_eps,
+    _check_kind,
+    _check_thresholds,
+    _chromaticity_mask,
+    _log_chromaticity,
+)
+
+__all__ = [
+    "ESTIMATORS",
+    "METHODS",
+    "DEFAULT_BINS",
+    "DEFAULT_FINE_BINS",
+    "DEFAULT_SPAN",
+    "DEFAULT_MAX_PIXELS",
+    "DEFAULT_ESTIMATOR",
+    "ChromaHistogram",
+    "chroma_histogram",
+    "entropy_from_histogram",
+    "entropy_curve",
+]
+
+ESTIMATORS = ("fixed", "finlayson")
+DEFAULT_ESTIMATOR = "fixed"
+METHODS = ("histogram", "pixels")
+DEFAULT_BINS = 128
+"""Cells per axis of the 2-D chromaticity histogram (128 x 128; 64 loses too much angular resolution)."""
+DEFAULT_FINE_BINS = 512
+"""1-D bins across the histogram's width for ``method="pixels"``."""
+DEFAULT_MAX_PIXELS = 16384
+"""Images with more pixels are subsampled on a regular grid before the histogram (see :func:`chroma_histogram`)."""
+DEFAULT_SPAN = 2.0
+"""Half-width of the 2-D histogram in units of the total standard deviation of the masked chromaticity."""
+
+_FINLAYSON_MAX_BINS = 512  # Scott's rule gives ~N^(1/3) bins: 512 covers images of tens of megapixels
+_MIN_HALF_WIDTH = 1e-3  # floor of the histogram half-width (log units), for images of (almost) one colour
+
+
+class ChromaHistogram(NamedTuple):
+    """A batch of 2-D soft histograms of log-chromaticity (see :func:`chroma_histogram`).
+
+    Attributes:
+        mass: ``(B, bins, bins)`` cell masses (sum of mask weights); axis 1 is ``chi_1``, axis 2 ``chi_2``.
+        center: ``(B, 2)`` chromaticity of the grid's centre (the weighted mean).
+        half_width: ``(B,)`` half the side of the square grid, in log units; a cell is ``2 half_width / bins``.
+        count: ``(B,)`` total mask weight (number of pixels that carry chromaticity).
+    """
+
+    mass: torch.Tensor
+    center: torch.Tensor
+    half_width: torch.Tensor
+    count: torch.Tensor
+
+
+def chroma_histogram(
+    image: torch.Tensor,
+    bins: int = DEFAULT_BINS,
+    span: float = DEFAULT_SPAN,
+    kind: str = "band_ratio",
+    max_pixels: int | None = DEFAULT_MAX_PIXELS,
+    eps: float = DEFAULT_EPS,
+    dark: float = DEFAULT_DARK,
+    saturated: float = DEFAULT_SATURATED,
+) -> ChromaHistogram:
+    r"""2-D soft histogram of the log-chromaticity of each image, weighted by the chromaticity mask.
+
+    The grid is square (same cell size on both axes, so that its projection onto any direction has the same
+    absolute resolution), centred on the mask-weighted mean of :math:`\chi'` with half-width
+    ``span * sqrt(var_1 + var_2)`` (floored at 1e-3); each pixel's weight is split bilinearly between the
+    four nearest cell centres; pixels beyond the grid, and pixels the mask rejects, are dropped. Centre and
+    width are differentiable functions of the image, so the whole histogram is.
+
+    Images larger than ``max_pixels`` are subsampled on a regular grid (every ``s``-th row and column,
+    ``s = ceil(sqrt(H W / max_pixels))``) before the histogram: the angle is a global statistic, 16384
+    pixels are plenty for it, and the cost then no longer grows with the image. Gradients reach only the
+    sampled pixels; ``max_pixels=None`` uses every pixel.
+
+    Args:
+        image: RGB image batch with values in ``[0, 1]``.
+        bins: cells per axis (default :data:`DEFAULT_BINS` = 128).
+        span: half-width in total standard deviations (default :data:`DEFAULT_SPAN` = 2).
+        kind: chromaticity, ``"band_ratio"`` (eq. 11, default) or ``"geometric_mean"``.
+        max_pixels: subsample images with more pixels than this (default :data:`DEFAULT_MAX_PIXELS` = 16384);
+            ``None`` for all pixels.
+        eps: floor before the logarithm (see :func:`~illuminv_torch.chromaticity.log_chromaticity`).
+        dark: see :func:`~illuminv_torch.chromaticity.chromaticity_mask`.
+        saturated: see :func:`~illuminv_torch.chromaticity.chromaticity_mask`.
+
+    Returns:
+        A :class:`ChromaHistogram` in the compute dtype (float32 for half-precision input).
+
+    Shape:
+        - image: :math:`(B, 3, H, W)`
+        - mass: :math:`(B, bins, bins)`; center :math:`(B, 2)`; half_width, count :math:`(B,)`
+    """
+    check_image(image)
+    _check_histogram_args(bins, span, kind, max_pixels, eps, dark, saturated)
+    chi, w = _chroma_points(_subsample(image, max_pixels), kind, eps, dark, saturated)
+    return _histogram(chi, w, bins, span)
+
+
+def _check_histogram_args(
+    bins: int, span: float, kind: str, max_pixels: int | None, eps: float, dark: float, saturated: float
+) -> None:
+    if isinstance(bins, bool) or not isinstance(bins, int) or bins < 4:
+        raise ValueError(f"bins must be an int >= 4, got {bins!r}")
+    if not span > 0.0:
+        raise ValueError(f"span must be > 0, got {span}")
+    if max_pixels is not None and (isinstance(max_pixels, bool) or not isinstance(max_pixels, int) or max_pixels < 1):
+        raise ValueError(f"max_pixels must be None or an int >= 1, got {max_pixels!r}")
+    _check_kind(kind)
+    _check_eps(eps)
+    _check_thresholds(dark, saturated)
+
+
+def _subsample(image: torch.Tensor, max_pixels: int | None) -> torch.Tensor:
+    """Every ``s``-th row and column, ``s = ceil(sqrt(H W / max_pixels))``, in the compute dtype."""
+    x = image.to(compute_dtype(image.dtype))
+    h, w = x.shape[-2:]
+    if max_pixels is not None and h * w > max_pixels:
+        s = math.ceil(math.sqrt(h * w / max_pixels))
+        x = x[:, :, ::s, ::s]
+    return x
+
+
+def _chroma_points(
+    x: torch.Tensor, kind: str, eps: float, dark: float, saturated: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(chi (B, 2, N), mask weight (B, N))`` of an already checked and subsampled batch."""
+    chi = _log_chromaticity(x, kind, eps).flatten(2)
+    w = _chromaticity_mask(x, dark, saturated).flatten(1).to(x.dtype)
+    return chi, w
+
+
+def _histogram(chi: torch.Tensor, w: torch.Tensor, bins: int, span: float) -> ChromaHistogram:
+    """The 2-D soft histogram of :func:`chroma_histogram` from ``(B, 2, N)`` points and ``(B, N)`` weights."""
+    b = chi.shape[0]
+    x = chi
+    count = w.sum(dim=1)
+    denom = count.clamp_min(1.0)
+    center = (chi * w.unsqueeze(1)).sum(dim=2) / denom.unsqueeze(1)
+    dev = chi - center.unsqueeze(2)
+    var = (dev.square() * w.unsqueeze(1)).sum(dim=(1, 2)) / denom
+    half_width = span * torch.sqrt(var + (_MIN_HALF_WIDTH / span) ** 2)
+    # cell coordinates (centres at 0..G-1), clamped into a padding ring that collects what is dropped
+    u = (dev * (bins / (2.0 * half_width)).view(b, 1, 1) + (bins - 1) / 2.0).clamp(-1.0, float(bins))
+    i0 = u.detach().floor()
+    f = u - i0
+    i0 = i0.long() + 1
+    pad = bins + 3
+    base = i0[:, 0] * pad + i0[:, 1]
+    wx1 = f[:, 0] * w
+    wx0 = w - wx1
+    fy = f[:, 1]
+    flat = torch.zeros(b, pad * pad, dtype=x.dtype, device=x.device)
+    flat = flat.scatter_add(1, base, wx0 - wx0 * fy).scatter_add(1, base + 1, wx0 * fy)
+    flat = flat.scatter_add(1, base + pad, wx1 - wx1 * fy).scatter_add(1, base + pad + 1, wx1 * fy)
+    mass = flat.view(b, pad, pad)[:, 1 : bins + 1, 1 : bins + 1]
+    return ChromaHistogram(mass, center, half_width, count)
+
+
+def _angle_grid(angles: torch.Tensor | float, batch: int, like: torch.Tensor) -> torch.Tensor:
+    """Angles (degrees) as an (A,) or (B, A) tensor on ``like``'s device, in the compute dtype."""
+    a = angles if isinstance(angles, torch.Tensor) else torch.tensor(angles)
+    if not a.dtype.is_floating_point:
+        a = a.to(like.dtype)
+    a = a.to(device=like.device, dtype=like.dtype)
+    if a.ndim == 0:
+        a = a.reshape(1)
+    if a.ndim > 2 or (a.ndim == 2 and a.shape[0] != batch) or a.shape[-1] == 0:
+        raise ValueError(f"angles must have shape (A,) or (B, A) with B = {batch} and A >= 1, got {tuple(a.shape)}")
+    check_finite(a, "angles")
+    return a
+
+
+def _project(mass: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
+    """Radon transform of the 2-D histograms: ``(B, G, G)`` masses, ``(A,)``/``(B, A)`` degrees -> ``(B, A, K)``.
+
+    The unit of the 1-D bins is the 2-D cell; ``K = 2 ceil((G - 1) / sqrt 2) + 3`` bins always hold the whole
+    projection, so no mass is lost.
+    """
+    b, g = mass.shape[0], mass.shape[1]
+    half = math.ceil((g - 1) / math.sqrt(2.0)) + 1
+    k = 2 * half + 1
+    c = torch.arange(g, dtype=mass.dtype, device=mass.device) - (g - 1) / 2.0
+    theta = torch.deg2rad(grid).unsqueeze(-1).unsqueeze(-1)  # (..., A, 1, 1)
+    q = (c.view(g, 1) * torch.cos(theta) + c.view(1, g) * torch.sin(theta)).flatten(-2) + half  # (..., A, G^2)
+    i0 = q.detach().floor()
+    f = q - i0
+    i0 = i0.long()
+    a = grid.shape[-1]
+    m = mass.reshape(b, 1, g * g)
+    if i0.ndim == 2:
+        i0 = i0.unsqueeze(0).expand(b, a, g * g)
+    src_hi = m * f
+    src_lo = m - src_hi
+    out = torch.zeros(b, a, k, dtype=mass.dtype, device=mass.device)
+    out = out.scatter_add(2, i0, src_lo).scatter_add(2, i0 + 1, src_hi)
+    return out
+
+
+def _xlogx(p: torch.Tensor) -> torch.Tensor:
+    """``p log p`` with a finite gradient at ``p = 0`` (log is floored at the dtype's smallest normal)."""
+    return p * p.clamp_min(torch.finfo(p.dtype).tiny).log()
+
+
+def _finlayson(mass: torch.Tensor, grid: torch.Tensor, proj: torch.Tensor, count: torch.Tensor) -> torch.Tensor:
+    """Finlayson et al. 2009: middle 90 % of the mass, Scott's-rule bins, discrete Shannon entropy (nats)."""
+    b, g = mass.shape[0], mass.shape[1]
+    k = proj.shape[-1]
+    half = (k - 1) // 2
+    total = proj.sum(dim=-1, keepdim=True).clamp_min(torch.finfo(mass.dtype).tiny)
+    cdf = (proj / total).cumsum(dim=-1).detach().contiguous()
+    probs = torch.tensor([0.05, 0.95], dtype=mass.dtype, device=mass.device).expand(*cdf.shape[:-1], 2).contiguous()
+    lo_hi = torch.searchsorted(cdf, probs).to(mass.dtype) - half  # (B, A, 2) in cell units
+    lo, hi = lo_hi[..., :1], lo_hi[..., 1:]
+    c = torch.arange(g, dtype=mass.dtype, device=mass.device) - (g - 1) / 2.0
+    theta = torch.deg2rad(grid).unsqueeze(-1).unsqueeze(-1)
+    p = (c.view(g, 1) * torch.cos(theta) + c.view(1, g) * torch.sin(theta)).flatten(-2)  # (..., A, G^2)
+    p = p.expand(b, grid.shape[-1], g * g) if p.ndim == 2 else p
+    m = mass.reshape(b, 1, g * g) * ((p >= lo) & (p <= hi))
+    n = m.sum(dim=-1, keepdim=True).clamp_min(torch.finfo(mass.dtype).tiny)
+    mean = (m * p).sum(dim=-1, keepdim=True) / n
+    sigma = torch.sqrt(((p - mean) ** 2 * m).sum(dim=-1, keepdim=True) / n + 1e-12)
+    n_pixels = (0.9 * count).clamp_min(1.0).view(b, 1, 1)
+    width = 3.5 * sigma * n_pixels.pow(-1.0 / 3.0)
+    n_bins = _FINLAYSON_MAX_BINS
+    t = (p - lo) / width - 0.5
+    i0 = t.detach().floor()
+    f = t - i0
+    i0 = (i0.long() + 1).clamp(0, n_bins - 2)
+    src_hi = m * f
+    hist = torch.zeros(b, grid.shape[-1], n_bins, dtype=mass.dtype, device=mass.device)
+    hist = hist.scatter_add(2, i0, m - src_hi).scatter_add(2, i0 + 1, src_hi)
+    prob = hist / hist.sum(dim=-1, keepdim=True).clamp_min(torch.finfo(mass.dtype).tiny)
+    return -_xlogx(prob).sum(dim=-1)
+
+
+def entropy_from_histogram(
+    hist: ChromaHistogram,
+    angles: torch.Tensor | float,
+    estimator: str = DEFAULT_ESTIMATOR,
+) -> torch.Tensor:
+    """Entropy of the projection (eq. 13) of 2-D chromaticity histograms onto each angle.
+
+    Args:
+        hist: histograms from :func:`chroma_histogram`.
+        angles: candidate ``theta`` in degrees (module convention, see
+            :mod:`illuminv_torch.chromaticity.projection`): shared ``(A,)`` or per image ``(B, A)``.
+        estimator: ``"fixed"`` (default; differential entropy in nats with one bin width per image) or
+            ``"finlayson"`` (90 % trimming, Scott's-rule bin width, discrete entropy in nats).
+
+    Returns:
+        The entropy for each image and angle; 0 for an image whose mask is empty with ``"finlayson"``,
+        ``log(cell width)`` with ``"fixed"`` (constant over the angles in both cases).
+
+    Shape:
+        - angles: :math:`(A,)` or :math:`(B, A)`
+        - output: :math:`(B, A)`
+    """
+    if estimator not in ESTIMATORS:
+        raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
+    mass = hist.mass
+    grid = _angle_grid(angles, mass.shape[0], mass)
+    proj = _project(mass, grid)
+    if estimator == "finlayson":
+        return _finlayson(mass, grid, proj, hist.count)
+    return _fixed_entropy(proj, hist)
+
+
+def _fixed_entropy(proj: torch.Tensor, hist: ChromaHistogram) -> torch.Tensor:
+    """``-sum p log p + log(cell)`` of ``(B, A, K)`` projected histograms with 1-D bins as wide as the cells."""
+    prob = proj / proj.sum(dim=-1, keepdim=True).clamp_min(torch.finfo(proj.dtype).tiny)
+    cell = 2.0 * hist.half_width / hist.mass.shape[1]
+    return -_xlogx(prob).sum(dim=-1) + cell.log().unsqueeze(1)
+
+
+@functools.lru_cache(maxsize=8)
+def _radon_operator(bins: int, n_angles: int, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+    """The Radon transform of :func:`_project` for the uniform grid ``k * 180 / n_angles`` as a sparse CSR
+    matrix ``(n_angles * K, bins^2)`` (2 non-zeros per cell and angle), built once per setting and cached."""
+    grid = torch.arange(n_angles, dtype=torch.float64) * (180.0 / n_angles)
+    g = bins
+    half = math.ceil((g - 1) / math.sqrt(2.0)) + 1
+    k = 2 * half + 1
+    c = torch.arange(g, dtype=torch.float64) - (g - 1) / 2.0
+    theta = torch.deg2rad(grid).view(-1, 1, 1)
+    q = (c.view(g, 1) * torch.cos(theta) + c.view(1, g) * torch.sin(theta)).flatten(1) + half  # (A, G^2)
+    i0 = q.floor()
+    f = q - i0
+    rows = (torch.arange(n_angles).view(-1, 1) * k + i0.long()).flatten()
+    cols = torch.arange(g * g).repeat(n_angles)
+    index = torch.stack([torch.cat([rows, rows + 1]), torch.cat([cols, cols])])
+    values = torch.cat([(1.0 - f).flatten(), f.flatten()])
+    coo = torch.sparse_coo_tensor(index, values, (n_angles * k, g * g), check_invariants=False).coalesce()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "sparse CSR support is in beta state"
+        return coo.to_sparse_csr().to(device=device, dtype=dtype)
+
+
+def _sweep_entropy(hist: ChromaHistogram, n_angles: int) -> torch.Tensor:
+    """``"fixed"`` entropy on the uniform grid ``k * 180 / n_angles`` with the cached sparse Radon operator
+    (same values as :func:`entropy_from_histogram`; no gradient: it serves the coarse sweep)."""
+    mass = hist.mass.detach()
+    b, g = mass.shape[0], mass.shape[1]
+    op = _radon_operator(g, n_angles, mass.device, mass.dtype)
+    proj = (op @ mass.reshape(b, g * g).T).T.reshape(b, n_angles, -1)
+    return _fixed_entropy(proj.clamp_min(0.0), hist)
+
+
+def entropy_curve(
+    image: torch.Tensor,
+    angles: torch.Tensor | float,
+    estimator: str = DEFAULT_ESTIMATOR,
+    method: str = "histogram",
+    kind: str = "band_ratio",
+    bins: int = DEFAULT_BINS,
+    span: float = DEFAULT_SPAN,
+    fine_bins: int = DEFAULT_FINE_BINS,
+    max_pixels: int | None = DEFAULT_MAX_PIXELS,
+    eps: float = DEFAULT_EPS,
+    dark: float = DEFAULT_DARK,
+    saturated: float = DEFAULT_SATURATED,
+) -> torch.Tensor:
+    """Shannon entropy of the shadow-free image ``I'(theta)`` (eq. 13) for each image and candidate angle.
+
+    A soft-histogram estimate, differentiable w.r.t. the image and the angles (see the module docstring for
+    the two methods and estimators). Only pixels kept by
+    :func:`~illuminv_torch.chromaticity.chromaticity_mask` contribute.
+
+    Args:
+        image: RGB image batch with values in ``[0, 1]``.
+        angles: candidate ``theta`` in degrees, shared ``(A,)`` or per image ``(B, A)``.
+        estimator: ``"fixed"`` (default) or ``"finlayson"`` (``method="histogram"`` only).
+        method: ``"histogram"`` (default, cost ``bins^2 x A``) or ``"pixels"`` (cost ``pixels x A``).
+        kind: chromaticity, ``"band_ratio"`` (default) or ``"geometric_mean"``.
+        bins: cells per axis of the 2-D histogram (default 128); it also fixes the frame of ``"pixels"``.
+        span: half-width of the 2-D histogram in standard deviations (default 2).
+        fine_bins: 1-D bins across the histogram width for ``"pixels"`` (default 512).
+        max_pixels: subsample larger images on a regular grid (default 16384; ``None``: every pixel).
+        eps: floor before the logarithm.
+        dark: chromaticity-mask dark threshold.
+        saturated: chromaticity-mask saturation threshold.
+
+    Returns:
+        Entropy in nats, in the dtype of ``image``.
+
+    Shape:
+        - image: :math:`(B, 3, H, W)`
+        - angles: :math:`(A,)` or :math:`(B, A)`
+        - output: :math:`(B, A)`
+
+    Example:
+        >>> x = torch.rand(2, 3, 16, 16)
+        >>> entropy_curve(x, torch.arange(0.0, 180.0, 10.0)).shape
+        torch.Size([2, 18])
+    """
+    check_image(image)
+    _check_histogram_args(bins, span, kind, max_pixels, eps, dark, saturated)
+    _check_method(estimator, method, fine_bins)
+    chi, w = _chroma_points(_subsample(image, max_pixels), kind, eps, dark, saturated)
+    hist = _histogram(chi, w, bins, span)
+    if method == "pixels":
+        grid = _angle_grid(angles, chi.shape[0], chi)
+        return _pixel_entropy(chi, w, hist, grid, fine_bins).to(image.dtype)
+    return entropy_from_histogram(hist, angles, estimator=estimator).to(image.dtype)
+
+
+def _check_method(estimator: str, method: str, fine_bins: int) -> None:
+    if estimator not in ESTIMATORS:
+        raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if method == "pixels" and estimator != "fixed":
+        raise ValueError('method="pixels" computes the "fixed" estimator only')
+    if isinstance(fine_bins, bool) or not isinstance(fine_bins, int) or fine_bins < 4:
+        raise ValueError(f"fine_bins must be an int >= 4, got {fine_bins!r}")
+
+
+def _pixel_entropy(
+    chi: torch.Tensor, weight: torch.Tensor, hist: ChromaHistogram, grid: torch.Tensor, bins: int
+) -> torch.Tensor:
+    """Differential entropy of the per-pixel projections, ``(B, 2, N)`` chromaticities -> ``(B, A)``.
+
+    1-D linear binning of every pixel's ``I'`` with bins of ``2 half_width / bins`` over the projection of
+    the histogram's square (pixels beyond it are dropped); cost ``pixels x angles``.
+    """
+    b = chi.shape[0]
+    center, half_width = hist.center, hist.half_width
+    half = math.ceil(bins / math.sqrt(2.0)) + 1
+    k = 2 * half + 2
+    theta = torch.deg2rad(grid)
+    if theta.ndim == 1:
+        theta = theta.unsqueeze(0).expand(b, -1)
+    direction = torch.stack([torch.cos(theta), torch.sin(theta)], dim=-1)  # (B, A, 2)
+    dev = chi - center.unsqueeze(-1)
+    inside = (dev.abs() <= half_width.view(b, 1, 1)).all(dim=1, keepdim=True)  # (B, 1, N)
+    w = weight.unsqueeze(1) * inside
+    dev = torch.where(inside, dev, torch.zeros_like(dev)) * (bins / (2.0 * half_width)).view(b, 1, 1)
+    q = torch.baddbmm(torch.full_like(direction[..., :1], float(half)), direction, dev)  # (B, A, N) in [1, 2 half]
+    i0 = q.detach().floor()
+    f = q - i0
+    i0 = i0.long()
+    src_hi = w * f
+    out = torch.zeros(b, grid.shape[-1], k, dtype=chi.dtype, device=chi.device)
+    out = out.scatter_add(2, i0, w - src_hi).scatter_add(2, i0 + 1, src_hi)
+    prob = out / out.sum(dim=-1, keepdim=True).clamp_min(torch.finfo(chi.dtype).tiny)
+    cell = 2.0 * half_width / bins
+    return -_xlogx(prob).sum(dim=-1) + cell.log().unsqueeze(1)

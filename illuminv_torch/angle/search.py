@@ -1,0 +1,345 @@
+"""Entropy-minimising search of the invariant angle (Shakeri & Zhang 2016, Sec. III-B; Finlayson et al. 2009).
+
+Angles are in degrees in the convention of :mod:`illuminv_torch.chromaticity.projection`: ``theta`` is the
+projection direction of eq. 13 that removes illumination; the search space is ``[0, 180)``.
+
+Full sweep (no ``angles``, no ``center``): a coarse sweep of ``[0, 180)`` every ``coarse_step`` degrees
+(default 2) on the 2-D histogram (``method="histogram"`` of :mod:`illuminv_torch.angle.entropy`), then a fine
+sweep every ``step`` degrees (default 0.5) over ``+- refine`` degrees (default 4) around the coarse minimum with
+``method="pixels"`` (the ``"finlayson"`` baseline stays on the histogram), and a parabolic fit through the
+fine minimum and its two neighbours (a sub-step estimate, moved by at most half a step): 90 + 17 = 107 angles
+instead of 360 for the same 0.5 deg grid. A window search (``center``) is the fine stage alone.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import torch
+
+from .._checks import check_finite, check_image
+from ..chromaticity.log_chromaticity import (
+    DEFAULT_ACHROMATIC_TOL,
+    DEFAULT_DARK,
+    DEFAULT_EPS,
+    DEFAULT_MIN_CHROMATIC_FRACTION,
+    DEFAULT_SATURATED,
+    _is_achromatic,
+)
+from .entropy import (
+    DEFAULT_BINS,
+    DEFAULT_ESTIMATOR,
+    DEFAULT_FINE_BINS,
+    DEFAULT_MAX_PIXELS,
+    DEFAULT_SPAN,
+    ChromaHistogram,
+    _angle_grid,
+    _check_histogram_args,
+    _check_method,
+    _chroma_points,
+    _histogram,
+    _pixel_entropy,
+    _subsample,
+    _sweep_entropy,
+    entropy_from_histogram,
+)
+
+__all__ = [
+    "AngleEstimate",
+    "DEFAULT_STEP",
+    "DEFAULT_COARSE_STEP",
+    "DEFAULT_REFINE",
+    "DEFAULT_WINDOW",
+    "DEFAULT_TEMPERATURE",
+    "DEFAULT_FALLBACK_ANGLE",
+    "invariant_angle",
+    "full_sweep_size",
+]
+
+DEFAULT_STEP = 0.5
+"""Resolution of the fine sweep and of windowed searches, degrees (refined further by a parabolic fit)."""
+DEFAULT_COARSE_STEP = 2.0
+"""Spacing of the coarse full sweep, degrees."""
+DEFAULT_REFINE = 4.0
+"""Half-width of the fine sweep of a full search around the coarse minimum, degrees (twice the coarse step)."""
+DEFAULT_WINDOW = 3.0
+"""Half-width of a windowed search around ``center``, degrees (13 angles at the default step)."""
+DEFAULT_TEMPERATURE = 0.01
+"""Temperature of the soft argmin, nats of entropy: ``softmax(-H / T)`` weights the candidate angles."""
+DEFAULT_FALLBACK_ANGLE = 120.0
+"""Angle returned for achromatic images, where no direction is better than another: close to the closed-form
+angle of typical narrow-band cameras (122.4 deg for peaks 610/540/450 nm, band ratios)."""
+
+
+class AngleEstimate(NamedTuple):
+    """Result of :func:`invariant_angle`.
+
+    Attributes:
+        angle: ``(B,)`` the invariant angle in degrees in ``[0, 180)`` (module convention).
+        entropy: ``(B, A)`` the entropy curve that was searched last: the given ``angles``, the window around
+            ``center``, or the coarse sweep of a full search.
+        angles: the ``A`` angles of ``entropy``: ``(A,)`` when shared by the batch (given ``angles``, coarse
+            sweep), ``(B, A)`` when per image (a window around a per-image ``center``).
+    """
+
+    angle: torch.Tensor
+    entropy: torch.Tensor
+    angles: torch.Tensor
+
+
+def full_sweep_size(
+    step: float = DEFAULT_STEP, coarse_step: float = DEFAULT_COARSE_STEP, refine: float = DEFAULT_REFINE
+) -> int:
+    """Number of angles one full sweep evaluates: ``180 / coarse_step`` coarse plus ``2 refine / step + 1`` fine
+    (107 with the defaults).
+
+    Args:
+        step: fine resolution in degrees.
+        coarse_step: coarse spacing in degrees.
+        refine: half-width of the fine sweep in degrees.
+
+    Returns:
+        The number of angles whose entropy a full sweep computes.
+    """
+    cpu = torch.device("cpu")
+    return _coarse_grid(coarse_step, torch.float64, cpu).numel() + _offsets(refine, step, torch.float64, cpu).numel()
+
+
+def _coarse_grid(coarse_step: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    n = max(int(round(180.0 / coarse_step)), 1)
+    return torch.arange(n, dtype=dtype, device=device) * (180.0 / n)
+
+
+def _offsets(window: float, step: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    n = int(math.floor(window / step + 1e-9))
+    return torch.arange(-n, n + 1, dtype=dtype, device=device) * step
+
+
+def _circular_soft_argmin(entropy: torch.Tensor, grid: torch.Tensor, temperature: float) -> torch.Tensor:
+    """Soft argmin on the half-circle: angle of the softmax(-H/T)-weighted mean of ``(cos 2 theta, sin 2 theta)``."""
+    w = torch.softmax(-entropy / temperature, dim=-1)
+    two = torch.deg2rad(2.0 * grid)
+    s = (w * torch.sin(two)).sum(dim=-1)
+    c = (w * torch.cos(two)).sum(dim=-1)
+    return torch.remainder(torch.rad2deg(torch.atan2(s, c)) / 2.0, 180.0)
+
+
+def _hard_argmin(entropy: torch.Tensor, grid: torch.Tensor, step: float | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Grid argmin, refined by a parabola through its neighbours when the grid is uniform (``step`` given).
+
+    Returns:
+        ``(angle (B,), index (B,))``.
+    """
+    idx = entropy.argmin(dim=-1)
+    g = grid.expand_as(entropy)
+    best = g.gather(-1, idx.unsqueeze(-1)).squeeze(-1)
+    a = entropy.shape[-1]
+    if step is None or a < 3:
+        return torch.remainder(best, 180.0), idx
+    im = (idx - 1).clamp(0, a - 1)
+    ip = (idx + 1).clamp(0, a - 1)
+    hm = entropy.gather(-1, im.unsqueeze(-1)).squeeze(-1)
+    h0 = entropy.gather(-1, idx.unsqueeze(-1)).squeeze(-1)
+    hp = entropy.gather(-1, ip.unsqueeze(-1)).squeeze(-1)
+    curv = hm - 2.0 * h0 + hp
+    interior = (idx > 0) & (idx < a - 1) & (curv > 0)
+    delta = torch.where(interior, 0.5 * (hm - hp) / torch.where(interior, curv, torch.ones_like(curv)), 0.0)
+    return torch.remainder(best + delta.clamp(-0.5, 0.5) * step, 180.0), idx
+
+
+class _Search(NamedTuple):
+    angle: torch.Tensor
+    entropy: torch.Tensor
+    angles: torch.Tensor
+    index: torch.Tensor
+    evaluated: int
+
+
+class _Options(NamedTuple):
+    """Search settings shared by :func:`invariant_angle` and the tracker."""
+
+    step: float
+    coarse_step: float
+    refine: float
+    soft: bool
+    temperature: float
+    estimator: str
+    fine_bins: int
+
+
+def _fine_entropy(
+    chi: torch.Tensor, w: torch.Tensor, hist: ChromaHistogram, grid: torch.Tensor, opt: _Options
+) -> torch.Tensor:
+    if opt.estimator == "fixed":
+        return _pixel_entropy(chi, w, hist, grid, opt.fine_bins)
+    return entropy_from_histogram(hist, grid, opt.estimator)
+
+
+def _coarse_sweep(hist: ChromaHistogram, coarse_step: float, estimator: str) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(grid (A,), entropy (B, A))`` of the coarse sweep (no gradient: it only picks the fine window).
+
+    The ``"fixed"`` estimator uses a cached sparse Radon operator for the shared grid (one sparse matrix
+    product per batch).
+    """
+    coarse = _coarse_grid(coarse_step, hist.mass.dtype, hist.mass.device)
+    with torch.no_grad():
+        if estimator == "fixed":
+            return coarse, _sweep_entropy(hist, coarse.numel())
+        return coarse, entropy_from_histogram(hist, coarse, estimator)
+
+
+def _window(
+    chi: torch.Tensor, w: torch.Tensor, hist: ChromaHistogram, center: torch.Tensor, window: float, opt: _Options
+) -> _Search:
+    """Fine search every ``step`` degrees over ``center +- window`` (per image).
+
+    The centre is snapped to the lattice of multiples of ``step`` (as are the coarse angles), so that every
+    search samples the same angles and windowed and full searches agree where their windows overlap.
+    """
+    snapped = torch.round(center.detach().to(chi.dtype) / opt.step) * opt.step
+    grid = snapped.unsqueeze(-1) + _offsets(window, opt.step, chi.dtype, chi.device)
+    entropy = _fine_entropy(chi, w, hist, grid, opt)
+    angle, idx = _hard_argmin(entropy.detach(), grid.detach(), opt.step)
+    if opt.soft:
+        angle = _circular_soft_argmin(entropy, grid, opt.temperature)
+    return _Search(angle, entropy, grid, idx, grid.shape[-1])
+
+
+def _full(chi: torch.Tensor, w: torch.Tensor, hist: ChromaHistogram, opt: _Options) -> tuple[_Search, _Search]:
+    """Coarse sweep on the histogram, then the fine window of ``+- opt.refine`` around its minimum.
+
+    Returns:
+        ``(result, fine)``: the result carries the coarse curve and the total count; ``fine`` the fine window.
+    """
+    coarse, coarse_h = _coarse_sweep(hist, opt.coarse_step, opt.estimator)
+    start = coarse.gather(0, coarse_h.argmin(dim=-1))
+    fine = _window(chi, w, hist, start, opt.refine, opt)
+    return _Search(fine.angle, coarse_h, coarse, fine.index, coarse.numel() + fine.evaluated), fine
+
+
+def _given(chi: torch.Tensor, w: torch.Tensor, hist: ChromaHistogram, angles: torch.Tensor, opt: _Options) -> _Search:
+    """Search the given angles as they are (no refinement: their spacing is unknown)."""
+    grid = _angle_grid(angles, chi.shape[0], chi)
+    entropy = _fine_entropy(chi, w, hist, grid, opt)
+    angle, idx = _hard_argmin(entropy.detach(), grid.detach(), None)
+    if opt.soft:
+        angle = _circular_soft_argmin(entropy, grid, opt.temperature)
+    return _Search(angle, entropy, grid, idx, grid.shape[-1])
+
+
+def _check_search_args(
+    step: float, coarse_step: float, refine: float, window: float, temperature: float
+) -> None:
+    pairs = (("step", step), ("coarse_step", coarse_step), ("window", window), ("refine", refine))
+    for name, value in (*pairs, ("temperature", temperature)):
+        if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    if coarse_step > 90.0:
+        raise ValueError(f"coarse_step must be <= 90 degrees, got {coarse_step}")
+    if step > refine:
+        raise ValueError(f"step ({step}) must not exceed refine ({refine})")
+
+
+def invariant_angle(
+    image: torch.Tensor,
+    angles: torch.Tensor | None = None,
+    window: float | None = None,
+    center: float | torch.Tensor | None = None,
+    soft: bool = False,
+    temperature: float = DEFAULT_TEMPERATURE,
+    step: float = DEFAULT_STEP,
+    coarse_step: float = DEFAULT_COARSE_STEP,
+    refine: float = DEFAULT_REFINE,
+    estimator: str = DEFAULT_ESTIMATOR,
+    kind: str = "band_ratio",
+    bins: int = DEFAULT_BINS,
+    span: float = DEFAULT_SPAN,
+    fine_bins: int = DEFAULT_FINE_BINS,
+    max_pixels: int | None = DEFAULT_MAX_PIXELS,
+    fallback_angle: float = DEFAULT_FALLBACK_ANGLE,
+    eps: float = DEFAULT_EPS,
+    dark: float = DEFAULT_DARK,
+    saturated: float = DEFAULT_SATURATED,
+) -> AngleEstimate:
+    """The projection angle of eq. 13 that minimises the entropy of the shadow-free image, per image.
+
+    Three modes: explicit ``angles`` (searched as given); a window ``center +- window`` every ``step``
+    degrees (tracking, Sec. III-B: "only around the detected angle from the previous image"); or, by
+    default, the full coarse-to-fine sweep of ``[0, 180)`` described in :mod:`illuminv_torch.angle.search`.
+    The hard estimate is the grid minimum, refined by a parabola on uniform grids (window, full sweep).
+    ``soft=True`` returns instead the soft argmin of the (fine) curve: the ``softmax(-H / temperature)``-
+    weighted circular mean of the angles on the doubled-angle circle (179 and 1 deg average to 0 deg),
+    differentiable w.r.t. the image (and given angles). Achromatic images
+    (:func:`~illuminv_torch.chromaticity.is_achromatic` with default tolerances), whose entropy carries no
+    direction, get ``fallback_angle``; the result is always finite. No host sync besides the input checks.
+
+    Args:
+        image: RGB image batch with values in ``[0, 1]``.
+        angles: candidate angles in degrees, ``(A,)`` or ``(B, A)``; excludes ``center``.
+        window: half-width of the window around ``center`` in degrees (default :data:`DEFAULT_WINDOW` = 3);
+            only with ``center``.
+        center: window centre in degrees, a float or ``(B,)``.
+        soft: return the differentiable soft argmin instead of the hard minimum.
+        temperature: soft-argmin temperature in nats (default :data:`DEFAULT_TEMPERATURE`).
+        step: fine / window resolution in degrees (default :data:`DEFAULT_STEP` = 0.5).
+        coarse_step: coarse sweep spacing in degrees (default :data:`DEFAULT_COARSE_STEP` = 2).
+        refine: half-width of the fine sweep in degrees (default :data:`DEFAULT_REFINE` = 4).
+        estimator: ``"fixed"`` (default) or ``"finlayson"`` (see :mod:`illuminv_torch.angle.entropy`).
+        kind: chromaticity, ``"band_ratio"`` (default) or ``"geometric_mean"``.
+        bins: cells per axis of the 2-D histogram (default 128).
+        span: histogram half-width in standard deviations (default 2).
+        fine_bins: 1-D bins of the fine, per-pixel stage (default 512).
+        max_pixels: subsample larger images (default 16384; ``None``: every pixel).
+        fallback_angle: angle of achromatic images (default :data:`DEFAULT_FALLBACK_ANGLE` = 120).
+        eps: floor before the logarithm.
+        dark: chromaticity-mask dark threshold.
+        saturated: chromaticity-mask saturation threshold.
+
+    Returns:
+        An :class:`AngleEstimate` ``(angle, entropy, angles)``; ``angle`` and ``entropy`` in the dtype of
+        ``image``.
+
+    Shape:
+        - image: :math:`(B, 3, H, W)`
+        - angle: :math:`(B,)`; entropy :math:`(B, A)`; angles :math:`(A,)` or :math:`(B, A)`
+
+    Example:
+        >>> x = torch.rand(2, 3, 32, 32)
+        >>> invariant_angle(x).angle.shape
+        torch.Size([2])
+    """
+    check_image(image)
+    if angles is not None and center is not None:
+        raise ValueError("give either angles or center (a window search), not both")
+    if window is not None and center is None:
+        raise ValueError("window needs center: it is the half-width of the search around center")
+    win = DEFAULT_WINDOW if window is None else window
+    _check_search_args(step, coarse_step, max(refine, step) if center is not None else refine, win, temperature)
+    if center is not None and step > win:
+        raise ValueError(f"step ({step}) must not exceed window ({win})")
+    _check_histogram_args(bins, span, kind, max_pixels, eps, dark, saturated)
+    _check_method(estimator, "histogram", fine_bins)
+    opt = _Options(step, coarse_step, refine, bool(soft), temperature, estimator, fine_bins)
+    x = _subsample(image, max_pixels)
+    chi, w = _chroma_points(x, kind, eps, dark, saturated)
+    hist = _histogram(chi, w, bins, span)
+    if angles is not None:
+        found = _given(chi, w, hist, angles, opt)
+    elif center is not None:
+        centers = center if isinstance(center, torch.Tensor) else torch.tensor(float(center))
+        if centers.ndim > 1 or (centers.ndim == 1 and centers.shape[0] not in (1, x.shape[0])):
+            raise ValueError(f"center must be a float or a (B,) tensor, got shape {tuple(centers.shape)}")
+        check_finite(centers, "center")
+        centers = centers.to(device=x.device, dtype=x.dtype).reshape(-1).expand(x.shape[0])
+        found = _window(chi, w, hist, centers, win, opt)
+    else:
+        found = _full(chi, w, hist, opt)[0]
+    flat = _is_achromatic(x, DEFAULT_ACHROMATIC_TOL, DEFAULT_MIN_CHROMATIC_FRACTION, dark, saturated)
+    angle = _fallback(found.angle, flat, fallback_angle)
+    return AngleEstimate(angle.to(image.dtype), found.entropy.to(image.dtype), found.angles)
+
+
+def _fallback(angle: torch.Tensor, flat: torch.Tensor, fallback_angle: float) -> torch.Tensor:
+    """``fallback_angle`` (reduced to [0, 180)) where ``flat``; gradients flow only through the others."""
+    return torch.where(flat, torch.full_like(angle, float(fallback_angle) % 180.0), angle)

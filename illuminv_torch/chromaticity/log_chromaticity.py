@@ -1,0 +1,207 @@
+"""Log-chromaticity coordinates (Shakeri & Zhang 2016, eq. 11-12) and the mask of pixels that carry them.
+
+Two 2-D log-chromaticity spaces are provided:
+
+* ``"band_ratio"`` (the paper's eq. 11-12): ``chi' = (log R/B, log G/B)``;
+* ``"geometric_mean"`` (Finlayson, Drew & Lu, IJCV 2009): ``r_k = log(rho_k / (rho_R rho_G rho_B)^(1/3))``,
+  a 3-vector in the plane orthogonal to ``(1, 1, 1)``, expressed in the orthonormal basis
+  :data:`GEOMETRIC_MEAN_BASIS`, ``u1 = (1, -1, 0)/sqrt(2)`` and ``u2 = (1, 1, -2)/sqrt(6)``, i.e.
+  ``chi = (u1 . r, u2 . r)``.
+
+Under the paper's model (narrow-band sensors, Wien's approximation, eq. 9-10) both are a surface term plus
+``(1/T) e`` with a camera-dependent direction ``e``: a change of illuminant colour temperature moves a pixel
+along a straight line of direction ``e`` and a change of intensity or shading does not move it at all.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from .._checks import check_image, compute_dtype
+
+__all__ = [
+    "CHROMATICITY_KINDS",
+    "DEFAULT_EPS",
+    "DEFAULT_DARK",
+    "DEFAULT_SATURATED",
+    "DEFAULT_ACHROMATIC_TOL",
+    "DEFAULT_MIN_CHROMATIC_FRACTION",
+    "GEOMETRIC_MEAN_BASIS",
+    "log_chromaticity",
+    "chromaticity_mask",
+    "is_achromatic",
+]
+
+CHROMATICITY_KINDS = ("band_ratio", "geometric_mean")
+
+DEFAULT_EPS = 1e-3
+"""Floor applied to every channel before the logarithm: ``log(max(rho, eps))``. A black pixel maps to
+``chi = (0, 0)`` (all channels floored alike). 1e-3 is a quarter of one 8-bit level, so it only touches pixels
+that :func:`chromaticity_mask` excludes anyway."""
+
+DEFAULT_DARK = 0.02
+"""A pixel whose darkest channel is below this (about 5 of 255) carries no usable chromaticity: one 8-bit level
+of noise is already 20 % of the ratio there."""
+
+DEFAULT_SATURATED = 0.98
+"""A pixel whose brightest channel is above this (about 250 of 255) is clipped: its ratios are wrong."""
+
+DEFAULT_ACHROMATIC_TOL = 0.01
+"""A pixel counts as grey when ``max_k rho_k - min_k rho_k <= tol`` (2.5 levels of 8 bits, above JPEG noise)."""
+
+DEFAULT_MIN_CHROMATIC_FRACTION = 0.01
+"""An image is achromatic when fewer than this fraction of its pixels are chromatic (masked in and not grey)."""
+
+GEOMETRIC_MEAN_BASIS = torch.tensor(
+    [
+        [1.0 / math.sqrt(2.0), -1.0 / math.sqrt(2.0), 0.0],
+        [1.0 / math.sqrt(6.0), 1.0 / math.sqrt(6.0), -2.0 / math.sqrt(6.0)],
+    ],
+    dtype=torch.float64,
+)
+"""The (2, 3) orthonormal basis ``U`` of the plane orthogonal to ``(1, 1, 1)`` used by ``kind="geometric_mean"``:
+rows ``u1 = (1, -1, 0)/sqrt(2)`` and ``u2 = (1, 1, -2)/sqrt(6)``; ``chi = U log(rho)`` (the geometric mean
+drops out because ``U (1, 1, 1) = 0``)."""
+
+
+def _check_kind(kind: str) -> None:
+    if kind not in CHROMATICITY_KINDS:
+        raise ValueError(f"kind must be one of {CHROMATICITY_KINDS}, got {kind!r}")
+
+
+def log_chromaticity(image: torch.Tensor, kind: str = "band_ratio", eps: float = DEFAULT_EPS) -> torch.Tensor:
+    r"""Map an RGB image to 2-D log-chromaticity coordinates (eq. 11-12).
+
+    ``kind="band_ratio"`` gives the paper's :math:`\chi' = (\log(\rho_1/\rho_3), \log(\rho_2/\rho_3))`, i.e.
+    ``(log R/B, log G/B)``. ``kind="geometric_mean"`` gives
+    :math:`\chi = U \log\rho` with ``U`` = :data:`GEOMETRIC_MEAN_BASIS`, the log of each channel over the
+    geometric mean of the three, in an orthonormal basis of the plane orthogonal to ``(1, 1, 1)``.
+    Every channel is floored at ``eps`` before the logarithm (``log(max(rho, eps))``), so black pixels give
+    ``(0, 0)`` and the output is always finite.
+
+    Args:
+        image: RGB image batch with values in ``[0, 1]``.
+        kind: ``"band_ratio"`` (default, eq. 11) or ``"geometric_mean"``.
+        eps: floor applied before the logarithm, ``> 0`` (default :data:`DEFAULT_EPS` = 1e-3).
+
+    Returns:
+        The log-chromaticity, channel 0 = ``log R/B`` (or ``u1 . log rho``), channel 1 = ``log G/B``
+        (or ``u2 . log rho``), in the dtype of ``image``.
+
+    Shape:
+        - image: :math:`(B, 3, H, W)`
+        - output: :math:`(B, 2, H, W)`
+
+    Example:
+        >>> x = torch.rand(2, 3, 4, 5)
+        >>> log_chromaticity(x).shape
+        torch.Size([2, 2, 4, 5])
+    """
+    check_image(image)
+    _check_kind(kind)
+    _check_eps(eps)
+    return _log_chromaticity(image.to(compute_dtype(image.dtype)), kind, eps).to(image.dtype)
+
+
+def _check_eps(eps: float) -> None:
+    if not eps > 0.0:
+        raise ValueError(f"eps must be > 0, got {eps}")
+
+
+def _log_chromaticity(x: torch.Tensor, kind: str, eps: float) -> torch.Tensor:
+    """:func:`log_chromaticity` without the input checks (``x`` already validated, in its compute dtype)."""
+    log_rho = x.clamp_min(eps).log()
+    if kind == "band_ratio":
+        return log_rho[:, :2] - log_rho[:, 2:3]
+    basis = GEOMETRIC_MEAN_BASIS.to(device=x.device, dtype=x.dtype)
+    return torch.einsum("kc,bchw->bkhw", basis, log_rho)
+
+
+def chromaticity_mask(
+    image: torch.Tensor, dark: float = DEFAULT_DARK, saturated: float = DEFAULT_SATURATED
+) -> torch.Tensor:
+    """Float mask of the pixels that carry chromaticity: no channel below ``dark``, none above ``saturated``.
+
+    The paper does not say which pixels the entropy search uses; dark pixels have ratios dominated by noise
+    and saturated ones have clipped ratios, so both are excluded (weight 0), never silently used.
+
+    Args:
+        image: RGB image batch with values in ``[0, 1]``.
+        dark: a pixel is kept only if ``min_k rho_k >= dark`` (default :data:`DEFAULT_DARK` = 0.02).
+        saturated: a pixel is kept only if ``max_k rho_k <= saturated`` (default :data:`DEFAULT_SATURATED`
+            = 0.98).
+
+    Returns:
+        1.0 where the pixel is kept, 0.0 elsewhere, in the dtype of ``image`` (not differentiable: a mask).
+
+    Shape:
+        - image: :math:`(B, 3, H, W)`
+        - output: :math:`(B, 1, H, W)`
+    """
+    check_image(image)
+    _check_thresholds(dark, saturated)
+    return _chromaticity_mask(image, dark, saturated).to(image.dtype)
+
+
+def _check_thresholds(dark: float, saturated: float) -> None:
+    if not 0.0 <= dark < saturated <= 1.0:
+        raise ValueError(f"need 0 <= dark < saturated <= 1, got dark={dark}, saturated={saturated}")
+
+
+def _chromaticity_mask(x: torch.Tensor, dark: float, saturated: float) -> torch.Tensor:
+    """Boolean (B, 1, H, W) :func:`chromaticity_mask` without the input checks."""
+    x = x.detach()
+    return (x.amin(dim=1, keepdim=True) >= dark) & (x.amax(dim=1, keepdim=True) <= saturated)
+
+
+def is_achromatic(
+    image: torch.Tensor,
+    tol: float = DEFAULT_ACHROMATIC_TOL,
+    min_fraction: float = DEFAULT_MIN_CHROMATIC_FRACTION,
+    dark: float = DEFAULT_DARK,
+    saturated: float = DEFAULT_SATURATED,
+) -> torch.Tensor:
+    """Detect images that carry no chromaticity to search an invariant direction in.
+
+    Rule: a pixel is *chromatic* when :func:`chromaticity_mask` keeps it (thresholds ``dark`` and
+    ``saturated``) and its channels differ, ``max_k rho_k - min_k rho_k > tol``. An image is achromatic when
+    fewer than ``min_fraction`` of its pixels are chromatic. This flags grey frames stored as RGB (R = G = B,
+    e.g. the Gardens Point night traverse), black, white and constant-grey images, and images that are
+    almost entirely too dark or saturated.
+
+    Args:
+        image: RGB image batch with values in ``[0, 1]``.
+        tol: largest channel spread of a grey pixel (default :data:`DEFAULT_ACHROMATIC_TOL` = 0.01).
+        min_fraction: smallest fraction of chromatic pixels of a chromatic image, in ``(0, 1]``
+            (default :data:`DEFAULT_MIN_CHROMATIC_FRACTION` = 0.01).
+        dark: see :func:`chromaticity_mask`.
+        saturated: see :func:`chromaticity_mask`.
+
+    Returns:
+        ``True`` for each achromatic image (computed on the device, no host sync).
+
+    Shape:
+        - image: :math:`(B, 3, H, W)`
+        - output: :math:`(B,)`, bool
+    """
+    check_image(image)
+    _check_achromatic_args(tol, min_fraction)
+    _check_thresholds(dark, saturated)
+    return _is_achromatic(image, tol, min_fraction, dark, saturated)
+
+
+def _check_achromatic_args(tol: float, min_fraction: float) -> None:
+    if not tol >= 0.0:
+        raise ValueError(f"tol must be >= 0, got {tol}")
+    if not 0.0 < min_fraction <= 1.0:
+        raise ValueError(f"min_fraction must be in (0, 1], got {min_fraction}")
+
+
+def _is_achromatic(x: torch.Tensor, tol: float, min_fraction: float, dark: float, saturated: float) -> torch.Tensor:
+    """:func:`is_achromatic` without the input checks."""
+    x = x.detach()
+    lo, hi = x.amin(dim=1), x.amax(dim=1)
+    chromatic = (lo >= dark) & (hi <= saturated) & (hi - lo > tol)
+    return chromatic.flatten(1).to(torch.float32).mean(dim=1) < min_fraction

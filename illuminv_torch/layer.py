@@ -1,0 +1,248 @@
+r"""The whole illumination-invariant layer: Wiener reflectance, shadow-free invariant and their fusion.
+
+Shakeri & Zhang (IROS 2016), Section III-C: compute :math:`\mu_x, \mu_y` by eq. 7 along rows and columns,
+:math:`\nu = (f - \mu_x) + (f - \mu_y)`; the shadow-free :math:`I'` of eq. 13 at the entropy-minimising angle;
+and :math:`I'' = \nu (1 - M) + I' M` (eq. 14) with a smooth brightness mask :math:`M`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from typing import Any, Literal, NamedTuple
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from ._checks import check_image, compute_dtype
+from .angle.search import invariant_angle
+
+from .angle.tracking import AngleTracker
+from .chromaticity.log_chromaticity import is_achromatic, log_chromaticity
+from .chromaticity.projection import shadow_free
+from .fusion.fuse import fuse
+from .fusion.mask import brightness_mask
+from .wiener.decompose import wiener_decompose
+
+__all__ = ["LEARNABLE", "IlluminationInvariant", "InvariantResult"]
+
+Output = Literal["fused", "nu", "shadow_free", "all"]
+Tracking = Literal["off", "streams", "sequence"]
+
+#: Names accepted by ``learnable=``, with the lower bound each learnable value is kept above.
+LEARNABLE: dict[str, float] = {"lam": 1e-4, "gamma": 0.1, "mask_sigma": 1e-3, "fusion_weights": 0.0}
+
+
+class InvariantResult(NamedTuple):
+    """Everything the layer computes (``output="all"``); images are :math:`(B, C, H, W)`.
+
+    Attributes:
+        f: log grey image, :math:`(B, 1, H, W)`.
+        mu_x: illuminance along rows (eq. 7), :math:`(B, 1, H, W)`.
+        mu_y: illuminance along columns (eq. 7), :math:`(B, 1, H, W)`.
+        nu: reflectance :math:`\\nu`, :math:`(B, 1, H, W)`.
+        chroma: log-chromaticity :math:`\\chi'` (eq. 11-12), :math:`(B, 2, H, W)`; zeros for grey input.
+        shadow_free: :math:`I'` (eq. 13), :math:`(B, 1, H, W)`; zeros for achromatic images.
+        mask: brightness mask :math:`M`, :math:`(B, 1, H, W)`.
+        fused: :math:`I''` (eq. 14), :math:`(B, 1, H, W)`.
+        angle: invariant angle in degrees, :math:`(B,)`.
+        entropy: the entropy curve searched last, :math:`(B, A)` (``A = 0`` for a fixed angle).
+        achromatic: :math:`(B,)` bool, images without chromaticity (fused falls back to :math:`\\nu`).
+    """
+
+    f: torch.Tensor
+    mu_x: torch.Tensor
+    mu_y: torch.Tensor
+    nu: torch.Tensor
+    chroma: torch.Tensor
+    shadow_free: torch.Tensor
+    mask: torch.Tensor
+    fused: torch.Tensor
+    angle: torch.Tensor
+    entropy: torch.Tensor
+    achromatic: torch.Tensor
+
+
+def _inverse_softplus(y: float) -> float:
+    return y + math.log(-math.expm1(-y)) if y < 20.0 else y
+
+
+def _learnable_names(learnable: bool | Iterable[str]) -> set[str]:
+    if isinstance(learnable, bool):
+        return set(LEARNABLE) if learnable else set()
+    names = set(learnable)
+    unknown = names - set(LEARNABLE)
+    if unknown:
+        raise ValueError(f"unknown learnable parameter(s) {sorted(unknown)}; choose from {sorted(LEARNABLE)}")
+    return names
+
+
+class IlluminationInvariant(nn.Module):
+    r"""Illumination-invariant representation :math:`I''` of RGB images (Shakeri & Zhang 2016, eq. 14).
+
+    .. math::
+        I'' = \hat\nu\,(1 - M) + \hat I' M, \qquad \nu = (f - \mu_x) + (f - \mu_y), \qquad
+        I' = \chi' \cdot (\cos\theta, \sin\theta),
+
+    with :math:`\hat{\cdot}` a per-image standardisation (the paper is silent on the scales; see
+    :func:`~illuminv_torch.fusion.fuse`), :math:`M` a Gaussian-blurred brightness (:math:`\sigma` a fraction of
+    the shorter side) and :math:`\theta` the angle that minimises the entropy of :math:`I'`.
+
+    Angle: ``angle=<degrees>`` fixes it (a calibrated camera; see also
+    :func:`~illuminv_torch.angle.tracking.estimate_camera_angle`); otherwise it is searched per image
+    (``tracking="off"``, a full 0-180 deg sweep), or tracked (``tracking="streams"``: batch element ``b`` is
+    stream ``b`` across calls; ``tracking="sequence"``: the batch is one time-ordered sequence), searching a
+    window around the previous angle (see :class:`~illuminv_torch.angle.tracking.AngleTracker`).
+    ``soft_angle=True`` makes the angle a differentiable soft argmin of the entropy curve.
+
+    Achromatic images (grey input, or RGB with R = G = B such as Gardens Point's night frames) carry no
+    chromaticity; for them :math:`I''` is the standardised :math:`\nu` alone (never a mix with a zero
+    :math:`I'`), and the angle is the search's documented fallback.
+
+    Args:
+        lam: :math:`\lambda` of eq. 7 (paper: 0.5).
+        gamma: :math:`\gamma` of eq. 4 (paper: 2).
+        eps: offset inside the log of the Wiener stage (default 1/255).
+        linearize: undo the sRGB curve before the Wiener stage.
+        method: Wiener solver, ``"auto"``, ``"tridiagonal"`` or ``"spectral"``.
+        chromaticity: ``"band_ratio"`` (eq. 11) or ``"geometric_mean"`` (Finlayson 2009).
+        angle: a fixed angle in degrees, or ``None`` to search it.
+        tracking: ``"off"``, ``"streams"`` or ``"sequence"`` (ignored with a fixed ``angle``).
+        window: half-width in degrees of the tracking window (default 3, that of the tracker).
+        soft_angle: use the differentiable soft-argmin angle.
+        estimator: entropy estimator, ``"fixed"`` (default) or ``"finlayson"``.
+        mask_sigma: :math:`\sigma` of :math:`M` as a fraction of the shorter side (default 0.1).
+        fusion_weights: :math:`(w_\nu, w_{I'})` (default ``(1, 1)``).
+        normalize: standardise :math:`\nu` and :math:`I'` before eq. 14 (default ``True``).
+        output: ``"fused"`` (:math:`I''`, default), ``"nu"``, ``"shadow_free"`` or ``"all"``
+            (an :class:`InvariantResult`).
+        learnable: ``True`` or a subset of ``{"lam", "gamma", "mask_sigma", "fusion_weights"}`` to make
+            ``nn.Parameter``; each is kept in its valid range by a softplus above the bound in
+            :data:`LEARNABLE`. A learnable :math:`\gamma` uses the spectral Wiener path.
+
+    Shape:
+        - Input: :math:`(B, 3, H, W)` RGB (or :math:`(B, 1, H, W)` grey, treated as achromatic) in
+          :math:`[0, 1]`.
+        - Output: :math:`(B, 1, H, W)`, or an :class:`InvariantResult` with ``output="all"``.
+
+    Example:
+        >>> layer = IlluminationInvariant()
+        >>> layer(torch.rand(2, 3, 60, 80)).shape
+        torch.Size([2, 1, 60, 80])
+    """
+
+    def __init__(
+        self,
+        lam: float = 0.5,
+        gamma: float = 2.0,
+        eps: float = 1.0 / 255.0,
+        linearize: bool = False,
+        method: Literal["auto", "tridiagonal", "spectral"] = "auto",
+        chromaticity: Literal["band_ratio", "geometric_mean"] = "band_ratio",
+        angle: float | None = None,
+        tracking: Tracking = "off",
+        window: float = 3.0,
+        soft_angle: bool = False,
+        estimator: Literal["fixed", "finlayson"] = "fixed",
+        mask_sigma: float = 0.1,
+        fusion_weights: tuple[float, float] = (1.0, 1.0),
+        normalize: bool = True,
+        output: Output = "fused",
+        learnable: bool | Iterable[str] = False,
+    ) -> None:
+        super().__init__()
+        if output not in ("fused", "nu", "shadow_free", "all"):
+            raise ValueError(f"output must be 'fused', 'nu', 'shadow_free' or 'all', got {output!r}")
+        if tracking not in ("off", "streams", "sequence"):
+            raise ValueError(f"tracking must be 'off', 'streams' or 'sequence', got {tracking!r}")
+        if chromaticity not in ("band_ratio", "geometric_mean"):
+            raise ValueError(f"chromaticity must be 'band_ratio' or 'geometric_mean', got {chromaticity!r}")
+        if angle is not None and not (isinstance(angle, (int, float)) and math.isfinite(angle)):
+            raise ValueError(f"angle must be a finite number of degrees or None, got {angle!r}")
+        for name, value in (("lam", lam), ("gamma", gamma), ("mask_sigma", mask_sigma), ("eps", eps)):
+            if not (isinstance(value, (int, float)) and 0 < value < float("inf")):
+                raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+        weights = tuple(float(w) for w in fusion_weights)
+        if len(weights) != 2 or min(weights) < 0:
+            raise ValueError(f"fusion_weights must be two numbers >= 0, got {fusion_weights!r}")
+        self.learnable = _learnable_names(learnable)
+        self.eps, self.linearize, self.method = float(eps), bool(linearize), method
+        self.chromaticity, self.soft_angle, self.estimator = chromaticity, bool(soft_angle), estimator
+        self.normalize, self.output = bool(normalize), output
+        self.fixed_angle = None if angle is None else float(angle) % 180.0
+        self.tracking = tracking
+        self.tracker = (
+            AngleTracker(window=window, mode=tracking, soft=self.soft_angle, estimator=estimator, kind=chromaticity)
+            if tracking != "off" and angle is None
+            else None
+        )
+        self._values: dict[str, Any] = {"lam": float(lam), "gamma": float(gamma), "mask_sigma": float(mask_sigma)}
+        self._values["fusion_weights"] = weights
+        for name in self.learnable:
+            bound = LEARNABLE[name]
+            value = torch.as_tensor(self._values[name], dtype=torch.float32)
+            raw = torch.tensor([_inverse_softplus(max(float(v) - bound, 1e-6)) for v in value.reshape(-1)])
+            self.register_parameter(f"raw_{name}", nn.Parameter(raw.reshape(value.shape)))
+
+    def value(self, name: str) -> float | tuple[float, float] | torch.Tensor:
+        """The current value of ``lam``, ``gamma``, ``mask_sigma`` or ``fusion_weights`` (a tensor if learnable)."""
+        if name in self.learnable:
+            return LEARNABLE[name] + F.softplus(getattr(self, f"raw_{name}"))
+        return self._values[name]
+
+    def reset(self) -> None:
+        """Forget the tracked angles: the next call runs a full sweep for every stream."""
+        if self.tracker is not None:
+            self.tracker.reset()
+
+    def _angle(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.fixed_angle is not None:
+            angle = torch.full((image.shape[0],), self.fixed_angle, dtype=image.dtype, device=image.device)
+            return angle, image.new_zeros(image.shape[0], 0)
+        if self.tracker is not None:
+            found = self.tracker(image)
+        else:
+            found = invariant_angle(image, soft=self.soft_angle, estimator=self.estimator, kind=self.chromaticity)
+        return found.angle, found.entropy
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor | InvariantResult:
+        check_image(image, "image", channels=(1, 3))
+        dtype = compute_dtype(image.dtype)
+        x = image.to(dtype)
+        lam, gamma = self.value("lam"), self.value("gamma")
+        if isinstance(lam, torch.Tensor):
+            lam = lam.to(dtype).reshape(())
+        if isinstance(gamma, torch.Tensor):
+            gamma = gamma.to(dtype).reshape(())
+        wiener = wiener_decompose(x, lam, gamma, self.eps, self.linearize, self.method)
+        if self.output == "nu":
+            return wiener.nu.to(image.dtype)
+        b, _, h, w = x.shape
+        if x.shape[1] == 1:
+            achromatic = torch.ones(b, dtype=torch.bool, device=x.device)
+            chroma = x.new_zeros(b, 2, h, w)
+            angle, entropy = x.new_zeros(b), x.new_zeros(b, 0)
+        else:
+            achromatic = is_achromatic(x)
+            chroma = log_chromaticity(x, kind=self.chromaticity)
+            angle, entropy = self._angle(x)
+        sf = shadow_free(chroma, angle)
+        sf = torch.where(achromatic.view(-1, 1, 1, 1), torch.zeros_like(sf), sf)
+        if self.output == "shadow_free":
+            return sf.to(image.dtype)
+        mask = brightness_mask(x, self.value("mask_sigma"))
+        weights = self.value("fusion_weights")
+        fused = fuse(wiener.nu, sf, mask, weights=weights, normalize=self.normalize, achromatic=achromatic)
+        if self.output == "fused":
+            return fused.to(image.dtype)
+        fields = (*wiener, chroma, sf, mask, fused, angle, entropy)
+        return InvariantResult(*(t.to(image.dtype) for t in fields), achromatic)
+
+    def extra_repr(self) -> str:
+        angle = f"angle={self.fixed_angle}" if self.fixed_angle is not None else f"tracking={self.tracking!r}"
+        learn = f", learnable={sorted(self.learnable)}" if self.learnable else ""
+        return (
+            f"lam={self._values['lam']}, gamma={self._values['gamma']}, {angle}, "
+            f"mask_sigma={self._values['mask_sigma']}, output={self.output!r}{learn}"
+        )

@@ -1,0 +1,209 @@
+"""IlluminationInvariant end to end: composition, achromatic fallback, learnable parameters, state."""
+
+from __future__ import annotations
+
+import copy
+import pickle
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from synthetic import make_scene, make_sequence
+
+from illuminv_torch import IlluminationInvariant, wiener_decompose
+from illuminv_torch.chromaticity import shadow_free
+from illuminv_torch.fusion import brightness_mask, fuse, standardize
+
+
+def _gp_night(shared_data, index: int = 50) -> torch.Tensor:
+    path = shared_data / "gardens_point" / "PR_bench" / "GardensPointWalking" / "night_right" / f"Image{index:03d}.jpg"
+    rgb = cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
+    rgb = cv2.resize(rgb, (320, 180), interpolation=cv2.INTER_AREA)
+    return torch.from_numpy(rgb).permute(2, 0, 1)[None].float() / 255
+
+
+class TestIlluminationInvariant:
+    @pytest.mark.parametrize("output", ["fused", "nu", "shadow_free"])
+    def test_smoke_outputs(self, output):
+        out = IlluminationInvariant(output=output)(torch.rand(2, 3, 30, 40))
+        assert out.shape == (2, 1, 30, 40) and out.dtype == torch.float32 and torch.isfinite(out).all()
+
+    def test_all_fields_compose_as_eq14(self):
+        img = make_scene(0).image.double()
+        res = IlluminationInvariant(output="all")(img)
+        assert res.chroma.shape == (1, 2, 64, 96) and res.angle.shape == (1,)
+        assert torch.allclose(res.nu, 2 * res.f - res.mu_x - res.mu_y, atol=1e-12)
+        expected = fuse(res.nu, shadow_free(img, res.angle), brightness_mask(img, 0.1))
+        assert torch.allclose(res.fused, expected, atol=1e-10)
+        assert not bool(res.achromatic[0])
+
+    def test_fixed_angle_equals_manual_pipeline(self):
+        img = torch.rand(2, 3, 24, 36, dtype=torch.float64) * 0.8 + 0.1
+        out = IlluminationInvariant(angle=121.0)(img)
+        nu = wiener_decompose(img).nu
+        expected = fuse(nu, shadow_free(img, 121.0), brightness_mask(img, 0.1))
+        assert torch.allclose(out, expected, atol=1e-10)
+
+    def test_shadow_free_output_removes_synthetic_shadow(self):
+        scene = make_scene(3)
+        sf = IlluminationInvariant(output="shadow_free")(scene.image)[0, 0].numpy()
+        f = wiener_decompose(scene.image).f[0, 0].numpy()
+        for m in np.unique(scene.labels):
+            lit, dark = (scene.labels == m) & ~scene.shadow, (scene.labels == m) & scene.shadow
+            step_sf = abs(np.median(sf[lit]) - np.median(sf[dark]))
+            step_log = abs(np.median(f[lit]) - np.median(f[dark]))
+            assert step_sf < 0.1 * step_log
+
+    def test_achromatic_rgb_equals_nu_path(self):
+        grey = torch.rand(2, 1, 20, 30)
+        rgb = grey.expand(2, 3, 20, 30)
+        nu = IlluminationInvariant(output="nu")(rgb)
+        out = IlluminationInvariant()(rgb)
+        assert torch.allclose(out, standardize(nu), atol=1e-5)
+        res = IlluminationInvariant(output="all")(rgb)
+        assert bool(res.achromatic.all()) and torch.equal(res.shadow_free, torch.zeros_like(res.shadow_free))
+
+    def test_achromatic_without_normalisation_is_exactly_nu(self):
+        rgb = torch.rand(1, 1, 20, 30).expand(1, 3, 20, 30)
+        out = IlluminationInvariant(normalize=False)(rgb)
+        assert torch.equal(out, IlluminationInvariant(output="nu")(rgb))
+
+    def test_grey_input_equals_nu_path(self):
+        grey = torch.rand(2, 1, 20, 30, dtype=torch.float64)
+        out = IlluminationInvariant()(grey)
+        assert torch.allclose(out, standardize(wiener_decompose(grey).nu), atol=1e-12)
+
+    @pytest.mark.data
+    def test_gardens_point_night_is_finite_and_nu_only(self, shared_data):
+        night = _gp_night(shared_data)
+        assert torch.equal(night[:, 0], night[:, 1])  # the dataset's night frames are grey
+        out = IlluminationInvariant()(night)
+        assert torch.isfinite(out).all()
+        assert torch.allclose(out, standardize(wiener_decompose(night).nu), atol=1e-5)
+
+    @pytest.mark.parametrize("value", [0.0, 1.0, 0.5])
+    @pytest.mark.parametrize("hw", [(1, 1), (1, 7), (7, 1), (2, 2), (17, 23)])
+    def test_degenerate_images_are_finite(self, value, hw):
+        img = torch.full((2, 3, *hw), value, requires_grad=True)
+        res = IlluminationInvariant(output="all")(img)
+        for t in res:
+            assert torch.isfinite(t.float()).all()
+        res.fused.sum().backward()
+        assert torch.isfinite(img.grad).all()
+
+    def test_dtype_follows_input(self):
+        img = torch.rand(1, 3, 16, 16)
+        assert IlluminationInvariant()(img.double()).dtype == torch.float64
+        half = IlluminationInvariant()(img.half())
+        assert half.dtype == torch.float16
+        assert torch.allclose(half.float(), IlluminationInvariant()(img.half().float()), atol=0.02)
+
+    def test_batch_consistency(self):
+        img = torch.cat([make_scene(s).image for s in range(3)])
+        out = IlluminationInvariant()(img)
+        for b in range(3):
+            assert torch.allclose(out[b : b + 1], IlluminationInvariant()(img[b : b + 1]), atol=1e-5)
+
+    @pytest.mark.parametrize("angle,fast", [(121.0, False), (None, True)])
+    def test_gradcheck_end_to_end_learnable(self, angle, fast):
+        # Fixed angle: full Jacobian check. Searched soft angle: gradcheck's fast mode (a random projection of
+        # the Jacobian), since every evaluation runs the whole angle search.
+        layer = IlluminationInvariant(learnable=True, soft_angle=True, angle=angle, mask_sigma=0.2).double()
+        names = [n for n, _ in layer.named_parameters()]
+        assert sorted(names) == ["raw_fusion_weights", "raw_gamma", "raw_lam", "raw_mask_sigma"]
+        img = (0.15 + 0.7 * torch.rand(1, 3, 6, 7, dtype=torch.float64)).requires_grad_()
+        params = tuple(p.detach().clone().requires_grad_() for p in layer.parameters())
+
+        def run(image, *raw):
+            return torch.func.functional_call(layer, dict(zip(names, raw)), (image,))
+
+        assert torch.autograd.gradcheck(run, (img, *params), atol=1e-6, fast_mode=fast)
+
+    def test_gradients_reach_every_learnable_parameter(self):
+        layer = IlluminationInvariant(learnable=True)
+        layer(make_scene(1).image).square().mean().backward()
+        for name, p in layer.named_parameters():
+            assert p.grad is not None and torch.isfinite(p.grad).all() and p.grad.abs().sum() > 0, name
+
+    def test_learnable_values_stay_in_range(self):
+        layer = IlluminationInvariant(learnable=["lam", "mask_sigma"])
+        with torch.no_grad():
+            for p in layer.parameters():
+                p.fill_(-1e4)  # as if an optimiser step had pushed them far below zero
+        assert float(layer.value("lam").detach()) >= np.float32(1e-4)
+        assert float(layer.value("mask_sigma").detach()) >= np.float32(1e-3)
+        assert torch.isfinite(layer(torch.rand(1, 3, 16, 16))).all()
+
+    def test_initial_learnable_values_equal_the_given_ones(self):
+        layer = IlluminationInvariant(lam=0.7, gamma=1.8, mask_sigma=0.15, fusion_weights=(1.0, 0.5), learnable=True)
+        assert abs(float(layer.value("lam").detach()) - 0.7) < 1e-5
+        assert abs(float(layer.value("gamma").detach()) - 1.8) < 1e-5
+        assert abs(float(layer.value("mask_sigma").detach()) - 0.15) < 1e-5
+        assert torch.allclose(layer.value("fusion_weights"), torch.tensor([1.0, 0.5]), atol=1e-5)
+        img = torch.rand(1, 3, 20, 20)
+        fixed = IlluminationInvariant(lam=0.7, gamma=1.8, mask_sigma=0.15, fusion_weights=(1.0, 0.5))
+        assert torch.allclose(layer(img), fixed(img), atol=1e-4)
+
+    def test_state_dict_deepcopy_pickle(self):
+        layer = IlluminationInvariant(learnable=["lam"], lam=0.9)
+        img = make_scene(2).image
+        ref = layer(img)
+        clone = IlluminationInvariant(learnable=["lam"])
+        clone.load_state_dict(layer.state_dict())
+        assert torch.allclose(clone(img), ref)
+        assert torch.allclose(copy.deepcopy(layer)(img), ref)
+        assert torch.allclose(pickle.loads(pickle.dumps(layer))(img), ref)
+
+    def test_tracking_streams_follow_full_sweep_and_reset(self):
+        video, _ = make_sequence(5, frames=8)
+        tracked = IlluminationInvariant(tracking="streams", output="all")
+        full = IlluminationInvariant(output="all")
+        for frame in video:
+            a = tracked(frame[None]).angle
+            b = full(frame[None]).angle
+            assert abs(float(a) - float(b)) <= 0.5
+        tracker = tracked.tracker
+        assert tracker.frames == 8 and tracker.angles_evaluated < 0.5 * 8 * tracker.full_sweep_cost
+        tracked.reset()
+        assert tracker.frames == 0 and tracker.angle.numel() == 0
+
+    def test_tracking_sequence_mode_takes_the_batch_as_time(self):
+        video, _ = make_sequence(6, frames=6)
+        seq = IlluminationInvariant(tracking="sequence", output="all")
+        angles = seq(video).angle
+        assert angles.shape == (6,) and seq.tracker.frames == 6
+        one_by_one = IlluminationInvariant(tracking="sequence", output="all")
+        ref = torch.cat([one_by_one(f[None]).angle for f in video])
+        assert torch.allclose(angles, ref, atol=1e-4)
+
+    def test_tracking_state_survives_state_dict_and_deepcopy(self):
+        video, _ = make_sequence(7, frames=3)
+        layer = IlluminationInvariant(tracking="streams", output="all")
+        layer(video[:1])
+        clone = IlluminationInvariant(tracking="streams", output="all")
+        clone.load_state_dict(layer.state_dict())
+        copied = copy.deepcopy(layer)
+        assert torch.equal(clone.tracker.angle, layer.tracker.angle)
+        nxt = layer(video[1:2]).angle
+        assert torch.allclose(clone(video[1:2]).angle, nxt) and torch.allclose(copied(video[1:2]).angle, nxt)
+
+    def test_errors(self):
+        with pytest.raises(ValueError, match="output must be 'fused', 'nu', 'shadow_free' or 'all'"):
+            IlluminationInvariant(output="nu_only")
+        with pytest.raises(ValueError, match="tracking must be 'off', 'streams' or 'sequence'"):
+            IlluminationInvariant(tracking="yes")
+        with pytest.raises(ValueError, match="lam must be finite and > 0"):
+            IlluminationInvariant(lam=-1.0)
+        with pytest.raises(ValueError, match="mask_sigma must be finite and > 0"):
+            IlluminationInvariant(mask_sigma=0.0)
+        with pytest.raises(ValueError, match="fusion_weights must be two numbers >= 0"):
+            IlluminationInvariant(fusion_weights=(1.0, -1.0))
+        with pytest.raises(ValueError, match="angle must be a finite number of degrees"):
+            IlluminationInvariant(angle=float("nan"))
+        with pytest.raises(ValueError, match=r"unknown learnable parameter\(s\) \['sigma'\]"):
+            IlluminationInvariant(learnable=["sigma"])
+        with pytest.raises(ValueError, match="chromaticity must be 'band_ratio' or 'geometric_mean'"):
+            IlluminationInvariant(chromaticity="rgb")
+        with pytest.raises(ValueError, match="image must have 1 or 3 channels"):
+            IlluminationInvariant()(torch.rand(1, 4, 8, 8))
