@@ -8,7 +8,8 @@ One place decides what an image is, so that every function and module rejects ba
   how to convert them (``image.float() / 255``);
 * values must lie in ``[0, 1]`` and be finite. These two value checks read the data (a host sync on CUDA), so
   they can be switched off globally with :func:`set_checks` or locally with :func:`checks_disabled`, as kornia
-  does; they are skipped automatically while ``torch.compile`` traces.
+  does; they are skipped automatically while ``torch.compile`` traces. :func:`checks_disabled` acts on the
+  calling thread only, so a pipeline can skip the checks in one thread while another keeps them.
 
 Nothing is written before the checks pass, so a rejected call leaves no partial output behind.
 """
@@ -16,6 +17,7 @@ Nothing is written before the checks pass, so a rejected call leaves no partial 
 from __future__ import annotations
 
 import contextlib
+import threading
 from collections.abc import Iterator, Sequence
 
 import torch
@@ -23,6 +25,7 @@ import torch
 __all__ = ["check_image", "checks_disabled", "checks_enabled", "compute_dtype", "set_checks"]
 
 _VALUE_CHECKS = True
+_LOCAL = threading.local()  # per-thread depth of checks_disabled() blocks
 
 _LOW_PRECISION = (torch.float16, torch.bfloat16)
 
@@ -42,21 +45,22 @@ def set_checks(enabled: bool) -> None:
 
 def checks_enabled() -> bool:
     """Return whether value checks run (they never run while ``torch.compile`` traces)."""
-    if torch.compiler.is_compiling():
+    if torch.compiler.is_compiling() or getattr(_LOCAL, "disabled", 0) > 0:
         return False
     return _VALUE_CHECKS
 
 
 @contextlib.contextmanager
 def checks_disabled() -> Iterator[None]:
-    """Context manager that disables the value checks inside its block and restores the previous state."""
-    global _VALUE_CHECKS
-    previous = _VALUE_CHECKS
-    _VALUE_CHECKS = False
+    """Context manager that disables the value checks inside its block, in the calling thread only.
+
+    The layer uses it after checking its input once, so that the stages it calls do not read the data again.
+    """
+    _LOCAL.disabled = getattr(_LOCAL, "disabled", 0) + 1
     try:
         yield
     finally:
-        _VALUE_CHECKS = previous
+        _LOCAL.disabled -= 1
 
 
 def compute_dtype(dtype: torch.dtype) -> torch.dtype:

@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ._checks import check_image, compute_dtype
+from ._checks import check_image, checks_disabled, compute_dtype
 from .angle.search import invariant_angle
 
 from .angle.tracking import AngleTracker
@@ -208,6 +208,10 @@ class IlluminationInvariant(nn.Module):
 
     def forward(self, image: torch.Tensor) -> torch.Tensor | InvariantResult:
         check_image(image, "image", channels=(1, 3))
+        with checks_disabled():  # checked once above; the stages need not read the data again
+            return self._forward(image)
+
+    def _forward(self, image: torch.Tensor) -> torch.Tensor | InvariantResult:
         dtype = compute_dtype(image.dtype)
         x = image.to(dtype)
         lam, gamma = self.value("lam"), self.value("gamma")

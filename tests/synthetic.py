@@ -4,9 +4,14 @@ Image formation follows the paper's model exactly (Shakeri & Zhang 2016, eq. 8-1
 (Dirac sensitivities at three peak wavelengths with gains ``q_k``), Lambertian textured materials, and light
 following Wien's approximation of Planck's law, ``E(lambda, T) = I c1 lambda^-5 exp(-c2 / (T lambda))``.
 The lit part of the scene is lit by the sun (5500-6500 K), a shadow band by skylight only (8000-20000 K) at
-25-60 % of the sun's intensity, with Planckian penumbrae in between (see :func:`render`). Everything is computed in float64 NumPy, independently of the package, and
-the ground-truth invariant angle is computed here in closed form, in the package's convention: ``theta`` is the
-projection direction that removes illumination (``e`` at ``theta - 90``), in degrees in ``[0, 180)``.
+25-60 % of the sun's intensity, with Planckian penumbrae in between (see :func:`render`). Everything is
+computed in float64 NumPy, independently of the package, and the ground-truth invariant angle is computed here
+in closed form, in the package's convention: ``theta`` is the projection direction that removes illumination
+(``e`` at ``theta - 90``), in degrees in ``[0, 180)``.
+
+Defaults: a 0.5 % per-channel (chromatic) texture and additive sensor noise of 0.0005 (an eighth of an 8-bit
+level, a 12-bit-like sensor). With 8-bit-like noise (0.001) or a 2 % chromatic texture, noise anisotropy in the
+dark shadow pixels biases every entropy estimator by a few degrees (measured while choosing these values).
 """
 
 from __future__ import annotations
@@ -88,7 +93,9 @@ def _layout(rng: np.random.Generator, height: int, width: int, n_materials: int,
     pen = 0.2 * height
     t = np.clip(np.minimum(yw - y0, y0 + band - yw) / pen, 0.0, 1.0)
     s = t * t * (3.0 - 2.0 * t)
-    shading = 0.8 + 0.2 * np.sin(2 * np.pi * (xx / width * rng.uniform(0.3, 1.5) + yy / height * rng.uniform(0.3, 1.5)))
+    shading = 0.8 + 0.2 * np.sin(
+        2 * np.pi * (xx / width * rng.uniform(0.3, 1.5) + yy / height * rng.uniform(0.3, 1.5))
+    )
     return labels, s, shading
 
 
@@ -140,14 +147,16 @@ def make_scene(
 
     Every material has lit and shadowed pixels. Reflectances at the three peaks are uniform in [0.2, 0.9]
     independently per channel; ``texture`` is the per-pixel, per-channel log-normal spectral texture;
-    achromatic shading in [0.6, 1.0]; additive sensor noise of standard deviation ``noise``.
+    achromatic shading in [0.6, 1.0]; additive Gaussian sensor noise of standard deviation ``noise``.
     """
     rng = np.random.default_rng(seed)
     camera = random_camera(rng)
     reflectance = rng.uniform(0.2, 0.9, size=(n_materials, 3))
     labels, s, shading = _layout(rng, height, width, n_materials, 0.0)
     t_sun, t_sky = rng.uniform(5500, 6500), rng.uniform(8000, 20000)
-    image = render(rng, camera, reflectance, labels, s, shading, t_sun, t_sky, rng.uniform(0.25, 0.6), texture, noise)
+    image = render(
+        rng, camera, reflectance, labels, s, shading, t_sun, t_sky, rng.uniform(0.25, 0.6), texture, noise
+    )
     return Scene(
         image=image,
         peaks=camera.peaks,
@@ -177,5 +186,9 @@ def make_sequence(
     for t in range(frames):
         labels, s, shading = _layout(np.random.default_rng(layout_seed), height, width, n_materials, 0.02 * t)
         t_sun, t_sky = rng.uniform(5500, 6500), rng.uniform(8000, 20000)
-        out.append(render(rng, camera, reflectance, labels, s, shading, t_sun, t_sky, rng.uniform(0.25, 0.6), 0.005, 0.0005))
+        out.append(
+            render(
+                rng, camera, reflectance, labels, s, shading, t_sun, t_sky, rng.uniform(0.25, 0.6), 0.005, 0.0005
+            )
+        )
     return torch.cat(out), true_angle(camera.peaks)

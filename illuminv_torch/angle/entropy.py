@@ -52,17 +52,17 @@ from ..chromaticity.log_chromaticity import (
 )
 
 __all__ = [
+    "DEFAULT_BINS",
+    "DEFAULT_ESTIMATOR",
+    "DEFAULT_FINE_BINS",
+    "DEFAULT_MAX_PIXELS",
+    "DEFAULT_SPAN",
     "ESTIMATORS",
     "METHODS",
-    "DEFAULT_BINS",
-    "DEFAULT_FINE_BINS",
-    "DEFAULT_SPAN",
-    "DEFAULT_MAX_PIXELS",
-    "DEFAULT_ESTIMATOR",
     "ChromaHistogram",
     "chroma_histogram",
-    "entropy_from_histogram",
     "entropy_curve",
+    "entropy_from_histogram",
 ]
 
 ESTIMATORS = ("fixed", "finlayson")
@@ -151,7 +151,9 @@ def _check_histogram_args(
         raise ValueError(f"bins must be an int >= 4, got {bins!r}")
     if not span > 0.0:
         raise ValueError(f"span must be > 0, got {span}")
-    if max_pixels is not None and (isinstance(max_pixels, bool) or not isinstance(max_pixels, int) or max_pixels < 1):
+    if max_pixels is not None and (
+        isinstance(max_pixels, bool) or not isinstance(max_pixels, int) or max_pixels < 1
+    ):
         raise ValueError(f"max_pixels must be None or an int >= 1, got {max_pixels!r}")
     _check_kind(kind)
     _check_eps(eps)
@@ -213,7 +215,9 @@ def _angle_grid(angles: torch.Tensor | float, batch: int, like: torch.Tensor) ->
     if a.ndim == 0:
         a = a.reshape(1)
     if a.ndim > 2 or (a.ndim == 2 and a.shape[0] != batch) or a.shape[-1] == 0:
-        raise ValueError(f"angles must have shape (A,) or (B, A) with B = {batch} and A >= 1, got {tuple(a.shape)}")
+        raise ValueError(
+            f"angles must have shape (A,) or (B, A) with B = {batch} and A >= 1, got {tuple(a.shape)}"
+        )
     check_finite(a, "angles")
     return a
 
@@ -256,7 +260,9 @@ def _finlayson(mass: torch.Tensor, grid: torch.Tensor, proj: torch.Tensor, count
     half = (k - 1) // 2
     total = proj.sum(dim=-1, keepdim=True).clamp_min(torch.finfo(mass.dtype).tiny)
     cdf = (proj / total).cumsum(dim=-1).detach().contiguous()
-    probs = torch.tensor([0.05, 0.95], dtype=mass.dtype, device=mass.device).expand(*cdf.shape[:-1], 2).contiguous()
+    probs = (
+        torch.tensor([0.05, 0.95], dtype=mass.dtype, device=mass.device).expand(*cdf.shape[:-1], 2).contiguous()
+    )
     lo_hi = torch.searchsorted(cdf, probs).to(mass.dtype) - half  # (B, A, 2) in cell units
     lo, hi = lo_hi[..., :1], lo_hi[..., 1:]
     c = torch.arange(g, dtype=mass.dtype, device=mass.device) - (g - 1) / 2.0
@@ -349,7 +355,7 @@ def _sweep_entropy(hist: ChromaHistogram, n_angles: int) -> torch.Tensor:
     mass = hist.mass.detach()
     b, g = mass.shape[0], mass.shape[1]
     op = _radon_operator(g, n_angles, mass.device, mass.dtype)
-    proj = (op @ mass.reshape(b, g * g).T).T.reshape(b, n_angles, -1)
+    proj = (op @ mass.reshape(b, g * g).T.contiguous()).T.reshape(b, n_angles, -1)
     return _fixed_entropy(proj.clamp_min(0.0), hist)
 
 

@@ -46,15 +46,15 @@ from .entropy import (
 )
 
 __all__ = [
-    "AngleEstimate",
-    "DEFAULT_STEP",
     "DEFAULT_COARSE_STEP",
-    "DEFAULT_REFINE",
-    "DEFAULT_WINDOW",
-    "DEFAULT_TEMPERATURE",
     "DEFAULT_FALLBACK_ANGLE",
-    "invariant_angle",
+    "DEFAULT_REFINE",
+    "DEFAULT_STEP",
+    "DEFAULT_TEMPERATURE",
+    "DEFAULT_WINDOW",
+    "AngleEstimate",
     "full_sweep_size",
+    "invariant_angle",
 ]
 
 DEFAULT_STEP = 0.5
@@ -66,7 +66,9 @@ DEFAULT_REFINE = 4.0
 DEFAULT_WINDOW = 3.0
 """Half-width of a windowed search around ``center``, degrees (13 angles at the default step)."""
 DEFAULT_TEMPERATURE = 0.01
-"""Temperature of the soft argmin, nats of entropy: ``softmax(-H / T)`` weights the candidate angles."""
+"""Temperature of the soft argmin, nats of entropy: ``softmax(-H / T)`` weights the candidate angles. Small
+against the rise of the curve over a +- 4 deg window (0.4-0.9 nats on the synthetic scenes), so the weight sits
+on the few angles next to the minimum while the result stays a smooth function of the image."""
 DEFAULT_FALLBACK_ANGLE = 120.0
 """Angle returned for achromatic images, where no direction is better than another: close to the closed-form
 angle of typical narrow-band cameras (122.4 deg for peaks 610/540/450 nm, band ratios)."""
@@ -103,16 +105,18 @@ def full_sweep_size(
         The number of angles whose entropy a full sweep computes.
     """
     cpu = torch.device("cpu")
-    return _coarse_grid(coarse_step, torch.float64, cpu).numel() + _offsets(refine, step, torch.float64, cpu).numel()
+    return (
+        _coarse_grid(coarse_step, torch.float64, cpu).numel() + _offsets(refine, step, torch.float64, cpu).numel()
+    )
 
 
 def _coarse_grid(coarse_step: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    n = max(int(round(180.0 / coarse_step)), 1)
+    n = max(round(180.0 / coarse_step), 1)
     return torch.arange(n, dtype=dtype, device=device) * (180.0 / n)
 
 
 def _offsets(window: float, step: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    n = int(math.floor(window / step + 1e-9))
+    n = math.floor(window / step + 1e-9)
     return torch.arange(-n, n + 1, dtype=dtype, device=device) * step
 
 
@@ -125,7 +129,9 @@ def _circular_soft_argmin(entropy: torch.Tensor, grid: torch.Tensor, temperature
     return torch.remainder(torch.rad2deg(torch.atan2(s, c)) / 2.0, 180.0)
 
 
-def _hard_argmin(entropy: torch.Tensor, grid: torch.Tensor, step: float | None) -> tuple[torch.Tensor, torch.Tensor]:
+def _hard_argmin(
+    entropy: torch.Tensor, grid: torch.Tensor, step: float | None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Grid argmin, refined by a parabola through its neighbours when the grid is uniform (``step`` given).
 
     Returns:
@@ -194,7 +200,7 @@ def _window(
 ) -> _Search:
     """Fine search every ``step`` degrees over ``center +- window`` (per image).
 
-    The centre is snapped to the lattice of multiples of ``step`` (as are the coarse angles), so that every
+    The centre is snapped to the lattice of multiples of ``step`` (as are the default coarse angles), so every
     search samples the same angles and windowed and full searches agree where their windows overlap.
     """
     snapped = torch.round(center.detach().to(chi.dtype) / opt.step) * opt.step
@@ -218,7 +224,9 @@ def _full(chi: torch.Tensor, w: torch.Tensor, hist: ChromaHistogram, opt: _Optio
     return _Search(fine.angle, coarse_h, coarse, fine.index, coarse.numel() + fine.evaluated), fine
 
 
-def _given(chi: torch.Tensor, w: torch.Tensor, hist: ChromaHistogram, angles: torch.Tensor, opt: _Options) -> _Search:
+def _given(
+    chi: torch.Tensor, w: torch.Tensor, hist: ChromaHistogram, angles: torch.Tensor, opt: _Options
+) -> _Search:
     """Search the given angles as they are (no refinement: their spacing is unknown)."""
     grid = _angle_grid(angles, chi.shape[0], chi)
     entropy = _fine_entropy(chi, w, hist, grid, opt)
@@ -228,9 +236,7 @@ def _given(chi: torch.Tensor, w: torch.Tensor, hist: ChromaHistogram, angles: to
     return _Search(angle, entropy, grid, idx, grid.shape[-1])
 
 
-def _check_search_args(
-    step: float, coarse_step: float, refine: float, window: float, temperature: float
-) -> None:
+def _check_search_args(step: float, coarse_step: float, refine: float, window: float, temperature: float) -> None:
     pairs = (("step", step), ("coarse_step", coarse_step), ("window", window), ("refine", refine))
     for name, value in (*pairs, ("temperature", temperature)):
         if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):

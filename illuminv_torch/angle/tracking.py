@@ -60,7 +60,7 @@ from .search import (
     _window,
 )
 
-__all__ = ["AngleTracker", "TRACKING_MODES", "estimate_camera_angle"]
+__all__ = ["TRACKING_MODES", "AngleTracker", "estimate_camera_angle"]
 
 TRACKING_MODES = ("streams", "sequence")
 
@@ -247,8 +247,16 @@ class AngleTracker(nn.Module):
         if self.mode == "streams":
             angle, entropy, grid = self._step(chi, w, hist, flat, torch.arange(b, device=image.device))
         else:
-            parts = [self._step(chi[t : t + 1], w[t : t + 1], _slice(hist, slice(t, t + 1)), flat[t : t + 1],
-                                torch.zeros(1, dtype=torch.long, device=image.device)) for t in range(b)]
+            parts = [
+                self._step(
+                    chi[t : t + 1],
+                    w[t : t + 1],
+                    _slice(hist, slice(t, t + 1)),
+                    flat[t : t + 1],
+                    torch.zeros(1, dtype=torch.long, device=image.device),
+                )
+                for t in range(b)
+            ]
             angle, entropy, grid = (torch.cat(p) for p in zip(*parts))
         self.frames += b
         return AngleEstimate(angle.to(image.dtype), entropy.to(image.dtype), grid)
@@ -264,7 +272,9 @@ class AngleTracker(nn.Module):
         a = _offsets(self.window, opt.step, chi.dtype, chi.device).numel()
         angle = prev.clone()
         entropy = chi.new_zeros(n, a)
-        grid = torch.round(prev / opt.step).unsqueeze(-1) * opt.step + _offsets(self.window, opt.step, chi.dtype, chi.device)
+        grid = torch.round(prev / opt.step).unsqueeze(-1) * opt.step + _offsets(
+            self.window, opt.step, chi.dtype, chi.device
+        )
         need_full = ~tracked
         if bool(tracked.any()):
             found = _window(chi, w, hist, prev, self.window, opt)
@@ -281,7 +291,9 @@ class AngleTracker(nn.Module):
             grid = grid.index_copy(0, full_idx, fine.angles)
         current = torch.where(tracked, prev, torch.full_like(prev, self.fallback_angle % 180.0))
         angle = torch.where(flat, current, angle)
-        self.angle = self.angle.index_copy(0, streams, torch.where(flat, prev, angle.detach()).to(self.angle.dtype))
+        self.angle = self.angle.index_copy(
+            0, streams, torch.where(flat, prev, angle.detach()).to(self.angle.dtype)
+        )
         self.tracked = self.tracked.index_copy(0, streams, tracked | ~flat)
         return angle, entropy, grid
 

@@ -23,15 +23,15 @@ from .._checks import check_image, compute_dtype
 
 __all__ = [
     "CHROMATICITY_KINDS",
-    "DEFAULT_EPS",
-    "DEFAULT_DARK",
-    "DEFAULT_SATURATED",
     "DEFAULT_ACHROMATIC_TOL",
+    "DEFAULT_DARK",
+    "DEFAULT_EPS",
     "DEFAULT_MIN_CHROMATIC_FRACTION",
+    "DEFAULT_SATURATED",
     "GEOMETRIC_MEAN_BASIS",
-    "log_chromaticity",
     "chromaticity_mask",
     "is_achromatic",
+    "log_chromaticity",
 ]
 
 CHROMATICITY_KINDS = ("band_ratio", "geometric_mean")
@@ -199,7 +199,9 @@ def _check_achromatic_args(tol: float, min_fraction: float) -> None:
         raise ValueError(f"min_fraction must be in (0, 1], got {min_fraction}")
 
 
-def _is_achromatic(x: torch.Tensor, tol: float, min_fraction: float, dark: float, saturated: float) -> torch.Tensor:
+def _is_achromatic(
+    x: torch.Tensor, tol: float, min_fraction: float, dark: float, saturated: float
+) -> torch.Tensor:
     """:func:`is_achromatic` without the input checks."""
     x = x.detach()
     lo, hi = x.amin(dim=1), x.amax(dim=1)

@@ -29,11 +29,11 @@ from .._checks import check_finite, check_image, compute_dtype
 from .log_chromaticity import DEFAULT_EPS, GEOMETRIC_MEAN_BASIS, _check_kind, log_chromaticity
 
 __all__ = [
-    "shadow_free",
+    "invariant_angle_from_wavelengths",
     "maddern_alpha",
     "maddern_angle",
     "maddern_invariant",
-    "invariant_angle_from_wavelengths",
+    "shadow_free",
 ]
 
 
@@ -41,7 +41,9 @@ def _as_per_image(value: float | torch.Tensor, name: str, batch: int, like: torc
     """A float, 0-d, (1,) or (B,) value as a (B,) tensor of ``like``'s dtype and device."""
     if isinstance(value, torch.Tensor):
         if value.ndim > 1 or (value.ndim == 1 and value.shape[0] not in (1, batch)):
-            raise ValueError(f"{name} must be a float or a tensor of shape (B,) = ({batch},), got {tuple(value.shape)}")
+            raise ValueError(
+                f"{name} must be a float or a tensor of shape (B,) = ({batch},), got {tuple(value.shape)}"
+            )
         if not value.dtype.is_floating_point:
             value = value.to(like.dtype)
         check_finite(value, name)
@@ -152,9 +154,7 @@ def maddern_angle(alpha: float | torch.Tensor) -> torch.Tensor:
     return torch.rad2deg(torch.atan2(torch.ones_like(a), a - 1.0))
 
 
-def maddern_invariant(
-    image: torch.Tensor, alpha: float | torch.Tensor, eps: float = DEFAULT_EPS
-) -> torch.Tensor:
+def maddern_invariant(image: torch.Tensor, alpha: float | torch.Tensor, eps: float = DEFAULT_EPS) -> torch.Tensor:
     r"""Fixed-direction invariant of Maddern et al. (2014): :math:`I = 0.5 + \log G - \alpha\log B - (1-\alpha)\log R`.
 
     Corke et al. (2013) use the same one-parameter form. It equals ``0.5 + sqrt(1 + (1 - alpha)^2) *

@@ -1,0 +1,314 @@
+"""Tests of illuminv_torch.angle.entropy and .search: soft entropy curves and the invariant-angle search."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from synthetic import make_scene
+
+from illuminv_torch.angle import (
+    DEFAULT_FALLBACK_ANGLE,
+    AngleEstimate,
+    chroma_histogram,
+    entropy_curve,
+    entropy_from_histogram,
+    full_sweep_size,
+    invariant_angle,
+)
+from illuminv_torch.chromaticity import shadow_free
+
+N_SCENES = 60
+
+
+def _angular_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = np.abs(np.asarray(a) - np.asarray(b)) % 180.0
+    return np.minimum(d, 180.0 - d)
+
+
+@pytest.fixture(scope="module")
+def scenes() -> list:
+    return [make_scene(seed) for seed in range(N_SCENES)]
+
+
+@pytest.fixture(scope="module")
+def scene_batch(scenes: list) -> torch.Tensor:
+    return torch.cat([s.image for s in scenes])
+
+
+@pytest.fixture(scope="module")
+def found_default(scene_batch: torch.Tensor) -> np.ndarray:
+    return invariant_angle(scene_batch).angle.numpy()
+
+
+def _small(seed: int = 0, b: int = 2, h: int = 5, w: int = 6) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    return torch.rand(b, 3, h, w, generator=g, dtype=torch.float64) * 0.8 + 0.1
+
+
+class TestChromaHistogram:
+    def test_shapes_and_mass(self) -> None:
+        x = _small(b=3, h=8, w=8).float()
+        hist = chroma_histogram(x, bins=16, span=50.0)
+        assert hist.mass.shape == (3, 16, 16)
+        assert hist.center.shape == (3, 2) and hist.half_width.shape == (3,) and hist.count.shape == (3,)
+        torch.testing.assert_close(hist.mass.sum(dim=(1, 2)), torch.full((3,), 64.0))
+        torch.testing.assert_close(hist.count, torch.full((3,), 64.0))
+
+    def test_masked_pixels_are_excluded(self) -> None:
+        x = _small(b=1, h=4, w=4)
+        x[..., :2, :] = 0.0  # half the pixels black
+        hist = chroma_histogram(x, bins=8, span=50.0)
+        assert float(hist.count) == 8.0
+        assert abs(float(hist.mass.sum()) - 8.0) < 1e-9
+
+    def test_subsampling(self) -> None:
+        x = _small(b=1, h=40, w=40).float()
+        assert float(chroma_histogram(x, max_pixels=400).count) == 400.0
+        assert float(chroma_histogram(x, max_pixels=None).count) == 1600.0
+
+    def test_errors(self) -> None:
+        x = _small().float()
+        with pytest.raises(ValueError, match="bins must be an int >= 4"):
+            chroma_histogram(x, bins=2)
+        with pytest.raises(ValueError, match="span must be > 0"):
+            chroma_histogram(x, span=0.0)
+        with pytest.raises(ValueError, match="max_pixels"):
+            chroma_histogram(x, max_pixels=0)
+
+
+class TestEntropyCurve:
+    def test_shapes(self) -> None:
+        x = _small(b=2).float()
+        angles = torch.arange(0.0, 180.0, 30.0)
+        assert entropy_curve(x, angles).shape == (2, 6)
+        assert entropy_curve(x, angles, method="pixels").shape == (2, 6)
+        assert entropy_curve(x, angles, estimator="finlayson").shape == (2, 6)
+        assert entropy_curve(x, torch.rand(2, 4) * 180).shape == (2, 4)
+        assert entropy_curve(x, 45.0).shape == (2, 1)
+
+    def test_half_turn_symmetry(self) -> None:
+        x = _small(b=1, h=12, w=12)
+        a = torch.tensor([10.0, 75.0], dtype=torch.float64)
+        for method in ("histogram", "pixels"):
+            torch.testing.assert_close(
+                entropy_curve(x, a, method=method), entropy_curve(x, a + 180.0, method=method)
+            )
+
+    def test_batch_consistency(self) -> None:
+        x = _small(b=3, h=10, w=10)
+        a = torch.arange(0.0, 180.0, 20.0, dtype=torch.float64)
+        for method in ("histogram", "pixels"):
+            full = entropy_curve(x, a, method=method)
+            torch.testing.assert_close(full[1:2], entropy_curve(x[1:2], a, method=method))
+
+    def test_minimum_at_invariant_angle(self) -> None:
+        scene = make_scene(0)
+        angles = torch.tensor([scene.angle, scene.angle + 10.0, scene.angle + 45.0, scene.angle + 90.0])
+        for method in ("histogram", "pixels"):
+            h = entropy_curve(scene.image, angles, method=method)[0]
+            assert int(h.argmin()) == 0
+
+    def test_radon_conserves_mass(self) -> None:
+        hist = chroma_histogram(_small(b=2, h=10, w=10), bins=16)
+        from illuminv_torch.angle.entropy import _project
+
+        proj = _project(hist.mass, torch.arange(0.0, 180.0, 7.0, dtype=torch.float64))
+        torch.testing.assert_close(proj.sum(-1), hist.mass.sum(dim=(1, 2)).unsqueeze(1).expand(2, proj.shape[1]))
+
+    def test_empty_mask_is_finite_and_flat(self) -> None:
+        x = torch.zeros(1, 3, 6, 6)
+        a = torch.arange(0.0, 180.0, 15.0)
+        for est in ("fixed", "finlayson"):
+            h = entropy_curve(x, a, estimator=est)
+            assert torch.isfinite(h).all() and float(h.max() - h.min()) == 0.0
+
+    def test_errors(self) -> None:
+        x = _small().float()
+        with pytest.raises(ValueError, match="estimator must be one of"):
+            entropy_curve(x, torch.zeros(3), estimator="kde")
+        with pytest.raises(ValueError, match="method must be one of"):
+            entropy_curve(x, torch.zeros(3), method="fft")
+        with pytest.raises(ValueError, match='"fixed" estimator only'):
+            entropy_curve(x, torch.zeros(3), method="pixels", estimator="finlayson")
+        with pytest.raises(ValueError, match="angles must have shape"):
+            entropy_curve(x, torch.zeros(3, 4))
+        with pytest.raises(ValueError, match="angles contains non-finite"):
+            entropy_curve(x, torch.tensor([float("nan")]))
+        with pytest.raises(ValueError, match="fine_bins"):
+            entropy_curve(x, torch.zeros(3), method="pixels", fine_bins=1)
+
+    @pytest.mark.parametrize("method", ["histogram", "pixels"])
+    def test_gradcheck_image_and_angle(self, method: str) -> None:
+        x = _small(b=1, h=4, w=4).requires_grad_()
+        a = torch.tensor([[20.0, 70.0, 125.0]], dtype=torch.float64, requires_grad=True)
+        fn = lambda img, ang: entropy_curve(img, ang, method=method, bins=8, fine_bins=16)
+        assert torch.autograd.gradcheck(fn, (x, a), atol=1e-5)
+
+    def test_masked_pixels_never_used(self) -> None:
+        # saturated pixels of any colour and black pixels are both excluded: same curves
+        x = make_scene(6).image.double()
+        saturated, black = x.clone(), x.clone()
+        saturated[..., :10, :] = torch.tensor([1.0, 0.99, 0.3], dtype=torch.float64).view(1, 3, 1, 1)
+        black[..., :10, :] = 0.0
+        a = torch.arange(0.0, 180.0, 5.0, dtype=torch.float64)
+        for method in ("histogram", "pixels"):
+            torch.testing.assert_close(
+                entropy_curve(saturated, a, method=method), entropy_curve(black, a, method=method)
+            )
+
+    def test_cached_sparse_sweep_matches_dense(self) -> None:
+        from illuminv_torch.angle.entropy import _sweep_entropy
+
+        hist = chroma_histogram(_small(b=3, h=12, w=12), bins=32)
+        dense = entropy_from_histogram(hist, torch.arange(45, dtype=torch.float64) * 4.0)
+        torch.testing.assert_close(_sweep_entropy(hist, 45), dense)
+
+    def test_entropy_from_histogram_matches_curve(self) -> None:
+        x = _small(b=2, h=9, w=9)
+        a = torch.arange(0.0, 180.0, 30.0, dtype=torch.float64)
+        torch.testing.assert_close(entropy_from_histogram(chroma_histogram(x), a), entropy_curve(x, a))
+
+
+class TestInvariantAngle:
+    def test_smoke_full_sweep(self) -> None:
+        x = torch.cat([make_scene(1).image, make_scene(2).image])
+        out = invariant_angle(x)
+        assert isinstance(out, AngleEstimate)
+        assert out.angle.shape == (2,) and out.angle.dtype == torch.float32
+        assert out.entropy.shape == (2, 90) and out.angles.shape == (90,)
+        assert bool(((out.angle >= 0) & (out.angle < 180)).all())
+        assert full_sweep_size() == 90 + 17
+
+    def test_window_and_given_angles(self) -> None:
+        scene = make_scene(4)
+        win = invariant_angle(scene.image, center=scene.angle, window=3.0)
+        assert win.angles.shape == (1, 13) and win.entropy.shape == (1, 13)
+        assert abs(float(win.angle) - scene.angle) < 2.0
+        grid = torch.arange(0.0, 180.0, 1.0)
+        given = invariant_angle(scene.image, angles=grid)
+        assert given.angles.shape == (180,)
+        assert float(given.angle) in grid.tolist()
+
+    def test_resolution(self) -> None:
+        # the hard estimate is not confined to the 0.5 deg grid: the parabolic fit moves it by < 0.25 deg
+        x = torch.cat([make_scene(s).image for s in range(5)])
+        out = invariant_angle(x)
+        frac = (out.angle * 2).remainder(1.0)
+        assert bool(((frac > 1e-3) & (frac < 1 - 1e-3)).any())
+
+    def test_batch_consistency(self) -> None:
+        x = torch.cat([make_scene(s).image for s in range(3)])
+        torch.testing.assert_close(invariant_angle(x).angle[1:2], invariant_angle(x[1:2]).angle)
+
+    def test_soft_close_to_hard(self, scene_batch: torch.Tensor, found_default: np.ndarray) -> None:
+        soft = invariant_angle(scene_batch[:10], soft=True).angle.numpy()
+        assert np.median(_angular_error(soft, found_default[:10])) < 0.5
+
+    def test_soft_wraps_around(self) -> None:
+        # a curve with its minimum straddling 0 / 180 deg averages to ~0, not 90
+        from illuminv_torch.angle.search import _circular_soft_argmin
+
+        grid = torch.tensor([170.0, 175.0, 179.0, 1.0, 5.0, 10.0])
+        entropy = torch.tensor([1.0, 0.5, 0.0, 0.0, 0.5, 1.0])
+        angle = float(_circular_soft_argmin(entropy, grid, 0.3))
+        assert min(angle, 180.0 - angle) < 1e-3
+
+    def test_soft_gradcheck(self) -> None:
+        x = _small(b=1, h=4, w=4).requires_grad_()
+        fn = lambda img: (
+            invariant_angle(
+                img, center=100.0, window=20.0, step=5.0, soft=True, temperature=0.05, bins=8, fine_bins=16
+            ).angle
+        )
+        assert torch.autograd.gradcheck(fn, (x,), atol=1e-5)
+        a = torch.tensor([30.0, 80.0, 140.0], dtype=torch.float64, requires_grad=True)
+        fn2 = lambda ang: invariant_angle(x.detach(), angles=ang, soft=True, temperature=0.05, bins=8).angle
+        assert torch.autograd.gradcheck(fn2, (a,), atol=1e-5)
+
+    @pytest.mark.parametrize(
+        "image",
+        [
+            torch.zeros(1, 3, 8, 8),
+            torch.ones(1, 3, 8, 8),
+            torch.full((1, 3, 8, 8), 0.4),
+            torch.rand(1, 1, 8, 8).expand(1, 3, 8, 8),
+            torch.tensor([0.6, 0.3, 0.2]).view(1, 3, 1, 1),
+        ],
+        ids=["black", "white", "constant", "grey", "one-pixel"],
+    )
+    def test_degenerate_inputs(self, image: torch.Tensor) -> None:
+        for soft in (False, True):
+            for est in ("fixed", "finlayson"):
+                out = invariant_angle(image, soft=soft, estimator=est, bins=128 if est == "fixed" else 32)
+                assert torch.isfinite(out.angle).all() and torch.isfinite(out.entropy).all()
+        # images without chromaticity get the documented fallback angle
+        if image.numel() > 3:
+            assert float(invariant_angle(image).angle) == DEFAULT_FALLBACK_ANGLE
+            assert float(invariant_angle(image, fallback_angle=200.0).angle) == 20.0
+
+    def test_half_precision(self) -> None:
+        x = make_scene(5).image
+        out = invariant_angle(x.half())
+        assert out.angle.dtype == torch.float16
+        assert abs(float(out.angle) - float(invariant_angle(x).angle)) < 1.0
+
+    def test_errors(self) -> None:
+        x = _small().float()
+        with pytest.raises(ValueError, match="either angles or center"):
+            invariant_angle(x, angles=torch.zeros(3), center=10.0)
+        with pytest.raises(ValueError, match="window needs center"):
+            invariant_angle(x, window=5.0)
+        with pytest.raises(ValueError, match="step must be a finite number > 0"):
+            invariant_angle(x, step=0.0)
+        with pytest.raises(ValueError, match="temperature must be"):
+            invariant_angle(x, soft=True, temperature=-1.0)
+        with pytest.raises(ValueError, match="center must be a float or a"):
+            invariant_angle(x, center=torch.zeros(5))
+        with pytest.raises(ValueError, match="estimator must be one of"):
+            invariant_angle(x, estimator="scott")
+        with pytest.raises(ValueError, match="must have shape"):
+            invariant_angle(x[0])
+
+
+class TestAcceptance:
+    def test_angle_within_two_degrees(
+        self, scenes: list, scene_batch: torch.Tensor, found_default: np.ndarray
+    ) -> None:
+        truth = np.array([s.angle for s in scenes])
+        rows = {
+            "fixed (default)": found_default,
+            "finlayson": invariant_angle(scene_batch, estimator="finlayson").angle.numpy(),
+        }
+        within = {}
+        for name, found in rows.items():
+            err = _angular_error(found, truth)
+            within[name] = float((err <= 2.0).mean())
+            print(
+                f"\n{name:16s} over {len(scenes)} scenes: median {np.median(err):.2f} deg, "
+                f"90th percentile {np.percentile(err, 90):.2f} deg, within 2 deg {within[name]:.0%}, "
+                f"max {err.max():.1f} deg"
+            )
+        assert within["fixed (default)"] >= 0.9
+        assert within["fixed (default)"] > within["finlayson"]
+
+    def test_geometric_mean_kind(self, scenes: list, scene_batch: torch.Tensor) -> None:
+        truth = np.array([s.angle_geometric_mean for s in scenes])
+        err = _angular_error(invariant_angle(scene_batch, kind="geometric_mean").angle.numpy(), truth)
+        print(f"\ngeometric_mean, fixed: median {np.median(err):.2f} deg, within 2 deg {(err <= 2).mean():.0%}")
+        assert (err <= 2.0).mean() >= 0.9
+
+    def test_shadow_step_removed(self, scenes: list, found_default: np.ndarray) -> None:
+        # I' at the found angle: lit/shadow step of every material < 10 % of its step in log intensity
+        worst = 0.0
+        for scene, angle in zip(scenes[:20], found_default[:20]):
+            x = scene.image.double()
+            inv = shadow_free(x, float(angle))[0, 0].numpy()
+            log_int = x.clamp_min(1e-3).log().mean(dim=1)[0].numpy()
+            for m in np.unique(scene.labels):
+                lit, shade = (scene.labels == m) & scene.lit, (scene.labels == m) & scene.shadow
+                step_inv = abs(inv[lit].mean() - inv[shade].mean())
+                step_int = abs(log_int[lit].mean() - log_int[shade].mean())
+                worst = max(worst, step_inv / step_int)
+        print(f"\nworst material's invariant step / log-intensity step over 20 scenes: {worst:.3f}")
+        assert worst < 0.1

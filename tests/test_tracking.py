@@ -1,0 +1,164 @@
+"""Tests of illuminv_torch.angle.tracking: AngleTracker (Sec. III-B) and estimate_camera_angle."""
+
+from __future__ import annotations
+
+import copy
+import io
+import pickle
+
+import pytest
+import torch
+from synthetic import make_scene, make_sequence
+
+from illuminv_torch.angle import (
+    DEFAULT_FALLBACK_ANGLE,
+    AngleTracker,
+    estimate_camera_angle,
+    full_sweep_size,
+    invariant_angle,
+)
+
+
+@pytest.fixture(scope="module")
+def sequence() -> tuple[torch.Tensor, float, torch.Tensor]:
+    video, truth = make_sequence(0, frames=20)
+    return video, truth, invariant_angle(video).angle
+
+
+class TestAngleTracker:
+    def test_sequence_mode_matches_full_sweep(self, sequence: tuple) -> None:
+        # ACCEPTANCE: same angles as the full sweep (within the 0.5 deg resolution), <= 20 % of the angles
+        video, truth, full = sequence
+        tracker = AngleTracker(mode="sequence")
+        out = tracker(video)
+        assert out.angle.shape == (20,) and out.entropy.shape == (20, 13) and out.angles.shape == (20, 13)
+        assert float((out.angle - full).abs().max()) <= 0.5
+        assert float((out.angle - truth).abs().max()) < 2.0
+        budget = 20 * full_sweep_size()
+        print(
+            f"\ntracking evaluated {tracker.angles_evaluated} angles, {tracker.angles_evaluated / budget:.1%} of "
+            f"20 full sweeps ({budget}); full sweeps run: {tracker.full_sweeps}"
+        )
+        assert tracker.angles_evaluated <= 0.2 * budget
+        assert tracker.full_sweeps == 1 and tracker.frames == 20
+
+    def test_streams_mode_frame_by_frame(self, sequence: tuple) -> None:
+        video, _, full = sequence
+        tracker = AngleTracker()
+        angles = torch.cat([tracker(frame[None]).angle for frame in video])
+        assert float((angles - full).abs().max()) <= 0.5
+        assert tracker.angles_evaluated <= 0.2 * 20 * full_sweep_size()
+
+    def test_independent_streams(self) -> None:
+        a, _ = make_sequence(1, frames=3)
+        b, _ = make_sequence(2, frames=3)
+        tracker = AngleTracker()
+        for t in range(3):
+            out = tracker(torch.stack([a[t], b[t]]))
+        assert tracker.angle.shape == (2,) and bool(tracker.tracked.all())
+        solo = AngleTracker()
+        for t in range(3):
+            ref = solo(b[t : t + 1])
+        torch.testing.assert_close(out.angle[1:], ref.angle)
+        with pytest.raises(ValueError, match="holds 2 streams but got a batch of 3"):
+            tracker(torch.cat([a, b])[:3])
+
+    def test_full_sweep_on_first_frame_reset_and_edge(self) -> None:
+        scene = make_scene(7)
+        tracker = AngleTracker()
+        tracker(scene.image)
+        assert tracker.full_sweeps == 1
+        tracker(scene.image)
+        assert tracker.full_sweeps == 1 and tracker.angles_evaluated == tracker.full_sweep_cost + 13
+        tracker.angle.fill_((scene.angle + 30.0) % 180.0)  # far off: the window minimum sits on its edge
+        out = tracker(scene.image)
+        assert tracker.full_sweeps == 2
+        assert abs(float(out.angle) - scene.angle) < 2.0
+        tracker.reset()
+        assert tracker.angle.numel() == 0 and tracker.angles_evaluated == 0
+        tracker(scene.image)
+        assert tracker.full_sweeps == 1
+
+    def test_achromatic_frame_keeps_state(self) -> None:
+        scene = make_scene(8)
+        grey = scene.image.mean(dim=1, keepdim=True).expand(1, 3, *scene.image.shape[-2:])
+        tracker = AngleTracker()
+        first = tracker(grey)
+        assert float(first.angle) == DEFAULT_FALLBACK_ANGLE and not bool(tracker.tracked.any())
+        found = tracker(scene.image).angle
+        again = tracker(grey).angle
+        torch.testing.assert_close(again, found)
+        assert torch.isfinite(tracker.angle).all()
+
+    def test_fixed_angle_and_calibration(self, sequence: tuple) -> None:
+        video, truth, _ = sequence
+        tracker = AngleTracker(fixed_angle=300.0)
+        out = tracker(video[:2])
+        assert out.angle.tolist() == [120.0, 120.0] and out.entropy.shape == (2, 0)
+        assert tracker.angles_evaluated == 0
+        angle = tracker.calibrate(video)
+        assert abs(angle - truth) < 1.0 and tracker.fixed_angle == angle
+        with pytest.raises(ValueError, match="fixed_angle must be a finite number"):
+            AngleTracker(fixed_angle=float("inf"))
+
+    def test_soft_is_differentiable(self) -> None:
+        scene = make_scene(9)
+        x = scene.image.double().requires_grad_()
+        tracker = AngleTracker(soft=True)
+        tracker(x.detach())
+        out = tracker(x)
+        out.angle.sum().backward()
+        assert x.grad is not None and torch.isfinite(x.grad).all() and float(x.grad.abs().sum()) > 0
+        assert not tracker.angle.requires_grad
+
+    def test_state_dict_deepcopy_pickle(self) -> None:
+        scene = make_scene(10)
+        tracker = AngleTracker(window=4.0)
+        tracker(torch.cat([scene.image, make_scene(11).image]))
+        state = tracker.state_dict()
+        assert set(state) == {"angle", "tracked", "_extra_state"}
+        fresh = AngleTracker(window=4.0)
+        fresh.load_state_dict(state)
+        torch.testing.assert_close(fresh.angle, tracker.angle)
+        assert fresh.angles_evaluated == tracker.angles_evaluated and bool(fresh.tracked.all())
+        buffer = io.BytesIO()
+        torch.save(state, buffer)
+        buffer.seek(0)
+        reloaded = AngleTracker(window=4.0)
+        reloaded.load_state_dict(torch.load(buffer, weights_only=False))
+        torch.testing.assert_close(reloaded.angle, tracker.angle)
+        for clone in (copy.deepcopy(tracker), pickle.loads(pickle.dumps(tracker))):
+            torch.testing.assert_close(clone.angle, tracker.angle)
+            assert clone.full_sweeps == tracker.full_sweeps
+            clone.reset()
+            assert tracker.angle.numel() == 2
+        moved = copy.deepcopy(tracker).to(torch.float32)
+        assert moved.angle.dtype == torch.float32
+
+    def test_errors(self) -> None:
+        with pytest.raises(ValueError, match="mode must be one of"):
+            AngleTracker(mode="batch")
+        with pytest.raises(ValueError, match="window must be a finite number > 0"):
+            AngleTracker(window=0.0)
+        with pytest.raises(ValueError, match="3 channels"):
+            AngleTracker()(torch.rand(1, 1, 8, 8))
+
+
+class TestEstimateCameraAngle:
+    def test_pools_frames(self, sequence: tuple) -> None:
+        video, truth, _ = sequence
+        angle = estimate_camera_angle(video)
+        assert angle.shape == () and angle.dtype == video.dtype
+        assert abs(float(angle) - truth) < 1.0
+
+    def test_achromatic_frames_are_ignored(self, sequence: tuple) -> None:
+        video, _, _ = sequence
+        grey = video[:3].mean(dim=1, keepdim=True).expand(3, 3, *video.shape[-2:])
+        torch.testing.assert_close(
+            estimate_camera_angle(torch.cat([video[:5], grey])), estimate_camera_angle(video[:5])
+        )
+        assert float(estimate_camera_angle(grey)) == DEFAULT_FALLBACK_ANGLE
+
+    def test_errors(self) -> None:
+        with pytest.raises(ValueError, match="frames must have shape"):
+            estimate_camera_angle(torch.rand(3, 8, 8))
