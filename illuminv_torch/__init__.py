@@ -22,6 +22,7 @@ from .chromaticity import (
     maddern_invariant,
     shadow_free,
 )
+from .config import ConfigError, layer_from_config, load_config
 from .fusion import brightness_mask, fuse
 from .layer import IlluminationInvariant, InvariantResult
 from .linalg import solve_tridiagonal
@@ -32,6 +33,7 @@ __version__ = "0.1.0"
 __all__ = [
     "AngleEstimate",
     "AngleTracker",
+    "ConfigError",
     "IlluminationInvariant",
     "InvariantResult",
     "WienerReflectance",
@@ -46,6 +48,8 @@ __all__ = [
     "invariant_angle",
     "invariant_angle_from_wavelengths",
     "is_achromatic",
+    "layer_from_config",
+    "load_config",
     "log_chromaticity",
     "maddern_alpha",
     "maddern_invariant",

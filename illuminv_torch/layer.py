@@ -68,14 +68,19 @@ def _inverse_softplus(y: float) -> float:
     return y + math.log(-math.expm1(-y)) if y < 20.0 else y
 
 
-def _learnable_names(learnable: bool | Iterable[str]) -> set[str]:
+def _learnable_names(learnable: bool | Iterable[str]) -> tuple[str, ...]:
+    """The learnable names in the fixed order of :data:`LEARNABLE`.
+
+    The order matters: parameters are registered in it, and DistributedDataParallel matches gradients across
+    processes by registration order (a ``set``'s order depends on each process's hash seed).
+    """
     if isinstance(learnable, bool):
-        return set(LEARNABLE) if learnable else set()
+        return tuple(LEARNABLE) if learnable else ()
     names = set(learnable)
     unknown = names - set(LEARNABLE)
     if unknown:
         raise ValueError(f"unknown learnable parameter(s) {sorted(unknown)}; choose from {sorted(LEARNABLE)}")
-    return names
+    return tuple(n for n in LEARNABLE if n in names)
 
 
 class IlluminationInvariant(nn.Module):
@@ -184,6 +189,17 @@ class IlluminationInvariant(nn.Module):
             value = torch.as_tensor(self._values[name], dtype=torch.float32)
             raw = torch.tensor([_inverse_softplus(max(float(v) - bound, 1e-6)) for v in value.reshape(-1)])
             self.register_parameter(f"raw_{name}", nn.Parameter(raw.reshape(value.shape)))
+
+    @classmethod
+    def from_config(cls, source: Any) -> IlluminationInvariant:
+        """Build a layer from a YAML preset (a path, e.g. ``configs/paper.yaml``) or a mapping.
+
+        Unknown or out-of-range keys raise :class:`~illuminv_torch.config.ConfigError` naming the key; see
+        :func:`illuminv_torch.config.layer_from_config`.
+        """
+        from .config import layer_from_config  # config imports this module
+
+        return layer_from_config(source)
 
     def value(self, name: str) -> float | tuple[float, float] | torch.Tensor:
         """The current value of ``lam``, ``gamma``, ``mask_sigma`` or ``fusion_weights`` (a tensor if learnable)."""

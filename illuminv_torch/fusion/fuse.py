@@ -21,7 +21,7 @@ import torch
 
 from .._checks import check_finite
 
-__all__ = ["standardize", "fuse"]
+__all__ = ["fuse", "standardize"]
 
 _STD_FLOOR = 1e-6
 

@@ -1,0 +1,13 @@
+# Fast preset for a robot's camera stream: the angle is searched fully once, then tracked in a +-5 degree
+# window around each stream's previous angle (Sec. III-B, "only around the detected angle from the
+# previous image"); batch element b is stream b across calls. Call layer.reset() at a new sequence.
+layer:
+  lam: 0.5
+  gamma: 2.0
+  angle: null
+  tracking: streams
+  window: 5.0
+  estimator: fixed
+  mask_sigma: 0.1
+  fusion_weights: [1.0, 1.0]
+  output: fused

@@ -1,0 +1,551 @@
+"""The ``illuminv`` command line: ``transform``, ``eval-vpr``, ``eval-match`` and ``demo``.
+
+Every subcommand checks its inputs (folders, files, sizes, representation names) before it creates or writes
+anything, writes each output file atomically (temporary file, then ``os.replace``), and reports a bad input
+as ``illuminv <subcommand>: error: <message>`` on stderr with exit code 2, like argparse.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import torch
+
+from ._checks import checks_disabled
+from .config import ConfigError
+from .data import (
+    DatasetError,
+    ImageSequence,
+    PlaceRecognitionPairs,
+    gardens_point,
+    list_images,
+    nordland,
+    paired_folders,
+    pairs_from_csv,
+    read_image,
+    tilde_cameras,
+    tilde_night_day_split,
+)
+from .data.io import Resize
+from .evaluation import (
+    available_representations,
+    evaluate_matching,
+    markdown_table,
+    place_separation,
+    represent,
+    score_vpr,
+    split_matching_spec,
+    to_uint8,
+)
+from .evaluation.demo import DEMO_REPRESENTATIONS, run_demo
+from .evaluation.descriptors import DESCRIPTORS
+from .evaluation.figures import draw_matches, plot_pr_curves, plot_separation, plot_similarity
+from .evaluation.outputs import safe_name, write_csv, write_json, write_png
+from .evaluation.progress import progress
+from .layer import IlluminationInvariant
+
+__all__ = ["build_parser", "main"]
+
+VPR_COLUMNS = (
+    "representation",
+    "descriptor",
+    "R@1",
+    "R@5",
+    "R@10",
+    "R@1_tol{t}",
+    "R@5_tol{t}",
+    "R@10_tol{t}",
+    "AUC",
+    "AUC_tol{t}",
+    "R@100P",
+)
+SEPARATION_COLUMNS = (
+    "representation",
+    "descriptor",
+    "d_prime",
+    "mean_within",
+    "std_within",
+    "mean_between",
+    "std_between",
+)
+MATCH_COLUMNS = (
+    "representation",
+    "criterion",
+    "pairs",
+    "matches",
+    "good",
+    "good_per_pair",
+    "good_fraction",
+    "median_good",
+)
+
+
+class CommandError(Exception):
+    """A user error detected by a subcommand, reported argparse-style."""
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        h, w = (int(v) for v in text.lower().split("x"))
+        if h <= 0 or w <= 0:
+            raise ValueError
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size must be HxW with positive integers, got {text!r}") from None
+    return h, w
+
+
+def _range(text: str) -> tuple[int, int]:
+    try:
+        a, b = (int(v) for v in text.split(":"))
+        if not 0 <= a < b:
+            raise ValueError
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"range must be START:STOP with 0 <= START < STOP, got {text!r}"
+        ) from None
+    return a, b
+
+
+def _resize(args: argparse.Namespace) -> Resize:
+    return args.size if getattr(args, "size", None) else getattr(args, "width", None)
+
+
+def _check_representations(specs: Sequence[str]) -> None:
+    """Run every spec on a tiny image so that an unknown or unavailable one fails before any work."""
+    ramp = torch.linspace(0.1, 0.9, 24 * 32).view(1, 1, 24, 32)
+    probe = torch.cat([ramp, ramp.flip(-1), ramp.flip(-2)], dim=1)
+    for spec in specs:
+        for part in dict.fromkeys(split_matching_spec(spec)):
+            try:
+                represent(part, probe)
+            except (ValueError, TypeError, ImportError, AttributeError) as exc:
+                raise CommandError(f"representation {part!r} is not usable: {exc}") from exc
+
+
+def _existing_out(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise CommandError(f"output path exists and is not a folder: {out}")
+
+
+# ---------------------------------------------------------------- transform
+
+
+def _config_layer(path: Path) -> Callable[[torch.Tensor], torch.Tensor]:
+    """The layer of a YAML preset (``configs/*.yaml``), as a batch function; a bad preset is a usage error."""
+    try:
+        layer = IlluminationInvariant.from_config(path)
+    except (ConfigError, OSError) as exc:
+        raise CommandError(f"config {path}: {exc}") from exc
+    if layer.output == "all":
+        raise CommandError(f"config {path}: layer.output must be an image ('fused', 'nu' or 'shadow_free'), not 'all'")
+
+    def apply(images: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad(), checks_disabled():
+            return layer(images)
+
+    return apply
+
+
+def _transform(args: argparse.Namespace) -> int:
+    if args.config is not None:
+        apply, label = _config_layer(args.config), f"config {args.config.name}"
+    else:
+        _check_representations([args.representation])
+        spec = args.representation
+
+        def apply(images: torch.Tensor) -> torch.Tensor:
+            return represent(spec, images)
+
+        label = args.representation
+    paths: list[Path] = []
+    for item in args.inputs:
+        p = Path(item)
+        if p.is_dir():
+            paths += list_images(p)
+        elif p.is_file():
+            paths.append(p)
+        else:
+            raise DatasetError(f"input not found: {p}")
+    names: dict[str, Path] = {}
+    for p in paths:
+        if p.stem in names:
+            raise CommandError(f"two inputs would write the same output {p.stem}.png: {names[p.stem]} and {p}")
+        names[p.stem] = p
+    resize = _resize(args)
+    shapes = {}
+    for p in progress(paths, len(paths), "check", stream=sys.stderr):
+        image = read_image(p, resize)
+        shapes[p] = tuple(image.shape[1:])
+    first = shapes[paths[0]]
+    for p in paths:
+        if shapes[p] != first:
+            raise DatasetError(
+                f"mixed image sizes: {paths[0].name} is {first[1]}x{first[0]} but {p.name} is "
+                f"{shapes[p][1]}x{shapes[p][0]} (W x H); pass --size HxW to resize all to one size"
+            )
+    _existing_out(args.out)
+    batches = [paths[i : i + args.batch_size] for i in range(0, len(paths), args.batch_size)]
+    for batch in progress(batches, len(batches), f"transform {label}", stream=sys.stderr):
+        images = torch.stack([read_image(p, resize) for p in batch])
+        for p, rep in zip(batch, apply(images), strict=True):
+            write_png(args.out / f"{p.stem}.png", to_uint8(rep))
+    print(f"wrote {len(paths)} images to {args.out}")
+    return 0
+
+
+# ---------------------------------------------------------------- datasets
+
+
+def _vpr_pairs(args: argparse.Namespace) -> PlaceRecognitionPairs:
+    if args.dataset == "gardens_point":
+        pairs = gardens_point(
+            _need(args.root, "--root"), args.reference or "day_right", args.query or "night_right"
+        )
+    elif args.dataset == "nordland":
+        pairs = nordland(_need(args.root, "--root"), args.reference or "summer", args.query or "winter")
+    elif args.dataset == "folders":
+        pairs = paired_folders(_need(args.reference, "--reference"), _need(args.query, "--query"))
+    elif args.dataset == "csv":
+        pairs = pairs_from_csv(_need(args.pairs, "--pairs"))
+    else:
+        raise CommandError(f"dataset {args.dataset!r} has no query/reference pairs")
+    if args.queries:
+        a, b = args.queries
+        if b > len(pairs.query):
+            raise CommandError(f"--queries {a}:{b} exceeds the {len(pairs.query)} queries of {pairs.name}")
+        pairs = pairs.subset(list(range(a, b)))
+    return pairs
+
+
+def _need(value: object, flag: str) -> str:
+    if not value:
+        raise CommandError(f"this dataset needs {flag}")
+    return str(value)
+
+
+def _settings(args: argparse.Namespace) -> dict[str, object]:
+    return {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items() if k != "func"}
+
+
+# ---------------------------------------------------------------- eval-vpr
+
+
+def _eval_vpr(args: argparse.Namespace) -> int:
+    _check_representations(args.representations)
+    start = time.monotonic()
+    if args.dataset == "tilde":
+        return _eval_separation(args, start)
+    pairs = _vpr_pairs(args)
+    query = pairs.query.load(_resize(args))
+    reference = pairs.reference.load(_resize(args))
+    if query.shape[2:] != reference.shape[2:]:
+        raise DatasetError(
+            f"query images are {query.shape[3]}x{query.shape[2]} but reference images are "
+            f"{reference.shape[3]}x{reference.shape[2]} after resizing; pass --width or --size"
+        )
+    results = []
+    for r in progress(
+        args.representations, len(args.representations), f"eval-vpr {pairs.name}", stream=sys.stderr
+    ):
+        rq, rr = represent(r, query), represent(r, reference)
+        results += [score_vpr(rq, rr, pairs.ground_truth, r, d, args.tolerance) for d in args.descriptors]
+    rows = [res.row() for res in results]
+    _existing_out(args.out)
+    write_csv(args.out / "vpr.csv", rows)
+    for res in results:
+        tag = f"{safe_name(res.representation)}_{res.descriptor}"
+        plot_similarity(
+            res.similarity,
+            args.out / f"similarity_{tag}.png",
+            f"{pairs.name} {res.representation} ({res.descriptor})",
+        )
+    for d in args.descriptors:
+        curves = {r.representation: r.pr for r in results if r.descriptor == d}
+        plot_pr_curves(curves, args.out / f"pr_{d}.png", f"{pairs.name}, {d}, exact ground truth")
+    meta = {
+        "command": "eval-vpr",
+        "dataset": pairs.name,
+        "queries": len(pairs.query),
+        "references": len(pairs.reference),
+        "image_size": list(query.shape[2:]),
+        "seconds": round(time.monotonic() - start, 1),
+        "settings": _settings(args),
+        "results": rows,
+    }
+    write_json(args.out / "metrics.json", meta)
+    columns = [c.format(t=args.tolerance) for c in VPR_COLUMNS]
+    print(
+        f"{pairs.name}: {len(pairs.query)} queries, {len(pairs.reference)} references, "
+        f"images {tuple(query.shape[2:])}"
+    )
+    print(markdown_table(rows, columns))
+    return 0
+
+
+def _load_cameras(args: argparse.Namespace) -> dict[str, tuple[ImageSequence, torch.Tensor]]:
+    cams = tilde_cameras(_need(args.root, "--root"), args.cameras)
+    return {name: (seq, seq.load(_resize(args))) for name, seq in cams.items()}
+
+
+def _eval_separation(args: argparse.Namespace, start: float) -> int:
+    cams = _load_cameras(args)
+    images = {name: imgs for name, (_, imgs) in cams.items()}
+    results = []
+    for r in progress(args.representations, len(args.representations), "eval-vpr tilde", stream=sys.stderr):
+        reps = {name: represent(r, imgs) for name, imgs in images.items()}
+        results += [place_separation(reps, r, d, precomputed=True) for d in args.descriptors]
+    rows = [res.row() for res in results]
+    _existing_out(args.out)
+    write_csv(args.out / "separation.csv", rows)
+    for d in args.descriptors:
+        sub = [r for r in results if r.descriptor == d]
+        plot_separation(
+            {r.representation: (r.within, r.between) for r in sub},
+            {r.representation: r.d_prime for r in sub},
+            args.out / f"separation_{d}.png",
+            f"TILDE {', '.join(cams)}: within vs between camera ZNCC ({d})",
+        )
+    for res in results:
+        plot_similarity(
+            res.similarity,
+            args.out / f"similarity_{safe_name(res.representation)}_{res.descriptor}.png",
+            f"TILDE {res.representation} ({res.descriptor})",
+            "image",
+            "image",
+        )
+    meta = {
+        "command": "eval-vpr",
+        "dataset": "tilde",
+        "cameras": {n: len(s) for n, (s, _) in cams.items()},
+        "seconds": round(time.monotonic() - start, 1),
+        "settings": _settings(args),
+        "results": rows,
+    }
+    write_json(args.out / "metrics.json", meta)
+    print(f"TILDE place separation, cameras {', '.join(f'{n} ({len(s)})' for n, (s, _) in cams.items())}")
+    print(markdown_table(rows, SEPARATION_COLUMNS))
+    return 0
+
+
+# ---------------------------------------------------------------- eval-match
+
+
+def _match_sets(
+    args: argparse.Namespace,
+) -> list[tuple[str, ImageSequence, ImageSequence, list[tuple[int, int]], str]]:
+    """(label, sequence A, sequence B, index pairs, geometry) groups to match."""
+    if args.dataset == "tilde":
+        groups = []
+        for name, seq in tilde_cameras(_need(args.root, "--root"), args.cameras).items():
+            night, day = tilde_night_day_split(name, seq)
+            if not night or not day:
+                continue
+            step = max(1, len(day) // args.max_day) if args.max_day else 1
+            day = day[args.day_offset :: step][: args.max_day or None]
+            a, b = seq.subset(night), seq.subset(day)
+            groups.append((name, a, b, [(i, j) for i in range(len(night)) for j in range(len(day))], "identity"))
+        if not groups:
+            raise DatasetError(
+                f"no TILDE camera under {args.root} has both listed night frames and daytime frames"
+            )
+        return groups
+    pairs = _vpr_pairs(args)
+    if args.step > 1:
+        pairs = pairs.subset(list(range(0, len(pairs.query), args.step)))
+    n_ref = len(pairs.reference)
+    ref = pairs.reference.subset([(g + args.wrong_place_offset) % n_ref for g in pairs.ground_truth.tolist()])
+    geometry = args.geometry or ("identity" if args.dataset == "folders" else "fundamental")
+    return [(pairs.name, ref, pairs.query, [(i, i) for i in range(len(pairs.query))], geometry)]
+
+
+def _eval_match(args: argparse.Namespace) -> int:
+    _check_representations(args.representations)
+    start = time.monotonic()
+    groups = _match_sets(args)
+    loaded = []
+    for label, a, b, idx, geometry in groups:
+        ia, ib = a.load(_resize(args)), b.load(_resize(args))
+        if ia.shape[2:] != ib.shape[2:]:
+            raise DatasetError(
+                f"{label}: the two image sets differ in size after resizing; pass --width or --size"
+            )
+        loaded.append((label, a, b, ia, ib, idx, geometry))
+    jobs = [(spec, g) for spec in args.representations for g in loaded]
+    per_spec: dict[str, list[tuple[tuple, object]]] = {s: [] for s in args.representations}
+    for spec, g in progress(jobs, len(jobs), "eval-match", stream=sys.stderr):
+        label, a, b, ia, ib, idx, geometry = g
+        per_spec[spec].append((g, evaluate_matching(ia, ib, idx, spec, geometry, args.tolerance, args.ratio)))
+    rows, pair_rows = [], []
+    for spec, items in per_spec.items():
+        n_pairs = sum(len(r.pairs) for _, r in items)
+        n_match = sum(len(p.matches) for _, r in items for p in r.pairs)
+        n_good = sum(p.num_good for _, r in items for p in r.pairs)
+        goods = sorted(p.num_good for _, r in items for p in r.pairs)
+        rows.append(
+            {
+                "representation": spec,
+                "criterion": items[0][1].criterion,
+                "pairs": n_pairs,
+                "matches": n_match,
+                "good": n_good,
+                "good_per_pair": n_good / max(n_pairs, 1),
+                "good_fraction": n_good / n_match if n_match else 0.0,
+                "median_good": float(torch.tensor(goods, dtype=torch.float64).median()) if goods else 0.0,
+            }
+        )
+        for g, r in items:
+            label, a, b = g[0], g[1], g[2]
+            for p in r.pairs:
+                pair_rows.append(
+                    {
+                        "representation": spec,
+                        "set": label,
+                        "image_a": a.paths[p.pair[0]].name,
+                        "image_b": b.paths[p.pair[1]].name,
+                        "keypoints_a": p.matches.keypoints_a,
+                        "keypoints_b": p.matches.keypoints_b,
+                        "matches": len(p.matches),
+                        "good": p.num_good,
+                    }
+                )
+    _existing_out(args.out)
+    write_csv(args.out / "matches.csv", rows)
+    write_csv(args.out / "matches_per_pair.csv", pair_rows)
+    for spec, items in per_spec.items():
+        g, r = items[0]
+        p = r.pairs[0]
+        draw_matches(r.images_a[p.pair[0]], r.images_b[p.pair[1]], p, args.out / f"matches_{safe_name(spec)}.png")
+    meta = {
+        "command": "eval-match",
+        "dataset": args.dataset,
+        "sets": [g[0] for g in groups],
+        "seconds": round(time.monotonic() - start, 1),
+        "settings": _settings(args),
+        "results": rows,
+    }
+    write_json(args.out / "metrics.json", meta)
+    print(
+        f"{args.dataset} matching, sets {', '.join(g[0] for g in groups)}, images {tuple(loaded[0][3].shape[2:])}"
+    )
+    print(markdown_table(rows, MATCH_COLUMNS))
+    return 0
+
+
+# ---------------------------------------------------------------- demo
+
+
+def _demo(args: argparse.Namespace) -> int:
+    _check_representations(args.representations)
+    sample = Path(args.sample) if args.sample else Path(__file__).resolve().parent / "sample_data"
+    report = run_demo(sample, args.out, args.representations)
+    print(f"wrote {report}")
+    return 0
+
+
+# ---------------------------------------------------------------- parser
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``illuminv`` argument parser (one sub-parser per subcommand)."""
+    reps = ", ".join(available_representations())
+    parser = argparse.ArgumentParser(
+        prog="illuminv",
+        description="Illumination-invariant images (Shakeri & Zhang, IROS 2016): transform and evaluate.",
+        epilog=f"Representations: {reps}. Arguments: name:key=value,... (e.g. nu:lam=0.005). "
+        "For eval-match, detect+describe (e.g. nu+mu) detects on one and describes on the other.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def resize_opts(p: argparse.ArgumentParser, width: int | None) -> None:
+        g = p.add_mutually_exclusive_group()
+        g.add_argument(
+            "--width", type=int, default=width, help=f"working width, keeps the aspect ratio (default {width})"
+        )
+        g.add_argument("--size", type=_size, help="exact working size HxW")
+
+    def dataset_opts(p: argparse.ArgumentParser, choices: Sequence[str]) -> None:
+        p.add_argument("--dataset", required=True, choices=choices)
+        p.add_argument("--root", type=Path, help="dataset folder (gardens_point, nordland, tilde)")
+        p.add_argument("--reference", help="reference traverse name (gardens_point, nordland) or folder (folders)")
+        p.add_argument("--query", help="query traverse name or folder")
+        p.add_argument("--pairs", type=Path, help="CSV with query,reference columns (csv)")
+        p.add_argument("--cameras", nargs="+", help="TILDE camera folders (default: all)")
+        p.add_argument("--queries", type=_range, help="only queries START:STOP (e.g. 100:200)")
+        p.add_argument("--out", type=Path, required=True, help="output folder")
+
+    t = sub.add_parser("transform", help="images or folders -> invariant images (8-bit PNG) on disk")
+    t.add_argument("inputs", nargs="+", help="image files and/or folders of images")
+    t.add_argument("-o", "--out", type=Path, required=True, help="output folder")
+    t.add_argument("-r", "--representation", default="fused", help="representation spec (default fused)")
+    t.add_argument(
+        "--config", type=Path, help="a layer preset (e.g. configs/paper.yaml) instead of --representation"
+    )
+    t.add_argument("--batch-size", type=int, default=8)
+    resize_opts(t, None)
+    t.set_defaults(func=_transform)
+
+    v = sub.add_parser("eval-vpr", help="place recognition (Recall@K, PR/AUC) or TILDE place separation (d')")
+    dataset_opts(v, ("gardens_point", "nordland", "folders", "csv", "tilde"))
+    v.add_argument("--representations", nargs="+", default=["raw", "stretch", "clahe", "nu", "fused"])
+    v.add_argument("--descriptors", nargs="+", default=["thumbnail"], choices=list(DESCRIPTORS))
+    v.add_argument("--tolerance", type=int, default=2, help="frames either side for the tolerant metrics")
+    resize_opts(v, 320)
+    v.set_defaults(func=_eval_vpr)
+
+    m = sub.add_parser("eval-match", help="SIFT matching: correct matches (TILDE) or RANSAC inliers")
+    dataset_opts(m, ("tilde", "gardens_point", "nordland", "folders", "csv"))
+    m.add_argument("--representations", nargs="+", default=["raw", "stretch", "clahe", "nu", "nu+mu", "fused"])
+    m.add_argument(
+        "--geometry",
+        choices=("identity", "fundamental", "homography"),
+        help="how a match is judged (default identity for tilde/folders, fundamental otherwise)",
+    )
+    m.add_argument("--tolerance", type=float, default=3.0, help="pixel tolerance (correct match / RANSAC)")
+    m.add_argument("--ratio", type=float, default=0.8, help="Lowe ratio")
+    m.add_argument("--max-day", type=int, default=4, help="TILDE: daytime frames per camera (0: all)")
+    m.add_argument(
+        "--day-offset",
+        type=int,
+        default=0,
+        help="TILDE: first of the evenly spaced daytime frames (1 gives a disjoint tuning set)",
+    )
+    m.add_argument(
+        "--wrong-place-offset",
+        type=int,
+        default=0,
+        help="traverses: pair each query with the reference OFFSET frames later (a wrong-place control "
+        "that measures the RANSAC inlier floor; 0: the true place)",
+    )
+    m.add_argument("--step", type=int, default=10, help="traverses: match every STEP-th query")
+    resize_opts(m, 640)
+    m.set_defaults(func=_eval_match)
+
+    d = sub.add_parser("demo", help="run on the bundled sample and write a Markdown report with figures")
+    d.add_argument("--out", type=Path, required=True, help="output folder")
+    d.add_argument("--sample", type=Path, help="sample folder (default: the bundled sample_data)")
+    d.add_argument("--representations", nargs="+", default=list(DEMO_REPRESENTATIONS))
+    d.set_defaults(func=_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``illuminv`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code.
+
+    Bad input (missing folders, unreadable or mixed-size images, unknown representations) prints
+    ``illuminv <command>: error: <message>`` on stderr and returns 2; argparse usage errors exit with 2.
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (DatasetError, CommandError) as exc:
+        print(f"illuminv {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,461 @@
+"""YAML presets for the layer and the training recipe, validated with errors that name the offending key.
+
+A configuration is a mapping (a YAML file, or a ``dict``) with up to three sections:
+
+* ``layer`` — the keyword arguments of :class:`~illuminv_torch.layer.IlluminationInvariant`. ``lam`` may be
+  a number or a rule, ``{rule: resolution_aware, width: W}`` (optional ``reference_width``,
+  ``reference_lambda``), resolved by :func:`~illuminv_torch.evaluation.lambda_rule.resolution_aware_lambda`.
+* ``training`` — the recipe of :mod:`illuminv_torch.training.train` (see :data:`TRAINING_DEFAULTS`).
+* ``setups`` — the list of compared models (see :func:`setup_entries`).
+
+Presets ship in ``configs/``: ``paper.yaml``, ``resolution_aware.yaml``, ``robot_tracking.yaml`` and
+``train.yaml``. :func:`layer_from_config` builds the layer from any of them; the command line calls it with
+the path the user gave and reports a :class:`ConfigError` as a usage error.
+
+Example:
+    >>> layer = layer_from_config({"layer": {"lam": 0.5, "angle": 40.0}})
+    >>> layer.value("lam")
+    0.5
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .layer import LEARNABLE, IlluminationInvariant
+
+__all__ = [
+    "SECTIONS",
+    "TRAINING_DEFAULTS",
+    "ConfigError",
+    "layer_from_config",
+    "layer_kwargs",
+    "load_config",
+    "setup_entries",
+    "training_options",
+]
+
+SECTIONS: tuple[str, ...] = ("layer", "training", "setups")
+"""The top-level keys of a configuration."""
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot be used: unknown key, wrong type or value out of range."""
+
+
+def _unknown(key: str, allowed: Mapping[str, object] | tuple[str, ...], where: str) -> ConfigError:
+    close = difflib.get_close_matches(key, list(allowed), n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return ConfigError(f"unknown key {key!r} in {where}{hint}; allowed keys: {', '.join(sorted(allowed))}")
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _number(lo: float | None = None, hi: float | None = None, lo_open: bool = True, integer: bool = False):
+    def check(key: str, value: object) -> object:
+        if integer and not (isinstance(value, int) and not isinstance(value, bool)):
+            raise ConfigError(f"{key} must be an integer, got {value!r}")
+        if not _is_number(value):
+            raise ConfigError(f"{key} must be a finite number, got {value!r}")
+        if lo is not None and (value <= lo if lo_open else value < lo):
+            raise ConfigError(f"{key} must be {'>' if lo_open else '>='} {lo}, got {value!r}")
+        if hi is not None and value > hi:
+            raise ConfigError(f"{key} must be <= {hi}, got {value!r}")
+        return int(value) if integer else float(value)
+
+    return check
+
+
+def _choice(*options: str):
+    def check(key: str, value: object) -> object:
+        if value not in options:
+            raise ConfigError(f"{key} must be one of {', '.join(map(repr, options))}, got {value!r}")
+        return value
+
+    return check
+
+
+def _boolean(key: str, value: object) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(f"{key} must be true or false, got {value!r}")
+    return value
+
+
+def _angle(key: str, value: object) -> float | None:
+    if value is None:
+        return None
+    if not _is_number(value):
+        raise ConfigError(f"{key} must be a finite number of degrees or null (search it), got {value!r}")
+    return float(value)
+
+
+def _fusion_weights(key: str, value: object) -> tuple[float, float]:
+    if not (isinstance(value, (list, tuple)) and len(value) == 2 and all(_is_number(v) for v in value)):
+        raise ConfigError(f"{key} must be a list of two numbers, got {value!r}")
+    if min(value) < 0:
+        raise ConfigError(f"{key} must be two numbers >= 0, got {value!r}")
+    return float(value[0]), float(value[1])
+
+
+def _learnable(key: str, value: object) -> bool | list[str]:
+    if isinstance(value, bool):
+        return value
+    if not (isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value)):
+        raise ConfigError(f"{key} must be true, false or a list of names from {sorted(LEARNABLE)}, got {value!r}")
+    for name in value:
+        if name not in LEARNABLE:
+            raise _unknown(name, tuple(LEARNABLE), key)
+    return list(value)
+
+
+_LAM_RULE_KEYS: dict[str, Callable[[str, object], object]] = {
+    "rule": _choice("resolution_aware"),
+    "width": _number(0, integer=True),
+    "reference_width": _number(0, integer=True),
+    "reference_lambda": _number(0),
+}
+
+
+def _lam(key: str, value: object) -> float | dict[str, int | float]:
+    """A number, or the checked arguments of a rule (resolved by :func:`layer_kwargs`, which knows gamma)."""
+    if not isinstance(value, Mapping):
+        return _number(0)(key, value)
+    for name in value:
+        if name not in _LAM_RULE_KEYS:
+            raise _unknown(str(name), _LAM_RULE_KEYS, key)
+    for name in ("rule", "width"):
+        if name not in value:
+            raise ConfigError(f"{key}.{name} is required for a lambda rule")
+    _LAM_RULE_KEYS["rule"](f"{key}.rule", value["rule"])
+    return {name: _LAM_RULE_KEYS[name](f"{key}.{name}", v) for name, v in value.items() if name != "rule"}
+
+
+#: Every key of the ``layer`` section and how it is checked (the constraints of ``IlluminationInvariant``,
+#: plus ``eps < 1`` and ``window <= 90`` degrees).
+LAYER_KEYS: dict[str, Callable[[str, object], object]] = {
+    "lam": _lam,
+    "gamma": _number(0),
+    "eps": _number(0, 1),
+    "linearize": _boolean,
+    "method": _choice("auto", "tridiagonal", "spectral"),
+    "chromaticity": _choice("band_ratio", "geometric_mean"),
+    "angle": _angle,
+    "tracking": _choice("off", "streams", "sequence"),
+    "window": _number(0, 90),
+    "soft_angle": _boolean,
+    "estimator": _choice("fixed", "finlayson"),
+    "mask_sigma": _number(0),
+    "fusion_weights": _fusion_weights,
+    "normalize": _boolean,
+    "output": _choice("fused", "nu", "shadow_free", "all"),
+    "learnable": _learnable,
+}
+
+#: The ``training`` section: every key with its default (see :mod:`illuminv_torch.training.train`).
+TRAINING_DEFAULTS: dict[str, Any] = {
+    "data": "real",
+    "data_root": "../shared/data",
+    "size": [96, 160],
+    "pad": 8,
+    "train_frames": [0, 100],
+    "train_traverses": ["day_left", "day_right"],
+    "eval_frames": [100, 200],
+    "eval_reference": "day_right",
+    "eval_query": "night_right",
+    "tilde_cameras": ["chamonix", "courbevoie", "frankfurt"],
+    "tilde_tiles": [2, 2],
+    "synthetic_places": 24,
+    "synthetic_images_per_place": 4,
+    "angle": "camera",
+    "angle_frames": 16,
+    "steps": 300,
+    "places_per_batch": {"gardens_point": 12, "tilde": 4},
+    "images_per_place": 2,
+    "negative_ignore": 2,
+    "grey_prob": 0.0,
+    "lr": 1e-3,
+    "layer_lr": 1e-2,
+    "weight_decay": 1e-4,
+    "embedding_dim": 128,
+    "loss_alpha": 2.0,
+    "loss_beta": 50.0,
+    "loss_lambda": 0.5,
+    "loss_margin": 0.1,
+    "seed": 0,
+    "threads": 0,
+    "tolerance": 2,
+    "log_every": 25,
+    "output": "runs/train_results.json",
+}
+
+
+def _pair(lo: int, integer: bool = True, ordered: bool = False):
+    def check(key: str, value: object) -> list[int]:
+        if not (isinstance(value, (list, tuple)) and len(value) == 2):
+            raise ConfigError(f"{key} must be a list of two integers, got {value!r}")
+        out = [_number(lo, lo_open=False, integer=integer)(f"{key}[{i}]", v) for i, v in enumerate(value)]
+        if ordered and not out[0] < out[1]:
+            raise ConfigError(f"{key} must be [start, stop] with start < stop, got {value!r}")
+        return out
+
+    return check
+
+
+def _names(key: str, value: object) -> list[str]:
+    if not (isinstance(value, (list, tuple)) and value and all(isinstance(v, str) for v in value)):
+        raise ConfigError(f"{key} must be a non-empty list of names, got {value!r}")
+    return list(value)
+
+
+def _traverses(key: str, value: object) -> list[str]:
+    names = _names(key, value)
+    for name in names:
+        if name not in ("day_left", "day_right", "night_right"):
+            raise ConfigError(
+                f"{key} must name Gardens Point traverses (day_left, day_right, night_right), got {name!r}"
+            )
+    if len(set(names)) < 2:
+        raise ConfigError(f"{key} needs at least two different traverses (positives of each place), got {value!r}")
+    return names
+
+
+def _places(key: str, value: object) -> dict[str, int]:
+    if not (isinstance(value, Mapping) and value):
+        raise ConfigError(f"{key} must map each data source to a number of places, got {value!r}")
+    return {str(k): _number(0, integer=True)(f"{key}.{k}", v) for k, v in value.items()}
+
+
+def _string(key: str, value: object) -> str:
+    if not isinstance(value, str) or not value:
+        raise ConfigError(f"{key} must be a non-empty string, got {value!r}")
+    return value
+
+
+TRAINING_KEYS: dict[str, Callable[[str, object], object]] = {
+    "data": _choice("real", "synthetic"),
+    "data_root": _string,
+    "size": _pair(8),
+    "pad": _number(0, 64, lo_open=False, integer=True),
+    "train_frames": _pair(0, ordered=True),
+    "train_traverses": _traverses,
+    "eval_frames": _pair(0, ordered=True),
+    "eval_reference": _choice("day_left", "day_right", "night_right"),
+    "eval_query": _choice("day_left", "day_right", "night_right"),
+    "tilde_cameras": _names,
+    "tilde_tiles": _pair(1),
+    "synthetic_places": _number(3, integer=True, lo_open=False),
+    "synthetic_images_per_place": _number(2, integer=True, lo_open=False),
+    "angle": _choice("camera", "layer"),
+    "angle_frames": _number(0, integer=True),
+    "steps": _number(0, integer=True, lo_open=False),
+    "places_per_batch": _places,
+    "images_per_place": _number(2, integer=True, lo_open=False),
+    "negative_ignore": _number(0, integer=True, lo_open=False),
+    "grey_prob": _number(0, 1, lo_open=False),
+    "lr": _number(0, 1),
+    "layer_lr": _number(0, 1, lo_open=False),
+    "weight_decay": _number(0, 1, lo_open=False),
+    "embedding_dim": _number(0, integer=True),
+    "loss_alpha": _number(0),
+    "loss_beta": _number(0),
+    "loss_lambda": _number(-1, 1, lo_open=False),
+    "loss_margin": _number(0, 2, lo_open=False),
+    "seed": _number(0, integer=True, lo_open=False),
+    "threads": _number(0, integer=True, lo_open=False),
+    "tolerance": _number(0, integer=True, lo_open=False),
+    "log_every": _number(0, integer=True),
+    "output": _string,
+}
+
+SETUP_KEYS: tuple[str, ...] = ("name", "backbone", "frontend", "layer", "train", "steps")
+BACKBONES: tuple[str, ...] = ("small_cnn", "efficientnet_lite0", "zncc")
+FRONTENDS: tuple[str, ...] = ("grey", "rgb", "layer")
+
+
+def load_config(source: str | Path | Mapping[str, Any]) -> dict[str, Any]:
+    """Read a configuration (YAML file or mapping) and check its top-level keys.
+
+    Args:
+        source: a YAML file path, or an already parsed mapping. A mapping without any of the
+            :data:`SECTIONS` keys is taken as a bare ``layer`` section.
+
+    Returns:
+        A deep copy with the sections present; ``"_base"`` holds the folder that relative paths inside it
+        (a setup's ``layer: other.yaml``) are resolved against (the file's folder, or the working directory).
+
+    Raises:
+        ConfigError: missing or unparsable file, a non-mapping document, or an unknown top-level key.
+    """
+    if isinstance(source, Mapping):
+        data, base = copy.deepcopy(dict(source)), Path.cwd()
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise ConfigError(f"config file not found: {path}")
+        try:
+            data = yaml.safe_load(path.read_text())
+        except yaml.YAMLError as error:
+            raise ConfigError(f"config file {path} is not valid YAML: {error}") from None
+        base = path.resolve().parent
+        if data is None:
+            data = {}
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"config file {path} must hold a mapping, got {type(data).__name__}")
+        data = dict(data)
+    data.pop("_base", None)
+    if data and not any(key in SECTIONS for key in data):
+        data = {"layer": data}
+    for key in data:
+        if key not in SECTIONS:
+            raise _unknown(str(key), SECTIONS, "the config (top level)")
+    data["_base"] = base
+    return data
+
+
+def layer_kwargs(section: Mapping[str, Any] | None, where: str = "layer") -> dict[str, Any]:
+    """Validate a ``layer`` section into :class:`~illuminv_torch.layer.IlluminationInvariant` keyword arguments.
+
+    Args:
+        section: the mapping of layer keys (``None`` or empty: the layer's defaults, the paper's settings).
+        where: the section's name in error messages.
+
+    Returns:
+        The keyword arguments, with a ``lam`` rule resolved to a number.
+
+    Raises:
+        ConfigError: a key is unknown, or a value has the wrong type or is out of range; the message names
+            the key (``layer.lam must be > 0, got -1``).
+    """
+    if section is None:
+        return {}
+    if not isinstance(section, Mapping):
+        raise ConfigError(f"{where} must be a mapping of layer settings, got {section!r}")
+    out: dict[str, Any] = {}
+    for key, value in section.items():
+        if key not in LAYER_KEYS:
+            raise _unknown(str(key), LAYER_KEYS, where)
+        out[key] = LAYER_KEYS[key](f"{where}.{key}", value)
+    if isinstance(out.get("lam"), dict):
+        from .evaluation.lambda_rule import resolution_aware_lambda
+
+        out["lam"] = resolution_aware_lambda(**out["lam"], gamma=out.get("gamma", 2.0))
+    return out
+
+
+def layer_from_config(source: str | Path | Mapping[str, Any]) -> IlluminationInvariant:
+    """Build the layer described by a configuration's ``layer`` section.
+
+    This is the function behind ``IlluminationInvariant.from_config`` and the command line's ``--config``.
+
+    Args:
+        source: a YAML path or a mapping (a full configuration, or a bare layer section).
+
+    Returns:
+        The layer.
+
+    Raises:
+        ConfigError: see :func:`load_config` and :func:`layer_kwargs`.
+    """
+    return IlluminationInvariant(**layer_kwargs(load_config(source).get("layer")))
+
+
+def training_options(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``training`` section of a loaded configuration, validated and completed with the defaults.
+
+    Args:
+        config: a configuration from :func:`load_config`.
+
+    Returns:
+        Every key of :data:`TRAINING_DEFAULTS`.
+
+    Raises:
+        ConfigError: unknown key or bad value (the message names ``training.<key>``).
+    """
+    section = config.get("training") or {}
+    if not isinstance(section, Mapping):
+        raise ConfigError(f"training must be a mapping, got {section!r}")
+    out = copy.deepcopy(TRAINING_DEFAULTS)
+    for key, value in section.items():
+        if key not in TRAINING_KEYS:
+            raise _unknown(str(key), TRAINING_KEYS, "training")
+        out[key] = TRAINING_KEYS[key](f"training.{key}", value)
+    return out
+
+
+def setup_entries(config: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The compared setups of a loaded configuration, validated, with each layer resolved to keyword arguments.
+
+    Each entry has ``name`` (unique), ``backbone`` (``small_cnn``, ``efficientnet_lite0`` or ``zncc``: the
+    evaluation code's ZNCC of thumbnails, nothing learned), ``frontend`` (``grey``, ``rgb`` — only for
+    ``efficientnet_lite0`` — or ``layer``), ``train`` (default ``true``; ``false`` evaluates the model as built,
+    e.g. an off-the-shelf pretrained backbone) and, for ``frontend: layer``, ``layer``: a YAML path (relative
+    to the configuration's folder) or an inline layer section; it defaults to the configuration's own
+    ``layer`` section; ``steps`` (optional) replaces ``training.steps`` for this setup.
+
+    Args:
+        config: a configuration from :func:`load_config`.
+
+    Returns:
+        Entries with ``layer`` replaced by validated keyword arguments (``None`` for other frontends).
+
+    Raises:
+        ConfigError: no setups, an unknown key or value, a duplicated name, or an invalid combination.
+    """
+    setups = config.get("setups")
+    if not (isinstance(setups, list) and setups):
+        raise ConfigError("setups must be a non-empty list of setups")
+    seen: set[str] = set()
+    out = []
+    for i, entry in enumerate(setups):
+        where = f"setups[{i}]"
+        if not isinstance(entry, Mapping):
+            raise ConfigError(f"{where} must be a mapping, got {entry!r}")
+        for key in entry:
+            if key not in SETUP_KEYS:
+                raise _unknown(str(key), SETUP_KEYS, where)
+        name = _string(f"{where}.name", entry.get("name"))
+        if name in seen:
+            raise ConfigError(f"{where}.name {name!r} is used twice")
+        seen.add(name)
+        backbone = _choice(*BACKBONES)(f"{where}.backbone", entry.get("backbone", "small_cnn"))
+        frontend = _choice(*FRONTENDS)(f"{where}.frontend", entry.get("frontend", "layer"))
+        train = _boolean(f"{where}.train", entry.get("train", backbone != "zncc"))
+        if frontend == "rgb" and backbone != "efficientnet_lite0":
+            raise ConfigError(
+                f"{where}.frontend 'rgb' needs backbone 'efficientnet_lite0' (the others take one channel)"
+            )
+        if backbone == "zncc" and train:
+            raise ConfigError(f"{where}.train must be false for backbone 'zncc' (nothing to learn)")
+        steps = entry.get("steps")
+        if steps is not None:
+            steps = _number(0, integer=True, lo_open=False)(f"{where}.steps", steps)
+        layer = None
+        if frontend == "layer":
+            spec = entry.get("layer", config.get("layer"))
+            if isinstance(spec, str):
+                path = Path(spec) if Path(spec).is_absolute() else Path(config["_base"]) / spec
+                layer = layer_kwargs(load_config(path).get("layer"), f"{where}.layer ({path.name})")
+            else:
+                layer = layer_kwargs(spec, f"{where}.layer")
+        elif "layer" in entry:
+            raise ConfigError(f"{where}.layer is only used with frontend 'layer', not {frontend!r}")
+        out.append(
+            {
+                "name": name,
+                "backbone": backbone,
+                "frontend": frontend,
+                "train": train,
+                "layer": layer,
+                "steps": steps,
+            }
+        )
+    return out

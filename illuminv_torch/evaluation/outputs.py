@@ -1,0 +1,99 @@
+"""Writing result files atomically: a temporary file in the target folder, then ``os.replace``.
+
+A crash or an error while writing never leaves a truncated file under the final name.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+__all__ = ["atomic_write_bytes", "safe_name", "write_csv", "write_figure", "write_json", "write_png", "write_text"]
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary sibling file and ``os.replace``.
+
+    Args:
+        path: the final file; its parent folder is created if needed.
+        data: the content.
+
+    Returns:
+        ``path``.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def safe_name(text: str) -> str:
+    """``text`` with every character other than letters, digits, ``-``, ``_`` and ``.`` replaced by ``_``
+    (representation specs such as ``nu:lam=0.5`` become file-name parts)."""
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in text)
+
+
+def write_text(path: str | Path, text: str) -> Path:
+    """Atomically write UTF-8 text."""
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def write_json(path: str | Path, obj: Any) -> Path:
+    """Atomically write ``obj`` as indented JSON (NaN/inf written as ``null``)."""
+
+    def clean(x: Any) -> Any:
+        if isinstance(x, float) and not np.isfinite(x):
+            return None
+        if isinstance(x, Mapping):
+            return {str(k): clean(v) for k, v in x.items()}
+        if isinstance(x, list | tuple):
+            return [clean(v) for v in x]
+        return x
+
+    return write_text(path, json.dumps(clean(obj), indent=2) + "\n")
+
+
+def write_csv(path: str | Path, rows: Sequence[Mapping[str, Any]]) -> Path:
+    """Atomically write dict rows as CSV; the header is the union of keys in first-seen order."""
+    fields = list(dict.fromkeys(k for row in rows for k in row))
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=fields, lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in row.items()})
+    return write_text(path, buffer.getvalue())
+
+
+def write_png(path: str | Path, image: np.ndarray) -> Path:
+    """Atomically write an 8-bit grey ``(H, W)`` or RGB ``(H, W, 3)`` image as PNG (or JPEG by suffix)."""
+    array = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+    ok, encoded = cv2.imencode(Path(path).suffix or ".png", array)
+    if not ok:
+        raise ValueError(f"cannot encode an image for {path}")
+    return atomic_write_bytes(path, encoded.tobytes())
+
+
+def write_figure(path: str | Path, figure: Any) -> Path:
+    """Atomically save a Matplotlib figure (PNG, 110 dpi) and close it."""
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+    plt.close(figure)
+    return atomic_write_bytes(path, buffer.getvalue())

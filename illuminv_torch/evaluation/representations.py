@@ -1,0 +1,238 @@
+r"""One interface for every image representation compared in the evaluations.
+
+A representation is a callable ``batch (B, 3, H, W) float RGB in [0, 1] -> (B, 1, H, W) float``. Its output
+scale is free (log-domain outputs are not in ``[0, 1]``): the descriptors are zero-mean and unit-norm, and
+keypoint matching converts each image to 8 bits with :func:`illuminv_torch.evaluation.to_uint8`.
+
+Registered names (``available_representations()``):
+
+* ``raw`` — luma :math:`0.299R + 0.587G + 0.114B` (ITU-R BT.601).
+* ``stretch`` — ``raw`` with a per-image percentile contrast stretch (1st -> 0, 99th -> 1, clamped).
+* ``clahe`` — OpenCV CLAHE (clip limit 2, 8 x 8 tiles) on the 8-bit ``raw`` image.
+* ``log`` — :math:`\log(\mathrm{raw} + 1/255)`.
+* ``maddern`` — Maddern et al. 2014: :math:`0.5 + \log G - \alpha \log B - (1 - \alpha) \log R` with
+  :math:`1/\lambda_G = \alpha/\lambda_B + (1 - \alpha)/\lambda_R`; for typical colour-sensor peaks
+  470 / 540 / 640 nm this gives :math:`\alpha = 0.512` (Maddern's Bumblebee2 value is 0.48).
+  Degenerate (constant) on grey input such as Gardens Point's night frames.
+* ``nu`` — the Wiener log reflectance :math:`\nu = \nu_x + \nu_y` (paper Sec. III-A); keyword ``lam``
+  (default 0.5, the paper's) and ``gamma`` (2).
+* ``nu_clahe`` — ``nu`` converted to 8 bits (:func:`~illuminv_torch.evaluation.to_uint8`) then CLAHE;
+  keywords ``lam`` (default 0.05, tuned for night-vs-day SIFT matching, see ``docs/results.md``), ``clip`` (3).
+  Not part of the paper: an evaluation finding.
+* ``mu`` — the Wiener illumination estimate :math:`(\mu_x + \mu_y) / 2` (the paper describes keypoints on it).
+* ``shadow_free`` — :math:`I'`, the entropy-minimising shadow-free invariant (paper eq. 13).
+* ``fused`` — :math:`I''`, the paper's final representation (eq. 14); keyword ``lam``.
+
+A name may carry keyword arguments, parsed by
+:func:`parse_representation`: ``"nu:lam=4"`` or ``"fused:lam=2,gamma=2"``.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+import torch
+
+from .._checks import checks_disabled
+from .._color import to_grey
+from ..chromaticity.projection import maddern_alpha, maddern_invariant
+from ..layer import IlluminationInvariant
+from ..wiener.decompose import log_image, wiener_decompose
+from .uint8 import to_uint8
+
+__all__ = [
+    "MADDERN_ALPHA",
+    "Representation",
+    "available_representations",
+    "describe_representation",
+    "get_representation",
+    "parse_representation",
+    "register_representation",
+    "represent",
+]
+
+Representation = Callable[[torch.Tensor], torch.Tensor]
+
+_REGISTRY: dict[str, tuple[Callable[..., torch.Tensor], str]] = {}
+
+
+MADDERN_ALPHA: float = float(maddern_alpha((640.0, 540.0, 470.0)))
+"""Maddern's alpha for typical colour-sensor peaks R/G/B = 640/540/470 nm (0.512)."""
+
+
+def register_representation(
+    name: str, description: str
+) -> Callable[[Callable[..., torch.Tensor]], Callable[..., torch.Tensor]]:
+    """Decorator registering ``fn(batch, **kwargs) -> (B, 1, H, W)`` under ``name``.
+
+    Args:
+        name: the registry key (lower case, no ``:``).
+        description: one line for reports and ``illuminv --help``.
+    """
+
+    def decorate(fn: Callable[..., torch.Tensor]) -> Callable[..., torch.Tensor]:
+        if ":" in name or name in _REGISTRY:
+            raise ValueError(f"representation name {name!r} is invalid or already registered")
+        _REGISTRY[name] = (fn, description)
+        return fn
+
+    return decorate
+
+
+def available_representations() -> list[str]:
+    """The registered names, in registration order."""
+    return list(_REGISTRY)
+
+
+def describe_representation(name: str) -> str:
+    """The one-line description of a registered representation (without keyword arguments)."""
+    return _REGISTRY[parse_representation(name)[0]][1]
+
+
+def parse_representation(spec: str) -> tuple[str, dict[str, float]]:
+    """Split ``"name:key=value,key=value"`` into the name and float keyword arguments.
+
+    Raises:
+        ValueError: unknown name, or a malformed keyword argument.
+    """
+    name, _, args = spec.strip().partition(":")
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown representation {name!r}; choose from {', '.join(_REGISTRY)}")
+    kwargs: dict[str, float] = {}
+    for item in filter(None, (a.strip() for a in args.split(","))):
+        key, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            kwargs[key.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"bad argument {item!r} in representation {spec!r}; write key=number") from None
+    return name, kwargs
+
+
+def get_representation(spec: str) -> Representation:
+    """The callable for ``spec`` (a registered name, optionally with ``:key=value`` arguments).
+
+    Args:
+        spec: e.g. ``"clahe"``, ``"nu:lam=4"``.
+
+    Returns:
+        ``batch (B, 3, H, W) -> (B, 1, H, W)``, computed without gradient tracking requirements (gradients
+        flow where the underlying operation is differentiable).
+    """
+    name, kwargs = parse_representation(spec)
+    return functools.partial(_REGISTRY[name][0], **kwargs)
+
+
+def _check(batch: torch.Tensor) -> torch.Tensor:
+    if batch.ndim != 4 or batch.shape[1] not in (1, 3):
+        raise ValueError(f"a representation takes a (B, 3, H, W) or (B, 1, H, W) batch, got {tuple(batch.shape)}")
+    return batch.float()
+
+
+def _luma(batch: torch.Tensor) -> torch.Tensor:
+    return to_grey(_check(batch))
+
+
+def _as_rgb(batch: torch.Tensor) -> torch.Tensor:
+    batch = _check(batch)
+    return batch.expand(-1, 3, -1, -1) if batch.shape[1] == 1 else batch
+
+
+@register_representation("raw", "grey luma 0.299R+0.587G+0.114B")
+def _raw(batch: torch.Tensor) -> torch.Tensor:
+    return _luma(batch)
+
+
+@register_representation("stretch", "luma, per-image percentile stretch (1st..99th -> 0..1)")
+def _stretch(batch: torch.Tensor, low: float = 1.0, high: float = 99.0) -> torch.Tensor:
+    grey = _luma(batch)
+    flat = grey.flatten(1)
+    lo = torch.quantile(flat, low / 100.0, dim=1).view(-1, 1, 1, 1)
+    hi = torch.quantile(flat, high / 100.0, dim=1).view(-1, 1, 1, 1)
+    return ((grey - lo) / (hi - lo).clamp_min(1e-6)).clamp(0.0, 1.0)
+
+
+@register_representation("clahe", "OpenCV CLAHE on 8-bit luma (clip 2, 8x8 tiles)")
+def _clahe(batch: torch.Tensor, clip: float = 2.0, tiles: float = 8) -> torch.Tensor:
+    grey = _luma(batch)
+    clahe = cv2.createCLAHE(clipLimit=clip, tileGridSize=(int(tiles), int(tiles)))
+    codes = (grey.detach().cpu().clamp(0, 1) * 255.0 + 0.5).to(torch.uint8).numpy()
+    out = np.stack([clahe.apply(c[0])[None] for c in codes]).astype(np.float32) / 255.0
+    return torch.from_numpy(out).to(grey.device)
+
+
+@register_representation("log", "log(luma + 1/255)")
+def _log(batch: torch.Tensor) -> torch.Tensor:
+    return log_image(_check(batch))
+
+
+@register_representation("maddern", "Maddern et al. 2014 log-chromaticity invariant, alpha from 470/540/640 nm")
+def _maddern(batch: torch.Tensor, alpha: float = MADDERN_ALPHA) -> torch.Tensor:
+    return maddern_invariant(_as_rgb(batch), alpha)
+
+
+def _wiener(batch: torch.Tensor, lam: float, gamma: float, eps: float):
+    return wiener_decompose(_as_rgb(batch), lam=lam, gamma=gamma, eps=eps)
+
+
+@register_representation("nu", "Wiener log reflectance nu = nu_x + nu_y (lam, gamma, eps)")
+def _nu(batch: torch.Tensor, lam: float = 0.5, gamma: float = 2.0, eps: float = 1.0 / 255.0) -> torch.Tensor:
+    return _wiener(batch, lam, gamma, eps).nu
+
+
+@register_representation("mu", "Wiener illumination estimate (mu_x + mu_y) / 2 (lam, gamma, eps)")
+def _mu(batch: torch.Tensor, lam: float = 0.5, gamma: float = 2.0, eps: float = 1.0 / 255.0) -> torch.Tensor:
+    result = _wiener(batch, lam, gamma, eps)
+    return 0.5 * (result.mu_x + result.mu_y)
+
+
+@register_representation("nu_clahe", "CLAHE (clip, 8x8 tiles) on the 8-bit nu (lam, gamma, eps, clip)")
+def _nu_clahe(
+    batch: torch.Tensor, lam: float = 0.05, gamma: float = 2.0, eps: float = 1.0 / 255.0, clip: float = 3.0
+) -> torch.Tensor:
+    nu = _wiener(batch, lam, gamma, eps).nu
+    clahe = cv2.createCLAHE(clipLimit=clip, tileGridSize=(8, 8))
+    out = np.stack([clahe.apply(to_uint8(x))[None] for x in nu]).astype(np.float32) / 255.0
+    return torch.from_numpy(out).to(nu.device)
+
+
+def _layer(batch: torch.Tensor, output: str, **kwargs: float) -> torch.Tensor:
+    return IlluminationInvariant(output=output, **kwargs)(_as_rgb(batch))
+
+
+@register_representation("shadow_free", "I', entropy-minimising shadow-free invariant (paper eq. 13)")
+def _shadow_free(batch: torch.Tensor, **kwargs: float) -> torch.Tensor:
+    return _layer(batch, "shadow_free", **kwargs)
+
+
+@register_representation("fused", "I'', the paper's fusion of nu and I' (eq. 14) (lam)")
+def _fused(batch: torch.Tensor, **kwargs: float) -> torch.Tensor:
+    return _layer(batch, "fused", **kwargs)
+
+
+def represent(spec: str, images: torch.Tensor, batch_size: int = 32) -> torch.Tensor:
+    """Apply the representation ``spec`` to a stack of images in batches, without autograd.
+
+    Args:
+        spec: a representation name, optionally with arguments (``"nu:lam=4"``).
+        images: RGB images in ``[0, 1]``.
+        batch_size: images per call.
+
+    Returns:
+        The representation, ``float32``.
+
+    The core layer's value checks (range, finiteness) are switched off inside: the dataset readers already
+    guarantee finite values in ``[0, 1]``, and the checks would read every batch once more.
+
+    Shape:
+        - images: :math:`(N, 3, H, W)`
+        - Output: :math:`(N, 1, H, W)`.
+    """
+    fn = get_representation(spec)
+    with torch.no_grad(), checks_disabled():
+        parts = [fn(images[i : i + batch_size]).float() for i in range(0, images.shape[0], batch_size)]
+    return torch.cat(parts)

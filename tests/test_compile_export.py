@@ -1,0 +1,65 @@
+"""Compilers and export of the fixed-angle inference path: torch.compile, torch.export and ONNX (onnxruntime).
+
+The searched angle is not covered: ``torch.export`` (and so the ONNX exporter) stops at the angle search's
+sparse CSR Radon operator ("Sparse CSR tensors do not have strides"); see docs/training.md.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import onnxruntime
+import pytest
+import torch
+
+from illuminv_torch.layer import IlluminationInvariant
+
+pytestmark = pytest.mark.slow
+
+ANGLE = 40.0
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
+def _inputs() -> list[torch.Tensor]:
+    """Two colour batches and one grey (R = G = B) batch: the exported graph must keep the achromatic branch."""
+    g = torch.Generator().manual_seed(0)
+    colour = [0.05 + 0.9 * torch.rand(2, 3, 24, 32, generator=g) for _ in range(2)]
+    grey = (0.05 + 0.9 * torch.rand(2, 1, 24, 32, generator=g)).expand(2, 3, 24, 32).contiguous()
+    return [*colour, grey]
+
+
+def test_compile_fixed_angle_matches_eager():
+    torch._dynamo.reset()
+    layer = IlluminationInvariant(angle=ANGLE).eval()
+    compiled = torch.compile(layer)
+    for x in _inputs():
+        torch.testing.assert_close(compiled(x), layer(x), rtol=1e-4, atol=1e-4)
+
+
+def test_export_fixed_angle_inference_path():
+    layer = IlluminationInvariant(angle=ANGLE).eval()
+    first, *others = _inputs()
+    program = torch.export.export(layer, (first,))
+    for x in others:  # new values through the traced graph, the grey batch included
+        torch.testing.assert_close(program.module()(x), layer(x), rtol=1e-5, atol=1e-5)
+
+
+def test_onnx_export_fixed_angle_matches_onnxruntime(tmp_path):
+    layer = IlluminationInvariant(angle=ANGLE).eval()
+    first, *others = _inputs()
+    path = tmp_path / "layer.onnx"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(layer, (first,), str(path), dynamo=True, opset_version=18)
+    session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    name = session.get_inputs()[0].name
+    for x in others:
+        (out,) = session.run(None, {name: x.numpy()})
+        torch.testing.assert_close(torch.from_numpy(out), layer(x), rtol=1e-4, atol=1e-4)

@@ -1,0 +1,160 @@
+"""Metrics against closed forms, representations, descriptors, matching on known geometry, the lambda rule."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from illuminv_torch.evaluation import (
+    MADDERN_ALPHA,
+    available_representations,
+    correct_matches,
+    d_prime,
+    describe,
+    evaluate_matching,
+    evaluate_vpr,
+    get_representation,
+    parse_representation,
+    place_separation,
+    positives_from_ground_truth,
+    precision_recall,
+    ransac_inliers,
+    recall_at_k,
+    represent,
+    resolution_aware_lambda,
+    sift_match,
+    to_uint8,
+    wiener_cutoff,
+    within_between,
+)
+
+
+def test_identity_similarity_is_perfect() -> None:
+    sim = torch.eye(10)
+    pos = positives_from_ground_truth(torch.arange(10), 10)
+    assert recall_at_k(sim, pos) == {1: 1.0, 5: 1.0, 10: 1.0}
+    pr = precision_recall(sim, pos)
+    assert pr.auc == pytest.approx(1.0) and pr.recall_at_100_precision == pytest.approx(1.0)
+
+
+def test_known_permutation() -> None:
+    n = 8
+    perm = torch.tensor([1, 0, 2, 3, 5, 4, 6, 7])  # query i retrieves reference perm[i] first, the truth second
+    sim = torch.zeros(n, n)
+    sim[torch.arange(n), perm] = 1.0
+    sim[torch.arange(n), torch.arange(n)] += 0.5
+    pos = positives_from_ground_truth(torch.arange(n), n)
+    r = recall_at_k(sim, pos, (1, 2))
+    assert r[1] == pytest.approx(4 / 8) and r[2] == pytest.approx(1.0)
+    assert recall_at_k(sim, positives_from_ground_truth(torch.arange(n), n, tolerance=1), (1,))[1] == 1.0
+
+
+def test_precision_recall_closed_form() -> None:
+    # best-match scores 0.9 (right), 0.8 (wrong), 0.7 (right) of 3 queries: AP = 1/3 * 1 + 1/3 * 2/3.
+    sim = torch.tensor([[0.9, 0.0, 0.0], [0.0, 0.0, 0.8], [0.0, 0.0, 0.7]])
+    pr = precision_recall(sim, positives_from_ground_truth(torch.arange(3), 3))
+    assert pr.auc == pytest.approx(1 / 3 + 2 / 9)
+    assert pr.recall_at_100_precision == pytest.approx(1 / 3)
+    assert pr.precision.tolist() == pytest.approx([1.0, 0.5, 2 / 3])
+
+
+def test_d_prime_of_known_gaussians() -> None:
+    g = torch.Generator().manual_seed(1)
+    w = 2.0 + torch.randn(200_000, generator=g)
+    b = torch.randn(200_000, generator=g) * math.sqrt(3.0)
+    assert d_prime(w, b) == pytest.approx(2.0 / math.sqrt(2.0), rel=0.02)
+    sim = torch.tensor([[1.0, 0.9, 0.1], [0.9, 1.0, 0.2], [0.1, 0.2, 1.0]])
+    within, between = within_between(sim, ["a", "a", "b"])
+    assert within.tolist() == pytest.approx([0.9]) and between.tolist() == pytest.approx([0.1, 0.2])
+
+
+def test_representation_registry() -> None:
+    names = available_representations()
+    for required in ("raw", "stretch", "clahe", "log", "maddern", "nu", "mu", "shadow_free", "fused"):
+        assert required in names
+    assert parse_representation("nu:lam=4,gamma=2") == ("nu", {"lam": 4.0, "gamma": 2.0})
+    with pytest.raises(ValueError, match="unknown representation"):
+        get_representation("nope")
+    with pytest.raises(ValueError, match="key=number"):
+        get_representation("nu:lam")
+    assert MADDERN_ALPHA == pytest.approx(0.512, abs=1e-3)
+    x = torch.rand(3, 3, 24, 32) * 0.9 + 0.05
+    for name in ("raw", "stretch", "clahe", "log", "maddern", "nu", "nu:lam=0.01", "mu"):
+        assert represent(name, x, batch_size=2).shape == (3, 1, 24, 32), name
+
+
+@pytest.mark.parametrize("name", ["shadow_free", "fused"])
+def test_layer_representations(name: str) -> None:
+    x = torch.rand(2, 3, 24, 32) * 0.9 + 0.05
+    out = represent(name, x)
+    assert out.shape == (2, 1, 24, 32) and bool(torch.isfinite(out).all())
+
+
+def test_descriptors_are_zncc() -> None:
+    rep = torch.rand(4, 1, 64, 128)
+    for name in ("thumbnail", "patchnorm", "hog"):
+        d = describe(rep, name)
+        assert d.shape[0] == 4
+        assert torch.allclose(d.norm(dim=1), torch.ones(4), atol=1e-5)
+        assert torch.allclose(d.mean(1), torch.zeros(4), atol=1e-5)
+    # ZNCC is invariant to a gain and an offset of the representation.
+    assert torch.allclose(describe(rep, "thumbnail"), describe(3.0 * rep - 1.0, "thumbnail"), atol=1e-5)
+
+
+def test_evaluate_vpr_and_separation_on_synthetic_places() -> None:
+    g = torch.Generator().manual_seed(0)
+    places = torch.rand(6, 3, 32, 64, generator=g)
+    query = (0.5 * places + 0.2).clamp(0, 1)  # darker copies of the same places
+    res = evaluate_vpr(query, places, torch.arange(6), "raw")
+    assert res.recall[1] == 1.0 and res.pr.auc == pytest.approx(1.0)
+    sep = place_separation(
+        {"a": torch.stack([places[0], query[0]]), "b": torch.stack([places[1], query[1]])}, "raw"
+    )
+    assert sep.d_prime > 2.0
+
+
+def _texture(h: int = 240, w: int = 320) -> np.ndarray:
+    rng = np.random.default_rng(0)
+    noise = cv2.GaussianBlur(rng.random((h, w)).astype(np.float32), (0, 0), 2.0)
+    return cv2.normalize(noise, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+
+
+def test_matching_counts_correct_matches_of_known_shift() -> None:
+    a = _texture()
+    shift = np.float32([[1, 0, 7], [0, 1, -4]])
+    b = cv2.warpAffine(a, shift, (a.shape[1], a.shape[0]), borderMode=cv2.BORDER_REFLECT)
+    m = sift_match(a, b)
+    assert len(m) > 50
+    h = np.vstack([shift, [0, 0, 1]])
+    good = correct_matches(m, h, 3.0)
+    assert good.mean() > 0.9
+    assert correct_matches(m, None, 3.0).mean() < 0.1  # identity is the wrong geometry here
+    assert ransac_inliers(m, "homography").mean() > 0.9
+    assert ransac_inliers(m, "fundamental").sum() > 40
+
+
+def test_evaluate_matching_identity_and_paper_variant() -> None:
+    a = torch.from_numpy(_texture()).float().div(255).expand(3, -1, -1)
+    images = torch.stack([a, (0.4 * a + 0.1)])  # same view, darker
+    for spec in ("raw", "nu+mu"):
+        res = evaluate_matching(images, images, [(0, 1)], spec, "identity", 3.0)
+        assert res.row()["good"] > 20 and res.row()["good_fraction"] > 0.8, spec
+
+
+def test_to_uint8_robust_min_max() -> None:
+    x = torch.linspace(-5, 5, 1000).view(1, 1, -1)
+    u = to_uint8(x[0])
+    assert u.dtype == np.uint8 and u.min() == 0 and u.max() == 255
+    assert (to_uint8(torch.zeros(1, 4, 4)) == 0).all()
+
+
+def test_resolution_aware_lambda() -> None:
+    assert resolution_aware_lambda(320) == pytest.approx(0.5)
+    assert resolution_aware_lambda(160) == pytest.approx(2.0)
+    assert resolution_aware_lambda(640, reference_width=320, reference_lambda=0.02) == pytest.approx(0.005)
+    assert wiener_cutoff(0.5) == pytest.approx(math.asin(math.sqrt(0.5) / 2) / math.pi)
+    assert wiener_cutoff(16.0) == 0.5
