@@ -50,6 +50,7 @@ __all__ = [
     "is_achromatic",
     "layer_from_config",
     "load_config",
+    "log_image",
     "log_chromaticity",
     "maddern_alpha",
     "maddern_invariant",

@@ -3,11 +3,20 @@
 Every subcommand checks its inputs (folders, files, sizes, representation names) before it creates or writes
 anything, writes each output file atomically (temporary file, then ``os.replace``), and reports a bad input
 as ``illuminv <subcommand>: error: <message>`` on stderr with exit code 2, like argparse.
+
+Output folders: an existing ``--out`` folder is reused; files of the same name are overwritten (each one
+atomically, so a reader sees the old or the new file, never a half-written one), other files are left alone.
+A run is not resumed: rerunning a command redoes (and rewrites) every output. An output folder that cannot be
+created (e.g. a path under a regular file) is a bad input (exit code 2); a file that cannot be written later
+(disk full) exits with code 1; Ctrl-C (``KeyboardInterrupt``) stops the run with
+``illuminv <subcommand>: interrupted`` and exit code 130, leaving the files already written complete and no
+temporary file behind.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -98,6 +107,39 @@ def _size(text: str) -> tuple[int, int]:
     return h, w
 
 
+def _int_at_least(low: int) -> Callable[[str], int]:
+    """An argparse type: an integer ``>= low`` (``--batch-size 0`` crashed, ``-1`` wrote nothing)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {text!r}")
+        return value
+
+    parse.__name__ = f"integer >= {low}"
+    return parse
+
+
+def _finite_float(low: float, high: float = float("inf"), open_low: bool = False) -> Callable[[str], float]:
+    """An argparse type: a finite float in ``[low, high]`` (``(low, high]`` with ``open_low``)."""
+    interval = f"{'(' if open_low else '['}{low:g}, {high:g}]"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number in {interval}, got {text!r}") from None
+        if not (math.isfinite(value) and (value > low if open_low else value >= low) and value <= high):
+            raise argparse.ArgumentTypeError(f"must be a finite number in {interval}, got {text!r}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
 def _range(text: str) -> tuple[int, int]:
     try:
         a, b = (int(v) for v in text.split(":"))
@@ -127,8 +169,13 @@ def _check_representations(specs: Sequence[str]) -> None:
 
 
 def _existing_out(out: Path) -> None:
+    """Check ``out`` and create it (an existing folder is reused: same-name files are overwritten)."""
     if out.exists() and not out.is_dir():
         raise CommandError(f"output path exists and is not a folder: {out}")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CommandError(f"cannot create output folder {out}: {exc.strerror or exc}") from exc
 
 
 # ---------------------------------------------------------------- transform
@@ -141,7 +188,9 @@ def _config_layer(path: Path) -> Callable[[torch.Tensor], torch.Tensor]:
     except (ConfigError, OSError) as exc:
         raise CommandError(f"config {path}: {exc}") from exc
     if layer.output == "all":
-        raise CommandError(f"config {path}: layer.output must be an image ('fused', 'nu' or 'shadow_free'), not 'all'")
+        raise CommandError(
+            f"config {path}: layer.output must be an image ('fused', 'nu' or 'shadow_free'), not 'all'"
+        )
 
     def apply(images: torch.Tensor) -> torch.Tensor:
         with torch.no_grad(), checks_disabled():
@@ -441,6 +490,7 @@ def _eval_match(args: argparse.Namespace) -> int:
 def _demo(args: argparse.Namespace) -> int:
     _check_representations(args.representations)
     sample = Path(args.sample) if args.sample else Path(__file__).resolve().parent / "sample_data"
+    _existing_out(args.out)
     report = run_demo(sample, args.out, args.representations)
     print(f"wrote {report}")
     return 0
@@ -463,7 +513,10 @@ def build_parser() -> argparse.ArgumentParser:
     def resize_opts(p: argparse.ArgumentParser, width: int | None) -> None:
         g = p.add_mutually_exclusive_group()
         g.add_argument(
-            "--width", type=int, default=width, help=f"working width, keeps the aspect ratio (default {width})"
+            "--width",
+            type=_int_at_least(1),
+            default=width,
+            help=f"working width, keeps the aspect ratio (default {width})",
         )
         g.add_argument("--size", type=_size, help="exact working size HxW")
 
@@ -477,14 +530,21 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--queries", type=_range, help="only queries START:STOP (e.g. 100:200)")
         p.add_argument("--out", type=Path, required=True, help="output folder")
 
-    t = sub.add_parser("transform", help="images or folders -> invariant images (8-bit PNG) on disk")
+    t = sub.add_parser(
+        "transform",
+        help="images or folders -> invariant images (8-bit PNG) on disk",
+        description="Write one 8-bit PNG <stem>.png per input image into --out. An existing output folder is "
+        "reused: files of the same name are overwritten (atomically: temporary file, then rename), other files "
+        "are kept; a rerun redoes every image (no resume). Ctrl-C exits with code 130 and leaves only complete "
+        "files.",
+    )
     t.add_argument("inputs", nargs="+", help="image files and/or folders of images")
     t.add_argument("-o", "--out", type=Path, required=True, help="output folder")
     t.add_argument("-r", "--representation", default="fused", help="representation spec (default fused)")
     t.add_argument(
         "--config", type=Path, help="a layer preset (e.g. configs/paper.yaml) instead of --representation"
     )
-    t.add_argument("--batch-size", type=int, default=8)
+    t.add_argument("--batch-size", type=_int_at_least(1), default=8, help="images per batch (default 8)")
     resize_opts(t, None)
     t.set_defaults(func=_transform)
 
@@ -492,7 +552,9 @@ def build_parser() -> argparse.ArgumentParser:
     dataset_opts(v, ("gardens_point", "nordland", "folders", "csv", "tilde"))
     v.add_argument("--representations", nargs="+", default=["raw", "stretch", "clahe", "nu", "fused"])
     v.add_argument("--descriptors", nargs="+", default=["thumbnail"], choices=list(DESCRIPTORS))
-    v.add_argument("--tolerance", type=int, default=2, help="frames either side for the tolerant metrics")
+    v.add_argument(
+        "--tolerance", type=_int_at_least(0), default=2, help="frames either side for the tolerant metrics"
+    )
     resize_opts(v, 320)
     v.set_defaults(func=_eval_vpr)
 
@@ -504,12 +566,17 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("identity", "fundamental", "homography"),
         help="how a match is judged (default identity for tilde/folders, fundamental otherwise)",
     )
-    m.add_argument("--tolerance", type=float, default=3.0, help="pixel tolerance (correct match / RANSAC)")
-    m.add_argument("--ratio", type=float, default=0.8, help="Lowe ratio")
-    m.add_argument("--max-day", type=int, default=4, help="TILDE: daytime frames per camera (0: all)")
+    m.add_argument(
+        "--tolerance",
+        type=_finite_float(0.0, open_low=True),
+        default=3.0,
+        help="pixel tolerance (correct match / RANSAC)",
+    )
+    m.add_argument("--ratio", type=_finite_float(0.0, 1.0, open_low=True), default=0.8, help="Lowe ratio")
+    m.add_argument("--max-day", type=_int_at_least(0), default=4, help="TILDE: daytime frames per camera (0: all)")
     m.add_argument(
         "--day-offset",
-        type=int,
+        type=_int_at_least(0),
         default=0,
         help="TILDE: first of the evenly spaced daytime frames (1 gives a disjoint tuning set)",
     )
@@ -520,7 +587,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="traverses: pair each query with the reference OFFSET frames later (a wrong-place control "
         "that measures the RANSAC inlier floor; 0: the true place)",
     )
-    m.add_argument("--step", type=int, default=10, help="traverses: match every STEP-th query")
+    m.add_argument("--step", type=_int_at_least(1), default=10, help="traverses: match every STEP-th query")
     resize_opts(m, 640)
     m.set_defaults(func=_eval_match)
 
@@ -535,8 +602,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``illuminv`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code.
 
-    Bad input (missing folders, unreadable or mixed-size images, unknown representations) prints
-    ``illuminv <command>: error: <message>`` on stderr and returns 2; argparse usage errors exit with 2.
+    Bad input (missing folders, unreadable or mixed-size images, unknown representations, an output folder
+    that cannot be created) prints ``illuminv <command>: error: <message>`` on stderr and returns 2; argparse
+    usage errors exit with 2; a failure to write an output file returns 1; Ctrl-C returns 130.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -545,6 +613,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (DatasetError, CommandError) as exc:
         print(f"illuminv {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"illuminv {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except OSError as exc:
+        print(f"illuminv {args.command}: error: cannot write output: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -293,7 +293,8 @@ def load_config(source: str | Path | Mapping[str, Any]) -> dict[str, Any]:
         (a setup's ``layer: other.yaml``) are resolved against (the file's folder, or the working directory).
 
     Raises:
-        ConfigError: missing or unparsable file, a non-mapping document, or an unknown top-level key.
+        ConfigError: missing or unparsable file, a non-mapping document, an unknown top-level key, or a
+            ``training`` section that is not a mapping (``layer`` and ``setups`` are checked where they are used).
     """
     if isinstance(source, Mapping):
         data, base = copy.deepcopy(dict(source)), Path.cwd()
@@ -317,6 +318,8 @@ def load_config(source: str | Path | Mapping[str, Any]) -> dict[str, Any]:
     for key in data:
         if key not in SECTIONS:
             raise _unknown(str(key), SECTIONS, "the config (top level)")
+    if data.get("training") is not None and not isinstance(data["training"], Mapping):
+        raise ConfigError(f"section 'training' must be a mapping, got {type(data['training']).__name__}")
     data["_base"] = base
     return data
 

@@ -159,3 +159,15 @@ def test_file_errors(tmp_path):
     (tmp_path / "bad.yaml").write_text("layer: {lam: [\n")
     with pytest.raises(ConfigError, match="is not valid YAML"):
         load_config(tmp_path / "bad.yaml")
+
+
+@pytest.mark.parametrize(
+    "data,message",
+    [
+        ({"training": 5}, "section 'training' must be a mapping, got int"),
+        ({"training": [1, 2]}, "section 'training' must be a mapping, got list"),
+    ],
+)
+def test_sections_of_the_wrong_type_are_rejected(data, message):
+    with pytest.raises(ConfigError, match=message):
+        load_config(data)

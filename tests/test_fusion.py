@@ -63,10 +63,13 @@ class TestBrightnessMask:
             assert torch.allclose(m[b : b + 1], brightness_mask(x[b : b + 1]), atol=1e-6)
 
     def test_gradcheck_image_and_sigma(self):
-        x = torch.rand(1, 3, 24, 30, dtype=torch.float64, requires_grad=True)
-        sigma = torch.tensor(0.2, dtype=torch.float64, requires_grad=True)
+        # sigma = 0.3 of 20 px = 6 px: the downsampling path (factor 2) is the one checked.
+        x = torch.rand(1, 1, 20, 24, dtype=torch.float64, requires_grad=True)
+        sigma = torch.tensor(0.3, dtype=torch.float64, requires_grad=True)
         # keep away from the [0, 1] clamp so the function is smooth
         assert torch.autograd.gradcheck(lambda i, s: brightness_mask(0.2 + 0.6 * i, s), (x, sigma))
+        rgb = torch.rand(1, 3, 20, 24, dtype=torch.float64, requires_grad=True)
+        assert torch.autograd.gradcheck(lambda i, s: brightness_mask(0.2 + 0.6 * i, s), (rgb, sigma), fast_mode=True)
 
     def test_blur_preserves_mean_of_constant_and_is_linear(self):
         a, b = torch.rand(1, 1, 40, 50, dtype=torch.float64), torch.rand(1, 1, 40, 50, dtype=torch.float64)
@@ -94,8 +97,9 @@ class TestFuse:
         nu = 5.0 + 3.0 * torch.randn(2, 1, 16, 16, dtype=torch.float64)
         sf = -2.0 + 0.1 * torch.randn(2, 1, 16, 16, dtype=torch.float64)
         m = torch.rand(2, 1, 16, 16, dtype=torch.float64)
-        z_nu = (nu - nu.mean((1, 2, 3), keepdim=True)) / nu.std((1, 2, 3), unbiased=False, keepdim=True)
-        z_sf = (sf - sf.mean((1, 2, 3), keepdim=True)) / sf.std((1, 2, 3), unbiased=False, keepdim=True)
+        # the documented standardisation: (x - mean) / sqrt(var + 0.01^2)
+        z_nu = (nu - nu.mean((1, 2, 3), keepdim=True)) / (nu.var((1, 2, 3), unbiased=False, keepdim=True) + 1e-4).sqrt()
+        z_sf = (sf - sf.mean((1, 2, 3), keepdim=True)) / (sf.var((1, 2, 3), unbiased=False, keepdim=True) + 1e-4).sqrt()
         assert torch.allclose(fuse(nu, sf, m), z_nu * (1 - m) + z_sf * m, atol=1e-9)
         # the arbitrary offset of I' does not matter
         assert torch.allclose(fuse(nu, sf + 7.0, m), fuse(nu, sf, m), atol=1e-9)
@@ -116,6 +120,14 @@ class TestFuse:
         assert torch.allclose(out[1], standardize(nu)[1])
         assert torch.allclose(out[0], fuse(nu, sf, m)[0])
 
+    def test_gradient_of_a_flat_image_is_bounded(self):
+        # std floor 0.01: the standardisation's gradient is at most ~1 / 0.01, even for a flat input
+        nu = torch.full((1, 1, 1, 2), 0.97, requires_grad=True)
+        with torch.no_grad():
+            nu[0, 0, 0, 1] += 1e-4
+        standardize(nu).square().sum().backward()
+        assert float(nu.grad.abs().max()) < 1e3
+
     def test_constant_inputs_are_finite_with_finite_gradients(self):
         nu = torch.zeros(1, 1, 4, 4, requires_grad=True)
         sf = torch.full((1, 1, 4, 4), 3.0, requires_grad=True)
@@ -132,13 +144,18 @@ class TestFuse:
 
     def test_errors(self):
         x = torch.randn(1, 1, 4, 4)
-        with pytest.raises(ValueError, match=r"nu must have shape \(B, 1, H, W\)"):
-            fuse(torch.randn(1, 3, 4, 4), x, x)
+        m = torch.rand(1, 1, 4, 4)
+        with pytest.raises(ValueError, match="nu must have 1 channels, got 3"):
+            fuse(torch.randn(1, 3, 4, 4), x, m)
         with pytest.raises(ValueError, match="must have the same shape"):
-            fuse(x, torch.randn(1, 1, 4, 5), x)
+            fuse(x, torch.randn(1, 1, 4, 5), m)
         with pytest.raises(TypeError, match="mask must be a torch.Tensor"):
             fuse(x, x, 0.5)
         with pytest.raises(ValueError, match="weights must be two numbers"):
-            fuse(x, x, x, weights=(1.0, 2.0, 3.0))
+            fuse(x, x, m, weights=(1.0, 2.0, 3.0))
         with pytest.raises(ValueError, match="shadow_free contains non-finite"):
-            fuse(x, torch.full((1, 1, 4, 4), float("inf")), x)
+            fuse(x, torch.full((1, 1, 4, 4), float("inf")), m)
+        with pytest.raises(ValueError, match=r"mask has values outside \[0, 1\]"):
+            fuse(x, x, torch.full((1, 1, 4, 4), 1.5))
+        with pytest.raises(TypeError, match="nu must be a floating-point tensor"):
+            fuse(torch.zeros(1, 1, 4, 4, dtype=torch.uint8), x, m)

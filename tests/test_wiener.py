@@ -11,7 +11,7 @@ import scipy.fft
 import scipy.linalg
 import torch
 
-from illuminv_torch import WienerReflectance, wiener_decompose
+from illuminv_torch import WienerReflectance, log_image, wiener_decompose
 
 METHODS = ["tridiagonal", "spectral"]
 
@@ -262,3 +262,35 @@ class TestWienerReflectance:
         img = torch.rand(1, 3, 9, 9, dtype=torch.float64)
         a = WienerReflectance()(img)
         assert torch.equal(a, wiener_decompose(img, method="tridiagonal").nu)
+
+
+class TestLogImage:
+    def test_matches_closed_form(self):
+        img = torch.rand(2, 3, 5, 6, dtype=torch.float64)
+        grey = 0.299 * img[:, 0:1] + 0.587 * img[:, 1:2] + 0.114 * img[:, 2:3]
+        assert torch.allclose(log_image(img), torch.log(grey + 1 / 255), atol=1e-12)
+
+    def test_errors(self):
+        with pytest.raises(TypeError, match="image must be a torch.Tensor, got list"):
+            log_image([0.5])
+        with pytest.raises(ValueError, match="image must have 1 or 3 channels, got 4"):
+            log_image(torch.rand(1, 4, 3, 3))
+        with pytest.raises(TypeError, match="image must be a floating-point tensor"):
+            log_image(torch.zeros(1, 3, 3, 3, dtype=torch.uint8))
+        with pytest.raises(ValueError, match="image contains non-finite values"):
+            log_image(torch.full((1, 3, 3, 3), float("nan")))
+        with pytest.raises(ValueError, match="eps must be finite and > 0"):
+            log_image(torch.rand(1, 3, 3, 3), eps=-1.0)
+
+
+@pytest.mark.parametrize("hw", [(480, 640), (1080, 1920), (479, 641)])
+def test_blocked_path_at_camera_sizes_against_scipy(hw):
+    # The cached banded path cuts each axis into blocks; check it where the blocks are many.
+    img = torch.rand(1, 1, *hw, dtype=torch.float64)
+    out = wiener_decompose(img, method="tridiagonal")
+    mu_x, mu_y = _scipy_mu(out.f[0, 0].numpy(), 0.5)
+    assert _rel_err(out.mu_x[0, 0], mu_x) <= 1e-10
+    assert _rel_err(out.mu_y[0, 0], mu_y) <= 1e-10
+    out32 = wiener_decompose(img.float(), method="tridiagonal")
+    assert _rel_err(out32.mu_x[0, 0], mu_x) <= 1e-5
+    assert _rel_err(out32.mu_y[0, 0], mu_y) <= 1e-5

@@ -173,9 +173,15 @@ def _subsample(image: torch.Tensor, max_pixels: int | None) -> torch.Tensor:
 def _chroma_points(
     x: torch.Tensor, kind: str, eps: float, dark: float, saturated: float
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(chi (B, 2, N), mask weight (B, N))`` of an already checked and subsampled batch."""
+    """``(chi (B, 2, N), mask weight (B, N))`` of an already checked and subsampled batch.
+
+    With the value checks off, a NaN pixel is masked out and its chromaticity zeroed here, so that it cannot
+    reach the histogram indices (an out-of-bounds scatter: a crash on CPU, a device assert on CUDA).
+    """
     chi = _log_chromaticity(x, kind, eps).flatten(2)
-    w = _chromaticity_mask(x, dark, saturated).flatten(1).to(x.dtype)
+    finite = torch.isfinite(chi).all(dim=1)
+    w = (_chromaticity_mask(x, dark, saturated).flatten(1) & finite).to(x.dtype)
+    chi = torch.where(finite.unsqueeze(1), chi, torch.zeros_like(chi))
     return chi, w
 
 
@@ -222,6 +228,15 @@ def _angle_grid(angles: torch.Tensor | float, batch: int, like: torch.Tensor) ->
     return a
 
 
+def _bin_index(floor: torch.Tensor, k: int) -> torch.Tensor:
+    """Lower bin ``(long)`` of a linear vote into ``k`` bins, kept inside ``[0, k - 2]``.
+
+    A no-op for finite angles (the projections always fall inside); with the value checks off, a NaN or Inf
+    angle would otherwise give an index of ``-2**63`` (an out-of-bounds scatter, a device assert on CUDA).
+    """
+    return torch.nan_to_num(floor, nan=0.0, posinf=0.0, neginf=0.0).clamp(0, k - 2).long()
+
+
 def _project(mass: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
     """Radon transform of the 2-D histograms: ``(B, G, G)`` masses, ``(A,)``/``(B, A)`` degrees -> ``(B, A, K)``.
 
@@ -236,7 +251,7 @@ def _project(mass: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
     q = (c.view(g, 1) * torch.cos(theta) + c.view(1, g) * torch.sin(theta)).flatten(-2) + half  # (..., A, G^2)
     i0 = q.detach().floor()
     f = q - i0
-    i0 = i0.long()
+    i0 = _bin_index(i0, k)
     a = grid.shape[-1]
     m = mass.reshape(b, 1, g * g)
     if i0.ndim == 2:
@@ -246,6 +261,16 @@ def _project(mass: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
     out = torch.zeros(b, a, k, dtype=mass.dtype, device=mass.device)
     out = out.scatter_add(2, i0, src_lo).scatter_add(2, i0 + 1, src_hi)
     return out
+
+
+def _safe_total(total: torch.Tensor) -> torch.Tensor:
+    """``total`` with its zeros replaced by 1, as a divisor.
+
+    An empty histogram (no chromatic pixel: a black, white or night frame) then normalises to zeros with a
+    finite gradient; clamping at ``finfo.tiny`` instead gives a ``1 / tiny`` gradient that overflows to Inf
+    (and NaN once multiplied by the zero weights behind it).
+    """
+    return torch.where(total > 0, total, torch.ones_like(total))
 
 
 def _xlogx(p: torch.Tensor) -> torch.Tensor:
@@ -258,7 +283,7 @@ def _finlayson(mass: torch.Tensor, grid: torch.Tensor, proj: torch.Tensor, count
     b, g = mass.shape[0], mass.shape[1]
     k = proj.shape[-1]
     half = (k - 1) // 2
-    total = proj.sum(dim=-1, keepdim=True).clamp_min(torch.finfo(mass.dtype).tiny)
+    total = _safe_total(proj.sum(dim=-1, keepdim=True))
     cdf = (proj / total).cumsum(dim=-1).detach().contiguous()
     probs = (
         torch.tensor([0.05, 0.95], dtype=mass.dtype, device=mass.device).expand(*cdf.shape[:-1], 2).contiguous()
@@ -270,7 +295,7 @@ def _finlayson(mass: torch.Tensor, grid: torch.Tensor, proj: torch.Tensor, count
     p = (c.view(g, 1) * torch.cos(theta) + c.view(1, g) * torch.sin(theta)).flatten(-2)  # (..., A, G^2)
     p = p.expand(b, grid.shape[-1], g * g) if p.ndim == 2 else p
     m = mass.reshape(b, 1, g * g) * ((p >= lo) & (p <= hi))
-    n = m.sum(dim=-1, keepdim=True).clamp_min(torch.finfo(mass.dtype).tiny)
+    n = _safe_total(m.sum(dim=-1, keepdim=True))
     mean = (m * p).sum(dim=-1, keepdim=True) / n
     sigma = torch.sqrt(((p - mean) ** 2 * m).sum(dim=-1, keepdim=True) / n + 1e-12)
     n_pixels = (0.9 * count).clamp_min(1.0).view(b, 1, 1)
@@ -283,7 +308,7 @@ def _finlayson(mass: torch.Tensor, grid: torch.Tensor, proj: torch.Tensor, count
     src_hi = m * f
     hist = torch.zeros(b, grid.shape[-1], n_bins, dtype=mass.dtype, device=mass.device)
     hist = hist.scatter_add(2, i0, m - src_hi).scatter_add(2, i0 + 1, src_hi)
-    prob = hist / hist.sum(dim=-1, keepdim=True).clamp_min(torch.finfo(mass.dtype).tiny)
+    prob = hist / _safe_total(hist.sum(dim=-1, keepdim=True))
     return -_xlogx(prob).sum(dim=-1)
 
 
@@ -321,7 +346,7 @@ def entropy_from_histogram(
 
 def _fixed_entropy(proj: torch.Tensor, hist: ChromaHistogram) -> torch.Tensor:
     """``-sum p log p + log(cell)`` of ``(B, A, K)`` projected histograms with 1-D bins as wide as the cells."""
-    prob = proj / proj.sum(dim=-1, keepdim=True).clamp_min(torch.finfo(proj.dtype).tiny)
+    prob = proj / _safe_total(proj.sum(dim=-1, keepdim=True))
     cell = 2.0 * hist.half_width / hist.mass.shape[1]
     return -_xlogx(prob).sum(dim=-1) + cell.log().unsqueeze(1)
 
@@ -451,10 +476,10 @@ def _pixel_entropy(
     q = torch.baddbmm(torch.full_like(direction[..., :1], float(half)), direction, dev)  # (B, A, N) in [1, 2 half]
     i0 = q.detach().floor()
     f = q - i0
-    i0 = i0.long()
+    i0 = _bin_index(i0, k)
     src_hi = w * f
     out = torch.zeros(b, grid.shape[-1], k, dtype=chi.dtype, device=chi.device)
     out = out.scatter_add(2, i0, w - src_hi).scatter_add(2, i0 + 1, src_hi)
-    prob = out / out.sum(dim=-1, keepdim=True).clamp_min(torch.finfo(chi.dtype).tiny)
+    prob = out / _safe_total(out.sum(dim=-1, keepdim=True))
     cell = 2.0 * half_width / bins
     return -_xlogx(prob).sum(dim=-1) + cell.log().unsqueeze(1)

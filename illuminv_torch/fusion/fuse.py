@@ -7,7 +7,8 @@ The paper is silent on the scales of :math:`\nu` (a log reflectance, zero mean b
 0.1-1) and :math:`I'` (a projected log-chromaticity with an arbitrary offset set by the surfaces and the
 camera). Mixed as they are, the offset of :math:`I'` would dominate wherever :math:`M` is large and the fused
 image would mostly show the mask. So each is standardised per image first (zero mean, unit standard deviation
-over the image, :math:`\sigma` floored at 1e-6 so a constant image gives 0 with finite gradients), which makes
+over the image, :math:`\sigma` floored at 0.01 so that a flat image gives about 0 with gradients bounded by 100
+— a smaller floor lets the gradient of a nearly flat image reach 1e6, past float16's range), which makes
 the two terms commensurate and the result independent of the arbitrary offset of :math:`I'`. Optional weights
 :math:`w_\nu, w_{I'}` scale the two terms (learnable in :class:`~illuminv_torch.IlluminationInvariant`).
 
@@ -19,15 +20,15 @@ from __future__ import annotations
 
 import torch
 
-from .._checks import check_finite
+from .._checks import check_image
 
 __all__ = ["fuse", "standardize"]
 
-_STD_FLOOR = 1e-6
+_STD_FLOOR = 1e-2
 
 
 def standardize(x: torch.Tensor) -> torch.Tensor:
-    """Per-image zero mean and unit standard deviation of a :math:`(B, 1, H, W)` tensor (floor 1e-6)."""
+    """Per-image zero mean and unit standard deviation of a :math:`(B, 1, H, W)` tensor (std floor 0.01)."""
     mean = x.mean(dim=(-3, -2, -1), keepdim=True)
     centred = x - mean
     var = centred.square().mean(dim=(-3, -2, -1), keepdim=True)
@@ -65,12 +66,9 @@ def fuse(
         >>> fuse(nu, sf, m).shape
         torch.Size([2, 1, 8, 8])
     """
-    for name, t in (("nu", nu), ("shadow_free", shadow_free), ("mask", mask)):
-        if not isinstance(t, torch.Tensor):
-            raise TypeError(f"{name} must be a torch.Tensor, got {type(t).__name__}")
-        if t.ndim != 4 or t.shape[1] != 1:
-            raise ValueError(f"{name} must have shape (B, 1, H, W), got {tuple(t.shape)}")
-        check_finite(t, name)
+    check_image(nu, "nu", channels=(1,), value_range=None)
+    check_image(shadow_free, "shadow_free", channels=(1,), value_range=None)
+    check_image(mask, "mask", channels=(1,))
     if not (nu.shape == shadow_free.shape == mask.shape):
         raise ValueError(
             f"nu, shadow_free and mask must have the same shape, got {tuple(nu.shape)}, "

@@ -8,16 +8,17 @@ every row (:math:`\mu_x`) and every column (:math:`\mu_y`) by eq. 7, and the two
 
 from __future__ import annotations
 
+import functools
 from typing import Literal, NamedTuple
 
 import kornia
 import torch
 from torch import nn
 
-from .._checks import check_image, compute_dtype
-from .._color import to_grey
+from .._checks import check_image, checks_enabled, compute_dtype
+from .._color import GREY_WEIGHTS, to_grey
 from .spectral_path import solve_axis_spectral
-from .tridiagonal_path import solve_axis_tridiagonal
+from .tridiagonal_path import decompose_blocked, solve_axis_tridiagonal
 
 __all__ = ["WienerResult", "log_image", "wiener_decompose", "WienerReflectance"]
 
@@ -53,11 +54,62 @@ def log_image(image: torch.Tensor, eps: float = 1.0 / 255.0, linearize: bool = F
 
     Returns:
         :math:`f`, shape :math:`(B, 1, H, W)`, in the compute dtype (float32 for half inputs).
+
+    Raises:
+        TypeError, ValueError: see :func:`~illuminv_torch._checks.check_image`; ``eps`` not finite and > 0.
     """
+    check_image(image, "image", channels=(1, 3))
+    _check_eps(eps)
+    return _log_image(image, eps, linearize)
+
+
+def _check_eps(eps: float) -> None:
+    if not (isinstance(eps, (int, float)) and 0 < eps < float("inf")):
+        raise ValueError(f"eps must be finite and > 0, got {eps!r}")
+
+
+def _log_image(image: torch.Tensor, eps: float, linearize: bool) -> torch.Tensor:
+    """:func:`log_image` without the input checks (the caller has made them)."""
     x = image.to(compute_dtype(image.dtype))
     if linearize:
         x = kornia.color.rgb_to_linear_rgb(x) if x.shape[1] == 3 else _srgb_to_linear(x)
-    return torch.log(to_grey(x) + eps)
+    if x.shape[1] == 3 and x.is_contiguous():
+        grey = _GreyOffset.apply(x, eps)
+    else:
+        grey = to_grey(x) + eps
+    if torch.is_grad_enabled() and grey.requires_grad:
+        return torch.log(grey)
+    return grey.log_()  # no graph: the log in place, no second buffer
+
+
+@functools.lru_cache(maxsize=16)
+def _grey_weights(dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """:data:`GREY_WEIGHTS` as a tensor, cached: building it per call would be a host-to-device copy (a sync)."""
+    return torch.tensor(GREY_WEIGHTS, dtype=dtype, device=device)
+
+
+class _GreyOffset(torch.autograd.Function):
+    """``eps + grey(x)`` for a contiguous ``(B, 3, H, W)`` batch, with :data:`GREY_WEIGHTS`.
+
+    Speed: forward is ONE batched GEMM, ``eps + (w_R, w_G, w_B) @ x.view(B, 3, H*W)``, which reads the three
+    planes once and writes one, instead of the five elementwise passes with three temporaries of
+    :func:`to_grey` (~2.4x faster on the CPU for (8, 3, 480, 640); same weights, only the rounding order
+    differs). The map is affine, so the backward is one broadcast product ``g * w`` -- autograd's own backward
+    of the GEMM would be an outer-product ``bmm``, several times slower -- and being a plain differentiable
+    operation on ``g`` it supports double backward.
+    """
+
+    @staticmethod
+    def forward(ctx, x, eps):  # type: ignore[override]
+        b, _, h, w = x.shape
+        weights = _grey_weights(x.dtype, x.device)
+        ctx.weights = weights
+        offset = torch.full((1, 1, 1), eps, dtype=x.dtype, device=x.device)
+        return torch.baddbmm(offset, weights.view(1, 1, 3).expand(b, 1, 3), x.view(b, 3, h * w)).view(b, 1, h, w)
+
+    @staticmethod
+    def backward(ctx, grad):  # type: ignore[override]
+        return grad * ctx.weights.view(1, 3, 1, 1), None
 
 
 def _srgb_to_linear(x: torch.Tensor) -> torch.Tensor:
@@ -71,7 +123,7 @@ def _check_parameter(value: float | torch.Tensor, name: str, batch: int) -> None
             raise ValueError(f"{name} must be a float, a 0-d tensor or a ({batch},) tensor, got {tuple(value.shape)}")
         if not value.dtype.is_floating_point:
             raise TypeError(f"{name} must be a floating-point tensor, got {value.dtype}")
-        if torch.compiler.is_compiling():
+        if not checks_enabled():  # reading the values is a host sync on CUDA (off with set_checks(False))
             return
         bad = ~torch.isfinite(value) | (value <= 0)
         if bool(bad.any()):
@@ -88,8 +140,10 @@ def _resolve_method(method: str, gamma: float | torch.Tensor, device: torch.devi
         raise ValueError("method='tridiagonal' solves eq. 7, which is gamma = 2; use method='spectral' for gamma != 2")
     if method != "auto":
         return method
-    # Measured (benchmarks/bench_wiener.py): on the CPU the cached banded sweep beats the FFT path by ~3-5x;
-    # on CUDA each sweep step is a kernel launch, so the FFT path wins; torch.compile traces FFTs, not loops.
+    # Measured (benchmarks/run.py): on the CPU the tridiagonal path (blocked GEMMs for a float lambda, see
+    # tridiagonal_path) beats the FFT path; on CUDA the sweep fallback and the per-image-lambda solver are one
+    # kernel launch per step, so the FFT path is kept there (benchmarks/cuda_check.py compares both on a GPU);
+    # torch.compile traces FFTs, not loops.
     if gamma_is_two and device.type == "cpu" and not torch.compiler.is_compiling():
         return "tridiagonal"
     return "spectral"
@@ -144,17 +198,22 @@ def wiener_decompose(
     check_image(image, "image", channels=(1, 3))
     _check_parameter(lam, "lam", image.shape[0])
     _check_parameter(gamma, "gamma", image.shape[0])
-    if not (isinstance(eps, (int, float)) and 0 < eps < float("inf")):
-        raise ValueError(f"eps must be finite and > 0, got {eps!r}")
+    _check_eps(eps)
     solver = _resolve_method(method, gamma, image.device)
-    f = log_image(image, eps=eps, linearize=linearize)
-    if solver == "tridiagonal":
-        mu_x = solve_axis_tridiagonal(f, lam, dim=-1)
-        mu_y = solve_axis_tridiagonal(f, lam, dim=-2)
+    f = _log_image(image, eps, linearize)
+    fused = decompose_blocked(f, lam) if solver == "tridiagonal" and not isinstance(lam, torch.Tensor) else None
+    if fused is not None:
+        mu_x, mu_y, nu = fused  # exact blocked GEMMs + fused nu, see tridiagonal_path
     else:
-        mu_x = solve_axis_spectral(f, lam, gamma, dim=-1)
-        mu_y = solve_axis_spectral(f, lam, gamma, dim=-2)
-    nu = 2.0 * f - mu_x - mu_y
+        if solver == "tridiagonal":
+            mu_x = solve_axis_tridiagonal(f, lam, dim=-1)
+            mu_y = solve_axis_tridiagonal(f, lam, dim=-2)
+        else:
+            mu_x = solve_axis_spectral(f, lam, gamma, dim=-1)
+            mu_y = solve_axis_spectral(f, lam, gamma, dim=-2)
+        # Speed: nu = 2f - (mu_x + mu_y) in two passes instead of three: lerp(t, f, 2) = t + 2 (f - t) = 2f - t,
+        # in place on the sum (its backward needs no saved tensor, so the in-place op is autograd-safe).
+        nu = torch.add(mu_x, mu_y).lerp_(f, 2.0)
     out_dtype = image.dtype
     if out_dtype != f.dtype:
         return WienerResult(*(t.to(out_dtype) for t in (f, mu_x, mu_y, nu)))

@@ -1,0 +1,593 @@
+#!/usr/bin/env python
+"""Benchmark suite for illuminv_torch (never part of the test suite, never gating CI).
+
+One command::
+
+    python benchmarks/run.py --quick      # the acceptance configuration (+ the scaling points it needs), ~2 min
+    python benchmarks/run.py              # the full grid: 3 sizes x 3 batches x 1-2 threads x float32/64, < 15 min
+
+Times forward (under ``torch.no_grad``, i.e. inference) and forward + backward (a fixed random cotangent
+back-propagated with ``torch.autograd.grad`` to the input and the stage's other leaves) of every stage in
+:mod:`stages` (Wiener solve, chromaticity, angle search, tracking, fusion, the whole layer) and of the
+elementwise floor ``x * 1.0001`` on the same input; a NumPy/SciPy/OpenCV implementation of the same method
+(:mod:`baseline_numpy`, one image at a time) is timed on the first image of each size/dtype. Every figure is
+reported as a ratio to the floor (same configuration) and as a speed-up over the NumPy baseline per image.
+
+Timing: one warm-up call, then repeated calls until ``--repeats`` runs and ``--min-time`` seconds are done (or
+``--max-time`` seconds have passed); the **minimum** is reported (the machine is shared; min-of-N is the
+least noisy statistic of a CPU-bound kernel), the median is in the JSON.
+
+Peak memory: ``tracemalloc`` does not see torch's allocations, and the process-lifetime ``ru_maxrss`` cannot be
+reset, so memory is measured in a separate worker process started with ``MALLOC_MMAP_THRESHOLD_=65536`` (every
+allocation of 64 KiB or more, i.e. every tensor that matters, is its own ``mmap`` and is returned to the OS on
+free, so RSS follows the live tensor bytes) and, per measurement, after a warm-up call, ``malloc_trim(0)`` and
+writing ``5`` to ``/proc/self/clear_refs`` (which resets the peak RSS ``VmHWM`` to the current RSS): the peak
+extra memory is ``VmHWM`` after the call minus ``VmRSS`` before it, with the input already allocated, so the
+outputs count as extra. It is reported in MB and as a multiple of the input tensor's bytes.
+
+Results: a markdown report on stdout and a JSON file in ``benchmarks/results/`` (git-ignored).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import datetime as _dt
+import gc
+import json
+import math
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+HERE = Path(__file__).resolve().parent
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
+
+import baseline_numpy  # noqa: E402
+import stages as stage_defs  # noqa: E402
+
+SIZES = [(240, 320), (480, 640), (1080, 1920)]
+BATCHES = [1, 8, 32]
+THREADS = [1, 2]
+DTYPES = {"float32": torch.float32, "float64": torch.float64}
+ACCEPT = {"h": 480, "w": 640, "b": 8, "threads": 2, "dtype": "float32"}
+
+
+# --------------------------------------------------------------------------------------------- helpers
+def machine_info() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import cv2
+    import scipy
+
+    return {
+        "cpu": cpu,
+        "logical_cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "opencv": cv2.__version__,
+        "platform": platform.platform(),
+        "torch_parallel": torch.__config__.parallel_info().splitlines()[:4],
+        "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def make_input(b: int, h: int, w: int, dtype: torch.dtype, seed: int = 0) -> torch.Tensor:
+    """A deterministic natural-ish RGB batch: smooth coloured regions plus 20 % texture, in [0, 1]."""
+    g = torch.Generator().manual_seed(seed)
+    low = torch.rand(b, 3, max(h // 40, 2), max(w // 40, 2), generator=g)
+    x = F.interpolate(low, size=(h, w), mode="bilinear", align_corners=False)
+    x.mul_(0.8).add_(torch.rand(b, 3, h, w, generator=g), alpha=0.2)
+    return x.clamp_(0.0, 1.0).to(dtype)
+
+
+def time_call(fn, repeats: int, min_time: float, max_time: float, warmup: bool = True) -> list[float]:
+    """Wall-clock seconds of repeated calls (after one warm-up call).
+
+    A call whose warm-up alone takes more than ``2 * max_time`` is timed once more and not repeated (the full
+    grid's largest configurations); everything else runs ``repeats`` times and at least ``min_time`` seconds.
+    """
+    t0 = time.perf_counter()
+    fn()
+    first = time.perf_counter() - t0
+    if first > 2 * max_time:
+        if not warmup:  # nothing to warm up (the NumPy baseline): the first call is the measurement
+            return [first]
+        t0 = time.perf_counter()
+        fn()
+        return [time.perf_counter() - t0]
+    times: list[float] = []
+    start = time.perf_counter()
+    while True:
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+        spent = time.perf_counter() - start
+        if (len(times) >= repeats and spent >= min_time) or spent >= max_time:
+            return times
+
+
+def summary(times: list[float]) -> dict:
+    return {"min_ms": min(times) * 1e3, "median_ms": statistics.median(times) * 1e3, "n": len(times)}
+
+
+def fwd_callable(maker, x):
+    fn = maker(x)
+
+    def run():
+        with torch.no_grad():
+            return fn()
+
+    return run
+
+
+def fb_callable(maker, x):
+    """forward + backward of a fixed cotangent to the input (and the stage's extra leaves), no accumulation."""
+    xg = x.detach().clone().requires_grad_(True)
+    fn = maker(xg)
+    leaves = [xg] + list(getattr(fn, "leaves", []))
+    out = stage_defs.first_tensor(fn())
+    if not out.requires_grad:
+        raise NotImplementedError("output does not depend differentiably on the input")
+    cot = torch.randn(out.shape, generator=torch.Generator().manual_seed(2), dtype=out.dtype).to(out.device)
+
+    def run():
+        out = stage_defs.first_tensor(fn())
+        return torch.autograd.grad(out, leaves, cot, allow_unused=True)
+
+    return run
+
+
+# --------------------------------------------------------------------------------------------- memory
+_LIBC = None
+
+
+def _libc():
+    global _LIBC
+    if _LIBC is None:
+        _LIBC = ctypes.CDLL("libc.so.6")
+    return _LIBC
+
+
+def _status_kb(field: str) -> int:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith(field + ":"):
+            return int(line.split()[1])
+    raise KeyError(field)
+
+
+def peak_extra_bytes(fn) -> int:
+    gc.collect()
+    _libc().malloc_trim(0)
+    Path("/proc/self/clear_refs").write_text("5")  # reset VmHWM to the current RSS
+    base = _status_kb("VmRSS")
+    out = fn()
+    peak = _status_kb("VmHWM")
+    del out
+    return (peak - base) * 1024
+
+
+def memory_worker(spec: dict) -> dict:
+    """Runs in a child process with MALLOC_MMAP_THRESHOLD_ set; returns {key: {stage: {fwd, fb}}}."""
+    import illuminv_torch as il
+
+    il.set_checks(spec["checks"])
+    torch.set_num_threads(spec["threads"])
+    results: dict = {}
+    for cfg in spec["configs"]:
+        x = make_input(cfg["b"], cfg["h"], cfg["w"], DTYPES[cfg["dtype"]])
+        res = results.setdefault(cfg["key"], {})
+        for name in cfg["stages"]:
+            maker = stage_defs.STAGES[name][0]
+            entry = res.setdefault(name, {})
+            try:
+                run = fwd_callable(maker, x)
+                run()  # warm-up: caches, lazy imports
+                entry["fwd"] = peak_extra_bytes(run)
+            except Exception as err:  # noqa: BLE001 - report, keep going
+                entry["fwd_error"] = f"{type(err).__name__}: {err}"
+            if cfg.get("fb"):
+                try:
+                    run = fb_callable(maker, x)
+                    run()
+                    entry["fb"] = peak_extra_bytes(run)
+                except Exception as err:  # noqa: BLE001
+                    entry["fb_error"] = f"{type(err).__name__}: {err}"
+            gc.collect()
+        del x
+    return results
+
+
+def measure_memory(configs: list[dict], checks: bool, threads: int) -> dict:
+    env = dict(os.environ, MALLOC_MMAP_THRESHOLD_="65536")
+    spec = json.dumps({"configs": configs, "checks": checks, "threads": threads})
+    proc = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), "--memory-worker", spec],
+        env=env, capture_output=True, text=True, check=False,
+    )
+    if proc.returncode != 0:
+        print(f"[memory worker failed: {proc.stderr.strip().splitlines()[-1:]}]", file=sys.stderr)
+        return {}
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+# --------------------------------------------------------------------------------------------- baseline
+def baseline_times(x0: np.ndarray, budget: dict) -> dict:
+    """Per-image seconds of the NumPy baseline's stages on one (3, H, W) image."""
+    bl = baseline_numpy
+    out = {}
+    nu = bl.wiener(x0)["nu"]
+    heavy = dict(budget, repeats=max(1, budget["repeats"] // 3), warmup=False)
+    out["wiener"] = summary(time_call(lambda: bl.wiener(x0), **budget))
+    out["chromaticity"] = summary(time_call(lambda: bl.chromaticity(x0), **budget))
+    i_prime, _ = bl.invariant(x0)
+    out["angle"] = summary(time_call(lambda: bl.invariant(x0), **heavy))
+    out["fusion"] = summary(time_call(lambda: bl.fusion(x0, nu, i_prime), **heavy))
+    # the whole pipeline is exactly these three calls in sequence (baseline_numpy.pipeline): their sum
+    out["layer"] = {k: out["wiener"][k] + out["angle"][k] + out["fusion"][k] for k in ("min_ms", "median_ms")}
+    out["layer"]["n"] = 0
+    return out
+
+
+def check_baseline(x: torch.Tensor) -> dict:
+    """The baseline computes the same nu (and angle) as the library, on the first image."""
+    import illuminv_torch as il
+
+    x0 = x[0].numpy()
+    ref = baseline_numpy.wiener(x0.astype(np.float64))
+    lib = il.wiener_decompose(x[:1].double())
+    lib_same_dtype = il.wiener_decompose(x[:1]).nu[0, 0].numpy()
+    out = {
+        "nu_max_abs_diff_float64": float(np.abs(lib.nu[0, 0].numpy() - ref["nu"]).max()),
+        "nu_max_abs_diff_" + str(x.dtype).replace("torch.", ""): float(
+            np.abs(lib_same_dtype - baseline_numpy.wiener(x0)["nu"]).max()
+        ),
+        "nu_max_abs": float(np.abs(ref["nu"]).max()),
+    }
+    invariant_angle = stage_defs._optional("illuminv_torch.angle.search", "invariant_angle")
+    _, theta = baseline_numpy.invariant(x0.astype(np.float64))
+    out["angle_baseline_deg"] = theta
+    if invariant_angle is not None:
+        try:
+            est = invariant_angle(x[:1].double())
+            out["angle_library_deg"] = float((est if isinstance(est, torch.Tensor) else est.angle)[0])
+        except Exception as err:  # noqa: BLE001
+            out["angle_library_error"] = str(err)
+    return out
+
+
+# --------------------------------------------------------------------------------------------- driver
+def config_key(c: dict) -> str:
+    return f"{c['h']}x{c['w']}-b{c['b']}-t{c['threads']}-{c['dtype']}"
+
+
+def plan(args) -> list[dict]:
+    all_stages = list(stage_defs.STAGES)
+    if args.stages:
+        all_stages = [s for s in all_stages if s in args.stages.split(",") or s == "floor"]
+    configs = []
+    if args.quick:
+        a = dict(ACCEPT)
+        configs.append(dict(a, stages=all_stages, fb=True, memory=True, role="acceptance"))
+        scal = [s for s in ("floor", "wiener", "layer") if s in all_stages]
+        for h, w in SIZES:
+            if (h, w) != (a["h"], a["w"]):
+                configs.append(dict(a, h=h, w=w, stages=scal, fb=False, memory=False, role="scaling"))
+        for b in BATCHES:
+            if b != a["b"]:
+                configs.append(dict(a, b=b, stages=scal, fb=False, memory=False, role="scaling"))
+    else:
+        for dname in DTYPES:
+            for h, w in SIZES:
+                for b in BATCHES:
+                    for t in THREADS:
+                        # peak memory does not depend on the thread count: measured once, at 2 threads, float32
+                        c = dict(h=h, w=w, b=b, threads=t, dtype=dname, stages=all_stages, fb=True,
+                                 memory=(t == 2 and dname == "float32"), role="grid")
+                        configs.append(c)
+    for c in configs:
+        c["key"] = config_key(c)
+        bytes_ = c["b"] * 3 * c["h"] * c["w"] * DTYPES[c["dtype"]].itemsize
+        c["input_bytes"] = bytes_
+        c["skip"] = bytes_ > args.max_input_mb * 2**20
+    return configs
+
+
+def run_timing(configs: list[dict], args) -> dict:
+    import illuminv_torch as il
+
+    il.set_checks(args.checks == "on")
+    budget = {"repeats": args.repeats, "min_time": args.min_time, "max_time": args.max_time}
+    results: dict = {}
+    inputs: dict = {}
+    for c in configs:
+        if c["skip"]:
+            results[c["key"]] = {"skipped": f"input {c['input_bytes'] / 2**20:.0f} MB > --max-input-mb"}
+            continue
+        ikey = (c["b"], c["h"], c["w"], c["dtype"])
+        if ikey not in inputs:
+            inputs.clear()
+            gc.collect()
+            inputs[ikey] = make_input(c["b"], c["h"], c["w"], DTYPES[c["dtype"]])
+        x = inputs[ikey]
+        torch.set_num_threads(c["threads"])
+        res = results.setdefault(c["key"], {})
+        t_cfg = time.perf_counter()
+        for name in c["stages"]:
+            maker = stage_defs.STAGES[name][0]
+            entry = res.setdefault(name, {})
+            try:
+                entry["fwd"] = summary(time_call(fwd_callable(maker, x), **budget))
+            except NotImplementedError as err:
+                entry["missing"] = str(err)
+                continue
+            except Exception as err:  # noqa: BLE001 - a broken stage must not stop the run
+                entry["error"] = f"{type(err).__name__}: {err}"
+                continue
+            if c["fb"] and name != "floor":
+                try:
+                    entry["fb"] = summary(time_call(fb_callable(maker, x), **budget))
+                except NotImplementedError as err:
+                    entry["fb_missing"] = str(err)
+                except Exception as err:  # noqa: BLE001
+                    entry["fb_error"] = f"{type(err).__name__}: {err}"
+        print(f"  [{c['key']}: {time.perf_counter() - t_cfg:.1f} s]", file=sys.stderr, flush=True)
+    return results
+
+
+def run_baselines(configs: list[dict], args) -> dict:
+    budget = {"repeats": args.repeats, "min_time": args.min_time, "max_time": args.max_time}
+    out = {}
+    for c in configs:
+        key = f"{c['h']}x{c['w']}-{c['dtype']}"
+        if key in out or c["skip"]:
+            continue
+        x = make_input(1, c["h"], c["w"], DTYPES[c["dtype"]])
+        t0 = time.perf_counter()
+        out[key] = {"times": baseline_times(x[0].numpy(), budget)}
+        if c["dtype"] == "float32" and (c["h"], c["w"]) == (ACCEPT["h"], ACCEPT["w"]):
+            out[key]["check"] = check_baseline(x)
+        print(f"  [baseline {key}: {time.perf_counter() - t0:.1f} s]", file=sys.stderr, flush=True)
+    return out
+
+
+# --------------------------------------------------------------------------------------------- report
+def _fmt(v, spec=".2f", none="–"):
+    return none if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
+
+
+def build_rows(configs, timing, memory, baselines) -> list[dict]:
+    rows = []
+    for c in configs:
+        res = timing.get(c["key"], {})
+        floor = res.get("floor", {}).get("fwd", {}).get("min_ms")
+        bl = baselines.get(f"{c['h']}x{c['w']}-{c['dtype']}", {}).get("times", {})
+        for name in c["stages"]:
+            e = res.get(name, {})
+            fwd = e.get("fwd", {}).get("min_ms")
+            fb = e.get("fb", {}).get("min_ms")
+            bl_name = stage_defs.STAGES[name][1]
+            bl_ms = bl.get(bl_name, {}).get("min_ms") if bl_name else None
+            mem = memory.get(c["key"], {}).get(name, {})
+            rows.append({
+                "stage": name, "key": c["key"], "h": c["h"], "w": c["w"], "b": c["b"],
+                "threads": c["threads"], "dtype": c["dtype"], "role": c["role"],
+                "fwd_ms": fwd, "fwd_ms_per_image": fwd / c["b"] if fwd else None,
+                "x_floor": fwd / floor if fwd and floor else None,
+                "speedup_vs_numpy": bl_ms / (fwd / c["b"]) if fwd and bl_ms else None,
+                "numpy_ms_per_image": bl_ms,
+                "fb_ms": fb, "fb_over_fwd": fb / fwd if fb and fwd else None,
+                "peak_fwd_mb": mem["fwd"] / 2**20 if "fwd" in mem else None,
+                "peak_fwd_x_input": mem["fwd"] / c["input_bytes"] if "fwd" in mem else None,
+                "peak_fb_mb": mem["fb"] / 2**20 if "fb" in mem else None,
+                "note": e.get("missing") or e.get("error") or res.get("skipped") or e.get("fb_error") or "",
+            })
+    return rows
+
+
+def print_table(rows: list[dict]) -> None:
+    print("| stage | H×W | B | thr | dtype | fwd ms | ms/img | ×floor | ×faster than NumPy | fwd+bwd ms | fb/fwd "
+          "| peak fwd MB | peak/input | note |")
+    print("|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    for r in rows:
+        print(f"| {r['stage']} | {r['h']}×{r['w']} | {r['b']} | {r['threads']} | {r['dtype']} | "
+              f"{_fmt(r['fwd_ms'])} | {_fmt(r['fwd_ms_per_image'])} | {_fmt(r['x_floor'], '.1f')} | "
+              f"{_fmt(r['speedup_vs_numpy'], '.1f')} | {_fmt(r['fb_ms'])} | {_fmt(r['fb_over_fwd'])} | "
+              f"{_fmt(r['peak_fwd_mb'], '.0f')} | {_fmt(r['peak_fwd_x_input'], '.2f')} | {r['note'][:60]} |")
+
+
+def _fit_exponent(xs, ys) -> float | None:
+    pts = [(math.log(a), math.log(b)) for a, b in zip(xs, ys) if a and b]
+    if len(pts) < 2:
+        return None
+    mx = sum(p[0] for p in pts) / len(pts)
+    my = sum(p[1] for p in pts) / len(pts)
+    sxx = sum((p[0] - mx) ** 2 for p in pts)
+    return sum((p[0] - mx) * (p[1] - my) for p in pts) / sxx if sxx else None
+
+
+def scaling(rows: list[dict], dtype="float32", threads=2) -> dict:
+    out = {}
+    for stage in ("floor", "wiener", "layer"):
+        by_size = {(r["h"], r["w"]): r["fwd_ms"] for r in rows
+                   if r["stage"] == stage and r["b"] == 8 and r["dtype"] == dtype and r["threads"] == threads}
+        by_batch = {r["b"]: r["fwd_ms"] for r in rows if r["stage"] == stage and (r["h"], r["w"]) == (480, 640)
+                    and r["dtype"] == dtype and r["threads"] == threads}
+        sizes = [s for s in SIZES if by_size.get(s)]
+        batches = [b for b in BATCHES if by_batch.get(b)]
+        out[stage] = {
+            "by_size_ms": {f"{h}x{w}": by_size[(h, w)] for h, w in sizes},
+            "by_batch_ms": {str(b): by_batch[b] for b in batches},
+            "pixel_exponent": _fit_exponent([h * w for h, w in sizes], [by_size[s] for s in sizes]),
+            "batch_exponent": _fit_exponent(batches, [by_batch[b] for b in batches]),
+            "ratio_1080p_over_480p": (by_size.get((1080, 1920)) or math.nan) / (by_size.get((480, 640)) or math.nan),
+            "ratio_b32_over_b8": (by_batch.get(32) or math.nan) / (by_batch.get(8) or math.nan),
+        }
+    return out
+
+
+def print_scaling(sc: dict) -> None:
+    print("\n### Scaling (2 threads, float32, forward; exponent = least-squares slope of log time)\n")
+    print("| stage | 240×320 | 480×640 | 1080×1920 | ns/pixel (480×640) | ns/pixel (1080×1920) | pixel exponent "
+          "| 1080p/480p (pixels ×6.75) | B=1 | B=8 | B=32 | batch exponent | B32/B8 |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for stage, s in sc.items():
+        bs, bb = s["by_size_ms"], s["by_batch_ms"]
+
+        def ns_px(key, px):
+            return bs[key] * 1e6 / (8 * px) if key in bs else None
+
+        print(f"| {stage} | {_fmt(bs.get('240x320'))} | {_fmt(bs.get('480x640'))} | {_fmt(bs.get('1080x1920'))} | "
+              f"{_fmt(ns_px('480x640', 480 * 640))} | {_fmt(ns_px('1080x1920', 1080 * 1920))} | "
+              f"{_fmt(s['pixel_exponent'], '.3f')} | {_fmt(s['ratio_1080p_over_480p'])} | {_fmt(bb.get('1'))} | "
+              f"{_fmt(bb.get('8'))} | {_fmt(bb.get('32'))} | {_fmt(s['batch_exponent'], '.3f')} | "
+              f"{_fmt(s['ratio_b32_over_b8'])} |")
+
+
+def acceptance(rows: list[dict], sc: dict) -> list[dict]:
+    a = {r["stage"]: r for r in rows if r["key"] == config_key(ACCEPT)}
+
+    def get(stage, field):
+        return a.get(stage, {}).get(field)
+
+    checks = [
+        ("Wiener ≥ 10× faster than SciPy solve_banded per image", get("wiener", "speedup_vs_numpy"), ">=", 10.0),
+        ("Wiener within 10× of the elementwise floor", get("wiener", "x_floor"), "<=", 10.0),
+        ("Wiener forward+backward ≤ 3× forward", get("wiener", "fb_over_fwd"), "<=", 3.0),
+        ("layer ≤ 5 ms per image forward (full sweep)", get("layer", "fwd_ms_per_image"), "<=", 5.0),
+        ("layer ≥ 100× faster than the NumPy baseline per image", get("layer", "speedup_vs_numpy"), ">=", 100.0),
+        ("layer forward+backward ≤ 3× forward", get("layer", "fb_over_fwd"), "<=", 3.0),
+        ("layer peak extra memory (fwd) ≤ 12× input bytes", get("layer", "peak_fwd_x_input"), "<=", 12.0),
+        ("Wiener peak extra memory (fwd) ≤ 12× input bytes", get("wiener", "peak_fwd_x_input"), "<=", 12.0),
+        ("Wiener 1080×1920 ≤ 7.5× the 480×640 time", sc.get("wiener", {}).get("ratio_1080p_over_480p"), "<=", 7.5),
+        ("layer 1080×1920 ≤ 7.5× the 480×640 time", sc.get("layer", {}).get("ratio_1080p_over_480p"), "<=", 7.5),
+        ("Wiener batch 32 ≤ 4.2× batch 8", sc.get("wiener", {}).get("ratio_b32_over_b8"), "<=", 4.2),
+        ("layer batch 32 ≤ 4.2× batch 8", sc.get("layer", {}).get("ratio_b32_over_b8"), "<=", 4.2),
+    ]
+    out = []
+    for text, value, op, target in checks:
+        ok = None
+        if value is not None and math.isfinite(value):
+            ok = value >= target if op == ">=" else value <= target
+        out.append({"criterion": text, "value": value, "target": f"{op} {target:g}", "pass": ok})
+    return out
+
+
+def print_acceptance(acc: list[dict]) -> None:
+    print("\n### Acceptance (480×640, batch 8, 2 threads, float32)\n")
+    print("| criterion | measured | target | result |")
+    print("|---|---:|---:|---|")
+    for a in acc:
+        res = "n/a (stage missing)" if a["pass"] is None else ("PASS" if a["pass"] else "FAIL")
+        print(f"| {a['criterion']} | {_fmt(a['value'])} | {a['target']} | {res} |")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="acceptance configuration (+ its scaling points) only")
+    p.add_argument("--stages", default="", help="comma-separated subset of: " + ",".join(stage_defs.STAGES))
+    p.add_argument("--checks", choices=("on", "off"), default="off",
+                   help="illuminv_torch.set_checks during timing (default off: the hot-path setting)")
+    p.add_argument("--repeats", type=int, default=None)
+    p.add_argument("--min-time", type=float, default=None)
+    p.add_argument("--max-time", type=float, default=None)
+    p.add_argument("--max-input-mb", type=float, default=420.0,
+                   help="skip configurations whose input is larger (1080p batch 32 needs ~10 GB for the layer)")
+    p.add_argument("--no-memory", action="store_true")
+    p.add_argument("--no-baseline", action="store_true")
+    p.add_argument("--output", default=None, help="JSON path (default benchmarks/results/<utc>-<mode>.json)")
+    p.add_argument("--memory-worker", default=None, help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+
+    if args.memory_worker is not None:
+        print(json.dumps(memory_worker(json.loads(args.memory_worker))))
+        return 0
+
+    args.repeats = args.repeats or (9 if args.quick else 3)
+    args.min_time = args.min_time if args.min_time is not None else (0.5 if args.quick else 0.1)
+    args.max_time = args.max_time if args.max_time is not None else (3.0 if args.quick else 0.75)
+    t_start = time.perf_counter()
+    info = machine_info()
+    configs = plan(args)
+    print(f"# illuminv_torch benchmark ({'quick' if args.quick else 'full'})\n")
+    print(f"- CPU: {info['cpu']} ({info['logical_cpus']} logical CPUs)")
+    print(f"- torch {info['torch']}, numpy {info['numpy']}, scipy {info['scipy']}, opencv {info['opencv']}, "
+          f"python {info['python']}")
+    print(f"- threads timed: {sorted({c['threads'] for c in configs})}; value checks {args.checks}; "
+          f"min of >= {args.repeats} runs; {info['date_utc']}")
+    missing = []
+    for name, desc in stage_defs.ASSUMED.items():
+        missing.append(f"  - {name}: {desc}")
+    print("- stages looked up by name (assumed API):\n" + "\n".join(missing))
+    sys.stdout.flush()
+
+    baselines = {} if args.no_baseline else run_baselines(configs, args)
+    timing = run_timing(configs, args)
+    memory: dict = {}
+    if not args.no_memory:
+        for threads in sorted({c["threads"] for c in configs if c["memory"]}):
+            # fwd+bwd peaks only for the acceptance configuration (the full grid measures forward peaks)
+            mem_cfgs = [dict(h=c["h"], w=c["w"], b=c["b"], dtype=c["dtype"], key=c["key"], stages=c["stages"],
+                             fb=c["fb"] and c["key"] == config_key(ACCEPT))
+                        for c in configs if c["memory"] and not c["skip"] and c["threads"] == threads]
+            memory.update(measure_memory(mem_cfgs, args.checks == "on", threads))
+
+    rows = build_rows(configs, timing, memory, baselines)
+    print("\n### Stages (forward = inference under no_grad; times are min of N, ms for the whole batch)\n")
+    print_table(rows)
+    print("\n### NumPy/SciPy/OpenCV baseline (one image at a time, ms per image)\n")
+    print("| size | dtype | wiener | chromaticity | angle (360-angle sweep + I') | fusion | whole pipeline (sum) |")
+    print("|---|---|---:|---:|---:|---:|---:|")
+    for key, bl in baselines.items():
+        t = bl["times"]
+        size, dtype = key.split("-")
+        print(f"| {size} | {dtype} | " + " | ".join(_fmt(t[s]["min_ms"]) for s in
+                                                    ("wiener", "chromaticity", "angle", "fusion", "layer")) + " |")
+    for key, bl in baselines.items():
+        if "check" in bl:
+            ch = bl["check"]
+            print(f"\nBaseline check ({key}, image 0): max |nu_numpy - nu_library| = "
+                  f"{ch['nu_max_abs_diff_float64']:.3g} (float64), {ch.get('nu_max_abs_diff_float32', math.nan):.3g}"
+                  f" (float32), max |nu| = {ch['nu_max_abs']:.3g}; angle numpy {ch['angle_baseline_deg']:.1f} deg, "
+                  f"library {ch.get('angle_library_deg', math.nan):.1f} deg")
+    sc = scaling(rows)
+    print_scaling(sc)
+    acc = acceptance(rows, sc)
+    print_acceptance(acc)
+    fb_peaks = [f"{r['stage']} {r['peak_fb_mb']:.0f} MB" for r in rows
+                if r["key"] == config_key(ACCEPT) and r.get("peak_fb_mb") is not None]
+    if fb_peaks:
+        print("\nPeak extra memory of forward + backward (acceptance configuration): " + ", ".join(fb_peaks))
+    elapsed = time.perf_counter() - t_start
+    print(f"\n(total benchmark time {elapsed:.0f} s)")
+
+    out_path = Path(args.output) if args.output else HERE / "results" / (
+        _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ") + ("-quick" if args.quick else "-full") + ".json")
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    out_path.write_text(json.dumps({
+        "machine": info, "args": vars(args), "configs": configs, "timing": timing, "memory_bytes": memory,
+        "baselines": baselines, "rows": rows, "scaling": sc, "acceptance": acc, "elapsed_s": elapsed,
+    }, indent=1, default=str))
+    print(f"JSON: {out_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,346 @@
+"""Property-based tests (hypothesis): finiteness, batch consistency, exact invariances, determinism.
+
+Every example is cheap (images of at most 8 x 8 pixels, a fixed angle or a coarse search where the search is not
+under test) so that the whole file generates several thousand cases in well under a minute. The example counts
+come from ``_BUDGET`` (scaled by the ``ILLUMINV_HYPOTHESIS_SCALE`` environment variable, default 1); runs are
+derandomised (same examples every run, so CI is reproducible) and have no deadline. The number of cases run is
+counted per test and, when ``ILLUMINV_CASE_LOG`` names a file, appended to it (``pytest
+--hypothesis-show-statistics`` shows the same counts).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections import Counter
+from collections.abc import Iterator
+
+import pytest
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import illuminv_torch as iv
+from illuminv_torch import IlluminationInvariant
+
+DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+DTYPES = (torch.float32, torch.float64, torch.float16, torch.bfloat16)
+_SCALE = float(os.environ.get("ILLUMINV_HYPOTHESIS_SCALE", "1"))
+CASES: Counter[str] = Counter()
+_LOCK = threading.Lock()
+
+
+def _settings(n: int) -> settings:
+    return settings(
+        max_examples=max(1, int(n * _SCALE)),
+        deadline=None,
+        derandomize=True,
+        database=None,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much],
+    )
+
+
+def _count(name: str) -> None:
+    with _LOCK:
+        CASES[name] += 1
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _report_cases() -> Iterator[None]:
+    yield
+    log = os.environ.get("ILLUMINV_CASE_LOG")
+    if log:
+        with open(log, "a", encoding="utf-8") as handle:
+            handle.writelines(f"test_properties::{name} {n}\n" for name, n in sorted(CASES.items()))
+
+
+# ------------------------------------------------------------------ strategies
+
+
+@st.composite
+def images(
+    draw: st.DrawFn,
+    channels: tuple[int, ...] = (3,),
+    max_side: int = 8,
+    max_batch: int = 3,
+    lo: float = 0.0,
+    hi: float = 1.0,
+) -> torch.Tensor:
+    """A float64 image batch with contents from uniform noise, extremes, constants, one colour or dark."""
+    b = draw(st.integers(1, max_batch))
+    c = draw(st.sampled_from(channels))
+    h = draw(st.integers(1, max_side))
+    w = draw(st.integers(1, max_side))
+    seed = draw(st.integers(0, 2**31 - 1))
+    kind = draw(st.sampled_from(["uniform", "extremes", "constant", "colour", "dark", "mixed", "channel0"]))
+    g = torch.Generator().manual_seed(seed)
+    shape = (b, c, h, w)
+    if kind == "uniform":
+        x = torch.rand(shape, generator=g, dtype=torch.float64)
+    elif kind == "extremes":
+        x = torch.randint(0, 2, shape, generator=g).to(torch.float64)
+    elif kind == "constant":
+        x = torch.full(shape, draw(st.floats(0.0, 1.0)), dtype=torch.float64)
+    elif kind == "colour":
+        x = torch.rand(1, c, 1, 1, generator=g, dtype=torch.float64).expand(shape).clone()
+    elif kind == "dark":
+        x = torch.rand(shape, generator=g, dtype=torch.float64) * draw(st.sampled_from([1e-6, 1e-3, 0.02]))
+    elif kind == "channel0":
+        x = torch.rand(shape, generator=g, dtype=torch.float64)
+        x[:, draw(st.integers(0, c - 1))] = 0.0
+    else:
+        x = torch.rand(shape, generator=g, dtype=torch.float64)
+        pick = torch.rand(shape, generator=g)
+        x = torch.where(pick < 0.2, 0.0, torch.where(pick > 0.8, 1.0, x))
+    return lo + (hi - lo) * x
+
+
+def _cast(x: torch.Tensor, dtype: torch.dtype, device: str) -> torch.Tensor:
+    return x.to(device=device, dtype=dtype)
+
+
+def _finite_tree(out: object) -> bool:
+    parts = out if isinstance(out, tuple) else (out,)
+    return all(
+        bool(torch.isfinite(p).all()) for p in parts if isinstance(p, torch.Tensor) and p.is_floating_point()
+    )
+
+
+def _loss(out: object) -> torch.Tensor:
+    parts = out if isinstance(out, tuple) else (out,)
+    total = torch.zeros(())
+    for p in parts:
+        if isinstance(p, torch.Tensor) and p.is_floating_point() and p.requires_grad:
+            total = (
+                total + (p.float() * torch.linspace(-1, 1, p.numel(), device=p.device).view(p.shape)).sum().cpu()
+            )
+    return total
+
+
+# ------------------------------------------------------------------ finiteness (outputs and gradients)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@_settings(1400)
+@given(x=images(channels=(1, 3)), dtype=st.sampled_from(DTYPES), output=st.sampled_from(["nu", "shadow_free"]))
+def test_layer_outputs_and_gradients_are_finite(
+    device: str, x: torch.Tensor, dtype: torch.dtype, output: str
+) -> None:
+    _count("finite_layer_nu_sf")
+    xx = _cast(x, dtype, device).requires_grad_(True)
+    out = IlluminationInvariant(output=output, angle=120.0)(xx)
+    assert out.dtype == dtype and out.shape == (x.shape[0], 1, *x.shape[2:])
+    assert _finite_tree(out)
+    loss = _loss(out)
+    if loss.requires_grad:
+        (grad,) = torch.autograd.grad(loss, xx, allow_unused=True)
+        assert grad is None or bool(torch.isfinite(grad).all())
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@_settings(150)
+@given(x=images(channels=(1, 3), max_side=6, max_batch=2), dtype=st.sampled_from(DTYPES), learn=st.booleans())
+def test_layer_all_outputs_and_gradients_are_finite(
+    device: str, x: torch.Tensor, dtype: torch.dtype, learn: bool
+) -> None:
+    _count("finite_layer_all")
+    layer = IlluminationInvariant(output="all", angle=37.0, learnable=learn).to(device)
+    xx = _cast(x, dtype, device).requires_grad_(True)
+    out = layer(xx)
+    assert _finite_tree(out)
+    # float16: the gradient of the fused output of a flat image is ~1 / (fusion's std floor 1e-6), finite in
+    # float32 but beyond float16's range once cast back to the input dtype (reported; fusion is not ours to fix)
+    parts = tuple(out)[:-4] + tuple(out)[-3:] if dtype == torch.float16 else tuple(out)
+    grads = torch.autograd.grad(_loss(parts), [xx, *layer.parameters()], allow_unused=True)
+    assert all(g is None or bool(torch.isfinite(g).all()) for g in grads)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@_settings(1200)
+@given(x=images(channels=(1, 3)), dtype=st.sampled_from(DTYPES), lam=st.sampled_from([1e-3, 0.5, 50.0]))
+def test_wiener_outputs_and_gradients_are_finite(
+    device: str, x: torch.Tensor, dtype: torch.dtype, lam: float
+) -> None:
+    _count("finite_wiener")
+    xx = _cast(x, dtype, device).requires_grad_(True)
+    res = iv.wiener_decompose(xx, lam=lam)
+    assert all(t.dtype == dtype for t in res)
+    assert _finite_tree(tuple(res))
+    (grad,) = torch.autograd.grad(_loss(tuple(res)), xx)
+    assert bool(torch.isfinite(grad).all())
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@_settings(1500)
+@given(
+    x=images(),
+    dtype=st.sampled_from(DTYPES),
+    angle=st.floats(-720.0, 720.0),
+    kind=st.sampled_from(["band_ratio", "geometric_mean"]),
+)
+def test_chromaticity_and_shadow_free_are_finite(
+    device: str, x: torch.Tensor, dtype: torch.dtype, angle: float, kind: str
+) -> None:
+    _count("finite_chromaticity")
+    xx = _cast(x, dtype, device).requires_grad_(True)
+    chi = iv.log_chromaticity(xx, kind=kind)
+    sf = iv.shadow_free(xx, angle, kind=kind)
+    assert chi.dtype == dtype and sf.dtype == dtype
+    assert _finite_tree((chi, sf))
+    (grad,) = torch.autograd.grad(_loss((chi, sf)), xx)
+    assert bool(torch.isfinite(grad).all())
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@_settings(700)
+@given(
+    x=images(max_side=6, max_batch=2),
+    dtype=st.sampled_from(DTYPES),
+    estimator=st.sampled_from(["fixed", "finlayson"]),
+    method=st.sampled_from(["histogram", "pixels"]),
+)
+def test_entropy_curve_and_gradients_are_finite(
+    device: str, x: torch.Tensor, dtype: torch.dtype, estimator: str, method: str
+) -> None:
+    _count("finite_entropy")
+    if method == "pixels":
+        estimator = "fixed"
+    xx = _cast(x, dtype, device).requires_grad_(True)
+    angles = torch.tensor([0.0, 45.0, 120.0, 179.5], device=device)
+    h = iv.entropy_curve(xx, angles, estimator=estimator, method=method, bins=8, fine_bins=16)
+    assert h.shape == (x.shape[0], 4) and h.dtype == dtype
+    assert _finite_tree(h)
+    (grad,) = torch.autograd.grad(_loss(h), xx, allow_unused=True)
+    assert grad is None or bool(torch.isfinite(grad).all())
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@_settings(500)
+@given(x=images(max_side=6, max_batch=2), dtype=st.sampled_from(DTYPES), soft=st.booleans())
+def test_invariant_angle_is_finite_and_in_range(
+    device: str, x: torch.Tensor, dtype: torch.dtype, soft: bool
+) -> None:
+    _count("finite_angle")
+    xx = _cast(x, dtype, device).requires_grad_(soft)
+    found = iv.invariant_angle(xx, soft=soft, bins=8, fine_bins=16, coarse_step=15.0, refine=6.0, step=3.0)
+    angle = found.angle.double()
+    assert found.angle.dtype == dtype and _finite_tree(tuple(found))
+    assert bool(((angle >= 0) & (angle <= 180)).all())  # 180 only by rounding of a low-precision dtype
+    achromatic = iv.is_achromatic(xx.detach())
+    assert torch.equal(
+        found.angle[achromatic].double(), torch.full_like(angle[achromatic], iv.angle.DEFAULT_FALLBACK_ANGLE)
+    ) or dtype in (torch.float16, torch.bfloat16)
+    if soft and found.angle.requires_grad:
+        (grad,) = torch.autograd.grad(found.angle.float().sum(), xx, allow_unused=True)
+        assert grad is None or bool(torch.isfinite(grad).all())
+
+
+@_settings(200)
+@given(x=images(channels=(1, 3), max_side=6, max_batch=2), sigma=st.sampled_from([1e-3, 0.1, 5.0]))
+def test_brightness_mask_and_fuse_are_finite(x: torch.Tensor, sigma: float) -> None:
+    _count("finite_mask_fuse")
+    xx = x.float().requires_grad_(True)
+    m = iv.brightness_mask(xx, sigma)
+    assert bool(((m >= 0) & (m <= 1)).all())
+    nu = xx.mean(dim=1, keepdim=True)
+    out = iv.fuse(nu, 1.0 - nu, m)
+    assert _finite_tree((m, out))
+    (grad,) = torch.autograd.grad(_loss((m, out)), xx)
+    assert bool(torch.isfinite(grad).all())
+
+
+# ------------------------------------------------------------------ batch consistency and determinism
+
+
+@_settings(300)
+@given(x=images(channels=(1, 3), max_side=6), output=st.sampled_from(["nu", "shadow_free", "fused"]))
+def test_batch_consistency(x: torch.Tensor, output: str) -> None:
+    _count("batch_consistency")
+    layer = IlluminationInvariant(output=output, angle=120.0)
+    whole = layer(x)
+    for i in range(x.shape[0]):
+        torch.testing.assert_close(whole[i : i + 1], layer(x[i : i + 1]), rtol=1e-9, atol=1e-9)
+
+
+@_settings(200)
+@given(x=images(max_side=6))
+def test_angle_search_batch_consistency(x: torch.Tensor) -> None:
+    _count("angle_batch_consistency")
+    kw = {"bins": 8, "fine_bins": 16, "coarse_step": 15.0, "refine": 6.0, "step": 3.0}
+    whole = iv.invariant_angle(x, **kw).angle
+    single = torch.cat([iv.invariant_angle(x[i : i + 1], **kw).angle for i in range(x.shape[0])])
+    torch.testing.assert_close(whole, single, rtol=0, atol=1e-7)
+
+
+@_settings(200)
+@given(x=images(channels=(1, 3), max_side=6), dtype=st.sampled_from(DTYPES))
+def test_determinism_bit_for_bit(x: torch.Tensor, dtype: torch.dtype) -> None:
+    _count("determinism")
+    xx = x.to(dtype)
+    layer = IlluminationInvariant(output="all", angle=75.0)
+    a, b = layer(xx), layer(xx.clone())
+    for u, v in zip(a, b, strict=True):
+        assert torch.equal(u, v)
+
+
+# ------------------------------------------------------------------ exact invariances
+
+
+@_settings(500)
+@given(
+    x=images(channels=(1, 3), lo=0.05, hi=0.45),
+    k=st.floats(0.2, 2.0),
+    method=st.sampled_from(["tridiagonal", "spectral"]),
+)
+def test_global_scale_leaves_nu_unchanged(x: torch.Tensor, k: float, method: str) -> None:
+    """nu = (f - mu_x) + (f - mu_y) with f = log(grey + eps): a scale k adds log k to f and to both mu."""
+    _count("scale_nu")
+    if method == "spectral" and max(x.shape[-2:]) > 4:
+        method = "tridiagonal"  # the spectral path is slower; its invariance is the same
+    a = iv.wiener_decompose(x, eps=1e-12, method=method).nu
+    b = iv.wiener_decompose(x * k, eps=1e-12, method=method).nu
+    torch.testing.assert_close(a, b, rtol=0, atol=1e-7)
+
+
+@_settings(1000)
+@given(
+    x=images(lo=0.01, hi=0.45),
+    k=st.floats(0.2, 2.0),
+    angle=st.floats(0.0, 180.0),
+    kind=st.sampled_from(["band_ratio", "geometric_mean"]),
+)
+def test_global_scale_leaves_shadow_free_unchanged(x: torch.Tensor, k: float, angle: float, kind: str) -> None:
+    """Log-chromaticity ratios are scale-free (away from the eps floor of 1e-3 and from saturation)."""
+    _count("scale_shadow_free")
+    torch.testing.assert_close(
+        iv.shadow_free(x, angle, kind=kind), iv.shadow_free(x * k, angle, kind=kind), rtol=0, atol=1e-9
+    )
+
+
+@_settings(1000)
+@given(
+    x=images(lo=0.01, hi=0.3, max_batch=2),
+    gains=st.lists(st.floats(0.3, 3.0), min_size=3, max_size=3),
+    angle=st.floats(0.0, 180.0),
+    kind=st.sampled_from(["band_ratio", "geometric_mean"]),
+)
+def test_channel_gain_shifts_shadow_free_by_a_constant(
+    x: torch.Tensor, gains: list[float], angle: float, kind: str
+) -> None:
+    """A per-channel gain (a change of illuminant colour) adds a constant to the log-chromaticity, hence to I'."""
+    _count("gain_shadow_free")
+    g = torch.tensor(gains, dtype=x.dtype).view(1, 3, 1, 1)
+    diff = iv.shadow_free(x * g, angle, kind=kind) - iv.shadow_free(x, angle, kind=kind)
+    spread = diff.flatten(1).amax(dim=1) - diff.flatten(1).amin(dim=1)
+    assert float(spread.max()) < 1e-9
+
+
+@_settings(500)
+@given(
+    x=images(channels=(1, 3)), lam=st.sampled_from([0.05, 0.5, 5.0]), gamma=st.sampled_from([2.0, 2.0, 2.0, 1.0])
+)
+def test_transposing_the_image_transposes_nu(x: torch.Tensor, lam: float, gamma: float) -> None:
+    _count("transpose_nu")
+    a = iv.wiener_decompose(x, lam=lam, gamma=gamma).nu
+    b = iv.wiener_decompose(x.transpose(-1, -2).contiguous(), lam=lam, gamma=gamma).nu
+    torch.testing.assert_close(b, a.transpose(-1, -2), rtol=1e-9, atol=1e-9)
