@@ -148,10 +148,8 @@ def test_layer_all_outputs_and_gradients_are_finite(
     xx = _cast(x, dtype, device).requires_grad_(True)
     out = layer(xx)
     assert _finite_tree(out)
-    # float16: the gradient of the fused output of a flat image is ~1 / (fusion's std floor 1e-6), finite in
-    # float32 but beyond float16's range once cast back to the input dtype (reported; fusion is not ours to fix)
-    parts = tuple(out)[:-4] + tuple(out)[-3:] if dtype == torch.float16 else tuple(out)
-    grads = torch.autograd.grad(_loss(parts), [xx, *layer.parameters()], allow_unused=True)
+    # every field, fused included: the standardisation's std floor (0.01) bounds its gradient for flat images
+    grads = torch.autograd.grad(_loss(tuple(out)), [xx, *layer.parameters()], allow_unused=True)
     assert all(g is None or bool(torch.isfinite(g).all()) for g in grads)
 
 
