@@ -138,18 +138,22 @@ def fwd_callable(maker, x):
     return run
 
 
+class NotDifferentiable(Exception):
+    """A stage whose output does not depend differentiably on the input (tracking: an angle); no fwd+bwd time."""
+
+
 def fb_callable(maker, x):
     """forward + backward of a fixed cotangent to the input (and the stage's extra leaves), no accumulation."""
     xg = x.detach().clone().requires_grad_(True)
     fn = maker(xg)
     leaves = [xg] + list(getattr(fn, "leaves", []))
-    out = stage_defs.first_tensor(fn())
+    out = fn()
     if not out.requires_grad:
-        raise NotImplementedError("output does not depend differentiably on the input")
+        raise NotDifferentiable("output does not depend differentiably on the input")
     cot = torch.randn(out.shape, generator=torch.Generator().manual_seed(2), dtype=out.dtype).to(out.device)
 
     def run():
-        out = stage_defs.first_tensor(fn())
+        out = fn()
         return torch.autograd.grad(out, leaves, cot, allow_unused=True)
 
     return run
@@ -261,15 +265,9 @@ def check_baseline(x: torch.Tensor) -> dict:
         ),
         "nu_max_abs": float(np.abs(ref["nu"]).max()),
     }
-    invariant_angle = stage_defs._optional("illuminv_torch.angle.search", "invariant_angle")
     _, theta = baseline_numpy.invariant(x0.astype(np.float64))
     out["angle_baseline_deg"] = theta
-    if invariant_angle is not None:
-        try:
-            est = invariant_angle(x[:1].double())
-            out["angle_library_deg"] = float((est if isinstance(est, torch.Tensor) else est.angle)[0])
-        except Exception as err:  # noqa: BLE001
-            out["angle_library_error"] = str(err)
+    out["angle_library_deg"] = float(il.invariant_angle(x[:1].double()).angle[0])
     return out
 
 
@@ -335,7 +333,7 @@ def run_timing(configs: list[dict], args) -> dict:
             entry = res.setdefault(name, {})
             try:
                 entry["fwd"] = summary(time_call(fwd_callable(maker, x), **budget))
-            except NotImplementedError as err:
+            except NotDifferentiable as err:
                 entry["missing"] = str(err)
                 continue
             except Exception as err:  # noqa: BLE001 - a broken stage must not stop the run
@@ -344,7 +342,7 @@ def run_timing(configs: list[dict], args) -> dict:
             if c["fb"] and name != "floor":
                 try:
                     entry["fb"] = summary(time_call(fb_callable(maker, x), **budget))
-                except NotImplementedError as err:
+                except NotDifferentiable as err:
                     entry["fb_missing"] = str(err)
                 except Exception as err:  # noqa: BLE001
                     entry["fb_error"] = f"{type(err).__name__}: {err}"
@@ -532,10 +530,6 @@ def main(argv=None) -> int:
           f"python {info['python']}")
     print(f"- threads timed: {sorted({c['threads'] for c in configs})}; value checks {args.checks}; "
           f"min of >= {args.repeats} runs; {info['date_utc']}")
-    missing = []
-    for name, desc in stage_defs.ASSUMED.items():
-        missing.append(f"  - {name}: {desc}")
-    print("- stages looked up by name (assumed API):\n" + "\n".join(missing))
     sys.stdout.flush()
 
     baselines = {} if args.no_baseline else run_baselines(configs, args)

@@ -1,55 +1,23 @@
-"""The stages the benchmark times, discovered by name so that stages written later are picked up when they exist.
+"""The stages the benchmark times.
 
 Each stage is a function ``make(x) -> callable`` that builds (outside the timed region) whatever the stage needs
 from the input batch ``x`` (``(B, 3, H, W)`` in ``[0, 1]``) and returns the timed callable; the callable
 returns the stage's main output tensor (what the fwd+bwd timing back-propagates a fixed cotangent through).
 
-Assumptions about stages that did not exist when this was written (reported in the output as ``assumed``):
-
-* ``illuminv_torch.IlluminationInvariant``: an ``nn.Module`` constructible with no arguments whose forward
-  takes ``(B, 3, H, W)`` and returns a tensor (or a tuple / NamedTuple / dict whose first tensor is the
-  fused image). Its default configuration is timed, i.e. including its full angle sweep.
-* ``illuminv_torch.angle.search.invariant_angle(image)``: returns an object with ``.angle`` (``(B,)`` degrees)
-  or a tensor of angles; the stage times the search *and* the projection ``shadow_free(image, angle)``, so that
-  fwd+bwd has an image-sized output.
-* ``illuminv_torch.angle.tracking.AngleTracker``: constructible with no arguments; an ``nn.Module`` is called
-  (otherwise ``update``, ``step``, ``forward`` or ``__call__``, in that order of preference) with the image
-  batch, timed after a first call that initialises the track (so the timed call is the windowed search; every
-  batch element is a stream). Its output (the angle) is not differentiable, so it has no fwd+bwd time.
+* angle: ``invariant_angle(x)`` (its default full sweep) *and* the projection ``shadow_free(x, angle)``, so that
+  fwd+bwd has an image-sized output;
+* tracking: ``AngleTracker()`` timed after a first call that initialises the track (the timed call is the
+  windowed search; every batch element is a stream); its output, the angle, is not differentiable;
+* layer: ``IlluminationInvariant()`` with its defaults (full angle sweep).
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 
 import torch
 
 Maker = Callable[[torch.Tensor], Callable[[], torch.Tensor]]
-
-
-def _optional(module: str, name: str):
-    try:
-        return getattr(importlib.import_module(module), name)
-    except (ImportError, AttributeError):
-        return None
-
-
-def first_tensor(out) -> torch.Tensor:
-    """The main tensor of a stage output (tensor, tuple/NamedTuple, dict, or an object with tensor fields)."""
-    if isinstance(out, torch.Tensor):
-        return out
-    if isinstance(out, dict):
-        out = list(out.values())
-    if isinstance(out, (tuple, list)):
-        for item in out:
-            if isinstance(item, torch.Tensor):
-                return item
-    for name in ("fused", "output", "image", "nu", "angle"):
-        value = getattr(out, name, None)
-        if isinstance(value, torch.Tensor):
-            return value
-    raise TypeError(f"cannot find a tensor in a stage output of type {type(out).__name__}")
 
 
 def _wiener(x: torch.Tensor):
@@ -70,35 +38,17 @@ def _chromaticity(x: torch.Tensor):
 
 
 def _angle(x: torch.Tensor):
-    from illuminv_torch.chromaticity import shadow_free
+    from illuminv_torch import invariant_angle, shadow_free
 
-    invariant_angle = _optional("illuminv_torch.angle.search", "invariant_angle")
-    if invariant_angle is None:
-        raise NotImplementedError("illuminv_torch.angle.search.invariant_angle does not exist yet")
-
-    def run():
-        est = invariant_angle(x)
-        angle = est if isinstance(est, torch.Tensor) else est.angle
-        return shadow_free(x, angle)
-
-    return run
+    return lambda: shadow_free(x, invariant_angle(x).angle)
 
 
 def _tracking(x: torch.Tensor):
-    tracker_cls = _optional("illuminv_torch.angle.tracking", "AngleTracker")
-    if tracker_cls is None:
-        raise NotImplementedError("illuminv_torch.angle.tracking.AngleTracker does not exist yet")
-    tracker = tracker_cls()
-    if isinstance(tracker, torch.nn.Module):
-        call = tracker  # nn.Module: forward through __call__ (hooks)
-    else:
-        call = next(getattr(tracker, m) for m in ("update", "step", "forward", "__call__") if hasattr(tracker, m))
-    call(x)  # first frame: full sweep, initialises the track; timed calls are the windowed search
+    from illuminv_torch import AngleTracker
 
-    def run():
-        return first_tensor(call(x))
-
-    return run
+    tracker = AngleTracker()
+    tracker(x)  # first frame: full sweep, initialises the track; timed calls are the windowed search
+    return lambda: tracker(x).angle
 
 
 def _fusion(x: torch.Tensor):
@@ -119,17 +69,10 @@ def _fusion(x: torch.Tensor):
 
 
 def _layer(x: torch.Tensor):
-    layer_cls = _optional("illuminv_torch", "IlluminationInvariant")
-    if layer_cls is None:
-        layer_cls = _optional("illuminv_torch.layer", "IlluminationInvariant")
-    if layer_cls is None:
-        raise NotImplementedError("illuminv_torch.IlluminationInvariant does not exist yet")
-    module = layer_cls().to(device=x.device, dtype=x.dtype)
+    from illuminv_torch import IlluminationInvariant
 
-    def run():
-        return first_tensor(module(x))
-
-    return run
+    module = IlluminationInvariant().to(device=x.device, dtype=x.dtype)
+    return lambda: module(x)
 
 
 def _floor(x: torch.Tensor):
@@ -147,8 +90,3 @@ STAGES: dict[str, tuple[Maker, str | None, str]] = {
     "layer": (_layer, "layer", "IlluminationInvariant()(x), the whole layer"),
 }
 
-ASSUMED = {
-    "angle": "illuminv_torch.angle.search.invariant_angle(image) -> .angle (B,) degrees",
-    "tracking": "illuminv_torch.angle.tracking.AngleTracker()(images) after an initial call (tracked frames)",
-    "layer": "illuminv_torch.IlluminationInvariant() (no-arg nn.Module), forward(x) -> tensor or tuple",
-}
