@@ -87,7 +87,10 @@ def read_image(path: str | Path, resize: Resize = None) -> torch.Tensor:
     path = Path(path)
     if not path.is_file():
         raise DatasetError(f"image file not found: {path}")
-    array = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    try:
+        array = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    except cv2.error:  # OpenCV raises (not returns None) for some corrupt headers, e.g. absurd BMP sizes
+        array = None
     if array is None or array.size == 0:
         raise DatasetError(f"cannot read image file (not an image, or corrupt): {path}")
     scale = 65535.0 if array.dtype == np.uint16 else 255.0
