@@ -15,8 +15,6 @@ import contextlib
 import io
 import os
 import tempfile
-import threading
-from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -24,34 +22,28 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from hypothesis import HealthCheck, given, settings
+from case_budget import CaseCounter, budget
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from illuminv_torch import cli
 from illuminv_torch.data import DatasetError, read_image
 
-_SCALE = float(os.environ.get("ILLUMINV_HYPOTHESIS_SCALE", "1"))
-CASES: Counter[str] = Counter()
-_LOCK = threading.Lock()
+CASES = CaseCounter("test_fuzz")
 
 
 def _settings(n: int) -> settings:
-    return settings(
-        max_examples=max(1, int(n * _SCALE)),
-        deadline=None,
-        derandomize=True,
-        database=None,
-        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-    )
+    return budget(n)
+
+
+def _count(name: str) -> None:
+    CASES.count(name)
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _report_cases() -> Iterator[None]:
     yield
-    log = os.environ.get("ILLUMINV_CASE_LOG")
-    if log:
-        with open(log, "a", encoding="utf-8") as handle:
-            handle.writelines(f"test_fuzz::{name} {n}\n" for name, n in sorted(CASES.items()))
+    CASES.report()
 
 
 def _encoded_seeds() -> list[tuple[str, bytes]]:
@@ -106,8 +98,7 @@ def image_files(draw: st.DrawFn) -> tuple[str, bytes]:
 @_settings(2000)
 @given(case=image_files(), resize=st.sampled_from([None, 4, (3, 5)]))
 def test_read_image_returns_an_image_or_raises_dataset_error(case: tuple[str, bytes], resize: object) -> None:
-    with _LOCK:
-        CASES["read_image"] += 1
+    _count("read_image")
     suffix, data = case
     path = Path(_TMP.name) / f"f{next(_COUNTER)}{suffix}"
     path.write_bytes(data)
@@ -214,8 +205,7 @@ def _no_demo() -> Iterator[None]:
 @_settings(400)
 @given(argv=argvs())
 def test_cli_argv_never_tracebacks(_no_demo: None, argv: list[str]) -> None:
-    with _LOCK:
-        CASES["cli_argv"] += 1
+    _count("cli_argv")
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:

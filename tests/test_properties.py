@@ -10,13 +10,11 @@ counted per test and, when ``ILLUMINV_CASE_LOG`` names a file, appended to it (`
 
 from __future__ import annotations
 
-import os
-import threading
-from collections import Counter
 from collections.abc import Iterator
 
 import pytest
 import torch
+from case_budget import CaseCounter, budget
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -25,33 +23,21 @@ from illuminv_torch import IlluminationInvariant
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 DTYPES = (torch.float32, torch.float64, torch.float16, torch.bfloat16)
-_SCALE = float(os.environ.get("ILLUMINV_HYPOTHESIS_SCALE", "1"))
-CASES: Counter[str] = Counter()
-_LOCK = threading.Lock()
+CASES = CaseCounter("test_properties")
 
 
 def _settings(n: int) -> settings:
-    return settings(
-        max_examples=max(1, int(n * _SCALE)),
-        deadline=None,
-        derandomize=True,
-        database=None,
-        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much],
-    )
+    return budget(n, HealthCheck.filter_too_much)
 
 
 def _count(name: str) -> None:
-    with _LOCK:
-        CASES[name] += 1
+    CASES.count(name)
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _report_cases() -> Iterator[None]:
     yield
-    log = os.environ.get("ILLUMINV_CASE_LOG")
-    if log:
-        with open(log, "a", encoding="utf-8") as handle:
-            handle.writelines(f"test_properties::{name} {n}\n" for name, n in sorted(CASES.items()))
+    CASES.report()
 
 
 # ------------------------------------------------------------------ strategies
