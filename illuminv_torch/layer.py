@@ -17,7 +17,6 @@ from torch import nn
 
 from ._checks import check_image, checks_disabled, compute_dtype
 from .angle.search import invariant_angle
-
 from .angle.tracking import AngleTracker
 from .chromaticity.log_chromaticity import is_achromatic, log_chromaticity
 from .chromaticity.projection import shadow_free

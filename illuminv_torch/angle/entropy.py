@@ -32,13 +32,13 @@ Estimators (``estimator=``):
 
 from __future__ import annotations
 
-import functools
 import math
 import warnings
 from typing import NamedTuple
 
 import torch
 
+from .._cache import tensor_cache
 from .._checks import check_finite, check_image, compute_dtype
 from ..chromaticity.log_chromaticity import (
     DEFAULT_DARK,
@@ -351,7 +351,7 @@ def _fixed_entropy(proj: torch.Tensor, hist: ChromaHistogram) -> torch.Tensor:
     return -_xlogx(prob).sum(dim=-1) + cell.log().unsqueeze(1)
 
 
-@functools.lru_cache(maxsize=8)
+@tensor_cache(maxsize=8)
 def _radon_operator(bins: int, n_angles: int, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
     """The Radon transform of :func:`_project` for the uniform grid ``k * 180 / n_angles`` as a sparse CSR
     matrix ``(n_angles * K, bins^2)`` (2 non-zeros per cell and angle), built once per setting and cached."""

@@ -27,12 +27,12 @@ scatter loop, ~45 ms for (8, 1, 480, 640) against ~2 ms).
 
 from __future__ import annotations
 
-import functools
 import math
 
 import torch
 import torch.nn.functional as F
 
+from .._cache import tensor_cache
 from .._checks import check_image, checks_enabled, compute_dtype
 from .._color import to_grey
 
@@ -58,7 +58,7 @@ def _pad_symmetric(x: torch.Tensor, radius: int, dim: int) -> torch.Tensor:
     return out
 
 
-@functools.lru_cache(maxsize=32)
+@tensor_cache(maxsize=32)
 def _interpolation_matrix(n_in: int, n_out: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
     """``(n_out, n_in)`` matrix of 1-D linear interpolation, exactly as ``F.interpolate(mode="bilinear",
     align_corners=False)`` computes it for an output size (source ``(i + 0.5) n_in / n_out - 0.5``, clamped at 0,

@@ -8,13 +8,13 @@ every row (:math:`\mu_x`) and every column (:math:`\mu_y`) by eq. 7, and the two
 
 from __future__ import annotations
 
-import functools
 from typing import Literal, NamedTuple
 
 import kornia
 import torch
 from torch import nn
 
+from .._cache import tensor_cache
 from .._checks import check_image, checks_enabled, compute_dtype
 from .._color import GREY_WEIGHTS, to_grey
 from .spectral_path import solve_axis_spectral
@@ -82,7 +82,7 @@ def _log_image(image: torch.Tensor, eps: float, linearize: bool) -> torch.Tensor
     return grey.log_()  # no graph: the log in place, no second buffer
 
 
-@functools.lru_cache(maxsize=16)
+@tensor_cache(maxsize=16)
 def _grey_weights(dtype: torch.dtype, device: torch.device) -> torch.Tensor:
     """:data:`GREY_WEIGHTS` as a tensor, cached: building it per call would be a host-to-device copy (a sync)."""
     return torch.tensor(GREY_WEIGHTS, dtype=dtype, device=device)

@@ -41,11 +41,11 @@ on 2 Xeon cores, (8, 1, 480, 640) float32: row solve ~16 ms -> ~1.2 ms, column s
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
 import torch
 
+from .._cache import tensor_cache
 from ..linalg.tridiagonal import Factorization, solve_tridiagonal, substitute
 
 __all__ = [
@@ -71,7 +71,7 @@ def wiener_diagonal(n: int, lam: float | torch.Tensor) -> list[float] | torch.Te
     return [lam + 1.0] + [lam + 2.0] * (n - 2) + [lam + 1.0]
 
 
-@functools.lru_cache(maxsize=64)
+@tensor_cache(maxsize=64)
 def _cached_factorization(n: int, lam: float, dtype: torch.dtype, device: torch.device) -> Factorization:
     diag = wiener_diagonal(n, lam)
     pivots = [diag[0]]
@@ -159,7 +159,7 @@ def _neumann_matrix(n: int, lam: float) -> torch.Tensor:
     return a
 
 
-@functools.lru_cache(maxsize=64)
+@tensor_cache(maxsize=64)
 def blocked_operator(
     n: int, lam: float, dtype: torch.dtype, device: torch.device, dim: int = -1
 ) -> BlockedOperator | None:
