@@ -28,3 +28,13 @@ def shared_data() -> Path:
             pytest.fail(f"CI is set but the shared data folder {SHARED_DATA} is missing")
         pytest.skip(f"needs {SHARED_DATA}")
     return SHARED_DATA
+
+
+@pytest.fixture
+def one_thread():
+    """One intra-op thread for the test: on a shared 2-core machine several threads per process run many times
+    slower (training and compile tests use it)."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)

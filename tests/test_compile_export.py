@@ -14,17 +14,11 @@ import torch
 
 from illuminv_torch.layer import IlluminationInvariant
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("one_thread")]
 
 ANGLE = 40.0
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
 
 
 def _inputs() -> list[torch.Tensor]:
@@ -63,3 +57,16 @@ def test_onnx_export_fixed_angle_matches_onnxruntime(tmp_path):
     for x in others:
         (out,) = session.run(None, {name: x.numpy()})
         torch.testing.assert_close(torch.from_numpy(out), layer(x), rtol=1e-4, atol=1e-4)
+
+
+def test_eager_calls_after_export_do_not_reuse_traced_operators():
+    # Operators cached per shape (banded factorisation, grey weights, interpolation matrices) must not be
+    # built from the fake tensors of an export trace: an eager call of the same, so far unseen, shape after
+    # the export must still compute real values (it used to fail on a cached fake tensor).
+    layer = IlluminationInvariant(angle=ANGLE).eval()
+    x = 0.05 + 0.9 * torch.rand(1, 3, 26, 34, generator=torch.Generator().manual_seed(3))
+    torch.export.export(layer, (x,))
+    out = layer(x)
+    assert type(out) is torch.Tensor
+    reference = IlluminationInvariant(angle=ANGLE, method="spectral").eval()(x)  # an independent Wiener path
+    torch.testing.assert_close(out, reference, rtol=1e-4, atol=1e-4)

@@ -26,13 +26,7 @@ from illuminv_torch.training.train import apply_overrides, main, run, train_mode
 SINGLE = DistInfo(0, 1, torch.device("cpu"))
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """One intra-op thread: on a shared 2-core machine several threads per process run many times slower."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def _ms_reference(emb, labels, alpha, beta, lam, eps):
