@@ -17,6 +17,7 @@ Nothing is written before the checks pass, so a rejected call leaves no partial 
 from __future__ import annotations
 
 import contextlib
+import math
 import threading
 from collections.abc import Iterator, Sequence
 
@@ -71,7 +72,11 @@ def compute_dtype(dtype: torch.dtype) -> torch.dtype:
 def check_finite(tensor: torch.Tensor, name: str) -> None:
     """Raise ``ValueError`` naming ``name`` when ``tensor`` holds NaN or Inf (skipped when checks are off)."""
     if checks_enabled() and tensor.numel() > 0 and not bool(torch.isfinite(tensor).all()):
-        raise ValueError(f"{name} contains non-finite values (NaN or Inf)")
+        raise _non_finite(name)
+
+
+def _non_finite(name: str) -> ValueError:
+    return ValueError(f"{name} contains non-finite values (NaN or Inf)")
 
 
 def check_image(
@@ -118,12 +123,16 @@ def check_image(
             "convert 8-bit images with image.float() / 255"
         )
     if checks_enabled():
-        check_finite(image, name)
+        # Speed: one reduction pass reads the data once for both checks (min and max propagate NaN, and an Inf
+        # is the min or the max), instead of isfinite + all + two comparisons + any (~14x slower on the CPU).
+        low, high = (float(v) for v in torch.stack(torch.aminmax(image)).tolist())
+        if not (math.isfinite(low) and math.isfinite(high)):
+            raise _non_finite(name)
         if value_range is not None:
             lo, hi = value_range
-            if bool((image < lo).any()) or bool((image > hi).any()):
+            if low < lo or high > hi:
                 raise ValueError(
-                    f"{name} has values outside [{lo:g}, {hi:g}] (min {float(image.min()):.4g}, "
-                    f"max {float(image.max()):.4g}); scale it to [0, 1] or clamp it first"
+                    f"{name} has values outside [{lo:g}, {hi:g}] (min {low:.4g}, "
+                    f"max {high:.4g}); scale it to [0, 1] or clamp it first"
                 )
     return image

@@ -260,8 +260,11 @@ def _vpr_pairs(args: argparse.Namespace) -> PlaceRecognitionPairs:
         pairs = paired_folders(_need(args.reference, "--reference"), _need(args.query, "--query"))
     elif args.dataset == "csv":
         pairs = pairs_from_csv(_need(args.pairs, "--pairs"))
-    else:
-        raise CommandError(f"dataset {args.dataset!r} has no query/reference pairs")
+    else:  # argparse's --dataset choices leave only tilde, which both callers handle before calling this
+        raise AssertionError(
+            f"internal error: _vpr_pairs has no query/reference pairs for --dataset {args.dataset!r}; "
+            "its caller (eval-vpr, eval-match) must handle that dataset first"
+        )
     if args.queries:
         a, b = args.queries
         if b > len(pairs.query):

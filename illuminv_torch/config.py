@@ -56,6 +56,11 @@ def _unknown(key: str, allowed: Mapping[str, object] | tuple[str, ...], where: s
     return ConfigError(f"unknown key {key!r} in {where}{hint}; allowed keys: {', '.join(sorted(allowed))}")
 
 
+def _not_a_mapping(section: str, value: object) -> ConfigError:
+    """The error for a top-level section (``training``) that is not a mapping: one wording for every check."""
+    return ConfigError(f"section {section!r} must be a mapping, got {type(value).__name__}")
+
+
 def _is_number(value: object) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
@@ -319,7 +324,7 @@ def load_config(source: str | Path | Mapping[str, Any]) -> dict[str, Any]:
         if key not in SECTIONS:
             raise _unknown(str(key), SECTIONS, "the config (top level)")
     if data.get("training") is not None and not isinstance(data["training"], Mapping):
-        raise ConfigError(f"section 'training' must be a mapping, got {type(data['training']).__name__}")
+        raise _not_a_mapping("training", data["training"])
     data["_base"] = base
     return data
 
@@ -383,9 +388,11 @@ def training_options(config: Mapping[str, Any]) -> dict[str, Any]:
     Raises:
         ConfigError: unknown key or bad value (the message names ``training.<key>``).
     """
-    section = config.get("training") or {}
+    section = config.get("training")
+    if section is None:
+        section = {}
     if not isinstance(section, Mapping):
-        raise ConfigError(f"training must be a mapping, got {section!r}")
+        raise _not_a_mapping("training", section)
     out = copy.deepcopy(TRAINING_DEFAULTS)
     for key, value in section.items():
         if key not in TRAINING_KEYS:

@@ -16,15 +16,16 @@ import torch.nn.functional as F
 from torch import nn
 
 from ._checks import check_image, checks_disabled, compute_dtype
+from .angle.entropy import _achromatic
 from .angle.search import invariant_angle
 from .angle.tracking import AngleTracker
-from .chromaticity.log_chromaticity import is_achromatic, log_chromaticity
-from .chromaticity.projection import shadow_free
+from .chromaticity.log_chromaticity import DEFAULT_EPS, log_chromaticity
+from .chromaticity.projection import _shadow_free_image
 from .fusion.fuse import fuse
 from .fusion.mask import brightness_mask
 from .wiener.decompose import wiener_decompose
 
-__all__ = ["LEARNABLE", "IlluminationInvariant", "InvariantResult"]
+__all__ = ["CHUNK_BYTES", "LEARNABLE", "IlluminationInvariant", "InvariantResult"]
 
 Output = Literal["fused", "nu", "shadow_free", "all"]
 Tracking = Literal["off", "streams", "sequence"]
@@ -61,6 +62,24 @@ class InvariantResult(NamedTuple):
     angle: torch.Tensor
     entropy: torch.Tensor
     achromatic: torch.Tensor
+
+
+#: Upper bound on the bytes of one 3-channel compute-dtype temporary of one chunk: the layer splits larger
+#: batches into balanced chunks of whole images (one image is never split). 32 MiB is glibc's largest dynamic
+#: mmap threshold on 64-bit Linux: a larger block is ``mmap``-ed afresh on every allocation and the kernel
+#: zero-fills each of its pages on first touch, so per-pixel cost grew with the batch (measured on the 2-core
+#: benchmark machine, before chunking: batch 32 cost 5.7x batch 8, 1080x1920 8.4x 480x640). Chunks of at most
+#: this size keep every temporary reusable from the heap and the cost linear in the batch (see
+#: ``benchmarks/run.py``). The images are independent (tracking ``"sequence"`` runs the chunks in order),
+#: so the result is the same.
+CHUNK_BYTES = 32 * 2**20
+
+
+def _concat(parts: list[Any]) -> Any:
+    """Concatenate per-chunk outputs (tensors, or :class:`InvariantResult` field by field) along the batch."""
+    if isinstance(parts[0], torch.Tensor):
+        return torch.cat(parts)
+    return InvariantResult(*(torch.cat(fields) for fields in zip(*parts)))
 
 
 def _inverse_softplus(y: float) -> float:
@@ -102,7 +121,10 @@ class IlluminationInvariant(nn.Module):
 
     Achromatic images (grey input, or RGB with R = G = B such as Gardens Point's night frames) carry no
     chromaticity; for them :math:`I''` is the standardised :math:`\nu` alone (never a mix with a zero
-    :math:`I'`), and the angle is the search's documented fallback.
+    :math:`I'`), and the angle is the search's documented fallback. The test is
+    :func:`~illuminv_torch.chromaticity.is_achromatic` on the pixels the angle search uses (a regular grid of
+    at most 16384 per image, also with a fixed angle), so the layer never mixes in an :math:`I'` whose angle
+    the search could not find.
 
     Args:
         lam: :math:`\lambda` of eq. 7 (paper: 0.5).
@@ -177,7 +199,9 @@ class IlluminationInvariant(nn.Module):
         self.fixed_angle = None if angle is None else float(angle) % 180.0
         self.tracking = tracking
         self.tracker = (
-            AngleTracker(window=window, mode=tracking, soft=self.soft_angle, estimator=estimator, kind=chromaticity)
+            AngleTracker(
+                window=window, mode=tracking, soft=self.soft_angle, estimator=estimator, kind=chromaticity
+            )
             if tracking != "off" and angle is None
             else None
         )
@@ -211,20 +235,38 @@ class IlluminationInvariant(nn.Module):
         if self.tracker is not None:
             self.tracker.reset()
 
-    def _angle(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _angle(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(angle (B,), entropy (B, A), achromatic (B,))``; achromatic is decided on the search's pixels."""
         if self.fixed_angle is not None:
             angle = torch.full((image.shape[0],), self.fixed_angle, dtype=image.dtype, device=image.device)
-            return angle, image.new_zeros(image.shape[0], 0)
+            return angle, image.new_zeros(image.shape[0], 0), _achromatic(image)
         if self.tracker is not None:
             found = self.tracker(image)
         else:
             found = invariant_angle(image, soft=self.soft_angle, estimator=self.estimator, kind=self.chromaticity)
-        return found.angle, found.entropy
+        return found.angle, found.entropy, found.achromatic
 
     def forward(self, image: torch.Tensor) -> torch.Tensor | InvariantResult:
         check_image(image, "image", channels=(1, 3))
         with checks_disabled():  # checked once above; the stages need not read the data again
-            return self._forward(image)
+            sizes = self._chunk_sizes(image)
+            if len(sizes) == 1:
+                return self._forward(image)
+            return _concat([self._forward(part) for part in image.split(sizes)])
+
+    def _chunk_sizes(self, image: torch.Tensor) -> list[int]:
+        """Batch sizes of the chunks the batch is processed in (see :data:`CHUNK_BYTES`): balanced, in order.
+
+        ``tracking="streams"`` is never chunked (batch element ``b`` is stream ``b`` of the tracker);
+        ``"sequence"`` is, in time order, which is the same computation.
+        """
+        b, _, h, w = image.shape
+        if self.tracking == "streams" and self.tracker is not None:
+            return [b]
+        per_image = 3 * h * w * torch.empty((), dtype=compute_dtype(image.dtype)).element_size()
+        n = math.ceil(b / max(1, CHUNK_BYTES // per_image))
+        base, extra = divmod(b, n)
+        return [base + (i < extra) for i in range(n)]
 
     def _forward(self, image: torch.Tensor) -> torch.Tensor | InvariantResult:
         dtype = compute_dtype(image.dtype)
@@ -240,14 +282,12 @@ class IlluminationInvariant(nn.Module):
         b, _, h, w = x.shape
         if x.shape[1] == 1:
             achromatic = torch.ones(b, dtype=torch.bool, device=x.device)
-            chroma = x.new_zeros(b, 2, h, w)
             angle, entropy = x.new_zeros(b), x.new_zeros(b, 0)
+            sf = x.new_zeros(b, 1, h, w)
         else:
-            achromatic = is_achromatic(x)
-            chroma = log_chromaticity(x, kind=self.chromaticity)
-            angle, entropy = self._angle(x)
-        sf = shadow_free(chroma, angle)
-        sf = torch.where(achromatic.view(-1, 1, 1, 1), torch.zeros_like(sf), sf)
+            angle, entropy, achromatic = self._angle(x)
+            # I' straight from the channel logs, zero for achromatic images (see _shadow_free_image)
+            sf = _shadow_free_image(x, angle, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
         if self.output == "shadow_free":
             return sf.to(image.dtype)
         mask = brightness_mask(x, self.value("mask_sigma"))
@@ -255,6 +295,7 @@ class IlluminationInvariant(nn.Module):
         fused = fuse(wiener.nu, sf, mask, weights=weights, normalize=self.normalize, achromatic=achromatic)
         if self.output == "fused":
             return fused.to(image.dtype)
+        chroma = x.new_zeros(b, 2, h, w) if x.shape[1] == 1 else log_chromaticity(x, kind=self.chromaticity)
         fields = (*wiener, chroma, sf, mask, fused, angle, entropy)
         return InvariantResult(*(t.to(image.dtype) for t in fields), achromatic)
 

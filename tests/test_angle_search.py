@@ -247,6 +247,24 @@ class TestInvariantAngle:
             assert float(invariant_angle(image).angle) == DEFAULT_FALLBACK_ANGLE
             assert float(invariant_angle(image, fallback_angle=200.0).angle) == 20.0
 
+    def test_estimate_reports_achromatic_images(self) -> None:
+        from illuminv_torch.chromaticity import is_achromatic
+
+        scene = make_scene(2).image  # (1, 3, 64, 96): chromatic
+        grey = scene.mean(dim=1, keepdim=True).expand_as(scene)  # R = G = B
+        out = invariant_angle(torch.cat([scene, grey]))
+        assert out.achromatic.tolist() == [False, True]
+        assert float(out.angle[1]) == DEFAULT_FALLBACK_ANGLE and float(out.angle[0]) != DEFAULT_FALLBACK_ANGLE
+        # decided on the pixels the search uses: every s-th row and column, s = ceil(sqrt(HW / max_pixels))
+        x = torch.rand(2, 3, 60, 60)
+        x[1] = x[1, :1]  # grey ...
+        x[1, :, 1::2, 1::2] = torch.tensor([0.9, 0.2, 0.1]).view(3, 1, 1)  # ... but for the odd rows and columns
+        assert invariant_angle(x, max_pixels=900).achromatic.tolist() == is_achromatic(x[:, :, ::2, ::2]).tolist()
+        assert invariant_angle(x, max_pixels=900).achromatic.tolist() == [False, True]
+        assert (
+            invariant_angle(x, max_pixels=None).achromatic.tolist() == is_achromatic(x).tolist() == [False, False]
+        )
+
     def test_half_precision(self) -> None:
         x = make_scene(5).image
         out = invariant_angle(x.half())

@@ -140,6 +140,25 @@ class TestShadowFree:
         torch.testing.assert_close(out[:, 0], c * chi[:, 0] + s * chi[:, 1])
         torch.testing.assert_close(shadow_free(chi, 30.0), out)
 
+    @pytest.mark.parametrize("kind", ["band_ratio", "geometric_mean"])
+    def test_image_path_matches_numpy_in_float32(self, kind: str) -> None:
+        # an RGB input is projected straight from the channel logs (one GEMM, no 2-channel chi); compare with
+        # eq. 11-13 written out in float64 NumPy, including floored (black) pixels and a channels_last input
+        x = torch.rand(2, 3, 17, 23)
+        x[0, :, :3] = 0.0
+        angles = torch.tensor([37.0, 124.5])
+        log_rho = np.log(np.maximum(x.double().numpy(), 1e-3))
+        if kind == "band_ratio":
+            chi = log_rho[:, :2] - log_rho[:, 2:3]
+        else:
+            chi = np.einsum("kc,bchw->bkhw", GEOMETRIC_MEAN_BASIS.numpy(), log_rho)
+        t = np.radians(angles.double().numpy()).reshape(2, 1, 1)
+        expected = (np.cos(t) * chi[:, 0] + np.sin(t) * chi[:, 1])[:, None]
+        for image in (x, x.contiguous(memory_format=torch.channels_last)):
+            out = shadow_free(image, angles, kind=kind)
+            assert out.dtype == torch.float32
+            np.testing.assert_allclose(out.double().numpy(), expected, rtol=1e-5, atol=2e-6)
+
     def test_per_image_angle_and_batch_consistency(self) -> None:
         x = _rand(3, 3, 4, 4)
         angles = torch.tensor([10.0, 95.0, 170.0])

@@ -69,7 +69,9 @@ class TestBrightnessMask:
         # keep away from the [0, 1] clamp so the function is smooth
         assert torch.autograd.gradcheck(lambda i, s: brightness_mask(0.2 + 0.6 * i, s), (x, sigma))
         rgb = torch.rand(1, 3, 20, 24, dtype=torch.float64, requires_grad=True)
-        assert torch.autograd.gradcheck(lambda i, s: brightness_mask(0.2 + 0.6 * i, s), (rgb, sigma), fast_mode=True)
+        assert torch.autograd.gradcheck(
+            lambda i, s: brightness_mask(0.2 + 0.6 * i, s), (rgb, sigma), fast_mode=True
+        )
 
     def test_blur_preserves_mean_of_constant_and_is_linear(self):
         a, b = torch.rand(1, 1, 40, 50, dtype=torch.float64), torch.rand(1, 1, 40, 50, dtype=torch.float64)
@@ -98,11 +100,34 @@ class TestFuse:
         sf = -2.0 + 0.1 * torch.randn(2, 1, 16, 16, dtype=torch.float64)
         m = torch.rand(2, 1, 16, 16, dtype=torch.float64)
         # the documented standardisation: (x - mean) / sqrt(var + 0.01^2)
-        z_nu = (nu - nu.mean((1, 2, 3), keepdim=True)) / (nu.var((1, 2, 3), unbiased=False, keepdim=True) + 1e-4).sqrt()
-        z_sf = (sf - sf.mean((1, 2, 3), keepdim=True)) / (sf.var((1, 2, 3), unbiased=False, keepdim=True) + 1e-4).sqrt()
+        z_nu = (nu - nu.mean((1, 2, 3), keepdim=True)) / (
+            nu.var((1, 2, 3), unbiased=False, keepdim=True) + 1e-4
+        ).sqrt()
+        z_sf = (sf - sf.mean((1, 2, 3), keepdim=True)) / (
+            sf.var((1, 2, 3), unbiased=False, keepdim=True) + 1e-4
+        ).sqrt()
         assert torch.allclose(fuse(nu, sf, m), z_nu * (1 - m) + z_sf * m, atol=1e-9)
         # the arbitrary offset of I' does not matter
         assert torch.allclose(fuse(nu, sf + 7.0, m), fuse(nu, sf, m), atol=1e-9)
+
+    def test_standardize_float32_with_an_offset_matches_float64(self):
+        # I' carries an arbitrary offset: the float32 standardisation must not lose the spread to it
+        # (a one-pass E[x^2] - E[x]^2 would, by cancellation); float64 NumPy on the same float32 values
+        x = (6.0 + 0.02 * torch.randn(3, 1, 120, 160)).float()
+        v = x.double().numpy()
+        ref = (v - v.mean((1, 2, 3), keepdims=True)) / np.sqrt(v.var((1, 2, 3), keepdims=True) + 1e-4)
+        np.testing.assert_allclose(standardize(x).double().numpy(), ref, atol=2e-4)
+
+    def test_tensor_and_float_weights_agree_with_eq14(self):
+        nu, sf, m = (
+            torch.randn(2, 1, 6, 7, dtype=torch.float64),
+            torch.randn(2, 1, 6, 7, dtype=torch.float64),
+            torch.rand(2, 1, 6, 7, dtype=torch.float64),
+        )
+        expected = 0.7 * standardize(nu) * (1 - m) + 1.9 * standardize(sf) * m
+        assert torch.allclose(fuse(nu, sf, m, weights=(0.7, 1.9)), expected, atol=1e-12)
+        w = torch.tensor([0.7, 1.9], dtype=torch.float64)
+        assert torch.allclose(fuse(nu, sf, m, weights=w), expected, atol=1e-12)
 
     def test_mask_extremes(self):
         nu, sf = torch.randn(1, 1, 5, 5, dtype=torch.float64), torch.randn(1, 1, 5, 5, dtype=torch.float64)

@@ -17,7 +17,14 @@ from illuminv_torch.fusion import brightness_mask, fuse, standardize
 
 
 def _gp_night(shared_data, index: int = 50) -> torch.Tensor:
-    path = shared_data / "gardens_point" / "PR_bench" / "GardensPointWalking" / "night_right" / f"Image{index:03d}.jpg"
+    path = (
+        shared_data
+        / "gardens_point"
+        / "PR_bench"
+        / "GardensPointWalking"
+        / "night_right"
+        / f"Image{index:03d}.jpg"
+    )
     rgb = cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
     rgb = cv2.resize(rgb, (320, 180), interpolation=cv2.INTER_AREA)
     return torch.from_numpy(rgb).permute(2, 0, 1)[None].float() / 255
@@ -136,7 +143,9 @@ class TestIlluminationInvariant:
         assert torch.isfinite(layer(torch.rand(1, 3, 16, 16))).all()
 
     def test_initial_learnable_values_equal_the_given_ones(self):
-        layer = IlluminationInvariant(lam=0.7, gamma=1.8, mask_sigma=0.15, fusion_weights=(1.0, 0.5), learnable=True)
+        layer = IlluminationInvariant(
+            lam=0.7, gamma=1.8, mask_sigma=0.15, fusion_weights=(1.0, 0.5), learnable=True
+        )
         assert abs(float(layer.value("lam").detach()) - 0.7) < 1e-5
         assert abs(float(layer.value("gamma").detach()) - 1.8) < 1e-5
         assert abs(float(layer.value("mask_sigma").detach()) - 0.15) < 1e-5
@@ -187,6 +196,62 @@ class TestIlluminationInvariant:
         assert torch.equal(clone.tracker.angle, layer.tracker.angle)
         nxt = layer(video[1:2]).angle
         assert torch.allclose(clone(video[1:2]).angle, nxt) and torch.allclose(copied(video[1:2]).angle, nxt)
+
+    @pytest.mark.parametrize(
+        "kwargs", [{}, {"output": "all"}, {"tracking": "sequence", "output": "all"}, {"learnable": True}]
+    )
+    def test_chunked_batch_equals_one_pass(self, kwargs, monkeypatch):
+        # a batch larger than CHUNK_BYTES runs in balanced chunks of whole images: same values, same gradients
+        import illuminv_torch.layer as layer_module
+
+        video, _ = make_sequence(4, frames=5)
+        img = video.double()
+        one = IlluminationInvariant(**kwargs).double()
+        ref = one(img)
+        learnable = "learnable" in kwargs
+        ref_grads = torch.autograd.grad(ref.sum(), list(one.parameters())) if learnable else ()
+        per_image = 3 * img.shape[-2] * img.shape[-1] * 8
+        monkeypatch.setattr(layer_module, "CHUNK_BYTES", 2 * per_image)  # 5 images -> chunks of 2, 2, 1
+        chunked = IlluminationInvariant(**kwargs).double()
+        assert chunked._chunk_sizes(img) == [2, 2, 1]
+        out = chunked(img)
+        for a, b in zip(out if isinstance(out, tuple) else (out,), ref if isinstance(ref, tuple) else (ref,)):
+            torch.testing.assert_close(a, b, rtol=0, atol=1e-12)
+        if learnable:
+            grads = torch.autograd.grad(out.sum(), list(chunked.parameters()))
+            for a, b in zip(grads, ref_grads):
+                torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-12)
+        if kwargs.get("tracking") == "sequence":
+            assert chunked.tracker.frames == 5 and torch.equal(chunked.tracker.angle, one.tracker.angle)
+
+    def test_chunk_sizes(self, monkeypatch):
+        import illuminv_torch.layer as layer_module
+
+        # 3 x 480 x 640 float32 is 3.7 MB: 32 MiB holds 9 images, so 8 run as one and 32 as 4 x 8
+        layer = IlluminationInvariant()
+        assert layer._chunk_sizes(torch.empty(8, 3, 480, 640)) == [8]
+        assert layer._chunk_sizes(torch.empty(32, 3, 480, 640)) == [8, 8, 8, 8]
+        assert layer._chunk_sizes(torch.empty(3, 3, 1080, 1920)) == [1, 1, 1]  # one image is never split
+        assert layer._chunk_sizes(torch.empty(32, 3, 480, 640, dtype=torch.float16)) == [8, 8, 8, 8]  # float32
+        assert layer._chunk_sizes(torch.empty(8, 3, 480, 640, dtype=torch.float64)) == [4, 4]
+        # streams: batch element b is stream b of the tracker, never split
+        assert IlluminationInvariant(tracking="streams")._chunk_sizes(torch.empty(32, 3, 480, 640)) == [32]
+        monkeypatch.setattr(layer_module, "CHUNK_BYTES", 1)
+        assert layer._chunk_sizes(torch.empty(3, 3, 4, 4)) == [1, 1, 1]
+
+    def test_achromatic_is_decided_on_the_search_pixels(self):
+        from illuminv_torch.chromaticity import is_achromatic
+
+        # grey but for the odd rows and columns: the angle search (every 2nd row and column at 256 x 256)
+        # sees no chromaticity, so the layer uses nu alone although the full image is not achromatic
+        x = torch.rand(1, 1, 256, 256).expand(1, 3, 256, 256).clone()
+        x[0, :, 1::2, 1::2] = torch.tensor([0.9, 0.3, 0.1]).view(3, 1, 1)
+        res = IlluminationInvariant(output="all")(x)
+        assert bool(res.achromatic[0]) and not bool(is_achromatic(x)[0])
+        assert torch.equal(res.shadow_free, torch.zeros_like(res.shadow_free))
+        torch.testing.assert_close(res.fused, standardize(res.nu))
+        fixed = IlluminationInvariant(output="all", angle=120.0)(x)  # the same test with a fixed angle
+        assert bool(fixed.achromatic[0])
 
     def test_errors(self):
         with pytest.raises(ValueError, match="output must be 'fused', 'nu', 'shadow_free' or 'all'"):

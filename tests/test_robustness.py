@@ -80,15 +80,13 @@ BAD_INPUTS: dict[str, tuple[Callable[[], object], type[Exception], str]] = {
 def test_every_entry_point_rejects_bad_input_clearly(entry: str, bad: str) -> None:
     argname, call = ENTRY_POINTS[entry]
     make, exc, pattern = BAD_INPUTS[bad]
-    if entry == "shadow_free" and bad in ("above 1", "below 0"):
-        return  # a 3-channel image is range-checked by log_chromaticity, named "image" there
     with pytest.raises(exc, match=pattern) as info:
         call(make())
     assert str(info.value).startswith(argname) or bad in ("above 1", "below 0")
 
 
-def test_shadow_free_range_error_names_the_image() -> None:
-    with pytest.raises(ValueError, match=r"image has values outside \[0, 1\]"):
+def test_shadow_free_range_error_names_the_argument() -> None:
+    with pytest.raises(ValueError, match=r"^image_or_chroma has values outside \[0, 1\]"):
         iv.shadow_free(torch.full((1, 3, 2, 2), 1.5), 120.0)
     # a 2-channel log-chromaticity may hold any finite values
     assert torch.isfinite(iv.shadow_free(torch.full((1, 2, 2, 2), -7.0), 120.0)).all()

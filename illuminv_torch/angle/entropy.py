@@ -37,18 +37,21 @@ import warnings
 from typing import NamedTuple
 
 import torch
+import torch.nn.functional as F
 
 from .._cache import tensor_cache
 from .._checks import check_finite, check_image, compute_dtype
 from ..chromaticity.log_chromaticity import (
+    DEFAULT_ACHROMATIC_TOL,
     DEFAULT_DARK,
     DEFAULT_EPS,
+    DEFAULT_MIN_CHROMATIC_FRACTION,
     DEFAULT_SATURATED,
     _check_eps,
     _check_kind,
     _check_thresholds,
-    _chromaticity_mask,
     _log_chromaticity,
+    _mask_and_achromatic,
 )
 
 __all__ = [
@@ -140,7 +143,7 @@ def chroma_histogram(
     """
     check_image(image)
     _check_histogram_args(bins, span, kind, max_pixels, eps, dark, saturated)
-    chi, w = _chroma_points(_subsample(image, max_pixels), kind, eps, dark, saturated)
+    chi, w, _ = _chroma_points(_subsample(image, max_pixels), kind, eps, dark, saturated)
     return _histogram(chi, w, bins, span)
 
 
@@ -161,28 +164,47 @@ def _check_histogram_args(
 
 
 def _subsample(image: torch.Tensor, max_pixels: int | None) -> torch.Tensor:
-    """Every ``s``-th row and column, ``s = ceil(sqrt(H W / max_pixels))``, in the compute dtype."""
+    """Every ``s``-th row and column, ``s = ceil(sqrt(H W / max_pixels))``, in the compute dtype, contiguous.
+
+    Speed: the strided view is copied once (cheap at 16384 pixels per image); reducing and taking logs of the
+    strided view directly costs ~10x more per element.
+    """
     x = image.to(compute_dtype(image.dtype))
     h, w = x.shape[-2:]
     if max_pixels is not None and h * w > max_pixels:
         s = math.ceil(math.sqrt(h * w / max_pixels))
         x = x[:, :, ::s, ::s]
-    return x
+    return x.contiguous()
+
+
+def _achromatic(
+    image: torch.Tensor,
+    max_pixels: int | None = DEFAULT_MAX_PIXELS,
+    dark: float = DEFAULT_DARK,
+    saturated: float = DEFAULT_SATURATED,
+) -> torch.Tensor:
+    """``(B,)`` :func:`~illuminv_torch.chromaticity.is_achromatic` on the pixels an angle search would use."""
+    x = _subsample(image, max_pixels)
+    return _mask_and_achromatic(x, dark, saturated, DEFAULT_ACHROMATIC_TOL, DEFAULT_MIN_CHROMATIC_FRACTION)[1]
 
 
 def _chroma_points(
     x: torch.Tensor, kind: str, eps: float, dark: float, saturated: float
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(chi (B, 2, N), mask weight (B, N))`` of an already checked and subsampled batch.
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(chi (B, 2, N), mask weight (B, N), achromatic (B,))`` of an already checked and subsampled batch.
+
+    ``achromatic`` is :func:`~illuminv_torch.chromaticity.is_achromatic` with its default tolerances, on the
+    same pixels (one channel min/max pass gives both it and the mask).
 
     With the value checks off, a NaN pixel is masked out and its chromaticity zeroed here, so that it cannot
     reach the histogram indices (an out-of-bounds scatter: a crash on CPU, a device assert on CUDA).
     """
     chi = _log_chromaticity(x, kind, eps).flatten(2)
     finite = torch.isfinite(chi).all(dim=1)
-    w = (_chromaticity_mask(x, dark, saturated).flatten(1) & finite).to(x.dtype)
+    kept, flat = _mask_and_achromatic(x, dark, saturated, DEFAULT_ACHROMATIC_TOL, DEFAULT_MIN_CHROMATIC_FRACTION)
+    w = (kept.flatten(1) & finite).to(x.dtype)
     chi = torch.where(finite.unsqueeze(1), chi, torch.zeros_like(chi))
-    return chi, w
+    return chi, w, flat
 
 
 def _histogram(chi: torch.Tensor, w: torch.Tensor, bins: int, span: float) -> ChromaHistogram:
@@ -371,7 +393,11 @@ def _radon_operator(bins: int, n_angles: int, device: torch.device, dtype: torch
     coo = torch.sparse_coo_tensor(index, values, (n_angles * k, g * g), check_invariants=False).coalesce()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # "sparse CSR support is in beta state"
-        return coo.to_sparse_csr().to(device=device, dtype=dtype)
+        csr = coo.to_sparse_csr()
+        # Speed: int32 indices; with int64 ones the CPU product converts them on every call (~1 ms of 3).
+        return torch.sparse_csr_tensor(
+            csr.crow_indices().to(torch.int32), csr.col_indices().to(torch.int32), csr.values(), csr.shape
+        ).to(device=device, dtype=dtype)
 
 
 def _sweep_entropy(hist: ChromaHistogram, n_angles: int) -> torch.Tensor:
@@ -434,7 +460,7 @@ def entropy_curve(
     check_image(image)
     _check_histogram_args(bins, span, kind, max_pixels, eps, dark, saturated)
     _check_method(estimator, method, fine_bins)
-    chi, w = _chroma_points(_subsample(image, max_pixels), kind, eps, dark, saturated)
+    chi, w, _ = _chroma_points(_subsample(image, max_pixels), kind, eps, dark, saturated)
     hist = _histogram(chi, w, bins, span)
     if method == "pixels":
         grid = _angle_grid(angles, chi.shape[0], chi)
@@ -465,7 +491,9 @@ def _pixel_entropy(
     center, half_width = hist.center, hist.half_width
     half = math.ceil(bins / math.sqrt(2.0)) + 1
     k = 2 * half + 2
-    theta = torch.deg2rad(grid)
+    # A NaN/Inf angle (possible only with the value checks off) is mapped to 0 here, on the small (B, A)
+    # tensor, so that every index below stays in range.
+    theta = torch.nan_to_num(torch.deg2rad(grid), nan=0.0, posinf=0.0, neginf=0.0)
     if theta.ndim == 1:
         theta = theta.unsqueeze(0).expand(b, -1)
     direction = torch.stack([torch.cos(theta), torch.sin(theta)], dim=-1)  # (B, A, 2)
@@ -473,13 +501,20 @@ def _pixel_entropy(
     inside = (dev.abs() <= half_width.view(b, 1, 1)).all(dim=1, keepdim=True)  # (B, 1, N)
     w = weight.unsqueeze(1) * inside
     dev = torch.where(inside, dev, torch.zeros_like(dev)) * (bins / (2.0 * half_width)).view(b, 1, 1)
-    q = torch.baddbmm(torch.full_like(direction[..., :1], float(half)), direction, dev)  # (B, A, N) in [1, 2 half]
-    i0 = q.detach().floor()
-    f = q - i0
-    i0 = _bin_index(i0, k)
-    src_hi = w * f
-    out = torch.zeros(b, grid.shape[-1], k, dtype=chi.dtype, device=chi.device)
-    out = out.scatter_add(2, i0, w - src_hi).scatter_add(2, i0 + 1, src_hi)
+    # |direction . dev| <= sqrt(2) bins / 2 <= half - 1, so q lies in [1, 2 half - 1] and bins i0, i0 + 1 exist.
+    # q = half + direction . dev as ONE product with a constant third coordinate (a broadcast baddbmm input
+    # would first be copied into the (B, A, N) output).
+    direction = torch.cat([direction, torch.full_like(direction[..., :1], float(half))], dim=-1)
+    dev = torch.cat([dev, torch.ones_like(dev[:, :1])], dim=1)
+    q = torch.bmm(direction, dev)  # (B, A, N)
+    # Speed: q > 0, so truncation is the floor (one pass) and frac(q) = q - floor(q) with gradient 1; both
+    # votes are scattered at the same index i0, into two histograms, the upper one shifted by one bin after
+    # (small): no i0 + 1 index tensor, no floor / clamp / nan_to_num passes over (B, A, N).
+    i0 = q.detach().long()
+    src_hi = w * torch.frac(q)
+    lower = torch.zeros(b, grid.shape[-1], k, dtype=chi.dtype, device=chi.device).scatter_add(2, i0, w - src_hi)
+    upper = torch.zeros_like(lower).scatter_add(2, i0, src_hi)
+    out = lower + F.pad(upper[..., :-1], (1, 0))
     prob = out / _safe_total(out.sum(dim=-1, keepdim=True))
     cell = 2.0 * half_width / bins
     return -_xlogx(prob).sum(dim=-1) + cell.log().unsqueeze(1)

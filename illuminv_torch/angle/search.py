@@ -20,12 +20,9 @@ import torch
 
 from .._checks import check_finite, check_image
 from ..chromaticity.log_chromaticity import (
-    DEFAULT_ACHROMATIC_TOL,
     DEFAULT_DARK,
     DEFAULT_EPS,
-    DEFAULT_MIN_CHROMATIC_FRACTION,
     DEFAULT_SATURATED,
-    _is_achromatic,
 )
 from .entropy import (
     DEFAULT_BINS,
@@ -83,11 +80,15 @@ class AngleEstimate(NamedTuple):
             ``center``, or the coarse sweep of a full search.
         angles: the ``A`` angles of ``entropy``: ``(A,)`` when shared by the batch (given ``angles``, coarse
             sweep), ``(B, A)`` when per image (a window around a per-image ``center``).
+        achromatic: ``(B,)`` bool, the images that carry no chromaticity
+            (:func:`~illuminv_torch.chromaticity.is_achromatic` with its default tolerances, decided on the
+            pixels the search used, i.e. after ``max_pixels`` subsampling) and got the fallback angle.
     """
 
     angle: torch.Tensor
     entropy: torch.Tensor
     angles: torch.Tensor
+    achromatic: torch.Tensor
 
 
 def full_sweep_size(
@@ -303,7 +304,7 @@ def invariant_angle(
         saturated: chromaticity-mask saturation threshold.
 
     Returns:
-        An :class:`AngleEstimate` ``(angle, entropy, angles)``; ``angle`` and ``entropy`` in the dtype of
+        An :class:`AngleEstimate` ``(angle, entropy, angles, achromatic)``; ``angle`` and ``entropy`` in the dtype of
         ``image``.
 
     Shape:
@@ -328,7 +329,7 @@ def invariant_angle(
     _check_method(estimator, "histogram", fine_bins)
     opt = _Options(step, coarse_step, refine, bool(soft), temperature, estimator, fine_bins)
     x = _subsample(image, max_pixels)
-    chi, w = _chroma_points(x, kind, eps, dark, saturated)
+    chi, w, flat = _chroma_points(x, kind, eps, dark, saturated)
     hist = _histogram(chi, w, bins, span)
     if angles is not None:
         found = _given(chi, w, hist, angles, opt)
@@ -341,9 +342,8 @@ def invariant_angle(
         found = _window(chi, w, hist, centers, win, opt)
     else:
         found = _full(chi, w, hist, opt)[0]
-    flat = _is_achromatic(x, DEFAULT_ACHROMATIC_TOL, DEFAULT_MIN_CHROMATIC_FRACTION, dark, saturated)
     angle = _fallback(found.angle, flat, fallback_angle)
-    return AngleEstimate(angle.to(image.dtype), found.entropy.to(image.dtype), found.angles)
+    return AngleEstimate(angle.to(image.dtype), found.entropy.to(image.dtype), found.angles, flat)
 
 
 def _fallback(angle: torch.Tensor, flat: torch.Tensor, fallback_angle: float) -> torch.Tensor:

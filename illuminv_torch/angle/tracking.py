@@ -19,14 +19,7 @@ import torch
 from torch import nn
 
 from .._checks import check_image
-from ..chromaticity.log_chromaticity import (
-    DEFAULT_ACHROMATIC_TOL,
-    DEFAULT_DARK,
-    DEFAULT_EPS,
-    DEFAULT_MIN_CHROMATIC_FRACTION,
-    DEFAULT_SATURATED,
-    _is_achromatic,
-)
+from ..chromaticity.log_chromaticity import DEFAULT_DARK, DEFAULT_EPS, DEFAULT_SATURATED
 from .entropy import (
     DEFAULT_BINS,
     DEFAULT_ESTIMATOR,
@@ -34,6 +27,7 @@ from .entropy import (
     DEFAULT_MAX_PIXELS,
     DEFAULT_SPAN,
     ChromaHistogram,
+    _achromatic,
     _check_histogram_args,
     _check_method,
     _chroma_points,
@@ -228,11 +222,11 @@ class AngleTracker(nn.Module):
         if self.fixed_angle is not None:
             self.frames += b
             angle = torch.full((b,), self.fixed_angle, dtype=image.dtype, device=image.device)
-            return AngleEstimate(angle, image.new_zeros(b, 0), image.new_zeros(b, 0))
+            flat = _achromatic(image, self.max_pixels, self.dark, self.saturated)
+            return AngleEstimate(angle, image.new_zeros(b, 0), image.new_zeros(b, 0), flat)
         x = _subsample(image, self.max_pixels)
-        chi, w = _chroma_points(x, self.kind, self.eps, self.dark, self.saturated)
+        chi, w, flat = _chroma_points(x, self.kind, self.eps, self.dark, self.saturated)
         hist = _histogram(chi, w, self.bins, self.span)
-        flat = _is_achromatic(x, DEFAULT_ACHROMATIC_TOL, DEFAULT_MIN_CHROMATIC_FRACTION, self.dark, self.saturated)
         streams = 1 if self.mode == "sequence" else b
         if self.angle.numel() == 0:
             self.angle = torch.zeros(streams, dtype=torch.float64, device=image.device)
@@ -259,7 +253,7 @@ class AngleTracker(nn.Module):
             ]
             angle, entropy, grid = (torch.cat(p) for p in zip(*parts))
         self.frames += b
-        return AngleEstimate(angle.to(image.dtype), entropy.to(image.dtype), grid)
+        return AngleEstimate(angle.to(image.dtype), entropy.to(image.dtype), grid, flat)
 
     def _step(
         self, chi: torch.Tensor, w: torch.Tensor, hist: ChromaHistogram, flat: torch.Tensor, streams: torch.Tensor
@@ -356,9 +350,8 @@ def estimate_camera_angle(
     _check_method(estimator, "histogram", fine_bins)
     opt = _Options(step, coarse_step, refine, False, DEFAULT_TEMPERATURE, estimator, fine_bins)
     x = _subsample(frames, max_pixels)
-    chi, w = _chroma_points(x, kind, eps, dark, saturated)
+    chi, w, flat = _chroma_points(x, kind, eps, dark, saturated)
     hist = _histogram(chi, w, bins, span)
-    flat = _is_achromatic(x, DEFAULT_ACHROMATIC_TOL, DEFAULT_MIN_CHROMATIC_FRACTION, dark, saturated)
     valid = (~flat).to(x.dtype).unsqueeze(-1)
     coarse, coarse_h = _coarse_sweep(hist, coarse_step, estimator)
     coarse_h = (coarse_h * valid).sum(dim=0, keepdim=True)

@@ -156,6 +156,17 @@ def _chromaticity_mask(x: torch.Tensor, dark: float, saturated: float) -> torch.
     return (x.amin(dim=1, keepdim=True) >= dark) & (x.amax(dim=1, keepdim=True) <= saturated)
 
 
+def _mask_and_achromatic(
+    x: torch.Tensor, dark: float, saturated: float, tol: float, min_fraction: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(chromaticity mask (B, H, W) bool, is_achromatic (B,))`` from one channel min/max pass."""
+    x = x.detach()
+    lo, hi = x.amin(dim=1), x.amax(dim=1)  # (torch.aminmax along dim 1 is ~5x slower on the CPU)
+    kept = (lo >= dark) & (hi <= saturated)
+    chromatic = kept & (hi - lo > tol)
+    return kept, chromatic.flatten(1).to(torch.float32).mean(dim=1) < min_fraction
+
+
 def is_achromatic(
     image: torch.Tensor,
     tol: float = DEFAULT_ACHROMATIC_TOL,
@@ -203,7 +214,4 @@ def _is_achromatic(
     x: torch.Tensor, tol: float, min_fraction: float, dark: float, saturated: float
 ) -> torch.Tensor:
     """:func:`is_achromatic` without the input checks."""
-    x = x.detach()
-    lo, hi = x.amin(dim=1), x.amax(dim=1)
-    chromatic = (lo >= dark) & (hi <= saturated) & (hi - lo > tol)
-    return chromatic.flatten(1).to(torch.float32).mean(dim=1) < min_fraction
+    return _mask_and_achromatic(x, dark, saturated, tol, min_fraction)[1]

@@ -26,7 +26,8 @@ from collections.abc import Sequence
 import torch
 
 from .._checks import check_finite, check_image, compute_dtype
-from .log_chromaticity import DEFAULT_EPS, GEOMETRIC_MEAN_BASIS, _check_kind, log_chromaticity
+from .._color import channel_mix
+from .log_chromaticity import DEFAULT_EPS, GEOMETRIC_MEAN_BASIS, _check_eps, _check_kind, log_chromaticity
 
 __all__ = [
     "invariant_angle_from_wavelengths",
@@ -84,17 +85,50 @@ def shadow_free(
         - angle: float or :math:`(B,)`
         - output: :math:`(B, 1, H, W)`
     """
-    check_image(image_or_chroma, "image_or_chroma", channels=(2, 3), value_range=None)
-    if image_or_chroma.shape[1] == 3:
-        chi = log_chromaticity(image_or_chroma, kind=kind, eps=eps)
-    else:
+    t = image_or_chroma
+    is_image = isinstance(t, torch.Tensor) and t.ndim == 4 and t.shape[1] == 3
+    value_range = (0.0, 1.0) if is_image else None  # an image in [0, 1], a chromaticity any finite value
+    check_image(image_or_chroma, "image_or_chroma", channels=(2, 3), value_range=value_range)
+    if is_image:
         _check_kind(kind)
-        chi = image_or_chroma
-    dtype = compute_dtype(chi.dtype)
-    chi_c = chi.to(dtype)
-    theta = torch.deg2rad(_as_per_image(angle, "angle", chi.shape[0], chi_c)).view(-1, 1, 1)
-    out = chi_c[:, 0] * torch.cos(theta) + chi_c[:, 1] * torch.sin(theta)
-    return out.unsqueeze(1).to(chi.dtype)
+        _check_eps(eps)
+        x = image_or_chroma.to(compute_dtype(image_or_chroma.dtype))
+        angle_b = _as_per_image(angle, "angle", x.shape[0], x)
+        return _shadow_free_image(x, angle_b, kind, eps).to(image_or_chroma.dtype)
+    _check_kind(kind)
+    chi = image_or_chroma.to(compute_dtype(image_or_chroma.dtype))
+    return channel_mix(chi, _direction(_as_per_image(angle, "angle", chi.shape[0], chi))).to(image_or_chroma.dtype)
+
+
+def _direction(angle: torch.Tensor) -> torch.Tensor:
+    """``(B, 2)`` unit vectors ``(cos theta, sin theta)`` of ``(B,)`` angles in degrees."""
+    theta = torch.deg2rad(angle)
+    return torch.stack([torch.cos(theta), torch.sin(theta)], dim=-1)
+
+
+def _shadow_free_image(
+    x: torch.Tensor, angle: torch.Tensor, kind: str, eps: float, keep: torch.Tensor | None = None
+) -> torch.Tensor:
+    r""":func:`shadow_free` of a checked RGB batch ``x`` for ``(B,)`` angles, straight from the channel logs.
+
+    :math:`I' = \chi' \cdot d` with :math:`d = (\cos\theta, \sin\theta)` is linear in
+    :math:`\log\rho = \log\max(\rho, \epsilon)`: for band ratios
+    :math:`I' = d_1 \log R + d_2 \log G - (d_1 + d_2) \log B`, for the geometric mean
+    :math:`I' = (d^\top U) \log\rho`. So it is one per-image channel combination of the logs
+    (:func:`~illuminv_torch._color.channel_mix`, one GEMM) and the 2-channel :math:`\chi'` is never built
+    (same values up to rounding). ``keep`` (``(B,)`` bool) zeroes the images where it is false (the layer's
+    achromatic images) at no extra pass.
+    """
+    d = _direction(angle)
+    if kind == "band_ratio":
+        weights = torch.cat([d, -d.sum(dim=-1, keepdim=True)], dim=-1)
+    else:
+        weights = d @ GEOMETRIC_MEAN_BASIS.to(device=x.device, dtype=x.dtype)
+    if keep is not None:
+        weights = weights * keep.to(weights.dtype).unsqueeze(-1)
+    log_rho = x.clamp_min(eps)
+    log_rho = log_rho.log() if torch.is_grad_enabled() and log_rho.requires_grad else log_rho.log_()
+    return channel_mix(log_rho, weights)
 
 
 def _peaks_tensor(peaks: Sequence[float] | torch.Tensor) -> torch.Tensor:

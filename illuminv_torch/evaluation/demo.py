@@ -16,7 +16,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..data import DatasetError, gardens_point, read_image, tilde_cameras, tilde_night_day_split
+from ..data import (
+    IMAGE_SUFFIXES,
+    DatasetError,
+    gardens_point,
+    list_images,
+    read_image,
+    tilde_cameras,
+    tilde_night_day_split,
+)
 from .figures import draw_matches, image_strip, plot_similarity
 from .keypoints import evaluate_matching
 from .outputs import safe_name, write_json, write_text
@@ -58,9 +66,13 @@ def run_demo(sample: str | Path, out: str | Path, representations: Sequence[str]
     day, night = gp.reference.load(320), gp.query.load(320)
     cams = tilde_cameras(sample / "tilde")
     cam_images = {n: s.load(480) for n, s in cams.items()}
-    shadows = [read_image(p, 320) for p in sorted((sample / "shadow").glob("*.jpg"))]
-    if not shadows:
-        raise DatasetError(f"no shadow photos (*.jpg) in {sample / 'shadow'}")
+    try:
+        shadow_paths = list_images(sample / "shadow")  # missing folder, not a folder or no image file
+    except DatasetError:
+        raise DatasetError(
+            f"no shadow photos (files ending {', '.join(IMAGE_SUFFIXES)}, any case) in {sample / 'shadow'}"
+        ) from None
+    shadows = [read_image(p, 320) for p in shadow_paths]
 
     night_cam = next((n for n, s in cams.items() if tilde_night_day_split(n, s)[0]), None)
     if night_cam is None:

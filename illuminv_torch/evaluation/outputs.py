@@ -17,7 +17,16 @@ from typing import Any
 import cv2
 import numpy as np
 
-__all__ = ["atomic_write_bytes", "safe_name", "write_csv", "write_figure", "write_json", "write_png", "write_text"]
+__all__ = [
+    "WRITE_SUFFIXES",
+    "atomic_write_bytes",
+    "safe_name",
+    "write_csv",
+    "write_figure",
+    "write_json",
+    "write_png",
+    "write_text",
+]
 
 
 def _current_umask() -> int:
@@ -91,12 +100,57 @@ def write_csv(path: str | Path, rows: Sequence[Mapping[str, Any]]) -> Path:
     return write_text(path, buffer.getvalue())
 
 
+WRITE_SUFFIXES: tuple[str, ...] = (
+    ".png",
+    ".jpg",
+    ".jpeg",
+    ".bmp",
+    ".tif",
+    ".tiff",
+    ".pgm",
+    ".ppm",
+    ".pbm",
+    ".pnm",
+    ".webp",
+)
+"""The file suffixes :func:`write_png` writes (case-insensitive), each checked with OpenCV's encoders;
+``.pgm`` and ``.pbm`` take grey images only, ``.ppm`` RGB ones only."""
+
+
+def _encode_error(path: str | Path, image: np.ndarray, suffix: str) -> ValueError:
+    return ValueError(
+        f"cannot encode a {image.dtype} image of shape {tuple(image.shape)} as {suffix} for {path}: "
+        "write_png takes 8-bit grey (H, W) or RGB (H, W, 3) images (.pgm and .pbm grey only, .ppm RGB only)"
+    )
+
+
 def write_png(path: str | Path, image: np.ndarray) -> Path:
-    """Atomically write an 8-bit grey ``(H, W)`` or RGB ``(H, W, 3)`` image as PNG (or JPEG by suffix)."""
-    array = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
-    ok, encoded = cv2.imencode(Path(path).suffix or ".png", array)
+    """Atomically write an 8-bit grey ``(H, W)`` or RGB ``(H, W, 3)`` image as PNG (or another format by suffix).
+
+    Args:
+        path: the final file; its suffix (one of :data:`WRITE_SUFFIXES`, none means PNG) picks the format.
+        image: the pixels.
+
+    Returns:
+        ``path``.
+
+    Raises:
+        ValueError: the suffix is not one OpenCV writes, or OpenCV cannot encode the image in that format;
+            nothing is written then.
+    """
+    suffix = Path(path).suffix.lower() or ".png"
+    if suffix not in WRITE_SUFFIXES:
+        raise ValueError(
+            f"cannot write image file {path}: unknown image suffix {Path(path).suffix!r}; "
+            f"use one of {', '.join(WRITE_SUFFIXES)}"
+        )
+    try:
+        array = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+        ok, encoded = cv2.imencode(suffix, array)
+    except cv2.error as error:
+        raise _encode_error(path, image, suffix) from error
     if not ok:
-        raise ValueError(f"cannot encode an image for {path}")
+        raise _encode_error(path, image, suffix)
     return atomic_write_bytes(path, encoded.tobytes())
 
 

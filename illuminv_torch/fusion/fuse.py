@@ -29,10 +29,23 @@ _STD_FLOOR = 1e-2
 
 def standardize(x: torch.Tensor) -> torch.Tensor:
     """Per-image zero mean and unit standard deviation of a :math:`(B, 1, H, W)` tensor (std floor 0.01)."""
-    mean = x.mean(dim=(-3, -2, -1), keepdim=True)
-    centred = x - mean
-    var = centred.square().mean(dim=(-3, -2, -1), keepdim=True)
-    return centred / torch.sqrt(var + _STD_FLOOR**2)
+    return _standardized(x, 1.0)
+
+
+def _standardized(x: torch.Tensor, weight: float | torch.Tensor) -> torch.Tensor:
+    """``weight * standardize(x)`` in three passes: the mean, the centred copy, its norm; then one scaling.
+
+    Speed: ``torch.var_mean`` runs a serial Welford reduction on the CPU (~8 ms for (8, 1, 480, 640), against
+    ~0.2 ms for a sum or a norm); the two-pass form keeps its accuracy (no ``E[x^2] - E[x]^2`` cancellation for
+    the offset of :math:`I'`) and reuses the centred copy as the output buffer when there is no graph.
+    """
+    n = x[0].numel()
+    centred = x - x.mean(dim=(-3, -2, -1), keepdim=True)
+    var = torch.linalg.vector_norm(centred, dim=(-3, -2, -1), keepdim=True).square() / n
+    scale = torch.rsqrt(var + _STD_FLOOR**2) * weight
+    if torch.is_grad_enabled() and (centred.requires_grad or scale.requires_grad):
+        return centred * scale
+    return centred.mul_(scale)
 
 
 def fuse(
@@ -74,13 +87,25 @@ def fuse(
             f"nu, shadow_free and mask must have the same shape, got {tuple(nu.shape)}, "
             f"{tuple(shadow_free.shape)}, {tuple(mask.shape)}"
         )
-    w = torch.as_tensor(weights, dtype=nu.dtype, device=nu.device)
-    if w.shape != (2,):
-        raise ValueError(f"weights must be two numbers (w_nu, w_shadow_free), got shape {tuple(w.shape)}")
+    if isinstance(weights, torch.Tensor):
+        if weights.shape != (2,):
+            raise ValueError(
+                f"weights must be two numbers (w_nu, w_shadow_free), got shape {tuple(weights.shape)}"
+            )
+        w_nu, w_sf = weights.to(nu.dtype).unbind()
+    else:
+        pair = tuple(weights)
+        if len(pair) != 2:
+            raise ValueError(f"weights must be two numbers (w_nu, w_shadow_free), got shape ({len(pair)},)")
+        w_nu, w_sf = (float(v) for v in pair)  # floats: no tensor, no host-device copy
+    # Speed: I'' = lerp(a, b, M) with a = w_nu nu_hat, b = w_sf I'_hat: 2 x 3 passes and one lerp with the mask
+    # as weight, instead of ~16 passes.
     if normalize:
-        nu, shadow_free = standardize(nu), standardize(shadow_free)
-    nu_term = w[0] * nu
-    fused = nu_term * (1.0 - mask) + (w[1] * shadow_free) * mask
+        a, b = _standardized(nu, w_nu), _standardized(shadow_free, w_sf)
+    else:
+        a, b = nu * w_nu, shadow_free * w_sf
     if achromatic is not None:
-        fused = torch.where(achromatic.to(torch.bool).view(-1, 1, 1, 1), nu_term, fused)
-    return fused
+        mask = mask * (~achromatic.to(torch.bool)).to(mask.dtype).view(-1, 1, 1, 1)  # weight 0: a alone
+    if torch.is_grad_enabled() and any(t.requires_grad for t in (a, b, mask)):
+        return torch.lerp(a, b, mask)
+    return a.lerp_(b, mask)  # no graph: a is our own buffer, reuse it (no new allocation)

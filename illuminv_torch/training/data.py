@@ -99,15 +99,19 @@ def load_data(options: dict[str, Any]) -> tuple[PlaceSet, EvalSplit]:
     cameras: list[str] = []
     images, place, camera, sequence, position, source = [], [], [], [], [], []
 
-    def traverse(name: str, frames: range) -> torch.Tensor:
+    def traverse(name: str, frames: range, setting: str) -> torch.Tensor:
         seq = ImageSequence.from_folder(gp / name)
         if frames.stop > len(seq):
-            raise ValueError(f"Gardens Point {name} has {len(seq)} frames; the frame range goes to {frames.stop}")
+            raise ValueError(
+                f"Gardens Point {name} has {len(seq)} frame(s) but training.{setting} "
+                f"{[frames.start, frames.stop]} reaches frame {frames.stop - 1}; "
+                f"its end must be at most {len(seq)}"
+            )
         return seq.subset(frames).load(cache)
 
     for name in options["train_traverses"]:
         cameras.append(f"gardens_point/{name}")
-        images.append(traverse(name, range(t0, t1)))
+        images.append(traverse(name, range(t0, t1), "train_frames"))
         place += list(range(t1 - t0))
         camera += [len(cameras) - 1] * (t1 - t0)
         sequence += [0] * (t1 - t0)
@@ -144,8 +148,8 @@ def load_data(options: dict[str, Any]) -> tuple[PlaceSet, EvalSplit]:
         split_cams.append(cameras.index(key))
     evaluation = EvalSplit(
         f"{ref_name}->{query_name} frames {e0}-{e1 - 1}",
-        traverse(ref_name, range(e0, e1)),
-        traverse(query_name, range(e0, e1)),
+        traverse(ref_name, range(e0, e1), "eval_frames"),
+        traverse(query_name, range(e0, e1), "eval_frames"),
         torch.arange(e1 - e0),
         split_cams[0],
         split_cams[1],

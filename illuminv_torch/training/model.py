@@ -123,7 +123,11 @@ class Frontend(nn.Module):
         layer_kwargs: the layer's keyword arguments (``kind="layer"``).
         angles: per-camera fixed angles (``kind="layer"``); ``None`` uses the layer as configured (its own
             fixed, searched, tracked or soft angle).
-        channels: output channels, 1 or 3 (grey and layer outputs are repeated).
+        channels: output channels, 1 or 3 (grey and layer outputs are repeated); ``None`` (the default)
+            means 3 for ``"rgb"`` (the only count it can give) and 1 for ``"grey"`` and ``"layer"``.
+
+    Raises:
+        ValueError: an unknown ``kind``, or ``kind="rgb"`` with ``channels`` other than 3.
     """
 
     def __init__(
@@ -131,13 +135,17 @@ class Frontend(nn.Module):
         kind: str,
         layer_kwargs: dict[str, Any] | None = None,
         angles: Sequence[float] | None = None,
-        channels: int = 1,
+        channels: int | None = None,
     ) -> None:
         super().__init__()
         if kind not in ("grey", "rgb", "layer"):
             raise ValueError(f"frontend must be 'grey', 'rgb' or 'layer', got {kind!r}")
+        if channels is None:
+            channels = 3 if kind == "rgb" else 1
         if kind == "rgb" and channels != 3:
-            raise ValueError("the rgb frontend gives 3 channels")
+            raise ValueError(
+                f"the rgb frontend gives 3 channels, got channels={channels}; pass channels=3 (or leave it out)"
+            )
         self.kind, self.channels = kind, channels
         self.invariant: CameraLayer | IlluminationInvariant | None = None
         if kind == "layer":

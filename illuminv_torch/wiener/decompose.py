@@ -16,7 +16,7 @@ from torch import nn
 
 from .._cache import tensor_cache
 from .._checks import check_image, checks_enabled, compute_dtype
-from .._color import GREY_WEIGHTS, to_grey
+from .._color import GREY_WEIGHTS, channel_mix
 from .spectral_path import solve_axis_spectral
 from .tridiagonal_path import decompose_blocked, solve_axis_tridiagonal
 
@@ -73,10 +73,10 @@ def _log_image(image: torch.Tensor, eps: float, linearize: bool) -> torch.Tensor
     x = image.to(compute_dtype(image.dtype))
     if linearize:
         x = kornia.color.rgb_to_linear_rgb(x) if x.shape[1] == 3 else _srgb_to_linear(x)
-    if x.shape[1] == 3 and x.is_contiguous():
-        grey = _GreyOffset.apply(x, eps)
+    if x.shape[1] == 3:
+        grey = channel_mix(x, _grey_weights(x.dtype, x.device), eps)  # one GEMM, see channel_mix
     else:
-        grey = to_grey(x) + eps
+        grey = x + eps
     if torch.is_grad_enabled() and grey.requires_grad:
         return torch.log(grey)
     return grey.log_()  # no graph: the log in place, no second buffer
@@ -86,30 +86,6 @@ def _log_image(image: torch.Tensor, eps: float, linearize: bool) -> torch.Tensor
 def _grey_weights(dtype: torch.dtype, device: torch.device) -> torch.Tensor:
     """:data:`GREY_WEIGHTS` as a tensor, cached: building it per call would be a host-to-device copy (a sync)."""
     return torch.tensor(GREY_WEIGHTS, dtype=dtype, device=device)
-
-
-class _GreyOffset(torch.autograd.Function):
-    """``eps + grey(x)`` for a contiguous ``(B, 3, H, W)`` batch, with :data:`GREY_WEIGHTS`.
-
-    Speed: forward is ONE batched GEMM, ``eps + (w_R, w_G, w_B) @ x.view(B, 3, H*W)``, which reads the three
-    planes once and writes one, instead of the five elementwise passes with three temporaries of
-    :func:`to_grey` (~2.4x faster on the CPU for (8, 3, 480, 640); same weights, only the rounding order
-    differs). The map is affine, so the backward is one broadcast product ``g * w`` -- autograd's own backward
-    of the GEMM would be an outer-product ``bmm``, several times slower -- and being a plain differentiable
-    operation on ``g`` it supports double backward.
-    """
-
-    @staticmethod
-    def forward(ctx, x, eps):  # type: ignore[override]
-        b, _, h, w = x.shape
-        weights = _grey_weights(x.dtype, x.device)
-        ctx.weights = weights
-        offset = torch.full((1, 1, 1), eps, dtype=x.dtype, device=x.device)
-        return torch.baddbmm(offset, weights.view(1, 1, 3).expand(b, 1, 3), x.view(b, 3, h * w)).view(b, 1, h, w)
-
-    @staticmethod
-    def backward(ctx, grad):  # type: ignore[override]
-        return grad * ctx.weights.view(1, 3, 1, 1), None
 
 
 def _srgb_to_linear(x: torch.Tensor) -> torch.Tensor:
