@@ -15,7 +15,10 @@ reported as a ratio to the floor (same configuration) and as a speed-up over the
 
 Timing: one warm-up call, then repeated calls until ``--repeats`` runs and ``--min-time`` seconds are done (or
 ``--max-time`` seconds have passed); the **minimum** is reported (the machine is shared; min-of-N is the
-least noisy statistic of a CPU-bound kernel), the median is in the JSON.
+least noisy statistic of a CPU-bound kernel), the median is in the JSON. The whole plan, baseline included,
+runs ``--rounds`` times in alternation (3 with ``--quick``) and each entry keeps its minimum over the rounds:
+on a shared virtual machine whose speed changes by 2-3x for tens of seconds at a time, a ratio then compares
+times taken in the same periods rather than a quiet one against a busy one.
 
 Peak memory: ``tracemalloc`` does not see torch's allocations, and the process-lifetime ``ru_maxrss`` cannot be
 reset, so memory is measured in a separate worker process started with ``MALLOC_MMAP_THRESHOLD_=65536`` (every
@@ -366,6 +369,24 @@ def run_baselines(configs: list[dict], args) -> dict:
     return out
 
 
+def merge_rounds(into: dict, new: dict) -> dict:
+    """Merge one round's nested results into ``into``: per timed entry the minimum of the minima, the median of
+    the medians and the total count (everything else: the first round's value)."""
+    for key, value in new.items():
+        old = into.get(key)
+        if old is None:
+            into[key] = value
+        elif isinstance(value, dict) and "min_ms" in value and "min_ms" in old:
+            into[key] = {
+                "min_ms": min(old["min_ms"], value["min_ms"]),
+                "median_ms": statistics.median([old["median_ms"], value["median_ms"]]),
+                "n": old["n"] + value["n"],
+            }
+        elif isinstance(value, dict) and isinstance(old, dict):
+            merge_rounds(old, value)
+    return into
+
+
 # --------------------------------------------------------------------------------------------- report
 def _fmt(v, spec=".2f", none="–"):
     return none if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
@@ -506,6 +527,10 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=None)
     p.add_argument("--min-time", type=float, default=None)
     p.add_argument("--max-time", type=float, default=None)
+    p.add_argument("--rounds", type=int, default=None,
+                   help="time everything (baseline included) this many times in alternation and keep the minimum "
+                        "(default 3 with --quick, 1 otherwise): a ratio then compares times from the same periods "
+                        "of a shared machine")
     p.add_argument("--max-input-mb", type=float, default=420.0,
                    help="skip configurations whose input is larger (1080p batch 32 needs ~10 GB for the layer)")
     p.add_argument("--no-memory", action="store_true")
@@ -518,6 +543,7 @@ def main(argv=None) -> int:
         print(json.dumps(memory_worker(json.loads(args.memory_worker))))
         return 0
 
+    args.rounds = max(1, args.rounds or (3 if args.quick else 1))
     args.repeats = args.repeats or (9 if args.quick else 3)
     args.min_time = args.min_time if args.min_time is not None else (0.5 if args.quick else 0.1)
     args.max_time = args.max_time if args.max_time is not None else (3.0 if args.quick else 0.75)
@@ -529,11 +555,17 @@ def main(argv=None) -> int:
     print(f"- torch {info['torch']}, numpy {info['numpy']}, scipy {info['scipy']}, opencv {info['opencv']}, "
           f"python {info['python']}")
     print(f"- threads timed: {sorted({c['threads'] for c in configs})}; value checks {args.checks}; "
-          f"min of >= {args.repeats} runs; {info['date_utc']}")
+          f"min of >= {args.repeats} runs in each of {args.rounds} alternating round(s); {info['date_utc']}")
     sys.stdout.flush()
 
-    baselines = {} if args.no_baseline else run_baselines(configs, args)
-    timing = run_timing(configs, args)
+    baselines: dict = {}
+    timing: dict = {}
+    for r in range(args.rounds):
+        if args.rounds > 1:
+            print(f"  [round {r + 1} of {args.rounds}]", file=sys.stderr, flush=True)
+        if not args.no_baseline:
+            merge_rounds(baselines, run_baselines(configs, args))
+        merge_rounds(timing, run_timing(configs, args))
     memory: dict = {}
     if not args.no_memory:
         for threads in sorted({c["threads"] for c in configs if c["memory"]}):

@@ -4,10 +4,18 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["GREY_WEIGHTS", "channel_mix", "to_grey"]
+from ._cache import tensor_cache
+
+__all__ = ["GREY_WEIGHTS", "channel_mix", "grey_weights", "to_grey"]
 
 #: Rec. 601 luma weights (those of ``kornia.color.rgb_to_grayscale``).
 GREY_WEIGHTS = (0.299, 0.587, 0.114)
+
+
+@tensor_cache(maxsize=16)
+def grey_weights(dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """:data:`GREY_WEIGHTS` as a ``(3,)`` tensor, cached: building it per call would be a host-to-device copy."""
+    return torch.tensor(GREY_WEIGHTS, dtype=dtype, device=device)
 
 
 def to_grey(x: torch.Tensor) -> torch.Tensor:
@@ -30,14 +38,14 @@ def channel_mix(x: torch.Tensor, weights: torch.Tensor, offset: float = 0.0) -> 
     Returns:
         The combination, shape :math:`(B, 1, H, W)`.
     """
-    if x.is_contiguous():
-        return _ChannelMix.apply(x, weights, offset)
-    w = weights.reshape(-1, x.shape[1], 1, 1)
-    return (x * w).sum(dim=1, keepdim=True) + offset
+    # A non-contiguous input (channels_last, a slice, an expanded grey) is copied once: the GEMM then computes
+    # the same sums in the same order whatever the layout, so the layer's fused front end and the public
+    # functions give bit-identical results.
+    return _ChannelMix.apply(x.contiguous(), weights, offset)
 
 
 class _ChannelMix(torch.autograd.Function):
-    """:func:`channel_mix` of a contiguous input as one batched GEMM, with a hand-written backward.
+    """:func:`channel_mix` of a contiguous input: one batched GEMM, with a hand-written backward.
 
     Speed: the forward ``offset + w_b @ x_b.view(C, H*W)`` reads the ``C`` planes once and writes one, instead of
     the ``2C - 1`` elementwise passes with temporaries of the broadcast expression (~2.4x faster on the CPU for

@@ -16,14 +16,15 @@ import torch.nn.functional as F
 from torch import nn
 
 from ._checks import check_image, checks_disabled, compute_dtype
+from ._image_logs import image_logs
 from .angle.entropy import _achromatic
 from .angle.search import invariant_angle
 from .angle.tracking import AngleTracker
 from .chromaticity.log_chromaticity import DEFAULT_EPS, log_chromaticity
-from .chromaticity.projection import _shadow_free_image
+from .chromaticity.projection import _shadow_free_image, projection_weights
 from .fusion.fuse import fuse
-from .fusion.mask import brightness_mask
-from .wiener.decompose import wiener_decompose
+from .fusion.mask import _brightness_mask
+from .wiener.decompose import _log_image, decompose_log
 
 __all__ = ["CHUNK_BYTES", "LEARNABLE", "IlluminationInvariant", "InvariantResult"]
 
@@ -276,28 +277,44 @@ class IlluminationInvariant(nn.Module):
             lam = lam.to(dtype).reshape(())
         if isinstance(gamma, torch.Tensor):
             gamma = gamma.to(dtype).reshape(())
-        wiener = wiener_decompose(x, lam, gamma, self.eps, self.linearize, self.method)
-        if self.output == "nu":
-            return wiener.nu.to(image.dtype)
         b, _, h, w = x.shape
-        if x.shape[1] == 1:
-            achromatic = torch.ones(b, dtype=torch.bool, device=x.device)
-            angle, entropy = x.new_zeros(b), x.new_zeros(b, 0)
-            sf = x.new_zeros(b, 1, h, w)
+        if self.output == "nu" or x.shape[1] == 1 or self.linearize:
+            f = _log_image(x, self.eps, self.linearize)
+            mu_x, mu_y, nu = decompose_log(f, lam, gamma, self.method, nu_only=self.output != "all")
+            if self.output == "nu":
+                return nu.to(image.dtype)
+            if x.shape[1] == 1:
+                achromatic = torch.ones(b, dtype=torch.bool, device=x.device)
+                angle, entropy = x.new_zeros(b), x.new_zeros(b, 0)
+                sf = x.new_zeros(b, 1, h, w)
+            else:
+                angle, entropy, achromatic = self._angle(x)
+                sf = _shadow_free_image(x, angle, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
+            mask_input = x
         else:
+            # RGB: the angle first, then grey, f and I' in one pass with one fused backward (see image_logs)
             angle, entropy, achromatic = self._angle(x)
-            # I' straight from the channel logs, zero for achromatic images (see _shadow_free_image)
-            sf = _shadow_free_image(x, angle, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
+            weights = projection_weights(angle, self.chromaticity, keep=~achromatic)
+            mask_input, f, sf = image_logs(x, weights, self.eps, DEFAULT_EPS)
+            if self.output == "shadow_free":
+                return sf.to(image.dtype)
+            mu_x, mu_y, nu = decompose_log(f, lam, gamma, self.method, nu_only=self.output != "all")
         if self.output == "shadow_free":
             return sf.to(image.dtype)
-        mask = brightness_mask(x, self.value("mask_sigma"))
         weights = self.value("fusion_weights")
-        fused = fuse(wiener.nu, sf, mask, weights=weights, normalize=self.normalize, achromatic=achromatic)
         if self.output == "fused":
-            return fused.to(image.dtype)
+            # achromatic images: M = 0 (nu alone), folded into the small mask instead of a full-size pass
+            mask = _brightness_mask(mask_input, self._mask_sigma(), keep=~achromatic)
+            return fuse(nu, sf, mask, weights=weights, normalize=self.normalize).to(image.dtype)
+        mask = _brightness_mask(mask_input, self._mask_sigma())
+        fused = fuse(nu, sf, mask, weights=weights, normalize=self.normalize, achromatic=achromatic)
         chroma = x.new_zeros(b, 2, h, w) if x.shape[1] == 1 else log_chromaticity(x, kind=self.chromaticity)
-        fields = (*wiener, chroma, sf, mask, fused, angle, entropy)
+        fields = (f, mu_x, mu_y, nu, chroma, sf, mask, fused, angle, entropy)
         return InvariantResult(*(t.to(image.dtype) for t in fields), achromatic)
+
+    def _mask_sigma(self) -> float | torch.Tensor:
+        sigma = self.value("mask_sigma")
+        return sigma.reshape(()) if isinstance(sigma, torch.Tensor) else sigma
 
     def extra_repr(self) -> str:
         angle = f"angle={self.fixed_angle}" if self.fixed_angle is not None else f"tracking={self.tracking!r}"

@@ -144,7 +144,9 @@ class TestWienerDecompose:
     def test_non_contiguous_and_channels_last(self):
         img = torch.rand(2, 3, 21, 30, dtype=torch.float64)
         ref = wiener_decompose(img).nu
-        assert torch.allclose(wiener_decompose(img.contiguous(memory_format=torch.channels_last)).nu, ref, atol=1e-12)
+        assert torch.allclose(
+            wiener_decompose(img.contiguous(memory_format=torch.channels_last)).nu, ref, atol=1e-12
+        )
         flipped = torch.rand(2, 3, 30, 21, dtype=torch.float64).transpose(-1, -2)  # strided view
         f_ref = wiener_decompose(flipped.contiguous()).nu
         assert torch.allclose(wiener_decompose(flipped).nu, f_ref, atol=1e-12)
@@ -294,3 +296,32 @@ def test_blocked_path_at_camera_sizes_against_scipy(hw):
     out32 = wiener_decompose(img.float(), method="tridiagonal")
     assert _rel_err(out32.mu_x[0, 0], mu_x) <= 1e-5
     assert _rel_err(out32.mu_y[0, 0], mu_y) <= 1e-5
+
+
+@pytest.mark.parametrize("hw", [(480, 640), (64, 96), (33, 40)])
+def test_nu_only_path_against_scipy(hw):
+    # The layer's nu-only blocked path (mu_x, mu_y never materialised) against nu from LAPACK banded solves.
+    from illuminv_torch.wiener.decompose import decompose_log
+
+    img = torch.rand(2, 1, *hw, dtype=torch.float64) * 0.9 + 0.05
+    f = torch.log(img + 1 / 255)
+    mu_x, mu_y, nu = decompose_log(f, 0.5, 2.0, "tridiagonal", nu_only=True)
+    assert mu_x is None and mu_y is None
+    for b in range(2):
+        sx, sy = _scipy_mu(f[b, 0].numpy(), 0.5)
+        expected = 2 * f[b, 0].numpy() - sx - sy
+        assert _rel_err(nu[b, 0], expected) <= 1e-10
+        _, _, nu32 = decompose_log(f.float(), 0.5, 2.0, "tridiagonal", nu_only=True)
+        assert _rel_err(nu32[b, 0], expected) <= 1e-5
+
+
+def test_nu_only_path_gradcheck_and_gradgradcheck():
+    from illuminv_torch.wiener.decompose import decompose_log
+
+    f = torch.randn(1, 1, 40, 48, dtype=torch.float64, requires_grad=True)  # blocked along both axes
+
+    def nu(x):
+        return decompose_log(x, 0.5, 2.0, "tridiagonal", nu_only=True)[2]
+
+    assert torch.autograd.gradcheck(nu, (f,), fast_mode=True)
+    assert torch.autograd.gradgradcheck(nu, (f,), fast_mode=True)

@@ -109,26 +109,40 @@ def _direction(angle: torch.Tensor) -> torch.Tensor:
 def _shadow_free_image(
     x: torch.Tensor, angle: torch.Tensor, kind: str, eps: float, keep: torch.Tensor | None = None
 ) -> torch.Tensor:
-    r""":func:`shadow_free` of a checked RGB batch ``x`` for ``(B,)`` angles, straight from the channel logs.
+    """:func:`shadow_free` of a checked RGB batch ``x`` for ``(B,)`` angles, straight from the channel logs
+    (see :func:`projection_weights`; same values as projecting :func:`log_chromaticity`, up to rounding)."""
+    log_rho = x.clamp_min(eps)
+    log_rho = log_rho.log() if torch.is_grad_enabled() and log_rho.requires_grad else log_rho.log_()
+    return channel_mix(log_rho, projection_weights(angle, kind, keep).to(x.dtype))
+
+
+def projection_weights(angle: torch.Tensor, kind: str, keep: torch.Tensor | None = None) -> torch.Tensor:
+    r"""``(B, 3)`` weights ``a`` with :math:`I' = a \cdot \log\rho` (eq. 13 as one channel combination).
 
     :math:`I' = \chi' \cdot d` with :math:`d = (\cos\theta, \sin\theta)` is linear in
     :math:`\log\rho = \log\max(\rho, \epsilon)`: for band ratios
     :math:`I' = d_1 \log R + d_2 \log G - (d_1 + d_2) \log B`, for the geometric mean
-    :math:`I' = (d^\top U) \log\rho`. So it is one per-image channel combination of the logs
-    (:func:`~illuminv_torch._color.channel_mix`, one GEMM) and the 2-channel :math:`\chi'` is never built
-    (same values up to rounding). ``keep`` (``(B,)`` bool) zeroes the images where it is false (the layer's
-    achromatic images) at no extra pass.
+    :math:`I' = (d^\top U) \log\rho`. So :math:`I'` is one per-image channel combination of the logs (one
+    GEMM, :func:`~illuminv_torch._color.channel_mix`) and the 2-channel :math:`\chi'` is never built.
+    ``keep`` (``(B,)`` bool) zeroes the weights of the images where it is false (the layer's achromatic
+    images), so their :math:`I'` is 0 at no extra pass.
+
+    Args:
+        angle: ``(B,)`` angles in degrees.
+        kind: ``"band_ratio"`` or ``"geometric_mean"``.
+        keep: optional ``(B,)`` bool.
+
+    Returns:
+        The weights, in the dtype of ``angle``.
     """
     d = _direction(angle)
     if kind == "band_ratio":
         weights = torch.cat([d, -d.sum(dim=-1, keepdim=True)], dim=-1)
     else:
-        weights = d @ GEOMETRIC_MEAN_BASIS.to(device=x.device, dtype=x.dtype)
+        weights = d @ GEOMETRIC_MEAN_BASIS.to(device=angle.device, dtype=angle.dtype)
     if keep is not None:
         weights = weights * keep.to(weights.dtype).unsqueeze(-1)
-    log_rho = x.clamp_min(eps)
-    log_rho = log_rho.log() if torch.is_grad_enabled() and log_rho.requires_grad else log_rho.log_()
-    return channel_mix(log_rho, weights)
+    return weights
 
 
 def _peaks_tensor(peaks: Sequence[float] | torch.Tensor) -> torch.Tensor:

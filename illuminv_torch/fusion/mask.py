@@ -202,7 +202,17 @@ def brightness_mask(image: torch.Tensor, sigma: float | torch.Tensor = 0.1) -> t
         sigma = sigma.reshape(())
     elif not (isinstance(sigma, (int, float)) and 0 < sigma < float("inf")):
         raise ValueError(f"sigma must be finite and > 0, got {sigma!r}")
-    x = image.to(compute_dtype(image.dtype))
+    return _brightness_mask(image.to(compute_dtype(image.dtype)), sigma).to(image.dtype)
+
+
+def _brightness_mask(
+    x: torch.Tensor, sigma: float | torch.Tensor, keep: torch.Tensor | None = None
+) -> torch.Tensor:
+    """:func:`brightness_mask` of a checked RGB or grey ``x`` in its compute dtype (``sigma`` checked, 0-d).
+
+    ``keep`` (``(B,)`` bool): the mask of the images where it is false is 0, applied on the small image (no
+    full-size pass); the layer uses it for its achromatic images, whose fused output is then :math:`\nu` alone.
+    """
     h, w = x.shape[-2:]
     if isinstance(sigma, torch.Tensor):
         sigma_px = sigma.to(x.dtype) * min(h, w)
@@ -215,5 +225,8 @@ def brightness_mask(image: torch.Tensor, sigma: float | torch.Tensor = 0.1) -> t
         # so this equals gaussian_blur_large(to_grey(x)) up to rounding); clamp there (the blur is where
         # rounding can leave [0, 1]), then upsample (a convex combination, clamped in place, see _BilinearUp).
         small = _blur_small(_grey_area_down(x, s), sigma_px, s).clamp(0.0, 1.0)
-        return _BilinearUp.apply(small, (h, w), True).to(image.dtype)
-    return _blur_small(to_grey(x), sigma_px, 1).clamp(0.0, 1.0).to(image.dtype)
+        if keep is not None:
+            small = small * keep.to(small.dtype).view(-1, 1, 1, 1)
+        return _BilinearUp.apply(small, (h, w), True)
+    mask = _blur_small(to_grey(x), sigma_px, 1).clamp(0.0, 1.0)
+    return mask if keep is None else mask * keep.to(mask.dtype).view(-1, 1, 1, 1)

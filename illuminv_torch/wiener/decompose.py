@@ -14,9 +14,8 @@ import kornia
 import torch
 from torch import nn
 
-from .._cache import tensor_cache
 from .._checks import check_image, checks_enabled, compute_dtype
-from .._color import GREY_WEIGHTS, channel_mix
+from .._color import channel_mix, grey_weights
 from .spectral_path import solve_axis_spectral
 from .tridiagonal_path import decompose_blocked, solve_axis_tridiagonal
 
@@ -74,18 +73,12 @@ def _log_image(image: torch.Tensor, eps: float, linearize: bool) -> torch.Tensor
     if linearize:
         x = kornia.color.rgb_to_linear_rgb(x) if x.shape[1] == 3 else _srgb_to_linear(x)
     if x.shape[1] == 3:
-        grey = channel_mix(x, _grey_weights(x.dtype, x.device), eps)  # one GEMM, see channel_mix
+        grey = channel_mix(x, grey_weights(x.dtype, x.device), eps)  # one GEMM, see channel_mix
     else:
         grey = x + eps
     if torch.is_grad_enabled() and grey.requires_grad:
         return torch.log(grey)
     return grey.log_()  # no graph: the log in place, no second buffer
-
-
-@tensor_cache(maxsize=16)
-def _grey_weights(dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    """:data:`GREY_WEIGHTS` as a tensor, cached: building it per call would be a host-to-device copy (a sync)."""
-    return torch.tensor(GREY_WEIGHTS, dtype=dtype, device=device)
 
 
 def _srgb_to_linear(x: torch.Tensor) -> torch.Tensor:
@@ -96,7 +89,9 @@ def _srgb_to_linear(x: torch.Tensor) -> torch.Tensor:
 def _check_parameter(value: float | torch.Tensor, name: str, batch: int) -> None:
     if isinstance(value, torch.Tensor):
         if value.ndim > 1 or (value.ndim == 1 and value.shape[0] not in (1, batch)):
-            raise ValueError(f"{name} must be a float, a 0-d tensor or a ({batch},) tensor, got {tuple(value.shape)}")
+            raise ValueError(
+                f"{name} must be a float, a 0-d tensor or a ({batch},) tensor, got {tuple(value.shape)}"
+            )
         if not value.dtype.is_floating_point:
             raise TypeError(f"{name} must be a floating-point tensor, got {value.dtype}")
         if not checks_enabled():  # reading the values is a host sync on CUDA (off with set_checks(False))
@@ -113,7 +108,9 @@ def _resolve_method(method: str, gamma: float | torch.Tensor, device: torch.devi
         raise ValueError(f"method must be 'auto', 'tridiagonal' or 'spectral', got {method!r}")
     gamma_is_two = not isinstance(gamma, torch.Tensor) and float(gamma) == 2.0
     if method == "tridiagonal" and not gamma_is_two:
-        raise ValueError("method='tridiagonal' solves eq. 7, which is gamma = 2; use method='spectral' for gamma != 2")
+        raise ValueError(
+            "method='tridiagonal' solves eq. 7, which is gamma = 2; use method='spectral' for gamma != 2"
+        )
     if method != "auto":
         return method
     # Measured (benchmarks/run.py): on the CPU the tridiagonal path (blocked GEMMs for a float lambda, see
@@ -175,25 +172,42 @@ def wiener_decompose(
     _check_parameter(lam, "lam", image.shape[0])
     _check_parameter(gamma, "gamma", image.shape[0])
     _check_eps(eps)
-    solver = _resolve_method(method, gamma, image.device)
     f = _log_image(image, eps, linearize)
-    fused = decompose_blocked(f, lam) if solver == "tridiagonal" and not isinstance(lam, torch.Tensor) else None
-    if fused is not None:
-        mu_x, mu_y, nu = fused  # exact blocked GEMMs + fused nu, see tridiagonal_path
-    else:
-        if solver == "tridiagonal":
-            mu_x = solve_axis_tridiagonal(f, lam, dim=-1)
-            mu_y = solve_axis_tridiagonal(f, lam, dim=-2)
-        else:
-            mu_x = solve_axis_spectral(f, lam, gamma, dim=-1)
-            mu_y = solve_axis_spectral(f, lam, gamma, dim=-2)
-        # Speed: nu = 2f - (mu_x + mu_y) in two passes instead of three: lerp(t, f, 2) = t + 2 (f - t) = 2f - t,
-        # in place on the sum (its backward needs no saved tensor, so the in-place op is autograd-safe).
-        nu = torch.add(mu_x, mu_y).lerp_(f, 2.0)
+    mu_x, mu_y, nu = decompose_log(f, lam, gamma, method)
     out_dtype = image.dtype
     if out_dtype != f.dtype:
         return WienerResult(*(t.to(out_dtype) for t in (f, mu_x, mu_y, nu)))
-    return WienerResult(f, mu_x.contiguous(), mu_y.contiguous(), nu)
+    return WienerResult(f, mu_x, mu_y, nu)
+
+
+def decompose_log(
+    f: torch.Tensor,
+    lam: float | torch.Tensor,
+    gamma: float | torch.Tensor,
+    method: Method = "auto",
+    nu_only: bool = False,
+) -> tuple[torch.Tensor | None, torch.Tensor | None, torch.Tensor]:
+    """``(mu_x, mu_y, nu)`` of a log image ``f`` ``(B, 1, H, W)`` (eq. 7; arguments already checked).
+
+    The part of :func:`wiener_decompose` after the log, for callers that computed ``f`` themselves (the layer
+    computes it together with the other per-pixel logs). Every result is contiguous. ``nu_only``: the caller
+    needs ``nu`` alone; on the blocked path ``mu_x`` and ``mu_y`` are then not materialised (returned as None).
+    """
+    solver = _resolve_method(method, gamma, f.device)
+    blocked = solver == "tridiagonal" and not isinstance(lam, torch.Tensor)
+    fused = decompose_blocked(f, lam, nu_only) if blocked else None
+    if fused is not None:
+        return fused  # exact blocked GEMMs + fused nu, see tridiagonal_path
+    if solver == "tridiagonal":
+        mu_x = solve_axis_tridiagonal(f, lam, dim=-1)
+        mu_y = solve_axis_tridiagonal(f, lam, dim=-2)
+    else:
+        mu_x = solve_axis_spectral(f, lam, gamma, dim=-1)
+        mu_y = solve_axis_spectral(f, lam, gamma, dim=-2)
+    # Speed: nu = 2f - (mu_x + mu_y) in two passes instead of three: lerp(t, f, 2) = t + 2 (f - t) = 2f - t,
+    # in place on the sum (its backward needs no saved tensor, so the in-place op is autograd-safe).
+    nu = torch.add(mu_x, mu_y).lerp_(f, 2.0)
+    return mu_x.contiguous(), mu_y.contiguous(), nu
 
 
 class WienerReflectance(nn.Module):

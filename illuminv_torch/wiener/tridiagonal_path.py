@@ -175,7 +175,9 @@ def blocked_operator(
         return None
     nb = n // k
     t = torch.diag(torch.full((k,), lam + 2.0, dtype=torch.float64))
-    t -= torch.diag(torch.ones(k - 1, dtype=torch.float64), 1) + torch.diag(torch.ones(k - 1, dtype=torch.float64), -1)
+    t -= torch.diag(torch.ones(k - 1, dtype=torch.float64), 1) + torch.diag(
+        torch.ones(k - 1, dtype=torch.float64), -1
+    )
     t_inv = torch.linalg.inv(t)
     v, w = t_inv[:, 0], t_inv[:, k - 1]
     # beta = (mu_{J,0}, mu_{J,K-1}) for J = 0..nb-1, interleaved; beta = B y + E beta, g = P beta.
@@ -192,7 +194,9 @@ def blocked_operator(
         p[2 * j + 1, right] = 1.0
     g = p @ torch.linalg.inv(torch.eye(m, dtype=torch.float64) - e)
     spikes = torch.stack([v, w], dim=1)
-    return BlockedOperator(n, k, _cast(lam * t_inv, dtype, device), _cast(g, dtype, device), _cast(spikes, dtype, device))
+    return BlockedOperator(
+        n, k, _cast(lam * t_inv, dtype, device), _cast(g, dtype, device), _cast(spikes, dtype, device)
+    )
 
 
 def _cast(a: torch.Tensor, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
@@ -231,8 +235,11 @@ def apply_blocked(op: BlockedOperator, x: torch.Tensor, dim: int) -> torch.Tenso
     return y.view(x.shape)
 
 
-def _accumulate_columns(op: BlockedOperator, out: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-    """``out += lam A^{-1} x`` along dim -2, in place on the contiguous ``out`` (same shape as ``x``); no autograd.
+def _accumulate_columns(
+    op: BlockedOperator, out: torch.Tensor, x: torch.Tensor, alpha: float = 1.0
+) -> torch.Tensor:
+    """``out += alpha lam A^{-1} x`` along dim -2, in place on the contiguous ``out`` (same shape as ``x``); no
+    autograd.
 
     Speed: the column GEMM accumulates straight into ``out`` (``baddbmm_``), so ``M_x a + M_y b`` costs no extra
     buffer and no separate addition; the coupling needs the block ends of ``M_y``'s local part alone, which are
@@ -243,10 +250,11 @@ def _accumulate_columns(op: BlockedOperator, out: torch.Tensor, x: torch.Tensor)
     h, w = x.shape[-2:]
     ob = out.view(-1, k, w)
     if op.coupling is None:
-        return ob.baddbmm_(op.local.expand(ob.shape[0], k, k), x.reshape(-1, k, w)).view(out.shape)
+        return ob.baddbmm_(op.local.expand(ob.shape[0], k, k), x.reshape(-1, k, w), alpha=alpha).view(out.shape)
     r = ob.shape[0] // nb
     before = out.view(r, nb, k, w)[:, :, :: k - 1, :].clone()
-    ob.baddbmm_(op.local.expand(ob.shape[0], k, k), x.reshape(-1, k, w))
+    ob.baddbmm_(op.local.expand(ob.shape[0], k, k), x.reshape(-1, k, w), alpha=alpha)
+    # the ends of alpha * (local part): the coupling then gives alpha * g, and the spikes add alpha * [v w] g
     ends = (out.view(r, nb, k, w)[:, :, :: k - 1, :] - before).reshape(r, 2 * nb, w)
     g = torch.matmul(op.coupling, ends)
     ob.baddbmm_(op.spikes.expand(r * nb, k, 2), g.view(r * nb, 2, w))
@@ -264,6 +272,35 @@ class _BlockedSymmetricSolve(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad):  # type: ignore[override]
         return _BlockedSymmetricSolve.apply(grad, ctx.op, ctx.dim), None, None
+
+
+def _nu_map(g: torch.Tensor, op_x: BlockedOperator, op_y: BlockedOperator) -> torch.Tensor:
+    """``2 g - M_x g - M_y g`` (``M`` = ``lam A^{-1}`` along rows / columns) into one new buffer; no autograd.
+
+    The map ``f -> nu`` of eq. 7 and Sec. III-C; it is symmetric, so it is also its own adjoint. Three passes:
+    the row solve, ``lerp_(t, g, 2) = 2 g - t`` in place, and the column solve accumulated with ``alpha = -1``
+    (no ``mu_y`` buffer, no separate subtraction).
+    """
+    t = apply_blocked(op_x, g, -1).lerp_(g, 2.0)
+    return _accumulate_columns(op_y, t, g, alpha=-1.0)
+
+
+class _BlockedNu(torch.autograd.Function):
+    """``nu`` alone of a log image ``f`` on the blocked path (:func:`_nu_map`), for callers that do not need
+    ``mu_x`` and ``mu_y``; the backward is the same map (symmetric). Under ``create_graph=True`` it is built from
+    differentiable pieces, so double backward works."""
+
+    @staticmethod
+    def forward(ctx, f, op_x, op_y):  # type: ignore[override]
+        ctx.ops = (op_x, op_y)
+        return _nu_map(f, op_x, op_y)
+
+    @staticmethod
+    def backward(ctx, g):  # type: ignore[override]
+        op_x, op_y = ctx.ops
+        if not torch.is_grad_enabled():
+            return _nu_map(g, op_x, op_y), None, None
+        return _BlockedNu.apply(g, op_x, op_y), None, None
 
 
 class _BlockedWiener(torch.autograd.Function):
@@ -291,9 +328,14 @@ class _BlockedWiener(torch.autograd.Function):
     def backward(ctx, g_mu_x, g_mu_y, g_nu):  # type: ignore[override]
         op_x, op_y = ctx.ops
         if g_nu is None:
-            parts = [_BlockedSymmetricSolve.apply(g, op, d) for g, op, d in ((g_mu_x, op_x, -1), (g_mu_y, op_y, -2))
-                     if g is not None]
+            parts = [
+                _BlockedSymmetricSolve.apply(g, op, d)
+                for g, op, d in ((g_mu_x, op_x, -1), (g_mu_y, op_y, -2))
+                if g is not None
+            ]
             return (parts[0] if len(parts) == 1 else parts[0] + parts[1]) if parts else None, None, None
+        if g_mu_x is None and g_mu_y is None and not torch.is_grad_enabled():
+            return _nu_map(g_nu, op_x, op_y), None, None
         a_x = g_nu if g_mu_x is None else g_nu - g_mu_x
         a_y = g_nu if g_mu_y is None else g_nu - g_mu_y
         if not torch.is_grad_enabled():
@@ -305,13 +347,18 @@ class _BlockedWiener(torch.autograd.Function):
         return t.lerp_(g_nu, 2.0), None, None
 
 
-def decompose_blocked(f: torch.Tensor, lam: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None:
+def decompose_blocked(
+    f: torch.Tensor, lam: float, nu_only: bool = False
+) -> tuple[torch.Tensor | None, torch.Tensor | None, torch.Tensor] | None:
     """``(mu_x, mu_y, nu)`` of ``f`` ``(B, 1, H, W)`` for a float ``lam`` on the blocked path, or None if a length
-    has no blocked operator (the caller then uses :func:`solve_axis_tridiagonal`)."""
+    has no blocked operator (the caller then uses :func:`solve_axis_tridiagonal`). With ``nu_only`` the two
+    illuminances are not materialised (``(None, None, nu)``, one full-size pass and buffer less)."""
     op_x = blocked_operator(f.shape[-1], float(lam), f.dtype, f.device, -1)
     op_y = blocked_operator(f.shape[-2], float(lam), f.dtype, f.device, -2)
     if op_x is None or op_y is None:
         return None
+    if nu_only:
+        return None, None, _BlockedNu.apply(f, op_x, op_y)
     return _BlockedWiener.apply(f, op_x, op_y)
 
 

@@ -1,0 +1,100 @@
+r"""The layer's per-pixel front end: grey, log grey (eq. 2) and the projected log-chromaticity (eq. 13) at once.
+
+For an RGB batch :math:`x` and per-image projection weights :math:`a` (:func:`~illuminv_torch.chromaticity.
+projection.projection_weights`) it returns
+
+.. math::
+    g = w^\top x, \qquad f = \log(g + \epsilon), \qquad I' = a^\top \log\max(x, \epsilon_\chi),
+
+with :math:`w` the Rec. 601 weights: the grey image feeds the brightness mask, :math:`f` the Wiener stage and
+:math:`I'` the fusion. The same values as :func:`~illuminv_torch.wiener.log_image` and
+:func:`~illuminv_torch.chromaticity.shadow_free` (up to rounding).
+
+Speed: the three are where the image's gradient comes from. Computed by those functions, autograd builds the
+input gradient from seven full-size three-channel temporaries (the backward of the grey GEMM, of the clamp
+(a comparison and a ``where``), of the log (a division), of the projection GEMM, of the mask's area average,
+and their sums), ~50 ms for (8, 3, 480, 640) on 2 CPU cores where a pass over it costs ~1.3 ms. Here the
+backward writes it into ONE buffer in five in-place passes,
+
+.. math::
+    \partial L / \partial x_c = [x_c > \epsilon_\chi]\, a_c\, \bar I' / x_c + w_c\, \bigl(\bar g + \bar f / (g + \epsilon)\bigr),
+
+(bars: incoming gradients), the mask taking its gradient through :math:`g` (one plane). Under
+``create_graph=True`` the same formula is built from differentiable operations (double backward works).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from ._color import grey_weights
+
+__all__ = ["image_logs"]
+
+
+def image_logs(
+    x: torch.Tensor, weights: torch.Tensor, eps: float, chroma_eps: float
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(grey, f, shadow_free)``, each ``(B, 1, H, W)``, of a checked contiguous RGB batch (see the module doc).
+
+    Args:
+        x: ``(B, 3, H, W)`` in ``[0, 1]``, contiguous, in its compute dtype.
+        weights: ``(B, 3)`` projection weights, may require grad.
+        eps: the offset inside the log of ``f``.
+        chroma_eps: the floor of every channel before the log of :math:`I'`.
+    """
+    return _ImageLogs.apply(x.contiguous(), weights.to(x.dtype), float(eps), float(chroma_eps))
+
+
+class _ImageLogs(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, x, weights, eps, chroma_eps):  # type: ignore[override]
+        b, c, h, w = x.shape
+        flat = x.view(b, c, h * w)
+        grey = torch.bmm(grey_weights(x.dtype, x.device).view(1, 1, 3).expand(b, 1, 3), flat).view(b, 1, h, w)
+        f = torch.add(grey, eps).log_()
+        log_rho = x.clamp_min(chroma_eps).log_()
+        sf = torch.bmm(weights.view(b, 1, 3), log_rho.view(b, c, h * w)).view(b, 1, h, w)
+        ctx.eps, ctx.chroma_eps = eps, chroma_eps
+        # grey is saved as the returned output itself, so that double backward sees its graph
+        ctx.save_for_backward(x, grey, weights, log_rho if weights.requires_grad else None)
+        return grey, f, sf
+
+    @staticmethod
+    def backward(ctx, g_grey, g_f, g_sf):  # type: ignore[override]
+        x, grey, weights, log_rho = ctx.saved_tensors
+        b, c, h, w = x.shape
+        # total gradient of the grey plane: directly (the mask) and through f = log(grey + eps)
+        u = None if g_f is None else g_f / (grey + ctx.eps)
+        if g_grey is not None:
+            u = g_grey if u is None else u + g_grey
+        wg = grey_weights(x.dtype, x.device).view(1, 3, 1, 1)
+        a = weights.view(b, 3, 1, 1)
+        grad_x = grad_w = None
+        if ctx.needs_input_grad[0]:
+            if torch.is_grad_enabled():  # create_graph=True: differentiable operations
+                terms = []
+                if g_sf is not None:
+                    inside = (x > ctx.chroma_eps).to(x.dtype)
+                    terms.append(inside / x.clamp_min(ctx.chroma_eps) * a * g_sf)
+                if u is not None:
+                    terms.append(u * wg)
+                grad_x = sum(terms) if terms else None
+            elif g_sf is not None:
+                # d log max(x, e) / dx = [x > e] / x: threshold maps x <= e to inf, whose reciprocal is 0
+                grad_x = F.threshold(x, ctx.chroma_eps, float("inf")).reciprocal_()
+                grad_x.mul_(g_sf).mul_(a)
+                if u is not None:
+                    grad_x.addcmul_(u, wg)
+            elif u is not None:
+                grad_x = u * wg
+        if ctx.needs_input_grad[1] and g_sf is not None:
+            # the saved logs carry no graph; under create_graph they are recomputed differentiably
+            logs = (
+                log_rho
+                if log_rho is not None and not torch.is_grad_enabled()
+                else x.clamp_min(ctx.chroma_eps).log()
+            )
+            grad_w = torch.bmm(g_sf.reshape(b, 1, h * w), logs.view(b, c, h * w).transpose(1, 2)).view(b, c)
+        return grad_x, grad_w, None, None
