@@ -487,7 +487,9 @@ def acceptance(rows: list[dict], sc: dict) -> list[dict]:
         return a.get(stage, {}).get(field)
 
     checks = [
-        ("Wiener ≥ 10× faster than SciPy solve_banded per image", get("wiener", "speedup_vs_numpy"), ">=", 10.0),
+        ("Wiener (ν) ≥ 10× faster than SciPy solve_banded per image", get("wiener", "speedup_vs_numpy"), ">=", 10.0),
+        ("(also) Wiener with f, μx, μy, ν all returned ≥ 10× SciPy", get("wiener_all", "speedup_vs_numpy"), ">=",
+         10.0),
         ("Wiener within 10× of the elementwise floor", get("wiener", "x_floor"), "<=", 10.0),
         ("Wiener forward+backward ≤ 3× forward", get("wiener", "fb_over_fwd"), "<=", 3.0),
         ("layer ≤ 5 ms per image forward (full sweep)", get("layer", "fwd_ms_per_image"), "<=", 5.0),

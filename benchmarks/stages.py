@@ -23,6 +23,12 @@ Maker = Callable[[torch.Tensor], Callable[[], torch.Tensor]]
 def _wiener(x: torch.Tensor):
     import illuminv_torch as il
 
+    return lambda: il.wiener_reflectance(x)
+
+
+def _wiener_all(x: torch.Tensor):
+    import illuminv_torch as il
+
     return lambda: il.wiener_decompose(x).nu
 
 
@@ -82,11 +88,15 @@ def _floor(x: torch.Tensor):
 #: name -> (maker, has a numpy baseline stage of that name, description)
 STAGES: dict[str, tuple[Maker, str | None, str]] = {
     "floor": (_floor, None, "x * 1.0001 on the (B,3,H,W) input: the elementwise bandwidth floor"),
-    "wiener": (_wiener, "wiener", "wiener_decompose(x).nu: grey, log, row + column solves of eq. 7, nu"),
+    "wiener": (
+        _wiener,
+        "wiener",
+        "wiener_reflectance(x) (= WienerReflectance()): grey, log, eq. 7 along rows and columns, nu",
+    ),
+    "wiener_all": (_wiener_all, "wiener", "wiener_decompose(x): the same with f, mu_x, mu_y and nu all returned"),
     "chromaticity": (_chromaticity, "chromaticity", "log_chromaticity(x) * chromaticity_mask(x)"),
     "angle": (_angle, "angle", "invariant_angle(x) (default full 180 deg sweep) + shadow_free(x, angle)"),
     "tracking": (_tracking, None, "AngleTracker: one tracked (windowed) frame update on the batch"),
     "fusion": (_fusion, "fusion", "brightness_mask(x) + fuse(nu, I', M)"),
     "layer": (_layer, "layer", "IlluminationInvariant()(x), the whole layer"),
 }
-

@@ -26,7 +26,7 @@ from .config import ConfigError, layer_from_config, load_config
 from .fusion import brightness_mask, fuse
 from .layer import IlluminationInvariant, InvariantResult
 from .linalg import solve_tridiagonal
-from .wiener import WienerReflectance, WienerResult, log_image, wiener_decompose
+from .wiener import WienerReflectance, WienerResult, log_image, wiener_decompose, wiener_reflectance
 
 __version__ = "0.1.0"
 
@@ -58,4 +58,5 @@ __all__ = [
     "shadow_free",
     "solve_tridiagonal",
     "wiener_decompose",
+    "wiener_reflectance",
 ]

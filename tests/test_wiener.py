@@ -11,7 +11,7 @@ import scipy.fft
 import scipy.linalg
 import torch
 
-from illuminv_torch import WienerReflectance, log_image, wiener_decompose
+from illuminv_torch import WienerReflectance, log_image, wiener_decompose, wiener_reflectance
 
 METHODS = ["tridiagonal", "spectral"]
 
@@ -256,14 +256,55 @@ class TestWienerReflectance:
     def test_module_equals_functional(self):
         img = torch.rand(2, 3, 10, 12)
         module = WienerReflectance(lam=0.8, gamma=1.5)
-        assert torch.equal(module(img), wiener_decompose(img, lam=0.8, gamma=1.5).nu)
+        assert torch.equal(module(img), wiener_reflectance(img, lam=0.8, gamma=1.5))
+        torch.testing.assert_close(module(img), wiener_decompose(img, lam=0.8, gamma=1.5).nu)
         assert isinstance(WienerReflectance(return_all=True)(img), tuple)
         assert "lam=0.8" in repr(module)
 
     def test_auto_method_is_tridiagonal_on_cpu(self):
         img = torch.rand(1, 3, 9, 9, dtype=torch.float64)
         a = WienerReflectance()(img)
-        assert torch.equal(a, wiener_decompose(img, method="tridiagonal").nu)
+        assert torch.equal(a, wiener_reflectance(img, method="tridiagonal"))
+
+    @pytest.mark.parametrize("method", METHODS)
+    @pytest.mark.parametrize("dtype,rtol", [(torch.float32, 1e-5), (torch.float64, 1e-10)])
+    @pytest.mark.parametrize("hw", [(1, 1), (2, 3), (31, 24), (96, 128), (480, 640)])
+    def test_nu_against_scipy(self, method, dtype, rtol, hw):
+        # nu alone (the blocked nu-only map on the CPU) against nu from LAPACK banded solves
+        img = torch.rand(2, 3, *hw, dtype=dtype)
+        nu = wiener_reflectance(img, method=method)
+        assert nu.shape == (2, 1, *hw) and nu.dtype == dtype
+        f = log_image(img.double())
+        for b in range(2):
+            mu_x, mu_y = _scipy_mu(f[b, 0].numpy(), 0.5)
+            assert _rel_err(nu[b, 0], 2 * f[b, 0].numpy() - mu_x - mu_y) <= rtol
+
+    @pytest.mark.data
+    def test_nu_against_scipy_real_image(self, shared_data):
+        root = shared_data / "gardens_point" / "PR_bench" / "GardensPointWalking"
+        img = _load_rgb(root / "day_right" / "Image050.jpg")
+        f = log_image(img.double())[0, 0].numpy()
+        mu_x, mu_y = _scipy_mu(f, 0.5)
+        assert _rel_err(wiener_reflectance(img)[0, 0], 2 * f - mu_x - mu_y) <= 1e-5
+
+    def test_per_image_lambda_gradcheck_and_batch_consistency(self):
+        img = torch.rand(3, 3, 7, 9, dtype=torch.float64, requires_grad=True)
+        lam = torch.tensor([0.3, 0.5, 2.0], dtype=torch.float64, requires_grad=True)
+        assert torch.autograd.gradcheck(lambda i, l: wiener_reflectance(i, lam=l), (img, lam))
+        assert torch.autograd.gradcheck(lambda i: wiener_reflectance(i), (img,))
+        full = wiener_reflectance(img.detach())
+        for b in range(3):
+            torch.testing.assert_close(full[b : b + 1], wiener_reflectance(img.detach()[b : b + 1]))
+
+    def test_half_precision_and_errors(self):
+        img = torch.rand(1, 3, 12, 16)
+        out = wiener_reflectance(img.half())
+        assert out.dtype == torch.float16
+        torch.testing.assert_close(out.float(), wiener_reflectance(img.half().float()), atol=1e-3, rtol=0)
+        with pytest.raises(ValueError, match="lam must be finite and > 0"):
+            wiener_reflectance(img, lam=0.0)
+        with pytest.raises(ValueError, match="image has values outside"):
+            wiener_reflectance(img + 1.0)
 
 
 class TestLogImage:

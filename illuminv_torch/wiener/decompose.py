@@ -19,7 +19,7 @@ from .._color import channel_mix, grey_weights
 from .spectral_path import solve_axis_spectral
 from .tridiagonal_path import decompose_blocked, solve_axis_tridiagonal
 
-__all__ = ["WienerResult", "log_image", "wiener_decompose", "WienerReflectance"]
+__all__ = ["WienerReflectance", "WienerResult", "log_image", "wiener_decompose", "wiener_reflectance"]
 
 Method = Literal["auto", "tridiagonal", "spectral"]
 
@@ -168,16 +168,61 @@ def wiener_decompose(
         >>> out.nu.shape
         torch.Size([2, 1, 32, 48])
     """
-    check_image(image, "image", channels=(1, 3))
-    _check_parameter(lam, "lam", image.shape[0])
-    _check_parameter(gamma, "gamma", image.shape[0])
-    _check_eps(eps)
+    _check_arguments(image, lam, gamma, eps)
     f = _log_image(image, eps, linearize)
     mu_x, mu_y, nu = decompose_log(f, lam, gamma, method)
     out_dtype = image.dtype
     if out_dtype != f.dtype:
         return WienerResult(*(t.to(out_dtype) for t in (f, mu_x, mu_y, nu)))
     return WienerResult(f, mu_x, mu_y, nu)
+
+
+def _check_arguments(
+    image: torch.Tensor, lam: float | torch.Tensor, gamma: float | torch.Tensor, eps: float
+) -> None:
+    check_image(image, "image", channels=(1, 3))
+    _check_parameter(lam, "lam", image.shape[0])
+    _check_parameter(gamma, "gamma", image.shape[0])
+    _check_eps(eps)
+
+
+def wiener_reflectance(
+    image: torch.Tensor,
+    lam: float | torch.Tensor = 0.5,
+    gamma: float | torch.Tensor = 2.0,
+    eps: float = 1.0 / 255.0,
+    linearize: bool = False,
+    method: Method = "auto",
+) -> torch.Tensor:
+    r"""The reflectance :math:`\nu = (f - \mu_x) + (f - \mu_y)` alone (Sec. III-C), see :func:`wiener_decompose`.
+
+    The same :math:`\nu` as ``wiener_decompose(...).nu`` (equal up to rounding), for callers that need no
+    illuminance: on the blocked tridiagonal path (float :math:`\lambda`, :math:`\gamma = 2`, CPU) the map
+    :math:`f \mapsto 2f - M_x f - M_y f` is applied without materialising :math:`\mu_x, \mu_y` (the column
+    solve is accumulated into the row result), one full-size pass and two buffers less.
+
+    Args:
+        image: RGB :math:`(B, 3, H, W)` or grey :math:`(B, 1, H, W)` in :math:`[0, 1]`.
+        lam: :math:`\lambda > 0` (paper: 0.5), a float or a per-image :math:`(B,)` tensor, may require grad.
+        gamma: :math:`\gamma > 0` (paper: 2), a float or a :math:`(B,)` tensor.
+        eps: offset inside the log, see :func:`log_image`.
+        linearize: undo the sRGB curve before the grey conversion, see :func:`log_image`.
+        method: ``"auto"``, ``"tridiagonal"`` or ``"spectral"``, see :func:`wiener_decompose`.
+
+    Returns:
+        :math:`\nu`, shape :math:`(B, 1, H, W)`, in the input dtype.
+
+    Shape:
+        - Input: :math:`(B, 3, H, W)` or :math:`(B, 1, H, W)`.
+        - Output: :math:`(B, 1, H, W)`.
+
+    Example:
+        >>> wiener_reflectance(torch.rand(2, 3, 32, 48)).shape
+        torch.Size([2, 1, 32, 48])
+    """
+    _check_arguments(image, lam, gamma, eps)
+    f = _log_image(image, eps, linearize)
+    return decompose_log(f, lam, gamma, method, nu_only=True)[2].to(image.dtype)
 
 
 def decompose_log(
@@ -211,7 +256,7 @@ def decompose_log(
 
 
 class WienerReflectance(nn.Module):
-    r"""Module form of :func:`wiener_decompose`, returning :math:`\nu` (or the whole result).
+    r"""Module form of :func:`wiener_reflectance` (:math:`\nu`), or of :func:`wiener_decompose` with ``return_all``.
 
     Args:
         lam: :math:`\lambda` of eq. 7 (paper: 0.5).
@@ -248,8 +293,9 @@ class WienerReflectance(nn.Module):
         self.return_all = return_all
 
     def forward(self, image: torch.Tensor) -> torch.Tensor | WienerResult:
-        out = wiener_decompose(image, self.lam, self.gamma, self.eps, self.linearize, self.method)
-        return out if self.return_all else out.nu
+        if self.return_all:
+            return wiener_decompose(image, self.lam, self.gamma, self.eps, self.linearize, self.method)
+        return wiener_reflectance(image, self.lam, self.gamma, self.eps, self.linearize, self.method)
 
     def extra_repr(self) -> str:
         return f"lam={self.lam}, gamma={self.gamma}, eps={self.eps:.4g}, linearize={self.linearize}, method={self.method!r}"
