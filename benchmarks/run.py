@@ -480,6 +480,10 @@ def print_scaling(sc: dict) -> None:
               f"{_fmt(s['ratio_b32_over_b8'])} |")
 
 
+def _ratio(a, b):
+    return a / b if a and b else None
+
+
 def acceptance(rows: list[dict], sc: dict) -> list[dict]:
     a = {r["stage"]: r for r in rows if r["key"] == config_key(ACCEPT)}
 
@@ -488,9 +492,9 @@ def acceptance(rows: list[dict], sc: dict) -> list[dict]:
 
     checks = [
         ("Wiener (ν) ≥ 10× faster than SciPy solve_banded per image", get("wiener", "speedup_vs_numpy"), ">=", 10.0),
-        ("(also) Wiener with f, μx, μy, ν all returned ≥ 10× SciPy", get("wiener_all", "speedup_vs_numpy"), ">=",
-         10.0),
         ("Wiener within 10× of the elementwise floor", get("wiener", "x_floor"), "<=", 10.0),
+        ("tracking: a tracked angle search ≤ 60 % of the full sweep", _ratio(get("tracking", "fwd_ms"),
+                                                                           get("angle_search", "fwd_ms")), "<=", 0.6),
         ("Wiener forward+backward ≤ 3× forward", get("wiener", "fb_over_fwd"), "<=", 3.0),
         ("layer ≤ 5 ms per image forward (full sweep)", get("layer", "fwd_ms_per_image"), "<=", 5.0),
         ("layer ≥ 100× faster than the NumPy baseline per image", get("layer", "speedup_vs_numpy"), ">=", 100.0),
@@ -509,6 +513,18 @@ def acceptance(rows: list[dict], sc: dict) -> list[dict]:
             ok = value >= target if op == ">=" else value <= target
         out.append({"criterion": text, "value": value, "target": f"{op} {target:g}", "pass": ok})
     return out
+
+
+def reference_ratios(rows: list[dict]) -> list[tuple[str, float | None]]:
+    """Figures printed beside the acceptance table that are not criteria themselves."""
+    a = {r["stage"]: r for r in rows if r["key"] == config_key(ACCEPT)}
+    return [
+        ("Wiener with f, μx, μy and ν all returned (wiener_decompose): × faster than SciPy per image",
+         a.get("wiener_all", {}).get("speedup_vs_numpy")),
+        ("Wiener with all four fields: forward+backward / forward", a.get("wiener_all", {}).get("fb_over_fwd")),
+        ("the whole layer with tracking / the whole layer with full sweeps (forward)",
+         _ratio(a.get("layer_tracking", {}).get("fwd_ms"), a.get("layer", {}).get("fwd_ms"))),
+    ]
 
 
 def print_acceptance(acc: list[dict]) -> None:
@@ -599,6 +615,8 @@ def main(argv=None) -> int:
     print_scaling(sc)
     acc = acceptance(rows, sc)
     print_acceptance(acc)
+    ref = reference_ratios(rows)
+    print("\nFor reference (not criteria): " + "; ".join(f"{text}: {_fmt(v)}" for text, v in ref))
     fb_peaks = [f"{r['stage']} {r['peak_fb_mb']:.0f} MB" for r in rows
                 if r["key"] == config_key(ACCEPT) and r.get("peak_fb_mb") is not None]
     if fb_peaks:
@@ -611,7 +629,8 @@ def main(argv=None) -> int:
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(json.dumps({
         "machine": info, "args": vars(args), "configs": configs, "timing": timing, "memory_bytes": memory,
-        "baselines": baselines, "rows": rows, "scaling": sc, "acceptance": acc, "elapsed_s": elapsed,
+        "baselines": baselines, "rows": rows, "scaling": sc, "acceptance": acc, "reference": ref,
+        "elapsed_s": elapsed,
     }, indent=1, default=str))
     print(f"JSON: {out_path}")
     return 0

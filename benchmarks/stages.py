@@ -8,7 +8,9 @@ returns the stage's main output tensor (what the fwd+bwd timing back-propagates 
   fwd+bwd has an image-sized output;
 * tracking: ``AngleTracker()`` timed after a first call that initialises the track (the timed call is the
   windowed search; every batch element is a stream); its output, the angle, is not differentiable;
-* layer: ``IlluminationInvariant()`` with its defaults (full angle sweep).
+* angle_search: ``invariant_angle(x).angle`` alone (the full sweep the tracker is compared with);
+* layer: ``IlluminationInvariant()`` with its defaults (full angle sweep); layer_tracking: the same with
+  ``tracking="streams"``, timed after a first call (each batch element a stream, every timed call tracked).
 """
 
 from __future__ import annotations
@@ -49,6 +51,12 @@ def _angle(x: torch.Tensor):
     return lambda: shadow_free(x, invariant_angle(x).angle)
 
 
+def _angle_search(x: torch.Tensor):
+    from illuminv_torch import invariant_angle
+
+    return lambda: invariant_angle(x).angle
+
+
 def _tracking(x: torch.Tensor):
     from illuminv_torch import AngleTracker
 
@@ -81,6 +89,14 @@ def _layer(x: torch.Tensor):
     return lambda: module(x)
 
 
+def _layer_tracking(x: torch.Tensor):
+    from illuminv_torch import IlluminationInvariant
+
+    module = IlluminationInvariant(tracking="streams").to(device=x.device, dtype=x.dtype)
+    module(x)  # first frame: full sweeps; the timed calls track (+-3 deg windows)
+    return lambda: module(x)
+
+
 def _floor(x: torch.Tensor):
     return lambda: x * 1.0001
 
@@ -96,7 +112,9 @@ STAGES: dict[str, tuple[Maker, str | None, str]] = {
     "wiener_all": (_wiener_all, "wiener", "wiener_decompose(x): the same with f, mu_x, mu_y and nu all returned"),
     "chromaticity": (_chromaticity, "chromaticity", "log_chromaticity(x) * chromaticity_mask(x)"),
     "angle": (_angle, "angle", "invariant_angle(x) (default full 180 deg sweep) + shadow_free(x, angle)"),
+    "angle_search": (_angle_search, None, "invariant_angle(x).angle alone: the full sweep, no projection"),
     "tracking": (_tracking, None, "AngleTracker: one tracked (windowed) frame update on the batch"),
     "fusion": (_fusion, "fusion", "brightness_mask(x) + fuse(nu, I', M)"),
     "layer": (_layer, "layer", "IlluminationInvariant()(x), the whole layer"),
+    "layer_tracking": (_layer_tracking, None, "IlluminationInvariant(tracking='streams'), a tracked frame"),
 }

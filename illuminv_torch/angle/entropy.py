@@ -207,8 +207,12 @@ def _chroma_points(
     return chi, w, flat
 
 
-def _histogram(chi: torch.Tensor, w: torch.Tensor, bins: int, span: float) -> ChromaHistogram:
-    """The 2-D soft histogram of :func:`chroma_histogram` from ``(B, 2, N)`` points and ``(B, N)`` weights."""
+def _histogram(chi: torch.Tensor, w: torch.Tensor, bins: int, span: float, mass: bool = True) -> ChromaHistogram:
+    """The 2-D soft histogram of :func:`chroma_histogram` from ``(B, 2, N)`` points and ``(B, N)`` weights.
+
+    ``mass=False`` returns its frame only (``mass`` None: centre, half-width, count), all that the per-pixel
+    (``"pixels"``) entropy needs; a tracker's window search skips the four scatters of the 2-D mass.
+    """
     b = chi.shape[0]
     x = chi
     count = w.sum(dim=1)
@@ -217,6 +221,8 @@ def _histogram(chi: torch.Tensor, w: torch.Tensor, bins: int, span: float) -> Ch
     dev = chi - center.unsqueeze(2)
     var = (dev.square() * w.unsqueeze(1)).sum(dim=(1, 2)) / denom
     half_width = span * torch.sqrt(var + (_MIN_HALF_WIDTH / span) ** 2)
+    if not mass:
+        return ChromaHistogram(None, center, half_width, count)  # type: ignore[arg-type]
     # cell coordinates (centres at 0..G-1), clamped into a padding ring that collects what is dropped
     u = (dev * (bins / (2.0 * half_width)).view(b, 1, 1) + (bins - 1) / 2.0).clamp(-1.0, float(bins))
     i0 = u.detach().floor()
@@ -230,8 +236,7 @@ def _histogram(chi: torch.Tensor, w: torch.Tensor, bins: int, span: float) -> Ch
     flat = torch.zeros(b, pad * pad, dtype=x.dtype, device=x.device)
     flat = flat.scatter_add(1, base, wx0 - wx0 * fy).scatter_add(1, base + 1, wx0 * fy)
     flat = flat.scatter_add(1, base + pad, wx1 - wx1 * fy).scatter_add(1, base + pad + 1, wx1 * fy)
-    mass = flat.view(b, pad, pad)[:, 1 : bins + 1, 1 : bins + 1]
-    return ChromaHistogram(mass, center, half_width, count)
+    return ChromaHistogram(flat.view(b, pad, pad)[:, 1 : bins + 1, 1 : bins + 1], center, half_width, count)
 
 
 def _angle_grid(angles: torch.Tensor | float, batch: int, like: torch.Tensor) -> torch.Tensor:

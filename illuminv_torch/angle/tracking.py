@@ -60,7 +60,7 @@ TRACKING_MODES = ("streams", "sequence")
 
 
 def _slice(hist: ChromaHistogram, index: torch.Tensor | slice) -> ChromaHistogram:
-    return ChromaHistogram(*(t[index] for t in hist))
+    return ChromaHistogram(*(None if t is None else t[index] for t in hist))
 
 
 class AngleTracker(nn.Module):
@@ -226,7 +226,9 @@ class AngleTracker(nn.Module):
             return AngleEstimate(angle, image.new_zeros(b, 0), image.new_zeros(b, 0), flat)
         x = _subsample(image, self.max_pixels)
         chi, w, flat = _chroma_points(x, self.kind, self.eps, self.dark, self.saturated)
-        hist = _histogram(chi, w, self.bins, self.span)
+        # Speed: the window search of the "fixed" estimator needs the histogram's frame only; the 2-D mass is
+        # built for the frames that need a full sweep (see _step)
+        hist = _histogram(chi, w, self.bins, self.span, mass=self.options.estimator != "fixed")
         streams = 1 if self.mode == "sequence" else b
         if self.angle.numel() == 0:
             self.angle = torch.zeros(streams, dtype=torch.float64, device=image.device)
@@ -277,7 +279,10 @@ class AngleTracker(nn.Module):
             need_full = need_full | (found.index == 0) | (found.index == a - 1)
         full_idx = (need_full & ~flat).nonzero().squeeze(-1)
         if full_idx.numel() > 0:
-            fine = _full(chi[full_idx], w[full_idx], _slice(hist, full_idx), opt)[1]
+            sub = _slice(hist, full_idx)
+            if sub.mass is None:
+                sub = _histogram(chi[full_idx], w[full_idx], self.bins, self.span)
+            fine = _full(chi[full_idx], w[full_idx], sub, opt)[1]
             self.angles_evaluated += full_idx.numel() * self.full_sweep_cost
             self.full_sweeps += full_idx.numel()
             angle = angle.index_copy(0, full_idx, fine.angle)
