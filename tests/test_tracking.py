@@ -42,6 +42,19 @@ class TestAngleTracker:
         assert tracker.angles_evaluated <= 0.2 * budget
         assert tracker.full_sweeps == 1 and tracker.frames == 20
 
+    @pytest.mark.parametrize("estimator", ["fixed", "finlayson"])
+    def test_window_and_full_sweeps_need_or_skip_the_2d_mass(self, sequence: tuple, estimator: str) -> None:
+        # the "fixed" window search runs on the histogram frame alone (no 2-D mass); "finlayson" needs the mass;
+        # a frame far from the tracked angle (a new stream batch) still gets its full sweep
+        video, _, _ = sequence
+        full = invariant_angle(video[:6], estimator=estimator).angle
+        tracker = AngleTracker(mode="sequence", estimator=estimator)
+        out = tracker(video[:6])
+        assert float((out.angle - full).abs().max()) <= 0.5
+        assert 1 <= tracker.full_sweeps <= 6  # the first frame, and any whose minimum reaches the window edge
+        other = make_scene(9).image
+        assert float((tracker(other).angle - invariant_angle(other, estimator=estimator).angle).abs()) <= 0.5
+
     def test_streams_mode_frame_by_frame(self, sequence: tuple) -> None:
         video, _, full = sequence
         tracker = AngleTracker()
