@@ -16,6 +16,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ._checks import check_image, checks_disabled, compute_dtype
+from ._chunks import chunk_sizes
 from ._image_logs import image_logs
 from .angle.entropy import _achromatic
 from .angle.search import invariant_angle
@@ -26,7 +27,7 @@ from .fusion.fuse import fuse
 from .fusion.mask import _brightness_mask
 from .wiener.decompose import _log_image, decompose_log
 
-__all__ = ["CHUNK_BYTES", "LEARNABLE", "IlluminationInvariant", "InvariantResult"]
+__all__ = ["LEARNABLE", "IlluminationInvariant", "InvariantResult"]
 
 Output = Literal["fused", "nu", "shadow_free", "all"]
 Tracking = Literal["off", "streams", "sequence"]
@@ -63,17 +64,6 @@ class InvariantResult(NamedTuple):
     angle: torch.Tensor
     entropy: torch.Tensor
     achromatic: torch.Tensor
-
-
-#: Upper bound on the bytes of one 3-channel compute-dtype temporary of one chunk: the layer splits larger
-#: batches into balanced chunks of whole images (one image is never split). 32 MiB is glibc's largest dynamic
-#: mmap threshold on 64-bit Linux: a larger block is ``mmap``-ed afresh on every allocation and the kernel
-#: zero-fills each of its pages on first touch, so per-pixel cost grew with the batch (measured on the 2-core
-#: benchmark machine, before chunking: batch 32 cost 5.7x batch 8, 1080x1920 8.4x 480x640). Chunks of at most
-#: this size keep every temporary reusable from the heap and the cost linear in the batch (see
-#: ``benchmarks/run.py``). The images are independent (tracking ``"sequence"`` runs the chunks in order),
-#: so the result is the same.
-CHUNK_BYTES = 32 * 2**20
 
 
 def _concat(parts: list[Any]) -> Any:
@@ -253,23 +243,32 @@ class IlluminationInvariant(nn.Module):
             sizes = self._chunk_sizes(image)
             if len(sizes) == 1:
                 return self._forward(image)
-            return _concat([self._forward(part) for part in image.split(sizes)])
+            # The angle search works on a subsample (<= 16384 pixels per image): it runs once on the whole batch
+            # (one set of per-call costs, and the tracker sees the batch as it would unchunked); only the
+            # full-resolution work is chunked.
+            found = self._angle(image.to(compute_dtype(image.dtype))) if self._searches(image) else None
+            parts, start = [], 0
+            for part, n in zip(image.split(sizes), sizes):
+                sliced = None if found is None else tuple(t[start : start + n] for t in found)
+                parts.append(self._forward(part, sliced))
+                start += n
+            return _concat(parts)
+
+    def _searches(self, image: torch.Tensor) -> bool:
+        """Whether the forward pass needs the angle (RGB input, an output that uses I')."""
+        return image.shape[1] == 3 and self.output != "nu"
 
     def _chunk_sizes(self, image: torch.Tensor) -> list[int]:
-        """Batch sizes of the chunks the batch is processed in (see :data:`CHUNK_BYTES`): balanced, in order.
-
-        ``tracking="streams"`` is never chunked (batch element ``b`` is stream ``b`` of the tracker);
-        ``"sequence"`` is, in time order, which is the same computation.
-        """
+        """Batch sizes of the chunks the full-resolution work runs in: balanced, in order, each chunk's
+        3-channel compute-dtype temporaries within :data:`~illuminv_torch._chunks.CHUNK_BYTES` (32 MiB, see
+        :mod:`illuminv_torch._chunks`); one image is never split."""
         b, _, h, w = image.shape
-        if self.tracking == "streams" and self.tracker is not None:
-            return [b]
-        per_image = 3 * h * w * torch.empty((), dtype=compute_dtype(image.dtype)).element_size()
-        n = math.ceil(b / max(1, CHUNK_BYTES // per_image))
-        base, extra = divmod(b, n)
-        return [base + (i < extra) for i in range(n)]
+        return chunk_sizes(b, 3 * h * w * torch.empty((), dtype=compute_dtype(image.dtype)).element_size())
 
-    def _forward(self, image: torch.Tensor) -> torch.Tensor | InvariantResult:
+    def _forward(
+        self, image: torch.Tensor, found: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+    ) -> torch.Tensor | InvariantResult:
+        """The layer on one chunk; ``found`` = ``(angle, entropy, achromatic)`` when searched for the batch."""
         dtype = compute_dtype(image.dtype)
         x = image.to(dtype)
         lam, gamma = self.value("lam"), self.value("gamma")
@@ -288,12 +287,12 @@ class IlluminationInvariant(nn.Module):
                 angle, entropy = x.new_zeros(b), x.new_zeros(b, 0)
                 sf = x.new_zeros(b, 1, h, w)
             else:
-                angle, entropy, achromatic = self._angle(x)
+                angle, entropy, achromatic = self._angle(x) if found is None else found
                 sf = _shadow_free_image(x, angle, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
             mask_input = x
         else:
             # RGB: the angle first, then grey, f and I' in one pass with one fused backward (see image_logs)
-            angle, entropy, achromatic = self._angle(x)
+            angle, entropy, achromatic = self._angle(x) if found is None else found
             weights = projection_weights(angle, self.chromaticity, keep=~achromatic)
             mask_input, f, sf = image_logs(x, weights, self.eps, DEFAULT_EPS)
             if self.output == "shadow_free":

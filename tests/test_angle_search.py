@@ -330,3 +330,19 @@ class TestAcceptance:
                 worst = max(worst, step_inv / step_int)
         print(f"\nworst material's invariant step / log-intensity step over 20 scenes: {worst:.3f}")
         assert worst < 0.1
+
+
+def test_large_batches_run_the_fine_stage_in_chunks(monkeypatch) -> None:
+    # the per-pixel stage splits the batch so that its (B, A, N) index tensor stays within CHUNK_BYTES:
+    # same angles and curves as in one pass
+    import illuminv_torch._chunks as chunks_module
+
+    x = torch.cat([make_scene(s).image for s in range(5)])
+    ref = invariant_angle(x)
+    ref_window = invariant_angle(x, center=ref.angle, window=2.0)
+    monkeypatch.setattr(chunks_module, "CHUNK_BYTES", 1)  # one image per chunk
+    out = invariant_angle(x)
+    torch.testing.assert_close(out.angle, ref.angle, rtol=0, atol=0)
+    torch.testing.assert_close(out.entropy, ref.entropy, rtol=0, atol=0)
+    window = invariant_angle(x, center=ref.angle, window=2.0)
+    torch.testing.assert_close(window.entropy, ref_window.entropy, rtol=0, atol=0)

@@ -198,11 +198,20 @@ class TestIlluminationInvariant:
         assert torch.allclose(clone(video[1:2]).angle, nxt) and torch.allclose(copied(video[1:2]).angle, nxt)
 
     @pytest.mark.parametrize(
-        "kwargs", [{}, {"output": "all"}, {"tracking": "sequence", "output": "all"}, {"learnable": True}]
+        "kwargs",
+        [
+            {},
+            {"output": "all"},
+            {"tracking": "sequence", "output": "all"},
+            {"tracking": "streams", "output": "all"},
+            {"learnable": True},
+            {"output": "nu"},
+            {"soft_angle": True, "learnable": ["fusion_weights"]},
+        ],
     )
     def test_chunked_batch_equals_one_pass(self, kwargs, monkeypatch):
         # a batch larger than CHUNK_BYTES runs in balanced chunks of whole images: same values, same gradients
-        import illuminv_torch.layer as layer_module
+        import illuminv_torch._chunks as chunks_module
 
         video, _ = make_sequence(4, frames=5)
         img = video.double()
@@ -211,7 +220,7 @@ class TestIlluminationInvariant:
         learnable = "learnable" in kwargs
         ref_grads = torch.autograd.grad(ref.sum(), list(one.parameters())) if learnable else ()
         per_image = 3 * img.shape[-2] * img.shape[-1] * 8
-        monkeypatch.setattr(layer_module, "CHUNK_BYTES", 2 * per_image)  # 5 images -> chunks of 2, 2, 1
+        monkeypatch.setattr(chunks_module, "CHUNK_BYTES", 2 * per_image)  # 5 images -> chunks of 2, 2, 1
         chunked = IlluminationInvariant(**kwargs).double()
         assert chunked._chunk_sizes(img) == [2, 2, 1]
         out = chunked(img)
@@ -221,11 +230,22 @@ class TestIlluminationInvariant:
             grads = torch.autograd.grad(out.sum(), list(chunked.parameters()))
             for a, b in zip(grads, ref_grads):
                 torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-12)
-        if kwargs.get("tracking") == "sequence":
+        if "tracking" in kwargs:  # the tracker saw the whole batch once, as unchunked
             assert chunked.tracker.frames == 5 and torch.equal(chunked.tracker.angle, one.tracker.angle)
+            assert chunked.tracker.angles_evaluated == one.tracker.angles_evaluated
+
+    def test_chunked_grey_batch_equals_one_pass(self, monkeypatch):
+        import illuminv_torch._chunks as chunks_module
+
+        grey = torch.rand(3, 1, 20, 24, dtype=torch.float64)
+        ref = IlluminationInvariant(output="all").double()(grey)
+        monkeypatch.setattr(chunks_module, "CHUNK_BYTES", 3 * 20 * 24 * 8)  # one image per chunk
+        out = IlluminationInvariant(output="all").double()(grey)
+        for a, b in zip(out, ref):
+            torch.testing.assert_close(a, b, rtol=0, atol=1e-12)
 
     def test_chunk_sizes(self, monkeypatch):
-        import illuminv_torch.layer as layer_module
+        import illuminv_torch._chunks as chunks_module
 
         # 3 x 480 x 640 float32 is 3.7 MB: 32 MiB holds 9 images, so 8 run as one and 32 as 4 x 8
         layer = IlluminationInvariant()
@@ -234,9 +254,7 @@ class TestIlluminationInvariant:
         assert layer._chunk_sizes(torch.empty(3, 3, 1080, 1920)) == [1, 1, 1]  # one image is never split
         assert layer._chunk_sizes(torch.empty(32, 3, 480, 640, dtype=torch.float16)) == [8, 8, 8, 8]  # float32
         assert layer._chunk_sizes(torch.empty(8, 3, 480, 640, dtype=torch.float64)) == [4, 4]
-        # streams: batch element b is stream b of the tracker, never split
-        assert IlluminationInvariant(tracking="streams")._chunk_sizes(torch.empty(32, 3, 480, 640)) == [32]
-        monkeypatch.setattr(layer_module, "CHUNK_BYTES", 1)
+        monkeypatch.setattr(chunks_module, "CHUNK_BYTES", 1)
         assert layer._chunk_sizes(torch.empty(3, 3, 4, 4)) == [1, 1, 1]
 
     def test_achromatic_is_decided_on_the_search_pixels(self):

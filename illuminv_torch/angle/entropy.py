@@ -41,6 +41,7 @@ import torch.nn.functional as F
 
 from .._cache import tensor_cache
 from .._checks import check_finite, check_image, compute_dtype
+from .._chunks import chunk_sizes
 from ..chromaticity.log_chromaticity import (
     DEFAULT_ACHROMATIC_TOL,
     DEFAULT_DARK,
@@ -490,9 +491,20 @@ def _pixel_entropy(
     """Differential entropy of the per-pixel projections, ``(B, 2, N)`` chromaticities -> ``(B, A)``.
 
     1-D linear binning of every pixel's ``I'`` with bins of ``2 half_width / bins`` over the projection of
-    the histogram's square (pixels beyond it are dropped); cost ``pixels x angles``.
+    the histogram's square (pixels beyond it are dropped); cost ``pixels x angles``. Large batches run in
+    chunks (:func:`~illuminv_torch._chunks.chunk_sizes`) so that the ``(B, A, N)`` index tensor stays small.
     """
-    b = chi.shape[0]
+    b, a, n = chi.shape[0], grid.shape[-1], chi.shape[-1]
+    sizes = chunk_sizes(b, a * n * 8)  # the int64 bin indices are the largest temporary
+    if len(sizes) > 1:
+        parts, start = [], 0
+        for size in sizes:
+            part = slice(start, start + size)
+            g = grid if grid.ndim == 1 else grid[part]
+            frame = ChromaHistogram(None, hist.center[part], hist.half_width[part], hist.count[part])
+            parts.append(_pixel_entropy(chi[part], weight[part], frame, g, bins))  # type: ignore[arg-type]
+            start += size
+        return torch.cat(parts)
     center, half_width = hist.center, hist.half_width
     half = math.ceil(bins / math.sqrt(2.0)) + 1
     k = 2 * half + 2
