@@ -21,3 +21,14 @@ def test_ci_runs_readme_test_command_verbatim():
 def test_readme_has_demo_command():
     readme = (ROOT / "README.md").read_text()
     assert "illuminv demo" in readme
+
+
+def test_readme_code_example_runs(monkeypatch):
+    # the minimal example users copy first: it must run as printed (from the repository root)
+    readme = (ROOT / "README.md").read_text()
+    block = readme.split("```python\n", 1)[1].split("```", 1)[0]
+    monkeypatch.chdir(ROOT)
+    namespace: dict = {}
+    exec(compile(block, "README.md", "exec"), namespace)  # noqa: S102 - our own README
+    assert namespace["fused"].shape == (8, 1, 480, 640) and namespace["nu"].shape == (8, 1, 480, 640)
+    assert namespace["sol"].shape == (4, 256)
