@@ -23,7 +23,7 @@ from .angle.search import invariant_angle
 from .angle.tracking import AngleTracker
 from .chromaticity.log_chromaticity import DEFAULT_EPS, log_chromaticity
 from .chromaticity.projection import _shadow_free_image, projection_weights
-from .fusion.fuse import fuse
+from .fusion.fuse import _fuse, fuse
 from .fusion.mask import _brightness_mask
 from .wiener.decompose import _log_image, decompose_log
 
@@ -247,12 +247,19 @@ class IlluminationInvariant(nn.Module):
             # (one set of per-call costs, and the tracker sees the batch as it would unchunked); only the
             # full-resolution work is chunked.
             found = self._angle(image.to(compute_dtype(image.dtype))) if self._searches(image) else None
+            # inference of I'': each chunk's last pass writes into the output (no concatenation copy)
+            direct = (
+                self.output == "fused"
+                and not torch.is_grad_enabled()
+                and compute_dtype(image.dtype) == image.dtype
+            )
+            out = image.new_empty(image.shape[0], 1, *image.shape[2:]) if direct else None
             parts, start = [], 0
             for part, n in zip(image.split(sizes), sizes):
                 sliced = None if found is None else tuple(t[start : start + n] for t in found)
-                parts.append(self._forward(part, sliced))
+                parts.append(self._forward(part, sliced, None if out is None else out[start : start + n]))
                 start += n
-            return _concat(parts)
+            return out if out is not None else _concat(parts)
 
     def _searches(self, image: torch.Tensor) -> bool:
         """Whether the forward pass needs the angle (RGB input, an output that uses I')."""
@@ -266,9 +273,13 @@ class IlluminationInvariant(nn.Module):
         return chunk_sizes(b, 3 * h * w * torch.empty((), dtype=compute_dtype(image.dtype)).element_size())
 
     def _forward(
-        self, image: torch.Tensor, found: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+        self,
+        image: torch.Tensor,
+        found: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
+        out: torch.Tensor | None = None,
     ) -> torch.Tensor | InvariantResult:
-        """The layer on one chunk; ``found`` = ``(angle, entropy, achromatic)`` when searched for the batch."""
+        """The layer on one chunk; ``found`` = ``(angle, entropy, achromatic)`` when searched for the batch;
+        ``out``: where :math:`I''` goes (``output="fused"`` without a graph, in the compute dtype)."""
         dtype = compute_dtype(image.dtype)
         x = image.to(dtype)
         lam, gamma = self.value("lam"), self.value("gamma")
@@ -304,7 +315,7 @@ class IlluminationInvariant(nn.Module):
         if self.output == "fused":
             # achromatic images: M = 0 (nu alone), folded into the small mask instead of a full-size pass
             mask = _brightness_mask(mask_input, self._mask_sigma(), keep=~achromatic)
-            return fuse(nu, sf, mask, weights=weights, normalize=self.normalize).to(image.dtype)
+            return _fuse(nu, sf, mask, weights, self.normalize, out=out).to(image.dtype)
         mask = _brightness_mask(mask_input, self._mask_sigma())
         fused = fuse(nu, sf, mask, weights=weights, normalize=self.normalize, achromatic=achromatic)
         chroma = x.new_zeros(b, 2, h, w) if x.shape[1] == 1 else log_chromaticity(x, kind=self.chromaticity)

@@ -226,6 +226,9 @@ class TestIlluminationInvariant:
         out = chunked(img)
         for a, b in zip(out if isinstance(out, tuple) else (out,), ref if isinstance(ref, tuple) else (ref,)):
             torch.testing.assert_close(a, b, rtol=0, atol=1e-12)
+        if not kwargs:  # inference: the chunks write I'' straight into the output
+            with torch.no_grad():
+                torch.testing.assert_close(IlluminationInvariant().double()(img), ref, rtol=0, atol=1e-12)
         if learnable:
             grads = torch.autograd.grad(out.sum(), list(chunked.parameters()))
             for a, b in zip(grads, ref_grads):

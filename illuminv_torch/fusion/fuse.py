@@ -87,17 +87,27 @@ def fuse(
             f"nu, shadow_free and mask must have the same shape, got {tuple(nu.shape)}, "
             f"{tuple(shadow_free.shape)}, {tuple(mask.shape)}"
         )
+    if isinstance(weights, torch.Tensor) and weights.shape != (2,):
+        raise ValueError(f"weights must be two numbers (w_nu, w_shadow_free), got shape {tuple(weights.shape)}")
+    if not isinstance(weights, torch.Tensor) and len(tuple(weights)) != 2:
+        raise ValueError(f"weights must be two numbers (w_nu, w_shadow_free), got shape ({len(tuple(weights))},)")
+    return _fuse(nu, shadow_free, mask, weights, normalize, achromatic)
+
+
+def _fuse(
+    nu: torch.Tensor,
+    shadow_free: torch.Tensor,
+    mask: torch.Tensor,
+    weights: tuple[float, float] | torch.Tensor,
+    normalize: bool,
+    achromatic: torch.Tensor | None = None,
+    out: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """:func:`fuse` without the checks; ``out`` (no autograd graph only): write :math:`I''` there."""
     if isinstance(weights, torch.Tensor):
-        if weights.shape != (2,):
-            raise ValueError(
-                f"weights must be two numbers (w_nu, w_shadow_free), got shape {tuple(weights.shape)}"
-            )
         w_nu, w_sf = weights.to(nu.dtype).unbind()
     else:
-        pair = tuple(weights)
-        if len(pair) != 2:
-            raise ValueError(f"weights must be two numbers (w_nu, w_shadow_free), got shape ({len(pair)},)")
-        w_nu, w_sf = (float(v) for v in pair)  # floats: no tensor, no host-device copy
+        w_nu, w_sf = (float(v) for v in weights)  # floats: no tensor, no host-device copy
     # Speed: I'' = lerp(a, b, M) with a = w_nu nu_hat, b = w_sf I'_hat: 2 x 3 passes and one lerp with the mask
     # as weight, instead of ~16 passes.
     if normalize:
@@ -108,4 +118,6 @@ def fuse(
         mask = mask * (~achromatic.to(torch.bool)).to(mask.dtype).view(-1, 1, 1, 1)  # weight 0: a alone
     if torch.is_grad_enabled() and any(t.requires_grad for t in (a, b, mask)):
         return torch.lerp(a, b, mask)
+    if out is not None:
+        return torch.lerp(a, b, mask, out=out)
     return a.lerp_(b, mask)  # no graph: a is our own buffer, reuse it (no new allocation)
