@@ -108,11 +108,15 @@ def _loss(out: object) -> torch.Tensor:
 
 @pytest.mark.parametrize("device", DEVICES)
 @_settings(1400)
-@given(x=images(channels=(1, 3)), dtype=st.sampled_from(DTYPES), output=st.sampled_from(["nu", "shadow_free"]))
+@given(
+    x=images(channels=(1, 3)),
+    dtype=st.sampled_from(DTYPES),
+    output=st.sampled_from(["nu", "shadow_free", "fused"]),
+)
 def test_layer_outputs_and_gradients_are_finite(
     device: str, x: torch.Tensor, dtype: torch.dtype, output: str
 ) -> None:
-    _count("finite_layer_nu_sf")
+    _count("finite_layer_outputs")
     xx = _cast(x, dtype, device).requires_grad_(True)
     out = IlluminationInvariant(output=output, angle=120.0)(xx)
     assert out.dtype == dtype and out.shape == (x.shape[0], 1, *x.shape[2:])
@@ -151,6 +155,10 @@ def test_wiener_outputs_and_gradients_are_finite(
     assert all(t.dtype == dtype for t in res)
     assert _finite_tree(tuple(res))
     (grad,) = torch.autograd.grad(_loss(tuple(res)), xx)
+    assert bool(torch.isfinite(grad).all())
+    nu = iv.wiener_reflectance(xx, lam=lam)  # the nu-only map
+    assert nu.dtype == dtype and _finite_tree(nu)
+    (grad,) = torch.autograd.grad(_loss(nu), xx)
     assert bool(torch.isfinite(grad).all())
 
 
