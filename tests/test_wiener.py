@@ -296,6 +296,25 @@ class TestWienerReflectance:
         for b in range(3):
             torch.testing.assert_close(full[b : b + 1], wiener_reflectance(img.detach()[b : b + 1]))
 
+    @pytest.mark.parametrize("hw", [(7, 9), (64, 96)])
+    def test_fused_rgb_backward_equals_autograd_of_the_chain(self, hw):
+        # an RGB input that requires grad takes one Function with a fused backward (blocked path): its
+        # gradient equals autograd through log_image and the nu map (wiener_decompose), and double backward works
+        img = torch.rand(2, 3, *hw, dtype=torch.float64) * 0.9 + 0.05
+        cot = torch.randn(2, 1, *hw, dtype=torch.float64)
+        a = img.clone().requires_grad_()
+        (ga,) = torch.autograd.grad(wiener_reflectance(a), a, cot)
+        b = img.clone().requires_grad_()
+        (gb,) = torch.autograd.grad(wiener_decompose(b).nu, b, cot)
+        torch.testing.assert_close(ga, gb, rtol=1e-10, atol=1e-12)
+        torch.testing.assert_close(
+            wiener_reflectance(a).detach(), wiener_decompose(img).nu, rtol=1e-10, atol=1e-12
+        )
+        c = (img[:, :, :7, :9]).clone().requires_grad_()
+        assert torch.autograd.gradgradcheck(lambda i: wiener_reflectance(i), (c,))
+        d = (torch.rand(1, 3, 40, 48, dtype=torch.float64) * 0.9 + 0.05).requires_grad_()  # blocked both ways
+        assert torch.autograd.gradgradcheck(lambda i: wiener_reflectance(i), (d,), fast_mode=True)
+
     def test_half_precision_and_errors(self):
         img = torch.rand(1, 3, 12, 16)
         out = wiener_reflectance(img.half())

@@ -53,6 +53,7 @@ __all__ = [
     "solve_axis_tridiagonal",
     "BlockedOperator",
     "blocked_operator",
+    "blocked_operators",
     "apply_blocked",
     "decompose_blocked",
 ]
@@ -347,16 +348,26 @@ class _BlockedWiener(torch.autograd.Function):
         return t.lerp_(g_nu, 2.0), None, None
 
 
+def blocked_operators(
+    h: int, w: int, lam: float, dtype: torch.dtype, device: torch.device
+) -> tuple[BlockedOperator, BlockedOperator] | None:
+    """``(op_x, op_y)``, the blocked operators along rows (length ``w``) and columns (``h``), or None if a length
+    has none."""
+    op_x = blocked_operator(w, float(lam), dtype, device, -1)
+    op_y = blocked_operator(h, float(lam), dtype, device, -2)
+    return None if op_x is None or op_y is None else (op_x, op_y)
+
+
 def decompose_blocked(
     f: torch.Tensor, lam: float, nu_only: bool = False
 ) -> tuple[torch.Tensor | None, torch.Tensor | None, torch.Tensor] | None:
     """``(mu_x, mu_y, nu)`` of ``f`` ``(B, 1, H, W)`` for a float ``lam`` on the blocked path, or None if a length
     has no blocked operator (the caller then uses :func:`solve_axis_tridiagonal`). With ``nu_only`` the two
     illuminances are not materialised (``(None, None, nu)``, one full-size pass and buffer less)."""
-    op_x = blocked_operator(f.shape[-1], float(lam), f.dtype, f.device, -1)
-    op_y = blocked_operator(f.shape[-2], float(lam), f.dtype, f.device, -2)
-    if op_x is None or op_y is None:
+    ops = blocked_operators(f.shape[-2], f.shape[-1], lam, f.dtype, f.device)
+    if ops is None:
         return None
+    op_x, op_y = ops
     if nu_only:
         return None, None, _BlockedNu.apply(f, op_x, op_y)
     return _BlockedWiener.apply(f, op_x, op_y)
