@@ -200,7 +200,7 @@ def is_achromatic(
     check_image(image)
     _check_achromatic_args(tol, min_fraction)
     _check_thresholds(dark, saturated)
-    return _is_achromatic(image, tol, min_fraction, dark, saturated)
+    return _mask_and_achromatic(image, dark, saturated, tol, min_fraction)[1]
 
 
 def _check_achromatic_args(tol: float, min_fraction: float) -> None:
@@ -208,10 +208,3 @@ def _check_achromatic_args(tol: float, min_fraction: float) -> None:
         raise ValueError(f"tol must be >= 0, got {tol}")
     if not 0.0 < min_fraction <= 1.0:
         raise ValueError(f"min_fraction must be in (0, 1], got {min_fraction}")
-
-
-def _is_achromatic(
-    x: torch.Tensor, tol: float, min_fraction: float, dark: float, saturated: float
-) -> torch.Tensor:
-    """:func:`is_achromatic` without the input checks."""
-    return _mask_and_achromatic(x, dark, saturated, tol, min_fraction)[1]

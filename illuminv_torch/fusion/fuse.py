@@ -87,10 +87,11 @@ def fuse(
             f"nu, shadow_free and mask must have the same shape, got {tuple(nu.shape)}, "
             f"{tuple(shadow_free.shape)}, {tuple(mask.shape)}"
         )
-    if isinstance(weights, torch.Tensor) and weights.shape != (2,):
-        raise ValueError(f"weights must be two numbers (w_nu, w_shadow_free), got shape {tuple(weights.shape)}")
-    if not isinstance(weights, torch.Tensor) and len(tuple(weights)) != 2:
-        raise ValueError(f"weights must be two numbers (w_nu, w_shadow_free), got shape ({len(tuple(weights))},)")
+    if not isinstance(weights, torch.Tensor):
+        weights = tuple(weights)
+    shape = tuple(weights.shape) if isinstance(weights, torch.Tensor) else (len(weights),)
+    if shape != (2,):
+        raise ValueError(f"weights must be two numbers (w_nu, w_shadow_free), got shape {shape}")
     return _fuse(nu, shadow_free, mask, weights, normalize, achromatic)
 
 
