@@ -24,18 +24,14 @@ from pathlib import Path
 
 import torch
 
-from ._checks import checks_disabled
-from .config import ConfigError
 from .data import (
     DatasetError,
     ImageSequence,
     PlaceRecognitionPairs,
     gardens_point,
-    list_images,
     nordland,
     paired_folders,
     pairs_from_csv,
-    read_image,
     tilde_cameras,
     tilde_night_day_split,
 )
@@ -48,14 +44,12 @@ from .evaluation import (
     represent,
     score_vpr,
     split_matching_spec,
-    to_uint8,
 )
 from .evaluation.demo import DEMO_REPRESENTATIONS, run_demo
 from .evaluation.descriptors import DESCRIPTORS
 from .evaluation.figures import draw_matches, plot_pr_curves, plot_separation, plot_similarity
-from .evaluation.outputs import safe_name, write_csv, write_json, write_png
+from .evaluation.outputs import safe_name, write_csv, write_json
 from .evaluation.progress import progress
-from .layer import IlluminationInvariant
 
 __all__ = ["build_parser", "main"]
 
@@ -181,69 +175,42 @@ def _existing_out(out: Path) -> None:
 # ---------------------------------------------------------------- transform
 
 
-def _config_layer(path: Path) -> Callable[[torch.Tensor], torch.Tensor]:
-    """The layer of a YAML preset (``configs/*.yaml``), as a batch function; a bad preset is a usage error."""
-    try:
-        layer = IlluminationInvariant.from_config(path)
-    except (ConfigError, OSError) as exc:
-        raise CommandError(f"config {path}: {exc}") from exc
-    if layer.output == "all":
-        raise CommandError(
-            f"config {path}: layer.output must be an image ('fused', 'nu' or 'shadow_free'), not 'all'"
-        )
-
-    def apply(images: torch.Tensor) -> torch.Tensor:
-        with torch.no_grad(), checks_disabled():
-            return layer(images)
-
-    return apply
-
-
 def _transform(args: argparse.Namespace) -> int:
-    if args.config is not None:
-        apply, label = _config_layer(args.config), f"config {args.config.name}"
-    else:
+    """Plan the job (every check before anything is written), create the output folder, run, summarise."""
+    from .transform import JobOptions, TransformFunction, TransformJob
+
+    if args.config is None:
         _check_representations([args.representation])
-        spec = args.representation
-
-        def apply(images: torch.Tensor) -> torch.Tensor:
-            return represent(spec, images)
-
-        label = args.representation
-    paths: list[Path] = []
-    for item in args.inputs:
-        p = Path(item)
-        if p.is_dir():
-            paths += list_images(p)
-        elif p.is_file():
-            paths.append(p)
-        else:
-            raise DatasetError(f"input not found: {p}")
-    names: dict[str, Path] = {}
-    for p in paths:
-        if p.stem in names:
-            raise CommandError(f"two inputs would write the same output {p.stem}.png: {names[p.stem]} and {p}")
-        names[p.stem] = p
-    resize = _resize(args)
-    shapes = {}
-    for p in progress(paths, len(paths), "check", stream=sys.stderr):
-        image = read_image(p, resize)
-        shapes[p] = tuple(image.shape[1:])
-    first = shapes[paths[0]]
-    for p in paths:
-        if shapes[p] != first:
-            raise DatasetError(
-                f"mixed image sizes: {paths[0].name} is {first[1]}x{first[0]} but {p.name} is "
-                f"{shapes[p][1]}x{shapes[p][0]} (W x H); pass --size HxW to resize all to one size"
-            )
+    try:
+        function = TransformFunction(args.representation, args.config)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from exc
+    options = JobOptions(
+        inputs=tuple(args.inputs),
+        out=args.out,
+        representation=args.representation,
+        config=args.config,
+        resize=_resize(args),
+        batch_size=args.batch_size,
+        workers=args.workers,
+        every=args.every,
+        sequence=args.sequence,
+        strict=args.strict,
+        overwrite=args.overwrite,
+    )
+    job = TransformJob(options, function)
     _existing_out(args.out)
-    batches = [paths[i : i + args.batch_size] for i in range(0, len(paths), args.batch_size)]
-    for batch in progress(batches, len(batches), f"transform {label}", stream=sys.stderr):
-        images = torch.stack([read_image(p, resize) for p in batch])
-        for p, rep in zip(batch, apply(images), strict=True):
-            write_png(args.out / f"{p.stem}.png", to_uint8(rep))
-    print(f"wrote {len(paths)} images to {args.out}")
-    return 0
+    result = job.run(lambda items, total, desc: progress(items, total, desc, stream=sys.stderr))
+    t = result.tally
+    if result.rank == 0:
+        print(
+            f"wrote {t.written} image{'s' * (t.written != 1)} to {args.out} ({t.already_done} already done, "
+            f"{len(t.failures)} failed, of {t.inputs} inputs) in {result.seconds:.1f} s, "
+            f"{result.images_per_second:.1f} images/s; report {result.report}"
+        )
+    if t.stopped:
+        raise CommandError(f"{t.stopped} (--strict: stopped at the first failure; see {result.report})")
+    return result.exit_code
 
 
 # ---------------------------------------------------------------- datasets
@@ -535,19 +502,38 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser(
         "transform",
-        help="images or folders -> invariant images (8-bit PNG) on disk",
-        description="Write one 8-bit PNG <stem>.png per input image into --out. An existing output folder is "
-        "reused: files of the same name are overwritten (atomically: temporary file, then rename), other files "
-        "are kept; a rerun redoes every image (no resume). Ctrl-C exits with code 130 and leaves only complete "
-        "files.",
+        help="images, videos or folders -> invariant images (8-bit PNG) on disk, resumable",
+        description="Write one 8-bit PNG per input image (OUT/<stem>.png; several inputs mirror their folders "
+        "below their common folder) and per video frame (OUT/<video stem>/<index>.png), streaming, with the "
+        "invariant angle tracked across the frames of a video (or of a folder with --sequence). Every output is "
+        "written atomically (temporary file, then rename). Resume: rerunning the same command after a crash "
+        "finishes the job and skips completed outputs; an output folder of other settings, or with files of "
+        "these names but no report, is refused unless --overwrite. Broken inputs are recorded in "
+        "OUT/transform_report.json and the job goes on. Exit status: 0 all written, 3 some inputs failed (see "
+        "the report), 2 bad input or refused output folder or --strict stop, 1 a write failed, 130 Ctrl-C. "
+        "Under torchrun (torchrun --nproc_per_node N --no-python illuminv transform ...) the ranks share the "
+        "inputs and write the same bytes as one process.",
     )
-    t.add_argument("inputs", nargs="+", help="image files and/or folders of images")
+    t.add_argument("inputs", nargs="+", help="image files, video files and/or folders of them")
     t.add_argument("-o", "--out", type=Path, required=True, help="output folder")
     t.add_argument("-r", "--representation", default="fused", help="representation spec (default fused)")
     t.add_argument(
         "--config", type=Path, help="a layer preset (e.g. configs/paper.yaml) instead of --representation"
     )
     t.add_argument("--batch-size", type=_int_at_least(1), default=8, help="images per batch (default 8)")
+    t.add_argument(
+        "--workers", type=_int_at_least(0), default=2, help="decoding processes (default 2; 0: in this one)"
+    )
+    t.add_argument(
+        "--every", type=_int_at_least(1), default=1, help="sequences: transform every K-th frame (default 1)"
+    )
+    t.add_argument(
+        "--sequence", action="store_true", help="read each input folder's images as one sequence of frames"
+    )
+    t.add_argument("--strict", action="store_true", help="stop at the first input that fails (exit 2)")
+    t.add_argument(
+        "--overwrite", action="store_true", help="recompute and replace outputs of other settings or origin"
+    )
     resize_opts(t, None)
     t.set_defaults(func=_transform)
 

@@ -10,7 +10,7 @@ import torch
 
 from .errors import DatasetError
 
-__all__ = ["IMAGE_SUFFIXES", "Resize", "list_images", "read_image", "resized_shape"]
+__all__ = ["IMAGE_SUFFIXES", "Resize", "image_from_array", "list_images", "read_image", "resized_shape"]
 
 IMAGE_SUFFIXES: tuple[str, ...] = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm")
 
@@ -93,9 +93,33 @@ def read_image(path: str | Path, resize: Resize = None) -> torch.Tensor:
         array = None
     if array is None or array.size == 0:
         raise DatasetError(f"cannot read image file (not an image, or corrupt): {path}")
+    return image_from_array(array, resize, path)
+
+
+def image_from_array(array: np.ndarray, resize: Resize = None, source: str | Path = "array") -> torch.Tensor:
+    """An OpenCV image array (BGR/BGRA/grey, as ``cv2.imread`` or ``cv2.VideoCapture.read`` give) as RGB float.
+
+    The conversion behind :func:`read_image`, also used for video frames: grey is replicated to three
+    channels, 16-bit codes are scaled by 65535, an alpha channel is dropped, then the optional resize
+    (area averaging down, bilinear up).
+
+    Args:
+        array: ``uint8`` or ``uint16`` pixels, ``(H, W)`` or ``(H, W, C)``.
+        resize: optional working resolution, see :data:`Resize`.
+        source: the file the pixels came from, for the error message.
+
+    Returns:
+        The image, ``float32`` in ``[0, 1]``.
+
+    Shape:
+        - Output: :math:`(3, H, W)`.
+
+    Raises:
+        DatasetError: the pixel type is neither ``uint8`` nor ``uint16``.
+    """
     scale = 65535.0 if array.dtype == np.uint16 else 255.0
     if array.dtype not in (np.uint8, np.uint16):
-        raise DatasetError(f"unsupported pixel type {array.dtype} in image file: {path}")
+        raise DatasetError(f"unsupported pixel type {array.dtype} in image file: {source}")
     if array.ndim == 2:
         array = np.repeat(array[:, :, None], 3, axis=2)
     elif array.shape[2] == 4:

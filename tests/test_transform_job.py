@@ -1,0 +1,331 @@
+"""``illuminv transform`` as a dataset-scale job, through ``subprocess`` on real files (issue 16).
+
+Broken inputs reported, ``kill -9`` then resume byte-identical, changed settings refused, torchrun shards
+identical to one process, videos as tracked sequences, flat memory, several input folders mirrored.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import zlib
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from illuminv_torch import IlluminationInvariant
+from illuminv_torch.evaluation import to_uint8
+
+ENV = {**os.environ, "OMP_NUM_THREADS": "1", "CUDA_VISIBLE_DEVICES": ""}
+CLI = [sys.executable, "-m", "illuminv_torch", "transform"]
+
+
+def _scene(seed: int, h: int = 48, w: int = 64) -> np.ndarray:
+    """A smooth colour scene with a shadow-like dark band (BGR uint8), different for every seed."""
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    base = np.stack([0.4 + 0.3 * np.sin(x / (5 + c + rng.uniform(0, 4)) + rng.uniform(0, 6)) for c in range(3)], -1)
+    base *= np.where((x + rng.uniform(-20, 20) > w / 2)[..., None], 0.45, 1.0)
+    return np.clip(base * 255 + rng.normal(0, 4, (h, w, 3)), 5, 250).astype(np.uint8)
+
+
+def _images(folder: Path, n: int, h: int = 48, w: int = 64, start: int = 0) -> list[Path]:
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for i in range(start, start + n):
+        path = folder / f"img{i:04d}.png"
+        cv2.imwrite(str(path), _scene(zlib.crc32(f"{folder.name}{i}".encode()), h, w))
+        paths.append(path)
+    return paths
+
+
+def _video(path: Path, frames: int = 30, h: int = 48, w: int = 64) -> list[np.ndarray]:
+    """An MJPG .avi of a scene panning right; returns the frames as OpenCV decodes them (BGR)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (w, h))
+    scene = _scene(7, h, 2 * w)
+    for t in range(frames):
+        writer.write(np.ascontiguousarray(scene[:, t : t + w]))
+    writer.release()
+    capture, decoded = cv2.VideoCapture(str(path)), []
+    while True:
+        ok, frame = capture.read()
+        if not ok:
+            return decoded
+        decoded.append(frame)
+
+
+def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [*CLI, *map(str, args)], capture_output=True, text=True, timeout=timeout, env=ENV, check=False
+    )
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    """Every file below ``folder`` except the report (its timings differ), by relative path."""
+    return {
+        str(p.relative_to(folder)): p.read_bytes()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and p.name != "transform_report.json"
+    }
+
+
+def _report(folder: Path) -> dict:
+    return json.loads((folder / "transform_report.json").read_text())
+
+
+def _luma(bgr: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY).astype(np.float64)
+
+
+def test_a_corrupt_file_is_reported_and_every_readable_input_written(tmp_path: Path) -> None:
+    paths = _images(tmp_path / "in", 120)
+    (tmp_path / "in" / "img0060b.jpg").write_bytes(b"\xff\xd8\xff\xe0 not really a jpeg")
+    done = _run(tmp_path / "in", "-o", tmp_path / "out", "-r", "raw", "--batch-size", "16", "--workers", "2")
+    assert done.returncode == 3, done.stderr[-2000:]
+    outputs = sorted(p.name for p in (tmp_path / "out").glob("*.png"))
+    assert outputs == [p.with_suffix(".png").name for p in paths]
+    report = _report(tmp_path / "out")
+    assert report["status"] == "failed"
+    assert report["counts"] == {"inputs": 121, "written": 120, "already_done": 0, "failed": 1}
+    assert [f["input"] for f in report["failures"]] == [str(tmp_path / "in" / "img0060b.jpg")]
+    assert "cannot read image file (not an image, or corrupt)" in report["failures"][0]["reason"]
+    assert report["settings"]["representation"] == "raw" and report["versions"]["torch"] == torch.__version__
+    assert "failed (1 so far): cannot read image file" in done.stderr  # announced while it runs
+    assert "wrote 120 images" in done.stdout and "1 failed" in done.stdout and "images/s" in done.stdout
+    # each output is its own input: raw is a monotone stretch of the luma, so it correlates with the source's
+    # luma and not with a neighbour's
+    for k in (0, 59, 61, 119):
+        out = cv2.imread(str(tmp_path / "out" / paths[k].with_suffix(".png").name), cv2.IMREAD_UNCHANGED)
+        assert out.shape == (48, 64) and out.dtype == np.uint8
+        own = np.corrcoef(out.ravel(), _luma(cv2.imread(str(paths[k]))).ravel())[0, 1]
+        other = np.corrcoef(out.ravel(), _luma(cv2.imread(str(paths[(k + 1) % 120]))).ravel())[0, 1]
+        assert own > 0.99 and other < 0.95
+
+
+def test_strict_stops_at_the_first_failure(tmp_path: Path) -> None:
+    _images(tmp_path / "in", 3)
+    (tmp_path / "in" / "img0001b.png").write_bytes(b"\x89PNG broken")
+    done = _run(tmp_path / "in", "-o", tmp_path / "out", "-r", "raw", "--batch-size", "1", "--strict")
+    assert done.returncode == 2
+    assert "illuminv transform: error: cannot read image file (not an image, or corrupt)" in done.stderr
+    assert "img0001b.png" in done.stderr and "(--strict: stopped at the first failure; see" in done.stderr
+    report = _report(tmp_path / "out")
+    assert report["status"] == "stopped" and report["counts"]["failed"] == 1
+    assert sorted(p.name for p in (tmp_path / "out").glob("*.png")) == ["img0000.png", "img0001.png"]
+
+
+def test_kill_9_at_any_moment_then_rerun_is_complete_and_byte_identical(tmp_path: Path) -> None:
+    _images(tmp_path / "in", 40)
+    _video(tmp_path / "in" / "clip.avi", 24)
+    args = ["-r", "fused", "--batch-size", "3", "--workers", "1"]
+    assert _run(tmp_path / "in", "-o", tmp_path / "ref", *args).returncode == 0
+    reference = _files(tmp_path / "ref")
+    assert len([k for k in reference if k.endswith(".png")]) == 64
+    out = tmp_path / "out"
+    kept: dict[str, tuple[int, int]] = {}
+    for kill_after in (3, 30, 48):  # images, the boundary, inside the video
+        job = subprocess.Popen(
+            [*CLI, str(tmp_path / "in"), "-o", str(out), *args],
+            env=ENV,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+        deadline = time.monotonic() + 120
+        while job.poll() is None and time.monotonic() < deadline:
+            if len(list(out.rglob("*.png"))) >= kill_after:
+                os.killpg(job.pid, signal.SIGKILL)
+                break
+            time.sleep(0.005)
+        job.wait(timeout=30)
+        for p in out.rglob("*.png"):
+            stat = p.stat()
+            kept.setdefault(str(p.relative_to(out)), (stat.st_ino, stat.st_mtime_ns))
+    assert kept and len(kept) < 64, "the job finished before it could be killed: nothing was tested"
+    done = _run(tmp_path / "in", "-o", out, *args)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert _files(out) == reference  # complete and byte-identical, sequence state included
+    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]  # no temporary file left
+    for name, (inode, mtime) in kept.items():  # completed outputs were not redone (images of a resumed video
+        if name.startswith("clip/"):  # batch computed again are rewritten, the others are not touched)
+            continue
+        assert (out / name).stat().st_ino == inode and (out / name).stat().st_mtime_ns == mtime
+    report = _report(out)
+    assert report["status"] == "complete" and report["counts"]["inputs"] == 64
+    assert report["counts"]["already_done"] >= len([k for k in kept if not k.startswith("clip/")])
+
+
+def test_a_changed_setting_is_refused_unless_overwrite(tmp_path: Path) -> None:
+    _images(tmp_path / "in", 4)
+    out = tmp_path / "out"
+    assert _run(tmp_path / "in", "-o", out, "-r", "raw").returncode == 0
+    before = _files(out)
+    for change, key in ((["-r", "nu"], "representation"), (["-r", "raw", "--width", "32"], "resize")):
+        done = _run(tmp_path / "in", "-o", out, *change)
+        assert done.returncode == 2
+        assert f"illuminv transform: error: output folder {out} holds the outputs of other settings (" in done.stderr
+        assert f"{key}: " in done.stderr
+        assert "; pass --overwrite to replace them, or choose another --out" in done.stderr
+        assert _files(out) == before  # nothing touched
+    again = _run(tmp_path / "in", "-o", out, "-r", "raw")  # the same settings: everything already done
+    assert again.returncode == 0 and "wrote 0 images" in again.stdout and "4 already done" in again.stdout
+    assert _run(tmp_path / "in", "-o", out, "-r", "raw", "--width", "32", "--overwrite").returncode == 0
+    assert cv2.imread(str(out / "img0000.png"), cv2.IMREAD_UNCHANGED).shape == (24, 32)
+    assert _report(out)["settings"]["resize"] == 32
+
+
+def test_files_of_the_same_name_without_a_report_are_not_silently_replaced(tmp_path: Path) -> None:
+    _images(tmp_path / "in", 2)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "img0001.png").write_bytes(b"somebody else's file")
+    done = _run(tmp_path / "in", "-o", out, "-r", "raw")
+    assert done.returncode == 2
+    assert f"output folder {out} already holds {out / 'img0001.png'} (and 0 more this job would write) but no" in (
+        done.stderr
+    )
+    assert "transform_report.json of an earlier job; pass --overwrite to replace them" in done.stderr
+    assert (out / "img0001.png").read_bytes() == b"somebody else's file"
+    assert _run(tmp_path / "in", "-o", out, "-r", "raw", "--overwrite").returncode == 0
+    assert cv2.imread(str(out / "img0001.png")) is not None
+
+
+def _torchrun(*args: str) -> subprocess.CompletedProcess[str]:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    command = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_addr"]
+    command += ["127.0.0.1", "--master_port", str(port), "-m", "illuminv_torch", "transform", *args]
+    return subprocess.run(command, capture_output=True, text=True, timeout=150, env=ENV, check=False)
+
+
+def test_torchrun_two_ranks_write_what_one_process_writes(tmp_path: Path) -> None:
+    _images(tmp_path / "in", 13)
+    (tmp_path / "in" / "img0005b.png").write_bytes(b"broken")
+    _video(tmp_path / "in" / "clip.avi", 8)
+    args = ["-r", "fused", "--batch-size", "2", "--workers", "1"]
+    one = _run(tmp_path / "in", "-o", tmp_path / "one", *args)
+    two = _torchrun(str(tmp_path / "in"), "-o", str(tmp_path / "two"), *args)
+    assert one.returncode == 3
+    assert "exitcode  : 3" in two.stderr, two.stderr[-3000:]  # both ranks: finished with a failed input
+    assert _files(tmp_path / "two") == _files(tmp_path / "one")
+    a, b = _report(tmp_path / "one"), _report(tmp_path / "two")
+    assert a["counts"] == b["counts"] == {"inputs": 22, "written": 21, "already_done": 0, "failed": 1}
+    assert a["failures"] == b["failures"] and b["run"]["ranks"] == 2
+    assert two.stdout.count("wrote 21 images") == 1  # the summary of the merged job, from rank 0
+
+
+def test_a_video_is_a_tracked_sequence_with_one_output_per_frame(tmp_path: Path) -> None:
+    frames = _video(tmp_path / "clip.avi", 30)
+    assert len(frames) == 30
+    done = _run(tmp_path / "clip.avi", "-o", tmp_path / "b4", "--batch-size", "4", "--workers", "1")
+    assert done.returncode == 0, done.stderr[-2000:]
+    names = sorted(p.name for p in (tmp_path / "b4" / "clip").glob("*.png"))
+    assert names == [f"{i:06d}.png" for i in range(30)]
+    # the public layer with tracking="sequence" on the whole video at once, from OpenCV's own decoding
+    rgb = torch.from_numpy(np.stack([f[..., ::-1] for f in frames]).astype(np.float32) / 255).permute(0, 3, 1, 2)
+    with torch.no_grad():
+        expected = IlluminationInvariant(tracking="sequence")(rgb.contiguous())
+    for i in (0, 1, 13, 29):
+        out = cv2.imread(str(tmp_path / "b4" / "clip" / names[i]), cv2.IMREAD_UNCHANGED).astype(int)
+        assert np.abs(out - to_uint8(expected[i]).astype(int)).max() <= 1
+    # batching does not change the tracked angles: one batch of 30 writes the same bytes as batches of 4
+    assert _run(tmp_path / "clip.avi", "-o", tmp_path / "b30", "--batch-size", "30", "--workers", "0").returncode == 0
+    assert _files(tmp_path / "b30") == _files(tmp_path / "b4")
+    assert _run(tmp_path / "clip.avi", "-o", tmp_path / "k3", "--every", "3").returncode == 0
+    assert sorted(p.name for p in (tmp_path / "k3" / "clip").glob("*.png")) == [f"{i:06d}.png" for i in range(0, 30, 3)]
+
+
+def test_a_folder_of_frames_with_sequence_is_tracked_like_the_video(tmp_path: Path) -> None:
+    frames = _video(tmp_path / "clip.avi", 10)
+    (tmp_path / "frames").mkdir()
+    for i, frame in enumerate(frames):
+        cv2.imwrite(str(tmp_path / "frames" / f"f{i:03d}.png"), frame)
+    assert _run(tmp_path / "frames", "-o", tmp_path / "seq", "--sequence", "--batch-size", "3").returncode == 0
+    assert _run(tmp_path / "clip.avi", "-o", tmp_path / "vid", "--batch-size", "3").returncode == 0
+    seq = {k: v for k, v in _files(tmp_path / "seq").items() if k.endswith(".png")}
+    vid = {k[len("clip/") :]: v for k, v in _files(tmp_path / "vid").items() if k.endswith(".png")}
+    assert sorted(seq) == [f"{i:06d}.png" for i in range(10)] and seq == vid
+
+
+def test_an_unreadable_video_is_a_reported_failure(tmp_path: Path) -> None:
+    _images(tmp_path / "in", 2)
+    (tmp_path / "in" / "broken.avi").write_bytes(b"RIFF\x00\x00\x00\x00AVI garbage" * 10)
+    done = _run(tmp_path / "in", "-o", tmp_path / "out", "-r", "raw")
+    assert done.returncode == 3
+    (failure,) = _report(tmp_path / "out")["failures"]
+    assert failure["input"] == str(tmp_path / "in" / "broken.avi")
+    assert any(
+        text in failure["reason"]
+        for text in ("cannot open video file (no OpenCV decoder for it, or corrupt)", "no frame could be decoded")
+    )
+    assert len(list((tmp_path / "out").glob("*.png"))) == 2
+
+
+def test_peak_memory_is_flat_from_12_to_120_files(tmp_path: Path) -> None:
+    """Peak RSS of a fresh process per run (``RUSAGE_CHILDREN`` of a wrapper: the job and its workers).
+    At 256x192 the 120 decoded images alone are 70 MB, so a job holding its inputs would exceed 1.3x."""
+    peaks = {}
+    for n in (12, 120):
+        _images(tmp_path / f"in{n}", n, 192, 256)
+        code = (
+            "import resource, subprocess, sys; "
+            f"subprocess.run({CLI + [str(tmp_path / f'in{n}'), '-o', str(tmp_path / f'out{n}')]!r} + "
+            "['-r', 'raw', '--batch-size', '4', '--workers', '1'], check=True, capture_output=True); "
+            "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)"
+        )
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=ENV, timeout=120)
+        assert done.returncode == 0, done.stderr[-2000:]
+        peaks[n] = int(done.stdout.split()[-1])
+        assert len(list((tmp_path / f"out{n}").glob("*.png"))) == n
+    assert peaks[120] < 1.3 * peaks[12], peaks
+
+
+def test_several_input_folders_are_mirrored_and_clashes_refused(tmp_path: Path) -> None:
+    day = _images(tmp_path / "day", 2)
+    _images(tmp_path / "night", 2)  # the same file names
+    done = _run(tmp_path / "day", tmp_path / "night", "-o", tmp_path / "out", "-r", "raw")
+    assert done.returncode == 0, done.stderr
+    assert sorted(_files(tmp_path / "out")) == ["day/img0000.png", "day/img0001.png", "night/img0000.png", "night/img0001.png"]
+    assert _files(tmp_path / "out")["day/img0000.png"] != _files(tmp_path / "out")["night/img0000.png"]
+    own = cv2.imread(str(tmp_path / "out" / "day" / "img0000.png"), cv2.IMREAD_UNCHANGED).ravel()
+    assert np.corrcoef(own, _luma(cv2.imread(str(day[0]))).ravel())[0, 1] > 0.95
+    cv2.imwrite(str(tmp_path / "day" / "img0000.jpg"), _scene(1))  # img0000.jpg and img0000.png clash
+    done = _run(tmp_path / "day", "-o", tmp_path / "clash", "-r", "raw")
+    assert done.returncode == 2 and "error: two inputs would write the same output img0000.png:" in done.stderr
+    assert not (tmp_path / "clash").exists()
+    _video(tmp_path / "seq" / "x.avi", 2)  # x.avi writes x/000000.png, and so would the folder x/
+    (tmp_path / "seq" / "x").mkdir()
+    cv2.imwrite(str(tmp_path / "seq" / "x" / "000000.png"), _scene(2))
+    done = _run(tmp_path / "seq" / "x.avi", tmp_path / "seq" / "x", "-o", tmp_path / "clash", "-r", "raw")
+    assert done.returncode == 2
+    assert "error: two inputs would write the same output folder x: the frames of" in done.stderr
+    assert " and the image " in done.stderr
+    _video(tmp_path / "v" / "a.avi", 2)
+    (tmp_path / "v" / "a.mp4").write_bytes((tmp_path / "v" / "a.avi").read_bytes())
+    done = _run(tmp_path / "v", "-o", tmp_path / "clash", "-r", "raw")
+    assert done.returncode == 2 and "two inputs would write the same output a/000000.png" in done.stderr
+
+
+def test_mixed_sizes_name_width_and_size(tmp_path: Path) -> None:
+    _images(tmp_path / "day", 1, 48, 64)
+    _images(tmp_path / "night", 1, 30, 40)
+    done = _run(tmp_path / "day", tmp_path / "night", "-o", tmp_path / "out", "-r", "raw")
+    assert done.returncode == 2 and "mixed image sizes: img0000.png is 64x48 but img0000.png is 40x30" in done.stderr
+    assert (
+        "(W x H); pass --width W to scale all to one width (images of one aspect ratio) or --size HxW to resize "
+        "all to one size" in done.stderr
+    )
+    assert not (tmp_path / "out").exists()
+    done = _run(tmp_path / "day", tmp_path / "night", "-o", tmp_path / "out", "-r", "raw", "--width", "32")
+    assert done.returncode == 0, done.stderr  # one aspect ratio: --width is enough
+    assert cv2.imread(str(tmp_path / "out" / "night" / "img0000.png"), cv2.IMREAD_UNCHANGED).shape == (24, 32)
