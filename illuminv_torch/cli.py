@@ -181,10 +181,7 @@ def _transform(args: argparse.Namespace) -> int:
 
     if args.config is None:
         _check_representations([args.representation])
-    try:
-        function = TransformFunction(args.representation, args.config)
-    except ValueError as exc:
-        raise CommandError(str(exc)) from exc
+    function = TransformFunction(args.representation, args.config)
     options = JobOptions(
         inputs=tuple(args.inputs),
         out=args.out,

@@ -54,18 +54,25 @@ def test_missing_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
 
 
 def test_unreadable_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 16 changed the contract: a broken file no longer stops the job (it wrote nothing before); it is a
+    reported failure with exit status 3, and ``--strict`` keeps the old stop with exit status 2."""
     _img(tmp_path / "in" / "a.png")
     (tmp_path / "in" / "b.png").write_bytes(b"\x89PNG broken")
-    err = _error(capsys, ["transform", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "-r", "raw"])
+    assert main(["transform", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "-r", "raw"]) == 3
+    err = capsys.readouterr().err
     assert "cannot read image file" in err and "b.png" in err
-    assert not (tmp_path / "out").exists()  # nothing half written
+    assert (tmp_path / "out" / "a.png").is_file() and not (tmp_path / "out" / "b.png").exists()
+    report = json.loads((tmp_path / "out" / "transform_report.json").read_text())
+    assert [f["input"] for f in report["failures"]] == [str(tmp_path / "in" / "b.png")]
+    err = _error(capsys, ["transform", str(tmp_path / "in"), "-o", str(tmp_path / "s"), "-r", "raw", "--strict"])
+    assert "cannot read image file" in err and "b.png" in err
 
 
 def test_mixed_sizes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     _img(tmp_path / "in" / "a.png", 24, 32)
     _img(tmp_path / "in" / "b.png", 30, 32)
     err = _error(capsys, ["transform", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "-r", "raw"])
-    assert "mixed image sizes" in err and "--size" in err
+    assert "mixed image sizes" in err and "--size" in err and "--width" in err
     assert not (tmp_path / "out").exists()
     assert (
         main(["transform", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "-r", "raw", "--size", "16x20"]) == 0
@@ -100,11 +107,12 @@ def test_transform_writes_atomically(
         main(["transform", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "-r", "nu", "--batch-size", "2"])
         == 0
     )
-    assert sorted(Path(d).name for _, d in replaced) == ["a.png", "b.png", "c.png"]
+    assert sorted(Path(d).name for _, d in replaced if d.endswith(".png")) == ["a.png", "b.png", "c.png"]
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
         "a.png",
         "b.png",
         "c.png",
+        "transform_report.json",
     ]  # no temp files left
     assert "transform nu [" in capsys.readouterr().err  # the progress bar
 
@@ -199,7 +207,7 @@ def test_transform_with_a_config_preset(tmp_path: Path, capsys: pytest.CaptureFi
         _img(tmp_path / "in" / f"{name}.png")
     preset = Path(__file__).resolve().parents[1] / "configs" / "paper.yaml"
     assert main(["transform", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "--config", str(preset)]) == 0
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a.png", "b.png"]
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a.png", "b.png", "transform_report.json"]
     assert "transform config paper.yaml [" in capsys.readouterr().err
 
 

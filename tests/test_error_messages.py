@@ -381,8 +381,8 @@ def _err(capsys: pytest.CaptureFixture[str], argv: list[str], code: int = 2) -> 
 
 def test_cli_messages(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     _img(tmp_path / "a" / "x.png")
-    _img(tmp_path / "b" / "x.png")
-    err = _err(capsys, ["transform", str(tmp_path / "a"), str(tmp_path / "b"), "-o", str(tmp_path / "o")])
+    _img(tmp_path / "a" / "x.jpg")  # two folders a/ b/ are mirrored now (issue 15); one folder can still clash
+    err = _err(capsys, ["transform", str(tmp_path / "a"), "-o", str(tmp_path / "o")])
     assert "two inputs would write the same output x.png" in err
     out = str(tmp_path / "o")
     err = _err(capsys, ["eval-vpr", "--dataset", "folders", "--out", out, "--representations", "raw"])
@@ -475,7 +475,8 @@ def test_more_cli_messages(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     err = _err(capsys, ["transform", str(tmp_path / "m"), "-o", str(tmp_path / "o"), "-r", "raw"])
     assert (
         "illuminv transform: error: mixed image sizes: a.png is 10x8 but b.png is 10x12 (W x H); "
-        "pass --size HxW to resize all to one size" in err
+        "pass --width W to scale all to one width (images of one aspect ratio) or --size HxW to resize all to "
+        "one size" in err
     )
     (tmp_path / "all.yaml").write_text("layer:\n  output: all\n")
     err = _err(

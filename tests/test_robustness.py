@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import io
+import json
 import os
 import pickle
 import threading
@@ -395,19 +396,26 @@ def _transform(inp: Path, out: Path, *extra: str) -> int:
     ids=["empty file", "text", "png header only", "jpeg header only"],
 )
 def test_cli_rejects_non_image_files(tmp_path: Path, capsys: pytest.CaptureFixture[str], content: bytes) -> None:
+    """Contract of issue 16: a broken file is a reported failure (exit 3, the others written); ``--strict`` stops
+    at it (exit 2) as every run did before."""
     _img(tmp_path / "in" / "a.png")
     (tmp_path / "in" / "b.jpg").write_bytes(content)
-    assert _transform(tmp_path / "in", tmp_path / "out") == 2
+    assert _transform(tmp_path / "in", tmp_path / "out") == 3
+    report = json.loads((tmp_path / "out" / "transform_report.json").read_text())
+    assert [f["input"] for f in report["failures"]] == [str(tmp_path / "in" / "b.jpg")]
+    assert report["failures"][0]["reason"].startswith("cannot read image file (not an image, or corrupt)")
+    assert (tmp_path / "out" / "a.png").is_file()
+    capsys.readouterr()
+    assert _transform(tmp_path / "in", tmp_path / "strict", "--strict") == 2
     err = capsys.readouterr().err
     assert "illuminv transform: error: cannot read image file (not an image, or corrupt)" in err and "b.jpg" in err
-    assert not (tmp_path / "out").exists()
 
 
 def test_cli_rejects_a_truncated_png(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     full = _img(tmp_path / "src" / "t.png", 64, 64).read_bytes()
     (tmp_path / "in").mkdir()
     (tmp_path / "in" / "t.png").write_bytes(full[: len(full) // 2])
-    assert _transform(tmp_path / "in", tmp_path / "out") == 2
+    assert _transform(tmp_path / "in", tmp_path / "out") == 3
     assert "cannot read image file" in capsys.readouterr().err
 
 
@@ -418,20 +426,26 @@ def test_cli_empty_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert "illuminv transform: error: no image files (.png" in capsys.readouterr().err
 
 
-def test_cli_existing_output_folder_is_overwritten_by_name(tmp_path: Path) -> None:
+def test_cli_existing_output_folder_is_overwritten_by_name(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Contract of issue 16: a file this job would write, in a folder without a report of an earlier job, is
+    not replaced silently (``--overwrite`` replaces it); a rerun resumes (completed outputs are not rewritten)."""
     for name in ("a", "b"):
         _img(tmp_path / "in" / f"{name}.png")
     out = tmp_path / "out"
     out.mkdir()
     (out / "a.png").write_bytes(b"stale")
     (out / "keep.txt").write_text("mine")
-    assert _transform(tmp_path / "in", out) == 0
+    assert _transform(tmp_path / "in", out) == 2
+    assert "already holds" in capsys.readouterr().err and (out / "a.png").read_bytes() == b"stale"
+    assert _transform(tmp_path / "in", out, "--overwrite") == 0
     assert cv2.imread(str(out / "a.png")) is not None  # the stale file was replaced
     assert (out / "keep.txt").read_text() == "mine"  # other files are left alone
-    first = (out / "b.png").read_bytes()
-    assert _transform(tmp_path / "in", out) == 0  # a rerun rewrites the same files
-    assert (out / "b.png").read_bytes() == first
-    assert sorted(p.name for p in out.iterdir()) == ["a.png", "b.png", "keep.txt"]
+    first, stamp = (out / "b.png").read_bytes(), (out / "b.png").stat().st_mtime_ns
+    assert _transform(tmp_path / "in", out) == 0  # a rerun resumes: nothing left to do
+    assert (out / "b.png").read_bytes() == first and (out / "b.png").stat().st_mtime_ns == stamp
+    assert sorted(p.name for p in out.iterdir()) == ["a.png", "b.png", "keep.txt", "transform_report.json"]
 
 
 def test_cli_help_documents_the_overwrite_policy(capsys: pytest.CaptureFixture[str]) -> None:
@@ -439,7 +453,8 @@ def test_cli_help_documents_the_overwrite_policy(capsys: pytest.CaptureFixture[s
         main(["transform", "--help"])
     assert exc.value.code == 0
     text = " ".join(capsys.readouterr().out.split())
-    assert "files of the same name are overwritten" in text and "no resume" in text and "130" in text
+    assert "written atomically" in text and "skips completed outputs" in text and "--overwrite" in text
+    assert "Exit status: 0 all written, 3 some inputs failed" in text and "130 Ctrl-C" in text
 
 
 def test_cli_output_folder_that_cannot_be_created(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -494,8 +509,8 @@ def test_cli_keyboard_interrupt_mid_run(
             self.handle.close()
 
         def write(self, data: bytes) -> int:
-            writes["n"] += 1
-            if writes["n"] == 3:
+            writes["n"] += data[:4] == b"\x89PNG"  # the images (the report is written too)
+            if writes["n"] == 3 and data[:4] == b"\x89PNG":
                 self.handle.write(data[: len(data) // 2])
                 raise KeyboardInterrupt
             return self.handle.write(data)
@@ -507,12 +522,12 @@ def test_cli_keyboard_interrupt_mid_run(
     assert _transform(tmp_path / "in", out) == 130
     assert "illuminv transform: interrupted" in capsys.readouterr().err
     # the two finished images are complete, the third never got its final name, no temp file is left
-    assert sorted(p.name for p in out.iterdir()) == ["a.png", "b.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["a.png", "b.png", "transform_report.json"]
     assert all(cv2.imread(str(out / n)) is not None for n in ("a.png", "b.png"))
     monkeypatch.setattr(outputs.os, "fdopen", real_fdopen)
     assert _transform(tmp_path / "in", out) == 0  # a rerun completes
-    assert sorted(p.name for p in out.iterdir()) == ["a.png", "b.png", "c.png", "d.png"]
-    assert all(cv2.imread(str(p)) is not None for p in out.iterdir())
+    assert sorted(p.name for p in out.glob("*.png")) == ["a.png", "b.png", "c.png", "d.png"]
+    assert all(cv2.imread(str(p)) is not None for p in out.glob("*.png"))
 
 
 def test_disabled_checks_non_finite_angles_do_not_crash_the_search() -> None:

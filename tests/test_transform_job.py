@@ -18,7 +18,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import pytest
 import torch
 
 from illuminv_torch import IlluminationInvariant
@@ -31,8 +30,9 @@ CLI = [sys.executable, "-m", "illuminv_torch", "transform"]
 def _scene(seed: int, h: int = 48, w: int = 64) -> np.ndarray:
     """A smooth colour scene with a shadow-like dark band (BGR uint8), different for every seed."""
     rng = np.random.default_rng(seed)
-    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
-    base = np.stack([0.4 + 0.3 * np.sin(x / (5 + c + rng.uniform(0, 4)) + rng.uniform(0, 6)) for c in range(3)], -1)
+    x = np.mgrid[0:h, 0:w][1].astype(np.float64)
+    waves = [0.4 + 0.3 * np.sin(x / (5 + c + rng.uniform(0, 4)) + rng.uniform(0, 6)) for c in range(3)]
+    base = np.stack(waves, -1)
     base *= np.where((x + rng.uniform(-20, 20) > w / 2)[..., None], 0.45, 1.0)
     return np.clip(base * 255 + rng.normal(0, 4, (h, w, 3)), 5, 250).astype(np.uint8)
 
@@ -172,7 +172,8 @@ def test_a_changed_setting_is_refused_unless_overwrite(tmp_path: Path) -> None:
     for change, key in ((["-r", "nu"], "representation"), (["-r", "raw", "--width", "32"], "resize")):
         done = _run(tmp_path / "in", "-o", out, *change)
         assert done.returncode == 2
-        assert f"illuminv transform: error: output folder {out} holds the outputs of other settings (" in done.stderr
+        expected = f"illuminv transform: error: output folder {out} holds the outputs of other settings ("
+        assert expected in done.stderr
         assert f"{key}: " in done.stderr
         assert "; pass --overwrite to replace them, or choose another --out" in done.stderr
         assert _files(out) == before  # nothing touched
@@ -193,7 +194,9 @@ def test_files_of_the_same_name_without_a_report_are_not_silently_replaced(tmp_p
     assert f"output folder {out} already holds {out / 'img0001.png'} (and 0 more this job would write) but no" in (
         done.stderr
     )
-    assert "transform_report.json of an earlier job; pass --overwrite to replace them" in done.stderr
+    assert "more this job would write) but no transform_report.json of an earlier job; pass --overwrite" in (
+        done.stderr
+    )
     assert (out / "img0001.png").read_bytes() == b"somebody else's file"
     assert _run(tmp_path / "in", "-o", out, "-r", "raw", "--overwrite").returncode == 0
     assert cv2.imread(str(out / "img0001.png")) is not None
@@ -239,10 +242,12 @@ def test_a_video_is_a_tracked_sequence_with_one_output_per_frame(tmp_path: Path)
         out = cv2.imread(str(tmp_path / "b4" / "clip" / names[i]), cv2.IMREAD_UNCHANGED).astype(int)
         assert np.abs(out - to_uint8(expected[i]).astype(int)).max() <= 1
     # batching does not change the tracked angles: one batch of 30 writes the same bytes as batches of 4
-    assert _run(tmp_path / "clip.avi", "-o", tmp_path / "b30", "--batch-size", "30", "--workers", "0").returncode == 0
+    one_batch = _run(tmp_path / "clip.avi", "-o", tmp_path / "b30", "--batch-size", "30", "--workers", "0")
+    assert one_batch.returncode == 0
     assert _files(tmp_path / "b30") == _files(tmp_path / "b4")
     assert _run(tmp_path / "clip.avi", "-o", tmp_path / "k3", "--every", "3").returncode == 0
-    assert sorted(p.name for p in (tmp_path / "k3" / "clip").glob("*.png")) == [f"{i:06d}.png" for i in range(0, 30, 3)]
+    kept = sorted(p.name for p in (tmp_path / "k3" / "clip").glob("*.png"))
+    assert kept == [f"{i:06d}.png" for i in range(0, 30, 3)]
 
 
 def test_a_folder_of_frames_with_sequence_is_tracked_like_the_video(tmp_path: Path) -> None:
@@ -283,7 +288,9 @@ def test_peak_memory_is_flat_from_12_to_120_files(tmp_path: Path) -> None:
             "['-r', 'raw', '--batch-size', '4', '--workers', '1'], check=True, capture_output=True); "
             "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)"
         )
-        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=ENV, timeout=120)
+        done = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, env=ENV, timeout=120, check=False
+        )
         assert done.returncode == 0, done.stderr[-2000:]
         peaks[n] = int(done.stdout.split()[-1])
         assert len(list((tmp_path / f"out{n}").glob("*.png"))) == n
@@ -295,7 +302,8 @@ def test_several_input_folders_are_mirrored_and_clashes_refused(tmp_path: Path) 
     _images(tmp_path / "night", 2)  # the same file names
     done = _run(tmp_path / "day", tmp_path / "night", "-o", tmp_path / "out", "-r", "raw")
     assert done.returncode == 0, done.stderr
-    assert sorted(_files(tmp_path / "out")) == ["day/img0000.png", "day/img0001.png", "night/img0000.png", "night/img0001.png"]
+    mirrored = ["day/img0000.png", "day/img0001.png", "night/img0000.png", "night/img0001.png"]
+    assert sorted(_files(tmp_path / "out")) == mirrored
     assert _files(tmp_path / "out")["day/img0000.png"] != _files(tmp_path / "out")["night/img0000.png"]
     own = cv2.imread(str(tmp_path / "out" / "day" / "img0000.png"), cv2.IMREAD_UNCHANGED).ravel()
     assert np.corrcoef(own, _luma(cv2.imread(str(day[0]))).ravel())[0, 1] > 0.95
@@ -320,7 +328,8 @@ def test_mixed_sizes_name_width_and_size(tmp_path: Path) -> None:
     _images(tmp_path / "day", 1, 48, 64)
     _images(tmp_path / "night", 1, 30, 40)
     done = _run(tmp_path / "day", tmp_path / "night", "-o", tmp_path / "out", "-r", "raw")
-    assert done.returncode == 2 and "mixed image sizes: img0000.png is 64x48 but img0000.png is 40x30" in done.stderr
+    assert done.returncode == 2
+    assert "mixed image sizes: img0000.png is 64x48 but img0000.png is 40x30" in done.stderr
     assert (
         "(W x H); pass --width W to scale all to one width (images of one aspect ratio) or --size HxW to resize "
         "all to one size" in done.stderr

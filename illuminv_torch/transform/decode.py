@@ -32,7 +32,7 @@ class Decoded:
 def _decode(path: Path, key: int, resize: Resize) -> Decoded:
     try:
         return Decoded(key, read_image(path, resize))
-    except Exception as exc:  # noqa: BLE001 - any decoder failure is this input's failure, recorded with its reason
+    except Exception as exc:  # noqa: BLE001 - any decoder failure is this input's failure, with its reason
         return Decoded(key, None, str(exc) if isinstance(exc, ValueError) else f"{type(exc).__name__}: {exc}")
 
 
@@ -82,7 +82,8 @@ class SequenceFrames(IterableDataset):
         capture = cv2.VideoCapture(str(self.source))
         try:
             if not capture.isOpened():
-                yield Decoded(-1, None, f"cannot open video file (no OpenCV decoder for it, or corrupt): {self.source}")
+                reason = f"cannot open video file (no OpenCV decoder for it, or corrupt): {self.source}"
+                yield Decoded(-1, None, reason)
                 return
             index = 0
             while capture.grab():

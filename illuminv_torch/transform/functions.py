@@ -20,6 +20,7 @@ import torch
 
 from .._checks import checks_disabled
 from ..config import ConfigError, layer_kwargs, load_config
+from ..data.errors import DatasetError
 from ..evaluation.representations import get_representation, parse_representation
 from ..layer import IlluminationInvariant
 
@@ -37,8 +38,9 @@ class TransformFunction:
             :class:`~illuminv_torch.layer.IlluminationInvariant`.
 
     Raises:
-        ValueError: the spec is unknown or malformed, or the preset is unusable (message prefixed ``config``);
-            a spec whose arguments the function rejects is checked by the caller on a probe image.
+        DatasetError: the preset is unusable (message prefixed ``config``).
+        ValueError: the spec is unknown or malformed (a spec whose arguments the function rejects is checked by
+            the caller on a probe image).
     """
 
     def __init__(self, representation: str = "fused", config: str | Path | None = None) -> None:
@@ -48,9 +50,9 @@ class TransformFunction:
                 kwargs = layer_kwargs(load_config(config).get("layer"))
                 IlluminationInvariant(**kwargs)
             except (ConfigError, OSError, ValueError) as exc:
-                raise ValueError(f"config {config}: {exc}") from exc
+                raise DatasetError(f"config {config}: {exc}") from exc
             if kwargs.get("output", "fused") == "all":
-                raise ValueError(
+                raise DatasetError(
                     f"config {config}: layer.output must be an image ('fused', 'nu' or 'shadow_free'), not 'all'"
                 )
             self._layer_kwargs: dict[str, Any] | None = kwargs

@@ -97,7 +97,8 @@ def _folder_files(folder: Path) -> list[Path]:
     )
     if not files:
         raise DatasetError(
-            f"no image files ({', '.join(IMAGE_SUFFIXES)}) or videos ({', '.join(VIDEO_SUFFIXES)}) in folder {folder}"
+            f"no image files ({', '.join(IMAGE_SUFFIXES)}) or videos ({', '.join(VIDEO_SUFFIXES)}) "
+            f"in folder {folder}"
         )
     return files
 

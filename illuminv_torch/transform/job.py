@@ -148,11 +148,13 @@ class TransformJob:
         units: list[tuple[str, int]] = [("images", k) for k in range(len(batches))]
         units += [("sequence", k) for k in range(len(self.inputs.sequences))]
         self.ranks = Ranks.start()
+        planned = False
         try:
             self._plan = self._check(batches, self.ranks.shard(units))
-        except BaseException:
-            self.ranks.close()
-            raise
+            planned = True
+        finally:
+            if not planned:  # a refused job leaves the torchrun group at once
+                self.ranks.close()
 
     def _check(self, batches: list[list[int]], units: list[tuple[str, int]]) -> _Plan:
         out, opts = self.options.out, self.options
@@ -203,7 +205,8 @@ class TransformJob:
                 "or choose another --out"
             )
         if previous is not None and previous != self.settings and not opts.overwrite:
-            changed = [k for k in sorted(set(previous) | set(self.settings)) if previous.get(k) != self.settings.get(k)]
+            keys = sorted(set(previous) | set(self.settings))
+            changed = [k for k in keys if previous.get(k) != self.settings.get(k)]
             diff = "; ".join(f"{k}: {previous.get(k)!r} there, {self.settings.get(k)!r} now" for k in changed)
             raise DatasetError(
                 f"output folder {out} holds the outputs of other settings ({diff}); pass --overwrite to "
@@ -369,11 +372,19 @@ class TransformJob:
             return True
         fn = self.function.sequence(state["tracker"])
         frames = SequenceFrames(
-            seq.source if seq.is_video else None, seq.frames, opts.every, state["next"], opts.batch_size, opts.resize
+            seq.source if seq.is_video else None,
+            seq.frames,
+            opts.every,
+            state["next"],
+            opts.batch_size,
+            opts.resize,
         )
 
         def source(d: Decoded) -> Path:
             return seq.source if seq.is_video else seq.frames[d.key]
+
+        def name(d: Decoded) -> str:
+            return f"frame {d.key} of {seq.source}"
 
         seen = state["next"] > 0
         for decoded in loader(frames, min(opts.workers, 1)):
@@ -388,7 +399,6 @@ class TransformJob:
                     yield d.key
                 else:
                     good.append(d)
-            name = lambda d: f"frame {d.key} of {seq.source}"  # noqa: E731
             for d, rep in zip(good, self._apply(fn, good, name)):
                 if isinstance(rep, str):
                     state["failures"].append({"input": str(source(d)), "frame": d.key, "reason": rep})
@@ -411,4 +421,3 @@ class TransformJob:
         state["complete"] = True
         write_json(state_path, state)
         return True
-

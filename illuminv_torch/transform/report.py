@@ -82,9 +82,7 @@ def versions() -> dict[str, str]:
     }
 
 
-def write_report(
-    out: Path, settings: dict[str, Any], run: dict[str, Any], tally: Tally | None = None
-) -> Path:
+def write_report(out: Path, settings: dict[str, Any], run: dict[str, Any], tally: Tally | None = None) -> Path:
     """Write ``out/transform_report.json``: ``running`` when ``tally`` is None, else the final report."""
     report: dict[str, Any] = {"command": "transform", "status": "running" if tally is None else tally.status}
     report["settings"] = settings
