@@ -197,7 +197,7 @@ def _transform(args: argparse.Namespace) -> int:
     )
     job = TransformJob(options, function)
     _existing_out(args.out)
-    result = job.run(lambda items, total, desc: progress(items, total, desc, stream=sys.stderr))
+    result = job.run(lambda items, total, desc: progress(items, total, desc=desc, stream=sys.stderr))
     t = result.tally
     if result.rank == 0:
         print(

@@ -3,8 +3,10 @@
 Planning reads no pixels: inputs are listed (:mod:`~illuminv_torch.transform.inputs`), image sizes come from
 file headers (Pillow) and video headers (OpenCV), and every check that can refuse the job runs before the
 output folder is touched: missing inputs, clashing outputs, mixed sizes, and an output folder that holds the
-outputs of other settings, or files this job would replace without a report of an earlier job
-(``--overwrite`` allows both).
+outputs of other settings (representation or preset, resize, ``every``, ``sequence``, or other inputs: the
+absolute paths given), or files this job would replace without a report of an earlier job (``--overwrite``
+allows both). Resuming means running the same command: the batch size is not a setting, but a resumed
+job is byte-identical to an uninterrupted one only with the same ``--batch-size``.
 
 Running: the fixed list of *units* (batches of ``batch_size`` images in input order, and whole sequences) is
 shared round robin between torchrun ranks (:class:`~illuminv_torch.transform.sharding.Ranks`). Images are
@@ -26,6 +28,7 @@ stops; the others finish their share.
 from __future__ import annotations
 
 import json
+import os
 import re
 import sys
 import time
@@ -137,12 +140,9 @@ class TransformJob:
         self.options = options
         self.function = function or TransformFunction(options.representation, options.config)
         self.inputs = list_inputs(options.inputs, options.sequence)
-        resize = options.resize
-        self.settings: dict[str, Any] = json.loads(
-            json.dumps(
-                {**self.function.settings, "resize": resize, "every": options.every, "sequence": options.sequence}
-            )
-        )
+        settings = {**self.function.settings, "resize": options.resize, "every": options.every}
+        settings |= {"sequence": options.sequence, "inputs": [os.path.abspath(p) for p in options.inputs]}
+        self.settings: dict[str, Any] = json.loads(json.dumps(settings))
         n = len(self.inputs.images)
         batches = [list(range(i, min(i + options.batch_size, n))) for i in range(0, n, options.batch_size)]
         units: list[tuple[str, int]] = [("images", k) for k in range(len(batches))]

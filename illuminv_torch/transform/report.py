@@ -6,7 +6,8 @@ again at the end by rank 0 with the merged counts of all ranks::
     {
       "command": "transform",
       "status": "complete" | "failed" | "stopped" | "running",
-      "settings": {"representation": ..., "config": ..., "resize": ..., "every": ..., "sequence": ...},
+      "settings": {"representation": ..., "config": ..., "resize": ..., "every": ..., "sequence": ...,
+                   "inputs": [absolute paths]},
       "counts": {"inputs": N, "written": ..., "already_done": ..., "failed": ...},
       "failures": [{"input": path, "frame": index or null, "reason": text}, ...],
       "run": {"inputs": [...], "out": ..., "batch_size": ..., "workers": ..., "ranks": ..., "strict": ...,
