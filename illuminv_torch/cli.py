@@ -6,7 +6,9 @@ as ``illuminv <subcommand>: error: <message>`` on stderr with exit code 2, like 
 
 Output folders: an existing ``--out`` folder is reused; files of the same name are overwritten (each one
 atomically, so a reader sees the old or the new file, never a half-written one), other files are left alone.
-A run is not resumed: rerunning a command redoes (and rewrites) every output. An output folder that cannot be
+An evaluation is not resumed: rerunning it redoes (and rewrites) every output. ``transform`` is a resumable
+dataset job instead (broken inputs reported with exit code 3, resume after a crash, settings guard, torchrun,
+video): see :mod:`illuminv_torch.transform`. An output folder that cannot be
 created (e.g. a path under a regular file) is a bad input (exit code 2); a file that cannot be written later
 (disk full) exits with code 1; Ctrl-C (``KeyboardInterrupt``) stops the run with
 ``illuminv <subcommand>: interrupted`` and exit code 130, leaving the files already written complete and no
@@ -590,7 +592,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Bad input (missing folders, unreadable or mixed-size images, unknown representations, an output folder
     that cannot be created) prints ``illuminv <command>: error: <message>`` on stderr and returns 2; argparse
-    usage errors exit with 2; a failure to write an output file returns 1; Ctrl-C returns 130.
+    usage errors exit with 2; a failure to write an output file returns 1; Ctrl-C returns 130; ``transform``
+    returns 3 when it finished but some inputs failed (listed in its ``transform_report.json``).
     """
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -6,6 +6,7 @@ identical to one process, videos as tracked sequences, flat memory, several inpu
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import signal
@@ -338,3 +339,32 @@ def test_mixed_sizes_name_width_and_size(tmp_path: Path) -> None:
     done = _run(tmp_path / "day", tmp_path / "night", "-o", tmp_path / "out", "-r", "raw", "--width", "32")
     assert done.returncode == 0, done.stderr  # one aspect ratio: --width is enough
     assert cv2.imread(str(tmp_path / "out" / "night" / "img0000.png"), cv2.IMREAD_UNCHANGED).shape == (24, 32)
+
+
+def test_an_image_the_layer_cannot_transform_is_a_failure_and_its_batch_goes_on(tmp_path: Path) -> None:
+    """E.g. one huge image whose batch runs out of memory: the batch is retried image by image, the one that
+    fails is recorded, its batch-mates are written (in-process, with a function that fails on bright images)."""
+    from illuminv_torch.evaluation.representations import get_representation
+    from illuminv_torch.transform import JobOptions, TransformJob
+    from illuminv_torch.transform.functions import BatchFunction
+
+    paths = _images(tmp_path / "in", 3)
+    cv2.imwrite(str(tmp_path / "in" / "img0001w.png"), np.full((48, 64, 3), 255, np.uint8))
+    raw = get_representation("raw")
+
+    def fragile(batch: torch.Tensor) -> torch.Tensor:
+        if bool((batch.mean(dim=(1, 2, 3)) > 0.99).any()):
+            raise RuntimeError("DefaultCPUAllocator: not enough memory")
+        return raw(batch)
+
+    job = TransformJob(JobOptions(inputs=(str(tmp_path / "in"),), out=tmp_path / "out", batch_size=4, workers=0))
+    job.function.images = BatchFunction(fragile)
+    (tmp_path / "out").mkdir()
+    log = io.StringIO()
+    result = job.run(lambda items, total, desc: items, log=log)
+    assert result.exit_code == 3 and result.tally.written == 3
+    assert "illuminv transform: failed (1 so far): cannot transform " in log.getvalue()
+    (failure,) = result.tally.failures
+    assert failure["input"] == str(tmp_path / "in" / "img0001w.png")
+    assert failure["reason"].startswith("cannot transform ") and "not enough memory" in failure["reason"]
+    assert sorted(p.name for p in (tmp_path / "out").glob("*.png")) == [p.name for p in paths]

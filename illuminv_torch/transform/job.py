@@ -47,7 +47,7 @@ from ..evaluation.uint8 import to_uint8
 from .decode import Decoded, ImageBatches, SequenceFrames, loader
 from .functions import BatchFunction, TransformFunction
 from .inputs import FrameSequence, frame_name, list_inputs, video_info
-from .report import Tally, read_settings, write_report
+from .report import REPORT_NAME, Tally, read_settings, write_report
 from .sharding import Ranks
 
 __all__ = ["EXIT_FAILED_INPUTS", "SEQUENCE_STATE", "JobOptions", "JobResult", "TransformJob"]
@@ -257,7 +257,7 @@ class TransformJob:
                 pass
             merged = Tally.merge(self.ranks.gather(tally))
             seconds = time.monotonic() - start
-            result = JobResult(merged, seconds, self.rank, out / "transform_report.json")
+            result = JobResult(merged, seconds, self.rank, out / REPORT_NAME)
             if self.rank == 0:
                 info = {**self._run_info(), "seconds": round(seconds, 3)}
                 info["images_per_second"] = round(result.images_per_second, 2)
