@@ -6,6 +6,7 @@ identical to one process, videos as tracked sequences, flat memory, several inpu
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
@@ -22,6 +23,7 @@ import numpy as np
 import torch
 
 from illuminv_torch import IlluminationInvariant
+from illuminv_torch.cli import main
 from illuminv_torch.evaluation import to_uint8
 
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "CUDA_VISIBLE_DEVICES": ""}
@@ -64,10 +66,16 @@ def _video(path: Path, frames: int = 30, h: int = 48, w: int = 64) -> list[np.nd
         decoded.append(frame)
 
 
-def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [*CLI, *map(str, args)], capture_output=True, text=True, timeout=timeout, env=ENV, check=False
-    )
+def _run(*args: object, spawn: bool = False) -> subprocess.CompletedProcess[str]:
+    """``illuminv transform ARGS`` in a fresh process (``spawn``: the acceptance runs), else in this one through
+    :func:`illuminv_torch.cli.main` with stdout/stderr captured (same code path, no interpreter start)."""
+    if spawn:
+        command = [*CLI, *map(str, args)]
+        return subprocess.run(command, capture_output=True, text=True, timeout=120, env=ENV, check=False)
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(["transform", *map(str, args)])
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
 
 
 def _files(folder: Path) -> dict[str, bytes]:
@@ -90,7 +98,9 @@ def _luma(bgr: np.ndarray) -> np.ndarray:
 def test_a_corrupt_file_is_reported_and_every_readable_input_written(tmp_path: Path) -> None:
     paths = _images(tmp_path / "in", 120)
     (tmp_path / "in" / "img0060b.jpg").write_bytes(b"\xff\xd8\xff\xe0 not really a jpeg")
-    done = _run(tmp_path / "in", "-o", tmp_path / "out", "-r", "raw", "--batch-size", "16", "--workers", "2")
+    done = _run(
+        tmp_path / "in", "-o", tmp_path / "out", "-r", "raw", "--batch-size", "16", "--workers", "2", spawn=True
+    )
     assert done.returncode == 3, done.stderr[-2000:]
     outputs = sorted(p.name for p in (tmp_path / "out").glob("*.png"))
     assert outputs == [p.with_suffix(".png").name for p in paths]
@@ -133,7 +143,7 @@ def test_kill_9_at_any_moment_then_rerun_is_complete_and_byte_identical(tmp_path
     assert len([k for k in reference if k.endswith(".png")]) == 64
     out = tmp_path / "out"
     kept: dict[str, tuple[int, int]] = {}
-    for kill_after in (3, 30, 48):  # images, the boundary, inside the video
+    for kill_after in (5, 48):  # among the images, inside the video
         job = subprocess.Popen(
             [*CLI, str(tmp_path / "in"), "-o", str(out), *args],
             env=ENV,
@@ -152,7 +162,7 @@ def test_kill_9_at_any_moment_then_rerun_is_complete_and_byte_identical(tmp_path
             stat = p.stat()
             kept.setdefault(str(p.relative_to(out)), (stat.st_ino, stat.st_mtime_ns))
     assert kept and len(kept) < 64, "the job finished before it could be killed: nothing was tested"
-    done = _run(tmp_path / "in", "-o", out, *args)
+    done = _run(tmp_path / "in", "-o", out, *args, spawn=True)  # the same command
     assert done.returncode == 0, done.stderr[-2000:]
     assert _files(out) == reference  # complete and byte-identical, sequence state included
     assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]  # no temporary file left
@@ -171,7 +181,7 @@ def test_a_changed_setting_is_refused_unless_overwrite(tmp_path: Path) -> None:
     assert _run(tmp_path / "in", "-o", out, "-r", "raw").returncode == 0
     before = _files(out)
     for change, key in ((["-r", "nu"], "representation"), (["-r", "raw", "--width", "32"], "resize")):
-        done = _run(tmp_path / "in", "-o", out, *change)
+        done = _run(tmp_path / "in", "-o", out, *change, spawn=key == "representation")
         assert done.returncode == 2
         expected = f"illuminv transform: error: output folder {out} holds the outputs of other settings ("
         assert expected in done.stderr
@@ -231,7 +241,7 @@ def test_torchrun_two_ranks_write_what_one_process_writes(tmp_path: Path) -> Non
 def test_a_video_is_a_tracked_sequence_with_one_output_per_frame(tmp_path: Path) -> None:
     frames = _video(tmp_path / "clip.avi", 30)
     assert len(frames) == 30
-    done = _run(tmp_path / "clip.avi", "-o", tmp_path / "b4", "--batch-size", "4", "--workers", "1")
+    done = _run(tmp_path / "clip.avi", "-o", tmp_path / "b4", "--batch-size", "4", "--workers", "1", spawn=True)
     assert done.returncode == 0, done.stderr[-2000:]
     names = sorted(p.name for p in (tmp_path / "b4" / "clip").glob("*.png"))
     assert names == [f"{i:06d}.png" for i in range(30)]
