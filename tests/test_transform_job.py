@@ -162,6 +162,8 @@ def test_kill_9_at_any_moment_then_rerun_is_complete_and_byte_identical(tmp_path
             stat = p.stat()
             kept.setdefault(str(p.relative_to(out)), (stat.st_ino, stat.st_mtime_ns))
     assert kept and len(kept) < 64, "the job finished before it could be killed: nothing was tested"
+    assert any(k.startswith("clip/") for k in kept)  # the second kill came inside the video
+    assert not json.loads((out / "clip" / "sequence_state.json").read_text())["complete"]
     done = _run(tmp_path / "in", "-o", out, *args, spawn=True)  # the same command
     assert done.returncode == 0, done.stderr[-2000:]
     assert _files(out) == reference  # complete and byte-identical, sequence state included
