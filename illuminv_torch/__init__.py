@@ -9,54 +9,87 @@ Recognition* (IROS 2016), stage by stage:
 * :mod:`illuminv_torch.angle` — the entropy-minimising angle search and its tracking (Section III-B);
 * :mod:`illuminv_torch.fusion` — the brightness mask and eq. 14;
 * :class:`IlluminationInvariant` — the whole layer.
+
+The public names are imported on first use (PEP 562 module ``__getattr__``), so that ``import illuminv_torch``
+and the ``illuminv --help`` command line do not pay for importing torch until a name is needed.
 """
 
-from ._checks import checks_disabled, checks_enabled, set_checks
-from .angle import AngleEstimate, AngleTracker, entropy_curve, estimate_camera_angle, invariant_angle
-from .chromaticity import (
-    chromaticity_mask,
-    invariant_angle_from_wavelengths,
-    is_achromatic,
-    log_chromaticity,
-    maddern_alpha,
-    maddern_invariant,
-    shadow_free,
-)
-from .config import ConfigError, layer_from_config, load_config
-from .fusion import brightness_mask, fuse
-from .layer import IlluminationInvariant, InvariantResult
-from .linalg import solve_tridiagonal
-from .wiener import WienerReflectance, WienerResult, log_image, wiener_decompose, wiener_reflectance
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # static analysers and IDEs see the eager imports; at run time __getattr__ resolves them
+    from ._checks import checks_disabled, checks_enabled, set_checks
+    from .angle import AngleEstimate, AngleTracker, entropy_curve, estimate_camera_angle, invariant_angle
+    from .chromaticity import (
+        chromaticity_mask,
+        invariant_angle_from_wavelengths,
+        is_achromatic,
+        log_chromaticity,
+        maddern_alpha,
+        maddern_invariant,
+        shadow_free,
+    )
+    from .config import ConfigError, available_presets, layer_from_config, load_config
+    from .fusion import brightness_mask, fuse
+    from .layer import IlluminationInvariant, InvariantResult
+    from .linalg import solve_tridiagonal
+    from .wiener import WienerReflectance, WienerResult, log_image, wiener_decompose, wiener_reflectance
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "AngleEstimate",
-    "AngleTracker",
-    "ConfigError",
-    "IlluminationInvariant",
-    "InvariantResult",
-    "WienerReflectance",
-    "WienerResult",
-    "brightness_mask",
-    "checks_disabled",
-    "checks_enabled",
-    "chromaticity_mask",
-    "entropy_curve",
-    "estimate_camera_angle",
-    "fuse",
-    "invariant_angle",
-    "invariant_angle_from_wavelengths",
-    "is_achromatic",
-    "layer_from_config",
-    "load_config",
-    "log_image",
-    "log_chromaticity",
-    "maddern_alpha",
-    "maddern_invariant",
-    "set_checks",
-    "shadow_free",
-    "solve_tridiagonal",
-    "wiener_decompose",
-    "wiener_reflectance",
-]
+_EXPORTS: dict[str, str] = {
+    "AngleEstimate": "angle",
+    "AngleTracker": "angle",
+    "ConfigError": "config",
+    "IlluminationInvariant": "layer",
+    "InvariantResult": "layer",
+    "WienerReflectance": "wiener",
+    "WienerResult": "wiener",
+    "available_presets": "config",
+    "brightness_mask": "fusion",
+    "checks_disabled": "_checks",
+    "checks_enabled": "_checks",
+    "chromaticity_mask": "chromaticity",
+    "entropy_curve": "angle",
+    "estimate_camera_angle": "angle",
+    "fuse": "fusion",
+    "invariant_angle": "angle",
+    "invariant_angle_from_wavelengths": "chromaticity",
+    "is_achromatic": "chromaticity",
+    "layer_from_config": "config",
+    "load_config": "config",
+    "log_image": "wiener",
+    "log_chromaticity": "chromaticity",
+    "maddern_alpha": "chromaticity",
+    "maddern_invariant": "chromaticity",
+    "set_checks": "_checks",
+    "shadow_free": "chromaticity",
+    "solve_tridiagonal": "linalg",
+    "wiener_decompose": "wiener",
+    "wiener_reflectance": "wiener",
+}
+"""Each public name and the subpackage (relative to ``illuminv_torch``) that defines it."""
+
+_SUBPACKAGES: tuple[str, ...] = (
+    "angle", "chromaticity", "config", "data", "evaluation", "fusion", "layer", "linalg", "training", "wiener",
+)  # fmt: skip
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name (or a subpackage) on first access and cache it in the module."""
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    elif name in _SUBPACKAGES:
+        value = importlib.import_module(f".{name}", __name__)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__) | set(_SUBPACKAGES))

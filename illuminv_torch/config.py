@@ -8,9 +8,14 @@ A configuration is a mapping (a YAML file, or a ``dict``) with up to three secti
 * ``training`` — the recipe of :mod:`illuminv_torch.training.train` (see :data:`TRAINING_DEFAULTS`).
 * ``setups`` — the list of compared models (see :func:`setup_entries`).
 
-Presets ship in ``configs/``: ``paper.yaml``, ``resolution_aware.yaml``, ``robot_tracking.yaml`` and
-``train.yaml``. :func:`layer_from_config` builds the layer from any of them; the command line calls it with
-the path the user gave and reports a :class:`ConfigError` as a usage error.
+Presets ship inside the package and are loaded by name from any folder (:func:`available_presets`):
+``paper``, ``resolution_aware``, ``robot_tracking`` and ``train``, e.g.
+``IlluminationInvariant.from_config("robot_tracking")`` or ``illuminv transform --config robot_tracking``. A path
+to a YAML file works as well. The YAML files themselves are the repository's top-level ``configs/*.yaml``;
+``illuminv_torch/configs/`` holds symbolic links to them, which a wheel build replaces by the files' contents,
+so an installed package carries the presets and the repository keeps one copy of each.
+:func:`layer_from_config` builds the layer from any of them; the command line calls it with the name or path
+the user gave and reports a :class:`ConfigError` as a usage error.
 
 Example:
     >>> layer = layer_from_config({"layer": {"lam": 0.5, "angle": 40.0}})
@@ -22,6 +27,7 @@ from __future__ import annotations
 
 import copy
 import difflib
+import importlib.resources
 import math
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -32,9 +38,11 @@ import yaml
 from .layer import LEARNABLE, IlluminationInvariant
 
 __all__ = [
+    "PRESETS",
     "SECTIONS",
     "TRAINING_DEFAULTS",
     "ConfigError",
+    "available_presets",
     "layer_from_config",
     "layer_kwargs",
     "load_config",
@@ -286,27 +294,51 @@ BACKBONES: tuple[str, ...] = ("small_cnn", "efficientnet_lite0", "zncc")
 FRONTENDS: tuple[str, ...] = ("grey", "rgb", "layer")
 
 
+PRESETS = importlib.resources.files(__package__) / "configs"
+"""The folder of the shipped presets (``<name>.yaml``), inside the installed package."""
+
+
+def available_presets() -> list[str]:
+    """The names of the presets shipped with the package, sorted (``["paper", "resolution_aware", ...]``)."""
+    return sorted(p.name[: -len(".yaml")] for p in PRESETS.iterdir() if p.name.endswith(".yaml"))
+
+
+def _config_path(source: str | Path) -> Path:
+    """The file behind ``source``: an existing path, else a preset name (no folder, no suffix)."""
+    path = Path(source)
+    if path.is_file():
+        return path
+    names = available_presets()
+    if str(source) in names:
+        return Path(str(PRESETS / f"{source}.yaml"))
+    hint = f"Did you mean the preset {path.stem!r}? " if path.stem in names and str(path) != path.stem else ""
+    raise ConfigError(
+        f"config file not found: {path}. {hint}Presets ship inside the package ({PRESETS}) and are "
+        f"loaded by name from any folder: {', '.join(names)} (e.g. --config {names[0]})"
+    )
+
+
 def load_config(source: str | Path | Mapping[str, Any]) -> dict[str, Any]:
-    """Read a configuration (YAML file or mapping) and check its top-level keys.
+    """Read a configuration (preset name, YAML file or mapping) and check its top-level keys.
 
     Args:
-        source: a YAML file path, or an already parsed mapping. A mapping without any of the
-            :data:`SECTIONS` keys is taken as a bare ``layer`` section.
+        source: a preset name (:func:`available_presets`, e.g. ``"robot_tracking"``), a YAML file path, or an
+            already parsed mapping. An existing file wins over a preset of the same name. A mapping without any
+            of the :data:`SECTIONS` keys is taken as a bare ``layer`` section.
 
     Returns:
         A deep copy with the sections present; ``"_base"`` holds the folder that relative paths inside it
         (a setup's ``layer: other.yaml``) are resolved against (the file's folder, or the working directory).
 
     Raises:
-        ConfigError: missing or unparsable file, a non-mapping document, an unknown top-level key, or a
+        ConfigError: a missing file that is no preset name (the message lists the presets), an unparsable
+            file, a non-mapping document, an unknown top-level key, or a
             ``training`` section that is not a mapping (``layer`` and ``setups`` are checked where they are used).
     """
     if isinstance(source, Mapping):
         data, base = copy.deepcopy(dict(source)), Path.cwd()
     else:
-        path = Path(source)
-        if not path.is_file():
-            raise ConfigError(f"config file not found: {path}")
+        path = _config_path(source)
         try:
             data = yaml.safe_load(path.read_text())
         except yaml.YAMLError as error:
@@ -365,7 +397,8 @@ def layer_from_config(source: str | Path | Mapping[str, Any]) -> IlluminationInv
     This is the function behind ``IlluminationInvariant.from_config`` and the command line's ``--config``.
 
     Args:
-        source: a YAML path or a mapping (a full configuration, or a bare layer section).
+        source: a preset name (e.g. ``"robot_tracking"``), a YAML path or a mapping (a full configuration, or a
+            bare layer section).
 
     Returns:
         The layer.

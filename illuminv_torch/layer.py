@@ -206,7 +206,10 @@ class IlluminationInvariant(nn.Module):
 
     @classmethod
     def from_config(cls, source: Any) -> IlluminationInvariant:
-        """Build a layer from a YAML preset (a path, e.g. ``configs/paper.yaml``) or a mapping.
+        """Build a layer from a preset name (``"paper"``, ``"robot_tracking"``, ...), a YAML path or a mapping.
+
+        The presets ship inside the package (:func:`illuminv_torch.config.available_presets`), so a name works
+        from any folder.
 
         Unknown or out-of-range keys raise :class:`~illuminv_torch.config.ConfigError` naming the key; see
         :func:`illuminv_torch.config.layer_from_config`.

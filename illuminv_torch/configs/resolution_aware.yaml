@@ -1,0 +1,1 @@
+../../configs/resolution_aware.yaml

@@ -1,0 +1,1 @@
+../../configs/robot_tracking.yaml
