@@ -6,10 +6,18 @@ One place decides what an image is, so that every function and module rejects ba
 * ``float32`` and ``float64`` are computed as given; ``float16`` and ``bfloat16`` are computed in ``float32`` and
   the result is cast back to the input dtype; integer and bool tensors are rejected with a message that says
   how to convert them (``image.float() / 255``);
-* values must lie in ``[0, 1]`` and be finite. These two value checks read the data (a host sync on CUDA), so
-  they can be switched off globally with :func:`set_checks` or locally with :func:`checks_disabled`, as kornia
-  does; they are skipped automatically while ``torch.compile`` traces. :func:`checks_disabled` acts on the
-  calling thread only, so a pipeline can skip the checks in one thread while another keeps them.
+* values must be finite and lie in ``[0, 1]`` up to :data:`VALUE_TOLERANCE`: resampling and augmentation of a
+  ``[0, 1]`` image overshoot a little (float32 rounding gives 1.0000001, bicubic and Lanczos resizes ring past
+  0 and 1 at edges), so values within the tolerance are accepted and clamped to ``[0, 1]`` (a copy; the
+  caller's tensor is not modified), while input on another scale (0-255) is refused with a hint to divide by
+  255. These value checks read the data (a host sync on CUDA), so they can be switched off globally with
+  :func:`set_checks` or locally with :func:`checks_disabled`, as kornia does; they are skipped automatically
+  while ``torch.compile`` traces. With the checks off nothing is clamped: the input is used as given.
+  :func:`checks_disabled` acts on the calling thread only, so a pipeline can skip the checks in one thread
+  while another keeps them;
+* an empty batch (``B = 0``) is valid: every entry point returns an empty batch of the right shape;
+* the messages name the fix: a channels-last tensor gets ``image.permute(0, 3, 1, 2)``, a NumPy array gets
+  ``torch.from_numpy``, 8-bit values get ``image / 255``.
 
 Nothing is written before the checks pass, so a rejected call leaves no partial output behind.
 """
@@ -23,7 +31,17 @@ from collections.abc import Iterator, Sequence
 
 import torch
 
-__all__ = ["check_image", "checks_disabled", "checks_enabled", "compute_dtype", "set_checks"]
+__all__ = ["VALUE_TOLERANCE", "check_image", "checks_disabled", "checks_enabled", "compute_dtype", "set_checks"]
+
+VALUE_TOLERANCE: float = 0.5
+"""How far outside ``[0, 1]`` an image may reach and still be accepted (then clamped to ``[0, 1]``).
+
+Measured by ``python benchmarks/resample_overshoot.py`` on real photos (Gardens Point, TILDE webcams, shadow
+images): bicubic (torch, OpenCV) and Lanczos-4 (OpenCV) resizes overshoot by up to about 0.34 at saturated
+edges (median 0.03-0.09 per image); area resizing by float32 rounding (1.0000001). 0.5 covers the largest
+measured overshoot with margin and stays far below the smallest maximum of a 0-255 image that is not almost
+black, so such input is still refused.
+"""
 
 _VALUE_CHECKS = True
 _LOCAL = threading.local()  # per-thread depth of checks_disabled() blocks
@@ -96,25 +114,36 @@ def check_image(
         value_range: the closed interval the values must lie in, or ``None`` to accept any finite value.
 
     Returns:
-        ``image``, for chaining.
+        ``image``, or a copy clamped to ``value_range`` when its values reach past it by at most
+        :data:`VALUE_TOLERANCE` (callers must use the returned tensor).
 
     Raises:
-        TypeError: not a tensor, or an integer/bool/complex dtype.
-        ValueError: wrong ndim, channel count, empty batch, too small, non-finite or out-of-range values.
+        TypeError: not a tensor (a NumPy array gets a ``torch.from_numpy`` hint), or an integer/bool/complex dtype.
+        ValueError: wrong ndim, channel count (a channels-last tensor gets a ``permute`` hint), too small,
+            non-finite values, or values outside ``value_range`` by more than :data:`VALUE_TOLERANCE` (0-255
+            values get a "divide by 255" hint).
     """
     if not isinstance(image, torch.Tensor):
+        if type(image).__module__ == "numpy":
+            raise TypeError(
+                f"{name} must be a torch.Tensor, got a NumPy array; convert it with torch.from_numpy(array) "
+                "(an H x W x 3 uint8 photo: torch.from_numpy(array).permute(2, 0, 1)[None].float() / 255)"
+            )
         raise TypeError(f"{name} must be a torch.Tensor, got {type(image).__name__}")
     if image.ndim != 4:
-        raise ValueError(
-            f"{name} must have shape (B, C, H, W), got {tuple(image.shape)} ({image.ndim}-D); "
-            "add a batch dimension with image.unsqueeze(0)"
+        hint = (
+            "an H x W x C image becomes (1, C, H, W) with image.permute(2, 0, 1).unsqueeze(0)"
+            if image.ndim == 3 and image.shape[-1] in channels and image.shape[0] not in channels
+            else "add a batch dimension with image.unsqueeze(0)"
         )
+        raise ValueError(f"{name} must have shape (B, C, H, W), got {tuple(image.shape)} ({image.ndim}-D); {hint}")
     b, c, h, w = image.shape
     if c not in channels:
         allowed = " or ".join(str(k) for k in channels)
-        raise ValueError(f"{name} must have {allowed} channels, got {c} (shape {tuple(image.shape)})")
-    if b == 0:
-        raise ValueError(f"{name} is an empty batch (B = 0)")
+        hint = (
+            "; it looks channels-last (B, H, W, C): use image.permute(0, 3, 1, 2)" if image.shape[-1] in channels else ""
+        )
+        raise ValueError(f"{name} must have {allowed} channels, got {c} (shape {tuple(image.shape)}){hint}")
     if h < min_size[0] or w < min_size[1]:
         raise ValueError(f"{name} must be at least {min_size[0]}x{min_size[1]} pixels (H x W), got {h}x{w}")
     if not image.dtype.is_floating_point:
@@ -122,7 +151,7 @@ def check_image(
             f"{name} must be a floating-point tensor with values in [0, 1], got dtype {image.dtype}; "
             "convert 8-bit images with image.float() / 255"
         )
-    if checks_enabled():
+    if b > 0 and checks_enabled():
         # Speed: one reduction pass reads the data once for both checks (min and max propagate NaN, and an Inf
         # is the min or the max), instead of isfinite + all + two comparisons + any (~14x slower on the CPU).
         low, high = (float(v) for v in torch.stack(torch.aminmax(image)).tolist())
@@ -130,9 +159,13 @@ def check_image(
             raise _non_finite(name)
         if value_range is not None:
             lo, hi = value_range
-            if low < lo or high > hi:
+            if low < lo - VALUE_TOLERANCE or high > hi + VALUE_TOLERANCE:
+                eight_bit = low >= lo - VALUE_TOLERANCE and high <= 255.0 + VALUE_TOLERANCE
+                hint = "they look like 8-bit values: divide by 255 (image / 255)" if eight_bit else "scale it to [0, 1]"
                 raise ValueError(
-                    f"{name} has values outside [{lo:g}, {hi:g}] (min {low:.4g}, "
-                    f"max {high:.4g}); scale it to [0, 1] or clamp it first"
+                    f"{name} has values outside [{lo:g}, {hi:g}] (min {low:.4g}, max {high:.4g}) by more than "
+                    f"the resampling tolerance {VALUE_TOLERANCE:g}; {hint}"
                 )
+            if low < lo or high > hi:
+                return image.clamp(lo, hi)
     return image

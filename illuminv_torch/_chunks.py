@@ -20,12 +20,13 @@ def chunk_sizes(batch: int, bytes_per_item: int) -> list[int]:
     """Balanced batch sizes, in order, whose items take at most :data:`CHUNK_BYTES` together (at least one each).
 
     Args:
-        batch: the batch size ``B >= 1``.
+        batch: the batch size ``B >= 0``.
         bytes_per_item: the bytes of the largest temporary per batch element.
 
     Returns:
-        Sizes summing to ``batch``, differing by at most one; ``[batch]`` when it fits at once.
+        Sizes summing to ``batch``, differing by at most one; ``[batch]`` when it fits at once (``[0]`` for an
+        empty batch, so that it runs once and returns an empty result).
     """
-    n = math.ceil(batch / max(1, CHUNK_BYTES // max(1, bytes_per_item)))
+    n = max(1, math.ceil(batch / max(1, CHUNK_BYTES // max(1, bytes_per_item))))
     base, extra = divmod(batch, n)
     return [base + (i < extra) for i in range(n)]

@@ -21,41 +21,17 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import torch
+if TYPE_CHECKING:
+    import torch
 
-from ._checks import checks_disabled
-from .config import ConfigError
-from .data import (
-    DatasetError,
-    ImageSequence,
-    PlaceRecognitionPairs,
-    gardens_point,
-    list_images,
-    nordland,
-    paired_folders,
-    pairs_from_csv,
-    read_image,
-    tilde_cameras,
-    tilde_night_day_split,
-)
-from .data.io import Resize
-from .evaluation import (
-    available_representations,
-    evaluate_matching,
-    markdown_table,
-    place_separation,
-    represent,
-    score_vpr,
-    split_matching_spec,
-    to_uint8,
-)
-from .evaluation.demo import DEMO_REPRESENTATIONS, run_demo
-from .evaluation.descriptors import DESCRIPTORS
-from .evaluation.figures import draw_matches, plot_pr_curves, plot_separation, plot_similarity
-from .evaluation.outputs import safe_name, write_csv, write_json, write_png
-from .evaluation.progress import progress
-from .layer import IlluminationInvariant
+    from .data import ImageSequence, PlaceRecognitionPairs
+    from .data.io import Resize
+
+# Speed: only the standard library is imported at module level, so that ``illuminv --help`` and
+# ``illuminv <command> --help`` answer without importing torch (about 2 s cold); each command imports what it
+# needs when it runs.
 
 __all__ = ["build_parser", "main"]
 
@@ -91,6 +67,11 @@ MATCH_COLUMNS = (
     "good_fraction",
     "median_good",
 )
+
+
+DESCRIPTOR_NAMES: tuple[str, ...] = ("thumbnail", "patchnorm", "hog")
+"""The ``--descriptors`` choices: the keys of :data:`illuminv_torch.evaluation.DESCRIPTORS` (a test keeps them
+equal), spelled out so that the parser needs no torch import."""
 
 
 class CommandError(Exception):
@@ -158,6 +139,10 @@ def _resize(args: argparse.Namespace) -> Resize:
 
 def _check_representations(specs: Sequence[str]) -> None:
     """Run every spec on a tiny image so that an unknown or unavailable one fails before any work."""
+    import torch
+
+    from .evaluation import represent, split_matching_spec
+
     ramp = torch.linspace(0.1, 0.9, 24 * 32).view(1, 1, 24, 32)
     probe = torch.cat([ramp, ramp.flip(-1), ramp.flip(-2)], dim=1)
     for spec in specs:
@@ -182,7 +167,13 @@ def _existing_out(out: Path) -> None:
 
 
 def _config_layer(path: Path) -> Callable[[torch.Tensor], torch.Tensor]:
-    """The layer of a YAML preset (``configs/*.yaml``), as a batch function; a bad preset is a usage error."""
+    """The layer of a preset (a name or a YAML path), as a batch function; a bad preset is a usage error."""
+    import torch
+
+    from ._checks import checks_disabled
+    from .config import ConfigError
+    from .layer import IlluminationInvariant
+
     try:
         layer = IlluminationInvariant.from_config(path)
     except (ConfigError, OSError) as exc:
@@ -200,6 +191,13 @@ def _config_layer(path: Path) -> Callable[[torch.Tensor], torch.Tensor]:
 
 
 def _transform(args: argparse.Namespace) -> int:
+    import torch
+
+    from .data import DatasetError, list_images, read_image
+    from .evaluation import represent, to_uint8
+    from .evaluation.outputs import write_png
+    from .evaluation.progress import progress
+
     if args.config is not None:
         apply, label = _config_layer(args.config), f"config {args.config.name}"
     else:
@@ -250,6 +248,8 @@ def _transform(args: argparse.Namespace) -> int:
 
 
 def _vpr_pairs(args: argparse.Namespace) -> PlaceRecognitionPairs:
+    from .data import gardens_point, nordland, paired_folders, pairs_from_csv
+
     if args.dataset == "gardens_point":
         pairs = gardens_point(
             _need(args.root, "--root"), args.reference or "day_right", args.query or "night_right"
@@ -287,6 +287,12 @@ def _settings(args: argparse.Namespace) -> dict[str, object]:
 
 
 def _eval_vpr(args: argparse.Namespace) -> int:
+    from .data import DatasetError
+    from .evaluation import markdown_table, represent, score_vpr
+    from .evaluation.figures import plot_pr_curves, plot_similarity
+    from .evaluation.outputs import safe_name, write_csv, write_json
+    from .evaluation.progress import progress
+
     _check_representations(args.representations)
     start = time.monotonic()
     if args.dataset == "tilde":
@@ -339,11 +345,18 @@ def _eval_vpr(args: argparse.Namespace) -> int:
 
 
 def _load_cameras(args: argparse.Namespace) -> dict[str, tuple[ImageSequence, torch.Tensor]]:
+    from .data import tilde_cameras
+
     cams = tilde_cameras(_need(args.root, "--root"), args.cameras)
     return {name: (seq, seq.load(_resize(args))) for name, seq in cams.items()}
 
 
 def _eval_separation(args: argparse.Namespace, start: float) -> int:
+    from .evaluation import markdown_table, place_separation, represent
+    from .evaluation.figures import plot_separation, plot_similarity
+    from .evaluation.outputs import safe_name, write_csv, write_json
+    from .evaluation.progress import progress
+
     cams = _load_cameras(args)
     images = {name: imgs for name, (_, imgs) in cams.items()}
     results = []
@@ -390,6 +403,8 @@ def _match_sets(
     args: argparse.Namespace,
 ) -> list[tuple[str, ImageSequence, ImageSequence, list[tuple[int, int]], str]]:
     """(label, sequence A, sequence B, index pairs, geometry) groups to match."""
+    from .data import DatasetError, tilde_cameras, tilde_night_day_split
+
     if args.dataset == "tilde":
         groups = []
         for name, seq in tilde_cameras(_need(args.root, "--root"), args.cameras).items():
@@ -415,6 +430,14 @@ def _match_sets(
 
 
 def _eval_match(args: argparse.Namespace) -> int:
+    import torch
+
+    from .data import DatasetError
+    from .evaluation import evaluate_matching, markdown_table
+    from .evaluation.figures import draw_matches
+    from .evaluation.outputs import safe_name, write_csv, write_json
+    from .evaluation.progress import progress
+
     _check_representations(args.representations)
     start = time.monotonic()
     groups = _match_sets(args)
@@ -487,14 +510,28 @@ def _eval_match(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------- representations
+
+
+def _representations(args: argparse.Namespace) -> int:
+    from .evaluation.representations import available_representations, describe_representation, keys_text
+
+    for name in available_representations():
+        print(f"{name:12s} {describe_representation(name)}\n{'':12s} takes {keys_text(name)}")
+    return 0
+
+
 # ---------------------------------------------------------------- demo
 
 
 def _demo(args: argparse.Namespace) -> int:
-    _check_representations(args.representations)
+    from .evaluation.demo import DEMO_REPRESENTATIONS, run_demo
+
+    representations = args.representations or list(DEMO_REPRESENTATIONS)
+    _check_representations(representations)
     sample = Path(args.sample) if args.sample else Path(__file__).resolve().parent / "sample_data"
     _existing_out(args.out)
-    report = run_demo(sample, args.out, args.representations)
+    report = run_demo(sample, args.out, representations)
     print(f"wrote {report}")
     return 0
 
@@ -504,12 +541,12 @@ def _demo(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``illuminv`` argument parser (one sub-parser per subcommand)."""
-    reps = ", ".join(available_representations())
     parser = argparse.ArgumentParser(
         prog="illuminv",
         description="Illumination-invariant images (Shakeri & Zhang, IROS 2016): transform and evaluate.",
-        epilog=f"Representations: {reps}. Arguments: name:key=value,... (e.g. nu:lam=0.005). "
-        "For eval-match, detect+describe (e.g. nu+mu) detects on one and describes on the other.",
+        epilog="Representations (-r, --representations): a name with optional arguments, name:key=value,... "
+        "(e.g. nu:lam=0.005); 'illuminv representations' lists the names and their keys. For eval-match, "
+        "detect+describe (e.g. nu+mu) detects on one and describes on the other.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -554,7 +591,7 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("eval-vpr", help="place recognition (Recall@K, PR/AUC) or TILDE place separation (d')")
     dataset_opts(v, ("gardens_point", "nordland", "folders", "csv", "tilde"))
     v.add_argument("--representations", nargs="+", default=["raw", "stretch", "clahe", "nu", "fused"])
-    v.add_argument("--descriptors", nargs="+", default=["thumbnail"], choices=list(DESCRIPTORS))
+    v.add_argument("--descriptors", nargs="+", default=["thumbnail"], choices=DESCRIPTOR_NAMES)
     v.add_argument(
         "--tolerance", type=_int_at_least(0), default=2, help="frames either side for the tolerant metrics"
     )
@@ -594,10 +631,17 @@ def build_parser() -> argparse.ArgumentParser:
     resize_opts(m, 640)
     m.set_defaults(func=_eval_match)
 
+    r = sub.add_parser(
+        "representations", help="list the representation names and the key=value arguments each takes"
+    )
+    r.set_defaults(func=_representations)
+
     d = sub.add_parser("demo", help="run on the bundled sample and write a Markdown report with figures")
     d.add_argument("--out", type=Path, required=True, help="output folder")
     d.add_argument("--sample", type=Path, help="sample folder (default: the bundled sample_data)")
-    d.add_argument("--representations", nargs="+", default=list(DEMO_REPRESENTATIONS))
+    d.add_argument(
+        "--representations", nargs="+", help="representation specs (default: raw, CLAHE, nu at two lambdas, fused)"
+    )
     d.set_defaults(func=_demo)
     return parser
 
@@ -611,6 +655,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = build_parser()
     args = parser.parse_args(argv)
+    from .data import DatasetError  # after parsing: --help exits above without importing torch
+
     try:
         return int(args.func(args))
     except (DatasetError, CommandError) as exc:

@@ -241,7 +241,7 @@ class IlluminationInvariant(nn.Module):
         return found.angle, found.entropy, found.achromatic
 
     def forward(self, image: torch.Tensor) -> torch.Tensor | InvariantResult:
-        check_image(image, "image", channels=(1, 3))
+        image = check_image(image, "image", channels=(1, 3))
         with checks_disabled():  # checked once above; the stages need not read the data again
             sizes = self._chunk_sizes(image)
             if len(sizes) == 1:

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import threading
 
+import numpy as np
 import pytest
 import torch
 
 import illuminv_torch as il
-from illuminv_torch._checks import check_image
+from illuminv_torch._checks import VALUE_TOLERANCE, check_image
 
 
 class TestValueCheckSwitches:
@@ -50,7 +51,7 @@ class TestValueCheckSwitches:
         with pytest.raises(ValueError, match="image contains non-finite values"):
             layer(torch.full((1, 3, 8, 8), float("inf")))
         with pytest.raises(ValueError, match=r"image has values outside \[0, 1\]"):
-            layer(torch.full((1, 3, 8, 8), -0.5))
+            layer(torch.full((1, 3, 8, 8), -0.6))
         assert il.checks_enabled()  # the layer's internal block restored the state
 
     def test_messages_name_the_argument(self):
@@ -58,3 +59,112 @@ class TestValueCheckSwitches:
             check_image([1, 2], "frames")
         with pytest.raises(ValueError, match=r"frames must have shape \(B, C, H, W\), got \(3, 4\)"):
             check_image(torch.rand(3, 4), "frames")
+
+
+# ---------------------------------------------------------------- resampling tolerance and empty batches
+
+
+class TestResamplingTolerance:
+    """Values that resampling a [0, 1] image produces are accepted and clamped; other scales are refused."""
+
+    def test_float32_rounding_above_one_is_clamped(self):
+        x = torch.full((1, 3, 4, 4), 0.5)
+        x[0, :, 0, 0] = torch.nextafter(torch.tensor(1.0), torch.tensor(2.0))  # 1.0000001
+        out = check_image(x)
+        assert float(out.max()) == 1.0 and float(x.max()) > 1.0  # a clamped copy; the input is untouched
+
+    def test_in_range_input_is_returned_as_is(self):
+        x = torch.rand(2, 3, 4, 4)
+        assert check_image(x) is x
+
+    def test_bicubic_and_lanczos_resizes_of_a_real_photo_are_accepted(self, shared_data):
+        import cv2
+
+        path = sorted((shared_data / "webcam_tilde" / "data" / "webcam" / "frankfurt").rglob("*.png"))[0]
+        img = cv2.imread(str(path), cv2.IMREAD_COLOR)[:, :, ::-1].astype(np.float32) / 255.0
+        img = np.ascontiguousarray(img[:240, :320])
+        t = torch.from_numpy(img).permute(2, 0, 1)[None]
+        resized = {
+            "torch bicubic x2": torch.nn.functional.interpolate(t, scale_factor=2, mode="bicubic"),
+            "cv2 lanczos4 x2": torch.from_numpy(
+                cv2.resize(img, (640, 480), interpolation=cv2.INTER_LANCZOS4)
+            ).permute(2, 0, 1)[None],
+        }
+        layer = il.IlluminationInvariant(angle=120.0)
+        for name, x in resized.items():
+            overshoot = max(float(x.max()) - 1.0, -float(x.min()))
+            assert 0.0 < overshoot <= VALUE_TOLERANCE, name  # the photo does ring past [0, 1]
+            out = layer(x)  # accepted
+            torch.testing.assert_close(out, layer(x.clamp(0, 1)), msg=name)  # and computed on the clamped copy
+
+    def test_other_scales_nan_and_inf_are_still_refused(self):
+        with pytest.raises(ValueError, match=r"by more than the resampling tolerance 0.5; they look like 8-bit"):
+            check_image(torch.full((1, 3, 4, 4), 1.0 + VALUE_TOLERANCE + 1e-3))
+        with pytest.raises(ValueError, match=r"divide by 255 \(image / 255\)"):
+            check_image(torch.rand(1, 3, 4, 4) * 255)
+        with pytest.raises(ValueError, match=r"min -0.6.*scale it to \[0, 1\]"):
+            check_image(torch.full((1, 3, 4, 4), -0.6))
+        for bad in (float("nan"), float("inf"), float("-inf")):
+            with pytest.raises(ValueError, match=r"non-finite values \(NaN or Inf\)"):
+                check_image(torch.full((1, 3, 4, 4), bad))
+
+    def test_tolerance_edges(self):
+        lo, hi = torch.full((1, 3, 2, 2), -VALUE_TOLERANCE), torch.full((1, 3, 2, 2), 1.0 + VALUE_TOLERANCE)
+        assert float(check_image(lo).min()) == 0.0 and float(check_image(hi).max()) == 1.0
+
+    def test_unbounded_inputs_are_not_clamped(self):
+        x = torch.full((1, 1, 2, 2), -7.0)
+        assert check_image(x, channels=(1,), value_range=None) is x
+
+
+EMPTY_CALLS = {
+    # name: (call on an empty RGB batch, expected shape per the documented Shape sections)
+    "IlluminationInvariant fused": (lambda e: il.IlluminationInvariant()(e), (0, 1, 16, 20)),
+    "IlluminationInvariant nu": (lambda e: il.IlluminationInvariant(output="nu")(e), (0, 1, 16, 20)),
+    "IlluminationInvariant shadow_free": (
+        lambda e: il.IlluminationInvariant(output="shadow_free")(e),
+        (0, 1, 16, 20),
+    ),
+    "IlluminationInvariant all": (lambda e: il.IlluminationInvariant(output="all")(e).angle, (0,)),
+    "IlluminationInvariant fixed angle": (lambda e: il.IlluminationInvariant(angle=40.0)(e), (0, 1, 16, 20)),
+    "IlluminationInvariant streams": (lambda e: il.IlluminationInvariant(tracking="streams")(e), (0, 1, 16, 20)),
+    "IlluminationInvariant learnable": (
+        lambda e: il.IlluminationInvariant(learnable=True, soft_angle=True)(e),
+        (0, 1, 16, 20),
+    ),
+    "IlluminationInvariant grey input": (lambda e: il.IlluminationInvariant()(e[:, :1]), (0, 1, 16, 20)),
+    "WienerReflectance": (lambda e: il.WienerReflectance()(e), (0, 1, 16, 20)),
+    "wiener_reflectance spectral": (lambda e: il.wiener_reflectance(e, gamma=1.5), (0, 1, 16, 20)),
+    "wiener_decompose": (lambda e: il.wiener_decompose(e).mu_y, (0, 1, 16, 20)),
+    "log_image": (lambda e: il.log_image(e), (0, 1, 16, 20)),
+    "log_chromaticity": (lambda e: il.log_chromaticity(e), (0, 2, 16, 20)),
+    "chromaticity_mask": (lambda e: il.chromaticity_mask(e), (0, 1, 16, 20)),
+    "is_achromatic": (lambda e: il.is_achromatic(e), (0,)),
+    "shadow_free": (lambda e: il.shadow_free(e, 40.0), (0, 1, 16, 20)),
+    "maddern_invariant": (lambda e: il.maddern_invariant(e, 0.5), (0, 1, 16, 20)),
+    "entropy_curve": (lambda e: il.entropy_curve(e, torch.arange(0.0, 180.0, 10.0)), (0, 18)),
+    "invariant_angle": (lambda e: il.invariant_angle(e).angle, (0,)),
+    "invariant_angle soft": (lambda e: il.invariant_angle(e, soft=True).angle, (0,)),
+    "AngleTracker": (lambda e: il.AngleTracker()(e).angle, (0,)),
+    "brightness_mask": (lambda e: il.brightness_mask(e), (0, 1, 16, 20)),
+    "fuse": (lambda e: il.fuse(e[:, :1], e[:, :1], e[:, :1]), (0, 1, 16, 20)),
+}
+
+
+@pytest.mark.parametrize("name", list(EMPTY_CALLS))
+def test_an_empty_batch_gives_an_empty_batch(name):
+    call, shape = EMPTY_CALLS[name]
+    out = call(torch.rand(0, 3, 16, 20))
+    assert isinstance(out, torch.Tensor) and tuple(out.shape) == shape
+
+
+def test_an_empty_batch_keeps_the_graph():
+    x = torch.rand(0, 3, 16, 20, requires_grad=True)
+    layer = il.IlluminationInvariant(learnable=True, soft_angle=True)
+    layer(x).sum().backward()
+    assert x.grad is not None and x.grad.shape == x.shape
+
+
+def test_camera_angle_of_no_frames_is_the_fallback():
+    # no frame carries chromaticity, as when every frame is achromatic: the documented fallback angle
+    assert float(il.estimate_camera_angle(torch.rand(0, 3, 8, 8))) == 120.0

@@ -77,8 +77,6 @@ def test_image_contract_messages_in_full() -> None:
         iv.invariant_angle(torch.rand(3, 6, 6))
     with pytest.raises(ValueError, match=r"image must have 3 channels, got 4 \(shape \(1, 4, 6, 6\)\)"):
         iv.invariant_angle(torch.rand(1, 4, 6, 6))
-    with pytest.raises(ValueError, match=r"image is an empty batch \(B = 0\)"):
-        iv.invariant_angle(torch.rand(0, 3, 6, 6))
     with pytest.raises(ValueError, match=r"image must be at least 1x1 pixels \(H x W\), got 0x6"):
         iv.invariant_angle(torch.rand(1, 3, 0, 6))
     with pytest.raises(
@@ -89,9 +87,34 @@ def test_image_contract_messages_in_full() -> None:
         iv.invariant_angle(torch.zeros(1, 3, 6, 6, dtype=torch.uint8))
     with pytest.raises(
         ValueError,
-        match=r"image has values outside \[0, 1\] \(min 2, max 2\); scale it to \[0, 1\] or clamp it first",
+        match=r"image has values outside \[0, 1\] \(min 2, max 2\) by more than the resampling tolerance 0.5; "
+        r"they look like 8-bit values: divide by 255 \(image / 255\)$",
     ):
         iv.invariant_angle(torch.full((1, 3, 6, 6), 2.0))
+    with pytest.raises(
+        ValueError,
+        match=r"image has values outside \[0, 1\] \(min -3, max 0.5\) by more than the resampling tolerance "
+        r"0.5; scale it to \[0, 1\]$",
+    ):
+        iv.invariant_angle(torch.tensor([-3.0, 0.5]).repeat(6, 3).view(1, 3, 6, 6))
+    with pytest.raises(
+        TypeError,
+        match=r"image must be a torch.Tensor, got a NumPy array; convert it with torch.from_numpy\(array\) "
+        r"\(an H x W x 3 uint8 photo: torch.from_numpy\(array\).permute\(2, 0, 1\)\[None\].float\(\) / 255\)",
+    ):
+        iv.invariant_angle(np.zeros((6, 6, 3), np.uint8))
+    with pytest.raises(
+        ValueError,
+        match=r"image must have 3 channels, got 6 \(shape \(2, 6, 8, 3\)\); it looks channels-last "
+        r"\(B, H, W, C\): use image.permute\(0, 3, 1, 2\)$",
+    ):
+        iv.invariant_angle(torch.rand(2, 6, 8, 3))
+    with pytest.raises(
+        ValueError,
+        match=r"image must have shape \(B, C, H, W\), got \(6, 8, 3\) \(3-D\); an H x W x C image becomes "
+        r"\(1, C, H, W\) with image.permute\(2, 0, 1\).unsqueeze\(0\)$",
+    ):
+        iv.invariant_angle(torch.rand(6, 8, 3))
 
 
 def test_more_angle_messages() -> None:

@@ -181,6 +181,6 @@ class TestFuse:
         with pytest.raises(ValueError, match="shadow_free contains non-finite"):
             fuse(x, torch.full((1, 1, 4, 4), float("inf")), m)
         with pytest.raises(ValueError, match=r"mask has values outside \[0, 1\]"):
-            fuse(x, x, torch.full((1, 1, 4, 4), 1.5))
+            fuse(x, x, torch.full((1, 1, 4, 4), 1.6))
         with pytest.raises(TypeError, match="nu must be a floating-point tensor"):
             fuse(torch.zeros(1, 1, 4, 4, dtype=torch.uint8), x, m)

@@ -27,6 +27,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from illuminv_torch import cli
+from illuminv_torch.evaluation import demo
 from illuminv_torch.data import DatasetError, read_image
 
 CASES = CaseCounter("test_fuzz")
@@ -190,16 +191,16 @@ def argvs(draw: st.DrawFn) -> list[str]:
 def _no_demo() -> Iterator[None]:
     """Run in a scratch folder (a relative value such as ``3`` may become an output folder) with the demo
     stubbed: it is tested in test_cli.py; here only its argument handling runs (it is slow)."""
-    real, cwd = cli.run_demo, os.getcwd()
+    real, cwd = demo.run_demo, os.getcwd()
     scratch = Path(_TMP.name) / "cwd"
     scratch.mkdir(exist_ok=True)
-    cli.run_demo = lambda sample, out, reps: Path(out) / "report.md"
+    demo.run_demo = lambda sample, out, reps: Path(out) / "report.md"
     os.chdir(scratch)
     try:
         yield
     finally:
         os.chdir(cwd)
-        cli.run_demo = real
+        demo.run_demo = real
 
 
 @_settings(400)

@@ -54,11 +54,14 @@ ENTRY_POINTS: dict[str, tuple[str, Callable[[object], object]]] = {
 
 BAD_INPUTS: dict[str, tuple[Callable[[], object], type[Exception], str]] = {
     "not a tensor": (lambda: [[0.5]], TypeError, "must be a torch.Tensor, got list"),
-    "numpy array": (lambda: np.zeros((1, 3, 4, 4)), TypeError, "must be a torch.Tensor, got ndarray"),
+    "numpy array": (
+        lambda: np.zeros((1, 3, 4, 4)),
+        TypeError,
+        r"must be a torch.Tensor, got a NumPy array.*torch.from_numpy\(array\)",
+    ),
     "3-D": (lambda: torch.rand(3, 4, 4), ValueError, r"must have shape \(B, C, H, W\).*unsqueeze\(0\)"),
     "5-D": (lambda: torch.rand(1, 1, 3, 4, 4), ValueError, r"must have shape \(B, C, H, W\)"),
     "4 channels": (lambda: torch.rand(1, 4, 4, 4), ValueError, "channels, got 4"),
-    "empty batch": (lambda: torch.rand(0, 3, 4, 4), ValueError, r"empty batch \(B = 0\)"),
     "zero height": (lambda: torch.rand(1, 3, 0, 4), ValueError, r"at least 1x1 pixels \(H x W\), got 0x4"),
     "uint8": (
         lambda: torch.zeros(1, 3, 4, 4, dtype=torch.uint8),
@@ -69,7 +72,7 @@ BAD_INPUTS: dict[str, tuple[Callable[[], object], type[Exception], str]] = {
     "bool": (lambda: torch.zeros(1, 3, 4, 4, dtype=torch.bool), TypeError, "got dtype torch.bool"),
     "complex": (lambda: torch.zeros(1, 3, 4, 4, dtype=torch.complex64), TypeError, "got dtype torch.complex64"),
     "above 1": (lambda: torch.full((1, 3, 4, 4), 2.0), ValueError, r"values outside \[0, 1\].*max 2"),
-    "below 0": (lambda: torch.full((1, 3, 4, 4), -0.5), ValueError, r"values outside \[0, 1\].*min -0.5"),
+    "below 0": (lambda: torch.full((1, 3, 4, 4), -0.6), ValueError, r"values outside \[0, 1\].*min -0.6"),
     "NaN": (lambda: torch.full((1, 3, 4, 4), float("nan")), ValueError, r"non-finite values \(NaN or Inf\)"),
     "Inf": (lambda: torch.full((1, 3, 4, 4), float("inf")), ValueError, r"non-finite values \(NaN or Inf\)"),
 }

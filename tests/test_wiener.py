@@ -226,14 +226,12 @@ class TestWienerDecompose:
             wiener_decompose(torch.rand(3, 4, 4))
         with pytest.raises(ValueError, match="image must have 1 or 3 channels, got 2"):
             wiener_decompose(torch.rand(1, 2, 4, 4))
-        with pytest.raises(ValueError, match="empty batch"):
-            wiener_decompose(torch.rand(0, 3, 4, 4))
         with pytest.raises(ValueError, match="at least 1x1 pixels"):
             wiener_decompose(torch.rand(1, 3, 0, 4))
         with pytest.raises(TypeError, match=r"convert 8-bit images with image.float\(\) / 255"):
             wiener_decompose((img * 255).to(torch.uint8))
         with pytest.raises(ValueError, match=r"values outside \[0, 1\]"):
-            wiener_decompose(img * 2)
+            wiener_decompose(img + 1.0)
         with pytest.raises(ValueError, match="non-finite"):
             wiener_decompose(torch.full((1, 3, 4, 4), float("nan")))
         with pytest.raises(ValueError, match="lam must be finite and > 0"):

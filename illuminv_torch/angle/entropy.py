@@ -142,7 +142,7 @@ def chroma_histogram(
         - image: :math:`(B, 3, H, W)`
         - mass: :math:`(B, bins, bins)`; center :math:`(B, 2)`; half_width, count :math:`(B,)`
     """
-    check_image(image)
+    image = check_image(image)
     _check_histogram_args(bins, span, kind, max_pixels, eps, dark, saturated)
     chi, w, _ = _chroma_points(_subsample(image, max_pixels), kind, eps, dark, saturated)
     return _histogram(chi, w, bins, span)
@@ -412,7 +412,7 @@ def _sweep_entropy(hist: ChromaHistogram, n_angles: int) -> torch.Tensor:
     mass = hist.mass.detach()
     b, g = mass.shape[0], mass.shape[1]
     op = _radon_operator(g, n_angles, mass.device, mass.dtype)
-    proj = (op @ mass.reshape(b, g * g).T.contiguous()).T.reshape(b, n_angles, -1)
+    proj = (op @ mass.reshape(b, g * g).T.contiguous()).T.reshape(b, n_angles, op.shape[0] // n_angles)
     return _fixed_entropy(proj.clamp_min(0.0), hist)
 
 
@@ -463,7 +463,7 @@ def entropy_curve(
         >>> entropy_curve(x, torch.arange(0.0, 180.0, 10.0)).shape
         torch.Size([2, 18])
     """
-    check_image(image)
+    image = check_image(image)
     _check_histogram_args(bins, span, kind, max_pixels, eps, dark, saturated)
     _check_method(estimator, method, fine_bins)
     chi, w, _ = _chroma_points(_subsample(image, max_pixels), kind, eps, dark, saturated)

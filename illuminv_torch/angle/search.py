@@ -316,7 +316,7 @@ def invariant_angle(
         >>> invariant_angle(x).angle.shape
         torch.Size([2])
     """
-    check_image(image)
+    image = check_image(image)
     if angles is not None and center is not None:
         raise ValueError("give either angles or center (a window search), not both")
     if window is not None and center is None:

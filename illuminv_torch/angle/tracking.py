@@ -217,7 +217,7 @@ class AngleTracker(nn.Module):
 
     def forward(self, image: torch.Tensor) -> AngleEstimate:
         """Track the angle of a batch of frames (see the class docstring for the two batch semantics)."""
-        check_image(image)
+        image = check_image(image)
         b = image.shape[0]
         if self.fixed_angle is not None:
             self.frames += b
@@ -337,7 +337,7 @@ def estimate_camera_angle(
         span: histogram half-width in standard deviations (default 2).
         fine_bins: 1-D bins of the per-pixel stage (default 512).
         max_pixels: subsample larger frames (default 16384; ``None``: every pixel).
-        fallback_angle: returned when every frame is achromatic (default 120).
+        fallback_angle: returned when every frame is achromatic, or there is no frame (default 120).
         eps: floor before the logarithm.
         dark: chromaticity-mask dark threshold.
         saturated: chromaticity-mask saturation threshold.
@@ -349,7 +349,7 @@ def estimate_camera_angle(
         - frames: :math:`(T, 3, H, W)`
         - output: :math:`()`
     """
-    check_image(frames, "frames")
+    frames = check_image(frames, "frames")
     _check_search_args(step, coarse_step, refine, refine, DEFAULT_TEMPERATURE)
     _check_histogram_args(bins, span, kind, max_pixels, eps, dark, saturated)
     _check_method(estimator, "histogram", fine_bins)

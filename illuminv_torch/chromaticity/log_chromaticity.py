@@ -99,7 +99,7 @@ def log_chromaticity(image: torch.Tensor, kind: str = "band_ratio", eps: float =
         >>> log_chromaticity(x).shape
         torch.Size([2, 2, 4, 5])
     """
-    check_image(image)
+    image = check_image(image)
     _check_kind(kind)
     _check_eps(eps)
     return _log_chromaticity(image.to(compute_dtype(image.dtype)), kind, eps).to(image.dtype)
@@ -140,7 +140,7 @@ def chromaticity_mask(
         - image: :math:`(B, 3, H, W)`
         - output: :math:`(B, 1, H, W)`
     """
-    check_image(image)
+    image = check_image(image)
     _check_thresholds(dark, saturated)
     return _chromaticity_mask(image, dark, saturated).to(image.dtype)
 
@@ -197,7 +197,7 @@ def is_achromatic(
         - image: :math:`(B, 3, H, W)`
         - output: :math:`(B,)`, bool
     """
-    check_image(image)
+    image = check_image(image)
     _check_achromatic_args(tol, min_fraction)
     _check_thresholds(dark, saturated)
     return _mask_and_achromatic(image, dark, saturated, tol, min_fraction)[1]

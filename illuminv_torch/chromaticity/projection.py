@@ -88,7 +88,7 @@ def shadow_free(
     t = image_or_chroma
     is_image = isinstance(t, torch.Tensor) and t.ndim == 4 and t.shape[1] == 3
     value_range = (0.0, 1.0) if is_image else None  # an image in [0, 1], a chromaticity any finite value
-    check_image(image_or_chroma, "image_or_chroma", channels=(2, 3), value_range=value_range)
+    image_or_chroma = check_image(image_or_chroma, "image_or_chroma", channels=(2, 3), value_range=value_range)
     if is_image:
         _check_kind(kind)
         _check_eps(eps)

@@ -29,7 +29,9 @@ A name may carry keyword arguments, parsed by
 
 from __future__ import annotations
 
+import difflib
 import functools
+import inspect
 from collections.abc import Callable
 
 import cv2
@@ -51,6 +53,7 @@ __all__ = [
     "get_representation",
     "parse_representation",
     "register_representation",
+    "representation_keys",
     "represent",
 ]
 
@@ -92,11 +95,41 @@ def describe_representation(name: str) -> str:
     return _REGISTRY[parse_representation(name)[0]][1]
 
 
+def representation_keys(name: str) -> dict[str, float | None]:
+    """The keyword arguments a registered representation takes, with their defaults (``None``: no default).
+
+    A representation computed by the layer (``fused``, ``shadow_free``) takes the layer's numeric settings
+    (:class:`~illuminv_torch.layer.IlluminationInvariant`: ``lam``, ``gamma``, ``eps``, ``angle``, ``window``,
+    ``mask_sigma``).
+
+    Args:
+        name: a registered name, without arguments.
+
+    Returns:
+        ``{key: default}`` in signature order, e.g. ``{"lam": 0.5, "gamma": 2.0, "eps": 0.0039...}`` for ``nu``.
+    """
+    params = list(inspect.signature(_REGISTRY[name][0]).parameters.values())[1:]
+    if any(p.kind is p.VAR_KEYWORD for p in params):
+        params = [
+            p
+            for p in inspect.signature(IlluminationInvariant).parameters.values()
+            if str(p.annotation) in ("float", "float | None")
+        ]
+    return {p.name: (None if p.default is p.empty else p.default) for p in params if p.kind is not p.VAR_KEYWORD}
+
+
+def keys_text(name: str) -> str:
+    """``"lam (default 0.5), gamma (default 2), ..."`` for a registered name, or ``"no arguments"``."""
+    keys = representation_keys(name)
+    return ", ".join(k if v is None else f"{k} (default {v:g})" for k, v in keys.items()) or "no arguments"
+
+
 def parse_representation(spec: str) -> tuple[str, dict[str, float]]:
     """Split ``"name:key=value,key=value"`` into the name and float keyword arguments.
 
     Raises:
-        ValueError: unknown name, or a malformed keyword argument.
+        ValueError: unknown name, a malformed keyword argument, or a key the representation does not take (the
+            message lists the keys it takes, see :func:`representation_keys`).
     """
     name, _, args = spec.strip().partition(":")
     if name not in _REGISTRY:
@@ -110,6 +143,14 @@ def parse_representation(spec: str) -> tuple[str, dict[str, float]]:
             kwargs[key.strip()] = float(value)
         except ValueError:
             raise ValueError(f"bad argument {item!r} in representation {spec!r}; write key=number") from None
+    keys = representation_keys(name)
+    for key in kwargs:
+        if key not in keys:
+            close = difflib.get_close_matches(key, list(keys), n=1)
+            hint = f"did you mean {close[0]!r}? " if close else ""
+            raise ValueError(
+                f"representation {name!r} has no argument {key!r}; {hint}it takes {keys_text(name)}"
+            )
     return name, kwargs
 
 

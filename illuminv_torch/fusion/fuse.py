@@ -18,6 +18,8 @@ output is the standardised :math:`\nu` alone, never a mix with a meaningless zer
 
 from __future__ import annotations
 
+import math
+
 import torch
 
 from .._checks import check_image
@@ -39,7 +41,7 @@ def _standardized(x: torch.Tensor, weight: float | torch.Tensor) -> torch.Tensor
     ~0.2 ms for a sum or a norm); the two-pass form keeps its accuracy (no ``E[x^2] - E[x]^2`` cancellation for
     the offset of :math:`I'`) and reuses the centred copy as the output buffer when there is no graph.
     """
-    n = x[0].numel()
+    n = math.prod(x.shape[1:])
     centred = x - x.mean(dim=(-3, -2, -1), keepdim=True)
     var = torch.linalg.vector_norm(centred, dim=(-3, -2, -1), keepdim=True).square() / n
     scale = torch.rsqrt(var + _STD_FLOOR**2) * weight
@@ -79,9 +81,9 @@ def fuse(
         >>> fuse(nu, sf, m).shape
         torch.Size([2, 1, 8, 8])
     """
-    check_image(nu, "nu", channels=(1,), value_range=None)
-    check_image(shadow_free, "shadow_free", channels=(1,), value_range=None)
-    check_image(mask, "mask", channels=(1,))
+    nu = check_image(nu, "nu", channels=(1,), value_range=None)
+    shadow_free = check_image(shadow_free, "shadow_free", channels=(1,), value_range=None)
+    mask = check_image(mask, "mask", channels=(1,))
     if not (nu.shape == shadow_free.shape == mask.shape):
         raise ValueError(
             f"nu, shadow_free and mask must have the same shape, got {tuple(nu.shape)}, "

@@ -193,7 +193,7 @@ def brightness_mask(image: torch.Tensor, sigma: float | torch.Tensor = 0.1) -> t
         >>> brightness_mask(torch.rand(2, 3, 64, 80)).shape
         torch.Size([2, 1, 64, 80])
     """
-    check_image(image, "image", channels=(1, 3))
+    image = check_image(image, "image", channels=(1, 3))
     if isinstance(sigma, torch.Tensor):
         if sigma.numel() != 1:
             raise ValueError(f"sigma must be a float or a one-element tensor, got shape {tuple(sigma.shape)}")

@@ -57,7 +57,7 @@ def log_image(image: torch.Tensor, eps: float = 1.0 / 255.0, linearize: bool = F
     Raises:
         TypeError, ValueError: see :func:`~illuminv_torch._checks.check_image`; ``eps`` not finite and > 0.
     """
-    check_image(image, "image", channels=(1, 3))
+    image = check_image(image, "image", channels=(1, 3))
     _check_eps(eps)
     return _log_image(image, eps, linearize)
 
@@ -180,7 +180,7 @@ def wiener_decompose(
 def _check_arguments(
     image: torch.Tensor, lam: float | torch.Tensor, gamma: float | torch.Tensor, eps: float
 ) -> None:
-    check_image(image, "image", channels=(1, 3))
+    image = check_image(image, "image", channels=(1, 3))
     _check_parameter(lam, "lam", image.shape[0])
     _check_parameter(gamma, "gamma", image.shape[0])
     _check_eps(eps)

@@ -59,6 +59,8 @@ def solve_axis_spectral(
     Returns:
         :math:`\mu`, shape :math:`(B, 1, H, W)`.
     """
+    if f.numel() == 0:  # an empty batch: MKL's FFT refuses empty input, and mu is empty too
+        return f.clone()
     x = f if dim == -1 else f.transpose(-1, -2)
     n = x.shape[-1]
     spectrum = torch.fft.rfft(torch.cat([x, x.flip(-1)], dim=-1), dim=-1)
