@@ -140,9 +140,8 @@ def check_image(
     b, c, h, w = image.shape
     if c not in channels:
         allowed = " or ".join(str(k) for k in channels)
-        hint = (
-            "; it looks channels-last (B, H, W, C): use image.permute(0, 3, 1, 2)" if image.shape[-1] in channels else ""
-        )
+        last = image.shape[-1] in channels
+        hint = "; it looks channels-last (B, H, W, C): use image.permute(0, 3, 1, 2)" if last else ""
         raise ValueError(f"{name} must have {allowed} channels, got {c} (shape {tuple(image.shape)}){hint}")
     if h < min_size[0] or w < min_size[1]:
         raise ValueError(f"{name} must be at least {min_size[0]}x{min_size[1]} pixels (H x W), got {h}x{w}")
@@ -161,7 +160,9 @@ def check_image(
             lo, hi = value_range
             if low < lo - VALUE_TOLERANCE or high > hi + VALUE_TOLERANCE:
                 eight_bit = low >= lo - VALUE_TOLERANCE and high <= 255.0 + VALUE_TOLERANCE
-                hint = "they look like 8-bit values: divide by 255 (image / 255)" if eight_bit else "scale it to [0, 1]"
+                hint = (
+                    "they look like 8-bit values: divide by 255 (image / 255)" if eight_bit else "scale it to [0, 1]"
+                )
                 raise ValueError(
                     f"{name} has values outside [{lo:g}, {hi:g}] (min {low:.4g}, max {high:.4g}) by more than "
                     f"the resampling tolerance {VALUE_TOLERANCE:g}; {hint}"

@@ -306,9 +306,9 @@ def _eval_vpr(args: argparse.Namespace) -> int:
             f"{reference.shape[3]}x{reference.shape[2]} after resizing; pass --width or --size"
         )
     results = []
-    for r in progress(
-        args.representations, len(args.representations), f"eval-vpr {pairs.name}", stream=sys.stderr
-    ):
+    n_images = len(query) + len(reference)
+    reps = args.representations
+    for r in progress(reps, len(reps) * n_images, f"eval-vpr {pairs.name}", sys.stderr, count=lambda _: n_images):
         rq, rr = represent(r, query), represent(r, reference)
         results += [score_vpr(rq, rr, pairs.ground_truth, r, d, args.tolerance) for d in args.descriptors]
     rows = [res.row() for res in results]
@@ -360,7 +360,8 @@ def _eval_separation(args: argparse.Namespace, start: float) -> int:
     cams = _load_cameras(args)
     images = {name: imgs for name, (_, imgs) in cams.items()}
     results = []
-    for r in progress(args.representations, len(args.representations), "eval-vpr tilde", stream=sys.stderr):
+    n_images, reps = sum(len(imgs) for imgs in images.values()), args.representations
+    for r in progress(reps, len(reps) * n_images, "eval-vpr tilde", sys.stderr, count=lambda _: n_images):
         reps = {name: represent(r, imgs) for name, imgs in images.items()}
         results += [place_separation(reps, r, d, precomputed=True) for d in args.descriptors]
     rows = [res.row() for res in results]
@@ -451,7 +452,10 @@ def _eval_match(args: argparse.Namespace) -> int:
         loaded.append((label, a, b, ia, ib, idx, geometry))
     jobs = [(spec, g) for spec in args.representations for g in loaded]
     per_spec: dict[str, list[tuple[tuple, object]]] = {s: [] for s in args.representations}
-    for spec, g in progress(jobs, len(jobs), "eval-match", stream=sys.stderr):
+    total = sum(len(g[5]) for _, g in jobs)  # image pairs: g[5] holds a job's index pairs
+    for spec, g in progress(
+        jobs, total, "eval-match", sys.stderr, count=lambda job: len(job[1][5]), unit="image pair"
+    ):
         label, a, b, ia, ib, idx, geometry = g
         per_spec[spec].append((g, evaluate_matching(ia, ib, idx, spec, geometry, args.tolerance, args.ratio)))
     rows, pair_rows = [], []

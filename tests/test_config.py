@@ -8,7 +8,9 @@ import pytest
 import torch
 
 from illuminv_torch.config import (
+    PRESETS,
     ConfigError,
+    available_presets,
     layer_from_config,
     layer_kwargs,
     load_config,
@@ -171,3 +173,37 @@ def test_file_errors(tmp_path):
 def test_sections_of_the_wrong_type_are_rejected(data, message):
     with pytest.raises(ConfigError, match=message):
         load_config(data)
+
+
+# ---------------------------------------------------------------- presets by name, from any folder
+
+
+def test_presets_load_by_name_from_any_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # no configs/ folder here
+    assert available_presets() == ["paper", "resolution_aware", "robot_tracking", "train"]
+    robot = IlluminationInvariant.from_config("robot_tracking")
+    assert robot.tracker is not None and robot.tracker.window == 5.0  # the preset's +-5 degree window
+    by_path = layer_from_config(CONFIGS / "robot_tracking.yaml")
+    assert repr(robot) == repr(by_path)
+    # the shipped preset is the same text as the repository's configs/ file
+    for name in available_presets():
+        assert (PRESETS / f"{name}.yaml").read_text() == (CONFIGS / f"{name}.yaml").read_text()
+
+
+def test_a_file_wins_over_a_preset_of_the_same_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "paper").write_text("layer:\n  lam: 3.0\n")
+    assert layer_from_config("paper").value("lam") == 3.0
+
+
+def test_a_missing_config_lists_the_presets(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(
+        ConfigError,
+        match=r"^config file not found: paper.yaml. Did you mean the preset 'paper'\? Presets ship inside the "
+        r"package \(.*configs\) and are loaded by name from any folder: paper, resolution_aware, "
+        r"robot_tracking, train \(e.g. --config paper\)$",
+    ):
+        load_config("paper.yaml")
+    with pytest.raises(ConfigError, match=r"^config file not found: nope. Presets ship inside the package"):
+        load_config("nope")

@@ -96,7 +96,7 @@ def test_image_contract_messages_in_full() -> None:
         match=r"image has values outside \[0, 1\] \(min -3, max 0.5\) by more than the resampling tolerance "
         r"0.5; scale it to \[0, 1\]$",
     ):
-        iv.invariant_angle(torch.tensor([-3.0, 0.5]).repeat(6, 3).view(1, 3, 6, 6))
+        iv.invariant_angle(torch.full((1, 3, 6, 6), 0.5).index_fill_(2, torch.tensor([0]), -3.0))
     with pytest.raises(
         TypeError,
         match=r"image must be a torch.Tensor, got a NumPy array; convert it with torch.from_numpy\(array\) "

@@ -158,3 +158,23 @@ def test_resolution_aware_lambda() -> None:
     assert resolution_aware_lambda(640, reference_width=320, reference_lambda=0.02) == pytest.approx(0.005)
     assert wiener_cutoff(0.5) == pytest.approx(math.asin(math.sqrt(0.5) / 2) / math.pi)
     assert wiener_cutoff(16.0) == 0.5
+
+
+def test_representation_keys_come_from_the_signatures():
+    from illuminv_torch.evaluation.representations import representation_keys
+
+    assert representation_keys("nu") == {"lam": 0.5, "gamma": 2.0, "eps": 1.0 / 255.0}
+    assert representation_keys("raw") == {}
+    assert set(representation_keys("fused")) == {"lam", "gamma", "eps", "angle", "window", "mask_sigma"}
+
+
+def test_an_unknown_representation_key_lists_the_valid_ones():
+    with pytest.raises(
+        ValueError,
+        match=r"^representation 'nu' has no argument 'lambda'; did you mean 'lam'\? it takes lam \(default 0.5\), "
+        r"gamma \(default 2\), eps \(default 0.00392157\)$",
+    ):
+        get_representation("nu:lambda=0.002")
+    with pytest.raises(ValueError, match=r"^representation 'raw' has no argument 'lam'; it takes no arguments$"):
+        get_representation("raw:lam=1")
+    assert get_representation("fused:angle=40,lam=0.01").keywords == {"angle": 40.0, "lam": 0.01}

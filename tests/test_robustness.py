@@ -90,7 +90,7 @@ def test_every_entry_point_rejects_bad_input_clearly(entry: str, bad: str) -> No
 
 def test_shadow_free_range_error_names_the_argument() -> None:
     with pytest.raises(ValueError, match=r"^image_or_chroma has values outside \[0, 1\]"):
-        iv.shadow_free(torch.full((1, 3, 2, 2), 1.5), 120.0)
+        iv.shadow_free(torch.full((1, 3, 2, 2), 1.6), 120.0)
     # a 2-channel log-chromaticity may hold any finite values
     assert torch.isfinite(iv.shadow_free(torch.full((1, 2, 2, 2), -7.0), 120.0)).all()
     with pytest.raises(ValueError, match="image_or_chroma contains non-finite values"):

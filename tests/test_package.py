@@ -1,0 +1,66 @@
+"""The package namespace: public names import on first use, and the command line's help needs no torch."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+import illuminv_torch as il
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _child(code: str) -> str:
+    env = {**os.environ, "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
+
+
+def test_every_public_name_resolves():
+    for name in il.__all__:
+        assert getattr(il, name) is not None, name
+    assert set(il.__all__) <= set(dir(il))
+    assert il.wiener.wiener_reflectance is il.wiener_reflectance  # subpackages resolve too
+
+
+def test_an_unknown_name_is_an_attribute_error():
+    with pytest.raises(AttributeError, match=r"^module 'illuminv_torch' has no attribute 'IlluminationInvarient'$"):
+        il.IlluminationInvarient  # noqa: B018 - the attribute access is the test
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["transform", "--help"], ["eval-vpr", "--help"], ["demo", "--help"]])
+def test_help_does_not_import_torch(argv):
+    code = (
+        "import sys\nfrom illuminv_torch.cli import main\n"
+        f"try:\n    main({argv!r})\nexcept SystemExit:\n    pass\n"
+        "print('heavy:', sorted(m for m in ('torch', 'numpy', 'cv2', 'kornia', 'matplotlib') if m in sys.modules))"
+    )
+    out = _child(code)
+    assert out.strip().endswith("heavy: []"), out[-300:]
+    assert "usage: illuminv" in out
+
+
+def test_descriptor_choices_match_the_registry():
+    from illuminv_torch.cli import DESCRIPTOR_NAMES
+    from illuminv_torch.evaluation import DESCRIPTORS
+
+    assert DESCRIPTOR_NAMES == tuple(DESCRIPTORS)
+
+
+def test_help_is_faster_than_importing_torch():
+    """`illuminv --help` in a fresh process against `python -c "import torch"`, alternating, best of 3 each."""
+    env = {**os.environ, "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
+
+    def seconds(args: list[str]) -> float:
+        t = time.perf_counter()
+        subprocess.run([sys.executable, *args], capture_output=True, env=env, check=True)
+        return time.perf_counter() - t
+
+    helps, torches = [], []
+    for _ in range(3):
+        helps.append(seconds(["-m", "illuminv_torch.cli", "--help"]))
+        torches.append(seconds(["-c", "import torch"]))
+    assert min(helps) < 0.6 * min(torches), (helps, torches)
