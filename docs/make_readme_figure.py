@@ -33,7 +33,7 @@ def _to_uint8(x: torch.Tensor) -> np.ndarray:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--frame", default="Image050.jpg")
+    parser.add_argument("--frame", default="Image150.jpg")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "images" / "day_night_nu.png")
     args = parser.parse_args()
     day, night = _load(SAMPLE / "day_right" / args.frame), _load(SAMPLE / "night_right" / args.frame)

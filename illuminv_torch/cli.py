@@ -196,7 +196,7 @@ def _transform(args: argparse.Namespace) -> int:
     from .data import DatasetError, list_images, read_image
     from .evaluation import represent, to_uint8
     from .evaluation.outputs import write_png
-    from .evaluation.progress import progress
+    from .evaluation.progress import plural, progress
 
     if args.config is not None:
         apply, label = _config_layer(args.config), f"config {args.config.name}"
@@ -236,11 +236,11 @@ def _transform(args: argparse.Namespace) -> int:
             )
     _existing_out(args.out)
     batches = [paths[i : i + args.batch_size] for i in range(0, len(paths), args.batch_size)]
-    for batch in progress(batches, len(batches), f"transform {label}", stream=sys.stderr):
+    for batch in progress(batches, len(paths), f"transform {label}", stream=sys.stderr, count=len):
         images = torch.stack([read_image(p, resize) for p in batch])
         for p, rep in zip(batch, apply(images), strict=True):
             write_png(args.out / f"{p.stem}.png", to_uint8(rep))
-    print(f"wrote {len(paths)} images to {args.out}")
+    print(f"wrote {plural(len(paths), 'image')} to {args.out}")
     return 0
 
 

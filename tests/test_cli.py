@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import zlib
@@ -14,6 +15,7 @@ import numpy as np
 import pytest
 
 from illuminv_torch.cli import main
+from illuminv_torch.evaluation.demo import DEMO_REPRESENTATIONS
 
 SAMPLE = Path(__file__).resolve().parents[1] / "illuminv_torch" / "sample_data"
 
@@ -106,7 +108,7 @@ def test_transform_writes_atomically(
         "b.png",
         "c.png",
     ]  # no temp files left
-    assert "transform nu [" in capsys.readouterr().err  # the progress bar
+    assert "transform nu: 3 images in " in capsys.readouterr().err  # the progress line (stderr is no terminal)
 
 
 def test_eval_vpr_and_match_on_sample(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -178,13 +180,35 @@ def test_eval_vpr_and_match_on_sample(tmp_path: Path, capsys: pytest.CaptureFixt
     assert "d_prime" in (out / "separation.csv").read_text()
 
 
-def test_demo_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["demo", "--out", str(tmp_path / "demo")]) == 0
+@pytest.mark.slow
+def test_demo_end_to_end(tmp_path: Path) -> None:
+    """The demo as a user runs it (a fresh process, stderr a pipe, from another folder): a report a person can
+    read, with relative paths, metrics defined before the table, and a table that agrees in direction with the
+    full-data results of docs/results.md (raw 0.05, nu 0.01, nu:lam=0.002 0.15 thumbnail R@1)."""
+    env = {**os.environ, "PYTHONPATH": str(SAMPLE.parents[1]), "OMP_NUM_THREADS": "2"}
+    run = subprocess.run(
+        [sys.executable, "-m", "illuminv_torch", "demo", "--out", "demo"],
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert "\r" not in run.stderr and re.search(r"^demo: \d+ images in \d", run.stderr, re.M)  # plain log lines
+    assert run.stdout.strip() == f"wrote {Path('demo') / 'report.md'}"
     report = (tmp_path / "demo" / "report.md").read_text()
-    assert "| representation | GP R@1" in report and "| fused |" in report
-    images = [line[line.index("(") + 1 : -1] for line in report.splitlines() if line.startswith("![")]
-    assert len(images) > 10 and all((tmp_path / "demo" / name).exists() for name in images)
-    assert json.loads((tmp_path / "demo" / "metrics.json").read_text())["results"][0]["representation"] == "raw"
+    assert str(tmp_path) not in report and str(SAMPLE.parents[1]) not in report  # relative paths only
+    table = report.index("| representation | GP R@1")
+    for defined in ("**GP R@1**", "**GP AUC**", "**TILDE d'**", "**TILDE correct matches**", "Read this first"):
+        assert report.index(defined) < table, defined
+    images = [re.search(r"\]\(([^()]+)\)$", line)[1] for line in report.splitlines() if line.startswith("![")]
+    assert len(images) == 4 + 1 + len(DEMO_REPRESENTATIONS) and all((tmp_path / "demo" / name).exists() for name in images)
+    for name in images:  # legible at a Markdown viewer's width: no strip wider than 1000 px
+        height, width = cv2.imread(str(tmp_path / "demo" / name)).shape[:2]
+        assert 600 <= width <= 1000 and height >= 300, (name, width, height)
+    metrics = json.loads((tmp_path / "demo" / "metrics.json").read_text())
+    rows = {r["representation"]: r for r in metrics["results"]}
+    assert list(rows)[0] == "raw"
+    r1 = {name: rows[name]["GP R@1"] for name in ("raw", "nu", "nu:lam=0.002")}
+    assert r1["nu:lam=0.002"] > 2 * r1["raw"] and r1["nu"] < r1["raw"], r1
+    assert rows["nu"]["TILDE d'"] > 2 * rows["raw"]["TILDE d'"]  # docs/results.md: 4.63 vs 2.09
 
 
 def test_module_entry_point() -> None:
@@ -200,7 +224,8 @@ def test_transform_with_a_config_preset(tmp_path: Path, capsys: pytest.CaptureFi
     preset = Path(__file__).resolve().parents[1] / "configs" / "paper.yaml"
     assert main(["transform", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "--config", str(preset)]) == 0
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a.png", "b.png"]
-    assert "transform config paper.yaml [" in capsys.readouterr().err
+    captured = capsys.readouterr()
+    assert "transform config paper.yaml: 2 images in " in captured.err and "wrote 2 images to" in captured.out
 
 
 def test_transform_rejects_a_bad_config(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -211,3 +236,42 @@ def test_transform_rejects_a_bad_config(tmp_path: Path, capsys: pytest.CaptureFi
     err = capsys.readouterr().err
     assert "illuminv transform: error: config" in err and "unknown key 'lamda'" in err
     assert not (tmp_path / "out").exists()  # nothing written
+
+
+def _illuminv(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(SAMPLE.parents[1]), "OMP_NUM_THREADS": "1"}
+    return subprocess.run(
+        [sys.executable, "-m", "illuminv_torch", *args], capture_output=True, text=True, env=env, cwd=cwd, timeout=300
+    )
+
+
+def test_presets_by_name_and_helpful_errors_from_another_folder(tmp_path: Path) -> None:
+    """A user's first commands, run from a folder without configs/, on the shipped photos."""
+    frames = [str(SAMPLE / "tilde" / "frankfurt" / f"{s}.jpg") for s in ("20131005_002412", "20131107_112408")]
+    run = _illuminv(["transform", *frames, "-o", "out", "--config", "robot_tracking"], tmp_path)
+    assert run.returncode == 0, run.stderr
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["20131005_002412.png", "20131107_112408.png"]
+    assert run.stdout.strip() == f"wrote 2 images to {Path('out')}"
+
+    run = _illuminv(["transform", frames[0], "-o", "out2", "--config", "paper.yaml"], tmp_path)
+    assert run.returncode == 2 and not (tmp_path / "out2").exists()
+    assert "config file not found: paper.yaml. Did you mean the preset 'paper'?" in run.stderr
+    assert "paper, resolution_aware, robot_tracking, train (e.g. --config paper)" in run.stderr
+
+    run = _illuminv(["transform", frames[0], "-o", "out3", "-r", "nu:lambda=0.002"], tmp_path)
+    assert run.returncode == 2 and "Traceback" not in run.stderr and "unexpected keyword" not in run.stderr
+    assert "representation 'nu' has no argument 'lambda'; did you mean 'lam'? it takes lam (default 0.5)" in (
+        run.stderr
+    )
+
+
+def test_representations_lists_names_and_keys(tmp_path: Path) -> None:
+    run = _illuminv(["representations"], tmp_path)
+    assert run.returncode == 0
+    lines = run.stdout.splitlines()
+    names = [line.split()[0] for line in lines[::2]]
+    from illuminv_torch.evaluation import available_representations
+
+    assert names == available_representations()
+    nu = lines[2 * names.index("nu") + 1].strip()
+    assert nu == "takes lam (default 0.5), gamma (default 2), eps (default 0.00392157)"

@@ -94,7 +94,8 @@ def test_paired_folders_and_csv(tmp_path: Path) -> None:
 
 def test_sample_gardens_point_and_tilde() -> None:
     gp = gardens_point(SAMPLE / "gardens_point")
-    assert len(gp.query) == len(gp.reference) == 8 and gp.ground_truth.tolist() == list(range(8))
+    assert len(gp.query) == len(gp.reference) == 100 and gp.ground_truth.tolist() == list(range(100))
+    assert gp.query.paths[0].name == "Image100.jpg" and gp.reference.paths[-1].name == "Image199.jpg"
     night = gp.query.load()
     assert night.shape[1:] == (3, 180, 320) and torch.equal(night[:, 0], night[:, 1])  # grey night frames
     cams = tilde_cameras(SAMPLE / "tilde")

@@ -23,12 +23,20 @@ def test_readme_has_demo_command():
     assert "illuminv demo" in readme
 
 
-def test_readme_code_example_runs(monkeypatch):
-    # the minimal example users copy first: it must run as printed (from the repository root)
+def test_readme_code_example_runs(tmp_path, monkeypatch, capsys):
+    # the minimal example users copy first: it must run as printed from any folder (the presets ship inside
+    # the package) and say what it computed
     readme = (ROOT / "README.md").read_text()
     block = readme.split("```python\n", 1)[1].split("```", 1)[0]
-    monkeypatch.chdir(ROOT)
+    monkeypatch.chdir(tmp_path)
     namespace: dict = {}
     exec(compile(block, "README.md", "exec"), namespace)  # noqa: S102 - our own README
     assert namespace["fused"].shape == (8, 1, 480, 640) and namespace["nu"].shape == (8, 1, 480, 640)
     assert namespace["sol"].shape == (4, 256)
+    assert namespace["robot"].tracker is not None  # robot_tracking: angles tracked per stream
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "I'' (8, 1, 480, 640), nu (8, 1, 480, 640), I' (8, 1, 480, 640)"
+    angles = [float(a) for a in lines[1].removeprefix("invariant angles: ").removesuffix(" degrees").split(", ")]
+    assert len(angles) == 8 and all(0.0 <= a < 180.0 for a in angles)
+    assert lines[2] == "presets: paper, resolution_aware, robot_tracking, train; tridiagonal solution (4, 256)"
+    assert list(tmp_path.iterdir()) == []  # and wrote nothing

@@ -1,14 +1,24 @@
 """The ``illuminv demo`` report: before/after images and a headline table on the bundled sample.
 
-The sample (``illuminv_torch/sample_data``, see its ``ATTRIBUTION.md``) holds 8 Gardens Point frames of
-``day_right`` and the same 8 of ``night_right`` (320 px wide), 6 Frankfurt and 3 Courbevoie TILDE webcam
-frames including night (480 px wide) and 2 shadow photos. The demo computes, per representation, Recall@1
-of night -> day place recognition (thumbnail ZNCC), the TILDE place separation :math:`d'` and the correct
-SIFT matches of TILDE night vs day frames, and writes ``report.md``, ``metrics.json`` and PNG figures.
+The sample (``illuminv_torch/sample_data``, see its ``ATTRIBUTION.md``) holds 40 Gardens Point frames of
+``day_right`` and the same 40 places of ``night_right`` (every 5th frame, 320 px wide), 6 Frankfurt and 3
+Courbevoie TILDE webcam frames including night (480 px wide) and 2 shadow photos. The demo computes, per
+representation, Recall@1/5 and the precision-recall AUC of night -> day place recognition (thumbnail ZNCC),
+the TILDE place separation :math:`d'` and the correct SIFT matches of TILDE night vs day frames, and writes
+``report.md``, ``metrics.json`` and PNG figures laid out for a Markdown viewer: one grid of panels per input
+image (each representation named in words, its code name in small print, :math:`I'` included), the similarity
+matrices on one colour scale with the true places outlined, and one titled, counted match drawing per
+representation. Every metric is defined in the report next to the table; paths in it are relative.
+
+Sample size: with 40 places one place is 0.025 of Recall@1. On this sample the Recall@1 column agrees in
+direction with the full-data results of ``docs/results.md`` (:math:`\\nu` at :math:`\\lambda = 0.002` best,
+:math:`\\nu` at the paper's :math:`\\lambda = 0.5` below raw); with 8 frames it did not. The report says so, with
+the full-data numbers, before its table.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -19,29 +29,76 @@ import torch
 from ..data import (
     IMAGE_SUFFIXES,
     DatasetError,
+    PlaceRecognitionPairs,
     gardens_point,
     list_images,
     read_image,
     tilde_cameras,
     tilde_night_day_split,
 )
-from .figures import draw_matches, image_strip, plot_similarity
+from .figures import draw_matches, image_grid, similarity_grid
 from .keypoints import evaluate_matching
 from .outputs import safe_name, write_json, write_text
+from .progress import progress
 from .report import markdown_table
-from .representations import represent
+from .representations import parse_representation, represent
 from .separation import place_separation
 from .uint8 import to_uint8
 from .vpr import score_vpr
 
-__all__ = ["DEMO_REPRESENTATIONS", "run_demo"]
+__all__ = ["DEMO_REPRESENTATIONS", "display_name", "run_demo"]
 
 DEMO_REPRESENTATIONS: tuple[str, ...] = ("raw", "stretch", "clahe", "nu", "nu:lam=0.002", "nu_clahe", "fused")
 """The representations the demo compares by default."""
 
+SHOWN_ALWAYS: tuple[str, ...] = ("shadow_free",)
+"""Representations the before/after figures show even when not compared in the table (:math:`I'`)."""
+
+_NAMES: dict[str, str] = {
+    "raw": "Grey image (luma)",
+    "stretch": "Contrast stretch",
+    "clahe": "CLAHE (local contrast)",
+    "log": "Log grey",
+    "maddern": "Maddern 2014 invariant",
+    "nu": "Wiener reflectance ν",
+    "mu": "Wiener illumination μ",
+    "nu_clahe": "CLAHE on 8-bit ν",
+    "shadow_free": "Shadow-free invariant I′",
+    "fused": "Fused I″ (paper eq. 14)",
+}
+_SYMBOLS: dict[str, str] = {"lam": "λ", "gamma": "γ", "mask_sigma": "σ"}
+_NEEDS_COLOUR = ("shadow_free", "maddern")  # blank (constant) on achromatic input such as the GP night frames
+
+
+def display_name(spec: str) -> str:
+    """A representation spec in words, for figure titles: ``"nu:lam=0.002"`` -> ``"Wiener reflectance ν, λ = 0.002"``.
+
+    Unregistered names and unknown keys are shown as written.
+    """
+    try:
+        name, kwargs = parse_representation(spec)
+    except ValueError:
+        return spec
+    words = _NAMES.get(name, name)
+    if not kwargs and name in ("nu", "fused"):
+        return f"{words}, paper λ = 0.5"
+    args = ", ".join(f"{_SYMBOLS.get(k, k)} = {v:g}" for k, v in kwargs.items())
+    return f"{words}, {args}" if args else words
+
 
 def _rgb8(image: torch.Tensor) -> np.ndarray:
     return (image.permute(1, 2, 0).clamp(0, 1).numpy() * 255 + 0.5).astype(np.uint8)
+
+
+def _shown(sample: Path) -> str:
+    """The sample folder as the report names it: never an absolute path of this machine."""
+    bundled = Path(__file__).resolve().parents[1] / "sample_data"
+    if sample.resolve() == bundled:
+        return "illuminv_torch/sample_data (shipped with the package)"
+    try:
+        return os.path.relpath(sample)
+    except ValueError:  # another drive (Windows): the folder's name only
+        return sample.name
 
 
 def run_demo(sample: str | Path, out: str | Path, representations: Sequence[str] = DEMO_REPRESENTATIONS) -> Path:
@@ -72,45 +129,55 @@ def run_demo(sample: str | Path, out: str | Path, representations: Sequence[str]
         raise DatasetError(
             f"no shadow photos (files ending {', '.join(IMAGE_SUFFIXES)}, any case) in {sample / 'shadow'}"
         ) from None
-    shadows = [read_image(p, 320) for p in shadow_paths]
+    shadow = read_image(shadow_paths[0], 320)[None]
 
     night_cam = next((n for n, s in cams.items() if tilde_night_day_split(n, s)[0]), None)
     if night_cam is None:
         raise DatasetError(f"no TILDE camera in {sample / 'tilde'} has a listed night frame")
     night_index = tilde_night_day_split(night_cam, cams[night_cam])[0][0]
-    inputs = {
-        "gp_day": day[0],
-        "gp_night": night[0],
-        "tilde_night": cam_images[night_cam][night_index],
-        "shadow": shadows[0],
+    place = len(gp.query) // 4  # a place away from the start of the traverse
+    scenes = {
+        "gp_day": (f"Gardens Point by day ({gp.reference.paths[place].stem})", day[place]),
+        "gp_night": (f"Gardens Point by night, same place ({gp.query.paths[place].stem})", night[place]),
+        "tilde_night": (
+            f"TILDE webcam {night_cam} at night ({cams[night_cam].paths[night_index].stem})",
+            cam_images[night_cam][night_index],
+        ),
+        "shadow": (f"Photo with a hard shadow ({shadow_paths[0].stem})", shadow[0]),
     }
-    tiles: dict[str, list[np.ndarray]] = {label: [_rgb8(image)] for label, image in inputs.items()}
+    panels: dict[str, list[np.ndarray]] = {label: [_rgb8(image)] for label, (_, image) in scenes.items()}
+    shown = [*representations, *(s for s in SHOWN_ALWAYS if s not in representations)]
 
+    per_spec = len(day) + len(night) + sum(len(x) for x in cam_images.values())
     rows: list[dict[str, object]] = []
-    for spec in representations:
+    similarities, match_results = [], []
+    for spec in progress(shown, len(shown) * per_spec, "demo", count=lambda _: per_spec):
         rep_night, rep_day = represent(spec, night), represent(spec, day)
-        res = score_vpr(rep_night, rep_day, gp.ground_truth, spec, "thumbnail", 0)
         cam_reps = {n: represent(spec, x) for n, x in cam_images.items()}
         for label, rep in (
-            ("gp_day", rep_day[0]),
-            ("gp_night", rep_night[0]),
+            ("gp_day", rep_day[place]),
+            ("gp_night", rep_night[place]),
             ("tilde_night", cam_reps[night_cam][night_index]),
-            ("shadow", represent(spec, shadows[0][None])[0]),
+            ("shadow", represent(spec, shadow)[0]),
         ):
-            tiles[label].append(to_uint8(rep))
+            panels[label].append(to_uint8(rep))
+        if spec not in representations:
+            continue
+        res = score_vpr(rep_night, rep_day, gp.ground_truth, spec, "thumbnail", 0)
+        similarities.append(res)
         sep = place_separation(cam_reps, spec, precomputed=True)
-        match_cells = {}
+        matches = {}
         for name, seq in cams.items():
             nights, days = tilde_night_day_split(name, seq)
             if nights and days:
-                pairs = [(i, j) for i in nights for j in days]
                 pre = {spec: (cam_reps[name], cam_reps[name])}
-                mr = evaluate_matching(
+                pairs = [(i, j) for i in nights for j in days]
+                matches[name] = evaluate_matching(
                     cam_images[name], cam_images[name], pairs, spec, "identity", 3.0, precomputed=pre
                 )
-                match_cells[name] = mr
-        good = sum(p.num_good for mr in match_cells.values() for p in mr.pairs)
-        total = sum(len(p.matches) for mr in match_cells.values() for p in mr.pairs)
+        match_results.append(matches)
+        good = sum(p.num_good for mr in matches.values() for p in mr.pairs)
+        total = sum(len(p.matches) for mr in matches.values() for p in mr.pairs)
         rows.append(
             {
                 "representation": spec,
@@ -122,57 +189,142 @@ def run_demo(sample: str | Path, out: str | Path, representations: Sequence[str]
                 "correct fraction": good / total if total else 0.0,
             }
         )
-        plot_similarity(res.similarity, out / f"gp_similarity_{safe_name(spec)}.png", f"sample night->day, {spec}")
-        first = next(iter(match_cells.values()), None)
-        if first is not None:
-            best = max(first.pairs, key=lambda p: p.num_good)
-            draw_matches(
-                first.images_a[best.pair[0]],
-                first.images_b[best.pair[1]],
-                best,
-                out / f"tilde_matches_{safe_name(spec)}.png",
-            )
 
-    strips = [
-        image_strip(t, ["input", *representations], out / f"before_after_{label}.png")
-        for label, t in tiles.items()
-    ]
+    grids = []
+    for label, (caption, _) in scenes.items():
+        path = out / f"before_after_{label}.png"
+        titles = ["Input (RGB)"] + [display_name(s) for s in shown]
+        notes = ["input"] + [
+            f"{s}  (blank: no colour in a grey image)" if s in _NEEDS_COLOUR and not p.any() else s
+            for s, p in zip(shown, panels[label][1:], strict=True)
+        ]
+        image_grid(panels[label], titles, notes, path, title=caption)
+        grids.append((caption, path.name))
+    similarity_grid(
+        [r.similarity for r in similarities],
+        [f"{display_name(r.representation)}\nR@1 = {r.recall[1]:.2f}" for r in similarities],
+        gp.ground_truth,
+        out / "gp_similarity.png",
+        title=f"Night query x day reference similarity, {len(gp.query)} Gardens Point places "
+        "(the true place lies between the red lines)",
+    )
+    match_files = _draw_matches(match_results, representations, cams, out)
 
+    lines = _report(sample, gp, cams, rows, representations, grids, match_files, time.monotonic() - start)
+    write_json(out / "metrics.json", {"command": "demo", "sample": _shown(sample), "results": rows})
+    return write_text(out / "report.md", "\n".join(lines) + "\n")
+
+
+def _draw_matches(match_results: list, representations: Sequence[str], cams: dict, out: Path) -> list[str]:
+    """One titled drawing per representation, all of the same night/day pair (the baseline's best), so that
+    the drawings compare; returns the file names."""
+    first = next((mr for mr in match_results[0].values()), None)
+    if first is None:
+        return []
+    cam = next(iter(match_results[0]))
+    best = max(range(len(first.pairs)), key=lambda k: first.pairs[k].num_good)
+    files = []
+    for spec, matches in zip(representations, match_results, strict=True):
+        mr = matches[cam]
+        pair = mr.pairs[best]
+        a, b = (cams[cam].paths[i].stem for i in pair.pair)
+        name = f"tilde_matches_{safe_name(spec)}.png"
+        draw_matches(
+            mr.images_a[pair.pair[0]],
+            mr.images_b[pair.pair[1]],
+            pair,
+            out / name,
+            title=f"{display_name(spec)}: TILDE {cam}, night {a} (left) vs day {b} (right)",
+        )
+        files.append(name)
+    return files
+
+
+def _report(
+    sample: Path,
+    gp: PlaceRecognitionPairs,
+    cams: dict,
+    rows: list[dict[str, object]],
+    representations: Sequence[str],
+    grids: list[tuple[str, str]],
+    match_files: list[str],
+    seconds: float,
+) -> list[str]:
+    n = len(gp.query)
     base = rows[0]
+    frames = sum(len(s) for s in cams.values())
     lines = [
         "# illuminv demo report",
         "",
-        f"Sample: `{sample}` (see its ATTRIBUTION.md). Ran in {time.monotonic() - start:.1f} s.",
+        f"Sample: `{_shown(sample)}` (sources and licences in its ATTRIBUTION.md). Ran in {seconds:.1f} s.",
         "",
-        "* **GP R@1 / R@5 / AUC**: Gardens Point night_right queries against day_right references "
-        f"({len(gp.query)} frames each, 320 px wide, 64x32 thumbnail ZNCC, exact frame ground truth).",
-        f"* **TILDE d'**: separation of within-camera vs between-camera ZNCC over "
-        f"{sum(len(s) for s in cams.values())} "
-        "webcam frames of " + ", ".join(cams) + ".",
-        "* **TILDE correct matches**: SIFT ratio-test matches between night and day frames of a fixed camera "
-        "whose keypoints lie within 3 px (identity geometry), summed over pairs.",
+        "## Headline table",
+        "",
+        f"**Read this first.** The sample is small: {n} Gardens Point places, so one place is "
+        f"{1 / n:.3f} of R@1 and a difference of one or two places is noise; {frames} TILDE webcam frames. "
+        "For conclusions use the full data (docs/results.md in the repository, Gardens Point day_right -> "
+        "night_right, 100 held-out queries, thumbnail R@1: raw 0.05, CLAHE 0.06, ν with the paper's λ = 0.5 "
+        "0.01, ν with λ = 0.002 0.15, I″ 0.04). "
+        + (
+            "On this bundled sample the Gardens Point R@1 column agrees with those in direction: ν with "
+            "λ = 0.002 finds the most places, ν with the paper's λ = 0.5 fewer than raw (tests/test_cli.py "
+            "checks this on every run)."
+            if _shown(sample).endswith("(shipped with the package)")
+            else "Your own sample's numbers may point elsewhere: compare directions, not values."
+        ),
+        "",
+        "What the columns mean:",
+        "",
+        "* **GP R@1**, **GP R@5** (Gardens Point Recall@1 / @5): the fraction of night_right query frames whose "
+        "most similar (top 5 most similar) day_right frame is the same place. Similarity: zero-mean normalised "
+        "cross-correlation (ZNCC) of 64 x 32 thumbnails of the representation at 320 px width; ground truth: the "
+        "same frame number. 1 is perfect; chance is about 1 / " + str(n) + ".",
+        "* **GP AUC**: the area under the precision-recall curve of the same night -> day matching (each query "
+        "accepts its best match when the similarity clears a threshold swept over all values; precision: "
+        "the fraction of accepted matches that are correct, recall: the fraction of queries correctly "
+        "matched). 1 is perfect.",
+        "* **TILDE d'**: how well the webcam images separate places: (mean within-camera ZNCC - mean "
+        "between-camera ZNCC) / the pooled standard deviation, over the frames of " + ", ".join(cams) + ". "
+        "Larger is better; 0 means no separation.",
+        "* **TILDE correct matches**: SIFT keypoints matched (Lowe ratio test 0.8) between the night and the "
+        "day frames of one fixed webcam whose positions agree within 3 px, summed over all night x day pairs; "
+        "**correct fraction**: those / all matches.",
         "",
         markdown_table(rows, list(rows[0])),
-        f"Baseline `{base['representation']}`: ratios of each representation to it — "
+        f"Each representation relative to `{base['representation']}` (its {display_name(str(base['representation']))}): "
         + ", ".join(
             f"`{r['representation']}` R@1 x{_ratio(r['GP R@1'], base['GP R@1'])}, "
-            f"matches x{_ratio(r['TILDE correct matches'], base['TILDE correct matches'])}"
+            f"correct matches x{_ratio(r['TILDE correct matches'], base['TILDE correct matches'])}"
             for r in rows[1:]
         )
         + ".",
         "",
-        "This 8-frame sample only shows the pipeline working; see docs/results.md for the full-data tables.",
-        "",
         "## Before / after",
         "",
+        "Each panel is one representation of the same input, converted to 8 bits for display (each panel's "
+        "0.5th..99.5th percentile stretched to black..white); its code name (for `-r` / `--representations`) "
+        "is in small print.",
+        "",
     ]
-    lines += [f"![{p.stem}]({p.name})" for p in strips]
-    lines += ["", "## Similarity matrices (night queries x day references)", ""]
-    lines += [f"![{s}](gp_similarity_{safe_name(s)}.png)" for s in representations]
-    lines += ["", "## TILDE night vs day matches (green: correct within 3 px, red: wrong)", ""]
-    lines += [f"![{s}](tilde_matches_{safe_name(s)}.png)" for s in representations]
-    write_json(out / "metrics.json", {"command": "demo", "sample": str(sample), "results": rows})
-    return write_text(out / "report.md", "\n".join(lines) + "\n")
+    for caption, name in grids:
+        lines += [f"![{caption}]({name})", ""]
+    lines += [
+        "## Similarity matrices (night queries x day references)",
+        "",
+        "Each row is one night query; its similarities to all day references are standardised (z-score) so "
+        "that one colour scale serves every panel. The true place of each query lies between the two red lines: "
+        "a bright diagonal there means the representation recognises places; R@1 counts the rows whose "
+        "brightest cell is the true one.",
+        "",
+        "![similarity matrices](gp_similarity.png)",
+        "",
+        "## TILDE night vs day matches",
+        "",
+        "The same night/day pair for every representation; green: correct within 3 px, red: wrong.",
+        "",
+    ]
+    lines += [f"![{display_name(s)}]({f})" for s, f in zip(representations, match_files, strict=False)]
+    return lines
 
 
 def _ratio(value: object, base: object) -> str:

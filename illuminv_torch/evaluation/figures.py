@@ -1,7 +1,9 @@
-"""Result figures: similarity heat maps, precision-recall curves, d' histograms, drawn matches, image strips.
+"""Result figures: similarity heat maps, precision-recall curves, d' histograms, drawn matches, image grids.
 
-Plots use Matplotlib (the ``plots`` extra) with the non-interactive Agg backend; match drawings and image
-strips use OpenCV only. Every figure is written atomically (see :mod:`illuminv_torch.evaluation.outputs`).
+Plots use Matplotlib with the non-interactive Agg backend; match lines are drawn with OpenCV. Figures meant
+for a report (:func:`image_grid`, :func:`similarity_grid`, a titled :func:`draw_matches`) are laid out to stay
+legible at the width of a Markdown viewer (about 1000 px). Every figure is written atomically (see
+:mod:`illuminv_torch.evaluation.outputs`).
 """
 
 from __future__ import annotations
@@ -17,7 +19,9 @@ from .keypoints import PairScore
 from .metrics import PrecisionRecall
 from .outputs import write_figure, write_png
 
-__all__ = ["draw_matches", "image_strip", "plot_pr_curves", "plot_separation", "plot_similarity"]
+__all__ = ["draw_matches", "image_grid", "plot_pr_curves", "plot_separation", "plot_similarity", "similarity_grid"]
+
+_DPI = 100  # report figures are sized in pixels: figsize = pixels / _DPI
 
 
 def _pyplot():  # noqa: ANN202 - matplotlib.pyplot module
@@ -85,9 +89,24 @@ def plot_separation(
 
 
 def draw_matches(
-    image_a: np.ndarray, image_b: np.ndarray, score: PairScore, path: str | Path, max_lines: int = 200
+    image_a: np.ndarray,
+    image_b: np.ndarray,
+    score: PairScore,
+    path: str | Path,
+    max_lines: int = 200,
+    title: str | None = None,
 ) -> Path:
-    """Side-by-side 8-bit images with matches: green = correct / inlier, red = wrong."""
+    """Side-by-side 8-bit images with matches: green = correct / inlier, red = wrong.
+
+    Args:
+        image_a: the left 8-bit image.
+        image_b: the right 8-bit image.
+        score: the pair's matches and which of them are good.
+        path: the PNG to write.
+        max_lines: draw at most this many matches (the good ones first).
+        title: a line above the images (Matplotlib text, any Unicode); ``None``: the bare drawing. The count of
+            good and all matches is appended to it.
+    """
     h = max(image_a.shape[0], image_b.shape[0])
     canvas = np.zeros((h, image_a.shape[1] + image_b.shape[1], 3), dtype=np.uint8)
     canvas[: image_a.shape[0], : image_a.shape[1]] = image_a[..., None]
@@ -101,18 +120,126 @@ def draw_matches(
         cv2.line(canvas, pa, pb, colour, 1, cv2.LINE_AA)
         cv2.circle(canvas, pa, 2, colour, -1)
         cv2.circle(canvas, pb, 2, colour, -1)
-    return write_png(path, canvas)
+    if title is None:
+        return write_png(path, canvas)
+    plt = _pyplot()
+    fig = plt.figure(figsize=(canvas.shape[1] / _DPI, canvas.shape[0] / _DPI + 0.5), dpi=_DPI)
+    ax = fig.add_axes((0, 0, 1, canvas.shape[0] / (canvas.shape[0] + 0.5 * _DPI)))
+    ax.imshow(canvas, interpolation="nearest")
+    ax.axis("off")
+    n_good, n = int(score.good.sum()), len(score.matches)
+    fig.suptitle(
+        f"{title}\n{n_good} of {n} matches correct (green), {n - n_good} wrong (red)", fontsize=10, y=0.995, va="top"
+    )
+    return write_figure(path, fig, dpi=_DPI, tight=False)
 
 
-def image_strip(images: Sequence[np.ndarray], labels: Sequence[str], path: str | Path, height: int = 180) -> Path:
-    """A row of 8-bit grey or RGB images scaled to one height, each with a caption."""
-    tiles = []
-    for image, label in zip(images, labels, strict=True):
-        rgb = image if image.ndim == 3 else np.repeat(image[..., None], 3, axis=2)
-        w = max(1, round(rgb.shape[1] * height / rgb.shape[0]))
-        tile = cv2.resize(rgb, (w, height), interpolation=cv2.INTER_AREA)
-        tile = np.concatenate([np.full((22, w, 3), 255, np.uint8), tile])
-        cv2.putText(tile, label, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-        tiles.append(tile)
-        tiles.append(np.full((height + 22, 4, 3), 255, np.uint8))
-    return write_png(path, np.concatenate(tiles[:-1], axis=1))
+def image_grid(
+    images: Sequence[np.ndarray],
+    titles: Sequence[str],
+    subtitles: Sequence[str],
+    path: str | Path,
+    columns: int = 3,
+    width: int = 960,
+    title: str | None = None,
+) -> Path:
+    """8-bit grey or RGB images of one size in a grid, each with a title in words and a small-print subtitle.
+
+    Args:
+        images: ``(H, W)`` or ``(H, W, 3)`` uint8 arrays, all of one shape.
+        titles: one line per panel (e.g. "Wiener reflectance ν, λ = 0.002").
+        subtitles: one small line per panel (e.g. the code name ``nu:lam=0.002``).
+        path: the PNG to write.
+        columns: panels per row.
+        width: the figure width in pixels (960 fits a Markdown viewer).
+        title: a heading above the grid.
+
+    Returns:
+        ``path``.
+    """
+    plt = _pyplot()
+    n = len(images)
+    rows = (n + columns - 1) // columns
+    h, w = images[0].shape[:2]
+    panel_w = width / columns
+    label_h = 44  # two text lines above each panel, in pixels
+    height = rows * (panel_w * h / w + label_h) + (36 if title else 8)
+    fig = plt.figure(figsize=(width / _DPI, height / _DPI), dpi=_DPI)
+    top = 1.0 - (36 if title else 8) / height
+    cell_h = (top * height) / rows
+    for k, (image, text, small) in enumerate(zip(images, titles, subtitles, strict=True)):
+        r, c = divmod(k, columns)
+        y0 = top - (r + 1) * cell_h / height
+        ax = fig.add_axes((c / columns + 0.004, y0, 1 / columns - 0.008, (cell_h - label_h) / height))
+        ax.imshow(image, cmap="gray", vmin=0, vmax=255, interpolation="antialiased")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        fig.text((c + 0.5) / columns, y0 + (cell_h - 22) / height, text, ha="center", va="center", fontsize=10.5)
+        fig.text((c + 0.5) / columns, y0 + (cell_h - 38) / height, small, ha="center", va="center", fontsize=7.5,
+                 color="0.4", family="monospace")  # fmt: skip
+    if title:
+        fig.text(0.5, 1.0 - 16 / height, title, ha="center", va="center", fontsize=12, weight="bold")
+    return write_figure(path, fig, dpi=_DPI, tight=False)
+
+
+def similarity_grid(
+    matrices: Sequence[torch.Tensor],
+    titles: Sequence[str],
+    ground_truth: torch.Tensor,
+    path: str | Path,
+    columns: int = 4,
+    width: int = 960,
+    title: str | None = None,
+) -> Path:
+    """Query x reference similarity matrices on one shared colour scale, the true matches marked.
+
+    Each row is standardised (z-score over the references of that query) before drawing: the ranking within
+    a row is what place recognition uses, and it makes one colour scale (z from -2 to 4) mean the same in every
+    panel, whatever the representation's similarity range (ZNCC of raw images spans about -0.6..0.8, of
+    :math:`\nu` about -0.1..0.3).
+
+    Args:
+        matrices: ``(N_q, N_r)`` similarity matrices (ZNCC), one per panel.
+        titles: one or two lines per panel.
+        ground_truth: ``(N_q,)`` the reference index of each query's true place. It is outlined by red squares
+            when ``N_q <= 30``; otherwise it lies between two thin red lines 3 cells either side (so that the
+            cells themselves stay visible).
+        path: the PNG to write.
+        columns: panels per row.
+        width: the figure width in pixels.
+        title: a heading above the grid.
+
+    Returns:
+        ``path``; one colour bar is drawn for all panels.
+    """
+    plt = _pyplot()
+    n = len(matrices)
+    rows = (n + columns - 1) // columns
+    height = rows * (width / (columns + 0.6) + 60) + 50
+    fig, axes = plt.subplots(
+        rows, columns, figsize=(width / _DPI, height / _DPI), dpi=_DPI, squeeze=False, layout="constrained"
+    )
+    gt = np.asarray(ground_truth.tolist(), dtype=np.float64)
+    queries = np.arange(len(gt))
+    image = None
+    for ax, m, text in zip(axes.ravel(), matrices, titles, strict=False):
+        m = m.double()
+        z = (m - m.mean(dim=1, keepdim=True)) / m.std(dim=1, keepdim=True).clamp_min(1e-12)
+        image = ax.imshow(z.numpy(), cmap="viridis", vmin=-2.0, vmax=4.0, interpolation="nearest")
+        if len(gt) <= 30:
+            ax.scatter(gt, queries, s=60, marker="s", facecolors="none", edgecolors="red", linewidths=0.8)
+        else:
+            for offset in (-3.5, 3.5):
+                ax.plot(gt + offset, queries, color="red", linewidth=0.7)
+        ax.set_xlim(-0.5, m.shape[1] - 0.5)
+        ax.set_ylim(m.shape[0] - 0.5, -0.5)
+        ax.set_title(text, fontsize=9)
+        ax.set_xlabel("day reference", fontsize=8)
+        ax.set_ylabel("night query", fontsize=8)
+        ax.tick_params(labelsize=7)
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    fig.colorbar(image, ax=axes.ravel().tolist(), shrink=0.8, label="similarity, z-score within each query row")
+    if title:
+        fig.suptitle(title, fontsize=11)
+    return write_figure(path, fig, dpi=_DPI, tight=False)

@@ -154,11 +154,18 @@ def write_png(path: str | Path, image: np.ndarray) -> Path:
     return atomic_write_bytes(path, encoded.tobytes())
 
 
-def write_figure(path: str | Path, figure: Any) -> Path:
-    """Atomically save a Matplotlib figure (PNG, 110 dpi) and close it."""
+def write_figure(path: str | Path, figure: Any, dpi: int = 110, tight: bool = True) -> Path:
+    """Atomically save a Matplotlib figure as PNG and close it.
+
+    Args:
+        path: the PNG to write.
+        figure: the Matplotlib figure.
+        dpi: pixels per inch.
+        tight: crop to the drawn content (``False`` keeps the figure's own pixel size, for report layouts).
+    """
     import matplotlib.pyplot as plt
 
     buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+    figure.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight" if tight else None)
     plt.close(figure)
     return atomic_write_bytes(path, buffer.getvalue())
