@@ -76,7 +76,37 @@ _SUBPACKAGES: tuple[str, ...] = (
     "angle", "chromaticity", "config", "data", "evaluation", "fusion", "layer", "linalg", "training", "wiener",
 )  # fmt: skip
 
-__all__ = sorted(_EXPORTS)
+__all__ = [
+    "AngleEstimate",
+    "AngleTracker",
+    "ConfigError",
+    "IlluminationInvariant",
+    "InvariantResult",
+    "WienerReflectance",
+    "WienerResult",
+    "available_presets",
+    "brightness_mask",
+    "checks_disabled",
+    "checks_enabled",
+    "chromaticity_mask",
+    "entropy_curve",
+    "estimate_camera_angle",
+    "fuse",
+    "invariant_angle",
+    "invariant_angle_from_wavelengths",
+    "is_achromatic",
+    "layer_from_config",
+    "load_config",
+    "log_chromaticity",
+    "log_image",
+    "maddern_alpha",
+    "maddern_invariant",
+    "set_checks",
+    "shadow_free",
+    "solve_tridiagonal",
+    "wiener_decompose",
+    "wiener_reflectance",
+]
 
 
 def __getattr__(name: str) -> Any:

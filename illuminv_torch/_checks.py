@@ -36,11 +36,12 @@ __all__ = ["VALUE_TOLERANCE", "check_image", "checks_disabled", "checks_enabled"
 VALUE_TOLERANCE: float = 0.5
 """How far outside ``[0, 1]`` an image may reach and still be accepted (then clamped to ``[0, 1]``).
 
-Measured by ``python benchmarks/resample_overshoot.py`` on real photos (Gardens Point, TILDE webcams, shadow
-images): bicubic (torch, OpenCV) and Lanczos-4 (OpenCV) resizes overshoot by up to about 0.34 at saturated
-edges (median 0.03-0.09 per image); area resizing by float32 rounding (1.0000001). 0.5 covers the largest
-measured overshoot with margin and stays far below the smallest maximum of a 0-255 image that is not almost
-black, so such input is still refused.
+Measured by ``python benchmarks/resample_overshoot.py`` on 33 real photos (Gardens Point, TILDE webcams,
+shadow images): bicubic resizes (torch, OpenCV) overshoot by up to 0.23 at saturated edges, Lanczos-4 (OpenCV)
+by up to 0.36, antialiased bicubic downscaling by up to 0.08 (medians 0.03-0.09 per image); area resizing by
+float32 rounding only (1.0000001). 0.5 covers the largest measured overshoot with margin and stays far below
+the maximum of any 0-255 image that is not black (it exceeds 1.5 unless its brightest pixel is 0 or 1), so
+such input is still refused.
 """
 
 _VALUE_CHECKS = True
@@ -160,9 +161,9 @@ def check_image(
             lo, hi = value_range
             if low < lo - VALUE_TOLERANCE or high > hi + VALUE_TOLERANCE:
                 eight_bit = low >= lo - VALUE_TOLERANCE and high <= 255.0 + VALUE_TOLERANCE
-                hint = (
-                    "they look like 8-bit values: divide by 255 (image / 255)" if eight_bit else "scale it to [0, 1]"
-                )
+                hint = "scale it to [0, 1]"
+                if eight_bit:
+                    hint = "they look like 8-bit values: divide by 255 (image / 255)"
                 raise ValueError(
                     f"{name} has values outside [{lo:g}, {hi:g}] (min {low:.4g}, max {high:.4g}) by more than "
                     f"the resampling tolerance {VALUE_TOLERANCE:g}; {hint}"

@@ -80,7 +80,7 @@ class TestResamplingTolerance:
     def test_bicubic_and_lanczos_resizes_of_a_real_photo_are_accepted(self, shared_data):
         import cv2
 
-        path = sorted((shared_data / "webcam_tilde" / "data" / "webcam" / "frankfurt").rglob("*.png"))[0]
+        path = min((shared_data / "webcam_tilde" / "data" / "webcam" / "frankfurt").rglob("*.png"))
         img = cv2.imread(str(path), cv2.IMREAD_COLOR)[:, :, ::-1].astype(np.float32) / 255.0
         img = np.ascontiguousarray(img[:240, :320])
         t = torch.from_numpy(img).permute(2, 0, 1)[None]

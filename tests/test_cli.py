@@ -188,10 +188,11 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
     env = {**os.environ, "PYTHONPATH": str(SAMPLE.parents[1]), "OMP_NUM_THREADS": "2"}
     run = subprocess.run(
         [sys.executable, "-m", "illuminv_torch", "demo", "--out", "demo"],
-        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600,
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600, check=False,
     )  # fmt: skip
     assert run.returncode == 0, run.stderr[-2000:]
-    assert "\r" not in run.stderr and re.search(r"^demo: \d+ images in \d", run.stderr, re.M)  # plain log lines
+    assert "\r" not in run.stderr  # plain progress lines in a log, no redraws
+    assert re.search(r"^demo: \d+ images in \d", run.stderr, re.MULTILINE)
     assert run.stdout.strip() == f"wrote {Path('demo') / 'report.md'}"
     report = (tmp_path / "demo" / "report.md").read_text()
     assert str(tmp_path) not in report and str(SAMPLE.parents[1]) not in report  # relative paths only
@@ -199,13 +200,14 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
     for defined in ("**GP R@1**", "**GP AUC**", "**TILDE d'**", "**TILDE correct matches**", "Read this first"):
         assert report.index(defined) < table, defined
     images = [re.search(r"\]\(([^()]+)\)$", line)[1] for line in report.splitlines() if line.startswith("![")]
-    assert len(images) == 4 + 1 + len(DEMO_REPRESENTATIONS) and all((tmp_path / "demo" / name).exists() for name in images)
+    assert len(images) == 4 + 1 + len(DEMO_REPRESENTATIONS)
+    assert all((tmp_path / "demo" / name).exists() for name in images)
     for name in images:  # legible at a Markdown viewer's width: no strip wider than 1000 px
         height, width = cv2.imread(str(tmp_path / "demo" / name)).shape[:2]
         assert 600 <= width <= 1000 and height >= 300, (name, width, height)
     metrics = json.loads((tmp_path / "demo" / "metrics.json").read_text())
     rows = {r["representation"]: r for r in metrics["results"]}
-    assert list(rows)[0] == "raw"
+    assert next(iter(rows)) == "raw"
     r1 = {name: rows[name]["GP R@1"] for name in ("raw", "nu", "nu:lam=0.002")}
     assert r1["nu:lam=0.002"] > 2 * r1["raw"] and r1["nu"] < r1["raw"], r1
     assert rows["nu"]["TILDE d'"] > 2 * rows["raw"]["TILDE d'"]  # docs/results.md: 4.63 vs 2.09
@@ -241,8 +243,9 @@ def test_transform_rejects_a_bad_config(tmp_path: Path, capsys: pytest.CaptureFi
 def _illuminv(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(SAMPLE.parents[1]), "OMP_NUM_THREADS": "1"}
     return subprocess.run(
-        [sys.executable, "-m", "illuminv_torch", *args], capture_output=True, text=True, env=env, cwd=cwd, timeout=300
-    )
+        [sys.executable, "-m", "illuminv_torch", *args],
+        capture_output=True, text=True, env=env, cwd=cwd, timeout=300, check=False,
+    )  # fmt: skip
 
 
 def test_presets_by_name_and_helpful_errors_from_another_folder(tmp_path: Path) -> None:

@@ -27,8 +27,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from illuminv_torch import cli
-from illuminv_torch.evaluation import demo
 from illuminv_torch.data import DatasetError, read_image
+from illuminv_torch.evaluation import demo
 
 CASES = CaseCounter("test_fuzz")
 

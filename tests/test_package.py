@@ -27,8 +27,8 @@ def test_every_public_name_resolves():
 
 
 def test_an_unknown_name_is_an_attribute_error():
-    with pytest.raises(AttributeError, match=r"^module 'illuminv_torch' has no attribute 'IlluminationInvarient'$"):
-        il.IlluminationInvarient  # noqa: B018 - the attribute access is the test
+    with pytest.raises(AttributeError, match=r"^module 'illuminv_torch' has no attribute 'IlluminationInvarien'$"):
+        il.IlluminationInvarien  # noqa: B018 - the attribute access is the test
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["transform", "--help"], ["eval-vpr", "--help"], ["demo", "--help"]])

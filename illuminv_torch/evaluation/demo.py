@@ -71,7 +71,9 @@ _NEEDS_COLOUR = ("shadow_free", "maddern")  # blank (constant) on achromatic inp
 
 
 def display_name(spec: str) -> str:
-    """A representation spec in words, for figure titles: ``"nu:lam=0.002"`` -> ``"Wiener reflectance ν, λ = 0.002"``.
+    """A representation spec in words, for figure titles.
+
+    ``"nu:lam=0.002"`` -> ``"Wiener reflectance ν, λ = 0.002"``.
 
     Unregistered names and unknown keys are shown as written.
     """
@@ -260,38 +262,49 @@ def _report(
         "",
         "## Headline table",
         "",
-        f"**Read this first.** The sample is small: {n} Gardens Point places, so one place is "
-        f"{1 / n:.3f} of R@1 and a difference of one or two places is noise; {frames} TILDE webcam frames. "
-        "For conclusions use the full data (docs/results.md in the repository, Gardens Point day_right -> "
-        "night_right, 100 held-out queries, thumbnail R@1: raw 0.05, CLAHE 0.06, ν with the paper's λ = 0.5 "
-        "0.01, ν with λ = 0.002 0.15, I″ 0.04). "
-        + (
-            "On this bundled sample the Gardens Point R@1 column agrees with those in direction: ν with "
-            "λ = 0.002 finds the most places, ν with the paper's λ = 0.5 fewer than raw (tests/test_cli.py "
-            "checks this on every run)."
-            if _shown(sample).endswith("(shipped with the package)")
-            else "Your own sample's numbers may point elsewhere: compare directions, not values."
+        (
+            f"**Read this first.** The sample is small: {n} Gardens Point places, so one place is "
+            f"{1 / n:.3f} of R@1 and a difference of one or two places is noise; {frames} TILDE webcam frames. "
+            "For conclusions use the full data (docs/results.md in the repository, Gardens Point day_right -> "
+            "night_right, 100 held-out queries, thumbnail R@1: raw 0.05, CLAHE 0.06, ν with the paper's "
+            "λ = 0.5 0.01, ν with λ = 0.002 0.15, I″ 0.04). "
+            + (
+                "On this bundled sample the Gardens Point R@1 column agrees with those in direction: ν with "
+                "λ = 0.002 finds the most places, ν with the paper's λ = 0.5 fewer than raw (the test suite "
+                "checks this)."
+                if _shown(sample).endswith("(shipped with the package)")
+                else "Your own sample's numbers may point elsewhere: compare directions, not values."
+            )
         ),
         "",
         "What the columns mean:",
         "",
-        "* **GP R@1**, **GP R@5** (Gardens Point Recall@1 / @5): the fraction of night_right query frames whose "
-        "most similar (top 5 most similar) day_right frame is the same place. Similarity: zero-mean normalised "
-        "cross-correlation (ZNCC) of 64 x 32 thumbnails of the representation at 320 px width; ground truth: the "
-        "same frame number. 1 is perfect; chance is about 1 / " + str(n) + ".",
-        "* **GP AUC**: the area under the precision-recall curve of the same night -> day matching (each query "
-        "accepts its best match when the similarity clears a threshold swept over all values; precision: "
-        "the fraction of accepted matches that are correct, recall: the fraction of queries correctly "
-        "matched). 1 is perfect.",
-        "* **TILDE d'**: how well the webcam images separate places: (mean within-camera ZNCC - mean "
-        "between-camera ZNCC) / the pooled standard deviation, over the frames of " + ", ".join(cams) + ". "
-        "Larger is better; 0 means no separation.",
-        "* **TILDE correct matches**: SIFT keypoints matched (Lowe ratio test 0.8) between the night and the "
-        "day frames of one fixed webcam whose positions agree within 3 px, summed over all night x day pairs; "
-        "**correct fraction**: those / all matches.",
+        (
+            "* **GP R@1**, **GP R@5** (Gardens Point Recall@1 / @5): the fraction of night_right query frames "
+            "whose most similar (top 5 most similar) day_right frame is the same place. Similarity: zero-mean "
+            "normalised cross-correlation (ZNCC) of 64 x 32 thumbnails of the representation at 320 px width; "
+            f"ground truth: the same frame number. 1 is perfect; chance is about 1 / {n}."
+        ),
+        (
+            "* **GP AUC**: the area under the precision-recall curve of the same night -> day matching (each "
+            "query accepts its best match when the similarity clears a threshold swept over all values; "
+            "precision: the fraction of accepted matches that are correct, recall: the fraction of queries "
+            "correctly matched). 1 is perfect."
+        ),
+        (
+            "* **TILDE d'**: how well the webcam images separate places: (mean within-camera ZNCC - mean "
+            f"between-camera ZNCC) / the pooled standard deviation, over the frames of {', '.join(cams)}. "
+            "Larger is better; 0 means no separation."
+        ),
+        (
+            "* **TILDE correct matches**: SIFT keypoints matched (Lowe ratio test 0.8) between the night and the "
+            "day frames of one fixed webcam whose positions agree within 3 px, summed over all night x day "
+            "pairs; **correct fraction**: those / all matches."
+        ),
         "",
         markdown_table(rows, list(rows[0])),
-        f"Each representation relative to `{base['representation']}` (its {display_name(str(base['representation']))}): "
+        f"Each representation relative to `{base['representation']}` "
+        f"({display_name(str(base['representation']))}): "
         + ", ".join(
             f"`{r['representation']}` R@1 x{_ratio(r['GP R@1'], base['GP R@1'])}, "
             f"correct matches x{_ratio(r['TILDE correct matches'], base['TILDE correct matches'])}"
@@ -301,9 +314,11 @@ def _report(
         "",
         "## Before / after",
         "",
-        "Each panel is one representation of the same input, converted to 8 bits for display (each panel's "
-        "0.5th..99.5th percentile stretched to black..white); its code name (for `-r` / `--representations`) "
-        "is in small print.",
+        (
+            "Each panel is one representation of the same input, converted to 8 bits for display (each "
+            "panel's 0.5th..99.5th percentile stretched to black..white); its code name (for `-r` / "
+            "`--representations`) is in small print."
+        ),
         "",
     ]
     for caption, name in grids:
@@ -311,10 +326,12 @@ def _report(
     lines += [
         "## Similarity matrices (night queries x day references)",
         "",
-        "Each row is one night query; its similarities to all day references are standardised (z-score) so "
-        "that one colour scale serves every panel. The true place of each query lies between the two red lines: "
-        "a bright diagonal there means the representation recognises places; R@1 counts the rows whose "
-        "brightest cell is the true one.",
+        (
+            "Each row is one night query; its similarities to all day references are standardised (z-score) "
+            "so that one colour scale serves every panel. The true place of each query lies between the two "
+            "red lines: a bright diagonal there means the representation recognises places; R@1 counts the "
+            "rows whose brightest cell is the true one."
+        ),
         "",
         "![similarity matrices](gp_similarity.png)",
         "",

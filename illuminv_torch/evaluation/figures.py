@@ -128,9 +128,8 @@ def draw_matches(
     ax.imshow(canvas, interpolation="nearest")
     ax.axis("off")
     n_good, n = int(score.good.sum()), len(score.matches)
-    fig.suptitle(
-        f"{title}\n{n_good} of {n} matches correct (green), {n - n_good} wrong (red)", fontsize=10, y=0.995, va="top"
-    )
+    counts = f"{n_good} of {n} matches correct (green), {n - n_good} wrong (red)"
+    fig.suptitle(f"{title}\n{counts}", fontsize=10, y=0.995, va="top")
     return write_figure(path, fig, dpi=_DPI, tight=False)
 
 

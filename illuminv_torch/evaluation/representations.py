@@ -51,10 +51,11 @@ __all__ = [
     "available_representations",
     "describe_representation",
     "get_representation",
+    "keys_text",
     "parse_representation",
     "register_representation",
-    "representation_keys",
     "represent",
+    "representation_keys",
 ]
 
 Representation = Callable[[torch.Tensor], torch.Tensor]
@@ -148,9 +149,7 @@ def parse_representation(spec: str) -> tuple[str, dict[str, float]]:
         if key not in keys:
             close = difflib.get_close_matches(key, list(keys), n=1)
             hint = f"did you mean {close[0]!r}? " if close else ""
-            raise ValueError(
-                f"representation {name!r} has no argument {key!r}; {hint}it takes {keys_text(name)}"
-            )
+            raise ValueError(f"representation {name!r} has no argument {key!r}; {hint}it takes {keys_text(name)}")
     return name, kwargs
 
 
