@@ -2,15 +2,31 @@
 
 Tests that need ``../shared/data`` skip cleanly on a user's machine, but fail (never skip) when the ``CI``
 environment variable is set, so a missing data folder can never turn a red CI run green.
+
+Nothing is written outside temporary folders: the caches that libraries keep under the home directory
+(onnxruntime's device id in ``$XDG_CACHE_HOME/Microsoft``, Matplotlib's font list) and Hypothesis' example
+database (``./.hypothesis``) go to one scratch folder per test process, removed at exit. The variables are set
+here, at import, before any of those libraries is imported; subprocesses inherit them.
 """
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
-import pytest
-import torch
+_SCRATCH = Path(tempfile.mkdtemp(prefix="illuminv-tests-"))
+atexit.register(shutil.rmtree, _SCRATCH, ignore_errors=True)
+os.environ["XDG_CACHE_HOME"] = str(_SCRATCH / "cache")
+os.environ["MPLCONFIGDIR"] = str(_SCRATCH / "matplotlib")
+
+import hypothesis.configuration  # noqa: E402 - after the environment above
+import pytest  # noqa: E402
+import torch  # noqa: E402
+
+hypothesis.configuration.set_hypothesis_home_dir(_SCRATCH / "hypothesis")
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 

@@ -64,3 +64,26 @@ def test_help_is_faster_than_importing_torch():
         helps.append(seconds(["-m", "illuminv_torch.cli", "--help"]))
         torches.append(seconds(["-c", "import torch"]))
     assert min(helps) < 0.6 * min(torches), (helps, torches)
+
+
+def test_the_lazy_table_matches_all():
+    from illuminv_torch import _EXPORTS
+
+    assert sorted(_EXPORTS) == il.__all__
+
+
+def test_the_test_run_keeps_library_caches_in_a_temporary_folder():
+    """conftest.py points the caches libraries keep under $HOME (onnxruntime's device id, Matplotlib's font list)
+    and Hypothesis' database away from the home directory and the checkout."""
+    import tempfile
+    from pathlib import Path
+
+    import hypothesis.configuration
+
+    tmp = Path(tempfile.gettempdir()).resolve()
+    hypothesis_home = hypothesis.configuration.storage_directory().home_directory
+    for path in (os.environ["XDG_CACHE_HOME"], os.environ["MPLCONFIGDIR"], hypothesis_home):
+        assert tmp in Path(path).resolve().parents, path
+    import matplotlib
+
+    assert Path(matplotlib.get_cachedir()).resolve() == Path(os.environ["MPLCONFIGDIR"]).resolve()

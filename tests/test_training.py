@@ -59,7 +59,7 @@ def test_multi_similarity_ignore_removes_negatives_and_grads_flow():
     emb = torch.nn.functional.normalize(torch.randn(4, 6, dtype=torch.float64), dim=1).requires_grad_()
     labels = torch.tensor([0, 0, 1, 1])
     ignore = torch.ones(4, 4, dtype=torch.bool)  # no usable negative anywhere
-    assert float(multi_similarity_loss(emb, labels, ignore)) == 0.0
+    assert float(multi_similarity_loss(emb, labels, ignore).detach()) == 0.0
     loss = multi_similarity_loss(emb, labels)
     loss.backward()
     assert loss > 0 and emb.grad.abs().sum() > 0
@@ -144,12 +144,12 @@ def test_short_training_lowers_the_loss_and_moves_the_layer():
     torch.manual_seed(0)
     frontend = Frontend("layer", {"learnable": True, "angle": 45.0})
     model = PlaceNet(frontend, "small_cnn", options["embedding_dim"], options["size"])
-    before = {n: float(frontend.layer.value(n).flatten()[0]) for n in ("lam", "gamma", "mask_sigma")}
+    before = {n: float(frontend.layer.value(n).detach().flatten()[0]) for n in ("lam", "gamma", "mask_sigma")}
     loss_before = _full_loss(model, train)
     losses = train_model(model, train, options, SINGLE, log=False)
     assert len(losses) == 40
     assert _full_loss(model, train) < 0.8 * loss_before
-    after = {n: float(frontend.layer.value(n).flatten()[0]) for n in ("lam", "gamma", "mask_sigma")}
+    after = {n: float(frontend.layer.value(n).detach().flatten()[0]) for n in ("lam", "gamma", "mask_sigma")}
     assert all(after[n] != before[n] for n in before)
 
 
