@@ -22,9 +22,9 @@ atexit.register(shutil.rmtree, _SCRATCH, ignore_errors=True)
 os.environ["XDG_CACHE_HOME"] = str(_SCRATCH / "cache")
 os.environ["MPLCONFIGDIR"] = str(_SCRATCH / "matplotlib")
 
-import hypothesis.configuration  # noqa: E402 - after the environment above
-import pytest  # noqa: E402
-import torch  # noqa: E402
+import hypothesis.configuration  # after the environment above: these libraries read it when imported
+import pytest
+import torch
 
 hypothesis.configuration.set_hypothesis_home_dir(_SCRATCH / "hypothesis")
 
