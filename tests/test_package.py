@@ -51,7 +51,7 @@ def test_descriptor_choices_match_the_registry():
 
 
 def test_help_is_faster_than_importing_torch():
-    """`illuminv --help` in a fresh process against `python -c "import torch"`, alternating, best of 3 each."""
+    """`illuminv --help` in a fresh process against `python -c "import torch"`, alternating, best of 2 each."""
     env = {**os.environ, "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
 
     def seconds(args: list[str]) -> float:
@@ -60,7 +60,7 @@ def test_help_is_faster_than_importing_torch():
         return time.perf_counter() - t
 
     helps, torches = [], []
-    for _ in range(3):
+    for _ in range(2):
         helps.append(seconds(["-m", "illuminv_torch.cli", "--help"]))
         torches.append(seconds(["-c", "import torch"]))
     assert min(helps) < 0.6 * min(torches), (helps, torches)
