@@ -206,7 +206,10 @@ class IlluminationInvariant(nn.Module):
 
     @classmethod
     def from_config(cls, source: Any) -> IlluminationInvariant:
-        """Build a layer from a YAML preset (a path, e.g. ``configs/paper.yaml``) or a mapping.
+        """Build a layer from a preset name (``"paper"``, ``"robot_tracking"``, ...), a YAML path or a mapping.
+
+        The presets ship inside the package (:func:`illuminv_torch.config.available_presets`), so a name works
+        from any folder.
 
         Unknown or out-of-range keys raise :class:`~illuminv_torch.config.ConfigError` naming the key; see
         :func:`illuminv_torch.config.layer_from_config`.
@@ -238,7 +241,7 @@ class IlluminationInvariant(nn.Module):
         return found.angle, found.entropy, found.achromatic
 
     def forward(self, image: torch.Tensor) -> torch.Tensor | InvariantResult:
-        check_image(image, "image", channels=(1, 3))
+        image = check_image(image, "image", channels=(1, 3))
         with checks_disabled():  # checked once above; the stages need not read the data again
             sizes = self._chunk_sizes(image)
             if len(sizes) == 1:
