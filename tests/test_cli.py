@@ -261,8 +261,12 @@ def test_presets_by_name_and_helpful_errors_from_another_folder(tmp_path: Path) 
     frames = [str(SAMPLE / "tilde" / "frankfurt" / f"{s}.jpg") for s in ("20131005_002412", "20131107_112408")]
     run = _illuminv(["transform", *frames, "-o", "out", "--config", "robot_tracking"], tmp_path)
     assert run.returncode == 0, run.stderr
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["20131005_002412.png", "20131107_112408.png"]
-    assert run.stdout.strip() == f"wrote 2 images to {Path('out')}"
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
+        "20131005_002412.png",
+        "20131107_112408.png",
+        "transform_report.json",
+    ]
+    assert run.stdout.startswith(f"wrote 2 images to {Path('out')} (0 already done, 0 failed, of 2 inputs)")
 
     run = _illuminv(["transform", frames[0], "-o", "out2", "--config", "paper.yaml"], tmp_path)
     assert run.returncode == 2 and not (tmp_path / "out2").exists()
