@@ -8,7 +8,9 @@ Recognition* (IROS 2016), stage by stage:
 * :mod:`illuminv_torch.chromaticity` — log-chromaticity and the shadow-free projection (eq. 11-13);
 * :mod:`illuminv_torch.angle` — the entropy-minimising angle search and its tracking (Section III-B);
 * :mod:`illuminv_torch.fusion` — the brightness mask and eq. 14;
-* :class:`IlluminationInvariant` — the whole layer.
+* :class:`IlluminationInvariant` — the whole layer;
+* :func:`to_uint8` — its 8-bit output for keypoint pipelines (:mod:`illuminv_torch.output`);
+* :mod:`illuminv_torch.baselines` — CLAHE, multi-scale retinex and CIConv's W, from their papers.
 """
 
 from ._checks import checks_disabled, checks_enabled, set_checks
@@ -26,6 +28,7 @@ from .config import ConfigError, layer_from_config, load_config
 from .fusion import brightness_mask, fuse
 from .layer import IlluminationInvariant, InvariantResult
 from .linalg import solve_tridiagonal
+from .output import to_uint8
 from .wiener import WienerReflectance, WienerResult, log_image, wiener_decompose, wiener_reflectance
 
 __version__ = "0.1.0"
@@ -57,6 +60,7 @@ __all__ = [
     "set_checks",
     "shadow_free",
     "solve_tridiagonal",
+    "to_uint8",
     "wiener_decompose",
     "wiener_reflectance",
 ]

@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ._checks import check_image, checks_disabled, compute_dtype
+from ._checks import check_image, checks_disabled, checks_enabled, compute_dtype
 from ._chunks import chunk_sizes
 from ._image_logs import image_logs
 from .angle.entropy import _achromatic
@@ -25,15 +25,29 @@ from .chromaticity.log_chromaticity import DEFAULT_EPS, log_chromaticity
 from .chromaticity.projection import _shadow_free_image, projection_weights
 from .fusion.fuse import _fuse, fuse
 from .fusion.mask import _brightness_mask
+from .fusion.trust import DEFAULT_SHADOW_FREE_WEIGHT, _trust_fuse
+from .wiener.cutoff import lambda_for_cutoff
 from .wiener.decompose import _log_image, decompose_log
 
-__all__ = ["LEARNABLE", "IlluminationInvariant", "InvariantResult"]
+__all__ = ["DEFAULT_CUTOFF", "LEARNABLE", "IlluminationInvariant", "InvariantResult"]
 
 Output = Literal["fused", "nu", "shadow_free", "all"]
 Tracking = Literal["off", "streams", "sequence"]
+Fusion = Literal["trust", "paper"]
 
 #: Names accepted by ``learnable=``, with the lower bound each learnable value is kept above.
-LEARNABLE: dict[str, float] = {"lam": 1e-4, "gamma": 0.1, "mask_sigma": 1e-3, "fusion_weights": 0.0}
+#: ``"cutoff"`` is learnable when the layer uses it (``lam=None``), ``"lam"`` when it is given in pixels.
+LEARNABLE: dict[str, float] = {
+    "lam": 1e-4,
+    "cutoff": 0.1,
+    "gamma": 0.1,
+    "mask_sigma": 1e-3,
+    "fusion_weights": 0.0,
+}
+
+#: Default Wiener cut-off in cycles per image width, chosen on the tuning splits (``docs/results.md``, Section 2):
+#: the :math:`\lambda = 0.002` tuned at 320 px, which the tuned optima at 160 and 640 px follow.
+DEFAULT_CUTOFF: float = 2.3
 
 
 class InvariantResult(NamedTuple):
@@ -77,31 +91,47 @@ def _inverse_softplus(y: float) -> float:
     return y + math.log(-math.expm1(-y)) if y < 20.0 else y
 
 
-def _learnable_names(learnable: bool | Iterable[str]) -> tuple[str, ...]:
-    """The learnable names in the fixed order of :data:`LEARNABLE`.
+def _learnable_names(learnable: bool | Iterable[str], scale_free: bool) -> tuple[str, ...]:
+    """The learnable names in the fixed order of :data:`LEARNABLE` (``True``: every one the layer uses, i.e.
+    ``cutoff`` when ``scale_free`` (``lam=None``), else ``lam``).
 
     The order matters: parameters are registered in it, and DistributedDataParallel matches gradients across
     processes by registration order (a ``set``'s order depends on each process's hash seed).
     """
+    unused = "lam" if scale_free else "cutoff"
     if isinstance(learnable, bool):
-        return tuple(LEARNABLE) if learnable else ()
+        return tuple(n for n in LEARNABLE if n != unused) if learnable else ()
     names = set(learnable)
     unknown = names - set(LEARNABLE)
     if unknown:
         raise ValueError(f"unknown learnable parameter(s) {sorted(unknown)}; choose from {sorted(LEARNABLE)}")
+    if unused in names:
+        raise ValueError(
+            "learnable 'lam' needs lam given in pixels (lam=...)"
+            if unused == "lam"
+            else "learnable 'cutoff' needs lam=None (lam in pixels overrides the cut-off)"
+        )
     return tuple(n for n in LEARNABLE if n in names)
 
 
 class IlluminationInvariant(nn.Module):
-    r"""Illumination-invariant representation :math:`I''` of RGB images (Shakeri & Zhang 2016, eq. 14).
+    r"""Illumination-invariant representation :math:`I''` of RGB images (after Shakeri & Zhang 2016).
 
     .. math::
-        I'' = \hat\nu\,(1 - M) + \hat I' M, \qquad \nu = (f - \mu_x) + (f - \mu_y), \qquad
-        I' = \chi' \cdot (\cos\theta, \sin\theta),
+        \nu = (f - \mu_x) + (f - \mu_y), \qquad I' = \chi' \cdot (\cos\theta, \sin\theta),
 
-    with :math:`\hat{\cdot}` a per-image standardisation (the paper is silent on the scales; see
-    :func:`~illuminv_torch.fusion.fuse`), :math:`M` a Gaussian-blurred brightness (:math:`\sigma` a fraction of
-    the shorter side) and :math:`\theta` the angle that minimises the entropy of :math:`I'`.
+    with :math:`\mu` the Wiener illuminance of eq. 7, :math:`\theta` the angle that minimises the entropy of
+    :math:`I'` and :math:`M` a Gaussian-blurred brightness (:math:`\sigma` a fraction of the shorter side).
+
+    Defaults (chosen on tuning splits, reported on held-out ones, ``docs/results.md``): scale-free and
+    trust-weighted. :math:`\lambda` follows from a cut-off of ``cutoff`` cycles per image width
+    (:func:`~illuminv_torch.wiener.cutoff.lambda_for_cutoff`), so one default serves every resolution; the
+    fusion is :func:`~illuminv_torch.fusion.trust_fuse`,
+    :math:`I'' = \mathrm{std}(w_\nu \nu + w_{I'} t M (I' - \overline{I'}))` with :math:`t` the per-image
+    trust in :math:`I'`; each output image has zero mean and unit variance (for networks; keypoint pipelines
+    use :func:`illuminv_torch.to_uint8`). The paper's literal layer is ``lam=0.5, fusion="paper"``
+    (``configs/paper.yaml``): :math:`I'' = \hat\nu (1 - M) + \hat I' M` (eq. 14) with :math:`\hat\cdot` a
+    per-image standardisation (:func:`~illuminv_torch.fusion.fuse`).
 
     Angle: ``angle=<degrees>`` fixes it (a calibrated camera; see also
     :func:`~illuminv_torch.angle.tracking.estimate_camera_angle`); otherwise it is searched per image
@@ -111,14 +141,17 @@ class IlluminationInvariant(nn.Module):
     ``soft_angle=True`` makes the angle a differentiable soft argmin of the entropy curve.
 
     Achromatic images (grey input, or RGB with R = G = B such as Gardens Point's night frames) carry no
-    chromaticity; for them :math:`I''` is the standardised :math:`\nu` alone (never a mix with a zero
+    chromaticity; for them :math:`I''` is the standardised :math:`\nu` alone (trust 0) (never a mix with a zero
     :math:`I'`), and the angle is the search's documented fallback. The test is
     :func:`~illuminv_torch.chromaticity.is_achromatic` on the pixels the angle search uses (a regular grid of
     at most 16384 per image, also with a fixed angle), so the layer never mixes in an :math:`I'` whose angle
     the search could not find.
 
     Args:
-        lam: :math:`\lambda` of eq. 7 (paper: 0.5).
+        lam: :math:`\lambda` of eq. 7 in pixels (paper: 0.5); ``None`` (default) derives it from ``cutoff``
+            and the image width.
+        cutoff: Wiener cut-off in cycles per image width (default :data:`DEFAULT_CUTOFF`); used when
+            ``lam`` is ``None``.
         gamma: :math:`\gamma` of eq. 4 (paper: 2).
         eps: offset inside the log of the Wiener stage (default 1/255).
         linearize: undo the sRGB curve before the Wiener stage.
@@ -130,13 +163,22 @@ class IlluminationInvariant(nn.Module):
         soft_angle: use the differentiable soft-argmin angle.
         estimator: entropy estimator, ``"fixed"`` (default) or ``"finlayson"``.
         mask_sigma: :math:`\sigma` of :math:`M` as a fraction of the shorter side (default 0.1).
-        fusion_weights: :math:`(w_\nu, w_{I'})` (default ``(1, 1)``).
-        normalize: standardise :math:`\nu` and :math:`I'` before eq. 14 (default ``True``).
+        fusion: ``"trust"`` (default, :func:`~illuminv_torch.fusion.trust_fuse`) or ``"paper"`` (eq. 14,
+            :func:`~illuminv_torch.fusion.fuse`).
+        fusion_weights: :math:`(w_\nu, w_{I'})`; ``None`` (default): ``(1, 0.5)`` for ``"trust"``
+            (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`), ``(1, 1)`` for ``"paper"``.
+        normalize: with ``fusion="paper"``, standardise :math:`\nu` and :math:`I'` before eq. 14 (default
+            ``True``); ignored by ``"trust"``, which mixes them in log units and standardises the output.
         output: ``"fused"`` (:math:`I''`, default), ``"nu"``, ``"shadow_free"`` or ``"all"``
             (an :class:`InvariantResult`).
-        learnable: ``True`` or a subset of ``{"lam", "gamma", "mask_sigma", "fusion_weights"}`` to make
-            ``nn.Parameter``; each is kept in its valid range by a softplus above the bound in
-            :data:`LEARNABLE`. A learnable :math:`\gamma` uses the spectral Wiener path.
+        learnable: ``True`` or a subset of :data:`LEARNABLE` to make ``nn.Parameter`` (``"cutoff"`` with
+            ``lam=None``, ``"lam"`` with a ``lam`` in pixels); each is kept in its valid range by a softplus
+            above the bound in :data:`LEARNABLE`. A learnable :math:`\gamma` or cut-off uses the spectral or
+            per-image-:math:`\lambda` Wiener path.
+
+    The forward pass also takes an optional per-image ``trust`` :math:`(B,)` in :math:`[0, 1]`, the weight of
+    :math:`I'` in the ``"trust"`` fusion (for example an angle estimate's confidence); the layer multiplies it
+    by its own (0 for achromatic images).
 
     Shape:
         - Input: :math:`(B, 3, H, W)` RGB (or :math:`(B, 1, H, W)` grey, treated as achromatic) in
@@ -151,7 +193,7 @@ class IlluminationInvariant(nn.Module):
 
     def __init__(
         self,
-        lam: float = 0.5,
+        lam: float | None = None,
         gamma: float = 2.0,
         eps: float = 1.0 / 255.0,
         linearize: bool = False,
@@ -163,10 +205,12 @@ class IlluminationInvariant(nn.Module):
         soft_angle: bool = False,
         estimator: Literal["fixed", "finlayson"] = "fixed",
         mask_sigma: float = 0.1,
-        fusion_weights: tuple[float, float] = (1.0, 1.0),
+        fusion_weights: tuple[float, float] | None = None,
         normalize: bool = True,
         output: Output = "fused",
         learnable: bool | Iterable[str] = False,
+        cutoff: float = DEFAULT_CUTOFF,
+        fusion: Fusion = "trust",
     ) -> None:
         super().__init__()
         if output not in ("fused", "nu", "shadow_free", "all"):
@@ -177,13 +221,19 @@ class IlluminationInvariant(nn.Module):
             raise ValueError(f"chromaticity must be 'band_ratio' or 'geometric_mean', got {chromaticity!r}")
         if angle is not None and not (isinstance(angle, (int, float)) and math.isfinite(angle)):
             raise ValueError(f"angle must be a finite number of degrees or None, got {angle!r}")
-        for name, value in (("lam", lam), ("gamma", gamma), ("mask_sigma", mask_sigma), ("eps", eps)):
+        if fusion not in ("trust", "paper"):
+            raise ValueError(f"fusion must be 'trust' or 'paper', got {fusion!r}")
+        scale = (("lam", lam),) if lam is not None else (("cutoff", cutoff),)
+        for name, value in (*scale, ("gamma", gamma), ("mask_sigma", mask_sigma), ("eps", eps)):
             if not (isinstance(value, (int, float)) and 0 < value < float("inf")):
                 raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+        if fusion_weights is None:
+            fusion_weights = (1.0, DEFAULT_SHADOW_FREE_WEIGHT) if fusion == "trust" else (1.0, 1.0)
         weights = tuple(float(w) for w in fusion_weights)
         if len(weights) != 2 or min(weights) < 0:
             raise ValueError(f"fusion_weights must be two numbers >= 0, got {fusion_weights!r}")
-        self.learnable = _learnable_names(learnable)
+        self.learnable = _learnable_names(learnable, scale_free=lam is None)
+        self.fusion = fusion
         self.eps, self.linearize, self.method = float(eps), bool(linearize), method
         self.chromaticity, self.soft_angle, self.estimator = chromaticity, bool(soft_angle), estimator
         self.normalize, self.output = bool(normalize), output
@@ -196,7 +246,12 @@ class IlluminationInvariant(nn.Module):
             if tracking != "off" and angle is None
             else None
         )
-        self._values: dict[str, Any] = {"lam": float(lam), "gamma": float(gamma), "mask_sigma": float(mask_sigma)}
+        self._values: dict[str, Any] = {
+            "lam": None if lam is None else float(lam),
+            "cutoff": float(cutoff),
+            "gamma": float(gamma),
+            "mask_sigma": float(mask_sigma),
+        }
         self._values["fusion_weights"] = weights
         for name in self.learnable:
             bound = LEARNABLE[name]
@@ -216,7 +271,8 @@ class IlluminationInvariant(nn.Module):
         return layer_from_config(source)
 
     def value(self, name: str) -> float | tuple[float, float] | torch.Tensor:
-        """The current value of ``lam``, ``gamma``, ``mask_sigma`` or ``fusion_weights`` (a tensor if learnable)."""
+        """The current value of ``lam`` (``None`` when set by ``cutoff``), ``cutoff``, ``gamma``, ``mask_sigma`` or
+        ``fusion_weights`` (a tensor if learnable)."""
         if name in self.learnable:
             return LEARNABLE[name] + F.softplus(getattr(self, f"raw_{name}"))
         return self._values[name]
@@ -237,12 +293,21 @@ class IlluminationInvariant(nn.Module):
             found = invariant_angle(image, soft=self.soft_angle, estimator=self.estimator, kind=self.chromaticity)
         return found.angle, found.entropy, found.achromatic
 
-    def forward(self, image: torch.Tensor) -> torch.Tensor | InvariantResult:
+    def forward(self, image: torch.Tensor, trust: torch.Tensor | None = None) -> torch.Tensor | InvariantResult:
+        """:math:`I''` (or the ``output`` chosen) of ``image``; ``trust``: optional :math:`(B,)` weight in
+        :math:`[0, 1]` of :math:`I'` in the ``"trust"`` fusion (see the class docstring)."""
         check_image(image, "image", channels=(1, 3))
+        if trust is not None:
+            if not isinstance(trust, torch.Tensor) or trust.shape != (image.shape[0],):
+                raise ValueError(f"trust must be a ({image.shape[0]},) tensor, got {getattr(trust, 'shape', trust)!r}")
+            if self.fusion != "trust":
+                raise ValueError("trust is used by fusion='trust' only")
+            if checks_enabled() and not bool(((trust >= 0) & (trust <= 1)).all()):
+                raise ValueError("trust must lie in [0, 1]")
         with checks_disabled():  # checked once above; the stages need not read the data again
             sizes = self._chunk_sizes(image)
             if len(sizes) == 1:
-                return self._forward(image)
+                return self._forward(image, trust=trust)
             # The angle search works on a subsample (<= 16384 pixels per image): it runs once on the whole batch
             # (one set of per-call costs, and the tracker sees the batch as it would unchunked); only the
             # full-resolution work is chunked.
@@ -257,7 +322,10 @@ class IlluminationInvariant(nn.Module):
             parts, start = [], 0
             for part, n in zip(image.split(sizes), sizes):
                 sliced = None if found is None else tuple(t[start : start + n] for t in found)
-                parts.append(self._forward(part, sliced, None if out is None else out[start : start + n]))
+                part_trust = None if trust is None else trust[start : start + n]
+                parts.append(
+                    self._forward(part, sliced, None if out is None else out[start : start + n], part_trust)
+                )
                 start += n
             return out if out is not None else _concat(parts)
 
@@ -277,17 +345,24 @@ class IlluminationInvariant(nn.Module):
         image: torch.Tensor,
         found: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
         out: torch.Tensor | None = None,
+        trust: torch.Tensor | None = None,
     ) -> torch.Tensor | InvariantResult:
         """The layer on one chunk; ``found`` = ``(angle, entropy, achromatic)`` when searched for the batch;
-        ``out``: where :math:`I''` goes (``output="fused"`` without a graph, in the compute dtype)."""
+        ``out``: where :math:`I''` goes (``output="fused"`` without a graph, in the compute dtype);
+        ``trust``: the caller's per-image trust in :math:`I'`."""
         dtype = compute_dtype(image.dtype)
         x = image.to(dtype)
+        b, _, h, w = x.shape
         lam, gamma = self.value("lam"), self.value("gamma")
-        if isinstance(lam, torch.Tensor):
-            lam = lam.to(dtype).reshape(())
         if isinstance(gamma, torch.Tensor):
             gamma = gamma.to(dtype).reshape(())
-        b, _, h, w = x.shape
+        if lam is None:  # scale-free: lambda from the cut-off in cycles per image width
+            cutoff = self.value("cutoff")
+            if isinstance(cutoff, torch.Tensor):
+                cutoff = cutoff.to(dtype).reshape(())
+            lam = lambda_for_cutoff(cutoff, w, gamma)
+        if isinstance(lam, torch.Tensor):
+            lam = lam.to(dtype).reshape(())
         if self.output == "nu" or x.shape[1] == 1 or self.linearize:
             f = _log_image(x, self.eps, self.linearize)
             mu_x, mu_y, nu = decompose_log(f, lam, gamma, self.method, nu_only=self.output != "all")
@@ -312,12 +387,21 @@ class IlluminationInvariant(nn.Module):
         if self.output == "shadow_free":
             return sf.to(image.dtype)
         weights = self.value("fusion_weights")
-        if self.output == "fused":
+        if self.fusion == "trust":
+            keep = (~achromatic).to(dtype)
+            t = keep if trust is None else keep * trust.to(dtype)
+            if self.output == "fused":
+                mask = _brightness_mask(mask_input, self._mask_sigma(), keep=~achromatic)
+                return _trust_fuse(nu, sf, mask, t, weights, out=out).to(image.dtype)
+            mask = _brightness_mask(mask_input, self._mask_sigma())
+            fused = _trust_fuse(nu, sf, mask, t, weights)
+        elif self.output == "fused":
             # achromatic images: M = 0 (nu alone), folded into the small mask instead of a full-size pass
             mask = _brightness_mask(mask_input, self._mask_sigma(), keep=~achromatic)
             return _fuse(nu, sf, mask, weights, self.normalize, out=out).to(image.dtype)
-        mask = _brightness_mask(mask_input, self._mask_sigma())
-        fused = fuse(nu, sf, mask, weights=weights, normalize=self.normalize, achromatic=achromatic)
+        else:
+            mask = _brightness_mask(mask_input, self._mask_sigma())
+            fused = fuse(nu, sf, mask, weights=weights, normalize=self.normalize, achromatic=achromatic)
         chroma = x.new_zeros(b, 2, h, w) if x.shape[1] == 1 else log_chromaticity(x, kind=self.chromaticity)
         fields = (f, mu_x, mu_y, nu, chroma, sf, mask, fused, angle, entropy)
         return InvariantResult(*(t.to(image.dtype) for t in fields), achromatic)
@@ -329,7 +413,9 @@ class IlluminationInvariant(nn.Module):
     def extra_repr(self) -> str:
         angle = f"angle={self.fixed_angle}" if self.fixed_angle is not None else f"tracking={self.tracking!r}"
         learn = f", learnable={sorted(self.learnable)}" if self.learnable else ""
+        lam = self._values["lam"]
+        scale = f"cutoff={self._values['cutoff']}" if lam is None else f"lam={lam}"
         return (
-            f"lam={self._values['lam']}, gamma={self._values['gamma']}, {angle}, "
+            f"{scale}, fusion={self.fusion!r}, gamma={self._values['gamma']}, {angle}, "
             f"mask_sigma={self._values['mask_sigma']}, output={self.output!r}{learn}"
         )

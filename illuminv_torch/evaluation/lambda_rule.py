@@ -14,29 +14,16 @@ width* therefore needs :math:`\omega_c \to \omega_c / s`, i.e. (small-angle form
 :math:`\omega \ll 2`)
 
 .. math:: \lambda(w) = \lambda_\mathrm{ref} \, (w_\mathrm{ref} / w)^{\gamma}.
+
+The layer itself takes this scale-free form directly: ``IlluminationInvariant(cutoff=...)`` in cycles per image
+width (:func:`illuminv_torch.wiener.cutoff.lambda_for_cutoff`, the exact inverse of :func:`wiener_cutoff`).
 """
 
 from __future__ import annotations
 
-import math
+from ..wiener.cutoff import wiener_cutoff
 
 __all__ = ["resolution_aware_lambda", "wiener_cutoff"]
-
-
-def wiener_cutoff(lam: float, gamma: float = 2.0) -> float:
-    """Half-gain frequency of the Wiener low-pass in cycles per pixel (0.5 when it lies beyond Nyquist).
-
-    Args:
-        lam: :math:`\\lambda > 0`.
-        gamma: :math:`\\gamma > 0`.
-
-    Returns:
-        :math:`\\kappa_c` in cycles per pixel.
-    """
-    if lam <= 0 or gamma <= 0:
-        raise ValueError(f"lam and gamma must be positive, got {lam}, {gamma}")
-    half = lam ** (1.0 / gamma) / 2.0
-    return 0.5 if half >= 1.0 else math.asin(half) / math.pi
 
 
 def resolution_aware_lambda(

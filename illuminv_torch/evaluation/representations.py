@@ -8,20 +8,31 @@ Registered names (``available_representations()``):
 
 * ``raw`` — luma :math:`0.299R + 0.587G + 0.114B` (ITU-R BT.601).
 * ``stretch`` — ``raw`` with a per-image percentile contrast stretch (1st -> 0, 99th -> 1, clamped).
-* ``clahe`` — OpenCV CLAHE (clip limit 2, 8 x 8 tiles) on the 8-bit ``raw`` image.
+* ``clahe`` — OpenCV CLAHE (clip limit 2, 8 x 8 tiles) on the 8-bit ``raw`` image
+  (:func:`~illuminv_torch.baselines.clahe_opencv`).
+* ``clahe_kornia`` — kornia's differentiable CLAHE, same settings (:func:`~illuminv_torch.baselines.clahe_kornia`).
+* ``msr`` — multi-scale retinex, Jobson et al. 1997 (:func:`~illuminv_torch.baselines.multiscale_retinex`).
+* ``ciconv_w`` — CIConv's W invariant, Lengyel et al. 2021, at its initial scale :math:`\sigma = 1` px
+  (keyword ``scale``, log2 of :math:`\sigma`; :func:`~illuminv_torch.baselines.ciconv_w`).
 * ``log`` — :math:`\log(\mathrm{raw} + 1/255)`.
 * ``maddern`` — Maddern et al. 2014: :math:`0.5 + \log G - \alpha \log B - (1 - \alpha) \log R` with
   :math:`1/\lambda_G = \alpha/\lambda_B + (1 - \alpha)/\lambda_R`; for typical colour-sensor peaks
   470 / 540 / 640 nm this gives :math:`\alpha = 0.512` (Maddern's Bumblebee2 value is 0.48).
   Degenerate (constant) on grey input such as Gardens Point's night frames.
-* ``nu`` — the Wiener log reflectance :math:`\nu = \nu_x + \nu_y` (paper Sec. III-A); keyword ``lam``
-  (default 0.5, the paper's) and ``gamma`` (2).
+* ``nu`` — the layer's Wiener log reflectance :math:`\nu = \nu_x + \nu_y` (paper Sec. III-A) with the
+  layer's defaults (the scale-free cut-off); keywords are the layer's (``lam`` in pixels, e.g. ``nu:lam=0.5``
+  for the paper's, ``cutoff``, ``gamma``, ``eps``).
 * ``nu_clahe`` — ``nu`` converted to 8 bits (:func:`~illuminv_torch.evaluation.to_uint8`) then CLAHE;
   keywords ``lam`` (default 0.05, tuned for night-vs-day SIFT matching, see ``docs/results.md``), ``clip`` (3).
   Not part of the paper: an evaluation finding.
 * ``mu`` — the Wiener illumination estimate :math:`(\mu_x + \mu_y) / 2` (the paper describes keypoints on it).
 * ``shadow_free`` — :math:`I'`, the entropy-minimising shadow-free invariant (paper eq. 13).
-* ``fused`` — :math:`I''`, the paper's final representation (eq. 14); keyword ``lam``.
+* ``fused`` — :math:`I''` of the default layer ``IlluminationInvariant()`` (scale-free, trust fusion);
+  keywords are the layer's.
+* ``fused_u8`` — ``illuminv_torch.to_uint8(IlluminationInvariant()(x)) / 255``, the default 8-bit output for
+  keypoints (keyword ``clip``; the others are the layer's).
+* ``paper`` — the paper's literal layer, ``configs/paper.yaml`` (:math:`\lambda = 0.5` px, eq. 14 with
+  standardised terms); keywords are the layer's.
 
 A name may carry keyword arguments, parsed by
 :func:`parse_representation`: ``"nu:lam=4"`` or ``"fused:lam=2,gamma=2"``.
@@ -39,7 +50,9 @@ import torch
 from .._checks import checks_disabled
 from .._color import to_grey
 from ..chromaticity.projection import maddern_alpha, maddern_invariant
+from ..baselines import ciconv_w, clahe_kornia, clahe_opencv, multiscale_retinex
 from ..layer import IlluminationInvariant
+from ..output.uint8 import to_uint8 as to_uint8_batch
 from ..wiener.decompose import log_image, wiener_decompose
 from .uint8 import to_uint8
 
@@ -158,11 +171,22 @@ def _stretch(batch: torch.Tensor, low: float = 1.0, high: float = 99.0) -> torch
 
 @register_representation("clahe", "OpenCV CLAHE on 8-bit luma (clip 2, 8x8 tiles)")
 def _clahe(batch: torch.Tensor, clip: float = 2.0, tiles: float = 8) -> torch.Tensor:
-    grey = _luma(batch)
-    clahe = cv2.createCLAHE(clipLimit=clip, tileGridSize=(int(tiles), int(tiles)))
-    codes = (grey.detach().cpu().clamp(0, 1) * 255.0 + 0.5).to(torch.uint8).numpy()
-    out = np.stack([clahe.apply(c[0])[None] for c in codes]).astype(np.float32) / 255.0
-    return torch.from_numpy(out).to(grey.device)
+    return clahe_opencv(_check(batch), clip, int(tiles))
+
+
+@register_representation("clahe_kornia", "kornia's differentiable CLAHE on luma (clip 2, 8x8 tiles)")
+def _clahe_kornia(batch: torch.Tensor, clip: float = 2.0, tiles: float = 8) -> torch.Tensor:
+    return clahe_kornia(_check(batch), clip, int(tiles))
+
+
+@register_representation("msr", "multi-scale retinex, Jobson et al. 1997 (sigma 15, 80, 250 px)")
+def _msr(batch: torch.Tensor) -> torch.Tensor:
+    return multiscale_retinex(_check(batch))
+
+
+@register_representation("ciconv_w", "CIConv W invariant, Lengyel et al. 2021 (scale = log2 sigma, default 0)")
+def _ciconv_w(batch: torch.Tensor, scale: float = 0.0) -> torch.Tensor:
+    return ciconv_w(_as_rgb(batch), scale)
 
 
 @register_representation("log", "log(luma + 1/255)")
@@ -179,9 +203,9 @@ def _wiener(batch: torch.Tensor, lam: float, gamma: float, eps: float):
     return wiener_decompose(_as_rgb(batch), lam=lam, gamma=gamma, eps=eps)
 
 
-@register_representation("nu", "Wiener log reflectance nu = nu_x + nu_y (lam, gamma, eps)")
-def _nu(batch: torch.Tensor, lam: float = 0.5, gamma: float = 2.0, eps: float = 1.0 / 255.0) -> torch.Tensor:
-    return _wiener(batch, lam, gamma, eps).nu
+@register_representation("nu", "the layer's Wiener log reflectance nu (its defaults; lam, cutoff, gamma, eps)")
+def _nu(batch: torch.Tensor, **kwargs: float) -> torch.Tensor:
+    return _layer(batch, "nu", **kwargs)
 
 
 @register_representation("mu", "Wiener illumination estimate (mu_x + mu_y) / 2 (lam, gamma, eps)")
@@ -201,6 +225,8 @@ def _nu_clahe(
 
 
 def _layer(batch: torch.Tensor, output: str, **kwargs: float) -> torch.Tensor:
+    if "fusion_weight" in kwargs:  # one number on the command line: w_I' of the fusion, w_nu = 1
+        kwargs["fusion_weights"] = (1.0, kwargs.pop("fusion_weight"))
     return IlluminationInvariant(output=output, **kwargs)(_as_rgb(batch))
 
 
@@ -209,9 +235,21 @@ def _shadow_free(batch: torch.Tensor, **kwargs: float) -> torch.Tensor:
     return _layer(batch, "shadow_free", **kwargs)
 
 
-@register_representation("fused", "I'', the paper's fusion of nu and I' (eq. 14) (lam)")
+@register_representation("fused", "I'' of the default layer (scale-free cut-off, trust fusion); the layer's keywords")
 def _fused(batch: torch.Tensor, **kwargs: float) -> torch.Tensor:
     return _layer(batch, "fused", **kwargs)
+
+
+@register_representation("fused_u8", "illuminv_torch.to_uint8 of the default I'' (clip; the layer's keywords)")
+def _fused_u8(batch: torch.Tensor, clip: float | None = None, **kwargs: float) -> torch.Tensor:
+    fused = _layer(batch, "fused", **kwargs)
+    codes = to_uint8_batch(fused) if clip is None else to_uint8_batch(fused, clip=clip)
+    return codes.float() / 255.0
+
+
+@register_representation("paper", "the paper's literal layer (configs/paper.yaml: lam = 0.5 px, eq. 14)")
+def _paper(batch: torch.Tensor, **kwargs: float) -> torch.Tensor:
+    return _layer(batch, "fused", **{"lam": 0.5, "fusion": "paper", **kwargs})
 
 
 def represent(spec: str, images: torch.Tensor, batch_size: int = 32) -> torch.Tensor:

@@ -1,0 +1,95 @@
+r"""CIConv's W colour invariant (Lengyel, Garg, Milford & van Gemert, ICCV 2021), a learnable-scale first layer.
+
+RGB goes to the Gaussian colour model (Geusebroek et al. 2001), with the matrix of the CIConv code:
+
+.. math::
+    \begin{pmatrix} E \\ E_\lambda \\ E_{\lambda\lambda} \end{pmatrix} =
+    \begin{pmatrix} 0.06 & 0.63 & 0.27 \\ 0.30 & 0.04 & -0.35 \\ 0.34 & -0.60 & 0.17 \end{pmatrix}
+    \begin{pmatrix} R \\ G \\ B \end{pmatrix}.
+
+Gaussian derivative filters at scale :math:`\sigma = 2^{s}` px (:math:`s` the learnable log-scale, clamped to
+:math:`[-2.5, 2.5]` as in the paper; kernel radius :math:`\lceil 3\sigma + 0.5 \rceil`) give the spatial
+derivatives, and the W invariant is the squared gradient magnitude of the intensity-normalised channels
+
+.. math:: W = \sum_{c \in \{E, E_\lambda, E_{\lambda\lambda}\}} \frac{c_x^2 + c_y^2}{(E + \epsilon)^2},
+
+invariant to the illumination's intensity (and, for :math:`E_\lambda, E_{\lambda\lambda}`, to shading). The
+CIConv layer outputs :math:`\mathrm{InstanceNorm}(\log(W + \epsilon))`, :math:`\epsilon = 10^{-5}`.
+Borders are reflected.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .._checks import check_image
+
+__all__ = ["CIConvW", "ciconv_w"]
+
+_GCM = ((0.06, 0.63, 0.27), (0.30, 0.04, -0.35), (0.34, -0.60, 0.17))
+_EPS = 1e-5
+_SCALE_RANGE = 2.5
+
+
+def _derivative_kernels(sigma: torch.Tensor, radius: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """1-D Gaussian ``g`` (sum 1) and its derivative ``dg`` at ``sigma`` on ``[-radius, radius]``."""
+    x = torch.arange(-radius, radius + 1, dtype=sigma.dtype, device=sigma.device)
+    g = torch.exp(-0.5 * (x / sigma) ** 2)
+    g = g / g.sum()
+    return g, -x / sigma**2 * g
+
+
+def ciconv_w(image: torch.Tensor, scale: float | torch.Tensor = 0.0) -> torch.Tensor:
+    r"""The CIConv W invariant, log and instance-normalised (Lengyel et al. 2021).
+
+    Args:
+        image: RGB :math:`(B, 3, H, W)` in :math:`[0, 1]` (grey input is repeated to three channels).
+        scale: log2 of the Gaussian :math:`\sigma` in pixels (a float or a 0-d tensor that may require grad),
+            clamped to :math:`[-2.5, 2.5]`.
+
+    Returns:
+        :math:`\mathrm{InstanceNorm}(\log(W + \epsilon))`, shape :math:`(B, 1, H, W)`.
+
+    Example:
+        >>> ciconv_w(torch.rand(2, 3, 16, 16)).shape
+        torch.Size([2, 1, 16, 16])
+    """
+    check_image(image, "image", channels=(1, 3))
+    x = image.expand(-1, 3, -1, -1) if image.shape[1] == 1 else image
+    gcm = torch.tensor(_GCM, dtype=x.dtype, device=x.device)
+    channels = torch.einsum("oc,bchw->bohw", gcm, x)
+    s = torch.as_tensor(scale, dtype=x.dtype, device=x.device).clamp(-_SCALE_RANGE, _SCALE_RANGE)
+    sigma = 2.0**s
+    radius = math.ceil(3.0 * float(sigma.detach()) + 0.5)
+    g, dg = _derivative_kernels(sigma, radius)
+    pad = F.pad(channels, (radius, radius, radius, radius), mode="reflect")
+    flat = pad.reshape(-1, 1, *pad.shape[-2:])
+    smooth_y = F.conv2d(flat, g.view(1, 1, -1, 1))
+    dx = F.conv2d(smooth_y, dg.view(1, 1, 1, -1))
+    smooth_x = F.conv2d(flat, g.view(1, 1, 1, -1))
+    dy = F.conv2d(smooth_x, dg.view(1, 1, -1, 1))
+    smooth = F.conv2d(smooth_y, g.view(1, 1, 1, -1))
+    b, _, h, w = x.shape
+    dx, dy, smooth = (t.reshape(b, 3, h, w) for t in (dx, dy, smooth))
+    e = smooth[:, :1]
+    w_inv = ((dx.square() + dy.square()).sum(dim=1, keepdim=True)) / (e + _EPS).square()
+    return F.instance_norm(torch.log(w_inv + _EPS))
+
+
+class CIConvW(nn.Module):
+    """:func:`ciconv_w` with the learnable log-scale of the CIConv layer (``nn.Parameter``, initial ``scale``).
+
+    Args:
+        scale: initial log2 :math:`\\sigma` in pixels (CIConv's default 0, i.e. :math:`\\sigma = 1` px).
+    """
+
+    def __init__(self, scale: float = 0.0) -> None:
+        super().__init__()
+        self.scale = nn.Parameter(torch.tensor(float(scale)))
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        return ciconv_w(image, self.scale)

@@ -1,0 +1,100 @@
+r"""Trust-weighted fusion of :math:`\nu` and :math:`I'` in log units (the layer's default, not the paper's).
+
+.. math::
+    I'' = \mathrm{std}\!\left(w_\nu\,\nu + w_{I'}\, t\, M \odot (I' - \overline{I'})\right)
+
+with :math:`t \in [0, 1]` a per-image trust in :math:`I'`, :math:`M` the brightness mask of eq. 14,
+:math:`\overline{I'}` the image mean of :math:`I'` and :math:`\mathrm{std}` the per-image standardisation
+(zero mean, unit standard deviation, floor 0.01) of :func:`~illuminv_torch.fusion.standardize`.
+
+Why not eq. 14 as written: :math:`\nu` (a log reflectance) and :math:`I'` (a projected log-chromaticity)
+are both natural-log ratios, i.e. already in one unit. Standardising each before the mix (the paper preset,
+:func:`~illuminv_torch.fusion.fuse`) blows the weaker term up to the stronger one's spread: a night frame's
+:math:`I'`, mostly chromatic noise, then weighs as much as :math:`\nu` (measured: TILDE place separation
+d' 3.71 without, 1.98 with it, ``docs/results.md``). Here :math:`I'` only adds its chromatic edges on top of
+:math:`\nu` where three things hold: the image is bright there (:math:`M`), the image has chromaticity and its
+angle is trusted (:math:`t`; 0 for achromatic images, so :math:`I''` is then :math:`\nu` alone), and the
+weight :math:`w_{I'}` chosen by measurement (:data:`DEFAULT_SHADOW_FREE_WEIGHT`). Only :math:`I'`'s mean is
+removed (its offset is set by the camera and the surfaces, not the scene's layout).
+
+Output scale (for networks): each image of :math:`I''` has zero mean and unit standard deviation, the scale
+an instance-normalised first layer expects; keypoint pipelines convert it with :func:`illuminv_torch.to_uint8`.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from .._checks import check_image
+from .fuse import _standardized
+
+__all__ = ["DEFAULT_SHADOW_FREE_WEIGHT", "trust_fuse"]
+
+#: :math:`w_{I'}` of the default fusion, chosen on the tuning splits (``docs/results.md``, "Fusion").
+DEFAULT_SHADOW_FREE_WEIGHT: float = 0.5
+
+
+def trust_fuse(
+    nu: torch.Tensor,
+    shadow_free: torch.Tensor,
+    mask: torch.Tensor,
+    trust: torch.Tensor | None = None,
+    weights: tuple[float, float] | torch.Tensor = (1.0, DEFAULT_SHADOW_FREE_WEIGHT),
+) -> torch.Tensor:
+    r"""Fuse :math:`\nu` and :math:`I'` in log units, :math:`I'` weighted by its trust and the brightness.
+
+    Args:
+        nu: reflectance :math:`\nu`, :math:`(B, 1, H, W)`.
+        shadow_free: shadow-free invariant :math:`I'`, :math:`(B, 1, H, W)`.
+        mask: brightness mask :math:`M` in :math:`[0, 1]`, :math:`(B, 1, H, W)`.
+        trust: per-image trust :math:`t` in :math:`[0, 1]` of :math:`I'`, :math:`(B,)` (for example an angle
+            estimate's confidence, 0 for achromatic images); ``None`` trusts every image (:math:`t = 1`).
+        weights: :math:`(w_\nu, w_{I'})`, floats or a ``(2,)`` tensor.
+
+    Returns:
+        :math:`I''`, each image standardised, :math:`(B, 1, H, W)`.
+
+    Example:
+        >>> nu, sf, m = torch.randn(2, 1, 8, 8), torch.randn(2, 1, 8, 8), torch.rand(2, 1, 8, 8)
+        >>> trust_fuse(nu, sf, m, torch.tensor([1.0, 0.0])).shape
+        torch.Size([2, 1, 8, 8])
+    """
+    check_image(nu, "nu", channels=(1,), value_range=None)
+    check_image(shadow_free, "shadow_free", channels=(1,), value_range=None)
+    check_image(mask, "mask", channels=(1,))
+    if not (nu.shape == shadow_free.shape == mask.shape):
+        raise ValueError(
+            f"nu, shadow_free and mask must have the same shape, got {tuple(nu.shape)}, "
+            f"{tuple(shadow_free.shape)}, {tuple(mask.shape)}"
+        )
+    if trust is not None:
+        if trust.shape != (nu.shape[0],):
+            raise ValueError(f"trust must have shape ({nu.shape[0]},), got {tuple(trust.shape)}")
+        if not bool(((trust >= 0) & (trust <= 1)).all()):
+            raise ValueError("trust must lie in [0, 1]")
+    shape = tuple(weights.shape) if isinstance(weights, torch.Tensor) else (len(tuple(weights)),)
+    if shape != (2,):
+        raise ValueError(f"weights must be two numbers (w_nu, w_shadow_free), got shape {shape}")
+    return _trust_fuse(nu, shadow_free, mask, trust, weights)
+
+
+def _trust_fuse(
+    nu: torch.Tensor,
+    shadow_free: torch.Tensor,
+    mask: torch.Tensor,
+    trust: torch.Tensor | None,
+    weights: tuple[float, float] | torch.Tensor,
+    out: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """:func:`trust_fuse` without the checks; ``out`` (no autograd graph only): write :math:`I''` there."""
+    if isinstance(weights, torch.Tensor):
+        w_nu, w_sf = weights.to(nu.dtype).unbind()
+    else:
+        w_nu, w_sf = (float(v) for v in weights)
+    gain = mask * w_sf if trust is None else mask * (trust.to(nu.dtype).view(-1, 1, 1, 1) * w_sf)
+    detail = shadow_free - shadow_free.mean(dim=(-3, -2, -1), keepdim=True)
+    mixed = torch.addcmul(nu * w_nu, gain, detail)
+    fused = _standardized(mixed, 1.0)
+    if out is not None and not fused.requires_grad:
+        return out.copy_(fused)
+    return fused

@@ -1,0 +1,65 @@
+r"""The 8-bit output stage for keypoint pipelines: :func:`to_uint8`.
+
+A representation such as :math:`I''` is a float image of free scale (log units, or standardised). SIFT,
+ORB and image files need 8 bits. :func:`to_uint8` maps each image robustly to :math:`[0, 1]` (the 0.5th
+percentile to 0, the 99.5th to 1, clipped: independent of the scale and offset and of a few extreme
+pixels), then, with ``local=True`` (default), equalises its contrast locally with CLAHE
+(``kornia.enhance.equalize_clahe``, 8 x 8 tiles, i.e. tiles a fixed fraction of the image at every
+resolution), and rounds to ``uint8``. The clip limit :data:`DEFAULT_CLIP` was chosen on the TILDE tuning
+frames (``docs/results.md``, "8-bit output"). ``local=False`` is the plain robust min-max that the evaluation
+applies to every representation before SIFT.
+"""
+
+from __future__ import annotations
+
+import kornia
+import torch
+
+from .._checks import check_image
+
+__all__ = ["DEFAULT_CLIP", "to_uint8"]
+
+#: CLAHE clip limit of the local contrast normalisation, chosen on the tuning split.
+DEFAULT_CLIP: float = 3.0
+
+_QUANTILE_SAMPLES = 1 << 20  # torch.quantile's input limit is 16M; a regular subsample of 1M is plenty
+
+
+def _percentiles(flat: torch.Tensor, low: float, high: float) -> tuple[torch.Tensor, torch.Tensor]:
+    step = max(1, flat.shape[1] // _QUANTILE_SAMPLES)
+    q = torch.tensor([low / 100.0, high / 100.0], dtype=flat.dtype, device=flat.device)
+    lo, hi = torch.quantile(flat[:, ::step], q, dim=1)
+    return lo.view(-1, 1, 1, 1), hi.view(-1, 1, 1, 1)
+
+
+def to_uint8(
+    image: torch.Tensor, local: bool = True, clip: float = DEFAULT_CLIP, low: float = 0.5, high: float = 99.5
+) -> torch.Tensor:
+    """8-bit images of a single-channel batch: robust min-max, then (``local``) CLAHE.
+
+    Args:
+        image: float :math:`(B, 1, H, W)` of any scale (e.g. ``IlluminationInvariant()(x)``); finite.
+        local: apply the local contrast normalisation (CLAHE, 8 x 8 tiles, clip limit ``clip``).
+        clip: CLAHE clip limit (> 0).
+        low: percentile (0..100) mapped to 0.
+        high: percentile (0..100) mapped to 255.
+
+    Returns:
+        ``torch.uint8`` :math:`(B, 1, H, W)` on the input's device; a constant image gives all zeros.
+
+    Example:
+        >>> to_uint8(torch.randn(2, 1, 32, 48)).dtype
+        torch.uint8
+    """
+    check_image(image, "image", channels=(1,), value_range=None)
+    if not 0 <= low < high <= 100:
+        raise ValueError(f"need 0 <= low < high <= 100, got low={low}, high={high}")
+    if not clip > 0:
+        raise ValueError(f"clip must be > 0, got {clip}")
+    x = image.detach().float()
+    lo, hi = _percentiles(x.flatten(1), low, high)
+    span = hi - lo
+    unit = ((x - lo) / span.clamp_min(1e-12)).clamp(0.0, 1.0) * (span > 1e-12)
+    if local:
+        unit = kornia.enhance.equalize_clahe(unit, clip_limit=float(clip), grid_size=(8, 8))
+    return (unit * 255.0 + 0.5).clamp(0, 255).to(torch.uint8)
