@@ -33,7 +33,6 @@ __all__ = ["DEFAULT_CUTOFF", "LEARNABLE", "IlluminationInvariant", "InvariantRes
 
 Output = Literal["fused", "nu", "shadow_free", "all"]
 Tracking = Literal["off", "streams", "sequence"]
-Fusion = Literal["trust", "paper"]
 
 #: Names accepted by ``learnable=``, with the lower bound each learnable value is kept above.
 #: ``"cutoff"`` is learnable when the layer uses it (``lam=None``), ``"lam"`` when it is given in pixels.
@@ -129,9 +128,9 @@ class IlluminationInvariant(nn.Module):
     fusion is :func:`~illuminv_torch.fusion.trust_fuse`,
     :math:`I'' = \mathrm{std}(w_\nu \nu + w_{I'} t M (I' - \overline{I'}))` with :math:`t` the per-image
     trust in :math:`I'`; each output image has zero mean and unit variance (for networks; keypoint pipelines
-    use :func:`illuminv_torch.to_uint8`). The paper's literal layer is ``lam=0.5, fusion="paper"``
+    use :func:`illuminv_torch.to_uint8`). The paper's layer is ``lam=0.5, normalize=True``
     (``configs/paper.yaml``): :math:`I'' = \hat\nu (1 - M) + \hat I' M` (eq. 14) with :math:`\hat\cdot` a
-    per-image standardisation (:func:`~illuminv_torch.fusion.fuse`).
+    per-image standardisation (:func:`~illuminv_torch.fusion.fuse`; the paper is silent on the scales).
 
     Angle: ``angle=<degrees>`` fixes it (a calibrated camera; see also
     :func:`~illuminv_torch.angle.tracking.estimate_camera_angle`); otherwise it is searched per image
@@ -163,12 +162,12 @@ class IlluminationInvariant(nn.Module):
         soft_angle: use the differentiable soft-argmin angle.
         estimator: entropy estimator, ``"fixed"`` (default) or ``"finlayson"``.
         mask_sigma: :math:`\sigma` of :math:`M` as a fraction of the shorter side (default 0.1).
-        fusion: ``"trust"`` (default, :func:`~illuminv_torch.fusion.trust_fuse`) or ``"paper"`` (eq. 14,
-            :func:`~illuminv_torch.fusion.fuse`).
-        fusion_weights: :math:`(w_\nu, w_{I'})`; ``None`` (default): ``(1, 0.5)`` for ``"trust"``
-            (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`), ``(1, 1)`` for ``"paper"``.
-        normalize: with ``fusion="paper"``, standardise :math:`\nu` and :math:`I'` before eq. 14 (default
-            ``True``); ignored by ``"trust"``, which mixes them in log units and standardises the output.
+        fusion_weights: :math:`(w_\nu, w_{I'})`; ``None`` (default): ``(1, 0.5)`` for the trust fusion
+            (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`), ``(1, 1)`` for eq. 14.
+        normalize: where the scales of :math:`\nu` and :math:`I'` are equalised, chosen by measurement:
+            ``"output"`` (default) — the trust fusion (:func:`~illuminv_torch.fusion.trust_fuse`): mix in log
+            units, standardise :math:`I''`; ``True`` — eq. 14 on per-image standardised :math:`\nu, I'` (the
+            paper preset, :func:`~illuminv_torch.fusion.fuse`); ``False`` — eq. 14 on the terms as they are.
         output: ``"fused"`` (:math:`I''`, default), ``"nu"``, ``"shadow_free"`` or ``"all"``
             (an :class:`InvariantResult`).
         learnable: ``True`` or a subset of :data:`LEARNABLE` to make ``nn.Parameter`` (``"cutoff"`` with
@@ -177,7 +176,7 @@ class IlluminationInvariant(nn.Module):
             per-image-:math:`\lambda` Wiener path.
 
     The forward pass also takes an optional per-image ``trust`` :math:`(B,)` in :math:`[0, 1]`, the weight of
-    :math:`I'` in the ``"trust"`` fusion (for example an angle estimate's confidence); the layer multiplies it
+    :math:`I'` in the trust fusion (for example an angle estimate's confidence); the layer multiplies it
     by its own (0 for achromatic images).
 
     Shape:
@@ -206,11 +205,10 @@ class IlluminationInvariant(nn.Module):
         estimator: Literal["fixed", "finlayson"] = "fixed",
         mask_sigma: float = 0.1,
         fusion_weights: tuple[float, float] | None = None,
-        normalize: bool = True,
+        normalize: bool | Literal["output"] = "output",
         output: Output = "fused",
         learnable: bool | Iterable[str] = False,
         cutoff: float = DEFAULT_CUTOFF,
-        fusion: Fusion = "trust",
     ) -> None:
         super().__init__()
         if output not in ("fused", "nu", "shadow_free", "all"):
@@ -221,8 +219,9 @@ class IlluminationInvariant(nn.Module):
             raise ValueError(f"chromaticity must be 'band_ratio' or 'geometric_mean', got {chromaticity!r}")
         if angle is not None and not (isinstance(angle, (int, float)) and math.isfinite(angle)):
             raise ValueError(f"angle must be a finite number of degrees or None, got {angle!r}")
-        if fusion not in ("trust", "paper"):
-            raise ValueError(f"fusion must be 'trust' or 'paper', got {fusion!r}")
+        if isinstance(normalize, str) and normalize != "output":
+            raise ValueError(f"normalize must be 'output', True or False, got {normalize!r}")
+        fusion = "trust" if normalize == "output" else "paper"
         scale = (("lam", lam),) if lam is not None else (("cutoff", cutoff),)
         for name, value in (*scale, ("gamma", gamma), ("mask_sigma", mask_sigma), ("eps", eps)):
             if not (isinstance(value, (int, float)) and 0 < value < float("inf")):
@@ -236,7 +235,7 @@ class IlluminationInvariant(nn.Module):
         self.fusion = fusion
         self.eps, self.linearize, self.method = float(eps), bool(linearize), method
         self.chromaticity, self.soft_angle, self.estimator = chromaticity, bool(soft_angle), estimator
-        self.normalize, self.output = bool(normalize), output
+        self.normalize, self.output = normalize if fusion == "trust" else bool(normalize), output
         self.fixed_angle = None if angle is None else float(angle) % 180.0
         self.tracking = tracking
         self.tracker = (
@@ -294,14 +293,14 @@ class IlluminationInvariant(nn.Module):
         return found.angle, found.entropy, found.achromatic
 
     def forward(self, image: torch.Tensor, trust: torch.Tensor | None = None) -> torch.Tensor | InvariantResult:
-        """:math:`I''` (or the ``output`` chosen) of ``image``; ``trust``: optional :math:`(B,)` weight in
-        :math:`[0, 1]` of :math:`I'` in the ``"trust"`` fusion (see the class docstring)."""
+        r""":math:`I''` (or the ``output`` chosen) of ``image``; ``trust``: optional :math:`(B,)` weight in
+        :math:`[0, 1]` of :math:`I'` in the trust fusion (see the class docstring)."""
         check_image(image, "image", channels=(1, 3))
         if trust is not None:
             if not isinstance(trust, torch.Tensor) or trust.shape != (image.shape[0],):
                 raise ValueError(f"trust must be a ({image.shape[0]},) tensor, got {getattr(trust, 'shape', trust)!r}")
             if self.fusion != "trust":
-                raise ValueError("trust is used by fusion='trust' only")
+                raise ValueError("trust is used by the trust fusion (normalize='output') only")
             if checks_enabled() and not bool(((trust >= 0) & (trust <= 1)).all()):
                 raise ValueError("trust must lie in [0, 1]")
         with checks_disabled():  # checked once above; the stages need not read the data again
@@ -416,6 +415,6 @@ class IlluminationInvariant(nn.Module):
         lam = self._values["lam"]
         scale = f"cutoff={self._values['cutoff']}" if lam is None else f"lam={lam}"
         return (
-            f"{scale}, fusion={self.fusion!r}, gamma={self._values['gamma']}, {angle}, "
+            f"{scale}, normalize={self.normalize!r}, gamma={self._values['gamma']}, {angle}, "
             f"mask_sigma={self._values['mask_sigma']}, output={self.output!r}{learn}"
         )

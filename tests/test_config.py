@@ -21,12 +21,14 @@ from illuminv_torch.layer import IlluminationInvariant
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 
-def test_paper_preset_matches_the_default_layer():
+def test_paper_preset_is_the_papers_layer():
     layer = layer_from_config(CONFIGS / "paper.yaml")
     x = torch.rand(2, 3, 24, 32)
-    reference = IlluminationInvariant()  # the layer's defaults are the paper's settings
+    reference = IlluminationInvariant(lam=0.5, normalize=True)  # lambda in pixels, eq. 14 (standardised terms)
     assert layer.value("lam") == 0.5 and layer.value("gamma") == 2.0 and layer.fixed_angle is None
+    assert layer.fusion == "paper"
     torch.testing.assert_close(layer(x), reference(x))
+    assert not torch.allclose(layer(x), IlluminationInvariant()(x), atol=1e-2)  # not the default layer
 
 
 def test_resolution_aware_preset_uses_the_lambda_rule():

@@ -13,7 +13,8 @@ from synthetic import make_scene, make_sequence
 
 from illuminv_torch import IlluminationInvariant, wiener_decompose
 from illuminv_torch.chromaticity import shadow_free
-from illuminv_torch.fusion import brightness_mask, fuse, standardize
+from illuminv_torch.fusion import DEFAULT_SHADOW_FREE_WEIGHT, brightness_mask, fuse, standardize
+from illuminv_torch.layer import DEFAULT_CUTOFF
 
 
 def _gp_night(shared_data, index: int = 50) -> torch.Tensor:
@@ -37,17 +38,51 @@ class TestIlluminationInvariant:
         assert out.shape == (2, 1, 30, 40) and out.dtype == torch.float32 and torch.isfinite(out).all()
 
     def test_all_fields_compose_as_eq14(self):
+        # the paper preset: lam = 0.5 px, eq. 14 on standardised terms
         img = make_scene(0).image.double()
-        res = IlluminationInvariant(output="all")(img)
+        res = IlluminationInvariant(lam=0.5, normalize=True, output="all")(img)
         assert res.chroma.shape == (1, 2, 64, 96) and res.angle.shape == (1,)
         assert torch.allclose(res.nu, 2 * res.f - res.mu_x - res.mu_y, atol=1e-12)
         expected = fuse(res.nu, shadow_free(img, res.angle), brightness_mask(img, 0.1))
         assert torch.allclose(res.fused, expected, atol=1e-10)
         assert not bool(res.achromatic[0])
 
+    def test_default_fields_compose_as_trust_fusion(self):
+        # the default: lambda from the cut-off in cycles per image width, I' added in log units, output standardised
+        img = make_scene(0).image.double()
+        res = IlluminationInvariant(output="all")(img)
+        lam = (2 * np.sin(np.pi * DEFAULT_CUTOFF / img.shape[-1])) ** 2
+        assert torch.allclose(res.nu, wiener_decompose(img, lam=lam).nu, atol=1e-10)
+        sf = shadow_free(img, res.angle)
+        mixed = res.nu + DEFAULT_SHADOW_FREE_WEIGHT * brightness_mask(img, 0.1) * (sf - sf.mean())
+        assert torch.allclose(res.fused, standardize(mixed), atol=1e-8)
+        assert abs(float(res.fused.mean())) < 1e-9 and abs(float(res.fused.std(unbiased=False)) - 1) < 1e-3  # std floor 0.01
+
+    def test_cutoff_is_scale_free(self):
+        # the same scene at two widths: the default nu of the larger, area-averaged down, matches the smaller's
+        # nu far better than a fixed lambda in pixels does
+        big = torch.nn.functional.interpolate(make_scene(0).image.double(), scale_factor=4, mode="bilinear")
+        small = torch.nn.functional.avg_pool2d(big, 4)
+
+        def mismatch(layer):
+            down = torch.nn.functional.avg_pool2d(layer(big), 4)
+            return float((down - layer(small)).square().mean() / layer(small).square().mean())
+
+        assert mismatch(IlluminationInvariant(output="nu")) < 0.5 * mismatch(
+            IlluminationInvariant(output="nu", lam=0.002)
+        )
+
+    def test_trust_zero_gives_nu_alone(self):
+        img = torch.cat([make_scene(s).image.double() for s in range(2)])
+        nu = IlluminationInvariant(output="nu")(img)
+        out = IlluminationInvariant()(img, trust=torch.tensor([0.0, 1.0], dtype=torch.float64))
+        assert torch.allclose(out[:1], standardize(nu[:1]), atol=1e-10)
+        assert not torch.allclose(out[1:], standardize(nu[1:]), atol=1e-3)
+        assert torch.allclose(out[1:], IlluminationInvariant()(img[1:]), atol=1e-10)
+
     def test_fixed_angle_equals_manual_pipeline(self):
         img = torch.rand(2, 3, 24, 36, dtype=torch.float64) * 0.8 + 0.1
-        out = IlluminationInvariant(angle=121.0)(img)
+        out = IlluminationInvariant(angle=121.0, lam=0.5, normalize=True)(img)
         nu = wiener_decompose(img).nu
         expected = fuse(nu, shadow_free(img, 121.0), brightness_mask(img, 0.1))
         assert torch.allclose(out, expected, atol=1e-10)
@@ -75,11 +110,15 @@ class TestIlluminationInvariant:
         rgb = torch.rand(1, 1, 20, 30).expand(1, 3, 20, 30)
         out = IlluminationInvariant(normalize=False)(rgb)
         assert torch.equal(out, IlluminationInvariant(output="nu")(rgb))
+        out = IlluminationInvariant(normalize=False, lam=0.5)(rgb)
+        assert torch.equal(out, IlluminationInvariant(output="nu", lam=0.5)(rgb))
 
     def test_grey_input_equals_nu_path(self):
         grey = torch.rand(2, 1, 20, 30, dtype=torch.float64)
+        out = IlluminationInvariant(lam=0.5)(grey)
+        assert torch.allclose(out, standardize(wiener_decompose(grey, lam=0.5).nu), atol=1e-12)
         out = IlluminationInvariant()(grey)
-        assert torch.allclose(out, standardize(wiener_decompose(grey).nu), atol=1e-12)
+        assert torch.allclose(out, standardize(IlluminationInvariant(output="nu")(grey)), atol=1e-12)
 
     @pytest.mark.data
     def test_gardens_point_night_is_finite_and_nu_only(self, shared_data):
@@ -87,7 +126,9 @@ class TestIlluminationInvariant:
         assert torch.equal(night[:, 0], night[:, 1])  # the dataset's night frames are grey
         out = IlluminationInvariant()(night)
         assert torch.isfinite(out).all()
-        assert torch.allclose(out, standardize(wiener_decompose(night).nu), atol=1e-5)
+        assert torch.allclose(out, standardize(IlluminationInvariant(output="nu")(night)), atol=1e-5)
+        paper = IlluminationInvariant(lam=0.5, normalize=True)(night)
+        assert torch.allclose(paper, standardize(wiener_decompose(night).nu), atol=1e-5)
 
     @pytest.mark.parametrize("value", [0.0, 1.0, 0.5])
     @pytest.mark.parametrize("hw", [(1, 1), (1, 7), (7, 1), (2, 2), (17, 23)])
@@ -118,7 +159,7 @@ class TestIlluminationInvariant:
         # the Jacobian), since every evaluation runs the whole angle search.
         layer = IlluminationInvariant(learnable=True, soft_angle=True, angle=angle, mask_sigma=0.2).double()
         names = [n for n, _ in layer.named_parameters()]
-        assert sorted(names) == ["raw_fusion_weights", "raw_gamma", "raw_lam", "raw_mask_sigma"]
+        assert sorted(names) == ["raw_cutoff", "raw_fusion_weights", "raw_gamma", "raw_mask_sigma"]
         img = (0.15 + 0.7 * torch.rand(1, 3, 6, 7, dtype=torch.float64)).requires_grad_()
         params = tuple(p.detach().clone().requires_grad_() for p in layer.parameters())
 
@@ -134,12 +175,17 @@ class TestIlluminationInvariant:
             assert p.grad is not None and torch.isfinite(p.grad).all() and p.grad.abs().sum() > 0, name
 
     def test_learnable_values_stay_in_range(self):
-        layer = IlluminationInvariant(learnable=["lam", "mask_sigma"])
+        layer = IlluminationInvariant(learnable=["lam", "mask_sigma"], lam=0.5)
         with torch.no_grad():
             for p in layer.parameters():
                 p.fill_(-1e4)  # as if an optimiser step had pushed them far below zero
         assert float(layer.value("lam").detach()) >= np.float32(1e-4)
         assert float(layer.value("mask_sigma").detach()) >= np.float32(1e-3)
+        assert torch.isfinite(layer(torch.rand(1, 3, 16, 16))).all()
+        layer = IlluminationInvariant(learnable=["cutoff"])
+        with torch.no_grad():
+            layer.raw_cutoff.fill_(-1e4)
+        assert float(layer.value("cutoff").detach()) >= np.float32(0.1)
         assert torch.isfinite(layer(torch.rand(1, 3, 16, 16))).all()
 
     def test_initial_learnable_values_equal_the_given_ones(self):
@@ -158,7 +204,7 @@ class TestIlluminationInvariant:
         layer = IlluminationInvariant(learnable=["lam"], lam=0.9)
         img = make_scene(2).image
         ref = layer(img)
-        clone = IlluminationInvariant(learnable=["lam"])
+        clone = IlluminationInvariant(learnable=["lam"], lam=0.5)
         clone.load_state_dict(layer.state_dict())
         assert torch.allclose(clone(img), ref)
         assert torch.allclose(copy.deepcopy(layer)(img), ref)

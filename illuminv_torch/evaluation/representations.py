@@ -225,6 +225,8 @@ def _nu_clahe(
 
 
 def _layer(batch: torch.Tensor, output: str, **kwargs: float) -> torch.Tensor:
+    if "normalize" in kwargs:  # a number on the command line: 0 or 1, eq. 14 without / with standardisation
+        kwargs["normalize"] = bool(kwargs["normalize"])
     if "fusion_weight" in kwargs:  # one number on the command line: w_I' of the fusion, w_nu = 1
         kwargs["fusion_weights"] = (1.0, kwargs.pop("fusion_weight"))
     return IlluminationInvariant(output=output, **kwargs)(_as_rgb(batch))
@@ -249,7 +251,7 @@ def _fused_u8(batch: torch.Tensor, clip: float | None = None, **kwargs: float) -
 
 @register_representation("paper", "the paper's literal layer (configs/paper.yaml: lam = 0.5 px, eq. 14)")
 def _paper(batch: torch.Tensor, **kwargs: float) -> torch.Tensor:
-    return _layer(batch, "fused", **{"lam": 0.5, "fusion": "paper", **kwargs})
+    return _layer(batch, "fused", **{"lam": 0.5, "normalize": True, **kwargs})
 
 
 def represent(spec: str, images: torch.Tensor, batch_size: int = 32) -> torch.Tensor:
