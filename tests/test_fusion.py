@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from illuminv_torch.fusion import brightness_mask, fuse, standardize
+from illuminv_torch.fusion import brightness_mask, fuse, standardize, trust_fuse
 from illuminv_torch.fusion.mask import gaussian_blur_large
 
 
@@ -184,3 +184,45 @@ class TestFuse:
             fuse(x, x, torch.full((1, 1, 4, 4), 1.5))
         with pytest.raises(TypeError, match="nu must be a floating-point tensor"):
             fuse(torch.zeros(1, 1, 4, 4, dtype=torch.uint8), x, m)
+
+
+class TestTrustFuse:
+    def _inputs(self, b: int = 2):
+        g = torch.Generator().manual_seed(0)
+        nu = torch.randn(b, 1, 12, 16, generator=g, dtype=torch.float64)
+        sf = torch.randn(b, 1, 12, 16, generator=g, dtype=torch.float64) + 3.0
+        mask = torch.rand(b, 1, 12, 16, generator=g, dtype=torch.float64)
+        return nu, sf, mask
+
+    def test_closed_form(self):
+        nu, sf, mask = self._inputs()
+        trust = torch.tensor([0.3, 1.0], dtype=torch.float64)
+        out = trust_fuse(nu, sf, mask, trust, weights=(2.0, 0.5))
+        for b in range(2):
+            mixed = 2.0 * nu[b] + 0.5 * float(trust[b]) * mask[b] * (sf[b] - sf[b].mean())
+            expected = (mixed - mixed.mean()) / np.sqrt(float(mixed.var(unbiased=False)) + 1e-4)
+            assert torch.allclose(out[b], expected, atol=1e-12)
+
+    def test_zero_trust_is_standardised_nu_and_offset_of_shadow_free_is_irrelevant(self):
+        nu, sf, mask = self._inputs()
+        out = trust_fuse(nu, sf, mask, torch.tensor([0.0, 1.0], dtype=torch.float64))
+        assert torch.allclose(out[0], standardize(nu)[0], atol=1e-12)
+        shifted = trust_fuse(nu, sf + 100.0, mask, torch.tensor([0.0, 1.0], dtype=torch.float64))
+        assert torch.allclose(shifted, out, atol=1e-10)
+        assert torch.allclose(trust_fuse(nu, sf, mask), trust_fuse(nu, sf, mask, torch.ones(2, dtype=torch.float64)))
+
+    def test_gradcheck(self):
+        nu, sf, mask = (t.requires_grad_() for t in self._inputs(1))
+        trust = torch.tensor([0.7], dtype=torch.float64, requires_grad=True)
+        assert torch.autograd.gradcheck(lambda *a: trust_fuse(*a), (nu, sf, mask, trust))
+
+    def test_errors(self):
+        nu, sf, mask = self._inputs()
+        with pytest.raises(ValueError, match=r"trust must have shape \(2,\), got \(3,\)"):
+            trust_fuse(nu, sf, mask, torch.ones(3))
+        with pytest.raises(ValueError, match=r"trust must lie in \[0, 1\]"):
+            trust_fuse(nu, sf, mask, torch.tensor([0.5, 1.5]))
+        with pytest.raises(ValueError, match=r"weights must be two numbers \(w_nu, w_shadow_free\), got shape \(3,\)"):
+            trust_fuse(nu, sf, mask, weights=(1.0, 1.0, 1.0))
+        with pytest.raises(ValueError, match="nu, shadow_free and mask must have the same shape"):
+            trust_fuse(nu, sf[:, :, :6], mask)

@@ -22,6 +22,8 @@ __all__ = ["DEFAULT_CLIP", "to_uint8"]
 #: CLAHE clip limit of the local contrast normalisation, chosen on the tuning split.
 DEFAULT_CLIP: float = 3.0
 
+#: Images with a side below this (16 px: 2 px per tile) skip the local normalisation (too few pixels per tile).
+_MIN_LOCAL_SIDE = 16
 _QUANTILE_SAMPLES = 1 << 20  # torch.quantile's input limit is 16M; a regular subsample of 1M is plenty
 
 
@@ -39,7 +41,8 @@ def to_uint8(
 
     Args:
         image: float :math:`(B, 1, H, W)` of any scale (e.g. ``IlluminationInvariant()(x)``); finite.
-        local: apply the local contrast normalisation (CLAHE, 8 x 8 tiles, clip limit ``clip``).
+        local: apply the local contrast normalisation (CLAHE, 8 x 8 tiles, clip limit ``clip``; skipped for
+            images with a side under 16 px).
         clip: CLAHE clip limit (> 0).
         low: percentile (0..100) mapped to 0.
         high: percentile (0..100) mapped to 255.
@@ -60,6 +63,6 @@ def to_uint8(
     lo, hi = _percentiles(x.flatten(1), low, high)
     span = hi - lo
     unit = ((x - lo) / span.clamp_min(1e-12)).clamp(0.0, 1.0) * (span > 1e-12)
-    if local:
+    if local and min(x.shape[-2:]) >= _MIN_LOCAL_SIDE:
         unit = kornia.enhance.equalize_clahe(unit, clip_limit=float(clip), grid_size=(8, 8))
     return (unit * 255.0 + 0.5).clamp(0, 255).to(torch.uint8)
