@@ -44,9 +44,10 @@ LEARNABLE: dict[str, float] = {
     "fusion_weights": 0.0,
 }
 
-#: Default Wiener cut-off in cycles per image width, chosen on the tuning splits (``docs/results.md``, Section 2):
-#: the :math:`\lambda = 0.002` tuned at 320 px, which the tuned optima at 160 and 640 px follow.
-DEFAULT_CUTOFF: float = 2.3
+#: Default Wiener cut-off in cycles per image width (a period of 1/5.5 of the width), chosen on the tuning
+#: splits only (Gardens Point queries 0-99, TILDE day-offset-1 matching, Nordland's first half; ``docs/results.md``,
+#: "Choosing the defaults"): the best worst-case over the three tasks (within 8 % of each task's best cut-off).
+DEFAULT_CUTOFF: float = 5.5
 
 
 class InvariantResult(NamedTuple):
@@ -162,7 +163,7 @@ class IlluminationInvariant(nn.Module):
         soft_angle: use the differentiable soft-argmin angle.
         estimator: entropy estimator, ``"fixed"`` (default) or ``"finlayson"``.
         mask_sigma: :math:`\sigma` of :math:`M` as a fraction of the shorter side (default 0.1).
-        fusion_weights: :math:`(w_\nu, w_{I'})`; ``None`` (default): ``(1, 0.5)`` for the trust fusion
+        fusion_weights: :math:`(w_\nu, w_{I'})`; ``None`` (default): ``(1, 0.25)`` for the trust fusion
             (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`), ``(1, 1)`` for eq. 14.
         normalize: where the scales of :math:`\nu` and :math:`I'` are equalised, chosen by measurement:
             ``"output"`` (default) — the trust fusion (:func:`~illuminv_torch.fusion.trust_fuse`): mix in log

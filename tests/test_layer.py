@@ -339,3 +339,32 @@ class TestIlluminationInvariant:
             IlluminationInvariant(chromaticity="rgb")
         with pytest.raises(ValueError, match="image must have 1 or 3 channels"):
             IlluminationInvariant()(torch.rand(1, 4, 8, 8))
+
+
+class TestDefaultLayerArguments:
+    def test_errors(self):
+        with pytest.raises(ValueError, match=r"learnable 'lam' needs lam given in pixels \(lam=\.\.\.\)"):
+            IlluminationInvariant(learnable=["lam"])
+        with pytest.raises(ValueError, match=r"learnable 'cutoff' needs lam=None \(lam in pixels overrides"):
+            IlluminationInvariant(learnable=["cutoff"], lam=0.5)
+        with pytest.raises(ValueError, match=r"normalize must be 'output', True or False, got 'inputs'"):
+            IlluminationInvariant(normalize="inputs")
+        with pytest.raises(ValueError, match=r"cutoff must be finite and > 0, got -1"):
+            IlluminationInvariant(cutoff=-1)
+        x = torch.rand(2, 3, 16, 16)
+        with pytest.raises(ValueError, match=r"trust must be a \(2,\) tensor, got torch.Size\(\[3\]\)"):
+            IlluminationInvariant()(x, trust=torch.ones(3))
+        with pytest.raises(ValueError, match=r"trust is used by the trust fusion \(normalize='output'\) only"):
+            IlluminationInvariant(lam=0.5, normalize=True)(x, trust=torch.ones(2))
+        with pytest.raises(ValueError, match=r"trust must lie in \[0, 1\]"):
+            IlluminationInvariant()(x, trust=torch.tensor([0.5, -0.1]))
+
+    def test_trust_is_sliced_with_the_chunks(self, monkeypatch):
+        import illuminv_torch.layer as layer_module
+
+        img = torch.cat([make_scene(s).image for s in range(3)])
+        trust = torch.tensor([1.0, 0.0, 0.5])
+        whole = IlluminationInvariant()(img, trust=trust)
+        monkeypatch.setattr(layer_module, "chunk_sizes", lambda b, per: [1] * b)
+        chunked = IlluminationInvariant()(img, trust=trust)
+        assert torch.allclose(chunked, whole, atol=1e-5)

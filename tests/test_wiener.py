@@ -385,3 +385,40 @@ def test_nu_only_path_gradcheck_and_gradgradcheck():
 
     assert torch.autograd.gradcheck(nu, (f,), fast_mode=True)
     assert torch.autograd.gradgradcheck(nu, (f,), fast_mode=True)
+
+
+class TestCutoff:
+    @pytest.mark.parametrize("cycles,width", [(2.3, 320), (6.0, 160), (20.0, 640)])
+    def test_filter_halves_a_sinusoid_at_the_cutoff(self, cycles, width):
+        # independent of the closed form: run the row solve of eq. 7 on a cosine of `cycles` per image width and
+        # read its gain in the middle of the row (away from the borders)
+        from illuminv_torch.wiener.cutoff import lambda_for_cutoff
+        from illuminv_torch.wiener.tridiagonal_path import solve_axis_tridiagonal
+
+        n = 4 * width
+        x = torch.arange(n, dtype=torch.float64)
+        f = torch.cos(2 * np.pi * cycles * x / width).view(1, 1, 1, n)
+        mu = solve_axis_tridiagonal(f, lambda_for_cutoff(cycles, width), dim=-1)
+        mid = slice(n // 4, 3 * n // 4)
+        gain = float((mu[..., mid] * f[..., mid]).sum() / (f[..., mid] ** 2).sum())
+        assert gain == pytest.approx(0.5, abs=0.02)
+
+    def test_inverse_of_wiener_cutoff_and_tensor_form(self):
+        from illuminv_torch.wiener.cutoff import lambda_for_cutoff, wiener_cutoff
+
+        for lam in (1e-4, 0.002, 0.5):
+            assert lambda_for_cutoff(wiener_cutoff(lam) * 500, 500) == pytest.approx(lam, rel=1e-9)
+        c = torch.tensor(3.0, dtype=torch.float64, requires_grad=True)
+        lam = lambda_for_cutoff(c, 200)
+        assert float(lam) == pytest.approx(lambda_for_cutoff(3.0, 200))
+        lam.backward()
+        assert float(c.grad) > 0
+        assert lambda_for_cutoff(1000.0, 100) == pytest.approx(4.0)  # beyond Nyquist: clamped at 0.5 cycles/px
+
+    def test_errors(self):
+        from illuminv_torch.wiener.cutoff import lambda_for_cutoff
+
+        with pytest.raises(ValueError, match="width must be positive, got 0"):
+            lambda_for_cutoff(2.0, 0)
+        with pytest.raises(ValueError, match="cutoff and gamma must be positive, got -1.0, 2.0"):
+            lambda_for_cutoff(-1.0, 10)

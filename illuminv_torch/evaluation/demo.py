@@ -36,7 +36,7 @@ from .vpr import score_vpr
 
 __all__ = ["DEMO_REPRESENTATIONS", "run_demo"]
 
-DEMO_REPRESENTATIONS: tuple[str, ...] = ("raw", "stretch", "clahe", "nu", "nu:lam=0.002", "nu_clahe", "fused")
+DEMO_REPRESENTATIONS: tuple[str, ...] = ("raw", "stretch", "clahe", "nu", "nu_clahe", "fused", "fused_u8", "paper")
 """The representations the demo compares by default."""
 
 

@@ -30,8 +30,9 @@ from .fuse import _standardized
 
 __all__ = ["DEFAULT_SHADOW_FREE_WEIGHT", "trust_fuse"]
 
-#: :math:`w_{I'}` of the default fusion, chosen on the tuning splits (``docs/results.md``, "Fusion").
-DEFAULT_SHADOW_FREE_WEIGHT: float = 0.5
+#: :math:`w_{I'}` of the default fusion, chosen on the tuning splits (``docs/results.md``, "Choosing the
+#: defaults"): the largest tried weight that ties :math:`\nu` alone on every tuning metric (1 and 0.5 lose).
+DEFAULT_SHADOW_FREE_WEIGHT: float = 0.25
 
 
 def trust_fuse(
