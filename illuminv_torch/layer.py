@@ -105,12 +105,10 @@ def _learnable_names(learnable: bool | Iterable[str], scale_free: bool) -> tuple
     unknown = names - set(LEARNABLE)
     if unknown:
         raise ValueError(f"unknown learnable parameter(s) {sorted(unknown)}; choose from {sorted(LEARNABLE)}")
+    if unused in names and unused == "lam":
+        raise ValueError("learnable 'lam' needs lam given in pixels (lam=...)")
     if unused in names:
-        raise ValueError(
-            "learnable 'lam' needs lam given in pixels (lam=...)"
-            if unused == "lam"
-            else "learnable 'cutoff' needs lam=None (lam in pixels overrides the cut-off)"
-        )
+        raise ValueError("learnable 'cutoff' needs lam=None (lam in pixels overrides the cut-off)")
     return tuple(n for n in LEARNABLE if n in names)
 
 
