@@ -44,10 +44,10 @@ LEARNABLE: dict[str, float] = {
     "fusion_weights": 0.0,
 }
 
-#: Default Wiener cut-off in cycles per image width (a period of 1/5.5 of the width), chosen on the tuning
-#: splits only (Gardens Point queries 0-99, TILDE day-offset-1 matching, Nordland's first half; ``docs/results.md``,
-#: "Choosing the defaults"): the best worst-case over the three tasks (within 8 % of each task's best cut-off).
-DEFAULT_CUTOFF: float = 5.5
+#: Default Wiener cut-off in cycles per image width: the :math:`\lambda = 0.002` chosen at 320 px on Gardens Point
+#: queries 0-99, whose optima at 160 and 640 px follow the same cut-off (``docs/results.md``, "Choosing the
+#: defaults"). Keypoints want more high-pass; :func:`illuminv_torch.to_uint8` adds it (its ``highpass``).
+DEFAULT_CUTOFF: float = 2.3
 
 
 class InvariantResult(NamedTuple):

@@ -243,10 +243,12 @@ def _fused(batch: torch.Tensor, **kwargs: float) -> torch.Tensor:
 
 
 @register_representation("fused_u8", "illuminv_torch.to_uint8 of the default I'' (clip; the layer's keywords)")
-def _fused_u8(batch: torch.Tensor, clip: float | None = None, **kwargs: float) -> torch.Tensor:
+def _fused_u8(
+    batch: torch.Tensor, clip: float | None = None, highpass: float | None = None, **kwargs: float
+) -> torch.Tensor:
     fused = _layer(batch, "fused", **kwargs)
-    codes = to_uint8_batch(fused) if clip is None else to_uint8_batch(fused, clip=clip)
-    return codes.float() / 255.0
+    options = {k: v for k, v in (("clip", clip), ("highpass", highpass)) if v is not None}
+    return to_uint8_batch(fused, **options).float() / 255.0
 
 
 @register_representation("paper", "the paper's literal layer (configs/paper.yaml: lam = 0.5 px, eq. 14)")

@@ -12,12 +12,17 @@ applies to every representation before SIFT.
 
 from __future__ import annotations
 
+import math
+
 import kornia
 import torch
 
 from .._checks import check_image
+from ..fusion.mask import gaussian_blur_large
 
 __all__ = ["DEFAULT_CLIP", "to_uint8"]
+
+_HALF_GAIN = math.sqrt(math.log(2.0) / 2.0) / math.pi  # a Gaussian of sigma px halves at this / sigma cycles/px
 
 #: CLAHE clip limit of the local contrast normalisation, chosen on the tuning split.
 DEFAULT_CLIP: float = 3.0
@@ -35,7 +40,12 @@ def _percentiles(flat: torch.Tensor, low: float, high: float) -> tuple[torch.Ten
 
 
 def to_uint8(
-    image: torch.Tensor, local: bool = True, clip: float = DEFAULT_CLIP, low: float = 0.5, high: float = 99.5
+    image: torch.Tensor,
+    local: bool = True,
+    clip: float = DEFAULT_CLIP,
+    low: float = 0.5,
+    high: float = 99.5,
+    highpass: float | None = None,
 ) -> torch.Tensor:
     """8-bit images of a single-channel batch: robust min-max, then (``local``) CLAHE.
 
@@ -46,6 +56,8 @@ def to_uint8(
         clip: CLAHE clip limit (> 0).
         low: percentile (0..100) mapped to 0.
         high: percentile (0..100) mapped to 255.
+        highpass: with ``local``, first subtract a Gaussian blur that halves at ``highpass`` cycles per image
+            width (``None``: none).
 
     Returns:
         ``torch.uint8`` :math:`(B, 1, H, W)` on the input's device; a constant image gives all zeros.
@@ -60,6 +72,8 @@ def to_uint8(
     if not clip > 0:
         raise ValueError(f"clip must be > 0, got {clip}")
     x = image.detach().float()
+    if local and highpass is not None:
+        x = x - gaussian_blur_large(x, _HALF_GAIN * x.shape[-1] / highpass)
     lo, hi = _percentiles(x.flatten(1), low, high)
     span = hi - lo
     unit = ((x - lo) / span.clamp_min(1e-12)).clamp(0.0, 1.0) * (span > 1e-12)
