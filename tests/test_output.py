@@ -36,7 +36,7 @@ def test_local_normalisation_lifts_contrast_in_a_dark_region():
     image = texture * illum
     dark = slice(64, None)
     plain = to_uint8(image, local=False)[..., dark].float().std()
-    local = to_uint8(image)[..., dark].float().std()
+    local = to_uint8(image, highpass=None)[..., dark].float().std()
     assert local > 3 * plain
 
 
@@ -51,3 +51,20 @@ def test_errors():
         to_uint8(torch.rand(1, 1, 4, 4), low=50, high=10)
     with pytest.raises(ValueError, match="clip must be > 0, got 0"):
         to_uint8(torch.rand(1, 1, 4, 4), clip=0)
+    with pytest.raises(ValueError, match="highpass must be > 0 or None, got -1"):
+        to_uint8(torch.rand(1, 1, 4, 4), highpass=-1)
+
+
+def test_highpass_removes_a_smooth_illumination_before_the_8_bits():
+    # a strong smooth ramp plus a fine texture: after the high-pass the 8-bit image follows the texture
+    g = torch.Generator().manual_seed(2)
+    texture = torch.rand(1, 1, 96, 128, generator=g, dtype=torch.float64)
+    ramp = torch.linspace(0, 20, 128, dtype=torch.float64).expand(1, 1, 96, 128)
+    image = ramp + texture
+
+    def corr(out):
+        a, b = out.double().flatten(), texture.flatten()
+        return float(torch.corrcoef(torch.stack([a, b]))[0, 1])
+
+    assert corr(to_uint8(image, local=False)) < 0.2
+    assert corr(to_uint8(image)) > 0.6  # default high-pass, 40 cycles per width

@@ -30,7 +30,7 @@ Registered names (``available_representations()``):
 * ``fused`` — :math:`I''` of the default layer ``IlluminationInvariant()`` (scale-free, trust fusion);
   keywords are the layer's.
 * ``fused_u8`` — ``illuminv_torch.to_uint8(IlluminationInvariant()(x)) / 255``, the default 8-bit output for
-  keypoints (keyword ``clip``; the others are the layer's).
+  keypoints (keywords ``clip`` and ``highpass`` of :func:`~illuminv_torch.to_uint8`; the others are the layer's).
 * ``paper`` — the paper's literal layer, ``configs/paper.yaml`` (:math:`\lambda = 0.5` px, eq. 14 with
   standardised terms); keywords are the layer's.
 

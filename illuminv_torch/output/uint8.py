@@ -1,13 +1,20 @@
 r"""The 8-bit output stage for keypoint pipelines: :func:`to_uint8`.
 
 A representation such as :math:`I''` is a float image of free scale (log units, or standardised). SIFT,
-ORB and image files need 8 bits. :func:`to_uint8` maps each image robustly to :math:`[0, 1]` (the 0.5th
-percentile to 0, the 99.5th to 1, clipped: independent of the scale and offset and of a few extreme
-pixels), then, with ``local=True`` (default), equalises its contrast locally with CLAHE
-(``kornia.enhance.equalize_clahe``, 8 x 8 tiles, i.e. tiles a fixed fraction of the image at every
-resolution), and rounds to ``uint8``. The clip limit :data:`DEFAULT_CLIP` was chosen on the TILDE tuning
-frames (``docs/results.md``, "8-bit output"). ``local=False`` is the plain robust min-max that the evaluation
-applies to every representation before SIFT.
+ORB and image files need 8 bits. With ``local=True`` (default) :func:`to_uint8` is a local contrast
+normalisation in three steps, all relative to the image size:
+
+1. a high-pass: subtract a Gaussian blur that halves at :data:`DEFAULT_HIGHPASS` cycles per image width
+   (:math:`\sigma = 0.187\,w / 40`, 3 px at 640 px). The layer's :math:`\nu` keeps everything above
+   2.3 cycles per width, the band whole-image place recognition needs; keypoint detectors and descriptors
+   work at a few pixels and match better without the coarser bands (measured: correct SIFT matches night vs
+   day on the TILDE tuning frames 763 without, 977 with; ``docs/results.md``, "8-bit output");
+2. a robust min-max to :math:`[0, 1]` (the 0.5th percentile to 0, the 99.5th to 1, clipped: independent of the
+   scale and offset and of a few extreme pixels);
+3. CLAHE (``kornia.enhance.equalize_clahe``, 8 x 8 tiles, clip limit :data:`DEFAULT_CLIP`), then rounding.
+
+``local=False`` is step 2 alone: the plain conversion the evaluation applies to every representation before
+SIFT and into image files. The defaults were chosen on the TILDE tuning frames (``--day-offset 1``).
 """
 
 from __future__ import annotations
@@ -20,12 +27,16 @@ import torch
 from .._checks import check_image
 from ..fusion.mask import gaussian_blur_large
 
-__all__ = ["DEFAULT_CLIP", "to_uint8"]
+__all__ = ["DEFAULT_CLIP", "DEFAULT_HIGHPASS", "to_uint8"]
 
 _HALF_GAIN = math.sqrt(math.log(2.0) / 2.0) / math.pi  # a Gaussian of sigma px halves at this / sigma cycles/px
 
-#: CLAHE clip limit of the local contrast normalisation, chosen on the tuning split.
+#: CLAHE clip limit of the local contrast normalisation, chosen on the tuning split (2 and 4 matched less).
 DEFAULT_CLIP: float = 3.0
+
+#: High-pass of the local contrast normalisation in cycles per image width, chosen on the tuning split (10, 20,
+#: 40, 60, 90 tried).
+DEFAULT_HIGHPASS: float = 40.0
 
 #: Images with a side below this (16 px: 2 px per tile) skip the local normalisation (too few pixels per tile).
 _MIN_LOCAL_SIDE = 16
@@ -45,19 +56,19 @@ def to_uint8(
     clip: float = DEFAULT_CLIP,
     low: float = 0.5,
     high: float = 99.5,
-    highpass: float | None = None,
+    highpass: float | None = DEFAULT_HIGHPASS,
 ) -> torch.Tensor:
-    """8-bit images of a single-channel batch: robust min-max, then (``local``) CLAHE.
+    """8-bit images of a single-channel batch: (``local``) high-pass, robust min-max, (``local``) CLAHE.
 
     Args:
         image: float :math:`(B, 1, H, W)` of any scale (e.g. ``IlluminationInvariant()(x)``); finite.
-        local: apply the local contrast normalisation (CLAHE, 8 x 8 tiles, clip limit ``clip``; skipped for
-            images with a side under 16 px).
+        local: apply the local contrast normalisation (the high-pass and CLAHE with 8 x 8 tiles, clip limit
+            ``clip``; CLAHE is skipped for images with a side under 16 px).
         clip: CLAHE clip limit (> 0).
         low: percentile (0..100) mapped to 0.
         high: percentile (0..100) mapped to 255.
         highpass: with ``local``, first subtract a Gaussian blur that halves at ``highpass`` cycles per image
-            width (``None``: none).
+            width (> 0; ``None``: no high-pass).
 
     Returns:
         ``torch.uint8`` :math:`(B, 1, H, W)` on the input's device; a constant image gives all zeros.
@@ -71,6 +82,8 @@ def to_uint8(
         raise ValueError(f"need 0 <= low < high <= 100, got low={low}, high={high}")
     if not clip > 0:
         raise ValueError(f"clip must be > 0, got {clip}")
+    if highpass is not None and not highpass > 0:
+        raise ValueError(f"highpass must be > 0 or None, got {highpass}")
     x = image.detach().float()
     if local and highpass is not None:
         x = x - gaussian_blur_large(x, _HALF_GAIN * x.shape[-1] / highpass)
