@@ -30,7 +30,8 @@ Registered names (``available_representations()``):
 * ``fused`` — :math:`I''` of the default layer ``IlluminationInvariant()`` (scale-free, trust fusion);
   keywords are the layer's.
 * ``fused_u8`` — ``illuminv_torch.to_uint8(IlluminationInvariant()(x)) / 255``, the default 8-bit output for
-  keypoints (keywords ``clip`` and ``highpass`` of :func:`~illuminv_torch.to_uint8`; the others are the layer's).
+  keypoints (keywords ``clip`` and ``highpass`` of :func:`~illuminv_torch.to_uint8`, ``highpass=0`` for none;
+  the others are the layer's; ``fusion_weight=w`` sets :math:`w_{I'}`).
 * ``paper`` — the paper's literal layer, ``configs/paper.yaml`` (:math:`\lambda = 0.5` px, eq. 14 with
   standardised terms); keywords are the layer's.
 
@@ -247,7 +248,9 @@ def _fused_u8(
     batch: torch.Tensor, clip: float | None = None, highpass: float | None = None, **kwargs: float
 ) -> torch.Tensor:
     fused = _layer(batch, "fused", **kwargs)
-    options = {k: v for k, v in (("clip", clip), ("highpass", highpass)) if v is not None}
+    options: dict[str, float | None] = {} if clip is None else {"clip": clip}
+    if highpass is not None:  # 0 on the command line: no high-pass
+        options["highpass"] = highpass if highpass > 0 else None
     return to_uint8_batch(fused, **options).float() / 255.0
 
 
