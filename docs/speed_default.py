@@ -1,6 +1,10 @@
 """Forward time of the default layer against the old default (the paper preset), one thread, one process."""
-import time, torch
+import time
+
+import torch
+
 from illuminv_torch import IlluminationInvariant, to_uint8
+
 torch.set_num_threads(1)
 torch.manual_seed(0)
 x = torch.rand(4, 3, 240, 320)
@@ -17,4 +21,4 @@ with torch.no_grad():
         res.setdefault("new", []).append(t(lambda: new(x)))
         res.setdefault("new+to_uint8", []).append(t(lambda: to_uint8(new(x))))
 for k,v in res.items(): print(k, ["%.1f ms" % (1e3*s) for s in v])
-print("ratio new/old %.2f, new+to_uint8/old %.2f" % (min(res["new"])/min(res["old"]), min(res["new+to_uint8"])/min(res["old"])))
+print(f"ratio new/old {min(res['new']) / min(res['old']):.2f}, new+to_uint8/old {min(res['new+to_uint8']) / min(res['old']):.2f}")

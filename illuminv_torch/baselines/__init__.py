@@ -12,8 +12,8 @@ from .clahe import CLAHE, clahe_kornia, clahe_opencv
 from .retinex import MultiScaleRetinex, multiscale_retinex
 
 __all__ = [
-    "CIConvW",
     "CLAHE",
+    "CIConvW",
     "MultiScaleRetinex",
     "ciconv_w",
     "clahe_kornia",

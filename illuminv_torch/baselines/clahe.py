@@ -44,16 +44,8 @@ def clahe_opencv(image: torch.Tensor, clip: float = 2.0, tiles: int = 8) -> torc
 
 
 def clahe_kornia(image: torch.Tensor, clip: float = 2.0, tiles: int = 8) -> torch.Tensor:
-    """kornia's differentiable CLAHE of the float luma (``slow_and_differentiable=True`` when it needs grad).
-
-    Args:
-        image: :math:`(B, 3, H, W)` RGB or :math:`(B, 1, H, W)` grey in :math:`[0, 1]`.
-        clip: clip limit.
-        tiles: tiles per side.
-
-    Returns:
-        :math:`(B, 1, H, W)` in :math:`[0, 1]`.
-    """
+    """kornia's differentiable CLAHE of the float luma (``slow_and_differentiable=True`` when it needs grad);
+    arguments as :func:`clahe_opencv`; returns :math:`(B, 1, H, W)` in :math:`[0, 1]`."""
     grey = _grey(image)
     return kornia.enhance.equalize_clahe(
         grey, clip_limit=float(clip), grid_size=(int(tiles), int(tiles)), slow_and_differentiable=grey.requires_grad

@@ -50,8 +50,8 @@ import torch
 
 from .._checks import checks_disabled
 from .._color import to_grey
-from ..chromaticity.projection import maddern_alpha, maddern_invariant
 from ..baselines import ciconv_w, clahe_kornia, clahe_opencv, multiscale_retinex
+from ..chromaticity.projection import maddern_alpha, maddern_invariant
 from ..layer import IlluminationInvariant
 from ..output.uint8 import to_uint8 as to_uint8_batch
 from ..wiener.decompose import log_image, wiener_decompose

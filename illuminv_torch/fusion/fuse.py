@@ -79,6 +79,18 @@ def fuse(
         >>> fuse(nu, sf, m).shape
         torch.Size([2, 1, 8, 8])
     """
+    weights = _check_fusion_inputs(nu, shadow_free, mask, weights)
+    return _fuse(nu, shadow_free, mask, weights, normalize, achromatic)
+
+
+def _check_fusion_inputs(
+    nu: torch.Tensor,
+    shadow_free: torch.Tensor,
+    mask: torch.Tensor,
+    weights: tuple[float, float] | torch.Tensor,
+) -> tuple[float, float] | torch.Tensor:
+    """The checks of :func:`fuse` and :func:`~illuminv_torch.fusion.trust_fuse`; returns the weights (a tensor
+    or a tuple, so an iterable is read once)."""
     check_image(nu, "nu", channels=(1,), value_range=None)
     check_image(shadow_free, "shadow_free", channels=(1,), value_range=None)
     check_image(mask, "mask", channels=(1,))
@@ -92,7 +104,7 @@ def fuse(
     shape = tuple(weights.shape) if isinstance(weights, torch.Tensor) else (len(weights),)
     if shape != (2,):
         raise ValueError(f"weights must be two numbers (w_nu, w_shadow_free), got shape {shape}")
-    return _fuse(nu, shadow_free, mask, weights, normalize, achromatic)
+    return weights
 
 
 def _fuse(

@@ -25,8 +25,7 @@ from __future__ import annotations
 
 import torch
 
-from .._checks import check_image
-from .fuse import _standardized
+from .fuse import _check_fusion_inputs, _standardized
 
 __all__ = ["DEFAULT_SHADOW_FREE_WEIGHT", "trust_fuse"]
 
@@ -60,22 +59,12 @@ def trust_fuse(
         >>> trust_fuse(nu, sf, m, torch.tensor([1.0, 0.0])).shape
         torch.Size([2, 1, 8, 8])
     """
-    check_image(nu, "nu", channels=(1,), value_range=None)
-    check_image(shadow_free, "shadow_free", channels=(1,), value_range=None)
-    check_image(mask, "mask", channels=(1,))
-    if not (nu.shape == shadow_free.shape == mask.shape):
-        raise ValueError(
-            f"nu, shadow_free and mask must have the same shape, got {tuple(nu.shape)}, "
-            f"{tuple(shadow_free.shape)}, {tuple(mask.shape)}"
-        )
+    weights = _check_fusion_inputs(nu, shadow_free, mask, weights)
     if trust is not None:
         if trust.shape != (nu.shape[0],):
             raise ValueError(f"trust must have shape ({nu.shape[0]},), got {tuple(trust.shape)}")
         if not bool(((trust >= 0) & (trust <= 1)).all()):
             raise ValueError("trust must lie in [0, 1]")
-    shape = tuple(weights.shape) if isinstance(weights, torch.Tensor) else (len(tuple(weights)),)
-    if shape != (2,):
-        raise ValueError(f"weights must be two numbers (w_nu, w_shadow_free), got shape {shape}")
     return _trust_fuse(nu, shadow_free, mask, trust, weights)
 
 
