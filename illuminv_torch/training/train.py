@@ -56,6 +56,7 @@ TABLE_COLUMNS = (
     "R@1_tol{t}",
     "train_s",
     "lam",
+    "cutoff",
     "gamma",
     "mask_sigma",
     "fusion_weights",
@@ -293,7 +294,7 @@ def _layer_values(frontend: Frontend) -> dict[str, object]:
     if layer is None:
         return {}
     out: dict[str, object] = {}
-    for name in ("lam", "gamma", "mask_sigma", "fusion_weights"):
+    for name in ("lam", "cutoff", "gamma", "mask_sigma", "fusion_weights"):
         value = layer.value(name)
         if isinstance(value, torch.Tensor):
             value = value.detach().flatten().tolist()
