@@ -14,7 +14,7 @@ NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 EXPECTED = {
     "quickstart.ipynb": (1, ["input (3, 3, 144, 192)", "output (3, 1, 144, 192)", "invariant angles (deg):"]),
     "place_recognition.ipynb": (2, ["raw    Recall@1", "fused  Recall@1", "8 references, 8 queries"]),
-    "training.ipynb": (2, ["grey             held-out Recall@1", "learnable layer  held-out Recall@1", "'lam':"]),
+    "training.ipynb": (2, ["grey             held-out Recall@1", "learnable layer  held-out Recall@1", "'cutoff':"]),
 }
 
 
