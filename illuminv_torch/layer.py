@@ -45,8 +45,8 @@ LEARNABLE: dict[str, float] = {
 }
 
 #: Default Wiener cut-off in cycles per image width: the :math:`\lambda = 0.002` chosen at 320 px on Gardens Point
-#: queries 0-99, whose optima at 160 and 640 px follow the same cut-off (``docs/results.md``, "Choosing the
-#: defaults"). Keypoints want more high-pass; :func:`illuminv_torch.to_uint8` adds it (its ``highpass``).
+#: queries 0-99, whose optima at 160 and 640 px follow the same cut-off (``docs/results.md``, "How the defaults
+#: were chosen"). Keypoints want more high-pass; :func:`illuminv_torch.to_uint8` adds it (its ``highpass``).
 DEFAULT_CUTOFF: float = 2.3
 
 
@@ -139,7 +139,7 @@ class IlluminationInvariant(nn.Module):
     ``soft_angle=True`` makes the angle a differentiable soft argmin of the entropy curve.
 
     Achromatic images (grey input, or RGB with R = G = B such as Gardens Point's night frames) carry no
-    chromaticity; for them :math:`I''` is the standardised :math:`\nu` alone (trust 0) (never a mix with a zero
+    chromaticity; for them :math:`I''` is the standardised :math:`\nu` alone (trust 0; never a mix with a zero
     :math:`I'`), and the angle is the search's documented fallback. The test is
     :func:`~illuminv_torch.chromaticity.is_achromatic` on the pixels the angle search uses (a regular grid of
     at most 16384 per image, also with a fixed angle), so the layer never mixes in an :math:`I'` whose angle

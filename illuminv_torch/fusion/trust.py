@@ -29,8 +29,9 @@ from .fuse import _check_fusion_inputs, _standardized
 
 __all__ = ["DEFAULT_SHADOW_FREE_WEIGHT", "trust_fuse"]
 
-#: :math:`w_{I'}` of the default fusion, chosen on the tuning splits (``docs/results.md``, "Choosing the
-#: defaults"): the largest tried weight that ties :math:`\nu` alone on every tuning metric (1 and 0.5 lose).
+#: :math:`w_{I'}` of the default fusion, chosen on the tuning splits (``docs/results.md``, "How the defaults
+#: were chosen"): the largest tried weight that ties :math:`\nu` alone on every Gardens Point tuning metric (0.5
+#: loses one query, 1 more); on the TILDE tuning matches 0, 0.25 and 0.5 are level.
 DEFAULT_SHADOW_FREE_WEIGHT: float = 0.25
 
 
