@@ -8,7 +8,9 @@ Recognition* (IROS 2016), stage by stage:
 * :mod:`illuminv_torch.chromaticity` — log-chromaticity and the shadow-free projection (eq. 11-13);
 * :mod:`illuminv_torch.angle` — the entropy-minimising angle search and its tracking (Section III-B);
 * :mod:`illuminv_torch.fusion` — the brightness mask and eq. 14;
-* :class:`IlluminationInvariant` — the whole layer.
+* :class:`IlluminationInvariant` — the whole layer;
+* :func:`to_uint8` — its 8-bit output for keypoint pipelines (:mod:`illuminv_torch.output`);
+* :mod:`illuminv_torch.baselines` — CLAHE, multi-scale retinex and CIConv's W, from their papers.
 
 The public names are imported on first use (PEP 562 module ``__getattr__``), so that ``import illuminv_torch``
 and the ``illuminv --help`` command line do not pay for importing torch until a name is needed.
@@ -35,6 +37,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the eager imports; at run tim
     from .fusion import brightness_mask, fuse
     from .layer import IlluminationInvariant, InvariantResult
     from .linalg import solve_tridiagonal
+    from .output import to_uint8
     from .wiener import WienerReflectance, WienerResult, log_image, wiener_decompose, wiener_reflectance
 
 __version__ = "0.1.0"
@@ -67,13 +70,15 @@ _EXPORTS: dict[str, str] = {
     "set_checks": "_checks",
     "shadow_free": "chromaticity",
     "solve_tridiagonal": "linalg",
+    "to_uint8": "output",
     "wiener_decompose": "wiener",
     "wiener_reflectance": "wiener",
 }
 """Each public name and the subpackage (relative to ``illuminv_torch``) that defines it."""
 
 _SUBPACKAGES: tuple[str, ...] = (
-    "angle", "chromaticity", "config", "data", "evaluation", "fusion", "layer", "linalg", "training", "wiener",
+    "angle", "baselines", "chromaticity", "config", "data", "evaluation", "fusion", "layer", "linalg", "output",
+    "training", "transform", "wiener",
 )  # fmt: skip
 
 __all__ = [
@@ -104,6 +109,7 @@ __all__ = [
     "set_checks",
     "shadow_free",
     "solve_tridiagonal",
+    "to_uint8",
     "wiener_decompose",
     "wiener_reflectance",
 ]

@@ -156,6 +156,7 @@ def _lam(key: str, value: object) -> float | dict[str, int | float]:
 #: plus ``eps < 1`` and ``window <= 90`` degrees).
 LAYER_KEYS: dict[str, Callable[[str, object], object]] = {
     "lam": _lam,
+    "cutoff": _number(0),
     "gamma": _number(0),
     "eps": _number(0, 1),
     "linearize": _boolean,

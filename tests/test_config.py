@@ -23,12 +23,14 @@ from illuminv_torch.layer import IlluminationInvariant
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 
-def test_paper_preset_matches_the_default_layer():
+def test_paper_preset_is_the_papers_layer():
     layer = layer_from_config(CONFIGS / "paper.yaml")
     x = torch.rand(2, 3, 24, 32)
-    reference = IlluminationInvariant()  # the layer's defaults are the paper's settings
+    reference = IlluminationInvariant(lam=0.5, normalize=True)  # lambda in pixels, eq. 14 (standardised terms)
     assert layer.value("lam") == 0.5 and layer.value("gamma") == 2.0 and layer.fixed_angle is None
+    assert layer.fusion == "paper"
     torch.testing.assert_close(layer(x), reference(x))
+    assert not torch.allclose(layer(x), IlluminationInvariant()(x), atol=1e-2)  # not the default layer
 
 
 def test_resolution_aware_preset_uses_the_lambda_rule():
@@ -64,6 +66,13 @@ def test_train_preset_is_valid_and_learnable():
     assert by_name["cnn_paper"]["layer"]["lam"] == 0.5 and "learnable" not in by_name["cnn_paper"]["layer"]
     assert by_name["cnn_learnable"]["layer"]["learnable"] == ["lam", "gamma", "mask_sigma", "fusion_weights"]
     assert by_name["effnet_rgb_offshelf"]["train"] is False
+
+
+def test_a_preset_sets_the_scale_free_cutoff():
+    layer = layer_from_config({"layer": {"cutoff": 4.0}})
+    assert layer.value("cutoff") == pytest.approx(4.0) and layer.value("lam") is None
+    with pytest.raises(ConfigError, match="layer.cutoff must be > 0, got 0"):
+        layer_from_config({"layer": {"cutoff": 0}})
 
 
 def test_bare_layer_mapping_and_fixed_angle():
