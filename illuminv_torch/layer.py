@@ -19,7 +19,7 @@ from ._checks import check_image, checks_disabled, compute_dtype
 from ._chunks import chunk_sizes
 from ._image_logs import image_logs
 from .angle.entropy import _achromatic
-from .angle.search import invariant_angle
+from .angle.search import TRUSTED_CONFIDENCE, invariant_angle
 from .angle.tracking import AngleTracker
 from .chromaticity.log_chromaticity import DEFAULT_EPS, log_chromaticity
 from .chromaticity.projection import _shadow_free_image, projection_weights
@@ -50,7 +50,8 @@ class InvariantResult(NamedTuple):
         fused: :math:`I''` (eq. 14), :math:`(B, 1, H, W)`.
         angle: invariant angle in degrees, :math:`(B,)`.
         entropy: the entropy curve searched last, :math:`(B, A)` (``A = 0`` for a fixed angle).
-        achromatic: :math:`(B,)` bool, images without chromaticity (fused falls back to :math:`\\nu`).
+        achromatic: :math:`(B,)` bool, images without chromaticity or whose angle is not trusted
+            (confidence below :data:`~illuminv_torch.angle.TRUSTED_CONFIDENCE`); fused falls back to :math:`\\nu`.
     """
 
     f: torch.Tensor
@@ -115,7 +116,11 @@ class IlluminationInvariant(nn.Module):
     :math:`I'`), and the angle is the search's documented fallback. The test is
     :func:`~illuminv_torch.chromaticity.is_achromatic` on the pixels the angle search uses (a regular grid of
     at most 16384 per image, also with a fixed angle), so the layer never mixes in an :math:`I'` whose angle
-    the search could not find.
+    the search could not find. Likewise an image whose searched angle is not trusted
+    (:attr:`~illuminv_torch.angle.AngleEstimate.confidence` below
+    :data:`~illuminv_torch.angle.TRUSTED_CONFIDENCE` = 0.5: another angle at least 10 deg away has almost the
+    same entropy) is treated as achromatic: its :math:`I'` is zero and :math:`I''` is the standardised
+    :math:`\nu`. A fixed angle is always trusted on chromatic images.
 
     Args:
         lam: :math:`\lambda` of eq. 7 (paper: 0.5).
@@ -227,7 +232,8 @@ class IlluminationInvariant(nn.Module):
             self.tracker.reset()
 
     def _angle(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``(angle (B,), entropy (B, A), achromatic (B,))``; achromatic is decided on the search's pixels."""
+        """``(angle (B,), entropy (B, A), untrusted (B,))``: ``untrusted`` = achromatic (decided on the search's
+        pixels) or a searched angle whose confidence is below :data:`~illuminv_torch.angle.TRUSTED_CONFIDENCE`."""
         if self.fixed_angle is not None:
             angle = torch.full((image.shape[0],), self.fixed_angle, dtype=image.dtype, device=image.device)
             return angle, image.new_zeros(image.shape[0], 0), _achromatic(image)
@@ -235,7 +241,7 @@ class IlluminationInvariant(nn.Module):
             found = self.tracker(image)
         else:
             found = invariant_angle(image, soft=self.soft_angle, estimator=self.estimator, kind=self.chromaticity)
-        return found.angle, found.entropy, found.achromatic
+        return found.angle, found.entropy, found.achromatic | (found.confidence < TRUSTED_CONFIDENCE)
 
     def forward(self, image: torch.Tensor) -> torch.Tensor | InvariantResult:
         check_image(image, "image", channels=(1, 3))

@@ -259,8 +259,13 @@ class TestInvariantAngle:
         x = torch.rand(2, 3, 60, 60)
         x[1] = x[1, :1]  # grey ...
         x[1, :, 1::2, 1::2] = torch.tensor([0.9, 0.2, 0.1]).view(3, 1, 1)  # ... but for the odd rows and columns
-        assert invariant_angle(x, max_pixels=900).achromatic.tolist() == is_achromatic(x[:, :, ::2, ::2]).tolist()
-        assert invariant_angle(x, max_pixels=900).achromatic.tolist() == [False, True]
+        found = invariant_angle(x, max_pixels=900, chroma_pool=1)
+        assert found.achromatic.tolist() == is_achromatic(x[:, :, ::2, ::2]).tolist()
+        assert float(found.confidence[1]) == 0.0  # achromatic: no confidence
+        # with 2 x 2 blocks (the default) the search sees the block means, which are chromatic here
+        pooled = torch.nn.functional.avg_pool2d(x, 2)
+        assert invariant_angle(x, max_pixels=900).achromatic.tolist() == is_achromatic(pooled).tolist()
+        assert invariant_angle(x, max_pixels=900, chroma_pool=1).achromatic.tolist() == [False, True]
         assert (
             invariant_angle(x, max_pixels=None).achromatic.tolist() == is_achromatic(x).tolist() == [False, False]
         )

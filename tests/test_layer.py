@@ -263,10 +263,13 @@ class TestIlluminationInvariant:
     def test_achromatic_is_decided_on_the_search_pixels(self):
         from illuminv_torch.chromaticity import is_achromatic
 
-        # grey but for the odd rows and columns: the angle search (every 2nd row and column at 256 x 256)
-        # sees no chromaticity, so the layer uses nu alone although the full image is not achromatic
-        x = torch.rand(1, 1, 256, 256).expand(1, 3, 256, 256).clone()
-        x[0, :, 1::2, 1::2] = torch.tensor([0.9, 0.3, 0.1]).view(3, 1, 1)
+        # grey but for rows and columns 2, 3 (mod 4): the angle search (2 x 2 blocks at every 4th row and
+        # column at 512 x 512) sees no chromaticity, so the layer uses nu alone although the full image is not
+        # achromatic
+        x = torch.rand(1, 1, 512, 512).expand(1, 3, 512, 512).clone()
+        for i in (2, 3):
+            for j in (2, 3):
+                x[0, :, i::4, j::4] = torch.tensor([0.9, 0.3, 0.1]).view(3, 1, 1)
         res = IlluminationInvariant(output="all")(x)
         assert bool(res.achromatic[0]) and not bool(is_achromatic(x)[0])
         assert torch.equal(res.shadow_free, torch.zeros_like(res.shadow_free))

@@ -234,7 +234,7 @@ def test_angle_search_without_chromaticity_returns_the_documented_fallback() -> 
     assert torch.equal(iv.invariant_angle(x, soft=True).angle, torch.full((4,), DEFAULT_FALLBACK_ANGLE))
     res = IlluminationInvariant(output="all")(x)
     assert bool(res.achromatic.all()) and torch.equal(res.shadow_free, torch.zeros_like(res.shadow_free))
-    assert torch.equal(iv.estimate_camera_angle(x), torch.tensor(DEFAULT_FALLBACK_ANGLE))
+    assert torch.equal(iv.estimate_camera_angle(x).angle, torch.tensor(DEFAULT_FALLBACK_ANGLE))
     tracker = AngleTracker()
     assert torch.equal(tracker(x).angle, torch.full((4,), DEFAULT_FALLBACK_ANGLE))
     assert not bool(tracker.tracked.any())  # achromatic frames leave the state untouched

@@ -47,13 +47,16 @@ class TestAngleTracker:
         # the "fixed" window search runs on the histogram frame alone (no 2-D mass); "finlayson" needs the mass;
         # a frame far from the tracked angle (a new stream batch) still gets its full sweep
         video, _, _ = sequence
-        full = invariant_angle(video[:6], estimator=estimator).angle
-        tracker = AngleTracker(mode="sequence", estimator=estimator)
+        # per-pixel chroma (chroma_pool=1): with 2 x 2 blocks the "finlayson" curve of frame 6 has two minima
+        # 2 deg apart, and a window search from frame 5 rightly keeps the nearer one
+        full = invariant_angle(video[:6], estimator=estimator, chroma_pool=1).angle
+        tracker = AngleTracker(mode="sequence", estimator=estimator, chroma_pool=1)
         out = tracker(video[:6])
         assert float((out.angle - full).abs().max()) <= 0.5
         assert 1 <= tracker.full_sweeps <= 6  # the first frame, and any whose minimum reaches the window edge
         other = make_scene(9).image
-        assert float((tracker(other).angle - invariant_angle(other, estimator=estimator).angle).abs()) <= 0.5
+        found = invariant_angle(other, estimator=estimator, chroma_pool=1).angle
+        assert float((tracker(other).angle - found).abs()) <= 0.5
 
     def test_streams_mode_frame_by_frame(self, sequence: tuple) -> None:
         video, _, full = sequence
@@ -160,17 +163,21 @@ class TestAngleTracker:
 class TestEstimateCameraAngle:
     def test_pools_frames(self, sequence: tuple) -> None:
         video, truth, _ = sequence
-        angle = estimate_camera_angle(video)
+        found = estimate_camera_angle(video)
+        angle = found.angle
         assert angle.shape == () and angle.dtype == video.dtype
         assert abs(float(angle) - truth) < 1.0
+        assert found.frames == video.shape[0] and 0.5 <= float(found.confidence) <= 1.0
 
     def test_achromatic_frames_are_ignored(self, sequence: tuple) -> None:
         video, _, _ = sequence
         grey = video[:3].mean(dim=1, keepdim=True).expand(3, 3, *video.shape[-2:])
-        torch.testing.assert_close(
-            estimate_camera_angle(torch.cat([video[:5], grey])), estimate_camera_angle(video[:5])
-        )
-        assert float(estimate_camera_angle(grey)) == DEFAULT_FALLBACK_ANGLE
+        mixed, clean = estimate_camera_angle(torch.cat([video[:5], grey])), estimate_camera_angle(video[:5])
+        torch.testing.assert_close(mixed.angle, clean.angle)
+        torch.testing.assert_close(mixed.confidence, clean.confidence)
+        assert mixed.frames == clean.frames == 5
+        none = estimate_camera_angle(grey)
+        assert float(none.angle) == DEFAULT_FALLBACK_ANGLE and float(none.confidence) == 0.0 and none.frames == 0
 
     def test_errors(self) -> None:
         with pytest.raises(ValueError, match="frames must have shape"):

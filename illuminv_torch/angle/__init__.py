@@ -6,6 +6,7 @@ Angles are in degrees; ``theta`` is the projection direction of eq. 13 that remo
 
 from .entropy import (
     DEFAULT_BINS,
+    DEFAULT_CHROMA_POOL,
     DEFAULT_ESTIMATOR,
     DEFAULT_FINE_BINS,
     DEFAULT_MAX_PIXELS,
@@ -18,20 +19,26 @@ from .entropy import (
     entropy_from_histogram,
 )
 from .search import (
+    CONFIDENCE_EXCLUSION,
+    CONFIDENCE_SCALE,
     DEFAULT_COARSE_STEP,
     DEFAULT_FALLBACK_ANGLE,
     DEFAULT_REFINE,
     DEFAULT_STEP,
     DEFAULT_TEMPERATURE,
     DEFAULT_WINDOW,
+    TRUSTED_CONFIDENCE,
     AngleEstimate,
     full_sweep_size,
     invariant_angle,
 )
-from .tracking import TRACKING_MODES, AngleTracker, estimate_camera_angle
+from .tracking import TRACKING_MODES, AngleTracker, CameraAngle, estimate_camera_angle
 
 __all__ = [
+    "CONFIDENCE_EXCLUSION",
+    "CONFIDENCE_SCALE",
     "DEFAULT_BINS",
+    "DEFAULT_CHROMA_POOL",
     "DEFAULT_COARSE_STEP",
     "DEFAULT_ESTIMATOR",
     "DEFAULT_FALLBACK_ANGLE",
@@ -45,8 +52,10 @@ __all__ = [
     "ESTIMATORS",
     "METHODS",
     "TRACKING_MODES",
+    "TRUSTED_CONFIDENCE",
     "AngleEstimate",
     "AngleTracker",
+    "CameraAngle",
     "ChromaHistogram",
     "chroma_histogram",
     "entropy_curve",

@@ -57,6 +57,7 @@ from ..chromaticity.log_chromaticity import (
 
 __all__ = [
     "DEFAULT_BINS",
+    "DEFAULT_CHROMA_POOL",
     "DEFAULT_ESTIMATOR",
     "DEFAULT_FINE_BINS",
     "DEFAULT_MAX_PIXELS",
@@ -78,6 +79,13 @@ DEFAULT_FINE_BINS = 512
 """1-D bins across the histogram's width for ``method="pixels"``."""
 DEFAULT_MAX_PIXELS = 16384
 """Images with more pixels are subsampled on a regular grid before the histogram (see :func:`chroma_histogram`)."""
+DEFAULT_CHROMA_POOL = 2
+"""Side of the pixel blocks whose mean colour the angle search uses (:func:`invariant_angle
+<illuminv_torch.angle.invariant_angle>`, the tracker, the calibration): 2, the chroma resolution of JPEG's
+4:2:0 subsampling (finer chroma does not exist in such a file, only its noise and block artefacts), which also
+halves the chromatic noise of any 8-bit image. On the realistic bench of ``tests/bench.py`` (tuning seeds)
+it raised the share of angles within 2 deg of the truth on 8-bit images (see ``docs/shadow_free.md``);
+1 is the per-pixel search of the paper."""
 DEFAULT_SPAN = 2.0
 """Half-width of the 2-D histogram in units of the total standard deviation of the masked chromaticity."""
 
@@ -164,18 +172,25 @@ def _check_histogram_args(
     _check_thresholds(dark, saturated)
 
 
-def _subsample(image: torch.Tensor, max_pixels: int | None) -> torch.Tensor:
+def _subsample(image: torch.Tensor, max_pixels: int | None, pool: int = 1) -> torch.Tensor:
     """Every ``s``-th row and column, ``s = ceil(sqrt(H W / max_pixels))``, in the compute dtype, contiguous.
+
+    ``pool=2``: the mean colour of the 2 x 2 block starting at each sampled pixel instead (the chroma resolution
+    of 4:2:0 JPEG, see :data:`DEFAULT_CHROMA_POOL`); when no subsampling is needed (``s = 1``) the image is
+    2 x 2 average-pooled (a trailing odd row or column is dropped), so the search sees a quarter of the pixels.
 
     Speed: the strided view is copied once (cheap at 16384 pixels per image); reducing and taking logs of the
     strided view directly costs ~10x more per element.
     """
     x = image.to(compute_dtype(image.dtype))
     h, w = x.shape[-2:]
-    if max_pixels is not None and h * w > max_pixels:
-        s = math.ceil(math.sqrt(h * w / max_pixels))
-        x = x[:, :, ::s, ::s]
-    return x.contiguous()
+    s = math.ceil(math.sqrt(h * w / max_pixels)) if max_pixels is not None and h * w > max_pixels else 1
+    if pool == 1 or min(h, w) < 2:
+        return (x[:, :, ::s, ::s] if s > 1 else x).contiguous()
+    if s == 1:
+        return F.avg_pool2d(x, 2)
+    a, b = x[:, :, 0 : h - 1 : s], x[:, :, 1:h:s]
+    return (a[..., 0 : w - 1 : s] + a[..., 1:w:s] + b[..., 0 : w - 1 : s] + b[..., 1:w:s]) * 0.25
 
 
 def _achromatic(

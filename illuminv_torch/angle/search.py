@@ -26,6 +26,7 @@ from ..chromaticity.log_chromaticity import (
 )
 from .entropy import (
     DEFAULT_BINS,
+    DEFAULT_CHROMA_POOL,
     DEFAULT_ESTIMATOR,
     DEFAULT_FINE_BINS,
     DEFAULT_MAX_PIXELS,
@@ -43,12 +44,15 @@ from .entropy import (
 )
 
 __all__ = [
+    "CONFIDENCE_EXCLUSION",
+    "CONFIDENCE_SCALE",
     "DEFAULT_COARSE_STEP",
     "DEFAULT_FALLBACK_ANGLE",
     "DEFAULT_REFINE",
     "DEFAULT_STEP",
     "DEFAULT_TEMPERATURE",
     "DEFAULT_WINDOW",
+    "TRUSTED_CONFIDENCE",
     "AngleEstimate",
     "full_sweep_size",
     "invariant_angle",
@@ -66,6 +70,15 @@ DEFAULT_TEMPERATURE = 0.01
 """Temperature of the soft argmin, nats of entropy: ``softmax(-H / T)`` weights the candidate angles. Small
 against the rise of the curve over a +- 4 deg window (0.4-0.9 nats on the synthetic scenes), so the weight sits
 on the few angles next to the minimum while the result stays a smooth function of the image."""
+CONFIDENCE_EXCLUSION = 10.0
+"""Degrees: the rival of a minimum is the lowest entropy at least this far from it (on the half-circle)."""
+CONFIDENCE_SCALE = 0.05
+"""Nats: the entropy margin of the minimum over its rival at which the confidence reaches 1 (see
+:class:`AngleEstimate`)."""
+TRUSTED_CONFIDENCE = 0.5
+"""The layer mixes ``I'`` into ``I''`` only for images whose :attr:`AngleEstimate.confidence` is at least this
+(an entropy margin of half :data:`CONFIDENCE_SCALE`); below, it treats the image like an achromatic one
+(``I''`` falls back to ``nu``)."""
 DEFAULT_FALLBACK_ANGLE = 120.0
 """Angle returned for achromatic images, where no direction is better than another: close to the closed-form
 angle of typical narrow-band cameras (122.4 deg for peaks 610/540/450 nm, band ratios)."""
@@ -83,12 +96,20 @@ class AngleEstimate(NamedTuple):
         achromatic: ``(B,)`` bool, the images that carry no chromaticity
             (:func:`~illuminv_torch.chromaticity.is_achromatic` with its default tolerances, decided on the
             pixels the search used, i.e. after ``max_pixels`` subsampling) and got the fallback angle.
+        confidence: ``(B,)`` in ``[0, 1]``, how clearly the minimum beats its rival:
+            ``clamp((H_rival - H_min) / CONFIDENCE_SCALE, 0, 1)`` with ``H_min`` the lowest entropy of the
+            searched curve (``entropy``) and ``H_rival`` the lowest entropy at least
+            :data:`CONFIDENCE_EXCLUSION` (10) degrees away from the returned angle; where no searched angle is
+            that far (a window search), the lower of the curve's two end points. 0 for achromatic images, 1 for
+            a fixed angle on a chromatic image. Not differentiable (computed without gradient). The layer
+            trusts an ``I'`` only from ``confidence >= TRUSTED_CONFIDENCE`` (0.5).
     """
 
     angle: torch.Tensor
     entropy: torch.Tensor
     angles: torch.Tensor
     achromatic: torch.Tensor
+    confidence: torch.Tensor
 
 
 def full_sweep_size(
@@ -119,6 +140,23 @@ def _coarse_grid(coarse_step: float, dtype: torch.dtype, device: torch.device) -
 def _offsets(window: float, step: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
     n = math.floor(window / step + 1e-9)
     return torch.arange(-n, n + 1, dtype=dtype, device=device) * step
+
+
+def _confidence(entropy: torch.Tensor, grid: torch.Tensor, angle: torch.Tensor, flat: torch.Tensor) -> torch.Tensor:
+    """``(B,)`` confidence of :class:`AngleEstimate` from a ``(B, A)`` curve on an ``(A,)``/``(B, A)`` grid."""
+    with torch.no_grad():
+        h = entropy.detach()
+        g = grid.detach().expand_as(h)
+        d = torch.remainder(g - angle.detach().unsqueeze(-1).to(g.dtype), 180.0)
+        d = torch.minimum(d, 180.0 - d)
+        far = d >= CONFIDENCE_EXCLUSION
+        inf = torch.full_like(h, float("inf"))
+        rival = torch.where(far, h, inf).amin(dim=-1)
+        edges = torch.minimum(h[..., 0], h[..., -1])
+        rival = torch.where(far.any(dim=-1), rival, edges)
+        conf = ((rival - h.amin(dim=-1)) / CONFIDENCE_SCALE).clamp(0.0, 1.0)
+        conf = torch.nan_to_num(conf, nan=0.0)
+        return torch.where(flat, torch.zeros_like(conf), conf)
 
 
 def _circular_soft_argmin(entropy: torch.Tensor, grid: torch.Tensor, temperature: float) -> torch.Tensor:
@@ -173,6 +211,7 @@ class _Options(NamedTuple):
     temperature: float
     estimator: str
     fine_bins: int
+    chroma_pool: int = DEFAULT_CHROMA_POOL
 
 
 def _fine_entropy(
@@ -237,6 +276,11 @@ def _given(
     return _Search(angle, entropy, grid, idx, grid.shape[-1])
 
 
+def _check_chroma_pool(chroma_pool: int) -> None:
+    if chroma_pool not in (1, 2) or isinstance(chroma_pool, bool):
+        raise ValueError(f"chroma_pool must be 1 (every pixel) or 2 (2 x 2 blocks, 4:2:0 chroma), got {chroma_pool!r}")
+
+
 def _check_search_args(step: float, coarse_step: float, refine: float, window: float, temperature: float) -> None:
     pairs = (("step", step), ("coarse_step", coarse_step), ("window", window), ("refine", refine))
     for name, value in (*pairs, ("temperature", temperature)):
@@ -268,6 +312,7 @@ def invariant_angle(
     eps: float = DEFAULT_EPS,
     dark: float = DEFAULT_DARK,
     saturated: float = DEFAULT_SATURATED,
+    chroma_pool: int = DEFAULT_CHROMA_POOL,
 ) -> AngleEstimate:
     """The projection angle of eq. 13 that minimises the entropy of the shadow-free image, per image.
 
@@ -302,10 +347,12 @@ def invariant_angle(
         eps: floor before the logarithm.
         dark: chromaticity-mask dark threshold.
         saturated: chromaticity-mask saturation threshold.
+        chroma_pool: 2 (default, :data:`~illuminv_torch.angle.entropy.DEFAULT_CHROMA_POOL`): search on the
+            mean colours of 2 x 2 blocks (the chroma resolution of 4:2:0 JPEG); 1: on single pixels.
 
     Returns:
-        An :class:`AngleEstimate` ``(angle, entropy, angles, achromatic)``; ``angle`` and ``entropy`` in the dtype of
-        ``image``.
+        An :class:`AngleEstimate` ``(angle, entropy, angles, achromatic, confidence)``; ``angle`` and
+        ``entropy`` in the dtype of ``image``.
 
     Shape:
         - image: :math:`(B, 3, H, W)`
@@ -327,8 +374,9 @@ def invariant_angle(
         raise ValueError(f"step ({step}) must not exceed window ({win})")
     _check_histogram_args(bins, span, kind, max_pixels, eps, dark, saturated)
     _check_method(estimator, "histogram", fine_bins)
-    opt = _Options(step, coarse_step, refine, bool(soft), temperature, estimator, fine_bins)
-    x = _subsample(image, max_pixels)
+    _check_chroma_pool(chroma_pool)
+    opt = _Options(step, coarse_step, refine, bool(soft), temperature, estimator, fine_bins, chroma_pool)
+    x = _subsample(image, max_pixels, chroma_pool)
     chi, w, flat = _chroma_points(x, kind, eps, dark, saturated)
     hist = _histogram(chi, w, bins, span)
     if angles is not None:
@@ -343,7 +391,8 @@ def invariant_angle(
     else:
         found = _full(chi, w, hist, opt)[0]
     angle = _fallback(found.angle, flat, fallback_angle)
-    return AngleEstimate(angle.to(image.dtype), found.entropy.to(image.dtype), found.angles, flat)
+    confidence = _confidence(found.entropy, found.angles, angle, flat).to(image.dtype)
+    return AngleEstimate(angle.to(image.dtype), found.entropy.to(image.dtype), found.angles, flat, confidence)
 
 
 def _fallback(angle: torch.Tensor, flat: torch.Tensor, fallback_angle: float) -> torch.Tensor:

@@ -13,7 +13,7 @@ lie outside). :func:`estimate_camera_angle` pools many frames of one camera into
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 from torch import nn
@@ -22,6 +22,7 @@ from .._checks import check_image
 from ..chromaticity.log_chromaticity import DEFAULT_DARK, DEFAULT_EPS, DEFAULT_SATURATED
 from .entropy import (
     DEFAULT_BINS,
+    DEFAULT_CHROMA_POOL,
     DEFAULT_ESTIMATOR,
     DEFAULT_FINE_BINS,
     DEFAULT_MAX_PIXELS,
@@ -42,8 +43,10 @@ from .search import (
     DEFAULT_TEMPERATURE,
     DEFAULT_WINDOW,
     AngleEstimate,
+    _check_chroma_pool,
     _check_search_args,
     _coarse_grid,
+    _confidence,
     _coarse_sweep,
     _fallback,
     _fine_entropy,
@@ -54,7 +57,7 @@ from .search import (
     _window,
 )
 
-__all__ = ["TRACKING_MODES", "AngleTracker", "estimate_camera_angle"]
+__all__ = ["TRACKING_MODES", "AngleTracker", "CameraAngle", "estimate_camera_angle"]
 
 TRACKING_MODES = ("streams", "sequence")
 
@@ -104,12 +107,14 @@ class AngleTracker(nn.Module):
         eps: floor before the logarithm.
         dark: chromaticity-mask dark threshold.
         saturated: chromaticity-mask saturation threshold.
+        chroma_pool: 2 (default): search on 2 x 2 block colours (4:2:0 chroma); 1: single pixels.
 
     Shape:
         - input: :math:`(B, 3, H, W)`
         - output: an :class:`~illuminv_torch.angle.AngleEstimate`: angle :math:`(B,)`, entropy :math:`(B, A)`
           and angles :math:`(B, A)` of each frame's final fine window (``A = 2 window / step + 1``;
-          ``A = 0`` with ``fixed_angle``)
+          ``A = 0`` with ``fixed_angle``), and the confidence :math:`(B,)` of that window (its rival is the
+          lower end point; 1 with ``fixed_angle``, 0 for achromatic frames)
 
     Example:
         >>> tracker = AngleTracker()
@@ -139,6 +144,7 @@ class AngleTracker(nn.Module):
         eps: float = DEFAULT_EPS,
         dark: float = DEFAULT_DARK,
         saturated: float = DEFAULT_SATURATED,
+        chroma_pool: int = DEFAULT_CHROMA_POOL,
     ) -> None:
         super().__init__()
         if mode not in TRACKING_MODES:
@@ -146,8 +152,11 @@ class AngleTracker(nn.Module):
         _check_search_args(step, coarse_step, window, window, temperature)
         _check_histogram_args(bins, span, kind, max_pixels, eps, dark, saturated)
         _check_method(estimator, "histogram", fine_bins)
+        _check_chroma_pool(chroma_pool)
         self.window, self.mode = float(window), mode
-        self.options = _Options(step, coarse_step, float(window), bool(soft), temperature, estimator, fine_bins)
+        self.options = _Options(
+            step, coarse_step, float(window), bool(soft), temperature, estimator, fine_bins, chroma_pool
+        )
         self.kind, self.bins, self.span, self.max_pixels = kind, bins, span, max_pixels
         self.fallback_angle, self.eps, self.dark, self.saturated = float(fallback_angle), eps, dark, saturated
         self.fixed_angle = None if fixed_angle is None else _finite_angle(fixed_angle)
@@ -189,7 +198,8 @@ class AngleTracker(nn.Module):
             eps=self.eps,
             dark=self.dark,
             saturated=self.saturated,
-        )
+            chroma_pool=self.options.chroma_pool,
+        ).angle
         self.fixed_angle = float(angle)
         return self.fixed_angle
 
@@ -223,8 +233,9 @@ class AngleTracker(nn.Module):
             self.frames += b
             angle = torch.full((b,), self.fixed_angle, dtype=image.dtype, device=image.device)
             flat = _achromatic(image, self.max_pixels, self.dark, self.saturated)
-            return AngleEstimate(angle, image.new_zeros(b, 0), image.new_zeros(b, 0), flat)
-        x = _subsample(image, self.max_pixels)
+            conf = (~flat).to(image.dtype)
+            return AngleEstimate(angle, image.new_zeros(b, 0), image.new_zeros(b, 0), flat, conf)
+        x = _subsample(image, self.max_pixels, self.options.chroma_pool)
         chi, w, flat = _chroma_points(x, self.kind, self.eps, self.dark, self.saturated)
         # Speed: the window search of the "fixed" estimator needs the histogram's frame only; the 2-D mass is
         # built for the frames that need a full sweep (see _step)
@@ -255,7 +266,8 @@ class AngleTracker(nn.Module):
             ]
             angle, entropy, grid = (torch.cat(p) for p in zip(*parts))
         self.frames += b
-        return AngleEstimate(angle.to(image.dtype), entropy.to(image.dtype), grid, flat)
+        conf = _confidence(entropy, grid, angle, flat).to(image.dtype)
+        return AngleEstimate(angle.to(image.dtype), entropy.to(image.dtype), grid, flat, conf)
 
     def _step(
         self, chi: torch.Tensor, w: torch.Tensor, hist: ChromaHistogram, flat: torch.Tensor, streams: torch.Tensor
@@ -303,6 +315,20 @@ def _finite_angle(value: float) -> float:
     return float(value) % 180.0
 
 
+class CameraAngle(NamedTuple):
+    """Result of :func:`estimate_camera_angle`.
+
+    Attributes:
+        angle: 0-d, the camera's invariant angle in degrees in ``[0, 180)``.
+        confidence: 0-d in ``[0, 1]`` (semantics of :class:`~illuminv_torch.angle.AngleEstimate`).
+        frames: the number of chromatic frames that voted.
+    """
+
+    angle: torch.Tensor
+    confidence: torch.Tensor
+    frames: int
+
+
 def estimate_camera_angle(
     frames: torch.Tensor,
     step: float = DEFAULT_STEP,
@@ -318,13 +344,16 @@ def estimate_camera_angle(
     eps: float = DEFAULT_EPS,
     dark: float = DEFAULT_DARK,
     saturated: float = DEFAULT_SATURATED,
-) -> torch.Tensor:
+    chroma_pool: int = DEFAULT_CHROMA_POOL,
+) -> CameraAngle:
     """One invariant angle for a camera, from many of its frames: the minimum of the summed entropy.
 
     The angle is a property of the camera (eq. 12: ``e`` depends on the sensors only), so the entropy curves of
     all chromatic frames are summed (achromatic frames are left out) and the full coarse-to-fine sweep of
     :func:`~illuminv_torch.angle.invariant_angle` is run on the sum: a frame whose own minimum is ambiguous
-    is outvoted by the others. Use the result as :class:`AngleTracker`'s ``fixed_angle``.
+    is outvoted by the others. Use the result as :class:`AngleTracker`'s ``fixed_angle`` (or write it as a
+    preset with ``illuminv calibrate``). The confidence is that of
+    :class:`~illuminv_torch.angle.AngleEstimate` computed on the mean coarse curve of the chromatic frames.
 
     Args:
         frames: frames of one camera, ``(T, 3, H, W)`` in ``[0, 1]``.
@@ -341,27 +370,37 @@ def estimate_camera_angle(
         eps: floor before the logarithm.
         dark: chromaticity-mask dark threshold.
         saturated: chromaticity-mask saturation threshold.
+        chroma_pool: 2 (default): search on 2 x 2 block colours (4:2:0 chroma); 1: single pixels.
 
     Returns:
-        The angle in degrees in ``[0, 180)``, a 0-d tensor of the dtype of ``frames``.
+        A :class:`CameraAngle`: the angle in degrees in ``[0, 180)`` and the confidence (0-d tensors of the
+        dtype of ``frames``; ``fallback_angle`` and 0 when every frame is achromatic) and the number of chromatic
+        frames used.
 
     Shape:
         - frames: :math:`(T, 3, H, W)`
-        - output: :math:`()`
+        - angle, confidence: :math:`()`
     """
     check_image(frames, "frames")
     _check_search_args(step, coarse_step, refine, refine, DEFAULT_TEMPERATURE)
     _check_histogram_args(bins, span, kind, max_pixels, eps, dark, saturated)
     _check_method(estimator, "histogram", fine_bins)
-    opt = _Options(step, coarse_step, refine, False, DEFAULT_TEMPERATURE, estimator, fine_bins)
-    x = _subsample(frames, max_pixels)
+    _check_chroma_pool(chroma_pool)
+    opt = _Options(step, coarse_step, refine, False, DEFAULT_TEMPERATURE, estimator, fine_bins, chroma_pool)
+    x = _subsample(frames, max_pixels, chroma_pool)
     chi, w, flat = _chroma_points(x, kind, eps, dark, saturated)
     hist = _histogram(chi, w, bins, span)
     valid = (~flat).to(x.dtype).unsqueeze(-1)
     coarse, coarse_h = _coarse_sweep(hist, coarse_step, estimator)
+    n_valid = valid.sum()
     coarse_h = (coarse_h * valid).sum(dim=0, keepdim=True)
     start = coarse.gather(0, coarse_h.argmin(dim=-1))
     grid = start + _offsets(refine, step, x.dtype, x.device)
     fine_h = (_fine_entropy(chi, w, hist, grid, opt) * valid).sum(dim=0, keepdim=True)
     angle = _hard_argmin(fine_h, grid.unsqueeze(0), step)[0]
-    return _fallback(angle, flat.all().reshape(1), fallback_angle).reshape(()).to(frames.dtype)
+    none = flat.all().reshape(1)
+    angle = _fallback(angle, none, fallback_angle)
+    confidence = _confidence(coarse_h / n_valid.clamp_min(1.0), coarse, angle, none)
+    return CameraAngle(
+        angle.reshape(()).to(frames.dtype), confidence.reshape(()).to(frames.dtype), int(n_valid.item())
+    )
