@@ -1,4 +1,4 @@
-"""The ``illuminv`` command line: ``transform``, ``eval-vpr``, ``eval-match`` and ``demo``.
+"""The ``illuminv`` command line: ``transform``, ``eval-vpr``, ``eval-match``, ``demo`` and ``calibrate``.
 
 Every subcommand checks its inputs (folders, files, sizes, representation names) before it creates or writes
 anything, writes each output file atomically (temporary file, then ``os.replace``), and reports a bad input
@@ -25,6 +25,7 @@ from pathlib import Path
 import torch
 
 from ._checks import checks_disabled
+from .calibrate import add_calibrate_parser
 from .config import ConfigError
 from .data import (
     DatasetError,
@@ -599,6 +600,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--sample", type=Path, help="sample folder (default: the bundled sample_data)")
     d.add_argument("--representations", nargs="+", default=list(DEMO_REPRESENTATIONS))
     d.set_defaults(func=_demo)
+    add_calibrate_parser(sub)
     return parser
 
 

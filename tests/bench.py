@@ -40,7 +40,7 @@ import cv2
 import numpy as np
 import torch
 
-from .synthetic import _layout
+from synthetic import _layout
 
 SENSOR_FAMILIES = ("narrow", "broad", "measured")
 JPEG_QUALITIES = (None, 95, 75)
@@ -159,12 +159,8 @@ def _jpeg(img8: np.ndarray, quality: int) -> np.ndarray:
     return cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1]
 
 
-def true_angle_from_steps(clean: np.ndarray, labels: np.ndarray, lit: np.ndarray, shadow: np.ndarray) -> float:
-    """The ground-truth band-ratio angle: the direction that minimises the scene's known shadow steps.
-
-    See the module docstring: ``argmin_theta sum_m (delta_m . d(theta))^2 / |delta_m|^2`` over the materials
-    with lit and shadowed pixels, in closed form (smallest eigenvector), degrees in ``[0, 180)``.
-    """
+def _step_scatter(clean: np.ndarray, labels: np.ndarray, lit: np.ndarray, shadow: np.ndarray) -> np.ndarray:
+    """``sum_m delta_m delta_m^T / |delta_m|^2`` of the materials' shadow steps in ``chi'`` (module docstring)."""
     logs = np.log(np.clip(clean, 1e-6, None))
     chi = np.stack([logs[..., 0] - logs[..., 2], logs[..., 1] - logs[..., 2]], -1)
     scatter = np.zeros((2, 2))
@@ -174,9 +170,37 @@ def true_angle_from_steps(clean: np.ndarray, labels: np.ndarray, lit: np.ndarray
             continue
         d = chi[b].mean(0) - chi[a].mean(0)
         scatter += np.outer(d, d) / max(float(d @ d), 1e-12)
-    vals, vecs = np.linalg.eigh(scatter)
+    return scatter
+
+
+def _smallest_direction(scatter: np.ndarray) -> float:
+    vecs = np.linalg.eigh(scatter)[1]
     v = vecs[:, 0]
     return float(math.degrees(math.atan2(v[1], v[0])) % 180.0)
+
+
+def true_angle_from_steps(clean: np.ndarray, labels: np.ndarray, lit: np.ndarray, shadow: np.ndarray) -> float:
+    """The ground-truth band-ratio angle: the direction that minimises the scene's known shadow steps.
+
+    See the module docstring: ``argmin_theta sum_m (delta_m . d(theta))^2 / |delta_m|^2`` over the materials
+    with lit and shadowed pixels, in closed form (smallest eigenvector), degrees in ``[0, 180)``.
+    """
+    return _smallest_direction(_step_scatter(clean, labels, lit, shadow))
+
+
+def camera_frames(camera_seed: int, family: str, frames: int = 10, jpeg: int | None = None, height: int = 64, width: int = 96) -> tuple[torch.Tensor, float]:
+    """``frames`` scenes (lights, materials, layout, noise all differ) taken by ONE camera of ``family``.
+
+    Returns:
+        ``(frames (T, 3, H, W), true camera angle)``: the truth pools the shadow steps of every frame's
+        materials (the scatter of :func:`true_angle_from_steps` summed over the frames).
+    """
+    scenes = [
+        make_bench_scene(1_000_003 * (camera_seed + 1) + t, family, jpeg, height, width, camera_seed=camera_seed)
+        for t in range(frames)
+    ]
+    scatter = sum(_step_scatter(s.clean, s.labels, s.lit, s.shadow) for s in scenes)
+    return torch.cat([s.image for s in scenes]), _smallest_direction(scatter)
 
 
 def shadow_steps(image: np.ndarray, angle: float, labels: np.ndarray, lit: np.ndarray, shadow: np.ndarray) -> np.ndarray:
@@ -195,7 +219,13 @@ def shadow_steps(image: np.ndarray, angle: float, labels: np.ndarray, lit: np.nd
 
 
 def make_bench_scene(
-    seed: int, family: str, jpeg: int | None = None, height: int = 64, width: int = 96, texture: float | None = None
+    seed: int,
+    family: str,
+    jpeg: int | None = None,
+    height: int = 64,
+    width: int = 96,
+    texture: float | None = None,
+    camera_seed: int | None = None,
 ) -> BenchScene:
     """One bench scene: stripes of six materials crossed by a wavy shadow band (layout of tests.synthetic).
 
@@ -207,9 +237,12 @@ def make_bench_scene(
         height: image height in pixels.
         width: image width in pixels.
         texture: albedo texture in log units (default: uniform in 2-10 % per scene).
+        camera_seed: draw the camera from this seed instead of ``seed`` (frames of one camera).
     """
     rng = np.random.default_rng(seed)
     q = sensors(rng, family)
+    if camera_seed is not None:
+        q = sensors(np.random.default_rng(camera_seed), family)
     sun, sky = _lights(rng)
     refl = _materials(rng, 6)
     labels, s, shading = _layout(rng, height, width, 6, 0.0)

@@ -1,0 +1,156 @@
+"""The shadow-free invariant on the realistic image bench (issue 11): one row per sensor family and JPEG quality.
+
+    PYTHONPATH=. python benchmarks/shadow_free_bench.py --scenes 30 --out docs/shadow_free_bench.md
+
+Scenes come from ``tests/bench.py`` (seeded; held-out seeds from 10000 on, the estimator settings were chosen
+on seeds below 1000), the last row from the old easy scenes of ``tests/synthetic.py`` (Dirac sensors, Wien
+light, 0.5 % texture, 1/8-level noise; truth in closed form). Columns:
+
+* ``within 2`` / ``median``: share of images whose :func:`~illuminv_torch.angle.invariant_angle` (defaults) is
+  within 2 deg of the truth, and the median error; ``old search``: the same for the per-pixel search of main
+  (``chroma_pool=1``);
+* ``step p90``: the I' shadow step over the log-intensity step at the found angle, 90th percentile of all
+  materials of the row; ``step p90 @truth``: the same at the true angle (what any angle allows on the image);
+* ``noise-free``: share within 2 deg on the noise-free sRGB image (what the entropy criterion allows without
+  noise, quantisation and JPEG);
+* ``label oracle``: share within 2 deg of the angle that an ideal estimator that knows the lit and shadowed
+  pixels of every material gets from the delivered image (the truth's formula on the noisy image: what the
+  noise allows);
+* ``trusted``: share with ``confidence >= TRUSTED_CONFIDENCE``, and ``within 2 if trusted`` among them;
+* ``camera 1 deg``: share of cameras whose :func:`~illuminv_torch.angle.estimate_camera_angle` from 10 frames is
+  within 1 deg of the camera's pooled truth (``--cameras`` cameras per row).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path[:0] = [str(Path(__file__).resolve().parents[1]), str(Path(__file__).resolve().parents[1] / "tests")]
+
+from illuminv_torch.angle import TRUSTED_CONFIDENCE, estimate_camera_angle, invariant_angle  # noqa: E402
+from bench import (  # noqa: E402
+    JPEG_QUALITIES,
+    SENSOR_FAMILIES,
+    angle_error,
+    camera_frames,
+    make_bench_scene,
+    shadow_steps,
+    true_angle_from_steps,
+)
+from synthetic import make_scene  # noqa: E402
+
+HELD_OUT = 10_000
+
+
+def _hwc(image: torch.Tensor) -> np.ndarray:
+    return image[0].permute(1, 2, 0).numpy().astype(np.float64)
+
+
+def bench_row(family: str, jpeg: int | None, scenes: int, cameras: int, size: tuple[int, int]) -> dict[str, object]:
+    """The measured columns of one row (see the module docstring)."""
+    err, old, clean_err, oracle, conf = [], [], [], [], []
+    steps: list[float] = []
+    truth_steps: list[float] = []
+    for seed in range(HELD_OUT, HELD_OUT + scenes):
+        sc = make_bench_scene(seed, family, jpeg, *size)
+        found = invariant_angle(sc.image)
+        angle = float(found.angle[0])
+        err.append(float(angle_error(angle, sc.angle)))
+        conf.append(float(found.confidence[0]))
+        old.append(float(angle_error(float(invariant_angle(sc.image, chroma_pool=1).angle[0]), sc.angle)))
+        clean = torch.from_numpy(sc.clean.transpose(2, 0, 1)[None].astype(np.float32))
+        clean_err.append(float(angle_error(float(invariant_angle(clean).angle[0]), sc.angle)))
+        img = _hwc(sc.image)
+        oracle.append(float(angle_error(true_angle_from_steps(img, sc.labels, sc.lit, sc.shadow), sc.angle)))
+        steps += list(shadow_steps(img, angle, sc.labels, sc.lit, sc.shadow))
+        truth_steps += list(shadow_steps(img, sc.angle, sc.labels, sc.lit, sc.shadow))
+    e, c = np.array(err), np.array(conf) >= TRUSTED_CONFIDENCE
+    cam = []
+    for k in range(cameras):
+        frames, truth = camera_frames(HELD_OUT + k, family, 10, jpeg, *size)
+        cam.append(float(angle_error(float(estimate_camera_angle(frames).angle), truth)))
+    return {
+        "sensors": family,
+        "JPEG": "none (8-bit)" if jpeg is None else f"q{jpeg} 4:2:0",
+        "scenes": scenes,
+        "within 2": np.mean(e < 2.0),
+        "median": np.median(e),
+        "old search": np.mean(np.array(old) < 2.0),
+        "step p90": np.percentile(steps, 90),
+        "step p90 @truth": np.percentile(truth_steps, 90),
+        "noise-free": np.mean(np.array(clean_err) < 2.0),
+        "label oracle": np.mean(np.array(oracle) < 2.0),
+        "trusted": np.mean(c),
+        "within 2 if trusted": np.mean(e[c] < 2.0) if c.any() else float("nan"),
+        "camera 1 deg": np.mean(np.array(cam) < 1.0) if cam else float("nan"),
+    }
+
+
+def easy_row(scenes: int) -> dict[str, object]:
+    """The old easy scenes of tests/synthetic.py, closed-form truth."""
+    err, old, steps, truth_steps, conf = [], [], [], [], []
+    for seed in range(HELD_OUT, HELD_OUT + scenes):
+        sc = make_scene(seed)
+        found = invariant_angle(sc.image)
+        angle = float(found.angle[0])
+        err.append(float(angle_error(angle, sc.angle)))
+        old.append(float(angle_error(float(invariant_angle(sc.image, chroma_pool=1).angle[0]), sc.angle)))
+        conf.append(float(found.confidence[0]))
+        img = _hwc(sc.image)
+        steps += list(shadow_steps(img, angle, sc.labels, sc.lit, sc.shadow))
+        truth_steps += list(shadow_steps(img, sc.angle, sc.labels, sc.lit, sc.shadow))
+    e, c = np.array(err), np.array(conf) >= TRUSTED_CONFIDENCE
+    nan = float("nan")
+    return {
+        "sensors": "easy (tests/synthetic)",
+        "JPEG": "none (float)",
+        "scenes": scenes,
+        "within 2": np.mean(e < 2.0),
+        "median": np.median(e),
+        "old search": np.mean(np.array(old) < 2.0),
+        "step p90": np.percentile(steps, 90),
+        "step p90 @truth": np.percentile(truth_steps, 90),
+        "noise-free": nan,
+        "label oracle": nan,
+        "trusted": np.mean(c),
+        "within 2 if trusted": np.mean(e[c] < 2.0) if c.any() else nan,
+        "camera 1 deg": nan,
+    }
+
+
+def _cell(v: object) -> str:
+    if isinstance(v, (float, np.floating)):
+        return "-" if np.isnan(v) else f"{v:.2f}"
+    return str(v)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--scenes", type=int, default=30, help="held-out scenes per row (default 30)")
+    p.add_argument("--cameras", type=int, default=8, help="cameras per row for the calibration column (default 8)")
+    p.add_argument("--size", type=int, nargs=2, default=(64, 96), metavar=("H", "W"))
+    p.add_argument("--out", type=Path, help="also write the Markdown table here")
+    args = p.parse_args(argv)
+    torch.set_num_threads(1)
+    rows = [bench_row(f, q, args.scenes, args.cameras, tuple(args.size)) for f in SENSOR_FAMILIES for q in JPEG_QUALITIES]
+    rows.append(easy_row(args.scenes))
+    cols = list(rows[0])
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(_cell(r[c]) for c in cols) + " |" for r in rows]
+    table = "\n".join(lines)
+    print(table)
+    if args.out is not None:
+        args.out.write_text(
+            f"<!-- python benchmarks/shadow_free_bench.py --scenes {args.scenes} --cameras {args.cameras} "
+            f"--size {args.size[0]} {args.size[1]} -->\n{table}\n"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
