@@ -1,12 +1,12 @@
-"""Cost of the full angle search against another checkout, alternating, in one run (ratios only).
+"""Cost of the full angle search against another checkout, alternating call by call (ratios only).
 
-    python benchmarks/compare_angle_speed.py --base /work/main --rounds 7
+    python benchmarks/compare_angle_speed.py --base /work/main --calls 60
 
-Each round runs one subprocess with ``PYTHONPATH=<base>`` and one with ``PYTHONPATH=<this checkout>``
-(alternating which goes first); each times ``invariant_angle(x)`` (defaults, value checks off) on an
-(8, 3, 480, 640) batch with 2 threads, median of 15 calls after 3 warm-ups, and prints milliseconds per image.
-Absolute times on a shared machine are meaningless; the printed ratio (median over the rounds of this / base)
-is the number to read.
+Two long-lived subprocesses, one with ``PYTHONPATH=<base>`` and one with ``PYTHONPATH=<this checkout>``, each
+time ``invariant_angle(x)`` (defaults, value checks off) on the same (8, 3, 480, 640) batch with 2 threads; the
+parent asks them in turn for one timed call each (alternating which goes first), so both see the same load on
+a shared machine. Printed: the median milliseconds per image of each and the median of the paired ratios
+(this / base), the number to read; absolute times on a shared machine are meaningless.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 CHILD = r"""
-import time, torch
+import sys, time, torch
 torch.set_num_threads(2)
 import illuminv_torch as il
 from illuminv_torch._checks import checks_disabled
@@ -29,35 +29,54 @@ x = x * torch.linspace(0.5, 1.0, 640).view(1, 1, 1, 640)
 with checks_disabled():
     for _ in range(3):
         il.invariant_angle(x)
-    times = []
-    for _ in range(15):
+    print("ready", flush=True)
+    for _ in sys.stdin:
         t0 = time.perf_counter()
         il.invariant_angle(x)
-        times.append(time.perf_counter() - t0)
-times.sort()
-print(1000.0 * times[len(times) // 2] / 8)
+        print(1000.0 * (time.perf_counter() - t0) / 8, flush=True)
 """
 
 
-def _time(path: str) -> float:
+def _start(path: str) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=path, OMP_NUM_THREADS="2")
-    out = subprocess.run([sys.executable, "-c", CHILD], env=env, capture_output=True, text=True, check=True)
-    return float(out.stdout.strip().splitlines()[-1])
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CHILD], env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+    return proc
+
+
+def _call(proc: subprocess.Popen) -> float:
+    assert proc.stdin is not None and proc.stdout is not None
+    proc.stdin.write("go\n")
+    proc.stdin.flush()
+    return float(proc.stdout.readline())
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--base", default="/work/main", help="checkout to compare with (default /work/main)")
-    p.add_argument("--rounds", type=int, default=7)
+    p.add_argument("--calls", type=int, default=60, help="timed calls per side (default 60)")
     args = p.parse_args(argv)
     here = str(Path(__file__).resolve().parents[1])
-    ratios = []
-    for r in range(args.rounds):
-        order = (args.base, here) if r % 2 == 0 else (here, args.base)
-        t = {path: _time(path) for path in order}
-        ratios.append(t[here] / t[args.base])
-        print(f"round {r}: base {t[args.base]:.2f} ms/image, this {t[here]:.2f} ms/image, ratio {ratios[-1]:.2f}")
-    print(f"median ratio (this / base) over {args.rounds} rounds: {statistics.median(ratios):.2f}")
+    base, this = _start(args.base), _start(here)
+    tb, tt = [], []
+    try:
+        for i in range(args.calls):
+            if i % 2 == 0:
+                tb.append(_call(base))
+                tt.append(_call(this))
+            else:
+                tt.append(_call(this))
+                tb.append(_call(base))
+    finally:
+        for proc in (base, this):
+            assert proc.stdin is not None
+            proc.stdin.close()
+            proc.wait()
+    ratio = statistics.median(t / b for t, b in zip(tt, tb))
+    print(f"base {statistics.median(tb):.2f} ms/image, this {statistics.median(tt):.2f} ms/image (medians of {args.calls})")
+    print(f"median paired ratio (this / base): {ratio:.2f}")
     return 0
 
 

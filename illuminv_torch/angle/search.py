@@ -277,7 +277,7 @@ def _given(
 
 
 def _check_chroma_pool(chroma_pool: int) -> None:
-    if chroma_pool not in (1, 2) or isinstance(chroma_pool, bool):
+    if isinstance(chroma_pool, bool) or not isinstance(chroma_pool, int) or chroma_pool not in (1, 2):
         raise ValueError(f"chroma_pool must be 1 (every pixel) or 2 (2 x 2 blocks, 4:2:0 chroma), got {chroma_pool!r}")
 
 

@@ -1,0 +1,105 @@
+"""The realistic image bench (tests/bench.py, issue 11): its physics, and the angle search on it.
+
+216 scenes (3 sensor families x 3 JPEG settings x 24 seeds, 64 x 96). The issue's acceptance (>= 90 % within
+2 deg, step < 10 % at p90) is NOT met; it is measured and reported by ``benchmarks/shadow_free_bench.py``
+(``docs/shadow_free.md``). These tests pin what holds: the bench's truth is what it claims to be, the search on
+2 x 2 chroma blocks is not worse than the per-pixel search, and I' at the found angle removes most of the
+log-intensity step of the shadows.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from bench import (
+    JPEG_QUALITIES,
+    SENSOR_FAMILIES,
+    angle_error,
+    make_bench_scene,
+    sensors,
+    shadow_steps,
+    srgb_encode,
+    true_angle_from_steps,
+)
+from synthetic import true_angle
+
+from illuminv_torch.angle import invariant_angle
+
+SEEDS = range(20_000, 20_024)  # disjoint from the tuning seeds (< 1000) and the reported ones (10000 on)
+
+
+@pytest.fixture(scope="module")
+def measured() -> dict[tuple[str, int | None], dict[str, np.ndarray]]:
+    out = {}
+    for family in SENSOR_FAMILIES:
+        for jpeg in JPEG_QUALITIES:
+            err, old, steps, ratio = [], [], [], []
+            for seed in SEEDS:
+                sc = make_bench_scene(seed, family, jpeg)
+                angle = float(invariant_angle(sc.image).angle[0])
+                err.append(float(angle_error(angle, sc.angle)))
+                old.append(float(angle_error(float(invariant_angle(sc.image, chroma_pool=1).angle[0]), sc.angle)))
+                img = sc.image[0].permute(1, 2, 0).numpy().astype(np.float64)
+                steps.append(shadow_steps(img, angle, sc.labels, sc.lit, sc.shadow))
+                ratio.append(angle_error(true_angle_from_steps(img, sc.labels, sc.lit, sc.shadow), sc.angle))
+            out[family, jpeg] = {
+                "err": np.array(err),
+                "old": np.array(old),
+                "steps": np.concatenate(steps),
+                "oracle": np.array(ratio),
+            }
+    return out
+
+
+def test_truth_of_narrow_band_planckian_linear_scenes_is_the_closed_form() -> None:
+    """Without the camera (no sRGB, noise, JPEG), Dirac-like narrow bands and Planckian light give parallel
+    shadow steps: the truth of :func:`true_angle_from_steps` is the closed form of tests/synthetic.py."""
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        peaks = np.array([rng.uniform(590, 640), rng.uniform(510, 560), rng.uniform(430, 470)])
+        refl = rng.uniform(0.2, 0.9, size=(4, 3))
+        t_lit, t_shadow = rng.uniform(5000, 6500), rng.uniform(9000, 20000)
+        wien = lambda t: peaks**-5 * np.exp(-1.4388e7 / (t * peaks))  # noqa: E731
+        labels = np.tile(np.arange(4), (16, 1))  # four materials in columns, lit in the top half
+        lit = np.zeros(labels.shape, bool)
+        lit[:8] = True
+        scale = wien(t_lit).max()  # the true_angle_from_steps floor (1e-6) is for values in [0, 1]
+        img = refl[labels] * np.where(lit[..., None], wien(t_lit), 0.4 * wien(t_shadow)) / scale
+        got = true_angle_from_steps(img, labels, lit, ~lit)
+        assert float(angle_error(got, true_angle(peaks))) < 0.01
+
+
+def test_bench_images_are_8_bit_and_the_truth_removes_the_clean_steps() -> None:
+    sc = make_bench_scene(20_100, "broad", 75)
+    codes = sc.image * 255.0
+    assert torch.equal(codes, codes.round()) and sc.image.shape == (1, 3, 64, 96)
+    assert sc.lit.any() and sc.shadow.any() and set(np.unique(sc.labels)) == set(range(6))
+    steps = [np.mean(shadow_steps(sc.clean, sc.angle + d, sc.labels, sc.lit, sc.shadow) ** 2) for d in (-10, 0, 10)]
+    assert steps[1] < min(steps[0], steps[2])
+    q = sensors(np.random.default_rng(1), "measured")
+    assert q.shape == (31, 3) and (q >= 0).all()
+    np.testing.assert_allclose(srgb_encode(np.array([0.0, 0.0031308, 1.0])), [0.0, 0.04045, 1.0], atol=1e-4)
+
+
+def test_the_noise_leaves_an_ideal_estimator_close_to_the_truth(measured) -> None:
+    """The label oracle (the truth's formula on the delivered image) is within 2 deg in most scenes: the bench's
+    truth is recoverable from what the camera delivers (shares per row in docs/shadow_free.md)."""
+    for key, m in measured.items():
+        assert np.mean(m["oracle"] < 2.0) >= 0.4, key
+
+
+def test_block_search_is_not_worse_than_the_per_pixel_search(measured) -> None:
+    new = sum(int((m["err"] < 2.0).sum()) for m in measured.values())
+    old = sum(int((m["old"] < 2.0).sum()) for m in measured.values())
+    assert new >= old
+    median_new = np.median(np.concatenate([m["err"] for m in measured.values()]))
+    median_old = np.median(np.concatenate([m["old"] for m in measured.values()]))
+    assert median_new <= median_old
+
+
+def test_shadow_free_at_the_found_angle_removes_most_of_the_shadow(measured) -> None:
+    """At the searched angle the I' step of the median material is under a quarter of its log-intensity step in
+    every row (the acceptance asks < 10 % at the 90th percentile: not met, see docs/shadow_free.md)."""
+    for key, m in measured.items():
+        assert np.median(m["steps"]) < 0.25, key
