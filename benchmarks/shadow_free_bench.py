@@ -51,74 +51,80 @@ def _hwc(image: torch.Tensor) -> np.ndarray:
     return image[0].permute(1, 2, 0).numpy().astype(np.float64)
 
 
+class _Measured:
+    """Per-image errors, confidences and per-material shadow steps of one row."""
+
+    def __init__(self) -> None:
+        self.err: list[float] = []
+        self.old: list[float] = []
+        self.conf: list[float] = []
+        self.steps: list[float] = []
+        self.truth_steps: list[float] = []
+
+    def add(self, image: torch.Tensor, truth: float, labels: np.ndarray, lit: np.ndarray, shadow: np.ndarray) -> None:
+        found = invariant_angle(image)
+        angle = float(found.angle[0])
+        self.err.append(float(angle_error(angle, truth)))
+        self.conf.append(float(found.confidence[0]))
+        self.old.append(float(angle_error(float(invariant_angle(image, chroma_pool=1).angle[0]), truth)))
+        img = _hwc(image)
+        self.steps += list(shadow_steps(img, angle, labels, lit, shadow))
+        self.truth_steps += list(shadow_steps(img, truth, labels, lit, shadow))
+
+    def columns(self) -> dict[str, object]:
+        e, c = np.array(self.err), np.array(self.conf) >= TRUSTED_CONFIDENCE
+        return {
+            "within 2": np.mean(e < 2.0),
+            "median": np.median(e),
+            "old search": np.mean(np.array(self.old) < 2.0),
+            "step p90": np.percentile(self.steps, 90),
+            "step p90 @truth": np.percentile(self.truth_steps, 90),
+        }, {"trusted": np.mean(c), "within 2 if trusted": np.mean(e[c] < 2.0) if c.any() else float("nan")}
+
+
 def bench_row(family: str, jpeg: int | None, scenes: int, cameras: int, size: tuple[int, int]) -> dict[str, object]:
     """The measured columns of one row (see the module docstring)."""
-    err, old, clean_err, oracle, conf = [], [], [], [], []
-    steps: list[float] = []
-    truth_steps: list[float] = []
+    m, clean_err, oracle = _Measured(), [], []
     for seed in range(HELD_OUT, HELD_OUT + scenes):
         sc = make_bench_scene(seed, family, jpeg, *size)
-        found = invariant_angle(sc.image)
-        angle = float(found.angle[0])
-        err.append(float(angle_error(angle, sc.angle)))
-        conf.append(float(found.confidence[0]))
-        old.append(float(angle_error(float(invariant_angle(sc.image, chroma_pool=1).angle[0]), sc.angle)))
+        m.add(sc.image, sc.angle, sc.labels, sc.lit, sc.shadow)
         clean = torch.from_numpy(sc.clean.transpose(2, 0, 1)[None].astype(np.float32))
         clean_err.append(float(angle_error(float(invariant_angle(clean).angle[0]), sc.angle)))
         img = _hwc(sc.image)
         oracle.append(float(angle_error(true_angle_from_steps(img, sc.labels, sc.lit, sc.shadow), sc.angle)))
-        steps += list(shadow_steps(img, angle, sc.labels, sc.lit, sc.shadow))
-        truth_steps += list(shadow_steps(img, sc.angle, sc.labels, sc.lit, sc.shadow))
-    e, c = np.array(err), np.array(conf) >= TRUSTED_CONFIDENCE
     cam = []
     for k in range(cameras):
         frames, truth = camera_frames(HELD_OUT + k, family, 10, jpeg, *size)
         cam.append(float(angle_error(float(estimate_camera_angle(frames).angle), truth)))
+    first, trust = m.columns()
     return {
         "sensors": family,
         "JPEG": "none (8-bit)" if jpeg is None else f"q{jpeg} 4:2:0",
         "scenes": scenes,
-        "within 2": np.mean(e < 2.0),
-        "median": np.median(e),
-        "old search": np.mean(np.array(old) < 2.0),
-        "step p90": np.percentile(steps, 90),
-        "step p90 @truth": np.percentile(truth_steps, 90),
+        **first,
         "noise-free": np.mean(np.array(clean_err) < 2.0),
         "label oracle": np.mean(np.array(oracle) < 2.0),
-        "trusted": np.mean(c),
-        "within 2 if trusted": np.mean(e[c] < 2.0) if c.any() else float("nan"),
+        **trust,
         "camera 1 deg": np.mean(np.array(cam) < 1.0) if cam else float("nan"),
     }
 
 
 def easy_row(scenes: int) -> dict[str, object]:
     """The old easy scenes of tests/synthetic.py, closed-form truth."""
-    err, old, steps, truth_steps, conf = [], [], [], [], []
+    m = _Measured()
     for seed in range(HELD_OUT, HELD_OUT + scenes):
         sc = make_scene(seed)
-        found = invariant_angle(sc.image)
-        angle = float(found.angle[0])
-        err.append(float(angle_error(angle, sc.angle)))
-        old.append(float(angle_error(float(invariant_angle(sc.image, chroma_pool=1).angle[0]), sc.angle)))
-        conf.append(float(found.confidence[0]))
-        img = _hwc(sc.image)
-        steps += list(shadow_steps(img, angle, sc.labels, sc.lit, sc.shadow))
-        truth_steps += list(shadow_steps(img, sc.angle, sc.labels, sc.lit, sc.shadow))
-    e, c = np.array(err), np.array(conf) >= TRUSTED_CONFIDENCE
+        m.add(sc.image, sc.angle, sc.labels, sc.lit, sc.shadow)
+    first, trust = m.columns()
     nan = float("nan")
     return {
         "sensors": "easy (tests/synthetic)",
         "JPEG": "none (float)",
         "scenes": scenes,
-        "within 2": np.mean(e < 2.0),
-        "median": np.median(e),
-        "old search": np.mean(np.array(old) < 2.0),
-        "step p90": np.percentile(steps, 90),
-        "step p90 @truth": np.percentile(truth_steps, 90),
+        **first,
         "noise-free": nan,
         "label oracle": nan,
-        "trusted": np.mean(c),
-        "within 2 if trusted": np.mean(e[c] < 2.0) if c.any() else nan,
+        **trust,
         "camera 1 deg": nan,
     }
 

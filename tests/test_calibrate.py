@@ -77,5 +77,6 @@ def test_calibrate_preset_rejects_all_achromatic_frames() -> None:
 
     from illuminv_torch.data import DatasetError
 
-    with pytest.raises(DatasetError, match="all 2 frames are achromatic"):
+    msg = r"all 2 frames are achromatic \(grey, black, white or saturated\): no invariant angle can be estimated"
+    with pytest.raises(DatasetError, match=msg):
         calibrate_preset(torch.full((2, 3, 8, 8), 0.5))
