@@ -83,11 +83,16 @@ def test_chroma_blocks_are_the_2x2_means() -> None:
     torch.testing.assert_close(a.angle, b.angle)
     torch.testing.assert_close(a.entropy, b.entropy)
     # with subsampling (s = 4 at 128 x 128 and 1024 pixels) the block at each sampled pixel
-    y = torch.rand(1, 3, 128, 128, generator=torch.Generator().manual_seed(5))
+    y = 0.05 + 0.9 * torch.rand(1, 3, 128, 128, generator=torch.Generator().manual_seed(5))
     blocks = torch.nn.functional.avg_pool2d(y, 2)[:, :, ::2, ::2]
     torch.testing.assert_close(
         invariant_angle(y, max_pixels=1024).entropy, invariant_angle(blocks, chroma_pool=1, max_pixels=None).entropy
     )
+    # a block with a clipped (or too dark) pixel is dropped, as that pixel is: every block of this image has
+    # one, so the search sees no chromaticity although the block means are coloured
+    z = 0.05 + 0.9 * torch.rand(1, 3, 16, 16, generator=torch.Generator().manual_seed(6))
+    z[:, :, ::2, ::2] = 1.0
+    assert bool(invariant_angle(z).achromatic[0]) and not bool(invariant_angle(z, chroma_pool=1).achromatic[0])
 
 
 def test_chroma_pool_errors() -> None:

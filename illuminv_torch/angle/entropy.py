@@ -172,12 +172,21 @@ def _check_histogram_args(
     _check_thresholds(dark, saturated)
 
 
-def _subsample(image: torch.Tensor, max_pixels: int | None, pool: int = 1) -> torch.Tensor:
+def _subsample(
+    image: torch.Tensor,
+    max_pixels: int | None,
+    pool: int = 1,
+    dark: float = DEFAULT_DARK,
+    saturated: float = DEFAULT_SATURATED,
+) -> torch.Tensor:
     """Every ``s``-th row and column, ``s = ceil(sqrt(H W / max_pixels))``, in the compute dtype, contiguous.
 
     ``pool=2``: the mean colour of the 2 x 2 block starting at each sampled pixel instead (the chroma resolution
     of 4:2:0 JPEG, see :data:`DEFAULT_CHROMA_POOL`); when no subsampling is needed (``s = 1``) the image is
     2 x 2 average-pooled (a trailing odd row or column is dropped), so the search sees a quarter of the pixels.
+    A block with a pixel that :func:`~illuminv_torch.chromaticity.chromaticity_mask` rejects (a channel below
+    ``dark`` or above ``saturated``) is set to 0, so the mask rejects the block too: the mean of clipped or
+    black pixels is no colour of the scene. Images with a side below 2 are only subsampled.
 
     Speed: the strided view is copied once (cheap at 16384 pixels per image); reducing and taking logs of the
     strided view directly costs ~10x more per element.
@@ -188,9 +197,17 @@ def _subsample(image: torch.Tensor, max_pixels: int | None, pool: int = 1) -> to
     if pool == 1 or min(h, w) < 2:
         return (x[:, :, ::s, ::s] if s > 1 else x).contiguous()
     if s == 1:
-        return F.avg_pool2d(x, 2)
-    a, b = x[:, :, 0 : h - 1 : s], x[:, :, 1:h:s]
-    return (a[..., 0 : w - 1 : s] + a[..., 1:w:s] + b[..., 0 : w - 1 : s] + b[..., 1:w:s]) * 0.25
+        a, b = x[:, :, 0 : h - 1 : 2], x[:, :, 1:h:2]
+        parts = (a[..., 0 : w - 1 : 2], a[..., 1:w:2], b[..., 0 : w - 1 : 2], b[..., 1:w:2])
+    else:
+        a, b = x[:, :, 0 : h - 1 : s], x[:, :, 1:h:s]
+        parts = (a[..., 0 : w - 1 : s], a[..., 1:w:s], b[..., 0 : w - 1 : s], b[..., 1:w:s])
+    with torch.no_grad():
+        lo = torch.stack([p.amin(dim=1) for p in parts]).amin(dim=0)
+        hi = torch.stack([p.amax(dim=1) for p in parts]).amax(dim=0)
+        keep = ((lo >= dark) & (hi <= saturated)).unsqueeze(1)
+    mean = (parts[0] + parts[1] + parts[2] + parts[3]) * 0.25
+    return torch.where(keep, mean, torch.zeros_like(mean))
 
 
 def _achromatic(

@@ -376,7 +376,7 @@ def invariant_angle(
     _check_method(estimator, "histogram", fine_bins)
     _check_chroma_pool(chroma_pool)
     opt = _Options(step, coarse_step, refine, bool(soft), temperature, estimator, fine_bins, chroma_pool)
-    x = _subsample(image, max_pixels, chroma_pool)
+    x = _subsample(image, max_pixels, chroma_pool, dark, saturated)
     chi, w, flat = _chroma_points(x, kind, eps, dark, saturated)
     hist = _histogram(chi, w, bins, span)
     if angles is not None:

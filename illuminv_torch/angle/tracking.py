@@ -235,7 +235,7 @@ class AngleTracker(nn.Module):
             flat = _achromatic(image, self.max_pixels, self.dark, self.saturated)
             conf = (~flat).to(image.dtype)
             return AngleEstimate(angle, image.new_zeros(b, 0), image.new_zeros(b, 0), flat, conf)
-        x = _subsample(image, self.max_pixels, self.options.chroma_pool)
+        x = _subsample(image, self.max_pixels, self.options.chroma_pool, self.dark, self.saturated)
         chi, w, flat = _chroma_points(x, self.kind, self.eps, self.dark, self.saturated)
         # Speed: the window search of the "fixed" estimator needs the histogram's frame only; the 2-D mass is
         # built for the frames that need a full sweep (see _step)
@@ -387,7 +387,7 @@ def estimate_camera_angle(
     _check_method(estimator, "histogram", fine_bins)
     _check_chroma_pool(chroma_pool)
     opt = _Options(step, coarse_step, refine, False, DEFAULT_TEMPERATURE, estimator, fine_bins, chroma_pool)
-    x = _subsample(frames, max_pixels, chroma_pool)
+    x = _subsample(frames, max_pixels, chroma_pool, dark, saturated)
     chi, w, flat = _chroma_points(x, kind, eps, dark, saturated)
     hist = _histogram(chi, w, bins, span)
     valid = (~flat).to(x.dtype).unsqueeze(-1)
