@@ -75,7 +75,9 @@ def main(argv: list[str] | None = None) -> int:
             proc.stdin.close()
             proc.wait()
     ratio = statistics.median(t / b for t, b in zip(tt, tb))
-    print(f"base {statistics.median(tb):.2f} ms/image, this {statistics.median(tt):.2f} ms/image (medians of {args.calls})")
+    print(
+        f"base {statistics.median(tb):.2f} ms/image, this {statistics.median(tt):.2f} ms/image (medians of {args.calls})"
+    )
     print(f"median paired ratio (this / base): {ratio:.2f}")
     return 0
 

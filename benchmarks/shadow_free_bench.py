@@ -32,8 +32,7 @@ import torch
 
 sys.path[:0] = [str(Path(__file__).resolve().parents[1]), str(Path(__file__).resolve().parents[1] / "tests")]
 
-from illuminv_torch.angle import TRUSTED_CONFIDENCE, estimate_camera_angle, invariant_angle  # noqa: E402
-from bench import (  # noqa: E402
+from bench import (
     JPEG_QUALITIES,
     SENSOR_FAMILIES,
     angle_error,
@@ -42,7 +41,9 @@ from bench import (  # noqa: E402
     shadow_steps,
     true_angle_from_steps,
 )
-from synthetic import make_scene  # noqa: E402
+from synthetic import make_scene
+
+from illuminv_torch.angle import TRUSTED_CONFIDENCE, estimate_camera_angle, invariant_angle
 
 HELD_OUT = 10_000
 
@@ -61,7 +62,9 @@ class _Measured:
         self.steps: list[float] = []
         self.truth_steps: list[float] = []
 
-    def add(self, image: torch.Tensor, truth: float, labels: np.ndarray, lit: np.ndarray, shadow: np.ndarray) -> None:
+    def add(
+        self, image: torch.Tensor, truth: float, labels: np.ndarray, lit: np.ndarray, shadow: np.ndarray
+    ) -> None:
         found = invariant_angle(image)
         angle = float(found.angle[0])
         self.err.append(float(angle_error(angle, truth)))
@@ -82,7 +85,9 @@ class _Measured:
         }, {"trusted": np.mean(c), "within 2 if trusted": np.mean(e[c] < 2.0) if c.any() else float("nan")}
 
 
-def bench_row(family: str, jpeg: int | None, scenes: int, cameras: int, size: tuple[int, int]) -> dict[str, object]:
+def bench_row(
+    family: str, jpeg: int | None, scenes: int, cameras: int, size: tuple[int, int]
+) -> dict[str, object]:
     """The measured columns of one row (see the module docstring)."""
     m, clean_err, oracle = _Measured(), [], []
     for seed in range(HELD_OUT, HELD_OUT + scenes):
@@ -143,7 +148,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, help="also write the Markdown table here")
     args = p.parse_args(argv)
     torch.set_num_threads(1)
-    rows = [bench_row(f, q, args.scenes, args.cameras, tuple(args.size)) for f in SENSOR_FAMILIES for q in JPEG_QUALITIES]
+    rows = [
+        bench_row(f, q, args.scenes, args.cameras, tuple(args.size))
+        for f in SENSOR_FAMILIES
+        for q in JPEG_QUALITIES
+    ]
     rows.append(easy_row(args.scenes))
     cols = list(rows[0])
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]

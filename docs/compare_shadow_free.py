@@ -73,7 +73,9 @@ def _pair_report(name: str, x: torch.Tensor, angle: float, confidence: float, pa
     """Print the effect sizes of one labelled pair; True when the shadow is gone (effect <= 0.5) in I'."""
     ip = il.shadow_free(x, angle)[0, 0].numpy()
     f = x.clamp_min(1.0 / 255.0).log().mean(dim=1)[0].numpy()
-    sweep = [_effect(il.shadow_free(x, float(t))[0, 0].numpy(), pair["lit"], pair["shadow"]) for t in range(0, 180, 2)]
+    sweep = [
+        _effect(il.shadow_free(x, float(t))[0, 0].numpy(), pair["lit"], pair["shadow"]) for t in range(0, 180, 2)
+    ]
     e = _effect(ip, pair["lit"], pair["shadow"])
     print(
         f"  {name:10s} {pair['surface']:20s} angle {angle:6.1f} conf {confidence:.2f}  effect I' {e:5.2f}  "
@@ -128,10 +130,23 @@ def main() -> None:
         if path.name in pairs:
             reports.append((path.name, x, angle, float(found.confidence[0]), pairs[path.name]))
         shown = _draw_pair(rgb, pairs[path.name]) if path.name in pairs else rgb
-        row = [_tile(shown), _tile(refs[0]), _tile(refs[1]), _tile(_robust_uint8(ours)), _tile(_chroma_rendering(chi, angle))]
+        row = [
+            _tile(shown),
+            _tile(refs[0]),
+            _tile(refs[1]),
+            _tile(_robust_uint8(ours)),
+            _tile(_chroma_rendering(chi, angle)),
+        ]
         row.append(_tile(_robust_uint8(il.shadow_free(x, fin.angle)[0, 0].numpy())))
         rows.append(np.concatenate(row, axis=1))
-    labels = ["input", "MATLAB sfchroma", "Python sfchroma", "ours: I'", "ours: chroma render", "ours: I' (Finlayson)"]
+    labels = [
+        "input",
+        "MATLAB sfchroma",
+        "Python sfchroma",
+        "ours: I'",
+        "ours: chroma render",
+        "ours: I' (Finlayson)",
+    ]
     header = np.full((28, TILE * len(labels), 3), 255, np.uint8)
     for i, label in enumerate(labels):
         cv2.putText(header, label, (i * TILE + 6, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)

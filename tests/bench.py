@@ -34,12 +34,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache, lru_cache
 
 import cv2
 import numpy as np
 import torch
-
 from synthetic import _layout
 
 SENSOR_FAMILIES = ("narrow", "broad", "measured")
@@ -69,7 +68,7 @@ def _gaussian(peak: float, fwhm: float) -> np.ndarray:
     return np.exp(-0.5 * ((WAVELENGTHS - peak) / sigma) ** 2)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _measured_cameras() -> tuple[np.ndarray, ...]:
     import colour
 
@@ -81,7 +80,7 @@ def _measured_cameras() -> tuple[np.ndarray, ...]:
     return tuple(out)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _colorchecker() -> np.ndarray:
     import colour
 
@@ -108,9 +107,7 @@ def sensors(rng: np.random.Generator, family: str) -> np.ndarray:
         cams = _measured_cameras()
         cam = cams[int(rng.integers(len(cams)))]
         fine = np.arange(380.0, 781.0, 1.0)
-        q = np.stack(
-            [np.interp(WAVELENGTHS - rng.uniform(-8.0, 8.0), fine, cam[:, k]) for k in range(3)], 1
-        )
+        q = np.stack([np.interp(WAVELENGTHS - rng.uniform(-8.0, 8.0), fine, cam[:, k]) for k in range(3)], 1)
     else:
         lo, hi = (20.0, 40.0) if family == "narrow" else (80.0, 120.0)
         peaks = (rng.uniform(580, 650), rng.uniform(500, 560), rng.uniform(420, 480))
@@ -135,7 +132,10 @@ def _materials(rng: np.random.Generator, n: int) -> np.ndarray:
             out.append(cc[int(rng.integers(len(cc)))])
         else:
             centres = rng.uniform(380, 720, size=3)
-            r = sum(rng.uniform(0.0, 0.6) * np.exp(-0.5 * ((WAVELENGTHS - c) / rng.uniform(30, 90)) ** 2) for c in centres)
+            r = sum(
+                rng.uniform(0.0, 0.6) * np.exp(-0.5 * ((WAVELENGTHS - c) / rng.uniform(30, 90)) ** 2)
+                for c in centres
+            )
             out.append(np.clip(0.05 + r, 0.03, 0.95))
     return np.stack(out)
 
@@ -153,7 +153,12 @@ def srgb_encode(x: np.ndarray) -> np.ndarray:
 
 
 def _jpeg(img8: np.ndarray, quality: int) -> np.ndarray:
-    params = [cv2.IMWRITE_JPEG_QUALITY, quality, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420]
+    params = [
+        cv2.IMWRITE_JPEG_QUALITY,
+        quality,
+        cv2.IMWRITE_JPEG_SAMPLING_FACTOR,
+        cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420,
+    ]
     ok, buf = cv2.imencode(".jpg", img8[..., ::-1], params)
     assert ok
     return cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1]
@@ -188,7 +193,9 @@ def true_angle_from_steps(clean: np.ndarray, labels: np.ndarray, lit: np.ndarray
     return _smallest_direction(_step_scatter(clean, labels, lit, shadow))
 
 
-def camera_frames(camera_seed: int, family: str, frames: int = 10, jpeg: int | None = None, height: int = 64, width: int = 96) -> tuple[torch.Tensor, float]:
+def camera_frames(
+    camera_seed: int, family: str, frames: int = 10, jpeg: int | None = None, height: int = 64, width: int = 96
+) -> tuple[torch.Tensor, float]:
     """``frames`` scenes (lights, materials, layout, noise all differ) taken by ONE camera of ``family``.
 
     Returns:
@@ -203,7 +210,9 @@ def camera_frames(camera_seed: int, family: str, frames: int = 10, jpeg: int | N
     return torch.cat([s.image for s in scenes]), _smallest_direction(scatter)
 
 
-def shadow_steps(image: np.ndarray, angle: float, labels: np.ndarray, lit: np.ndarray, shadow: np.ndarray) -> np.ndarray:
+def shadow_steps(
+    image: np.ndarray, angle: float, labels: np.ndarray, lit: np.ndarray, shadow: np.ndarray
+) -> np.ndarray:
     """Per material, ``|I' shadow step| / |log-intensity step|`` at ``angle`` (degrees) on an ``(H, W, 3)`` image."""
     logs = np.log(np.clip(image, 1e-3, None))
     t = math.radians(angle)
@@ -254,7 +263,12 @@ def make_bench_scene(
     light = (1.0 - s)[..., None, None] * sun + k_sky * sky  # (H, W, 31) through broadcasting below
     tilt = rng.standard_normal(3)
     albedo = np.exp(tex * _smooth_noise(rng, height, width))
-    chroma_tex = np.exp((tex / 3.0) * np.stack([_smooth_noise(rng, height, width) for _ in range(3)], -1) * tilt / np.linalg.norm(tilt))
+    chroma_tex = np.exp(
+        (tex / 3.0)
+        * np.stack([_smooth_noise(rng, height, width) for _ in range(3)], -1)
+        * tilt
+        / np.linalg.norm(tilt)
+    )
     # rho_k = sum_lambda E(lambda) S(lambda) Q_k(lambda) per pixel: light is (H, W, 1, 31) x material (31, 3)
     per_material = refl[:, :, None] * q[None]  # (6, 31, 3)
     rho = np.einsum("hwl,hwlk->hwk", light.reshape(height, width, -1), per_material[labels])

@@ -60,7 +60,10 @@ def test_truth_of_narrow_band_planckian_linear_scenes_is_the_closed_form() -> No
         peaks = np.array([rng.uniform(590, 640), rng.uniform(510, 560), rng.uniform(430, 470)])
         refl = rng.uniform(0.2, 0.9, size=(4, 3))
         t_lit, t_shadow = rng.uniform(5000, 6500), rng.uniform(9000, 20000)
-        wien = lambda t: peaks**-5 * np.exp(-1.4388e7 / (t * peaks))  # noqa: E731
+
+        def wien(t: float, peaks: np.ndarray = peaks) -> np.ndarray:
+            return peaks**-5 * np.exp(-1.4388e7 / (t * peaks))
+
         labels = np.tile(np.arange(4), (16, 1))  # four materials in columns, lit in the top half
         lit = np.zeros(labels.shape, bool)
         lit[:8] = True
@@ -75,7 +78,9 @@ def test_bench_images_are_8_bit_and_the_truth_removes_the_clean_steps() -> None:
     codes = sc.image * 255.0
     assert torch.equal(codes, codes.round()) and sc.image.shape == (1, 3, 64, 96)
     assert sc.lit.any() and sc.shadow.any() and set(np.unique(sc.labels)) == set(range(6))
-    steps = [np.mean(shadow_steps(sc.clean, sc.angle + d, sc.labels, sc.lit, sc.shadow) ** 2) for d in (-10, 0, 10)]
+    steps = [
+        np.mean(shadow_steps(sc.clean, sc.angle + d, sc.labels, sc.lit, sc.shadow) ** 2) for d in (-10, 0, 10)
+    ]
     assert steps[1] < min(steps[0], steps[2])
     q = sensors(np.random.default_rng(1), "measured")
     assert q.shape == (31, 3) and (q >= 0).all()

@@ -8,12 +8,11 @@ import cv2
 import numpy as np
 import pytest
 import yaml
+from bench import angle_error, camera_frames
 
 from illuminv_torch import IlluminationInvariant
 from illuminv_torch.calibrate import calibrate_preset
 from illuminv_torch.cli import main
-
-from bench import angle_error, camera_frames
 
 
 def _write_frames(folder: Path, frames: np.ndarray) -> list[str]:
@@ -64,7 +63,9 @@ def test_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert "no frames given: pass the image files of one camera" in _error(capsys, ["calibrate", "-o", out])
     bad = tmp_path / "notes.png"
     bad.write_text("not an image")
-    assert "cannot read image file (not an image, or corrupt)" in _error(capsys, ["calibrate", str(bad), "-o", out])
+    assert "cannot read image file (not an image, or corrupt)" in _error(
+        capsys, ["calibrate", str(bad), "-o", out]
+    )
     a = _write_frames(tmp_path / "a", np.random.default_rng(0).uniform(0.2, 0.8, (1, 3, 16, 16)))
     b = _write_frames(tmp_path / "b", np.random.default_rng(1).uniform(0.2, 0.8, (1, 3, 16, 24)))
     err = _error(capsys, ["calibrate", *a, *b, "-o", out])

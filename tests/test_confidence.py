@@ -86,7 +86,8 @@ def test_chroma_blocks_are_the_2x2_means() -> None:
     y = 0.05 + 0.9 * torch.rand(1, 3, 128, 128, generator=torch.Generator().manual_seed(5))
     blocks = torch.nn.functional.avg_pool2d(y, 2)[:, :, ::2, ::2]
     torch.testing.assert_close(
-        invariant_angle(y, max_pixels=1024).entropy, invariant_angle(blocks, chroma_pool=1, max_pixels=None).entropy
+        invariant_angle(y, max_pixels=1024).entropy,
+        invariant_angle(blocks, chroma_pool=1, max_pixels=None).entropy,
     )
     # a block with a clipped (or too dark) pixel is dropped, as that pixel is: every block of this image has
     # one, so the search sees no chromaticity although the block means are coloured

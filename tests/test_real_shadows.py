@@ -54,14 +54,16 @@ def test_labels_mark_a_real_shadow_that_some_angle_removes(photos) -> None:
     for name, (x, p) in photos.items():
         f = x.clamp_min(1.0 / 255.0).log().mean(dim=1)[0].numpy()
         assert effect_size(f, p["lit"], p["shadow"]) > 2.0, name  # clearly darker in log intensity
-        sweep = [effect_size(shadow_free(x, float(t))[0, 0].numpy(), p["lit"], p["shadow"]) for t in range(90, 161, 2)]
+        sweep = [
+            effect_size(shadow_free(x, float(t))[0, 0].numpy(), p["lit"], p["shadow"]) for t in range(90, 161, 2)
+        ]
         assert min(sweep) <= 0.25, name
 
 
 def test_shadow_gone_at_the_layers_own_angle(photos) -> None:
     layer = IlluminationInvariant(output="all")
     gone = []
-    for name, (x, p) in photos.items():
+    for x, p in photos.values():
         angle = layer(x).angle
         e = effect_size(shadow_free(x, angle)[0, 0].numpy(), p["lit"], p["shadow"])
         gone.append(e <= 0.5)

@@ -142,7 +142,9 @@ def _offsets(window: float, step: float, dtype: torch.dtype, device: torch.devic
     return torch.arange(-n, n + 1, dtype=dtype, device=device) * step
 
 
-def _confidence(entropy: torch.Tensor, grid: torch.Tensor, angle: torch.Tensor, flat: torch.Tensor) -> torch.Tensor:
+def _confidence(
+    entropy: torch.Tensor, grid: torch.Tensor, angle: torch.Tensor, flat: torch.Tensor
+) -> torch.Tensor:
     """``(B,)`` confidence of :class:`AngleEstimate` from a ``(B, A)`` curve on an ``(A,)``/``(B, A)`` grid."""
     with torch.no_grad():
         h = entropy.detach()
@@ -278,7 +280,9 @@ def _given(
 
 def _check_chroma_pool(chroma_pool: int) -> None:
     if isinstance(chroma_pool, bool) or not isinstance(chroma_pool, int) or chroma_pool not in (1, 2):
-        raise ValueError(f"chroma_pool must be 1 (every pixel) or 2 (2 x 2 blocks, 4:2:0 chroma), got {chroma_pool!r}")
+        raise ValueError(
+            f"chroma_pool must be 1 (every pixel) or 2 (2 x 2 blocks, 4:2:0 chroma), got {chroma_pool!r}"
+        )
 
 
 def _check_search_args(step: float, coarse_step: float, refine: float, window: float, temperature: float) -> None:
