@@ -1,4 +1,4 @@
-"""The ``illuminv`` command line: ``transform``, ``eval-vpr``, ``eval-match`` and ``demo``.
+"""The ``illuminv`` command line: ``transform``, ``eval-vpr``, ``eval-match``, ``demo`` and ``calibrate``.
 
 Every subcommand checks its inputs (folders, files, sizes, representation names) before it creates or writes
 anything, writes each output file atomically (temporary file, then ``os.replace``), and reports a bad input
@@ -503,6 +503,12 @@ def _demo(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------- parser
 
 
+def _calibrate(args: argparse.Namespace) -> int:
+    from .calibrate import run_calibrate
+
+    return run_calibrate(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``illuminv`` argument parser (one sub-parser per subcommand)."""
     parser = argparse.ArgumentParser(
@@ -628,6 +634,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--representations", nargs="+", help="representation specs (default: raw, CLAHE, nu at two lambdas, fused)"
     )
     d.set_defaults(func=_demo)
+
+    c = sub.add_parser(
+        "calibrate",
+        help="frames of one camera -> a layer preset with its invariant angle (YAML)",
+        description="Estimate one camera's invariant angle from several of its frames and write a layer preset "
+        "(angle: ...) that --config and IlluminationInvariant.from_config load. Written atomically.",
+    )
+    c.add_argument("frames", nargs="*", help="image files of one camera (same size)")
+    c.add_argument("-o", "--out", type=Path, required=True, help="the preset to write, e.g. camera.yaml")
+    c.set_defaults(func=_calibrate)
     return parser
 
 
