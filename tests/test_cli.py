@@ -192,7 +192,7 @@ def test_eval_vpr_and_match_on_sample(tmp_path: Path, capsys: pytest.CaptureFixt
 def test_demo_end_to_end(tmp_path: Path) -> None:
     """The demo as a user runs it (a fresh process, stderr a pipe, from another folder): a report a person can
     read, with relative paths, metrics defined before the table, and a table that agrees in direction with the
-    full-data results of docs/results.md (raw 0.05, nu 0.01, nu:lam=0.002 0.15 thumbnail R@1)."""
+    full-data results of docs/results.md (held-out thumbnail R@1: raw 0.05, paper 0.05, nu 0.15, fused 0.16)."""
     env = {**os.environ, "PYTHONPATH": str(SAMPLE.parents[1]), "OMP_NUM_THREADS": "2"}
     run = subprocess.run(
         [sys.executable, "-m", "illuminv_torch", "demo", "--out", "demo"],
@@ -216,9 +216,9 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
     metrics = json.loads((tmp_path / "demo" / "metrics.json").read_text())
     rows = {r["representation"]: r for r in metrics["results"]}
     assert next(iter(rows)) == "raw"
-    r1 = {name: rows[name]["GP R@1"] for name in ("raw", "nu", "nu:lam=0.002")}
-    assert r1["nu:lam=0.002"] > 2 * r1["raw"] and r1["nu"] < r1["raw"], r1
-    assert rows["nu"]["TILDE d'"] > 2 * rows["raw"]["TILDE d'"]  # docs/results.md: 4.63 vs 2.09
+    r1 = {name: rows[name]["GP R@1"] for name in ("raw", "nu", "fused", "paper")}
+    assert r1["nu"] > 2 * r1["raw"] and r1["fused"] > 2 * r1["raw"] and r1["paper"] <= r1["raw"], r1
+    assert rows["fused"]["TILDE d'"] > 2 * rows["raw"]["TILDE d'"]  # docs/results.md: 4.34 vs 2.09
 
 
 def test_module_entry_point() -> None:
@@ -275,7 +275,7 @@ def test_presets_by_name_and_helpful_errors_from_another_folder(tmp_path: Path) 
 
     run = _illuminv(["transform", frames[0], "-o", "out3", "-r", "nu:lambda=0.002"], tmp_path)
     assert run.returncode == 2 and "Traceback" not in run.stderr and "unexpected keyword" not in run.stderr
-    assert "representation 'nu' has no argument 'lambda'; did you mean 'lam'? it takes lam (default 0.5)" in (
+    assert "representation 'nu' has no argument 'lambda'; did you mean 'lam'? it takes lam, gamma (default 2)" in (
         run.stderr
     )
 
@@ -289,4 +289,7 @@ def test_representations_lists_names_and_keys(tmp_path: Path) -> None:
 
     assert names == available_representations()
     nu = lines[2 * names.index("nu") + 1].strip()
-    assert nu == "takes lam (default 0.5), gamma (default 2), eps (default 0.00392157)"
+    assert nu == (
+        "takes lam, gamma (default 2), eps (default 0.00392157), angle, window (default 3), mask_sigma (default 0.1), "
+        "cutoff (default 2.3)"
+    )

@@ -1,19 +1,19 @@
 """The ``illuminv demo`` report: before/after images and a headline table on the bundled sample.
 
-The sample (``illuminv_torch/sample_data``, see its ``ATTRIBUTION.md``) holds 40 Gardens Point frames of
-``day_right`` and the same 40 places of ``night_right`` (every 5th frame, 320 px wide), 6 Frankfurt and 3
-Courbevoie TILDE webcam frames including night (480 px wide) and 2 shadow photos. The demo computes, per
-representation, Recall@1/5 and the precision-recall AUC of night -> day place recognition (thumbnail ZNCC),
-the TILDE place separation :math:`d'` and the correct SIFT matches of TILDE night vs day frames, and writes
-``report.md``, ``metrics.json`` and PNG figures laid out for a Markdown viewer: one grid of panels per input
-image (each representation named in words, its code name in small print, :math:`I'` included), the similarity
-matrices on one colour scale with the true places outlined, and one titled, counted match drawing per
-representation. Every metric is defined in the report next to the table; paths in it are relative.
+The sample (``illuminv_torch/sample_data``, see its ``ATTRIBUTION.md``) holds the 100 held-out Gardens Point
+places (Image100-199) of ``day_right`` and ``night_right`` (320 px wide), 6 Frankfurt and 3 Courbevoie TILDE
+webcam frames including night (480 px wide) and 2 shadow photos. The demo computes, per representation,
+Recall@1/5 and the precision-recall AUC of night -> day place recognition (thumbnail ZNCC), the TILDE place
+separation :math:`d'` and the correct SIFT matches of TILDE night vs day frames, and writes ``report.md``,
+``metrics.json`` and PNG figures laid out for a Markdown viewer: one grid of panels per input image (each
+representation named in words, its code name in small print, :math:`I'` included), the similarity matrices on
+one colour scale with the true places outlined, and one titled, counted match drawing per representation.
+Every metric is defined in the report next to the table; paths in it are relative.
 
-Sample size: with 40 places one place is 0.025 of Recall@1. On this sample the Recall@1 column agrees in
-direction with the full-data results of ``docs/results.md`` (:math:`\\nu` at :math:`\\lambda = 0.002` best,
-:math:`\\nu` at the paper's :math:`\\lambda = 0.5` below raw); with 8 frames it did not. The report says so, with
-the full-data numbers, before its table.
+Sample size: with 100 places one place is 0.01 of Recall@1. On this sample the Recall@1 column agrees in
+direction with the full-data results of ``docs/results.md`` (the default layer's :math:`\\nu` and :math:`I''`
+find about three times as many places as raw, the paper's layer no more than raw); with 8 or 40 frames it did
+not. The report says so, with the full-data numbers, before its table.
 """
 
 from __future__ import annotations
@@ -64,7 +64,12 @@ _NAMES: dict[str, str] = {
     "mu": "Wiener illumination μ",
     "nu_clahe": "CLAHE on 8-bit ν",
     "shadow_free": "Shadow-free invariant I′",
-    "fused": "Fused I″ (paper eq. 14)",
+    "fused": "Fused I″ (default layer)",
+    "fused_u8": "8-bit output to_uint8(I″)",
+    "paper": "The paper's layer I″ (λ = 0.5, eq. 14)",
+    "clahe_kornia": "CLAHE (kornia, differentiable)",
+    "msr": "Multi-scale retinex",
+    "ciconv_w": "CIConv W invariant",
 }
 _SYMBOLS: dict[str, str] = {"lam": "λ", "gamma": "γ", "mask_sigma": "σ"}
 _NEEDS_COLOUR = ("shadow_free", "maddern")  # blank (constant) on achromatic input such as the GP night frames
@@ -82,8 +87,8 @@ def display_name(spec: str) -> str:
     except ValueError:
         return spec
     words = _NAMES.get(name, name)
-    if not kwargs and name in ("nu", "fused"):
-        return f"{words}, paper λ = 0.5"
+    if not kwargs and name == "nu":
+        return f"{words}, default cut-off"
     args = ", ".join(f"{_SYMBOLS.get(k, k)} = {v:g}" for k, v in kwargs.items())
     return f"{words}, {args}" if args else words
 
@@ -266,12 +271,12 @@ def _report(
             f"**Read this first.** The sample is small: {n} Gardens Point places, so one place is "
             f"{1 / n:.3f} of R@1 and a difference of one or two places is noise; {frames} TILDE webcam frames. "
             "For conclusions use the full data (docs/results.md in the repository, Gardens Point day_right -> "
-            "night_right, 100 held-out queries, thumbnail R@1: raw 0.05, CLAHE 0.06, ν with the paper's "
-            "λ = 0.5 0.01, ν with λ = 0.002 0.15, I″ 0.04). "
+            "night_right, 100 held-out queries, thumbnail R@1: raw 0.05, CLAHE 0.06, the paper's layer 0.05, "
+            "ν of the default layer 0.15, I″ of the default layer 0.16). "
             + (
-                "On this bundled sample the Gardens Point R@1 column agrees with those in direction: ν with "
-                "λ = 0.002 finds the most places, ν with the paper's λ = 0.5 fewer than raw (the test suite "
-                "checks this)."
+                "On this bundled sample the Gardens Point R@1 column agrees with those in direction: the default "
+                "layer's ν and I″ find about three times as many places as raw, the paper's layer no more than "
+                "raw (the test suite checks this)."
                 if _shown(sample).endswith("(shipped with the package)")
                 else "Your own sample's numbers may point elsewhere: compare directions, not values."
             )
