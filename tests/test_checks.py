@@ -167,4 +167,5 @@ def test_an_empty_batch_keeps_the_graph():
 
 def test_camera_angle_of_no_frames_is_the_fallback():
     # no frame carries chromaticity, as when every frame is achromatic: the documented fallback angle
-    assert float(il.estimate_camera_angle(torch.rand(0, 3, 8, 8))) == 120.0
+    found = il.estimate_camera_angle(torch.rand(0, 3, 8, 8))
+    assert float(found.angle) == 120.0 and float(found.confidence) == 0.0 and found.frames == 0

@@ -163,16 +163,18 @@ def test_resolution_aware_lambda() -> None:
 def test_representation_keys_come_from_the_signatures():
     from illuminv_torch.evaluation.representations import representation_keys
 
-    assert representation_keys("nu") == {"lam": 0.5, "gamma": 2.0, "eps": 1.0 / 255.0}
+    # nu and fused are the default layer's outputs: lam None means "from the scale-free cut-off"
+    layer_keys = {"lam": None, "cutoff": 2.3, "gamma": 2.0, "eps": 1.0 / 255.0, "angle": None, "window": 3.0}
+    assert representation_keys("nu") == {**layer_keys, "mask_sigma": 0.1}
     assert representation_keys("raw") == {}
-    assert set(representation_keys("fused")) == {"lam", "gamma", "eps", "angle", "window", "mask_sigma"}
+    assert set(representation_keys("fused")) == set(layer_keys) | {"mask_sigma"}
 
 
 def test_an_unknown_representation_key_lists_the_valid_ones():
     with pytest.raises(
         ValueError,
-        match=r"^representation 'nu' has no argument 'lambda'; did you mean 'lam'\? it takes lam \(default 0.5\), "
-        r"gamma \(default 2\), eps \(default 0.00392157\)$",
+        match=r"^representation 'nu' has no argument 'lambda'; did you mean 'lam'\? it takes lam, gamma \(default 2\), "
+        r"eps \(default 0.00392157\), angle, window \(default 3\), mask_sigma \(default 0.1\), cutoff \(default 2.3\)$",
     ):
         get_representation("nu:lambda=0.002")
     with pytest.raises(ValueError, match=r"^representation 'raw' has no argument 'lam'; it takes no arguments$"):
