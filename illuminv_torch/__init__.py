@@ -10,7 +10,9 @@ Recognition* (IROS 2016), stage by stage:
 * :mod:`illuminv_torch.fusion` — the brightness mask and eq. 14;
 * :class:`IlluminationInvariant` — the whole layer;
 * :func:`to_uint8` — its 8-bit output for keypoint pipelines (:mod:`illuminv_torch.output`);
-* :mod:`illuminv_torch.baselines` — CLAHE, multi-scale retinex and CIConv's W, from their papers.
+* :mod:`illuminv_torch.baselines` — CLAHE, multi-scale retinex and CIConv's W, from their papers;
+* :class:`Frontend` and :class:`FrontendTransform` — every front end (RGB, CLAHE, CIConv-W, the layer) as the
+  input of a pretrained backbone, and as a data-pipeline transform (:mod:`illuminv_torch.frontend`).
 
 The public names are imported on first use (PEP 562 module ``__getattr__``), so that ``import illuminv_torch``
 and the ``illuminv --help`` command line do not pay for importing torch until a name is needed.
@@ -34,6 +36,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the eager imports; at run tim
         shadow_free,
     )
     from .config import ConfigError, available_presets, layer_from_config, load_config
+    from .frontend import Frontend, FrontendTransform
     from .fusion import brightness_mask, fuse
     from .layer import IlluminationInvariant, InvariantResult
     from .linalg import solve_tridiagonal
@@ -46,6 +49,8 @@ _EXPORTS: dict[str, str] = {
     "AngleEstimate": "angle",
     "AngleTracker": "angle",
     "ConfigError": "config",
+    "Frontend": "frontend",
+    "FrontendTransform": "frontend",
     "IlluminationInvariant": "layer",
     "InvariantResult": "layer",
     "WienerReflectance": "wiener",
@@ -77,14 +82,16 @@ _EXPORTS: dict[str, str] = {
 """Each public name and the subpackage (relative to ``illuminv_torch``) that defines it."""
 
 _SUBPACKAGES: tuple[str, ...] = (
-    "angle", "baselines", "chromaticity", "config", "data", "evaluation", "fusion", "layer", "linalg", "output",
-    "training", "transform", "wiener",
+    "angle", "baselines", "chromaticity", "config", "data", "evaluation", "frontend", "fusion", "layer", "linalg",
+    "output", "training", "transform", "wiener",
 )  # fmt: skip
 
 __all__ = [
     "AngleEstimate",
     "AngleTracker",
     "ConfigError",
+    "Frontend",
+    "FrontendTransform",
     "IlluminationInvariant",
     "InvariantResult",
     "WienerReflectance",

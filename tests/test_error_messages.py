@@ -237,7 +237,7 @@ def test_config_messages() -> None:
 def test_more_config_messages() -> None:
     with pytest.raises(
         ConfigError,
-        match=r"unknown key 'lamda' in layer \(did you mean 'lam'\?\); allowed keys: angle, chromaticity, eps, ",
+        match=r"unknown key 'lamda' in layer \(did you mean 'lam'\?\); allowed keys: angle, chromaticity, cutoff, eps, ",
     ):
         layer_from_config({"layer": {"lamda": 0.5}})
     with pytest.raises(
@@ -552,13 +552,11 @@ def test_vpr_pairs_guard_for_an_unhandled_dataset() -> None:
 
 
 def test_training_messages(tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match="frontend must be 'grey', 'rgb' or 'layer', got 'hsv'"):
-        Frontend("hsv")
     with pytest.raises(
         ValueError, match=r"the rgb frontend gives 3 channels, got channels=1; pass channels=3 \(or leave it out\)"
     ):
         Frontend("rgb", channels=1)
-    assert (Frontend("rgb").channels, Frontend("grey").channels, Frontend("layer").channels) == (3, 1, 1)
+    assert (Frontend("rgb").channels, Frontend("grey").channels, Frontend("layer", channels=1).channels) == (3, 3, 1)
     per_camera = Frontend("layer", {"angle": 45.0}, angles=[30.0, 60.0])
     with pytest.raises(ValueError, match="a per-camera layer needs the camera index of every image"):
         per_camera(X)

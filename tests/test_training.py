@@ -142,7 +142,7 @@ def test_short_training_lowers_the_loss_and_moves_the_layer():
     options = _synthetic_options(steps=40)
     train, _ = synthetic_data(options)
     torch.manual_seed(0)
-    frontend = Frontend("layer", {"learnable": True, "angle": 45.0})
+    frontend = Frontend("layer", {"learnable": True, "angle": 45.0}, channels=1)
     model = PlaceNet(frontend, "small_cnn", options["embedding_dim"], options["size"])
     before = {n: float(frontend.layer.value(n).detach().flatten()[0]) for n in ("cutoff", "gamma", "mask_sigma")}
     loss_before = _full_loss(model, train)

@@ -1,0 +1,215 @@
+"""Front ends (one interface for networks and evaluation), their pipeline transform, bf16 autocast, checkpoints,
+and the off-the-shelf comparison; checked against OpenCV/NumPy definitions and closed-form expectations."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from illuminv_torch import IlluminationInvariant
+from illuminv_torch.baselines import CIConvW
+from illuminv_torch.evaluation import available_representations, represent
+from illuminv_torch.frontend import FRONTENDS, Frontend, FrontendTransform, available_frontends
+from illuminv_torch.training.model import EfficientNetLite0, GeM
+from illuminv_torch.training.offshelf import gardens_point_recall, main, tilde_d_prime
+
+NAMED = ("rgb", "grey", "clahe", "clahe_kornia", "ciconv_w", "paper", "default", "learnable")
+
+
+def _scene(seed: int = 0, b: int = 2, h: int = 48, w: int = 64) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    small = torch.rand(b, 3, h // 8, w // 8, generator=g)
+    x = 0.05 + 0.9 * nn.functional.interpolate(small, size=(h, w), mode="bilinear", align_corners=False)
+    return (x + 0.03 * torch.rand(b, 3, h, w, generator=g)).clamp(0, 1)
+
+
+def _standardised(a: np.ndarray) -> np.ndarray:
+    return (a - a.mean()) / a.std(ddof=1)
+
+
+def test_every_named_frontend_gives_backbone_input():
+    x = _scene()
+    assert set(NAMED) < set(FRONTENDS)
+    for kind in NAMED:
+        out = Frontend(kind)(x)
+        assert out.shape == (2, 3, 48, 64) and out.dtype == torch.float32 and torch.isfinite(out).all(), kind
+        if kind != "rgb":  # one channel, standardised per image, repeated
+            flat = out[:, 0].flatten(1).double()
+            assert torch.allclose(flat.mean(1), torch.zeros(2, dtype=torch.float64), atol=1e-5), kind
+            assert torch.allclose(flat.std(1), torch.ones(2, dtype=torch.float64), atol=1e-4), kind
+            assert torch.equal(out[:, 0], out[:, 2]), kind
+    assert Frontend("grey", channels=1)(x).shape == (2, 1, 48, 64)
+
+
+def test_rgb_grey_and_clahe_match_their_definitions():
+    x = _scene(1)
+    mean, std = np.array([0.485, 0.456, 0.406]), np.array([0.229, 0.224, 0.225])
+    expected_rgb = (x[0].numpy() - mean[:, None, None]) / std[:, None, None]
+    assert np.allclose(Frontend("rgb")(x)[0].numpy(), expected_rgb, atol=1e-5)
+    luma = 0.299 * x[0, 0].numpy() + 0.587 * x[0, 1].numpy() + 0.114 * x[0, 2].numpy()
+    assert np.allclose(Frontend("grey")(x)[0, 0].numpy(), _standardised(luma), atol=1e-4)
+    codes = (np.clip(luma, 0, 1) * 255 + 0.5).astype(np.uint8)
+    clahe = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8)).apply(codes).astype(np.float64) / 255
+    assert np.allclose(Frontend("clahe")(x)[0, 0].numpy(), _standardised(clahe), atol=1e-4)
+
+
+def test_layer_frontends_are_the_layer_presets_and_share_the_evaluation_names():
+    x = _scene(2)
+    paper = IlluminationInvariant.from_config("paper")(x)[:1, 0].numpy()
+    assert np.allclose(Frontend("paper")(x)[0, 0].numpy(), _standardised(paper[0]), atol=1e-4)
+    default = IlluminationInvariant()(x)[:1, 0].numpy()
+    assert np.allclose(Frontend("default")(x)[0, 0].numpy(), _standardised(default[0]), atol=1e-4)
+    assert set(available_representations()) <= set(available_frontends())
+    msr = represent("msr", x)[0, 0].numpy()  # an evaluation representation is a fixed front end by its spec
+    assert np.allclose(Frontend("msr")(x)[0, 0].numpy(), _standardised(msr), atol=1e-4)
+    assert not Frontend("nu:lam=4").trainable
+
+
+def test_gradients_reach_the_input_and_the_learnable_values():
+    x = _scene(3).requires_grad_(True)
+    for kind in ("clahe_kornia", "ciconv_w", "default", "learnable"):
+        frontend = Frontend(kind)
+        (frontend(x) * torch.linspace(-1, 1, 64)).sum().backward()
+        assert torch.isfinite(x.grad).all() and x.grad.abs().sum() > 0, kind
+        x.grad = None
+        for name, p in frontend.named_parameters():
+            assert p.grad is not None and torch.isfinite(p.grad).all(), (kind, name)
+    assert [n for n, _ in Frontend("ciconv_w").named_parameters()] == ["invariant.scale"]
+    assert Frontend("learnable").trainable and not Frontend("default").trainable
+    assert not Frontend("clahe")(x).requires_grad  # OpenCV: no gradient
+
+
+def test_frontend_messages():
+    with pytest.raises(ValueError, match=r"a frontend gives 1 or 3 channels, got channels=2"):
+        Frontend("grey", channels=2)
+    with pytest.raises(
+        ValueError, match=r"unknown frontend 'hsv': not one of rgb, grey, clahe, .* and not a representation \("
+    ):
+        Frontend("hsv")
+
+
+# ---------------------------------------------------------------- the pipeline transform
+
+
+def test_transform_takes_uint8_float_single_images_and_batches():
+    x = _scene(4)
+    codes = (x * 255 + 0.5).to(torch.uint8)
+    for kind in ("grey", "clahe", "default"):
+        t = FrontendTransform(kind)
+        batch = t(codes)
+        assert batch.shape == (2, 3, 48, 64)
+        assert torch.allclose(t(codes[1]), batch[1], atol=1e-4), kind  # one image == its row of the batch
+        assert torch.allclose(t(codes.float() / 255), batch, atol=1e-5), kind  # uint8 == float / 255
+    grey = codes[:, :1]
+    assert torch.equal(FrontendTransform("grey")(grey), FrontendTransform("grey")(grey.expand(-1, 3, -1, -1)))
+
+
+def test_transform_in_a_dataloader_collate():
+    images = [(_scene(i, b=1)[0] * 255).to(torch.uint8) for i in range(4)]
+    transform = FrontendTransform("clahe")
+    loader = torch.utils.data.DataLoader(
+        images, batch_size=2, collate_fn=lambda items: transform(torch.stack(items))
+    )
+    batches = list(loader)
+    assert [b.shape for b in batches] == [(2, 3, 48, 64)] * 2
+    assert torch.allclose(batches[1][0], transform(images[2]), atol=1e-5)
+
+
+def test_transform_messages():
+    t = FrontendTransform("grey")
+    with pytest.raises(TypeError, match=r"image must be a torch.Tensor, got ndarray"):
+        t(np.zeros((3, 8, 8)))
+    with pytest.raises(ValueError, match=r"image must have shape \(C, H, W\) or \(B, C, H, W\), got \(8, 8\)"):
+        t(torch.zeros(8, 8))
+    with pytest.raises(
+        TypeError, match=r"image must be uint8 \(0-255\) or floating point \(0-1\), got torch.int16"
+    ):
+        t(torch.zeros(3, 8, 8, dtype=torch.int16))
+
+
+# ---------------------------------------------------------------- bf16 autocast and checkpoints
+
+
+def test_bf16_autocast_through_the_layer_into_the_backbone():
+    x = _scene(6, h=64, w=96)
+    frontend, backbone, pool = Frontend("learnable"), EfficientNetLite0(), GeM()
+    reference = nn.functional.normalize(pool(backbone(frontend(x))), dim=1)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        features = frontend(x)
+        out = nn.functional.normalize(pool(backbone(features)), dim=1)
+    assert features.dtype == torch.float32  # the layer runs in float32 inside the autocast region
+    assert out.dtype == torch.bfloat16 and torch.isfinite(out).all()
+    # bf16 keeps 8 significant bits: embeddings agree to a cosine of 0.99 (measured 0.998 or more)
+    assert (out.float() * reference).sum(1).min() > 0.99
+    out.float().sum().backward()
+    grads = [p.grad for p in frontend.parameters()]
+    assert grads and all(g is not None and torch.isfinite(g).all() for g in grads)
+
+
+@pytest.mark.parametrize("kind", ["learnable", "ciconv_w"])
+def test_learnable_state_reloads_bit_identical(kind: str, tmp_path: Path):
+    x = _scene(7)
+    trained = Frontend(kind)
+    with torch.no_grad():  # move every learnable value off its initial value, as training does
+        for p in trained.parameters():
+            p.add_(0.1 + 0.05 * torch.rand_like(p))
+    path = tmp_path / "frontend.pt"
+    torch.save(trained.state_dict(), path)
+    fresh = Frontend(kind)
+    assert not torch.equal(fresh(x), trained(x))
+    fresh.load_state_dict(torch.load(path, weights_only=True))
+    state, loaded = trained.state_dict(), fresh.state_dict()
+    assert state.keys() == loaded.keys() and all(torch.equal(state[k], loaded[k]) for k in state)
+    assert torch.equal(fresh(x), trained(x))
+
+
+def test_ciconv_w_frontend_is_the_baseline_module():
+    x = _scene(8)
+    assert isinstance(Frontend("ciconv_w").invariant, CIConvW)
+    w = CIConvW(0.5)(x)[0, 0].detach().numpy()
+    frontend = Frontend("ciconv_w")
+    with torch.no_grad():
+        frontend.invariant.scale.fill_(0.5)
+    assert np.allclose(frontend(x)[0, 0].detach().numpy(), _standardised(w), atol=1e-4)
+
+
+# ---------------------------------------------------------------- the off-the-shelf comparison
+
+
+def test_offshelf_metrics_on_known_answers():
+    backbone = EfficientNetLite0()
+    images = _scene(9, b=4, h=64, w=96)
+    # identical query and reference images: every query's nearest reference is itself
+    assert gardens_point_recall(Frontend("grey"), backbone, images, images.clone(), ks=(1,)) == {1: 1.0}
+    # each "camera" is one scene with a little noise: within-camera similarities clearly above between-camera
+    g = torch.Generator().manual_seed(0)
+    cams = {
+        f"c{i}": (images[i : i + 1] + 0.02 * torch.randn(3, 3, 64, 96, generator=g)).clamp(0, 1) for i in range(3)
+    }
+    assert tilde_d_prime(Frontend("rgb"), backbone, cams) > 3.0
+
+
+def test_offshelf_command_on_real_data(shared_data: Path, capsys):
+    args = [
+        "--root",
+        str(shared_data),
+        "--width",
+        "96",
+        "--frames",
+        "100",
+        "104",
+        "--frontends",
+        "grey",
+        "default",
+    ]
+    assert main([*args, "--tilde"]) == 0
+    out = capsys.readouterr().out
+    assert "night_right frames 100-103; no TILDE" in out
+    rows = [line.split("|")[1:-1] for line in out.splitlines() if line.startswith(("| grey", "| default"))]
+    assert [r[0].strip() for r in rows] == ["grey", "default"]
+    assert all(0.0 <= float(r[1]) <= 1.0 and 0.0 <= float(r[2]) <= 1.0 and not r[3].strip() for r in rows)
