@@ -292,7 +292,11 @@ TRAINING_KEYS: dict[str, Callable[[str, object], object]] = {
 
 SETUP_KEYS: tuple[str, ...] = ("name", "backbone", "frontend", "layer", "train", "steps")
 BACKBONES: tuple[str, ...] = ("small_cnn", "efficientnet_lite0", "zncc")
-FRONTENDS: tuple[str, ...] = ("grey", "rgb", "layer")
+#: The setup front ends: the names of :data:`illuminv_torch.frontend.FRONTENDS` (kept here without importing
+#: torch, for the command line's help; a test checks that the two agree).
+FRONTENDS: tuple[str, ...] = (
+    "rgb", "grey", "clahe", "clahe_kornia", "ciconv_w", "paper", "default", "learnable", "layer",
+)  # fmt: skip
 
 
 PRESETS = importlib.resources.files(__package__) / "configs"
@@ -439,9 +443,9 @@ def setup_entries(config: Mapping[str, Any]) -> list[dict[str, Any]]:
     """The compared setups of a loaded configuration, validated, with each layer resolved to keyword arguments.
 
     Each entry has ``name`` (unique), ``backbone`` (``small_cnn``, ``efficientnet_lite0`` or ``zncc``: the
-    evaluation code's ZNCC of thumbnails, nothing learned), ``frontend`` (``grey``, ``rgb`` — only for
-    ``efficientnet_lite0`` — or ``layer``), ``train`` (default ``true``; ``false`` evaluates the model as built,
-    e.g. an off-the-shelf pretrained backbone) and, for ``frontend: layer``, ``layer``: a YAML path (relative
+    evaluation code's ZNCC of thumbnails, nothing learned), ``frontend`` (a name of :data:`FRONTENDS`, see
+    :class:`~illuminv_torch.frontend.Frontend`; ``rgb`` only for ``efficientnet_lite0``), ``train`` (default
+    ``true``; ``false`` evaluates the model as built, e.g. an off-the-shelf pretrained backbone) and, for ``frontend: layer``, ``layer``: a YAML path (relative
     to the configuration's folder) or an inline layer section; it defaults to the configuration's own
     ``layer`` section; ``steps`` (optional) replaces ``training.steps`` for this setup.
 

@@ -84,6 +84,16 @@ def test_gradients_reach_the_input_and_the_learnable_values():
     assert not Frontend("clahe")(x).requires_grad  # OpenCV: no gradient
 
 
+def test_the_training_config_accepts_every_named_frontend():
+    from illuminv_torch.config import FRONTENDS as CONFIG_FRONTENDS
+    from illuminv_torch.config import load_config, setup_entries
+
+    assert CONFIG_FRONTENDS == tuple(FRONTENDS)  # the torch-free copy for the command line agrees
+    setups = [{"name": k, "frontend": k, "backbone": "efficientnet_lite0"} for k in FRONTENDS]
+    entries = setup_entries(load_config({"training": {"data": "synthetic"}, "setups": setups}))
+    assert [e["frontend"] for e in entries] == list(FRONTENDS)
+
+
 def test_frontend_messages():
     with pytest.raises(ValueError, match=r"a frontend gives 1 or 3 channels, got channels=2"):
         Frontend("grey", channels=2)
