@@ -4,8 +4,9 @@ Every front end (:class:`~illuminv_torch.frontend.Frontend`) feeds the same Effi
 weights from the PyPI wheel, cut at its stride-16 stage, :class:`~illuminv_torch.training.model.EfficientNetLite0`),
 whose feature map is GeM-pooled (:math:`p = 3`) and L2-normalised; images are compared by cosine similarity.
 
-* Gardens Point ``day_right`` (reference) -> ``night_right`` (query), frames 100-199 of both (the frames the
-  training recipe holds out; frame identity is the ground truth): Recall@1 and Recall@5, exact.
+* Gardens Point ``day_right`` (reference; ``--reference``) -> ``night_right`` (query; ``--query``), frames
+  100-199 of both (the frames the training recipe holds out; frame identity is the ground truth): Recall@1
+  and Recall@5, exact.
 * TILDE webcams (each fixed camera is one place): :math:`d'` of the within- vs between-camera similarities
   (:func:`~illuminv_torch.evaluation.d_prime`, the protocol of
   :func:`~illuminv_torch.evaluation.place_separation`).
@@ -146,6 +147,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--root", type=Path, default=Path("../shared/data"), help="the shared data folder")
     parser.add_argument("--width", type=int, default=320, help="images are resized to this width (320)")
     parser.add_argument("--frames", type=int, nargs=2, default=[100, 200], help="Gardens Point frames [a, b)")
+    parser.add_argument("--reference", default="day_right", help="Gardens Point reference traverse (day_right)")
+    parser.add_argument("--query", default="night_right", help="Gardens Point query traverse (night_right)")
     parser.add_argument("--frontends", nargs="+", default=list(OFFSHELF_FRONTENDS), help="front end names")
     parser.add_argument("--tilde", nargs="*", default=None, help="TILDE cameras (default all; none: skip d')")
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (1)")
@@ -153,8 +156,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     start = time.monotonic()
     gp, frames = gardens_point_root(args.root / "gardens_point"), range(*args.frames)
-    reference = ImageSequence.from_folder(gp / "day_right").subset(frames).load(args.width)
-    query = ImageSequence.from_folder(gp / "night_right").subset(frames).load(args.width)
+    reference = ImageSequence.from_folder(gp / args.reference).subset(frames).load(args.width)
+    query = ImageSequence.from_folder(gp / args.query).subset(frames).load(args.width)
     cameras = None
     if args.tilde is None or args.tilde:
         seqs = tilde_cameras(args.root / "webcam_tilde", args.tilde or None)
@@ -162,8 +165,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows = offshelf_rows(args.frontends, reference, query, cameras)
     tilde = f"TILDE {', '.join(f'{n} ({len(v)})' for n, v in cameras.items())}" if cameras else "no TILDE"
     print(
-        f"EfficientNet-Lite0 (ImageNet, stride 16) + GeM + L2, width {args.width}; Gardens Point day_right -> "
-        f"night_right frames {args.frames[0]}-{args.frames[1] - 1}; {tilde}; "
+        f"EfficientNet-Lite0 (ImageNet, stride 16) + GeM + L2, width {args.width}; Gardens Point {args.reference} "
+        f"-> {args.query} frames {args.frames[0]}-{args.frames[1] - 1}; {tilde}; "
         f"{time.monotonic() - start:.0f} s"
     )
     print(markdown_table(rows, ["frontend", "R@1", "R@5", "d_prime", "seconds"]))
