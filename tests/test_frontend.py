@@ -3,6 +3,7 @@ and the off-the-shelf comparison; checked against OpenCV/NumPy definitions and c
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import cv2
@@ -204,7 +205,7 @@ def test_offshelf_metrics_on_known_answers():
     assert tilde_d_prime(Frontend("rgb"), backbone, cams) > 3.0
 
 
-def test_offshelf_command_on_real_data(shared_data: Path, capsys):
+def test_offshelf_command_on_real_data(shared_data: Path, capsys, tmp_path: Path):
     args = [
         "--root",
         str(shared_data),
@@ -217,7 +218,10 @@ def test_offshelf_command_on_real_data(shared_data: Path, capsys):
         "grey",
         "default",
     ]
-    assert main([*args, "--tilde"]) == 0
+    assert main([*args, "--tilde", "--out", str(tmp_path)]) == 0  # fmt: skip
+    saved = json.loads((tmp_path / "offshelf.json").read_text())
+    assert [r["frontend"] for r in saved["rows"]] == ["grey", "default"]
+    assert cv2.imread(str(tmp_path / "offshelf.png")).shape[2] == 3
     out = capsys.readouterr().out
     assert "night_right frames 100-103; no TILDE" in out
     rows = [line.split("|")[1:-1] for line in out.splitlines() if line.startswith(("| grey", "| default"))]

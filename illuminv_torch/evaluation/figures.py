@@ -19,7 +19,15 @@ from .keypoints import PairScore
 from .metrics import PrecisionRecall
 from .outputs import write_figure, write_png
 
-__all__ = ["draw_matches", "image_grid", "plot_pr_curves", "plot_separation", "plot_similarity", "similarity_grid"]
+__all__ = [
+    "draw_matches",
+    "image_grid",
+    "plot_metric_bars",
+    "plot_pr_curves",
+    "plot_separation",
+    "plot_similarity",
+    "similarity_grid",
+]
 
 _DPI = 100  # report figures are sized in pixels: figsize = pixels / _DPI
 
@@ -84,6 +92,33 @@ def plot_separation(
         ax.legend(fontsize=6)
     for ax in axes.ravel()[n:]:
         ax.axis("off")
+    fig.suptitle(title, fontsize=9)
+    return write_figure(path, fig)
+
+
+def plot_metric_bars(
+    rows: Sequence[Mapping[str, object]], label: str, metrics: Sequence[str], path: str | Path, title: str
+) -> Path:
+    """One bar chart per metric (a panel each), one bar per row labelled by ``row[label]``; empty cells skipped.
+
+    Args:
+        rows: result rows (e.g. one per front end).
+        label: the key naming each bar.
+        metrics: the keys plotted, one panel each.
+        path: the PNG written.
+        title: the figure title.
+
+    Returns:
+        ``path``.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3.4 * len(metrics), 2.8), squeeze=False)
+    for ax, metric in zip(axes.ravel(), metrics, strict=True):
+        kept = [r for r in rows if r.get(metric) is not None]
+        values = [float(r[metric]) for r in kept]  # type: ignore[arg-type]
+        ax.bar(range(len(kept)), values, color="tab:blue")
+        ax.set_xticks(range(len(kept)), [str(r[label]) for r in kept], rotation=60, ha="right", fontsize=7)
+        ax.set_title(metric, fontsize=8)
     fig.suptitle(title, fontsize=9)
     return write_figure(path, fig)
 

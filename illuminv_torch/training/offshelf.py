@@ -13,7 +13,8 @@ whose feature map is GeM-pooled (:math:`p = 3`) and L2-normalised; images are co
 
 Learnable front ends (``ciconv_w``, ``learnable``) are measured at their initial values.
 
-Run: ``OMP_NUM_THREADS=1 python -m illuminv_torch.training.offshelf --root ../shared/data``.
+Run: ``OMP_NUM_THREADS=1 python -m illuminv_torch.training.offshelf --root ../shared/data --out DIR``
+(the table on stdout; ``DIR/offshelf.json`` and the bar chart ``DIR/offshelf.png`` with ``--out``).
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ from torch import nn
 
 from ..data import ImageSequence, gardens_point_root, tilde_cameras
 from ..evaluation import d_prime, markdown_table, positives_from_ground_truth, recall_at_k, within_between
+from ..evaluation.figures import plot_metric_bars
+from ..evaluation.outputs import write_json
 from ..frontend import Frontend
 from .model import EfficientNetLite0, GeM
 
@@ -152,6 +155,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--frontends", nargs="+", default=list(OFFSHELF_FRONTENDS), help="front end names")
     parser.add_argument("--tilde", nargs="*", default=None, help="TILDE cameras (default all; none: skip d')")
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (1)")
+    parser.add_argument("--out", type=Path, help="also write offshelf.json and the figure offshelf.png here")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     start = time.monotonic()
@@ -164,11 +168,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         cameras = {name: seq.load(args.width) for name, seq in seqs.items()}
     rows = offshelf_rows(args.frontends, reference, query, cameras)
     tilde = f"TILDE {', '.join(f'{n} ({len(v)})' for n, v in cameras.items())}" if cameras else "no TILDE"
-    print(
+    title = (
         f"EfficientNet-Lite0 (ImageNet, stride 16) + GeM + L2, width {args.width}; Gardens Point {args.reference} "
-        f"-> {args.query} frames {args.frames[0]}-{args.frames[1] - 1}; {tilde}; "
-        f"{time.monotonic() - start:.0f} s"
+        f"-> {args.query} frames {args.frames[0]}-{args.frames[1] - 1}; {tilde}"
     )
+    seconds = round(time.monotonic() - start, 1)
+    if args.out:
+        write_json(args.out / "offshelf.json", {"title": title, "seconds": seconds, "rows": rows})
+        metrics = ["R@1", "R@5"] + (["d_prime"] if cameras else [])
+        plot_metric_bars(rows, "frontend", metrics, args.out / "offshelf.png", title.replace("; ", "\n", 1))
+    print(f"{title}; {seconds:.0f} s")
     print(markdown_table(rows, ["frontend", "R@1", "R@5", "d_prime", "seconds"]))
     return 0
 
