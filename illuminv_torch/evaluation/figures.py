@@ -120,6 +120,7 @@ def plot_metric_bars(
         ax.set_xticks(range(len(kept)), [str(r[label]) for r in kept], rotation=60, ha="right", fontsize=7)
         ax.set_title(metric, fontsize=8)
     fig.suptitle(title, fontsize=9)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.86))  # room for a two-line title above the panel titles
     return write_figure(path, fig)
 
 
