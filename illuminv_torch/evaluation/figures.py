@@ -112,7 +112,7 @@ def plot_metric_bars(
         ``path``.
     """
     plt = _pyplot()
-    fig, axes = plt.subplots(1, len(metrics), figsize=(3.4 * len(metrics), 2.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3.4 * len(metrics), 3.6), squeeze=False)
     for ax, metric in zip(axes.ravel(), metrics, strict=True):
         kept = [r for r in rows if r.get(metric) is not None]
         values = [float(r[metric]) for r in kept]  # type: ignore[arg-type]
@@ -120,7 +120,7 @@ def plot_metric_bars(
         ax.set_xticks(range(len(kept)), [str(r[label]) for r in kept], rotation=60, ha="right", fontsize=7)
         ax.set_title(metric, fontsize=8)
     fig.suptitle(title, fontsize=9)
-    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.86))  # room for a two-line title above the panel titles
+    fig.subplots_adjust(top=0.8, bottom=0.28, wspace=0.3)  # a two-line title above, rotated labels below
     return write_figure(path, fig)
 
 
