@@ -311,7 +311,10 @@ class IlluminationInvariant(nn.Module):
                 raise ValueError("trust is used by the trust fusion (normalize='output') only")
             if checks_enabled() and not bool(((trust >= 0) & (trust <= 1)).all()):
                 raise ValueError("trust must lie in [0, 1]")
-        with checks_disabled():  # checked once above; the stages need not read the data again
+        # Autocast (e.g. bf16 on the CPU in front of a network) is switched off inside the layer: the log-domain
+        # solves, histograms and the sparse Radon operator run in the input's compute dtype, so the output under
+        # autocast equals the output without it; the network after the layer still runs in bf16.
+        with checks_disabled(), torch.autocast(image.device.type, enabled=False):
             sizes = self._chunk_sizes(image)
             if len(sizes) == 1:
                 return self._forward(image, trust=trust)

@@ -11,7 +11,7 @@ import pytest
 import torch
 from synthetic import make_scene, make_sequence
 
-from illuminv_torch import IlluminationInvariant, wiener_decompose
+from illuminv_torch import IlluminationInvariant, invariant_angle, wiener_decompose
 from illuminv_torch.chromaticity import shadow_free
 from illuminv_torch.fusion import DEFAULT_SHADOW_FREE_WEIGHT, brightness_mask, fuse, standardize
 from illuminv_torch.layer import DEFAULT_CUTOFF
@@ -371,3 +371,25 @@ class TestDefaultLayerArguments:
         monkeypatch.setattr(layer_module, "chunk_sizes", lambda b, per: [1] * b)
         chunked = IlluminationInvariant()(img, trust=trust)
         assert torch.allclose(chunked, whole, atol=1e-5)
+
+
+class TestAutocast:
+    """bf16 autocast on the CPU (a network after the layer) does not reach the layer's numerics."""
+
+    def test_layer_under_bf16_autocast_equals_float32(self):
+        torch.manual_seed(0)
+        x = torch.rand(2, 3, 48, 64)
+        layer = IlluminationInvariant(output="all")
+        reference = layer(x)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            under = layer(x)
+        for name in ("nu", "shadow_free", "fused", "angle"):
+            got, want = getattr(under, name), getattr(reference, name)
+            assert got.dtype == want.dtype == torch.float32 and torch.equal(got, want), name
+
+    def test_angle_search_under_bf16_autocast(self):
+        torch.manual_seed(1)
+        x = torch.rand(2, 3, 48, 64)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            under = invariant_angle(x)
+        assert torch.equal(under.angle, invariant_angle(x).angle)

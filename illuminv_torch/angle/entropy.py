@@ -444,7 +444,8 @@ def _sweep_entropy(hist: ChromaHistogram, n_angles: int) -> torch.Tensor:
     mass = hist.mass.detach()
     b, g = mass.shape[0], mass.shape[1]
     op = _radon_operator(g, n_angles, mass.device, mass.dtype)
-    proj = (op @ mass.reshape(b, g * g).T.contiguous()).T.reshape(b, n_angles, op.shape[0] // n_angles)
+    with torch.autocast(mass.device.type, enabled=False):  # no bf16 sparse-CSR matmul exists; the mass is float32+
+        proj = (op @ mass.reshape(b, g * g).T.contiguous()).T.reshape(b, n_angles, op.shape[0] // n_angles)
     return _fixed_entropy(proj.clamp_min(0.0), hist)
 
 

@@ -380,22 +380,24 @@ def invariant_angle(
     _check_method(estimator, "histogram", fine_bins)
     _check_chroma_pool(chroma_pool)
     opt = _Options(step, coarse_step, refine, bool(soft), temperature, estimator, fine_bins, chroma_pool)
-    x = _subsample(image, max_pixels, chroma_pool, dark, saturated)
-    chi, w, flat = _chroma_points(x, kind, eps, dark, saturated)
-    hist = _histogram(chi, w, bins, span)
-    if angles is not None:
-        found = _given(chi, w, hist, angles, opt)
-    elif center is not None:
-        centers = center if isinstance(center, torch.Tensor) else torch.tensor(float(center))
-        if centers.ndim > 1 or (centers.ndim == 1 and centers.shape[0] not in (1, x.shape[0])):
-            raise ValueError(f"center must be a float or a (B,) tensor, got shape {tuple(centers.shape)}")
-        check_finite(centers, "center")
-        centers = centers.to(device=x.device, dtype=x.dtype).reshape(-1).expand(x.shape[0])
-        found = _window(chi, w, hist, centers, win, opt)
-    else:
-        found = _full(chi, w, hist, opt)[0]
-    angle = _fallback(found.angle, flat, fallback_angle)
-    confidence = _confidence(found.entropy, found.angles, angle, flat).to(image.dtype)
+    # no autocast inside: the histograms and projections keep the input's compute dtype (bf16 would move the angle)
+    with torch.autocast(image.device.type, enabled=False):
+        x = _subsample(image, max_pixels, chroma_pool, dark, saturated)
+        chi, w, flat = _chroma_points(x, kind, eps, dark, saturated)
+        hist = _histogram(chi, w, bins, span)
+        if angles is not None:
+            found = _given(chi, w, hist, angles, opt)
+        elif center is not None:
+            centers = center if isinstance(center, torch.Tensor) else torch.tensor(float(center))
+            if centers.ndim > 1 or (centers.ndim == 1 and centers.shape[0] not in (1, x.shape[0])):
+                raise ValueError(f"center must be a float or a (B,) tensor, got shape {tuple(centers.shape)}")
+            check_finite(centers, "center")
+            centers = centers.to(device=x.device, dtype=x.dtype).reshape(-1).expand(x.shape[0])
+            found = _window(chi, w, hist, centers, win, opt)
+        else:
+            found = _full(chi, w, hist, opt)[0]
+        angle = _fallback(found.angle, flat, fallback_angle)
+        confidence = _confidence(found.entropy, found.angles, angle, flat).to(image.dtype)
     return AngleEstimate(angle.to(image.dtype), found.entropy.to(image.dtype), found.angles, flat, confidence)
 
 
