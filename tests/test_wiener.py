@@ -408,7 +408,7 @@ class TestCutoff:
             assert lambda_for_cutoff(wiener_cutoff(lam) * 500, 500) == pytest.approx(lam, rel=1e-9)
         c = torch.tensor(3.0, dtype=torch.float64, requires_grad=True)
         lam = lambda_for_cutoff(c, 200)
-        assert float(lam) == pytest.approx(lambda_for_cutoff(3.0, 200))
+        assert float(lam.detach()) == pytest.approx(lambda_for_cutoff(3.0, 200))
         lam.backward()
         assert float(c.grad) > 0
         assert lambda_for_cutoff(1000.0, 100) == pytest.approx(4.0)  # beyond Nyquist: clamped at 0.5 cycles/px
