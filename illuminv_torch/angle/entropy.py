@@ -188,25 +188,24 @@ def _subsample(
     ``dark`` or above ``saturated``) is set to 0, so the mask rejects the block too: the mean of clipped or
     black pixels is no colour of the scene. Images with a side below 2 are only subsampled.
 
-    Speed: the strided view is copied once (cheap at 16384 pixels per image); reducing and taking logs of the
-    strided view directly costs ~10x more per element.
+    Speed: the strided view (or the gathered 2 x 2 blocks) is copied once (cheap at 16384 pixels per image);
+    reducing and taking logs of the strided view directly costs ~10x more per element.
     """
     x = image.to(compute_dtype(image.dtype))
     h, w = x.shape[-2:]
     s = math.ceil(math.sqrt(h * w / max_pixels)) if max_pixels is not None and h * w > max_pixels else 1
     if pool == 1 or min(h, w) < 2:
         return (x[:, :, ::s, ::s] if s > 1 else x).contiguous()
-    if s == 1:
-        a, b = x[:, :, 0 : h - 1 : 2], x[:, :, 1:h:2]
-        parts = (a[..., 0 : w - 1 : 2], a[..., 1:w:2], b[..., 0 : w - 1 : 2], b[..., 1:w:2])
-    else:
-        a, b = x[:, :, 0 : h - 1 : s], x[:, :, 1:h:s]
-        parts = (a[..., 0 : w - 1 : s], a[..., 1:w:s], b[..., 0 : w - 1 : s], b[..., 1:w:s])
+    step = 2 if s == 1 else s
+    a, b = x[:, :, 0 : h - 1 : step], x[:, :, 1:h:step]
+    # the four pixels of every block copied once into one contiguous (4, B, C, nr, nc) tensor, then reduced one
+    # dimension at a time: reductions over the strided views, or over dims (0, 2) at once, cost 10-20x more
+    blocks = torch.stack((a[..., 0 : w - 1 : step], a[..., 1:w:step], b[..., 0 : w - 1 : step], b[..., 1:w:step]))
     with torch.no_grad():
-        lo = torch.stack([p.amin(dim=1) for p in parts]).amin(dim=0)
-        hi = torch.stack([p.amax(dim=1) for p in parts]).amax(dim=0)
+        lo = blocks.amin(dim=0).amin(dim=1)
+        hi = blocks.amax(dim=0).amax(dim=1)
         keep = ((lo >= dark) & (hi <= saturated)).unsqueeze(1)
-    mean = (parts[0] + parts[1] + parts[2] + parts[3]) * 0.25
+    mean = (blocks[0] + blocks[1] + blocks[2] + blocks[3]) * 0.25
     return torch.where(keep, mean, torch.zeros_like(mean))
 
 
