@@ -1,0 +1,90 @@
+"""Speed of benchmark stages against another checkout, alternating call by call (ratios only).
+
+    python benchmarks/compare_checkout.py --base PATH/TO/OTHER/CHECKOUT [--stages angle_search tracking layer]
+
+Two long-lived subprocesses, one with ``PYTHONPATH=<base>`` and one with ``PYTHONPATH=<this checkout>``, each
+build the stages named (``benchmarks/stages.py`` of its own checkout, on ``run.make_input(8, 480, 640)``, value
+checks off, no autograd, 2 threads); the parent asks them in turn for one timed call each (alternating which
+goes first), so both see the same load on a shared machine. Printed per stage: the fastest call of each side
+and the median of the paired ratios (this / base), the number to read; absolute times on a shared machine
+mean little.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+CHILD = r"""
+import sys, time, torch
+root = sys.argv[1]
+sys.path.insert(0, root + "/benchmarks")
+torch.set_num_threads(2)
+from illuminv_torch._checks import checks_disabled
+from run import make_input
+from stages import STAGES
+x = make_input(8, 480, 640, torch.float32)
+calls = {name: STAGES[name][0](x) for name in sys.argv[2:]}
+with checks_disabled(), torch.no_grad():
+    for call in calls.values():
+        call()
+        call()
+    print("ready", flush=True)
+    for line in sys.stdin:
+        call = calls[line.strip()]
+        t0 = time.perf_counter()
+        call()
+        print(1000.0 * (time.perf_counter() - t0), flush=True)
+"""
+
+
+def _start(path: str, stages: list[str]) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=path, OMP_NUM_THREADS="2")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CHILD, path, *stages], env=env, cwd=path, stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+    return proc
+
+
+def _call(proc: subprocess.Popen, stage: str) -> float:
+    assert proc.stdin is not None and proc.stdout is not None
+    proc.stdin.write(stage + "\n")
+    proc.stdin.flush()
+    return float(proc.stdout.readline())
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--base", required=True, help="the other checkout (a folder with illuminv_torch/ and benchmarks/)")
+    p.add_argument("--stages", nargs="+", default=["angle_search", "tracking", "layer"], help="stages.py names")
+    p.add_argument("--calls", type=int, default=12, help="timed calls per stage and side (default 12)")
+    args = p.parse_args(argv)
+    here = str(Path(__file__).resolve().parents[1])
+    base, this = _start(args.base, args.stages), _start(here, args.stages)
+    try:
+        for stage in args.stages:
+            tb, tt = [], []
+            for i in range(args.calls):
+                first, second = (base, this) if i % 2 == 0 else (this, base)
+                a, b = _call(first, stage), _call(second, stage)
+                tb.append(a if first is base else b)
+                tt.append(b if first is base else a)
+            ratio = statistics.median(t / b for t, b in zip(tt, tb))
+            print(f"{stage}: base {min(tb):.2f} ms, this {min(tt):.2f} ms (fastest of {args.calls}); "
+                  f"median paired ratio (this / base) {ratio:.2f}")  # fmt: skip
+    finally:
+        for proc in (base, this):
+            assert proc.stdin is not None
+            proc.stdin.close()
+            proc.wait()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
