@@ -54,3 +54,20 @@ def one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(previous)
+
+
+@pytest.fixture
+def tiny_training(tmp_path: Path) -> dict:
+    """A training section that runs the recipe end to end in seconds: synthetic places, 24 x 32, 3 steps; the
+    results table goes to ``tmp_path / "out.json"``."""
+    return {
+        "data": "synthetic",
+        "size": [24, 32],
+        "pad": 2,
+        "synthetic_places": 9,
+        "steps": 3,
+        "places_per_batch": {"synthetic": 4},
+        "embedding_dim": 8,
+        "angle_frames": 2,
+        "output": str(tmp_path / "out.json"),
+    }

@@ -229,23 +229,12 @@ def test_offshelf_command_on_real_data(shared_data: Path, capsys, tmp_path: Path
     assert all(0.0 <= float(r[1]) <= 1.0 and 0.0 <= float(r[2]) <= 1.0 and not r[3].strip() for r in rows)
 
 
-def test_the_training_recipe_trains_behind_clahe_and_ciconv_w(tmp_path: Path):
+def test_the_training_recipe_trains_behind_clahe_and_ciconv_w(tiny_training: dict):
     from illuminv_torch.config import load_config
     from illuminv_torch.training import DistInfo
     from illuminv_torch.training.train import run
 
-    training = {
-        "data": "synthetic",
-        "size": [24, 32],
-        "pad": 2,
-        "synthetic_places": 9,
-        "steps": 3,
-        "places_per_batch": {"synthetic": 4},
-        "embedding_dim": 8,
-        "angle_frames": 2,
-        "output": str(tmp_path / "out.json"),
-    }
     setups = [{"name": "cnn_clahe", "frontend": "clahe"}, {"name": "cnn_ciconv_w", "frontend": "ciconv_w"}]
-    rows = run(load_config({"training": training, "setups": setups}), DistInfo(0, 1, torch.device("cpu")))
+    rows = run(load_config({"training": tiny_training, "setups": setups}), DistInfo(0, 1, torch.device("cpu")))
     assert [r["setup"] for r in rows] == ["cnn_clahe", "cnn_ciconv_w"]
     assert all(0.0 <= r["R@1"] <= r["R@5"] <= 1.0 for r in rows)

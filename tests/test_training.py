@@ -153,21 +153,11 @@ def test_short_training_lowers_the_loss_and_moves_the_layer():
     assert all(after[n] != before[n] for n in before)
 
 
-def test_run_writes_the_table_rows(tmp_path, capsys):
+def test_run_writes_the_table_rows(tmp_path, capsys, tiny_training):
     config = load_config(
         {
             "layer": {"learnable": ["cutoff"]},
-            "training": {
-                "data": "synthetic",
-                "size": [24, 32],
-                "pad": 2,
-                "synthetic_places": 9,
-                "steps": 3,
-                "places_per_batch": {"synthetic": 4},
-                "embedding_dim": 8,
-                "angle_frames": 2,
-                "output": str(tmp_path / "out.json"),
-            },
+            "training": tiny_training,
             "setups": [{"name": "zncc_grey", "backbone": "zncc", "frontend": "grey"}, {"name": "cnn_learnable"}],
         }
     )
