@@ -1,6 +1,12 @@
 """The shadow-free invariant on the realistic image bench (issue 11): one row per sensor family and JPEG quality.
 
     PYTHONPATH=. python benchmarks/shadow_free_bench.py --scenes 30 --out docs/shadow_free_bench.md
+    PYTHONPATH=. python benchmarks/shadow_free_bench.py --tune-prior 0 0.02 0.05 0.1 0.2 0.5
+
+``--tune-prior``: the choice of :data:`~illuminv_torch.angle.DEFAULT_PRIOR_STRENGTH` on the tuning seeds
+(scenes 0 to ``--scenes``, cameras 0 to ``--cameras``): per row and prior strength (nats; 0 = no prior), the
+share of scenes within 2 deg and of cameras within 1 deg, and the means over the ``+ccm`` rows (what sRGB
+JPEGs are) and over the raw rows. The held-out table never enters the choice.
 
 Scenes come from ``tests/bench.py`` (seeded; held-out seeds from 10000 on, the estimator settings were chosen
 on seeds below 1000), the last row from the old easy scenes of ``tests/synthetic.py`` (Dirac sensors, Wien
@@ -43,7 +49,7 @@ from bench import (
 )
 from synthetic import make_scene
 
-from illuminv_torch.angle import TRUSTED_CONFIDENCE, estimate_camera_angle, invariant_angle
+from illuminv_torch.angle import TRUSTED_CONFIDENCE, AnglePrior, estimate_camera_angle, invariant_angle
 
 HELD_OUT = 10_000
 
@@ -134,6 +140,35 @@ def easy_row(scenes: int) -> dict[str, object]:
     }
 
 
+def tune_prior(strengths: list[float], scenes: int, cameras: int, size: tuple[int, int]) -> str:
+    """Markdown table of the tuning run (module docstring): within 2 deg / camera within 1 deg per strength."""
+    priors = [AnglePrior(strength=s) if s > 0 else None for s in strengths]
+    cols = [f"{s:g}" for s in strengths]
+    lines = [
+        "| sensors | JPEG | " + " | ".join(f"w2 @{c}" for c in cols) + " | " + " | ".join(f"cam1 @{c}" for c in cols) + " |",
+        "|" + "---|" * (2 + 2 * len(cols)),
+    ]
+    means: dict[bool, list[np.ndarray]] = {True: [], False: []}
+    for family in SENSOR_FAMILIES:
+        for jpeg in JPEG_QUALITIES:
+            within = np.zeros(len(priors))
+            for seed in range(scenes):
+                sc = make_bench_scene(seed, family, jpeg, *size)
+                within += [float(angle_error(float(invariant_angle(sc.image, prior=p).angle[0]), sc.angle)) < 2.0 for p in priors]
+            cam = np.zeros(len(priors))
+            for k in range(cameras):
+                frames, truth = camera_frames(k, family, 10, jpeg, *size)
+                cam += [float(angle_error(float(estimate_camera_angle(frames, prior=p).angle), truth)) < 1.0 for p in priors]
+            row = np.concatenate([within / scenes, cam / max(cameras, 1)])
+            means[family.endswith("+ccm")].append(row)
+            name = "none (8-bit)" if jpeg is None else f"q{jpeg} 4:2:0"
+            lines.append(f"| {family} | {name} | " + " | ".join(_cell(v) for v in row) + " |")
+    for ccm, label in ((True, "mean of the +ccm rows"), (False, "mean of the raw rows")):
+        if means[ccm]:
+            lines.append(f"| {label} | | " + " | ".join(_cell(v) for v in np.mean(means[ccm], axis=0)) + " |")
+    return "\n".join(lines)
+
+
 def _cell(v: object) -> str:
     if isinstance(v, (float, np.floating)):
         return "-" if np.isnan(v) else f"{v:.2f}"
@@ -146,8 +181,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cameras", type=int, default=8, help="cameras per row for the calibration column (default 8)")
     p.add_argument("--size", type=int, nargs=2, default=(64, 96), metavar=("H", "W"))
     p.add_argument("--out", type=Path, help="also write the Markdown table here")
+    p.add_argument("--tune-prior", type=float, nargs="+", metavar="NATS", help="tuning run of the prior strength")
     args = p.parse_args(argv)
     torch.set_num_threads(1)
+    if args.tune_prior:
+        print(tune_prior(args.tune_prior, args.scenes, args.cameras, tuple(args.size)))
+        return 0
     rows = [
         bench_row(f, q, args.scenes, args.cameras, tuple(args.size))
         for f in SENSOR_FAMILIES

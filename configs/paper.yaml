@@ -12,6 +12,7 @@ layer:
   angle: null                # search it
   tracking: "off"
   estimator: fixed
+  prior: null                # the paper's plain entropy search (no sRGB angle prior)
   mask_sigma: 0.1
   fusion_weights: [1.0, 1.0]
   normalize: true

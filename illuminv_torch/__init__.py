@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # static analysers and IDEs see the eager imports; at run time __getattr__ resolves them
     from ._checks import checks_disabled, checks_enabled, set_checks
-    from .angle import AngleEstimate, AngleTracker, entropy_curve, estimate_camera_angle, invariant_angle
+    from .angle import AngleEstimate, AnglePrior, AngleTracker, entropy_curve, estimate_camera_angle, invariant_angle
     from .chromaticity import (
         chromaticity_mask,
         invariant_angle_from_wavelengths,
@@ -47,6 +47,7 @@ __version__ = "0.1.0"
 
 _EXPORTS: dict[str, str] = {
     "AngleEstimate": "angle",
+    "AnglePrior": "angle",
     "AngleTracker": "angle",
     "ConfigError": "config",
     "Frontend": "frontend",

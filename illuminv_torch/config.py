@@ -35,6 +35,7 @@ from typing import Any
 
 import yaml
 
+from .angle.prior import DEFAULT_PRIOR, AnglePrior
 from .layer import LEARNABLE, IlluminationInvariant
 
 __all__ = [
@@ -111,6 +112,26 @@ def _angle(key: str, value: object) -> float | None:
     return float(value)
 
 
+_PRIOR_KEYS = ("angle", "strength")
+
+
+def _prior(key: str, value: object) -> AnglePrior | None:
+    """``null`` (no prior), ``srgb`` (:data:`~illuminv_torch.angle.DEFAULT_PRIOR`) or ``{angle:, strength:}``
+    (either key may be left out: the default's value)."""
+    if value is None:
+        return None
+    if value == "srgb":
+        return DEFAULT_PRIOR
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{key} must be null, 'srgb' or a mapping with angle and strength, got {value!r}")
+    for name in value:
+        if name not in _PRIOR_KEYS:
+            raise _unknown(str(name), _PRIOR_KEYS, key)
+    angle = _number()(f"{key}.angle", value.get("angle", DEFAULT_PRIOR.angle))
+    strength = _number(0, lo_open=False)(f"{key}.strength", value.get("strength", DEFAULT_PRIOR.strength))
+    return AnglePrior(float(angle), float(strength))  # type: ignore[arg-type]
+
+
 def _fusion_weights(key: str, value: object) -> tuple[float, float]:
     if not (isinstance(value, (list, tuple)) and len(value) == 2 and all(_is_number(v) for v in value)):
         raise ConfigError(f"{key} must be a list of two numbers, got {value!r}")
@@ -167,6 +188,7 @@ LAYER_KEYS: dict[str, Callable[[str, object], object]] = {
     "window": _number(0, 90),
     "soft_angle": _boolean,
     "estimator": _choice("fixed", "finlayson"),
+    "prior": _prior,
     "mask_sigma": _number(0),
     "fusion_weights": _fusion_weights,
     "normalize": _boolean,

@@ -19,7 +19,8 @@ from ._checks import check_image, checks_disabled, checks_enabled, compute_dtype
 from ._chunks import chunk_sizes
 from ._image_logs import image_logs
 from .angle.entropy import _achromatic
-from .angle.search import TRUSTED_CONFIDENCE, invariant_angle
+from .angle.prior import DEFAULT_PRIOR, AnglePrior
+from .angle.search import TRUSTED_CONFIDENCE, _check_prior, invariant_angle
 from .angle.tracking import AngleTracker
 from .chromaticity.log_chromaticity import DEFAULT_EPS, log_chromaticity
 from .chromaticity.projection import _shadow_free_image, projection_weights
@@ -165,6 +166,9 @@ class IlluminationInvariant(nn.Module):
         window: half-width in degrees of the tracking window (default 3, that of the tracker).
         soft_angle: use the differentiable soft-argmin angle.
         estimator: entropy estimator, ``"fixed"`` (default) or ``"finlayson"``.
+        prior: the :class:`~illuminv_torch.angle.AnglePrior` of the angle search and tracker (default
+            :data:`~illuminv_torch.angle.DEFAULT_PRIOR`, the angle of sRGB images), or ``None`` for the plain
+            entropy search (the paper preset; linear or raw-sensor input).
         mask_sigma: :math:`\sigma` of :math:`M` as a fraction of the shorter side (default 0.1).
         fusion_weights: :math:`(w_\nu, w_{I'})`; ``None`` (default): ``(1, 0.25)`` for the trust fusion
             (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`), ``(1, 1)`` for eq. 14.
@@ -207,6 +211,7 @@ class IlluminationInvariant(nn.Module):
         window: float = 3.0,
         soft_angle: bool = False,
         estimator: Literal["fixed", "finlayson"] = "fixed",
+        prior: AnglePrior | None = DEFAULT_PRIOR,
         mask_sigma: float = 0.1,
         fusion_weights: tuple[float, float] | None = None,
         normalize: bool | Literal["output"] = "output",
@@ -223,6 +228,7 @@ class IlluminationInvariant(nn.Module):
             raise ValueError(f"chromaticity must be 'band_ratio' or 'geometric_mean', got {chromaticity!r}")
         if angle is not None and not (isinstance(angle, (int, float)) and math.isfinite(angle)):
             raise ValueError(f"angle must be a finite number of degrees or None, got {angle!r}")
+        _check_prior(prior)
         if isinstance(normalize, str) and normalize != "output":
             raise ValueError(f"normalize must be 'output', True or False, got {normalize!r}")
         fusion = "trust" if normalize == "output" else "paper"
@@ -241,10 +247,15 @@ class IlluminationInvariant(nn.Module):
         self.chromaticity, self.soft_angle, self.estimator = chromaticity, bool(soft_angle), estimator
         self.normalize, self.output = normalize if fusion == "trust" else bool(normalize), output
         self.fixed_angle = None if angle is None else float(angle) % 180.0
-        self.tracking = tracking
+        self.tracking, self.prior = tracking, prior
         self.tracker = (
             AngleTracker(
-                window=window, mode=tracking, soft=self.soft_angle, estimator=estimator, kind=chromaticity
+                window=window,
+                mode=tracking,
+                soft=self.soft_angle,
+                estimator=estimator,
+                kind=chromaticity,
+                prior=prior,
             )
             if tracking != "off" and angle is None
             else None
@@ -297,7 +308,9 @@ class IlluminationInvariant(nn.Module):
         if self.tracker is not None:
             found = self.tracker(image)
         else:
-            found = invariant_angle(image, soft=self.soft_angle, estimator=self.estimator, kind=self.chromaticity)
+            found = invariant_angle(
+                image, soft=self.soft_angle, estimator=self.estimator, kind=self.chromaticity, prior=self.prior
+            )
         return found.angle, found.entropy, found.achromatic | (found.confidence < TRUSTED_CONFIDENCE)
 
     def forward(self, image: torch.Tensor, trust: torch.Tensor | None = None) -> torch.Tensor | InvariantResult:

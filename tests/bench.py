@@ -7,6 +7,11 @@ NumPy, independent of the package, on a 400-700 nm grid every 10 nm:
   ``"broad"`` Gaussians with FWHM 80-120 nm (peaks R 580-650, G 500-560, B 420-480 nm in both), and
   ``"measured"``: the camera curves colour-science ships (Nikon 5100, Sigma SD Merrill; NPL measurements),
   each shifted by up to +- 8 nm and with random channel gains so that every scene has its own camera;
+  each family also as ``"<family>+ccm"`` (:data:`CCM_FAMILIES`): the camera's JPEG engine, which is what a real
+  JPEG comes from, white-balances the raw values to D65 (von Kries gains on the raw channels, from the lit
+  illuminant) and applies a 3 x 3 colour-correction matrix to linear sRGB primaries, fitted per camera by least
+  squares on the ColorChecker under D65 (:func:`colour_correction`); the noise is added to the raw values, so
+  the matrix mixes and amplifies it as in a camera;
 * **light**: the sun is a CIE daylight (D-series) spectrum at 4500-6500 K or a Planckian at 5000-6500 K, the
   sky a CIE daylight at 9000-20000 K or a Planckian at 9000-20000 K; lit pixels get sun + sky, the shadow sky
   only (its intensity 25-60 % of the lit luminance), the penumbra ``(1 - s) sun + sky``;
@@ -41,7 +46,11 @@ import numpy as np
 import torch
 from synthetic import _layout
 
-SENSOR_FAMILIES = ("narrow", "broad", "measured")
+RAW_FAMILIES = ("narrow", "broad", "measured")
+"""Raw sensor families: the image is the sensor's own RGB through the sRGB curve (no colour correction)."""
+CCM_FAMILIES = tuple(f + "+ccm" for f in RAW_FAMILIES)
+"""The same cameras with a JPEG engine: white balance and a colour-correction matrix to sRGB primaries."""
+SENSOR_FAMILIES = RAW_FAMILIES + CCM_FAMILIES
 JPEG_QUALITIES = (None, 95, 75)
 """``None``: lossless 8-bit (PNG-like); 95 and 75: JPEG with 4:2:0 chroma."""
 
@@ -101,8 +110,31 @@ def _planck(t: float) -> np.ndarray:
     return _C1 * lam**-5 / np.expm1(_C2 / (lam * t))
 
 
+@cache
+def srgb_sensors() -> np.ndarray:
+    """``(31, 3)`` the effective sensors of linear sRGB: the CIE 1931 2-deg colour-matching functions through the
+    XYZ -> linear sRGB matrix of IEC 61966-2-1 (primaries and D65 white point of the standard)."""
+    import colour
+
+    cmf = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"]
+    xyz = np.stack([np.interp(WAVELENGTHS, cmf.wavelengths, cmf.values[:, k]) for k in range(3)], 1)
+    return xyz @ colour.models.RGB_COLOURSPACE_sRGB.matrix_XYZ_to_RGB.T
+
+
+def colour_correction(q: np.ndarray) -> np.ndarray:
+    """``(3, 3)`` colour-correction matrix ``A`` of a camera with sensors ``q``: raw RGB (white-balanced to D65)
+    ``@ A`` = linear sRGB, least squares over the 24 ColorChecker patches under D65, scaled so that the D65
+    white keeps the level of its largest raw channel."""
+    cc, d65 = _colorchecker(), _daylight(6500.0)
+    a = np.linalg.lstsq((cc * d65) @ q, (cc * d65) @ srgb_sensors(), rcond=None)[0]
+    white = d65 @ q
+    return a * (white.max() / (white @ a).max())
+
+
 def sensors(rng: np.random.Generator, family: str) -> np.ndarray:
-    """``(31, 3)`` R, G, B sensitivities of a random camera of ``family`` on :data:`WAVELENGTHS`."""
+    """``(31, 3)`` R, G, B sensitivities of a random camera of ``family`` on :data:`WAVELENGTHS` (the raw
+    sensors of a ``"+ccm"`` family: the same draws as the raw family)."""
+    family = family.removesuffix("+ccm")
     if family == "measured":
         cams = _measured_cameras()
         cam = cams[int(rng.integers(len(cams)))]
@@ -273,13 +305,18 @@ def make_bench_scene(
     per_material = refl[:, :, None] * q[None]  # (6, 31, 3)
     rho = np.einsum("hwl,hwlk->hwk", light.reshape(height, width, -1), per_material[labels])
     rho = rho * (shading * albedo)[..., None] * chroma_tex
-    rho = rho / rho.max() * rng.uniform(0.5, 1.0)
-    clean = srgb_encode(rho)
+    # JPEG engine of a "+ccm" camera: raw -> von Kries white balance to D65 -> colour correction to sRGB
+    ccm = np.eye(3)
+    if family.endswith("+ccm"):
+        white = (sun + k_sky * sky) @ q
+        ccm = np.diag(_daylight(6500.0) @ q / white) @ colour_correction(q)
+    rho = rho / (rho @ ccm).max() * rng.uniform(0.5, 1.0)
+    clean = srgb_encode(rho @ ccm)
     full_well = rng.uniform(1500, 6000)
     read = rng.uniform(0.5, 1.5) / 255.0
     noisy = rho + np.sqrt(np.clip(rho, 0, None) / full_well) * rng.standard_normal(rho.shape)
     noisy = noisy + read * rng.standard_normal(rho.shape)
-    img8 = np.clip(np.round(srgb_encode(noisy) * 255.0), 0, 255).astype(np.uint8)
+    img8 = np.clip(np.round(srgb_encode(noisy @ ccm) * 255.0), 0, 255).astype(np.uint8)
     if jpeg is not None:
         img8 = _jpeg(np.ascontiguousarray(img8), jpeg)
     image = torch.from_numpy(np.ascontiguousarray(img8.transpose(2, 0, 1))[None].astype(np.float32) / 255.0)
@@ -300,3 +337,46 @@ def angle_error(a: float | np.ndarray, b: float | np.ndarray) -> np.ndarray:
     """Distance between angles on the half-circle (180-periodic), degrees in ``[0, 90]``."""
     d = np.abs(np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)) % 180.0
     return np.minimum(d, 180.0 - d)
+
+
+def srgb_invariant_angle(
+    white_balance: bool = True,
+    random_materials: int = 200,
+    planckian: bool = True,
+    levels: tuple[float, ...] = (0.1, 0.2, 0.4, 0.7, 0.95),
+) -> float:
+    """The invariant band-ratio angle of sRGB images, from colour science alone (no image, no estimator).
+
+    Sensors: :func:`srgb_sensors`. Materials: the 18 chromatic ColorChecker patches and ``random_materials``
+    random smooth spectra of the bench (seed 1). Lights: suns CIE D 4500-6500 K (and Planckian 5000-6500 K),
+    skies CIE D (and Planckian) 9000-20000 K; shadow = sky alone at 25, 40 and 60 % of the lit luminance. With
+    ``white_balance`` the lit light is balanced to D65 (von Kries gains). Each lit colour is scaled so that the
+    brightest material sits at each of ``levels`` of full scale, and both colours go through the sRGB curve.
+    The angle is the direction that removes all shadow steps best, the smallest eigenvector of the summed
+    normalised step scatter (:func:`true_angle_from_steps`' criterion).
+
+    Returns:
+        Degrees in ``[0, 180)``.
+    """
+    q = srgb_sensors()
+    refl = _colorchecker()[:18]
+    if random_materials:
+        refl = np.concatenate([refl, _materials(np.random.default_rng(1), random_materials)])
+    suns = [_daylight(t) for t in (4500.0, 5000.0, 5500.0, 6000.0, 6500.0)]
+    skies = [_daylight(t) for t in (9000.0, 12000.0, 15000.0, 20000.0)]
+    pairs = [(a, b) for a in suns for b in skies]
+    if planckian:
+        pairs += [(_planck(a), _planck(b)) for a in (5000.0, 5750.0, 6500.0) for b in (9000.0, 12000.0, 20000.0)]
+    d65 = _daylight(6500.0) @ q
+    scatter = np.zeros((2, 2))
+    for sun, sky in pairs:
+        sun, sky = sun / sun.mean(), sky / sky.mean()
+        for ratio in (0.25, 0.4, 0.6):
+            k = ratio * float(sun @ q[:, 1]) / (float(sky @ q[:, 1]) * (1.0 - ratio))
+            gain = d65 / ((sun + k * sky) @ q) if white_balance else np.ones(3)
+            lit, shadow = (refl * (sun + k * sky)) @ q * gain, (refl * (k * sky)) @ q * gain
+            for level in levels:
+                a, b = (np.log(np.clip(srgb_encode(c * level / lit.max()), 1e-6, None)) for c in (lit, shadow))
+                d = (b[:, :2] - b[:, 2:]) - (a[:, :2] - a[:, 2:])
+                scatter += np.einsum("mi,mj->ij", d, d / (d * d).sum(1, keepdims=True))
+    return _smallest_direction(scatter)

@@ -18,6 +18,7 @@ from .entropy import (
     entropy_curve,
     entropy_from_histogram,
 )
+from .prior import DEFAULT_PRIOR, DEFAULT_PRIOR_STRENGTH, SRGB_PRIOR_ANGLE, AnglePrior
 from .search import (
     CONFIDENCE_EXCLUSION,
     CONFIDENCE_SCALE,
@@ -44,6 +45,8 @@ __all__ = [
     "DEFAULT_FALLBACK_ANGLE",
     "DEFAULT_FINE_BINS",
     "DEFAULT_MAX_PIXELS",
+    "DEFAULT_PRIOR",
+    "DEFAULT_PRIOR_STRENGTH",
     "DEFAULT_REFINE",
     "DEFAULT_SPAN",
     "DEFAULT_STEP",
@@ -51,9 +54,11 @@ __all__ = [
     "DEFAULT_WINDOW",
     "ESTIMATORS",
     "METHODS",
+    "SRGB_PRIOR_ANGLE",
     "TRACKING_MODES",
     "TRUSTED_CONFIDENCE",
     "AngleEstimate",
+    "AnglePrior",
     "AngleTracker",
     "CameraAngle",
     "ChromaHistogram",

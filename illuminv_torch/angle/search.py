@@ -9,6 +9,11 @@ sweep every ``step`` degrees (default 0.5) over ``+- refine`` degrees (default 4
 ``method="pixels"`` (the ``"finlayson"`` baseline stays on the histogram), and a parabolic fit through the
 fine minimum and its two neighbours (a sub-step estimate, moved by at most half a step): 90 + 17 = 107 angles
 instead of 360 for the same 0.5 deg grid. A window search (``center``) is the fine stage alone.
+
+With a ``prior`` (:class:`~illuminv_torch.angle.prior.AnglePrior`, by default the sRGB prior
+:data:`~illuminv_torch.angle.prior.DEFAULT_PRIOR`), every stage minimises the penalised curve
+``H(theta) + prior.penalty(theta)`` instead of the entropy ``H``: the coarse sweep, the fine window, the parabola,
+the soft argmin and the confidence. ``prior=None`` is the plain entropy search of the paper.
 """
 
 from __future__ import annotations
@@ -42,6 +47,7 @@ from .entropy import (
     _sweep_entropy,
     entropy_from_histogram,
 )
+from .prior import DEFAULT_PRIOR, AnglePrior, penalised
 
 __all__ = [
     "CONFIDENCE_EXCLUSION",
@@ -89,16 +95,18 @@ class AngleEstimate(NamedTuple):
 
     Attributes:
         angle: ``(B,)`` the invariant angle in degrees in ``[0, 180)`` (module convention).
-        entropy: ``(B, A)`` the entropy curve that was searched last: the given ``angles``, the window around
-            ``center``, or the coarse sweep of a full search.
+        entropy: ``(B, A)`` the curve that was searched last: the given ``angles``, the window around
+            ``center``, or the coarse sweep of a full search; with a prior, the penalised curve
+            ``H + prior.penalty`` (nats) that the search minimised.
         angles: the ``A`` angles of ``entropy``: ``(A,)`` when shared by the batch (given ``angles``, coarse
             sweep), ``(B, A)`` when per image (a window around a per-image ``center``).
         achromatic: ``(B,)`` bool, the images that carry no chromaticity
             (:func:`~illuminv_torch.chromaticity.is_achromatic` with its default tolerances, decided on the
             pixels the search used, i.e. after ``max_pixels`` subsampling) and got the fallback angle.
         confidence: ``(B,)`` in ``[0, 1]``, how clearly the minimum beats its rival:
-            ``clamp((H_rival - H_min) / CONFIDENCE_SCALE, 0, 1)`` with ``H_min`` the lowest entropy of the
-            searched curve (``entropy``) and ``H_rival`` the lowest entropy at least
+            ``clamp((H_rival - H_min) / CONFIDENCE_SCALE, 0, 1)`` with ``H_min`` the lowest value of the
+            searched curve (``entropy``, penalised by the prior if one is given: a far minimum that the prior
+            outweighs is no rival) and ``H_rival`` the lowest value at least
             :data:`CONFIDENCE_EXCLUSION` (10) degrees away from the returned angle; where no searched angle is
             that far (a window search), the lower of the curve's two end points. 0 for achromatic images, 1 for
             a fixed angle on a chromatic image. Not differentiable (computed without gradient). The layer
@@ -214,18 +222,21 @@ class _Options(NamedTuple):
     estimator: str
     fine_bins: int
     chroma_pool: int = DEFAULT_CHROMA_POOL
+    prior: AnglePrior | None = None
 
 
 def _fine_entropy(
     chi: torch.Tensor, w: torch.Tensor, hist: ChromaHistogram, grid: torch.Tensor, opt: _Options
 ) -> torch.Tensor:
+    """The fine-stage entropy ``(B, A)`` on ``grid`` (not penalised: see :func:`~.prior.penalised`)."""
     if opt.estimator == "fixed":
         return _pixel_entropy(chi, w, hist, grid, opt.fine_bins)
     return entropy_from_histogram(hist, grid, opt.estimator)
 
 
 def _coarse_sweep(hist: ChromaHistogram, coarse_step: float, estimator: str) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(grid (A,), entropy (B, A))`` of the coarse sweep (no gradient: it only picks the fine window).
+    """``(grid (A,), entropy (B, A))`` of the coarse sweep (no gradient: it only picks the fine window; not
+    penalised).
 
     The ``"fixed"`` estimator uses a cached sparse Radon operator for the shared grid (one sparse matrix
     product per batch).
@@ -247,7 +258,7 @@ def _window(
     """
     snapped = torch.round(center.detach().to(chi.dtype) / opt.step) * opt.step
     grid = snapped.unsqueeze(-1) + _offsets(window, opt.step, chi.dtype, chi.device)
-    entropy = _fine_entropy(chi, w, hist, grid, opt)
+    entropy = penalised(_fine_entropy(chi, w, hist, grid, opt), grid, opt.prior)
     angle, idx = _hard_argmin(entropy.detach(), grid.detach(), opt.step)
     if opt.soft:
         angle = _circular_soft_argmin(entropy, grid, opt.temperature)
@@ -261,6 +272,7 @@ def _full(chi: torch.Tensor, w: torch.Tensor, hist: ChromaHistogram, opt: _Optio
         ``(result, fine)``: the result carries the coarse curve and the total count; ``fine`` the fine window.
     """
     coarse, coarse_h = _coarse_sweep(hist, opt.coarse_step, opt.estimator)
+    coarse_h = penalised(coarse_h, coarse, opt.prior)
     start = coarse.gather(0, coarse_h.argmin(dim=-1))
     fine = _window(chi, w, hist, start, opt.refine, opt)
     return _Search(fine.angle, coarse_h, coarse, fine.index, coarse.numel() + fine.evaluated), fine
@@ -271,7 +283,7 @@ def _given(
 ) -> _Search:
     """Search the given angles as they are (no refinement: their spacing is unknown)."""
     grid = _angle_grid(angles, chi.shape[0], chi)
-    entropy = _fine_entropy(chi, w, hist, grid, opt)
+    entropy = penalised(_fine_entropy(chi, w, hist, grid, opt), grid, opt.prior)
     angle, idx = _hard_argmin(entropy.detach(), grid.detach(), None)
     if opt.soft:
         angle = _circular_soft_argmin(entropy, grid, opt.temperature)
@@ -283,6 +295,11 @@ def _check_chroma_pool(chroma_pool: int) -> None:
         raise ValueError(
             f"chroma_pool must be 1 (every pixel) or 2 (2 x 2 blocks, 4:2:0 chroma), got {chroma_pool!r}"
         )
+
+
+def _check_prior(prior: AnglePrior | None) -> None:
+    if prior is not None and not isinstance(prior, AnglePrior):
+        raise TypeError(f"prior must be an AnglePrior or None, got {type(prior).__name__}")
 
 
 def _check_search_args(step: float, coarse_step: float, refine: float, window: float, temperature: float) -> None:
@@ -317,6 +334,7 @@ def invariant_angle(
     dark: float = DEFAULT_DARK,
     saturated: float = DEFAULT_SATURATED,
     chroma_pool: int = DEFAULT_CHROMA_POOL,
+    prior: AnglePrior | None = DEFAULT_PRIOR,
 ) -> AngleEstimate:
     """The projection angle of eq. 13 that minimises the entropy of the shadow-free image, per image.
 
@@ -329,6 +347,9 @@ def invariant_angle(
     differentiable w.r.t. the image (and given angles). Achromatic images
     (:func:`~illuminv_torch.chromaticity.is_achromatic` with default tolerances), whose entropy carries no
     direction, get ``fallback_angle``; the result is always finite. No host sync besides the input checks.
+    The ``prior`` (default: the sRGB prior, :data:`~illuminv_torch.angle.prior.DEFAULT_PRIOR`) is added to the
+    curve of every stage (module docstring); ``prior=None`` searches the entropy alone (the paper; for linear
+    or raw-sensor input, whose angle is the sensor's own).
 
     Args:
         image: RGB image batch with values in ``[0, 1]``.
@@ -353,6 +374,8 @@ def invariant_angle(
         saturated: chromaticity-mask saturation threshold.
         chroma_pool: 2 (default, :data:`~illuminv_torch.angle.entropy.DEFAULT_CHROMA_POOL`): search on the
             mean colours of 2 x 2 blocks (the chroma resolution of 4:2:0 JPEG); 1: on single pixels.
+        prior: an :class:`~illuminv_torch.angle.prior.AnglePrior` whose penalty is added to the entropy
+            (default :data:`~illuminv_torch.angle.prior.DEFAULT_PRIOR`, the sRGB angle), or ``None``.
 
     Returns:
         An :class:`AngleEstimate` ``(angle, entropy, angles, achromatic, confidence)``; ``angle`` and
@@ -379,7 +402,8 @@ def invariant_angle(
     _check_histogram_args(bins, span, kind, max_pixels, eps, dark, saturated)
     _check_method(estimator, "histogram", fine_bins)
     _check_chroma_pool(chroma_pool)
-    opt = _Options(step, coarse_step, refine, bool(soft), temperature, estimator, fine_bins, chroma_pool)
+    _check_prior(prior)
+    opt = _Options(step, coarse_step, refine, bool(soft), temperature, estimator, fine_bins, chroma_pool, prior)
     # no autocast inside: the histograms and projections keep the input's compute dtype (bf16 would move the angle)
     with torch.autocast(image.device.type, enabled=False):
         x = _subsample(image, max_pixels, chroma_pool, dark, saturated)

@@ -8,7 +8,9 @@ detected angle from the previous image instead of searching along all possible d
 0.5 deg, against 103 for its full sweep) and falls back to the full sweep on the first frame, after
 :meth:`AngleTracker.reset`, and whenever the windowed minimum sits on the window's edge (the true minimum may
 lie outside). :func:`estimate_camera_angle` pools many frames of one camera into one angle, for a
-``fixed_angle`` tracker (a calibrated camera).
+``fixed_angle`` tracker (a calibrated camera). Both add the ``prior``'s penalty
+(:class:`~illuminv_torch.angle.prior.AnglePrior`, default the sRGB prior) to every curve they minimise, as
+:func:`~illuminv_torch.angle.invariant_angle` does.
 """
 
 from __future__ import annotations
@@ -54,8 +56,10 @@ from .search import (
     _hard_argmin,
     _offsets,
     _Options,
+    _check_prior,
     _window,
 )
+from .prior import DEFAULT_PRIOR, AnglePrior
 
 __all__ = ["TRACKING_MODES", "AngleTracker", "CameraAngle", "estimate_camera_angle"]
 
@@ -108,6 +112,9 @@ class AngleTracker(nn.Module):
         dark: chromaticity-mask dark threshold.
         saturated: chromaticity-mask saturation threshold.
         chroma_pool: 2 (default): search on 2 x 2 block colours (4:2:0 chroma); 1: single pixels.
+        prior: an :class:`~illuminv_torch.angle.prior.AnglePrior` added to the window's and the full sweep's
+            curves (default :data:`~illuminv_torch.angle.prior.DEFAULT_PRIOR`), or ``None``; also used by
+            :meth:`calibrate`.
 
     Shape:
         - input: :math:`(B, 3, H, W)`
@@ -145,6 +152,7 @@ class AngleTracker(nn.Module):
         dark: float = DEFAULT_DARK,
         saturated: float = DEFAULT_SATURATED,
         chroma_pool: int = DEFAULT_CHROMA_POOL,
+        prior: AnglePrior | None = DEFAULT_PRIOR,
     ) -> None:
         super().__init__()
         if mode not in TRACKING_MODES:
@@ -153,9 +161,10 @@ class AngleTracker(nn.Module):
         _check_histogram_args(bins, span, kind, max_pixels, eps, dark, saturated)
         _check_method(estimator, "histogram", fine_bins)
         _check_chroma_pool(chroma_pool)
+        _check_prior(prior)
         self.window, self.mode = float(window), mode
         self.options = _Options(
-            step, coarse_step, float(window), bool(soft), temperature, estimator, fine_bins, chroma_pool
+            step, coarse_step, float(window), bool(soft), temperature, estimator, fine_bins, chroma_pool, prior
         )
         self.kind, self.bins, self.span, self.max_pixels = kind, bins, span, max_pixels
         self.fallback_angle, self.eps, self.dark, self.saturated = float(fallback_angle), eps, dark, saturated
@@ -199,6 +208,7 @@ class AngleTracker(nn.Module):
             dark=self.dark,
             saturated=self.saturated,
             chroma_pool=self.options.chroma_pool,
+            prior=self.options.prior,
         ).angle
         self.fixed_angle = float(angle)
         return self.fixed_angle
@@ -315,6 +325,15 @@ def _finite_angle(value: float) -> float:
     return float(value) % 180.0
 
 
+def _pooled(
+    entropy: torch.Tensor, valid: torch.Tensor, grid: torch.Tensor, prior: AnglePrior | None
+) -> torch.Tensor:
+    """``(1, A)`` sum of the valid frames' curves plus the prior's penalty once per valid frame, i.e. the
+    frame count times the penalised mean curve (``valid`` ``(T, 1)`` of 0/1)."""
+    total = (entropy * valid).sum(dim=0, keepdim=True)
+    return total if prior is None else total + valid.sum() * prior.penalty(grid.to(total.dtype))
+
+
 class CameraAngle(NamedTuple):
     """Result of :func:`estimate_camera_angle`.
 
@@ -345,15 +364,18 @@ def estimate_camera_angle(
     dark: float = DEFAULT_DARK,
     saturated: float = DEFAULT_SATURATED,
     chroma_pool: int = DEFAULT_CHROMA_POOL,
+    prior: AnglePrior | None = DEFAULT_PRIOR,
 ) -> CameraAngle:
-    """One invariant angle for a camera, from many of its frames: the minimum of the summed entropy.
+    """One invariant angle for a camera, from many of its frames: the minimum of the mean entropy.
 
     The angle is a property of the camera (eq. 12: ``e`` depends on the sensors only), so the entropy curves of
-    all chromatic frames are summed (achromatic frames are left out) and the full coarse-to-fine sweep of
-    :func:`~illuminv_torch.angle.invariant_angle` is run on the sum: a frame whose own minimum is ambiguous
+    all chromatic frames are averaged (achromatic frames are left out), the ``prior``'s penalty is added once to
+    the mean (it keeps the weight it has for one image: the frames of one camera share their bias, so more
+    frames do not make the data more right), and the full coarse-to-fine sweep of
+    :func:`~illuminv_torch.angle.invariant_angle` is run on that curve: a frame whose own minimum is ambiguous
     is outvoted by the others. Use the result as :class:`AngleTracker`'s ``fixed_angle`` (or write it as a
     preset with ``illuminv calibrate``). The confidence is that of
-    :class:`~illuminv_torch.angle.AngleEstimate` computed on the mean coarse curve of the chromatic frames.
+    :class:`~illuminv_torch.angle.AngleEstimate` computed on the penalised mean coarse curve.
 
     Args:
         frames: frames of one camera, ``(T, 3, H, W)`` in ``[0, 1]``.
@@ -371,6 +393,8 @@ def estimate_camera_angle(
         dark: chromaticity-mask dark threshold.
         saturated: chromaticity-mask saturation threshold.
         chroma_pool: 2 (default): search on 2 x 2 block colours (4:2:0 chroma); 1: single pixels.
+        prior: an :class:`~illuminv_torch.angle.prior.AnglePrior` (default
+            :data:`~illuminv_torch.angle.prior.DEFAULT_PRIOR`, the sRGB angle), or ``None`` (raw/linear frames).
 
     Returns:
         A :class:`CameraAngle`: the angle in degrees in ``[0, 180)`` and the confidence (0-d tensors of the
@@ -386,6 +410,7 @@ def estimate_camera_angle(
     _check_histogram_args(bins, span, kind, max_pixels, eps, dark, saturated)
     _check_method(estimator, "histogram", fine_bins)
     _check_chroma_pool(chroma_pool)
+    _check_prior(prior)
     opt = _Options(step, coarse_step, refine, False, DEFAULT_TEMPERATURE, estimator, fine_bins, chroma_pool)
     x = _subsample(frames, max_pixels, chroma_pool, dark, saturated)
     chi, w, flat = _chroma_points(x, kind, eps, dark, saturated)
@@ -393,10 +418,10 @@ def estimate_camera_angle(
     valid = (~flat).to(x.dtype).unsqueeze(-1)
     coarse, coarse_h = _coarse_sweep(hist, coarse_step, estimator)
     n_valid = valid.sum()
-    coarse_h = (coarse_h * valid).sum(dim=0, keepdim=True)
+    coarse_h = _pooled(coarse_h, valid, coarse, prior)
     start = coarse.gather(0, coarse_h.argmin(dim=-1))
     grid = start + _offsets(refine, step, x.dtype, x.device)
-    fine_h = (_fine_entropy(chi, w, hist, grid, opt) * valid).sum(dim=0, keepdim=True)
+    fine_h = _pooled(_fine_entropy(chi, w, hist, grid, opt), valid, grid, prior)
     angle = _hard_argmin(fine_h, grid.unsqueeze(0), step)[0]
     none = flat.all().reshape(1)
     angle = _fallback(angle, none, fallback_angle)
