@@ -141,31 +141,46 @@ def easy_row(scenes: int) -> dict[str, object]:
 
 
 def tune_prior(strengths: list[float], scenes: int, cameras: int, size: tuple[int, int]) -> str:
-    """Markdown table of the tuning run (module docstring): within 2 deg / camera within 1 deg per strength."""
+    """Markdown table of the tuning run (module docstring): per row and strength, the share within 2 deg and the
+    median error (deg) per image, and the share of cameras within 1 deg; then the means over the ``+ccm`` and the
+    raw rows, with the I' shadow step (p90 of the materials) at the found angles."""
     priors = [AnglePrior(strength=s) if s > 0 else None for s in strengths]
+    n = len(priors)
     cols = [f"{s:g}" for s in strengths]
+    metrics = ("w2", "median", "step p90", "cam1")
     lines = [
-        "| sensors | JPEG | " + " | ".join(f"w2 @{c}" for c in cols) + " | " + " | ".join(f"cam1 @{c}" for c in cols) + " |",
-        "|" + "---|" * (2 + 2 * len(cols)),
+        "| sensors | JPEG | " + " | ".join(f"{m} @{c}" for m in ("w2", "median", "cam1") for c in cols) + " |",
+        "|" + "---|" * (2 + 3 * n),
     ]
-    means: dict[bool, list[np.ndarray]] = {True: [], False: []}
+    means: dict[bool, list[dict[str, np.ndarray]]] = {True: [], False: []}
     for family in SENSOR_FAMILIES:
         for jpeg in JPEG_QUALITIES:
-            within = np.zeros(len(priors))
+            err, steps = np.zeros((scenes, n)), [[] for _ in priors]
             for seed in range(scenes):
                 sc = make_bench_scene(seed, family, jpeg, *size)
-                within += [float(angle_error(float(invariant_angle(sc.image, prior=p).angle[0]), sc.angle)) < 2.0 for p in priors]
-            cam = np.zeros(len(priors))
+                for j, p in enumerate(priors):
+                    angle = float(invariant_angle(sc.image, prior=p).angle[0])
+                    err[seed, j] = float(angle_error(angle, sc.angle))
+                    steps[j] += list(shadow_steps(_hwc(sc.image), angle, sc.labels, sc.lit, sc.shadow))
+            cam = np.zeros((max(cameras, 1), n))
             for k in range(cameras):
                 frames, truth = camera_frames(k, family, 10, jpeg, *size)
-                cam += [float(angle_error(float(estimate_camera_angle(frames, prior=p).angle), truth)) < 1.0 for p in priors]
-            row = np.concatenate([within / scenes, cam / max(cameras, 1)])
+                cam[k] = [float(angle_error(float(estimate_camera_angle(frames, prior=p).angle), truth)) for p in priors]
+            row = {
+                "w2": np.mean(err < 2.0, axis=0),
+                "median": np.median(err, axis=0),
+                "step p90": np.array([np.percentile(st, 90) for st in steps]),
+                "cam1": np.mean(cam[:cameras] < 1.0, axis=0) if cameras else np.full(n, np.nan),
+            }
             means[family.endswith("+ccm")].append(row)
             name = "none (8-bit)" if jpeg is None else f"q{jpeg} 4:2:0"
-            lines.append(f"| {family} | {name} | " + " | ".join(_cell(v) for v in row) + " |")
-    for ccm, label in ((True, "mean of the +ccm rows"), (False, "mean of the raw rows")):
+            cells = [_cell(v) for m in ("w2", "median", "cam1") for v in row[m]]
+            lines.append(f"| {family} | {name} | " + " | ".join(cells) + " |")
+    lines += ["", "| mean over | " + " | ".join(f"{m} @{c}" for m in metrics for c in cols) + " |", "|" + "---|" * (1 + 4 * n)]
+    for ccm, label in ((True, "the +ccm rows"), (False, "the raw rows")):
         if means[ccm]:
-            lines.append(f"| {label} | | " + " | ".join(_cell(v) for v in np.mean(means[ccm], axis=0)) + " |")
+            cells = [_cell(v) for m in metrics for v in np.mean([r[m] for r in means[ccm]], axis=0)]
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -2,7 +2,9 @@
 
 The invariant angle is a property of the camera (eq. 12: ``e`` depends on the sensors only), so it can be found
 once from several frames of that camera (:func:`~illuminv_torch.angle.estimate_camera_angle`, the minimum of
-the summed entropy of the chromatic frames) and fixed afterwards. The preset written is a YAML layer section
+the mean entropy of the chromatic frames plus the sRGB angle prior,
+:data:`~illuminv_torch.angle.DEFAULT_PRIOR`; ``--no-prior`` for linear or raw-sensor frames) and fixed
+afterwards. The preset written is a YAML layer section
 that :meth:`~illuminv_torch.layer.IlluminationInvariant.from_config` loads::
 
     # illuminv calibrate: 10 frames, 10 chromatic; confidence 0.93
@@ -23,18 +25,20 @@ from pathlib import Path
 
 import torch
 
-from .angle import estimate_camera_angle
+from .angle import DEFAULT_PRIOR, AnglePrior, estimate_camera_angle
 from .data import DatasetError, read_image
 from .evaluation.outputs import write_text
 
 __all__ = ["calibrate_preset", "run_calibrate"]
 
 
-def calibrate_preset(frames: torch.Tensor) -> tuple[str, float, float]:
+def calibrate_preset(frames: torch.Tensor, prior: AnglePrior | None = DEFAULT_PRIOR) -> tuple[str, float, float]:
     """The preset text, angle and confidence for ``frames`` of one camera.
 
     Args:
         frames: ``(T, 3, H, W)`` RGB frames in ``[0, 1]``.
+        prior: the angle prior of the search (default :data:`~illuminv_torch.angle.DEFAULT_PRIOR`, sRGB frames),
+            or ``None``.
 
     Returns:
         ``(yaml_text, angle, confidence)``.
@@ -42,7 +46,7 @@ def calibrate_preset(frames: torch.Tensor) -> tuple[str, float, float]:
     Raises:
         DatasetError: every frame is achromatic (no angle can be estimated).
     """
-    found = estimate_camera_angle(frames)
+    found = estimate_camera_angle(frames, prior=prior)
     if found.frames == 0:
         raise DatasetError(
             f"all {frames.shape[0]} frames are achromatic (grey, black, white or saturated): "
@@ -70,7 +74,7 @@ def _read_frames(paths: list[Path]) -> torch.Tensor:
 def run_calibrate(args: argparse.Namespace) -> int:
     """The ``calibrate`` subcommand: read the frames, estimate the angle, write the preset atomically."""
     frames = _read_frames([Path(p) for p in args.frames])
-    text, angle, confidence = calibrate_preset(frames)
+    text, angle, confidence = calibrate_preset(frames, None if args.no_prior else DEFAULT_PRIOR)
     write_text(args.out, text)
     print(f"angle {angle:.2f} deg, confidence {confidence:.2f} -> {args.out}")
     return 0

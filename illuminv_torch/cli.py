@@ -643,6 +643,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     c.add_argument("frames", nargs="*", help="image files of one camera (same size)")
     c.add_argument("-o", "--out", type=Path, required=True, help="the preset to write, e.g. camera.yaml")
+    c.add_argument(
+        "--no-prior",
+        action="store_true",
+        help="plain entropy search, without the sRGB angle prior (for linear or raw-sensor frames)",
+    )
     c.set_defaults(func=_calibrate)
     return parser
 

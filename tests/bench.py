@@ -11,7 +11,8 @@ NumPy, independent of the package, on a 400-700 nm grid every 10 nm:
   JPEG comes from, white-balances the raw values to D65 (von Kries gains on the raw channels, from the lit
   illuminant) and applies a 3 x 3 colour-correction matrix to linear sRGB primaries, fitted per camera by least
   squares on the ColorChecker under D65 (:func:`colour_correction`); the noise is added to the raw values, so
-  the matrix mixes and amplifies it as in a camera;
+  the matrix mixes and amplifies it as in a camera (``"measured+ccm"`` uses the Nikon only: the Sigma's Foveon
+  layers overlap so much that a 3 x 3 matrix to sRGB amplifies the noise 5-8x);
 * **light**: the sun is a CIE daylight (D-series) spectrum at 4500-6500 K or a Planckian at 5000-6500 K, the
   sky a CIE daylight at 9000-20000 K or a Planckian at 9000-20000 K; lit pixels get sun + sky, the shadow sky
   only (its intensity 25-60 % of the lit luminance), the penumbra ``(1 - s) sun + sky``;
@@ -133,11 +134,16 @@ def colour_correction(q: np.ndarray) -> np.ndarray:
 
 def sensors(rng: np.random.Generator, family: str) -> np.ndarray:
     """``(31, 3)`` R, G, B sensitivities of a random camera of ``family`` on :data:`WAVELENGTHS` (the raw
-    sensors of a ``"+ccm"`` family: the same draws as the raw family)."""
+    sensors of a ``"+ccm"`` family: the same draws as the raw family, but ``"measured+ccm"`` is always the Nikon
+    5100)."""
+    ccm = family.endswith("+ccm")
     family = family.removesuffix("+ccm")
     if family == "measured":
         cams = _measured_cameras()
-        cam = cams[int(rng.integers(len(cams)))]
+        pick = int(rng.integers(len(cams)))
+        # "+ccm": the Bayer camera only; the Foveon layers of the Sigma overlap so much that a 3 x 3 CCM fitted
+        # to sRGB amplifies the raw noise 5-8x (the Nikon's: about 2x, as in consumer cameras)
+        cam = cams[0 if ccm else pick]
         fine = np.arange(380.0, 781.0, 1.0)
         q = np.stack([np.interp(WAVELENGTHS - rng.uniform(-8.0, 8.0), fine, cam[:, k]) for k in range(3)], 1)
     else:
@@ -308,8 +314,8 @@ def make_bench_scene(
     # JPEG engine of a "+ccm" camera: raw -> von Kries white balance to D65 -> colour correction to sRGB
     ccm = np.eye(3)
     if family.endswith("+ccm"):
-        white = (sun + k_sky * sky) @ q
-        ccm = np.diag(_daylight(6500.0) @ q / white) @ colour_correction(q)
+        gains = _daylight(6500.0) @ q / ((sun + k_sky * sky) @ q)
+        ccm = np.diag(gains / gains.min()) @ colour_correction(q)  # gains >= 1, as a camera's
     rho = rho / (rho @ ccm).max() * rng.uniform(0.5, 1.0)
     clean = srgb_encode(rho @ ccm)
     full_well = rng.uniform(1500, 6000)

@@ -317,7 +317,11 @@ class TestAcceptance:
 
     def test_geometric_mean_kind(self, scenes: list, scene_batch: torch.Tensor) -> None:
         truth = np.array([s.angle_geometric_mean for s in scenes])
-        err = _angular_error(invariant_angle(scene_batch, kind="geometric_mean").angle.numpy(), truth)
+        # linear Dirac-sensor scenes, not sRGB: the plain entropy search (prior=None, the documented setting for
+        # linear input; with the default sRGB prior 85 % of these 60 scenes are within 2 deg, those with angles far
+        # from 119.3 deg are pulled towards it)
+        found = invariant_angle(scene_batch, kind="geometric_mean", prior=None).angle
+        err = _angular_error(found.numpy(), truth)
         print(f"\ngeometric_mean, fixed: median {np.median(err):.2f} deg, within 2 deg {(err <= 2).mean():.0%}")
         assert (err <= 2.0).mean() >= 0.9
 

@@ -7,6 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+import torch
 import yaml
 from bench import angle_error, camera_frames
 
@@ -74,10 +75,25 @@ def test_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_calibrate_preset_rejects_all_achromatic_frames() -> None:
-    import torch
-
     from illuminv_torch.data import DatasetError
 
     msg = r"all 2 frames are achromatic \(grey, black, white or saturated\): no invariant angle can be estimated"
     with pytest.raises(DatasetError, match=msg):
         calibrate_preset(torch.full((2, 3, 8, 8), 0.5))
+
+
+def test_the_prior_and_no_prior(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``calibrate`` searches with the sRGB prior (the frames are JPEG-engine sRGB here); ``--no-prior`` is the plain
+    entropy search of :func:`estimate_camera_angle` with ``prior=None``."""
+    from illuminv_torch.angle import estimate_camera_angle
+    from illuminv_torch.data import read_image
+
+    video, _ = camera_frames(4, "measured+ccm", frames=4, jpeg=95)
+    paths = _write_frames(tmp_path / "cam", video.numpy())
+    frames = torch.stack([read_image(p) for p in paths])
+    for flag, prior in (([], {}), (["--no-prior"], {"prior": None})):
+        out = tmp_path / "camera.yaml"
+        assert main(["calibrate", *paths, "-o", str(out), *flag]) == 0
+        capsys.readouterr()
+        expected = float(estimate_camera_angle(frames, **prior).angle)
+        assert yaml.safe_load(out.read_text())["layer"]["angle"] == pytest.approx(expected, abs=0.006)

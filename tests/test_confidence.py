@@ -12,6 +12,7 @@ from illuminv_torch import IlluminationInvariant
 from illuminv_torch.angle import (
     CONFIDENCE_EXCLUSION,
     CONFIDENCE_SCALE,
+    DEFAULT_PRIOR,
     TRUSTED_CONFIDENCE,
     AngleTracker,
     invariant_angle,
@@ -42,14 +43,23 @@ def _rival_margin(found, i: int) -> float:
 
 def test_confidence_follows_its_definition_and_separates_clear_from_flat_curves() -> None:
     x = torch.cat([make_scene(1).image, _isotropic()])
-    found = invariant_angle(x)
+    found = invariant_angle(x, prior=None)  # the entropy alone (the default sRGB prior: see the next test)
     assert found.confidence.shape == (2,) and found.confidence.dtype == x.dtype
     for i in range(2):
         assert float(found.confidence[i]) == pytest.approx(_rival_margin(found, i), abs=1e-5)
     assert float(found.confidence[0]) == 1.0  # an easy Planckian scene: one clear minimum
     assert float(found.confidence[1]) < TRUSTED_CONFIDENCE  # no preferred direction
-    window = invariant_angle(x[:1], center=float(found.angle[0]), window=3.0)
+    window = invariant_angle(x[:1], center=float(found.angle[0]), window=3.0, prior=None)
     assert float(window.confidence[0]) == pytest.approx(_rival_margin(window, 0), abs=1e-5)
+
+
+def test_with_the_prior_a_flat_curve_is_decided_by_the_prior() -> None:
+    """The confidence reads the penalised curve: on an image without a preferred direction the default prior's
+    minimum is clear (the prior's angle, trusted), by the same definition."""
+    found = invariant_angle(_isotropic())
+    assert float(found.confidence[0]) == pytest.approx(_rival_margin(found, 0), abs=1e-5)
+    assert float(found.confidence[0]) >= TRUSTED_CONFIDENCE
+    assert abs(float(found.angle[0]) - DEFAULT_PRIOR.angle) < 2.0
 
 
 def test_confidence_is_zero_for_achromatic_and_one_for_a_fixed_angle() -> None:
@@ -64,14 +74,14 @@ def test_confidence_is_zero_for_achromatic_and_one_for_a_fixed_angle() -> None:
 
 def test_layer_treats_an_untrusted_angle_like_achromatic() -> None:
     x = torch.cat([make_scene(3).image, _isotropic()])
-    res = IlluminationInvariant(output="all")(x)
+    res = IlluminationInvariant(output="all", prior=None)(x)
     assert res.achromatic.tolist() == [False, True]
     assert torch.equal(res.shadow_free[1], torch.zeros_like(res.shadow_free[1]))
     torch.testing.assert_close(res.fused[1:], standardize(res.nu[1:]))
-    fused = IlluminationInvariant()(x)
+    fused = IlluminationInvariant(prior=None)(x)
     torch.testing.assert_close(fused, res.fused)
     # the trusted image is unchanged by the rule: a fixed angle (always trusted) at its angle gives the same I''
-    fixed = IlluminationInvariant(output="all", angle=float(res.angle[0]))(x[:1])
+    fixed = IlluminationInvariant(output="all", angle=float(res.angle[0]), prior=None)(x[:1])
     torch.testing.assert_close(fixed.fused, res.fused[:1], rtol=1e-4, atol=1e-4)
 
 

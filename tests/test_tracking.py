@@ -49,13 +49,15 @@ class TestAngleTracker:
         video, _, _ = sequence
         # per-pixel chroma (chroma_pool=1): with 2 x 2 blocks the "finlayson" curve of frame 6 has two minima
         # 2 deg apart, and a window search from frame 5 rightly keeps the nearer one
-        full = invariant_angle(video[:6], estimator=estimator, chroma_pool=1).angle
-        tracker = AngleTracker(mode="sequence", estimator=estimator, chroma_pool=1)
+        # the plain entropy (prior=None): with the sRGB prior the "finlayson" curve of frame 9 has a second
+        # minimum 1.5 deg from the full sweep's, which the window rightly keeps
+        full = invariant_angle(video[:6], estimator=estimator, chroma_pool=1, prior=None).angle
+        tracker = AngleTracker(mode="sequence", estimator=estimator, chroma_pool=1, prior=None)
         out = tracker(video[:6])
         assert float((out.angle - full).abs().max()) <= 0.5
         assert 1 <= tracker.full_sweeps <= 6  # the first frame, and any whose minimum reaches the window edge
         other = make_scene(9).image
-        found = invariant_angle(other, estimator=estimator, chroma_pool=1).angle
+        found = invariant_angle(other, estimator=estimator, chroma_pool=1, prior=None).angle
         assert float((tracker(other).angle - found).abs()) <= 0.5
 
     def test_streams_mode_frame_by_frame(self, sequence: tuple) -> None:

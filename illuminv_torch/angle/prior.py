@@ -40,7 +40,7 @@ __all__ = ["DEFAULT_PRIOR", "DEFAULT_PRIOR_STRENGTH", "SRGB_PRIOR_ANGLE", "Angle
 
 SRGB_PRIOR_ANGLE = 119.3
 """Degrees: the invariant band-ratio angle of sRGB images, derived from colour science (module docstring)."""
-DEFAULT_PRIOR_STRENGTH = 0.1
+DEFAULT_PRIOR_STRENGTH = 16.0
 """Nats at 90 deg from the prior angle (``0.1 sin^2(theta - angle)``); chosen on the bench's tuning seeds
 (``python benchmarks/shadow_free_bench.py --tune-prior``, see ``docs/shadow_free.md``)."""
 
@@ -51,7 +51,9 @@ class AnglePrior:
     entropy curve before its minimum is taken.
 
     Attributes:
-        angle: the prior's angle in degrees (stored reduced to ``[0, 180)``); default :data:`SRGB_PRIOR_ANGLE`.
+        angle: the prior's band-ratio angle in degrees (stored reduced to ``[0, 180)``); default
+            :data:`SRGB_PRIOR_ANGLE`. A search on ``kind="geometric_mean"`` chromaticity converts it to that
+            convention (:func:`prior_for_kind`).
         strength: the penalty at 90 deg from ``angle`` in nats, ``>= 0``; default :data:`DEFAULT_PRIOR_STRENGTH`.
             0 gives the plain entropy search.
 
@@ -88,6 +90,26 @@ class AnglePrior:
 DEFAULT_PRIOR = AnglePrior()
 """The prior of the library's defaults (sRGB images): :data:`SRGB_PRIOR_ANGLE`, :data:`DEFAULT_PRIOR_STRENGTH`.
 Pass ``prior=None`` for linear or raw-sensor input, whose angle is the sensor's own."""
+
+
+def prior_for_kind(prior: AnglePrior | None, kind: str) -> AnglePrior | None:
+    """The prior in the angle convention of the chromaticity ``kind``.
+
+    :attr:`AnglePrior.angle` is a band-ratio angle (``chi = (log R/B, log G/B)``, the library's default). The
+    projection ``cos theta chi_1 + sin theta chi_2`` is the linear functional ``M^T d(theta)`` of ``log rho``
+    with ``M = [[1, 0, -1], [0, 1, -1]]``; the same functional in the ``"geometric_mean"`` coordinates
+    ``chi = U log rho`` (:data:`~illuminv_torch.chromaticity.GEOMETRIC_MEAN_BASIS`) has the direction
+    ``U M^T d(theta)``, whose angle is returned (e.g. 119.3 -> 154.0 deg).
+    """
+    if prior is None or kind == "band_ratio":
+        return prior
+    from ..chromaticity.log_chromaticity import GEOMETRIC_MEAN_BASIS
+
+    t = math.radians(prior.angle)
+    w = (math.cos(t), math.sin(t), -math.cos(t) - math.sin(t))  # M^T d, a functional of log rho
+    u = GEOMETRIC_MEAN_BASIS.tolist()
+    x, y = (sum(a * b for a, b in zip(row, w)) for row in u)
+    return AnglePrior(math.degrees(math.atan2(y, x)), prior.strength)
 
 
 def penalised(entropy: torch.Tensor, angles: torch.Tensor, prior: AnglePrior | None) -> torch.Tensor:

@@ -47,7 +47,7 @@ from .entropy import (
     _sweep_entropy,
     entropy_from_histogram,
 )
-from .prior import DEFAULT_PRIOR, AnglePrior, penalised
+from .prior import DEFAULT_PRIOR, AnglePrior, penalised, prior_for_kind
 
 __all__ = [
     "CONFIDENCE_EXCLUSION",
@@ -403,7 +403,9 @@ def invariant_angle(
     _check_method(estimator, "histogram", fine_bins)
     _check_chroma_pool(chroma_pool)
     _check_prior(prior)
-    opt = _Options(step, coarse_step, refine, bool(soft), temperature, estimator, fine_bins, chroma_pool, prior)
+    opt = _Options(
+        step, coarse_step, refine, bool(soft), temperature, estimator, fine_bins, chroma_pool, prior_for_kind(prior, kind)
+    )
     # no autocast inside: the histograms and projections keep the input's compute dtype (bf16 would move the angle)
     with torch.autocast(image.device.type, enabled=False):
         x = _subsample(image, max_pixels, chroma_pool, dark, saturated)

@@ -59,7 +59,7 @@ from .search import (
     _check_prior,
     _window,
 )
-from .prior import DEFAULT_PRIOR, AnglePrior
+from .prior import DEFAULT_PRIOR, AnglePrior, prior_for_kind
 
 __all__ = ["TRACKING_MODES", "AngleTracker", "CameraAngle", "estimate_camera_angle"]
 
@@ -162,9 +162,17 @@ class AngleTracker(nn.Module):
         _check_method(estimator, "histogram", fine_bins)
         _check_chroma_pool(chroma_pool)
         _check_prior(prior)
-        self.window, self.mode = float(window), mode
+        self.window, self.mode, self.prior = float(window), mode, prior
         self.options = _Options(
-            step, coarse_step, float(window), bool(soft), temperature, estimator, fine_bins, chroma_pool, prior
+            step,
+            coarse_step,
+            float(window),
+            bool(soft),
+            temperature,
+            estimator,
+            fine_bins,
+            chroma_pool,
+            prior_for_kind(prior, kind),
         )
         self.kind, self.bins, self.span, self.max_pixels = kind, bins, span, max_pixels
         self.fallback_angle, self.eps, self.dark, self.saturated = float(fallback_angle), eps, dark, saturated
@@ -208,7 +216,7 @@ class AngleTracker(nn.Module):
             dark=self.dark,
             saturated=self.saturated,
             chroma_pool=self.options.chroma_pool,
-            prior=self.options.prior,
+            prior=self.prior,
         ).angle
         self.fixed_angle = float(angle)
         return self.fixed_angle
@@ -411,6 +419,7 @@ def estimate_camera_angle(
     _check_method(estimator, "histogram", fine_bins)
     _check_chroma_pool(chroma_pool)
     _check_prior(prior)
+    prior = prior_for_kind(prior, kind)
     opt = _Options(step, coarse_step, refine, False, DEFAULT_TEMPERATURE, estimator, fine_bins, chroma_pool)
     x = _subsample(frames, max_pixels, chroma_pool, dark, saturated)
     chi, w, flat = _chroma_points(x, kind, eps, dark, saturated)
