@@ -12,9 +12,10 @@ Scenes come from ``tests/bench.py`` (seeded; held-out seeds from 10000 on, the e
 on seeds below 1000), the last row from the old easy scenes of ``tests/synthetic.py`` (Dirac sensors, Wien
 light, 0.5 % texture, 1/8-level noise; truth in closed form). Columns:
 
-* ``within 2`` / ``median``: share of images whose :func:`~illuminv_torch.angle.invariant_angle` (defaults) is
-  within 2 deg of the truth, and the median error; ``old search``: the same for the per-pixel search of main
-  (``chroma_pool=1``);
+* ``within 2`` / ``median``: share of images whose :func:`~illuminv_torch.angle.invariant_angle` (defaults: the
+  sRGB angle prior, 2 x 2 chroma blocks) is within 2 deg of the truth, and the median error; ``no prior``: the
+  share within 2 deg with ``prior=None`` (the plain entropy search), and its median error; ``old search``: the
+  share for the per-pixel plain search of main before issue 11 (``chroma_pool=1, prior=None``);
 * ``step p90``: the I' shadow step over the log-intensity step at the found angle, 90th percentile of all
   materials of the row; ``step p90 @truth``: the same at the true angle (what any angle allows on the image);
 * ``noise-free``: share within 2 deg on the noise-free sRGB image (what the entropy criterion allows without
@@ -24,7 +25,8 @@ light, 0.5 % texture, 1/8-level noise; truth in closed form). Columns:
   noise allows);
 * ``trusted``: share with ``confidence >= TRUSTED_CONFIDENCE``, and ``within 2 if trusted`` among them;
 * ``camera 1 deg``: share of cameras whose :func:`~illuminv_torch.angle.estimate_camera_angle` from 10 frames is
-  within 1 deg of the camera's pooled truth (``--cameras`` cameras per row).
+  within 1 deg of the camera's pooled truth (``--cameras`` cameras per row), with the default prior; ``camera
+  no prior``: the same with ``prior=None``.
 """
 
 from __future__ import annotations
@@ -63,6 +65,7 @@ class _Measured:
 
     def __init__(self) -> None:
         self.err: list[float] = []
+        self.plain: list[float] = []
         self.old: list[float] = []
         self.conf: list[float] = []
         self.steps: list[float] = []
@@ -75,7 +78,9 @@ class _Measured:
         angle = float(found.angle[0])
         self.err.append(float(angle_error(angle, truth)))
         self.conf.append(float(found.confidence[0]))
-        self.old.append(float(angle_error(float(invariant_angle(image, chroma_pool=1).angle[0]), truth)))
+        self.plain.append(float(angle_error(float(invariant_angle(image, prior=None).angle[0]), truth)))
+        old = invariant_angle(image, chroma_pool=1, prior=None).angle[0]
+        self.old.append(float(angle_error(float(old), truth)))
         img = _hwc(image)
         self.steps += list(shadow_steps(img, angle, labels, lit, shadow))
         self.truth_steps += list(shadow_steps(img, truth, labels, lit, shadow))
@@ -85,6 +90,8 @@ class _Measured:
         return {
             "within 2": np.mean(e < 2.0),
             "median": np.median(e),
+            "no prior": np.mean(np.array(self.plain) < 2.0),
+            "median no prior": np.median(self.plain),
             "old search": np.mean(np.array(self.old) < 2.0),
             "step p90": np.percentile(self.steps, 90),
             "step p90 @truth": np.percentile(self.truth_steps, 90),
@@ -103,10 +110,11 @@ def bench_row(
         clean_err.append(float(angle_error(float(invariant_angle(clean).angle[0]), sc.angle)))
         img = _hwc(sc.image)
         oracle.append(float(angle_error(true_angle_from_steps(img, sc.labels, sc.lit, sc.shadow), sc.angle)))
-    cam = []
+    cam, cam_plain = [], []
     for k in range(cameras):
         frames, truth = camera_frames(HELD_OUT + k, family, 10, jpeg, *size)
         cam.append(float(angle_error(float(estimate_camera_angle(frames).angle), truth)))
+        cam_plain.append(float(angle_error(float(estimate_camera_angle(frames, prior=None).angle), truth)))
     first, trust = m.columns()
     return {
         "sensors": family,
@@ -117,6 +125,7 @@ def bench_row(
         "label oracle": np.mean(np.array(oracle) < 2.0),
         **trust,
         "camera 1 deg": np.mean(np.array(cam) < 1.0) if cam else float("nan"),
+        "camera no prior": np.mean(np.array(cam_plain) < 1.0) if cam else float("nan"),
     }
 
 
@@ -137,6 +146,7 @@ def easy_row(scenes: int) -> dict[str, object]:
         "label oracle": nan,
         **trust,
         "camera 1 deg": nan,
+        "camera no prior": nan,
     }
 
 

@@ -1,10 +1,11 @@
 """The realistic image bench (tests/bench.py, issue 11): its physics, and the angle search on it.
 
-216 scenes (3 sensor families x 3 JPEG settings x 24 seeds, 64 x 96). The issue's acceptance (>= 90 % within
-2 deg, step < 10 % at p90) is NOT met; it is measured and reported by ``benchmarks/shadow_free_bench.py``
-(``docs/shadow_free.md``). These tests pin what holds: the bench's truth is what it claims to be, the search on
-2 x 2 chroma blocks is not worse than the per-pixel search, and I' at the found angle removes most of the
-log-intensity step of the shadows.
+432 scenes (3 raw sensor families and the same with a JPEG engine's colour correction, ``+ccm``, x 3 JPEG
+settings x 24 seeds, 64 x 96). The issue's acceptance (>= 90 % within 2 deg, step < 10 % at p90) is NOT met; it
+is measured and reported by ``benchmarks/shadow_free_bench.py`` (``docs/shadow_free.md``). These tests pin what
+holds: the bench's truth is what it claims to be, the search on 2 x 2 chroma blocks is not worse than the
+per-pixel search, the sRGB angle prior (the default) beats the plain entropy search on the ``+ccm`` images (what
+JPEGs are), and I' at the found angle removes most of the log-intensity step of the raw families' shadows.
 """
 
 from __future__ import annotations
@@ -13,7 +14,9 @@ import numpy as np
 import pytest
 import torch
 from bench import (
+    CCM_FAMILIES,
     JPEG_QUALITIES,
+    RAW_FAMILIES,
     SENSOR_FAMILIES,
     angle_error,
     make_bench_scene,
@@ -34,17 +37,20 @@ def measured() -> dict[tuple[str, int | None], dict[str, np.ndarray]]:
     out = {}
     for family in SENSOR_FAMILIES:
         for jpeg in JPEG_QUALITIES:
-            err, old, steps, ratio = [], [], [], []
+            err, plain, old, steps, ratio = [], [], [], [], []
             for seed in SEEDS:
                 sc = make_bench_scene(seed, family, jpeg)
                 angle = float(invariant_angle(sc.image).angle[0])
                 err.append(float(angle_error(angle, sc.angle)))
-                old.append(float(angle_error(float(invariant_angle(sc.image, chroma_pool=1).angle[0]), sc.angle)))
+                plain.append(float(angle_error(float(invariant_angle(sc.image, prior=None).angle[0]), sc.angle)))
+                pixels = invariant_angle(sc.image, chroma_pool=1, prior=None).angle[0]
+                old.append(float(angle_error(float(pixels), sc.angle)))
                 img = sc.image[0].permute(1, 2, 0).numpy().astype(np.float64)
                 steps.append(shadow_steps(img, angle, sc.labels, sc.lit, sc.shadow))
                 ratio.append(angle_error(true_angle_from_steps(img, sc.labels, sc.lit, sc.shadow), sc.angle))
             out[family, jpeg] = {
                 "err": np.array(err),
+                "plain": np.array(plain),
                 "old": np.array(old),
                 "steps": np.concatenate(steps),
                 "oracle": np.array(ratio),
@@ -88,23 +94,43 @@ def test_bench_images_are_8_bit_and_the_truth_removes_the_clean_steps() -> None:
 
 
 def test_the_noise_leaves_an_ideal_estimator_close_to_the_truth(measured) -> None:
-    """The label oracle (the truth's formula on the delivered image) is within 2 deg in most scenes: the bench's
-    truth is recoverable from what the camera delivers (shares per row in docs/shadow_free.md)."""
-    for key, m in measured.items():
-        assert np.mean(m["oracle"] < 2.0) >= 0.4, key
+    """The label oracle (the truth's formula on the delivered image) is within 2 deg in most scenes of the raw
+    families, and in a quarter of the ``+ccm`` scenes (the colour correction amplifies the chromatic noise): the
+    bench's truth is recoverable from what the camera delivers (shares per row in docs/shadow_free.md)."""
+    for (family, jpeg), m in measured.items():
+        assert np.mean(m["oracle"] < 2.0) >= (0.4 if family in RAW_FAMILIES else 0.25), (family, jpeg)
 
 
 def test_block_search_is_not_worse_than_the_per_pixel_search(measured) -> None:
-    new = sum(int((m["err"] < 2.0).sum()) for m in measured.values())
-    old = sum(int((m["old"] < 2.0).sum()) for m in measured.values())
-    assert new >= old
-    median_new = np.median(np.concatenate([m["err"] for m in measured.values()]))
-    median_old = np.median(np.concatenate([m["old"] for m in measured.values()]))
-    assert median_new <= median_old
+    """Both without the prior, on the raw families (the comparison of the last session)."""
+    raw = [m for (family, _), m in measured.items() if family in RAW_FAMILIES]
+    assert sum(int((m["plain"] < 2.0).sum()) for m in raw) >= sum(int((m["old"] < 2.0).sum()) for m in raw)
+    assert np.median(np.concatenate([m["plain"] for m in raw])) <= np.median(np.concatenate([m["old"] for m in raw]))
+
+
+def _pooled(measured, families: tuple[str, ...], key: str) -> np.ndarray:
+    return np.concatenate([m[key] for (family, _), m in measured.items() if family in families])
+
+
+def test_the_srgb_prior_beats_the_plain_entropy_search(measured) -> None:
+    """On the +ccm images (a JPEG engine's colour correction: what JPEGs are) the default prior cuts the median
+    error of the plain entropy search by at least 40 % (measured here: 10.0 -> 5.0 deg) and raises the share within
+    2 deg (0.13 -> 0.30); on the raw families it does not lower that share (0.14 -> 0.20)."""
+    ccm, plain = _pooled(measured, CCM_FAMILIES, "err"), _pooled(measured, CCM_FAMILIES, "plain")
+    print(
+        f"\n+ccm rows: within 2 deg {np.mean(ccm < 2):.2f} (prior) / {np.mean(plain < 2):.2f} (none), median "
+        f"{np.median(ccm):.1f} / {np.median(plain):.1f} deg"
+    )
+    assert np.median(ccm) <= 0.6 * np.median(plain)
+    assert np.mean(ccm < 2.0) > np.mean(plain < 2.0)
+    raw, raw_plain = _pooled(measured, RAW_FAMILIES, "err"), _pooled(measured, RAW_FAMILIES, "plain")
+    print(f"raw rows: within 2 deg {np.mean(raw < 2):.2f} / {np.mean(raw_plain < 2):.2f}")
+    assert np.mean(raw < 2.0) >= np.mean(raw_plain < 2.0)
 
 
 def test_shadow_free_at_the_found_angle_removes_most_of_the_shadow(measured) -> None:
     """At the searched angle the I' step of the median material is under a quarter of its log-intensity step in
-    every row (the acceptance asks < 10 % at the 90th percentile: not met, see docs/shadow_free.md)."""
-    for key, m in measured.items():
-        assert np.median(m["steps"]) < 0.25, key
+    every raw row (the acceptance asks < 10 % at the 90th percentile: not met, see docs/shadow_free.md), and
+    under half in the ``+ccm`` rows (where colours clipped by the colour correction keep a step at every angle)."""
+    for (family, jpeg), m in measured.items():
+        assert np.median(m["steps"]) < (0.25 if family in RAW_FAMILIES else 0.5), (family, jpeg)

@@ -5,10 +5,11 @@ labelled by eye before any output of the method was looked at: ``{"27.png": {"su
 [x0, y0, x1, y1], "shadow": [x0, y0, x1, y1]}, ...}`` in original pixels (x right, y down, x1 and y1
 exclusive). The effect size of a pair is ``|mean_lit - mean_shadow| / sqrt((var_lit + var_shadow) / 2)``.
 
-The issue's acceptance (effect <= 0.5 on >= 7 of 8) is not met: 4 of 8 (the grass and dry-grass photos 27,
-6, 70-5 and 88 keep their shadow; see docs/shadow_free.md). The test pins that floor, and checks that the
-labels are sound independently of the search: the shadow is strong in log intensity and an angle exists that
-removes it.
+The issue's acceptance (effect <= 0.5 on >= 7 of 8) is met with the layer's default sRGB angle prior
+(:data:`~illuminv_torch.angle.DEFAULT_PRIOR`): 7 of 8 (``6.png``, dry grass and soil, keeps its shadow: the
+angle that removes it there is 152 deg, far from the sRGB angle; see docs/shadow_free.md). Without the prior
+(the plain entropy search) it is 4 of 8. The test pins the 7-of-8 floor, and checks that the labels are sound
+independently of the search: the shadow is strong in log intensity and an angle exists that removes it.
 """
 
 from __future__ import annotations
@@ -67,4 +68,4 @@ def test_shadow_gone_at_the_layers_own_angle(photos) -> None:
         angle = layer(x).angle
         e = effect_size(shadow_free(x, angle)[0, 0].numpy(), p["lit"], p["shadow"])
         gone.append(e <= 0.5)
-    assert sum(gone) >= 4, gone  # acceptance 7 of 8: not met (module docstring)
+    assert sum(gone) >= 7, gone  # the acceptance (module docstring)
