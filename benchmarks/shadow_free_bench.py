@@ -24,6 +24,9 @@ light, 0.5 % texture, 1/8-level noise; truth in closed form). Columns:
   pixels of every material gets from the delivered image (the truth's formula on the noisy image: what the
   noise allows);
 * ``trusted``: share with ``confidence >= TRUSTED_CONFIDENCE``, and ``within 2 if trusted`` among them;
+* ``truth scatter``: median distance of the scenes' true angles from their circular mean (what any
+  scene-independent angle faces); ``constant 119.3``: share of the scenes whose truth is within 2 deg of
+  :data:`~illuminv_torch.angle.SRGB_PRIOR_ANGLE` (the per-image share of a search that returned the prior's angle);
 * ``camera 1 deg``: share of cameras whose :func:`~illuminv_torch.angle.estimate_camera_angle` from 10 frames is
   within 1 deg of the camera's pooled truth (``--cameras`` cameras per row), with the default prior; ``camera
   no prior``: the same with ``prior=None``.
@@ -51,7 +54,13 @@ from bench import (
 )
 from synthetic import make_scene
 
-from illuminv_torch.angle import TRUSTED_CONFIDENCE, AnglePrior, estimate_camera_angle, invariant_angle
+from illuminv_torch.angle import (
+    SRGB_PRIOR_ANGLE,
+    TRUSTED_CONFIDENCE,
+    AnglePrior,
+    estimate_camera_angle,
+    invariant_angle,
+)
 
 HELD_OUT = 10_000
 
@@ -102,9 +111,10 @@ def bench_row(
     family: str, jpeg: int | None, scenes: int, cameras: int, size: tuple[int, int]
 ) -> dict[str, object]:
     """The measured columns of one row (see the module docstring)."""
-    m, clean_err, oracle = _Measured(), [], []
+    m, clean_err, oracle, truths = _Measured(), [], [], []
     for seed in range(HELD_OUT, HELD_OUT + scenes):
         sc = make_bench_scene(seed, family, jpeg, *size)
+        truths.append(sc.angle)
         m.add(sc.image, sc.angle, sc.labels, sc.lit, sc.shadow)
         clean = torch.from_numpy(sc.clean.transpose(2, 0, 1)[None].astype(np.float32))
         clean_err.append(float(angle_error(float(invariant_angle(clean).angle[0]), sc.angle)))
@@ -116,6 +126,8 @@ def bench_row(
         cam.append(float(angle_error(float(estimate_camera_angle(frames).angle), truth)))
         cam_plain.append(float(angle_error(float(estimate_camera_angle(frames, prior=None).angle), truth)))
     first, trust = m.columns()
+    truths_ = np.array(truths)
+    centre = float(np.degrees(np.angle(np.exp(2j * np.radians(truths_)).mean())) / 2.0 % 180.0)
     return {
         "sensors": family,
         "JPEG": "none (8-bit)" if jpeg is None else f"q{jpeg} 4:2:0",
@@ -123,6 +135,8 @@ def bench_row(
         **first,
         "noise-free": np.mean(np.array(clean_err) < 2.0),
         "label oracle": np.mean(np.array(oracle) < 2.0),
+        "truth scatter": np.median(angle_error(truths_, centre)),
+        "constant 119.3": np.mean(angle_error(truths_, SRGB_PRIOR_ANGLE) < 2.0),
         **trust,
         "camera 1 deg": np.mean(np.array(cam) < 1.0) if cam else float("nan"),
         "camera no prior": np.mean(np.array(cam_plain) < 1.0) if cam else float("nan"),
@@ -144,6 +158,8 @@ def easy_row(scenes: int) -> dict[str, object]:
         **first,
         "noise-free": nan,
         "label oracle": nan,
+        "truth scatter": nan,
+        "constant 119.3": nan,
         **trust,
         "camera 1 deg": nan,
         "camera no prior": nan,
@@ -175,7 +191,8 @@ def tune_prior(strengths: list[float], scenes: int, cameras: int, size: tuple[in
             cam = np.zeros((max(cameras, 1), n))
             for k in range(cameras):
                 frames, truth = camera_frames(k, family, 10, jpeg, *size)
-                cam[k] = [float(angle_error(float(estimate_camera_angle(frames, prior=p).angle), truth)) for p in priors]
+                found = [float(estimate_camera_angle(frames, prior=p).angle) for p in priors]
+                cam[k] = [float(angle_error(a, truth)) for a in found]
             row = {
                 "w2": np.mean(err < 2.0, axis=0),
                 "median": np.median(err, axis=0),
@@ -186,7 +203,8 @@ def tune_prior(strengths: list[float], scenes: int, cameras: int, size: tuple[in
             name = "none (8-bit)" if jpeg is None else f"q{jpeg} 4:2:0"
             cells = [_cell(v) for m in ("w2", "median", "cam1") for v in row[m]]
             lines.append(f"| {family} | {name} | " + " | ".join(cells) + " |")
-    lines += ["", "| mean over | " + " | ".join(f"{m} @{c}" for m in metrics for c in cols) + " |", "|" + "---|" * (1 + 4 * n)]
+    header = "| mean over | " + " | ".join(f"{m} @{c}" for m in metrics for c in cols) + " |"
+    lines += ["", header, "|" + "---|" * (1 + 4 * n)]
     for ccm, label in ((True, "the +ccm rows"), (False, "the raw rows")):
         if means[ccm]:
             cells = [_cell(v) for m in metrics for v in np.mean([r[m] for r in means[ccm]], axis=0)]

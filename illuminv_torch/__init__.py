@@ -89,6 +89,7 @@ _SUBPACKAGES: tuple[str, ...] = (
 
 __all__ = [
     "AngleEstimate",
+    "AnglePrior",
     "AngleTracker",
     "ConfigError",
     "Frontend",

@@ -150,12 +150,12 @@ def test_soft_angle_with_prior_gradcheck() -> None:
     g = torch.Generator().manual_seed(0)
     x = (torch.rand(1, 3, 4, 4, generator=g, dtype=torch.float64) * 0.8 + 0.1).requires_grad_()
     prior = AnglePrior(110.0, 0.5)
-    fn = lambda img: invariant_angle(  # noqa: E731
+    fn = lambda img: invariant_angle(
         img, center=100.0, window=20.0, step=5.0, soft=True, temperature=0.05, bins=8, fine_bins=16, prior=prior
     ).angle
     assert torch.autograd.gradcheck(fn, (x,), atol=1e-5)
     a = torch.tensor([30.0, 80.0, 140.0], dtype=torch.float64, requires_grad=True)
-    fn2 = lambda ang: invariant_angle(  # noqa: E731
+    fn2 = lambda ang: invariant_angle(
         x.detach(), angles=ang, soft=True, temperature=0.05, bins=8, prior=prior
     ).angle
     assert torch.autograd.gradcheck(fn2, (a,), atol=1e-5)

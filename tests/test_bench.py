@@ -105,7 +105,8 @@ def test_block_search_is_not_worse_than_the_per_pixel_search(measured) -> None:
     """Both without the prior, on the raw families (the comparison of the last session)."""
     raw = [m for (family, _), m in measured.items() if family in RAW_FAMILIES]
     assert sum(int((m["plain"] < 2.0).sum()) for m in raw) >= sum(int((m["old"] < 2.0).sum()) for m in raw)
-    assert np.median(np.concatenate([m["plain"] for m in raw])) <= np.median(np.concatenate([m["old"] for m in raw]))
+    plain, old = (np.median(np.concatenate([m[key] for m in raw])) for key in ("plain", "old"))
+    assert plain <= old
 
 
 def _pooled(measured, families: tuple[str, ...], key: str) -> np.ndarray:

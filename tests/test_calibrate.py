@@ -83,8 +83,8 @@ def test_calibrate_preset_rejects_all_achromatic_frames() -> None:
 
 
 def test_the_prior_and_no_prior(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """``calibrate`` searches with the sRGB prior (the frames are JPEG-engine sRGB here); ``--no-prior`` is the plain
-    entropy search of :func:`estimate_camera_angle` with ``prior=None``."""
+    """``calibrate`` searches with the sRGB prior (the frames are JPEG-engine sRGB here); ``--no-prior`` is the
+    plain entropy search of :func:`estimate_camera_angle` with ``prior=None``."""
     from illuminv_torch.angle import estimate_camera_angle
     from illuminv_torch.data import read_image
 

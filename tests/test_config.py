@@ -26,8 +26,10 @@ CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 def test_paper_preset_is_the_papers_layer():
     layer = layer_from_config(CONFIGS / "paper.yaml")
     x = torch.rand(2, 3, 24, 32)
-    reference = IlluminationInvariant(lam=0.5, normalize=True)  # lambda in pixels, eq. 14 (standardised terms)
+    # lambda in pixels, eq. 14 (standardised terms), the paper's plain entropy search (no sRGB angle prior)
+    reference = IlluminationInvariant(lam=0.5, normalize=True, prior=None)
     assert layer.value("lam") == 0.5 and layer.value("gamma") == 2.0 and layer.fixed_angle is None
+    assert layer.prior is None
     assert layer.fusion == "paper"
     torch.testing.assert_close(layer(x), reference(x))
     assert not torch.allclose(layer(x), IlluminationInvariant()(x), atol=1e-2)  # not the default layer

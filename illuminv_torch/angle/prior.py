@@ -16,8 +16,8 @@ of the lit light to D65; five exposure levels; the sRGB curve. For every materia
 the band-ratio chromaticity between its shadowed and lit colour is formed, and the angle is the direction that
 removes all steps best: the smallest eigenvector of ``sum delta delta^T / |delta|^2`` (the truth of the bench),
 119.3 deg. Variants of the recipe (no white balance, ColorChecker only, daylight only, other exposures) stay
-within 119-121 deg; the bench's families with a colour-correction matrix centre at 119-121 deg, the raw
-sensor families at 115-117 deg (``docs/shadow_free.md``).
+within 118.8-120.7 deg; the true angles of the bench's scenes with a colour-correction matrix (``tests/bench.py``,
+``"+ccm"``) centre at 117-119 deg, those of the raw sensor families at 115-117 deg (``docs/shadow_free.md``).
 
 What a scene-independent prior cannot do: the angle that removes a given scene's shadow scatters around that
 centre by several degrees (median 4-6 deg on the bench's scenes, 11-17 deg at the 90th percentile), because
@@ -41,8 +41,12 @@ __all__ = ["DEFAULT_PRIOR", "DEFAULT_PRIOR_STRENGTH", "SRGB_PRIOR_ANGLE", "Angle
 SRGB_PRIOR_ANGLE = 119.3
 """Degrees: the invariant band-ratio angle of sRGB images, derived from colour science (module docstring)."""
 DEFAULT_PRIOR_STRENGTH = 16.0
-"""Nats at 90 deg from the prior angle (``0.1 sin^2(theta - angle)``); chosen on the bench's tuning seeds
-(``python benchmarks/shadow_free_bench.py --tune-prior``, see ``docs/shadow_free.md``)."""
+"""Nats at 90 deg from the prior angle (``16 sin^2(theta - angle)``: 0.12 nats at 5 deg, 0.48 at 10 deg, so the
+search stays within about 10-15 deg of the sRGB angle unless the entropy insists). Chosen on the bench's tuning
+seeds (scenes 0-39, cameras 0-7: ``python benchmarks/shadow_free_bench.py --tune-prior 0 0.5 1 2 4 8 1000``, then
+``8 12 16 32``) as the strength with the largest share of images within 2 deg over the ``+ccm`` rows (0.12 without
+a prior, 0.22 at 8, 0.24 at 12, 0.25 at 16, 0.23 at 32, 0.19 at 1000); the raw rows peaked at 16 too (0.16 ->
+0.28). Held-out numbers: ``docs/shadow_free.md``."""
 
 
 @dataclass(frozen=True)
@@ -58,8 +62,8 @@ class AnglePrior:
             0 gives the plain entropy search.
 
     Example:
-        >>> AnglePrior(119.3, 0.1).penalty(torch.tensor([119.3, 209.3, 29.3]))
-        tensor([0.0000, 0.0000, 0.1000])
+        >>> AnglePrior(120.0, 2.0).penalty(torch.tensor([120.0, 165.0, 210.0]))
+        tensor([0.0000, 1.0000, 2.0000])
     """
 
     angle: float = SRGB_PRIOR_ANGLE

@@ -403,9 +403,8 @@ def invariant_angle(
     _check_method(estimator, "histogram", fine_bins)
     _check_chroma_pool(chroma_pool)
     _check_prior(prior)
-    opt = _Options(
-        step, coarse_step, refine, bool(soft), temperature, estimator, fine_bins, chroma_pool, prior_for_kind(prior, kind)
-    )
+    prior = prior_for_kind(prior, kind)
+    opt = _Options(step, coarse_step, refine, bool(soft), temperature, estimator, fine_bins, chroma_pool, prior)
     # no autocast inside: the histograms and projections keep the input's compute dtype (bf16 would move the angle)
     with torch.autocast(image.device.type, enabled=False):
         x = _subsample(image, max_pixels, chroma_pool, dark, saturated)

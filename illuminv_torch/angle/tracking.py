@@ -37,6 +37,7 @@ from .entropy import (
     _histogram,
     _subsample,
 )
+from .prior import DEFAULT_PRIOR, AnglePrior, prior_for_kind
 from .search import (
     DEFAULT_COARSE_STEP,
     DEFAULT_FALLBACK_ANGLE,
@@ -46,6 +47,7 @@ from .search import (
     DEFAULT_WINDOW,
     AngleEstimate,
     _check_chroma_pool,
+    _check_prior,
     _check_search_args,
     _coarse_grid,
     _coarse_sweep,
@@ -56,10 +58,8 @@ from .search import (
     _hard_argmin,
     _offsets,
     _Options,
-    _check_prior,
     _window,
 )
-from .prior import DEFAULT_PRIOR, AnglePrior, prior_for_kind
 
 __all__ = ["TRACKING_MODES", "AngleTracker", "CameraAngle", "estimate_camera_angle"]
 
