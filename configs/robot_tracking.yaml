@@ -8,6 +8,7 @@ layer:
   tracking: streams
   window: 5.0
   estimator: fixed
+  prior: srgb                # the sRGB angle prior (119.3 deg) of the layer's default; null for raw frames
   mask_sigma: 0.1
   fusion_weights: [1.0, 1.0]
   output: fused

@@ -129,7 +129,7 @@ class IlluminationInvariant(nn.Module):
     fusion is :func:`~illuminv_torch.fusion.trust_fuse`,
     :math:`I'' = \mathrm{std}(w_\nu \nu + w_{I'} t M (I' - \overline{I'}))` with :math:`t` the per-image
     trust in :math:`I'`; each output image has zero mean and unit variance (for networks; keypoint pipelines
-    use :func:`illuminv_torch.to_uint8`). The paper's layer is ``lam=0.5, normalize=True``
+    use :func:`illuminv_torch.to_uint8`). The paper's layer is ``lam=0.5, normalize=True, prior=None``
     (``configs/paper.yaml``): :math:`I'' = \hat\nu (1 - M) + \hat I' M` (eq. 14) with :math:`\hat\cdot` a
     per-image standardisation (:func:`~illuminv_torch.fusion.fuse`; the paper is silent on the scales).
 
@@ -138,7 +138,9 @@ class IlluminationInvariant(nn.Module):
     (``tracking="off"``, a full 0-180 deg sweep), or tracked (``tracking="streams"``: batch element ``b`` is
     stream ``b`` across calls; ``tracking="sequence"``: the batch is one time-ordered sequence), searching a
     window around the previous angle (see :class:`~illuminv_torch.angle.tracking.AngleTracker`).
-    ``soft_angle=True`` makes the angle a differentiable soft argmin of the entropy curve.
+    ``soft_angle=True`` makes the angle a differentiable soft argmin of the entropy curve. The search and the
+    tracker add the ``prior``'s penalty to the entropy (default: the invariant angle of sRGB images,
+    :data:`~illuminv_torch.angle.DEFAULT_PRIOR`; ``prior=None`` for linear or raw-sensor input).
 
     Achromatic images (grey input, or RGB with R = G = B such as Gardens Point's night frames) carry no
     chromaticity; for them :math:`I''` is the standardised :math:`\nu` alone (trust 0; never a mix with a zero
