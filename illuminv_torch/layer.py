@@ -19,7 +19,8 @@ from ._checks import check_image, checks_disabled, checks_enabled, compute_dtype
 from ._chunks import chunk_sizes
 from ._image_logs import image_logs
 from .angle.entropy import _achromatic
-from .angle.search import TRUSTED_CONFIDENCE, invariant_angle
+from .angle.prior import DEFAULT_PRIOR, AnglePrior
+from .angle.search import TRUSTED_CONFIDENCE, _check_prior, invariant_angle
 from .angle.tracking import AngleTracker
 from .chromaticity.log_chromaticity import DEFAULT_EPS, log_chromaticity
 from .chromaticity.projection import _shadow_free_image, projection_weights
@@ -128,7 +129,7 @@ class IlluminationInvariant(nn.Module):
     fusion is :func:`~illuminv_torch.fusion.trust_fuse`,
     :math:`I'' = \mathrm{std}(w_\nu \nu + w_{I'} t M (I' - \overline{I'}))` with :math:`t` the per-image
     trust in :math:`I'`; each output image has zero mean and unit variance (for networks; keypoint pipelines
-    use :func:`illuminv_torch.to_uint8`). The paper's layer is ``lam=0.5, normalize=True``
+    use :func:`illuminv_torch.to_uint8`). The paper's layer is ``lam=0.5, normalize=True, prior=None``
     (``configs/paper.yaml``): :math:`I'' = \hat\nu (1 - M) + \hat I' M` (eq. 14) with :math:`\hat\cdot` a
     per-image standardisation (:func:`~illuminv_torch.fusion.fuse`; the paper is silent on the scales).
 
@@ -137,7 +138,9 @@ class IlluminationInvariant(nn.Module):
     (``tracking="off"``, a full 0-180 deg sweep), or tracked (``tracking="streams"``: batch element ``b`` is
     stream ``b`` across calls; ``tracking="sequence"``: the batch is one time-ordered sequence), searching a
     window around the previous angle (see :class:`~illuminv_torch.angle.tracking.AngleTracker`).
-    ``soft_angle=True`` makes the angle a differentiable soft argmin of the entropy curve.
+    ``soft_angle=True`` makes the angle a differentiable soft argmin of the entropy curve. The search and the
+    tracker add the ``prior``'s penalty to the entropy (default: the invariant angle of sRGB images,
+    :data:`~illuminv_torch.angle.DEFAULT_PRIOR`; ``prior=None`` for linear or raw-sensor input).
 
     Achromatic images (grey input, or RGB with R = G = B such as Gardens Point's night frames) carry no
     chromaticity; for them :math:`I''` is the standardised :math:`\nu` alone (trust 0; never a mix with a zero
@@ -165,6 +168,9 @@ class IlluminationInvariant(nn.Module):
         window: half-width in degrees of the tracking window (default 3, that of the tracker).
         soft_angle: use the differentiable soft-argmin angle.
         estimator: entropy estimator, ``"fixed"`` (default) or ``"finlayson"``.
+        prior: the :class:`~illuminv_torch.angle.AnglePrior` of the angle search and tracker (default
+            :data:`~illuminv_torch.angle.DEFAULT_PRIOR`, the angle of sRGB images), or ``None`` for the plain
+            entropy search (the paper preset; linear or raw-sensor input).
         mask_sigma: :math:`\sigma` of :math:`M` as a fraction of the shorter side (default 0.1).
         fusion_weights: :math:`(w_\nu, w_{I'})`; ``None`` (default): ``(1, 0.25)`` for the trust fusion
             (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`), ``(1, 1)`` for eq. 14.
@@ -207,6 +213,7 @@ class IlluminationInvariant(nn.Module):
         window: float = 3.0,
         soft_angle: bool = False,
         estimator: Literal["fixed", "finlayson"] = "fixed",
+        prior: AnglePrior | None = DEFAULT_PRIOR,
         mask_sigma: float = 0.1,
         fusion_weights: tuple[float, float] | None = None,
         normalize: bool | Literal["output"] = "output",
@@ -223,6 +230,7 @@ class IlluminationInvariant(nn.Module):
             raise ValueError(f"chromaticity must be 'band_ratio' or 'geometric_mean', got {chromaticity!r}")
         if angle is not None and not (isinstance(angle, (int, float)) and math.isfinite(angle)):
             raise ValueError(f"angle must be a finite number of degrees or None, got {angle!r}")
+        _check_prior(prior)
         if isinstance(normalize, str) and normalize != "output":
             raise ValueError(f"normalize must be 'output', True or False, got {normalize!r}")
         fusion = "trust" if normalize == "output" else "paper"
@@ -241,10 +249,15 @@ class IlluminationInvariant(nn.Module):
         self.chromaticity, self.soft_angle, self.estimator = chromaticity, bool(soft_angle), estimator
         self.normalize, self.output = normalize if fusion == "trust" else bool(normalize), output
         self.fixed_angle = None if angle is None else float(angle) % 180.0
-        self.tracking = tracking
+        self.tracking, self.prior = tracking, prior
         self.tracker = (
             AngleTracker(
-                window=window, mode=tracking, soft=self.soft_angle, estimator=estimator, kind=chromaticity
+                window=window,
+                mode=tracking,
+                soft=self.soft_angle,
+                estimator=estimator,
+                kind=chromaticity,
+                prior=prior,
             )
             if tracking != "off" and angle is None
             else None
@@ -297,7 +310,9 @@ class IlluminationInvariant(nn.Module):
         if self.tracker is not None:
             found = self.tracker(image)
         else:
-            found = invariant_angle(image, soft=self.soft_angle, estimator=self.estimator, kind=self.chromaticity)
+            found = invariant_angle(
+                image, soft=self.soft_angle, estimator=self.estimator, kind=self.chromaticity, prior=self.prior
+            )
         return found.angle, found.entropy, found.achromatic | (found.confidence < TRUSTED_CONFIDENCE)
 
     def forward(self, image: torch.Tensor, trust: torch.Tensor | None = None) -> torch.Tensor | InvariantResult:
