@@ -25,6 +25,7 @@ from .chromaticity.log_chromaticity import DEFAULT_EPS, log_chromaticity
 from .chromaticity.projection import _shadow_free_image, projection_weights
 from .fusion.fuse import _fuse, fuse
 from .fusion.mask import _brightness_mask
+from .fusion.shadow_edges import _remove_shadow_edges
 from .fusion.trust import DEFAULT_SHADOW_FREE_WEIGHT, _trust_fuse
 from .wiener.cutoff import lambda_for_cutoff
 from .wiener.decompose import _log_image, decompose_log
@@ -174,6 +175,14 @@ class IlluminationInvariant(nn.Module):
             paper preset, :func:`~illuminv_torch.fusion.fuse`); ``False`` — eq. 14 on the terms as they are.
         output: ``"fused"`` (:math:`I''`, default), ``"nu"``, ``"shadow_free"`` or ``"all"``
             (an :class:`InvariantResult`).
+        shadow_removal: weight in :math:`[0, 1]` of the gradient-domain shadow removal before the Wiener stage
+            (:func:`~illuminv_torch.fusion.remove_shadow_edges`, Finlayson et al. 2006): :math:`\nu` is then the
+            reflectance of :math:`\tilde f = f - R(t\, s\, \nabla f)`, the log image with the edges that
+            :math:`I'` lacks reintegrated away, gated per image by the trust :math:`t` (0 for achromatic images
+            and untrusted angles). Default 0 (off): on the tuning splits it lost (Gardens Point thumbnail R@1
+            0.17 -> 0.11, TILDE tuning correct matches 552 -> 39; ``docs/results.md``), because on urban scenes
+            most strong edges of :math:`f` are weak in :math:`I'` too; on the labelled shadow photos it removes
+            the shadow band (effect size 0.60 -> 0.21 on ``88.png``).
         learnable: ``True`` or a subset of :data:`LEARNABLE` to make ``nn.Parameter`` (``"cutoff"`` with
             ``lam=None``, ``"lam"`` with a ``lam`` in pixels); each is kept in its valid range by a softplus
             above the bound in :data:`LEARNABLE`. A learnable :math:`\gamma` or cut-off uses the spectral or
@@ -213,6 +222,7 @@ class IlluminationInvariant(nn.Module):
         output: Output = "fused",
         learnable: bool | Iterable[str] = False,
         cutoff: float = DEFAULT_CUTOFF,
+        shadow_removal: float = 0.0,
     ) -> None:
         super().__init__()
         if output not in ("fused", "nu", "shadow_free", "all"):
@@ -232,6 +242,9 @@ class IlluminationInvariant(nn.Module):
                 raise ValueError(f"{name} must be finite and > 0, got {value!r}")
         if fusion_weights is None:
             fusion_weights = (1.0, DEFAULT_SHADOW_FREE_WEIGHT) if fusion == "trust" else (1.0, 1.0)
+        if not (isinstance(shadow_removal, (int, float)) and 0 <= shadow_removal <= 1):
+            raise ValueError(f"shadow_removal must be a number in [0, 1], got {shadow_removal!r}")
+        self.shadow_removal = float(shadow_removal)
         weights = tuple(float(w) for w in fusion_weights)
         if len(weights) != 2 or min(weights) < 0:
             raise ValueError(f"fusion_weights must be two numbers >= 0, got {fusion_weights!r}")
@@ -375,9 +388,8 @@ class IlluminationInvariant(nn.Module):
             lam = lam.to(dtype).reshape(())
         if self.output == "nu" or x.shape[1] == 1 or self.linearize:
             f = _log_image(x, self.eps, self.linearize)
-            mu_x, mu_y, nu = decompose_log(f, lam, gamma, self.method, nu_only=self.output != "all")
             if self.output == "nu":
-                return nu.to(image.dtype)
+                return decompose_log(f, lam, gamma, self.method, nu_only=True)[2].to(image.dtype)
             if x.shape[1] == 1:
                 achromatic = torch.ones(b, dtype=torch.bool, device=x.device)
                 angle, entropy = x.new_zeros(b), x.new_zeros(b, 0)
@@ -391,15 +403,15 @@ class IlluminationInvariant(nn.Module):
             angle, entropy, achromatic = self._angle(x) if found is None else found
             weights = projection_weights(angle, self.chromaticity, keep=~achromatic)
             mask_input, f, sf = image_logs(x, weights, self.eps, DEFAULT_EPS)
-            if self.output == "shadow_free":
-                return sf.to(image.dtype)
-            mu_x, mu_y, nu = decompose_log(f, lam, gamma, self.method, nu_only=self.output != "all")
         if self.output == "shadow_free":
             return sf.to(image.dtype)
+        keep = (~achromatic).to(dtype)
+        t = keep if trust is None else keep * trust.to(dtype)
+        # nu of the log image with its shadow edges reintegrated away (t = 0: f itself, see shadow_edges)
+        f_nu = _remove_shadow_edges(f, sf, t * self.shadow_removal) if self.shadow_removal > 0 else f
+        mu_x, mu_y, nu = decompose_log(f_nu, lam, gamma, self.method, nu_only=self.output != "all")
         weights = self.value("fusion_weights")
         if self.fusion == "trust":
-            keep = (~achromatic).to(dtype)
-            t = keep if trust is None else keep * trust.to(dtype)
             if self.output == "fused":
                 mask = _brightness_mask(mask_input, self._mask_sigma(), keep=~achromatic)
                 return _trust_fuse(nu, sf, mask, t, weights, out=out).to(image.dtype)

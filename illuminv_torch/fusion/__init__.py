@@ -1,7 +1,20 @@
-"""Stage 3: brightness mask and fusion (Section III-B, eq. 14), and the default trust-weighted fusion."""
+"""Stage 3: brightness mask and fusion (Section III-B, eq. 14), the default trust-weighted fusion, and the optional
+gradient-domain shadow removal (Finlayson et al. 2006) with its Poisson reintegration."""
 
 from .fuse import fuse, standardize
 from .mask import brightness_mask
+from .poisson import forward_differences, reintegrate
+from .shadow_edges import remove_shadow_edges, shadow_edge_weight
 from .trust import DEFAULT_SHADOW_FREE_WEIGHT, trust_fuse
 
-__all__ = ["DEFAULT_SHADOW_FREE_WEIGHT", "brightness_mask", "fuse", "standardize", "trust_fuse"]
+__all__ = [
+    "DEFAULT_SHADOW_FREE_WEIGHT",
+    "brightness_mask",
+    "forward_differences",
+    "fuse",
+    "reintegrate",
+    "remove_shadow_edges",
+    "shadow_edge_weight",
+    "standardize",
+    "trust_fuse",
+]
