@@ -474,6 +474,35 @@ def _eval_match(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------- shadow band
+
+
+def _eval_shadow(args: argparse.Namespace) -> int:
+    from .evaluation import markdown_table
+    from .evaluation.outputs import write_csv, write_json
+    from .evaluation.shadow_band import shadow_band_table
+
+    _check_representations(args.representations)
+    start = time.monotonic()
+    rows = []
+    for folder in args.root:
+        rows += shadow_band_table(folder, args.pairs, args.representations, args.width)
+    _existing_out(args.out)
+    write_csv(args.out / "shadow_band.csv", rows)
+    write_json(
+        args.out / "metrics.json",
+        {
+            "command": "eval-shadow",
+            "seconds": round(time.monotonic() - start, 1),
+            "settings": {**_settings(args), "root": [str(r) for r in args.root]},
+            "results": rows,
+        },
+    )
+    print(f"shadow band effect size |mean lit - mean shadow| / pooled std (<= 0.5: no band), labels {args.pairs}")
+    print(markdown_table(rows, list(rows[0])))
+    return 0
+
+
 # ---------------------------------------------------------------- representations
 
 
@@ -621,6 +650,16 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--step", type=_int_at_least(1), default=10, help="traverses: match every STEP-th query")
     resize_opts(m, 640)
     m.set_defaults(func=_eval_match)
+
+    e = sub.add_parser(
+        "eval-shadow", help="shadow band left in each representation: effect size on labelled shadow photos"
+    )
+    e.add_argument("--root", type=Path, nargs="+", required=True, help="folders of shadow photos")
+    e.add_argument("--pairs", type=Path, required=True, help="JSON labels (tests/data/shadow_pairs.json)")
+    e.add_argument("--representations", nargs="+", default=["nu", "shadow_free", "fused", "paper"])
+    e.add_argument("--width", type=_int_at_least(1), help="resize every photo to this width (default: as stored)")
+    e.add_argument("--out", type=Path, required=True, help="output folder")
+    e.set_defaults(func=_eval_shadow)
 
     r = sub.add_parser(
         "representations", help="list the representation names and the key=value arguments each takes"

@@ -167,8 +167,10 @@ class IlluminationInvariant(nn.Module):
         soft_angle: use the differentiable soft-argmin angle.
         estimator: entropy estimator, ``"fixed"`` (default) or ``"finlayson"``.
         mask_sigma: :math:`\sigma` of :math:`M` as a fraction of the shorter side (default 0.1).
-        fusion_weights: :math:`(w_\nu, w_{I'})`; ``None`` (default): ``(1, 0.25)`` for the trust fusion
-            (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`), ``(1, 1)`` for eq. 14.
+        fusion_weights: :math:`(w_\nu, w_{I'})`; ``None`` (default): ``(1, 0)`` for the trust fusion
+            (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`: the default :math:`I''` is the
+            standardised :math:`\nu`, the only setting that never lost to :math:`\nu` on the tuning splits),
+            ``(1, 1)`` for eq. 14.
         normalize: where the scales of :math:`\nu` and :math:`I'` are equalised, chosen by measurement:
             ``"output"`` (default) — the trust fusion (:func:`~illuminv_torch.fusion.trust_fuse`): mix in log
             units, standardise :math:`I''`; ``True`` — eq. 14 on per-image standardised :math:`\nu, I'` (the
@@ -408,7 +410,10 @@ class IlluminationInvariant(nn.Module):
         keep = (~achromatic).to(dtype)
         t = keep if trust is None else keep * trust.to(dtype)
         # nu of the log image with its shadow edges reintegrated away (t = 0: f itself, see shadow_edges)
-        f_nu = _remove_shadow_edges(f, sf, t * self.shadow_removal) if self.shadow_removal > 0 else f
+        f_nu = f
+        if self.shadow_removal > 0 and x.shape[1] == 3:
+            light = _shadow_free_image(x, angle - 90.0, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
+            f_nu = _remove_shadow_edges(f, sf, light, t * self.shadow_removal)
         mu_x, mu_y, nu = decompose_log(f_nu, lam, gamma, self.method, nu_only=self.output != "all")
         weights = self.value("fusion_weights")
         if self.fusion == "trust":

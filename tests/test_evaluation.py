@@ -165,16 +165,20 @@ def test_representation_keys_come_from_the_signatures():
 
     # nu and fused are the default layer's outputs: lam None means "from the scale-free cut-off"
     layer_keys = {"lam": None, "cutoff": 2.3, "gamma": 2.0, "eps": 1.0 / 255.0, "angle": None, "window": 3.0}
-    assert representation_keys("nu") == {**layer_keys, "mask_sigma": 0.1}
+    layer_keys |= {"mask_sigma": 0.1, "shadow_removal": 0.0, "fusion_weight": None}
+    assert representation_keys("nu") == layer_keys
     assert representation_keys("raw") == {}
-    assert set(representation_keys("fused")) == set(layer_keys) | {"mask_sigma"}
+    assert set(representation_keys("fused")) == set(layer_keys)
+    assert set(representation_keys("fused_u8")) == set(layer_keys) | {"clip", "highpass"}
+    assert get_representation("fused:fusion_weight=0.5").keywords == {"fusion_weight": 0.5}
 
 
 def test_an_unknown_representation_key_lists_the_valid_ones():
     with pytest.raises(
         ValueError,
         match=r"^representation 'nu' has no argument 'lambda'; did you mean 'lam'\? it takes lam, gamma \(default 2\), "
-        r"eps \(default 0.00392157\), angle, window \(default 3\), mask_sigma \(default 0.1\), cutoff \(default 2.3\)$",
+        r"eps \(default 0.00392157\), angle, window \(default 3\), mask_sigma \(default 0.1\), cutoff \(default 2.3\), "
+        r"shadow_removal \(default 0\), fusion_weight$",
     ):
         get_representation("nu:lambda=0.002")
     with pytest.raises(ValueError, match=r"^representation 'raw' has no argument 'lam'; it takes no arguments$"):

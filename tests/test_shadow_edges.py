@@ -98,7 +98,7 @@ class TestShadowEdges:
     def test_removes_a_shadow_step_and_keeps_the_material_edge(self):
         image, angle, labels, shadow = _step_scene()
         f = log_image(image)
-        removed = remove_shadow_edges(f, shadow_free(image, angle))[0, 0].numpy()
+        removed = remove_shadow_edges(f, shadow_free(image, angle), shadow_free(image, angle - 90))[0, 0].numpy()
         f = f[0, 0].numpy()
         rows = np.arange(f.shape[0])[:, None].repeat(f.shape[1], 1)
         cols = np.arange(f.shape[1])[None, :].repeat(f.shape[0], 0)
@@ -118,7 +118,7 @@ class TestShadowEdges:
 
     def test_weight_marks_the_shadow_edge_not_the_material_edge(self):
         image, angle, labels, shadow = _step_scene()
-        s = shadow_edge_weight(log_image(image), shadow_free(image, angle))[0, 0].numpy()
+        s = shadow_edge_weight(log_image(image), shadow_free(image, angle), shadow_free(image, angle - 90))[0, 0].numpy()
         h, w = s.shape
         assert s[h // 2 - 2 : h // 2 + 1, 4:-4].min() > 0.5  # along the shadow boundary (rows 23 / 24)
         assert s[h // 2 + 6 :, w // 2 - 1 : w // 2 + 1].max() < 0.1  # along the lit part of the material edge
@@ -126,48 +126,60 @@ class TestShadowEdges:
 
     def test_zero_trust_returns_f_and_batches_agree(self):
         torch.manual_seed(1)
-        f, sf = torch.randn(3, 1, 12, 14, dtype=torch.float64), torch.randn(3, 1, 12, 14, dtype=torch.float64)
-        assert torch.equal(remove_shadow_edges(f, sf, torch.zeros(3, dtype=torch.float64)), f)
+        f, sf = torch.randn(3, 1, 12, 14, dtype=torch.float64), 0.1 * torch.randn(3, 1, 12, 14, dtype=torch.float64)
+        light = 0.7 * f + 0.05 * torch.randn(3, 1, 12, 14, dtype=torch.float64)  # chroma moving with f
+        assert torch.equal(remove_shadow_edges(f, sf, light, torch.zeros(3, dtype=torch.float64)), f)
         trust = torch.tensor([1.0, 0.0, 0.5], dtype=torch.float64)
-        out = remove_shadow_edges(f, sf, trust)
+        out = remove_shadow_edges(f, sf, light, trust)
         for b in range(3):
-            torch.testing.assert_close(out[b : b + 1], remove_shadow_edges(f[b : b + 1], sf[b : b + 1], trust[b : b + 1]))
-        torch.testing.assert_close(remove_shadow_edges(f, sf), remove_shadow_edges(f, sf, torch.ones(3).double()))
-        assert not torch.allclose(out[2], remove_shadow_edges(f, sf)[2])  # trust scales the removal
+            one = remove_shadow_edges(f[b : b + 1], sf[b : b + 1], light[b : b + 1], trust[b : b + 1])
+            torch.testing.assert_close(out[b : b + 1], one)
+        full = remove_shadow_edges(f, sf, light)
+        torch.testing.assert_close(full, remove_shadow_edges(f, sf, light, torch.ones(3).double()))
+        assert not torch.allclose(out[2], full[2])  # trust scales the removal
+
+    def test_the_sign_of_the_light_change_decides(self):
+        # the same edges with the chroma moving against f (darker side warmer: a material, not a shadow)
+        torch.manual_seed(4)
+        f, sf = torch.randn(1, 1, 12, 14, dtype=torch.float64), 0.05 * torch.randn(1, 1, 12, 14, dtype=torch.float64)
+        assert float(shadow_edge_weight(f, sf, 0.7 * f).max()) > 0.5
+        assert float(shadow_edge_weight(f, sf, -0.7 * f).max()) == 0.0
 
     def test_gradcheck(self):
         torch.manual_seed(2)
         f = torch.randn(1, 1, 7, 8, dtype=torch.float64, requires_grad=True)
-        sf = (0.3 * torch.randn(1, 1, 7, 8, dtype=torch.float64)).requires_grad_()
-        assert torch.autograd.gradcheck(lambda a, b: remove_shadow_edges(a, b, sigma=0.2), (f, sf))
+        sf = (0.1 * torch.randn(1, 1, 7, 8, dtype=torch.float64)).requires_grad_()
+        light = (0.5 * f.detach() + 0.1 * torch.randn(1, 1, 7, 8, dtype=torch.float64)).requires_grad_()
+        assert torch.autograd.gradcheck(lambda a, b, c: remove_shadow_edges(a, b, c, sigma=0.05), (f, sf, light))
 
     def test_flat_input_is_finite_with_finite_gradients(self):
-        f = torch.zeros(2, 1, 9, 9, dtype=torch.float64, requires_grad=True)
-        sf = torch.zeros(2, 1, 9, 9, dtype=torch.float64, requires_grad=True)
-        out = remove_shadow_edges(f, sf)
+        f, sf, light = (torch.zeros(2, 1, 9, 9, dtype=torch.float64, requires_grad=True) for _ in range(3))
+        out = remove_shadow_edges(f, sf, light)
         out.square().sum().backward()
-        assert torch.isfinite(out).all() and torch.isfinite(f.grad).all() and torch.isfinite(sf.grad).all()
+        assert torch.isfinite(out).all() and all(torch.isfinite(t.grad).all() for t in (f, sf, light))
 
     def test_errors(self):
         f = torch.zeros(2, 1, 6, 6)
-        with pytest.raises(ValueError, match=r"f and shadow_free must have the same shape"):
-            remove_shadow_edges(f, torch.zeros(2, 1, 6, 7))
+        with pytest.raises(ValueError, match=r"f, shadow_free and light must have the same shape"):
+            remove_shadow_edges(f, f, torch.zeros(2, 1, 6, 7))
         with pytest.raises(ValueError, match="f must be at least 2x2 pixels"):
-            shadow_edge_weight(torch.zeros(1, 1, 1, 6), torch.zeros(1, 1, 1, 6))
-        for name in ("sigma", "threshold", "ratio"):
+            shadow_edge_weight(torch.zeros(1, 1, 1, 6), torch.zeros(1, 1, 1, 6), torch.zeros(1, 1, 1, 6))
+        with pytest.raises(ValueError, match="light must have 1 channels"):
+            shadow_edge_weight(f, f, torch.zeros(2, 2, 6, 6))
+        for name in ("sigma", "threshold", "ratio", "along"):
             with pytest.raises(ValueError, match=f"{name} must be finite and > 0, got 0"):
-                remove_shadow_edges(f, f, **{name: 0})
+                remove_shadow_edges(f, f, f, **{name: 0})
         with pytest.raises(ValueError, match=r"trust must be a \(2,\) tensor, got torch.Size\(\[3\]\)"):
-            remove_shadow_edges(f, f, torch.ones(3))
+            remove_shadow_edges(f, f, f, torch.ones(3))
         with pytest.raises(ValueError, match=r"trust must lie in \[0, 1\]"):
-            remove_shadow_edges(f, f, torch.tensor([0.5, 1.5]))
+            remove_shadow_edges(f, f, f, torch.tensor([0.5, 1.5]))
 
 
 class TestLayerShadowRemoval:
     def test_module_equals_functional_pipeline(self):
         image, angle, _, _ = _step_scene()
         res = IlluminationInvariant(output="all", angle=angle, shadow_removal=1.0)(image)
-        f = remove_shadow_edges(res.f, res.shadow_free)
+        f = remove_shadow_edges(res.f, res.shadow_free, shadow_free(image, angle - 90))
         nu = decompose_log(f, lambda_for_cutoff(2.3, image.shape[-1], 2.0), 2.0, "auto", nu_only=True)[2]
         torch.testing.assert_close(res.nu, nu, atol=1e-10, rtol=0)
         torch.testing.assert_close(IlluminationInvariant(angle=angle, shadow_removal=1.0)(image), res.fused)

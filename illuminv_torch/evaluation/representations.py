@@ -125,12 +125,15 @@ def representation_keys(name: str) -> dict[str, float | None]:
     """
     params = list(inspect.signature(_REGISTRY[name][0]).parameters.values())[1:]
     if any(p.kind is p.VAR_KEYWORD for p in params):
-        params = [
+        layer = [
             p
             for p in inspect.signature(IlluminationInvariant).parameters.values()
             if str(p.annotation) in ("float", "float | None")
         ]
-    return {p.name: (None if p.default is p.empty else p.default) for p in params if p.kind is not p.VAR_KEYWORD}
+        keys = {p.name: (None if p.default is p.empty else p.default) for p in params if p.kind is not p.VAR_KEYWORD}
+        # fusion_weight=w: w_I' of the layer's fusion_weights (1, w), one number on the command line (see _layer)
+        return {**keys, **{p.name: (None if p.default is p.empty else p.default) for p in layer}, "fusion_weight": None}
+    return {p.name: (None if p.default is p.empty else p.default) for p in params}
 
 
 def keys_text(name: str) -> str:

@@ -29,10 +29,12 @@ from .fuse import _check_fusion_inputs, _standardized
 
 __all__ = ["DEFAULT_SHADOW_FREE_WEIGHT", "trust_fuse"]
 
-#: :math:`w_{I'}` of the default fusion, chosen on the tuning splits (``docs/results.md``, "How the defaults
-#: were chosen"): the largest tried weight that ties :math:`\nu` alone on every Gardens Point tuning metric (0.5
-#: loses one query, 1 more); on the TILDE tuning matches 0, 0.25 and 0.5 are level.
-DEFAULT_SHADOW_FREE_WEIGHT: float = 0.25
+#: :math:`w_{I'}` of the default fusion, chosen on the tuning splits (``docs/results.md``, "The fusion, issue 12"):
+#: 0, so the default :math:`I''` is the standardised :math:`\nu`. Every weight > 0 tried mixes :math:`I'` into the
+#: day frames only (night frames have no trusted :math:`I'`), and on the TILDE tuning matches 0.25 lost to
+#: :math:`\nu` (552 vs 563 correct matches; Gardens Point tuning: a tie). :math:`I'` enters when asked for:
+#: ``fusion_weights=(1, w)`` or ``shadow_removal`` of :class:`~illuminv_torch.IlluminationInvariant`.
+DEFAULT_SHADOW_FREE_WEIGHT: float = 0.0
 
 
 def trust_fuse(
