@@ -50,8 +50,7 @@ from __future__ import annotations
 import math
 
 import torch
-import torch.nn.functional as F
-
+from .._cache import tensor_cache
 from .._checks import check_image
 from .mask import _blur_small
 from .poisson import _reintegrate, forward_differences
@@ -80,18 +79,49 @@ _LIGHT_MAX = 1.5
 _GRADIENT_FLOOR = 1e-4  # log units per pixel: the mean gradient of a (nearly) flat image
 
 
-def _smoothed_gradients(u: torch.Tensor, sigma_px: float) -> tuple[torch.Tensor, torch.Tensor]:
-    return forward_differences(_blur_small(u, sigma_px, 1))
+@tensor_cache(maxsize=16)
+def _blur_matrix(n: int, sigma_px: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """``(n, n)`` matrix ``G`` with ``x @ G`` the 1-D Gaussian blur of :func:`~illuminv_torch.fusion.mask._blur_small`
+    (same kernel, half-sample symmetric borders) along the last axis.
+
+    Speed: two GEMMs with cached matrices blur the three maps ~5x faster on the CPU than the padded convolutions
+    (a 17-tap ``conv2d`` with one channel is a slow path), for images up to a few thousand pixels a side.
+    """
+    eye = torch.eye(n, dtype=torch.float64).view(n, 1, 1, n)
+    return _blur_small(eye, sigma_px, 1).view(n, n).t().contiguous().to(dtype=dtype, device=device)
+
+
+def _smoothed(maps: torch.Tensor, sigma_px: float) -> torch.Tensor:
+    """Separable Gaussian blur of ``(B, C, H, W)`` maps (rows and columns), as two matrix products."""
+    h, w = maps.shape[-2:]
+    g_h = _blur_matrix(h, sigma_px, maps.dtype, maps.device)
+    g_w = _blur_matrix(w, sigma_px, maps.dtype, maps.device)
+    return torch.matmul(g_h.t(), torch.matmul(maps, g_w))
+
+
+def _dilate(x: torch.Tensor, radius: int) -> torch.Tensor:
+    """Max filter of a ``(2 radius + 1)`` square, separable, by shifted maxima (borders: the window is clipped).
+
+    Speed: ``4 radius`` elementwise maxima instead of ``F.max_pool2d`` (~10x slower on the CPU for a 9 x 9 window)."""
+    for dim in (-1, -2):
+        out = x
+        n = x.shape[dim]
+        for k in range(1, min(radius, n - 1) + 1):
+            lo, hi = x.narrow(dim, 0, n - k), x.narrow(dim, k, n - k)
+            out = torch.cat([torch.maximum(out.narrow(dim, 0, n - k), hi), out.narrow(dim, n - k, k)], dim)
+            out = torch.cat([out.narrow(dim, 0, k), torch.maximum(out.narrow(dim, k, n - k), lo)], dim)
+        x = out
+    return x
 
 
 def _edge_weight(
     f: torch.Tensor, shadow_free: torch.Tensor, light: torch.Tensor, sigma: float, threshold: float, ratio: float, along: float
 ) -> torch.Tensor:
     """:func:`shadow_edge_weight` without the checks."""
-    sigma_px = sigma * min(f.shape[-2:])
-    fx, fy = _smoothed_gradients(f, sigma_px)
-    ix, iy = _smoothed_gradients(shadow_free, sigma_px)
-    lx, ly = _smoothed_gradients(light, sigma_px)
+    sigma_px = max(sigma * min(f.shape[-2:]), 0.5)
+    (fx, ix, lx), (fy, iy, ly) = (
+        g.unbind(1) for g in forward_differences(_smoothed(torch.cat([f, shadow_free, light], dim=1), sigma_px))
+    )
     floor = _GRADIENT_FLOOR**2
     f2 = fx.square() + fy.square() + floor
     grad_f = torch.sqrt(f2)
@@ -101,7 +131,7 @@ def _edge_weight(
     grad_light = torch.sqrt(lx.square() + ly.square() + floor)
     aligned = torch.clamp(1.0 - torch.sqrt(ix.square() + iy.square() + floor) / (ratio * grad_light), 0.0, 1.0)
     radius = max(1, math.ceil(4.0 * sigma_px / 3.0))
-    return F.max_pool2d(strong * bluer * aligned, 2 * radius + 1, stride=1, padding=radius)
+    return _dilate((strong * bluer * aligned).unsqueeze(1), radius)
 
 
 def _check_inputs(
