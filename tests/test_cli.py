@@ -192,7 +192,7 @@ def test_eval_vpr_and_match_on_sample(tmp_path: Path, capsys: pytest.CaptureFixt
 def test_demo_end_to_end(tmp_path: Path) -> None:
     """The demo as a user runs it (a fresh process, stderr a pipe, from another folder): a report a person can
     read, with relative paths, metrics defined before the table, and a table that agrees in direction with the
-    full-data results of docs/results.md (held-out thumbnail R@1: raw 0.05, paper 0.05, nu 0.15, fused 0.16)."""
+    full-data results of docs/results.md (held-out thumbnail R@1: raw 0.05, paper 0.05, nu 0.15, fused 0.15)."""
     env = {**os.environ, "PYTHONPATH": str(SAMPLE.parents[1]), "OMP_NUM_THREADS": "2"}
     run = subprocess.run(
         [sys.executable, "-m", "illuminv_torch", "demo", "--out", "demo"],
