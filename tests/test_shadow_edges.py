@@ -190,6 +190,23 @@ class TestLayerShadowRemoval:
         grey = torch.rand(2, 1, 20, 30).expand(2, 3, 20, 30)
         torch.testing.assert_close(IlluminationInvariant(shadow_removal=1.0)(grey), IlluminationInvariant()(grey))
 
+    @pytest.mark.parametrize("value", [0.0, 0.5, 1.0])
+    @pytest.mark.parametrize("hw", [(1, 1), (1, 7), (2, 2), (9, 11)])
+    def test_degenerate_images_are_finite(self, value, hw):
+        x = torch.full((1, 3, *hw), value, dtype=torch.float64)
+        x[..., 0] = x[..., 0] * 0.5  # a colour edge where the image is wide enough
+        x.requires_grad_()
+        out = IlluminationInvariant(angle=120.0, shadow_removal=1.0)(x)
+        out.sum().backward()
+        assert torch.isfinite(out).all() and torch.isfinite(x.grad).all()
+
+    def test_gradcheck_through_the_layer(self):
+        image, angle, _, _ = _step_scene()
+        x = image[..., 20:28, 28:36].clone().requires_grad_()  # the shadow and the material edge cross here
+        layer = IlluminationInvariant(angle=angle, shadow_removal=1.0)
+        assert float((layer(x) - IlluminationInvariant(angle=angle)(x)).abs().max()) > 0.5  # the removal acts here
+        assert torch.autograd.gradcheck(layer, (x,), atol=1e-5)
+
     def test_error(self):
         with pytest.raises(ValueError, match=r"shadow_removal must be a number in \[0, 1\], got 2"):
             IlluminationInvariant(shadow_removal=2)
