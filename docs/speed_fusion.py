@@ -3,6 +3,7 @@
 One thread, one process, (4, 3, 240, 320), median of 7 after a warm-up, two interleaved rounds; prints the ratios
 against the previous default (best of the rounds). ``python docs/speed_fusion.py``
 """
+
 import time
 
 import torch

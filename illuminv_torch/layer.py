@@ -129,7 +129,10 @@ class IlluminationInvariant(nn.Module):
     fusion is :func:`~illuminv_torch.fusion.trust_fuse`,
     :math:`I'' = \mathrm{std}(w_\nu \nu + w_{I'} t M (I' - \overline{I'}))` with :math:`t` the per-image
     trust in :math:`I'`; each output image has zero mean and unit variance (for networks; keypoint pipelines
-    use :func:`illuminv_torch.to_uint8`). The paper's layer is ``lam=0.5, normalize=True``
+    use :func:`illuminv_torch.to_uint8`). The default :math:`w_{I'}` is 0, so the default :math:`I''` is the
+    standardised :math:`\nu`: on the tuning splits every use of :math:`I'` tried (this term, the shadow removal
+    ``shadow_removal``) lost to :math:`\nu`, because in day/night retrieval :math:`I'` exists on the day side
+    only. Deviation from eq. 14, by measurement; the paper's mix is the preset below. The paper's layer is ``lam=0.5, normalize=True``
     (``configs/paper.yaml``): :math:`I'' = \hat\nu (1 - M) + \hat I' M` (eq. 14) with :math:`\hat\cdot` a
     per-image standardisation (:func:`~illuminv_torch.fusion.fuse`; the paper is silent on the scales).
 

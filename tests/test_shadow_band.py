@@ -8,12 +8,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from test_real_shadows import PAIRS, effect_size
 
 from illuminv_torch.cli import main
 from illuminv_torch.data import DatasetError
 from illuminv_torch.evaluation.shadow_band import shadow_band_effect, shadow_band_table
-
-from test_real_shadows import PAIRS, effect_size
 
 SAMPLE = Path(__file__).resolve().parents[1] / "illuminv_torch" / "sample_data" / "shadow"
 
@@ -52,13 +51,25 @@ def test_table_errors(tmp_path: Path):
     with pytest.raises(DatasetError, match="cannot read the shadow labels"):
         shadow_band_table(SAMPLE, tmp_path / "missing.json", ["log"])
     cv2.imwrite(str(tmp_path / "other.png"), np.zeros((8, 8, 3), np.uint8))
-    with pytest.raises(DatasetError, match=r"no photo in .* has a label in .*shadow_pairs.json \(labels: 1, 27, 28"):
+    with pytest.raises(
+        DatasetError, match=r"no photo in .* has a label in .*shadow_pairs.json \(labels: 1, 27, 28"
+    ):
         shadow_band_table(tmp_path, PAIRS, ["log"])
 
 
 def test_cli_writes_the_table(tmp_path: Path, capsys):
     out = tmp_path / "out"
-    args = ["eval-shadow", "--root", str(SAMPLE), "--pairs", str(PAIRS), "--representations", "log", "--out", str(out)]
+    args = [
+        "eval-shadow",
+        "--root",
+        str(SAMPLE),
+        "--pairs",
+        str(PAIRS),
+        "--representations",
+        "log",
+        "--out",
+        str(out),
+    ]
     assert main(args) == 0
     assert "| 27.jpg | 256x256 |" in capsys.readouterr().out
     with open(out / "shadow_band.csv") as fh:

@@ -14,15 +14,14 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 import torch
+from synthetic import Camera, render, true_angle
+from test_real_shadows import INPUTS, PAIRS, effect_size
 
 from illuminv_torch import IlluminationInvariant, shadow_free
 from illuminv_torch.data import read_image
 from illuminv_torch.fusion import forward_differences, reintegrate, remove_shadow_edges, shadow_edge_weight
 from illuminv_torch.wiener import lambda_for_cutoff, log_image
 from illuminv_torch.wiener.decompose import decompose_log
-
-from synthetic import Camera, render, true_angle
-from test_real_shadows import INPUTS, PAIRS, effect_size
 
 
 def _lsqr_reference(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
@@ -85,7 +84,17 @@ def _step_scene() -> tuple[torch.Tensor, float, np.ndarray, np.ndarray]:
     shadow[: h // 2] = True
     reflectance = np.array([[0.85, 0.35, 0.1], [0.15, 0.35, 0.8]])
     image = render(
-        rng, camera, reflectance, labels, shadow.astype(float), np.ones((h, w)), 6000.0, 12000.0, 0.04, 0.005, 0.0005
+        rng,
+        camera,
+        reflectance,
+        labels,
+        shadow.astype(float),
+        np.ones((h, w)),
+        6000.0,
+        12000.0,
+        0.04,
+        0.005,
+        0.0005,
     )
     return image.double(), true_angle(camera.peaks), labels, shadow
 
@@ -117,8 +126,10 @@ class TestShadowEdges:
         assert abs(removed.mean() - f.mean()) < 1e-9  # the mean of f is kept
 
     def test_weight_marks_the_shadow_edge_not_the_material_edge(self):
-        image, angle, labels, shadow = _step_scene()
-        s = shadow_edge_weight(log_image(image), shadow_free(image, angle), shadow_free(image, angle - 90))[0, 0].numpy()
+        image, angle, _, _ = _step_scene()
+        s = shadow_edge_weight(log_image(image), shadow_free(image, angle), shadow_free(image, angle - 90))[
+            0, 0
+        ].numpy()
         h, w = s.shape
         assert s[h // 2 - 2 : h // 2 + 1, 4:-4].min() > 0.5  # along the shadow boundary (rows 23 / 24)
         assert s[h // 2 + 6 :, w // 2 - 1 : w // 2 + 1].max() < 0.1  # along the lit part of the material edge
@@ -126,7 +137,10 @@ class TestShadowEdges:
 
     def test_zero_trust_returns_f_and_batches_agree(self):
         torch.manual_seed(1)
-        f, sf = torch.randn(3, 1, 12, 14, dtype=torch.float64), 0.1 * torch.randn(3, 1, 12, 14, dtype=torch.float64)
+        f, sf = (
+            torch.randn(3, 1, 12, 14, dtype=torch.float64),
+            0.1 * torch.randn(3, 1, 12, 14, dtype=torch.float64),
+        )
         light = 0.7 * f + 0.05 * torch.randn(3, 1, 12, 14, dtype=torch.float64)  # chroma moving with f
         assert torch.equal(remove_shadow_edges(f, sf, light, torch.zeros(3, dtype=torch.float64)), f)
         trust = torch.tensor([1.0, 0.0, 0.5], dtype=torch.float64)
@@ -141,7 +155,10 @@ class TestShadowEdges:
     def test_the_sign_of_the_light_change_decides(self):
         # the same edges with the chroma moving against f (darker side warmer: a material, not a shadow)
         torch.manual_seed(4)
-        f, sf = torch.randn(1, 1, 12, 14, dtype=torch.float64), 0.05 * torch.randn(1, 1, 12, 14, dtype=torch.float64)
+        f, sf = (
+            torch.randn(1, 1, 12, 14, dtype=torch.float64),
+            0.05 * torch.randn(1, 1, 12, 14, dtype=torch.float64),
+        )
         assert float(shadow_edge_weight(f, sf, 0.7 * f).max()) > 0.5
         assert float(shadow_edge_weight(f, sf, -0.7 * f).max()) == 0.0
 

@@ -28,10 +28,11 @@ Registered names (``available_representations()``):
 * ``mu`` — the Wiener illumination estimate :math:`(\mu_x + \mu_y) / 2` (the paper describes keypoints on it).
 * ``shadow_free`` — :math:`I'`, the entropy-minimising shadow-free invariant (paper eq. 13).
 * ``fused`` — :math:`I''` of the default layer ``IlluminationInvariant()`` (scale-free, trust fusion);
-  keywords are the layer's.
+  keywords are the layer's numeric ones (e.g. ``shadow_removal=1``, ``angle=120``) and ``fusion_weight=w``,
+  which sets :math:`w_{I'}` (``fusion_weights=(1, w)``).
 * ``fused_u8`` — ``illuminv_torch.to_uint8(IlluminationInvariant()(x)) / 255``, the default 8-bit output for
   keypoints (keywords ``clip`` and ``highpass`` of :func:`~illuminv_torch.to_uint8`, ``highpass=0`` for none;
-  the others are the layer's; ``fusion_weight=w`` sets :math:`w_{I'}`).
+  the others are the layer's, as for ``fused``).
 * ``paper`` — the paper's literal layer, ``configs/paper.yaml`` (:math:`\lambda = 0.5` px, eq. 14 with
   standardised terms); keywords are the layer's.
 

@@ -85,7 +85,9 @@ def reintegrate(grad_x: torch.Tensor, grad_y: torch.Tensor) -> torch.Tensor:
     grad_x = check_image(grad_x, "grad_x", channels=(1,), value_range=None)
     grad_y = check_image(grad_y, "grad_y", channels=(1,), value_range=None)
     if grad_x.shape != grad_y.shape:
-        raise ValueError(f"grad_x and grad_y must have the same shape, got {tuple(grad_x.shape)} and {tuple(grad_y.shape)}")
+        raise ValueError(
+            f"grad_x and grad_y must have the same shape, got {tuple(grad_x.shape)} and {tuple(grad_y.shape)}"
+        )
     return _reintegrate(grad_x, grad_y)
 
 

@@ -15,18 +15,20 @@ coordinate that :math:`I'` discards) and all gradients taken on Gaussian-smoothe
     \Big), \qquad \tilde f = f - R\big(t\, s\, \nabla f\big),
 
 with :math:`c = \nabla L \cdot \nabla f / |\nabla f|^2` the change of :math:`L` per unit change of :math:`f`,
-:math:`c_{\max} = 1.5`, :math:`R` the least-squares reintegration of :func:`~illuminv_torch.fusion.poisson.reintegrate` (DCT
-Poisson solve, zero mean, so :math:`\tilde f` keeps the mean of :math:`f`), ``dilate`` a max filter of radius
+:math:`c_{\max} = 1.5`, :math:`R` the least-squares reintegration of
+:func:`~illuminv_torch.fusion.poisson.reintegrate` (DCT Poisson solve, zero mean, so :math:`\tilde f` keeps the mean of :math:`f`), ``dilate`` a max filter of radius
 :math:`\lceil 4\sigma/3 \rceil` (penumbrae are wider than the detected ridge) and :math:`t \in [0, 1]` the
 per-image trust in :math:`I'`. The layer's :math:`\nu` is then the Wiener reflectance of :math:`\tilde f`.
 
 Why the middle factor: a shadow's side is lit by the sky alone, bluer (hotter) than the sun, so with Wien's
 model (eq. 10) :math:`L` falls together with :math:`f` into the shadow (:math:`\nabla L \cdot \nabla f > 0`;
-:math:`\Delta L / \Delta f \approx 0.7` for narrow-band sensors between 6000 K sun and 12000 K sky). Edges
+:math:`\Delta L / \Delta f` = 0.7-1.05 in the rendered narrow-band scene of the tests, 6000 K sun and 12000 K
+sky). Edges
 between grey materials (:math:`\nabla L \approx 0`) and half of all chromatic material edges (the other sign)
 are kept; an edge whose :math:`L` changes much more than its :math:`f` (:math:`c > 2 c_{\max}`) is a chromatic
-edge of nearly constant brightness, not a shadow, and is kept too. Without this factor -- only "strong in :math:`f`, weak in :math:`I'`", the test of Finlayson et al.
--- 14 % of the pixels of urban day frames were marked, and the tuning tables collapsed (``docs/results.md``).
+edge of nearly constant brightness, not a shadow, and is kept too. Without this factor -- only "strong in
+:math:`f`, weak in :math:`I'`", the test of Finlayson et al. -- 14-33 % of the pixels of urban day frames were
+marked, and the tuning tables collapsed (``docs/results.md``).
 
 Where this deviates from Finlayson et al. and why:
 
@@ -50,6 +52,7 @@ from __future__ import annotations
 import math
 
 import torch
+
 from .._cache import tensor_cache
 from .._checks import check_image
 from .mask import _blur_small
@@ -73,7 +76,7 @@ DEFAULT_EDGE_RATIO: float = 0.5
 #: :math:`\kappa`: the change of :math:`L` along :math:`\nabla f` counts fully from :math:`\kappa |\nabla f|` on.
 DEFAULT_EDGE_LIGHT: float = 0.3
 
-#: a shadow darkens: beyond this change of :math:`L` per unit of :math:`f` (twice the Wien value of the module
+#: a shadow darkens: beyond this change of :math:`L` per unit of :math:`f` (1.5-2x the Wien values of the module
 #: doc) the weight falls, to 0 at twice it, so a chromatic edge of nearly constant brightness is no shadow edge
 _LIGHT_MAX = 1.5
 _GRADIENT_FLOOR = 1e-4  # log units per pixel: the mean gradient of a (nearly) flat image
@@ -115,7 +118,13 @@ def _dilate(x: torch.Tensor, radius: int) -> torch.Tensor:
 
 
 def _edge_weight(
-    f: torch.Tensor, shadow_free: torch.Tensor, light: torch.Tensor, sigma: float, threshold: float, ratio: float, along: float
+    f: torch.Tensor,
+    shadow_free: torch.Tensor,
+    light: torch.Tensor,
+    sigma: float,
+    threshold: float,
+    ratio: float,
+    along: float,
 ) -> torch.Tensor:
     """:func:`shadow_edge_weight` without the checks."""
     sigma_px = max(sigma * min(f.shape[-2:]), 0.5)
