@@ -221,7 +221,8 @@ class TestLayerShadowRemoval:
         image, angle, _, _ = _step_scene()
         x = image[..., 20:28, 28:36].clone().requires_grad_()  # the shadow and the material edge cross here
         layer = IlluminationInvariant(angle=angle, shadow_removal=1.0)
-        assert float((layer(x) - IlluminationInvariant(angle=angle)(x)).abs().max()) > 0.5  # the removal acts here
+        with torch.no_grad():
+            assert float((layer(x) - IlluminationInvariant(angle=angle)(x)).abs().max()) > 0.5  # the removal acts
         assert torch.autograd.gradcheck(layer, (x,), atol=1e-5)
 
     def test_error(self):
