@@ -192,7 +192,7 @@ def test_eval_vpr_and_match_on_sample(tmp_path: Path, capsys: pytest.CaptureFixt
 def test_demo_end_to_end(tmp_path: Path) -> None:
     """The demo as a user runs it (a fresh process, stderr a pipe, from another folder): a report a person can
     read, with relative paths, metrics defined before the table, and a table that agrees in direction with the
-    full-data results of docs/results.md (held-out thumbnail R@1: raw 0.05, paper 0.05, nu 0.15, fused 0.16)."""
+    full-data results of docs/results.md (held-out thumbnail R@1: raw 0.05, paper 0.05, nu 0.15, fused 0.15)."""
     env = {**os.environ, "PYTHONPATH": str(SAMPLE.parents[1]), "OMP_NUM_THREADS": "2"}
     run = subprocess.run(
         [sys.executable, "-m", "illuminv_torch", "demo", "--out", "demo"],
@@ -291,5 +291,5 @@ def test_representations_lists_names_and_keys(tmp_path: Path) -> None:
     nu = lines[2 * names.index("nu") + 1].strip()
     assert nu == (
         "takes lam, gamma (default 2), eps (default 0.00392157), angle, window (default 3), mask_sigma (default 0.1), "
-        "cutoff (default 2.3)"
+        "cutoff (default 2.3), shadow_removal (default 0), fusion_weight"
     )

@@ -28,10 +28,11 @@ Registered names (``available_representations()``):
 * ``mu`` — the Wiener illumination estimate :math:`(\mu_x + \mu_y) / 2` (the paper describes keypoints on it).
 * ``shadow_free`` — :math:`I'`, the entropy-minimising shadow-free invariant (paper eq. 13).
 * ``fused`` — :math:`I''` of the default layer ``IlluminationInvariant()`` (scale-free, trust fusion);
-  keywords are the layer's.
+  keywords are the layer's numeric ones (e.g. ``shadow_removal=1``, ``angle=120``) and ``fusion_weight=w``,
+  which sets :math:`w_{I'}` (``fusion_weights=(1, w)``).
 * ``fused_u8`` — ``illuminv_torch.to_uint8(IlluminationInvariant()(x)) / 255``, the default 8-bit output for
   keypoints (keywords ``clip`` and ``highpass`` of :func:`~illuminv_torch.to_uint8`, ``highpass=0`` for none;
-  the others are the layer's; ``fusion_weight=w`` sets :math:`w_{I'}`).
+  the others are the layer's, as for ``fused``).
 * ``paper`` — the paper's literal layer, ``configs/paper.yaml`` (:math:`\lambda = 0.5` px, eq. 14 with
   standardised terms); keywords are the layer's.
 
@@ -125,12 +126,15 @@ def representation_keys(name: str) -> dict[str, float | None]:
     """
     params = list(inspect.signature(_REGISTRY[name][0]).parameters.values())[1:]
     if any(p.kind is p.VAR_KEYWORD for p in params):
-        params = [
+        layer = [
             p
             for p in inspect.signature(IlluminationInvariant).parameters.values()
             if str(p.annotation) in ("float", "float | None")
         ]
-    return {p.name: (None if p.default is p.empty else p.default) for p in params if p.kind is not p.VAR_KEYWORD}
+        keys = {p.name: (None if p.default is p.empty else p.default) for p in params if p.kind is not p.VAR_KEYWORD}
+        # fusion_weight=w: w_I' of the layer's fusion_weights (1, w), one number on the command line (see _layer)
+        return {**keys, **{p.name: (None if p.default is p.empty else p.default) for p in layer}, "fusion_weight": None}
+    return {p.name: (None if p.default is p.empty else p.default) for p in params}
 
 
 def keys_text(name: str) -> str:
