@@ -130,11 +130,11 @@ class IlluminationInvariant(nn.Module):
     fusion is :func:`~illuminv_torch.fusion.trust_fuse`,
     :math:`I'' = \mathrm{std}(w_\nu \nu + w_{I'} t M (I' - \overline{I'}))` with :math:`t` the per-image
     trust in :math:`I'`; each output image has zero mean and unit variance (for networks; keypoint pipelines
-    use :func:`illuminv_torch.to_uint8`). The default :math:`w_{I'}` is 0, so the default :math:`I''` is the
-    standardised :math:`\nu`: on the tuning splits every use of :math:`I'` tried (this term, the shadow removal
-    ``shadow_removal``) lost to :math:`\nu`, because in day/night retrieval :math:`I'` exists on the day side
-    only. Deviation from eq. 14, by measurement; the paper's mix is the preset below. The paper's layer is
-    ``lam=0.5, normalize=True, prior=None``
+    use :func:`illuminv_torch.to_uint8`). The default :math:`w_{I'}` is 0.25, the largest weight that lost to
+    :math:`\nu` on no tuning table (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`); the gradient-domain
+    ``shadow_removal`` is off by default (it lost on the tuning splits: in day/night retrieval :math:`I'` exists
+    on the day side only). Deviation from eq. 14, by measurement; the paper's mix is the preset below. The
+    paper's layer is ``lam=0.5, normalize=True, prior=None``
     (``configs/paper.yaml``): :math:`I'' = \hat\nu (1 - M) + \hat I' M` (eq. 14) with :math:`\hat\cdot` a
     per-image standardisation (:func:`~illuminv_torch.fusion.fuse`; the paper is silent on the scales).
 
@@ -177,10 +177,9 @@ class IlluminationInvariant(nn.Module):
             :data:`~illuminv_torch.angle.DEFAULT_PRIOR`, the angle of sRGB images), or ``None`` for the plain
             entropy search (the paper preset; linear or raw-sensor input).
         mask_sigma: :math:`\sigma` of :math:`M` as a fraction of the shorter side (default 0.1).
-        fusion_weights: :math:`(w_\nu, w_{I'})`; ``None`` (default): ``(1, 0)`` for the trust fusion
-            (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`: the default :math:`I''` is the
-            standardised :math:`\nu`, the only setting that never lost to :math:`\nu` on the tuning splits),
-            ``(1, 1)`` for eq. 14.
+        fusion_weights: :math:`(w_\nu, w_{I'})`; ``None`` (default): ``(1, 0.25)`` for the trust fusion
+            (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`, chosen on the tuning splits), ``(1, 1)``
+            for eq. 14.
         normalize: where the scales of :math:`\nu` and :math:`I'` are equalised, chosen by measurement:
             ``"output"`` (default) — the trust fusion (:func:`~illuminv_torch.fusion.trust_fuse`): mix in log
             units, standardise :math:`I''`; ``True`` — eq. 14 on per-image standardised :math:`\nu, I'` (the

@@ -80,9 +80,9 @@ class TestIlluminationInvariant:
         assert torch.allclose(out[:1], standardize(nu[:1]), atol=1e-10)
         assert not torch.allclose(out[1:], standardize(nu[1:]), atol=1e-3)
         assert torch.allclose(out[1:], layer(img[1:]), atol=1e-10)
-        # the default weight of I' is 0: I'' is the standardised nu whatever the trust
+        # the default weight of I' is 0.25: the default layer is that layer
         default = IlluminationInvariant()(img, trust=torch.tensor([0.0, 1.0], dtype=torch.float64))
-        assert torch.allclose(default, standardize(nu), atol=1e-10)
+        assert torch.allclose(default, out, atol=1e-10)
 
     def test_fixed_angle_equals_manual_pipeline(self):
         img = torch.rand(2, 3, 24, 36, dtype=torch.float64) * 0.8 + 0.1

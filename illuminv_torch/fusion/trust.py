@@ -29,12 +29,12 @@ from .fuse import _check_fusion_inputs, _standardized
 
 __all__ = ["DEFAULT_SHADOW_FREE_WEIGHT", "trust_fuse"]
 
-#: :math:`w_{I'}` of the default fusion, chosen on the tuning splits (``docs/results.md``, "The fusion, issue 12"):
-#: 0, so the default :math:`I''` is the standardised :math:`\nu`. Every weight > 0 tried mixes :math:`I'` into the
-#: day frames only (night frames have no trusted :math:`I'`), and on the TILDE tuning matches 0.25 lost to
-#: :math:`\nu` (552 vs 563 correct matches; Gardens Point tuning: a tie). :math:`I'` enters when asked for:
-#: ``fusion_weights=(1, w)`` or ``shadow_removal`` of :class:`~illuminv_torch.IlluminationInvariant`.
-DEFAULT_SHADOW_FREE_WEIGHT: float = 0.0
+#: :math:`w_{I'}` of the default fusion, chosen on the tuning splits (``docs/results.md``, "The fusion and the
+#: shadow band", third round): the largest tried weight that loses to :math:`\nu` on no tuning table with the
+#: default angle search (sRGB prior): Gardens Point tuning R@1 ties :math:`\nu` at 0.25 (0.5 loses a query, 1
+#: more); TILDE tuning correct matches 565 vs 563 (``to_uint8``: 980 vs 948 at 0). Without the prior 0.25 lost
+#: the TILDE tuning matches (552 vs 563), so the weight is tied to the angle search it was chosen with.
+DEFAULT_SHADOW_FREE_WEIGHT: float = 0.25
 
 
 def trust_fuse(
