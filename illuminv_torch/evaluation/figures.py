@@ -97,30 +97,54 @@ def plot_separation(
 
 
 def plot_metric_bars(
-    rows: Sequence[Mapping[str, object]], label: str, metrics: Sequence[str], path: str | Path, title: str
+    rows: Sequence[Mapping[str, object]],
+    label: str,
+    metrics: Sequence[str],
+    path: str | Path,
+    title: str,
+    group: str | None = None,
+    columns: int = 4,
 ) -> Path:
     """One bar chart per metric (a panel each), one bar per row labelled by ``row[label]``; empty cells skipped.
 
+    With ``group``, the rows sharing a ``row[label]`` are drawn side by side, one colour per ``row[group]``
+    (e.g. one colour per backbone, one cluster per front end), with a legend.
+
     Args:
         rows: result rows (e.g. one per front end).
-        label: the key naming each bar.
+        label: the key naming each bar (each cluster with ``group``).
         metrics: the keys plotted, one panel each.
         path: the PNG written.
         title: the figure title.
+        group: the key whose values get one colour each, or ``None`` (one bar per row).
+        columns: panels per figure row.
 
     Returns:
         ``path``.
     """
     plt = _pyplot()
-    fig, axes = plt.subplots(1, len(metrics), figsize=(3.4 * len(metrics), 3.6), squeeze=False)
-    for ax, metric in zip(axes.ravel(), metrics, strict=True):
+    ncols = min(columns, len(metrics))
+    nrows = -(-len(metrics) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.4 * ncols, 3.6 * nrows), squeeze=False)
+    groups = list(dict.fromkeys(str(r[group]) for r in rows)) if group else [None]
+    width = 0.8 / len(groups)
+    for ax in axes.ravel()[len(metrics) :]:
+        ax.set_visible(False)
+    for ax, metric in zip(axes.ravel(), metrics, strict=False):
         kept = [r for r in rows if r.get(metric) is not None]
-        values = [float(r[metric]) for r in kept]  # type: ignore[arg-type]
-        ax.bar(range(len(kept)), values, color="tab:blue")
-        ax.set_xticks(range(len(kept)), [str(r[label]) for r in kept], rotation=60, ha="right", fontsize=7)
+        labels = list(dict.fromkeys(str(r[label]) for r in kept))
+        for g, name in enumerate(groups):
+            members = [r for r in kept if group is None or str(r[group]) == name]
+            x = [labels.index(str(r[label])) + (g - (len(groups) - 1) / 2) * width for r in members]
+            values = [float(r[metric]) for r in members]  # type: ignore[arg-type]
+            ax.bar(x, values, width=width, color=f"C{g}" if group else "tab:blue", label=name)
+        ax.set_xticks(range(len(labels)), labels, rotation=60, ha="right", fontsize=7)
         ax.set_title(metric, fontsize=8)
+    if group:
+        axes.ravel()[0].legend(fontsize=7)
     fig.suptitle(title, fontsize=9)
-    fig.subplots_adjust(top=0.8, bottom=0.28, wspace=0.3)  # a two-line title above, rotated labels below
+    lines = title.count("\n") + 1  # room above the panels for every title line (about 0.18 in each)
+    fig.subplots_adjust(top=1 - (0.25 + 0.18 * lines) / (3.6 * nrows), bottom=0.28 / nrows, wspace=0.3, hspace=0.6)
     return write_figure(path, fig)
 
 

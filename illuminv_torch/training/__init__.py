@@ -8,11 +8,22 @@ train loop itself (:func:`illuminv_torch.training.train.run`) is imported from
 from .data import EvalSplit, PlaceSet, load_data, sample_batch, synthetic_data
 from .distributed import DistInfo, init_distributed, shutdown_distributed
 from .losses import multi_similarity_loss
-from .model import CameraLayer, EfficientNetLite0, Frontend, GeM, PlaceNet, SmallCNN, camera_angle, crop
+from .model import (
+    CameraLayer,
+    EfficientNetLite,
+    EfficientNetLite0,
+    Frontend,
+    GeM,
+    PlaceNet,
+    SmallCNN,
+    camera_angle,
+    crop,
+)
 
 __all__ = [
     "CameraLayer",
     "DistInfo",
+    "EfficientNetLite",
     "EfficientNetLite0",
     "EvalSplit",
     "Frontend",

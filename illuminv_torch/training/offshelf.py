@@ -1,17 +1,27 @@
-r"""Off-the-shelf comparison of front ends in front of a frozen ImageNet backbone (no training).
+r"""Off-the-shelf comparison of front ends in front of frozen ImageNet backbones (no training).
 
-Every front end (:class:`~illuminv_torch.frontend.Frontend`) feeds the same EfficientNet-Lite0 (ImageNet
-weights from the PyPI wheel, cut at its stride-16 stage, :class:`~illuminv_torch.training.model.EfficientNetLite0`),
-whose feature map is GeM-pooled (:math:`p = 3`) and L2-normalised; images are compared by cosine similarity.
+Every front end (:class:`~illuminv_torch.frontend.Frontend`) feeds the same frozen EfficientNet-Lite0, -Lite1
+and -Lite2 (ImageNet weights from their PyPI wheels, cut at the end of the stride-16 stage,
+:class:`~illuminv_torch.training.model.EfficientNetLite`), whose feature map is GeM-pooled (:math:`p = 3`)
+and L2-normalised; images are compared by cosine similarity. The front end's output is computed once per
+image and fed to every backbone.
 
-* Gardens Point ``day_right`` (reference; ``--reference``) -> ``night_right`` (query; ``--query``), frames
-  100-199 of both (the frames the training recipe holds out; frame identity is the ground truth): Recall@1
-  and Recall@5, exact.
+Benchmarks, each with a held-out split (reported) and a disjoint tuning split (for choosing settings;
+``--split tuning``):
+
+* Gardens Point ``day_right`` -> ``night_right`` and ``day_left`` -> ``night_right`` (references ->
+  queries; frame identity is the ground truth, exact Recall@1 and Recall@5): held-out frames 100-199 (the
+  frames the training recipe holds out), tuning frames 0-99. Images ``--width`` px wide.
+* Nordland ``summer`` -> ``winter`` (64 x 32 thumbnails of every 10th frame, upsampled to
+  ``--nordland-width`` px so that the stride-16 map is not 4 x 2; exact frame identity, Recall@1/5):
+  held-out the second half of the route, tuning the first half, every ``--nordland-step``-th frame of it
+  (references and queries alike).
 * TILDE webcams (each fixed camera is one place): :math:`d'` of the within- vs between-camera similarities
-  (:func:`~illuminv_torch.evaluation.d_prime`, the protocol of
-  :func:`~illuminv_torch.evaluation.place_separation`).
+  (:func:`~illuminv_torch.evaluation.d_prime`): held-out the even-numbered frames of every camera, tuning the
+  odd-numbered ones.
 
-Learnable front ends (``ciconv_w``, ``learnable``) are measured at their initial values.
+Learnable front ends (``ciconv_w``, ``learnable``) are measured at their initial values (so ``learnable``
+equals ``default``; it is not in the default list).
 
 Run: ``OMP_NUM_THREADS=1 python -m illuminv_torch.training.offshelf --root ../shared/data --out DIR``
 (the table on stdout; ``DIR/offshelf.json`` and the bar chart ``DIR/offshelf.png`` with ``--out``).
@@ -23,34 +33,145 @@ import argparse
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ..data import ImageSequence, gardens_point_root, tilde_cameras
+from ..data import ImageSequence, gardens_point_root, nordland, tilde_cameras
 from ..evaluation import d_prime, markdown_table, positives_from_ground_truth, recall_at_k, within_between
 from ..evaluation.figures import plot_metric_bars
 from ..evaluation.outputs import write_json
 from ..frontend import Frontend
-from .model import EfficientNetLite0, GeM
+from .model import EFFICIENTNET_LITE, EfficientNetLite, GeM
 
-__all__ = ["OFFSHELF_FRONTENDS", "embed", "gardens_point_recall", "main", "offshelf_rows", "tilde_d_prime"]
+__all__ = [
+    "OFFSHELF_BACKBONES",
+    "OFFSHELF_FRONTENDS",
+    "Benchmarks",
+    "descriptors",
+    "frontend_outputs",
+    "load_benchmarks",
+    "main",
+    "offshelf_rows",
+    "recall_pair",
+    "tilde_d_prime",
+]
 
-#: The front ends compared by default.
-OFFSHELF_FRONTENDS: tuple[str, ...] = (
-    "rgb", "grey", "clahe", "clahe_kornia", "ciconv_w", "paper", "default", "learnable",
+#: The front ends compared by default (``learnable`` at its initial values is ``default``, so it is left out).
+OFFSHELF_FRONTENDS: tuple[str, ...] = ("rgb", "grey", "clahe", "clahe_kornia", "ciconv_w", "paper", "default")
+#: The backbones compared by default (names of :data:`~illuminv_torch.training.model.EFFICIENTNET_LITE`).
+OFFSHELF_BACKBONES: tuple[str, ...] = tuple(EFFICIENTNET_LITE)
+#: Gardens Point reference traverses; the query traverse is ``night_right``.
+GARDENS_POINT_REFERENCES: tuple[str, ...] = ("day_right", "day_left")
+#: Metric columns of a row, in table order.
+METRICS: tuple[str, ...] = (
+    "GP dr R@1", "GP dr R@5", "GP dl R@1", "GP dl R@5", "Nordland R@1", "Nordland R@5", "TILDE d'",
 )  # fmt: skip
 
 
-def embed(frontend: Frontend, backbone: nn.Module, images: torch.Tensor, batch: int = 25) -> torch.Tensor:
-    """Front end -> backbone -> GeM -> L2, without gradients.
+@dataclass
+class Benchmarks:
+    """The images of one split of every benchmark, RGB in :math:`[0, 1]`, :math:`(N, 3, H, W)` each.
+
+    Attributes:
+        split: ``"heldout"`` or ``"tuning"``.
+        gardens_point: ``day_right``, ``day_left`` (references) and ``night_right`` (queries), frame ``i`` of
+            each the same place.
+        nordland: ``summer`` (references) and ``winter`` (queries), frame ``i`` of both the same place, or
+            empty (not measured).
+        tilde: camera name -> its frames, or empty (not measured).
+        description: what was loaded, for the report.
+    """
+
+    split: str
+    gardens_point: dict[str, torch.Tensor]
+    nordland: dict[str, torch.Tensor]
+    tilde: dict[str, torch.Tensor]
+    description: str
+
+
+def load_benchmarks(
+    root: Path,
+    split: str = "heldout",
+    width: int = 320,
+    nordland_width: int = 128,
+    nordland_step: int = 2,
+    with_nordland: bool = True,
+    with_tilde: bool = True,
+    limit: int | None = None,
+) -> Benchmarks:
+    """Load one split (see the module docstring) of Gardens Point, Nordland and TILDE.
+
+    Args:
+        root: the shared data folder.
+        split: ``"heldout"`` (reported) or ``"tuning"``.
+        width: Gardens Point and TILDE images are resized to this width.
+        nordland_width: Nordland thumbnails are resized to this width.
+        nordland_step: every ``nordland_step``-th frame of the half route is used.
+        with_nordland: load Nordland.
+        with_tilde: load TILDE.
+        limit: at most this many frames of each traverse, season and camera (quick checks); ``None``: all.
+
+    Returns:
+        The images.
+
+    Raises:
+        ValueError: ``split`` is neither ``"heldout"`` nor ``"tuning"``.
+    """
+    if split not in ("heldout", "tuning"):
+        raise ValueError(f"split must be 'heldout' or 'tuning', got {split!r}")
+    held = split == "heldout"
+    gp = gardens_point_root(root / "gardens_point")
+    frames = (range(100, 200) if held else range(100))[:limit]
+    gardens = {
+        name: ImageSequence.from_folder(gp / name).subset(frames).load(width)
+        for name in (*GARDENS_POINT_REFERENCES, "night_right")
+    }
+    parts = [f"Gardens Point frames {frames.start}-{frames.stop - 1}"]
+    route: dict[str, torch.Tensor] = {}
+    if with_nordland:
+        pairs = nordland(root / "nordland_64x32")
+        half = len(pairs.query) // 2
+        pick = list(range(half, len(pairs.query)) if held else range(half))[::nordland_step][:limit]
+        route = {
+            "summer": pairs.reference.subset(pick).load(nordland_width),
+            "winter": pairs.query.subset(pick).load(nordland_width),
+        }
+        parts.append(f"Nordland {'second' if held else 'first'} half, every {nordland_step}: {len(pick)} frames")
+    cameras: dict[str, torch.Tensor] = {}
+    if with_tilde:
+        for name, seq in tilde_cameras(root / "webcam_tilde").items():
+            cameras[name] = seq.subset(range(0 if held else 1, len(seq), 2)[:limit]).load(width)
+        parts.append(
+            f"TILDE {'even' if held else 'odd'} frames: " + ", ".join(f"{n} {len(v)}" for n, v in cameras.items())
+        )
+    return Benchmarks(split, gardens, route, cameras, "; ".join(parts))
+
+
+def frontend_outputs(frontend: Frontend, images: torch.Tensor, batch: int = 25) -> torch.Tensor:
+    """The front end's output for every image, without gradients.
 
     Args:
         frontend: the front end (3 channels).
-        backbone: e.g. :class:`~illuminv_torch.training.model.EfficientNetLite0`.
         images: RGB in :math:`[0, 1]`, :math:`(N, 3, H, W)`.
+        batch: images per call.
+
+    Returns:
+        :math:`(N, 3, H, W)`.
+    """
+    with torch.no_grad():
+        return torch.cat([frontend(images[i : i + batch]) for i in range(0, len(images), batch)])
+
+
+def descriptors(backbone: nn.Module, inputs: torch.Tensor, batch: int = 25) -> torch.Tensor:
+    """Backbone -> GeM (:math:`p = 3`) -> L2, without gradients.
+
+    Args:
+        backbone: e.g. :class:`~illuminv_torch.training.model.EfficientNetLite`.
+        inputs: front-end outputs, :math:`(N, 3, H, W)`.
         batch: images per forward pass.
 
     Returns:
@@ -58,127 +179,123 @@ def embed(frontend: Frontend, backbone: nn.Module, images: torch.Tensor, batch: 
     """
     pool = GeM()
     with torch.no_grad():
-        parts = [
-            F.normalize(pool(backbone(frontend(images[i : i + batch]))), dim=1)
-            for i in range(0, len(images), batch)
-        ]
+        parts = [F.normalize(pool(backbone(inputs[i : i + batch])), dim=1) for i in range(0, len(inputs), batch)]
     return torch.cat(parts)
 
 
-def gardens_point_recall(
-    frontend: Frontend,
-    backbone: nn.Module,
-    reference: torch.Tensor,
-    query: torch.Tensor,
-    ks: Sequence[int] = (1, 5),
-) -> dict[int, float]:
-    """Recall@K of queries against references with the same index (exact ground truth).
+def recall_pair(reference: torch.Tensor, query: torch.Tensor, ks: Sequence[int] = (1, 5)) -> dict[int, float]:
+    """Recall@K of query descriptors against reference descriptors with the same index (exact ground truth).
 
     Args:
-        frontend: the front end.
-        backbone: the frozen backbone.
-        reference: reference images, :math:`(N, 3, H, W)`.
-        query: query images; query ``i`` shows the place of reference ``i``, :math:`(N, 3, H, W)`.
+        reference: L2-normalised reference descriptors, :math:`(N, D)`.
+        query: query descriptors; query ``i`` shows the place of reference ``i``, :math:`(N, D)`.
         ks: the K of Recall@K.
 
     Returns:
         ``{K: recall}``.
     """
-    sim = embed(frontend, backbone, query) @ embed(frontend, backbone, reference).T
+    sim = query @ reference.T
     return recall_at_k(sim, positives_from_ground_truth(torch.arange(len(query)), sim.shape[1]), ks)
 
 
-def tilde_d_prime(frontend: Frontend, backbone: nn.Module, cameras: dict[str, torch.Tensor]) -> float:
+def tilde_d_prime(descs: dict[str, torch.Tensor]) -> float:
     """:math:`d'` of within- vs between-camera cosine similarities (each camera one place).
 
     Args:
-        frontend: the front end.
-        backbone: the frozen backbone.
-        cameras: camera name -> its images, :math:`(N_c, 3, H_c, W_c)` (sizes may differ between cameras).
+        descs: camera name -> L2-normalised descriptors of its frames, :math:`(N_c, D)`.
 
     Returns:
         :math:`d'`.
     """
-    descs = [embed(frontend, backbone, images) for images in cameras.values()]
-    labels = [name for name, images in cameras.items() for _ in range(len(images))]
-    d = torch.cat(descs)
+    labels = [name for name, d in descs.items() for _ in range(len(d))]
+    d = torch.cat(list(descs.values()))
     return d_prime(*within_between(d @ d.T, labels))
 
 
-def offshelf_rows(
-    frontends: Sequence[str],
-    reference: torch.Tensor,
-    query: torch.Tensor,
-    cameras: dict[str, torch.Tensor] | None,
-) -> list[dict[str, object]]:
-    """One row per front end: ``frontend``, ``R@1``, ``R@5``, ``d_prime`` (``None`` without cameras), ``seconds``.
+def offshelf_rows(frontends: Sequence[str], backbones: Sequence[str], data: Benchmarks) -> list[dict[str, object]]:
+    """One row per backbone and front end: ``backbone``, ``frontend``, the :data:`METRICS` (``None`` where a
+    benchmark was not loaded) and ``seconds`` (front end and backbone time of that row).
 
     Args:
         frontends: front end names (see :class:`~illuminv_torch.frontend.Frontend`).
-        reference: Gardens Point reference images.
-        query: the matching query images.
-        cameras: TILDE camera images, or ``None`` to skip :math:`d'`.
+        backbones: backbone names (keys of :data:`~illuminv_torch.training.model.EFFICIENTNET_LITE`).
+        data: the benchmark images.
 
     Returns:
-        The rows, in the order of ``frontends``.
+        The rows, backbone-major, in the order given.
     """
-    backbone = EfficientNetLite0()
-    rows: list[dict[str, object]] = []
+    nets = {name: EfficientNetLite(EFFICIENTNET_LITE[name]) for name in backbones}
+    rows = {(b, f): {"backbone": b, "frontend": f, "seconds": 0.0} for b in backbones for f in frontends}
+    began = time.monotonic()
     for kind in frontends:
-        start = time.monotonic()
         frontend = Frontend(kind).eval()
-        recall = gardens_point_recall(frontend, backbone, reference, query)
-        sep = tilde_d_prime(frontend, backbone, cameras) if cameras else None
-        rows.append(
-            {
-                "frontend": kind,
-                "R@1": recall[1],
-                "R@5": recall[5],
-                "d_prime": sep,
-                "seconds": round(time.monotonic() - start, 1),
-            }
-        )
-    return rows
+        sets = {"gp": data.gardens_point, "nordland": data.nordland, "tilde": data.tilde}
+        for key, images in sets.items():
+            for name, batch in images.items():
+                start = time.monotonic()
+                inputs = frontend_outputs(frontend, batch)
+                share = (time.monotonic() - start) / len(nets)
+                for b, net in nets.items():
+                    start = time.monotonic()
+                    rows[b, kind].setdefault(key, {})[name] = descriptors(net, inputs)  # type: ignore[index]
+                    rows[b, kind]["seconds"] += share + time.monotonic() - start  # type: ignore[operator]
+        print(f"  {kind}: {time.monotonic() - began:.0f} s", file=sys.stderr, flush=True)
+        for b in backbones:
+            row = rows[b, kind]
+            gp, route, cams = row.pop("gp"), row.pop("nordland", {}), row.pop("tilde", {})
+            for ref, tag in zip(GARDENS_POINT_REFERENCES, ("dr", "dl"), strict=True):
+                recall = recall_pair(gp[ref], gp["night_right"])  # type: ignore[index]
+                row[f"GP {tag} R@1"], row[f"GP {tag} R@5"] = recall[1], recall[5]
+            recall = recall_pair(route["summer"], route["winter"]) if route else {}  # type: ignore[index]
+            row["Nordland R@1"], row["Nordland R@5"] = recall.get(1), recall.get(5)
+            row["TILDE d'"] = tilde_d_prime(cams) if cams else None  # type: ignore[arg-type]
+            row["seconds"] = round(float(row["seconds"]), 1)  # type: ignore[arg-type]
+    return [{k: row[k] for k in ("backbone", "frontend", *METRICS, "seconds")} for row in rows.values()]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: print the off-the-shelf table (markdown)."""
     parser = argparse.ArgumentParser(
         prog="python -m illuminv_torch.training.offshelf",
-        description="Front ends in front of a frozen EfficientNet-Lite0 + GeM: Gardens Point R@K, TILDE d'",
+        description="Front ends in front of frozen EfficientNet-Lite0/1/2 + GeM: Gardens Point and Nordland "
+        "R@1/5, TILDE d'",
     )
     parser.add_argument("--root", type=Path, default=Path("../shared/data"), help="the shared data folder")
-    parser.add_argument("--width", type=int, default=320, help="images are resized to this width (320)")
-    parser.add_argument("--frames", type=int, nargs=2, default=[100, 200], help="Gardens Point frames [a, b)")
-    parser.add_argument("--reference", default="day_right", help="Gardens Point reference traverse (day_right)")
-    parser.add_argument("--query", default="night_right", help="Gardens Point query traverse (night_right)")
+    parser.add_argument("--split", choices=("heldout", "tuning"), default="heldout", help="which frames (heldout)")
+    parser.add_argument("--width", type=int, default=320, help="Gardens Point / TILDE width (320)")
+    parser.add_argument("--nordland-width", type=int, default=128, help="Nordland width (128; files are 64)")
+    parser.add_argument("--nordland-step", type=int, default=2, help="every N-th Nordland frame (2)")
+    parser.add_argument("--no-nordland", action="store_true", help="skip Nordland")
+    parser.add_argument("--no-tilde", action="store_true", help="skip TILDE")
     parser.add_argument("--frontends", nargs="+", default=list(OFFSHELF_FRONTENDS), help="front end names")
-    parser.add_argument("--tilde", nargs="*", default=None, help="TILDE cameras (default all; none: skip d')")
+    parser.add_argument(
+        "--backbones", nargs="+", default=list(OFFSHELF_BACKBONES), choices=list(EFFICIENTNET_LITE),
+        help="backbones (all three by default)",
+    )  # fmt: skip
+    parser.add_argument("--limit", type=int, help="at most N frames per traverse/season/camera (quick checks)")
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (1)")
     parser.add_argument("--out", type=Path, help="also write offshelf.json and the figure offshelf.png here")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     start = time.monotonic()
-    gp, frames = gardens_point_root(args.root / "gardens_point"), range(*args.frames)
-    reference = ImageSequence.from_folder(gp / args.reference).subset(frames).load(args.width)
-    query = ImageSequence.from_folder(gp / args.query).subset(frames).load(args.width)
-    cameras = None
-    if args.tilde is None or args.tilde:
-        seqs = tilde_cameras(args.root / "webcam_tilde", args.tilde or None)
-        cameras = {name: seq.load(args.width) for name, seq in seqs.items()}
-    rows = offshelf_rows(args.frontends, reference, query, cameras)
-    tilde = f"TILDE {', '.join(f'{n} ({len(v)})' for n, v in cameras.items())}" if cameras else "no TILDE"
+    data = load_benchmarks(
+        args.root, args.split, args.width, args.nordland_width, args.nordland_step,
+        not args.no_nordland, not args.no_tilde, args.limit,
+    )  # fmt: skip
+    rows = offshelf_rows(args.frontends, args.backbones, data)
     title = (
-        f"EfficientNet-Lite0 (ImageNet, stride 16) + GeM + L2, width {args.width}; Gardens Point {args.reference} "
-        f"-> {args.query} frames {args.frames[0]}-{args.frames[1] - 1}; {tilde}"
+        f"EfficientNet-Lite (ImageNet, stride 16) + GeM + L2, {args.split} split: {data.description}; "
+        f"GP dr/dl: day_right/day_left -> night_right, width {args.width}"
     )
     seconds = round(time.monotonic() - start, 1)
     if args.out:
         write_json(args.out / "offshelf.json", {"title": title, "seconds": seconds, "rows": rows})
-        metrics = ["R@1", "R@5"] + (["d_prime"] if cameras else [])
-        plot_metric_bars(rows, "frontend", metrics, args.out / "offshelf.png", title.replace("; ", "\n", 1))
+        metrics = [m for m in METRICS if any(r[m] is not None for r in rows)]
+        plot_metric_bars(
+            rows, "frontend", metrics, args.out / "offshelf.png", title.replace("; ", "\n"), group="backbone"
+        )
     print(f"{title}; {seconds:.0f} s")
-    print(markdown_table(rows, ["frontend", "R@1", "R@5", "d_prime", "seconds"]))
+    print(markdown_table(rows, ["backbone", "frontend", *METRICS, "seconds"]))
     return 0
 
 
