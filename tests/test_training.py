@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import pytest
 import torch
@@ -225,3 +226,82 @@ def test_pretrained_backbone_is_frozen_and_passes_gradients_to_the_layer():
     torch.testing.assert_close(emb.norm(dim=1), torch.ones(4))
     emb[:, 0].sum().backward()
     assert frontend.layer.raw_cutoff.grad is not None and frontend.layer.raw_cutoff.grad != 0
+
+
+def test_layer_values_report_the_ciconv_scale_and_the_layer_values():
+    from illuminv_torch.training.train import _layer_values
+
+    frontend = Frontend("ciconv_w")
+    with torch.no_grad():
+        frontend.invariant.scale.fill_(1.5)
+    assert _layer_values(frontend) == {"ciconv_sigma": pytest.approx(2**1.5, abs=1e-4)}  # sigma = 2^s px
+    with torch.no_grad():
+        frontend.invariant.scale.fill_(4.0)  # outside CIConv's [-2.5, 2.5]: the clamped value is what is used
+    assert _layer_values(frontend)["ciconv_sigma"] == pytest.approx(2**2.5, abs=1e-4)
+    layer = _layer_values(Frontend("layer", {"lam": 0.7, "gamma": 1.5, "learnable": ["lam"]}))
+    assert layer["lam"] == pytest.approx(0.7) and layer["gamma"] == 1.5
+    assert _layer_values(Frontend("rgb")) == {} and _layer_values(Frontend("clahe")) == {}
+
+
+def test_seed_summary_is_the_mean_and_sample_std():
+    from illuminv_torch.training.train import seed_summary
+
+    rows = [
+        {"setup": "a", "trained": True, "R@1": r, "R@5": 0.5, "R@1_tol2": t, "ciconv_sigma": s}
+        for r, t, s in ((0.1, 0.2, 1.0), (0.2, 0.4, 1.25), (0.3, 0.9, 1.5))
+    ] + [{"setup": "b", "trained": False, "R@1": 0.4, "R@5": 0.6, "R@1_tol2": 0.7}]
+    a, b = seed_summary(rows, 2)
+    # R@1 0.1, 0.2, 0.3: mean 0.2, sample std 0.1; tol: mean 0.5, std sqrt(((.3)^2 + (.1)^2 + (.4)^2) / 2)
+    assert a["R@1"] == "0.200 ± 0.100" and a["R@5"] == "0.500" and a["R@1_tol2"] == "0.500 ± 0.361"
+    assert a["seeds"] == 3 and a["learned"] == "ciconv_sigma 1; ciconv_sigma 1.25; ciconv_sigma 1.5"
+    assert b == {"setup": "b", "seeds": 1, "R@1": "0.400", "R@5": "0.600", "R@1_tol2": "0.700", "learned": ""}
+
+
+def test_tilde_evaluation_needs_the_odd_training_frames(capsys):
+    message = "training.eval_tilde needs training.tilde_train_frames: odd (TILDE is evaluated on the even frames, "
+    with pytest.raises(ConfigError, match=re.escape(message + "which training must not see)")):
+        training_options(load_config({"training": {"eval_tilde": True}}))
+    with pytest.raises(SystemExit):
+        main(["--config", "configs/train_frontends.yaml", "--seeds", "0,x"])
+    assert "--seeds must be comma-separated integers >= 0, e.g. 0,1,2; got '0,x'" in capsys.readouterr().err
+
+
+def test_trained_frontend_comparison_reduced(shared_data, tmp_path):
+    """configs/train_frontends.yaml at a CI size (one seed, 2 steps, 4 places): every front end trains and is
+    evaluated on the three held-out sets; no TILDE or Nordland evaluation frame is a training image."""
+    from illuminv_torch.data import ImageSequence, nordland, tilde_cameras
+    from illuminv_torch.training.data import load_nordland, load_tilde
+
+    config = apply_overrides(
+        load_config("configs/train_frontends.yaml"),
+        [
+            f"training.data_root={shared_data}", "training.size=[32, 48]", "training.pad=4",
+            "training.train_frames=[0, 4]", "training.eval_frames=[100, 104]", "training.tilde_tiles=[1, 1]",
+            "training.tilde_cameras=[chamonix, courbevoie]", "training.nordland_step=120", "training.steps=2",
+            "training.places_per_batch={gardens_point: 2, tilde: 2}", "training.embedding_dim=8",
+            "training.angle_frames=2", f"training.output={tmp_path / 'out.json'}",
+        ],
+    )  # fmt: skip
+    options = training_options(config)
+    train, _ = load_data(options)
+    route, tilde = load_nordland(options, train), load_tilde(options, train)
+    camera = train.cameras.index("tilde/chamonix")
+    seq = tilde_cameras(shared_data / "webcam_tilde", ["chamonix"])["chamonix"]
+    odd = seq.subset(range(1, len(seq), 2)).load((40, 56))
+    assert torch.equal(train.images[train.camera == camera], odd)  # training: the odd frames, one 1x1 tile
+    assert torch.equal(tilde.images[camera], seq.subset(range(0, len(seq), 2)).load((40, 56)))  # the even ones
+    pairs = nordland(shared_data / "nordland_64x32")
+    assert route.query.shape[0] == len(range(len(pairs.query) // 2, len(pairs.query), 120))
+    assert torch.equal(
+        route.query[0],
+        ImageSequence(pairs.query.name, (pairs.query.paths[len(pairs.query) // 2],)).load((40, 56))[0],
+    )
+    assert train.cameras[route.reference_camera] == "nordland/summer"
+    rows = run(config, SINGLE, seeds=[0])
+    assert [r["setup"] for r in rows] == ["effnet_rgb", "effnet_clahe", "effnet_ciconv_w", "effnet_learnable"]
+    for row in rows:
+        assert 0.0 <= row["R@1"] <= row["R@5"] <= 1.0 and 0.0 <= row["NL R@1"] <= row["NL R@5"] <= 1.0
+        assert math.isfinite(row["TILDE d'"]) and row["seed"] == 0
+    assert rows[2]["ciconv_sigma"] != 1.0  # CIConv's scale is learned (it starts at sigma = 1 px)
+    assert "lam" in rows[3] and "ciconv_sigma" not in rows[3]
+    assert json.loads((tmp_path / "out.json").read_text())["summary"] is None  # one seed: no mean/std table

@@ -91,5 +91,11 @@ class CIConvW(nn.Module):
         super().__init__()
         self.scale = nn.Parameter(torch.tensor(float(scale)))
 
+    @property
+    def sigma(self) -> float:
+        """The Gaussian :math:`\\sigma` in pixels that :meth:`forward` uses: :math:`2^{s}`, :math:`s` clamped to
+        :math:`[-2.5, 2.5]`."""
+        return 2.0 ** float(self.scale.detach().clamp(-_SCALE_RANGE, _SCALE_RANGE))
+
     def forward(self, image: torch.Tensor) -> torch.Tensor:
         return ciconv_w(image, self.scale)

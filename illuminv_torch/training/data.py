@@ -19,9 +19,18 @@ from typing import Any
 import torch
 import torch.nn.functional as F
 
-from ..data import ImageSequence, gardens_point_root, tilde_cameras
+from ..data import ImageSequence, gardens_point_root, nordland, tilde_cameras
 
-__all__ = ["EvalSplit", "PlaceSet", "load_data", "sample_batch", "synthetic_data"]
+__all__ = [
+    "EvalSplit",
+    "PlaceSet",
+    "TildeSplit",
+    "load_data",
+    "load_nordland",
+    "load_tilde",
+    "sample_batch",
+    "synthetic_data",
+]
 
 
 @dataclass
@@ -120,6 +129,8 @@ def load_data(options: dict[str, Any]) -> tuple[PlaceSet, EvalSplit]:
     rows, cols = options["tilde_tiles"]
     for cam_name, seq in tilde_cameras(root / "webcam_tilde", options["tilde_cameras"]).items():
         cameras.append(f"tilde/{cam_name}")
+        if options["tilde_train_frames"] == "odd":
+            seq = seq.subset(range(1, len(seq), 2))
         frames = seq.load((rows * cache[0], cols * cache[1]))
         for r in range(rows):
             for c in range(cols):
@@ -155,6 +166,75 @@ def load_data(options: dict[str, Any]) -> tuple[PlaceSet, EvalSplit]:
         split_cams[1],
     )
     return train, evaluation
+
+
+@dataclass
+class TildeSplit:
+    """Held-out TILDE frames for place separation: each fixed camera is one place.
+
+    Attributes:
+        images: camera index (into the training :attr:`PlaceSet.cameras`) -> its even-numbered frames,
+            whole, resized to the training cache size, RGB :math:`(N_c, 3, H, W)`.
+    """
+
+    images: dict[int, torch.Tensor]
+
+
+def load_nordland(options: dict[str, Any], train: PlaceSet) -> EvalSplit:
+    """Nordland summer (references) -> winter (queries), the second half of the route, every
+    ``training.nordland_step``-th frame.
+
+    No Nordland frame is ever trained on (the first half is the project's tuning half). The 64 x 32 thumbnails
+    are resized to the training cache size (``size + 2 * pad``). The two seasons are appended to
+    ``train.cameras`` (``nordland/summer``, ``nordland/winter``), so that a per-camera layer estimates their
+    angles from these frames (an unsupervised, per-camera quantity).
+
+    Args:
+        options: validated training options.
+        train: the training set (its ``cameras`` list is extended).
+
+    Returns:
+        The split; ground truth is frame identity.
+    """
+    h, w = options["size"]
+    cache = (h + 2 * options["pad"], w + 2 * options["pad"])
+    pairs = nordland(Path(options["data_root"]) / "nordland_64x32")
+    half = len(pairs.query) // 2
+    step = options["nordland_step"]
+    pick = list(range(half, len(pairs.query), step))
+    split_cams = []
+    for season in ("summer", "winter"):
+        train.cameras.append(f"nordland/{season}")
+        split_cams.append(len(train.cameras) - 1)
+    return EvalSplit(
+        f"summer->winter frames {half}-{len(pairs.query) - 1} every {step}",
+        pairs.reference.subset(pick).load(cache),
+        pairs.query.subset(pick).load(cache),
+        torch.arange(len(pick)),
+        split_cams[0],
+        split_cams[1],
+    )
+
+
+def load_tilde(options: dict[str, Any], train: PlaceSet) -> TildeSplit:
+    """The even-numbered frames of the training TILDE cameras, whole, for :math:`d'` (see :class:`TildeSplit`).
+
+    Args:
+        options: validated training options (``tilde_train_frames: odd``, so that these frames are unseen).
+        train: the training set (its cameras ``tilde/<name>``).
+
+    Returns:
+        The split.
+    """
+    h, w = options["size"]
+    cache = (h + 2 * options["pad"], w + 2 * options["pad"])
+    root = Path(options["data_root"]) / "webcam_tilde"
+    return TildeSplit(
+        {
+            train.cameras.index(f"tilde/{name}"): seq.subset(range(0, len(seq), 2)).load(cache)
+            for name, seq in tilde_cameras(root, options["tilde_cameras"]).items()
+        }
+    )
 
 
 def _smooth_noise(generator: torch.Generator, channels: int, size: tuple[int, int], cells: int) -> torch.Tensor:

@@ -7,8 +7,11 @@ Command line (single process, or under ``torchrun`` with DistributedDataParallel
 
 Every setup of the configuration's ``setups`` list is built, trained (unless ``train: false``) with the
 multi-similarity loss on place-balanced batches, and evaluated on the held-apart split by Recall@K
-(:func:`illuminv_torch.evaluation.recall_at_k`); rank 0 prints a Markdown table and writes the rows to the
-JSON file ``training.output``. Frontends without learnable parameters are computed once and cached.
+(:func:`illuminv_torch.evaluation.recall_at_k`), optionally also on Nordland summer -> winter
+(``training.eval_nordland``) and by :math:`d'` on held-out TILDE frames (``training.eval_tilde``); rank 0
+prints a Markdown table and writes the rows to the JSON file ``training.output``. With ``--seeds 0,1,2`` every
+setup is run once per seed and a mean ± standard deviation table follows. Frontends without learnable
+parameters are computed once and cached.
 """
 
 from __future__ import annotations
@@ -27,12 +30,14 @@ import torch.distributed as dist
 import yaml
 from torch.nn.parallel import DistributedDataParallel
 
+from ..baselines import CIConvW
 from ..config import ConfigError, load_config, setup_entries, training_options
 from ..evaluation import markdown_table, positives_from_ground_truth, recall_at_k, score_vpr
-from .data import EvalSplit, PlaceSet, load_data, sample_batch
+from .data import EvalSplit, PlaceSet, TildeSplit, load_data, load_nordland, load_tilde, sample_batch
 from .distributed import DistInfo, init_distributed, shutdown_distributed
 from .losses import multi_similarity_loss
 from .model import LUMA, Frontend, PlaceNet, camera_angle, crop
+from .offshelf import tilde_d_prime
 
 __all__ = [
     "apply_overrides",
@@ -42,6 +47,8 @@ __all__ = [
     "evaluate",
     "main",
     "run",
+    "seed_summary",
+    "tilde_separation",
     "train_model",
 ]
 
@@ -54,13 +61,21 @@ TABLE_COLUMNS = (
     "R@5",
     "R@10",
     "R@1_tol{t}",
+    "NL R@1",
+    "NL R@5",
+    "TILDE d'",
     "train_s",
     "lam",
     "cutoff",
     "gamma",
     "mask_sigma",
     "fusion_weights",
+    "ciconv_sigma",
 )
+#: The metrics averaged over seeds by :func:`seed_summary`.
+SUMMARY_METRICS = ("R@1", "R@5", "R@10", "R@1_tol{t}", "NL R@1", "NL R@5", "TILDE d'")
+#: The learned values listed per seed by :func:`seed_summary`.
+LEARNED = ("lam", "cutoff", "gamma", "mask_sigma", "fusion_weights", "ciconv_sigma")
 
 
 def apply_overrides(config: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
@@ -88,13 +103,14 @@ def apply_overrides(config: dict[str, Any], overrides: Sequence[str]) -> dict[st
     return config
 
 
-def camera_angles(train: PlaceSet, evaluation: EvalSplit, frames: int) -> list[float]:
+def camera_angles(train: PlaceSet, evaluations: Sequence[EvalSplit], frames: int) -> list[float]:
     """The fixed invariant angle of every camera, estimated from its training frames (evaluation-only
     cameras from their evaluation frames; the angle is an unsupervised, per-camera quantity).
 
     Args:
         train: the training set.
-        evaluation: the evaluation split.
+        evaluations: the evaluation splits (each camera of ``train.cameras`` without training frames is the
+            reference or query camera of one of them).
         frames: frames used per camera (see :func:`~illuminv_torch.training.model.camera_angle`).
 
     Returns:
@@ -104,7 +120,8 @@ def camera_angles(train: PlaceSet, evaluation: EvalSplit, frames: int) -> list[f
     for c in range(len(train.cameras)):
         images = train.images[train.camera == c]
         if not len(images):
-            images = evaluation.reference if c == evaluation.reference_camera else evaluation.query
+            split = next(e for e in evaluations if c in (e.reference_camera, e.query_camera))
+            images = split.reference if c == split.reference_camera else split.query
         out.append(camera_angle(images, frames))
     return out
 
@@ -165,6 +182,21 @@ def evaluate(model: PlaceNet, evaluation: EvalSplit, tolerance: int, device: tor
     out = {f"R@{k}": v for k, v in exact.items()}
     out.update({f"R@{k}_tol{tolerance}": v for k, v in tolerant.items()})
     return out
+
+
+def tilde_separation(model: PlaceNet, split: TildeSplit, device: torch.device) -> float:
+    """:math:`d'` of within- vs between-camera similarities of the model's embeddings of held-out TILDE frames.
+
+    Args:
+        model: the trained model.
+        split: the held-out frames of each camera.
+        device: where to run.
+
+    Returns:
+        :math:`d'` (:func:`~illuminv_torch.training.offshelf.tilde_d_prime`).
+    """
+    model.eval()
+    return tilde_d_prime({str(c): _embed(model, images, c, device) for c, images in split.images.items()})
 
 
 def _evaluate_zncc(
@@ -290,6 +322,11 @@ def train_model(
 
 
 def _layer_values(frontend: Frontend) -> dict[str, object]:
+    """The values a front end uses (its learned ones after training): the layer's :math:`\\lambda`, cut-off,
+    :math:`\\gamma`, mask :math:`\\sigma` and fusion weights, or CIConv-W's Gaussian :math:`\\sigma` in pixels
+    (``ciconv_sigma``); empty for the other front ends."""
+    if isinstance(frontend.invariant, CIConvW):
+        return {"ciconv_sigma": round(frontend.invariant.sigma, 4)}
     layer = frontend.layer
     if layer is None:
         return {}
@@ -305,13 +342,54 @@ def _layer_values(frontend: Frontend) -> dict[str, object]:
     return out
 
 
+def seed_summary(rows: Sequence[dict[str, object]], tolerance: int) -> list[dict[str, object]]:
+    """Mean ± sample standard deviation over seeds of every setup's metrics, and its learned values per seed.
+
+    Args:
+        rows: the rows of :func:`run` (``seed`` in each).
+        tolerance: the tolerance of the ``R@1_tol<t>`` column.
+
+    Returns:
+        One row per setup, in first-seen order: ``setup``, ``seeds`` (how many), each metric of
+        :data:`SUMMARY_METRICS` as ``"m ± s"`` (``"m"`` for one seed or where every seed gave the same value),
+        and ``learned``: the learned values of each seed, ``;``-separated.
+    """
+    names = list(dict.fromkeys(str(r["setup"]) for r in rows))
+    out = []
+    for name in names:
+        group = [r for r in rows if r["setup"] == name]
+        summary: dict[str, object] = {"setup": name, "seeds": len(group)}
+        for metric in (m.format(t=tolerance) for m in SUMMARY_METRICS):
+            values = [float(r[metric]) for r in group if r.get(metric) is not None]  # type: ignore[arg-type]
+            if not values:
+                continue
+            t = torch.tensor(values, dtype=torch.float64)
+            spread = float(t.std()) if len(values) > 1 else 0.0
+            summary[metric] = f"{float(t.mean()):.3f}" + (f" ± {spread:.3f}" if spread > 0 else "")
+        learned = [
+            ", ".join(f"{k} {_short(r[k])}" for k in LEARNED if r.get(k) is not None)
+            for r in group
+            if r["trained"]
+        ]
+        summary["learned"] = "; ".join(v for v in learned if v)
+        out.append(summary)
+    return out
+
+
+def _short(value: object) -> str:
+    if isinstance(value, list):
+        return "(" + ", ".join(f"{float(v):.2f}" for v in value) + ")"
+    return f"{float(value):.3g}" if isinstance(value, (int, float)) else str(value)
+
+
 def run(
     config: dict[str, Any],
     info: DistInfo,
     only: Sequence[str] | None = None,
     rank_state: str | Path | None = None,
+    seeds: Sequence[int] | None = None,
 ) -> list[dict[str, object]]:
-    """Load the data once, then build, train and evaluate every setup of a loaded configuration.
+    """Load the data once, then build, train and evaluate every setup of a loaded configuration, per seed.
 
     Args:
         config: a configuration from :func:`illuminv_torch.config.load_config`.
@@ -319,9 +397,12 @@ def run(
         only: restrict to these setup names.
         rank_state: a folder to save every rank's final ``state_dict`` and losses into
             (``<setup>.rank<r>.pt``), to check that distributed ranks agree.
+        seeds: run every setup once with each of these ``training.seed`` values (the data, synthetic
+            places included, is drawn once with ``training.seed``); ``None``: ``training.seed`` only.
 
     Returns:
-        One result row per setup (rank 0 also prints the table and writes ``training.output``).
+        One result row per setup and seed (rank 0 also prints the table, with several seeds the mean ± std
+        table of :func:`seed_summary`, and writes ``training.output``).
 
     Raises:
         ConfigError: invalid configuration, or ``only`` names an unknown setup.
@@ -337,11 +418,17 @@ def run(
         torch.set_num_threads(options["threads"])
     start = time.perf_counter()
     train, evaluation = load_data(options)
-    angles = camera_angles(train, evaluation, options["angle_frames"]) if options["angle"] == "camera" else None
+    route = load_nordland(options, train) if options["eval_nordland"] else None
+    tilde = load_tilde(options, train) if options["eval_tilde"] else None
+    splits = [evaluation] + ([route] if route is not None else [])
+    angles = camera_angles(train, splits, options["angle_frames"]) if options["angle"] == "camera" else None
     if info.main:
+        extra = f"; Nordland {route.name} ({len(route.query)} queries)" if route is not None else ""
+        if tilde is not None:
+            extra += f"; TILDE d' on {sum(len(v) for v in tilde.images.values())} held-out frames"
         print(
             f"data: {len(train.images)} training images, {len(set(train.place.tolist()))} places; "
-            f"evaluation {evaluation.name} ({len(evaluation.query)} queries) "
+            f"evaluation {evaluation.name} ({len(evaluation.query)} queries){extra} "
             f"[{time.perf_counter() - start:.1f} s]",
             flush=True,
         )
@@ -350,59 +437,89 @@ def run(
                 "camera angles: " + ", ".join(f"{c} {a:.1f}" for c, a in zip(train.cameras, angles, strict=True))
             )
     rows: list[dict[str, object]] = []
-    for setup in setups:
-        t0 = time.perf_counter()
-        row: dict[str, object] = {
-            "setup": setup["name"],
-            "backbone": setup["backbone"],
-            "frontend": setup["frontend"],
-            "trained": setup["train"],
-        }
-        if info.main:
-            print(f"[{setup['name']}]", flush=True)
-        if setup["backbone"] == "zncc":
-            metrics = _evaluate_zncc(setup, options, evaluation, angles)
-            losses: list[float] = []
-            values = _layer_values(build_frontend(setup, options, angles))
-        else:
-            model = build_model(setup, options, angles).to(info.device)
-            steps = options["steps"] if setup["steps"] is None else setup["steps"]
-            losses = train_model(model, train, {**options, "steps": steps}, info) if setup["train"] else []
-            metrics = evaluate(model, evaluation, options["tolerance"], info.device)
-            values = _layer_values(model.frontend)
-            if rank_state is not None:
-                folder = Path(rank_state)
-                folder.mkdir(parents=True, exist_ok=True)
-                torch.save(
-                    {"state_dict": model.state_dict(), "losses": losses, "layer": values},
-                    folder / f"{setup['name']}.rank{info.rank}.pt",
-                )
-        row.update(metrics)
-        row["train_s"] = round(time.perf_counter() - t0, 1)
-        if losses:
-            tail = losses[-max(1, len(losses) // 10) :]
-            row["final_loss"] = sum(tail) / len(tail)
-        row.update(values)
-        rows.append(row)
-        if info.main:
-            print(f"  R@1 {row['R@1']:.3f}  R@5 {row['R@5']:.3f}  ({row['train_s']} s)", flush=True)
+    for seed in [options["seed"]] if seeds is None else list(seeds):
+        seeded = {**options, "seed": int(seed)}
+        for setup in setups:
+            rows.append(_run_setup(setup, seeded, info, train, (evaluation, route, tilde), angles, rank_state))
     if info.main:
         t = options["tolerance"]
         print(f"\nRecall on {evaluation.name} (reference->query):")
-        print(markdown_table(rows, [c.format(t=t) for c in TABLE_COLUMNS]))
+        print(markdown_table(rows, ["seed", *(c.format(t=t) for c in TABLE_COLUMNS)]))
+        summary = seed_summary(rows, t) if seeds is not None and len(seeds) > 1 else None
+        if summary is not None:
+            print(f"Mean ± std over seeds {', '.join(map(str, seeds))}:")  # type: ignore[arg-type]
+            metrics = [m.format(t=t) for m in SUMMARY_METRICS if any(m.format(t=t) in r for r in summary)]
+            print(markdown_table(summary, ["setup", "seeds", *metrics, "learned"]))
         output = Path(options["output"])
         output.parent.mkdir(parents=True, exist_ok=True)
         payload = {
             "evaluation": evaluation.name,
+            "nordland": None if route is None else route.name,
             "options": options,
+            "seeds": [options["seed"]] if seeds is None else list(seeds),
             "camera_angles": None if angles is None else dict(zip(train.cameras, angles, strict=True)),
             "world_size": info.world_size,
             "total_s": round(time.perf_counter() - start, 1),
             "rows": rows,
+            "summary": summary,
         }
         output.write_text(json.dumps(payload, indent=2, default=_json_default) + "\n")
         print(f"wrote {output}")
     return rows
+
+
+def _run_setup(
+    setup: dict[str, Any],
+    options: dict[str, Any],
+    info: DistInfo,
+    train: PlaceSet,
+    splits: tuple[EvalSplit, EvalSplit | None, TildeSplit | None],
+    angles: Sequence[float] | None,
+    rank_state: str | Path | None,
+) -> dict[str, object]:
+    """Build, train and evaluate one setup with ``options["seed"]``: its result row."""
+    evaluation, route, tilde = splits
+    t0 = time.perf_counter()
+    row: dict[str, object] = {
+        "setup": setup["name"],
+        "seed": options["seed"],
+        "backbone": setup["backbone"],
+        "frontend": setup["frontend"],
+        "trained": setup["train"],
+    }
+    if info.main:
+        print(f"[{setup['name']}] seed {options['seed']}", flush=True)
+    if setup["backbone"] == "zncc":
+        metrics = _evaluate_zncc(setup, options, evaluation, angles)
+        losses: list[float] = []
+        values = _layer_values(build_frontend(setup, options, angles))
+    else:
+        model = build_model(setup, options, angles).to(info.device)
+        steps = options["steps"] if setup["steps"] is None else setup["steps"]
+        losses = train_model(model, train, {**options, "steps": steps}, info) if setup["train"] else []
+        metrics = evaluate(model, evaluation, options["tolerance"], info.device)
+        if route is not None:
+            on_route = evaluate(model, route, options["tolerance"], info.device)
+            metrics.update({"NL R@1": on_route["R@1"], "NL R@5": on_route["R@5"]})
+        if tilde is not None:
+            metrics["TILDE d'"] = tilde_separation(model, tilde, info.device)
+        values = _layer_values(model.frontend)
+        if rank_state is not None:
+            folder = Path(rank_state)
+            folder.mkdir(parents=True, exist_ok=True)
+            torch.save(
+                {"state_dict": model.state_dict(), "losses": losses, "layer": values},
+                folder / f"{setup['name']}.rank{info.rank}.pt",
+            )
+    row.update(metrics)
+    row["train_s"] = round(time.perf_counter() - t0, 1)
+    if losses:
+        tail = losses[-max(1, len(losses) // 10) :]
+        row["final_loss"] = sum(tail) / len(tail)
+    row.update(values)
+    if info.main:
+        print(f"  R@1 {row['R@1']:.3f}  R@5 {row['R@5']:.3f}  ({row['train_s']} s)", flush=True)
+    return row
 
 
 def _json_default(value: object) -> object:
@@ -411,6 +528,16 @@ def _json_default(value: object) -> object:
     if isinstance(value, (tuple, Path)):
         return str(value)
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def _seed_list(text: str) -> list[int]:
+    """``--seeds``: comma-separated integers >= 0."""
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    if not parts or not all(p.isdigit() for p in parts):
+        raise argparse.ArgumentTypeError(
+            f"--seeds must be comma-separated integers >= 0, e.g. 0,1,2; got {text!r}"
+        )
+    return [int(p) for p in parts]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -431,6 +558,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--setups", default=None, help="comma-separated setup names to run (default: all)")
     parser.add_argument("--rank-state", default=None, help="folder for every rank's final state (DDP checks)")
+    parser.add_argument(
+        "--seeds",
+        type=_seed_list,
+        default=None,
+        help="comma-separated seeds: run every setup once per seed, then mean ± std",
+    )
     return parser
 
 
@@ -442,7 +575,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         config = apply_overrides(load_config(args.config), args.overrides)
         only = [s for s in args.setups.split(",") if s] if args.setups else None
-        run(config, info, only, args.rank_state)
+        run(config, info, only, args.rank_state, args.seeds)
     except ConfigError as error:
         print(f"{parser.prog}: error: {error}", file=sys.stderr)
         return 2
