@@ -15,7 +15,14 @@ from torch import nn
 from illuminv_torch import IlluminationInvariant
 from illuminv_torch.baselines import CIConvW
 from illuminv_torch.evaluation import available_representations, represent
-from illuminv_torch.frontend import FRONTENDS, Frontend, FrontendTransform, available_frontends
+from illuminv_torch.frontend import (
+    FRONTENDS,
+    Frontend,
+    FrontendTransform,
+    available_frontends,
+    robust_standardize_images,
+    standardize_images,
+)
 from illuminv_torch.training.model import EfficientNetLite, EfficientNetLite0, GeM
 from illuminv_torch.training.offshelf import (
     descriptors,
@@ -238,6 +245,10 @@ def test_offshelf_command_on_real_data(shared_data: Path, capsys, tmp_path: Path
     ]  # fmt: skip
     assert cv2.imread(str(tmp_path / "offshelf.png")).shape[2] == 3
     out = capsys.readouterr().out
+    (tmp_path / "offshelf.png").unlink()
+    assert main(["--replot", str(tmp_path)]) == 0  # the figure and table again, from the JSON alone
+    table = out[out.index("EfficientNet-Lite (ImageNet") :]  # the title line and the table
+    assert cv2.imread(str(tmp_path / "offshelf.png")).shape[2] == 3 and capsys.readouterr().out == table
     assert "Gardens Point frames 100-103; Nordland second half, every 2: 4 frames; TILDE even frames" in out
     for row in saved["rows"]:
         recalls = [row[k] for k in ("GP dr R@1", "GP dl R@1", "Nordland R@1")]
@@ -258,3 +269,24 @@ def test_the_training_recipe_trains_behind_clahe_and_ciconv_w(tiny_training: dic
     rows = run(load_config({"training": tiny_training, "setups": setups}), DistInfo(0, 1, torch.device("cpu")))
     assert [r["setup"] for r in rows] == ["cnn_clahe", "cnn_ciconv_w"]
     assert all(0.0 <= r["R@1"] <= r["R@5"] <= 1.0 for r in rows)
+
+
+def test_robust_scaling_against_numpy_and_under_outliers():
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(2, 1, 40, 50, generator=g, dtype=torch.float64)
+    x[0, 0, :2] = 1e3  # 100 of 2000 pixels (5 %) far out: a blown highlight in a log image
+    out = robust_standardize_images(x)
+    for b in range(2):
+        v = x[b, 0].numpy()
+        q1, med, q3 = np.quantile(v, [0.25, 0.5, 0.75])
+        expected = 2.5 * np.tanh((v - med) / ((q3 - q1) / 1.349) / 2.5)
+        assert np.allclose(out[b, 0].numpy(), expected, atol=1e-9)
+    assert out.abs().max() <= 2.5
+    bulk = out[0, 0, 2:]  # the normal pixels keep about unit spread; standardisation squashes them to ~0.2
+    assert 0.8 < float(bulk.std()) < 1.1 and float(standardize_images(x)[0, 0, 2:].std()) < 0.25
+    frontend = Frontend("grey", scaling="robust")
+    images = torch.rand(2, 3, 24, 32, generator=g)
+    luma = (images * torch.tensor([0.299, 0.587, 0.114]).view(1, 3, 1, 1)).sum(1, keepdim=True)  # BT.601
+    torch.testing.assert_close(frontend(images), robust_standardize_images(luma).expand(-1, 3, -1, -1))
+    with pytest.raises(ValueError, match="scaling must be one of 'standard', 'robust', got 'minmax'"):
+        Frontend("grey", scaling="minmax")

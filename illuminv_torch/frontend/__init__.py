@@ -11,9 +11,11 @@ from .frontend import (
     IMAGENET_MEAN,
     IMAGENET_STD,
     LUMA,
+    SCALINGS,
     CameraLayer,
     Frontend,
     available_frontends,
+    robust_standardize_images,
     standardize_images,
 )
 from .transform import FrontendTransform
@@ -23,9 +25,11 @@ __all__ = [
     "IMAGENET_MEAN",
     "IMAGENET_STD",
     "LUMA",
+    "SCALINGS",
     "CameraLayer",
     "Frontend",
     "FrontendTransform",
     "available_frontends",
+    "robust_standardize_images",
     "standardize_images",
 ]

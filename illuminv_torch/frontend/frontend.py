@@ -39,9 +39,12 @@ __all__ = [
     "IMAGENET_MEAN",
     "IMAGENET_STD",
     "LUMA",
+    "ROBUST_LIMIT",
+    "SCALINGS",
     "CameraLayer",
     "Frontend",
     "available_frontends",
+    "robust_standardize_images",
     "standardize_images",
 ]
 
@@ -75,6 +78,32 @@ def standardize_images(x: torch.Tensor) -> torch.Tensor:
     mean = x.mean(dim=(2, 3), keepdim=True)
     std = x.std(dim=(2, 3), keepdim=True).clamp_min(1e-6)
     return (x - mean) / std
+
+
+#: Robust scaling's soft limit: ``c * tanh(z / c)``, the largest magnitude of an ImageNet-normalised pixel
+#: (``(1 - 0.406) / 0.225 = 2.64``, rounded).
+ROBUST_LIMIT = 2.5
+
+
+def robust_standardize_images(x: torch.Tensor) -> torch.Tensor:
+    r"""Per-image, per-channel robust standardisation with a soft limit, :math:`(B, C, H, W)`.
+
+    :math:`z = (x - \mathrm{median}) / (\mathrm{IQR} / 1.349)` (the interquartile range of a unit normal is
+    1.349, so a normal channel gets unit variance as with :func:`standardize_images`), then
+    :math:`c \tanh(z / c)` with :math:`c =` :data:`ROBUST_LIMIT`, the range of an ImageNet-normalised image.
+    Unlike the mean and standard deviation, the median and IQR are not pulled by the heavy tails of a
+    log-reflectance image (very dark pixels, specular highlights), and the tails are squashed into the range
+    the backbone's first layer was trained on instead of dominating it.
+    """
+    flat = x.flatten(2)
+    q = torch.quantile(flat, torch.tensor([0.25, 0.5, 0.75], dtype=x.dtype, device=x.device), dim=2)
+    scale = ((q[2] - q[0]) / 1.349).clamp_min(1e-6)
+    z = (x - q[1][..., None, None]) / scale[..., None, None]
+    return ROBUST_LIMIT * torch.tanh(z / ROBUST_LIMIT)
+
+
+#: How a single-channel front end's output is brought to the backbone's input scale.
+SCALINGS: dict[str, Any] = {"standard": standardize_images, "robust": robust_standardize_images}
 
 
 class CameraLayer(nn.Module):
@@ -139,9 +168,13 @@ class Frontend(nn.Module):
             fixed, searched, tracked or soft angle).
         channels: output channels, 3 (default: what a pretrained ImageNet backbone takes; single-channel
             front ends are repeated) or 1 (for a backbone trained from scratch; not for ``rgb``).
+        scaling: how a single-channel output is scaled (:data:`SCALINGS`): ``"standard"`` (per-image mean and
+            standard deviation, :func:`standardize_images`) or ``"robust"`` (median and IQR with a soft limit,
+            :func:`robust_standardize_images`); ``rgb`` always uses the ImageNet mean and std.
 
     Raises:
-        ValueError: an unknown ``kind``, ``channels`` other than 1 or 3, or ``kind="rgb"`` with 1 channel.
+        ValueError: an unknown ``kind`` or ``scaling``, ``channels`` other than 1 or 3, or ``kind="rgb"`` with
+            1 channel.
 
     Shape:
         - images: :math:`(B, 3, H, W)` RGB in :math:`[0, 1]`; camera (per-camera layer only): :math:`(B,)`.
@@ -159,15 +192,18 @@ class Frontend(nn.Module):
         layer_kwargs: dict[str, Any] | None = None,
         angles: Sequence[float] | None = None,
         channels: int = 3,
+        scaling: str = "standard",
     ) -> None:
         super().__init__()
+        if scaling not in SCALINGS:
+            raise ValueError(f"scaling must be one of {', '.join(map(repr, SCALINGS))}, got {scaling!r}")
         if channels not in (1, 3):
             raise ValueError(f"a frontend gives 1 or 3 channels, got channels={channels}")
         if kind == "rgb" and channels != 3:
             raise ValueError(
                 f"the rgb frontend gives 3 channels, got channels={channels}; pass channels=3 (or leave it out)"
             )
-        self.kind, self.channels = kind, channels
+        self.kind, self.channels, self.scaling = kind, channels, scaling
         self.invariant = _module(kind, dict(layer_kwargs or {}), angles)
         self.representation = None
         if kind not in FRONTENDS:
@@ -210,5 +246,5 @@ class Frontend(nn.Module):
                 out = self.invariant(x, camera)
             else:
                 out = self.invariant(x)
-            out = standardize_images(out.float())
+            out = SCALINGS[self.scaling](out.float())
         return out.expand(-1, self.channels, -1, -1) if self.channels > 1 else out

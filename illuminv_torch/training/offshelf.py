@@ -30,6 +30,7 @@ Run: ``OMP_NUM_THREADS=1 python -m illuminv_torch.training.offshelf --root ../sh
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from collections.abc import Sequence
@@ -44,7 +45,7 @@ from ..data import ImageSequence, gardens_point_root, nordland, tilde_cameras
 from ..evaluation import d_prime, markdown_table, positives_from_ground_truth, recall_at_k, within_between
 from ..evaluation.figures import plot_metric_bars
 from ..evaluation.outputs import write_json
-from ..frontend import Frontend
+from ..frontend import SCALINGS, Frontend
 from .model import EFFICIENTNET_LITE, EfficientNetLite, GeM
 
 __all__ = [
@@ -212,7 +213,9 @@ def tilde_d_prime(descs: dict[str, torch.Tensor]) -> float:
     return d_prime(*within_between(d @ d.T, labels))
 
 
-def offshelf_rows(frontends: Sequence[str], backbones: Sequence[str], data: Benchmarks) -> list[dict[str, object]]:
+def offshelf_rows(
+    frontends: Sequence[str], backbones: Sequence[str], data: Benchmarks, scaling: str = "standard"
+) -> list[dict[str, object]]:
     """One row per backbone and front end: ``backbone``, ``frontend``, the :data:`METRICS` (``None`` where a
     benchmark was not loaded) and ``seconds`` (front end and backbone time of that row).
 
@@ -220,6 +223,7 @@ def offshelf_rows(frontends: Sequence[str], backbones: Sequence[str], data: Benc
         frontends: front end names (see :class:`~illuminv_torch.frontend.Frontend`).
         backbones: backbone names (keys of :data:`~illuminv_torch.training.model.EFFICIENTNET_LITE`).
         data: the benchmark images.
+        scaling: the single-channel front ends' scaling (see :class:`~illuminv_torch.frontend.Frontend`).
 
     Returns:
         The rows, backbone-major, in the order given.
@@ -228,7 +232,7 @@ def offshelf_rows(frontends: Sequence[str], backbones: Sequence[str], data: Benc
     rows = {(b, f): {"backbone": b, "frontend": f, "seconds": 0.0} for b in backbones for f in frontends}
     began = time.monotonic()
     for kind in frontends:
-        frontend = Frontend(kind).eval()
+        frontend = Frontend(kind, scaling=scaling).eval()
         sets = {"gp": data.gardens_point, "nordland": data.nordland, "tilde": data.tilde}
         for key, images in sets.items():
             for name, batch in images.items():
@@ -272,31 +276,47 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--backbones", nargs="+", default=list(OFFSHELF_BACKBONES), choices=list(EFFICIENTNET_LITE),
         help="backbones (all three by default)",
     )  # fmt: skip
+    parser.add_argument("--scaling", choices=list(SCALINGS), default="standard", help="single-channel scaling")
     parser.add_argument("--limit", type=int, help="at most N frames per traverse/season/camera (quick checks)")
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (1)")
     parser.add_argument("--out", type=Path, help="also write offshelf.json and the figure offshelf.png here")
+    parser.add_argument(
+        "--replot",
+        type=Path,
+        metavar="DIR",
+        help="only redraw DIR/offshelf.png and the table from DIR/offshelf.json",
+    )
     args = parser.parse_args(argv)
+    if args.replot:
+        saved = json.loads((args.replot / "offshelf.json").read_text())
+        _report(saved["title"], saved["seconds"], saved["rows"], args.replot / "offshelf.png")
+        return 0
     torch.set_num_threads(args.threads)
     start = time.monotonic()
     data = load_benchmarks(
         args.root, args.split, args.width, args.nordland_width, args.nordland_step,
         not args.no_nordland, not args.no_tilde, args.limit,
     )  # fmt: skip
-    rows = offshelf_rows(args.frontends, args.backbones, data)
+    rows = offshelf_rows(args.frontends, args.backbones, data, args.scaling)
     title = (
-        f"EfficientNet-Lite (ImageNet, stride 16) + GeM + L2, {args.split} split: {data.description}; "
+        f"EfficientNet-Lite (ImageNet, stride 16) + GeM + L2, {args.split} split, {args.scaling} scaling: "
+        f"{data.description}; "
         f"GP dr/dl: day_right/day_left -> night_right, width {args.width}"
     )
     seconds = round(time.monotonic() - start, 1)
     if args.out:
         write_json(args.out / "offshelf.json", {"title": title, "seconds": seconds, "rows": rows})
+    _report(title, seconds, rows, args.out / "offshelf.png" if args.out else None)
+    return 0
+
+
+def _report(title: str, seconds: float, rows: list[dict[str, object]], figure: Path | None) -> None:
+    """Print the table and, with ``figure``, draw the grouped bar chart (one colour per backbone)."""
+    if figure is not None:
         metrics = [m for m in METRICS if any(r[m] is not None for r in rows)]
-        plot_metric_bars(
-            rows, "frontend", metrics, args.out / "offshelf.png", title.replace("; ", "\n"), group="backbone"
-        )
+        plot_metric_bars(rows, "frontend", metrics, figure, title.replace("; ", "\n"), group="backbone")
     print(f"{title}; {seconds:.0f} s")
     print(markdown_table(rows, ["backbone", "frontend", *METRICS, "seconds"]))
-    return 0
 
 
 if __name__ == "__main__":
