@@ -1,10 +1,12 @@
 """Speed of benchmark stages against another checkout, alternating call by call (ratios only).
 
     python benchmarks/compare_checkout.py --base PATH/TO/OTHER/CHECKOUT [--stages angle_search tracking layer]
+                                          [--batch 8] [--size 480 640]
 
 Two long-lived subprocesses, one with ``PYTHONPATH=<base>`` and one with ``PYTHONPATH=<this checkout>``, each
-build the stages named (``benchmarks/stages.py`` of its own checkout, on ``run.make_input(8, 480, 640)``, value
-checks off, no autograd, 2 threads); the parent asks them in turn for one timed call each (alternating which
+build the stages named (the stage definitions of THIS checkout's ``benchmarks/stages.py``, which call the public
+API only, so both sides time the same calls, also stages the other checkout's benchmarks lack; on
+``run.make_input(batch, H, W)``, value checks off, no autograd, 2 threads); the parent asks them in turn for one timed call each (alternating which
 goes first), so both see the same load on a shared machine. Printed per stage: the fastest call of each side
 and the median of the paired ratios (this / base), the number to read; absolute times on a shared machine
 mean little.
@@ -21,14 +23,14 @@ from pathlib import Path
 
 CHILD = r"""
 import sys, time, torch
-root = sys.argv[1]
-sys.path.insert(0, root + "/benchmarks")
+bench, b, h, w = sys.argv[1], *map(int, sys.argv[2:5])
+sys.path.insert(0, bench)
 torch.set_num_threads(2)
 from illuminv_torch._checks import checks_disabled
 from run import make_input
 from stages import STAGES
-x = make_input(8, 480, 640, torch.float32)
-calls = {name: STAGES[name][0](x) for name in sys.argv[2:]}
+x = make_input(b, h, w, torch.float32)
+calls = {name: STAGES[name][0](x) for name in sys.argv[5:]}
 with checks_disabled(), torch.no_grad():
     for call in calls.values():
         call()
@@ -42,10 +44,11 @@ with checks_disabled(), torch.no_grad():
 """
 
 
-def _start(path: str, stages: list[str]) -> subprocess.Popen:
+def _start(path: str, stages: list[str], shape: list[int]) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=path, OMP_NUM_THREADS="2")
+    bench = str(Path(__file__).resolve().parent)
     proc = subprocess.Popen(
-        [sys.executable, "-c", CHILD, path, *stages], env=env, cwd=path, stdin=subprocess.PIPE,
+        [sys.executable, "-c", CHILD, bench, *map(str, shape), *stages], env=env, cwd=path, stdin=subprocess.PIPE,
         stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
     assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
@@ -64,9 +67,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--base", required=True, help="the other checkout (a folder with illuminv_torch/ and benchmarks/)")
     p.add_argument("--stages", nargs="+", default=["angle_search", "tracking", "layer"], help="stages.py names")
     p.add_argument("--calls", type=int, default=12, help="timed calls per stage and side (default 12)")
+    p.add_argument("--batch", type=int, default=8)
+    p.add_argument("--size", type=int, nargs=2, default=[480, 640], metavar=("H", "W"))
     args = p.parse_args(argv)
     here = str(Path(__file__).resolve().parents[1])
-    base, this = _start(args.base, args.stages), _start(here, args.stages)
+    shape = [args.batch, *args.size]
+    base, this = _start(args.base, args.stages, shape), _start(here, args.stages, shape)
     try:
         for stage in args.stages:
             tb, tt = [], []
@@ -76,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
                 tb.append(a if first is base else b)
                 tt.append(b if first is base else a)
             ratio = statistics.median(t / b for t, b in zip(tt, tb))
-            print(f"{stage}: base {min(tb):.2f} ms, this {min(tt):.2f} ms (fastest of {args.calls}); "
+            print(f"{stage} {tuple(shape)}: base {min(tb):.2f} ms, this {min(tt):.2f} ms (fastest of {args.calls}); "
                   f"median paired ratio (this / base) {ratio:.2f}")  # fmt: skip
     finally:
         for proc in (base, this):

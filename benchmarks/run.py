@@ -202,6 +202,8 @@ def memory_worker(spec: dict) -> dict:
         x = make_input(cfg["b"], cfg["h"], cfg["w"], DTYPES[cfg["dtype"]])
         res = results.setdefault(cfg["key"], {})
         for name in cfg["stages"]:
+            if name in stage_defs.FORWARD_ONLY:  # the compiled layer: its memory is not what is measured here
+                continue
             maker = stage_defs.STAGES[name][0]
             entry = res.setdefault(name, {})
             try:
@@ -210,7 +212,7 @@ def memory_worker(spec: dict) -> dict:
                 entry["fwd"] = peak_extra_bytes(run)
             except Exception as err:  # noqa: BLE001 - report, keep going
                 entry["fwd_error"] = f"{type(err).__name__}: {err}"
-            if cfg.get("fb"):
+            if cfg.get("fb") and name not in stage_defs.FORWARD_ONLY:
                 try:
                     run = fb_callable(maker, x)
                     run()
@@ -293,7 +295,10 @@ def plan(args) -> list[dict]:
                 configs.append(dict(a, h=h, w=w, stages=scal, fb=False, memory=False, role="scaling"))
         for b in BATCHES:
             if b != a["b"]:
-                configs.append(dict(a, b=b, stages=scal, fb=False, memory=False, role="scaling"))
+                extra = [s for s in ("layer_tracking",) if s in all_stages and b == 1]  # a robot's single frame
+                configs.append(dict(a, b=b, stages=scal + extra, fb=False, memory=False, role="scaling"))
+        small = [s for s in ("floor", "layer") if s in all_stages]
+        configs.append(dict(a, b=32, h=224, w=224, stages=small, fb=False, memory=False, role="small images"))
     else:
         for dname in DTYPES:
             for h, w in SIZES:
@@ -342,7 +347,7 @@ def run_timing(configs: list[dict], args) -> dict:
             except Exception as err:  # noqa: BLE001 - a broken stage must not stop the run
                 entry["error"] = f"{type(err).__name__}: {err}"
                 continue
-            if c["fb"] and name != "floor":
+            if c["fb"] and name != "floor" and name not in stage_defs.FORWARD_ONLY:
                 try:
                     entry["fb"] = summary(time_call(fb_callable(maker, x), **budget))
                 except NotDifferentiable as err:
@@ -527,6 +532,74 @@ def reference_ratios(rows: list[dict]) -> list[tuple[str, float | None]]:
     ]
 
 
+def speed_table(rows: list[dict]) -> list[dict]:
+    """The cases of the speed table (README's speed section, issue #14): each a value, the floor beside it and
+    its goal; ``x floor`` = the case's time over one elementwise pass ``x * 1.0001`` on the same input, timed in
+    the same rounds."""
+    by = {(r["stage"], r["h"], r["w"], r["b"]): r for r in rows if r["threads"] == 2 and r["dtype"] == "float32"}
+
+    def row(stage, h, w, b):
+        return by.get((stage, h, w, b), {})
+
+    def floor_ms(h, w, b):
+        return row("floor", h, w, b).get("fwd_ms")
+
+    out = []
+
+    def add(case, value, unit, floor, op, goal, per_image=None):
+        ok = None
+        if value is not None and math.isfinite(value) and goal is not None:
+            ok = value >= goal if op == ">=" else value <= goal
+        out.append({"case": case, "value": value, "unit": unit, "floor_ms": floor, "per_image_ms": per_image,
+                    "target": None if goal is None else f"{op} {goal:g}", "pass": ok})
+
+    for case, stage, (h, w, b), goal in (
+        ("batch 8, 480×640, full sweep", "layer", (480, 640, 8), 12.0),
+        ("batch 1, 480×640, full sweep", "layer", (480, 640, 1), 15.0),
+        ("batch 1, 480×640, tracked angle", "layer_tracking", (480, 640, 1), 8.0),
+        ("batch 32, 224×224", "layer", (224, 224, 32), 15.0),
+    ):
+        r = row(stage, h, w, b)
+        add(case, r.get("x_floor"), "× floor", floor_ms(h, w, b), "<=", goal, r.get("fwd_ms_per_image"))
+    a = {r["stage"]: r for r in rows if r["key"] == config_key(ACCEPT)}
+    f8 = floor_ms(480, 640, 8)
+
+    def get(stage, field):
+        return a.get(stage, {}).get(field)
+
+    add("learnable layer (`learnable=True`) / default, forward (batch 8, 480×640)",
+        _ratio(get("layer_learnable", "fwd_ms"), get("layer", "fwd_ms")), "ratio", f8, "<=", 1.3,
+        _ratio(get("layer_learnable", "fwd_ms"), 8))
+    add("learnable cut-off alone (`learnable=['cutoff']`) / default, forward (batch 8, 480×640)",
+        _ratio(get("layer_learnable_cutoff", "fwd_ms"), get("layer", "fwd_ms")), "ratio", f8, "<=", 1.3,
+        _ratio(get("layer_learnable_cutoff", "fwd_ms"), 8))
+    add("forward+backward / no-grad forward, default", get("layer", "fb_over_fwd"), "ratio", f8, "<=", 3.0)
+    add("forward+backward / no-grad forward, learnable", get("layer_learnable", "fb_over_fwd"), "ratio", f8,
+        "<=", 3.0)
+    add("forward+backward / no-grad forward, learnable cut-off alone", get("layer_learnable_cutoff", "fb_over_fwd"),
+        "ratio", f8, "<=", 3.0)
+    add("× the NumPy/SciPy/OpenCV reference, per image (batch 8, 480×640)", get("layer", "speedup_vs_numpy"),
+        "× faster", f8, ">=", 300.0, get("layer", "fwd_ms_per_image"))
+    add("`torch.compile(IlluminationInvariant())` / eager, forward (batch 8, 480×640)",
+        _ratio(get("layer_compiled", "fwd_ms"), get("layer", "fwd_ms")), "ratio", f8, None, None,
+        _ratio(get("layer_compiled", "fwd_ms"), 8))
+    return out
+
+
+def print_speed_table(table: list[dict], info: dict, args) -> None:
+    print(f"\n### Speed table (`python benchmarks/run.py --quick`; {info['cpu']}, {args.threads_note}, "
+          f"torch {info['torch']}, float32, value checks {args.checks}, min of >= {args.repeats} runs in each of "
+          f"{args.rounds} alternating rounds; floor = `x * 1.0001` on the same input in the same rounds)\n")
+    print("| case | measured | ms per image | floor ms (batch) | goal | result |")
+    print("|---|---:|---:|---:|---:|---|")
+    for t in table:
+        res = "–" if t["target"] is None else ("n/a (not timed)" if t["pass"] is None else
+                                                 ("PASS" if t["pass"] else "FAIL"))
+        value = "–" if t["value"] is None else f"{t['value']:.2f} {t['unit']}"
+        print(f"| {t['case']} | {value} | {_fmt(t['per_image_ms'])} | {_fmt(t['floor_ms'], '.3f')} | "
+              f"{t['target'] or '–'} | {res} |")
+
+
 def print_acceptance(acc: list[dict]) -> None:
     print("\n### Acceptance (480×640, batch 8, 2 threads, float32)\n")
     print("| criterion | measured | target | result |")
@@ -615,6 +688,9 @@ def main(argv=None) -> int:
     print_scaling(sc)
     acc = acceptance(rows, sc)
     print_acceptance(acc)
+    table = speed_table(rows)
+    args.threads_note = f"{sorted({c['threads'] for c in configs})} threads"
+    print_speed_table(table, info, args)
     ref = reference_ratios(rows)
     print("\nFor reference (not criteria): " + "; ".join(f"{text}: {_fmt(v)}" for text, v in ref))
     fb_peaks = [f"{r['stage']} {r['peak_fb_mb']:.0f} MB" for r in rows
@@ -630,6 +706,7 @@ def main(argv=None) -> int:
     out_path.write_text(json.dumps({
         "machine": info, "args": vars(args), "configs": configs, "timing": timing, "memory_bytes": memory,
         "baselines": baselines, "rows": rows, "scaling": sc, "acceptance": acc, "reference": ref,
+        "speed_table": table,
         "elapsed_s": elapsed,
     }, indent=1, default=str))
     print(f"JSON: {out_path}")

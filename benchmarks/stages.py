@@ -10,7 +10,12 @@ returns the stage's main output tensor (what the fwd+bwd timing back-propagates 
   windowed search; every batch element is a stream); its output, the angle, is not differentiable;
 * angle_search: ``invariant_angle(x).angle`` alone (the full sweep the tracker is compared with);
 * layer: ``IlluminationInvariant()`` with its defaults (full angle sweep); layer_tracking: the same with
-  ``tracking="streams"``, timed after a first call (each batch element a stream, every timed call tracked).
+  ``tracking="streams"``, timed after a first call (each batch element a stream, every timed call tracked);
+  layer_learnable: ``IlluminationInvariant(learnable=True)`` (every parameter an ``nn.Parameter``; its fwd+bwd
+  also differentiates them; a learnable gamma takes the spectral Wiener path); layer_learnable_cutoff: the
+  learnable cut-off alone (gamma = 2: the blocked exact solve with a tensor lambda); layer_compiled: ``torch.compile(IlluminationInvariant())`` with default settings,
+  compiled once per input shape and dtype (the compilation is not timed; forward only, see
+  :data:`FORWARD_ONLY`).
 """
 
 from __future__ import annotations
@@ -97,6 +102,41 @@ def _layer_tracking(x: torch.Tensor):
     return lambda: module(x)
 
 
+def _learnable_layer(x: torch.Tensor, learnable):
+    from illuminv_torch import IlluminationInvariant
+
+    module = IlluminationInvariant(learnable=learnable).to(device=x.device, dtype=x.dtype)
+
+    def run():
+        return module(x)
+
+    run.leaves = list(module.parameters())  # fwd+bwd: the gradient of every learnable parameter too
+    return run
+
+
+def _layer_learnable(x: torch.Tensor):
+    return _learnable_layer(x, True)
+
+
+def _layer_learnable_cutoff(x: torch.Tensor):
+    return _learnable_layer(x, ["cutoff"])
+
+
+_COMPILED: dict = {}
+
+
+def _layer_compiled(x: torch.Tensor):
+    from illuminv_torch import IlluminationInvariant
+
+    key = (x.dtype, x.device)
+    if key not in _COMPILED:  # one compiled module per dtype/device: later rounds reuse its compiled graphs
+        _COMPILED[key] = torch.compile(IlluminationInvariant().to(device=x.device, dtype=x.dtype))
+    module = _COMPILED[key]
+    with torch.no_grad():
+        module(x)  # compile for this shape outside the timed calls
+    return lambda: module(x)
+
+
 def _floor(x: torch.Tensor):
     return lambda: x * 1.0001
 
@@ -117,4 +157,14 @@ STAGES: dict[str, tuple[Maker, str | None, str]] = {
     "fusion": (_fusion, "fusion", "brightness_mask(x) + fuse(nu, I', M)"),
     "layer": (_layer, "layer", "IlluminationInvariant()(x), the whole layer"),
     "layer_tracking": (_layer_tracking, None, "IlluminationInvariant(tracking='streams'), a tracked frame"),
+    "layer_learnable": (_layer_learnable, None, "IlluminationInvariant(learnable=True)(x)"),
+    "layer_learnable_cutoff": (
+        _layer_learnable_cutoff,
+        None,
+        "IlluminationInvariant(learnable=['cutoff'])(x): a learnable Wiener cut-off alone (gamma stays 2)",
+    ),
+    "layer_compiled": (_layer_compiled, None, "torch.compile(IlluminationInvariant())(x), default settings"),
 }
+
+#: stages timed forward only (compiling the backward of the whole layer is not what this benchmark measures)
+FORWARD_ONLY = frozenset({"layer_compiled"})

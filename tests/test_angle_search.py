@@ -164,6 +164,18 @@ class TestEntropyCurve:
         dense = entropy_from_histogram(hist, torch.arange(45, dtype=torch.float64) * 4.0)
         torch.testing.assert_close(_sweep_entropy(hist, 45), dense)
 
+    @pytest.mark.parametrize("n_angles", [90, 92, 6])
+    def test_symmetric_sparse_sweep_matches_dense(self, n_angles: int) -> None:
+        # an even grid takes the quarter operator on four views of the histogram (transposed / flipped)
+        from illuminv_torch.angle.entropy import _sweep_entropy
+
+        hist = chroma_histogram(_small(b=1, h=12, w=12), bins=32)  # batch 1: the quarter operator
+        grid = torch.arange(n_angles, dtype=torch.float64) * (180.0 / n_angles)
+        torch.testing.assert_close(_sweep_entropy(hist, n_angles), entropy_from_histogram(hist, grid))
+        hist32 = chroma_histogram(_small(b=1, h=16, w=20).float())  # the default 128 bins, float32
+        expected = entropy_from_histogram(hist32, grid.float())
+        torch.testing.assert_close(_sweep_entropy(hist32, n_angles), expected, rtol=1e-5, atol=1e-5)
+
     def test_entropy_from_histogram_matches_curve(self) -> None:
         x = _small(b=2, h=9, w=9)
         a = torch.arange(0.0, 180.0, 30.0, dtype=torch.float64)

@@ -6,6 +6,7 @@ sparse CSR Radon operator ("Sparse CSR tensors do not have strides"); see docs/t
 
 from __future__ import annotations
 
+import shutil
 import warnings
 
 import onnxruntime
@@ -35,6 +36,26 @@ def test_compile_fixed_angle_matches_eager():
     compiled = torch.compile(layer)
     for x in _inputs():
         torch.testing.assert_close(compiled(x), layer(x), rtol=1e-4, atol=1e-4)
+
+
+def test_compile_default_layer_matches_eager():
+    """``torch.compile(IlluminationInvariant())`` with default settings (searched angle, scale-free Wiener, trust
+    fusion) equals eager; the compiled Wiener stage takes the spectral path (FFTs trace, the blocked GEMMs'
+    cached operators are built on the host), which is eq. 7 exactly, so only rounding differs."""
+    if shutil.which("c++") is None and shutil.which("g++") is None and shutil.which("clang++") is None:
+        pytest.skip("torch.compile's default backend (inductor) needs a C++ compiler on the CPU; none on PATH")
+    torch._dynamo.reset()
+    layer = IlluminationInvariant()
+    compiled = torch.compile(layer)
+    g = torch.Generator().manual_seed(1)
+    low = torch.rand(2, 3, 3, 4, generator=g)
+    x = (0.7 * torch.nn.functional.interpolate(low, size=(24, 32), mode="bilinear") + 0.25 * torch.rand(
+        2, 3, 24, 32, generator=g)).clamp(0.0, 1.0)
+    with torch.no_grad():
+        expected = layer(x)
+        found = compiled(x)
+    assert torch.isfinite(found).all()
+    torch.testing.assert_close(found, expected, rtol=1e-4, atol=1e-4)
 
 
 def test_export_fixed_angle_inference_path():

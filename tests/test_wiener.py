@@ -420,3 +420,68 @@ class TestCutoff:
             lambda_for_cutoff(2.0, 0)
         with pytest.raises(ValueError, match="cutoff and gamma must be positive, got -1.0, 2.0"):
             lambda_for_cutoff(-1.0, 10)
+
+
+class TestBlockedTensorLambda:
+    """A one-element tensor lambda (the layer's learnable cut-off) takes the blocked exact solve, not Thomas."""
+
+    # 64 columns and 48 rows have block sizes (blocked, not dense); lambda = 5e-4 is the default cut-off's
+    # lambda at 640 px, where the coupling matrix is least well conditioned
+    @pytest.mark.parametrize("lam_value", [5e-4, 0.5])
+    def test_matches_scipy_and_closed_form_gradient(self, lam_value):
+        from illuminv_torch.wiener.tridiagonal_path import _BlockedLambdaSolve, blocked_operator
+
+        assert blocked_operator(64, lam_value, torch.float64, torch.device("cpu"), -1).block < 64
+        g = torch.Generator().manual_seed(3)
+        img = (0.05 + 0.9 * torch.rand(2, 3, 48, 64, generator=g, dtype=torch.float64)).requires_grad_()
+        lam = torch.tensor(lam_value, dtype=torch.float64, requires_grad=True)
+        calls = []
+        original = _BlockedLambdaSolve.forward
+        try:
+            _BlockedLambdaSolve.forward = staticmethod(lambda *a: calls.append(1) or original(*a))
+            out = wiener_decompose(img, lam=lam, method="tridiagonal")
+        finally:
+            _BlockedLambdaSolve.forward = staticmethod(original)
+        assert len(calls) == 2  # rows and columns both went through the blocked tensor-lambda solve
+        f = out.f.detach().numpy()
+        # a random cotangent: with a constant one the gradient is ~0 (unit DC gain) and all cancellation
+        cx, cy = torch.rand(2, *out.mu_x.shape, generator=g, dtype=torch.float64)
+        grads = torch.autograd.grad((out.mu_x * cx).sum() + (out.mu_y * cy).sum(), lam)[0]
+        cx, cy = cx.numpy(), cy.numpy()
+        expected = 0.0
+        for b in range(2):
+            mu_x, mu_y = _scipy_mu(f[b, 0], lam_value)
+            assert _rel_err(out.mu_x[b, 0], mu_x) <= 1e-10
+            assert _rel_err(out.mu_y[b, 0], mu_y) <= 1e-10
+            assert _rel_err(out.nu[b, 0], 2 * f[b, 0] - mu_x - mu_y) <= 1e-10
+            # d mu / d lam = A^{-1} (f - mu) (differentiating (lam I + D^T D) mu = lam f), by LAPACK
+            h, w = f.shape[-2:]
+            dmu_x = scipy.linalg.solve_banded((1, 1), _neumann_banded(w, lam_value), (f[b, 0] - mu_x).T).T
+            dmu_y = scipy.linalg.solve_banded((1, 1), _neumann_banded(h, lam_value), f[b, 0] - mu_y)
+            expected += (cx[b, 0] * dmu_x).sum() + (cy[b, 0] * dmu_y).sum()
+        # the lambda gradient is lambda^-1 <M g, f - mu>: mu's rounding (~1e-13 relative) is amplified by
+        # 1 / lambda through the large, cancelling terms of the product-sum (measured 4.5e-8 at lambda = 5e-4,
+        # 1e-13 at 0.5); gradcheck's tolerances are 1e-3 relative
+        assert abs(float(grads) - expected) <= (1e-6 if lam_value < 0.01 else 1e-10) * abs(expected)
+
+    def test_gradcheck_and_gradgradcheck(self):
+        g = torch.Generator().manual_seed(4)
+        img = (0.1 + 0.8 * torch.rand(1, 1, 16, 40, generator=g, dtype=torch.float64)).requires_grad_()
+        lam = torch.tensor([0.3], dtype=torch.float64, requires_grad=True)
+
+        def nu(i, lm):
+            return wiener_decompose(i, lam=lm, method="tridiagonal").nu
+
+        assert torch.autograd.gradcheck(nu, (img, lam), fast_mode=True)
+        assert torch.autograd.gradgradcheck(nu, (img, lam), fast_mode=True)
+
+    def test_layer_learnable_cutoff_equals_float_cutoff(self):
+        from illuminv_torch import IlluminationInvariant
+
+        x = 0.05 + 0.9 * torch.rand(2, 3, 48, 64, generator=torch.Generator().manual_seed(5))
+        learn = IlluminationInvariant(learnable=["cutoff"], output="nu")
+        fixed = IlluminationInvariant(cutoff=float(learn.value("cutoff").detach()), output="nu")
+        torch.testing.assert_close(learn(x), fixed(x), rtol=1e-5, atol=1e-5)
+        learn(x).square().mean().backward()
+        assert learn.raw_cutoff.grad is not None and torch.isfinite(learn.raw_cutoff.grad).all()
+        assert float(learn.raw_cutoff.grad.abs()) > 0

@@ -179,7 +179,7 @@ def _subsample(
     dark: float = DEFAULT_DARK,
     saturated: float = DEFAULT_SATURATED,
 ) -> torch.Tensor:
-    """Every ``s``-th row and column, ``s = ceil(sqrt(H W / max_pixels))``, in the compute dtype, contiguous.
+    """Every ``s``-th row and column (:func:`_subsample_step`), in the compute dtype, contiguous.
 
     ``pool=2``: the mean colour of the 2 x 2 block starting at each sampled pixel instead (the chroma resolution
     of 4:2:0 JPEG, see :data:`DEFAULT_CHROMA_POOL`); when no subsampling is needed (``s = 1``) the image is
@@ -193,7 +193,7 @@ def _subsample(
     """
     x = image.to(compute_dtype(image.dtype))
     h, w = x.shape[-2:]
-    s = math.ceil(math.sqrt(h * w / max_pixels)) if max_pixels is not None and h * w > max_pixels else 1
+    s = _subsample_step(h * w, max_pixels)
     if pool == 1 or min(h, w) < 2:
         return (x[:, :, ::s, ::s] if s > 1 else x).contiguous()
     step = 2 if s == 1 else s
@@ -207,6 +207,25 @@ def _subsample(
         keep = ((lo >= dark) & (hi <= saturated)).unsqueeze(1)
     mean = (blocks[0] + blocks[1] + blocks[2] + blocks[3]) * 0.25
     return torch.where(keep, mean, torch.zeros_like(mean))
+
+
+#: The largest step :func:`_subsample_step` takes for the sake of speed alone (one sample per 4 x 4 pixels).
+_SPEED_STEP = 4
+
+
+def _subsample_step(pixels: int, max_pixels: int | None) -> int:
+    """The grid step ``s`` of :func:`_subsample` for an image of ``pixels`` pixels.
+
+    ``s = 1`` up to ``max_pixels`` pixels; above, ``s = ceil(sqrt(pixels / max_pixels))`` (at most ``max_pixels``
+    samples) or, if larger, the largest ``s <= 4`` that keeps at least ``max_pixels / 4`` samples. The second
+    makes the search's cost follow the image's size between ``max_pixels`` and ``16 max_pixels`` pixels
+    instead of sampling small images densely (measured: 224 x 224 is searched on 75 x 75 = 5625 samples instead
+    of 112 x 112 = 12544); 480 x 640 and larger images keep ``s = ceil(sqrt(pixels / max_pixels))``.
+    """
+    if max_pixels is None or pixels <= max_pixels:
+        return 1
+    dense = math.ceil(math.sqrt(pixels / max_pixels))
+    return max(dense, min(_SPEED_STEP, math.isqrt(4 * pixels // max_pixels)))
 
 
 def _achromatic(
@@ -411,10 +430,14 @@ def _fixed_entropy(proj: torch.Tensor, hist: ChromaHistogram) -> torch.Tensor:
 
 
 @tensor_cache(maxsize=8)
-def _radon_operator(bins: int, n_angles: int, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+def _radon_operator(
+    bins: int, n_angles: int, device: torch.device, dtype: torch.dtype, first: int | None = None
+) -> torch.Tensor:
     """The Radon transform of :func:`_project` for the uniform grid ``k * 180 / n_angles`` as a sparse CSR
-    matrix ``(n_angles * K, bins^2)`` (2 non-zeros per cell and angle), built once per setting and cached."""
-    grid = torch.arange(n_angles, dtype=torch.float64) * (180.0 / n_angles)
+    matrix ``(n_angles * K, bins^2)`` (2 non-zeros per cell and angle), built once per setting and cached;
+    ``first``: only the grid's first ``first`` angles (``(first * K, bins^2)``)."""
+    grid = torch.arange(n_angles if first is None else first, dtype=torch.float64) * (180.0 / n_angles)
+    n_angles = grid.numel()
     g = bins
     half = math.ceil((g - 1) / math.sqrt(2.0)) + 1
     k = 2 * half + 1
@@ -437,15 +460,54 @@ def _radon_operator(bins: int, n_angles: int, device: torch.device, dtype: torch
         ).to(device=device, dtype=dtype)
 
 
+@tensor_cache(maxsize=8)
+def _symmetric_sources(n_angles: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(view, angle)`` indices ``(n_angles,)``: grid angle ``p`` of ``k * 180 / n_angles`` (``n_angles`` even) is
+    the projection at angle ``angle[p] <= 45`` deg of the mass seen in view ``view[p]`` (see
+    :func:`_sweep_entropy`)."""
+    half, quarter = n_angles // 2, n_angles // 4
+    view, angle = [], []
+    for p in range(n_angles):
+        if p <= quarter:  # phi = theta
+            view.append(0), angle.append(p)
+        elif p <= half:  # phi = 90 - theta: the transposed mass
+            view.append(1), angle.append(half - p)
+        elif p <= half + quarter:  # phi = 90 + theta: the transpose of the flipped mass
+            view.append(3), angle.append(p - half)
+        else:  # phi = 180 - theta: the mass flipped along chi_1
+            view.append(2), angle.append(n_angles - p)
+    return torch.tensor(view, device=device), torch.tensor(angle, device=device)
+
+
 def _sweep_entropy(hist: ChromaHistogram, n_angles: int) -> torch.Tensor:
-    """``"fixed"`` entropy on the uniform grid ``k * 180 / n_angles`` with the cached sparse Radon operator
-    (same values as :func:`entropy_from_histogram`; no gradient: it serves the coarse sweep)."""
+    r"""``"fixed"`` entropy on the uniform grid ``k * 180 / n_angles`` with the cached sparse Radon operator
+    (same values as :func:`entropy_from_histogram`, up to rounding; no gradient: it serves the coarse sweep).
+
+    Speed: the cell centres :math:`c_i = i - (G - 1)/2` are symmetric, so the projection of a cell onto
+    :math:`\phi = 90° - \theta`, :math:`180° - \theta` or :math:`90° + \theta` is its projection onto
+    :math:`\theta` in the transposed, flipped (:math:`c_i \to -c_i`) or flipped-and-transposed histogram. For an
+    even ``n_angles`` the operator therefore holds the angles up to 45° only (a quarter of the rows) and is
+    applied to the four views of each histogram at once: the sparse product reads a quarter of the matrix and
+    does the same arithmetic. That pays at batch 1, where the product is a matrix-vector product bound by
+    reading the matrix (measured on 2 Xeon cores, paired calls: 0.57-0.83x the time of the full operator);
+    from batch 8 on, the full operator with B columns is faster (the quarter one with 4B columns: 1.7x), so
+    it is used there.
+    """
     mass = hist.mass.detach()
     b, g = mass.shape[0], mass.shape[1]
-    op = _radon_operator(g, n_angles, mass.device, mass.dtype)
     with torch.autocast(mass.device.type, enabled=False):  # no bf16 sparse-CSR matmul exists; the mass is float32+
-        proj = (op @ mass.reshape(b, g * g).T.contiguous()).T.reshape(b, n_angles, op.shape[0] // n_angles)
-    return _fixed_entropy(proj.clamp_min(0.0), hist)
+        if n_angles % 2 or b > 1:
+            op = _radon_operator(g, n_angles, mass.device, mass.dtype)
+            proj = (op @ mass.reshape(b, g * g).T.contiguous()).T.reshape(b, n_angles, op.shape[0] // n_angles)
+            return _fixed_entropy(proj.clamp_min(0.0), hist)
+        base = n_angles // 4 + 1  # the grid angles 0 .. 45 deg
+        op = _radon_operator(g, n_angles, mass.device, mass.dtype, base)
+        flipped = mass.flip(1)
+        views = torch.stack((mass, mass.transpose(1, 2), flipped, flipped.transpose(1, 2)))  # (4, B, G, G)
+        proj = op @ views.reshape(4 * b, g * g).T  # (base * K, 4 B)
+        view, angle = _symmetric_sources(n_angles, mass.device)
+        proj = proj.view(base, -1, 4, b).permute(2, 0, 3, 1)[view, angle]  # (n_angles, B, K)
+    return _fixed_entropy(proj.transpose(0, 1).clamp_min(0.0), hist)
 
 
 def entropy_curve(

@@ -296,8 +296,7 @@ def decompose_log(
     needs ``nu`` alone; on the blocked path ``mu_x`` and ``mu_y`` are then not materialised (returned as None).
     """
     solver = _resolve_method(method, gamma, f.device)
-    blocked = solver == "tridiagonal" and not isinstance(lam, torch.Tensor)
-    fused = decompose_blocked(f, lam, nu_only) if blocked else None
+    fused = decompose_blocked(f, lam, nu_only) if solver == "tridiagonal" else None
     if fused is not None:
         return fused  # exact blocked GEMMs + fused nu, see tridiagonal_path
     if solver == "tridiagonal":

@@ -8,9 +8,11 @@ the matrix is :math:`\lambda`). Eq. 5-6 print :math:`+\partial^2/\partial x^2`; 
 
 For a Python-float :math:`\lambda` the matrix is the same for every row of every image, so its factorisation is
 computed once per ``(n, lambda, dtype, device)`` in float64 and cached, and :math:`\lambda` is folded into the
-first sweep; the backward is the same operator again (the matrix is symmetric). A tensor :math:`\lambda`
-(one per batch element, possibly learnable) goes through the general :func:`solve_tridiagonal`, whose adjoint
-also gives :math:`\partial \mu / \partial \lambda`.
+first sweep; the backward is the same operator again (the matrix is symmetric). A one-element tensor
+:math:`\lambda` (the layer's learnable cut-off or :math:`\lambda`, shared by the batch) uses the same blocked
+operators, built for its value, with :math:`\partial \mu / \partial \lambda` from :class:`_BlockedLambdaSolve`;
+a per-image tensor :math:`\lambda` goes through the general :func:`solve_tridiagonal`, whose adjoint also gives
+:math:`\partial \mu / \partial \lambda`.
 
 Speed (Python-float :math:`\lambda`): the sequential sweep costs one PyTorch call per row of the system, ``2n``
 calls of a few microseconds each, plus a transposed copy for the row axis. Instead, the same linear map
@@ -348,6 +350,65 @@ class _BlockedWiener(torch.autograd.Function):
         return t.lerp_(g_nu, 2.0), None, None
 
 
+class _BlockedLambdaSolve(torch.autograd.Function):
+    r"""``mu = M(lam) x`` along ``dim`` with :math:`M = \lambda A^{-1}` by the blocked operator built for the value
+    of a one-element tensor ``lam`` (learnable, shared by the batch); differentiable in ``x`` and ``lam``.
+
+    With :math:`A = \lambda I + D^\top D`, :math:`\partial M / \partial \lambda = A^{-1} - \lambda A^{-2}
+    = \lambda^{-1} M (I - M)`, and :math:`M` is symmetric, so the backward of a cotangent :math:`g` is
+    :math:`\bar x = M g` (the same operator) and :math:`\bar\lambda = \lambda^{-1} \langle M g, x - \mu
+    \rangle` (one product-sum more); under ``create_graph=True`` both are built from this Function again.
+    The :math:`\lambda` gradient's terms are large and cancel, so :math:`\mu`'s rounding reaches it amplified
+    by :math:`1/\lambda` (measured against LAPACK in float64: 1e-13 relative at :math:`\lambda = 0.5`,
+    4.5e-8 at the default cut-off's :math:`\lambda = 5 \cdot 10^{-4}` at 640 px; the Thomas path 2e-11).
+    """
+
+    @staticmethod
+    def forward(ctx, x, lam, op, dim):  # type: ignore[override]
+        mu = apply_blocked(op, x, dim)
+        ctx.op, ctx.dim = op, dim
+        ctx.save_for_backward(x, lam, mu)
+        return mu
+
+    @staticmethod
+    def backward(ctx, grad):  # type: ignore[override]
+        x, lam, mu = ctx.saved_tensors
+        if torch.is_grad_enabled():  # create_graph=True: differentiable pieces
+            m_grad = _BlockedLambdaSolve.apply(grad, lam, ctx.op, ctx.dim)
+        else:
+            m_grad = apply_blocked(ctx.op, grad.contiguous(), ctx.dim)
+        grad_lam = None
+        if ctx.needs_input_grad[1]:
+            grad_lam = ((x - mu) * m_grad).sum() / lam
+        return m_grad, grad_lam, None, None
+
+
+def _decompose_blocked_tensor(
+    f: torch.Tensor, lam: torch.Tensor, nu_only: bool
+) -> tuple[torch.Tensor | None, torch.Tensor | None, torch.Tensor] | None:
+    """:func:`decompose_blocked` for a one-element tensor ``lam`` (a learnable cut-off or lambda), or None.
+
+    The operators are built for ``float(lam)`` (a host read; this path serves the CPU, see
+    :func:`~illuminv_torch.wiener.decompose._resolve_method`) and cached per value like a float ``lam``'s. Without
+    a graph to record the result is the float path's; otherwise ``mu_x``, ``mu_y`` come from
+    :class:`_BlockedLambdaSolve` (gradients to ``f`` and ``lam``) and ``nu = 2f - mu_x - mu_y``.
+    """
+    if lam.numel() != 1:
+        return None
+    value = float(lam.detach().reshape(()))
+    if not (torch.is_grad_enabled() and (f.requires_grad or lam.requires_grad)):
+        return decompose_blocked(f, value, nu_only)
+    ops = blocked_operators(f.shape[-2], f.shape[-1], value, f.dtype, f.device)
+    if ops is None:
+        return None
+    lam_t = lam.to(f.dtype).reshape(())
+    f = f.contiguous()
+    mu_x = _BlockedLambdaSolve.apply(f, lam_t, ops[0], -1)
+    mu_y = _BlockedLambdaSolve.apply(f, lam_t, ops[1], -2)
+    nu = torch.add(mu_x, mu_y).lerp_(f, 2.0)  # 2f - (mu_x + mu_y), see decompose_log
+    return (None, None, nu) if nu_only else (mu_x, mu_y, nu)
+
+
 def blocked_operators(
     h: int, w: int, lam: float, dtype: torch.dtype, device: torch.device
 ) -> tuple[BlockedOperator, BlockedOperator] | None:
@@ -359,11 +420,15 @@ def blocked_operators(
 
 
 def decompose_blocked(
-    f: torch.Tensor, lam: float, nu_only: bool = False
+    f: torch.Tensor, lam: float | torch.Tensor, nu_only: bool = False
 ) -> tuple[torch.Tensor | None, torch.Tensor | None, torch.Tensor] | None:
-    """``(mu_x, mu_y, nu)`` of ``f`` ``(B, 1, H, W)`` for a float ``lam`` on the blocked path, or None if a length
-    has no blocked operator (the caller then uses :func:`solve_axis_tridiagonal`). With ``nu_only`` the two
-    illuminances are not materialised (``(None, None, nu)``, one full-size pass and buffer less)."""
+    """``(mu_x, mu_y, nu)`` of ``f`` ``(B, 1, H, W)`` on the blocked path, or None if a length has no blocked
+    operator or ``lam`` is a per-image tensor (the caller then uses :func:`solve_axis_tridiagonal`). ``lam``: a
+    float, or a one-element tensor that may require grad (see :func:`_decompose_blocked_tensor`). With
+    ``nu_only`` the two illuminances are not materialised (``(None, None, nu)``, one full-size pass and buffer
+    less)."""
+    if isinstance(lam, torch.Tensor):
+        return _decompose_blocked_tensor(f, lam, nu_only)
     ops = blocked_operators(f.shape[-2], f.shape[-1], lam, f.dtype, f.device)
     if ops is None:
         return None

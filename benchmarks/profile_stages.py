@@ -1,0 +1,123 @@
+#!/usr/bin/env python
+"""torch.profiler breakdown of the layer, stage by stage and operator by operator, for the cases of run.py.
+
+    python benchmarks/profile_stages.py --case b1               # batch 1, 480x640, full sweep
+    python benchmarks/profile_stages.py --case b32-224 --rows 20 # batch 32, 224x224
+    python benchmarks/profile_stages.py --case learnable --backward
+
+Cases: ``b8`` (8, 480x640), ``b1`` (1, 480x640), ``b1-tracked`` (one tracked frame), ``b32-224`` (32, 224x224),
+``learnable`` (``IlluminationInvariant(learnable=True)`` on (8, 480x640)). The layer's stage functions (angle
+search, the per-pixel logs, the Wiener solve, the brightness mask, the fusion) are wrapped in
+``torch.profiler.record_function`` regions named ``stage:<name>``, so the first table gives each stage's share of
+the call and the second the operators inside; the elementwise floor ``x * 1.0001`` on the same input is
+profiled in the same run for scale. Value checks off, 2 threads unless ``--threads``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import sys
+from pathlib import Path
+
+import torch
+from torch.profiler import ProfilerActivity, profile, record_function
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from run import make_input  # noqa: E402
+
+CASES = {
+    "b8": (8, 480, 640, {}, False),
+    "b1": (1, 480, 640, {}, False),
+    "b1-tracked": (1, 480, 640, {"tracking": "streams"}, True),
+    "b32-224": (32, 224, 224, {}, False),
+    "learnable": (8, 480, 640, {"learnable": True}, False),
+}
+
+#: attributes of illuminv_torch.layer that are the layer's stages
+STAGE_FUNCTIONS = ("invariant_angle", "image_logs", "projection_weights", "decompose_log", "_brightness_mask",
+                   "_trust_fuse", "_fuse")
+
+
+def _wrap_stages() -> None:
+    import illuminv_torch.layer as layer_mod
+
+    def wrap(name, fn):
+        @functools.wraps(fn)
+        def inner(*args, **kwargs):
+            with record_function(f"stage:{name}"):
+                return fn(*args, **kwargs)
+
+        return inner
+
+    for name in STAGE_FUNCTIONS:
+        setattr(layer_mod, name, wrap(name, getattr(layer_mod, name)))
+    tracker_call = layer_mod.AngleTracker.__call__
+    layer_mod.AngleTracker.__call__ = wrap("tracker", tracker_call)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--case", choices=sorted(CASES), default="b1")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--calls", type=int, default=5, help="profiled calls (after two warm-up calls)")
+    p.add_argument("--rows", type=int, default=25, help="operator rows to print")
+    p.add_argument("--backward", action="store_true", help="profile forward + backward instead of no-grad forward")
+    args = p.parse_args(argv)
+    import illuminv_torch as il
+
+    torch.set_num_threads(args.threads)
+    il.set_checks(False)
+    _wrap_stages()
+    b, h, w, kwargs, tracked = CASES[args.case]
+    x = make_input(b, h, w, torch.float32)
+    layer = il.IlluminationInvariant(**kwargs)
+    if args.backward:
+        xg = x.clone().requires_grad_(True)
+        leaves = [xg] + list(layer.parameters())
+
+        def call():
+            with record_function("layer"):
+                out = layer(xg)
+            with record_function("backward"):
+                torch.autograd.grad(out, leaves, torch.ones_like(out), allow_unused=True)
+    else:
+        def call():
+            with torch.no_grad(), record_function("layer"):
+                layer(x)
+
+    def floor():
+        with torch.no_grad(), record_function("floor x*1.0001"):
+            x * 1.0001
+
+    for _ in range(2):
+        call()
+        floor()
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(args.calls):
+            call()
+            floor()
+    events = prof.key_averages()
+    print(f"# profile: case {args.case} {tuple(x.shape)}{' ' + str(kwargs) if kwargs else ''}, "
+          f"{'fwd+bwd' if args.backward else 'no-grad forward'}, {args.threads} threads, torch {torch.__version__}, "
+          f"{args.calls} calls; times per call\n")
+    regions = [e for e in events if e.key.startswith(("stage:", "layer", "backward", "floor"))]
+    print("| region | ms per call (total incl. children) | calls per layer call |")
+    print("|---|---:|---:|")
+    for e in sorted(regions, key=lambda e: -e.cpu_time_total):
+        print(f"| {e.key} | {e.cpu_time_total / 1e3 / args.calls:.3f} | {e.count / args.calls:g} |")
+    floor_ms = next(e.cpu_time_total for e in regions if e.key.startswith("floor")) / 1e3 / args.calls
+    moved = 2 * x.numel() * x.element_size()
+    print(f"\nfloor: {moved / 2**20:.1f} MiB read + written in {floor_ms:.3f} ms = "
+          f"{moved / floor_ms / 1e6:.1f} GB/s, the bandwidth a stage's bytes moved are divided by for its limit\n")
+    ops = [e for e in events if not e.key.startswith(("stage:", "layer", "backward", "floor"))]
+    print("| operator | self ms per call | calls per call |")
+    print("|---|---:|---:|")
+    for e in sorted(ops, key=lambda e: -e.self_cpu_time_total)[: args.rows]:
+        print(f"| {e.key} | {e.self_cpu_time_total / 1e3 / args.calls:.3f} | {e.count / args.calls:g} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
