@@ -586,18 +586,33 @@ def speed_table(rows: list[dict]) -> list[dict]:
     return out
 
 
-def print_speed_table(table: list[dict], info: dict, args) -> None:
-    print(f"\n### Speed table (`python benchmarks/run.py --quick`; {info['cpu']}, {args.threads_note}, "
-          f"torch {info['torch']}, float32, value checks {args.checks}, min of >= {args.repeats} runs in each of "
-          f"{args.rounds} alternating rounds; floor = `x * 1.0001` on the same input in the same rounds)\n")
-    print("| case | measured | ms per image | floor ms (batch) | goal | result |")
-    print("|---|---:|---:|---:|---:|---|")
+def speed_table_markdown(table: list[dict], info: dict, args) -> str:
+    """The speed table as README's speed section shows it (its heading line names the command and setting)."""
+    lines = [
+        f"`python benchmarks/run.py --quick` ({info['cpu']}, {info['logical_cpus']} logical CPUs, "
+        f"{args.threads_note}, torch {info['torch']}, float32, value checks {args.checks}, min of >= "
+        f"{args.repeats} runs in each of {args.rounds} alternating rounds, {info['date_utc']}; floor = one "
+        "elementwise pass `x * 1.0001` over the same input in the same rounds):",
+        "",
+        "| case | measured | ms per image | floor ms (batch) | goal | result |",
+        "|---|---:|---:|---:|---:|---|",
+    ]
     for t in table:
         res = "–" if t["target"] is None else ("n/a (not timed)" if t["pass"] is None else
                                                  ("PASS" if t["pass"] else "FAIL"))
         value = "–" if t["value"] is None else f"{t['value']:.2f} {t['unit']}"
-        print(f"| {t['case']} | {value} | {_fmt(t['per_image_ms'])} | {_fmt(t['floor_ms'], '.3f')} | "
-              f"{t['target'] or '–'} | {res} |")
+        lines.append(f"| {t['case']} | {value} | {_fmt(t['per_image_ms'])} | {_fmt(t['floor_ms'], '.3f')} | "
+                     f"{t['target'] or '–'} | {res} |")
+    return "\n".join(lines) + "\n"
+
+
+def print_speed_table(table: list[dict], info: dict, args) -> None:
+    text = speed_table_markdown(table, info, args)
+    print("\n### Speed table (README's speed section)\n")
+    print(text)
+    if args.speed_table:
+        Path(args.speed_table).write_text(text)
+        print(f"(speed table written to {args.speed_table})")
 
 
 def print_acceptance(acc: list[dict]) -> None:
@@ -624,6 +639,8 @@ def main(argv=None) -> int:
                         "of a shared machine")
     p.add_argument("--max-input-mb", type=float, default=420.0,
                    help="skip configurations whose input is larger (1080p batch 32 needs ~10 GB for the layer)")
+    p.add_argument("--speed-table", default=None,
+                   help="also write the speed table (README's speed section) as markdown to this path")
     p.add_argument("--no-memory", action="store_true")
     p.add_argument("--no-baseline", action="store_true")
     p.add_argument("--output", default=None, help="JSON path (default benchmarks/results/<utc>-<mode>.json)")

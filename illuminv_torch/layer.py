@@ -176,8 +176,9 @@ class IlluminationInvariant(nn.Module):
             (an :class:`InvariantResult`).
         learnable: ``True`` or a subset of :data:`LEARNABLE` to make ``nn.Parameter`` (``"cutoff"`` with
             ``lam=None``, ``"lam"`` with a ``lam`` in pixels); each is kept in its valid range by a softplus
-            above the bound in :data:`LEARNABLE`. A learnable :math:`\gamma` or cut-off uses the spectral or
-            per-image-:math:`\lambda` Wiener path.
+            above the bound in :data:`LEARNABLE`. A learnable :math:`\gamma` takes the spectral (FFT) Wiener
+            path; a learnable cut-off or :math:`\lambda` (with :math:`\gamma = 2`) the blocked exact solve,
+            as fast as a fixed one (``benchmarks/run.py --quick``, speed table).
 
     The forward pass also takes an optional per-image ``trust`` :math:`(B,)` in :math:`[0, 1]`, the weight of
     :math:`I'` in the trust fusion (for example an angle estimate's confidence); the layer multiplies it
