@@ -64,7 +64,10 @@ class TestChromaHistogram:
 
     def test_subsampling(self) -> None:
         x = _small(b=1, h=40, w=40).float()
-        assert float(chroma_histogram(x, max_pixels=400).count) == 400.0
+        # 1600 pixels: s = 2 keeps at most 1600 / 4 = 400 samples; the size-following step takes s up to 4
+        # while at least max_pixels / 4 samples remain
+        assert float(chroma_histogram(x, max_pixels=800).count) == 400.0  # s = 2 (s = 3 would keep 196 < 200)
+        assert float(chroma_histogram(x, max_pixels=400).count) == 100.0  # s = 4: 100 >= 400 / 4
         assert float(chroma_histogram(x, max_pixels=None).count) == 1600.0
 
     def test_errors(self) -> None:
@@ -267,17 +270,18 @@ class TestInvariantAngle:
         out = invariant_angle(torch.cat([scene, grey]))
         assert out.achromatic.tolist() == [False, True]
         assert float(out.angle[1]) == DEFAULT_FALLBACK_ANGLE and float(out.angle[0]) != DEFAULT_FALLBACK_ANGLE
-        # decided on the pixels the search uses: every s-th row and column, s = ceil(sqrt(HW / max_pixels))
+        # decided on the pixels the search uses: every s-th row and column (s = 2 for 3600 pixels and a budget
+        # of 1800, see entropy._subsample_step)
         x = torch.rand(2, 3, 60, 60)
         x[1] = x[1, :1]  # grey ...
         x[1, :, 1::2, 1::2] = torch.tensor([0.9, 0.2, 0.1]).view(3, 1, 1)  # ... but for the odd rows and columns
-        found = invariant_angle(x, max_pixels=900, chroma_pool=1)
+        found = invariant_angle(x, max_pixels=1800, chroma_pool=1)
         assert found.achromatic.tolist() == is_achromatic(x[:, :, ::2, ::2]).tolist()
         assert float(found.confidence[1]) == 0.0  # achromatic: no confidence
         # with 2 x 2 blocks (the default) the search sees the block means, which are chromatic here
         pooled = torch.nn.functional.avg_pool2d(x, 2)
-        assert invariant_angle(x, max_pixels=900).achromatic.tolist() == is_achromatic(pooled).tolist()
-        assert invariant_angle(x, max_pixels=900, chroma_pool=1).achromatic.tolist() == [False, True]
+        assert invariant_angle(x, max_pixels=1800).achromatic.tolist() == is_achromatic(pooled).tolist()
+        assert invariant_angle(x, max_pixels=1800, chroma_pool=1).achromatic.tolist() == [False, True]
         assert (
             invariant_angle(x, max_pixels=None).achromatic.tolist() == is_achromatic(x).tolist() == [False, False]
         )
