@@ -496,7 +496,7 @@ def _sweep_entropy(hist: ChromaHistogram, n_angles: int) -> torch.Tensor:
     mass = hist.mass.detach()
     b, g = mass.shape[0], mass.shape[1]
     with torch.autocast(mass.device.type, enabled=False):  # no bf16 sparse-CSR matmul exists; the mass is float32+
-        if n_angles % 2 or b > 1:
+        if n_angles % 2 or b != 1:
             op = _radon_operator(g, n_angles, mass.device, mass.dtype)
             proj = (op @ mass.reshape(b, g * g).T.contiguous()).T.reshape(b, n_angles, op.shape[0] // n_angles)
             return _fixed_entropy(proj.clamp_min(0.0), hist)
@@ -506,7 +506,7 @@ def _sweep_entropy(hist: ChromaHistogram, n_angles: int) -> torch.Tensor:
         views = torch.stack((mass, mass.transpose(1, 2), flipped, flipped.transpose(1, 2)))  # (4, B, G, G)
         proj = op @ views.reshape(4 * b, g * g).T  # (base * K, 4 B)
         view, angle = _symmetric_sources(n_angles, mass.device)
-        proj = proj.view(base, -1, 4, b).permute(2, 0, 3, 1)[view, angle]  # (n_angles, B, K)
+        proj = proj.view(base, op.shape[0] // base, 4, b).permute(2, 0, 3, 1)[view, angle]  # (n_angles, B, K)
     return _fixed_entropy(proj.transpose(0, 1).clamp_min(0.0), hist)
 
 
