@@ -282,7 +282,7 @@ def config_key(c: dict) -> str:
 
 
 def plan(args) -> list[dict]:
-    all_stages = list(stage_defs.STAGES)
+    all_stages = [s for s in stage_defs.STAGES if s not in stage_defs.FORWARD_ONLY or args.compile]
     if args.stages:
         all_stages = [s for s in all_stages if s in args.stages.split(",") or s == "floor"]
     configs = []
@@ -639,6 +639,9 @@ def main(argv=None) -> int:
                         "of a shared machine")
     p.add_argument("--max-input-mb", type=float, default=420.0,
                    help="skip configurations whose input is larger (1080p batch 32 needs ~10 GB for the layer)")
+    p.add_argument("--compile", action="store_true",
+                   help="also time torch.compile(IlluminationInvariant()) (layer_compiled; its compilation takes "
+                        "minutes on 2 loaded cores, so it is opt-in)")
     p.add_argument("--speed-table", default=None,
                    help="also write the speed table (README's speed section) as markdown to this path")
     p.add_argument("--no-memory", action="store_true")
