@@ -4,6 +4,7 @@
     python benchmarks/profile_stages.py --case b1               # batch 1, 480x640, full sweep
     python benchmarks/profile_stages.py --case b32-224 --rows 20 # batch 32, 224x224
     python benchmarks/profile_stages.py --case learnable --backward
+    python benchmarks/profile_stages.py --case learnable --cpu --threads 1   # CPU time per stage (loaded machine)
 
 Cases: ``b8`` (8, 480x640), ``b1`` (1, 480x640), ``b1-tracked`` (one tracked frame), ``b32-224`` (32, 224x224),
 ``learnable`` (``IlluminationInvariant(learnable=True)`` on (8, 480x640)). The layer's stage functions (angle
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import functools
 import sys
+import time
 from pathlib import Path
 
 import torch
@@ -40,14 +42,21 @@ STAGE_FUNCTIONS = ("invariant_angle", "image_logs", "projection_weights", "decom
                    "_trust_fuse", "_fuse")
 
 
+#: per-stage thread CPU seconds of the current call (``--cpu``)
+CPU_SECONDS: dict[str, float] = {}
+
+
 def _wrap_stages() -> None:
     import illuminv_torch.layer as layer_mod
 
     def wrap(name, fn):
         @functools.wraps(fn)
         def inner(*args, **kwargs):
+            t0 = time.thread_time()
             with record_function(f"stage:{name}"):
-                return fn(*args, **kwargs)
+                out = fn(*args, **kwargs)
+            CPU_SECONDS[name] = CPU_SECONDS.get(name, 0.0) + time.thread_time() - t0
+            return out
 
         return inner
 
@@ -64,6 +73,8 @@ def main(argv=None) -> int:
     p.add_argument("--calls", type=int, default=5, help="profiled calls (after two warm-up calls)")
     p.add_argument("--rows", type=int, default=25, help="operator rows to print")
     p.add_argument("--backward", action="store_true", help="profile forward + backward instead of no-grad forward")
+    p.add_argument("--cpu", action="store_true",
+                   help="instead of the profiler: thread CPU time per stage (with --threads 1, the work done)")
     args = p.parse_args(argv)
     import illuminv_torch as il
 
@@ -94,6 +105,25 @@ def main(argv=None) -> int:
     for _ in range(2):
         call()
         floor()
+    if args.cpu:  # thread CPU time per stage, the fastest of --calls calls (robust on a loaded machine)
+        best: dict[str, float] = {}
+        for _ in range(args.calls):
+            CPU_SECONDS.clear()
+            t0 = time.thread_time()
+            call()
+            CPU_SECONDS["layer"] = time.thread_time() - t0
+            t0 = time.thread_time()
+            floor()
+            CPU_SECONDS["floor x*1.0001"] = time.thread_time() - t0
+            if not best or CPU_SECONDS["layer"] < best["layer"]:
+                best = dict(CPU_SECONDS)
+        print(f"# thread CPU time per stage: case {args.case} {tuple(x.shape)}"
+              f"{' ' + str(kwargs) if kwargs else ''}, {args.threads} thread(s), fastest of {args.calls} calls\n")
+        print("| region | CPU ms | share of the layer |")
+        print("|---|---:|---:|")
+        for name, sec in sorted(best.items(), key=lambda kv: -kv[1]):
+            print(f"| {name} | {sec * 1e3:.2f} | {sec / best['layer']:.0%} |")
+        return 0
     with profile(activities=[ProfilerActivity.CPU]) as prof:
         for _ in range(args.calls):
             call()
