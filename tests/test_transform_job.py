@@ -20,6 +20,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 import torch
 
 from illuminv_torch import IlluminationInvariant
@@ -380,3 +381,14 @@ def test_an_image_the_layer_cannot_transform_is_a_failure_and_its_batch_goes_on(
     assert failure["input"] == str(tmp_path / "in" / "img0001w.png")
     assert failure["reason"].startswith("cannot transform ") and "not enough memory" in failure["reason"]
     assert sorted(p.name for p in (tmp_path / "out").glob("*.png")) == [p.name for p in paths]
+
+
+def test_preset_settings_are_json_with_the_angle_prior_as_a_mapping():
+    """A preset's AnglePrior goes into the settings guard as its fields; other non-JSON values are refused."""
+    from illuminv_torch.angle import DEFAULT_PRIOR
+    from illuminv_torch.transform.functions import TransformFunction, _plain
+
+    settings = TransformFunction(config="robot_tracking").settings
+    assert settings["config"]["prior"] == {"angle": DEFAULT_PRIOR.angle, "strength": DEFAULT_PRIOR.strength}
+    with pytest.raises(TypeError, match=r"^Object of type object is not JSON serializable$"):
+        _plain(object())

@@ -64,7 +64,7 @@ _NAMES: dict[str, str] = {
     "mu": "Wiener illumination μ",
     "nu_clahe": "CLAHE on 8-bit ν",
     "shadow_free": "Shadow-free invariant I′",
-    "fused": "I″ of the default layer (standardised ν)",
+    "fused": "Fused I″ (default layer)",
     "fused_u8": "8-bit output to_uint8(I″)",
     "paper": "The paper's layer I″ (λ = 0.5, eq. 14)",
     "clahe_kornia": "CLAHE (kornia, differentiable)",
@@ -272,7 +272,7 @@ def _report(
             f"{1 / n:.3f} of R@1 and a difference of one or two places is noise; {frames} TILDE webcam frames. "
             "For conclusions use the full data (docs/results.md in the repository, Gardens Point day_right -> "
             "night_right, 100 held-out queries, thumbnail R@1: raw 0.05, CLAHE 0.06, the paper's layer 0.05, "
-            "ν of the default layer 0.15, and I″ of the default layer, which is the standardised ν, 0.15). "
+            "ν of the default layer 0.15, I″ of the default layer 0.16). "
             + (
                 "On this bundled sample the Gardens Point R@1 column agrees with those in direction: the default "
                 "layer's ν and I″ find about three times as many places as raw, the paper's layer no more than "

@@ -11,6 +11,7 @@ angle (``raw``, ``nu``, ...) are the same function for both.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -28,6 +29,13 @@ __all__ = ["BatchFunction", "TransformFunction"]
 
 _LAYER_REPRESENTATIONS = ("fused", "shadow_free")
 
+
+
+def _plain(value: object) -> object:
+    """JSON form of a preset value that is not a JSON type (an :class:`~illuminv_torch.angle.AnglePrior`)."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return dataclasses.asdict(value)
+    raise TypeError(f"Object of type {type(value).__name__} is not JSON serializable")
 
 class TransformFunction:
     """``(B, 3, H, W)`` RGB in ``[0, 1]`` -> ``(B, 1, H, W)``, from ``--representation`` or ``--config``.
@@ -56,7 +64,7 @@ class TransformFunction:
                     f"config {config}: layer.output must be an image ('fused', 'nu' or 'shadow_free'), not 'all'"
                 )
             self._layer_kwargs: dict[str, Any] | None = kwargs
-            self.settings: dict[str, Any] = {"representation": None, "config": json.loads(json.dumps(kwargs))}
+            self.settings: dict[str, Any] = {"representation": None, "config": json.loads(json.dumps(kwargs, default=_plain))}
         else:
             name, kwargs = parse_representation(representation)
             self._layer_kwargs = {"output": name, **kwargs} if name in _LAYER_REPRESENTATIONS else None
