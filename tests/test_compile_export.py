@@ -38,6 +38,10 @@ def test_compile_fixed_angle_matches_eager():
         torch.testing.assert_close(compiled(x), layer(x), rtol=1e-4, atol=1e-4)
 
 
+
+# The angle sweep's sparse Radon operator is built with torch.sparse_coo_tensor, which dynamo does not trace: it
+# breaks the graph there (runs that part eagerly) and says so once; the result is still checked against eager.
+@pytest.mark.filterwarnings("ignore:Dynamo does not know how to trace the builtin:UserWarning")
 def test_compile_default_layer_matches_eager():
     """``torch.compile(IlluminationInvariant())`` with default settings (searched angle, scale-free Wiener, trust
     fusion) equals eager; the compiled Wiener stage takes the spectral path (FFTs trace, the blocked GEMMs'
