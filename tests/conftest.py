@@ -36,6 +36,22 @@ def _deterministic() -> None:
     torch.manual_seed(0)
 
 
+DEVICES = [torch.device("cpu")] + ([torch.device("cuda")] if torch.cuda.is_available() else [])
+"""The devices the device-parametrised tests run on: the CPU, and CUDA when this machine has it."""
+
+
+@pytest.fixture(params=DEVICES, ids=str)
+def device(request: pytest.FixtureRequest) -> torch.device:
+    """Each available device in turn (CUDA only where ``torch.cuda.is_available()``)."""
+    return request.param
+
+
+@pytest.fixture(params=[torch.float32, torch.float64], ids=["float32", "float64"])
+def dtype(request: pytest.FixtureRequest) -> torch.dtype:
+    """Each floating dtype the layer computes in (float16/bfloat16 inputs are computed in float32)."""
+    return request.param
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """The ``../shared/data`` folder; skips without it, fails without it under CI."""
