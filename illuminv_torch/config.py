@@ -33,8 +33,6 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from .angle.prior import DEFAULT_PRIOR, AnglePrior
 from .layer import LEARNABLE, IlluminationInvariant
 
@@ -373,6 +371,8 @@ def load_config(source: str | Path | Mapping[str, Any]) -> dict[str, Any]:
     if isinstance(source, Mapping):
         data, base = copy.deepcopy(dict(source)), Path.cwd()
     else:
+        import yaml  # only here: the core (the layer, a mapping config) imports without PyYAML
+
         path = _config_path(source)
         try:
             data = yaml.safe_load(path.read_text())

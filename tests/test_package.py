@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -41,6 +42,42 @@ def test_help_does_not_import_torch(argv):
     out = _child(code)
     assert out.strip().endswith("heavy: []"), out[-300:]
     assert "usage: illuminv" in out
+
+
+HEAVY = ("cv2", "matplotlib", "yaml", "scipy")
+"""Modules the core must not import: only the applications (cli, data, evaluation, training, transform) use them."""
+
+CORE_SUBPACKAGES = ("angle", "chromaticity", "config", "frontend", "fusion", "layer", "linalg", "output", "wiener")
+
+
+def test_the_core_loads_no_heavy_module():
+    """In a clean interpreter: ``import illuminv_torch``, then each public name and core subpackage in turn, then
+    the default layer, front end and a mapping config in use; after each step, which of :data:`HEAVY` it loaded
+    (a module loaded once stays loaded, so each one is charged to the first step that loaded it)."""
+    steps = ["import"] + list(il.__all__) + [f"illuminv_torch.{name}" for name in CORE_SUBPACKAGES] + ["use"]
+    code = f"""
+import importlib, json, sys
+HEAVY = {HEAVY!r}
+loaded, seen = {{}}, set()
+def record(step):
+    now = {{m for m in HEAVY if m in sys.modules}}
+    loaded[step] = sorted(now - seen)
+    seen.update(now)
+import illuminv_torch as il
+record("import")
+for step in {steps[1:-1]!r}:
+    importlib.import_module(step) if "." in step else getattr(il, step)
+    record(step)
+import torch
+x = torch.rand(1, 3, 24, 32)
+il.to_uint8(il.IlluminationInvariant()(x)), il.Frontend("default")(x), il.FrontendTransform("rgb")(x[0])
+il.layer_from_config({{"layer": {{"lam": 0.5}}}}), il.available_presets()
+record("use")
+print(json.dumps(loaded))
+"""
+    loaded = json.loads(_child(code).strip().splitlines()[-1])
+    assert list(loaded) == steps
+    assert {step: mods for step, mods in loaded.items() if mods} == {}
 
 
 def test_descriptor_choices_match_the_registry():

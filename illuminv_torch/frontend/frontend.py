@@ -30,9 +30,10 @@ import torch
 from torch import nn
 
 from .._color import to_grey
-from ..baselines import CLAHE, CIConvW
-from ..evaluation.representations import available_representations, get_representation
 from ..layer import IlluminationInvariant
+
+# The baselines (OpenCV's CLAHE) and the evaluation representations (OpenCV, NumPy) are imported by the front
+# ends that use them, so that ``Frontend("default")`` and ``import illuminv_torch`` need neither.
 
 __all__ = [
     "FRONTENDS",
@@ -70,6 +71,8 @@ FRONTENDS: dict[str, str] = {
 
 def available_frontends() -> list[str]:
     """The named front ends (:data:`FRONTENDS`) followed by the evaluation representations not among them."""
+    from ..evaluation.representations import available_representations
+
     return list(FRONTENDS) + [r for r in available_representations() if r not in FRONTENDS]
 
 
@@ -143,8 +146,12 @@ class CameraLayer(nn.Module):
 def _module(kind: str, layer_kwargs: dict[str, Any], angles: Sequence[float] | None) -> nn.Module | None:
     """The ``nn.Module`` computing a named single-channel front end (``None`` for ``grey``)."""
     if kind == "ciconv_w":
+        from ..baselines import CIConvW
+
         return CIConvW()
     if kind == "clahe_kornia":
+        from ..baselines import CLAHE
+
         return CLAHE()
     if kind == "paper":
         return IlluminationInvariant.from_config("paper")
@@ -206,7 +213,9 @@ class Frontend(nn.Module):
         self.kind, self.channels, self.scaling = kind, channels, scaling
         self.invariant = _module(kind, dict(layer_kwargs or {}), angles)
         self.representation = None
-        if kind not in FRONTENDS:
+        if kind not in FRONTENDS or kind == "clahe":  # "clahe" is OpenCV's, the evaluation representation
+            from ..evaluation.representations import get_representation
+
             try:
                 self.representation = get_representation(kind)
             except ValueError as error:
@@ -214,8 +223,6 @@ class Frontend(nn.Module):
                     f"unknown frontend {kind!r}: not one of {', '.join(FRONTENDS)} and not a representation "
                     f"({error})"
                 ) from None
-        elif kind == "clahe":
-            self.representation = get_representation("clahe")
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
 
