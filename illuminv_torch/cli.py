@@ -31,9 +31,8 @@ if TYPE_CHECKING:
     from .data import ImageSequence, PlaceRecognitionPairs
     from .data.io import Resize
 
-# Speed: only the standard library is imported at module level, so that ``illuminv --help`` and
-# ``illuminv <command> --help`` answer without importing torch (about 2 s cold); each command imports what it
-# needs when it runs.
+# Only the standard library is imported at module level (``illuminv --help`` needs no torch); each command imports
+# what it needs when it runs. See docs/performance.md, Core and applications.
 
 __all__ = ["build_parser", "main"]
 
@@ -139,22 +138,6 @@ def _resize(args: argparse.Namespace) -> Resize:
     return args.size if getattr(args, "size", None) else getattr(args, "width", None)
 
 
-def _check_representations(specs: Sequence[str]) -> None:
-    """Run every spec on a tiny image so that an unknown or unavailable one fails before any work."""
-    import torch
-
-    from .evaluation import represent, split_matching_spec
-
-    ramp = torch.linspace(0.1, 0.9, 24 * 32).view(1, 1, 24, 32)
-    probe = torch.cat([ramp, ramp.flip(-1), ramp.flip(-2)], dim=1)
-    for spec in specs:
-        for part in dict.fromkeys(split_matching_spec(spec)):
-            try:
-                represent(part, probe)
-            except (ValueError, TypeError, ImportError, AttributeError) as exc:
-                raise CommandError(f"representation {part!r} is not usable: {exc}") from exc
-
-
 def _existing_out(out: Path) -> None:
     """Check ``out`` and create it (whether an existing folder may be reused is each command's decision)."""
     if out.exists() and not out.is_dir():
@@ -170,17 +153,16 @@ def _existing_out(out: Path) -> None:
 
 def _transform(args: argparse.Namespace) -> int:
     """Plan the job (every check before anything is written), create the output folder, run, summarise."""
+    from ._checks import check_representations
     from .evaluation.progress import plural, progress
     from .transform import JobOptions, TransformFunction, TransformJob
 
     if args.config is None:
-        _check_representations([args.representation])
+        check_representations([args.representation])
     function = TransformFunction(args.representation, args.config)
     options = JobOptions(
         inputs=tuple(args.inputs),
         out=args.out,
-        representation=args.representation,
-        config=args.config,
         resize=_resize(args),
         batch_size=args.batch_size,
         workers=args.workers,
@@ -247,13 +229,14 @@ def _settings(args: argparse.Namespace) -> dict[str, object]:
 
 
 def _eval_vpr(args: argparse.Namespace) -> int:
+    from ._checks import check_representations
     from .data import DatasetError
     from .evaluation import markdown_table, represent, score_vpr
     from .evaluation.figures import plot_pr_curves, plot_similarity
     from .evaluation.outputs import safe_name, write_csv, write_json
     from .evaluation.progress import progress
 
-    _check_representations(args.representations)
+    check_representations(args.representations)
     start = time.monotonic()
     if args.dataset == "tilde":
         return _eval_separation(args, start)
@@ -393,13 +376,14 @@ def _match_sets(
 def _eval_match(args: argparse.Namespace) -> int:
     import torch
 
+    from ._checks import check_representations
     from .data import DatasetError
     from .evaluation import evaluate_matching, markdown_table
     from .evaluation.figures import draw_matches
     from .evaluation.outputs import safe_name, write_csv, write_json
     from .evaluation.progress import progress
 
-    _check_representations(args.representations)
+    check_representations(args.representations)
     start = time.monotonic()
     groups = _match_sets(args)
     loaded = []
@@ -478,11 +462,12 @@ def _eval_match(args: argparse.Namespace) -> int:
 
 
 def _eval_shadow(args: argparse.Namespace) -> int:
+    from ._checks import check_representations
     from .evaluation import markdown_table
     from .evaluation.outputs import write_csv, write_json
     from .evaluation.shadow_band import shadow_band_table
 
-    _check_representations(args.representations)
+    check_representations(args.representations)
     start = time.monotonic()
     rows = []
     for folder in args.root:
@@ -518,10 +503,11 @@ def _representations(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    from ._checks import check_representations
     from .evaluation.demo import DEMO_REPRESENTATIONS, run_demo
 
     representations = args.representations or list(DEMO_REPRESENTATIONS)
-    _check_representations(representations)
+    check_representations(representations)
     sample = Path(args.sample) if args.sample else Path(__file__).resolve().parent / "sample_data"
     _existing_out(args.out)
     report = run_demo(sample, args.out, representations)

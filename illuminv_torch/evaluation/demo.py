@@ -215,14 +215,14 @@ def run_demo(sample: str | Path, out: str | Path, representations: Sequence[str]
         title=f"Night query x day reference similarity, {len(gp.query)} Gardens Point places "
         "(the true place lies between the red lines)",
     )
-    match_files = _draw_matches(match_results, representations, cams, out)
+    match_files = _match_drawings(match_results, representations, cams, out)
 
     lines = _report(sample, gp, cams, rows, representations, grids, match_files, time.monotonic() - start)
     write_json(out / "metrics.json", {"command": "demo", "sample": _shown(sample), "results": rows})
     return write_text(out / "report.md", "\n".join(lines) + "\n")
 
 
-def _draw_matches(match_results: list, representations: Sequence[str], cams: dict, out: Path) -> list[str]:
+def _match_drawings(match_results: list, representations: Sequence[str], cams: dict, out: Path) -> list[str]:
     """One titled drawing per representation, all of the same night/day pair (the baseline's best), so that
     the drawings compare; returns the file names."""
     first = next((mr for mr in match_results[0].values()), None)

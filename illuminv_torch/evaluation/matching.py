@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from .._checks import check_u8
+
 __all__ = [
     "Features",
     "Matches",
@@ -48,13 +50,6 @@ class Matches:
         return len(self.points_a)
 
 
-def _check_u8(image: np.ndarray, name: str) -> None:
-    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 2:
-        raise ValueError(
-            f"{name} must be a 2-D uint8 array (convert with to_uint8), got {getattr(image, 'dtype', type(image))}"
-        )
-
-
 @dataclass(frozen=True)
 class Features:
     """SIFT keypoints and descriptors of one image.
@@ -83,8 +78,8 @@ def sift_features(detect: np.ndarray, describe: np.ndarray | None = None, max_ke
         The features.
     """
     describe = detect if describe is None else describe
-    _check_u8(detect, "detect")
-    _check_u8(describe, "describe")
+    check_u8(detect, "detect")
+    check_u8(describe, "describe")
     if describe.shape != detect.shape:
         raise ValueError("the describe image must have the size of its detect image")
     sift = cv2.SIFT_create(nfeatures=max_keypoints)

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import torch
 
+from .._checks import check_similarity
+
 __all__ = [
     "PrecisionRecall",
     "d_prime",
@@ -52,14 +54,6 @@ def positives_from_ground_truth(
     return (ref - ground_truth.view(-1, 1)).abs() <= tolerance
 
 
-def _check(similarity: torch.Tensor, positives: torch.Tensor) -> None:
-    if similarity.ndim != 2 or similarity.shape != positives.shape:
-        raise ValueError(
-            f"similarity {tuple(similarity.shape)} and positives {tuple(positives.shape)} "
-            "must be the same 2-D shape"
-        )
-
-
 def recall_at_k(
     similarity: torch.Tensor, positives: torch.Tensor, ks: Sequence[int] = (1, 5, 10)
 ) -> dict[int, float]:
@@ -76,7 +70,7 @@ def recall_at_k(
     Shape:
         - similarity, positives: :math:`(N_q, N_r)`.
     """
-    _check(similarity, positives)
+    check_similarity(similarity, positives)
     has_pos = positives.any(1)
     order = similarity.argsort(dim=1, descending=True)
     hit = positives.gather(1, order)[has_pos]
@@ -119,7 +113,7 @@ def precision_recall(similarity: torch.Tensor, positives: torch.Tensor) -> Preci
     Shape:
         - similarity, positives: :math:`(N_q, N_r)`.
     """
-    _check(similarity, positives)
+    check_similarity(similarity, positives)
     score, best = similarity.max(1)
     correct = positives.gather(1, best.view(-1, 1)).squeeze(1).double()
     n_pos = int(positives.any(1).sum())

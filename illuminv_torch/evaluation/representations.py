@@ -51,7 +51,7 @@ import cv2
 import numpy as np
 import torch
 
-from .._checks import checks_disabled
+from .._checks import check_representation_batch, checks_disabled
 from .._color import to_grey
 from ..baselines import ciconv_w, clahe_kornia, clahe_opencv, multiscale_retinex
 from ..chromaticity.projection import maddern_alpha, maddern_invariant
@@ -185,18 +185,12 @@ def get_representation(spec: str) -> Representation:
     return functools.partial(_REGISTRY[name][0], **kwargs)
 
 
-def _check(batch: torch.Tensor) -> torch.Tensor:
-    if batch.ndim != 4 or batch.shape[1] not in (1, 3):
-        raise ValueError(f"a representation takes a (B, 3, H, W) or (B, 1, H, W) batch, got {tuple(batch.shape)}")
-    return batch.float()
-
-
 def _luma(batch: torch.Tensor) -> torch.Tensor:
-    return to_grey(_check(batch))
+    return to_grey(check_representation_batch(batch))
 
 
 def _as_rgb(batch: torch.Tensor) -> torch.Tensor:
-    batch = _check(batch)
+    batch = check_representation_batch(batch)
     return batch.expand(-1, 3, -1, -1) if batch.shape[1] == 1 else batch
 
 
@@ -216,27 +210,25 @@ def _stretch(batch: torch.Tensor, low: float = 1.0, high: float = 99.0) -> torch
 
 @register_representation("clahe", "OpenCV CLAHE on 8-bit luma (clip 2, 8x8 tiles)")
 def _clahe(batch: torch.Tensor, clip: float = 2.0, tiles: float = 8) -> torch.Tensor:
-    return clahe_opencv(_check(batch), clip, int(tiles))
+    return clahe_opencv(check_representation_batch(batch), clip, int(tiles))
 
 
-@register_representation("clahe_kornia", "kornia's differentiable CLAHE on luma (clip 2, 8x8 tiles)")
-def _clahe_kornia(batch: torch.Tensor, clip: float = 2.0, tiles: float = 8) -> torch.Tensor:
-    return clahe_kornia(_check(batch), clip, int(tiles))
+register_representation("clahe_kornia", "kornia's differentiable CLAHE on luma (clip 2, 8x8 tiles)")(clahe_kornia)
 
 
 @register_representation("msr", "multi-scale retinex, Jobson et al. 1997 (sigma 15, 80, 250 px)")
 def _msr(batch: torch.Tensor) -> torch.Tensor:
-    return multiscale_retinex(_check(batch))
+    return multiscale_retinex(check_representation_batch(batch))
 
 
-@register_representation("ciconv_w", "CIConv W invariant, Lengyel et al. 2021 (scale = log2 sigma, default 0)")
-def _ciconv_w(batch: torch.Tensor, scale: float = 0.0) -> torch.Tensor:
-    return ciconv_w(_as_rgb(batch), scale)
+register_representation("ciconv_w", "CIConv W invariant, Lengyel et al. 2021 (scale = log2 sigma, default 0)")(
+    ciconv_w
+)
 
 
 @register_representation("log", "log(luma + 1/255)")
 def _log(batch: torch.Tensor) -> torch.Tensor:
-    return log_image(_check(batch))
+    return log_image(check_representation_batch(batch))
 
 
 @register_representation("maddern", "Maddern et al. 2014 log-chromaticity invariant, alpha from 470/540/640 nm")
@@ -248,9 +240,18 @@ def _wiener(batch: torch.Tensor, lam: float, gamma: float, eps: float):
     return wiener_decompose(_as_rgb(batch), lam=lam, gamma=gamma, eps=eps)
 
 
-@register_representation("nu", "the layer's Wiener log reflectance nu (its defaults; lam, cutoff, gamma, eps)")
-def _nu(batch: torch.Tensor, **kwargs: float) -> torch.Tensor:
-    return _layer(batch, "nu", **kwargs)
+def _layer_output(output: str) -> Callable[..., torch.Tensor]:
+    """The representation ``batch, **layer keywords -> the layer's output`` (``"nu"``, ``"shadow_free"``, ...)."""
+
+    def represent_layer(batch: torch.Tensor, **kwargs: float) -> torch.Tensor:
+        return _layer(batch, output, **kwargs)
+
+    return represent_layer
+
+
+register_representation("nu", "the layer's Wiener log reflectance nu (its defaults; lam, cutoff, gamma, eps)")(
+    _layer_output("nu")
+)
 
 
 @register_representation("mu", "Wiener illumination estimate (mu_x + mu_y) / 2 (lam, gamma, eps)")
@@ -277,14 +278,12 @@ def _layer(batch: torch.Tensor, output: str, **kwargs: float) -> torch.Tensor:
     return IlluminationInvariant(output=output, **kwargs)(_as_rgb(batch))
 
 
-@register_representation("shadow_free", "I', entropy-minimising shadow-free invariant (paper eq. 13)")
-def _shadow_free(batch: torch.Tensor, **kwargs: float) -> torch.Tensor:
-    return _layer(batch, "shadow_free", **kwargs)
-
-
-@register_representation("fused", "I'' of the default layer (scale-free cut-off, trust fusion); the layer's keywords")
-def _fused(batch: torch.Tensor, **kwargs: float) -> torch.Tensor:
-    return _layer(batch, "fused", **kwargs)
+register_representation("shadow_free", "I', entropy-minimising shadow-free invariant (paper eq. 13)")(
+    _layer_output("shadow_free")
+)
+register_representation("fused", "I'' of the default layer (scale-free cut-off, trust fusion); the layer's keywords")(
+    _layer_output("fused")
+)
 
 
 @register_representation("fused_u8", "illuminv_torch.to_uint8 of the default I'' (clip; the layer's keywords)")

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import cv2
 
+from .._checks import check_collisions
 from ..data.errors import DatasetError
 from ..data.io import IMAGE_SUFFIXES
 
@@ -135,30 +136,5 @@ def list_inputs(inputs: Sequence[str | Path], sequence: bool = False) -> Inputs:
             sequences.append(FrameSequence(root, prefix, tuple(stills)))
         else:
             images += [ImageInput(f, prefix / f"{f.stem}.png") for f in stills]
-    _check_collisions(images, sequences)
+    check_collisions(images, sequences)
     return Inputs(tuple(images), tuple(sequences))
-
-
-def _check_collisions(images: Sequence[ImageInput], sequences: Sequence[FrameSequence]) -> None:
-    """Refuse two inputs that would write one file (frames are ``<index>.png`` inside their sequence's folder)."""
-    owners: dict[Path, Path] = {}
-    for item in images:
-        if item.output in owners:
-            raise DatasetError(
-                f"two inputs would write the same output {item.output}: {owners[item.output]} and {item.path}"
-            )
-        owners[item.output] = item.path
-    folders: dict[Path, Path] = {}
-    for seq in sequences:
-        if seq.output in folders:
-            raise DatasetError(
-                f"two inputs would write the same output {seq.output / frame_name(0)}: "
-                f"{folders[seq.output]} and {seq.source}"
-            )
-        folders[seq.output] = seq.source
-    for item in images:
-        if item.output.parent in folders and item.output.name[:-4].isdigit():
-            raise DatasetError(
-                f"two inputs would write the same output folder {item.output.parent}: the frames of "
-                f"{folders[item.output.parent]} and the image {item.path}"
-            )

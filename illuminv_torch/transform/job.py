@@ -65,12 +65,12 @@ Progress = Callable[[Iterable[int], int, str], Iterable[int]]
 
 @dataclass(frozen=True)
 class JobOptions:
-    """The command line of a job (see ``illuminv transform --help``)."""
+    """The command line of a job (see ``illuminv transform --help``) except what it computes: the inputs, the
+    output folder and how the job reads, batches and writes. The function (``--representation`` or ``--config``)
+    is the job's :class:`~illuminv_torch.transform.TransformFunction`."""
 
     inputs: tuple[str, ...]
     out: Path
-    representation: str = "fused"
-    config: str | Path | None = None
     resize: Resize = None
     batch_size: int = 8
     workers: int = 2
@@ -130,7 +130,7 @@ class TransformJob:
 
     Args:
         options: the job's options.
-        function: the batch function (built from ``options`` when ``None``).
+        function: the batch function (``None``: ``TransformFunction()``, the default layer's ``fused`` output).
 
     Raises:
         DatasetError: a bad input or output folder (see the module docstring); nothing is written then.
@@ -138,7 +138,7 @@ class TransformJob:
 
     def __init__(self, options: JobOptions, function: TransformFunction | None = None) -> None:
         self.options = options
-        self.function = function or TransformFunction(options.representation, options.config)
+        self.function = function or TransformFunction()
         self.inputs = list_inputs(options.inputs, options.sequence)
         settings = {**self.function.settings, "resize": options.resize, "every": options.every}
         settings |= {"sequence": options.sequence, "inputs": [os.path.abspath(p) for p in options.inputs]}
