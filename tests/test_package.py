@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import ast
+import importlib
+import inspect
 import json
 import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -124,3 +128,177 @@ def test_the_test_run_keeps_library_caches_in_a_temporary_folder():
     import matplotlib
 
     assert Path(matplotlib.get_cachedir()).resolve() == Path(os.environ["MPLCONFIGDIR"]).resolve()
+
+
+# ---------------------------------------------------------------- the shape of the code (issue #17)
+
+PACKAGE = Path(ROOT) / "illuminv_torch"
+
+
+def _module_names() -> dict[str, Path]:
+    """Every module of the package, by dotted name (``illuminv_torch.angle.search``), without ``__main__``."""
+    names = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = list(path.relative_to(ROOT).with_suffix("").parts)
+        if parts[-1] == "__main__":
+            continue
+        if parts[-1] == "__init__":
+            parts.pop()
+        names[".".join(parts)] = path
+    return names
+
+
+def _public_callables() -> dict[str, object]:
+    """``{qualified name: function}`` for every function in the ``__all__`` of a module of the package, and for
+    ``__init__`` and every public method (no leading underscore) of every class there."""
+    found: dict[str, object] = {}
+    for module_name in _module_names():
+        module = importlib.import_module(module_name)
+        for name in getattr(module, "__all__", ()):
+            obj = getattr(module, name)
+            if inspect.isfunction(obj):
+                found[name] = obj
+            elif inspect.isclass(obj):
+                for attr, value in vars(obj).items():
+                    fn = value.__func__ if isinstance(value, (classmethod, staticmethod)) else value
+                    if inspect.isfunction(fn) and (attr == "__init__" or not attr.startswith("_")):
+                        found[f"{name}.{attr}"] = fn
+    return found
+
+
+_OVER_TEN_BEFORE_17 = (
+    "AngleTracker.__init__",
+    "IlluminationInvariant.__init__",
+    "entropy_curve",
+    "estimate_camera_angle",
+    "invariant_angle",
+)
+"""The public functions and methods with more than 10 parameters before issue #17's parameter objects
+(``Histogram``, ``AngleSearch``, ``WienerSettings``, ``FusionSettings``). The lead empties this tuple when the
+angle, wiener and fusion branches land."""
+
+
+def test_no_public_function_takes_more_than_ten_parameters():
+    over = sorted(
+        name
+        for name, fn in _public_callables().items()
+        if len([p for p in inspect.signature(fn).parameters if p not in ("self", "cls")]) > 10
+    )
+    assert over == sorted(_OVER_TEN_BEFORE_17)
+
+
+def _imported_names(module_name: str, path: Path) -> list[tuple[str, str]]:
+    """``(source module, name)`` of every ``from ... import name`` of a package module in ``path`` (also inside
+    functions), with relative imports resolved."""
+    package = module_name if path.name == "__init__.py" else module_name.rpartition(".")[0]
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if not isinstance(node, ast.ImportFrom):
+            continue
+        if node.level:
+            base = package.split(".")[: len(package.split(".")) - node.level + 1]
+            source = ".".join(base + ([node.module] if node.module else []))
+        else:
+            source = node.module or ""
+        if source.split(".")[0] == "illuminv_torch":
+            out += [(source, alias.name) for alias in node.names]
+    return out
+
+
+_PRIVATE_IMPORTS_BEFORE_17 = (
+    ("illuminv_torch.angle.entropy", "illuminv_torch.chromaticity.log_chromaticity._check_eps"),
+    ("illuminv_torch.angle.entropy", "illuminv_torch.chromaticity.log_chromaticity._check_kind"),
+    ("illuminv_torch.angle.entropy", "illuminv_torch.chromaticity.log_chromaticity._check_thresholds"),
+    ("illuminv_torch.angle.entropy", "illuminv_torch.chromaticity.log_chromaticity._log_chromaticity"),
+    ("illuminv_torch.angle.entropy", "illuminv_torch.chromaticity.log_chromaticity._mask_and_achromatic"),
+    ("illuminv_torch.angle.search", "illuminv_torch.angle.entropy._angle_grid"),
+    ("illuminv_torch.angle.search", "illuminv_torch.angle.entropy._check_histogram_args"),
+    ("illuminv_torch.angle.search", "illuminv_torch.angle.entropy._check_method"),
+    ("illuminv_torch.angle.search", "illuminv_torch.angle.entropy._chroma_points"),
+    ("illuminv_torch.angle.search", "illuminv_torch.angle.entropy._histogram"),
+    ("illuminv_torch.angle.search", "illuminv_torch.angle.entropy._pixel_entropy"),
+    ("illuminv_torch.angle.search", "illuminv_torch.angle.entropy._subsample"),
+    ("illuminv_torch.angle.search", "illuminv_torch.angle.entropy._sweep_entropy"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.entropy._achromatic"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.entropy._check_histogram_args"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.entropy._check_method"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.entropy._chroma_points"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.entropy._histogram"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.entropy._subsample"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._Options"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._check_chroma_pool"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._check_prior"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._check_search_args"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._coarse_grid"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._coarse_sweep"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._confidence"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._fallback"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._fine_entropy"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._full"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._hard_argmin"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._offsets"),
+    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._window"),
+    ("illuminv_torch.chromaticity.projection", "illuminv_torch.chromaticity.log_chromaticity._check_eps"),
+    ("illuminv_torch.chromaticity.projection", "illuminv_torch.chromaticity.log_chromaticity._check_kind"),
+    ("illuminv_torch.fusion.shadow_edges", "illuminv_torch.fusion.mask._blur_small"),
+    ("illuminv_torch.fusion.shadow_edges", "illuminv_torch.fusion.poisson._reintegrate"),
+    ("illuminv_torch.fusion.trust", "illuminv_torch.fusion.fuse._check_fusion_inputs"),
+    ("illuminv_torch.fusion.trust", "illuminv_torch.fusion.fuse._standardized"),
+    ("illuminv_torch.layer", "illuminv_torch.angle.entropy._achromatic"),
+    ("illuminv_torch.layer", "illuminv_torch.angle.search._check_prior"),
+    ("illuminv_torch.layer", "illuminv_torch.chromaticity.projection._shadow_free_image"),
+    ("illuminv_torch.layer", "illuminv_torch.fusion.fuse._fuse"),
+    ("illuminv_torch.layer", "illuminv_torch.fusion.mask._brightness_mask"),
+    ("illuminv_torch.layer", "illuminv_torch.fusion.shadow_edges._remove_shadow_edges"),
+    ("illuminv_torch.layer", "illuminv_torch.fusion.trust._trust_fuse"),
+    ("illuminv_torch.layer", "illuminv_torch.wiener.decompose._log_image"),
+    ("illuminv_torch.wiener.decompose", "illuminv_torch.wiener.tridiagonal_path._BlockedNu"),
+    ("illuminv_torch.wiener.decompose", "illuminv_torch.wiener.tridiagonal_path._nu_map"),
+)
+"""``(importing module, imported private name)`` before issue #17: the angle, wiener and fusion branches make
+each name public in its module or move it to the module that uses it; the lead empties this tuple when they
+land."""
+
+
+def test_no_module_imports_a_private_name_of_another_module():
+    """A name with a leading underscore is private to its module: no ``from illuminv_torch.x import _name``
+    (a private module such as ``illuminv_torch._checks`` is fine; its public names are the package's own)."""
+    modules = _module_names()
+    private = sorted(
+        (importer, f"{source}.{name}")
+        for importer, path in modules.items()
+        for source, name in _imported_names(importer, path)
+        if name.startswith("_") and not name.startswith("__") and f"{source}.{name}" not in modules
+    )
+    assert private == sorted(_PRIVATE_IMPORTS_BEFORE_17)
+
+
+_TWINS_BEFORE_17 = (
+    "illuminv_torch.chromaticity.log_chromaticity._chromaticity_mask",
+    "illuminv_torch.chromaticity.log_chromaticity._log_chromaticity",
+    "illuminv_torch.chromaticity.projection._shadow_free_image",
+    "illuminv_torch.fusion.fuse._fuse",
+    "illuminv_torch.fusion.mask._brightness_mask",
+    "illuminv_torch.fusion.poisson._reintegrate",
+    "illuminv_torch.fusion.shadow_edges._remove_shadow_edges",
+    "illuminv_torch.fusion.trust._trust_fuse",
+    "illuminv_torch.wiener.decompose._log_image",
+)
+"""The private twins of public functions before issue #17 (an unchecked copy beside the checked function); the
+fusion and wiener branches remove them and the lead empties this tuple when they land."""
+
+
+def test_no_public_function_has_a_private_twin():
+    """No module-level ``_f`` (or ``_f_image``, the one other spelling the package used) anywhere in the package
+    beside a public function ``f``: one function, its checks at the top, switched off by ``checks_disabled()``."""
+    public = {name.partition(".")[0] for name, fn in _public_callables().items() if "." not in name}
+    twins = sorted(
+        f"{module}.{node.name}"
+        for module, path in _module_names().items()
+        for node in ast.parse(path.read_text()).body
+        if isinstance(node, ast.FunctionDef)
+        and node.name.startswith("_")
+        and not node.name.startswith("__")
+        and (node.name[1:] in public or node.name.removesuffix("_image")[1:] in public)
+    )
+    assert twins == sorted(_TWINS_BEFORE_17)
