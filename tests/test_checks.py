@@ -9,7 +9,7 @@ import pytest
 import torch
 
 import illuminv_torch as il
-from illuminv_torch._checks import VALUE_TOLERANCE, check_image
+from illuminv_torch._checks import VALUE_TOLERANCE, check_finite, check_image
 
 
 class TestValueCheckSwitches:
@@ -24,6 +24,16 @@ class TestValueCheckSwitches:
         with pytest.raises(ValueError, match=r"values outside \[0, 1\] \(min 2, max 2\)"):
             check_image(bad)
 
+    def test_layer_checks_once_and_rejects_bad_values(self):
+        layer = il.IlluminationInvariant(angle=120.0)
+        with pytest.raises(ValueError, match="image contains non-finite values"):
+            layer(torch.full((1, 3, 8, 8), float("inf")))
+        with pytest.raises(ValueError, match=r"image has values outside \[0, 1\]"):
+            layer(torch.full((1, 3, 8, 8), -0.6))
+        assert il.checks_enabled()  # the layer's internal block restored the state
+
+
+class TestChecksDisabled:
     def test_checks_disabled_is_scoped_and_thread_local(self):
         seen = {}
 
@@ -46,19 +56,101 @@ class TestValueCheckSwitches:
             with pytest.raises(TypeError, match="floating-point"):
                 check_image(torch.zeros(1, 3, 2, 2, dtype=torch.int32))
 
-    def test_layer_checks_once_and_rejects_bad_values(self):
-        layer = il.IlluminationInvariant(angle=120.0)
-        with pytest.raises(ValueError, match="image contains non-finite values"):
-            layer(torch.full((1, 3, 8, 8), float("inf")))
-        with pytest.raises(ValueError, match=r"image has values outside \[0, 1\]"):
-            layer(torch.full((1, 3, 8, 8), -0.6))
-        assert il.checks_enabled()  # the layer's internal block restored the state
 
+class TestCheckImage:
     def test_messages_name_the_argument(self):
         with pytest.raises(TypeError, match="frames must be a torch.Tensor, got list"):
             check_image([1, 2], "frames")
         with pytest.raises(ValueError, match=r"frames must have shape \(B, C, H, W\), got \(3, 4\)"):
             check_image(torch.rand(3, 4), "frames")
+
+    def test_messages_in_full(self):
+        """The messages, whole (``test_robustness.py`` asserts their key part for every entry point)."""
+        with pytest.raises(
+            ValueError,
+            match=r"image must have shape \(B, C, H, W\), got \(3, 6, 6\) \(3-D\); "
+            r"add a batch dimension with image.unsqueeze\(0\)",
+        ):
+            check_image(torch.rand(3, 6, 6))
+        with pytest.raises(ValueError, match=r"image must have 3 channels, got 4 \(shape \(1, 4, 6, 6\)\)"):
+            check_image(torch.rand(1, 4, 6, 6))
+        with pytest.raises(ValueError, match=r"image must be at least 1x1 pixels \(H x W\), got 0x6"):
+            check_image(torch.rand(1, 3, 0, 6))
+        with pytest.raises(
+            TypeError,
+            match=r"image must be a floating-point tensor with values in \[0, 1\], got dtype torch.uint8; "
+            r"convert 8-bit images with image.float\(\) / 255",
+        ):
+            check_image(torch.zeros(1, 3, 6, 6, dtype=torch.uint8))
+        with pytest.raises(
+            ValueError,
+            match=r"image has values outside \[0, 1\] \(min 2, max 2\) by more than the resampling tolerance 0.5; "
+            r"they look like 8-bit values: divide by 255 \(image / 255\)$",
+        ):
+            check_image(torch.full((1, 3, 6, 6), 2.0))
+        with pytest.raises(
+            ValueError,
+            match=r"image has values outside \[0, 1\] \(min -3, max 0.5\) by more than the resampling tolerance "
+            r"0.5; scale it to \[0, 1\]$",
+        ):
+            check_image(torch.full((1, 3, 6, 6), 0.5).index_fill_(2, torch.tensor([0]), -3.0))
+        with pytest.raises(
+            TypeError,
+            match=r"image must be a torch.Tensor, got a NumPy array; convert it with torch.from_numpy\(array\) "
+            r"\(an H x W x 3 uint8 photo: torch.from_numpy\(array\).permute\(2, 0, 1\)\[None\].float\(\) / 255\)",
+        ):
+            check_image(np.zeros((6, 6, 3), np.uint8))
+        with pytest.raises(
+            ValueError,
+            match=r"image must have 3 channels, got 6 \(shape \(2, 6, 8, 3\)\); it looks channels-last "
+            r"\(B, H, W, C\): use image.permute\(0, 3, 1, 2\)$",
+        ):
+            check_image(torch.rand(2, 6, 8, 3))
+        with pytest.raises(
+            ValueError,
+            match=r"image must have shape \(B, C, H, W\), got \(6, 8, 3\) \(3-D\); an H x W x C image becomes "
+            r"\(1, C, H, W\) with image.permute\(2, 0, 1\).unsqueeze\(0\)$",
+        ):
+            check_image(torch.rand(6, 8, 3))
+
+    def test_other_scales_nan_and_inf_are_refused(self):
+        with pytest.raises(ValueError, match=r"by more than the resampling tolerance 0.5; they look like 8-bit"):
+            check_image(torch.full((1, 3, 4, 4), 1.0 + VALUE_TOLERANCE + 1e-3))
+        with pytest.raises(ValueError, match=r"divide by 255 \(image / 255\)"):
+            check_image(torch.rand(1, 3, 4, 4) * 255)
+        with pytest.raises(ValueError, match=r"min -0.6.*scale it to \[0, 1\]"):
+            check_image(torch.full((1, 3, 4, 4), -0.6))
+        for bad in (float("nan"), float("inf"), float("-inf")):
+            with pytest.raises(ValueError, match=r"non-finite values \(NaN or Inf\)"):
+                check_image(torch.full((1, 3, 4, 4), bad))
+
+    def test_on_each_device_and_dtype(self, device, dtype):
+        x = torch.rand(2, 3, 4, 4, device=device, dtype=dtype)
+        assert check_image(x) is x
+        over = x.clone()
+        over[0, 0, 0, 0] = 1.25  # within the resampling tolerance: a clamped copy on the same device, same dtype
+        out = check_image(over)
+        assert (out.device, out.dtype) == (x.device, dtype)
+        assert float(out.max()) == 1.0 and float(over.max()) == 1.25
+        with pytest.raises(ValueError, match=r"divide by 255 \(image / 255\)"):
+            check_image(x * 255)
+        x[1, 2, 3, 3] = float("nan")
+        with pytest.raises(ValueError, match=r"^image contains non-finite values \(NaN or Inf\)$"):
+            check_image(x)
+
+
+class TestCheckFinite:
+    def test_names_the_argument_on_each_device_and_dtype(self, device, dtype):
+        good = torch.linspace(-3.0, 3.0, 7, device=device, dtype=dtype)
+        check_finite(good, "lam")  # any finite value passes: no range
+        for bad in (float("nan"), float("inf"), float("-inf")):
+            with pytest.raises(ValueError, match=r"^lam contains non-finite values \(NaN or Inf\)$"):
+                check_finite(torch.cat([good, good.new_tensor([bad])]), "lam")
+
+    def test_skipped_when_checks_are_off_and_for_empty_tensors(self):
+        check_finite(torch.empty(0), "lam")
+        with il.checks_disabled():
+            check_finite(torch.tensor([float("nan")]), "lam")
 
 
 # ---------------------------------------------------------------- resampling tolerance and empty batches
@@ -96,17 +188,6 @@ class TestResamplingTolerance:
             assert 0.0 < overshoot <= VALUE_TOLERANCE, name  # the photo does ring past [0, 1]
             out = layer(x)  # accepted
             torch.testing.assert_close(out, layer(x.clamp(0, 1)), msg=name)  # and computed on the clamped copy
-
-    def test_other_scales_nan_and_inf_are_still_refused(self):
-        with pytest.raises(ValueError, match=r"by more than the resampling tolerance 0.5; they look like 8-bit"):
-            check_image(torch.full((1, 3, 4, 4), 1.0 + VALUE_TOLERANCE + 1e-3))
-        with pytest.raises(ValueError, match=r"divide by 255 \(image / 255\)"):
-            check_image(torch.rand(1, 3, 4, 4) * 255)
-        with pytest.raises(ValueError, match=r"min -0.6.*scale it to \[0, 1\]"):
-            check_image(torch.full((1, 3, 4, 4), -0.6))
-        for bad in (float("nan"), float("inf"), float("-inf")):
-            with pytest.raises(ValueError, match=r"non-finite values \(NaN or Inf\)"):
-                check_image(torch.full((1, 3, 4, 4), bad))
 
     def test_tolerance_edges(self):
         lo, hi = torch.full((1, 3, 2, 2), -VALUE_TOLERANCE), torch.full((1, 3, 2, 2), 1.0 + VALUE_TOLERANCE)

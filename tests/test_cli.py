@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import re
@@ -14,6 +15,7 @@ import cv2
 import numpy as np
 import pytest
 
+from illuminv_torch import cli
 from illuminv_torch.cli import main
 from illuminv_torch.evaluation.demo import DEMO_REPRESENTATIONS
 
@@ -293,3 +295,181 @@ def test_representations_lists_names_and_keys(tmp_path: Path) -> None:
         "takes lam, gamma (default 2), eps (default 0.00392157), angle, window (default 3), mask_sigma (default 0.1), "
         "cutoff (default 2.3), shadow_removal (default 0), fusion_weight"
     )
+
+
+# ---------------------------------------------------------------- error cases, one class per command
+
+
+def _demo_sample(root: Path) -> Path:
+    """A minimal demo sample folder: one Gardens Point pair, one TILDE camera without a night frame."""
+    _img(root / "gardens_point" / "day_right" / "Image000.png", 8, 10)
+    _img(root / "gardens_point" / "night_right" / "Image000.png", 8, 10)
+    _img(root / "tilde" / "frankfurt" / "20131107_112408.png", 8, 10)
+    (root / "shadow").mkdir()
+    return root
+
+
+class TestTransformCommand:
+    def test_two_inputs_that_would_write_one_file(
+        self, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    ) -> None:
+        # two folders a/ b/ are mirrored now (issue 15); one folder can still clash
+        _img(tmp_path / "a" / "x.png", 8, 10)
+        _img(tmp_path / "a" / "x.jpg", 8, 10)
+        err = _error(capsys, ["transform", str(tmp_path / "a"), "-o", str(tmp_path / "o")])
+        assert "two inputs would write the same output x.png" in err
+
+    def test_error_messages(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        _img(tmp_path / "m" / "a.png", 8, 10)
+        _img(tmp_path / "m" / "b.png", 12, 10)
+        err = _error(capsys, ["transform", str(tmp_path / "m"), "-o", str(tmp_path / "o"), "-r", "raw"])
+        assert (
+            "illuminv transform: error: mixed image sizes: a.png is 10x8 but b.png is 10x12 (W x H); "
+            "pass --width W to scale all to one width (images of one aspect ratio) or --size HxW to resize all to "
+            "one size" in err
+        )
+        (tmp_path / "all.yaml").write_text("layer:\n  output: all\n")
+        err = _error(
+            capsys,
+            ["transform", str(tmp_path / "m"), "-o", str(tmp_path / "o"), "--config", str(tmp_path / "all.yaml")],
+        )
+        assert "layer.output must be an image ('fused', 'nu' or 'shadow_free'), not 'all'" in err
+        assert not (tmp_path / "o").exists()
+
+
+class TestEvalVprCommand:
+    def test_error_messages(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        _img(tmp_path / "a" / "x.png", 8, 10)
+        out = str(tmp_path / "o")
+        err = _error(capsys, ["eval-vpr", "--dataset", "folders", "--out", out, "--representations", "raw"])
+        assert "illuminv eval-vpr: error: this dataset needs --reference" in err
+        _img(tmp_path / "q" / "x.png", 12, 10)
+        argv = ["--dataset", "folders", "--reference", str(tmp_path / "a"), "--query", str(tmp_path / "q")]
+        err = _error(
+            capsys,
+            ["eval-vpr", *argv, "--out", out, "--representations", "raw", "--size", "8x10", "--queries", "0:5"],
+        )
+        assert "--queries 0:5 exceeds the 1 queries of" in err
+
+    def test_image_sets_of_different_sizes(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        _img(tmp_path / "r" / "x.png", 8, 10)
+        _img(tmp_path / "q" / "x.png", 12, 10)
+        argv = ["--dataset", "folders", "--reference", str(tmp_path / "r"), "--query", str(tmp_path / "q")]
+        err = _error(capsys, ["eval-vpr", *argv, "--out", str(tmp_path / "o"), "--representations", "raw"])
+        assert (
+            "query images are 320x384 but reference images are 320x256 after resizing; pass --width or --size"
+            in err
+        )
+
+
+class TestEvalMatchCommand:
+    def test_image_sets_of_different_sizes(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        _img(tmp_path / "r" / "x.png", 8, 10)
+        _img(tmp_path / "q" / "x.png", 12, 10)
+        argv = ["--dataset", "folders", "--reference", str(tmp_path / "r"), "--query", str(tmp_path / "q")]
+        err = _error(capsys, ["eval-match", *argv, "--out", str(tmp_path / "o"), "--representations", "raw"])
+        assert "the two image sets differ in size after resizing; pass --width or --size" in err
+
+    def test_a_camera_without_night_frames(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        _img(tmp_path / "tilde" / "frankfurt" / "20131107_112408.png", 8, 10)  # a daytime frame, no night frame
+        argv = [
+            "eval-match",
+            "--dataset",
+            "tilde",
+            "--root",
+            str(tmp_path / "tilde"),
+            "--out",
+            str(tmp_path / "o"),
+        ]
+        err = _error(capsys, [*argv, "--representations", "raw"])
+        assert "illuminv eval-match: error: no TILDE camera under " in err
+        assert "has both listed night frames and daytime frames" in err
+        assert not (tmp_path / "o").exists()
+
+
+class TestDemoCommand:
+    def test_sample_folder_not_found(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        argv = [
+            "demo",
+            "--out",
+            str(tmp_path / "o"),
+            "--sample",
+            str(tmp_path / "nope"),
+            "--representations",
+            "raw",
+        ]
+        assert "illuminv demo: error: sample folder not found: " in _error(capsys, argv)
+
+    def test_sample_part_messages(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        sample = _demo_sample(tmp_path / "sample")
+        argv = ["demo", "--out", str(tmp_path / "o"), "--sample", str(sample), "--representations", "raw"]
+        (sample / "shadow" / "notes.txt").write_text("not an image")
+        err = _error(capsys, argv)
+        assert (
+            "illuminv demo: error: no shadow photos (files ending .png, .jpg, .jpeg, .bmp, .tif, .tiff, .ppm, .pgm, "
+            "any case) in "
+        ) in err and "shadow" in err
+        _img(sample / "shadow" / "s.PNG", 8, 10)  # any listed suffix, in any case, is read: the demo gets further
+        err = _error(capsys, argv)
+        assert "illuminv demo: error: no TILDE camera in " in err and " has a listed night frame" in err
+
+
+class TestNumericFlags:
+    @pytest.mark.parametrize(
+        ("argv", "message"),
+        [
+            (["transform", "x", "-o", "o", "--batch-size", "0"], "--batch-size: must be an integer >= 1, got '0'"),
+            (
+                ["transform", "x", "-o", "o", "--batch-size", "-1"],
+                "--batch-size: must be an integer >= 1, got '-1'",
+            ),
+            (
+                ["transform", "x", "-o", "o", "--batch-size", "two"],
+                "--batch-size: must be an integer >= 1, got 'two'",
+            ),
+            (["transform", "x", "-o", "o", "--width", "0"], "--width: must be an integer >= 1, got '0'"),
+            (
+                ["transform", "x", "-o", "o", "--size", "0x4"],
+                "argument --size: size must be HxW with positive integers, got '0x4'",
+            ),
+            (
+                ["eval-vpr", "--dataset", "folders", "--out", "o", "--queries", "5:2"],
+                "argument --queries: range must be START:STOP with 0 <= START < STOP, got '5:2'",
+            ),
+            (
+                ["eval-match", "--dataset", "tilde", "--out", "o", "--tolerance", "nan"],
+                "must be a finite number in",
+            ),
+            (
+                ["eval-match", "--dataset", "tilde", "--out", "o", "--ratio", "2"],
+                r"--ratio: must be a finite number in (0, 1]",
+            ),
+            (
+                ["eval-match", "--dataset", "tilde", "--out", "o", "--ratio", "x"],
+                "--ratio: must be a number in (0, 1]",
+            ),
+            (["eval-match", "--dataset", "tilde", "--out", "o", "--step", "0"], "--step: must be an integer >= 1"),
+            (
+                ["eval-vpr", "--dataset", "tilde", "--out", "o", "--tolerance", "-1"],
+                "--tolerance: must be an integer >= 0",
+            ),
+        ],
+    )
+    def test_flags_are_validated(self, argv: list[str], message: str, capsys: pytest.CaptureFixture[str]) -> None:
+        """Before the fix ``--batch-size 0`` raised ``ValueError: range() arg 3 must not be zero`` (a traceback),
+        ``--batch-size -1`` printed "wrote N images" and wrote none, and ``--width 0`` a traceback."""
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2
+        assert message in capsys.readouterr().err
+
+
+class TestVprPairs:
+    def test_guard_for_an_unhandled_dataset(self) -> None:
+        """Unreachable from the command line (argparse's choices; tilde is handled first): an internal guard."""
+        with pytest.raises(
+            AssertionError,
+            match=r"internal error: _vpr_pairs has no query/reference pairs for --dataset 'tilde'; its caller "
+            r"\(eval-vpr, eval-match\) must handle that dataset first",
+        ):
+            cli._vpr_pairs(argparse.Namespace(dataset="tilde"))

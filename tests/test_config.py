@@ -218,3 +218,44 @@ def test_a_missing_config_lists_the_presets(tmp_path, monkeypatch):
         load_config("paper.yaml")
     with pytest.raises(ConfigError, match=r"^config file not found: nope. Presets ship inside the package"):
         load_config("nope")
+
+
+# ---------------------------------------------------------------- error cases, one class per function
+
+
+class TestLayerFromConfig:
+    def test_error_messages(self) -> None:
+        with pytest.raises(ConfigError, match=r"learnable must be true, false or a list of names from"):
+            layer_from_config({"layer": {"learnable": 3}})
+        with pytest.raises(ConfigError, match=r"layer must be a mapping of layer settings, got 5"):
+            layer_from_config({"layer": 5})
+        with pytest.raises(
+            ConfigError,
+            match=r"unknown key 'lamda' in layer \(did you mean 'lam'\?\); allowed keys: angle, chromaticity, cutoff, eps, ",
+        ):
+            layer_from_config({"layer": {"lamda": 0.5}})
+
+
+class TestTrainingOptions:
+    def test_error_messages(self) -> None:
+        with pytest.raises(
+            ConfigError,
+            match=r"training.train_traverses must name Gardens Point traverses \(day_left, day_right, night_right\), "
+            r"got 'dusk'",
+        ):
+            training_options(load_config({"training": {"train_traverses": ["day_left", "dusk"]}}))
+        with pytest.raises(
+            ConfigError,
+            match=r"training.train_traverses needs at least two different traverses \(positives of each place\), "
+            r"got \['day_left', 'day_left'\]",
+        ):
+            training_options(load_config({"training": {"train_traverses": ["day_left", "day_left"]}}))
+        with pytest.raises(
+            ConfigError, match="training.places_per_batch must map each data source to a number of places, got 3"
+        ):
+            training_options(load_config({"training": {"places_per_batch": 3}}))
+        # load_config rejects it first; training_options (given an unchecked mapping) words it the same way
+        with pytest.raises(ConfigError, match="section 'training' must be a mapping, got int"):
+            training_options({"training": 5})
+        with pytest.raises(ConfigError, match="section 'training' must be a mapping, got int"):
+            training_options({"training": 0})  # falsy, but not "absent"

@@ -22,6 +22,7 @@ from illuminv_torch.data import (
     tilde_cameras,
     tilde_night_day_split,
 )
+from illuminv_torch.data.pairs import PlaceRecognitionPairs
 
 SAMPLE = Path(__file__).resolve().parents[1] / "illuminv_torch" / "sample_data"
 
@@ -115,3 +116,100 @@ def test_real_data_readers(shared_data: Path) -> None:
     assert len(tilde_night_day_split("frankfurt", cams["frankfurt"])[0]) == 5
     nl = nordland(shared_data / "nordland_64x32")
     assert len(nl.query) == 3576 and nl.query.subset([0]).load().shape == (1, 3, 32, 64)
+
+
+# ---------------------------------------------------------------- error cases, one class per function
+
+
+class TestListImages:
+    def test_error_messages(self, tmp_path: Path) -> None:
+        _write(tmp_path / "file.png", 8, 10)
+        with pytest.raises(DatasetError, match="not a folder: "):
+            list_images(tmp_path / "file.png")
+        with pytest.raises(DatasetError, match="folder not found: "):
+            list_images(tmp_path / "nope")
+
+
+class TestResizedShape:
+    def test_error_messages(self) -> None:
+        with pytest.raises(ValueError, match="resize width must be positive, got 0"):
+            resized_shape(10, 10, 0)
+        with pytest.raises(ValueError, match=r"resize size must be positive, got \(0, 4\)"):
+            resized_shape(10, 10, (0, 4))
+
+
+class TestImageSequence:
+    def test_error_messages(self, tmp_path: Path) -> None:
+        with pytest.raises(DatasetError, match="image sequence 'empty' is empty"):
+            ImageSequence("empty", []).load()
+        _write(tmp_path / "s" / "a.png", 8, 10)
+        _write(tmp_path / "s" / "b.png", 12, 10)
+        with pytest.raises(
+            DatasetError,
+            match=r"mixed image sizes in 's': a.png is 10x8 but b.png is 10x12 \(W x H\); resize them to one size "
+            r"\(an exact \(H, W\) working size\)",
+        ):
+            ImageSequence.from_folder(tmp_path / "s").load()
+
+
+class TestNordland:
+    def test_error_messages(self, tmp_path: Path) -> None:
+        with pytest.raises(DatasetError, match="Nordland folder not found: "):
+            nordland(tmp_path / "nope")
+        (tmp_path / "nordland").mkdir()
+        with pytest.raises(DatasetError, match="Nordland season folders 'summer' and 'winter' not found in"):
+            nordland(tmp_path / "nordland")
+
+
+class TestTildeCameras:
+    def test_error_messages(self, tmp_path: Path) -> None:
+        with pytest.raises(DatasetError, match="TILDE webcam folder not found: "):
+            tilde_cameras(tmp_path / "nope")
+        (tmp_path / "tilde").mkdir()
+        with pytest.raises(DatasetError, match="no camera folders in"):
+            tilde_cameras(tmp_path / "tilde")
+        with pytest.raises(DatasetError, match="TILDE camera folder not found: "):
+            tilde_cameras(tmp_path / "tilde", ["Courbevoie"])
+
+
+class TestPlaceRecognitionPairs:
+    def test_error_messages(self, tmp_path: Path) -> None:
+        _write(tmp_path / "file.png", 8, 10)
+        seq = ImageSequence("s", [tmp_path / "file.png"])
+        with pytest.raises(DatasetError, match=r"ground_truth has shape \(2,\), expected \(1,\)"):
+            PlaceRecognitionPairs("p", seq, seq, torch.zeros(2, dtype=torch.long))
+
+
+class TestPairsFromCsv:
+    def test_error_messages(self, tmp_path: Path) -> None:
+        with pytest.raises(DatasetError, match="pairs CSV not found: "):
+            pairs_from_csv(tmp_path / "none.csv")
+        csv = tmp_path / "p.csv"
+        csv.write_text("query,reference\n")
+        with pytest.raises(DatasetError, match="pairs CSV .* has no rows"):
+            pairs_from_csv(csv)
+        csv.write_text("query,reference\nq.png,r.png\n")
+        with pytest.raises(DatasetError, match="pairs CSV .* names a missing image: "):
+            pairs_from_csv(csv)
+        csv.write_text("q,r\na.png,b.png\n")
+        with pytest.raises(DatasetError, match="pairs CSV .* needs a header with columns 'query' and 'reference'"):
+            pairs_from_csv(csv)
+
+
+class TestGardensPoint:
+    def test_error_messages(self, tmp_path: Path) -> None:
+        (tmp_path / "gp").mkdir()
+        with pytest.raises(
+            DatasetError, match=r"no Gardens Point traverse folders \(day_left, day_right, night_right\) found in "
+        ):
+            gardens_point(tmp_path / "gp")
+
+
+class TestReadImage:
+    def test_error_messages(self, tmp_path: Path) -> None:
+        with pytest.raises(DatasetError, match="image file not found: "):
+            read_image(tmp_path / "none.png")
+        tif = tmp_path / "float.tif"
+        cv2.imwrite(str(tif), np.zeros((4, 4, 3), np.float32))
+        with pytest.raises(DatasetError, match="unsupported pixel type float32 in image file: "):
+            read_image(tif)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -15,9 +16,14 @@ from illuminv_torch.evaluation import (
     correct_matches,
     d_prime,
     describe,
+    descriptors,
     evaluate_matching,
     evaluate_vpr,
     get_representation,
+    keypoints,
+    lambda_rule,
+    matching,
+    metrics,
     parse_representation,
     place_separation,
     positives_from_ground_truth,
@@ -25,12 +31,14 @@ from illuminv_torch.evaluation import (
     ransac_inliers,
     recall_at_k,
     represent,
+    representations,
     resolution_aware_lambda,
     sift_match,
     to_uint8,
     wiener_cutoff,
     within_between,
 )
+from illuminv_torch.evaluation.outputs import write_png
 
 
 def test_identity_similarity_is_perfect() -> None:
@@ -184,3 +192,142 @@ def test_an_unknown_representation_key_lists_the_valid_ones():
     with pytest.raises(ValueError, match=r"^representation 'raw' has no argument 'lam'; it takes no arguments$"):
         get_representation("raw:lam=1")
     assert get_representation("fused:angle=40,lam=0.01").keywords == {"angle": 40.0, "lam": 0.01}
+
+
+# ---------------------------------------------------------------- error cases, one class per function
+
+
+class TestThumbnailDescriptor:
+    def test_error_messages(self) -> None:
+        with pytest.raises(
+            ValueError, match=r"descriptors take a \(B, 1, H, W\) representation, got \(2, 3, 32, 64\)"
+        ):
+            descriptors.thumbnail_descriptor(torch.rand(2, 3, 32, 64))
+
+
+class TestPatchNormalisedDescriptor:
+    def test_error_messages(self) -> None:
+        rep = torch.rand(1, 1, 16, 16)
+        with pytest.raises(ValueError, match=r"thumbnail size \(30, 64\) must be a multiple of patch 8"):
+            descriptors.patch_normalised_descriptor(rep, size=(30, 64))
+
+
+class TestHogDescriptor:
+    def test_error_messages(self) -> None:
+        rep = torch.rand(1, 1, 16, 16)
+        with pytest.raises(ValueError, match=r"thumbnail size \(60, 128\) must be a multiple of cell 8"):
+            descriptors.hog_descriptor(rep, size=(60, 128))
+
+
+class TestDescribe:
+    def test_error_messages(self) -> None:
+        rep = torch.rand(2, 1, 32, 64)
+        with pytest.raises(ValueError, match="unknown descriptor 'bogus'; choose from"):
+            descriptors.describe(rep, "bogus")
+
+
+class TestWienerCutoff:
+    def test_error_messages(self) -> None:
+        with pytest.raises(ValueError, match="lam and gamma must be positive"):
+            lambda_rule.wiener_cutoff(-1.0)
+
+
+class TestResolutionAwareLambda:
+    def test_error_messages(self) -> None:
+        with pytest.raises(ValueError, match="width, reference_width and reference_lambda must be positive"):
+            lambda_rule.resolution_aware_lambda(0)
+
+
+class TestSiftFeatures:
+    def test_error_messages(self) -> None:
+        with pytest.raises(ValueError, match=r"must be a 2-D uint8 array \(convert with to_uint8\)"):
+            matching.sift_features(np.zeros((8, 8), dtype=np.float32))
+        with pytest.raises(ValueError, match="the describe image must have the size of its detect image"):
+            matching.sift_features(np.zeros((8, 8), np.uint8), np.zeros((8, 9), np.uint8))
+
+
+class TestRansacInliers:
+    def test_error_messages(self) -> None:
+        m = matching.Matches(np.zeros((8, 2)), np.zeros((8, 2)), 8, 8)
+        with pytest.raises(ValueError, match="model must be 'fundamental' or 'homography', got 'affine'"):
+            matching.ransac_inliers(m, model="affine")
+
+
+class TestWithinBetween:
+    def test_error_messages(self) -> None:
+        with pytest.raises(ValueError, match="need a square similarity matrix and one label per image"):
+            metrics.within_between(torch.zeros(2, 3), ["a", "b"])
+
+
+class TestDPrime:
+    def test_error_messages(self) -> None:
+        with pytest.raises(ValueError, match="d' needs at least two within-place and two between-place values"):
+            metrics.d_prime(torch.ones(1), torch.ones(3))
+
+
+class TestRecallAtK:
+    def test_error_messages(self) -> None:
+        with pytest.raises(
+            ValueError, match=r"similarity \(2, 3\) and positives \(2, 2\) must be the same 2-D shape"
+        ):
+            metrics.recall_at_k(torch.zeros(2, 3), torch.zeros(2, 2, dtype=torch.bool))
+
+
+class TestToUint8:
+    def test_error_messages(self) -> None:
+        with pytest.raises(ValueError, match=r"to_uint8 takes a \(1, H, W\) or \(H, W\) image, got \(3, 4, 4\)"):
+            to_uint8(torch.zeros(3, 4, 4))
+
+
+class TestParseRepresentation:
+    def test_error_messages(self) -> None:
+        with pytest.raises(ValueError, match=r"bad argument 'lam' in representation 'nu:lam'; write key=number"):
+            representations.parse_representation("nu:lam")
+
+
+class TestRepresent:
+    def test_error_messages(self) -> None:
+        with pytest.raises(ValueError, match=r"a representation takes a \(B, 3, H, W\) or \(B, 1, H, W\) batch"):
+            representations.represent("raw", torch.rand(3, 8, 8))
+
+
+class TestRegisterRepresentation:
+    def test_error_messages(self) -> None:
+        with pytest.raises(ValueError, match="representation name 'raw' is invalid or already registered"):
+            representations.register_representation("raw", "duplicate")(lambda batch: batch)
+
+
+class TestEvaluateMatching:
+    def test_error_messages(self) -> None:
+        x = torch.rand(2, 3, 6, 6)
+        with pytest.raises(ValueError, match="geometry must be identity, fundamental or homography, got 'bogus'"):
+            keypoints.evaluate_matching(x, x, [(0, 0)], "raw", geometry="bogus")
+
+
+class TestPlaceSeparation:
+    def test_error_messages(self) -> None:
+        with pytest.raises(ValueError, match=r"place separation needs at least two cameras \(places\)"):
+            place_separation({"a": torch.rand(2, 1, 32, 64)}, "raw")
+
+
+class TestWritePng:
+    def test_error_messages(self, tmp_path: Path) -> None:
+        # OpenCV's PBM writer takes one channel only, so it reports failure for an RGB image
+        with pytest.raises(
+            ValueError,
+            match=r"cannot encode a uint8 image of shape \(4, 4, 3\) as \.pbm for .*x\.pbm: write_png takes 8-bit "
+            r"grey \(H, W\) or RGB \(H, W, 3\) images \(\.pgm and \.pbm grey only, \.ppm RGB only\)",
+        ):
+            write_png(tmp_path / "x.pbm", np.zeros((4, 4, 3), np.uint8))
+        # a float64 image makes OpenCV raise its own cv2.error: it comes out as the same ValueError
+        with pytest.raises(ValueError, match=r"cannot encode a float64 image of shape \(4, 4, 3\) as \.png for "):
+            write_png(tmp_path / "f.png", np.zeros((4, 4, 3)))
+        with pytest.raises(
+            ValueError,
+            match=r"cannot write image file .*x\.txt: unknown image suffix '\.txt'; use one of \.png, \.jpg, "
+            r"\.jpeg, \.bmp, \.tif, \.tiff, \.pgm, \.ppm, \.pbm, \.pnm, \.webp",
+        ):
+            write_png(tmp_path / "sub" / "x.txt", np.zeros((4, 4), np.uint8))
+        assert sorted(p.name for p in tmp_path.iterdir()) == []  # nothing written, no temporary file, no folder
+        assert write_png(tmp_path / "UPPER.PNG", np.zeros((4, 4), np.uint8)).is_file()  # suffixes in any case
+        assert cv2.imread(str(write_png(tmp_path / "no_suffix", np.zeros((4, 4), np.uint8)))) is not None  # PNG

@@ -109,13 +109,32 @@ def test_the_training_config_accepts_every_named_frontend():
     assert [e["frontend"] for e in entries] == list(FRONTENDS)
 
 
-def test_frontend_messages():
-    with pytest.raises(ValueError, match=r"a frontend gives 1 or 3 channels, got channels=2"):
-        Frontend("grey", channels=2)
-    with pytest.raises(
-        ValueError, match=r"unknown frontend 'hsv': not one of rgb, grey, clahe, .* and not a representation \("
-    ):
-        Frontend("hsv")
+class TestFrontend:
+    def test_error_messages(self) -> None:
+        with pytest.raises(ValueError, match=r"a frontend gives 1 or 3 channels, got channels=2"):
+            Frontend("grey", channels=2)
+        with pytest.raises(
+            ValueError, match=r"unknown frontend 'hsv': not one of rgb, grey, clahe, .* and not a representation \("
+        ):
+            Frontend("hsv")
+        with pytest.raises(
+            ValueError, match=r"the rgb frontend gives 3 channels, got channels=1; pass channels=3 \(or leave it out\)"
+        ):
+            Frontend("rgb", channels=1)
+        assert (Frontend("rgb").channels, Frontend("grey").channels, Frontend("layer", channels=1).channels) == (3, 3, 1)
+        per_camera = Frontend("layer", {"angle": 45.0}, angles=[30.0, 60.0])
+        with pytest.raises(ValueError, match="a per-camera layer needs the camera index of every image"):
+            per_camera(torch.rand(2, 3, 6, 6))
+
+    def test_on_each_device_and_dtype(self, device: torch.device, dtype: torch.dtype) -> None:
+        """The front ends compute in float32 on the input's device, whatever its floating dtype."""
+        x = _scene(1, h=24, w=32).to(device, dtype)
+        for kind in ("rgb", "grey", "default"):
+            out = Frontend(kind).to(device)(x)
+            assert (out.shape, out.dtype, out.device.type) == ((2, 3, 24, 32), torch.float32, device.type), kind
+            assert bool(torch.isfinite(out).all()), kind
+            if kind != "default":  # a closed form: the same numbers as float32 on the CPU
+                torch.testing.assert_close(out.cpu(), Frontend(kind)(x.float().cpu()), atol=1e-5, rtol=1e-5)
 
 
 # ---------------------------------------------------------------- the pipeline transform
@@ -145,16 +164,25 @@ def test_transform_in_a_dataloader_collate():
     assert torch.allclose(batches[1][0], transform(images[2]), atol=1e-5)
 
 
-def test_transform_messages():
-    t = FrontendTransform("grey")
-    with pytest.raises(TypeError, match=r"image must be a torch.Tensor, got ndarray"):
-        t(np.zeros((3, 8, 8)))
-    with pytest.raises(ValueError, match=r"image must have shape \(C, H, W\) or \(B, C, H, W\), got \(8, 8\)"):
-        t(torch.zeros(8, 8))
-    with pytest.raises(
-        TypeError, match=r"image must be uint8 \(0-255\) or floating point \(0-1\), got torch.int16"
-    ):
-        t(torch.zeros(3, 8, 8, dtype=torch.int16))
+class TestFrontendTransform:
+    def test_error_messages(self) -> None:
+        t = FrontendTransform("grey")
+        with pytest.raises(TypeError, match=r"image must be a torch.Tensor, got ndarray"):
+            t(np.zeros((3, 8, 8)))
+        with pytest.raises(ValueError, match=r"image must have shape \(C, H, W\) or \(B, C, H, W\), got \(8, 8\)"):
+            t(torch.zeros(8, 8))
+        with pytest.raises(
+            TypeError, match=r"image must be uint8 \(0-255\) or floating point \(0-1\), got torch.int16"
+        ):
+            t(torch.zeros(3, 8, 8, dtype=torch.int16))
+
+    def test_on_each_device_and_dtype(self, device: torch.device, dtype: torch.dtype) -> None:
+        codes = (_scene(2, h=24, w=32) * 255 + 0.5).to(torch.uint8).to(device)
+        t = FrontendTransform("grey").to(device)
+        for image in (codes, codes.to(dtype) / 255):
+            out = t(image)
+            assert (out.shape, out.dtype, out.device.type) == ((2, 3, 24, 32), torch.float32, device.type)
+            torch.testing.assert_close(out[1], t(image[1]))  # one image == its row of the batch
 
 
 # ---------------------------------------------------------------- bf16 autocast and checkpoints
