@@ -284,7 +284,7 @@ def check_representations(specs: Sequence[str]) -> None:
     before any work (the command line's ``-r`` / ``--representations``).
 
     Args:
-        specs: representation specs (``"fused"``, ``"nu:lam=4"``), or matching specs ``"detect>describe"``.
+        specs: representation specs (``"fused"``, ``"nu:lam=4"``), or matching specs ``"detect+describe"``.
 
     Raises:
         CommandError: a spec is unknown, malformed or unusable (the message names it and why); the command line

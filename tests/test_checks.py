@@ -3,13 +3,23 @@
 from __future__ import annotations
 
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
 import illuminv_torch as il
-from illuminv_torch._checks import VALUE_TOLERANCE, check_finite, check_image
+from illuminv_torch._checks import (
+    VALUE_TOLERANCE,
+    check_collisions,
+    check_finite,
+    check_image,
+    check_representation_batch,
+    check_representations,
+    check_similarity,
+    check_u8,
+)
 
 
 class TestValueCheckSwitches:
@@ -250,3 +260,77 @@ def test_camera_angle_of_no_frames_is_the_fallback():
     # no frame carries chromaticity, as when every frame is achromatic: the documented fallback angle
     found = il.estimate_camera_angle(torch.rand(0, 3, 8, 8))
     assert float(found.angle) == 120.0 and float(found.confidence) == 0.0 and found.frames == 0
+
+
+# ---------------------------------------------------------------- the applications' validators
+
+
+class TestCheckRepresentationBatch:
+    def test_rejects_other_shapes_and_gives_float32(self):
+        for bad in (torch.rand(3, 8, 8), torch.rand(1, 2, 8, 8)):
+            with pytest.raises(
+                ValueError, match=r"^a representation takes a \(B, 3, H, W\) or \(B, 1, H, W\) batch, got \("
+            ):
+                check_representation_batch(bad)
+        assert check_representation_batch(torch.rand(2, 1, 4, 4, dtype=torch.float64)).dtype == torch.float32
+
+
+class TestCheckSimilarity:
+    def test_rejects_mismatched_or_not_2d(self):
+        with pytest.raises(
+            ValueError, match=r"^similarity \(2, 3\) and positives \(2, 2\) must be the same 2-D shape$"
+        ):
+            check_similarity(torch.zeros(2, 3), torch.zeros(2, 2, dtype=torch.bool))
+        with pytest.raises(
+            ValueError, match=r"^similarity \(4,\) and positives \(4,\) must be the same 2-D shape$"
+        ):
+            check_similarity(torch.zeros(4), torch.zeros(4, dtype=torch.bool))
+        check_similarity(torch.zeros(2, 3), torch.zeros(2, 3, dtype=torch.bool))
+
+
+class TestCheckU8:
+    def test_rejects_anything_but_a_2d_uint8_array(self):
+        check_u8(np.zeros((4, 5), np.uint8), "detect")
+        with pytest.raises(
+            ValueError, match=r"^detect must be a 2-D uint8 array \(convert with to_uint8\), got float32$"
+        ):
+            check_u8(np.zeros((4, 5), np.float32), "detect")
+        with pytest.raises(ValueError, match=r"^describe must be a 2-D uint8 array .*, got uint8$"):
+            check_u8(np.zeros((4, 5, 3), np.uint8), "describe")
+        with pytest.raises(ValueError, match=r"got <class 'list'>$"):
+            check_u8([[0]], "detect")
+
+
+class TestCheckCollisions:
+    def test_two_inputs_that_would_write_one_file(self, tmp_path):
+        from illuminv_torch.data import DatasetError
+        from illuminv_torch.transform.inputs import FrameSequence, ImageInput
+
+        a, b = ImageInput(tmp_path / "a.png", Path("x.png")), ImageInput(tmp_path / "a.jpg", Path("x.png"))
+        with pytest.raises(
+            DatasetError, match=r"^two inputs would write the same output x.png: .*a.png and .*a.jpg$"
+        ):
+            check_collisions([a, b], [])
+        v, w = FrameSequence(tmp_path / "v.mp4", Path("v")), FrameSequence(tmp_path / "v.avi", Path("v"))
+        with pytest.raises(DatasetError, match=r"^two inputs would write the same output v/000000.png: "):
+            check_collisions([], [v, w])
+        frame_like = ImageInput(tmp_path / "000003.jpg", Path("v/000003.png"))
+        with pytest.raises(
+            DatasetError, match=r"^two inputs would write the same output folder v: the frames of "
+        ):
+            check_collisions([frame_like], [v])
+        check_collisions([a, ImageInput(tmp_path / "b.png", Path("v/b.png"))], [v])  # distinct outputs pass
+
+
+class TestCheckRepresentations:
+    def test_an_unknown_or_unusable_spec_fails_before_any_work(self):
+        from illuminv_torch.cli import CommandError
+
+        check_representations(["raw", "raw+nu"])  # a matching spec: each part is probed
+        with pytest.raises(
+            CommandError,
+            match=r"^representation 'bogus' is not usable: unknown representation 'bogus'; choose from ",
+        ):
+            check_representations(["raw+bogus"])
+        with pytest.raises(CommandError, match=r"^representation 'nu:lamda=1' is not usable: .* has no argument"):
+            check_representations(["nu:lamda=1"])
