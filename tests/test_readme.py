@@ -16,6 +16,7 @@ def test_ci_runs_readme_test_command_verbatim():
     command = _last_command((ROOT / ".ci" / "run").read_text())
     assert command.startswith("python3 -m pip install torch==2.13.0")
     assert command in readme
+    assert command.endswith("python3 -m pytest -n 2 --doctest-modules tests illuminv_torch")  # the docstrings too
 
 
 def test_readme_has_demo_command():
