@@ -15,7 +15,13 @@ Recognition* (IROS 2016), stage by stage:
   input of a pretrained backbone, and as a data-pipeline transform (:mod:`illuminv_torch.frontend`).
 
 The public names are imported on first use (PEP 562 module ``__getattr__``), so that ``import illuminv_torch``
-and the ``illuminv --help`` command line do not pay for importing torch until a name is needed.
+and the ``illuminv --help`` command line do not pay for importing torch until a name is needed. The core (the
+names above, the layer's stages, a configuration given as a mapping) imports torch and kornia only. OpenCV,
+Matplotlib and PyYAML are imported when an application is used (:mod:`~illuminv_torch.evaluation`,
+:mod:`~illuminv_torch.data`, :mod:`~illuminv_torch.training`, :mod:`~illuminv_torch.transform`, the command
+line), a YAML file or preset is read with :func:`load_config`, or an OpenCV baseline is used
+(:mod:`~illuminv_torch.baselines`, ``Frontend("clahe")``); SciPy only by the tests. ``tests/test_package.py``
+checks it.
 """
 
 from __future__ import annotations
