@@ -9,7 +9,7 @@ layer:
   eps: 0.00392156862745098   # 1/255
   linearize: false
   chromaticity: band_ratio
-  angle: null                # search it
+  fixed_angle: null          # search it
   tracking: "off"
   estimator: fixed
   prior: null                # the paper's plain entropy search (no sRGB angle prior)

@@ -9,7 +9,7 @@ layer:
     reference_width: 320
     reference_lambda: 0.5
   gamma: 2.0
-  angle: null
+  fixed_angle: null
   mask_sigma: 0.1
   fusion_weights: [1.0, 1.0]
   normalize: true            # eq. 14 on standardised terms, as the paper preset

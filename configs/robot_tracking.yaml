@@ -4,7 +4,7 @@
 layer:
   lam: 0.5
   gamma: 2.0
-  angle: null
+  fixed_angle: null
   tracking: streams
   window: 5.0
   estimator: fixed

@@ -25,7 +25,16 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # static analysers and IDEs see the eager imports; at run time __getattr__ resolves them
     from ._checks import checks_disabled, checks_enabled, set_checks
-    from .angle import AngleEstimate, AnglePrior, AngleTracker, entropy_curve, estimate_camera_angle, invariant_angle
+    from .angle import (
+        AngleEstimate,
+        AnglePrior,
+        AngleSearch,
+        AngleTracker,
+        Histogram,
+        entropy_curve,
+        estimate_camera_angle,
+        invariant_angle,
+    )
     from .chromaticity import (
         chromaticity_mask,
         invariant_angle_from_wavelengths,
@@ -48,10 +57,12 @@ __version__ = "0.1.0"
 _EXPORTS: dict[str, str] = {
     "AngleEstimate": "angle",
     "AnglePrior": "angle",
+    "AngleSearch": "angle",
     "AngleTracker": "angle",
     "ConfigError": "config",
     "Frontend": "frontend",
     "FrontendTransform": "frontend",
+    "Histogram": "angle",
     "IlluminationInvariant": "layer",
     "InvariantResult": "layer",
     "WienerReflectance": "wiener",
@@ -90,10 +101,12 @@ _SUBPACKAGES: tuple[str, ...] = (
 __all__ = [
     "AngleEstimate",
     "AnglePrior",
+    "AngleSearch",
     "AngleTracker",
     "ConfigError",
     "Frontend",
     "FrontendTransform",
+    "Histogram",
     "IlluminationInvariant",
     "InvariantResult",
     "WienerReflectance",

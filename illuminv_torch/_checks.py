@@ -171,3 +171,45 @@ def check_image(
             if low < lo or high > hi:
                 return image.clamp(lo, hi)
     return image
+
+
+# --- angle ---
+
+
+def check_angles(angles: torch.Tensor | float, batch: int, like: torch.Tensor) -> torch.Tensor:
+    """Candidate angles (degrees) as an ``(A,)`` or ``(B, A)`` tensor on ``like``'s device, in its dtype.
+
+    Args:
+        angles: a number, or an ``(A,)`` / ``(B, A)`` tensor with ``A >= 1``.
+        batch: ``B``, the batch size a per-image grid must have.
+        like: a tensor of the wanted device and dtype.
+
+    Returns:
+        The angles as a tensor (``(1,)`` for a number).
+
+    Raises:
+        ValueError: another shape, or NaN/Inf angles (the latter only while the value checks run).
+    """
+    a = angles if isinstance(angles, torch.Tensor) else torch.tensor(angles)
+    if not a.dtype.is_floating_point:
+        a = a.to(like.dtype)
+    a = a.to(device=like.device, dtype=like.dtype)
+    if a.ndim == 0:
+        a = a.reshape(1)
+    if a.ndim > 2 or (a.ndim == 2 and a.shape[0] != batch) or a.shape[-1] == 0:
+        raise ValueError(
+            f"angles must have shape (A,) or (B, A) with B = {batch} and A >= 1, got {tuple(a.shape)}"
+        )
+    check_finite(a, "angles")
+    return a
+
+
+def check_fixed_angle(value: object) -> float:
+    """A fixed (calibrated) invariant angle in degrees, reduced to ``[0, 180)``.
+
+    Raises:
+        ValueError: not a finite number (bools are refused too).
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"fixed_angle must be a finite number of degrees or None, got {value!r}")
+    return float(value) % 180.0

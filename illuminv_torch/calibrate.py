@@ -9,7 +9,7 @@ that :meth:`~illuminv_torch.layer.IlluminationInvariant.from_config` loads::
 
     # illuminv calibrate: 10 frames, 10 chromatic; confidence 0.93
     layer:
-      angle: 118.25
+      fixed_angle: 118.25
 
 The confidence (:class:`~illuminv_torch.angle.CameraAngle`) and the frame counts are in the comment line; a
 preset holds layer keys only. The file is written atomically (temporary file, then ``os.replace``).
@@ -25,7 +25,7 @@ from pathlib import Path
 
 import torch
 
-from .angle import DEFAULT_PRIOR, AnglePrior, estimate_camera_angle
+from .angle import DEFAULT_PRIOR, AnglePrior, AngleSearch, estimate_camera_angle
 from .data import DatasetError, read_image
 from .evaluation.outputs import write_text
 
@@ -46,7 +46,7 @@ def calibrate_preset(frames: torch.Tensor, prior: AnglePrior | None = DEFAULT_PR
     Raises:
         DatasetError: every frame is achromatic (no angle can be estimated).
     """
-    found = estimate_camera_angle(frames, prior=prior)
+    found = estimate_camera_angle(frames, search=AngleSearch(prior=prior))
     if found.frames == 0:
         raise DatasetError(
             f"all {frames.shape[0]} frames are achromatic (grey, black, white or saturated): "
@@ -55,7 +55,7 @@ def calibrate_preset(frames: torch.Tensor, prior: AnglePrior | None = DEFAULT_PR
     angle, confidence = float(found.angle), float(found.confidence)
     text = (
         f"# illuminv calibrate: {frames.shape[0]} frames, {found.frames} chromatic; confidence {confidence:.2f}\n"
-        f"layer:\n  angle: {angle:.2f}\n"
+        f"layer:\n  fixed_angle: {angle:.2f}\n"
     )
     return text, angle, confidence
 

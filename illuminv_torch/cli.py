@@ -678,7 +678,7 @@ def build_parser() -> argparse.ArgumentParser:
         "calibrate",
         help="frames of one camera -> a layer preset with its invariant angle (YAML)",
         description="Estimate one camera's invariant angle from several of its frames and write a layer preset "
-        "(angle: ...) that --config and IlluminationInvariant.from_config load. Written atomically.",
+        "(fixed_angle: ...) that --config and IlluminationInvariant.from_config load. Written atomically.",
     )
     c.add_argument("frames", nargs="*", help="image files of one camera (same size)")
     c.add_argument("-o", "--out", type=Path, required=True, help="the preset to write, e.g. camera.yaml")

@@ -2,7 +2,9 @@
 
 A configuration is a mapping (a YAML file, or a ``dict``) with up to three sections:
 
-* ``layer`` — the keyword arguments of :class:`~illuminv_torch.layer.IlluminationInvariant`. ``lam`` may be
+* ``layer`` — the keyword arguments of :class:`~illuminv_torch.layer.IlluminationInvariant`, flat: the angle
+  keys ``window``, ``soft_angle`` and ``prior`` become its :class:`~illuminv_torch.angle.AngleSearch` (``window``,
+  ``soft``, ``prior``) and ``estimator`` its :class:`~illuminv_torch.angle.Histogram`. ``lam`` may be
   a number or a rule, ``{rule: resolution_aware, width: W}`` (optional ``reference_width``,
   ``reference_lambda``), resolved by :func:`~illuminv_torch.evaluation.lambda_rule.resolution_aware_lambda`.
 * ``training`` — the recipe of :mod:`illuminv_torch.training.train` (see :data:`TRAINING_DEFAULTS`).
@@ -18,7 +20,7 @@ so an installed package carries the presets and the repository keeps one copy of
 the user gave and reports a :class:`ConfigError` as a usage error.
 
 Example:
-    >>> layer = layer_from_config({"layer": {"lam": 0.5, "angle": 40.0}})
+    >>> layer = layer_from_config({"layer": {"lam": 0.5, "fixed_angle": 40.0}})
     >>> layer.value("lam")
     0.5
 """
@@ -36,6 +38,7 @@ from typing import Any
 import yaml
 
 from .angle.prior import DEFAULT_PRIOR, AnglePrior
+from .angle.settings import AngleSearch, Histogram
 from .layer import LEARNABLE, IlluminationInvariant
 
 __all__ = [
@@ -183,7 +186,7 @@ LAYER_KEYS: dict[str, Callable[[str, object], object]] = {
     "linearize": _boolean,
     "method": _choice("auto", "tridiagonal", "spectral"),
     "chromaticity": _choice("band_ratio", "geometric_mean"),
-    "angle": _angle,
+    "fixed_angle": _angle,
     "tracking": _choice("off", "streams", "sequence"),
     "window": _number(0, 90),
     "soft_angle": _boolean,
@@ -404,7 +407,8 @@ def layer_kwargs(section: Mapping[str, Any] | None, where: str = "layer") -> dic
         where: the section's name in error messages.
 
     Returns:
-        The keyword arguments, with a ``lam`` rule resolved to a number.
+        The keyword arguments, with a ``lam`` rule resolved to a number and the angle keys gathered into
+        ``search`` and ``histogram`` (see the module docstring).
 
     Raises:
         ConfigError: a key is unknown, or a value has the wrong type or is out of range; the message names
@@ -423,7 +427,17 @@ def layer_kwargs(section: Mapping[str, Any] | None, where: str = "layer") -> dic
         from .evaluation.lambda_rule import resolution_aware_lambda
 
         out["lam"] = resolution_aware_lambda(**out["lam"], gamma=out.get("gamma", 2.0))
+    search = {name: out.pop(key) for key, name in _SEARCH_KEYS.items() if key in out}
+    if search:
+        out["search"] = AngleSearch(**search)
+    if "estimator" in out:
+        out["histogram"] = Histogram(estimator=out.pop("estimator"))
     return out
+
+
+#: The flat ``layer`` keys that :func:`layer_kwargs` gathers into the layer's ``search``
+#: (:class:`~illuminv_torch.angle.AngleSearch` field names).
+_SEARCH_KEYS = {"window": "window", "soft_angle": "soft", "prior": "prior"}
 
 
 def layer_from_config(source: str | Path | Mapping[str, Any]) -> IlluminationInvariant:

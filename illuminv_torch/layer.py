@@ -18,9 +18,10 @@ from torch import nn
 from ._checks import check_image, checks_disabled, checks_enabled, compute_dtype
 from ._chunks import chunk_sizes
 from ._image_logs import image_logs
-from .angle.entropy import _achromatic
-from .angle.prior import DEFAULT_PRIOR, AnglePrior
-from .angle.search import TRUSTED_CONFIDENCE, _check_prior, invariant_angle
+from ._checks import check_fixed_angle
+from .angle.histogram import achromatic_images
+from .angle.search import TRUSTED_CONFIDENCE, invariant_angle
+from .angle.settings import AngleSearch, Histogram
 from .angle.tracking import AngleTracker
 from .chromaticity.log_chromaticity import DEFAULT_EPS, log_chromaticity
 from .chromaticity.projection import _shadow_free_image, projection_weights
@@ -134,18 +135,18 @@ class IlluminationInvariant(nn.Module):
     :math:`\nu` on no tuning table (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`); the gradient-domain
     ``shadow_removal`` is off by default (it lost on the tuning splits: in day/night retrieval :math:`I'` exists
     on the day side only). Deviation from eq. 14, by measurement; the paper's mix is the preset below. The
-    paper's layer is ``lam=0.5, normalize=True, prior=None``
+    paper's layer is ``lam=0.5, normalize=True, search=AngleSearch(prior=None)``
     (``configs/paper.yaml``): :math:`I'' = \hat\nu (1 - M) + \hat I' M` (eq. 14) with :math:`\hat\cdot` a
     per-image standardisation (:func:`~illuminv_torch.fusion.fuse`; the paper is silent on the scales).
 
-    Angle: ``angle=<degrees>`` fixes it (a calibrated camera; see also
-    :func:`~illuminv_torch.angle.tracking.estimate_camera_angle`); otherwise it is searched per image
+    Angle: ``fixed_angle=<degrees>`` fixes it (a calibrated camera; see also
+    :func:`~illuminv_torch.angle.estimate_camera_angle`); otherwise it is searched per image
     (``tracking="off"``, a full 0-180 deg sweep), or tracked (``tracking="streams"``: batch element ``b`` is
     stream ``b`` across calls; ``tracking="sequence"``: the batch is one time-ordered sequence), searching a
-    window around the previous angle (see :class:`~illuminv_torch.angle.tracking.AngleTracker`).
-    ``soft_angle=True`` makes the angle a differentiable soft argmin of the entropy curve. The search and the
-    tracker add the ``prior``'s penalty to the entropy (default: the invariant angle of sRGB images,
-    :data:`~illuminv_torch.angle.DEFAULT_PRIOR`; ``prior=None`` for linear or raw-sensor input).
+    window around the previous angle (see :class:`~illuminv_torch.angle.AngleTracker`).
+    ``AngleSearch(soft=True)`` makes the angle a differentiable soft argmin of the entropy curve. The search and
+    the tracker add the prior's penalty to the entropy (default: the invariant angle of sRGB images,
+    :data:`~illuminv_torch.angle.DEFAULT_PRIOR`; ``AngleSearch(prior=None)`` for linear or raw-sensor input).
 
     Achromatic images (grey input, or RGB with R = G = B such as Gardens Point's night frames) carry no
     chromaticity; for them :math:`I''` is the standardised :math:`\nu` alone (trust 0; never a mix with a zero
@@ -168,14 +169,14 @@ class IlluminationInvariant(nn.Module):
         linearize: undo the sRGB curve before the Wiener stage.
         method: Wiener solver, ``"auto"``, ``"tridiagonal"`` or ``"spectral"``.
         chromaticity: ``"band_ratio"`` (eq. 11) or ``"geometric_mean"`` (Finlayson 2009).
-        angle: a fixed angle in degrees, or ``None`` to search it.
-        tracking: ``"off"``, ``"streams"`` or ``"sequence"`` (ignored with a fixed ``angle``).
-        window: half-width in degrees of the tracking window (default 3, that of the tracker).
-        soft_angle: use the differentiable soft-argmin angle.
-        estimator: entropy estimator, ``"fixed"`` (default) or ``"finlayson"``.
-        prior: the :class:`~illuminv_torch.angle.AnglePrior` of the angle search and tracker (default
-            :data:`~illuminv_torch.angle.DEFAULT_PRIOR`, the angle of sRGB images), or ``None`` for the plain
-            entropy search (the paper preset; linear or raw-sensor input).
+        fixed_angle: a fixed angle in degrees, or ``None`` to search it.
+        tracking: ``"off"``, ``"streams"`` or ``"sequence"`` (ignored with a ``fixed_angle``).
+        search: the :class:`~illuminv_torch.angle.AngleSearch` settings of the angle search and tracker (its
+            ``window`` is the tracking window; its ``prior`` defaults to the angle of sRGB images,
+            :data:`~illuminv_torch.angle.DEFAULT_PRIOR`; ``prior=None`` is the plain entropy search of the paper
+            preset, for linear or raw-sensor input).
+        histogram: the :class:`~illuminv_torch.angle.Histogram` settings of the entropy (estimator, bins,
+            subsampling); also the pixels on which achromatic images are detected.
         mask_sigma: :math:`\sigma` of :math:`M` as a fraction of the shorter side (default 0.1).
         fusion_weights: :math:`(w_\nu, w_{I'})`; ``None`` (default): ``(1, 0.25)`` for the trust fusion
             (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`, chosen on the tuning splits), ``(1, 1)``
@@ -223,12 +224,10 @@ class IlluminationInvariant(nn.Module):
         linearize: bool = False,
         method: Literal["auto", "tridiagonal", "spectral"] = "auto",
         chromaticity: Literal["band_ratio", "geometric_mean"] = "band_ratio",
-        angle: float | None = None,
+        fixed_angle: float | None = None,
         tracking: Tracking = "off",
-        window: float = 3.0,
-        soft_angle: bool = False,
-        estimator: Literal["fixed", "finlayson"] = "fixed",
-        prior: AnglePrior | None = DEFAULT_PRIOR,
+        search: AngleSearch = AngleSearch(),
+        histogram: Histogram = Histogram(),
         mask_sigma: float = 0.1,
         fusion_weights: tuple[float, float] | None = None,
         normalize: bool | Literal["output"] = "output",
@@ -244,9 +243,10 @@ class IlluminationInvariant(nn.Module):
             raise ValueError(f"tracking must be 'off', 'streams' or 'sequence', got {tracking!r}")
         if chromaticity not in ("band_ratio", "geometric_mean"):
             raise ValueError(f"chromaticity must be 'band_ratio' or 'geometric_mean', got {chromaticity!r}")
-        if angle is not None and not (isinstance(angle, (int, float)) and math.isfinite(angle)):
-            raise ValueError(f"angle must be a finite number of degrees or None, got {angle!r}")
-        _check_prior(prior)
+        if not isinstance(search, AngleSearch):
+            raise TypeError(f"search must be an AngleSearch, got {type(search).__name__}")
+        if not isinstance(histogram, Histogram):
+            raise TypeError(f"histogram must be a Histogram, got {type(histogram).__name__}")
         if isinstance(normalize, str) and normalize != "output":
             raise ValueError(f"normalize must be 'output', True or False, got {normalize!r}")
         fusion = "trust" if normalize == "output" else "paper"
@@ -265,20 +265,13 @@ class IlluminationInvariant(nn.Module):
         self.learnable = _learnable_names(learnable, scale_free=lam is None)
         self.fusion = fusion
         self.eps, self.linearize, self.method = float(eps), bool(linearize), method
-        self.chromaticity, self.soft_angle, self.estimator = chromaticity, bool(soft_angle), estimator
+        self.chromaticity, self.search, self.histogram = chromaticity, search, histogram
         self.normalize, self.output = normalize if fusion == "trust" else bool(normalize), output
-        self.fixed_angle = None if angle is None else float(angle) % 180.0
-        self.tracking, self.prior = tracking, prior
+        self.fixed_angle = None if fixed_angle is None else check_fixed_angle(fixed_angle)
+        self.tracking = tracking
         self.tracker = (
-            AngleTracker(
-                window=window,
-                mode=tracking,
-                soft=self.soft_angle,
-                estimator=estimator,
-                kind=chromaticity,
-                prior=prior,
-            )
-            if tracking != "off" and angle is None
+            AngleTracker(tracking, chromaticity=chromaticity, search=search, histogram=histogram)
+            if tracking != "off" and fixed_angle is None
             else None
         )
         self._values: dict[str, Any] = {
@@ -325,13 +318,11 @@ class IlluminationInvariant(nn.Module):
         pixels) or a searched angle whose confidence is below :data:`~illuminv_torch.angle.TRUSTED_CONFIDENCE`."""
         if self.fixed_angle is not None:
             angle = torch.full((image.shape[0],), self.fixed_angle, dtype=image.dtype, device=image.device)
-            return angle, image.new_zeros(image.shape[0], 0), _achromatic(image)
+            return angle, image.new_zeros(image.shape[0], 0), achromatic_images(image, self.histogram)
         if self.tracker is not None:
             found = self.tracker(image)
         else:
-            found = invariant_angle(
-                image, soft=self.soft_angle, estimator=self.estimator, kind=self.chromaticity, prior=self.prior
-            )
+            found = invariant_angle(image, chromaticity=self.chromaticity, search=self.search, histogram=self.histogram)
         return found.angle, found.entropy, found.achromatic | (found.confidence < TRUSTED_CONFIDENCE)
 
     def forward(self, image: torch.Tensor, trust: torch.Tensor | None = None) -> torch.Tensor | InvariantResult:
@@ -457,7 +448,7 @@ class IlluminationInvariant(nn.Module):
         return sigma.reshape(()) if isinstance(sigma, torch.Tensor) else sigma
 
     def extra_repr(self) -> str:
-        angle = f"angle={self.fixed_angle}" if self.fixed_angle is not None else f"tracking={self.tracking!r}"
+        angle = f"fixed_angle={self.fixed_angle}" if self.fixed_angle is not None else f"tracking={self.tracking!r}"
         learn = f", learnable={sorted(self.learnable)}" if self.learnable else ""
         lam = self._values["lam"]
         scale = f"cutoff={self._values['cutoff']}" if lam is None else f"lam={lam}"

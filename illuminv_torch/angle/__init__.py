@@ -1,37 +1,36 @@
 """Angle stage: entropy of the projected log-chromaticity, the invariant-angle search, and its tracking.
 
 Angles are in degrees; ``theta`` is the projection direction of eq. 13 that removes illumination (see
-:mod:`illuminv_torch.chromaticity.projection`).
+:mod:`illuminv_torch.chromaticity.projection`). The settings shared by every entry point are
+:class:`Histogram` (how the entropy is estimated) and :class:`AngleSearch` (how the curve is searched).
 """
 
-from .entropy import (
-    DEFAULT_BINS,
-    DEFAULT_CHROMA_POOL,
-    DEFAULT_ESTIMATOR,
-    DEFAULT_FINE_BINS,
-    DEFAULT_MAX_PIXELS,
-    DEFAULT_SPAN,
-    ESTIMATORS,
-    METHODS,
-    ChromaHistogram,
-    chroma_histogram,
-    entropy_curve,
-    entropy_from_histogram,
-)
+from .histogram import METHODS, ChromaHistogram, chroma_histogram, entropy_curve, entropy_from_histogram
 from .prior import DEFAULT_PRIOR, DEFAULT_PRIOR_STRENGTH, SRGB_PRIOR_ANGLE, AnglePrior
 from .search import (
     CONFIDENCE_EXCLUSION,
     CONFIDENCE_SCALE,
-    DEFAULT_COARSE_STEP,
-    DEFAULT_FALLBACK_ANGLE,
-    DEFAULT_REFINE,
-    DEFAULT_STEP,
-    DEFAULT_TEMPERATURE,
-    DEFAULT_WINDOW,
     TRUSTED_CONFIDENCE,
     AngleEstimate,
     full_sweep_size,
     invariant_angle,
+)
+from .settings import (
+    DEFAULT_BINS,
+    DEFAULT_CHROMA_POOL,
+    DEFAULT_COARSE_STEP,
+    DEFAULT_ESTIMATOR,
+    DEFAULT_FALLBACK_ANGLE,
+    DEFAULT_FINE_BINS,
+    DEFAULT_MAX_PIXELS,
+    DEFAULT_REFINE,
+    DEFAULT_SPAN,
+    DEFAULT_STEP,
+    DEFAULT_TEMPERATURE,
+    DEFAULT_WINDOW,
+    ESTIMATORS,
+    AngleSearch,
+    Histogram,
 )
 from .tracking import TRACKING_MODES, AngleTracker, CameraAngle, estimate_camera_angle
 
@@ -59,9 +58,11 @@ __all__ = [
     "TRUSTED_CONFIDENCE",
     "AngleEstimate",
     "AnglePrior",
+    "AngleSearch",
     "AngleTracker",
     "CameraAngle",
     "ChromaHistogram",
+    "Histogram",
     "chroma_histogram",
     "entropy_curve",
     "entropy_from_histogram",

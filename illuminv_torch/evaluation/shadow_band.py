@@ -70,7 +70,7 @@ def shadow_band_table(
     Args:
         folder: a folder of photos; those whose stem has a label in ``pairs`` are measured.
         pairs: the JSON labels (module doc).
-        representations: representation specs (``"nu"``, ``"fused:angle=120"``, ...).
+        representations: representation specs (``"nu"``, ``"fused:fixed_angle=120"``, ...).
         width: resize every photo to this width first (the demo reads its photo at 320 px); ``None``: as stored.
 
     Returns:

@@ -111,7 +111,7 @@ class CameraLayer(nn.Module):
 
     Args:
         layer_kwargs: keyword arguments of :class:`~illuminv_torch.layer.IlluminationInvariant`
-            (any ``angle`` in them is replaced).
+            (any ``fixed_angle`` in them is replaced).
         angles: the fixed angle of each camera, in degrees.
 
     Shape:
@@ -121,7 +121,7 @@ class CameraLayer(nn.Module):
 
     def __init__(self, layer_kwargs: dict[str, Any], angles: Sequence[float]) -> None:
         super().__init__()
-        self.layers = nn.ModuleList(IlluminationInvariant(**{**layer_kwargs, "angle": a}) for a in angles)
+        self.layers = nn.ModuleList(IlluminationInvariant(**{**layer_kwargs, "fixed_angle": a}) for a in angles)
         first = self.layers[0]
         for layer in self.layers[1:]:
             for name in first.learnable:

@@ -133,7 +133,7 @@ def build_frontend(setup: dict[str, Any], options: dict[str, Any], angles: Seque
     if setup["frontend"] != "layer":
         return Frontend(setup["frontend"], channels=channels)
     kwargs = dict(setup["layer"])
-    per_camera = options["angle"] == "camera" and kwargs.get("angle") is None
+    per_camera = options["angle"] == "camera" and kwargs.get("fixed_angle") is None
     return Frontend("layer", kwargs, angles if per_camera else None, channels=channels)
 
 

@@ -76,7 +76,7 @@ class TransformFunction:
         if self._layer_kwargs is None:
             return BatchFunction(get_representation(self._spec))
         kwargs = dict(self._layer_kwargs)
-        kwargs["tracking"] = "sequence" if sequence and kwargs.get("angle") is None else "off"
+        kwargs["tracking"] = "sequence" if sequence and kwargs.get("fixed_angle") is None else "off"
         return BatchFunction(IlluminationInvariant(**kwargs))
 
     def sequence(self, state: dict[str, list[Any]] | None = None) -> BatchFunction:

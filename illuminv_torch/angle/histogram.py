@@ -1,23 +1,29 @@
-"""Differentiable entropy of the projected log-chromaticity, for many angles at once (Finlayson et al. 2009).
+"""Chromaticity points, their 2-D soft histogram, its projections and the entropy estimators (Finlayson et al. 2009).
 
 The paper (Shakeri & Zhang 2016, Sec. III-B) finds the invariant direction of eq. 13 by minimising the Shannon
-entropy of the projected image ``I'(theta)``. Two differentiable soft-histogram estimates are provided
-(``method=``), neither of which builds a ``(pixels x angles x bins)`` tensor:
+entropy of the projected image ``I'(theta)``. This module holds everything the angle stage computes on the
+chromaticity of an image, in the order an image goes through it:
 
-* ``"histogram"`` (cost ``bins^2 x angles``, independent of the image size; used for sweeps): one 2-D soft
-  histogram of ``chi'`` per image (:func:`chroma_histogram`: bilinear assignment of every pixel, weighted by
-  :func:`~illuminv_torch.chromaticity.chromaticity_mask`, to a ``bins x bins`` grid of square cells centred on
-  the weighted mean with half-width ``span`` total standard deviations; pixels outside are dropped), then its
-  Radon transform: each cell's mass is projected onto each angle and assigned linearly (triangular kernel) to
-  1-D bins as wide as the cells;
-* ``"pixels"`` (cost ``pixels x angles``; used to refine a few angles): every pixel's ``I'`` is assigned
-  linearly to 1-D bins ``2 half_width / fine_bins`` wide (default 512 bins, about 0.006 log units), a
-  resolution the 2-D grid cannot afford and that the narrow clusters of textured materials need.
+1. **points** (:func:`chroma_points`): the image subsampled to at most ``max_pixels`` pixels (:func:`subsample`,
+   optionally 2 x 2 chroma-pooled), its log-chromaticity ``chi'`` (eq. 11-12) and the weight of each point
+   (:func:`~illuminv_torch.chromaticity.chromaticity_mask`), plus whether the image is achromatic;
+2. **histogram** (:func:`histogram_from_points`): one 2-D soft histogram of ``chi'`` per image (bilinear
+   assignment of every weighted point to a ``bins x bins`` grid of square cells centred on the weighted mean with
+   half-width ``span`` total standard deviations; points outside are dropped);
+3. **projection geometry** (:func:`cell_projections`, :func:`projection_bins`): the projection of every cell
+   centre onto each angle, shared by the Radon transform, its cached sparse operator and the Finlayson estimator;
+4. **estimators**, neither of which builds a ``(pixels x angles x bins)`` tensor:
+
+   * on the histogram (cost ``bins^2 x angles``, independent of the image size; used for sweeps): each cell's
+     mass is projected onto each angle and assigned linearly (triangular kernel) to 1-D bins as wide as the
+     cells (:func:`entropy_from_histogram`, :func:`sweep_entropy`);
+   * per pixel (cost ``pixels x angles``; used to refine a few angles, :func:`pixel_entropy`): every point's
+     ``I'`` is assigned linearly to 1-D bins ``2 half_width / fine_bins`` wide (default 512 bins, about 0.006
+     log units), a resolution the 2-D grid cannot afford and that the narrow clusters of textured materials
+     need.
 
 Both are piecewise linear in the chromaticity and the angle, hence differentiable w.r.t. the image and the
-angle.
-
-Estimators (``estimator=``):
+angle. The estimator (:attr:`~illuminv_torch.angle.Histogram.estimator`):
 
 * ``"fixed"`` (default): the differential entropy ``-sum p log p + log h`` with one absolute bin width ``h``
   for every angle of an image. A consistent bandwidth is what makes entropies at different angles comparable:
@@ -28,6 +34,9 @@ Estimators (``estimator=``):
   the middle 90 % of the projected mass is kept (the 5 % tails are dropped, not clipped), the bin width follows
   Scott's rule ``h = 3.5 sigma N^(-1/3)`` from the trimmed standard deviation ``sigma`` and count ``N``, and
   the discrete Shannon entropy ``-sum p log p`` of that histogram is returned.
+
+The fast paths (subsampling, the cached sparse sweep and its symmetric quarter operator, the scatter of the
+per-pixel votes) are described in ``docs/performance.md``, "Angle search".
 """
 
 from __future__ import annotations
@@ -40,64 +49,51 @@ import torch
 import torch.nn.functional as F
 
 from .._cache import tensor_cache
-from .._checks import check_finite, check_image, compute_dtype
+from .._checks import check_angles, check_image, checks_disabled, compute_dtype
 from .._chunks import chunk_sizes
 from ..chromaticity.log_chromaticity import (
-    DEFAULT_ACHROMATIC_TOL,
     DEFAULT_DARK,
-    DEFAULT_EPS,
-    DEFAULT_MIN_CHROMATIC_FRACTION,
     DEFAULT_SATURATED,
-    _check_eps,
     _check_kind,
-    _check_thresholds,
-    _log_chromaticity,
-    _mask_and_achromatic,
+    chromaticity_mask,
+    is_achromatic,
+    log_chromaticity,
 )
+from .settings import ESTIMATORS, Histogram
 
 __all__ = [
-    "DEFAULT_BINS",
-    "DEFAULT_CHROMA_POOL",
-    "DEFAULT_ESTIMATOR",
-    "DEFAULT_FINE_BINS",
-    "DEFAULT_MAX_PIXELS",
-    "DEFAULT_SPAN",
-    "ESTIMATORS",
     "METHODS",
     "ChromaHistogram",
+    "ChromaPoints",
+    "achromatic_images",
+    "cell_projections",
     "chroma_histogram",
+    "chroma_points",
     "entropy_curve",
     "entropy_from_histogram",
+    "histogram_from_points",
+    "pixel_entropy",
+    "projection_bins",
+    "subsample",
+    "subsample_step",
+    "sweep_entropy",
 ]
 
-ESTIMATORS = ("fixed", "finlayson")
-DEFAULT_ESTIMATOR = "fixed"
 METHODS = ("histogram", "pixels")
-DEFAULT_BINS = 128
-"""Cells per axis of the 2-D chromaticity histogram (128 x 128; 64 loses too much angular resolution)."""
-DEFAULT_FINE_BINS = 512
-"""1-D bins across the histogram's width for ``method="pixels"``."""
-DEFAULT_MAX_PIXELS = 16384
-"""Images with more pixels are subsampled on a regular grid before the histogram (see :func:`chroma_histogram`)."""
-DEFAULT_CHROMA_POOL = 2
-"""Side of the pixel blocks whose mean colour the angle search uses (:func:`invariant_angle
-<illuminv_torch.angle.invariant_angle>`, the tracker, the calibration): 2, the chroma resolution of JPEG's
-4:2:0 subsampling (finer chroma does not exist in such a file, only its noise and block artefacts), which also
-halves the chromatic noise of any 8-bit image. On the realistic bench of ``tests/bench.py`` (tuning seeds)
-it raised the share of angles within 2 deg of the truth on 8-bit images (see ``docs/shadow_free.md``);
-1 is the per-pixel search of the paper."""
-DEFAULT_SPAN = 2.0
-"""Half-width of the 2-D histogram in units of the total standard deviation of the masked chromaticity."""
+"""The two estimates of :func:`entropy_curve`: on the 2-D histogram, or per pixel."""
 
 _FINLAYSON_MAX_BINS = 512  # Scott's rule gives ~N^(1/3) bins: 512 covers images of tens of megapixels
 _MIN_HALF_WIDTH = 1e-3  # floor of the histogram half-width (log units), for images of (almost) one colour
+#: The largest step :func:`subsample_step` takes for the sake of speed alone (one sample per 4 x 4 pixels).
+_SPEED_STEP = 4
 
 
 class ChromaHistogram(NamedTuple):
     """A batch of 2-D soft histograms of log-chromaticity (see :func:`chroma_histogram`).
 
     Attributes:
-        mass: ``(B, bins, bins)`` cell masses (sum of mask weights); axis 1 is ``chi_1``, axis 2 ``chi_2``.
+        mass: ``(B, bins, bins)`` cell masses (sum of mask weights); axis 1 is ``chi_1``, axis 2 ``chi_2``;
+            ``None`` for a frame without mass (:func:`histogram_from_points` with ``mass=False``).
         center: ``(B, 2)`` chromaticity of the grid's centre (the weighted mean).
         half_width: ``(B,)`` half the side of the square grid, in log units; a cell is ``2 half_width / bins``.
         count: ``(B,)`` total mask weight (number of pixels that carry chromaticity).
@@ -108,16 +104,33 @@ class ChromaHistogram(NamedTuple):
     half_width: torch.Tensor
     count: torch.Tensor
 
+    def select(self, index: torch.Tensor | slice) -> ChromaHistogram:
+        """The histograms of the images ``index`` (a slice or an index tensor along the batch)."""
+        return ChromaHistogram(*(None if t is None else t[index] for t in self))
+
+
+class ChromaPoints(NamedTuple):
+    """The chromaticity points of a batch that the angle stage works on (see :func:`chroma_points`).
+
+    Attributes:
+        chi: ``(B, 2, N)`` log-chromaticity of the (subsampled) pixels, in the compute dtype.
+        weight: ``(B, N)`` mask weight of each point (1 where
+            :func:`~illuminv_torch.chromaticity.chromaticity_mask` keeps it and its chromaticity is finite, else 0).
+        achromatic: ``(B,)`` bool, :func:`~illuminv_torch.chromaticity.is_achromatic` (default tolerances) on
+            the same pixels.
+    """
+
+    chi: torch.Tensor
+    weight: torch.Tensor
+    achromatic: torch.Tensor
+
+    def select(self, index: torch.Tensor | slice) -> ChromaPoints:
+        """The points of the images ``index`` (a slice or an index tensor along the batch)."""
+        return ChromaPoints(self.chi[index], self.weight[index], self.achromatic[index])
+
 
 def chroma_histogram(
-    image: torch.Tensor,
-    bins: int = DEFAULT_BINS,
-    span: float = DEFAULT_SPAN,
-    kind: str = "band_ratio",
-    max_pixels: int | None = DEFAULT_MAX_PIXELS,
-    eps: float = DEFAULT_EPS,
-    dark: float = DEFAULT_DARK,
-    saturated: float = DEFAULT_SATURATED,
+    image: torch.Tensor, chromaticity: str = "band_ratio", histogram: Histogram = Histogram()
 ) -> ChromaHistogram:
     r"""2-D soft histogram of the log-chromaticity of each image, weighted by the chromaticity mask.
 
@@ -127,21 +140,16 @@ def chroma_histogram(
     four nearest cell centres; pixels beyond the grid, and pixels the mask rejects, are dropped. Centre and
     width are differentiable functions of the image, so the whole histogram is.
 
-    Images larger than ``max_pixels`` are subsampled on a regular grid (every ``s``-th row and column,
-    ``s = ceil(sqrt(H W / max_pixels))``) before the histogram: the angle is a global statistic, 16384
-    pixels are plenty for it, and the cost then no longer grows with the image. Gradients reach only the
-    sampled pixels; ``max_pixels=None`` uses every pixel.
+    Images larger than ``histogram.max_pixels`` are subsampled on a regular grid (:func:`subsample`) before the
+    histogram: the angle is a global statistic, 16384 pixels are plenty for it, and the cost then no longer grows
+    with the image. Gradients reach only the sampled pixels; ``max_pixels=None`` uses every pixel. Single pixels
+    are binned (``histogram.chroma_pool`` is the search's).
 
     Args:
         image: RGB image batch with values in ``[0, 1]``.
-        bins: cells per axis (default :data:`DEFAULT_BINS` = 128).
-        span: half-width in total standard deviations (default :data:`DEFAULT_SPAN` = 2).
-        kind: chromaticity, ``"band_ratio"`` (eq. 11, default) or ``"geometric_mean"``.
-        max_pixels: subsample images with more pixels than this (default :data:`DEFAULT_MAX_PIXELS` = 16384);
-            ``None`` for all pixels.
-        eps: floor before the logarithm (see :func:`~illuminv_torch.chromaticity.log_chromaticity`).
-        dark: see :func:`~illuminv_torch.chromaticity.chromaticity_mask`.
-        saturated: see :func:`~illuminv_torch.chromaticity.chromaticity_mask`.
+        chromaticity: ``"band_ratio"`` (eq. 11, default) or ``"geometric_mean"``.
+        histogram: the :class:`~illuminv_torch.angle.Histogram` settings (``bins``, ``span``, ``max_pixels``,
+            ``eps``, ``dark``, ``saturated`` are used).
 
     Returns:
         A :class:`ChromaHistogram` in the compute dtype (float32 for half-precision input).
@@ -149,57 +157,52 @@ def chroma_histogram(
     Shape:
         - image: :math:`(B, 3, H, W)`
         - mass: :math:`(B, bins, bins)`; center :math:`(B, 2)`; half_width, count :math:`(B,)`
+
+    Example:
+        >>> chroma_histogram(torch.rand(2, 3, 16, 16), histogram=Histogram(bins=32)).mass.shape
+        torch.Size([2, 32, 32])
     """
     image = check_image(image)
-    _check_histogram_args(bins, span, kind, max_pixels, eps, dark, saturated)
-    chi, w, _ = _chroma_points(_subsample(image, max_pixels), kind, eps, dark, saturated)
-    return _histogram(chi, w, bins, span)
+    _check_kind(chromaticity)
+    return histogram_from_points(chroma_points(image, chromaticity, histogram), histogram)
 
 
-def _check_histogram_args(
-    bins: int, span: float, kind: str, max_pixels: int | None, eps: float, dark: float, saturated: float
-) -> None:
-    if isinstance(bins, bool) or not isinstance(bins, int) or bins < 4:
-        raise ValueError(f"bins must be an int >= 4, got {bins!r}")
-    if not span > 0.0:
-        raise ValueError(f"span must be > 0, got {span}")
-    if max_pixels is not None and (
-        isinstance(max_pixels, bool) or not isinstance(max_pixels, int) or max_pixels < 1
-    ):
-        raise ValueError(f"max_pixels must be None or an int >= 1, got {max_pixels!r}")
-    _check_kind(kind)
-    _check_eps(eps)
-    _check_thresholds(dark, saturated)
-
-
-def _subsample(
+def subsample(
     image: torch.Tensor,
     max_pixels: int | None,
     pool: int = 1,
     dark: float = DEFAULT_DARK,
     saturated: float = DEFAULT_SATURATED,
 ) -> torch.Tensor:
-    """Every ``s``-th row and column (:func:`_subsample_step`), in the compute dtype, contiguous.
+    """Every ``s``-th row and column (:func:`subsample_step`), in the compute dtype, contiguous.
 
     ``pool=2``: the mean colour of the 2 x 2 block starting at each sampled pixel instead (the chroma resolution
-    of 4:2:0 JPEG, see :data:`DEFAULT_CHROMA_POOL`); when no subsampling is needed (``s = 1``) the image is
-    2 x 2 average-pooled (a trailing odd row or column is dropped), so the search sees a quarter of the pixels.
-    A block with a pixel that :func:`~illuminv_torch.chromaticity.chromaticity_mask` rejects (a channel below
-    ``dark`` or above ``saturated``) is set to 0, so the mask rejects the block too: the mean of clipped or
-    black pixels is no colour of the scene. Images with a side below 2 are only subsampled.
+    of 4:2:0 JPEG, see :data:`~illuminv_torch.angle.DEFAULT_CHROMA_POOL`); when no subsampling is needed
+    (``s = 1``) the image is 2 x 2 average-pooled (a trailing odd row or column is dropped), so the search sees a
+    quarter of the pixels. A block with a pixel that :func:`~illuminv_torch.chromaticity.chromaticity_mask`
+    rejects (a channel below ``dark`` or above ``saturated``) is set to 0, so the mask rejects the block too:
+    the mean of clipped or black pixels is no colour of the scene. Images with a side below 2 are only
+    subsampled. Fast path: see ``docs/performance.md``, "Angle search".
 
-    Speed: the strided view (or the gathered 2 x 2 blocks) is copied once (cheap at 16384 pixels per image);
-    reducing and taking logs of the strided view directly costs ~10x more per element.
+    Args:
+        image: an already checked RGB batch.
+        max_pixels: the largest number of samples per image (:func:`subsample_step`), or ``None``.
+        pool: 1 (single pixels) or 2 (2 x 2 blocks).
+        dark: the mask's dark threshold (``pool=2`` only).
+        saturated: the mask's saturation threshold (``pool=2`` only).
+
+    Returns:
+        The subsampled batch ``(B, 3, H', W')``.
     """
     x = image.to(compute_dtype(image.dtype))
     h, w = x.shape[-2:]
-    s = _subsample_step(h * w, max_pixels)
+    s = subsample_step(h * w, max_pixels)
     if pool == 1 or min(h, w) < 2:
         return (x[:, :, ::s, ::s] if s > 1 else x).contiguous()
     step = 2 if s == 1 else s
     a, b = x[:, :, 0 : h - 1 : step], x[:, :, 1:h:step]
     # the four pixels of every block copied once into one contiguous (4, B, C, nr, nc) tensor, then reduced one
-    # dimension at a time: reductions over the strided views, or over dims (0, 2) at once, cost 10-20x more
+    # dimension at a time (see docs/performance.md)
     blocks = torch.stack((a[..., 0 : w - 1 : step], a[..., 1:w:step], b[..., 0 : w - 1 : step], b[..., 1:w:step]))
     with torch.no_grad():
         lo = blocks.amin(dim=0).amin(dim=1)
@@ -209,18 +212,25 @@ def _subsample(
     return torch.where(keep, mean, torch.zeros_like(mean))
 
 
-#: The largest step :func:`_subsample_step` takes for the sake of speed alone (one sample per 4 x 4 pixels).
-_SPEED_STEP = 4
-
-
-def _subsample_step(pixels: int, max_pixels: int | None) -> int:
-    """The grid step ``s`` of :func:`_subsample` for an image of ``pixels`` pixels.
+def subsample_step(pixels: int, max_pixels: int | None) -> int:
+    """The grid step ``s`` of :func:`subsample` for an image of ``pixels`` pixels.
 
     ``s = 1`` up to ``max_pixels`` pixels; above, ``s = ceil(sqrt(pixels / max_pixels))`` (at most ``max_pixels``
     samples) or, if larger, the largest ``s <= 4`` that keeps at least ``max_pixels / 4`` samples. The second
     makes the search's cost follow the image's size between ``max_pixels`` and ``16 max_pixels`` pixels
-    instead of sampling small images densely (measured: 224 x 224 is searched on 75 x 75 = 5625 samples instead
-    of 112 x 112 = 12544); 480 x 640 and larger images keep ``s = ceil(sqrt(pixels / max_pixels))``.
+    instead of sampling small images densely (224 x 224 is searched on 75 x 75 = 5625 samples instead of
+    112 x 112 = 12544); 480 x 640 and larger images keep ``s = ceil(sqrt(pixels / max_pixels))``.
+
+    Args:
+        pixels: ``H W`` of the image.
+        max_pixels: the sample budget, or ``None`` (``s = 1``).
+
+    Returns:
+        The step ``s >= 1``.
+
+    Example:
+        >>> subsample_step(480 * 640, 16384), subsample_step(224 * 224, 16384)
+        (5, 3)
     """
     if max_pixels is None or pixels <= max_pixels:
         return 1
@@ -228,44 +238,66 @@ def _subsample_step(pixels: int, max_pixels: int | None) -> int:
     return max(dense, min(_SPEED_STEP, math.isqrt(4 * pixels // max_pixels)))
 
 
-def _achromatic(
-    image: torch.Tensor,
-    max_pixels: int | None = DEFAULT_MAX_PIXELS,
-    dark: float = DEFAULT_DARK,
-    saturated: float = DEFAULT_SATURATED,
-) -> torch.Tensor:
-    """``(B,)`` :func:`~illuminv_torch.chromaticity.is_achromatic` on the pixels an angle search would use."""
-    x = _subsample(image, max_pixels)
-    return _mask_and_achromatic(x, dark, saturated, DEFAULT_ACHROMATIC_TOL, DEFAULT_MIN_CHROMATIC_FRACTION)[1]
+def achromatic_images(image: torch.Tensor, histogram: Histogram = Histogram()) -> torch.Tensor:
+    """``(B,)`` :func:`~illuminv_torch.chromaticity.is_achromatic` on the single pixels an angle search samples.
+
+    Args:
+        image: an already checked RGB batch.
+        histogram: the settings whose ``max_pixels``, ``dark`` and ``saturated`` are used.
+
+    Returns:
+        ``True`` for each achromatic image.
+    """
+    x = subsample(image, histogram.max_pixels)
+    with checks_disabled():
+        return is_achromatic(x, dark=histogram.dark, saturated=histogram.saturated)
 
 
-def _chroma_points(
-    x: torch.Tensor, kind: str, eps: float, dark: float, saturated: float
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``(chi (B, 2, N), mask weight (B, N), achromatic (B,))`` of an already checked and subsampled batch.
+def chroma_points(
+    image: torch.Tensor, chromaticity: str, histogram: Histogram, pool: int = 1
+) -> ChromaPoints:
+    """The :class:`ChromaPoints` of an already checked batch: :func:`subsample`, log-chromaticity, mask.
 
     ``achromatic`` is :func:`~illuminv_torch.chromaticity.is_achromatic` with its default tolerances, on the
-    same pixels (one channel min/max pass gives both it and the mask).
+    same pixels. With the value checks off, a NaN pixel is masked out and its chromaticity zeroed here, so that
+    it cannot reach the histogram indices (an out-of-bounds scatter: a crash on CPU, a device assert on CUDA).
 
-    With the value checks off, a NaN pixel is masked out and its chromaticity zeroed here, so that it cannot
-    reach the histogram indices (an out-of-bounds scatter: a crash on CPU, a device assert on CUDA).
+    Args:
+        image: RGB batch, already checked.
+        chromaticity: ``"band_ratio"`` or ``"geometric_mean"`` (already checked).
+        histogram: the settings (``max_pixels``, ``eps``, ``dark``, ``saturated``).
+        pool: 1 (single pixels) or ``histogram.chroma_pool`` (the search's points).
+
+    Returns:
+        The points, their weights and the achromatic flags.
     """
-    chi = _log_chromaticity(x, kind, eps).flatten(2)
+    x = subsample(image, histogram.max_pixels, pool, histogram.dark, histogram.saturated)
+    dark, saturated = histogram.dark, histogram.saturated
+    with checks_disabled():
+        chi = log_chromaticity(x, chromaticity, histogram.eps).flatten(2)
+        kept = chromaticity_mask(x, dark, saturated).flatten(1) > 0
+        gray = is_achromatic(x, dark=dark, saturated=saturated)
     finite = torch.isfinite(chi).all(dim=1)
-    kept, flat = _mask_and_achromatic(x, dark, saturated, DEFAULT_ACHROMATIC_TOL, DEFAULT_MIN_CHROMATIC_FRACTION)
-    w = (kept.flatten(1) & finite).to(x.dtype)
+    w = (kept & finite).to(x.dtype)
     chi = torch.where(finite.unsqueeze(1), chi, torch.zeros_like(chi))
-    return chi, w, flat
+    return ChromaPoints(chi, w, gray)
 
 
-def _histogram(chi: torch.Tensor, w: torch.Tensor, bins: int, span: float, mass: bool = True) -> ChromaHistogram:
-    """The 2-D soft histogram of :func:`chroma_histogram` from ``(B, 2, N)`` points and ``(B, N)`` weights.
+def histogram_from_points(points: ChromaPoints, histogram: Histogram, mass: bool = True) -> ChromaHistogram:
+    """The 2-D soft histogram of :func:`chroma_histogram` of :class:`ChromaPoints`.
 
-    ``mass=False`` returns its frame only (``mass`` None: centre, half-width, count), all that the per-pixel
-    (``"pixels"``) entropy needs; a tracker's window search skips the four scatters of the 2-D mass.
+    Args:
+        points: the points and weights.
+        histogram: the settings (``bins``, ``span``).
+        mass: ``False`` returns the histogram's frame only (``mass`` None: centre, half-width, count), all that
+            the per-pixel entropy needs; a tracker's window search skips the four scatters of the 2-D mass.
+
+    Returns:
+        The :class:`ChromaHistogram`.
     """
+    chi, w = points.chi, points.weight
+    bins, span = histogram.bins, histogram.span
     b = chi.shape[0]
-    x = chi
     count = w.sum(dim=1)
     denom = count.clamp_min(1.0)
     center = (chi * w.unsqueeze(1)).sum(dim=2) / denom.unsqueeze(1)
@@ -284,26 +316,38 @@ def _histogram(chi: torch.Tensor, w: torch.Tensor, bins: int, span: float, mass:
     wx1 = f[:, 0] * w
     wx0 = w - wx1
     fy = f[:, 1]
-    flat = torch.zeros(b, pad * pad, dtype=x.dtype, device=x.device)
-    flat = flat.scatter_add(1, base, wx0 - wx0 * fy).scatter_add(1, base + 1, wx0 * fy)
-    flat = flat.scatter_add(1, base + pad, wx1 - wx1 * fy).scatter_add(1, base + pad + 1, wx1 * fy)
-    return ChromaHistogram(flat.view(b, pad, pad)[:, 1 : bins + 1, 1 : bins + 1], center, half_width, count)
+    cells = torch.zeros(b, pad * pad, dtype=chi.dtype, device=chi.device)
+    cells = cells.scatter_add(1, base, wx0 - wx0 * fy).scatter_add(1, base + 1, wx0 * fy)
+    cells = cells.scatter_add(1, base + pad, wx1 - wx1 * fy).scatter_add(1, base + pad + 1, wx1 * fy)
+    return ChromaHistogram(cells.view(b, pad, pad)[:, 1 : bins + 1, 1 : bins + 1], center, half_width, count)
 
 
-def _angle_grid(angles: torch.Tensor | float, batch: int, like: torch.Tensor) -> torch.Tensor:
-    """Angles (degrees) as an (A,) or (B, A) tensor on ``like``'s device, in the compute dtype."""
-    a = angles if isinstance(angles, torch.Tensor) else torch.tensor(angles)
-    if not a.dtype.is_floating_point:
-        a = a.to(like.dtype)
-    a = a.to(device=like.device, dtype=like.dtype)
-    if a.ndim == 0:
-        a = a.reshape(1)
-    if a.ndim > 2 or (a.ndim == 2 and a.shape[0] != batch) or a.shape[-1] == 0:
-        raise ValueError(
-            f"angles must have shape (A,) or (B, A) with B = {batch} and A >= 1, got {tuple(a.shape)}"
-        )
-    check_finite(a, "angles")
-    return a
+def projection_bins(bins: int) -> tuple[int, int]:
+    """``(half, K)``: the 1-D bins of the projection of a ``bins x bins`` grid, in cell units.
+
+    ``K = 2 half + 1`` with ``half = ceil((bins - 1) / sqrt 2) + 1`` always holds the whole projection of every
+    cell (with its linear vote), so no mass is lost; bin ``half`` is the grid's centre.
+    """
+    half = math.ceil((bins - 1) / math.sqrt(2.0)) + 1
+    return half, 2 * half + 1
+
+
+def cell_projections(bins: int, grid: torch.Tensor) -> torch.Tensor:
+    r"""The projection :math:`c_i \cos\theta + c_j \sin\theta` of every cell centre onto each angle (eq. 13).
+
+    Cell centres are :math:`c_i = i - (G - 1)/2` in cell units; the result is in the dtype and on the device of
+    ``grid``.
+
+    Args:
+        bins: cells per axis ``G``.
+        grid: angles in degrees, ``(A,)`` or ``(B, A)``.
+
+    Returns:
+        ``(..., A, G^2)``, cell ``(i, j)`` at ``i G + j``.
+    """
+    c = torch.arange(bins, dtype=grid.dtype, device=grid.device) - (bins - 1) / 2.0
+    theta = torch.deg2rad(grid).unsqueeze(-1).unsqueeze(-1)  # (..., A, 1, 1)
+    return (c.view(bins, 1) * torch.cos(theta) + c.view(1, bins) * torch.sin(theta)).flatten(-2)
 
 
 def _bin_index(floor: torch.Tensor, k: int) -> torch.Tensor:
@@ -316,17 +360,11 @@ def _bin_index(floor: torch.Tensor, k: int) -> torch.Tensor:
 
 
 def _project(mass: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
-    """Radon transform of the 2-D histograms: ``(B, G, G)`` masses, ``(A,)``/``(B, A)`` degrees -> ``(B, A, K)``.
-
-    The unit of the 1-D bins is the 2-D cell; ``K = 2 ceil((G - 1) / sqrt 2) + 3`` bins always hold the whole
-    projection, so no mass is lost.
-    """
+    """Radon transform of the 2-D histograms: ``(B, G, G)`` masses, ``(A,)``/``(B, A)`` degrees -> ``(B, A, K)``
+    (:func:`projection_bins`)."""
     b, g = mass.shape[0], mass.shape[1]
-    half = math.ceil((g - 1) / math.sqrt(2.0)) + 1
-    k = 2 * half + 1
-    c = torch.arange(g, dtype=mass.dtype, device=mass.device) - (g - 1) / 2.0
-    theta = torch.deg2rad(grid).unsqueeze(-1).unsqueeze(-1)  # (..., A, 1, 1)
-    q = (c.view(g, 1) * torch.cos(theta) + c.view(1, g) * torch.sin(theta)).flatten(-2) + half  # (..., A, G^2)
+    half, k = projection_bins(g)
+    q = cell_projections(g, grid) + half  # (..., A, G^2)
     i0 = q.detach().floor()
     f = q - i0
     i0 = _bin_index(i0, k)
@@ -368,9 +406,7 @@ def _finlayson(mass: torch.Tensor, grid: torch.Tensor, proj: torch.Tensor, count
     )
     lo_hi = torch.searchsorted(cdf, probs).to(mass.dtype) - half  # (B, A, 2) in cell units
     lo, hi = lo_hi[..., :1], lo_hi[..., 1:]
-    c = torch.arange(g, dtype=mass.dtype, device=mass.device) - (g - 1) / 2.0
-    theta = torch.deg2rad(grid).unsqueeze(-1).unsqueeze(-1)
-    p = (c.view(g, 1) * torch.cos(theta) + c.view(1, g) * torch.sin(theta)).flatten(-2)  # (..., A, G^2)
+    p = cell_projections(g, grid)  # (..., A, G^2)
     p = p.expand(b, grid.shape[-1], g * g) if p.ndim == 2 else p
     m = mass.reshape(b, 1, g * g) * ((p >= lo) & (p <= hi))
     n = _safe_total(m.sum(dim=-1, keepdim=True))
@@ -391,9 +427,7 @@ def _finlayson(mass: torch.Tensor, grid: torch.Tensor, proj: torch.Tensor, count
 
 
 def entropy_from_histogram(
-    hist: ChromaHistogram,
-    angles: torch.Tensor | float,
-    estimator: str = DEFAULT_ESTIMATOR,
+    hist: ChromaHistogram, angles: torch.Tensor | float, estimator: str = "fixed"
 ) -> torch.Tensor:
     """Entropy of the projection (eq. 13) of 2-D chromaticity histograms onto each angle.
 
@@ -415,7 +449,7 @@ def entropy_from_histogram(
     if estimator not in ESTIMATORS:
         raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
     mass = hist.mass
-    grid = _angle_grid(angles, mass.shape[0], mass)
+    grid = check_angles(angles, mass.shape[0], mass)
     proj = _project(mass, grid)
     if estimator == "finlayson":
         return _finlayson(mass, grid, proj, hist.count)
@@ -439,11 +473,8 @@ def _radon_operator(
     grid = torch.arange(n_angles if first is None else first, dtype=torch.float64) * (180.0 / n_angles)
     n_angles = grid.numel()
     g = bins
-    half = math.ceil((g - 1) / math.sqrt(2.0)) + 1
-    k = 2 * half + 1
-    c = torch.arange(g, dtype=torch.float64) - (g - 1) / 2.0
-    theta = torch.deg2rad(grid).view(-1, 1, 1)
-    q = (c.view(g, 1) * torch.cos(theta) + c.view(1, g) * torch.sin(theta)).flatten(1) + half  # (A, G^2)
+    half, k = projection_bins(g)
+    q = cell_projections(g, grid) + half  # (A, G^2)
     i0 = q.floor()
     f = q - i0
     rows = (torch.arange(n_angles).view(-1, 1) * k + i0.long()).flatten()
@@ -454,7 +485,7 @@ def _radon_operator(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # "sparse CSR support is in beta state"
         csr = coo.to_sparse_csr()
-        # Speed: int32 indices; with int64 ones the CPU product converts them on every call (~1 ms of 3).
+        # int32 indices (see docs/performance.md)
         return torch.sparse_csr_tensor(
             csr.crow_indices().to(torch.int32), csr.col_indices().to(torch.int32), csr.values(), csr.shape
         ).to(device=device, dtype=dtype)
@@ -464,7 +495,7 @@ def _radon_operator(
 def _symmetric_sources(n_angles: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
     """``(view, angle)`` indices ``(n_angles,)``: grid angle ``p`` of ``k * 180 / n_angles`` (``n_angles`` even) is
     the projection at angle ``angle[p] <= 45`` deg of the mass seen in view ``view[p]`` (see
-    :func:`_sweep_entropy`)."""
+    :func:`sweep_entropy`)."""
     half, quarter = n_angles // 2, n_angles // 4
     view, angle = [], []
     for p in range(n_angles):
@@ -479,19 +510,23 @@ def _symmetric_sources(n_angles: int, device: torch.device) -> tuple[torch.Tenso
     return torch.tensor(view, device=device), torch.tensor(angle, device=device)
 
 
-def _sweep_entropy(hist: ChromaHistogram, n_angles: int) -> torch.Tensor:
+def sweep_entropy(hist: ChromaHistogram, n_angles: int) -> torch.Tensor:
     r"""``"fixed"`` entropy on the uniform grid ``k * 180 / n_angles`` with the cached sparse Radon operator
     (same values as :func:`entropy_from_histogram`, up to rounding; no gradient: it serves the coarse sweep).
 
-    Speed: the cell centres :math:`c_i = i - (G - 1)/2` are symmetric, so the projection of a cell onto
+    The cell centres :math:`c_i = i - (G - 1)/2` are symmetric, so the projection of a cell onto
     :math:`\phi = 90° - \theta`, :math:`180° - \theta` or :math:`90° + \theta` is its projection onto
     :math:`\theta` in the transposed, flipped (:math:`c_i \to -c_i`) or flipped-and-transposed histogram. For an
-    even ``n_angles`` the operator therefore holds the angles up to 45° only (a quarter of the rows) and is
-    applied to the four views of each histogram at once: the sparse product reads a quarter of the matrix and
-    does the same arithmetic. That pays at batch 1, where the product is a matrix-vector product bound by
-    reading the matrix (measured on 2 Xeon cores, paired calls: 0.57-0.83x the time of the full operator);
-    from batch 8 on, the full operator with B columns is faster (the quarter one with 4B columns: 1.7x), so
-    it is used there.
+    even ``n_angles`` and batch 1, the operator therefore holds the angles up to 45° only (a quarter of the rows)
+    and is applied to the four views of the histogram at once; larger batches use the full operator (the
+    measured trade-off: ``docs/performance.md``, "Angle search").
+
+    Args:
+        hist: histograms with their mass.
+        n_angles: angles of the uniform grid.
+
+    Returns:
+        ``(B, n_angles)`` entropies in nats.
     """
     mass = hist.mass.detach()
     b, g = mass.shape[0], mass.shape[1]
@@ -513,36 +548,25 @@ def _sweep_entropy(hist: ChromaHistogram, n_angles: int) -> torch.Tensor:
 def entropy_curve(
     image: torch.Tensor,
     angles: torch.Tensor | float,
-    estimator: str = DEFAULT_ESTIMATOR,
     method: str = "histogram",
-    kind: str = "band_ratio",
-    bins: int = DEFAULT_BINS,
-    span: float = DEFAULT_SPAN,
-    fine_bins: int = DEFAULT_FINE_BINS,
-    max_pixels: int | None = DEFAULT_MAX_PIXELS,
-    eps: float = DEFAULT_EPS,
-    dark: float = DEFAULT_DARK,
-    saturated: float = DEFAULT_SATURATED,
+    chromaticity: str = "band_ratio",
+    histogram: Histogram = Histogram(),
 ) -> torch.Tensor:
     """Shannon entropy of the shadow-free image ``I'(theta)`` (eq. 13) for each image and candidate angle.
 
     A soft-histogram estimate, differentiable w.r.t. the image and the angles (see the module docstring for
     the two methods and estimators). Only pixels kept by
-    :func:`~illuminv_torch.chromaticity.chromaticity_mask` contribute.
+    :func:`~illuminv_torch.chromaticity.chromaticity_mask` contribute; single pixels are used
+    (``histogram.chroma_pool`` is the search's).
 
     Args:
         image: RGB image batch with values in ``[0, 1]``.
         angles: candidate ``theta`` in degrees, shared ``(A,)`` or per image ``(B, A)``.
-        estimator: ``"fixed"`` (default) or ``"finlayson"`` (``method="histogram"`` only).
-        method: ``"histogram"`` (default, cost ``bins^2 x A``) or ``"pixels"`` (cost ``pixels x A``).
-        kind: chromaticity, ``"band_ratio"`` (default) or ``"geometric_mean"``.
-        bins: cells per axis of the 2-D histogram (default 128); it also fixes the frame of ``"pixels"``.
-        span: half-width of the 2-D histogram in standard deviations (default 2).
-        fine_bins: 1-D bins across the histogram width for ``"pixels"`` (default 512).
-        max_pixels: subsample larger images on a regular grid (default 16384; ``None``: every pixel).
-        eps: floor before the logarithm.
-        dark: chromaticity-mask dark threshold.
-        saturated: chromaticity-mask saturation threshold.
+        method: ``"histogram"`` (default, cost ``bins^2 x A``) or ``"pixels"`` (cost ``pixels x A``, the
+            ``"fixed"`` estimator only).
+        chromaticity: ``"band_ratio"`` (default) or ``"geometric_mean"``.
+        histogram: the :class:`~illuminv_torch.angle.Histogram` settings (the estimator, the bins, the
+            subsampling and the mask); ``bins`` also fixes the frame of ``"pixels"``.
 
     Returns:
         Entropy in nats, in the dtype of ``image``.
@@ -558,36 +582,36 @@ def entropy_curve(
         torch.Size([2, 18])
     """
     image = check_image(image)
-    _check_histogram_args(bins, span, kind, max_pixels, eps, dark, saturated)
-    _check_method(estimator, method, fine_bins)
-    chi, w, _ = _chroma_points(_subsample(image, max_pixels), kind, eps, dark, saturated)
-    hist = _histogram(chi, w, bins, span)
-    if method == "pixels":
-        grid = _angle_grid(angles, chi.shape[0], chi)
-        return _pixel_entropy(chi, w, hist, grid, fine_bins).to(image.dtype)
-    return entropy_from_histogram(hist, angles, estimator=estimator).to(image.dtype)
-
-
-def _check_method(estimator: str, method: str, fine_bins: int) -> None:
-    if estimator not in ESTIMATORS:
-        raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
+    _check_kind(chromaticity)
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    if method == "pixels" and estimator != "fixed":
+    if method == "pixels" and histogram.estimator != "fixed":
         raise ValueError('method="pixels" computes the "fixed" estimator only')
-    if isinstance(fine_bins, bool) or not isinstance(fine_bins, int) or fine_bins < 4:
-        raise ValueError(f"fine_bins must be an int >= 4, got {fine_bins!r}")
+    points = chroma_points(image, chromaticity, histogram)
+    hist = histogram_from_points(points, histogram)
+    if method == "pixels":
+        grid = check_angles(angles, points.chi.shape[0], points.chi)
+        return pixel_entropy(points, hist, grid, histogram.fine_bins).to(image.dtype)
+    return entropy_from_histogram(hist, angles, histogram.estimator).to(image.dtype)
 
 
-def _pixel_entropy(
-    chi: torch.Tensor, weight: torch.Tensor, hist: ChromaHistogram, grid: torch.Tensor, bins: int
-) -> torch.Tensor:
-    """Differential entropy of the per-pixel projections, ``(B, 2, N)`` chromaticities -> ``(B, A)``.
+def pixel_entropy(points: ChromaPoints, hist: ChromaHistogram, grid: torch.Tensor, bins: int) -> torch.Tensor:
+    """Differential entropy of the per-pixel projections (the ``"fixed"`` estimator), ``(B, A)``.
 
-    1-D linear binning of every pixel's ``I'`` with bins of ``2 half_width / bins`` over the projection of
-    the histogram's square (pixels beyond it are dropped); cost ``pixels x angles``. Large batches run in
+    1-D linear binning of every point's ``I'`` with bins of ``2 half_width / bins`` over the projection of
+    the histogram's square (points beyond it are dropped); cost ``pixels x angles``. Large batches run in
     chunks (:func:`~illuminv_torch._chunks.chunk_sizes`) so that the ``(B, A, N)`` index tensor stays small.
+
+    Args:
+        points: the points and weights.
+        hist: their histogram, or its frame (``mass`` may be ``None``).
+        grid: angles in degrees, ``(A,)`` or ``(B, A)``, in the points' dtype.
+        bins: 1-D bins across the histogram's width (:attr:`~illuminv_torch.angle.Histogram.fine_bins`).
+
+    Returns:
+        The entropy in nats.
     """
+    chi, weight = points.chi, points.weight
     b, a, n = chi.shape[0], grid.shape[-1], chi.shape[-1]
     sizes = chunk_sizes(b, a * n * 8)  # the int64 bin indices are the largest temporary
     if len(sizes) > 1:
@@ -595,8 +619,7 @@ def _pixel_entropy(
         for size in sizes:
             part = slice(start, start + size)
             g = grid if grid.ndim == 1 else grid[part]
-            frame = ChromaHistogram(None, hist.center[part], hist.half_width[part], hist.count[part])
-            parts.append(_pixel_entropy(chi[part], weight[part], frame, g, bins))  # type: ignore[arg-type]
+            parts.append(pixel_entropy(points.select(part), hist.select(part), g, bins))
             start += size
         return torch.cat(parts)
     center, half_width = hist.center, hist.half_width
@@ -618,9 +641,8 @@ def _pixel_entropy(
     direction = torch.cat([direction, torch.full_like(direction[..., :1], float(half))], dim=-1)
     dev = torch.cat([dev, torch.ones_like(dev[:, :1])], dim=1)
     q = torch.bmm(direction, dev)  # (B, A, N)
-    # Speed: q > 0, so truncation is the floor (one pass) and frac(q) = q - floor(q) with gradient 1; both
-    # votes are scattered at the same index i0, into two histograms, the upper one shifted by one bin after
-    # (small): no i0 + 1 index tensor, no floor / clamp / nan_to_num passes over (B, A, N).
+    # q > 0, so truncation is the floor and frac(q) = q - floor(q) with gradient 1; both votes are scattered at
+    # the same index i0, into two histograms, the upper one shifted by one bin after (docs/performance.md)
     i0 = q.detach().long()
     src_hi = w * torch.frac(q)
     lower = torch.zeros(b, grid.shape[-1], k, dtype=chi.dtype, device=chi.device).scatter_add(2, i0, w - src_hi)

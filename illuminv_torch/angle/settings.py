@@ -1,0 +1,203 @@
+"""Settings of the angle stage, shared by :func:`~illuminv_torch.angle.invariant_angle`,
+:func:`~illuminv_torch.angle.entropy_curve`, :class:`~illuminv_torch.angle.AngleTracker`,
+:func:`~illuminv_torch.angle.estimate_camera_angle` and the layer.
+
+Two frozen dataclasses, each field documented once here and checked when the object is built:
+
+* :class:`Histogram` — which chromaticity points the entropy sees and how it is estimated (subsampling, 2 x 2
+  chroma pooling, the chromaticity mask, the 2-D histogram and the estimator);
+* :class:`AngleSearch` — how the angle is searched on the entropy curve (coarse sweep, fine window, soft
+  argmin, the angle prior and the fallback angle).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..chromaticity.log_chromaticity import (
+    DEFAULT_DARK,
+    DEFAULT_EPS,
+    DEFAULT_SATURATED,
+    _check_eps,
+    _check_thresholds,
+)
+from .prior import DEFAULT_PRIOR, AnglePrior
+
+__all__ = [
+    "DEFAULT_BINS",
+    "DEFAULT_CHROMA_POOL",
+    "DEFAULT_COARSE_STEP",
+    "DEFAULT_ESTIMATOR",
+    "DEFAULT_FALLBACK_ANGLE",
+    "DEFAULT_FINE_BINS",
+    "DEFAULT_MAX_PIXELS",
+    "DEFAULT_REFINE",
+    "DEFAULT_SPAN",
+    "DEFAULT_STEP",
+    "DEFAULT_TEMPERATURE",
+    "DEFAULT_WINDOW",
+    "ESTIMATORS",
+    "AngleSearch",
+    "Histogram",
+]
+
+ESTIMATORS = ("fixed", "finlayson")
+"""The entropy estimators (see :mod:`illuminv_torch.angle.histogram`)."""
+DEFAULT_ESTIMATOR = "fixed"
+DEFAULT_BINS = 128
+"""Cells per axis of the 2-D chromaticity histogram (128 x 128; 64 loses too much angular resolution)."""
+DEFAULT_SPAN = 2.0
+"""Half-width of the 2-D histogram in units of the total standard deviation of the masked chromaticity."""
+DEFAULT_FINE_BINS = 512
+"""1-D bins across the histogram's width for the per-pixel (``method="pixels"``) entropy."""
+DEFAULT_MAX_PIXELS = 16384
+"""Images with more pixels are subsampled on a regular grid before the histogram
+(see :func:`~illuminv_torch.angle.histogram.subsample`)."""
+DEFAULT_CHROMA_POOL = 2
+"""Side of the pixel blocks whose mean colour the angle search uses (:func:`invariant_angle
+<illuminv_torch.angle.invariant_angle>`, the tracker, the calibration): 2, the chroma resolution of JPEG's
+4:2:0 subsampling (finer chroma does not exist in such a file, only its noise and block artefacts), which also
+halves the chromatic noise of any 8-bit image. On the realistic bench of ``tests/bench.py`` (tuning seeds)
+it raised the share of angles within 2 deg of the truth on 8-bit images (see ``docs/shadow_free.md``);
+1 is the per-pixel search of the paper."""
+
+DEFAULT_STEP = 0.5
+"""Resolution of the fine sweep and of windowed searches, degrees (refined further by a parabolic fit)."""
+DEFAULT_COARSE_STEP = 2.0
+"""Spacing of the coarse full sweep, degrees."""
+DEFAULT_REFINE = 4.0
+"""Half-width of the fine sweep of a full search around the coarse minimum, degrees (twice the coarse step)."""
+DEFAULT_WINDOW = 3.0
+"""Half-width of a windowed search around ``center`` and of the tracker's window, degrees (13 angles at the
+default step)."""
+DEFAULT_TEMPERATURE = 0.01
+"""Temperature of the soft argmin, nats of entropy: ``softmax(-H / T)`` weights the candidate angles. Small
+against the rise of the curve over a +- 4 deg window (0.4-0.9 nats on the synthetic scenes), so the weight sits
+on the few angles next to the minimum while the result stays a smooth function of the image."""
+DEFAULT_FALLBACK_ANGLE = 120.0
+"""Angle returned for achromatic images, where no direction is better than another: close to the closed-form
+angle of typical narrow-band cameras (122.4 deg for peaks 610/540/450 nm, band ratios)."""
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+@dataclass(frozen=True)
+class Histogram:
+    """How the angle stage samples chromaticity points, bins them and estimates the entropy of their projection.
+
+    Attributes:
+        bins: cells per axis of the 2-D soft histogram, an int ``>= 4`` (default :data:`DEFAULT_BINS` = 128).
+        span: half-width of the histogram in total standard deviations of the masked chromaticity, ``> 0``
+            (default :data:`DEFAULT_SPAN` = 2).
+        fine_bins: 1-D bins across the histogram's width of the per-pixel entropy (the fine stage of a search,
+            ``entropy_curve(method="pixels")``), an int ``>= 4`` (default :data:`DEFAULT_FINE_BINS` = 512).
+        max_pixels: images with more pixels are subsampled on a regular grid
+            (:func:`~illuminv_torch.angle.histogram.subsample`), an int ``>= 1`` or ``None`` for every pixel
+            (default :data:`DEFAULT_MAX_PIXELS` = 16384).
+        chroma_pool: 2 (default, :data:`DEFAULT_CHROMA_POOL`): the search uses the mean colours of 2 x 2 blocks
+            (the chroma resolution of 4:2:0 JPEG); 1: single pixels. The entropy curve and histogram functions
+            (:func:`~illuminv_torch.angle.entropy_curve`, :func:`~illuminv_torch.angle.chroma_histogram`)
+            always use single pixels.
+        estimator: ``"fixed"`` (default; differential entropy with one bin width per image) or ``"finlayson"``
+            (Finlayson et al. 2009: 90 % trimming, Scott's-rule bins), see :mod:`illuminv_torch.angle.histogram`.
+        eps: floor before the logarithm, ``> 0`` (see :func:`~illuminv_torch.chromaticity.log_chromaticity`).
+        dark: chromaticity-mask dark threshold (see :func:`~illuminv_torch.chromaticity.chromaticity_mask`).
+        saturated: chromaticity-mask saturation threshold, ``0 <= dark < saturated <= 1``.
+
+    Raises:
+        ValueError: a field out of its range (the message names the field).
+
+    Example:
+        >>> Histogram(bins=64).bins
+        64
+    """
+
+    bins: int = DEFAULT_BINS
+    span: float = DEFAULT_SPAN
+    fine_bins: int = DEFAULT_FINE_BINS
+    max_pixels: int | None = DEFAULT_MAX_PIXELS
+    chroma_pool: int = DEFAULT_CHROMA_POOL
+    estimator: str = DEFAULT_ESTIMATOR
+    eps: float = DEFAULT_EPS
+    dark: float = DEFAULT_DARK
+    saturated: float = DEFAULT_SATURATED
+
+    def __post_init__(self) -> None:
+        if not _is_int(self.bins) or self.bins < 4:
+            raise ValueError(f"bins must be an int >= 4, got {self.bins!r}")
+        if not self.span > 0.0:
+            raise ValueError(f"span must be > 0, got {self.span}")
+        if not _is_int(self.fine_bins) or self.fine_bins < 4:
+            raise ValueError(f"fine_bins must be an int >= 4, got {self.fine_bins!r}")
+        if self.max_pixels is not None and (not _is_int(self.max_pixels) or self.max_pixels < 1):
+            raise ValueError(f"max_pixels must be None or an int >= 1, got {self.max_pixels!r}")
+        if not _is_int(self.chroma_pool) or self.chroma_pool not in (1, 2):
+            raise ValueError(
+                f"chroma_pool must be 1 (every pixel) or 2 (2 x 2 blocks, 4:2:0 chroma), got {self.chroma_pool!r}"
+            )
+        if self.estimator not in ESTIMATORS:
+            raise ValueError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
+        _check_eps(self.eps)
+        _check_thresholds(self.dark, self.saturated)
+
+
+@dataclass(frozen=True)
+class AngleSearch:
+    """How the invariant angle is searched on the entropy curve (Sec. III-B; see :mod:`illuminv_torch.angle.search`).
+
+    Attributes:
+        step: resolution of the fine sweep and of windowed searches in degrees (default :data:`DEFAULT_STEP`
+            = 0.5), at most ``refine`` and ``window``.
+        coarse_step: spacing of the coarse sweep of ``[0, 180)`` in degrees, at most 90 (default
+            :data:`DEFAULT_COARSE_STEP` = 2).
+        refine: half-width of the fine sweep around the coarse minimum of a full search in degrees (default
+            :data:`DEFAULT_REFINE` = 4).
+        window: half-width of a windowed search around a ``center`` and of the tracker's window in degrees
+            (default :data:`DEFAULT_WINDOW` = 3); the tracker's full sweeps refine over ``+- window`` too.
+        soft: return the differentiable soft argmin of the (fine) curve, the ``softmax(-H / temperature)``-
+            weighted circular mean of the angles, instead of the hard minimum (default ``False``).
+        temperature: soft-argmin temperature in nats, ``> 0`` (default :data:`DEFAULT_TEMPERATURE`).
+        prior: an :class:`~illuminv_torch.angle.AnglePrior` whose penalty is added to every curve the search
+            minimises (default :data:`~illuminv_torch.angle.DEFAULT_PRIOR`, the angle of sRGB images), or
+            ``None`` for the plain entropy search of the paper (linear or raw-sensor input).
+        fallback_angle: angle in degrees of achromatic images (and of a camera without a chromatic frame);
+            default :data:`DEFAULT_FALLBACK_ANGLE` = 120.
+
+    Raises:
+        ValueError: a field out of its range (the message names the field).
+        TypeError: ``prior`` is neither an :class:`~illuminv_torch.angle.AnglePrior` nor ``None``.
+
+    Example:
+        >>> AngleSearch(prior=None).window
+        3.0
+    """
+
+    step: float = DEFAULT_STEP
+    coarse_step: float = DEFAULT_COARSE_STEP
+    refine: float = DEFAULT_REFINE
+    window: float = DEFAULT_WINDOW
+    soft: bool = False
+    temperature: float = DEFAULT_TEMPERATURE
+    prior: AnglePrior | None = DEFAULT_PRIOR
+    fallback_angle: float = DEFAULT_FALLBACK_ANGLE
+
+    def __post_init__(self) -> None:
+        for name in ("step", "coarse_step", "window", "refine", "temperature"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if self.coarse_step > 90.0:
+            raise ValueError(f"coarse_step must be <= 90 degrees, got {self.coarse_step}")
+        if self.step > self.refine:
+            raise ValueError(f"step ({self.step}) must not exceed refine ({self.refine})")
+        if self.step > self.window:
+            raise ValueError(f"step ({self.step}) must not exceed window ({self.window})")
+        if self.prior is not None and not isinstance(self.prior, AnglePrior):
+            raise TypeError(f"prior must be an AnglePrior or None, got {type(self.prior).__name__}")
+        value = self.fallback_angle
+        if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value)):
+            raise ValueError(f"fallback_angle must be a finite number of degrees, got {value!r}")
+        object.__setattr__(self, "soft", bool(self.soft))
