@@ -115,7 +115,7 @@ def main(argv: list[str]) -> int:
     layer_cls = getattr(il, "IlluminationInvariant", None)
     invariant_angle = None
     try:
-        from illuminv_torch.angle.search import invariant_angle
+        from illuminv_torch.angle import invariant_angle
     except ImportError:
         pass
     x = torch.rand(2, 3, 240, 320, generator=g)

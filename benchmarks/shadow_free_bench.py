@@ -58,11 +58,14 @@ from illuminv_torch.angle import (
     SRGB_PRIOR_ANGLE,
     TRUSTED_CONFIDENCE,
     AnglePrior,
+    AngleSearch,
+    Histogram,
     estimate_camera_angle,
     invariant_angle,
 )
 
 HELD_OUT = 10_000
+PLAIN = AngleSearch(prior=None)  # the plain entropy search of the paper
 
 
 def _hwc(image: torch.Tensor) -> np.ndarray:
@@ -87,8 +90,8 @@ class _Measured:
         angle = float(found.angle[0])
         self.err.append(float(angle_error(angle, truth)))
         self.conf.append(float(found.confidence[0]))
-        self.plain.append(float(angle_error(float(invariant_angle(image, prior=None).angle[0]), truth)))
-        old = invariant_angle(image, chroma_pool=1, prior=None).angle[0]
+        self.plain.append(float(angle_error(float(invariant_angle(image, search=PLAIN).angle[0]), truth)))
+        old = invariant_angle(image, search=PLAIN, histogram=Histogram(chroma_pool=1)).angle[0]
         self.old.append(float(angle_error(float(old), truth)))
         img = _hwc(image)
         self.steps += list(shadow_steps(img, angle, labels, lit, shadow))
@@ -124,7 +127,7 @@ def bench_row(
     for k in range(cameras):
         frames, truth = camera_frames(HELD_OUT + k, family, 10, jpeg, *size)
         cam.append(float(angle_error(float(estimate_camera_angle(frames).angle), truth)))
-        cam_plain.append(float(angle_error(float(estimate_camera_angle(frames, prior=None).angle), truth)))
+        cam_plain.append(float(angle_error(float(estimate_camera_angle(frames, search=PLAIN).angle), truth)))
     first, trust = m.columns()
     truths_ = np.array(truths)
     centre = float(np.degrees(np.angle(np.exp(2j * np.radians(truths_)).mean())) / 2.0 % 180.0)
@@ -185,13 +188,13 @@ def tune_prior(strengths: list[float], scenes: int, cameras: int, size: tuple[in
             for seed in range(scenes):
                 sc = make_bench_scene(seed, family, jpeg, *size)
                 for j, p in enumerate(priors):
-                    angle = float(invariant_angle(sc.image, prior=p).angle[0])
+                    angle = float(invariant_angle(sc.image, search=AngleSearch(prior=p)).angle[0])
                     err[seed, j] = float(angle_error(angle, sc.angle))
                     steps[j] += list(shadow_steps(_hwc(sc.image), angle, sc.labels, sc.lit, sc.shadow))
             cam = np.zeros((max(cameras, 1), n))
             for k in range(cameras):
                 frames, truth = camera_frames(k, family, 10, jpeg, *size)
-                found = [float(estimate_camera_angle(frames, prior=p).angle) for p in priors]
+                found = [float(estimate_camera_angle(frames, search=AngleSearch(prior=p)).angle) for p in priors]
                 cam[k] = [float(angle_error(a, truth)) for a in found]
             row = {
                 "w2": np.mean(err < 2.0, axis=0),

@@ -124,7 +124,7 @@ def main() -> None:
             refs.append(cv2.resize(ref, (rgb.shape[1], rgb.shape[0]), interpolation=cv2.INTER_AREA))
         rho = [_spearman(cv2.cvtColor(r, cv2.COLOR_RGB2GRAY).astype(np.float64), ours) for r in refs]
         angle = float(res.angle[0])
-        fin = il.IlluminationInvariant(output="all", estimator="finlayson")(x)
+        fin = il.IlluminationInvariant(output="all", histogram=il.Histogram(estimator="finlayson"))(x)
         print(f"{path.name:10s} {angle:7.1f} {float(fin.angle[0]):9.1f} {rho[0]:12.2f} {rho[1]:12.2f}")
         chi = res.chroma
         if path.name in pairs:

@@ -26,7 +26,9 @@ from illuminv_torch.angle import (
     DEFAULT_PRIOR,
     SRGB_PRIOR_ANGLE,
     AnglePrior,
+    AngleSearch,
     AngleTracker,
+    Histogram,
     entropy_curve,
     estimate_camera_angle,
     invariant_angle,
@@ -93,10 +95,10 @@ def test_prior_checks_its_values_and_is_frozen() -> None:
         DEFAULT_PRIOR.strength = 0.0  # type: ignore[misc]
     x = torch.rand(1, 3, 8, 8)
     for call in (
-        lambda: invariant_angle(x, prior=0.5),  # type: ignore[arg-type]
-        lambda: AngleTracker(prior="srgb"),  # type: ignore[arg-type]
-        lambda: estimate_camera_angle(x, prior=(120.0, 1.0)),  # type: ignore[arg-type]
-        lambda: IlluminationInvariant(prior=120.0),  # type: ignore[arg-type]
+        lambda: invariant_angle(x, search=AngleSearch(prior=0.5)),  # type: ignore[arg-type]
+        lambda: AngleTracker(search=AngleSearch(prior="srgb")),  # type: ignore[arg-type]
+        lambda: estimate_camera_angle(x, search=AngleSearch(prior=(120.0, 1.0))),  # type: ignore[arg-type]
+        lambda: IlluminationInvariant(search=AngleSearch(prior=120.0)),  # type: ignore[arg-type]
     ):
         with pytest.raises(TypeError, match="prior must be an AnglePrior or None"):
             call()
@@ -116,7 +118,7 @@ def test_given_angles_minimise_entropy_plus_penalty_and_confidence_reads_that_cu
     h = entropy_curve(image, grid, method="pixels")[0].numpy()
     for prior in (None, AnglePrior(SRGB_PRIOR_ANGLE, 1.0), AnglePrior(60.0, 0.3)):
         curve = h if prior is None else h + prior.strength * np.sin(np.radians(grid.numpy() - prior.angle)) ** 2
-        found = invariant_angle(image, angles=grid, prior=prior, chroma_pool=1)
+        found = invariant_angle(image, angles=grid, search=AngleSearch(prior=prior), histogram=Histogram(chroma_pool=1))
         best = int(np.argmin(curve))
         assert float(found.angle[0]) == float(grid[best])
         np.testing.assert_allclose(found.entropy[0].numpy(), curve, rtol=1e-10, atol=1e-10)
@@ -128,9 +130,9 @@ def test_given_angles_minimise_entropy_plus_penalty_and_confidence_reads_that_cu
 
 def test_zero_strength_is_no_prior() -> None:
     image = make_bench_scene(20_301, "broad+ccm").image
-    for kwargs in ({}, {"soft": True}, {"center": 120.0}):
-        a = invariant_angle(image, prior=None, **kwargs)
-        b = invariant_angle(image, prior=AnglePrior(SRGB_PRIOR_ANGLE, 0.0), **kwargs)
+    for soft, kwargs in ((False, {}), (True, {}), (False, {"center": 120.0})):
+        a = invariant_angle(image, search=AngleSearch(soft=soft, prior=None), **kwargs)
+        b = invariant_angle(image, search=AngleSearch(soft=soft, prior=AnglePrior(SRGB_PRIOR_ANGLE, 0.0)), **kwargs)
         for u, v in zip(a, b):
             assert torch.equal(u, v)
 
@@ -139,8 +141,8 @@ def test_a_strong_prior_wins_over_the_entropy_and_is_trusted() -> None:
     """On a JPEG-engine image whose entropy minimum is far from the sRGB angle, a prior of a few nats moves the
     full-sweep angle next to it; the penalised curve then has a clear minimum (confidence 1)."""
     image = make_bench_scene(20_308, "measured+ccm", 95).image
-    plain = invariant_angle(image, prior=None)
-    strong = invariant_angle(image, prior=AnglePrior(SRGB_PRIOR_ANGLE, 20.0))
+    plain = invariant_angle(image, search=AngleSearch(prior=None))
+    strong = invariant_angle(image, search=AngleSearch(prior=AnglePrior(SRGB_PRIOR_ANGLE, 20.0)))
     assert float(angle_error(float(plain.angle[0]), SRGB_PRIOR_ANGLE)) > 10.0
     assert float(angle_error(float(strong.angle[0]), SRGB_PRIOR_ANGLE)) < 3.0
     assert float(strong.confidence[0]) == 1.0
@@ -150,13 +152,14 @@ def test_soft_angle_with_prior_gradcheck() -> None:
     g = torch.Generator().manual_seed(0)
     x = (torch.rand(1, 3, 4, 4, generator=g, dtype=torch.float64) * 0.8 + 0.1).requires_grad_()
     prior = AnglePrior(110.0, 0.5)
+    search = AngleSearch(step=5.0, refine=5.0, window=20.0, soft=True, temperature=0.05, prior=prior)
     fn = lambda img: invariant_angle(
-        img, center=100.0, window=20.0, step=5.0, soft=True, temperature=0.05, bins=8, fine_bins=16, prior=prior
+        img, center=100.0, search=search, histogram=Histogram(bins=8, fine_bins=16)
     ).angle
     assert torch.autograd.gradcheck(fn, (x,), atol=1e-5)
     a = torch.tensor([30.0, 80.0, 140.0], dtype=torch.float64, requires_grad=True)
     fn2 = lambda ang: invariant_angle(
-        x.detach(), angles=ang, soft=True, temperature=0.05, bins=8, prior=prior
+        x.detach(), angles=ang, search=AngleSearch(soft=True, temperature=0.05, prior=prior), histogram=Histogram(bins=8)
     ).angle
     assert torch.autograd.gradcheck(fn2, (a,), atol=1e-5)
 
@@ -164,26 +167,27 @@ def test_soft_angle_with_prior_gradcheck() -> None:
 def test_tracker_window_and_calibration_use_the_prior() -> None:
     prior = AnglePrior(SRGB_PRIOR_ANGLE, 1.0)
     frames = torch.cat([make_bench_scene(20_310 + t, "measured+ccm", camera_seed=20_310).image for t in range(2)])
-    tracker = AngleTracker(prior=prior)
+    search = AngleSearch(prior=prior)
+    tracker = AngleTracker(search=search)
     first = float(tracker(frames[:1]).angle[0])
     second = tracker(frames[1:])
-    window = invariant_angle(frames[1:], center=first, window=3.0, prior=prior)
+    window = invariant_angle(frames[1:], center=first, search=search)
     assert tracker.full_sweeps == 1 and torch.equal(second.angle, window.angle)
     # the penalty is added once to the MEAN curve: T copies of a frame calibrate to that frame's own angle
     copies = frames[:1].expand(4, -1, -1, -1)
-    cam = estimate_camera_angle(copies, prior=prior)
-    assert float(cam.angle) == pytest.approx(float(invariant_angle(frames[:1], prior=prior).angle[0]), abs=1e-4)
+    cam = estimate_camera_angle(copies, search=search)
+    assert float(cam.angle) == pytest.approx(float(invariant_angle(frames[:1], search=search).angle[0]), abs=1e-4)
     assert tracker.calibrate(copies) == pytest.approx(float(cam.angle), abs=1e-6)
 
 
 def test_layer_and_presets_pass_the_prior() -> None:
     image = make_bench_scene(20_320, "narrow+ccm").image
     assert torch.equal(IlluminationInvariant(output="all")(image).angle, invariant_angle(image).angle)
-    plain = IlluminationInvariant(output="all", prior=None)(image).angle
-    assert torch.equal(plain, invariant_angle(image, prior=None).angle)
-    assert layer_from_config("paper").prior is None  # the paper's plain entropy search
-    assert layer_from_config({"layer": {"prior": "srgb"}}).prior == DEFAULT_PRIOR
-    assert layer_from_config({"layer": {"prior": {"strength": 2}}}).prior == AnglePrior(SRGB_PRIOR_ANGLE, 2.0)
+    plain = IlluminationInvariant(output="all", search=AngleSearch(prior=None))(image).angle
+    assert torch.equal(plain, invariant_angle(image, search=AngleSearch(prior=None)).angle)
+    assert layer_from_config("paper").search.prior is None  # the paper's plain entropy search
+    assert layer_from_config({"layer": {"prior": "srgb"}}).search.prior == DEFAULT_PRIOR
+    assert layer_from_config({"layer": {"prior": {"strength": 2}}}).search.prior == AnglePrior(SRGB_PRIOR_ANGLE, 2.0)
     tracked = layer_from_config({"layer": {"tracking": "streams", "prior": {"angle": 100, "strength": 1}}})
     assert tracked.tracker is not None and tracked.tracker.prior == AnglePrior(100.0, 1.0)
     with pytest.raises(ConfigError, match="layer.prior must be null, 'srgb' or a mapping with angle and strength"):

@@ -27,7 +27,7 @@ from bench import (
 )
 from synthetic import true_angle
 
-from illuminv_torch.angle import invariant_angle
+from illuminv_torch.angle import AngleSearch, Histogram, invariant_angle
 
 SEEDS = range(20_000, 20_024)  # disjoint from the tuning seeds (< 1000) and the reported ones (10000 on)
 
@@ -42,8 +42,10 @@ def measured() -> dict[tuple[str, int | None], dict[str, np.ndarray]]:
                 sc = make_bench_scene(seed, family, jpeg)
                 angle = float(invariant_angle(sc.image).angle[0])
                 err.append(float(angle_error(angle, sc.angle)))
-                plain.append(float(angle_error(float(invariant_angle(sc.image, prior=None).angle[0]), sc.angle)))
-                pixels = invariant_angle(sc.image, chroma_pool=1, prior=None).angle[0]
+                plain_angle = invariant_angle(sc.image, search=AngleSearch(prior=None)).angle[0]
+                plain.append(float(angle_error(float(plain_angle), sc.angle)))
+                per_pixel = Histogram(chroma_pool=1)
+                pixels = invariant_angle(sc.image, search=AngleSearch(prior=None), histogram=per_pixel).angle[0]
                 old.append(float(angle_error(float(pixels), sc.angle)))
                 img = sc.image[0].permute(1, 2, 0).numpy().astype(np.float64)
                 steps.append(shadow_steps(img, angle, sc.labels, sc.lit, sc.shadow))

@@ -40,8 +40,8 @@ def test_writes_a_preset_the_layer_loads(tmp_path: Path, capsys: pytest.CaptureF
     assert main(["calibrate", *paths, "-o", str(out)]) == 0
     assert "angle" in capsys.readouterr().out
     preset = yaml.safe_load(out.read_text())
-    assert set(preset) == {"layer"} and set(preset["layer"]) == {"angle"}
-    angle = preset["layer"]["angle"]
+    assert set(preset) == {"layer"} and set(preset["layer"]) == {"fixed_angle"}
+    angle = preset["layer"]["fixed_angle"]
     # the bench's truth for this camera (pooled known shadow steps); the PNGs are the frames the bench delivers
     assert float(angle_error(angle, truth)) < 6.0
     assert "confidence" in out.read_text().splitlines()[0] and "6 frames, 6 chromatic" in out.read_text()
@@ -84,16 +84,16 @@ def test_calibrate_preset_rejects_all_achromatic_frames() -> None:
 
 def test_the_prior_and_no_prior(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """``calibrate`` searches with the sRGB prior (the frames are JPEG-engine sRGB here); ``--no-prior`` is the
-    plain entropy search of :func:`estimate_camera_angle` with ``prior=None``."""
-    from illuminv_torch.angle import estimate_camera_angle
+    plain entropy search of :func:`estimate_camera_angle` with ``AngleSearch(prior=None)``."""
+    from illuminv_torch.angle import AngleSearch, estimate_camera_angle
     from illuminv_torch.data import read_image
 
     video, _ = camera_frames(4, "measured+ccm", frames=4, jpeg=95)
     paths = _write_frames(tmp_path / "cam", video.numpy())
     frames = torch.stack([read_image(p) for p in paths])
-    for flag, prior in (([], {}), (["--no-prior"], {"prior": None})):
+    for flag, search in (([], AngleSearch()), (["--no-prior"], AngleSearch(prior=None))):
         out = tmp_path / "camera.yaml"
         assert main(["calibrate", *paths, "-o", str(out), *flag]) == 0
         capsys.readouterr()
-        expected = float(estimate_camera_angle(frames, **prior).angle)
-        assert yaml.safe_load(out.read_text())["layer"]["angle"] == pytest.approx(expected, abs=0.006)
+        expected = float(estimate_camera_angle(frames, search=search).angle)
+        assert yaml.safe_load(out.read_text())["layer"]["fixed_angle"] == pytest.approx(expected, abs=0.006)

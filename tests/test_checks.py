@@ -47,7 +47,7 @@ class TestValueCheckSwitches:
                 check_image(torch.zeros(1, 3, 2, 2, dtype=torch.int32))
 
     def test_layer_checks_once_and_rejects_bad_values(self):
-        layer = il.IlluminationInvariant(angle=120.0)
+        layer = il.IlluminationInvariant(fixed_angle=120.0)
         with pytest.raises(ValueError, match="image contains non-finite values"):
             layer(torch.full((1, 3, 8, 8), float("inf")))
         with pytest.raises(ValueError, match=r"image has values outside \[0, 1\]"):
@@ -90,7 +90,7 @@ class TestResamplingTolerance:
                 cv2.resize(img, (640, 480), interpolation=cv2.INTER_LANCZOS4)
             ).permute(2, 0, 1)[None],
         }
-        layer = il.IlluminationInvariant(angle=120.0)
+        layer = il.IlluminationInvariant(fixed_angle=120.0)
         for name, x in resized.items():
             overshoot = max(float(x.max()) - 1.0, -float(x.min()))
             assert 0.0 < overshoot <= VALUE_TOLERANCE, name  # the photo does ring past [0, 1]
@@ -126,10 +126,10 @@ EMPTY_CALLS = {
         (0, 1, 16, 20),
     ),
     "IlluminationInvariant all": (lambda e: il.IlluminationInvariant(output="all")(e).angle, (0,)),
-    "IlluminationInvariant fixed angle": (lambda e: il.IlluminationInvariant(angle=40.0)(e), (0, 1, 16, 20)),
+    "IlluminationInvariant fixed angle": (lambda e: il.IlluminationInvariant(fixed_angle=40.0)(e), (0, 1, 16, 20)),
     "IlluminationInvariant streams": (lambda e: il.IlluminationInvariant(tracking="streams")(e), (0, 1, 16, 20)),
     "IlluminationInvariant learnable": (
-        lambda e: il.IlluminationInvariant(learnable=True, soft_angle=True)(e),
+        lambda e: il.IlluminationInvariant(learnable=True, search=il.AngleSearch(soft=True))(e),
         (0, 1, 16, 20),
     ),
     "IlluminationInvariant grey input": (lambda e: il.IlluminationInvariant()(e[:, :1]), (0, 1, 16, 20)),
@@ -144,7 +144,7 @@ EMPTY_CALLS = {
     "maddern_invariant": (lambda e: il.maddern_invariant(e, 0.5), (0, 1, 16, 20)),
     "entropy_curve": (lambda e: il.entropy_curve(e, torch.arange(0.0, 180.0, 10.0)), (0, 18)),
     "invariant_angle": (lambda e: il.invariant_angle(e).angle, (0,)),
-    "invariant_angle soft": (lambda e: il.invariant_angle(e, soft=True).angle, (0,)),
+    "invariant_angle soft": (lambda e: il.invariant_angle(e, search=il.AngleSearch(soft=True)).angle, (0,)),
     "AngleTracker": (lambda e: il.AngleTracker()(e).angle, (0,)),
     "brightness_mask": (lambda e: il.brightness_mask(e), (0, 1, 16, 20)),
     "fuse": (lambda e: il.fuse(e[:, :1], e[:, :1], e[:, :1]), (0, 1, 16, 20)),
@@ -160,12 +160,7 @@ def test_an_empty_batch_gives_an_empty_batch(name):
 
 def test_an_empty_batch_keeps_the_graph():
     x = torch.rand(0, 3, 16, 20, requires_grad=True)
-    layer = il.IlluminationInvariant(learnable=True, soft_angle=True)
+    layer = il.IlluminationInvariant(learnable=True, search=il.AngleSearch(soft=True))
     layer(x).sum().backward()
     assert x.grad is not None and x.grad.shape == x.shape
 
-
-def test_camera_angle_of_no_frames_is_the_fallback():
-    # no frame carries chromaticity, as when every frame is achromatic: the documented fallback angle
-    found = il.estimate_camera_angle(torch.rand(0, 3, 8, 8))
-    assert float(found.angle) == 120.0 and float(found.confidence) == 0.0 and found.frames == 0

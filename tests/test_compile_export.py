@@ -32,7 +32,7 @@ def _inputs() -> list[torch.Tensor]:
 
 def test_compile_fixed_angle_matches_eager():
     torch._dynamo.reset()
-    layer = IlluminationInvariant(angle=ANGLE).eval()
+    layer = IlluminationInvariant(fixed_angle=ANGLE).eval()
     compiled = torch.compile(layer)
     for x in _inputs():
         torch.testing.assert_close(compiled(x), layer(x), rtol=1e-4, atol=1e-4)
@@ -63,7 +63,7 @@ def test_compile_default_layer_matches_eager():
 
 
 def test_export_fixed_angle_inference_path():
-    layer = IlluminationInvariant(angle=ANGLE).eval()
+    layer = IlluminationInvariant(fixed_angle=ANGLE).eval()
     first, *others = _inputs()
     program = torch.export.export(layer, (first,))
     for x in others:  # new values through the traced graph, the grey batch included
@@ -71,7 +71,7 @@ def test_export_fixed_angle_inference_path():
 
 
 def test_onnx_export_fixed_angle_matches_onnxruntime(tmp_path):
-    layer = IlluminationInvariant(angle=ANGLE).eval()
+    layer = IlluminationInvariant(fixed_angle=ANGLE).eval()
     first, *others = _inputs()
     path = tmp_path / "layer.onnx"
     with warnings.catch_warnings():
@@ -88,10 +88,10 @@ def test_eager_calls_after_export_do_not_reuse_traced_operators():
     # Operators cached per shape (banded factorisation, grey weights, interpolation matrices) must not be
     # built from the fake tensors of an export trace: an eager call of the same, so far unseen, shape after
     # the export must still compute real values (it used to fail on a cached fake tensor).
-    layer = IlluminationInvariant(angle=ANGLE).eval()
+    layer = IlluminationInvariant(fixed_angle=ANGLE).eval()
     x = 0.05 + 0.9 * torch.rand(1, 3, 26, 34, generator=torch.Generator().manual_seed(3))
     torch.export.export(layer, (x,))
     out = layer(x)
     assert type(out) is torch.Tensor
-    reference = IlluminationInvariant(angle=ANGLE, method="spectral").eval()(x)  # an independent Wiener path
+    reference = IlluminationInvariant(fixed_angle=ANGLE, method="spectral").eval()(x)  # an independent Wiener path
     torch.testing.assert_close(out, reference, rtol=1e-4, atol=1e-4)

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from illuminv_torch.angle import AngleSearch
 from illuminv_torch.config import (
     PRESETS,
     ConfigError,
@@ -27,9 +28,9 @@ def test_paper_preset_is_the_papers_layer():
     layer = layer_from_config(CONFIGS / "paper.yaml")
     x = torch.rand(2, 3, 24, 32)
     # lambda in pixels, eq. 14 (standardised terms), the paper's plain entropy search (no sRGB angle prior)
-    reference = IlluminationInvariant(lam=0.5, normalize=True, prior=None)
+    reference = IlluminationInvariant(lam=0.5, normalize=True, search=AngleSearch(prior=None))
     assert layer.value("lam") == 0.5 and layer.value("gamma") == 2.0 and layer.fixed_angle is None
-    assert layer.prior is None
+    assert layer.search.prior is None
     assert layer.fusion == "paper"
     torch.testing.assert_close(layer(x), reference(x))
     assert not torch.allclose(layer(x), IlluminationInvariant()(x), atol=1e-2)  # not the default layer
@@ -48,7 +49,7 @@ def test_lambda_rule_follows_gamma():
 
 def test_robot_tracking_preset_asks_for_stream_tracking():
     kwargs = layer_kwargs(load_config(CONFIGS / "robot_tracking.yaml")["layer"])
-    assert kwargs["tracking"] == "streams" and kwargs["window"] == 5.0 and kwargs["angle"] is None
+    assert kwargs["tracking"] == "streams" and kwargs["search"].window == 5.0 and kwargs["fixed_angle"] is None
 
 
 def test_train_preset_is_valid_and_learnable():
@@ -78,8 +79,19 @@ def test_a_preset_sets_the_scale_free_cutoff():
 
 
 def test_bare_layer_mapping_and_fixed_angle():
-    layer = layer_from_config({"lam": 1.5, "angle": 30.0, "learnable": ["lam"]})
+    layer = layer_from_config({"lam": 1.5, "fixed_angle": 30.0, "learnable": ["lam"]})
     assert float(layer.value("lam").detach()) == pytest.approx(1.5) and layer.fixed_angle == 30.0
+
+
+def test_flat_angle_keys_build_the_search_and_histogram_settings():
+    from illuminv_torch.angle import DEFAULT_PRIOR, Histogram
+
+    kwargs = layer_kwargs({"window": 5.0, "soft_angle": True, "prior": None, "estimator": "finlayson"})
+    assert kwargs == {"search": AngleSearch(window=5.0, soft=True, prior=None), "histogram": Histogram(estimator="finlayson")}
+    layer = layer_from_config("robot_tracking")
+    assert layer.search == AngleSearch(window=5.0, prior=DEFAULT_PRIOR) and layer.histogram == Histogram()
+    assert layer.tracker is not None and layer.tracker.search.window == 5.0
+    assert layer_kwargs({"lam": 0.5}) == {"lam": 0.5}  # no angle key: the layer's default settings
 
 
 @pytest.mark.parametrize(
@@ -94,7 +106,7 @@ def test_bare_layer_mapping_and_fixed_angle():
         ({"fusion_weights": [1.0, -1.0]}, "layer.fusion_weights must be two numbers >= 0"),
         ({"fusion_weights": [1.0]}, "layer.fusion_weights must be a list of two numbers"),
         ({"learnable": ["lam", "sigma"]}, "unknown key 'sigma' in layer.learnable"),
-        ({"angle": float("nan")}, "layer.angle must be a finite number of degrees or null"),
+        ({"fixed_angle": float("nan")}, "layer.fixed_angle must be a finite number of degrees or null"),
         ({"normalize": "yes"}, "layer.normalize must be true or false, got 'yes'"),
         ({"lam": {"rule": "resolution_aware"}}, "layer.lam.width is required for a lambda rule"),
         ({"lam": {"rule": "halve", "width": 3}}, "layer.lam.rule must be one of 'resolution_aware'"),

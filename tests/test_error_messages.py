@@ -17,7 +17,7 @@ import pytest
 import torch
 
 import illuminv_torch as iv
-from illuminv_torch import AngleTracker, cli
+from illuminv_torch import cli
 from illuminv_torch.cli import main
 from illuminv_torch.config import ConfigError, layer_from_config, load_config, training_options
 from illuminv_torch.data import (
@@ -53,14 +53,7 @@ def _img(path: Path, h: int = 8, w: int = 10) -> Path:
 
 
 def test_angle_argument_messages() -> None:
-    with pytest.raises(ValueError, match=r"max_pixels must be None or an int >= 1, got 0"):
-        iv.invariant_angle(X, max_pixels=0)
-    with pytest.raises(ValueError, match=r"step \(5\) must not exceed refine \(2\)"):
-        iv.invariant_angle(X, step=5, refine=2)
-    with pytest.raises(ValueError, match="window needs center: it is the half-width of the search around center"):
-        iv.invariant_angle(X, window=3.0)
-    with pytest.raises(ValueError, match=r"step \(5.0\) must not exceed window \(2.0\)"):
-        iv.invariant_angle(X, center=100.0, window=2.0, step=5.0, refine=10.0)
+    # the angle stage's own messages are asserted in tests/test_angle_search.py and tests/test_tracking.py
     with pytest.raises(ValueError, match=r"min_fraction must be in \(0, 1\], got 0"):
         iv.is_achromatic(X, min_fraction=0)
     with pytest.raises(ValueError, match=r"angle must be finite, got nan"):
@@ -115,34 +108,6 @@ def test_image_contract_messages_in_full() -> None:
         r"\(1, C, H, W\) with image.permute\(2, 0, 1\).unsqueeze\(0\)$",
     ):
         iv.invariant_angle(torch.rand(6, 8, 3))
-
-
-def test_more_angle_messages() -> None:
-    with pytest.raises(
-        ValueError, match=r"angles must have shape \(A,\) or \(B, A\) with B = 2 and A >= 1, got \(3, 2\)"
-    ):
-        iv.entropy_curve(X, torch.zeros(3, 2))
-    with pytest.raises(ValueError, match='method="pixels" computes the "fixed" estimator only'):
-        iv.entropy_curve(X, torch.zeros(3), estimator="finlayson", method="pixels")
-    with pytest.raises(ValueError, match="fine_bins must be an int >= 4, got 1"):
-        iv.entropy_curve(X, torch.zeros(3), method="pixels", fine_bins=1)
-    with pytest.raises(ValueError, match="coarse_step must be <= 90 degrees, got 120.0"):
-        iv.invariant_angle(X, coarse_step=120.0)
-    with pytest.raises(ValueError, match=r"give either angles or center \(a window search\), not both"):
-        iv.invariant_angle(X, angles=torch.zeros(3), center=10.0)
-    with pytest.raises(ValueError, match=r"center must be a float or a \(B,\) tensor, got shape \(3,\)"):
-        iv.invariant_angle(X, center=torch.zeros(3))
-
-
-def test_tracker_stream_count_message() -> None:
-    tracker = AngleTracker()
-    tracker(X)
-    with pytest.raises(
-        ValueError,
-        match=r"the tracker holds 2 streams but got a batch of 3 \(mode='streams'\); "
-        r"call reset\(\) before changing the number of streams",
-    ):
-        tracker(torch.rand(3, 3, 6, 6))
 
 
 def test_wavelength_messages() -> None:
@@ -557,7 +522,7 @@ def test_training_messages(tmp_path: Path) -> None:
     ):
         Frontend("rgb", channels=1)
     assert (Frontend("rgb").channels, Frontend("grey").channels, Frontend("layer", channels=1).channels) == (3, 3, 1)
-    per_camera = Frontend("layer", {"angle": 45.0}, angles=[30.0, 60.0])
+    per_camera = Frontend("layer", {"fixed_angle": 45.0}, angles=[30.0, 60.0])
     with pytest.raises(ValueError, match="a per-camera layer needs the camera index of every image"):
         per_camera(X)
     with pytest.raises(ValueError, match="backbone must be 'small_cnn' or 'efficientnet_lite0', got 'resnet'"):

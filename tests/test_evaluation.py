@@ -164,7 +164,7 @@ def test_representation_keys_come_from_the_signatures():
     from illuminv_torch.evaluation.representations import representation_keys
 
     # nu and fused are the default layer's outputs: lam None means "from the scale-free cut-off"
-    layer_keys = {"lam": None, "cutoff": 2.3, "gamma": 2.0, "eps": 1.0 / 255.0, "angle": None, "window": 3.0}
+    layer_keys = {"lam": None, "cutoff": 2.3, "gamma": 2.0, "eps": 1.0 / 255.0, "fixed_angle": None}
     layer_keys |= {"mask_sigma": 0.1, "shadow_removal": 0.0, "fusion_weight": None}
     assert representation_keys("nu") == layer_keys
     assert representation_keys("raw") == {}
@@ -177,10 +177,10 @@ def test_an_unknown_representation_key_lists_the_valid_ones():
     with pytest.raises(
         ValueError,
         match=r"^representation 'nu' has no argument 'lambda'; did you mean 'lam'\? it takes lam, gamma \(default 2\), "
-        r"eps \(default 0.00392157\), angle, window \(default 3\), mask_sigma \(default 0.1\), cutoff \(default 2.3\), "
+        r"eps \(default 0.00392157\), fixed_angle, mask_sigma \(default 0.1\), cutoff \(default 2.3\), "
         r"shadow_removal \(default 0\), fusion_weight$",
     ):
         get_representation("nu:lambda=0.002")
     with pytest.raises(ValueError, match=r"^representation 'raw' has no argument 'lam'; it takes no arguments$"):
         get_representation("raw:lam=1")
-    assert get_representation("fused:angle=40,lam=0.01").keywords == {"angle": 40.0, "lam": 0.01}
+    assert get_representation("fused:fixed_angle=40,lam=0.01").keywords == {"fixed_angle": 40.0, "lam": 0.01}

@@ -11,7 +11,7 @@ import pytest
 import torch
 from synthetic import make_scene, make_sequence
 
-from illuminv_torch import IlluminationInvariant, invariant_angle, wiener_decompose
+from illuminv_torch import AngleSearch, IlluminationInvariant, invariant_angle, wiener_decompose
 from illuminv_torch.chromaticity import shadow_free
 from illuminv_torch.fusion import DEFAULT_SHADOW_FREE_WEIGHT, brightness_mask, fuse, standardize
 from illuminv_torch.layer import DEFAULT_CUTOFF
@@ -86,7 +86,7 @@ class TestIlluminationInvariant:
 
     def test_fixed_angle_equals_manual_pipeline(self):
         img = torch.rand(2, 3, 24, 36, dtype=torch.float64) * 0.8 + 0.1
-        out = IlluminationInvariant(angle=121.0, lam=0.5, normalize=True)(img)
+        out = IlluminationInvariant(fixed_angle=121.0, lam=0.5, normalize=True)(img)
         nu = wiener_decompose(img).nu
         expected = fuse(nu, shadow_free(img, 121.0), brightness_mask(img, 0.1))
         assert torch.allclose(out, expected, atol=1e-10)
@@ -161,7 +161,8 @@ class TestIlluminationInvariant:
     def test_gradcheck_end_to_end_learnable(self, angle, fast):
         # Fixed angle: full Jacobian check. Searched soft angle: gradcheck's fast mode (a random projection of
         # the Jacobian), since every evaluation runs the whole angle search.
-        layer = IlluminationInvariant(learnable=True, soft_angle=True, angle=angle, mask_sigma=0.2).double()
+        soft = AngleSearch(soft=True)
+        layer = IlluminationInvariant(learnable=True, search=soft, fixed_angle=angle, mask_sigma=0.2).double()
         names = [n for n, _ in layer.named_parameters()]
         assert sorted(names) == ["raw_cutoff", "raw_fusion_weights", "raw_gamma", "raw_mask_sigma"]
         img = (0.15 + 0.7 * torch.rand(1, 3, 6, 7, dtype=torch.float64)).requires_grad_()
@@ -256,7 +257,7 @@ class TestIlluminationInvariant:
             {"tracking": "streams", "output": "all"},
             {"learnable": True},
             {"output": "nu"},
-            {"soft_angle": True, "learnable": ["fusion_weights"]},
+            {"search": AngleSearch(soft=True), "learnable": ["fusion_weights"]},
         ],
     )
     def test_chunked_batch_equals_one_pass(self, kwargs, monkeypatch):
@@ -324,7 +325,7 @@ class TestIlluminationInvariant:
         assert bool(res.achromatic[0]) and not bool(is_achromatic(x)[0])
         assert torch.equal(res.shadow_free, torch.zeros_like(res.shadow_free))
         torch.testing.assert_close(res.fused, standardize(res.nu))
-        fixed = IlluminationInvariant(output="all", angle=120.0)(x)  # the same test with a fixed angle
+        fixed = IlluminationInvariant(output="all", fixed_angle=120.0)(x)  # the same test with a fixed angle
         assert bool(fixed.achromatic[0])
 
     def test_errors(self):
@@ -339,7 +340,13 @@ class TestIlluminationInvariant:
         with pytest.raises(ValueError, match="fusion_weights must be two numbers >= 0"):
             IlluminationInvariant(fusion_weights=(1.0, -1.0))
         with pytest.raises(ValueError, match="angle must be a finite number of degrees"):
-            IlluminationInvariant(angle=float("nan"))
+            IlluminationInvariant(fixed_angle=float("nan"))
+        with pytest.raises(ValueError, match=r"^fixed_angle must be a finite number of degrees or None, got True$"):
+            IlluminationInvariant(fixed_angle=True)
+        with pytest.raises(TypeError, match="^search must be an AngleSearch, got dict$"):
+            IlluminationInvariant(search={"window": 5.0})  # type: ignore[arg-type]
+        with pytest.raises(TypeError, match="^histogram must be a Histogram, got int$"):
+            IlluminationInvariant(histogram=64)  # type: ignore[arg-type]
         with pytest.raises(ValueError, match=r"unknown learnable parameter\(s\) \['sigma'\]"):
             IlluminationInvariant(learnable=["sigma"])
         with pytest.raises(ValueError, match="chromaticity must be 'band_ratio' or 'geometric_mean'"):

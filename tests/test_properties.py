@@ -118,7 +118,7 @@ def test_layer_outputs_and_gradients_are_finite(
 ) -> None:
     _count("finite_layer_outputs")
     xx = _cast(x, dtype, device).requires_grad_(True)
-    out = IlluminationInvariant(output=output, angle=120.0)(xx)
+    out = IlluminationInvariant(output=output, fixed_angle=120.0)(xx)
     assert out.dtype == dtype and out.shape == (x.shape[0], 1, *x.shape[2:])
     assert _finite_tree(out)
     loss = _loss(out)
@@ -134,7 +134,7 @@ def test_layer_all_outputs_and_gradients_are_finite(
     device: str, x: torch.Tensor, dtype: torch.dtype, learn: bool
 ) -> None:
     _count("finite_layer_all")
-    layer = IlluminationInvariant(output="all", angle=37.0, learnable=learn).to(device)
+    layer = IlluminationInvariant(output="all", fixed_angle=37.0, learnable=learn).to(device)
     xx = _cast(x, dtype, device).requires_grad_(True)
     out = layer(xx)
     assert _finite_tree(out)
@@ -199,7 +199,7 @@ def test_entropy_curve_and_gradients_are_finite(
         estimator = "fixed"
     xx = _cast(x, dtype, device).requires_grad_(True)
     angles = torch.tensor([0.0, 45.0, 120.0, 179.5], device=device)
-    h = iv.entropy_curve(xx, angles, estimator=estimator, method=method, bins=8, fine_bins=16)
+    h = iv.entropy_curve(xx, angles, method=method, histogram=iv.Histogram(bins=8, fine_bins=16, estimator=estimator))
     assert h.shape == (x.shape[0], 4) and h.dtype == dtype
     assert _finite_tree(h)
     (grad,) = torch.autograd.grad(_loss(h), xx, allow_unused=True)
@@ -214,7 +214,8 @@ def test_invariant_angle_is_finite_and_in_range(
 ) -> None:
     _count("finite_angle")
     xx = _cast(x, dtype, device).requires_grad_(soft)
-    found = iv.invariant_angle(xx, soft=soft, bins=8, fine_bins=16, coarse_step=15.0, refine=6.0, step=3.0)
+    search = iv.AngleSearch(step=3.0, coarse_step=15.0, refine=6.0, soft=soft)
+    found = iv.invariant_angle(xx, search=search, histogram=iv.Histogram(bins=8, fine_bins=16))
     angle = found.angle.double()
     assert found.angle.dtype == dtype and _finite_tree(tuple(found))
     assert bool(((angle >= 0) & (angle <= 180)).all())  # 180 only by rounding of a low-precision dtype
@@ -248,7 +249,7 @@ def test_brightness_mask_and_fuse_are_finite(x: torch.Tensor, sigma: float) -> N
 @given(x=images(channels=(1, 3), max_side=6), output=st.sampled_from(["nu", "shadow_free", "fused"]))
 def test_batch_consistency(x: torch.Tensor, output: str) -> None:
     _count("batch_consistency")
-    layer = IlluminationInvariant(output=output, angle=120.0)
+    layer = IlluminationInvariant(output=output, fixed_angle=120.0)
     whole = layer(x)
     for i in range(x.shape[0]):
         torch.testing.assert_close(whole[i : i + 1], layer(x[i : i + 1]), rtol=1e-9, atol=1e-9)
@@ -269,7 +270,7 @@ def test_angle_search_batch_consistency(x: torch.Tensor) -> None:
 def test_determinism_bit_for_bit(x: torch.Tensor, dtype: torch.dtype) -> None:
     _count("determinism")
     xx = x.to(dtype)
-    layer = IlluminationInvariant(output="all", angle=75.0)
+    layer = IlluminationInvariant(output="all", fixed_angle=75.0)
     a, b = layer(xx), layer(xx.clone())
     for u, v in zip(a, b, strict=True):
         assert torch.equal(u, v)

@@ -36,7 +36,7 @@ DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
 ENTRY_POINTS: dict[str, tuple[str, Callable[[object], object]]] = {
     # name: (argument name used in messages, call)
-    "IlluminationInvariant": ("image", lambda x: IlluminationInvariant(angle=120.0)(x)),
+    "IlluminationInvariant": ("image", lambda x: IlluminationInvariant(fixed_angle=120.0)(x)),
     "IlluminationInvariant(search)": ("image", lambda x: IlluminationInvariant(tracking="streams")(x)),
     "WienerReflectance": ("image", lambda x: iv.WienerReflectance()(x)),
     "wiener_decompose": ("image", lambda x: iv.wiener_decompose(x)),
@@ -116,7 +116,7 @@ def test_disabled_checks_do_not_read_the_values(entry: str, monkeypatch: pytest.
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
 def test_disabled_checks_never_sync_on_cuda() -> None:
     x = torch.rand(2, 3, 16, 16, device="cuda")
-    layer = IlluminationInvariant(angle=120.0).cuda()
+    layer = IlluminationInvariant(fixed_angle=120.0).cuda()
     layer(x)
     torch.cuda.synchronize()
     with iv.checks_disabled():
@@ -182,7 +182,7 @@ def _check_grad(x: torch.Tensor, out: object, params: tuple[torch.Tensor, ...] =
 EDGE_STAGES: dict[str, Callable[[torch.Tensor], object]] = {
     "layer all (search)": lambda x: IlluminationInvariant(output="all")(x),
     "layer fused geometric_mean finlayson": lambda x: IlluminationInvariant(
-        chromaticity="geometric_mean", estimator="finlayson"
+        chromaticity="geometric_mean", histogram=iv.Histogram(estimator="finlayson")
     )(x),
     "wiener_decompose": lambda x: tuple(iv.wiener_decompose(x)),
     "wiener_decompose spectral linearize": lambda x: tuple(
@@ -191,9 +191,11 @@ EDGE_STAGES: dict[str, Callable[[torch.Tensor], object]] = {
     "shadow_free": lambda x: iv.shadow_free(x, 120.0),
     "entropy_curve fixed": lambda x: iv.entropy_curve(x, torch.linspace(0.0, 179.0, 7)),
     "entropy_curve pixels": lambda x: iv.entropy_curve(x, torch.linspace(0.0, 179.0, 7), method="pixels"),
-    "entropy_curve finlayson": lambda x: iv.entropy_curve(x, torch.linspace(0.0, 179.0, 7), estimator="finlayson"),
+    "entropy_curve finlayson": lambda x: iv.entropy_curve(
+        x, torch.linspace(0.0, 179.0, 7), histogram=iv.Histogram(estimator="finlayson")
+    ),
     "invariant_angle": lambda x: tuple(iv.invariant_angle(x)),
-    "invariant_angle soft": lambda x: tuple(iv.invariant_angle(x, soft=True)),
+    "invariant_angle soft": lambda x: tuple(iv.invariant_angle(x, search=iv.AngleSearch(soft=True))),
     "brightness_mask": lambda x: iv.brightness_mask(x),
     "fuse": lambda x: iv.fuse(x[:, :1], x[:, -1:], iv.brightness_mask(x)),
 }
@@ -211,7 +213,7 @@ def test_edge_images_give_finite_outputs_and_gradients(stage: str, size: tuple[i
 @pytest.mark.parametrize("size", SIZES, ids=lambda s: f"{s[0]}x{s[1]}")
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_edge_images_learnable_soft_tracked_layer(size: tuple[int, int], dtype: torch.dtype) -> None:
-    layer = IlluminationInvariant(output="all", learnable=True, soft_angle=True, tracking="streams")
+    layer = IlluminationInvariant(output="all", learnable=True, search=iv.AngleSearch(soft=True), tracking="streams")
     x = _edge_batch(*size).to(dtype).requires_grad_(True)
     for _ in range(2):  # first call: full sweeps; second: windows around the tracked angles
         out = layer(x)
@@ -234,8 +236,10 @@ def test_angle_search_without_chromaticity_returns_the_documented_fallback() -> 
     found = iv.invariant_angle(x)
     assert torch.equal(found.angle, torch.full((4,), DEFAULT_FALLBACK_ANGLE))
     assert torch.isfinite(found.entropy).all()
-    assert torch.equal(iv.invariant_angle(x, fallback_angle=33.0).angle, torch.full((4,), 33.0))
-    assert torch.equal(iv.invariant_angle(x, soft=True).angle, torch.full((4,), DEFAULT_FALLBACK_ANGLE))
+    assert torch.equal(iv.invariant_angle(x, search=iv.AngleSearch(fallback_angle=33.0)).angle, torch.full((4,), 33.0))
+    assert torch.equal(
+        iv.invariant_angle(x, search=iv.AngleSearch(soft=True)).angle, torch.full((4,), DEFAULT_FALLBACK_ANGLE)
+    )
     res = IlluminationInvariant(output="all")(x)
     assert bool(res.achromatic.all()) and torch.equal(res.shadow_free, torch.zeros_like(res.shadow_free))
     assert torch.equal(iv.estimate_camera_angle(x).angle, torch.tensor(DEFAULT_FALLBACK_ANGLE))
@@ -251,7 +255,7 @@ def test_very_large_image_nu_and_fixed_angle() -> None:
     start = time.perf_counter()
     nu = IlluminationInvariant(output="nu")(x)
     assert nu.shape == (1, 1, 4096, 4096) and bool(torch.isfinite(nu).all())
-    sf = IlluminationInvariant(output="shadow_free", angle=120.0)(x)
+    sf = IlluminationInvariant(output="shadow_free", fixed_angle=120.0)(x)
     assert bool(torch.isfinite(sf).all())
     assert time.perf_counter() - start < 30.0
 
@@ -355,7 +359,7 @@ class _LayerDataset(torch.utils.data.Dataset):
 
     def __init__(self, inputs: list[torch.Tensor]) -> None:
         self.inputs = inputs
-        self.layer = IlluminationInvariant(angle=None, output="fused")
+        self.layer = IlluminationInvariant(fixed_angle=None, output="fused")
 
     def __len__(self) -> int:
         return len(self.inputs)

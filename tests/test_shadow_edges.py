@@ -195,12 +195,12 @@ class TestShadowEdges:
 class TestLayerShadowRemoval:
     def test_module_equals_functional_pipeline(self):
         image, angle, _, _ = _step_scene()
-        res = IlluminationInvariant(output="all", angle=angle, shadow_removal=1.0)(image)
+        res = IlluminationInvariant(output="all", fixed_angle=angle, shadow_removal=1.0)(image)
         f = remove_shadow_edges(res.f, res.shadow_free, shadow_free(image, angle - 90))
         nu = decompose_log(f, lambda_for_cutoff(2.3, image.shape[-1], 2.0), 2.0, "auto", nu_only=True)[2]
         torch.testing.assert_close(res.nu, nu, atol=1e-10, rtol=0)
-        torch.testing.assert_close(IlluminationInvariant(angle=angle, shadow_removal=1.0)(image), res.fused)
-        plain = IlluminationInvariant(output="all", angle=angle)(image)  # default: off
+        torch.testing.assert_close(IlluminationInvariant(fixed_angle=angle, shadow_removal=1.0)(image), res.fused)
+        plain = IlluminationInvariant(output="all", fixed_angle=angle)(image)  # default: off
         torch.testing.assert_close(plain.nu, IlluminationInvariant(output="nu")(image))
 
     def test_achromatic_images_are_untouched(self):
@@ -213,16 +213,16 @@ class TestLayerShadowRemoval:
         x = torch.full((1, 3, *hw), value, dtype=torch.float64)
         x[..., 0] = x[..., 0] * 0.5  # a colour edge where the image is wide enough
         x.requires_grad_()
-        out = IlluminationInvariant(angle=120.0, shadow_removal=1.0)(x)
+        out = IlluminationInvariant(fixed_angle=120.0, shadow_removal=1.0)(x)
         out.sum().backward()
         assert torch.isfinite(out).all() and torch.isfinite(x.grad).all()
 
     def test_gradcheck_through_the_layer(self):
         image, angle, _, _ = _step_scene()
         x = image[..., 20:28, 28:36].clone().requires_grad_()  # the shadow and the material edge cross here
-        layer = IlluminationInvariant(angle=angle, shadow_removal=1.0)
+        layer = IlluminationInvariant(fixed_angle=angle, shadow_removal=1.0)
         with torch.no_grad():
-            assert float((layer(x) - IlluminationInvariant(angle=angle)(x)).abs().max()) > 0.5  # the removal acts
+            assert float((layer(x) - IlluminationInvariant(fixed_angle=angle)(x)).abs().max()) > 0.5  # the removal acts
         assert torch.autograd.gradcheck(layer, (x,), atol=1e-5)
 
     def test_error(self):
@@ -235,7 +235,7 @@ def test_real_photo_shadow_band_is_removed(shared_data):
     # 88.png: labelled before any output was looked at; not used to choose the constants (module doc)
     pair = json.loads(PAIRS.read_text())["88.png"]
     x = read_image(shared_data / INPUTS / "88.png")[None]
-    plain = IlluminationInvariant(angle=120.0)(x)[0, 0].numpy()
-    removed = IlluminationInvariant(angle=120.0, shadow_removal=1.0)(x)[0, 0].numpy()
+    plain = IlluminationInvariant(fixed_angle=120.0)(x)[0, 0].numpy()
+    removed = IlluminationInvariant(fixed_angle=120.0, shadow_removal=1.0)(x)[0, 0].numpy()
     assert effect_size(plain, pair["lit"], pair["shadow"]) > 0.55
     assert effect_size(removed, pair["lit"], pair["shadow"]) < 0.35

@@ -12,7 +12,9 @@ from synthetic import make_scene, make_sequence
 
 from illuminv_torch.angle import (
     DEFAULT_FALLBACK_ANGLE,
+    AngleSearch,
     AngleTracker,
+    Histogram,
     estimate_camera_angle,
     full_sweep_size,
     invariant_angle,
@@ -51,13 +53,14 @@ class TestAngleTracker:
         # 2 deg apart, and a window search from frame 5 rightly keeps the nearer one
         # the plain entropy (prior=None): with the sRGB prior the "finlayson" curve of frame 9 has a second
         # minimum 1.5 deg from the full sweep's, which the window rightly keeps
-        full = invariant_angle(video[:6], estimator=estimator, chroma_pool=1, prior=None).angle
-        tracker = AngleTracker(mode="sequence", estimator=estimator, chroma_pool=1, prior=None)
+        plain, per_pixel = AngleSearch(prior=None), Histogram(estimator=estimator, chroma_pool=1)
+        full = invariant_angle(video[:6], search=plain, histogram=per_pixel).angle
+        tracker = AngleTracker(mode="sequence", search=plain, histogram=per_pixel)
         out = tracker(video[:6])
         assert float((out.angle - full).abs().max()) <= 0.5
         assert 1 <= tracker.full_sweeps <= 6  # the first frame, and any whose minimum reaches the window edge
         other = make_scene(9).image
-        found = invariant_angle(other, estimator=estimator, chroma_pool=1, prior=None).angle
+        found = invariant_angle(other, search=plain, histogram=per_pixel).angle
         assert float((tracker(other).angle - found).abs()) <= 0.5
 
     def test_streams_mode_frame_by_frame(self, sequence: tuple) -> None:
@@ -122,7 +125,7 @@ class TestAngleTracker:
     def test_soft_is_differentiable(self) -> None:
         scene = make_scene(9)
         x = scene.image.double().requires_grad_()
-        tracker = AngleTracker(soft=True)
+        tracker = AngleTracker(search=AngleSearch(soft=True))
         tracker(x.detach())
         out = tracker(x)
         out.angle.sum().backward()
@@ -131,18 +134,18 @@ class TestAngleTracker:
 
     def test_state_dict_deepcopy_pickle(self) -> None:
         scene = make_scene(10)
-        tracker = AngleTracker(window=4.0)
+        tracker = AngleTracker(search=AngleSearch(window=4.0))
         tracker(torch.cat([scene.image, make_scene(11).image]))
         state = tracker.state_dict()
         assert set(state) == {"angle", "tracked", "_extra_state"}
-        fresh = AngleTracker(window=4.0)
+        fresh = AngleTracker(search=AngleSearch(window=4.0))
         fresh.load_state_dict(state)
         torch.testing.assert_close(fresh.angle, tracker.angle)
         assert fresh.angles_evaluated == tracker.angles_evaluated and bool(fresh.tracked.all())
         buffer = io.BytesIO()
         torch.save(state, buffer)
         buffer.seek(0)
-        reloaded = AngleTracker(window=4.0)
+        reloaded = AngleTracker(search=AngleSearch(window=4.0))
         reloaded.load_state_dict(torch.load(buffer, weights_only=False))
         torch.testing.assert_close(reloaded.angle, tracker.angle)
         for clone in (copy.deepcopy(tracker), pickle.loads(pickle.dumps(tracker))):
@@ -157,9 +160,49 @@ class TestAngleTracker:
         with pytest.raises(ValueError, match="mode must be one of"):
             AngleTracker(mode="batch")
         with pytest.raises(ValueError, match="window must be a finite number > 0"):
-            AngleTracker(window=0.0)
+            AngleTracker(search=AngleSearch(window=0.0))
+        with pytest.raises(ValueError, match="kind must be one of"):
+            AngleTracker(chromaticity="hsv")
         with pytest.raises(ValueError, match="3 channels"):
             AngleTracker()(torch.rand(1, 1, 8, 8))
+        tracker = AngleTracker()
+        tracker(torch.rand(2, 3, 6, 6))
+        with pytest.raises(
+            ValueError,
+            match=r"the tracker holds 2 streams but got a batch of 3 \(mode='streams'\); "
+            r"call reset\(\) before changing the number of streams",
+        ):
+            tracker(torch.rand(3, 3, 6, 6))
+
+    def test_smoke_device_dtype(self, device: torch.device, dtype: torch.dtype) -> None:
+        video, truth = make_sequence(3, frames=3)
+        video = video.to(device=device, dtype=dtype)
+        tracker = AngleTracker(mode="sequence").to(device)
+        out = tracker(video)
+        assert out.angle.dtype == dtype and out.angle.device.type == device.type
+        assert float((out.angle.double().cpu() - truth).abs().max()) < 2.0
+        assert tracker.angle.device.type == device.type and tracker.angle.dtype == torch.float64
+
+    @pytest.mark.parametrize("mode", ["streams", "sequence"])
+    def test_cardinality(self, device: torch.device, dtype: torch.dtype, mode: str) -> None:
+        x = torch.rand(3, 3, 16, 20, generator=torch.Generator().manual_seed(0), dtype=dtype).to(device)
+        tracker = AngleTracker(mode, search=AngleSearch(window=2.0))
+        for _ in range(2):
+            out = tracker(x)
+            assert out.angle.shape == (3,) and out.entropy.shape == (3, 9) and out.angles.shape == (3, 9)
+            assert out.achromatic.shape == out.confidence.shape == (3,)
+        assert tracker.angle.shape == ((3,) if mode == "streams" else (1,)) and tracker.frames == 6
+        fixed = AngleTracker(fixed_angle=10.0)(x)
+        assert fixed.entropy.shape == (3, 0) and fixed.angle.tolist() == [10.0] * 3
+
+    def test_batch_consistency(self) -> None:
+        # streams are independent: stream 1 of a batch of three is tracked as it is alone
+        x = torch.cat([make_scene(s).image for s in (12, 13, 14)])
+        batch, solo = AngleTracker(), AngleTracker()
+        for _ in range(2):
+            both, alone = batch(x), solo(x[1:2])
+        torch.testing.assert_close(both.angle[1:2], alone.angle, rtol=0, atol=0)
+        torch.testing.assert_close(both.entropy[1:2], alone.entropy, rtol=0, atol=0)
 
 
 class TestEstimateCameraAngle:
@@ -184,3 +227,27 @@ class TestEstimateCameraAngle:
     def test_errors(self) -> None:
         with pytest.raises(ValueError, match="frames must have shape"):
             estimate_camera_angle(torch.rand(3, 8, 8))
+        with pytest.raises(ValueError, match="kind must be one of"):
+            estimate_camera_angle(torch.rand(2, 3, 8, 8), chromaticity="hsv")
+
+    def test_smoke_device_dtype(self, device: torch.device, dtype: torch.dtype, sequence: tuple) -> None:
+        video, truth, _ = sequence
+        found = estimate_camera_angle(video[:6].to(device=device, dtype=dtype))
+        assert found.angle.shape == found.confidence.shape == () and found.angle.dtype == dtype
+        assert found.angle.device.type == device.type and found.frames == 6
+        assert abs(float(found.angle) - truth) < 1.0
+
+    def test_no_frames_is_the_fallback(self) -> None:
+        # no frame carries chromaticity, as when every frame is achromatic: the documented fallback angle
+        found = estimate_camera_angle(torch.rand(0, 3, 8, 8))
+        assert float(found.angle) == 120.0 and float(found.confidence) == 0.0 and found.frames == 0
+        other = estimate_camera_angle(torch.rand(0, 3, 8, 8), search=AngleSearch(fallback_angle=190.0))
+        assert float(other.angle) == 10.0
+
+    def test_plain_search_and_settings(self, sequence: tuple) -> None:
+        # the prior moves the pooled angle only a little on these linear scenes; the settings reach the search
+        video, truth, _ = sequence
+        plain = estimate_camera_angle(video[:6], search=AngleSearch(prior=None, step=1.0))
+        assert abs(float(plain.angle) - truth) < 1.5
+        coarse = estimate_camera_angle(video[:6], histogram=Histogram(bins=32, estimator="finlayson"))
+        assert abs(float(coarse.angle) - truth) < 3.0

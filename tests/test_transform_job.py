@@ -389,6 +389,7 @@ def test_preset_settings_are_json_with_the_angle_prior_as_a_mapping():
     from illuminv_torch.transform.functions import TransformFunction, _plain
 
     settings = TransformFunction(config="robot_tracking").settings
-    assert settings["config"]["prior"] == {"angle": DEFAULT_PRIOR.angle, "strength": DEFAULT_PRIOR.strength}
+    prior = settings["config"]["search"]["prior"]
+    assert prior == {"angle": DEFAULT_PRIOR.angle, "strength": DEFAULT_PRIOR.strength}
     with pytest.raises(TypeError, match=r"^Object of type object is not JSON serializable$"):
         _plain(object())
