@@ -205,7 +205,7 @@ def test_presets_load_by_name_from_any_folder(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # no configs/ folder here
     assert available_presets() == ["paper", "resolution_aware", "robot_tracking", "train"]
     robot = IlluminationInvariant.from_config("robot_tracking")
-    assert robot.tracker is not None and robot.tracker.window == 5.0  # the preset's +-5 degree window
+    assert robot.tracker is not None and robot.tracker.search.window == 5.0  # the preset's +-5 degree window
     by_path = layer_from_config(CONFIGS / "robot_tracking.yaml")
     assert repr(robot) == repr(by_path)
     # the shipped preset is the same text as the repository's configs/ file

@@ -202,7 +202,7 @@ def test_config_messages() -> None:
 def test_more_config_messages() -> None:
     with pytest.raises(
         ConfigError,
-        match=r"unknown key 'lamda' in layer \(did you mean 'lam'\?\); allowed keys: angle, chromaticity, cutoff, eps, ",
+        match=r"unknown key 'lamda' in layer \(did you mean 'lam'\?\); allowed keys: chromaticity, cutoff, eps, ",
     ):
         layer_from_config({"layer": {"lamda": 0.5}})
     with pytest.raises(

@@ -259,7 +259,10 @@ def test_batch_consistency(x: torch.Tensor, output: str) -> None:
 @given(x=images(max_side=6))
 def test_angle_search_batch_consistency(x: torch.Tensor) -> None:
     _count("angle_batch_consistency")
-    kw = {"bins": 8, "fine_bins": 16, "coarse_step": 15.0, "refine": 6.0, "step": 3.0}
+    kw = {
+        "search": iv.AngleSearch(step=3.0, coarse_step=15.0, refine=6.0),
+        "histogram": iv.Histogram(bins=8, fine_bins=16),
+    }
     whole = iv.invariant_angle(x, **kw).angle
     single = torch.cat([iv.invariant_angle(x[i : i + 1], **kw).angle for i in range(x.shape[0])])
     torch.testing.assert_close(whole, single, rtol=0, atol=1e-7)
