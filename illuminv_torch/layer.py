@@ -15,10 +15,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ._checks import check_image, checks_disabled, checks_enabled, compute_dtype
+from ._checks import check_fixed_angle, check_image, checks_disabled, checks_enabled, compute_dtype
 from ._chunks import chunk_sizes
 from ._image_logs import image_logs
-from ._checks import check_fixed_angle
 from .angle.histogram import achromatic_images
 from .angle.search import TRUSTED_CONFIDENCE, invariant_angle
 from .angle.settings import AngleSearch, Histogram
@@ -322,7 +321,7 @@ class IlluminationInvariant(nn.Module):
         if self.tracker is not None:
             found = self.tracker(image)
         else:
-            found = invariant_angle(image, chromaticity=self.chromaticity, search=self.search, histogram=self.histogram)
+            found = invariant_angle(image, None, None, self.chromaticity, self.search, self.histogram)
         return found.angle, found.entropy, found.achromatic | (found.confidence < TRUSTED_CONFIDENCE)
 
     def forward(self, image: torch.Tensor, trust: torch.Tensor | None = None) -> torch.Tensor | InvariantResult:
@@ -448,7 +447,8 @@ class IlluminationInvariant(nn.Module):
         return sigma.reshape(()) if isinstance(sigma, torch.Tensor) else sigma
 
     def extra_repr(self) -> str:
-        angle = f"fixed_angle={self.fixed_angle}" if self.fixed_angle is not None else f"tracking={self.tracking!r}"
+        fixed = self.fixed_angle is not None
+        angle = f"fixed_angle={self.fixed_angle}" if fixed else f"tracking={self.tracking!r}"
         learn = f", learnable={sorted(self.learnable)}" if self.learnable else ""
         lam = self._values["lam"]
         scale = f"cutoff={self._values['cutoff']}" if lam is None else f"lam={lam}"

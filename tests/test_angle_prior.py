@@ -118,7 +118,8 @@ def test_given_angles_minimise_entropy_plus_penalty_and_confidence_reads_that_cu
     h = entropy_curve(image, grid, method="pixels")[0].numpy()
     for prior in (None, AnglePrior(SRGB_PRIOR_ANGLE, 1.0), AnglePrior(60.0, 0.3)):
         curve = h if prior is None else h + prior.strength * np.sin(np.radians(grid.numpy() - prior.angle)) ** 2
-        found = invariant_angle(image, angles=grid, search=AngleSearch(prior=prior), histogram=Histogram(chroma_pool=1))
+        per_pixel = Histogram(chroma_pool=1)
+        found = invariant_angle(image, angles=grid, search=AngleSearch(prior=prior), histogram=per_pixel)
         best = int(np.argmin(curve))
         assert float(found.angle[0]) == float(grid[best])
         np.testing.assert_allclose(found.entropy[0].numpy(), curve, rtol=1e-10, atol=1e-10)
@@ -132,7 +133,8 @@ def test_zero_strength_is_no_prior() -> None:
     image = make_bench_scene(20_301, "broad+ccm").image
     for soft, kwargs in ((False, {}), (True, {}), (False, {"center": 120.0})):
         a = invariant_angle(image, search=AngleSearch(soft=soft, prior=None), **kwargs)
-        b = invariant_angle(image, search=AngleSearch(soft=soft, prior=AnglePrior(SRGB_PRIOR_ANGLE, 0.0)), **kwargs)
+        zero = AnglePrior(SRGB_PRIOR_ANGLE, 0.0)
+        b = invariant_angle(image, search=AngleSearch(soft=soft, prior=zero), **kwargs)
         for u, v in zip(a, b):
             assert torch.equal(u, v)
 
@@ -158,9 +160,8 @@ def test_soft_angle_with_prior_gradcheck() -> None:
     ).angle
     assert torch.autograd.gradcheck(fn, (x,), atol=1e-5)
     a = torch.tensor([30.0, 80.0, 140.0], dtype=torch.float64, requires_grad=True)
-    fn2 = lambda ang: invariant_angle(
-        x.detach(), angles=ang, search=AngleSearch(soft=True, temperature=0.05, prior=prior), histogram=Histogram(bins=8)
-    ).angle
+    soft = AngleSearch(soft=True, temperature=0.05, prior=prior)
+    fn2 = lambda ang: invariant_angle(x.detach(), angles=ang, search=soft, histogram=Histogram(bins=8)).angle
     assert torch.autograd.gradcheck(fn2, (a,), atol=1e-5)
 
 
@@ -187,7 +188,8 @@ def test_layer_and_presets_pass_the_prior() -> None:
     assert torch.equal(plain, invariant_angle(image, search=AngleSearch(prior=None)).angle)
     assert layer_from_config("paper").search.prior is None  # the paper's plain entropy search
     assert layer_from_config({"layer": {"prior": "srgb"}}).search.prior == DEFAULT_PRIOR
-    assert layer_from_config({"layer": {"prior": {"strength": 2}}}).search.prior == AnglePrior(SRGB_PRIOR_ANGLE, 2.0)
+    weak = layer_from_config({"layer": {"prior": {"strength": 2}}})
+    assert weak.search.prior == AnglePrior(SRGB_PRIOR_ANGLE, 2.0)
     tracked = layer_from_config({"layer": {"tracking": "streams", "prior": {"angle": 100, "strength": 1}}})
     assert tracked.tracker is not None and tracked.tracker.prior == AnglePrior(100.0, 1.0)
     with pytest.raises(ConfigError, match="layer.prior must be null, 'srgb' or a mapping with angle and strength"):

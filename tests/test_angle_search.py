@@ -74,7 +74,11 @@ class TestHistogram:
             ("fine_bins", 1, r"fine_bins must be an int >= 4, got 1"),
             ("max_pixels", 0, r"max_pixels must be None or an int >= 1, got 0"),
             ("max_pixels", True, r"max_pixels must be None or an int >= 1, got True"),
-            ("chroma_pool", 3, r"chroma_pool must be 1 \(every pixel\) or 2 \(2 x 2 blocks, 4:2:0 chroma\), got 3"),
+            (
+                "chroma_pool",
+                3,
+                r"chroma_pool must be 1 \(every pixel\) or 2 \(2 x 2 blocks, 4:2:0 chroma\), got 3",
+            ),
             ("estimator", "scott", r"estimator must be one of \('fixed', 'finlayson'\), got 'scott'"),
             ("eps", 0.0, r"eps must be > 0, got 0.0"),
             ("dark", 0.99, r"need 0 <= dark < saturated <= 1, got dark=0.99, saturated=0.98"),
@@ -89,7 +93,14 @@ class TestHistogram:
 class TestAngleSearch:
     def test_defaults(self) -> None:
         s = AngleSearch()
-        assert (s.step, s.coarse_step, s.refine, s.window, s.soft, s.temperature) == (0.5, 2.0, 4.0, 3.0, False, 0.01)
+        assert (s.step, s.coarse_step, s.refine, s.window, s.soft, s.temperature) == (
+            0.5,
+            2.0,
+            4.0,
+            3.0,
+            False,
+            0.01,
+        )
         assert s.prior is DEFAULT_PRIOR and s.fallback_angle == 120.0
         assert full_sweep_size(s) == 107 and full_sweep_size(AngleSearch(step=1.0, coarse_step=3.0)) == 60 + 9
 
@@ -143,8 +154,12 @@ class TestChromaHistogram:
         x = _small(b=1, h=40, w=40).float()
         # 1600 pixels: s = 2 keeps at most 1600 / 4 = 400 samples; the size-following step takes s up to 4
         # while at least max_pixels / 4 samples remain
-        assert float(chroma_histogram(x, histogram=Histogram(max_pixels=800)).count) == 400.0  # s = 2 (s = 3 would keep 196 < 200)
-        assert float(chroma_histogram(x, histogram=Histogram(max_pixels=400)).count) == 100.0  # s = 4: 100 >= 400 / 4
+        assert (
+            float(chroma_histogram(x, histogram=Histogram(max_pixels=800)).count) == 400.0
+        )  # s = 2 (s = 3 would keep 196 < 200)
+        assert (
+            float(chroma_histogram(x, histogram=Histogram(max_pixels=400)).count) == 100.0
+        )  # s = 4: 100 >= 400 / 4
         assert float(chroma_histogram(x, histogram=Histogram(max_pixels=None)).count) == 1600.0
 
     def test_errors(self) -> None:
@@ -386,9 +401,10 @@ class TestInvariantAngle:
         assert float(found.confidence[1]) == 0.0  # achromatic: no confidence
         # with 2 x 2 blocks (the default) the search sees the block means, which are chromatic here
         pooled = torch.nn.functional.avg_pool2d(x, 2)
-        assert invariant_angle(x, histogram=Histogram(max_pixels=1800)).achromatic.tolist() == is_achromatic(
-            pooled
-        ).tolist()
+        assert (
+            invariant_angle(x, histogram=Histogram(max_pixels=1800)).achromatic.tolist()
+            == is_achromatic(pooled).tolist()
+        )
         assert invariant_angle(x, histogram=Histogram(max_pixels=1800, chroma_pool=1)).achromatic.tolist() == [
             False,
             True,

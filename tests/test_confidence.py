@@ -108,7 +108,8 @@ def test_chroma_blocks_are_the_2x2_means() -> None:
     z = 0.05 + 0.9 * torch.rand(1, 3, 16, 16, generator=torch.Generator().manual_seed(6))
     z[:, :, ::2, ::2] = 1.0
     per_pixel = Histogram(chroma_pool=1)
-    assert bool(invariant_angle(z).achromatic[0]) and not bool(invariant_angle(z, histogram=per_pixel).achromatic[0])
+    assert bool(invariant_angle(z).achromatic[0])
+    assert not bool(invariant_angle(z, histogram=per_pixel).achromatic[0])
 
 
 def test_chroma_pool_errors() -> None:

@@ -87,7 +87,10 @@ def test_flat_angle_keys_build_the_search_and_histogram_settings():
     from illuminv_torch.angle import DEFAULT_PRIOR, Histogram
 
     kwargs = layer_kwargs({"window": 5.0, "soft_angle": True, "prior": None, "estimator": "finlayson"})
-    assert kwargs == {"search": AngleSearch(window=5.0, soft=True, prior=None), "histogram": Histogram(estimator="finlayson")}
+    assert kwargs == {
+        "search": AngleSearch(window=5.0, soft=True, prior=None),
+        "histogram": Histogram(estimator="finlayson"),
+    }
     layer = layer_from_config("robot_tracking")
     assert layer.search == AngleSearch(window=5.0, prior=DEFAULT_PRIOR) and layer.histogram == Histogram()
     assert layer.tracker is not None and layer.tracker.search.window == 5.0

@@ -341,7 +341,7 @@ class TestIlluminationInvariant:
             IlluminationInvariant(fusion_weights=(1.0, -1.0))
         with pytest.raises(ValueError, match="angle must be a finite number of degrees"):
             IlluminationInvariant(fixed_angle=float("nan"))
-        with pytest.raises(ValueError, match=r"^fixed_angle must be a finite number of degrees or None, got True$"):
+        with pytest.raises(ValueError, match=r"^fixed_angle must be a finite number of degrees or None, got True"):
             IlluminationInvariant(fixed_angle=True)
         with pytest.raises(TypeError, match="^search must be an AngleSearch, got dict$"):
             IlluminationInvariant(search={"window": 5.0})  # type: ignore[arg-type]

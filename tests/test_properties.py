@@ -199,7 +199,8 @@ def test_entropy_curve_and_gradients_are_finite(
         estimator = "fixed"
     xx = _cast(x, dtype, device).requires_grad_(True)
     angles = torch.tensor([0.0, 45.0, 120.0, 179.5], device=device)
-    h = iv.entropy_curve(xx, angles, method=method, histogram=iv.Histogram(bins=8, fine_bins=16, estimator=estimator))
+    histogram = iv.Histogram(bins=8, fine_bins=16, estimator=estimator)
+    h = iv.entropy_curve(xx, angles, method=method, histogram=histogram)
     assert h.shape == (x.shape[0], 4) and h.dtype == dtype
     assert _finite_tree(h)
     (grad,) = torch.autograd.grad(_loss(h), xx, allow_unused=True)

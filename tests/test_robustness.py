@@ -213,7 +213,8 @@ def test_edge_images_give_finite_outputs_and_gradients(stage: str, size: tuple[i
 @pytest.mark.parametrize("size", SIZES, ids=lambda s: f"{s[0]}x{s[1]}")
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_edge_images_learnable_soft_tracked_layer(size: tuple[int, int], dtype: torch.dtype) -> None:
-    layer = IlluminationInvariant(output="all", learnable=True, search=iv.AngleSearch(soft=True), tracking="streams")
+    soft = iv.AngleSearch(soft=True)
+    layer = IlluminationInvariant(output="all", learnable=True, search=soft, tracking="streams")
     x = _edge_batch(*size).to(dtype).requires_grad_(True)
     for _ in range(2):  # first call: full sweeps; second: windows around the tracked angles
         out = layer(x)
@@ -236,7 +237,8 @@ def test_angle_search_without_chromaticity_returns_the_documented_fallback() -> 
     found = iv.invariant_angle(x)
     assert torch.equal(found.angle, torch.full((4,), DEFAULT_FALLBACK_ANGLE))
     assert torch.isfinite(found.entropy).all()
-    assert torch.equal(iv.invariant_angle(x, search=iv.AngleSearch(fallback_angle=33.0)).angle, torch.full((4,), 33.0))
+    other = iv.invariant_angle(x, search=iv.AngleSearch(fallback_angle=33.0))
+    assert torch.equal(other.angle, torch.full((4,), 33.0))
     assert torch.equal(
         iv.invariant_angle(x, search=iv.AngleSearch(soft=True)).angle, torch.full((4,), DEFAULT_FALLBACK_ANGLE)
     )

@@ -222,7 +222,8 @@ class TestLayerShadowRemoval:
         x = image[..., 20:28, 28:36].clone().requires_grad_()  # the shadow and the material edge cross here
         layer = IlluminationInvariant(fixed_angle=angle, shadow_removal=1.0)
         with torch.no_grad():
-            assert float((layer(x) - IlluminationInvariant(fixed_angle=angle)(x)).abs().max()) > 0.5  # the removal acts
+            plain = IlluminationInvariant(fixed_angle=angle)(x)
+            assert float((layer(x) - plain).abs().max()) > 0.5  # the removal acts
         assert torch.autograd.gradcheck(layer, (x,), atol=1e-5)
 
     def test_error(self):

@@ -1,4 +1,4 @@
-"""Chromaticity points, their 2-D soft histogram, its projections and the entropy estimators (Finlayson et al. 2009).
+"""Chromaticity points, their 2-D soft histogram, its projections and the entropy estimators (Finlayson 2009).
 
 The paper (Shakeri & Zhang 2016, Sec. III-B) finds the invariant direction of eq. 13 by minimising the Shannon
 entropy of the projected image ``I'(theta)``. This module holds everything the angle stage computes on the
@@ -114,8 +114,8 @@ class ChromaPoints(NamedTuple):
 
     Attributes:
         chi: ``(B, 2, N)`` log-chromaticity of the (subsampled) pixels, in the compute dtype.
-        weight: ``(B, N)`` mask weight of each point (1 where
-            :func:`~illuminv_torch.chromaticity.chromaticity_mask` keeps it and its chromaticity is finite, else 0).
+        weight: ``(B, N)`` mask weight of each point: 1 where
+            :func:`~illuminv_torch.chromaticity.chromaticity_mask` keeps it and its chromaticity is finite, else 0.
         achromatic: ``(B,)`` bool, :func:`~illuminv_torch.chromaticity.is_achromatic` (default tolerances) on
             the same pixels.
     """
@@ -253,9 +253,7 @@ def achromatic_images(image: torch.Tensor, histogram: Histogram = Histogram()) -
         return is_achromatic(x, dark=histogram.dark, saturated=histogram.saturated)
 
 
-def chroma_points(
-    image: torch.Tensor, chromaticity: str, histogram: Histogram, pool: int = 1
-) -> ChromaPoints:
+def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, pool: int = 1) -> ChromaPoints:
     """The :class:`ChromaPoints` of an already checked batch: :func:`subsample`, log-chromaticity, mask.
 
     ``achromatic`` is :func:`~illuminv_torch.chromaticity.is_achromatic` with its default tolerances, on the

@@ -191,7 +191,9 @@ def _circular_soft_argmin(entropy: torch.Tensor, grid: torch.Tensor, temperature
     return torch.remainder(torch.rad2deg(torch.atan2(s, c)) / 2.0, 180.0)
 
 
-def hard_argmin(entropy: torch.Tensor, grid: torch.Tensor, step: float | None) -> tuple[torch.Tensor, torch.Tensor]:
+def hard_argmin(
+    entropy: torch.Tensor, grid: torch.Tensor, step: float | None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Grid argmin, refined by a parabola through its neighbours when the grid is uniform (``step`` given).
 
     Args:
@@ -387,4 +389,6 @@ def invariant_angle(
             found = full_search(points, hist, search, histogram, prior, search.refine)[0]
         angle = with_fallback(found.angle, points.achromatic, search.fallback_angle)
         conf = confidence(found.entropy, found.angles, angle, points.achromatic).to(image.dtype)
-    return AngleEstimate(angle.to(image.dtype), found.entropy.to(image.dtype), found.angles, points.achromatic, conf)
+    return AngleEstimate(
+        angle.to(image.dtype), found.entropy.to(image.dtype), found.angles, points.achromatic, conf
+    )

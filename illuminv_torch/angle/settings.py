@@ -146,7 +146,7 @@ class Histogram:
 
 @dataclass(frozen=True)
 class AngleSearch:
-    """How the invariant angle is searched on the entropy curve (Sec. III-B; see :mod:`illuminv_torch.angle.search`).
+    """How the invariant angle is searched on the entropy curve (Sec. III-B, :mod:`illuminv_torch.angle.search`).
 
     Attributes:
         step: resolution of the fine sweep and of windowed searches in degrees (default :data:`DEFAULT_STEP`
@@ -187,7 +187,9 @@ class AngleSearch:
     def __post_init__(self) -> None:
         for name in ("step", "coarse_step", "window", "refine", "temperature"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if isinstance(value, bool) or not (
+                isinstance(value, (int, float)) and math.isfinite(value) and value > 0
+            ):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
         if self.coarse_step > 90.0:
             raise ValueError(f"coarse_step must be <= 90 degrees, got {self.coarse_step}")

@@ -70,11 +70,11 @@ class AngleTracker(nn.Module):
         mode: ``"streams"`` (default) or ``"sequence"``.
         fixed_angle: a calibrated angle in degrees, or ``None`` (default) to track.
         chromaticity: ``"band_ratio"`` (default) or ``"geometric_mean"``.
-        search: the :class:`~illuminv_torch.angle.AngleSearch` settings: ``window`` is the tracking window (its
-            full sweeps refine over ``+- window`` too; ``refine`` is that of :meth:`calibrate`), ``soft`` returns the
-            differentiable soft argmin of the window's curve (the state stores it detached), ``fallback_angle``
-            is the angle of achromatic frames of a stream without an angle; the ``prior`` is also used by
-            :meth:`calibrate`.
+        search: the :class:`~illuminv_torch.angle.AngleSearch` settings: ``window`` is the tracking window
+            (its full sweeps refine over ``+- window`` too; ``refine`` is that of :meth:`calibrate`), ``soft``
+            returns the differentiable soft argmin of the window's curve (the state stores it detached),
+            ``fallback_angle`` is the angle of achromatic frames of a stream without an angle; the ``prior`` is
+            also used by :meth:`calibrate`.
         histogram: the :class:`~illuminv_torch.angle.Histogram` settings of the entropy.
 
     Shape:
