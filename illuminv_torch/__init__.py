@@ -37,7 +37,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the eager imports; at run tim
     )
     from .config import ConfigError, available_presets, layer_from_config, load_config
     from .frontend import Frontend, FrontendTransform
-    from .fusion import brightness_mask, fuse
+    from .fusion import FusionSettings, brightness_mask, fuse
     from .layer import IlluminationInvariant, InvariantResult
     from .linalg import solve_tridiagonal
     from .output import to_uint8
@@ -52,6 +52,7 @@ _EXPORTS: dict[str, str] = {
     "ConfigError": "config",
     "Frontend": "frontend",
     "FrontendTransform": "frontend",
+    "FusionSettings": "fusion",
     "IlluminationInvariant": "layer",
     "InvariantResult": "layer",
     "WienerReflectance": "wiener",
@@ -94,6 +95,7 @@ __all__ = [
     "ConfigError",
     "Frontend",
     "FrontendTransform",
+    "FusionSettings",
     "IlluminationInvariant",
     "InvariantResult",
     "WienerReflectance",

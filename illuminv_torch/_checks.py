@@ -171,3 +171,107 @@ def check_image(
             if low < lo or high > hi:
                 return image.clamp(lo, hi)
     return image
+
+
+# --- fusion ---
+# Validators of the chromaticity, fusion, output and baselines stages (one per rule). Those that read tensor
+# values (a host sync on CUDA) run only while checks_enabled().
+
+CHROMATICITY_KINDS: tuple[str, ...] = ("band_ratio", "geometric_mean")
+"""The log-chromaticity spaces (:mod:`illuminv_torch.chromaticity.log_chromaticity`)."""
+
+
+def check_chromaticity(chromaticity: str) -> None:
+    """Raise ``ValueError`` unless ``chromaticity`` is one of :data:`CHROMATICITY_KINDS`."""
+    if chromaticity not in CHROMATICITY_KINDS:
+        raise ValueError(f"chromaticity must be one of {CHROMATICITY_KINDS}, got {chromaticity!r}")
+
+
+def check_positive(value: object, name: str) -> None:
+    """Raise ``ValueError`` unless ``value`` is a finite number > 0 (a Python number: no tensor, no sync)."""
+    if not (isinstance(value, (int, float)) and 0 < value < float("inf")):
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+
+
+def check_eps(eps: object) -> None:
+    """The one rule for every ``eps`` (a floor or an offset before a logarithm): a finite number > 0."""
+    check_positive(eps, "eps")
+
+
+def check_thresholds(dark: float, saturated: float) -> None:
+    """Raise ``ValueError`` unless ``0 <= dark < saturated <= 1`` (the chromaticity mask's thresholds)."""
+    if not 0.0 <= dark < saturated <= 1.0:
+        raise ValueError(f"need 0 <= dark < saturated <= 1, got dark={dark}, saturated={saturated}")
+
+
+def check_achromatic_args(tol: float, min_fraction: float) -> None:
+    """Raise ``ValueError`` unless ``tol >= 0`` and ``0 < min_fraction <= 1`` (the achromatic test)."""
+    if not tol >= 0.0:
+        raise ValueError(f"tol must be >= 0, got {tol}")
+    if not 0.0 < min_fraction <= 1.0:
+        raise ValueError(f"min_fraction must be in (0, 1], got {min_fraction}")
+
+
+def check_same_shape(names: str, *tensors: torch.Tensor) -> None:
+    """Raise ``ValueError`` unless every tensor has the shape of the first (``names``: e.g. ``"f, g and h"``)."""
+    if any(t.shape != tensors[0].shape for t in tensors[1:]):
+        shapes = ", ".join(str(tuple(t.shape)) for t in tensors)
+        raise ValueError(f"{names} must have the same shape, got {shapes}")
+
+
+def check_weights(weights: object) -> tuple[float, float] | torch.Tensor:
+    """The fusion weights ``(w_nu, w_shadow_free)`` as a ``(2,)`` tensor or a tuple (an iterable is read once)."""
+    if not isinstance(weights, torch.Tensor):
+        weights = tuple(weights)  # type: ignore[call-overload]
+    shape = tuple(weights.shape) if isinstance(weights, torch.Tensor) else (len(weights),)
+    if shape != (2,):
+        raise ValueError(f"weights must be two numbers (w_nu, w_shadow_free), got shape {shape}")
+    return weights  # type: ignore[return-value]
+
+
+def check_fusion_inputs(
+    nu: torch.Tensor, shadow_free: torch.Tensor, mask: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The image checks of the fusions (eq. 14 and the trust fusion); returns the inputs (the mask clamped
+    within the resampling tolerance, see :func:`check_image`)."""
+    nu = check_image(nu, "nu", channels=(1,), value_range=None)
+    shadow_free = check_image(shadow_free, "shadow_free", channels=(1,), value_range=None)
+    mask = check_image(mask, "mask", channels=(1,))
+    check_same_shape("nu, shadow_free and mask", nu, shadow_free, mask)
+    return nu, shadow_free, mask
+
+
+def check_trust(trust: object, batch: int) -> None:
+    """Raise ``ValueError`` unless ``trust`` is a ``(batch,)`` tensor with values in ``[0, 1]`` (the values are
+    read only while :func:`checks_enabled`)."""
+    if not isinstance(trust, torch.Tensor) or trust.shape != (batch,):
+        raise ValueError(f"trust must be a ({batch},) tensor, got {getattr(trust, 'shape', trust)!r}")
+    if checks_enabled() and not bool(((trust >= 0) & (trust <= 1)).all()):
+        raise ValueError("trust must lie in [0, 1]")
+
+
+def check_sigma(sigma: float | torch.Tensor) -> float | torch.Tensor:
+    """A blur's ``sigma``, a finite number > 0 or a one-element tensor (returned 0-d; its value is read only
+    while :func:`checks_enabled`)."""
+    if isinstance(sigma, torch.Tensor):
+        if sigma.numel() != 1:
+            raise ValueError(f"sigma must be a float or a one-element tensor, got shape {tuple(sigma.shape)}")
+        if checks_enabled() and not bool(torch.isfinite(sigma).all() & (sigma > 0).all()):
+            raise ValueError(f"sigma must be finite and > 0, got {float(sigma):g}")
+        return sigma.reshape(())
+    check_positive(sigma, "sigma")
+    return sigma
+
+
+def check_shadow_edge_inputs(
+    f: torch.Tensor, shadow_free: torch.Tensor, light: torch.Tensor, values: dict[str, float]
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The checks of the shadow-edge functions (:mod:`illuminv_torch.fusion.shadow_edges`): three
+    ``(B, 1, H, W)`` maps of one shape (``f`` at least 2 x 2) and each of ``values`` finite and > 0."""
+    f = check_image(f, "f", channels=(1,), min_size=(2, 2), value_range=None)
+    shadow_free = check_image(shadow_free, "shadow_free", channels=(1,), value_range=None)
+    light = check_image(light, "light", channels=(1,), value_range=None)
+    check_same_shape("f, shadow_free and light", f, shadow_free, light)
+    for name, value in values.items():
+        check_positive(value, name)
+    return f, shadow_free, light

@@ -36,9 +36,11 @@ from typing import Any
 import yaml
 
 from .angle.prior import DEFAULT_PRIOR, AnglePrior
+from .fusion.settings import FusionSettings
 from .layer import LEARNABLE, IlluminationInvariant
 
 __all__ = [
+    "FUSION_KEYS",
     "PRESETS",
     "SECTIONS",
     "TRAINING_DEFAULTS",
@@ -47,6 +49,7 @@ __all__ = [
     "layer_from_config",
     "layer_kwargs",
     "load_config",
+    "nest_fusion",
     "setup_entries",
     "training_options",
 ]
@@ -192,6 +195,7 @@ LAYER_KEYS: dict[str, Callable[[str, object], object]] = {
     "mask_sigma": _number(0),
     "fusion_weights": _fusion_weights,
     "normalize": _boolean,
+    "shadow_removal": _number(0, 1, lo_open=False),
     "output": _choice("fused", "nu", "shadow_free", "all"),
     "learnable": _learnable,
 }
@@ -423,6 +427,33 @@ def layer_kwargs(section: Mapping[str, Any] | None, where: str = "layer") -> dic
         from .evaluation.lambda_rule import resolution_aware_lambda
 
         out["lam"] = resolution_aware_lambda(**out["lam"], gamma=out.get("gamma", 2.0))
+    return nest_fusion(out)
+
+
+#: The flat keys of the fusion settings (YAML, command line) and their :class:`~illuminv_torch.fusion.FusionSettings`
+#: fields.
+FUSION_KEYS: dict[str, str] = {
+    "mask_sigma": "mask_sigma",
+    "fusion_weights": "weights",
+    "normalize": "normalize",
+    "shadow_removal": "shadow_removal",
+}
+
+
+def nest_fusion(kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """Layer keyword arguments with the flat fusion keys (:data:`FUSION_KEYS`) gathered into ``fusion=``.
+
+    Args:
+        kwargs: keyword arguments of :class:`~illuminv_torch.layer.IlluminationInvariant`, with flat fusion keys.
+
+    Returns:
+        A new mapping: the other keys as given, and ``fusion`` a :class:`~illuminv_torch.fusion.FusionSettings`
+        when any fusion key was present (which raises ``ValueError`` for a bad value).
+    """
+    out = {k: v for k, v in kwargs.items() if k not in FUSION_KEYS}
+    fields = {FUSION_KEYS[k]: v for k, v in kwargs.items() if k in FUSION_KEYS}
+    if fields:
+        out["fusion"] = FusionSettings(**fields)
     return out
 
 

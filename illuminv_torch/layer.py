@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ._checks import check_image, checks_disabled, checks_enabled, compute_dtype
+from ._checks import check_image, check_trust, checks_disabled, compute_dtype
 from ._chunks import chunk_sizes
 from ._image_logs import image_logs
 from .angle.entropy import _achromatic
@@ -23,11 +23,12 @@ from .angle.prior import DEFAULT_PRIOR, AnglePrior
 from .angle.search import TRUSTED_CONFIDENCE, _check_prior, invariant_angle
 from .angle.tracking import AngleTracker
 from .chromaticity.log_chromaticity import DEFAULT_EPS, log_chromaticity
-from .chromaticity.projection import _shadow_free_image, projection_weights
-from .fusion.fuse import _fuse, fuse
-from .fusion.mask import _brightness_mask
-from .fusion.shadow_edges import _remove_shadow_edges
-from .fusion.trust import DEFAULT_SHADOW_FREE_WEIGHT, _trust_fuse
+from .chromaticity.projection import projection_weights, shadow_free
+from .fusion.fuse import fuse
+from .fusion.mask import brightness_mask
+from .fusion.settings import FusionSettings
+from .fusion.shadow_edges import remove_shadow_edges
+from .fusion.trust import trust_fuse
 from .wiener.cutoff import lambda_for_cutoff
 from .wiener.decompose import _log_image, decompose_log
 
@@ -132,9 +133,9 @@ class IlluminationInvariant(nn.Module):
     trust in :math:`I'`; each output image has zero mean and unit variance (for networks; keypoint pipelines
     use :func:`illuminv_torch.to_uint8`). The default :math:`w_{I'}` is 0.25, the largest weight that lost to
     :math:`\nu` on no tuning table (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`); the gradient-domain
-    ``shadow_removal`` is off by default (it lost on the tuning splits: in day/night retrieval :math:`I'` exists
+    ``fusion.shadow_removal`` is off by default (it lost on the tuning splits: in day/night retrieval :math:`I'` exists
     on the day side only). Deviation from eq. 14, by measurement; the paper's mix is the preset below. The
-    paper's layer is ``lam=0.5, normalize=True, prior=None``
+    paper's layer is ``lam=0.5, fusion=FusionSettings(normalize=True), prior=None``
     (``configs/paper.yaml``): :math:`I'' = \hat\nu (1 - M) + \hat I' M` (eq. 14) with :math:`\hat\cdot` a
     per-image standardisation (:func:`~illuminv_torch.fusion.fuse`; the paper is silent on the scales).
 
@@ -176,24 +177,11 @@ class IlluminationInvariant(nn.Module):
         prior: the :class:`~illuminv_torch.angle.AnglePrior` of the angle search and tracker (default
             :data:`~illuminv_torch.angle.DEFAULT_PRIOR`, the angle of sRGB images), or ``None`` for the plain
             entropy search (the paper preset; linear or raw-sensor input).
-        mask_sigma: :math:`\sigma` of :math:`M` as a fraction of the shorter side (default 0.1).
-        fusion_weights: :math:`(w_\nu, w_{I'})`; ``None`` (default): ``(1, 0.25)`` for the trust fusion
-            (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`, chosen on the tuning splits), ``(1, 1)``
-            for eq. 14.
-        normalize: where the scales of :math:`\nu` and :math:`I'` are equalised, chosen by measurement:
-            ``"output"`` (default) — the trust fusion (:func:`~illuminv_torch.fusion.trust_fuse`): mix in log
-            units, standardise :math:`I''`; ``True`` — eq. 14 on per-image standardised :math:`\nu, I'` (the
-            paper preset, :func:`~illuminv_torch.fusion.fuse`); ``False`` — eq. 14 on the terms as they are.
+        fusion: the :class:`~illuminv_torch.fusion.FusionSettings` of the brightness mask and the fusion
+            (``mask_sigma``, ``weights``, ``normalize``, ``shadow_removal``; default: the trust fusion with
+            :math:`w_{I'}` = 0.25, no shadow removal).
         output: ``"fused"`` (:math:`I''`, default), ``"nu"``, ``"shadow_free"`` or ``"all"``
             (an :class:`InvariantResult`).
-        shadow_removal: weight in :math:`[0, 1]` of the gradient-domain shadow removal before the Wiener stage
-            (:func:`~illuminv_torch.fusion.remove_shadow_edges`, Finlayson et al. 2006): :math:`\nu` is then the
-            reflectance of :math:`\tilde f = f - R(t\, s\, \nabla f)`, the log image with the edges that
-            :math:`I'` lacks reintegrated away, gated per image by the trust :math:`t` (0 for achromatic images
-            and untrusted angles). Default 0 (off): on the tuning splits it lost (Gardens Point thumbnail R@1
-            0.17 -> 0.11, TILDE tuning correct matches 552 -> 39; ``docs/results.md``), because on urban scenes
-            most strong edges of :math:`f` are weak in :math:`I'` too; on the labelled shadow photos it removes
-            the shadow band (effect size 0.60 -> 0.21 on ``88.png``).
         learnable: ``True`` or a subset of :data:`LEARNABLE` to make ``nn.Parameter`` (``"cutoff"`` with
             ``lam=None``, ``"lam"`` with a ``lam`` in pixels); each is kept in its valid range by a softplus
             above the bound in :data:`LEARNABLE`. A learnable :math:`\gamma` takes the spectral (FFT) Wiener
@@ -229,13 +217,10 @@ class IlluminationInvariant(nn.Module):
         soft_angle: bool = False,
         estimator: Literal["fixed", "finlayson"] = "fixed",
         prior: AnglePrior | None = DEFAULT_PRIOR,
-        mask_sigma: float = 0.1,
-        fusion_weights: tuple[float, float] | None = None,
-        normalize: bool | Literal["output"] = "output",
+        fusion: FusionSettings = FusionSettings(),
         output: Output = "fused",
         learnable: bool | Iterable[str] = False,
         cutoff: float = DEFAULT_CUTOFF,
-        shadow_removal: float = 0.0,
     ) -> None:
         super().__init__()
         if output not in ("fused", "nu", "shadow_free", "all"):
@@ -247,26 +232,17 @@ class IlluminationInvariant(nn.Module):
         if angle is not None and not (isinstance(angle, (int, float)) and math.isfinite(angle)):
             raise ValueError(f"angle must be a finite number of degrees or None, got {angle!r}")
         _check_prior(prior)
-        if isinstance(normalize, str) and normalize != "output":
-            raise ValueError(f"normalize must be 'output', True or False, got {normalize!r}")
-        fusion = "trust" if normalize == "output" else "paper"
+        if not isinstance(fusion, FusionSettings):
+            raise TypeError(f"fusion must be a FusionSettings, got {type(fusion).__name__}")
         scale = (("lam", lam),) if lam is not None else (("cutoff", cutoff),)
-        for name, value in (*scale, ("gamma", gamma), ("mask_sigma", mask_sigma), ("eps", eps)):
+        for name, value in (*scale, ("gamma", gamma), ("eps", eps)):
             if not (isinstance(value, (int, float)) and 0 < value < float("inf")):
                 raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-        if fusion_weights is None:
-            fusion_weights = (1.0, DEFAULT_SHADOW_FREE_WEIGHT) if fusion == "trust" else (1.0, 1.0)
-        if not (isinstance(shadow_removal, (int, float)) and 0 <= shadow_removal <= 1):
-            raise ValueError(f"shadow_removal must be a number in [0, 1], got {shadow_removal!r}")
-        self.shadow_removal = float(shadow_removal)
-        weights = tuple(float(w) for w in fusion_weights)
-        if len(weights) != 2 or min(weights) < 0:
-            raise ValueError(f"fusion_weights must be two numbers >= 0, got {fusion_weights!r}")
         self.learnable = _learnable_names(learnable, scale_free=lam is None)
         self.fusion = fusion
         self.eps, self.linearize, self.method = float(eps), bool(linearize), method
         self.chromaticity, self.soft_angle, self.estimator = chromaticity, bool(soft_angle), estimator
-        self.normalize, self.output = normalize if fusion == "trust" else bool(normalize), output
+        self.output = output
         self.fixed_angle = None if angle is None else float(angle) % 180.0
         self.tracking, self.prior = tracking, prior
         self.tracker = (
@@ -285,9 +261,9 @@ class IlluminationInvariant(nn.Module):
             "lam": None if lam is None else float(lam),
             "cutoff": float(cutoff),
             "gamma": float(gamma),
-            "mask_sigma": float(mask_sigma),
+            "mask_sigma": fusion.mask_sigma,
+            "fusion_weights": fusion.resolved_weights,
         }
-        self._values["fusion_weights"] = weights
         for name in self.learnable:
             bound = LEARNABLE[name]
             value = torch.as_tensor(self._values[name], dtype=torch.float32)
@@ -339,12 +315,9 @@ class IlluminationInvariant(nn.Module):
         :math:`[0, 1]` of :math:`I'` in the trust fusion (see the class docstring)."""
         image = check_image(image, "image", channels=(1, 3))
         if trust is not None:
-            if not isinstance(trust, torch.Tensor) or trust.shape != (image.shape[0],):
-                raise ValueError(f"trust must be a ({image.shape[0]},) tensor, got {getattr(trust, 'shape', trust)!r}")
-            if self.fusion != "trust":
+            check_trust(trust, image.shape[0])
+            if not self.fusion.trust:
                 raise ValueError("trust is used by the trust fusion (normalize='output') only")
-            if checks_enabled() and not bool(((trust >= 0) & (trust <= 1)).all()):
-                raise ValueError("trust must lie in [0, 1]")
         # Autocast (e.g. bf16 on the CPU in front of a network) is switched off inside the layer: the log-domain
         # solves, histograms and the sparse Radon operator run in the input's compute dtype, so the output under
         # autocast equals the output without it; the network after the layer still runs in bf16.
@@ -417,7 +390,7 @@ class IlluminationInvariant(nn.Module):
                 sf = x.new_zeros(b, 1, h, w)
             else:
                 angle, entropy, achromatic = self._angle(x) if found is None else found
-                sf = _shadow_free_image(x, angle, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
+                sf = shadow_free(x, angle, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
             mask_input = x
         else:
             # RGB: the angle first, then grey, f and I' in one pass with one fused backward (see image_logs)
@@ -430,25 +403,25 @@ class IlluminationInvariant(nn.Module):
         t = keep if trust is None else keep * trust.to(dtype)
         # nu of the log image with its shadow edges reintegrated away (t = 0: f itself, see shadow_edges)
         f_nu = f
-        if self.shadow_removal > 0 and x.shape[1] == 3:
-            light = _shadow_free_image(x, angle - 90.0, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
-            f_nu = _remove_shadow_edges(f, sf, light, t * self.shadow_removal)
+        if self.fusion.shadow_removal > 0 and x.shape[1] == 3:
+            light = shadow_free(x, angle - 90.0, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
+            f_nu = remove_shadow_edges(f, sf, light, t * self.fusion.shadow_removal)
         mu_x, mu_y, nu = decompose_log(f_nu, lam, gamma, self.method, nu_only=self.output != "all")
         weights = self.value("fusion_weights")
-        if self.fusion == "trust":
+        if self.fusion.trust:
             if self.output == "fused":
-                mask = _brightness_mask(mask_input, self._mask_sigma(), keep=~achromatic)
-                return _trust_fuse(nu, sf, mask, t, weights, out=out).to(image.dtype)
-            mask = _brightness_mask(mask_input, self._mask_sigma())
-            fused = _trust_fuse(nu, sf, mask, t, weights)
+                mask = brightness_mask(mask_input, self._mask_sigma(), keep=~achromatic)
+                return trust_fuse(nu, sf, mask, t, weights, out=out).to(image.dtype)
+            mask = brightness_mask(mask_input, self._mask_sigma())
+            fused = trust_fuse(nu, sf, mask, t, weights)
         elif self.output == "fused":
             # achromatic images: M = 0 (nu alone), folded into the small mask instead of a full-size pass
-            mask = _brightness_mask(mask_input, self._mask_sigma(), keep=~achromatic)
-            return _fuse(nu, sf, mask, weights, self.normalize, out=out).to(image.dtype)
+            mask = brightness_mask(mask_input, self._mask_sigma(), keep=~achromatic)
+            return fuse(nu, sf, mask, weights, self.fusion.normalize, out=out).to(image.dtype)
         else:
-            mask = _brightness_mask(mask_input, self._mask_sigma())
-            fused = fuse(nu, sf, mask, weights=weights, normalize=self.normalize, achromatic=achromatic)
-        chroma = x.new_zeros(b, 2, h, w) if x.shape[1] == 1 else log_chromaticity(x, kind=self.chromaticity)
+            mask = brightness_mask(mask_input, self._mask_sigma())
+            fused = fuse(nu, sf, mask, weights=weights, normalize=self.fusion.normalize, achromatic=achromatic)
+        chroma = x.new_zeros(b, 2, h, w) if x.shape[1] == 1 else log_chromaticity(x, self.chromaticity)
         fields = (f, mu_x, mu_y, nu, chroma, sf, mask, fused, angle, entropy)
         return InvariantResult(*(t.to(image.dtype) for t in fields), achromatic)
 
@@ -462,6 +435,6 @@ class IlluminationInvariant(nn.Module):
         lam = self._values["lam"]
         scale = f"cutoff={self._values['cutoff']}" if lam is None else f"lam={lam}"
         return (
-            f"{scale}, normalize={self.normalize!r}, gamma={self._values['gamma']}, {angle}, "
+            f"{scale}, normalize={self.fusion.normalize!r}, gamma={self._values['gamma']}, {angle}, "
             f"mask_sigma={self._values['mask_sigma']}, output={self.output!r}{learn}"
         )

@@ -8,6 +8,7 @@ from .log_chromaticity import (
     DEFAULT_MIN_CHROMATIC_FRACTION,
     DEFAULT_SATURATED,
     GEOMETRIC_MEAN_BASIS,
+    chromatic_pixels,
     chromaticity_mask,
     is_achromatic,
     log_chromaticity,
@@ -17,6 +18,7 @@ from .projection import (
     maddern_alpha,
     maddern_angle,
     maddern_invariant,
+    projection_weights,
     shadow_free,
 )
 
@@ -28,6 +30,7 @@ __all__ = [
     "DEFAULT_MIN_CHROMATIC_FRACTION",
     "DEFAULT_SATURATED",
     "GEOMETRIC_MEAN_BASIS",
+    "chromatic_pixels",
     "chromaticity_mask",
     "invariant_angle_from_wavelengths",
     "is_achromatic",
@@ -35,5 +38,6 @@ __all__ = [
     "maddern_alpha",
     "maddern_angle",
     "maddern_invariant",
+    "projection_weights",
     "shadow_free",
 ]

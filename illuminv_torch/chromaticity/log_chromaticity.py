@@ -19,7 +19,15 @@ import math
 
 import torch
 
-from .._checks import check_image, compute_dtype
+from .._checks import (
+    CHROMATICITY_KINDS,
+    check_achromatic_args,
+    check_chromaticity,
+    check_eps,
+    check_image,
+    check_thresholds,
+    compute_dtype,
+)
 
 __all__ = [
     "CHROMATICITY_KINDS",
@@ -29,12 +37,11 @@ __all__ = [
     "DEFAULT_MIN_CHROMATIC_FRACTION",
     "DEFAULT_SATURATED",
     "GEOMETRIC_MEAN_BASIS",
+    "chromatic_pixels",
     "chromaticity_mask",
     "is_achromatic",
     "log_chromaticity",
 ]
-
-CHROMATICITY_KINDS = ("band_ratio", "geometric_mean")
 
 DEFAULT_EPS = 1e-3
 """Floor applied to every channel before the logarithm: ``log(max(rho, eps))``. A black pixel maps to
@@ -61,30 +68,27 @@ GEOMETRIC_MEAN_BASIS = torch.tensor(
     ],
     dtype=torch.float64,
 )
-"""The (2, 3) orthonormal basis ``U`` of the plane orthogonal to ``(1, 1, 1)`` used by ``kind="geometric_mean"``:
+"""The (2, 3) orthonormal basis ``U`` of the plane orthogonal to ``(1, 1, 1)`` used by ``chromaticity="geometric_mean"``:
 rows ``u1 = (1, -1, 0)/sqrt(2)`` and ``u2 = (1, 1, -2)/sqrt(6)``; ``chi = U log(rho)`` (the geometric mean
 drops out because ``U (1, 1, 1) = 0``)."""
 
 
-def _check_kind(kind: str) -> None:
-    if kind not in CHROMATICITY_KINDS:
-        raise ValueError(f"kind must be one of {CHROMATICITY_KINDS}, got {kind!r}")
-
-
-def log_chromaticity(image: torch.Tensor, kind: str = "band_ratio", eps: float = DEFAULT_EPS) -> torch.Tensor:
+def log_chromaticity(
+    image: torch.Tensor, chromaticity: str = "band_ratio", eps: float = DEFAULT_EPS
+) -> torch.Tensor:
     r"""Map an RGB image to 2-D log-chromaticity coordinates (eq. 11-12).
 
-    ``kind="band_ratio"`` gives the paper's :math:`\chi' = (\log(\rho_1/\rho_3), \log(\rho_2/\rho_3))`, i.e.
-    ``(log R/B, log G/B)``. ``kind="geometric_mean"`` gives
-    :math:`\chi = U \log\rho` with ``U`` = :data:`GEOMETRIC_MEAN_BASIS`, the log of each channel over the
-    geometric mean of the three, in an orthonormal basis of the plane orthogonal to ``(1, 1, 1)``.
-    Every channel is floored at ``eps`` before the logarithm (``log(max(rho, eps))``), so black pixels give
-    ``(0, 0)`` and the output is always finite.
+    ``chromaticity="band_ratio"`` gives the paper's
+    :math:`\chi' = (\log(\rho_1/\rho_3), \log(\rho_2/\rho_3))`, i.e. ``(log R/B, log G/B)``.
+    ``chromaticity="geometric_mean"`` gives :math:`\chi = U \log\rho` with ``U`` = :data:`GEOMETRIC_MEAN_BASIS`,
+    the log of each channel over the geometric mean of the three, in an orthonormal basis of the plane
+    orthogonal to ``(1, 1, 1)``. Every channel is floored at ``eps`` before the logarithm
+    (``log(max(rho, eps))``), so black pixels give ``(0, 0)`` and the output is always finite.
 
     Args:
         image: RGB image batch with values in ``[0, 1]``.
-        kind: ``"band_ratio"`` (default, eq. 11) or ``"geometric_mean"``.
-        eps: floor applied before the logarithm, ``> 0`` (default :data:`DEFAULT_EPS` = 1e-3).
+        chromaticity: ``"band_ratio"`` (default, eq. 11) or ``"geometric_mean"``.
+        eps: floor applied before the logarithm, finite and ``> 0`` (default :data:`DEFAULT_EPS` = 1e-3).
 
     Returns:
         The log-chromaticity, channel 0 = ``log R/B`` (or ``u1 . log rho``), channel 1 = ``log G/B``
@@ -100,23 +104,15 @@ def log_chromaticity(image: torch.Tensor, kind: str = "band_ratio", eps: float =
         torch.Size([2, 2, 4, 5])
     """
     image = check_image(image)
-    _check_kind(kind)
-    _check_eps(eps)
-    return _log_chromaticity(image.to(compute_dtype(image.dtype)), kind, eps).to(image.dtype)
-
-
-def _check_eps(eps: float) -> None:
-    if not eps > 0.0:
-        raise ValueError(f"eps must be > 0, got {eps}")
-
-
-def _log_chromaticity(x: torch.Tensor, kind: str, eps: float) -> torch.Tensor:
-    """:func:`log_chromaticity` without the input checks (``x`` already validated, in its compute dtype)."""
+    check_chromaticity(chromaticity)
+    check_eps(eps)
+    x = image.to(compute_dtype(image.dtype))
     log_rho = x.clamp_min(eps).log()
-    if kind == "band_ratio":
-        return log_rho[:, :2] - log_rho[:, 2:3]
-    basis = GEOMETRIC_MEAN_BASIS.to(device=x.device, dtype=x.dtype)
-    return torch.einsum("kc,bchw->bkhw", basis, log_rho)
+    if chromaticity == "band_ratio":
+        chi = log_rho[:, :2] - log_rho[:, 2:3]  # eq. 11: (log R/B, log G/B)
+    else:
+        chi = torch.einsum("kc,bchw->bkhw", GEOMETRIC_MEAN_BASIS.to(device=x.device, dtype=x.dtype), log_rho)
+    return chi.to(image.dtype)
 
 
 def chromaticity_mask(
@@ -139,29 +135,52 @@ def chromaticity_mask(
     Shape:
         - image: :math:`(B, 3, H, W)`
         - output: :math:`(B, 1, H, W)`
+
+    Example:
+        >>> chromaticity_mask(torch.tensor([0.5, 0.01, 0.99]).view(1, 3, 1, 1).expand(1, 3, 1, 2)).flatten()
+        tensor([0., 0.])
     """
     image = check_image(image)
-    _check_thresholds(dark, saturated)
-    return _chromaticity_mask(image, dark, saturated).to(image.dtype)
+    check_thresholds(dark, saturated)
+    x = image.detach()
+    kept = (x.amin(dim=1, keepdim=True) >= dark) & (x.amax(dim=1, keepdim=True) <= saturated)
+    return kept.to(image.dtype)
 
 
-def _check_thresholds(dark: float, saturated: float) -> None:
-    if not 0.0 <= dark < saturated <= 1.0:
-        raise ValueError(f"need 0 <= dark < saturated <= 1, got dark={dark}, saturated={saturated}")
-
-
-def _chromaticity_mask(x: torch.Tensor, dark: float, saturated: float) -> torch.Tensor:
-    """Boolean (B, 1, H, W) :func:`chromaticity_mask` without the input checks."""
-    x = x.detach()
-    return (x.amin(dim=1, keepdim=True) >= dark) & (x.amax(dim=1, keepdim=True) <= saturated)
-
-
-def _mask_and_achromatic(
-    x: torch.Tensor, dark: float, saturated: float, tol: float, min_fraction: float
+def chromatic_pixels(
+    image: torch.Tensor,
+    dark: float = DEFAULT_DARK,
+    saturated: float = DEFAULT_SATURATED,
+    tol: float = DEFAULT_ACHROMATIC_TOL,
+    min_fraction: float = DEFAULT_MIN_CHROMATIC_FRACTION,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(chromaticity mask (B, H, W) bool, is_achromatic (B,))`` from one channel min/max pass."""
-    x = x.detach()
-    lo, hi = x.amin(dim=1), x.amax(dim=1)  # (torch.aminmax along dim 1 is ~5x slower on the CPU)
+    """The :func:`chromaticity_mask` as booleans and :func:`is_achromatic`, from one channel min/max pass.
+
+    Args:
+        image: RGB image batch with values in ``[0, 1]``.
+        dark: see :func:`chromaticity_mask`.
+        saturated: see :func:`chromaticity_mask`.
+        tol: see :func:`is_achromatic`.
+        min_fraction: see :func:`is_achromatic`.
+
+    Returns:
+        ``(kept, achromatic)``: ``kept`` is true where :func:`chromaticity_mask` keeps the pixel, ``achromatic``
+        true for each image that :func:`is_achromatic` flags (no host sync).
+
+    Shape:
+        - image: :math:`(B, 3, H, W)`
+        - output: :math:`(B, H, W)` bool and :math:`(B,)` bool
+
+    Example:
+        >>> kept, achromatic = chromatic_pixels(torch.full((2, 3, 4, 4), 0.5))
+        >>> kept.shape, achromatic.tolist()
+        (torch.Size([2, 4, 4]), [True, True])
+    """
+    image = check_image(image)
+    check_thresholds(dark, saturated)
+    check_achromatic_args(tol, min_fraction)
+    x = image.detach()
+    lo, hi = x.amin(dim=1), x.amax(dim=1)  # (torch.aminmax along dim 1 is slower on the CPU)
     kept = (lo >= dark) & (hi <= saturated)
     chromatic = kept & (hi - lo > tol)
     return kept, chromatic.flatten(1).to(torch.float32).mean(dim=1) < min_fraction
@@ -196,15 +215,17 @@ def is_achromatic(
     Shape:
         - image: :math:`(B, 3, H, W)`
         - output: :math:`(B,)`, bool
+
+    Example:
+        >>> is_achromatic(torch.stack([torch.full((3, 4, 4), 0.5), torch.rand(3, 4, 4)])).tolist()
+        [True, False]
     """
-    image = check_image(image)
-    _check_achromatic_args(tol, min_fraction)
-    _check_thresholds(dark, saturated)
-    return _mask_and_achromatic(image, dark, saturated, tol, min_fraction)[1]
+    return chromatic_pixels(image, dark, saturated, tol, min_fraction)[1]
 
 
-def _check_achromatic_args(tol: float, min_fraction: float) -> None:
-    if not tol >= 0.0:
-        raise ValueError(f"tol must be >= 0, got {tol}")
-    if not 0.0 < min_fraction <= 1.0:
-        raise ValueError(f"min_fraction must be in (0, 1], got {min_fraction}")
+# Transitional (issue #17): the names angle/entropy.py imports until the "angle" branch moves to the public
+# ones (check_chromaticity, check_eps, check_thresholds in _checks; log_chromaticity, chromatic_pixels here).
+# The lead deletes these lines at the merge.
+_check_kind, _check_eps, _check_thresholds = check_chromaticity, check_eps, check_thresholds
+_log_chromaticity, _mask_and_achromatic = log_chromaticity, chromatic_pixels
+

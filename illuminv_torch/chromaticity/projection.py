@@ -5,7 +5,7 @@ the projection that **removes** illumination, ``I' = chi' . (cos theta, sin thet
 angle ``theta`` from the ``chi_1`` axis). The illumination direction ``e`` of eq. 12 is ``theta +- 90 deg``.
 ``theta`` and ``theta + 180`` give ``I'`` and ``-I'``, so the search space is ``[0, 180)``.
 
-For ``kind="band_ratio"`` and narrow-band sensors peaking at ``lambda_R, lambda_G, lambda_B``, Wien's
+For ``chromaticity="band_ratio"`` and narrow-band sensors peaking at ``lambda_R, lambda_G, lambda_B``, Wien's
 approximation (eq. 10) gives ``chi' = s + (c2 / T) e`` with
 ``e = (1/lambda_B - 1/lambda_R, 1/lambda_B - 1/lambda_G)`` (both components positive; a warmer light, smaller
 ``T``, moves ``chi'`` along ``+e``; this is minus the ``(1/lambda_R - 1/lambda_B, 1/lambda_G - 1/lambda_B)``
@@ -25,15 +25,16 @@ from collections.abc import Sequence
 
 import torch
 
-from .._checks import check_finite, check_image, compute_dtype
+from .._checks import check_chromaticity, check_eps, check_finite, check_image, compute_dtype
 from .._color import channel_mix
-from .log_chromaticity import DEFAULT_EPS, GEOMETRIC_MEAN_BASIS, _check_eps, _check_kind, log_chromaticity
+from .log_chromaticity import DEFAULT_EPS, GEOMETRIC_MEAN_BASIS, log_chromaticity
 
 __all__ = [
     "invariant_angle_from_wavelengths",
     "maddern_alpha",
     "maddern_angle",
     "maddern_invariant",
+    "projection_weights",
     "shadow_free",
 ]
 
@@ -59,8 +60,10 @@ def _as_per_image(value: float | torch.Tensor, name: str, batch: int, like: torc
 def shadow_free(
     image_or_chroma: torch.Tensor,
     angle: float | torch.Tensor,
-    kind: str = "band_ratio",
+    chromaticity: str = "band_ratio",
     eps: float = DEFAULT_EPS,
+    *,
+    keep: torch.Tensor | None = None,
 ) -> torch.Tensor:
     r"""The 1-D shadow-free image :math:`I' = \chi' \cdot (\cos\theta, \sin\theta)` (eq. 13).
 
@@ -69,13 +72,22 @@ def shadow_free(
     ``I = exp(I')`` is ``shadow_free(...).exp()``. Differentiable with respect to the image (or chromaticity)
     and the angle.
 
+    A log-chromaticity input is projected as eq. 13 reads. An RGB input takes the same projection as one
+    per-image combination of the channel logs, ``I' = a . log max(rho, eps)`` with ``a`` =
+    :func:`projection_weights` (the 2-channel :math:`\chi'` is never built; equal to projecting
+    :func:`log_chromaticity` up to rounding, tested). Fast path; see docs/performance.md, Fusion and
+    chromaticity.
+
     Args:
         image_or_chroma: an RGB image batch in ``[0, 1]`` (3 channels; converted with
-            :func:`log_chromaticity` of ``kind`` and ``eps``) or a log-chromaticity batch (2 channels, any
-            finite values; ``kind`` and ``eps`` are then unused).
+            :func:`log_chromaticity` of ``chromaticity`` and ``eps``) or a log-chromaticity batch (2 channels,
+            any finite values; ``chromaticity`` and ``eps`` are then unused).
         angle: ``theta`` in degrees: a float for the whole batch or a tensor of shape ``(B,)``.
-        kind: chromaticity of a 3-channel input, ``"band_ratio"`` (eq. 11, default) or ``"geometric_mean"``.
+        chromaticity: chromaticity of a 3-channel input, ``"band_ratio"`` (eq. 11, default) or
+            ``"geometric_mean"``.
         eps: floor before the logarithm, see :func:`log_chromaticity`.
+        keep: optional ``(B,)`` bool (RGB input); ``I'`` is 0 for the images where it is false (the layer's
+            achromatic images), at no extra pass.
 
     Returns:
         ``I'`` in the dtype of the input.
@@ -84,20 +96,26 @@ def shadow_free(
         - image_or_chroma: :math:`(B, 3, H, W)` or :math:`(B, 2, H, W)`
         - angle: float or :math:`(B,)`
         - output: :math:`(B, 1, H, W)`
+
+    Example:
+        >>> x = torch.rand(2, 3, 4, 5, dtype=torch.float64)
+        >>> torch.allclose(shadow_free(x, 120.0), shadow_free(log_chromaticity(x), 120.0))
+        True
     """
     t = image_or_chroma
     is_image = isinstance(t, torch.Tensor) and t.ndim == 4 and t.shape[1] == 3
     value_range = (0.0, 1.0) if is_image else None  # an image in [0, 1], a chromaticity any finite value
     image_or_chroma = check_image(image_or_chroma, "image_or_chroma", channels=(2, 3), value_range=value_range)
-    if is_image:
-        _check_kind(kind)
-        _check_eps(eps)
-        x = image_or_chroma.to(compute_dtype(image_or_chroma.dtype))
-        angle_b = _as_per_image(angle, "angle", x.shape[0], x)
-        return _shadow_free_image(x, angle_b, kind, eps).to(image_or_chroma.dtype)
-    _check_kind(kind)
-    chi = image_or_chroma.to(compute_dtype(image_or_chroma.dtype))
-    return channel_mix(chi, _direction(_as_per_image(angle, "angle", chi.shape[0], chi))).to(image_or_chroma.dtype)
+    check_chromaticity(chromaticity)
+    x = image_or_chroma.to(compute_dtype(image_or_chroma.dtype))
+    angle_b = _as_per_image(angle, "angle", x.shape[0], x)
+    if not is_image:
+        return channel_mix(x, _direction(angle_b)).to(image_or_chroma.dtype)  # eq. 13: chi' . (cos, sin)
+    check_eps(eps)
+    log_rho = x.clamp_min(eps)
+    log_rho = log_rho.log() if torch.is_grad_enabled() and log_rho.requires_grad else log_rho.log_()
+    weights = projection_weights(angle_b, chromaticity, keep=keep)
+    return channel_mix(log_rho, weights.to(x.dtype)).to(image_or_chroma.dtype)
 
 
 def _direction(angle: torch.Tensor) -> torch.Tensor:
@@ -106,17 +124,9 @@ def _direction(angle: torch.Tensor) -> torch.Tensor:
     return torch.stack([torch.cos(theta), torch.sin(theta)], dim=-1)
 
 
-def _shadow_free_image(
-    x: torch.Tensor, angle: torch.Tensor, kind: str, eps: float, keep: torch.Tensor | None = None
+def projection_weights(
+    angle: torch.Tensor, chromaticity: str = "band_ratio", keep: torch.Tensor | None = None
 ) -> torch.Tensor:
-    """:func:`shadow_free` of a checked RGB batch ``x`` for ``(B,)`` angles, straight from the channel logs
-    (see :func:`projection_weights`; same values as projecting :func:`log_chromaticity`, up to rounding)."""
-    log_rho = x.clamp_min(eps)
-    log_rho = log_rho.log() if torch.is_grad_enabled() and log_rho.requires_grad else log_rho.log_()
-    return channel_mix(log_rho, projection_weights(angle, kind, keep).to(x.dtype))
-
-
-def projection_weights(angle: torch.Tensor, kind: str, keep: torch.Tensor | None = None) -> torch.Tensor:
     r"""``(B, 3)`` weights ``a`` with :math:`I' = a \cdot \log\rho` (eq. 13 as one channel combination).
 
     :math:`I' = \chi' \cdot d` with :math:`d = (\cos\theta, \sin\theta)` is linear in
@@ -129,14 +139,23 @@ def projection_weights(angle: torch.Tensor, kind: str, keep: torch.Tensor | None
 
     Args:
         angle: ``(B,)`` angles in degrees.
-        kind: ``"band_ratio"`` or ``"geometric_mean"``.
+        chromaticity: ``"band_ratio"`` (default) or ``"geometric_mean"``.
         keep: optional ``(B,)`` bool.
 
     Returns:
         The weights, in the dtype of ``angle``.
+
+    Shape:
+        - angle: :math:`(B,)`
+        - output: :math:`(B, 3)`
+
+    Example:
+        >>> projection_weights(torch.tensor([0.0]))
+        tensor([[ 1.,  0., -1.]])
     """
+    check_chromaticity(chromaticity)
     d = _direction(angle)
-    if kind == "band_ratio":
+    if chromaticity == "band_ratio":
         weights = torch.cat([d, -d.sum(dim=-1, keepdim=True)], dim=-1)
     else:
         weights = d @ GEOMETRIC_MEAN_BASIS.to(device=angle.device, dtype=angle.dtype)
@@ -221,7 +240,7 @@ def maddern_invariant(image: torch.Tensor, alpha: float | torch.Tensor, eps: flo
         - image: :math:`(B, 3, H, W)`
         - output: :math:`(B, 1, H, W)`
     """
-    chi = log_chromaticity(image, kind="band_ratio", eps=eps)
+    chi = log_chromaticity(image, chromaticity="band_ratio", eps=eps)
     dtype = compute_dtype(image.dtype)
     chi_c = chi.to(dtype)
     a = _as_per_image(alpha, "alpha", image.shape[0], chi_c).view(-1, 1, 1)
@@ -230,7 +249,7 @@ def maddern_invariant(image: torch.Tensor, alpha: float | torch.Tensor, eps: flo
 
 
 def invariant_angle_from_wavelengths(
-    peaks: Sequence[float] | torch.Tensor, kind: str = "band_ratio"
+    peaks: Sequence[float] | torch.Tensor, chromaticity: str = "band_ratio"
 ) -> torch.Tensor:
     r"""Closed-form invariant angle of an ideal narrow-band camera (Wien's approximation, eq. 10-12).
 
@@ -242,7 +261,7 @@ def invariant_angle_from_wavelengths(
 
     Args:
         peaks: peak wavelengths ``(lambda_R, lambda_G, lambda_B)`` in nm, ordered ``R > G > B``.
-        kind: ``"band_ratio"`` (default) or ``"geometric_mean"``.
+        chromaticity: ``"band_ratio"`` (default) or ``"geometric_mean"``.
 
     Returns:
         ``theta`` in degrees, in ``[0, 180)``.
@@ -251,10 +270,10 @@ def invariant_angle_from_wavelengths(
         - peaks: :math:`(3,)` or :math:`(*, 3)`
         - output: :math:`()` or :math:`(*)`
     """
-    _check_kind(kind)
+    check_chromaticity(chromaticity)
     lam = _peaks_tensor(peaks)
     inv = lam.reciprocal()
-    if kind == "band_ratio":
+    if chromaticity == "band_ratio":
         e1, e2 = inv[..., 2] - inv[..., 0], inv[..., 2] - inv[..., 1]
     else:
         e = -(inv @ GEOMETRIC_MEAN_BASIS.to(dtype=lam.dtype, device=lam.device).T)

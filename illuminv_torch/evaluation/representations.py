@@ -42,6 +42,7 @@ A name may carry keyword arguments, parsed by
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import functools
 import inspect
@@ -55,6 +56,8 @@ from .._checks import checks_disabled
 from .._color import to_grey
 from ..baselines import ciconv_w, clahe_kornia, clahe_opencv, multiscale_retinex
 from ..chromaticity.projection import maddern_alpha, maddern_invariant
+from ..config import nest_fusion
+from ..fusion.settings import FusionSettings
 from ..layer import IlluminationInvariant
 from ..output.uint8 import to_uint8 as to_uint8_batch
 from ..wiener.decompose import log_image, wiener_decompose
@@ -126,14 +129,15 @@ def representation_keys(name: str) -> dict[str, float | None]:
     """
     params = list(inspect.signature(_REGISTRY[name][0]).parameters.values())[1:]
     if any(p.kind is p.VAR_KEYWORD for p in params):
-        layer = [
-            p
-            for p in inspect.signature(IlluminationInvariant).parameters.values()
-            if str(p.annotation) in ("float", "float | None")
-        ]
+        layer: dict[str, float | None] = {}
+        for p in inspect.signature(IlluminationInvariant).parameters.values():
+            if p.name == "fusion":  # the numeric fields of FusionSettings, given flat (mask_sigma=0.2)
+                layer |= {f.name: f.default for f in dataclasses.fields(FusionSettings) if f.type == "float"}
+            elif str(p.annotation) in ("float", "float | None"):
+                layer[p.name] = None if p.default is p.empty else p.default
         keys = {p.name: (None if p.default is p.empty else p.default) for p in params if p.kind is not p.VAR_KEYWORD}
         # fusion_weight=w: w_I' of the layer's fusion_weights (1, w), one number on the command line (see _layer)
-        return {**keys, **{p.name: (None if p.default is p.empty else p.default) for p in layer}, "fusion_weight": None}
+        return {**keys, **layer, "fusion_weight": None}
     return {p.name: (None if p.default is p.empty else p.default) for p in params}
 
 
@@ -274,7 +278,7 @@ def _layer(batch: torch.Tensor, output: str, **kwargs: float) -> torch.Tensor:
         kwargs["normalize"] = bool(kwargs["normalize"])
     if "fusion_weight" in kwargs:  # one number on the command line: w_I' of the fusion, w_nu = 1
         kwargs["fusion_weights"] = (1.0, kwargs.pop("fusion_weight"))
-    return IlluminationInvariant(output=output, **kwargs)(_as_rgb(batch))
+    return IlluminationInvariant(output=output, **nest_fusion(kwargs))(_as_rgb(batch))
 
 
 @register_representation("shadow_free", "I', entropy-minimising shadow-free invariant (paper eq. 13)")

@@ -2,16 +2,20 @@
 gradient-domain shadow removal (Finlayson et al. 2006) with its Poisson reintegration."""
 
 from .fuse import fuse, standardize
-from .mask import brightness_mask
+from .mask import brightness_mask, gaussian_blur, gaussian_blur_large
 from .poisson import forward_differences, reintegrate
+from .settings import FusionSettings
 from .shadow_edges import remove_shadow_edges, shadow_edge_weight
 from .trust import DEFAULT_SHADOW_FREE_WEIGHT, trust_fuse
 
 __all__ = [
     "DEFAULT_SHADOW_FREE_WEIGHT",
+    "FusionSettings",
     "brightness_mask",
     "forward_differences",
     "fuse",
+    "gaussian_blur",
+    "gaussian_blur_large",
     "reintegrate",
     "remove_shadow_edges",
     "shadow_edge_weight",

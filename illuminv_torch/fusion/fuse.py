@@ -22,24 +22,31 @@ import math
 
 import torch
 
-from .._checks import check_image
+from .._checks import check_fusion_inputs, check_weights
 
 __all__ = ["fuse", "standardize"]
 
 _STD_FLOOR = 1e-2
 
 
-def standardize(x: torch.Tensor) -> torch.Tensor:
-    """Per-image zero mean and unit standard deviation of a :math:`(B, 1, H, W)` tensor (std floor 0.01)."""
-    return _standardized(x, 1.0)
+def standardize(x: torch.Tensor, weight: float | torch.Tensor = 1.0) -> torch.Tensor:
+    r"""``weight`` times the per-image standardised ``x``: zero mean, unit standard deviation, std floor 0.01.
 
+    :math:`\hat x = w\,(x - \bar x) / \sqrt{\mathrm{var}(x) + 0.01^2}` over each image, with the population
+    variance computed from the centred copy (two passes: no :math:`E[x^2] - E[x]^2` cancellation for the large
+    offset of :math:`I'`). Without an autograd graph the centred copy is scaled in place (no second buffer).
 
-def _standardized(x: torch.Tensor, weight: float | torch.Tensor) -> torch.Tensor:
-    """``weight * standardize(x)`` in three passes: the mean, the centred copy, its norm; then one scaling.
+    Args:
+        x: input, :math:`(B, C, H, W)`.
+        weight: a float or a 0-d tensor multiplying the result (a fusion weight, may require grad).
 
-    Speed: ``torch.var_mean`` runs a serial Welford reduction on the CPU (~8 ms for (8, 1, 480, 640), against
-    ~0.2 ms for a sum or a norm); the two-pass form keeps its accuracy (no ``E[x^2] - E[x]^2`` cancellation for
-    the offset of :math:`I'`) and reuses the centred copy as the output buffer when there is no graph.
+    Returns:
+        The standardised tensor, same shape as ``x``.
+
+    Example:
+        >>> y = standardize(torch.randn(2, 1, 8, 8) * 3 + 5)
+        >>> torch.allclose(y.mean(dim=(1, 2, 3)), torch.zeros(2), atol=1e-6)
+        True
     """
     n = math.prod(x.shape[1:])
     centred = x - x.mean(dim=(-3, -2, -1), keepdim=True)
@@ -57,8 +64,13 @@ def fuse(
     weights: tuple[float, float] | torch.Tensor = (1.0, 1.0),
     normalize: bool = True,
     achromatic: torch.Tensor | None = None,
+    *,
+    out: torch.Tensor | None = None,
 ) -> torch.Tensor:
     r"""Fuse :math:`\nu` and :math:`I'` with the brightness mask :math:`M` (eq. 14).
+
+    :math:`I'' = a (1 - M) + b M` with :math:`a = w_\nu \hat\nu`, :math:`b = w_{I'} \hat I'`, evaluated as
+    ``torch.lerp(a, b, M)`` (the same formula in one pass; see docs/performance.md, Fusion and chromaticity).
 
     Args:
         nu: reflectance :math:`\nu`, shape :math:`(B, 1, H, W)`.
@@ -68,6 +80,8 @@ def fuse(
         normalize: standardise :math:`\nu` and :math:`I'` per image before mixing (default, see module doc);
             ``False`` mixes them as given (the paper's literal eq. 14).
         achromatic: optional ``(B,)`` bool; where true the output is the (standardised) :math:`w_\nu \nu`.
+        out: optional :math:`(B, 1, H, W)` tensor that receives :math:`I''` (no autograd graph only; the layer
+            writes each chunk into its output this way).
 
     Returns:
         :math:`I''`, shape :math:`(B, 1, H, W)`.
@@ -81,53 +95,14 @@ def fuse(
         >>> fuse(nu, sf, m).shape
         torch.Size([2, 1, 8, 8])
     """
-    nu, shadow_free, mask, weights = _check_fusion_inputs(nu, shadow_free, mask, weights)
-    return _fuse(nu, shadow_free, mask, weights, normalize, achromatic)
-
-
-def _check_fusion_inputs(
-    nu: torch.Tensor,
-    shadow_free: torch.Tensor,
-    mask: torch.Tensor,
-    weights: tuple[float, float] | torch.Tensor,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, tuple[float, float] | torch.Tensor]:
-    """The checks of :func:`fuse` and :func:`~illuminv_torch.fusion.trust_fuse`; returns the checked inputs (the
-    mask clamped within the resampling tolerance) and the weights (a tensor or a tuple, so an iterable is read
-    once)."""
-    nu = check_image(nu, "nu", channels=(1,), value_range=None)
-    shadow_free = check_image(shadow_free, "shadow_free", channels=(1,), value_range=None)
-    mask = check_image(mask, "mask", channels=(1,))
-    if not (nu.shape == shadow_free.shape == mask.shape):
-        raise ValueError(
-            f"nu, shadow_free and mask must have the same shape, got {tuple(nu.shape)}, "
-            f"{tuple(shadow_free.shape)}, {tuple(mask.shape)}"
-        )
-    if not isinstance(weights, torch.Tensor):
-        weights = tuple(weights)
-    shape = tuple(weights.shape) if isinstance(weights, torch.Tensor) else (len(weights),)
-    if shape != (2,):
-        raise ValueError(f"weights must be two numbers (w_nu, w_shadow_free), got shape {shape}")
-    return nu, shadow_free, mask, weights
-
-
-def _fuse(
-    nu: torch.Tensor,
-    shadow_free: torch.Tensor,
-    mask: torch.Tensor,
-    weights: tuple[float, float] | torch.Tensor,
-    normalize: bool,
-    achromatic: torch.Tensor | None = None,
-    out: torch.Tensor | None = None,
-) -> torch.Tensor:
-    """:func:`fuse` without the checks; ``out`` (no autograd graph only): write :math:`I''` there."""
+    nu, shadow_free, mask = check_fusion_inputs(nu, shadow_free, mask)
+    weights = check_weights(weights)
     if isinstance(weights, torch.Tensor):
         w_nu, w_sf = weights.to(nu.dtype).unbind()
     else:
         w_nu, w_sf = (float(v) for v in weights)  # floats: no tensor, no host-device copy
-    # Speed: I'' = lerp(a, b, M) with a = w_nu nu_hat, b = w_sf I'_hat: 2 x 3 passes and one lerp with the mask
-    # as weight, instead of ~16 passes.
     if normalize:
-        a, b = _standardized(nu, w_nu), _standardized(shadow_free, w_sf)
+        a, b = standardize(nu, w_nu), standardize(shadow_free, w_sf)
     else:
         a, b = nu * w_nu, shadow_free * w_sf
     if achromatic is not None:

@@ -14,8 +14,8 @@ Shao, PAMI 1990), with :math:`r` the right-hand side. The constant mode (:math:`
 it is set to 0, i.e. :math:`u` has zero mean. Every step is a matrix product, so the solve is differentiable,
 exactly linear, and batched.
 
-Speed: the two transforms are four GEMMs with cached :math:`(n, n)` DCT matrices,
-:math:`O(HW(H + W))` per image (about 1.5 ms for one 240 x 320 image on one CPU core).
+Cost: four GEMMs with cached :math:`(n, n)` DCT matrices, :math:`O(HW(H + W))` per image; see
+docs/performance.md, Fusion and chromaticity.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import math
 import torch
 
 from .._cache import tensor_cache
-from .._checks import check_image
+from .._checks import check_image, check_same_shape
 
 __all__ = ["forward_differences", "reintegrate"]
 
@@ -84,15 +84,7 @@ def reintegrate(grad_x: torch.Tensor, grad_y: torch.Tensor) -> torch.Tensor:
     """
     grad_x = check_image(grad_x, "grad_x", channels=(1,), value_range=None)
     grad_y = check_image(grad_y, "grad_y", channels=(1,), value_range=None)
-    if grad_x.shape != grad_y.shape:
-        raise ValueError(
-            f"grad_x and grad_y must have the same shape, got {tuple(grad_x.shape)} and {tuple(grad_y.shape)}"
-        )
-    return _reintegrate(grad_x, grad_y)
-
-
-def _reintegrate(grad_x: torch.Tensor, grad_y: torch.Tensor) -> torch.Tensor:
-    """:func:`reintegrate` without the checks."""
+    check_same_shape("grad_x and grad_y", grad_x, grad_y)
     h, w = grad_x.shape[-2:]
     gx = torch.cat([grad_x[..., :, :-1], grad_x.new_zeros(*grad_x.shape[:-1], 1)], dim=-1)
     gy = torch.cat([grad_y[..., :-1, :], grad_y.new_zeros(*grad_y.shape[:-2], 1, w)], dim=-2)

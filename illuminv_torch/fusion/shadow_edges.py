@@ -54,9 +54,9 @@ import math
 import torch
 
 from .._cache import tensor_cache
-from .._checks import check_image
-from .mask import _blur_small
-from .poisson import _reintegrate, forward_differences
+from .._checks import check_shadow_edge_inputs, check_trust
+from .mask import gaussian_blur
+from .poisson import forward_differences, reintegrate
 
 __all__ = [
     "DEFAULT_EDGE_LIGHT",
@@ -84,18 +84,16 @@ _GRADIENT_FLOOR = 1e-4  # log units per pixel: the mean gradient of a (nearly) f
 
 @tensor_cache(maxsize=16)
 def _blur_matrix(n: int, sigma_px: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    """``(n, n)`` matrix ``G`` with ``x @ G`` the 1-D Gaussian blur of :func:`~illuminv_torch.fusion.mask._blur_small`
-    (same kernel, half-sample symmetric borders) along the last axis.
-
-    Speed: two GEMMs with cached matrices blur the three maps ~5x faster on the CPU than the padded convolutions
-    (a 17-tap ``conv2d`` with one channel is a slow path), for images up to a few thousand pixels a side.
-    """
+    """``(n, n)`` matrix ``G`` with ``x @ G`` the 1-D :func:`~illuminv_torch.fusion.mask.gaussian_blur` (same
+    kernel, half-sample symmetric borders) along the last axis."""
     eye = torch.eye(n, dtype=torch.float64).view(n, 1, 1, n)
-    return _blur_small(eye, sigma_px, 1).view(n, n).t().contiguous().to(dtype=dtype, device=device)
+    return gaussian_blur(eye, sigma_px).view(n, n).t().contiguous().to(dtype=dtype, device=device)
 
 
 def _smoothed(maps: torch.Tensor, sigma_px: float) -> torch.Tensor:
-    """Separable Gaussian blur of ``(B, C, H, W)`` maps (rows and columns), as two matrix products."""
+    """:func:`~illuminv_torch.fusion.mask.gaussian_blur` of ``(B, C, H, W)`` maps (rows and columns), as two
+    matrix products with cached blur matrices (fast path, tested equal; see docs/performance.md, Fusion and
+    chromaticity)."""
     h, w = maps.shape[-2:]
     g_h = _blur_matrix(h, sigma_px, maps.dtype, maps.device)
     g_w = _blur_matrix(w, sigma_px, maps.dtype, maps.device)
@@ -103,9 +101,9 @@ def _smoothed(maps: torch.Tensor, sigma_px: float) -> torch.Tensor:
 
 
 def _dilate(x: torch.Tensor, radius: int) -> torch.Tensor:
-    """Max filter of a ``(2 radius + 1)`` square, separable, by shifted maxima (borders: the window is clipped).
-
-    Speed: ``4 radius`` elementwise maxima instead of ``F.max_pool2d`` (~10x slower on the CPU for a 9 x 9 window)."""
+    """Max filter of a ``(2 radius + 1)`` square (borders: the window is clipped), ``F.max_pool2d(x, 2 radius + 1,
+    1, radius)``, separable, by ``4 radius`` shifted maxima (fast path, tested equal; see docs/performance.md,
+    Fusion and chromaticity)."""
     for dim in (-1, -2):
         out = x
         n = x.shape[dim]
@@ -115,49 +113,6 @@ def _dilate(x: torch.Tensor, radius: int) -> torch.Tensor:
             out = torch.cat([out.narrow(dim, 0, k), torch.maximum(out.narrow(dim, k, n - k), lo)], dim)
         x = out
     return x
-
-
-def _edge_weight(
-    f: torch.Tensor,
-    shadow_free: torch.Tensor,
-    light: torch.Tensor,
-    sigma: float,
-    threshold: float,
-    ratio: float,
-    along: float,
-) -> torch.Tensor:
-    """:func:`shadow_edge_weight` without the checks."""
-    sigma_px = max(sigma * min(f.shape[-2:]), 0.5)
-    (fx, ix, lx), (fy, iy, ly) = (
-        g.unbind(1) for g in forward_differences(_smoothed(torch.cat([f, shadow_free, light], dim=1), sigma_px))
-    )
-    floor = _GRADIENT_FLOOR**2
-    f2 = fx.square() + fy.square() + floor
-    grad_f = torch.sqrt(f2)
-    strong = torch.sigmoid(4.0 * (grad_f / grad_f.mean(dim=(-2, -1), keepdim=True) - threshold))
-    light_per_f = (lx * fx + ly * fy) / f2  # the change of L per unit change of f along grad f
-    bluer = torch.clamp(light_per_f / along, 0.0, 1.0) * torch.clamp(2.0 - light_per_f / _LIGHT_MAX, 0.0, 1.0)
-    grad_light = torch.sqrt(lx.square() + ly.square() + floor)
-    aligned = torch.clamp(1.0 - torch.sqrt(ix.square() + iy.square() + floor) / (ratio * grad_light), 0.0, 1.0)
-    radius = max(1, math.ceil(4.0 * sigma_px / 3.0))
-    return _dilate((strong * bluer * aligned).unsqueeze(1), radius)
-
-
-def _check_inputs(
-    f: torch.Tensor, shadow_free: torch.Tensor, light: torch.Tensor, values: dict[str, float]
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    f = check_image(f, "f", channels=(1,), min_size=(2, 2), value_range=None)
-    shadow_free = check_image(shadow_free, "shadow_free", channels=(1,), value_range=None)
-    light = check_image(light, "light", channels=(1,), value_range=None)
-    if not (f.shape == shadow_free.shape == light.shape):
-        raise ValueError(
-            f"f, shadow_free and light must have the same shape, got {tuple(f.shape)}, {tuple(shadow_free.shape)}, "
-            f"{tuple(light.shape)}"
-        )
-    for name, value in values.items():
-        if not (isinstance(value, (int, float)) and 0 < value < float("inf")):
-            raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-    return f, shadow_free, light
 
 
 def shadow_edge_weight(
@@ -195,8 +150,21 @@ def shadow_edge_weight(
         torch.Size([1, 1, 16, 16])
     """
     values = {"sigma": sigma, "threshold": threshold, "ratio": ratio, "along": along}
-    f, shadow_free, light = _check_inputs(f, shadow_free, light, values)
-    return _edge_weight(f, shadow_free, light, sigma, threshold, ratio, along)
+    f, shadow_free, light = check_shadow_edge_inputs(f, shadow_free, light, values)
+    sigma_px = max(sigma * min(f.shape[-2:]), 0.5)
+    (fx, ix, lx), (fy, iy, ly) = (
+        g.unbind(1) for g in forward_differences(_smoothed(torch.cat([f, shadow_free, light], dim=1), sigma_px))
+    )
+    floor = _GRADIENT_FLOOR**2
+    f2 = fx.square() + fy.square() + floor
+    grad_f = torch.sqrt(f2)
+    strong = torch.sigmoid(4.0 * (grad_f / grad_f.mean(dim=(-2, -1), keepdim=True) - threshold))
+    light_per_f = (lx * fx + ly * fy) / f2  # the change of L per unit change of f along grad f
+    bluer = torch.clamp(light_per_f / along, 0.0, 1.0) * torch.clamp(2.0 - light_per_f / _LIGHT_MAX, 0.0, 1.0)
+    grad_light = torch.sqrt(lx.square() + ly.square() + floor)
+    aligned = torch.clamp(1.0 - torch.sqrt(ix.square() + iy.square() + floor) / (ratio * grad_light), 0.0, 1.0)
+    radius = max(1, math.ceil(4.0 * sigma_px / 3.0))
+    return _dilate((strong * bluer * aligned).unsqueeze(1), radius)
 
 
 def remove_shadow_edges(
@@ -234,42 +202,21 @@ def remove_shadow_edges(
         True
     """
     values = {"sigma": sigma, "threshold": threshold, "ratio": ratio, "along": along}
-    f, shadow_free, light = _check_inputs(f, shadow_free, light, values)
+    f, shadow_free, light = check_shadow_edge_inputs(f, shadow_free, light, values)
+    index = None  # the images with t > 0; those with t = 0 are returned as they are (nothing solved)
     if trust is not None:
-        if not isinstance(trust, torch.Tensor) or trust.shape != (f.shape[0],):
-            raise ValueError(f"trust must be a ({f.shape[0]},) tensor, got {getattr(trust, 'shape', trust)!r}")
-        if not bool(((trust >= 0) & (trust <= 1)).all()):
-            raise ValueError("trust must lie in [0, 1]")
-    return _remove_shadow_edges(f, shadow_free, light, trust, sigma, threshold, ratio, along)
-
-
-def _remove_shadow_edges(
-    f: torch.Tensor,
-    shadow_free: torch.Tensor,
-    light: torch.Tensor,
-    trust: torch.Tensor | None,
-    sigma: float = DEFAULT_EDGE_SIGMA,
-    threshold: float = DEFAULT_EDGE_THRESHOLD,
-    ratio: float = DEFAULT_EDGE_RATIO,
-    along: float = DEFAULT_EDGE_LIGHT,
-) -> torch.Tensor:
-    """:func:`remove_shadow_edges` without the checks. Speed: images with :math:`t = 0` are skipped (returned
-    as they are), so a night or grey batch costs nothing; only the trusted images are solved."""
-    if min(f.shape[-2:]) < 2:
-        return f
-    index = None
-    if trust is not None:
+        check_trust(trust, f.shape[0])
         index = torch.nonzero(trust > 0).flatten()
         if index.numel() == 0:
             return f
         if index.numel() == f.shape[0]:
             index = None
     parts = (f, shadow_free, light) if index is None else (f[index], shadow_free[index], light[index])
-    weight = _edge_weight(*parts, sigma, threshold, ratio, along)
+    weight = shadow_edge_weight(*parts, sigma, threshold, ratio, along)
     if trust is not None:
         weight = weight * (trust if index is None else trust[index]).to(f.dtype).view(-1, 1, 1, 1)
     gx, gy = forward_differences(parts[0])
-    correction = _reintegrate(weight * gx, weight * gy)
+    correction = reintegrate(weight * gx, weight * gy)
     if index is None:
         return f - correction
     return f.index_add(0, index, -correction)

@@ -25,7 +25,8 @@ from __future__ import annotations
 
 import torch
 
-from .fuse import _check_fusion_inputs, _standardized
+from .._checks import check_fusion_inputs, check_trust, check_weights
+from .fuse import standardize
 
 __all__ = ["DEFAULT_SHADOW_FREE_WEIGHT", "trust_fuse"]
 
@@ -43,6 +44,8 @@ def trust_fuse(
     mask: torch.Tensor,
     trust: torch.Tensor | None = None,
     weights: tuple[float, float] | torch.Tensor = (1.0, DEFAULT_SHADOW_FREE_WEIGHT),
+    *,
+    out: torch.Tensor | None = None,
 ) -> torch.Tensor:
     r"""Fuse :math:`\nu` and :math:`I'` in log units, :math:`I'` weighted by its trust and the brightness.
 
@@ -53,41 +56,31 @@ def trust_fuse(
         trust: per-image trust :math:`t` in :math:`[0, 1]` of :math:`I'`, :math:`(B,)` (for example an angle
             estimate's confidence, 0 for achromatic images); ``None`` trusts every image (:math:`t = 1`).
         weights: :math:`(w_\nu, w_{I'})`, floats or a ``(2,)`` tensor.
+        out: optional :math:`(B, 1, H, W)` tensor that receives :math:`I''` (no autograd graph only).
 
     Returns:
         :math:`I''`, each image standardised, :math:`(B, 1, H, W)`.
+
+    Shape:
+        - nu, shadow_free, mask: :math:`(B, 1, H, W)`; trust: :math:`(B,)`.
+        - Output: :math:`(B, 1, H, W)`.
 
     Example:
         >>> nu, sf, m = torch.randn(2, 1, 8, 8), torch.randn(2, 1, 8, 8), torch.rand(2, 1, 8, 8)
         >>> trust_fuse(nu, sf, m, torch.tensor([1.0, 0.0])).shape
         torch.Size([2, 1, 8, 8])
     """
-    nu, shadow_free, mask, weights = _check_fusion_inputs(nu, shadow_free, mask, weights)
+    nu, shadow_free, mask = check_fusion_inputs(nu, shadow_free, mask)
+    weights = check_weights(weights)
     if trust is not None:
-        if trust.shape != (nu.shape[0],):
-            raise ValueError(f"trust must have shape ({nu.shape[0]},), got {tuple(trust.shape)}")
-        if not bool(((trust >= 0) & (trust <= 1)).all()):
-            raise ValueError("trust must lie in [0, 1]")
-    return _trust_fuse(nu, shadow_free, mask, trust, weights)
-
-
-def _trust_fuse(
-    nu: torch.Tensor,
-    shadow_free: torch.Tensor,
-    mask: torch.Tensor,
-    trust: torch.Tensor | None,
-    weights: tuple[float, float] | torch.Tensor,
-    out: torch.Tensor | None = None,
-) -> torch.Tensor:
-    """:func:`trust_fuse` without the checks; ``out`` (no autograd graph only): write :math:`I''` there."""
+        check_trust(trust, nu.shape[0])
     if isinstance(weights, torch.Tensor):
         w_nu, w_sf = weights.to(nu.dtype).unbind()
     else:
         w_nu, w_sf = (float(v) for v in weights)
     gain = mask * w_sf if trust is None else mask * (trust.to(nu.dtype).view(-1, 1, 1, 1) * w_sf)
     detail = shadow_free - shadow_free.mean(dim=(-3, -2, -1), keepdim=True)
-    mixed = torch.addcmul(nu * w_nu, gain, detail)
-    fused = _standardized(mixed, 1.0)
+    fused = standardize(torch.addcmul(nu * w_nu, gain, detail))
     if out is not None and not fused.requires_grad:
         return out.copy_(fused)
     return fused

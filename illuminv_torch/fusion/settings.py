@@ -1,0 +1,74 @@
+"""The fusion settings of :class:`~illuminv_torch.IlluminationInvariant`: one frozen, validated object."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from .._checks import check_positive
+from .trust import DEFAULT_SHADOW_FREE_WEIGHT
+
+__all__ = ["FusionSettings"]
+
+
+@dataclass(frozen=True)
+class FusionSettings:
+    r"""How the layer builds :math:`M` and fuses :math:`\nu` with :math:`I'` (eq. 14), validated on creation.
+
+    Args:
+        mask_sigma: :math:`\sigma` of the brightness mask :math:`M` as a fraction of the shorter image side
+            (default 0.1; :func:`~illuminv_torch.fusion.brightness_mask`).
+        weights: :math:`(w_\nu, w_{I'})`, two numbers >= 0; ``None`` (default): ``(1, 0.25)`` for the trust
+            fusion (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`, chosen on the tuning splits),
+            ``(1, 1)`` for eq. 14 (see :attr:`resolved_weights`).
+        normalize: where the scales of :math:`\nu` and :math:`I'` are equalised, chosen by measurement:
+            ``"output"`` (default) — the trust fusion (:func:`~illuminv_torch.fusion.trust_fuse`): mix in log
+            units, standardise :math:`I''`; ``True`` — eq. 14 on per-image standardised :math:`\nu, I'` (the
+            paper preset, :func:`~illuminv_torch.fusion.fuse`); ``False`` — eq. 14 on the terms as they are.
+        shadow_removal: weight in :math:`[0, 1]` of the gradient-domain shadow removal before the Wiener stage
+            (:func:`~illuminv_torch.fusion.remove_shadow_edges`, Finlayson et al. 2006), gated per image by the
+            trust in :math:`I'`. Default 0 (off): it lost on the tuning splits (``docs/results.md``).
+
+    Raises:
+        ValueError: ``mask_sigma`` not finite and > 0, ``weights`` not two numbers >= 0, ``normalize`` not
+            ``"output"``, ``True`` or ``False``, or ``shadow_removal`` outside ``[0, 1]``.
+
+    Example:
+        >>> FusionSettings(normalize=True).resolved_weights
+        (1.0, 1.0)
+        >>> FusionSettings().resolved_weights
+        (1.0, 0.25)
+    """
+
+    mask_sigma: float = 0.1
+    weights: tuple[float, float] | None = None
+    normalize: bool | Literal["output"] = "output"
+    shadow_removal: float = 0.0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.normalize, str) and self.normalize != "output":
+            raise ValueError(f"normalize must be 'output', True or False, got {self.normalize!r}")
+        check_positive(self.mask_sigma, "mask_sigma")
+        if self.weights is not None:
+            weights = tuple(float(w) for w in self.weights)
+            if len(weights) != 2 or min(weights) < 0:
+                raise ValueError(f"fusion_weights must be two numbers >= 0, got {self.weights!r}")
+            object.__setattr__(self, "weights", weights)
+        if not (isinstance(self.shadow_removal, (int, float)) and 0 <= self.shadow_removal <= 1):
+            raise ValueError(f"shadow_removal must be a number in [0, 1], got {self.shadow_removal!r}")
+        object.__setattr__(self, "mask_sigma", float(self.mask_sigma))
+        object.__setattr__(self, "shadow_removal", float(self.shadow_removal))
+        if not isinstance(self.normalize, str):
+            object.__setattr__(self, "normalize", bool(self.normalize))
+
+    @property
+    def trust(self) -> bool:
+        """Whether the layer uses the trust fusion (``normalize="output"``) rather than eq. 14."""
+        return self.normalize == "output"
+
+    @property
+    def resolved_weights(self) -> tuple[float, float]:
+        r""":math:`(w_\nu, w_{I'})`: ``weights``, or the default of the chosen fusion when ``weights`` is ``None``."""
+        if self.weights is not None:
+            return self.weights
+        return (1.0, DEFAULT_SHADOW_FREE_WEIGHT) if self.trust else (1.0, 1.0)
