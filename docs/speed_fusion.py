@@ -8,15 +8,15 @@ import time
 
 import torch
 
-from illuminv_torch import IlluminationInvariant
+from illuminv_torch import FusionSettings, IlluminationInvariant
 
 torch.set_num_threads(1)
 torch.manual_seed(0)
 x = torch.rand(4, 3, 240, 320)
 layers = {
-    "previous default (w_I' = 0.25)": IlluminationInvariant(fusion_weights=(1.0, 0.25)),
+    "previous default (w_I' = 0.25)": IlluminationInvariant(fusion=FusionSettings(weights=(1.0, 0.25))),
     "default": IlluminationInvariant(),
-    "shadow_removal=1": IlluminationInvariant(shadow_removal=1.0),
+    "shadow_removal=1": IlluminationInvariant(fusion=FusionSettings(shadow_removal=1.0)),
 }
 
 

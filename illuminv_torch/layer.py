@@ -401,9 +401,10 @@ class IlluminationInvariant(nn.Module):
             return sf.to(image.dtype)
         keep = (~achromatic).to(dtype)
         t = keep if trust is None else keep * trust.to(dtype)
-        # nu of the log image with its shadow edges reintegrated away (t = 0: f itself, see shadow_edges)
+        # nu of the log image with its shadow edges reintegrated away (t = 0: f itself, see shadow_edges; an image
+        # under 2 px a side has no gradient field to reintegrate)
         f_nu = f
-        if self.fusion.shadow_removal > 0 and x.shape[1] == 3:
+        if self.fusion.shadow_removal > 0 and x.shape[1] == 3 and min(h, w) >= 2:
             light = shadow_free(x, angle - 90.0, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
             f_nu = remove_shadow_edges(f, sf, light, t * self.fusion.shadow_removal)
         mu_x, mu_y, nu = decompose_log(f_nu, lam, gamma, self.method, nu_only=self.output != "all")

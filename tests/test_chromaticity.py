@@ -36,7 +36,7 @@ class TestLogChromaticity:
 
     def test_geometric_mean_basis(self) -> None:
         x = _rand(1, 3, 3, 3, dtype=torch.float64)
-        chi = log_chromaticity(x, kind="geometric_mean")
+        chi = log_chromaticity(x, chromaticity="geometric_mean")
         r = x.log() - x.log().mean(dim=1, keepdim=True)  # log over geometric mean
         expected = torch.einsum("kc,bchw->bkhw", GEOMETRIC_MEAN_BASIS, r)
         torch.testing.assert_close(chi, expected)
@@ -67,9 +67,9 @@ class TestLogChromaticity:
     def test_errors(self) -> None:
         with pytest.raises(ValueError, match="3 channels"):
             log_chromaticity(torch.rand(1, 1, 4, 4))
-        with pytest.raises(ValueError, match="kind must be one of"):
-            log_chromaticity(torch.rand(1, 3, 4, 4), kind="rgb")
-        with pytest.raises(ValueError, match="eps must be > 0"):
+        with pytest.raises(ValueError, match="chromaticity must be one of"):
+            log_chromaticity(torch.rand(1, 3, 4, 4), chromaticity="rgb")
+        with pytest.raises(ValueError, match="eps must be finite and > 0"):
             log_chromaticity(torch.rand(1, 3, 4, 4), eps=0.0)
         with pytest.raises(ValueError, match="outside"):
             log_chromaticity(torch.rand(1, 3, 4, 4) + 1.5)
@@ -92,7 +92,7 @@ class TestChromaticityMask:
         assert chromaticity_mask(x, dark=0.0, saturated=1.0).sum() == 5
 
     def test_errors(self) -> None:
-        with pytest.raises(ValueError, match="dark < saturated"):
+        with pytest.raises(ValueError, match="need 0 <= dark < saturated <= 1, got dark=0.5, saturated=0.4"):
             chromaticity_mask(torch.rand(1, 3, 2, 2), dark=0.5, saturated=0.4)
 
 
@@ -128,6 +128,8 @@ class TestIsAchromatic:
             is_achromatic(torch.rand(1, 3, 2, 2), tol=-1.0)
         with pytest.raises(ValueError, match="min_fraction"):
             is_achromatic(torch.rand(1, 3, 2, 2), min_fraction=0.0)
+        with pytest.raises(ValueError, match=r"min_fraction must be in \(0, 1\], got 0"):
+            is_achromatic(torch.rand(2, 3, 6, 6), min_fraction=0)
 
 
 class TestShadowFree:
@@ -155,7 +157,7 @@ class TestShadowFree:
         t = np.radians(angles.double().numpy()).reshape(2, 1, 1)
         expected = (np.cos(t) * chi[:, 0] + np.sin(t) * chi[:, 1])[:, None]
         for image in (x, x.contiguous(memory_format=torch.channels_last)):
-            out = shadow_free(image, angles, kind=kind)
+            out = shadow_free(image, angles, chromaticity=kind)
             assert out.dtype == torch.float32
             np.testing.assert_allclose(out.double().numpy(), expected, rtol=1e-5, atol=2e-6)
 
@@ -177,7 +179,7 @@ class TestShadowFree:
         scene = make_scene(3)
         angle = scene.angle if kind == "band_ratio" else scene.angle_geometric_mean
         for theta, small in ((angle, True), (angle + 90.0, False)):
-            img = shadow_free(scene.image.double(), theta, kind=kind)[0, 0].numpy()
+            img = shadow_free(scene.image.double(), theta, chromaticity=kind)[0, 0].numpy()
             for m in np.unique(scene.labels):
                 lit = img[(scene.labels == m) & scene.lit].mean()
                 shade = img[(scene.labels == m) & scene.shadow].mean()
@@ -187,7 +189,7 @@ class TestShadowFree:
         x = _rand(2, 3, 4, 4)
         with pytest.raises(ValueError, match="angle must be a float or a tensor of shape"):
             shadow_free(x, torch.zeros(3))
-        with pytest.raises(ValueError, match="angle must be finite"):
+        with pytest.raises(ValueError, match=r"angle must be finite, got nan"):
             shadow_free(x, float("nan"))
         with pytest.raises(TypeError, match="angle must be a float"):
             shadow_free(x, "30")
@@ -198,7 +200,7 @@ class TestShadowFree:
         x = _rand(2, 3, 3, 3, dtype=torch.float64).requires_grad_()
         theta = torch.tensor([20.0, 130.0], dtype=torch.float64, requires_grad=True)
         assert torch.autograd.gradcheck(lambda a, t: shadow_free(a, t), (x, theta))
-        assert torch.autograd.gradcheck(lambda a, t: shadow_free(a, t, kind="geometric_mean"), (x, theta))
+        assert torch.autograd.gradcheck(lambda a, t: shadow_free(a, t, chromaticity="geometric_mean"), (x, theta))
 
 
 class TestWavelengths:
@@ -233,9 +235,15 @@ class TestWavelengths:
     def test_errors(self) -> None:
         with pytest.raises(ValueError, match="ordered"):
             maddern_alpha([450.0, 540.0, 610.0])
-        with pytest.raises(ValueError, match="last dimension of 3"):
+        with pytest.raises(
+            ValueError, match=r"peak wavelengths must have a last dimension of 3 \(R, G, B\), got \(2,\)"
+        ):
             invariant_angle_from_wavelengths([610.0, 540.0])
+        with pytest.raises(ValueError, match=r"peak wavelengths must be positive \(nanometres\)"):
+            invariant_angle_from_wavelengths([610.0, -540.0, 450.0])
+        with pytest.raises(ValueError, match="peak wavelengths must be ordered lambda_R > lambda_G > lambda_B"):
+            invariant_angle_from_wavelengths([450.0, 540.0, 610.0])
         with pytest.raises(ValueError, match="positive"):
             maddern_alpha([610.0, 540.0, -450.0])
-        with pytest.raises(ValueError, match="kind must be one of"):
-            invariant_angle_from_wavelengths([610.0, 540.0, 450.0], kind="xyz")
+        with pytest.raises(ValueError, match="chromaticity must be one of"):
+            invariant_angle_from_wavelengths([610.0, 540.0, 450.0], chromaticity="xyz")

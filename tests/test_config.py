@@ -18,6 +18,7 @@ from illuminv_torch.config import (
     training_options,
 )
 from illuminv_torch.evaluation.lambda_rule import resolution_aware_lambda
+from illuminv_torch.fusion import FusionSettings
 from illuminv_torch.layer import IlluminationInvariant
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
@@ -27,10 +28,10 @@ def test_paper_preset_is_the_papers_layer():
     layer = layer_from_config(CONFIGS / "paper.yaml")
     x = torch.rand(2, 3, 24, 32)
     # lambda in pixels, eq. 14 (standardised terms), the paper's plain entropy search (no sRGB angle prior)
-    reference = IlluminationInvariant(lam=0.5, normalize=True, prior=None)
+    reference = IlluminationInvariant(lam=0.5, prior=None, fusion=FusionSettings(normalize=True))
     assert layer.value("lam") == 0.5 and layer.value("gamma") == 2.0 and layer.fixed_angle is None
     assert layer.prior is None
-    assert layer.fusion == "paper"
+    assert not layer.fusion.trust and layer.fusion.normalize is True
     torch.testing.assert_close(layer(x), reference(x))
     assert not torch.allclose(layer(x), IlluminationInvariant()(x), atol=1e-2)  # not the default layer
 

@@ -61,10 +61,6 @@ def test_angle_argument_messages() -> None:
         iv.invariant_angle(X, window=3.0)
     with pytest.raises(ValueError, match=r"step \(5.0\) must not exceed window \(2.0\)"):
         iv.invariant_angle(X, center=100.0, window=2.0, step=5.0, refine=10.0)
-    with pytest.raises(ValueError, match=r"min_fraction must be in \(0, 1\], got 0"):
-        iv.is_achromatic(X, min_fraction=0)
-    with pytest.raises(ValueError, match=r"angle must be finite, got nan"):
-        iv.shadow_free(X, float("nan"))
 
 
 def test_image_contract_messages_in_full() -> None:
@@ -145,35 +141,11 @@ def test_tracker_stream_count_message() -> None:
         tracker(torch.rand(3, 3, 6, 6))
 
 
-def test_wavelength_messages() -> None:
-    with pytest.raises(ValueError, match=r"peak wavelengths must be positive \(nanometres\)"):
-        iv.invariant_angle_from_wavelengths([610.0, -540.0, 450.0])
-    with pytest.raises(ValueError, match="peak wavelengths must be ordered lambda_R > lambda_G > lambda_B"):
-        iv.invariant_angle_from_wavelengths([450.0, 540.0, 610.0])
+# ---------------------------------------------------------------- Wiener (the chromaticity and fusion messages
+# are asserted in the test_errors of their classes in test_chromaticity.py and test_fusion.py)
 
 
-# ---------------------------------------------------------------- chromaticity, fusion and Wiener
-
-
-def test_chromaticity_fusion_and_wiener_messages() -> None:
-    with pytest.raises(ValueError, match="need 0 <= dark < saturated <= 1, got dark=0.5, saturated=0.4"):
-        iv.chromaticity_mask(X, dark=0.5, saturated=0.4)
-    with pytest.raises(
-        ValueError, match=r"peak wavelengths must have a last dimension of 3 \(R, G, B\), got \(2,\)"
-    ):
-        iv.invariant_angle_from_wavelengths([610.0, 540.0])
-    one = torch.rand(1, 1, 4, 4)
-    with pytest.raises(
-        ValueError,
-        match=r"nu, shadow_free and mask must have the same shape, got \(1, 1, 4, 4\), \(1, 1, 4, 4\), "
-        r"\(1, 1, 4, 5\)",
-    ):
-        iv.fuse(one, one, torch.rand(1, 1, 4, 5))
-    for weights in (torch.ones(3), (1.0, 2.0, 3.0)):  # the tensor and the sequence paths
-        with pytest.raises(
-            ValueError, match=r"weights must be two numbers \(w_nu, w_shadow_free\), got shape \(3,\)"
-        ):
-            iv.fuse(one, one, one, weights=weights)
+def test_wiener_messages() -> None:
     with pytest.raises(
         ValueError,
         match="method='tridiagonal' solves eq. 7, which is gamma = 2; use method='spectral' for gamma != 2",

@@ -176,8 +176,17 @@ class TestFuse:
             fuse(x, torch.randn(1, 1, 4, 5), m)
         with pytest.raises(TypeError, match="mask must be a torch.Tensor"):
             fuse(x, x, 0.5)
-        with pytest.raises(ValueError, match="weights must be two numbers"):
-            fuse(x, x, m, weights=(1.0, 2.0, 3.0))
+        with pytest.raises(
+            ValueError,
+            match=r"nu, shadow_free and mask must have the same shape, got \(1, 1, 4, 4\), \(1, 1, 4, 4\), "
+            r"\(1, 1, 4, 5\)",
+        ):
+            fuse(x, x, torch.rand(1, 1, 4, 5))
+        for weights in (torch.ones(3), (1.0, 2.0, 3.0)):  # the tensor and the sequence paths
+            with pytest.raises(
+                ValueError, match=r"weights must be two numbers \(w_nu, w_shadow_free\), got shape \(3,\)"
+            ):
+                fuse(x, x, m, weights=weights)
         with pytest.raises(ValueError, match="shadow_free contains non-finite"):
             fuse(x, torch.full((1, 1, 4, 4), float("inf")), m)
         with pytest.raises(ValueError, match=r"mask has values outside \[0, 1\]"):
@@ -218,7 +227,7 @@ class TestTrustFuse:
 
     def test_errors(self):
         nu, sf, mask = self._inputs()
-        with pytest.raises(ValueError, match=r"trust must have shape \(2,\), got \(3,\)"):
+        with pytest.raises(ValueError, match=r"trust must be a \(2,\) tensor, got torch.Size\(\[3\]\)"):
             trust_fuse(nu, sf, mask, torch.ones(3))
         with pytest.raises(ValueError, match=r"trust must lie in \[0, 1\]"):
             trust_fuse(nu, sf, mask, torch.tensor([0.5, 1.5]))

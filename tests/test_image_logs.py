@@ -8,7 +8,7 @@ import torch
 from illuminv_torch import log_image, shadow_free
 from illuminv_torch._image_logs import image_logs
 from illuminv_torch.chromaticity.projection import projection_weights
-from illuminv_torch.fusion.mask import _brightness_mask, brightness_mask
+from illuminv_torch.fusion.mask import brightness_mask
 
 
 def _inputs(dtype: torch.dtype = torch.float64) -> tuple[torch.Tensor, torch.Tensor]:
@@ -22,8 +22,8 @@ def test_equals_the_public_functions(kind: str) -> None:
     x, angle = _inputs(torch.float32)
     grey, f, sf = image_logs(x, projection_weights(angle, kind), 1 / 255, 1e-3)
     torch.testing.assert_close(f, log_image(x), rtol=0, atol=0)  # the same GEMM and log: bit for bit
-    torch.testing.assert_close(sf, shadow_free(x, angle, kind=kind), rtol=0, atol=0)
-    torch.testing.assert_close(_brightness_mask(grey, 0.3), brightness_mask(x, 0.3), rtol=1e-6, atol=1e-6)
+    torch.testing.assert_close(sf, shadow_free(x, angle, chromaticity=kind), rtol=0, atol=0)
+    torch.testing.assert_close(brightness_mask(grey, 0.3), brightness_mask(x, 0.3), rtol=1e-6, atol=1e-6)
     expected_grey = 0.299 * x[:, :1] + 0.587 * x[:, 1:2] + 0.114 * x[:, 2:]
     torch.testing.assert_close(grey, expected_grey, rtol=1e-6, atol=1e-7)
 

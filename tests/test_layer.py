@@ -11,7 +11,7 @@ import pytest
 import torch
 from synthetic import make_scene, make_sequence
 
-from illuminv_torch import IlluminationInvariant, invariant_angle, wiener_decompose
+from illuminv_torch import FusionSettings, IlluminationInvariant, invariant_angle, wiener_decompose
 from illuminv_torch.chromaticity import shadow_free
 from illuminv_torch.fusion import DEFAULT_SHADOW_FREE_WEIGHT, brightness_mask, fuse, standardize
 from illuminv_torch.layer import DEFAULT_CUTOFF
@@ -40,7 +40,7 @@ class TestIlluminationInvariant:
     def test_all_fields_compose_as_eq14(self):
         # the paper preset: lam = 0.5 px, eq. 14 on standardised terms
         img = make_scene(0).image.double()
-        res = IlluminationInvariant(lam=0.5, normalize=True, output="all")(img)
+        res = IlluminationInvariant(lam=0.5, output="all", fusion=FusionSettings(normalize=True))(img)
         assert res.chroma.shape == (1, 2, 64, 96) and res.angle.shape == (1,)
         assert torch.allclose(res.nu, 2 * res.f - res.mu_x - res.mu_y, atol=1e-12)
         expected = fuse(res.nu, shadow_free(img, res.angle), brightness_mask(img, 0.1))
@@ -75,7 +75,7 @@ class TestIlluminationInvariant:
     def test_trust_zero_gives_nu_alone(self):
         img = torch.cat([make_scene(s).image.double() for s in range(2)])
         nu = IlluminationInvariant(output="nu")(img)
-        layer = IlluminationInvariant(fusion_weights=(1.0, 0.25))
+        layer = IlluminationInvariant(fusion=FusionSettings(weights=(1.0, 0.25)))
         out = layer(img, trust=torch.tensor([0.0, 1.0], dtype=torch.float64))
         assert torch.allclose(out[:1], standardize(nu[:1]), atol=1e-10)
         assert not torch.allclose(out[1:], standardize(nu[1:]), atol=1e-3)
@@ -86,7 +86,7 @@ class TestIlluminationInvariant:
 
     def test_fixed_angle_equals_manual_pipeline(self):
         img = torch.rand(2, 3, 24, 36, dtype=torch.float64) * 0.8 + 0.1
-        out = IlluminationInvariant(angle=121.0, lam=0.5, normalize=True)(img)
+        out = IlluminationInvariant(angle=121.0, lam=0.5, fusion=FusionSettings(normalize=True))(img)
         nu = wiener_decompose(img).nu
         expected = fuse(nu, shadow_free(img, 121.0), brightness_mask(img, 0.1))
         assert torch.allclose(out, expected, atol=1e-10)
@@ -112,9 +112,9 @@ class TestIlluminationInvariant:
 
     def test_achromatic_without_normalisation_is_exactly_nu(self):
         rgb = torch.rand(1, 1, 20, 30).expand(1, 3, 20, 30)
-        out = IlluminationInvariant(normalize=False)(rgb)
+        out = IlluminationInvariant(fusion=FusionSettings(normalize=False))(rgb)
         assert torch.equal(out, IlluminationInvariant(output="nu")(rgb))
-        out = IlluminationInvariant(normalize=False, lam=0.5)(rgb)
+        out = IlluminationInvariant(lam=0.5, fusion=FusionSettings(normalize=False))(rgb)
         assert torch.equal(out, IlluminationInvariant(output="nu", lam=0.5)(rgb))
 
     def test_grey_input_equals_nu_path(self):
@@ -131,7 +131,7 @@ class TestIlluminationInvariant:
         out = IlluminationInvariant()(night)
         assert torch.isfinite(out).all()
         assert torch.allclose(out, standardize(IlluminationInvariant(output="nu")(night)), atol=1e-5)
-        paper = IlluminationInvariant(lam=0.5, normalize=True)(night)
+        paper = IlluminationInvariant(lam=0.5, fusion=FusionSettings(normalize=True))(night)
         assert torch.allclose(paper, standardize(wiener_decompose(night).nu), atol=1e-5)
 
     @pytest.mark.parametrize("value", [0.0, 1.0, 0.5])
@@ -161,7 +161,7 @@ class TestIlluminationInvariant:
     def test_gradcheck_end_to_end_learnable(self, angle, fast):
         # Fixed angle: full Jacobian check. Searched soft angle: gradcheck's fast mode (a random projection of
         # the Jacobian), since every evaluation runs the whole angle search.
-        layer = IlluminationInvariant(learnable=True, soft_angle=True, angle=angle, mask_sigma=0.2).double()
+        layer = IlluminationInvariant(learnable=True, soft_angle=True, angle=angle, fusion=FusionSettings(mask_sigma=0.2)).double()
         names = [n for n, _ in layer.named_parameters()]
         assert sorted(names) == ["raw_cutoff", "raw_fusion_weights", "raw_gamma", "raw_mask_sigma"]
         img = (0.15 + 0.7 * torch.rand(1, 3, 6, 7, dtype=torch.float64)).requires_grad_()
@@ -194,14 +194,14 @@ class TestIlluminationInvariant:
 
     def test_initial_learnable_values_equal_the_given_ones(self):
         layer = IlluminationInvariant(
-            lam=0.7, gamma=1.8, mask_sigma=0.15, fusion_weights=(1.0, 0.5), learnable=True
+            lam=0.7, gamma=1.8, learnable=True, fusion=FusionSettings(mask_sigma=0.15, weights=(1.0, 0.5))
         )
         assert abs(float(layer.value("lam").detach()) - 0.7) < 1e-5
         assert abs(float(layer.value("gamma").detach()) - 1.8) < 1e-5
         assert abs(float(layer.value("mask_sigma").detach()) - 0.15) < 1e-5
         assert torch.allclose(layer.value("fusion_weights"), torch.tensor([1.0, 0.5]), atol=1e-5)
         img = torch.rand(1, 3, 20, 20)
-        fixed = IlluminationInvariant(lam=0.7, gamma=1.8, mask_sigma=0.15, fusion_weights=(1.0, 0.5))
+        fixed = IlluminationInvariant(lam=0.7, gamma=1.8, fusion=FusionSettings(mask_sigma=0.15, weights=(1.0, 0.5)))
         assert torch.allclose(layer(img), fixed(img), atol=1e-4)
 
     def test_state_dict_deepcopy_pickle(self):
@@ -335,9 +335,9 @@ class TestIlluminationInvariant:
         with pytest.raises(ValueError, match="lam must be finite and > 0"):
             IlluminationInvariant(lam=-1.0)
         with pytest.raises(ValueError, match="mask_sigma must be finite and > 0"):
-            IlluminationInvariant(mask_sigma=0.0)
+            IlluminationInvariant(fusion=FusionSettings(mask_sigma=0.0))
         with pytest.raises(ValueError, match="fusion_weights must be two numbers >= 0"):
-            IlluminationInvariant(fusion_weights=(1.0, -1.0))
+            IlluminationInvariant(fusion=FusionSettings(weights=(1.0, -1.0)))
         with pytest.raises(ValueError, match="angle must be a finite number of degrees"):
             IlluminationInvariant(angle=float("nan"))
         with pytest.raises(ValueError, match=r"unknown learnable parameter\(s\) \['sigma'\]"):
@@ -355,14 +355,14 @@ class TestDefaultLayerArguments:
         with pytest.raises(ValueError, match=r"learnable 'cutoff' needs lam=None \(lam in pixels overrides"):
             IlluminationInvariant(learnable=["cutoff"], lam=0.5)
         with pytest.raises(ValueError, match=r"normalize must be 'output', True or False, got 'inputs'"):
-            IlluminationInvariant(normalize="inputs")
+            IlluminationInvariant(fusion=FusionSettings(normalize="inputs"))
         with pytest.raises(ValueError, match=r"cutoff must be finite and > 0, got -1"):
             IlluminationInvariant(cutoff=-1)
         x = torch.rand(2, 3, 16, 16)
         with pytest.raises(ValueError, match=r"trust must be a \(2,\) tensor, got torch.Size\(\[3\]\)"):
             IlluminationInvariant()(x, trust=torch.ones(3))
         with pytest.raises(ValueError, match=r"trust is used by the trust fusion \(normalize='output'\) only"):
-            IlluminationInvariant(lam=0.5, normalize=True)(x, trust=torch.ones(2))
+            IlluminationInvariant(lam=0.5, fusion=FusionSettings(normalize=True))(x, trust=torch.ones(2))
         with pytest.raises(ValueError, match=r"trust must lie in \[0, 1\]"):
             IlluminationInvariant()(x, trust=torch.tensor([0.5, -0.1]))
 

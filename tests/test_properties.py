@@ -175,8 +175,8 @@ def test_chromaticity_and_shadow_free_are_finite(
 ) -> None:
     _count("finite_chromaticity")
     xx = _cast(x, dtype, device).requires_grad_(True)
-    chi = iv.log_chromaticity(xx, kind=kind)
-    sf = iv.shadow_free(xx, angle, kind=kind)
+    chi = iv.log_chromaticity(xx, chromaticity=kind)
+    sf = iv.shadow_free(xx, angle, chromaticity=kind)
     assert chi.dtype == dtype and sf.dtype == dtype
     assert _finite_tree((chi, sf))
     (grad,) = torch.autograd.grad(_loss((chi, sf)), xx)
@@ -305,7 +305,7 @@ def test_global_scale_leaves_shadow_free_unchanged(x: torch.Tensor, k: float, an
     """Log-chromaticity ratios are scale-free (away from the eps floor of 1e-3 and from saturation)."""
     _count("scale_shadow_free")
     torch.testing.assert_close(
-        iv.shadow_free(x, angle, kind=kind), iv.shadow_free(x * k, angle, kind=kind), rtol=0, atol=1e-9
+        iv.shadow_free(x, angle, chromaticity=kind), iv.shadow_free(x * k, angle, chromaticity=kind), rtol=0, atol=1e-9
     )
 
 
@@ -322,7 +322,7 @@ def test_channel_gain_shifts_shadow_free_by_a_constant(
     """A per-channel gain (a change of illuminant colour) adds a constant to the log-chromaticity, hence to I'."""
     _count("gain_shadow_free")
     g = torch.tensor(gains, dtype=x.dtype).view(1, 3, 1, 1)
-    diff = iv.shadow_free(x * g, angle, kind=kind) - iv.shadow_free(x, angle, kind=kind)
+    diff = iv.shadow_free(x * g, angle, chromaticity=kind) - iv.shadow_free(x, angle, chromaticity=kind)
     spread = diff.flatten(1).amax(dim=1) - diff.flatten(1).amin(dim=1)
     assert float(spread.max()) < 1e-9
 

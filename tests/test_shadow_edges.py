@@ -17,7 +17,7 @@ import torch
 from synthetic import Camera, render, true_angle
 from test_real_shadows import INPUTS, PAIRS, effect_size
 
-from illuminv_torch import IlluminationInvariant, shadow_free
+from illuminv_torch import FusionSettings, IlluminationInvariant, shadow_free
 from illuminv_torch.data import read_image
 from illuminv_torch.fusion import forward_differences, reintegrate, remove_shadow_edges, shadow_edge_weight
 from illuminv_torch.wiener import lambda_for_cutoff, log_image
@@ -195,17 +195,17 @@ class TestShadowEdges:
 class TestLayerShadowRemoval:
     def test_module_equals_functional_pipeline(self):
         image, angle, _, _ = _step_scene()
-        res = IlluminationInvariant(output="all", angle=angle, shadow_removal=1.0)(image)
+        res = IlluminationInvariant(output="all", angle=angle, fusion=FusionSettings(shadow_removal=1.0))(image)
         f = remove_shadow_edges(res.f, res.shadow_free, shadow_free(image, angle - 90))
         nu = decompose_log(f, lambda_for_cutoff(2.3, image.shape[-1], 2.0), 2.0, "auto", nu_only=True)[2]
         torch.testing.assert_close(res.nu, nu, atol=1e-10, rtol=0)
-        torch.testing.assert_close(IlluminationInvariant(angle=angle, shadow_removal=1.0)(image), res.fused)
+        torch.testing.assert_close(IlluminationInvariant(angle=angle, fusion=FusionSettings(shadow_removal=1.0))(image), res.fused)
         plain = IlluminationInvariant(output="all", angle=angle)(image)  # default: off
         torch.testing.assert_close(plain.nu, IlluminationInvariant(output="nu")(image))
 
     def test_achromatic_images_are_untouched(self):
         grey = torch.rand(2, 1, 20, 30).expand(2, 3, 20, 30)
-        torch.testing.assert_close(IlluminationInvariant(shadow_removal=1.0)(grey), IlluminationInvariant()(grey))
+        torch.testing.assert_close(IlluminationInvariant(fusion=FusionSettings(shadow_removal=1.0))(grey), IlluminationInvariant()(grey))
 
     @pytest.mark.parametrize("value", [0.0, 0.5, 1.0])
     @pytest.mark.parametrize("hw", [(1, 1), (1, 7), (2, 2), (9, 11)])
@@ -213,21 +213,21 @@ class TestLayerShadowRemoval:
         x = torch.full((1, 3, *hw), value, dtype=torch.float64)
         x[..., 0] = x[..., 0] * 0.5  # a colour edge where the image is wide enough
         x.requires_grad_()
-        out = IlluminationInvariant(angle=120.0, shadow_removal=1.0)(x)
+        out = IlluminationInvariant(angle=120.0, fusion=FusionSettings(shadow_removal=1.0))(x)
         out.sum().backward()
         assert torch.isfinite(out).all() and torch.isfinite(x.grad).all()
 
     def test_gradcheck_through_the_layer(self):
         image, angle, _, _ = _step_scene()
         x = image[..., 20:28, 28:36].clone().requires_grad_()  # the shadow and the material edge cross here
-        layer = IlluminationInvariant(angle=angle, shadow_removal=1.0)
+        layer = IlluminationInvariant(angle=angle, fusion=FusionSettings(shadow_removal=1.0))
         with torch.no_grad():
             assert float((layer(x) - IlluminationInvariant(angle=angle)(x)).abs().max()) > 0.5  # the removal acts
         assert torch.autograd.gradcheck(layer, (x,), atol=1e-5)
 
     def test_error(self):
         with pytest.raises(ValueError, match=r"shadow_removal must be a number in \[0, 1\], got 2"):
-            IlluminationInvariant(shadow_removal=2)
+            IlluminationInvariant(fusion=FusionSettings(shadow_removal=2))
 
 
 @pytest.mark.data
@@ -236,6 +236,6 @@ def test_real_photo_shadow_band_is_removed(shared_data):
     pair = json.loads(PAIRS.read_text())["88.png"]
     x = read_image(shared_data / INPUTS / "88.png")[None]
     plain = IlluminationInvariant(angle=120.0)(x)[0, 0].numpy()
-    removed = IlluminationInvariant(angle=120.0, shadow_removal=1.0)(x)[0, 0].numpy()
+    removed = IlluminationInvariant(angle=120.0, fusion=FusionSettings(shadow_removal=1.0))(x)[0, 0].numpy()
     assert effect_size(plain, pair["lit"], pair["shadow"]) > 0.55
     assert effect_size(removed, pair["lit"], pair["shadow"]) < 0.35
