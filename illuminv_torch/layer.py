@@ -217,7 +217,7 @@ class IlluminationInvariant(nn.Module):
         soft_angle: bool = False,
         estimator: Literal["fixed", "finlayson"] = "fixed",
         prior: AnglePrior | None = DEFAULT_PRIOR,
-        fusion: FusionSettings = FusionSettings(),
+        fusion: FusionSettings = FusionSettings(),  # noqa: B008 - frozen dataclass, immutable
         output: Output = "fused",
         learnable: bool | Iterable[str] = False,
         cutoff: float = DEFAULT_CUTOFF,

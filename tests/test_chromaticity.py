@@ -11,6 +11,7 @@ from synthetic import make_scene, true_angle
 
 from illuminv_torch.chromaticity import (
     GEOMETRIC_MEAN_BASIS,
+    chromatic_pixels,
     chromaticity_mask,
     invariant_angle_from_wavelengths,
     is_achromatic,
@@ -18,6 +19,7 @@ from illuminv_torch.chromaticity import (
     maddern_alpha,
     maddern_angle,
     maddern_invariant,
+    projection_weights,
     shadow_free,
 )
 
@@ -247,3 +249,80 @@ class TestWavelengths:
             maddern_alpha([610.0, 540.0, -450.0])
         with pytest.raises(ValueError, match="chromaticity must be one of"):
             invariant_angle_from_wavelengths([610.0, 540.0, 450.0], chromaticity="xyz")
+
+
+class TestChromaticPixels:
+    def test_equals_the_mask_and_the_achromatic_test(self) -> None:
+        x = torch.rand(4, 3, 9, 11)
+        x[1] = x[1, :1]  # grey
+        x[2] *= 0.01  # too dark
+        kept, achromatic = chromatic_pixels(x, dark=0.05, saturated=0.95)
+        assert kept.shape == (4, 9, 11) and kept.dtype == torch.bool and achromatic.shape == (4,)
+        torch.testing.assert_close(kept.float(), chromaticity_mask(x, 0.05, 0.95)[:, 0], rtol=0, atol=0)
+        assert (
+            achromatic.tolist()
+            == is_achromatic(x, dark=0.05, saturated=0.95).tolist()
+            == [False, True, True, False]
+        )
+
+    def test_smoke_device_dtype(self, device, dtype) -> None:
+        kept, achromatic = chromatic_pixels(torch.rand(2, 3, 5, 6, device=device, dtype=dtype))
+        assert kept.device == achromatic.device == torch.device(device)
+        assert kept.shape == (2, 5, 6) and achromatic.shape == (2,)
+
+    def test_errors(self) -> None:
+        with pytest.raises(ValueError, match="need 0 <= dark < saturated <= 1, got dark=0.9, saturated=0.1"):
+            chromatic_pixels(torch.rand(1, 3, 2, 2), dark=0.9, saturated=0.1)
+        with pytest.raises(ValueError, match="tol must be >= 0, got -1"):
+            chromatic_pixels(torch.rand(1, 3, 2, 2), tol=-1)
+        with pytest.raises(ValueError, match="3 channels"):
+            chromatic_pixels(torch.rand(1, 2, 2, 2))
+
+
+class TestProjectionWeights:
+    def test_closed_form(self) -> None:
+        angle = torch.tensor([0.0, 90.0, 45.0], dtype=torch.float64)
+        r = math.sqrt(0.5)
+        expected = torch.tensor([[1.0, 0.0, -1.0], [0.0, 1.0, -1.0], [r, r, -2 * r]], dtype=torch.float64)
+        torch.testing.assert_close(projection_weights(angle), expected)
+        d = torch.stack([torch.deg2rad(angle).cos(), torch.deg2rad(angle).sin()], -1)
+        torch.testing.assert_close(projection_weights(angle, "geometric_mean"), d @ GEOMETRIC_MEAN_BASIS)
+        keep = torch.tensor([True, False, True])
+        assert torch.equal(projection_weights(angle, keep=keep)[1], torch.zeros(3, dtype=torch.float64))
+
+    @pytest.mark.parametrize("kind", ["band_ratio", "geometric_mean"])
+    def test_fast_image_path_equals_the_reference_projection(self, kind: str) -> None:
+        # shadow_free of an image (weights on the channel logs) == eq. 13 on log_chromaticity, values and gradients
+        x = _rand(2, 3, 5, 6, dtype=torch.float64).requires_grad_()
+        angle = torch.tensor([33.0, 121.0], dtype=torch.float64, requires_grad=True)
+        fast = shadow_free(x, angle, kind)
+        ref = shadow_free(log_chromaticity(x, kind), angle)
+        torch.testing.assert_close(fast, ref, rtol=0, atol=1e-14)
+        g = torch.randn_like(fast)
+        grads_fast = torch.autograd.grad((fast * g).sum(), (x, angle))
+        grads_ref = torch.autograd.grad((ref * g).sum(), (x, angle))
+        for a, b in zip(grads_fast, grads_ref):
+            torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
+
+    def test_errors(self) -> None:
+        with pytest.raises(
+            ValueError, match=r"chromaticity must be one of \('band_ratio', 'geometric_mean'\), got 'x'"
+        ):
+            projection_weights(torch.zeros(1), "x")
+
+
+class TestDeviceDtype:
+    """Smoke and cardinality of every chromaticity function on each device and dtype."""
+
+    def test_smoke(self, device, dtype) -> None:
+        x = torch.rand(2, 3, 5, 6, device=device, dtype=dtype) * 0.9 + 0.05
+        angle = torch.tensor([30.0, 120.0], device=device, dtype=dtype)
+        for out, channels in (
+            (log_chromaticity(x), 2),
+            (chromaticity_mask(x), 1),
+            (shadow_free(x, angle), 1),
+            (shadow_free(log_chromaticity(x), angle), 1),
+            (maddern_invariant(x, 0.45), 1),
+        ):
+            assert out.shape == (2, channels, 5, 6) and out.dtype == dtype and out.device == x.device
+        assert is_achromatic(x).shape == (2,)

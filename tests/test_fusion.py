@@ -2,13 +2,27 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import cv2
 import numpy as np
 import pytest
+import scipy.ndimage
 import torch
+import torch.nn.functional as F
 
-from illuminv_torch.fusion import brightness_mask, fuse, standardize, trust_fuse
-from illuminv_torch.fusion.mask import gaussian_blur_large
+from illuminv_torch import IlluminationInvariant
+from illuminv_torch.fusion import (
+    DEFAULT_SHADOW_FREE_WEIGHT,
+    FusionSettings,
+    brightness_mask,
+    fuse,
+    gaussian_blur,
+    gaussian_blur_large,
+    standardize,
+    trust_fuse,
+)
+from illuminv_torch.fusion._resample import BilinearUp, grey_area_down
 
 
 def _grey_np(x: torch.Tensor) -> np.ndarray:
@@ -218,7 +232,9 @@ class TestTrustFuse:
         assert torch.allclose(out[0], standardize(nu)[0], atol=1e-12)
         shifted = trust_fuse(nu, sf + 100.0, mask, torch.tensor([0.0, 1.0], dtype=torch.float64))
         assert torch.allclose(shifted, out, atol=1e-10)
-        assert torch.allclose(trust_fuse(nu, sf, mask), trust_fuse(nu, sf, mask, torch.ones(2, dtype=torch.float64)))
+        assert torch.allclose(
+            trust_fuse(nu, sf, mask), trust_fuse(nu, sf, mask, torch.ones(2, dtype=torch.float64))
+        )
 
     def test_gradcheck(self):
         nu, sf, mask = (t.requires_grad_() for t in self._inputs(1))
@@ -231,7 +247,127 @@ class TestTrustFuse:
             trust_fuse(nu, sf, mask, torch.ones(3))
         with pytest.raises(ValueError, match=r"trust must lie in \[0, 1\]"):
             trust_fuse(nu, sf, mask, torch.tensor([0.5, 1.5]))
-        with pytest.raises(ValueError, match=r"weights must be two numbers \(w_nu, w_shadow_free\), got shape \(3,\)"):
+        with pytest.raises(
+            ValueError, match=r"weights must be two numbers \(w_nu, w_shadow_free\), got shape \(3,\)"
+        ):
             trust_fuse(nu, sf, mask, weights=(1.0, 1.0, 1.0))
         with pytest.raises(ValueError, match="nu, shadow_free and mask must have the same shape"):
             trust_fuse(nu, sf[:, :, :6], mask)
+
+
+class TestBrightnessMaskFastPaths:
+    """The resampling fast paths of :func:`brightness_mask` against the operations they replace."""
+
+    @pytest.mark.parametrize("hw", [(32, 48), (30, 50)])  # s divides the size / partial windows (the fallback)
+    def test_grey_area_down_equals_grey_of_the_area_average(self, hw):
+        x = torch.rand(2, 3, *hw, dtype=torch.float64)
+        small = F.interpolate(x, size=(-(-hw[0] // 4), -(-hw[1] // 4)), mode="area")
+        expected = 0.299 * small[:, :1] + 0.587 * small[:, 1:2] + 0.114 * small[:, 2:]
+        torch.testing.assert_close(grey_area_down(x, 4), expected, rtol=0, atol=1e-14)
+
+    def test_bilinear_up_equals_interpolate_forward_and_backward(self):
+        small = torch.rand(2, 1, 6, 9, dtype=torch.float64, requires_grad=True)
+        ref = F.interpolate(small, size=(24, 40), mode="bilinear", align_corners=False)
+        out = BilinearUp.apply(small, (24, 40), False)
+        torch.testing.assert_close(out, ref, rtol=0, atol=0)
+        g = torch.randn(2, 1, 24, 40, dtype=torch.float64)
+        (g_ref,) = torch.autograd.grad((ref * g).sum(), small)
+        (g_out,) = torch.autograd.grad((out * g).sum(), small)
+        torch.testing.assert_close(g_out, g_ref, rtol=1e-12, atol=1e-12)
+        assert torch.autograd.gradgradcheck(lambda t: BilinearUp.apply(t, (12, 20), False), (small,))
+
+    def test_mask_equals_the_blur_of_the_grey_image(self):
+        x = torch.rand(2, 3, 64, 96, dtype=torch.float64)
+        grey = 0.299 * x[:, :1] + 0.587 * x[:, 1:2] + 0.114 * x[:, 2:]
+        expected = gaussian_blur_large(grey, 0.2 * 64).clamp(0.0, 1.0)
+        torch.testing.assert_close(brightness_mask(x, 0.2), expected, rtol=0, atol=1e-12)
+
+    def test_keep_zeroes_the_mask_of_dropped_images(self):
+        x = torch.rand(3, 3, 40, 60)
+        keep = torch.tensor([True, False, True])
+        out = brightness_mask(x, keep=keep)
+        assert torch.equal(out[1], torch.zeros_like(out[1]))
+        torch.testing.assert_close(out[keep], brightness_mask(x)[keep], rtol=0, atol=0)
+
+    def test_smoke_device_dtype(self, device, dtype):
+        x = torch.rand(2, 3, 30, 40, device=device, dtype=dtype)
+        out = brightness_mask(x)
+        assert out.shape == (2, 1, 30, 40) and out.dtype == dtype and out.device == x.device
+        assert float(out.min()) >= 0.0 and float(out.max()) <= 1.0
+
+
+class TestGaussianBlur:
+    def test_matches_scipy_reflect(self):
+        # scipy's "reflect" is the half-sample symmetric border; truncate=3 gives radius int(3 sigma + 0.5) = 5
+        x = torch.rand(2, 1, 17, 23, dtype=torch.float64)
+        expected = scipy.ndimage.gaussian_filter(x.numpy(), sigma=(0, 0, 1.5, 1.5), mode="reflect", truncate=3.0)
+        np.testing.assert_allclose(gaussian_blur(x, 1.5).numpy(), expected, atol=1e-12)
+
+    def test_smoke_device_dtype(self, device, dtype):
+        x = torch.rand(3, 1, 12, 9, device=device, dtype=dtype)
+        out = gaussian_blur(x, 2.0)
+        assert out.shape == x.shape and out.dtype == dtype and out.device == x.device
+
+
+class TestFuseExtras:
+    def test_out_receives_the_result(self):
+        nu, sf, m = torch.randn(2, 1, 6, 7), torch.randn(2, 1, 6, 7), torch.rand(2, 1, 6, 7)
+        for fusion in (fuse, trust_fuse):
+            out = torch.empty(2, 1, 6, 7)
+            result = fusion(nu, sf, m, out=out)
+            assert result.data_ptr() == out.data_ptr()
+            torch.testing.assert_close(out, fusion(nu, sf, m), rtol=0, atol=0)
+
+    def test_standardize_weight(self):
+        x = torch.randn(2, 1, 8, 8, dtype=torch.float64)
+        torch.testing.assert_close(standardize(x, 2.5), 2.5 * standardize(x))
+        w = torch.tensor(0.5, dtype=torch.float64, requires_grad=True)
+        assert torch.autograd.gradcheck(lambda t, v: standardize(t, v), (x.requires_grad_(), w))
+
+    def test_smoke_device_dtype(self, device, dtype):
+        nu, sf, m = (torch.rand(2, 1, 6, 7, device=device, dtype=dtype) for _ in range(3))
+        for out in (fuse(nu, sf, m), trust_fuse(nu, sf, m)):
+            assert out.shape == (2, 1, 6, 7) and out.dtype == dtype and out.device == nu.device
+
+    def test_batch_consistency(self):
+        nu, sf, m = torch.randn(3, 1, 6, 7), torch.randn(3, 1, 6, 7), torch.rand(3, 1, 6, 7)
+        torch.testing.assert_close(fuse(nu, sf, m)[1:2], fuse(nu[1:2], sf[1:2], m[1:2]))
+        t = torch.tensor([1.0, 0.3, 0.0])
+        torch.testing.assert_close(trust_fuse(nu, sf, m, t)[1:2], trust_fuse(nu[1:2], sf[1:2], m[1:2], t[1:2]))
+
+
+class TestFusionSettings:
+    def test_defaults(self):
+        s = FusionSettings()
+        assert (s.mask_sigma, s.weights, s.normalize, s.shadow_removal) == (0.1, None, "output", 0.0)
+        assert s.trust and s.resolved_weights == (1.0, DEFAULT_SHADOW_FREE_WEIGHT)
+        assert FusionSettings(normalize=True).resolved_weights == (1.0, 1.0)
+        assert FusionSettings(weights=[2, 0.5]).weights == (2.0, 0.5)  # a list becomes a tuple of floats
+        assert FusionSettings(normalize=1).normalize is True
+
+    def test_frozen(self):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            FusionSettings().mask_sigma = 0.2  # type: ignore[misc]
+
+    @pytest.mark.parametrize(
+        ("field", "value", "message"),
+        [
+            ("mask_sigma", 0.0, "mask_sigma must be finite and > 0, got 0.0"),
+            ("mask_sigma", float("inf"), "mask_sigma must be finite and > 0, got inf"),
+            ("weights", (1.0, -1.0), r"fusion_weights must be two numbers >= 0, got \(1.0, -1.0\)"),
+            ("weights", (1.0,), r"fusion_weights must be two numbers >= 0, got \(1.0,\)"),
+            ("normalize", "inputs", "normalize must be 'output', True or False, got 'inputs'"),
+            ("shadow_removal", 2, r"shadow_removal must be a number in \[0, 1\], got 2"),
+            ("shadow_removal", -0.1, r"shadow_removal must be a number in \[0, 1\], got -0.1"),
+        ],
+    )
+    def test_bad_field(self, field, value, message):
+        with pytest.raises(ValueError, match=message):
+            FusionSettings(**{field: value})
+
+    def test_the_layer_takes_its_values(self):
+        layer = IlluminationInvariant(fusion=FusionSettings(mask_sigma=0.2, weights=(1.0, 0.5)))
+        assert layer.value("mask_sigma") == 0.2 and layer.value("fusion_weights") == (1.0, 0.5)
+        assert IlluminationInvariant().value("fusion_weights") == (1.0, DEFAULT_SHADOW_FREE_WEIGHT)
+        with pytest.raises(TypeError, match="fusion must be a FusionSettings, got dict"):
+            IlluminationInvariant(fusion={"mask_sigma": 0.2})

@@ -56,7 +56,9 @@ class TestIlluminationInvariant:
         sf = shadow_free(img, res.angle)
         mixed = res.nu + DEFAULT_SHADOW_FREE_WEIGHT * brightness_mask(img, 0.1) * (sf - sf.mean())
         assert torch.allclose(res.fused, standardize(mixed), atol=1e-8)
-        assert abs(float(res.fused.mean())) < 1e-9 and abs(float(res.fused.std(unbiased=False)) - 1) < 1e-3  # std floor 0.01
+        assert (
+            abs(float(res.fused.mean())) < 1e-9 and abs(float(res.fused.std(unbiased=False)) - 1) < 1e-3
+        )  # std floor 0.01
 
     def test_cutoff_is_scale_free(self):
         # the same scene at two widths: the default nu of the larger, area-averaged down, matches the smaller's
@@ -161,7 +163,9 @@ class TestIlluminationInvariant:
     def test_gradcheck_end_to_end_learnable(self, angle, fast):
         # Fixed angle: full Jacobian check. Searched soft angle: gradcheck's fast mode (a random projection of
         # the Jacobian), since every evaluation runs the whole angle search.
-        layer = IlluminationInvariant(learnable=True, soft_angle=True, angle=angle, fusion=FusionSettings(mask_sigma=0.2)).double()
+        layer = IlluminationInvariant(
+            learnable=True, soft_angle=True, angle=angle, fusion=FusionSettings(mask_sigma=0.2)
+        ).double()
         names = [n for n, _ in layer.named_parameters()]
         assert sorted(names) == ["raw_cutoff", "raw_fusion_weights", "raw_gamma", "raw_mask_sigma"]
         img = (0.15 + 0.7 * torch.rand(1, 3, 6, 7, dtype=torch.float64)).requires_grad_()
@@ -201,7 +205,9 @@ class TestIlluminationInvariant:
         assert abs(float(layer.value("mask_sigma").detach()) - 0.15) < 1e-5
         assert torch.allclose(layer.value("fusion_weights"), torch.tensor([1.0, 0.5]), atol=1e-5)
         img = torch.rand(1, 3, 20, 20)
-        fixed = IlluminationInvariant(lam=0.7, gamma=1.8, fusion=FusionSettings(mask_sigma=0.15, weights=(1.0, 0.5)))
+        fixed = IlluminationInvariant(
+            lam=0.7, gamma=1.8, fusion=FusionSettings(mask_sigma=0.15, weights=(1.0, 0.5))
+        )
         assert torch.allclose(layer(img), fixed(img), atol=1e-4)
 
     def test_state_dict_deepcopy_pickle(self):

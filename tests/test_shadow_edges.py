@@ -7,6 +7,7 @@ a material edge at a closed-form invariant angle; a labelled real shadow photo (
 
 from __future__ import annotations
 
+import importlib
 import json
 
 import numpy as np
@@ -14,12 +15,19 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 import torch
+import torch.nn.functional as F
 from synthetic import Camera, render, true_angle
 from test_real_shadows import INPUTS, PAIRS, effect_size
 
 from illuminv_torch import FusionSettings, IlluminationInvariant, shadow_free
 from illuminv_torch.data import read_image
-from illuminv_torch.fusion import forward_differences, reintegrate, remove_shadow_edges, shadow_edge_weight
+from illuminv_torch.fusion import (
+    forward_differences,
+    gaussian_blur,
+    reintegrate,
+    remove_shadow_edges,
+    shadow_edge_weight,
+)
 from illuminv_torch.wiener import lambda_for_cutoff, log_image
 from illuminv_torch.wiener.decompose import decompose_log
 
@@ -199,13 +207,17 @@ class TestLayerShadowRemoval:
         f = remove_shadow_edges(res.f, res.shadow_free, shadow_free(image, angle - 90))
         nu = decompose_log(f, lambda_for_cutoff(2.3, image.shape[-1], 2.0), 2.0, "auto", nu_only=True)[2]
         torch.testing.assert_close(res.nu, nu, atol=1e-10, rtol=0)
-        torch.testing.assert_close(IlluminationInvariant(angle=angle, fusion=FusionSettings(shadow_removal=1.0))(image), res.fused)
+        torch.testing.assert_close(
+            IlluminationInvariant(angle=angle, fusion=FusionSettings(shadow_removal=1.0))(image), res.fused
+        )
         plain = IlluminationInvariant(output="all", angle=angle)(image)  # default: off
         torch.testing.assert_close(plain.nu, IlluminationInvariant(output="nu")(image))
 
     def test_achromatic_images_are_untouched(self):
         grey = torch.rand(2, 1, 20, 30).expand(2, 3, 20, 30)
-        torch.testing.assert_close(IlluminationInvariant(fusion=FusionSettings(shadow_removal=1.0))(grey), IlluminationInvariant()(grey))
+        torch.testing.assert_close(
+            IlluminationInvariant(fusion=FusionSettings(shadow_removal=1.0))(grey), IlluminationInvariant()(grey)
+        )
 
     @pytest.mark.parametrize("value", [0.0, 0.5, 1.0])
     @pytest.mark.parametrize("hw", [(1, 1), (1, 7), (2, 2), (9, 11)])
@@ -239,3 +251,30 @@ def test_real_photo_shadow_band_is_removed(shared_data):
     removed = IlluminationInvariant(angle=120.0, fusion=FusionSettings(shadow_removal=1.0))(x)[0, 0].numpy()
     assert effect_size(plain, pair["lit"], pair["shadow"]) > 0.55
     assert effect_size(removed, pair["lit"], pair["shadow"]) < 0.35
+
+
+class TestShadowEdgeFastPaths:
+    """The GEMM blur and the shifted-maxima dilation of :mod:`~illuminv_torch.fusion.shadow_edges` against the
+    operations they replace."""
+
+    edges = importlib.import_module("illuminv_torch.fusion.shadow_edges")
+
+    @pytest.mark.parametrize("sigma", [0.7, 2.6])
+    def test_gemm_blur_equals_the_separable_convolution(self, sigma):
+        maps = torch.randn(2, 3, 13, 17, dtype=torch.float64)
+        ref = gaussian_blur(maps.reshape(6, 1, 13, 17), sigma).reshape(2, 3, 13, 17)
+        torch.testing.assert_close(self.edges._smoothed(maps, sigma), ref, rtol=0, atol=1e-13)
+
+    @pytest.mark.parametrize("radius", [1, 4, 20])  # 20: wider than the 9 x 12 image
+    def test_dilation_equals_max_pool(self, radius):
+        x = torch.rand(2, 1, 9, 12, dtype=torch.float64)
+        if radius <= 4:  # max_pool2d pads with -inf: the window is clipped at the borders
+            ref = F.max_pool2d(x, 2 * radius + 1, stride=1, padding=radius)
+            torch.testing.assert_close(self.edges._dilate(x, radius), ref, rtol=0, atol=0)
+        else:  # a window wider than the image: the maximum of the whole image everywhere
+            assert torch.equal(self.edges._dilate(x, radius), x.amax(dim=(-2, -1), keepdim=True).expand_as(x))
+
+    def test_smoke_device_dtype(self, device, dtype):
+        f, sf, light = (torch.randn(2, 1, 12, 14, device=device, dtype=dtype) for _ in range(3))
+        for out in (shadow_edge_weight(f, sf, light), remove_shadow_edges(f, sf, light), reintegrate(f, sf)):
+            assert out.shape == (2, 1, 12, 14) and out.dtype == dtype and out.device == f.device

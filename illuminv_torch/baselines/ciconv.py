@@ -67,10 +67,10 @@ def ciconv_w(image: torch.Tensor, scale: float | torch.Tensor = 0.0) -> torch.Te
     radius = math.ceil(3.0 * float(sigma.detach()) + 0.5)
     g, dg = _derivative_kernels(sigma, radius)
     pad = F.pad(channels, (radius, radius, radius, radius), mode="reflect")
-    flat = pad.reshape(-1, 1, *pad.shape[-2:])
-    smooth_y = F.conv2d(flat, g.view(1, 1, -1, 1))
+    planes = pad.reshape(-1, 1, *pad.shape[-2:])
+    smooth_y = F.conv2d(planes, g.view(1, 1, -1, 1))
     dx = F.conv2d(smooth_y, dg.view(1, 1, 1, -1))
-    smooth_x = F.conv2d(flat, g.view(1, 1, 1, -1))
+    smooth_x = F.conv2d(planes, g.view(1, 1, 1, -1))
     dy = F.conv2d(smooth_x, dg.view(1, 1, -1, 1))
     smooth = F.conv2d(smooth_y, g.view(1, 1, 1, -1))
     b, _, h, w = x.shape

@@ -48,7 +48,10 @@ def clahe_kornia(image: torch.Tensor, clip: float = 2.0, tiles: int = 8) -> torc
     arguments as :func:`clahe_opencv`; returns :math:`(B, 1, H, W)` in :math:`[0, 1]`."""
     grey = _grey(image)
     return kornia.enhance.equalize_clahe(
-        grey, clip_limit=float(clip), grid_size=(int(tiles), int(tiles)), slow_and_differentiable=grey.requires_grad
+        grey,
+        clip_limit=float(clip),
+        grid_size=(int(tiles), int(tiles)),
+        slow_and_differentiable=grey.requires_grad,
     )
 
 

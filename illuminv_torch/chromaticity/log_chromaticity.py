@@ -228,4 +228,3 @@ def is_achromatic(
 # The lead deletes these lines at the merge.
 _check_kind, _check_eps, _check_thresholds = check_chromaticity, check_eps, check_thresholds
 _log_chromaticity, _mask_and_achromatic = log_chromaticity, chromatic_pixels
-

@@ -43,10 +43,10 @@ _MIN_LOCAL_SIDE = 16
 _QUANTILE_SAMPLES = 1 << 20  # torch.quantile's input limit is 16M; a regular subsample of 1M is plenty
 
 
-def _percentiles(flat: torch.Tensor, low: float, high: float) -> tuple[torch.Tensor, torch.Tensor]:
-    step = max(1, flat.shape[1] // _QUANTILE_SAMPLES)
-    q = torch.tensor([low / 100.0, high / 100.0], dtype=flat.dtype, device=flat.device)
-    lo, hi = torch.quantile(flat[:, ::step], q, dim=1)
+def _percentiles(values: torch.Tensor, low: float, high: float) -> tuple[torch.Tensor, torch.Tensor]:
+    step = max(1, values.shape[1] // _QUANTILE_SAMPLES)
+    q = torch.tensor([low / 100.0, high / 100.0], dtype=values.dtype, device=values.device)
+    lo, hi = torch.quantile(values[:, ::step], q, dim=1)
     return lo.view(-1, 1, 1, 1), hi.view(-1, 1, 1, 1)
 
 
