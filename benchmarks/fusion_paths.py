@@ -26,11 +26,12 @@ from collections.abc import Callable
 import torch
 import torch.nn.functional as F
 
+from illuminv_torch._checks import checks_disabled
 from illuminv_torch._color import channel_mix, to_grey
 from illuminv_torch._image_logs import image_logs
 from illuminv_torch.chromaticity import log_chromaticity, projection_weights, shadow_free
 from illuminv_torch.fusion import fuse, gaussian_blur, shadow_edge_weight, standardize
-from illuminv_torch.fusion._resample import BilinearUp, grey_area_down, interpolation_matrix, small_size
+from illuminv_torch.fusion._resample import BilinearUp, grey_area_down, small_size
 from illuminv_torch.wiener import log_image
 
 mask_mod = importlib.import_module("illuminv_torch.fusion.mask")
@@ -82,16 +83,10 @@ def main() -> None:
     sigma_px = 0.1 * min(h, w)
     s = mask_mod._downsample_factor(sigma_px)
 
-    def mask_with(area: bool, gemm_up: bool, gemm_forward: bool = False) -> Callable[[torch.Tensor], torch.Tensor]:
+    def mask_with(area: bool, gemm_up: bool) -> Callable[[torch.Tensor], torch.Tensor]:
         def run(t: torch.Tensor) -> torch.Tensor:
             small = grey_area_down(t, s) if area else F.interpolate(to_grey(t), small_size(h, w, s), mode="area")
             small = mask_mod._blur_small(small, sigma_px, s).clamp(0.0, 1.0)
-            if gemm_forward:  # the dropped GEMM forward of the upsampling
-                u_h, u_w = (
-                    interpolation_matrix(small.shape[-2], h, t.dtype, t.device),
-                    interpolation_matrix(small.shape[-1], w, t.dtype, t.device),
-                )
-                return torch.matmul(u_h, torch.matmul(small, u_w.t())).clamp_(0.0, 1.0)
             if gemm_up:
                 return BilinearUp.apply(small, (h, w), True)
             return F.interpolate(small, size=(h, w), mode="bilinear", align_corners=False).clamp(0.0, 1.0)
@@ -125,10 +120,10 @@ def main() -> None:
             _no_grad(lambda: mask_with(False, True)(x)), _no_grad(lambda: mask_with(True, True)(x))),
         "brightness_mask fwd+bwd: RGB area GEMV before grey": (
             _grad(mask_with(False, True), x, g1), _grad(mask_with(True, True), x, g1)),
-        "brightness_mask fwd+bwd: GEMM backward of the upsampling": (
+        "brightness_mask fwd: upsampling as GEMMs": (
+            _no_grad(lambda: mask_with(True, False)(x)), _no_grad(lambda: mask_with(True, True)(x))),
+        "brightness_mask fwd+bwd: upsampling as GEMMs": (
             _grad(mask_with(True, False), x, g1), _grad(mask_with(True, True), x, g1)),
-        "brightness_mask fwd: GEMM forward of the upsampling": (
-            _no_grad(lambda: mask_with(True, True)(x)), _no_grad(lambda: mask_with(True, True, True)(x))),
         "standardize fwd: norm + in-place scaling": (
             _no_grad(lambda: standardize_reference(nu)), _no_grad(lambda: standardize(nu))),
         "fuse fwd: eq. 14 as one lerp": (
@@ -146,20 +141,19 @@ def main() -> None:
             _no_grad(lambda: F.max_pool2d(weight_map, 2 * radius + 1, 1, radius)),
             _no_grad(lambda: edges_mod._dilate(weight_map, radius))),
     }  # fmt: skip
+    scale = _interleaved({"f": _no_grad(lambda: shadow_edge_weight(nu, sf, m))}, 3, clock)["f"]
     print(
-        f"shadow_edge_weight alone (for scale): {_interleaved({'f': _no_grad(lambda: shadow_edge_weight(nu, sf, m))}, 3, clock)['f'] * 1e3:.0f} ms"
+        f"threads {torch.get_num_threads()}, {args.clock} clock, ({b}, 3, {h}, {w}) float32, {args.repeats} rounds"
     )
-    print(
-        f"threads {torch.get_num_threads()}, {args.clock} clock, input ({b}, 3, {h}, {w}) float32, min of {args.repeats} rounds"
-    )
+    print(f"shadow_edge_weight alone, for scale: {scale * 1e3:.0f} ms")
     print("| path | reference ms | fast ms | gain |")
     print("|---|---:|---:|---:|")
     for name, (ref, fast) in rows.items():
-        ref(), fast()  # warm-up (caches, allocator)
-        t = _interleaved({"ref": ref, "fast": fast}, args.repeats, clock)
-        print(
-            f"| {name} | {t['ref'] * 1e3:.1f} | {t['fast'] * 1e3:.1f} | {(1 - t['fast'] / t['ref']) * 100:.0f} % |"
-        )
+        with checks_disabled():  # the value checks of the public functions are not what is timed
+            ref(), fast()  # warm-up (caches, allocator)
+            t = _interleaved({"ref": ref, "fast": fast}, args.repeats, clock)
+        gain = (1 - t["fast"] / t["ref"]) * 100
+        print(f"| {name} | {t['ref'] * 1e3:.1f} | {t['fast'] * 1e3:.1f} | {gain:.0f} % |")
 
 
 if __name__ == "__main__":

@@ -269,7 +269,7 @@ class TestBrightnessMaskFastPaths:
         small = torch.rand(2, 1, 6, 9, dtype=torch.float64, requires_grad=True)
         ref = F.interpolate(small, size=(24, 40), mode="bilinear", align_corners=False)
         out = BilinearUp.apply(small, (24, 40), False)
-        torch.testing.assert_close(out, ref, rtol=0, atol=0)
+        torch.testing.assert_close(out, ref, rtol=0, atol=1e-15)
         g = torch.randn(2, 1, 24, 40, dtype=torch.float64)
         (g_ref,) = torch.autograd.grad((ref * g).sum(), small)
         (g_out,) = torch.autograd.grad((out * g).sum(), small)

@@ -4,8 +4,8 @@ chromaticity.
 
 * :func:`grey_area_down` — ``to_grey(F.interpolate(x, mode="area"))``: the area average first, as a GEMV of the
   RGB image (both maps are linear), then the grey of the small image;
-* :class:`BilinearUp` — ``F.interpolate(mode="bilinear", align_corners=False)`` whose backward is two GEMMs with
-  the interpolation matrices instead of PyTorch's CPU scatter loop.
+* :class:`BilinearUp` — ``F.interpolate(mode="bilinear", align_corners=False)`` as two GEMMs with the
+  interpolation matrices, forward and backward (instead of PyTorch's CPU scatter loop backward).
 """
 
 from __future__ import annotations
@@ -60,20 +60,25 @@ def interpolation_matrix(n_in: int, n_out: int, dtype: torch.dtype, device: torc
 
 
 class BilinearUp(torch.autograd.Function):
-    """``F.interpolate(small, size, mode="bilinear", align_corners=False)``, with ``clamp`` clamped to ``[0, 1]``.
+    """``F.interpolate(small, size, mode="bilinear", align_corners=False)`` as two GEMMs; with ``clamp``, clamped
+    to ``[0, 1]`` in place.
 
-    The forward is PyTorch's. The backward is the adjoint ``U_h^T g U_w`` with the 1-D interpolation matrices
-    (:func:`interpolation_matrix`), written with matmuls of the incoming gradient so that it is differentiable
-    (double backward) and multi-threaded; PyTorch's own CPU backward of ``upsample_bilinear2d`` is a single
-    scatter loop. Bilinear interpolation is a convex combination, so the output of a mask in ``[0, 1]`` is in
-    ``[0, 1]`` in exact arithmetic; the in-place clamp only removes a rounding excess and the derivative is that
-    of the interpolation alone.
+    Both directions are matrix products with the 1-D interpolation matrices (exactly PyTorch's weights, see
+    :func:`interpolation_matrix`): forward ``U_h small U_w^T`` (equal to ``F.interpolate`` up to rounding),
+    backward the adjoint ``U_h^T g U_w``, written with matmuls of the incoming gradient so that it is
+    differentiable (double backward) and multi-threaded; PyTorch's own CPU backward of ``upsample_bilinear2d``
+    is a single scatter loop. Bilinear interpolation is a convex combination, so the output of a mask in
+    ``[0, 1]`` is in ``[0, 1]`` in exact arithmetic; the in-place clamp only removes a rounding excess (at most
+    one ulp) and the derivative is that of the interpolation alone.
     """
 
     @staticmethod
     def forward(ctx, small, size, clamp=True):  # type: ignore[override]
-        ctx.small_size = tuple(small.shape[-2:])
-        out = F.interpolate(small, size=size, mode="bilinear", align_corners=False)
+        (h, w), (big_h, big_w) = small.shape[-2:], size
+        ctx.small_size = (h, w)
+        u_h = interpolation_matrix(h, big_h, small.dtype, small.device)  # (H, h)
+        u_w = interpolation_matrix(w, big_w, small.dtype, small.device)  # (W, w)
+        out = torch.matmul(u_h, torch.matmul(small, u_w.t()))
         return out.clamp_(0.0, 1.0) if clamp else out
 
     @staticmethod
