@@ -132,9 +132,9 @@ class IlluminationInvariant(nn.Module):
     :math:`I'' = \mathrm{std}(w_\nu \nu + w_{I'} t M (I' - \overline{I'}))` with :math:`t` the per-image
     trust in :math:`I'`; each output image has zero mean and unit variance (for networks; keypoint pipelines
     use :func:`illuminv_torch.to_uint8`). The default :math:`w_{I'}` is 0.25, the largest weight that lost to
-    :math:`\nu` on no tuning table (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`); the gradient-domain
-    ``fusion.shadow_removal`` is off by default (it lost on the tuning splits: in day/night retrieval :math:`I'` exists
-    on the day side only). Deviation from eq. 14, by measurement; the paper's mix is the preset below. The
+    :math:`\nu` on no tuning table (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`); the
+    gradient-domain ``fusion.shadow_removal`` is off by default (it lost on the tuning splits: in day/night
+    retrieval :math:`I'` exists on the day side only). Deviation from eq. 14, by measurement; the paper's mix is the preset below. The
     paper's layer is ``lam=0.5, fusion=FusionSettings(normalize=True), prior=None``
     (``configs/paper.yaml``): :math:`I'' = \hat\nu (1 - M) + \hat I' M` (eq. 14) with :math:`\hat\cdot` a
     per-image standardisation (:func:`~illuminv_torch.fusion.fuse`; the paper is silent on the scales).

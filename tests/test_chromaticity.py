@@ -252,13 +252,17 @@ class TestWavelengths:
 
 
 class TestChromaticPixels:
-    def test_equals_the_mask_and_the_achromatic_test(self) -> None:
+    def test_equals_the_mask_and_the_achromatic_rule(self) -> None:
         x = torch.rand(4, 3, 9, 11)
         x[1] = x[1, :1]  # grey
         x[2] *= 0.01  # too dark
-        kept, achromatic = chromatic_pixels(x, dark=0.05, saturated=0.95)
-        assert kept.shape == (4, 9, 11) and kept.dtype == torch.bool and achromatic.shape == (4,)
+        kept, chromatic = chromatic_pixels(x, dark=0.05, saturated=0.95)
+        assert kept.shape == chromatic.shape == (4, 9, 11) and kept.dtype == chromatic.dtype == torch.bool
         torch.testing.assert_close(kept.float(), chromaticity_mask(x, 0.05, 0.95)[:, 0], rtol=0, atol=0)
+        spread = x.amax(dim=1) - x.amin(dim=1)
+        assert torch.equal(chromatic, kept & (spread > 0.01))
+        assert not chromatic[1].any() and not chromatic[2].any()
+        achromatic = chromatic.flatten(1).float().mean(dim=1) < 0.01
         assert (
             achromatic.tolist()
             == is_achromatic(x, dark=0.05, saturated=0.95).tolist()
@@ -266,9 +270,9 @@ class TestChromaticPixels:
         )
 
     def test_smoke_device_dtype(self, device, dtype) -> None:
-        kept, achromatic = chromatic_pixels(torch.rand(2, 3, 5, 6, device=device, dtype=dtype))
-        assert kept.device == achromatic.device == torch.device(device)
-        assert kept.shape == (2, 5, 6) and achromatic.shape == (2,)
+        kept, chromatic = chromatic_pixels(torch.rand(2, 3, 5, 6, device=device, dtype=dtype))
+        assert kept.device == chromatic.device == torch.device(device)
+        assert kept.shape == chromatic.shape == (2, 5, 6)
 
     def test_errors(self) -> None:
         with pytest.raises(ValueError, match="need 0 <= dark < saturated <= 1, got dark=0.9, saturated=0.1"):

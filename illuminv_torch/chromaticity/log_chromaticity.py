@@ -152,38 +152,37 @@ def chromatic_pixels(
     dark: float = DEFAULT_DARK,
     saturated: float = DEFAULT_SATURATED,
     tol: float = DEFAULT_ACHROMATIC_TOL,
-    min_fraction: float = DEFAULT_MIN_CHROMATIC_FRACTION,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """The :func:`chromaticity_mask` as booleans and :func:`is_achromatic`, from one channel min/max pass.
+    """The pixels :func:`chromaticity_mask` keeps and, of those, the chromatic ones, from one min/max pass.
+
+    A kept pixel is *chromatic* when its channels differ by more than ``tol`` (the rule of
+    :func:`is_achromatic`).
 
     Args:
         image: RGB image batch with values in ``[0, 1]``.
         dark: see :func:`chromaticity_mask`.
         saturated: see :func:`chromaticity_mask`.
-        tol: see :func:`is_achromatic`.
-        min_fraction: see :func:`is_achromatic`.
+        tol: largest channel spread of a grey pixel, ``>= 0`` (default :data:`DEFAULT_ACHROMATIC_TOL`).
 
     Returns:
-        ``(kept, achromatic)``: ``kept`` is true where :func:`chromaticity_mask` keeps the pixel, ``achromatic``
-        true for each image that :func:`is_achromatic` flags (no host sync).
+        ``(kept, chromatic)``, booleans (not differentiable: masks).
 
     Shape:
         - image: :math:`(B, 3, H, W)`
-        - output: :math:`(B, H, W)` bool and :math:`(B,)` bool
+        - output: :math:`(B, H, W)` and :math:`(B, H, W)`
 
     Example:
-        >>> kept, achromatic = chromatic_pixels(torch.full((2, 3, 4, 4), 0.5))
-        >>> kept.shape, achromatic.tolist()
-        (torch.Size([2, 4, 4]), [True, True])
+        >>> kept, chromatic = chromatic_pixels(torch.full((2, 3, 4, 4), 0.5))
+        >>> bool(kept.all()), bool(chromatic.any())
+        (True, False)
     """
     image = check_image(image)
     check_thresholds(dark, saturated)
-    check_achromatic_args(tol, min_fraction)
+    check_achromatic_args(tol, 1.0)
     x = image.detach()
     lo, hi = x.amin(dim=1), x.amax(dim=1)  # (torch.aminmax along dim 1 is slower on the CPU)
     kept = (lo >= dark) & (hi <= saturated)
-    chromatic = kept & (hi - lo > tol)
-    return kept, chromatic.flatten(1).to(torch.float32).mean(dim=1) < min_fraction
+    return kept, kept & (hi - lo > tol)
 
 
 def is_achromatic(
@@ -220,11 +219,23 @@ def is_achromatic(
         >>> is_achromatic(torch.stack([torch.full((3, 4, 4), 0.5), torch.rand(3, 4, 4)])).tolist()
         [True, False]
     """
-    return chromatic_pixels(image, dark, saturated, tol, min_fraction)[1]
+    check_achromatic_args(tol, min_fraction)
+    chromatic = chromatic_pixels(image, dark, saturated, tol)[1]
+    return chromatic.flatten(1).to(torch.float32).mean(dim=1) < min_fraction
 
 
 # Transitional (issue #17): the names angle/entropy.py imports until the "angle" branch moves to the public
-# ones (check_chromaticity, check_eps, check_thresholds in _checks; log_chromaticity, chromatic_pixels here).
+# ones (check_chromaticity, check_eps, check_thresholds in _checks; log_chromaticity, chromatic_pixels and
+# is_achromatic here).
 # The lead deletes these lines at the merge.
-_check_kind, _check_eps, _check_thresholds = check_chromaticity, check_eps, check_thresholds
-_log_chromaticity, _mask_and_achromatic = log_chromaticity, chromatic_pixels
+_check_kind, _check_eps, _check_thresholds, _log_chromaticity = (
+    check_chromaticity,
+    check_eps,
+    check_thresholds,
+    log_chromaticity,
+)
+
+
+def _mask_and_achromatic(x, dark, saturated, tol, min_fraction):  # type: ignore[no-untyped-def]  # see above
+    kept, chromatic = chromatic_pixels(x, dark, saturated, tol)
+    return kept, chromatic.flatten(1).to(torch.float32).mean(dim=1) < min_fraction

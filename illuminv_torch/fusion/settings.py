@@ -26,8 +26,13 @@ class FusionSettings:
             units, standardise :math:`I''`; ``True`` — eq. 14 on per-image standardised :math:`\nu, I'` (the
             paper preset, :func:`~illuminv_torch.fusion.fuse`); ``False`` — eq. 14 on the terms as they are.
         shadow_removal: weight in :math:`[0, 1]` of the gradient-domain shadow removal before the Wiener stage
-            (:func:`~illuminv_torch.fusion.remove_shadow_edges`, Finlayson et al. 2006), gated per image by the
-            trust in :math:`I'`. Default 0 (off): it lost on the tuning splits (``docs/results.md``).
+            (:func:`~illuminv_torch.fusion.remove_shadow_edges`, Finlayson et al. 2006): :math:`\nu` is then the
+            reflectance of :math:`\tilde f = f - R(t\, s\, \nabla f)`, the log image with the edges that
+            :math:`I'` lacks reintegrated away, gated per image by the trust :math:`t` (0 for achromatic images
+            and untrusted angles). Default 0 (off): on the tuning splits it lost (Gardens Point thumbnail R@1
+            0.17 -> 0.11, TILDE tuning correct matches 552 -> 39; ``docs/results.md``), because on urban scenes
+            most strong edges of :math:`f` are weak in :math:`I'` too; on the labelled shadow photos it removes
+            the shadow band (effect size 0.60 -> 0.21 on ``88.png``).
 
     Raises:
         ValueError: ``mask_sigma`` not finite and > 0, ``weights`` not two numbers >= 0, ``normalize`` not
