@@ -291,5 +291,5 @@ def test_representations_lists_names_and_keys(tmp_path: Path) -> None:
     nu = lines[2 * names.index("nu") + 1].strip()
     assert nu == (
         "takes lam, gamma (default 2), eps (default 0.00392157), angle, window (default 3), mask_sigma (default 0.1), "
-        "cutoff (default 2.3), shadow_removal (default 0), fusion_weight"
+        "shadow_removal (default 0), cutoff (default 2.3), fusion_weight"
     )
