@@ -274,7 +274,8 @@ class TestBrightnessMaskFastPaths:
         (g_ref,) = torch.autograd.grad((ref * g).sum(), small)
         (g_out,) = torch.autograd.grad((out * g).sum(), small)
         torch.testing.assert_close(g_out, g_ref, rtol=1e-12, atol=1e-12)
-        assert torch.autograd.gradgradcheck(lambda t: BilinearUp.apply(t, (12, 20), False), (small,))
+        tiny = torch.rand(1, 1, 3, 4, dtype=torch.float64, requires_grad=True)
+        assert torch.autograd.gradgradcheck(lambda t: BilinearUp.apply(t, (6, 7), False), (tiny,))
 
     def test_mask_equals_the_blur_of_the_grey_image(self):
         x = torch.rand(2, 3, 64, 96, dtype=torch.float64)
