@@ -52,7 +52,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the eager imports; at run tim
     )
     from .config import ConfigError, available_presets, layer_from_config, load_config
     from .frontend import Frontend, FrontendTransform
-    from .fusion import brightness_mask, fuse
+    from .fusion import FusionSettings, brightness_mask, fuse
     from .layer import IlluminationInvariant, InvariantResult
     from .linalg import solve_tridiagonal
     from .output import to_uint8
@@ -68,6 +68,7 @@ _EXPORTS: dict[str, str] = {
     "ConfigError": "config",
     "Frontend": "frontend",
     "FrontendTransform": "frontend",
+    "FusionSettings": "fusion",
     "Histogram": "angle",
     "IlluminationInvariant": "layer",
     "InvariantResult": "layer",
@@ -112,6 +113,7 @@ __all__ = [
     "ConfigError",
     "Frontend",
     "FrontendTransform",
+    "FusionSettings",
     "Histogram",
     "IlluminationInvariant",
     "InvariantResult",

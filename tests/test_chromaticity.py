@@ -11,6 +11,7 @@ from synthetic import make_scene, true_angle
 
 from illuminv_torch.chromaticity import (
     GEOMETRIC_MEAN_BASIS,
+    chromatic_pixels,
     chromaticity_mask,
     invariant_angle_from_wavelengths,
     is_achromatic,
@@ -18,6 +19,7 @@ from illuminv_torch.chromaticity import (
     maddern_alpha,
     maddern_angle,
     maddern_invariant,
+    projection_weights,
     shadow_free,
 )
 
@@ -36,7 +38,7 @@ class TestLogChromaticity:
 
     def test_geometric_mean_basis(self) -> None:
         x = _rand(1, 3, 3, 3, dtype=torch.float64)
-        chi = log_chromaticity(x, kind="geometric_mean")
+        chi = log_chromaticity(x, chromaticity="geometric_mean")
         r = x.log() - x.log().mean(dim=1, keepdim=True)  # log over geometric mean
         expected = torch.einsum("kc,bchw->bkhw", GEOMETRIC_MEAN_BASIS, r)
         torch.testing.assert_close(chi, expected)
@@ -67,9 +69,9 @@ class TestLogChromaticity:
     def test_errors(self) -> None:
         with pytest.raises(ValueError, match="3 channels"):
             log_chromaticity(torch.rand(1, 1, 4, 4))
-        with pytest.raises(ValueError, match="kind must be one of"):
-            log_chromaticity(torch.rand(1, 3, 4, 4), kind="rgb")
-        with pytest.raises(ValueError, match="eps must be > 0"):
+        with pytest.raises(ValueError, match="chromaticity must be one of"):
+            log_chromaticity(torch.rand(1, 3, 4, 4), chromaticity="rgb")
+        with pytest.raises(ValueError, match="eps must be finite and > 0"):
             log_chromaticity(torch.rand(1, 3, 4, 4), eps=0.0)
         with pytest.raises(ValueError, match="outside"):
             log_chromaticity(torch.rand(1, 3, 4, 4) + 1.5)
@@ -92,7 +94,7 @@ class TestChromaticityMask:
         assert chromaticity_mask(x, dark=0.0, saturated=1.0).sum() == 5
 
     def test_errors(self) -> None:
-        with pytest.raises(ValueError, match="dark < saturated"):
+        with pytest.raises(ValueError, match="need 0 <= dark < saturated <= 1, got dark=0.5, saturated=0.4"):
             chromaticity_mask(torch.rand(1, 3, 2, 2), dark=0.5, saturated=0.4)
 
 
@@ -128,6 +130,8 @@ class TestIsAchromatic:
             is_achromatic(torch.rand(1, 3, 2, 2), tol=-1.0)
         with pytest.raises(ValueError, match="min_fraction"):
             is_achromatic(torch.rand(1, 3, 2, 2), min_fraction=0.0)
+        with pytest.raises(ValueError, match=r"min_fraction must be in \(0, 1\], got 0"):
+            is_achromatic(torch.rand(2, 3, 6, 6), min_fraction=0)
 
 
 class TestShadowFree:
@@ -155,7 +159,7 @@ class TestShadowFree:
         t = np.radians(angles.double().numpy()).reshape(2, 1, 1)
         expected = (np.cos(t) * chi[:, 0] + np.sin(t) * chi[:, 1])[:, None]
         for image in (x, x.contiguous(memory_format=torch.channels_last)):
-            out = shadow_free(image, angles, kind=kind)
+            out = shadow_free(image, angles, chromaticity=kind)
             assert out.dtype == torch.float32
             np.testing.assert_allclose(out.double().numpy(), expected, rtol=1e-5, atol=2e-6)
 
@@ -177,7 +181,7 @@ class TestShadowFree:
         scene = make_scene(3)
         angle = scene.angle if kind == "band_ratio" else scene.angle_geometric_mean
         for theta, small in ((angle, True), (angle + 90.0, False)):
-            img = shadow_free(scene.image.double(), theta, kind=kind)[0, 0].numpy()
+            img = shadow_free(scene.image.double(), theta, chromaticity=kind)[0, 0].numpy()
             for m in np.unique(scene.labels):
                 lit = img[(scene.labels == m) & scene.lit].mean()
                 shade = img[(scene.labels == m) & scene.shadow].mean()
@@ -187,7 +191,7 @@ class TestShadowFree:
         x = _rand(2, 3, 4, 4)
         with pytest.raises(ValueError, match="angle must be a float or a tensor of shape"):
             shadow_free(x, torch.zeros(3))
-        with pytest.raises(ValueError, match="angle must be finite"):
+        with pytest.raises(ValueError, match=r"angle must be finite, got nan"):
             shadow_free(x, float("nan"))
         with pytest.raises(TypeError, match="angle must be a float"):
             shadow_free(x, "30")
@@ -198,7 +202,7 @@ class TestShadowFree:
         x = _rand(2, 3, 3, 3, dtype=torch.float64).requires_grad_()
         theta = torch.tensor([20.0, 130.0], dtype=torch.float64, requires_grad=True)
         assert torch.autograd.gradcheck(lambda a, t: shadow_free(a, t), (x, theta))
-        assert torch.autograd.gradcheck(lambda a, t: shadow_free(a, t, kind="geometric_mean"), (x, theta))
+        assert torch.autograd.gradcheck(lambda a, t: shadow_free(a, t, chromaticity="geometric_mean"), (x, theta))
 
 
 class TestWavelengths:
@@ -233,9 +237,96 @@ class TestWavelengths:
     def test_errors(self) -> None:
         with pytest.raises(ValueError, match="ordered"):
             maddern_alpha([450.0, 540.0, 610.0])
-        with pytest.raises(ValueError, match="last dimension of 3"):
+        with pytest.raises(
+            ValueError, match=r"peak wavelengths must have a last dimension of 3 \(R, G, B\), got \(2,\)"
+        ):
             invariant_angle_from_wavelengths([610.0, 540.0])
+        with pytest.raises(ValueError, match=r"peak wavelengths must be positive \(nanometres\)"):
+            invariant_angle_from_wavelengths([610.0, -540.0, 450.0])
+        with pytest.raises(ValueError, match="peak wavelengths must be ordered lambda_R > lambda_G > lambda_B"):
+            invariant_angle_from_wavelengths([450.0, 540.0, 610.0])
         with pytest.raises(ValueError, match="positive"):
             maddern_alpha([610.0, 540.0, -450.0])
-        with pytest.raises(ValueError, match="kind must be one of"):
-            invariant_angle_from_wavelengths([610.0, 540.0, 450.0], kind="xyz")
+        with pytest.raises(ValueError, match="chromaticity must be one of"):
+            invariant_angle_from_wavelengths([610.0, 540.0, 450.0], chromaticity="xyz")
+
+
+class TestChromaticPixels:
+    def test_equals_the_mask_and_the_achromatic_rule(self) -> None:
+        x = torch.rand(4, 3, 9, 11)
+        x[1] = x[1, :1]  # grey
+        x[2] *= 0.01  # too dark
+        kept, chromatic = chromatic_pixels(x, dark=0.05, saturated=0.95)
+        assert kept.shape == chromatic.shape == (4, 9, 11) and kept.dtype == chromatic.dtype == torch.bool
+        torch.testing.assert_close(kept.float(), chromaticity_mask(x, 0.05, 0.95)[:, 0], rtol=0, atol=0)
+        spread = x.amax(dim=1) - x.amin(dim=1)
+        assert torch.equal(chromatic, kept & (spread > 0.01))
+        assert not chromatic[1].any() and not chromatic[2].any()
+        achromatic = chromatic.flatten(1).float().mean(dim=1) < 0.01
+        assert (
+            achromatic.tolist()
+            == is_achromatic(x, dark=0.05, saturated=0.95).tolist()
+            == [False, True, True, False]
+        )
+
+    def test_smoke_device_dtype(self, device, dtype) -> None:
+        kept, chromatic = chromatic_pixels(torch.rand(2, 3, 5, 6, device=device, dtype=dtype))
+        assert kept.device == chromatic.device == torch.device(device)
+        assert kept.shape == chromatic.shape == (2, 5, 6)
+
+    def test_errors(self) -> None:
+        with pytest.raises(ValueError, match="need 0 <= dark < saturated <= 1, got dark=0.9, saturated=0.1"):
+            chromatic_pixels(torch.rand(1, 3, 2, 2), dark=0.9, saturated=0.1)
+        with pytest.raises(ValueError, match="tol must be >= 0, got -1"):
+            chromatic_pixels(torch.rand(1, 3, 2, 2), tol=-1)
+        with pytest.raises(ValueError, match="3 channels"):
+            chromatic_pixels(torch.rand(1, 2, 2, 2))
+
+
+class TestProjectionWeights:
+    def test_closed_form(self) -> None:
+        angle = torch.tensor([0.0, 90.0, 45.0], dtype=torch.float64)
+        r = math.sqrt(0.5)
+        expected = torch.tensor([[1.0, 0.0, -1.0], [0.0, 1.0, -1.0], [r, r, -2 * r]], dtype=torch.float64)
+        torch.testing.assert_close(projection_weights(angle), expected)
+        d = torch.stack([torch.deg2rad(angle).cos(), torch.deg2rad(angle).sin()], -1)
+        torch.testing.assert_close(projection_weights(angle, "geometric_mean"), d @ GEOMETRIC_MEAN_BASIS)
+        keep = torch.tensor([True, False, True])
+        assert torch.equal(projection_weights(angle, keep=keep)[1], torch.zeros(3, dtype=torch.float64))
+
+    @pytest.mark.parametrize("kind", ["band_ratio", "geometric_mean"])
+    def test_fast_image_path_equals_the_reference_projection(self, kind: str) -> None:
+        # shadow_free of an image (weights on the channel logs) == eq. 13 on log_chromaticity, values and gradients
+        x = _rand(2, 3, 5, 6, dtype=torch.float64).requires_grad_()
+        angle = torch.tensor([33.0, 121.0], dtype=torch.float64, requires_grad=True)
+        fast = shadow_free(x, angle, kind)
+        ref = shadow_free(log_chromaticity(x, kind), angle)
+        torch.testing.assert_close(fast, ref, rtol=0, atol=1e-14)
+        g = torch.randn_like(fast)
+        grads_fast = torch.autograd.grad((fast * g).sum(), (x, angle))
+        grads_ref = torch.autograd.grad((ref * g).sum(), (x, angle))
+        for a, b in zip(grads_fast, grads_ref):
+            torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
+
+    def test_errors(self) -> None:
+        with pytest.raises(
+            ValueError, match=r"chromaticity must be one of \('band_ratio', 'geometric_mean'\), got 'x'"
+        ):
+            projection_weights(torch.zeros(1), "x")
+
+
+class TestDeviceDtype:
+    """Smoke and cardinality of every chromaticity function on each device and dtype."""
+
+    def test_smoke(self, device, dtype) -> None:
+        x = torch.rand(2, 3, 5, 6, device=device, dtype=dtype) * 0.9 + 0.05
+        angle = torch.tensor([30.0, 120.0], device=device, dtype=dtype)
+        for out, channels in (
+            (log_chromaticity(x), 2),
+            (chromaticity_mask(x), 1),
+            (shadow_free(x, angle), 1),
+            (shadow_free(log_chromaticity(x), angle), 1),
+            (maddern_invariant(x, 0.45), 1),
+        ):
+            assert out.shape == (2, channels, 5, 6) and out.dtype == dtype and out.device == x.device
+        assert is_achromatic(x).shape == (2,)

@@ -49,12 +49,11 @@ import torch
 import torch.nn.functional as F
 
 from .._cache import tensor_cache
-from .._checks import check_angles, check_image, checks_disabled, compute_dtype
+from .._checks import check_angles, check_chromaticity, check_image, checks_disabled, compute_dtype
 from .._chunks import chunk_sizes
 from ..chromaticity.log_chromaticity import (
     DEFAULT_DARK,
     DEFAULT_SATURATED,
-    _check_kind,
     chromaticity_mask,
     is_achromatic,
     log_chromaticity,
@@ -163,7 +162,7 @@ def chroma_histogram(
         torch.Size([2, 32, 32])
     """
     image = check_image(image)
-    _check_kind(chromaticity)
+    check_chromaticity(chromaticity)
     return histogram_from_points(chroma_points(image, chromaticity, histogram), histogram)
 
 
@@ -580,7 +579,7 @@ def entropy_curve(
         torch.Size([2, 18])
     """
     image = check_image(image)
-    _check_kind(chromaticity)
+    check_chromaticity(chromaticity)
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if method == "pixels" and histogram.estimator != "fixed":

@@ -28,8 +28,7 @@ from typing import NamedTuple
 
 import torch
 
-from .._checks import check_angles, check_finite, check_image
-from ..chromaticity.log_chromaticity import _check_kind
+from .._checks import check_angles, check_chromaticity, check_finite, check_image
 from .histogram import (
     ChromaHistogram,
     ChromaPoints,
@@ -367,7 +366,7 @@ def invariant_angle(
     image = check_image(image)
     if angles is not None and center is not None:
         raise ValueError("give either angles or center (a window search), not both")
-    _check_kind(chromaticity)
+    check_chromaticity(chromaticity)
     prior = prior_for_kind(search.prior, chromaticity)
     # no autocast inside: the histograms and projections keep the input's compute dtype (bf16 would move the angle)
     with torch.autocast(image.device.type, enabled=False):

@@ -15,12 +15,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .._checks import check_eps, check_thresholds
 from ..chromaticity.log_chromaticity import (
     DEFAULT_DARK,
     DEFAULT_EPS,
     DEFAULT_SATURATED,
-    _check_eps,
-    _check_thresholds,
 )
 from .prior import DEFAULT_PRIOR, AnglePrior
 
@@ -140,8 +139,8 @@ class Histogram:
             )
         if self.estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
-        _check_eps(self.eps)
-        _check_thresholds(self.dark, self.saturated)
+        check_eps(self.eps)
+        check_thresholds(self.dark, self.saturated)
 
 
 @dataclass(frozen=True)

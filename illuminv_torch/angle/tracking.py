@@ -20,8 +20,7 @@ from typing import Any, NamedTuple
 import torch
 from torch import nn
 
-from .._checks import check_fixed_angle, check_image
-from ..chromaticity.log_chromaticity import _check_kind
+from .._checks import check_chromaticity, check_fixed_angle, check_image
 from .histogram import ChromaHistogram, ChromaPoints, achromatic_images, chroma_points, histogram_from_points
 from .prior import AnglePrior, prior_for_kind
 from .search import (
@@ -104,7 +103,7 @@ class AngleTracker(nn.Module):
         super().__init__()
         if mode not in TRACKING_MODES:
             raise ValueError(f"mode must be one of {TRACKING_MODES}, got {mode!r}")
-        _check_kind(chromaticity)
+        check_chromaticity(chromaticity)
         self.mode, self.chromaticity, self.search, self.histogram = mode, chromaticity, search, histogram
         self.prior = prior_for_kind(search.prior, chromaticity)  # in the chromaticity's angle convention
         self.fixed_angle = None if fixed_angle is None else check_fixed_angle(fixed_angle)
@@ -291,7 +290,7 @@ def estimate_camera_angle(
         - angle, confidence: :math:`()`
     """
     frames = check_image(frames, "frames")
-    _check_kind(chromaticity)
+    check_chromaticity(chromaticity)
     prior = prior_for_kind(search.prior, chromaticity)
     points = chroma_points(frames, chromaticity, histogram, histogram.chroma_pool)
     chi = points.chi
