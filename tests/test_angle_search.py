@@ -80,7 +80,7 @@ class TestHistogram:
                 r"chroma_pool must be 1 \(every pixel\) or 2 \(2 x 2 blocks, 4:2:0 chroma\), got 3",
             ),
             ("estimator", "scott", r"estimator must be one of \('fixed', 'finlayson'\), got 'scott'"),
-            ("eps", 0.0, r"eps must be > 0, got 0.0"),
+            ("eps", 0.0, r"eps must be finite and > 0, got 0.0"),
             ("dark", 0.99, r"need 0 <= dark < saturated <= 1, got dark=0.99, saturated=0.98"),
             ("saturated", 1.5, r"need 0 <= dark < saturated <= 1, got dark=0.02, saturated=1.5"),
         ],
@@ -164,7 +164,7 @@ class TestChromaHistogram:
 
     def test_errors(self) -> None:
         x = _small().float()
-        with pytest.raises(ValueError, match="kind must be one of"):
+        with pytest.raises(ValueError, match="chromaticity must be one of"):
             chroma_histogram(x, "hsv")
         with pytest.raises(ValueError, match="must have shape"):
             chroma_histogram(x[0])
@@ -237,7 +237,7 @@ class TestEntropyCurve:
             entropy_curve(x, torch.zeros(3, 2))
         with pytest.raises(ValueError, match="angles contains non-finite"):
             entropy_curve(x, torch.tensor([float("nan")]))
-        with pytest.raises(ValueError, match="kind must be one of"):
+        with pytest.raises(ValueError, match="chromaticity must be one of"):
             entropy_curve(x, torch.zeros(3), chromaticity="hsv")
 
     @pytest.mark.parametrize("method", ["histogram", "pixels"])
@@ -428,7 +428,7 @@ class TestInvariantAngle:
             invariant_angle(x, center=torch.zeros(3))
         with pytest.raises(ValueError, match="center contains non-finite"):
             invariant_angle(x, center=float("nan"))
-        with pytest.raises(ValueError, match="kind must be one of"):
+        with pytest.raises(ValueError, match="chromaticity must be one of"):
             invariant_angle(x, chromaticity="hsv")
         with pytest.raises(ValueError, match="must have shape"):
             invariant_angle(x[0])

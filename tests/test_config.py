@@ -247,7 +247,7 @@ class TestLayerFromConfig:
             layer_from_config({"layer": 5})
         with pytest.raises(
             ConfigError,
-            match=r"unknown key 'lamda' in layer \(did you mean 'lam'\?\); allowed keys: angle, chromaticity, cutoff, eps, ",
+            match=r"unknown key 'lamda' in layer \(did you mean 'lam'\?\); allowed keys: chromaticity, cutoff, eps, ",
         ):
             layer_from_config({"layer": {"lamda": 0.5}})
 

@@ -122,7 +122,7 @@ class TestFrontend:
         ):
             Frontend("rgb", channels=1)
         assert (Frontend("rgb").channels, Frontend("grey").channels, Frontend("layer", channels=1).channels) == (3, 3, 1)
-        per_camera = Frontend("layer", {"angle": 45.0}, angles=[30.0, 60.0])
+        per_camera = Frontend("layer", {"fixed_angle": 45.0}, angles=[30.0, 60.0])
         with pytest.raises(ValueError, match="a per-camera layer needs the camera index of every image"):
             per_camera(torch.rand(2, 3, 6, 6))
 

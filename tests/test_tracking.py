@@ -161,7 +161,7 @@ class TestAngleTracker:
             AngleTracker(mode="batch")
         with pytest.raises(ValueError, match="window must be a finite number > 0"):
             AngleTracker(search=AngleSearch(window=0.0))
-        with pytest.raises(ValueError, match="kind must be one of"):
+        with pytest.raises(ValueError, match="chromaticity must be one of"):
             AngleTracker(chromaticity="hsv")
         with pytest.raises(ValueError, match="3 channels"):
             AngleTracker()(torch.rand(1, 1, 8, 8))
@@ -227,7 +227,7 @@ class TestEstimateCameraAngle:
     def test_errors(self) -> None:
         with pytest.raises(ValueError, match="frames must have shape"):
             estimate_camera_angle(torch.rand(3, 8, 8))
-        with pytest.raises(ValueError, match="kind must be one of"):
+        with pytest.raises(ValueError, match="chromaticity must be one of"):
             estimate_camera_angle(torch.rand(2, 3, 8, 8), chromaticity="hsv")
 
     def test_smoke_device_dtype(self, device: torch.device, dtype: torch.dtype, sequence: tuple) -> None:
