@@ -171,3 +171,40 @@ def check_image(
             if low < lo or high > hi:
                 return image.clamp(lo, hi)
     return image
+
+
+# --- wiener ---
+
+
+def check_positive(value: object, name: str) -> None:
+    """Raise ``ValueError`` unless ``value`` is a finite Python number > 0.
+
+    The rule of the Wiener stage's scalars (``lam``, ``cutoff``, ``gamma``, ``eps``): the log needs
+    :math:`\\epsilon > 0` so that black pixels stay finite, and eq. 4 needs :math:`\\lambda, \\gamma > 0`.
+    """
+    if not isinstance(value, (int, float)) or not (0 < value < float("inf")):
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+
+
+def check_wiener_parameter(value: float | torch.Tensor, name: str, batch: int) -> None:
+    """Check ``lam`` or ``gamma`` of a Wiener function: a finite number > 0, or a 0-d, ``(1,)`` or ``(B,)``
+    floating tensor of such values (the values are read only ``if checks_enabled()``: a host sync on CUDA)."""
+    if not isinstance(value, torch.Tensor):
+        check_positive(value, name)
+        return
+    if value.ndim > 1 or (value.ndim == 1 and value.shape[0] not in (1, batch)):
+        raise ValueError(f"{name} must be a float, a 0-d tensor or a ({batch},) tensor, got {tuple(value.shape)}")
+    if not value.dtype.is_floating_point:
+        raise TypeError(f"{name} must be a floating-point tensor, got {value.dtype}")
+    if checks_enabled() and bool((~torch.isfinite(value) | (value <= 0)).any()):
+        raise ValueError(f"{name} must be finite and > 0, got {value.detach().cpu().tolist()}")
+
+
+def check_solver(solver: object, gamma: float | torch.Tensor) -> None:
+    """Check the Wiener ``solver`` name, and that ``"tridiagonal"`` (eq. 7) is asked for with :math:`\\gamma = 2`."""
+    if solver not in ("auto", "tridiagonal", "spectral"):
+        raise ValueError(f"solver must be 'auto', 'tridiagonal' or 'spectral', got {solver!r}")
+    if solver == "tridiagonal" and (isinstance(gamma, torch.Tensor) or float(gamma) != 2.0):
+        raise ValueError(
+            "solver='tridiagonal' solves eq. 7, which is gamma = 2; use solver='spectral' for gamma != 2"
+        )

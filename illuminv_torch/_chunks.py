@@ -2,9 +2,8 @@
 
 :data:`CHUNK_BYTES` bounds the bytes of the largest temporary one chunk makes. 32 MiB is glibc's largest
 dynamic mmap threshold on 64-bit Linux: a larger block is ``mmap``-ed afresh on every allocation and the kernel
-zero-fills each of its pages on first touch (~0.9 us per 4 KiB page on the 2-core benchmark machine, so a
-fresh 39 MB buffer costs ~9 ms), while smaller blocks are reused from the heap. Measured before chunking: the
-layer's batch 32 cost 5.7x its batch 8 and 1080x1920 8.4x 480x640; see ``benchmarks/run.py``.
+zero-fills each of its pages on first touch, while smaller blocks are reused from the heap. The measurements
+behind it are in docs/performance.md, Wiener stage.
 """
 
 from __future__ import annotations

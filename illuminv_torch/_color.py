@@ -1,4 +1,5 @@
-"""The one grey conversion every stage uses, and the per-image channel combination it is computed with."""
+"""The one grey conversion every stage uses (:func:`to_grey`), and the per-image channel combination it is computed
+with (:func:`channel_mix`)."""
 
 from __future__ import annotations
 
@@ -19,11 +20,15 @@ def grey_weights(dtype: torch.dtype, device: torch.device) -> torch.Tensor:
 
 
 def to_grey(x: torch.Tensor) -> torch.Tensor:
-    """``(B, 3, H, W)`` RGB -> ``(B, 1, H, W)`` grey with :data:`GREY_WEIGHTS`; a 1-channel input is returned as is."""
+    """``(B, 3, H, W)`` RGB -> ``(B, 1, H, W)`` grey with :data:`GREY_WEIGHTS`; a 1-channel input is returned as is.
+
+    Example:
+        >>> to_grey(torch.ones(1, 3, 2, 2)).shape
+        torch.Size([1, 1, 2, 2])
+    """
     if x.shape[1] == 1:
         return x
-    r, g, b = GREY_WEIGHTS
-    return x[:, 0:1] * r + x[:, 1:2] * g + x[:, 2:3] * b
+    return channel_mix(x, grey_weights(x.dtype, x.device))
 
 
 def channel_mix(x: torch.Tensor, weights: torch.Tensor, offset: float = 0.0) -> torch.Tensor:
@@ -47,12 +52,10 @@ def channel_mix(x: torch.Tensor, weights: torch.Tensor, offset: float = 0.0) -> 
 class _ChannelMix(torch.autograd.Function):
     """:func:`channel_mix` of a contiguous input: one batched GEMM, with a hand-written backward.
 
-    Speed: the forward ``offset + w_b @ x_b.view(C, H*W)`` reads the ``C`` planes once and writes one, instead of
-    the ``2C - 1`` elementwise passes with temporaries of the broadcast expression (~2.4x faster on the CPU for
-    (8, 3, 480, 640)). The map is affine, so the input gradient is one broadcast product ``g * w`` (autograd's
-    own backward of the GEMM would be an outer-product ``bmm``, several times slower); the weights' gradient
-    (only when they require it) is one GEMM of the gradient with the saved input. Both are plain differentiable
-    operations on saved tensors, so double backward works.
+    The forward is ``offset + w_b @ x_b.view(C, H*W)``; the map is affine, so the input gradient is one broadcast
+    product ``g * w``, and the weights' gradient (only when they require it) one GEMM of the gradient with the
+    saved input. Both are plain differentiable operations on saved tensors, so double backward works. Fast path
+    (against the broadcast sum ``(x * w).sum(1)``); see docs/performance.md, Wiener stage.
     """
 
     @staticmethod

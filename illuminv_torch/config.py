@@ -37,6 +37,7 @@ import yaml
 
 from .angle.prior import DEFAULT_PRIOR, AnglePrior
 from .layer import LEARNABLE, IlluminationInvariant
+from .wiener.settings import wiener_settings
 
 __all__ = [
     "PRESETS",
@@ -181,7 +182,7 @@ LAYER_KEYS: dict[str, Callable[[str, object], object]] = {
     "gamma": _number(0),
     "eps": _number(0, 1),
     "linearize": _boolean,
-    "method": _choice("auto", "tridiagonal", "spectral"),
+    "solver": _choice("auto", "tridiagonal", "spectral"),
     "chromaticity": _choice("band_ratio", "geometric_mean"),
     "angle": _angle,
     "tracking": _choice("off", "streams", "sequence"),
@@ -404,7 +405,9 @@ def layer_kwargs(section: Mapping[str, Any] | None, where: str = "layer") -> dic
         where: the section's name in error messages.
 
     Returns:
-        The keyword arguments, with a ``lam`` rule resolved to a number.
+        The keyword arguments, with a ``lam`` rule resolved to a number and the Wiener keys (``lam``, ``cutoff``,
+        ``gamma``, ``eps``, ``linearize``, ``solver``) gathered into ``wiener``, a
+        :class:`~illuminv_torch.wiener.WienerSettings`.
 
     Raises:
         ConfigError: a key is unknown, or a value has the wrong type or is out of range; the message names
@@ -423,7 +426,7 @@ def layer_kwargs(section: Mapping[str, Any] | None, where: str = "layer") -> dic
         from .evaluation.lambda_rule import resolution_aware_lambda
 
         out["lam"] = resolution_aware_lambda(**out["lam"], gamma=out.get("gamma", 2.0))
-    return out
+    return wiener_settings(out)
 
 
 def layer_from_config(source: str | Path | Mapping[str, Any]) -> IlluminationInvariant:

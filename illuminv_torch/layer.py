@@ -17,7 +17,6 @@ from torch import nn
 
 from ._checks import check_image, checks_disabled, checks_enabled, compute_dtype
 from ._chunks import chunk_sizes
-from ._image_logs import image_logs
 from .angle.entropy import _achromatic
 from .angle.prior import DEFAULT_PRIOR, AnglePrior
 from .angle.search import TRUSTED_CONFIDENCE, _check_prior, invariant_angle
@@ -28,8 +27,8 @@ from .fusion.fuse import _fuse, fuse
 from .fusion.mask import _brightness_mask
 from .fusion.shadow_edges import _remove_shadow_edges
 from .fusion.trust import DEFAULT_SHADOW_FREE_WEIGHT, _trust_fuse
-from .wiener.cutoff import lambda_for_cutoff
-from .wiener.decompose import _log_image, decompose_log
+from .wiener._image_logs import image_logs
+from .wiener import DEFAULT_CUTOFF, WienerSettings, decompose_log, lambda_for_cutoff, log_image
 
 __all__ = ["DEFAULT_CUTOFF", "LEARNABLE", "IlluminationInvariant", "InvariantResult"]
 
@@ -45,11 +44,6 @@ LEARNABLE: dict[str, float] = {
     "mask_sigma": 1e-3,
     "fusion_weights": 0.0,
 }
-
-#: Default Wiener cut-off in cycles per image width: the :math:`\lambda = 0.002` chosen at 320 px on Gardens Point
-#: queries 0-99, whose optima at 160 and 640 px follow the same cut-off (``docs/results.md``, "How the defaults
-#: were chosen"). Keypoints want more high-pass; :func:`illuminv_torch.to_uint8` adds it (its ``highpass``).
-DEFAULT_CUTOFF: float = 2.3
 
 
 class InvariantResult(NamedTuple):
@@ -134,7 +128,7 @@ class IlluminationInvariant(nn.Module):
     :math:`\nu` on no tuning table (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`); the gradient-domain
     ``shadow_removal`` is off by default (it lost on the tuning splits: in day/night retrieval :math:`I'` exists
     on the day side only). Deviation from eq. 14, by measurement; the paper's mix is the preset below. The
-    paper's layer is ``lam=0.5, normalize=True, prior=None``
+    paper's layer is ``wiener=WienerSettings(lam=0.5), normalize=True, prior=None``
     (``configs/paper.yaml``): :math:`I'' = \hat\nu (1 - M) + \hat I' M` (eq. 14) with :math:`\hat\cdot` a
     per-image standardisation (:func:`~illuminv_torch.fusion.fuse`; the paper is silent on the scales).
 
@@ -159,14 +153,9 @@ class IlluminationInvariant(nn.Module):
     :math:`\nu`. A fixed angle is always trusted on chromatic images.
 
     Args:
-        lam: :math:`\lambda` of eq. 7 in pixels (paper: 0.5); ``None`` (default) derives it from ``cutoff``
-            and the image width.
-        cutoff: Wiener cut-off in cycles per image width (default :data:`DEFAULT_CUTOFF`); used when
-            ``lam`` is ``None``.
-        gamma: :math:`\gamma` of eq. 4 (paper: 2).
-        eps: offset inside the log of the Wiener stage (default 1/255).
-        linearize: undo the sRGB curve before the Wiener stage.
-        method: Wiener solver, ``"auto"``, ``"tridiagonal"`` or ``"spectral"``.
+        wiener: the :class:`~illuminv_torch.wiener.WienerSettings` of :math:`f` and :math:`\nu` (eq. 2-7):
+            ``lam`` in pixels (paper: 0.5) or, by default, ``cutoff`` in cycles per image width
+            (:data:`DEFAULT_CUTOFF`), ``gamma``, ``eps``, ``linearize`` and the ``solver``.
         chromaticity: ``"band_ratio"`` (eq. 11) or ``"geometric_mean"`` (Finlayson 2009).
         angle: a fixed angle in degrees, or ``None`` to search it.
         tracking: ``"off"``, ``"streams"`` or ``"sequence"`` (ignored with a fixed ``angle``).
@@ -217,11 +206,7 @@ class IlluminationInvariant(nn.Module):
 
     def __init__(
         self,
-        lam: float | None = None,
-        gamma: float = 2.0,
-        eps: float = 1.0 / 255.0,
-        linearize: bool = False,
-        method: Literal["auto", "tridiagonal", "spectral"] = "auto",
+        wiener: WienerSettings = WienerSettings(),
         chromaticity: Literal["band_ratio", "geometric_mean"] = "band_ratio",
         angle: float | None = None,
         tracking: Tracking = "off",
@@ -234,7 +219,6 @@ class IlluminationInvariant(nn.Module):
         normalize: bool | Literal["output"] = "output",
         output: Output = "fused",
         learnable: bool | Iterable[str] = False,
-        cutoff: float = DEFAULT_CUTOFF,
         shadow_removal: float = 0.0,
     ) -> None:
         super().__init__()
@@ -250,8 +234,9 @@ class IlluminationInvariant(nn.Module):
         if isinstance(normalize, str) and normalize != "output":
             raise ValueError(f"normalize must be 'output', True or False, got {normalize!r}")
         fusion = "trust" if normalize == "output" else "paper"
-        scale = (("lam", lam),) if lam is not None else (("cutoff", cutoff),)
-        for name, value in (*scale, ("gamma", gamma), ("mask_sigma", mask_sigma), ("eps", eps)):
+        if not isinstance(wiener, WienerSettings):
+            raise TypeError(f"wiener must be a WienerSettings, got {type(wiener).__name__}")
+        for name, value in (("mask_sigma", mask_sigma),):
             if not (isinstance(value, (int, float)) and 0 < value < float("inf")):
                 raise ValueError(f"{name} must be finite and > 0, got {value!r}")
         if fusion_weights is None:
@@ -262,9 +247,9 @@ class IlluminationInvariant(nn.Module):
         weights = tuple(float(w) for w in fusion_weights)
         if len(weights) != 2 or min(weights) < 0:
             raise ValueError(f"fusion_weights must be two numbers >= 0, got {fusion_weights!r}")
-        self.learnable = _learnable_names(learnable, scale_free=lam is None)
+        self.learnable = _learnable_names(learnable, scale_free=wiener.lam is None)
         self.fusion = fusion
-        self.eps, self.linearize, self.method = float(eps), bool(linearize), method
+        self.wiener = wiener
         self.chromaticity, self.soft_angle, self.estimator = chromaticity, bool(soft_angle), estimator
         self.normalize, self.output = normalize if fusion == "trust" else bool(normalize), output
         self.fixed_angle = None if angle is None else float(angle) % 180.0
@@ -282,9 +267,9 @@ class IlluminationInvariant(nn.Module):
             else None
         )
         self._values: dict[str, Any] = {
-            "lam": None if lam is None else float(lam),
-            "cutoff": float(cutoff),
-            "gamma": float(gamma),
+            "lam": None if wiener.lam is None else float(wiener.lam),
+            "cutoff": float(wiener.cutoff),
+            "gamma": float(wiener.gamma),
             "mask_sigma": float(mask_sigma),
         }
         self._values["fusion_weights"] = weights
@@ -407,10 +392,10 @@ class IlluminationInvariant(nn.Module):
             lam = lambda_for_cutoff(cutoff, w, gamma)
         if isinstance(lam, torch.Tensor):
             lam = lam.to(dtype).reshape(())
-        if self.output == "nu" or x.shape[1] == 1 or self.linearize:
-            f = _log_image(x, self.eps, self.linearize)
+        if self.output == "nu" or x.shape[1] == 1 or self.wiener.linearize:
+            f = log_image(x, self.wiener.eps, self.wiener.linearize)
             if self.output == "nu":
-                return decompose_log(f, lam, gamma, self.method, nu_only=True)[2].to(image.dtype)
+                return decompose_log(f, lam, gamma, self.wiener.solver)[2].to(image.dtype)
             if x.shape[1] == 1:
                 achromatic = torch.ones(b, dtype=torch.bool, device=x.device)
                 angle, entropy = x.new_zeros(b), x.new_zeros(b, 0)
@@ -423,7 +408,7 @@ class IlluminationInvariant(nn.Module):
             # RGB: the angle first, then grey, f and I' in one pass with one fused backward (see image_logs)
             angle, entropy, achromatic = self._angle(x) if found is None else found
             weights = projection_weights(angle, self.chromaticity, keep=~achromatic)
-            mask_input, f, sf = image_logs(x, weights, self.eps, DEFAULT_EPS)
+            mask_input, f, sf = image_logs(x, weights, self.wiener.eps, DEFAULT_EPS)
         if self.output == "shadow_free":
             return sf.to(image.dtype)
         keep = (~achromatic).to(dtype)
@@ -433,7 +418,7 @@ class IlluminationInvariant(nn.Module):
         if self.shadow_removal > 0 and x.shape[1] == 3:
             light = _shadow_free_image(x, angle - 90.0, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
             f_nu = _remove_shadow_edges(f, sf, light, t * self.shadow_removal)
-        mu_x, mu_y, nu = decompose_log(f_nu, lam, gamma, self.method, nu_only=self.output != "all")
+        mu_x, mu_y, nu = decompose_log(f_nu, lam, gamma, self.wiener.solver)
         weights = self.value("fusion_weights")
         if self.fusion == "trust":
             if self.output == "fused":

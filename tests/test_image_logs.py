@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from illuminv_torch import log_image, shadow_free
-from illuminv_torch._image_logs import image_logs
+from illuminv_torch.wiener._image_logs import image_logs
 from illuminv_torch.chromaticity.projection import projection_weights
 from illuminv_torch.fusion.mask import _brightness_mask, brightness_mask
 

@@ -42,6 +42,7 @@ A name may carry keyword arguments, parsed by
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import functools
 import inspect
@@ -57,7 +58,8 @@ from ..baselines import ciconv_w, clahe_kornia, clahe_opencv, multiscale_retinex
 from ..chromaticity.projection import maddern_alpha, maddern_invariant
 from ..layer import IlluminationInvariant
 from ..output.uint8 import to_uint8 as to_uint8_batch
-from ..wiener.decompose import log_image, wiener_decompose
+from ..wiener import WienerSettings, log_image, wiener_decompose
+from ..wiener.settings import wiener_settings
 from .uint8 import to_uint8
 
 __all__ = [
@@ -115,8 +117,9 @@ def representation_keys(name: str) -> dict[str, float | None]:
     """The keyword arguments a registered representation takes, with their defaults (``None``: no default).
 
     A representation computed by the layer (``fused``, ``shadow_free``) takes the layer's numeric settings
-    (:class:`~illuminv_torch.layer.IlluminationInvariant`: ``lam``, ``gamma``, ``eps``, ``angle``, ``window``,
-    ``mask_sigma``).
+    (:class:`~illuminv_torch.layer.IlluminationInvariant`: the numbers of its
+    :class:`~illuminv_torch.wiener.WienerSettings`, ``lam``, ``cutoff``, ``gamma``, ``eps``, then ``angle``,
+    ``window``, ``mask_sigma``, ...).
 
     Args:
         name: a registered name, without arguments.
@@ -126,14 +129,15 @@ def representation_keys(name: str) -> dict[str, float | None]:
     """
     params = list(inspect.signature(_REGISTRY[name][0]).parameters.values())[1:]
     if any(p.kind is p.VAR_KEYWORD for p in params):
+        numeric = ("float", "float | None")
+        wiener = {f.name: f.default for f in dataclasses.fields(WienerSettings) if str(f.type) in numeric}
         layer = [
-            p
-            for p in inspect.signature(IlluminationInvariant).parameters.values()
-            if str(p.annotation) in ("float", "float | None")
+            p for p in inspect.signature(IlluminationInvariant).parameters.values() if str(p.annotation) in numeric
         ]
         keys = {p.name: (None if p.default is p.empty else p.default) for p in params if p.kind is not p.VAR_KEYWORD}
         # fusion_weight=w: w_I' of the layer's fusion_weights (1, w), one number on the command line (see _layer)
-        return {**keys, **{p.name: (None if p.default is p.empty else p.default) for p in layer}, "fusion_weight": None}
+        layer_keys = {p.name: (None if p.default is p.empty else p.default) for p in layer}
+        return {**keys, **wiener, **layer_keys, "fusion_weight": None}
     return {p.name: (None if p.default is p.empty else p.default) for p in params}
 
 
@@ -274,7 +278,7 @@ def _layer(batch: torch.Tensor, output: str, **kwargs: float) -> torch.Tensor:
         kwargs["normalize"] = bool(kwargs["normalize"])
     if "fusion_weight" in kwargs:  # one number on the command line: w_I' of the fusion, w_nu = 1
         kwargs["fusion_weights"] = (1.0, kwargs.pop("fusion_weight"))
-    return IlluminationInvariant(output=output, **kwargs)(_as_rgb(batch))
+    return IlluminationInvariant(output=output, **wiener_settings(kwargs))(_as_rgb(batch))
 
 
 @register_representation("shadow_free", "I', entropy-minimising shadow-free invariant (paper eq. 13)")

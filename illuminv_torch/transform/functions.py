@@ -24,6 +24,7 @@ from ..config import ConfigError, layer_kwargs, load_config
 from ..data.errors import DatasetError
 from ..evaluation.representations import get_representation, parse_representation
 from ..layer import IlluminationInvariant
+from ..wiener.settings import wiener_settings
 
 __all__ = ["BatchFunction", "TransformFunction"]
 
@@ -77,7 +78,7 @@ class TransformFunction:
             return BatchFunction(get_representation(self._spec))
         kwargs = dict(self._layer_kwargs)
         kwargs["tracking"] = "sequence" if sequence and kwargs.get("angle") is None else "off"
-        return BatchFunction(IlluminationInvariant(**kwargs))
+        return BatchFunction(IlluminationInvariant(**wiener_settings(kwargs)))
 
     def sequence(self, state: dict[str, list[Any]] | None = None) -> BatchFunction:
         """A fresh function for one sequence (its own tracked angle), resumed from ``state`` if given.

@@ -1,6 +1,18 @@
 """Stage 1: Wiener reflectance (Section III-A, eq. 2-7)."""
 
-from .cutoff import lambda_for_cutoff, wiener_cutoff
-from .decompose import WienerReflectance, WienerResult, log_image, wiener_decompose, wiener_reflectance
+from .cutoff import DEFAULT_CUTOFF, lambda_for_cutoff, wiener_cutoff
+from .decompose import WienerReflectance, WienerResult, decompose_log, log_image, wiener_decompose, wiener_reflectance
+from .settings import WienerSettings
 
-__all__ = ["WienerReflectance", "WienerResult", "lambda_for_cutoff", "log_image", "wiener_decompose", "wiener_reflectance", "wiener_cutoff"]
+__all__ = [
+    "DEFAULT_CUTOFF",
+    "WienerReflectance",
+    "WienerResult",
+    "WienerSettings",
+    "decompose_log",
+    "lambda_for_cutoff",
+    "log_image",
+    "wiener_cutoff",
+    "wiener_decompose",
+    "wiener_reflectance",
+]

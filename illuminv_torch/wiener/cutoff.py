@@ -21,7 +21,12 @@ import math
 
 import torch
 
-__all__ = ["lambda_for_cutoff", "wiener_cutoff"]
+__all__ = ["DEFAULT_CUTOFF", "lambda_for_cutoff", "wiener_cutoff"]
+
+#: Default Wiener cut-off in cycles per image width: the :math:`\lambda = 0.002` chosen at 320 px on Gardens Point
+#: queries 0-99, whose optima at 160 and 640 px follow the same cut-off (``docs/results.md``, "How the defaults
+#: were chosen"). Keypoints want more high-pass; :func:`illuminv_torch.to_uint8` adds it (its ``highpass``).
+DEFAULT_CUTOFF: float = 2.3
 
 
 def wiener_cutoff(lam: float, gamma: float = 2.0) -> float:

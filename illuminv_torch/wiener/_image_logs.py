@@ -28,7 +28,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from ._color import grey_weights
+from .._color import grey_weights
 
 __all__ = ["image_logs"]
 

@@ -1,0 +1,84 @@
+"""The settings of the Wiener stage (Section III-A), one frozen object shared by the layer and its configuration."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from .._checks import check_positive, check_solver
+from .cutoff import DEFAULT_CUTOFF
+
+__all__ = ["WIENER_KEYS", "Solver", "WienerSettings", "wiener_settings"]
+
+Solver = Literal["auto", "tridiagonal", "spectral"]
+
+#: The flat keys (YAML, representation specs) that make up a :class:`WienerSettings`.
+WIENER_KEYS: tuple[str, ...] = ("lam", "cutoff", "gamma", "eps", "linearize", "solver")
+
+
+@dataclass(frozen=True)
+class WienerSettings:
+    r"""How the layer computes :math:`f` (eq. 2) and :math:`\nu` (eq. 4-7).
+
+    Args:
+        lam: :math:`\lambda` of eq. 7 in pixels (paper: 0.5); ``None`` (default) derives it from ``cutoff`` and
+            the image width (:func:`~illuminv_torch.wiener.lambda_for_cutoff`).
+        cutoff: Wiener cut-off in cycles per image width (default
+            :data:`~illuminv_torch.wiener.cutoff.DEFAULT_CUTOFF`); used when ``lam`` is ``None``.
+        gamma: :math:`\gamma` of eq. 4 (paper: 2).
+        eps: offset inside the log of :math:`f` (default 1/255, see :func:`~illuminv_torch.wiener.log_image`).
+        linearize: undo the sRGB curve before the grey conversion.
+        solver: ``"auto"``, ``"tridiagonal"`` (eq. 7, :math:`\gamma = 2`) or ``"spectral"`` (eq. 4 by the DCT),
+            see :func:`~illuminv_torch.wiener.wiener_decompose`.
+
+    Raises:
+        ValueError: ``lam`` (when given), ``cutoff``, ``gamma`` or ``eps`` not a finite number > 0; an unknown
+            ``solver``, or ``"tridiagonal"`` with :math:`\gamma \ne 2`.
+        TypeError: ``linearize`` not a bool.
+
+    Example:
+        >>> WienerSettings(lam=0.5).lam
+        0.5
+    """
+
+    lam: float | None = None
+    cutoff: float = DEFAULT_CUTOFF
+    gamma: float = 2.0
+    eps: float = 1.0 / 255.0
+    linearize: bool = False
+    solver: Solver = "auto"
+
+    def __post_init__(self) -> None:
+        if self.lam is None:
+            check_positive(self.cutoff, "cutoff")
+        else:
+            check_positive(self.lam, "lam")
+        check_positive(self.gamma, "gamma")
+        check_positive(self.eps, "eps")
+        if not isinstance(self.linearize, bool):
+            raise TypeError(f"linearize must be True or False, got {self.linearize!r}")
+        check_solver(self.solver, self.gamma)
+
+
+def wiener_settings(options: Mapping[str, Any]) -> dict[str, Any]:
+    """Layer keyword arguments from flat ones: the :data:`WIENER_KEYS` among ``options`` become ``wiener=``.
+
+    Args:
+        options: keyword arguments of :class:`~illuminv_torch.layer.IlluminationInvariant` in which the Wiener
+            settings may be given flat (``{"lam": 0.5, "output": "nu"}``), as YAML presets and representation
+            specs give them.
+
+    Returns:
+        A new dict: the other keys as they are, plus ``wiener`` (a :class:`WienerSettings`) when a Wiener key was
+        given.
+
+    Example:
+        >>> wiener_settings({"lam": 0.5, "output": "nu"})["wiener"].lam
+        0.5
+    """
+    rest = {k: v for k, v in options.items() if k not in WIENER_KEYS}
+    given = {k: v for k, v in options.items() if k in WIENER_KEYS}
+    if given:
+        rest["wiener"] = WienerSettings(**given)
+    return rest
