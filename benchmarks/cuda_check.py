@@ -6,8 +6,8 @@
 
 What it does (nothing here runs without CUDA; it exits 0 with a message):
 
-1. Correctness: ``wiener_decompose`` with ``method="tridiagonal"`` (the exact blocked GEMM path of
-   ``wiener/tridiagonal_path.py``) and ``method="spectral"`` on CUDA against the CPU result, float32 and
+1. Correctness: ``wiener_decompose`` with ``solver="tridiagonal"`` (the exact blocked GEMM path of
+   ``wiener/tridiagonal_path.py``) and ``solver="spectral"`` on CUDA against the CPU result, float32 and
    float64, at 480x640 and 1080x1920 (both lengths of each have blocked operators), plus a length with no
    blocked operator (the sweep fallback); gradients (fwd+bwd) against the CPU; ``brightness_mask``, and the
    whole ``IlluminationInvariant`` layer and ``invariant_angle`` when they exist.
@@ -15,7 +15,7 @@ What it does (nothing here runs without CUDA; it exits 0 with a message):
    every synchronising call (``.item()``, ``bool(tensor)``, ``.cpu()``...) made by the hot path; the script
    counts the warnings per stage and prints them (expected: 0 for the Wiener stage and the mask).
 3. Timing with CUDA events (median of 20 after 3 warm-ups), float32, batch 8 and 32 at 480x640 and batch 8 at
-   1080x1920: both Wiener methods (to decide ``method="auto"`` on CUDA, which currently picks "spectral"),
+   1080x1920: both Wiener solvers (to decide ``solver="auto"`` on CUDA, which currently picks "spectral"),
    the mask, the angle search and the layer, and the elementwise floor ``x * 1.0001``.
 """
 
@@ -89,21 +89,21 @@ def main(argv: list[str]) -> int:
     for dtype, tol in ((torch.float32, 2e-5), (torch.float64, 1e-10)):
         for shape in ((2, 3, 480, 640), (1, 3, 1080, 1920), (2, 3, 97, 131)):
             x = torch.rand(shape, generator=g, dtype=dtype)
-            ref = il.wiener_decompose(x, method="tridiagonal")
-            for method in ("tridiagonal", "spectral"):
-                out = il.wiener_decompose(x.to(dev), method=method)
+            ref = il.wiener_decompose(x, solver="tridiagonal")
+            for solver in ("tridiagonal", "spectral"):
+                out = il.wiener_decompose(x.to(dev), solver=solver)
                 errs = [_rel(o, r) for o, r in zip(out, ref)]
                 # the spectral path differs from the banded solve by FFT rounding (~1e-6 in float32)
-                limit = tol if method == "tridiagonal" else (1e-4 if dtype == torch.float32 else 1e-9)
+                limit = tol if solver == "tridiagonal" else (1e-4 if dtype == torch.float32 else 1e-9)
                 ok = max(errs) <= limit
                 failures += not ok
-                print(f"wiener {method:11s} {str(dtype):13s} {shape}: max rel err {max(errs):.2e} {'ok' if ok else 'FAIL'}")
+                print(f"wiener {solver:11s} {str(dtype):13s} {shape}: max rel err {max(errs):.2e} {'ok' if ok else 'FAIL'}")
         x = torch.rand(2, 3, 64, 96, generator=g, dtype=dtype)
         cot = torch.randn(2, 1, 64, 96, generator=g, dtype=dtype)
         xc = x.clone().requires_grad_()
         (gc,) = torch.autograd.grad(il.wiener_decompose(xc).nu, xc, cot)
         xd = x.to(dev).requires_grad_()
-        (gd,) = torch.autograd.grad(il.wiener_decompose(xd, method="tridiagonal").nu, xd, cot.to(dev))
+        (gd,) = torch.autograd.grad(il.wiener_decompose(xd, solver="tridiagonal").nu, xd, cot.to(dev))
         err = _rel(gd, gc)
         failures += err > tol * 10
         print(f"wiener gradient {dtype}: rel err {err:.2e} {'ok' if err <= tol * 10 else 'FAIL'}")
@@ -136,8 +136,8 @@ def main(argv: list[str]) -> int:
     il.set_checks(False)
     x = torch.rand(8, 3, 480, 640, device=dev)
     stages = {
-        "wiener (tridiagonal)": lambda: il.wiener_decompose(x, method="tridiagonal"),
-        "wiener (spectral)": lambda: il.wiener_decompose(x, method="spectral"),
+        "wiener (tridiagonal)": lambda: il.wiener_decompose(x, solver="tridiagonal"),
+        "wiener (spectral)": lambda: il.wiener_decompose(x, solver="spectral"),
         "brightness_mask": lambda: brightness_mask(x),
     }
     if invariant_angle is not None:
@@ -156,8 +156,8 @@ def main(argv: list[str]) -> int:
         x = torch.rand(shape, device=dev)
         floor = _time_cuda(lambda: x * 1.0001)
         timed = {"floor": floor}
-        timed["wiener tridiagonal"] = _time_cuda(lambda: il.wiener_decompose(x, method="tridiagonal"))
-        timed["wiener spectral"] = _time_cuda(lambda: il.wiener_decompose(x, method="spectral"))
+        timed["wiener tridiagonal"] = _time_cuda(lambda: il.wiener_decompose(x, solver="tridiagonal"))
+        timed["wiener spectral"] = _time_cuda(lambda: il.wiener_decompose(x, solver="spectral"))
         timed["brightness_mask"] = _time_cuda(lambda: brightness_mask(x))
         if invariant_angle is not None:
             timed["invariant_angle"] = _time_cuda(lambda: invariant_angle(x))

@@ -3,12 +3,12 @@ import time
 
 import torch
 
-from illuminv_torch import IlluminationInvariant, to_uint8
+from illuminv_torch import IlluminationInvariant, WienerSettings, to_uint8
 
 torch.set_num_threads(1)
 torch.manual_seed(0)
 x = torch.rand(4, 3, 240, 320)
-old, new = IlluminationInvariant(lam=0.5, normalize=True), IlluminationInvariant()
+old, new = IlluminationInvariant(wiener=WienerSettings(lam=0.5), normalize=True), IlluminationInvariant()
 def t(f, n=7):
     f(); ts=[]
     for _ in range(n):

@@ -41,7 +41,14 @@ if TYPE_CHECKING:  # static analysers and IDEs see the eager imports; at run tim
     from .layer import IlluminationInvariant, InvariantResult
     from .linalg import solve_tridiagonal
     from .output import to_uint8
-    from .wiener import WienerReflectance, WienerResult, log_image, wiener_decompose, wiener_reflectance
+    from .wiener import (
+        WienerReflectance,
+        WienerResult,
+        WienerSettings,
+        log_image,
+        wiener_decompose,
+        wiener_reflectance,
+    )
 
 __version__ = "0.1.0"
 
@@ -56,6 +63,7 @@ _EXPORTS: dict[str, str] = {
     "InvariantResult": "layer",
     "WienerReflectance": "wiener",
     "WienerResult": "wiener",
+    "WienerSettings": "wiener",
     "available_presets": "config",
     "brightness_mask": "fusion",
     "checks_disabled": "_checks",
@@ -98,6 +106,7 @@ __all__ = [
     "InvariantResult",
     "WienerReflectance",
     "WienerResult",
+    "WienerSettings",
     "available_presets",
     "brightness_mask",
     "checks_disabled",

@@ -14,6 +14,7 @@ import pytest
 import torch
 
 from illuminv_torch.layer import IlluminationInvariant
+from illuminv_torch.wiener import WienerSettings
 
 pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("one_thread")]
 
@@ -93,5 +94,6 @@ def test_eager_calls_after_export_do_not_reuse_traced_operators():
     torch.export.export(layer, (x,))
     out = layer(x)
     assert type(out) is torch.Tensor
-    reference = IlluminationInvariant(angle=ANGLE, method="spectral").eval()(x)  # an independent Wiener path
+    # an independent Wiener path
+    reference = IlluminationInvariant(wiener=WienerSettings(solver="spectral"), angle=ANGLE).eval()(x)
     torch.testing.assert_close(out, reference, rtol=1e-4, atol=1e-4)

@@ -19,6 +19,7 @@ from illuminv_torch.config import (
 )
 from illuminv_torch.evaluation.lambda_rule import resolution_aware_lambda
 from illuminv_torch.layer import IlluminationInvariant
+from illuminv_torch.wiener import WienerSettings
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -27,7 +28,7 @@ def test_paper_preset_is_the_papers_layer():
     layer = layer_from_config(CONFIGS / "paper.yaml")
     x = torch.rand(2, 3, 24, 32)
     # lambda in pixels, eq. 14 (standardised terms), the paper's plain entropy search (no sRGB angle prior)
-    reference = IlluminationInvariant(lam=0.5, normalize=True, prior=None)
+    reference = IlluminationInvariant(wiener=WienerSettings(lam=0.5), normalize=True, prior=None)
     assert layer.value("lam") == 0.5 and layer.value("gamma") == 2.0 and layer.fixed_angle is None
     assert layer.prior is None
     assert layer.fusion == "paper"
@@ -43,7 +44,7 @@ def test_resolution_aware_preset_uses_the_lambda_rule():
 
 def test_lambda_rule_follows_gamma():
     kwargs = layer_kwargs({"lam": {"rule": "resolution_aware", "width": 640}, "gamma": 1.0})
-    assert kwargs["lam"] == pytest.approx(0.5 * 320 / 640)
+    assert kwargs["wiener"].lam == pytest.approx(0.5 * 320 / 640)
 
 
 def test_robot_tracking_preset_asks_for_stream_tracking():

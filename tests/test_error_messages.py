@@ -152,10 +152,10 @@ def test_wavelength_messages() -> None:
         iv.invariant_angle_from_wavelengths([450.0, 540.0, 610.0])
 
 
-# ---------------------------------------------------------------- chromaticity, fusion and Wiener
+# ---------------------------------------------------------------- chromaticity and fusion
 
 
-def test_chromaticity_fusion_and_wiener_messages() -> None:
+def test_chromaticity_and_fusion_messages() -> None:
     with pytest.raises(ValueError, match="need 0 <= dark < saturated <= 1, got dark=0.5, saturated=0.4"):
         iv.chromaticity_mask(X, dark=0.5, saturated=0.4)
     with pytest.raises(
@@ -174,54 +174,6 @@ def test_chromaticity_fusion_and_wiener_messages() -> None:
             ValueError, match=r"weights must be two numbers \(w_nu, w_shadow_free\), got shape \(3,\)"
         ):
             iv.fuse(one, one, one, weights=weights)
-    with pytest.raises(
-        ValueError,
-        match="method='tridiagonal' solves eq. 7, which is gamma = 2; use method='spectral' for gamma != 2",
-    ):
-        iv.wiener_decompose(X, gamma=1.5, method="tridiagonal")
-
-
-# ---------------------------------------------------------------- tridiagonal solver
-
-
-def test_tridiagonal_messages() -> None:
-    d, b, r = torch.full((4,), 3.0), torch.ones(3), torch.ones(4)
-    with pytest.raises(ValueError, match="solve_tridiagonal: lower must have at least one dimension"):
-        iv.solve_tridiagonal(torch.tensor(1.0), d, b, r)
-    with pytest.raises(
-        TypeError,
-        match="solve_tridiagonal: all inputs must share one dtype, got lower=torch.float32, diag=torch.float64, "
-        "upper=torch.float32, rhs=torch.float32",
-    ):
-        iv.solve_tridiagonal(b, d.double(), b, r)
-    # the "meta" device stands in for a second device on a machine with only a CPU
-    with pytest.raises(
-        TypeError, match="solve_tridiagonal: all inputs must be on one device, got lower=cpu, diag=meta, upper=cpu"
-    ):
-        iv.solve_tridiagonal(b, d.to("meta"), b, r)
-    with pytest.raises(ValueError, match=r"solve_tridiagonal: diag is empty \(n = 0\)"):
-        iv.solve_tridiagonal(torch.ones(0), torch.ones(0), torch.ones(0), torch.ones(0))
-    with pytest.raises(
-        ValueError,
-        match=r"solve_tridiagonal: upper must have n - 1 = 3 entries in its last dimension \(diag has n = 4\), "
-        r"got shape \(4,\)",
-    ):
-        iv.solve_tridiagonal(b, d, torch.ones(4), r)
-    with pytest.raises(
-        ValueError, match=r"solve_tridiagonal: rhs must have n = 4 entries in its last dimension, got shape \(5,\)"
-    ):
-        iv.solve_tridiagonal(b, d, b, torch.ones(5))
-    with pytest.raises(
-        ValueError,
-        match=r"solve_tridiagonal: batch dimensions do not broadcast: lower=\(3,\), diag=\(2, 4\), upper=\(3,\), "
-        r"rhs=\(3, 4\)",
-    ):
-        iv.solve_tridiagonal(b, d.expand(2, 4), b, torch.ones(3, 4))
-    with pytest.raises(
-        ValueError,
-        match=r"solve_tridiagonal: the matrix is singular \(a zero or non-finite pivot in elimination\)",
-    ):
-        iv.solve_tridiagonal(torch.ones(1), torch.zeros(2), torch.ones(1), torch.ones(2))
 
 
 # ---------------------------------------------------------------- config
@@ -481,10 +433,6 @@ def test_more_evaluation_and_stage_messages() -> None:
     m = matching.Matches(np.zeros((8, 2)), np.zeros((8, 2)), 8, 8)
     with pytest.raises(ValueError, match="model must be 'fundamental' or 'homography', got 'affine'"):
         matching.ransac_inliers(m, model="affine")
-    with pytest.raises(TypeError, match="lam must be a floating-point tensor, got torch.int64"):
-        iv.wiener_decompose(X, lam=torch.tensor(1))
-    with pytest.raises(ValueError, match=r"lam must be a float, a 0-d tensor or a \(2,\) tensor, got \(3,\)"):
-        iv.wiener_decompose(X, lam=torch.ones(3))
 
 
 def test_demo_sample_folder_not_found(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -11,7 +11,7 @@ import pytest
 import torch
 from synthetic import make_scene, make_sequence
 
-from illuminv_torch import IlluminationInvariant, invariant_angle, wiener_decompose
+from illuminv_torch import IlluminationInvariant, WienerSettings, invariant_angle, wiener_decompose
 from illuminv_torch.chromaticity import shadow_free
 from illuminv_torch.fusion import DEFAULT_SHADOW_FREE_WEIGHT, brightness_mask, fuse, standardize
 from illuminv_torch.layer import DEFAULT_CUTOFF
@@ -40,7 +40,7 @@ class TestIlluminationInvariant:
     def test_all_fields_compose_as_eq14(self):
         # the paper preset: lam = 0.5 px, eq. 14 on standardised terms
         img = make_scene(0).image.double()
-        res = IlluminationInvariant(lam=0.5, normalize=True, output="all")(img)
+        res = IlluminationInvariant(wiener=WienerSettings(lam=0.5), normalize=True, output="all")(img)
         assert res.chroma.shape == (1, 2, 64, 96) and res.angle.shape == (1,)
         assert torch.allclose(res.nu, 2 * res.f - res.mu_x - res.mu_y, atol=1e-12)
         expected = fuse(res.nu, shadow_free(img, res.angle), brightness_mask(img, 0.1))
@@ -69,7 +69,7 @@ class TestIlluminationInvariant:
             return float((down - layer(small)).square().mean() / layer(small).square().mean())
 
         assert mismatch(IlluminationInvariant(output="nu")) < 0.5 * mismatch(
-            IlluminationInvariant(output="nu", lam=0.002)
+            IlluminationInvariant(wiener=WienerSettings(lam=0.002), output="nu")
         )
 
     def test_trust_zero_gives_nu_alone(self):
@@ -86,7 +86,7 @@ class TestIlluminationInvariant:
 
     def test_fixed_angle_equals_manual_pipeline(self):
         img = torch.rand(2, 3, 24, 36, dtype=torch.float64) * 0.8 + 0.1
-        out = IlluminationInvariant(angle=121.0, lam=0.5, normalize=True)(img)
+        out = IlluminationInvariant(wiener=WienerSettings(lam=0.5), angle=121.0, normalize=True)(img)
         nu = wiener_decompose(img).nu
         expected = fuse(nu, shadow_free(img, 121.0), brightness_mask(img, 0.1))
         assert torch.allclose(out, expected, atol=1e-10)
@@ -114,12 +114,12 @@ class TestIlluminationInvariant:
         rgb = torch.rand(1, 1, 20, 30).expand(1, 3, 20, 30)
         out = IlluminationInvariant(normalize=False)(rgb)
         assert torch.equal(out, IlluminationInvariant(output="nu")(rgb))
-        out = IlluminationInvariant(normalize=False, lam=0.5)(rgb)
-        assert torch.equal(out, IlluminationInvariant(output="nu", lam=0.5)(rgb))
+        out = IlluminationInvariant(wiener=WienerSettings(lam=0.5), normalize=False)(rgb)
+        assert torch.equal(out, IlluminationInvariant(wiener=WienerSettings(lam=0.5), output="nu")(rgb))
 
     def test_grey_input_equals_nu_path(self):
         grey = torch.rand(2, 1, 20, 30, dtype=torch.float64)
-        out = IlluminationInvariant(lam=0.5)(grey)
+        out = IlluminationInvariant(wiener=WienerSettings(lam=0.5))(grey)
         assert torch.allclose(out, standardize(wiener_decompose(grey, lam=0.5).nu), atol=1e-12)
         out = IlluminationInvariant()(grey)
         assert torch.allclose(out, standardize(IlluminationInvariant(output="nu")(grey)), atol=1e-12)
@@ -131,7 +131,7 @@ class TestIlluminationInvariant:
         out = IlluminationInvariant()(night)
         assert torch.isfinite(out).all()
         assert torch.allclose(out, standardize(IlluminationInvariant(output="nu")(night)), atol=1e-5)
-        paper = IlluminationInvariant(lam=0.5, normalize=True)(night)
+        paper = IlluminationInvariant(wiener=WienerSettings(lam=0.5), normalize=True)(night)
         assert torch.allclose(paper, standardize(wiener_decompose(night).nu), atol=1e-5)
 
     @pytest.mark.parametrize("value", [0.0, 1.0, 0.5])
@@ -179,7 +179,7 @@ class TestIlluminationInvariant:
             assert p.grad is not None and torch.isfinite(p.grad).all() and p.grad.abs().sum() > 0, name
 
     def test_learnable_values_stay_in_range(self):
-        layer = IlluminationInvariant(learnable=["lam", "mask_sigma"], lam=0.5)
+        layer = IlluminationInvariant(wiener=WienerSettings(lam=0.5), learnable=["lam", "mask_sigma"])
         with torch.no_grad():
             for p in layer.parameters():
                 p.fill_(-1e4)  # as if an optimiser step had pushed them far below zero
@@ -194,21 +194,23 @@ class TestIlluminationInvariant:
 
     def test_initial_learnable_values_equal_the_given_ones(self):
         layer = IlluminationInvariant(
-            lam=0.7, gamma=1.8, mask_sigma=0.15, fusion_weights=(1.0, 0.5), learnable=True
+            wiener=WienerSettings(lam=0.7, gamma=1.8), mask_sigma=0.15, fusion_weights=(1.0, 0.5), learnable=True
         )
         assert abs(float(layer.value("lam").detach()) - 0.7) < 1e-5
         assert abs(float(layer.value("gamma").detach()) - 1.8) < 1e-5
         assert abs(float(layer.value("mask_sigma").detach()) - 0.15) < 1e-5
         assert torch.allclose(layer.value("fusion_weights"), torch.tensor([1.0, 0.5]), atol=1e-5)
         img = torch.rand(1, 3, 20, 20)
-        fixed = IlluminationInvariant(lam=0.7, gamma=1.8, mask_sigma=0.15, fusion_weights=(1.0, 0.5))
+        fixed = IlluminationInvariant(
+            wiener=WienerSettings(lam=0.7, gamma=1.8), mask_sigma=0.15, fusion_weights=(1.0, 0.5)
+        )
         assert torch.allclose(layer(img), fixed(img), atol=1e-4)
 
     def test_state_dict_deepcopy_pickle(self):
-        layer = IlluminationInvariant(learnable=["lam"], lam=0.9)
+        layer = IlluminationInvariant(wiener=WienerSettings(lam=0.9), learnable=["lam"])
         img = make_scene(2).image
         ref = layer(img)
-        clone = IlluminationInvariant(learnable=["lam"], lam=0.5)
+        clone = IlluminationInvariant(wiener=WienerSettings(lam=0.5), learnable=["lam"])
         clone.load_state_dict(layer.state_dict())
         assert torch.allclose(clone(img), ref)
         assert torch.allclose(copy.deepcopy(layer)(img), ref)
@@ -333,7 +335,7 @@ class TestIlluminationInvariant:
         with pytest.raises(ValueError, match="tracking must be 'off', 'streams' or 'sequence'"):
             IlluminationInvariant(tracking="yes")
         with pytest.raises(ValueError, match="lam must be finite and > 0"):
-            IlluminationInvariant(lam=-1.0)
+            IlluminationInvariant(wiener=WienerSettings(lam=-1.0))
         with pytest.raises(ValueError, match="mask_sigma must be finite and > 0"):
             IlluminationInvariant(mask_sigma=0.0)
         with pytest.raises(ValueError, match="fusion_weights must be two numbers >= 0"):
@@ -353,16 +355,16 @@ class TestDefaultLayerArguments:
         with pytest.raises(ValueError, match=r"learnable 'lam' needs lam given in pixels \(lam=\.\.\.\)"):
             IlluminationInvariant(learnable=["lam"])
         with pytest.raises(ValueError, match=r"learnable 'cutoff' needs lam=None \(lam in pixels overrides"):
-            IlluminationInvariant(learnable=["cutoff"], lam=0.5)
+            IlluminationInvariant(wiener=WienerSettings(lam=0.5), learnable=["cutoff"])
         with pytest.raises(ValueError, match=r"normalize must be 'output', True or False, got 'inputs'"):
             IlluminationInvariant(normalize="inputs")
         with pytest.raises(ValueError, match=r"cutoff must be finite and > 0, got -1"):
-            IlluminationInvariant(cutoff=-1)
+            IlluminationInvariant(wiener=WienerSettings(cutoff=-1))
         x = torch.rand(2, 3, 16, 16)
         with pytest.raises(ValueError, match=r"trust must be a \(2,\) tensor, got torch.Size\(\[3\]\)"):
             IlluminationInvariant()(x, trust=torch.ones(3))
         with pytest.raises(ValueError, match=r"trust is used by the trust fusion \(normalize='output'\) only"):
-            IlluminationInvariant(lam=0.5, normalize=True)(x, trust=torch.ones(2))
+            IlluminationInvariant(wiener=WienerSettings(lam=0.5), normalize=True)(x, trust=torch.ones(2))
         with pytest.raises(ValueError, match=r"trust must lie in \[0, 1\]"):
             IlluminationInvariant()(x, trust=torch.tensor([0.5, -0.1]))
 

@@ -186,7 +186,7 @@ EDGE_STAGES: dict[str, Callable[[torch.Tensor], object]] = {
     )(x),
     "wiener_decompose": lambda x: tuple(iv.wiener_decompose(x)),
     "wiener_decompose spectral linearize": lambda x: tuple(
-        iv.wiener_decompose(x, method="spectral", linearize=True)
+        iv.wiener_decompose(x, solver="spectral", linearize=True)
     ),
     "shadow_free": lambda x: iv.shadow_free(x, 120.0),
     "entropy_curve fixed": lambda x: iv.entropy_curve(x, torch.linspace(0.0, 179.0, 7)),

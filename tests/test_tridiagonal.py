@@ -114,6 +114,46 @@ class TestSolveTridiagonal:
         dense = torch.diag(diag) + torch.diag(lower, -1) + torch.diag(upper, 1)
         assert torch.allclose(rhs.grad, torch.linalg.solve(dense.T, w), atol=1e-12)
 
+    def test_error_messages(self) -> None:
+        # the full text of every message (moved from test_error_messages.py)
+        d, b, r = torch.full((4,), 3.0), torch.ones(3), torch.ones(4)
+        with pytest.raises(ValueError, match="solve_tridiagonal: lower must have at least one dimension"):
+            solve_tridiagonal(torch.tensor(1.0), d, b, r)
+        with pytest.raises(
+            TypeError,
+            match="solve_tridiagonal: all inputs must share one dtype, got lower=torch.float32, diag=torch.float64, "
+            "upper=torch.float32, rhs=torch.float32",
+        ):
+            solve_tridiagonal(b, d.double(), b, r)
+        # the "meta" device stands in for a second device on a machine with only a CPU
+        with pytest.raises(
+            TypeError, match="solve_tridiagonal: all inputs must be on one device, got lower=cpu, diag=meta, upper=cpu"
+        ):
+            solve_tridiagonal(b, d.to("meta"), b, r)
+        with pytest.raises(ValueError, match=r"solve_tridiagonal: diag is empty \(n = 0\)"):
+            solve_tridiagonal(torch.ones(0), torch.ones(0), torch.ones(0), torch.ones(0))
+        with pytest.raises(
+            ValueError,
+            match=r"solve_tridiagonal: upper must have n - 1 = 3 entries in its last dimension \(diag has n = 4\), "
+            r"got shape \(4,\)",
+        ):
+            solve_tridiagonal(b, d, torch.ones(4), r)
+        with pytest.raises(
+            ValueError, match=r"solve_tridiagonal: rhs must have n = 4 entries in its last dimension, got shape \(5,\)"
+        ):
+            solve_tridiagonal(b, d, b, torch.ones(5))
+        with pytest.raises(
+            ValueError,
+            match=r"solve_tridiagonal: batch dimensions do not broadcast: lower=\(3,\), diag=\(2, 4\), upper=\(3,\), "
+            r"rhs=\(3, 4\)",
+        ):
+            solve_tridiagonal(b, d.expand(2, 4), b, torch.ones(3, 4))
+        with pytest.raises(
+            ValueError,
+            match=r"solve_tridiagonal: the matrix is singular \(a zero or non-finite pivot in elimination\)",
+        ):
+            solve_tridiagonal(torch.ones(1), torch.zeros(2), torch.ones(1), torch.ones(2))
+
     def test_errors(self):
         d = torch.full((4,), 3.0)
         b = torch.ones(3)

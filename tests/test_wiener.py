@@ -13,7 +13,7 @@ import torch
 
 from illuminv_torch import WienerReflectance, log_image, wiener_decompose, wiener_reflectance
 
-METHODS = ["tridiagonal", "spectral"]
+SOLVERS = ["tridiagonal", "spectral"]
 
 
 def _neumann_banded(n: int, lam: float) -> np.ndarray:
@@ -76,12 +76,12 @@ class TestWienerDecompose:
             assert t.shape == (2, 1, 12, 17) and t.dtype == torch.float32
         assert torch.allclose(out.nu, (out.f - out.mu_x) + (out.f - out.mu_y), atol=1e-6)
 
-    @pytest.mark.parametrize("method", METHODS)
+    @pytest.mark.parametrize("solver", SOLVERS)
     @pytest.mark.parametrize("dtype,rtol", [(torch.float32, 1e-5), (torch.float64, 1e-10)])
     @pytest.mark.parametrize("hw", [(1, 1), (1, 7), (2, 3), (3, 2), (16, 33), (31, 24)])
-    def test_against_scipy_random(self, method, dtype, rtol, hw):
+    def test_against_scipy_random(self, solver, dtype, rtol, hw):
         img = torch.rand(2, 3, *hw, dtype=dtype)
-        out = wiener_decompose(img, method=method)
+        out = wiener_decompose(img, solver=solver)
         for b in range(2):
             f = out.f[b, 0].double().numpy()
             mu_x, mu_y = _scipy_mu(f, 0.5)
@@ -97,14 +97,14 @@ class TestWienerDecompose:
         assert _rel_err(out.mu_y[0, 0], mu_y) <= 1e-10
 
     @pytest.mark.data
-    @pytest.mark.parametrize("method", METHODS)
+    @pytest.mark.parametrize("solver", SOLVERS)
     @pytest.mark.parametrize("dtype,rtol", [(torch.float32, 1e-5), (torch.float64, 1e-10)])
-    def test_against_scipy_real_images(self, shared_data, method, dtype, rtol):
+    def test_against_scipy_real_images(self, shared_data, solver, dtype, rtol):
         root = shared_data / "gardens_point" / "PR_bench" / "GardensPointWalking"
         paths = [root / "day_right" / "Image050.jpg", root / "night_right" / "Image050.jpg"]
         for path in paths:
             img = _load_rgb(path).to(dtype)
-            out = wiener_decompose(img, method=method)
+            out = wiener_decompose(img, solver=solver)
             f = out.f[0, 0].double().numpy()
             mu_x, mu_y = _scipy_mu(f, 0.5)
             assert _rel_err(out.mu_x[0, 0], mu_x) <= rtol
@@ -113,33 +113,33 @@ class TestWienerDecompose:
     @pytest.mark.parametrize("gamma", [1.0, 1.5, 2.0, 3.0])
     def test_spectral_against_scipy_dct(self, gamma):
         img = torch.rand(1, 1, 18, 25, dtype=torch.float64)
-        out = wiener_decompose(img, lam=0.7, gamma=gamma, method="spectral")
+        out = wiener_decompose(img, lam=0.7, gamma=gamma, solver="spectral")
         f = out.f[0, 0].numpy()
         assert _rel_err(out.mu_x[0, 0], _dct_mu(f, 0.7, gamma, axis=1)) <= 1e-10
         assert _rel_err(out.mu_y[0, 0], _dct_mu(f, 0.7, gamma, axis=0)) <= 1e-10
 
     def test_paths_agree(self):
         img = torch.rand(3, 3, 40, 57, dtype=torch.float64)
-        a = wiener_decompose(img, method="tridiagonal")
-        b = wiener_decompose(img, method="spectral")
+        a = wiener_decompose(img, solver="tridiagonal")
+        b = wiener_decompose(img, solver="spectral")
         for x, y in zip(a, b):
             assert torch.allclose(x, y, rtol=0, atol=1e-12)
 
-    @pytest.mark.parametrize("method", METHODS)
-    def test_tensor_lambda_per_image(self, method):
+    @pytest.mark.parametrize("solver", SOLVERS)
+    def test_tensor_lambda_per_image(self, solver):
         img = torch.rand(2, 3, 9, 14, dtype=torch.float64)
         lam = torch.tensor([0.25, 2.0], dtype=torch.float64)
-        out = wiener_decompose(img, lam=lam, method=method)
+        out = wiener_decompose(img, lam=lam, solver=solver)
         for b in range(2):
-            ref = wiener_decompose(img[b : b + 1], lam=float(lam[b]), method="tridiagonal")
+            ref = wiener_decompose(img[b : b + 1], lam=float(lam[b]), solver="tridiagonal")
             assert torch.allclose(out.nu[b], ref.nu[0], atol=1e-12)
 
-    @pytest.mark.parametrize("method", METHODS)
-    def test_batch_consistency(self, method):
+    @pytest.mark.parametrize("solver", SOLVERS)
+    def test_batch_consistency(self, solver):
         img = torch.rand(4, 3, 15, 22)
-        out = wiener_decompose(img, method=method)
+        out = wiener_decompose(img, solver=solver)
         for b in range(4):
-            assert torch.allclose(out.nu[b : b + 1], wiener_decompose(img[b : b + 1], method=method).nu, atol=1e-6)
+            assert torch.allclose(out.nu[b : b + 1], wiener_decompose(img[b : b + 1], solver=solver).nu, atol=1e-6)
 
     def test_non_contiguous_and_channels_last(self):
         img = torch.rand(2, 3, 21, 30, dtype=torch.float64)
@@ -151,13 +151,13 @@ class TestWienerDecompose:
         f_ref = wiener_decompose(flipped.contiguous()).nu
         assert torch.allclose(wiener_decompose(flipped).nu, f_ref, atol=1e-12)
 
-    @pytest.mark.parametrize("method", METHODS)
+    @pytest.mark.parametrize("solver", SOLVERS)
     @pytest.mark.parametrize("k", [0.25, 0.5, 3.0])
-    def test_global_scale_invariance(self, method, k):
+    def test_global_scale_invariance(self, solver, k):
         # The filter's unit DC gain makes mu(f + c) = mu(f) + c, so nu(k I) = nu(I) exactly when eps << k I.
         img = 0.05 + 0.25 * torch.rand(2, 3, 24, 31, dtype=torch.float64)
-        a = wiener_decompose(img, eps=1e-12, method=method).nu
-        b = wiener_decompose(k * img, eps=1e-12, method=method).nu
+        a = wiener_decompose(img, eps=1e-12, solver=solver).nu
+        b = wiener_decompose(k * img, eps=1e-12, solver=solver).nu
         assert torch.allclose(a, b, atol=1e-9)
 
     def test_constant_image_has_zero_reflectance(self):
@@ -191,16 +191,16 @@ class TestWienerDecompose:
             out = wiener_decompose(torch.full((1, 3, 5, 5), value))
             assert all(torch.isfinite(t).all() for t in out)
 
-    @pytest.mark.parametrize("method", METHODS)
-    def test_gradcheck_image_and_lambda(self, method):
+    @pytest.mark.parametrize("solver", SOLVERS)
+    def test_gradcheck_image_and_lambda(self, solver):
         img = (0.1 + 0.8 * torch.rand(2, 3, 5, 6, dtype=torch.float64)).requires_grad_()
         lam = torch.tensor([0.5, 1.3], dtype=torch.float64, requires_grad=True)
-        assert torch.autograd.gradcheck(lambda i, lm: wiener_decompose(i, lam=lm, method=method).nu, (img, lam))
+        assert torch.autograd.gradcheck(lambda i, lm: wiener_decompose(i, lam=lm, solver=solver).nu, (img, lam))
 
     def test_gradcheck_float_lambda_cached_path(self):
         img = (0.1 + 0.8 * torch.rand(1, 3, 6, 4, dtype=torch.float64)).requires_grad_()
-        assert torch.autograd.gradcheck(lambda i: wiener_decompose(i, method="tridiagonal").nu, (img,))
-        assert torch.autograd.gradgradcheck(lambda i: wiener_decompose(i, method="tridiagonal").nu, (img,))
+        assert torch.autograd.gradcheck(lambda i: wiener_decompose(i, solver="tridiagonal").nu, (img,))
+        assert torch.autograd.gradgradcheck(lambda i: wiener_decompose(i, solver="tridiagonal").nu, (img,))
 
     def test_gradcheck_gamma(self):
         img = 0.1 + 0.8 * torch.rand(2, 1, 5, 7, dtype=torch.float64)
@@ -211,7 +211,7 @@ class TestWienerDecompose:
         # d mu / d lam = A^{-1} (f - mu) from differentiating (lam I + D^T D) mu = lam f.
         img = torch.rand(1, 1, 1, 9, dtype=torch.float64)
         lam = torch.tensor([0.6], dtype=torch.float64, requires_grad=True)
-        out = wiener_decompose(img, lam=lam, method="tridiagonal")
+        out = wiener_decompose(img, lam=lam, solver="tridiagonal")
         out.mu_x.sum().backward()
         f = out.f[0, 0, 0].detach().numpy()
         mu = out.mu_x[0, 0, 0].detach().numpy()
@@ -244,10 +244,34 @@ class TestWienerDecompose:
             wiener_decompose(img, gamma=float("inf"))
         with pytest.raises(ValueError, match="eps must be finite and > 0"):
             wiener_decompose(img, eps=0.0)
-        with pytest.raises(ValueError, match="method must be 'auto', 'tridiagonal' or 'spectral'"):
-            wiener_decompose(img, method="dense")
-        with pytest.raises(ValueError, match="use method='spectral' for gamma != 2"):
-            wiener_decompose(img, gamma=1.5, method="tridiagonal")
+        with pytest.raises(ValueError, match="solver must be 'auto', 'tridiagonal' or 'spectral'"):
+            wiener_decompose(img, solver="dense")
+        with pytest.raises(ValueError, match="use solver='spectral' for gamma != 2"):
+            wiener_decompose(img, gamma=1.5, solver="tridiagonal")
+        # the full texts (moved from test_error_messages.py)
+        x = torch.rand(2, 3, 6, 6)
+        with pytest.raises(
+            ValueError,
+            match="solver='tridiagonal' solves eq. 7, which is gamma = 2; use solver='spectral' for gamma != 2",
+        ):
+            wiener_decompose(x, gamma=1.5, solver="tridiagonal")
+        with pytest.raises(TypeError, match="lam must be a floating-point tensor, got torch.int64"):
+            wiener_decompose(x, lam=torch.tensor(1))
+        with pytest.raises(ValueError, match=r"lam must be a float, a 0-d tensor or a \(2,\) tensor, got \(3,\)"):
+            wiener_decompose(x, lam=torch.ones(3))
+
+    def test_smoke_device_dtype(self, device, dtype):
+        img = torch.rand(2, 3, 12, 40, dtype=dtype, device=device)
+        out = wiener_decompose(img)
+        for t in out:
+            assert t.shape == (2, 1, 12, 40) and t.dtype == dtype and t.device.type == device.type
+        # nu = (f - mu_x) + (f - mu_y) (Sec. III-C), whichever solver "auto" picks on this device
+        torch.testing.assert_close(out.nu, (out.f - out.mu_x) + (out.f - out.mu_y))
+
+    @pytest.mark.parametrize("shape", [(0, 3, 5, 6), (1, 1, 1, 1), (3, 1, 9, 2), (2, 3, 33, 64)])
+    def test_cardinality(self, shape):
+        out = wiener_decompose(torch.rand(*shape))
+        assert all(t.shape == (shape[0], 1, *shape[2:]) for t in out)
 
 
 class TestWienerReflectance:
@@ -262,15 +286,15 @@ class TestWienerReflectance:
     def test_auto_method_is_tridiagonal_on_cpu(self):
         img = torch.rand(1, 3, 9, 9, dtype=torch.float64)
         a = WienerReflectance()(img)
-        assert torch.equal(a, wiener_reflectance(img, method="tridiagonal"))
+        assert torch.equal(a, wiener_reflectance(img, solver="tridiagonal"))
 
-    @pytest.mark.parametrize("method", METHODS)
+    @pytest.mark.parametrize("solver", SOLVERS)
     @pytest.mark.parametrize("dtype,rtol", [(torch.float32, 1e-5), (torch.float64, 1e-10)])
     @pytest.mark.parametrize("hw", [(1, 1), (2, 3), (31, 24), (96, 128), (480, 640)])
-    def test_nu_against_scipy(self, method, dtype, rtol, hw):
+    def test_nu_against_scipy(self, solver, dtype, rtol, hw):
         # nu alone (the blocked nu-only map on the CPU) against nu from LAPACK banded solves
         img = torch.rand(2, 3, *hw, dtype=dtype)
-        nu = wiener_reflectance(img, method=method)
+        nu = wiener_reflectance(img, solver=solver)
         assert nu.shape == (2, 1, *hw) and nu.dtype == dtype
         f = log_image(img.double())
         for b in range(2):
@@ -295,19 +319,21 @@ class TestWienerReflectance:
             torch.testing.assert_close(full[b : b + 1], wiener_reflectance(img.detach()[b : b + 1]))
 
     @pytest.mark.parametrize("hw", [(7, 9), (64, 96)])
-    def test_fused_rgb_backward_equals_autograd_of_the_chain(self, hw):
-        # an RGB input that requires grad takes one Function with a fused backward (blocked path): its
-        # gradient equals autograd through log_image and the nu map (wiener_decompose), and double backward works
+    def test_rgb_backward_equals_the_reference_solve(self, hw):
+        # the image gradient through the fast paths (dense / blocked operator) equals autograd through the
+        # reference solve of eq. 7 (solve_tridiagonal), and double backward works
+        from illuminv_torch.wiener.tridiagonal_path import solve_axis_reference
+
         img = torch.rand(2, 3, *hw, dtype=torch.float64) * 0.9 + 0.05
         cot = torch.randn(2, 1, *hw, dtype=torch.float64)
         a = img.clone().requires_grad_()
         (ga,) = torch.autograd.grad(wiener_reflectance(a), a, cot)
         b = img.clone().requires_grad_()
-        (gb,) = torch.autograd.grad(wiener_decompose(b).nu, b, cot)
+        f = log_image(b)
+        reference = (f - solve_axis_reference(f, 0.5, -1)) + (f - solve_axis_reference(f, 0.5, -2))
+        (gb,) = torch.autograd.grad(reference, b, cot)
         torch.testing.assert_close(ga, gb, rtol=1e-10, atol=1e-12)
-        torch.testing.assert_close(
-            wiener_reflectance(a).detach(), wiener_decompose(img).nu, rtol=1e-10, atol=1e-12
-        )
+        torch.testing.assert_close(wiener_reflectance(a).detach(), reference.detach(), rtol=1e-10, atol=1e-12)
         c = (img[:, :, :7, :9]).clone().requires_grad_()
         assert torch.autograd.gradgradcheck(lambda i: wiener_reflectance(i), (c,))
         d = (torch.rand(1, 3, 40, 48, dtype=torch.float64) * 0.9 + 0.05).requires_grad_()  # blocked both ways
@@ -347,39 +373,38 @@ class TestLogImage:
 def test_blocked_path_at_camera_sizes_against_scipy(hw):
     # The cached banded path cuts each axis into blocks; check it where the blocks are many.
     img = torch.rand(1, 1, *hw, dtype=torch.float64)
-    out = wiener_decompose(img, method="tridiagonal")
+    out = wiener_decompose(img, solver="tridiagonal")
     mu_x, mu_y = _scipy_mu(out.f[0, 0].numpy(), 0.5)
     assert _rel_err(out.mu_x[0, 0], mu_x) <= 1e-10
     assert _rel_err(out.mu_y[0, 0], mu_y) <= 1e-10
-    out32 = wiener_decompose(img.float(), method="tridiagonal")
+    out32 = wiener_decompose(img.float(), solver="tridiagonal")
     assert _rel_err(out32.mu_x[0, 0], mu_x) <= 1e-5
     assert _rel_err(out32.mu_y[0, 0], mu_y) <= 1e-5
 
 
 @pytest.mark.parametrize("hw", [(480, 640), (64, 96), (33, 40)])
-def test_nu_only_path_against_scipy(hw):
-    # The layer's nu-only blocked path (mu_x, mu_y never materialised) against nu from LAPACK banded solves.
+def test_decompose_log_against_scipy(hw):
+    # The layer's nu (decompose_log of its log image) against nu from LAPACK banded solves.
     from illuminv_torch.wiener.decompose import decompose_log
 
     img = torch.rand(2, 1, *hw, dtype=torch.float64) * 0.9 + 0.05
     f = torch.log(img + 1 / 255)
-    mu_x, mu_y, nu = decompose_log(f, 0.5, 2.0, "tridiagonal", nu_only=True)
-    assert mu_x is None and mu_y is None
+    mu_x, mu_y, nu = decompose_log(f, 0.5, 2.0, "tridiagonal")
     for b in range(2):
         sx, sy = _scipy_mu(f[b, 0].numpy(), 0.5)
         expected = 2 * f[b, 0].numpy() - sx - sy
         assert _rel_err(nu[b, 0], expected) <= 1e-10
-        _, _, nu32 = decompose_log(f.float(), 0.5, 2.0, "tridiagonal", nu_only=True)
+        _, _, nu32 = decompose_log(f.float(), 0.5, 2.0, "tridiagonal")
         assert _rel_err(nu32[b, 0], expected) <= 1e-5
 
 
-def test_nu_only_path_gradcheck_and_gradgradcheck():
+def test_decompose_log_gradcheck_and_gradgradcheck():
     from illuminv_torch.wiener.decompose import decompose_log
 
     f = torch.randn(1, 1, 40, 48, dtype=torch.float64, requires_grad=True)  # blocked along both axes
 
     def nu(x):
-        return decompose_log(x, 0.5, 2.0, "tridiagonal", nu_only=True)[2]
+        return decompose_log(x, 0.5, 2.0, "tridiagonal")[2]
 
     assert torch.autograd.gradcheck(nu, (f,), fast_mode=True)
     assert torch.autograd.gradgradcheck(nu, (f,), fast_mode=True)
@@ -429,7 +454,7 @@ class TestBlockedTensorLambda:
     # lambda at 640 px, where the coupling matrix is least well conditioned
     @pytest.mark.parametrize("lam_value", [5e-4, 0.5])
     def test_matches_scipy_and_closed_form_gradient(self, lam_value):
-        from illuminv_torch.wiener.tridiagonal_path import _BlockedLambdaSolve, blocked_operator
+        from illuminv_torch.wiener._blocked import _BlockedLambdaSolve, blocked_operator
 
         assert blocked_operator(64, lam_value, torch.float64, torch.device("cpu"), -1).block < 64
         g = torch.Generator().manual_seed(3)
@@ -439,7 +464,7 @@ class TestBlockedTensorLambda:
         original = _BlockedLambdaSolve.forward
         try:
             _BlockedLambdaSolve.forward = staticmethod(lambda *a: calls.append(1) or original(*a))
-            out = wiener_decompose(img, lam=lam, method="tridiagonal")
+            out = wiener_decompose(img, lam=lam, solver="tridiagonal")
         finally:
             _BlockedLambdaSolve.forward = staticmethod(original)
         assert len(calls) == 2  # rows and columns both went through the blocked tensor-lambda solve
@@ -470,18 +495,154 @@ class TestBlockedTensorLambda:
         lam = torch.tensor([0.3], dtype=torch.float64, requires_grad=True)
 
         def nu(i, lm):
-            return wiener_decompose(i, lam=lm, method="tridiagonal").nu
+            return wiener_decompose(i, lam=lm, solver="tridiagonal").nu
 
         assert torch.autograd.gradcheck(nu, (img, lam), fast_mode=True)
         assert torch.autograd.gradgradcheck(nu, (img, lam), fast_mode=True)
 
     def test_layer_learnable_cutoff_equals_float_cutoff(self):
-        from illuminv_torch import IlluminationInvariant
+        from illuminv_torch import IlluminationInvariant, WienerSettings
 
         x = 0.05 + 0.9 * torch.rand(2, 3, 48, 64, generator=torch.Generator().manual_seed(5))
         learn = IlluminationInvariant(learnable=["cutoff"], output="nu")
-        fixed = IlluminationInvariant(cutoff=float(learn.value("cutoff").detach()), output="nu")
+        fixed = IlluminationInvariant(WienerSettings(cutoff=float(learn.value("cutoff").detach())), output="nu")
         torch.testing.assert_close(learn(x), fixed(x), rtol=1e-5, atol=1e-5)
         learn(x).square().mean().backward()
         assert learn.raw_cutoff.grad is not None and torch.isfinite(learn.raw_cutoff.grad).all()
         assert float(learn.raw_cutoff.grad.abs()) > 0
+
+
+class TestWienerSettings:
+    def test_defaults(self):
+        from illuminv_torch.layer import DEFAULT_CUTOFF as LAYER_CUTOFF
+        from illuminv_torch.wiener import DEFAULT_CUTOFF, WienerSettings
+
+        s = WienerSettings()
+        assert (s.lam, s.cutoff, s.gamma, s.eps, s.linearize, s.solver) == (None, 2.3, 2.0, 1 / 255, False, "auto")
+        assert DEFAULT_CUTOFF == LAYER_CUTOFF == 2.3
+        assert WienerSettings(lam=0.5, cutoff=-1.0).lam == 0.5  # lam in pixels overrides the cut-off
+
+    def test_frozen(self):
+        import dataclasses
+
+        from illuminv_torch.wiener import WienerSettings
+
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            WienerSettings().lam = 0.5  # type: ignore[misc]
+
+    @pytest.mark.parametrize(
+        "kwargs,error,message",
+        [
+            ({"lam": -1.0}, ValueError, r"^lam must be finite and > 0, got -1.0$"),
+            ({"lam": float("inf")}, ValueError, r"^lam must be finite and > 0, got inf$"),
+            ({"cutoff": 0}, ValueError, r"^cutoff must be finite and > 0, got 0$"),
+            ({"gamma": float("nan")}, ValueError, r"^gamma must be finite and > 0, got nan$"),
+            ({"eps": -0.1}, ValueError, r"^eps must be finite and > 0, got -0.1$"),
+            ({"eps": "1/255"}, ValueError, r"^eps must be finite and > 0, got '1/255'$"),
+            ({"linearize": "yes"}, TypeError, r"^linearize must be True or False, got 'yes'$"),
+            ({"solver": "dense"}, ValueError, r"^solver must be 'auto', 'tridiagonal' or 'spectral', got 'dense'$"),
+            ({"solver": "tridiagonal", "gamma": 1.5}, ValueError, r"^solver='tridiagonal' solves eq. 7"),
+        ],
+    )
+    def test_each_bad_field(self, kwargs, error, message):
+        from illuminv_torch.wiener import WienerSettings
+
+        with pytest.raises(error, match=message):
+            WienerSettings(**kwargs)
+
+    def test_flat_keys(self):
+        from illuminv_torch.wiener import WienerSettings
+        from illuminv_torch.wiener.settings import wiener_settings
+
+        out = wiener_settings({"lam": 0.5, "solver": "spectral", "output": "nu"})
+        assert out == {"output": "nu", "wiener": WienerSettings(lam=0.5, solver="spectral")}
+        assert wiener_settings({"output": "nu"}) == {"output": "nu"}
+
+    def test_the_layer_takes_it(self):
+        from illuminv_torch import IlluminationInvariant, WienerSettings
+
+        layer = IlluminationInvariant(WienerSettings(lam=0.5, gamma=1.5))
+        assert layer.value("lam") == 0.5 and layer.value("gamma") == 1.5
+        img = torch.rand(2, 3, 16, 20, dtype=torch.float64)
+        nu = IlluminationInvariant(WienerSettings(lam=0.5, solver="spectral"), output="nu")(img)
+        torch.testing.assert_close(nu, wiener_reflectance(img, lam=0.5, solver="tridiagonal"))
+        with pytest.raises(TypeError, match="^wiener must be a WienerSettings, got dict$"):
+            IlluminationInvariant(wiener={"lam": 0.5})  # type: ignore[arg-type]
+
+
+class TestFastPaths:
+    """Each fast path of eq. 7 equals its reference (solve_tridiagonal) and LAPACK's banded solver, in float64."""
+
+    @staticmethod
+    def _scipy(f: torch.Tensor, lam: float, dim: int) -> np.ndarray:
+        x = f[0, 0].numpy()
+        return _scipy_mu(x, lam)[0 if dim == -1 else 1]
+
+    @pytest.mark.parametrize("n", [1, 2, 5, 31, 40, 64, 96])
+    @pytest.mark.parametrize("dim", [-1, -2])
+    def test_reference_against_scipy(self, n, dim):
+        from illuminv_torch.wiener.tridiagonal_path import solve_axis_reference
+
+        shape = (1, 1, 3, n) if dim == -1 else (1, 1, n, 3)
+        f = torch.randn(*shape, dtype=torch.float64)
+        assert _rel_err(solve_axis_reference(f, 0.3, dim)[0, 0], self._scipy(f, 0.3, dim)) <= 1e-10
+
+    @pytest.mark.parametrize("n", [7, 32, 48, 640])
+    @pytest.mark.parametrize("dim", [-1, -2])
+    @pytest.mark.parametrize("lam", [5e-4, 0.5])
+    def test_blocked_against_scipy_and_reference(self, n, dim, lam):
+        from illuminv_torch.wiener._blocked import solve_blocked
+        from illuminv_torch.wiener.tridiagonal_path import solve_axis_reference
+
+        shape = (1, 1, 5, n) if dim == -1 else (1, 1, n, 5)
+        f = torch.randn(*shape, dtype=torch.float64, requires_grad=True)
+        mu = solve_blocked(f, lam, dim)
+        assert mu is not None
+        assert _rel_err(mu[0, 0], self._scipy(f.detach(), lam, dim)) <= 1e-10
+        cot = torch.randn(shape, dtype=torch.float64)
+        (g_fast,) = torch.autograd.grad(mu, f, cot)
+        (g_ref,) = torch.autograd.grad(solve_axis_reference(f, lam, dim), f, cot)
+        torch.testing.assert_close(g_fast, g_ref, rtol=1e-9, atol=1e-12)
+
+    def test_blocked_has_no_form_for_prime_lengths_and_per_image_lambda(self):
+        from illuminv_torch.wiener._blocked import solve_blocked
+
+        f = torch.randn(2, 1, 4, 641, dtype=torch.float64)
+        assert solve_blocked(f, 0.5, -1) is None  # 641 is prime: no block size in [8, 64]
+        assert solve_blocked(f[..., :64], torch.tensor([0.5, 0.3], dtype=torch.float64), -1) is None
+
+    @pytest.mark.parametrize("n,dim", [(641, -1), (479, -2), (37, -1)])
+    def test_sweep_against_scipy_and_reference(self, n, dim):
+        from illuminv_torch.wiener._sweep import solve_sweep
+        from illuminv_torch.wiener.tridiagonal_path import solve_axis_reference
+
+        shape = (1, 1, 3, n) if dim == -1 else (1, 1, n, 3)
+        f = torch.randn(*shape, dtype=torch.float64, requires_grad=True)
+        mu = solve_sweep(f, 0.002, dim)
+        assert _rel_err(mu[0, 0], self._scipy(f.detach(), 0.002, dim)) <= 1e-10
+        cot = torch.randn(shape, dtype=torch.float64)
+        (g_fast,) = torch.autograd.grad(mu, f, cot)
+        (g_ref,) = torch.autograd.grad(solve_axis_reference(f, 0.002, dim), f, cot)
+        torch.testing.assert_close(g_fast, g_ref, rtol=1e-9, atol=1e-12)
+
+    def test_blocked_lambda_gradient_equals_reference(self):
+        from illuminv_torch.wiener._blocked import solve_blocked
+        from illuminv_torch.wiener.tridiagonal_path import solve_axis_reference
+
+        f = torch.randn(2, 1, 48, 64, dtype=torch.float64)
+        cot = torch.randn(2, 1, 48, 64, dtype=torch.float64)
+        grads = []
+        for solve in (solve_blocked, solve_axis_reference):
+            lam = torch.tensor(0.05, dtype=torch.float64, requires_grad=True)
+            grads.append(torch.autograd.grad((solve(f, lam, -2) * cot).sum(), lam)[0])
+        torch.testing.assert_close(grads[0], grads[1], rtol=1e-9, atol=0)
+
+    def test_dispatch_equals_reference_for_every_lambda_kind(self):
+        from illuminv_torch.wiener.tridiagonal_path import solve_axis_reference, solve_axis_tridiagonal
+
+        f = torch.randn(2, 1, 37, 64, dtype=torch.float64)
+        for lam in (0.3, torch.tensor(0.3, dtype=torch.float64), torch.tensor([0.3, 0.7], dtype=torch.float64)):
+            for dim in (-1, -2):
+                torch.testing.assert_close(
+                    solve_axis_tridiagonal(f, lam, dim), solve_axis_reference(f, lam, dim), rtol=1e-10, atol=1e-12
+                )

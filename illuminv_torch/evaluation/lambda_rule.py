@@ -15,8 +15,8 @@ width* therefore needs :math:`\omega_c \to \omega_c / s`, i.e. (small-angle form
 
 .. math:: \lambda(w) = \lambda_\mathrm{ref} \, (w_\mathrm{ref} / w)^{\gamma}.
 
-The layer itself takes this scale-free form directly: ``IlluminationInvariant(cutoff=...)`` in cycles per image
-width (:func:`illuminv_torch.wiener.cutoff.lambda_for_cutoff`, the exact inverse of :func:`wiener_cutoff`).
+The layer itself takes this scale-free form directly: ``IlluminationInvariant(WienerSettings(cutoff=...))`` in
+cycles per image width (:func:`illuminv_torch.wiener.cutoff.lambda_for_cutoff`, the exact inverse of :func:`wiener_cutoff`).
 """
 
 from __future__ import annotations

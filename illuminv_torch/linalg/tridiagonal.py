@@ -10,7 +10,7 @@ needs ``log2 n`` levels of strided gathers and about twice the memory traffic fo
 thousands of systems per call (every row of every image) the per-step dispatch cost of Thomas is amortised and
 the memory traffic decides. The factorisation (pivots ``m_i`` and the multipliers) depends only on the
 coefficients, so it is computed once per call and, for a constant matrix such as the Wiener operator, once per
-shape (see :mod:`illuminv_torch.wiener.tridiagonal_path`), leaving two sweeps of one fused operation per row.
+shape (see :mod:`illuminv_torch.wiener._sweep`), leaving two sweeps of one fused operation per row.
 Thomas without pivoting is stable for diagonally dominant matrices (the Wiener operator
 :math:`\lambda I + D^\top D` is strictly so for :math:`\lambda > 0`); a zero or non-finite pivot raises.
 
