@@ -275,7 +275,7 @@ def test_presets_by_name_and_helpful_errors_from_another_folder(tmp_path: Path) 
 
     run = _illuminv(["transform", frames[0], "-o", "out3", "-r", "nu:lambda=0.002"], tmp_path)
     assert run.returncode == 2 and "Traceback" not in run.stderr and "unexpected keyword" not in run.stderr
-    assert "representation 'nu' has no argument 'lambda'; did you mean 'lam'? it takes lam, gamma (default 2)" in (
+    assert "representation 'nu' has no argument 'lambda'; did you mean 'lam'? it takes lam, cutoff (default 2.3)" in (
         run.stderr
     )
 
@@ -290,6 +290,6 @@ def test_representations_lists_names_and_keys(tmp_path: Path) -> None:
     assert names == available_representations()
     nu = lines[2 * names.index("nu") + 1].strip()
     assert nu == (
-        "takes lam, gamma (default 2), eps (default 0.00392157), angle, window (default 3), mask_sigma (default 0.1), "
-        "cutoff (default 2.3), shadow_removal (default 0), fusion_weight"
+        "takes lam, cutoff (default 2.3), gamma (default 2), eps (default 0.00392157), angle, window (default 3), "
+        "mask_sigma (default 0.1), shadow_removal (default 0), fusion_weight"
     )

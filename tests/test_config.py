@@ -66,7 +66,7 @@ def test_train_preset_is_valid_and_learnable():
     }
     assert options["train_frames"] == [0, 100] and options["eval_frames"] == [100, 200]
     by_name = {s["name"]: s for s in setups}
-    assert by_name["cnn_paper"]["layer"]["lam"] == 0.5 and "learnable" not in by_name["cnn_paper"]["layer"]
+    assert by_name["cnn_paper"]["layer"]["wiener"].lam == 0.5 and "learnable" not in by_name["cnn_paper"]["layer"]
     assert by_name["cnn_learnable"]["layer"]["learnable"] == ["lam", "gamma", "mask_sigma", "fusion_weights"]
     assert by_name["effnet_rgb_offshelf"]["train"] is False
 
@@ -161,7 +161,7 @@ def test_setup_layer_file_is_resolved_next_to_the_config(tmp_path):
     (tmp_path / "mine.yaml").write_text("layer:\n  lam: 3.0\n")
     (tmp_path / "train.yaml").write_text("setups:\n  - {name: a, layer: mine.yaml}\n")
     (entry,) = setup_entries(load_config(tmp_path / "train.yaml"))
-    assert entry["layer"] == {"lam": 3.0}
+    assert entry["layer"] == {"wiener": WienerSettings(lam=3.0)}
 
 
 def test_file_errors(tmp_path):

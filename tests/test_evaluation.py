@@ -176,8 +176,8 @@ def test_representation_keys_come_from_the_signatures():
 def test_an_unknown_representation_key_lists_the_valid_ones():
     with pytest.raises(
         ValueError,
-        match=r"^representation 'nu' has no argument 'lambda'; did you mean 'lam'\? it takes lam, gamma \(default 2\), "
-        r"eps \(default 0.00392157\), angle, window \(default 3\), mask_sigma \(default 0.1\), cutoff \(default 2.3\), "
+        match=r"^representation 'nu' has no argument 'lambda'; did you mean 'lam'\? it takes lam, cutoff \(default 2.3\), "
+        r"gamma \(default 2\), eps \(default 0.00392157\), angle, window \(default 3\), mask_sigma \(default 0.1\), "
         r"shadow_removal \(default 0\), fusion_weight$",
     ):
         get_representation("nu:lambda=0.002")

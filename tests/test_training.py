@@ -23,6 +23,7 @@ from illuminv_torch.training import (
 )
 from illuminv_torch.training.distributed import DistInfo
 from illuminv_torch.training.train import apply_overrides, main, run, train_model
+from illuminv_torch.wiener import WienerSettings
 
 SINGLE = DistInfo(0, 1, torch.device("cpu"))
 
@@ -238,7 +239,7 @@ def test_layer_values_report_the_ciconv_scale_and_the_layer_values():
     with torch.no_grad():
         frontend.invariant.scale.fill_(4.0)  # outside CIConv's [-2.5, 2.5]: the clamped value is what is used
     assert _layer_values(frontend)["ciconv_sigma"] == pytest.approx(2**2.5, abs=1e-4)
-    layer = _layer_values(Frontend("layer", {"lam": 0.7, "gamma": 1.5, "learnable": ["lam"]}))
+    layer = _layer_values(Frontend("layer", {"wiener": WienerSettings(lam=0.7, gamma=1.5), "learnable": ["lam"]}))
     assert layer["lam"] == pytest.approx(0.7) and layer["gamma"] == 1.5
     assert _layer_values(Frontend("rgb")) == {} and _layer_values(Frontend("clahe")) == {}
 
