@@ -38,8 +38,8 @@ CASES = {
 }
 
 #: attributes of illuminv_torch.layer that are the layer's stages
-STAGE_FUNCTIONS = ("invariant_angle", "image_logs", "projection_weights", "decompose_log", "_brightness_mask",
-                   "_trust_fuse", "_fuse")
+STAGE_FUNCTIONS = ("invariant_angle", "image_logs", "projection_weights", "decompose_log", "reflectance_log",
+                   "_brightness_mask", "_trust_fuse", "_fuse")
 
 
 #: per-stage thread CPU seconds of the current call (``--cpu``)

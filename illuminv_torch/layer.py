@@ -27,8 +27,8 @@ from .fusion.fuse import _fuse, fuse
 from .fusion.mask import _brightness_mask
 from .fusion.shadow_edges import _remove_shadow_edges
 from .fusion.trust import DEFAULT_SHADOW_FREE_WEIGHT, _trust_fuse
+from .wiener import DEFAULT_CUTOFF, WienerSettings, decompose_log, lambda_for_cutoff, log_image, reflectance_log
 from .wiener._image_logs import image_logs
-from .wiener import DEFAULT_CUTOFF, WienerSettings, decompose_log, lambda_for_cutoff, log_image
 
 __all__ = ["DEFAULT_CUTOFF", "LEARNABLE", "IlluminationInvariant", "InvariantResult"]
 
@@ -206,7 +206,7 @@ class IlluminationInvariant(nn.Module):
 
     def __init__(
         self,
-        wiener: WienerSettings = WienerSettings(),
+        wiener: WienerSettings = WienerSettings(),  # noqa: B008 (frozen, so one shared default is safe)
         chromaticity: Literal["band_ratio", "geometric_mean"] = "band_ratio",
         angle: float | None = None,
         tracking: Tracking = "off",
@@ -395,7 +395,7 @@ class IlluminationInvariant(nn.Module):
         if self.output == "nu" or x.shape[1] == 1 or self.wiener.linearize:
             f = log_image(x, self.wiener.eps, self.wiener.linearize)
             if self.output == "nu":
-                return decompose_log(f, lam, gamma, self.wiener.solver)[2].to(image.dtype)
+                return reflectance_log(f, lam, gamma, self.wiener.solver).to(image.dtype)
             if x.shape[1] == 1:
                 achromatic = torch.ones(b, dtype=torch.bool, device=x.device)
                 angle, entropy = x.new_zeros(b), x.new_zeros(b, 0)
@@ -418,7 +418,10 @@ class IlluminationInvariant(nn.Module):
         if self.shadow_removal > 0 and x.shape[1] == 3:
             light = _shadow_free_image(x, angle - 90.0, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
             f_nu = _remove_shadow_edges(f, sf, light, t * self.shadow_removal)
-        mu_x, mu_y, nu = decompose_log(f_nu, lam, gamma, self.wiener.solver)
+        if self.output == "all":
+            mu_x, mu_y, nu = decompose_log(f_nu, lam, gamma, self.wiener.solver)
+        else:
+            nu = reflectance_log(f_nu, lam, gamma, self.wiener.solver)
         weights = self.value("fusion_weights")
         if self.fusion == "trust":
             if self.output == "fused":

@@ -384,27 +384,30 @@ def test_blocked_path_at_camera_sizes_against_scipy(hw):
 
 @pytest.mark.parametrize("hw", [(480, 640), (64, 96), (33, 40)])
 def test_decompose_log_against_scipy(hw):
-    # The layer's nu (decompose_log of its log image) against nu from LAPACK banded solves.
-    from illuminv_torch.wiener.decompose import decompose_log
+    # The layer's nu (decompose_log, and reflectance_log: the blocked nu-only fast path that materialises no
+    # mu) of its log image against nu from LAPACK banded solves.
+    from illuminv_torch.wiener.decompose import decompose_log, reflectance_log
 
     img = torch.rand(2, 1, *hw, dtype=torch.float64) * 0.9 + 0.05
     f = torch.log(img + 1 / 255)
-    mu_x, mu_y, nu = decompose_log(f, 0.5, 2.0, "tridiagonal")
+    _, _, nu = decompose_log(f, 0.5, 2.0, "tridiagonal")
+    nu_fast = reflectance_log(f, 0.5, 2.0, "tridiagonal")
     for b in range(2):
         sx, sy = _scipy_mu(f[b, 0].numpy(), 0.5)
         expected = 2 * f[b, 0].numpy() - sx - sy
         assert _rel_err(nu[b, 0], expected) <= 1e-10
+        assert _rel_err(nu_fast[b, 0], expected) <= 1e-10
         _, _, nu32 = decompose_log(f.float(), 0.5, 2.0, "tridiagonal")
         assert _rel_err(nu32[b, 0], expected) <= 1e-5
 
 
-def test_decompose_log_gradcheck_and_gradgradcheck():
-    from illuminv_torch.wiener.decompose import decompose_log
+def test_reflectance_log_gradcheck_and_gradgradcheck():
+    from illuminv_torch.wiener.decompose import reflectance_log
 
     f = torch.randn(1, 1, 40, 48, dtype=torch.float64, requires_grad=True)  # blocked along both axes
 
     def nu(x):
-        return decompose_log(x, 0.5, 2.0, "tridiagonal")[2]
+        return reflectance_log(x, 0.5, 2.0, "tridiagonal")
 
     assert torch.autograd.gradcheck(nu, (f,), fast_mode=True)
     assert torch.autograd.gradgradcheck(nu, (f,), fast_mode=True)
@@ -636,6 +639,21 @@ class TestFastPaths:
             lam = torch.tensor(0.05, dtype=torch.float64, requires_grad=True)
             grads.append(torch.autograd.grad((solve(f, lam, -2) * cot).sum(), lam)[0])
         torch.testing.assert_close(grads[0], grads[1], rtol=1e-9, atol=0)
+
+    def test_blocked_reflectance_equals_reference_with_gradients(self):
+        from illuminv_torch.wiener._blocked import blocked_reflectance
+        from illuminv_torch.wiener.tridiagonal_path import solve_axis_reference
+
+        f = torch.randn(2, 1, 48, 40, dtype=torch.float64, requires_grad=True)
+        cot = torch.randn(2, 1, 48, 40, dtype=torch.float64)
+        nu = blocked_reflectance(f, 0.05)
+        reference = (f - solve_axis_reference(f, 0.05, -1)) + (f - solve_axis_reference(f, 0.05, -2))
+        torch.testing.assert_close(nu, reference, rtol=1e-10, atol=1e-12)
+        grads = [torch.autograd.grad(out, f, cot)[0] for out in (nu, reference)]
+        torch.testing.assert_close(grads[0], grads[1], rtol=1e-10, atol=1e-12)
+        assert blocked_reflectance(f[..., :37], 0.05) is None  # 37 is prime: no blocked form
+        lam = torch.tensor(0.05, dtype=torch.float64, requires_grad=True)
+        assert blocked_reflectance(f, lam) is None  # a lambda that needs its gradient takes solve_blocked
 
     def test_dispatch_equals_reference_for_every_lambda_kind(self):
         from illuminv_torch.wiener.tridiagonal_path import solve_axis_reference, solve_axis_tridiagonal

@@ -1,7 +1,15 @@
 """Stage 1: Wiener reflectance (Section III-A, eq. 2-7)."""
 
 from .cutoff import DEFAULT_CUTOFF, lambda_for_cutoff, wiener_cutoff
-from .decompose import WienerReflectance, WienerResult, decompose_log, log_image, wiener_decompose, wiener_reflectance
+from .decompose import (
+    WienerReflectance,
+    WienerResult,
+    decompose_log,
+    log_image,
+    reflectance_log,
+    wiener_decompose,
+    wiener_reflectance,
+)
 from .settings import WienerSettings
 
 __all__ = [
@@ -12,6 +20,7 @@ __all__ = [
     "decompose_log",
     "lambda_for_cutoff",
     "log_image",
+    "reflectance_log",
     "wiener_cutoff",
     "wiener_decompose",
     "wiener_reflectance",

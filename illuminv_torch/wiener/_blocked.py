@@ -36,7 +36,7 @@ import torch
 from .._cache import tensor_cache
 from .operator import wiener_matrix
 
-__all__ = ["BlockedOperator", "apply_blocked", "blocked_operator", "solve_blocked"]
+__all__ = ["BlockedOperator", "apply_blocked", "blocked_operator", "blocked_reflectance", "solve_blocked"]
 
 #: Lengths up to this use the dense ``n x n`` inverse (cost ``2n`` flops per sample, as cheap as blocking).
 _DENSE_MAX = 32
@@ -220,3 +220,69 @@ def solve_blocked(f: torch.Tensor, lam: float | torch.Tensor, dim: int) -> torch
     if tensor and torch.is_grad_enabled() and lam.requires_grad:
         return _BlockedLambdaSolve.apply(f.contiguous(), lam.to(f.dtype).reshape(()), op, dim)
     return _BlockedSymmetricSolve.apply(f, op, dim)
+
+
+def _accumulate_columns(op: BlockedOperator, out: torch.Tensor, x: torch.Tensor, alpha: float) -> torch.Tensor:
+    """``out += alpha lam A^{-1} x`` along dim -2, in place on the contiguous ``out`` (same shape as ``x``); no
+    autograd. The column GEMM accumulates straight into ``out`` (``baddbmm_``); the coupling needs the block ends
+    of the local part alone, which are the ends of ``out`` after the GEMM minus before it (a 2/K-sized copy)."""
+    k = op.block
+    nb = op.n // k
+    w = x.shape[-1]
+    ob = out.view(-1, k, w)
+    if op.coupling is None:
+        return ob.baddbmm_(op.local.expand(ob.shape[0], k, k), x.reshape(-1, k, w), alpha=alpha).view(out.shape)
+    r = ob.shape[0] // nb
+    before = out.view(r, nb, k, w)[:, :, :: k - 1, :].clone()
+    ob.baddbmm_(op.local.expand(ob.shape[0], k, k), x.reshape(-1, k, w), alpha=alpha)
+    # the ends of alpha * (local part): the coupling then gives alpha * g, and the spikes add alpha * [v w] g
+    ends = (out.view(r, nb, k, w)[:, :, :: k - 1, :] - before).reshape(r, 2 * nb, w)
+    g = torch.matmul(op.coupling, ends)
+    ob.baddbmm_(op.spikes.expand(r * nb, k, 2), g.view(r * nb, 2, w))
+    return out
+
+
+def _nu_map(g: torch.Tensor, op_x: BlockedOperator, op_y: BlockedOperator) -> torch.Tensor:
+    """``2 g - M_x g - M_y g`` (``M = lam A^{-1}`` along rows / columns) into one new buffer; no autograd.
+
+    The map ``f -> nu`` of eq. 7 and Sec. III-C; it is symmetric, so it is also its own adjoint. Three passes:
+    the row solve, ``lerp_(t, g, 2) = 2 g - t`` in place, and the column solve accumulated with ``alpha = -1``.
+    """
+    t = apply_blocked(op_x, g, -1).lerp_(g, 2.0)
+    return _accumulate_columns(op_y, t, g, alpha=-1.0)
+
+
+class _BlockedReflectance(torch.autograd.Function):
+    """``nu`` of a log image ``f`` by :func:`_nu_map`; the backward is the same map (symmetric). Under
+    ``create_graph=True`` it is built from this Function again, so double backward works."""
+
+    @staticmethod
+    def forward(ctx, f, op_x, op_y):  # type: ignore[override]
+        ctx.ops = (op_x, op_y)
+        return _nu_map(f.contiguous(), op_x, op_y)
+
+    @staticmethod
+    def backward(ctx, g):  # type: ignore[override]
+        op_x, op_y = ctx.ops
+        if not torch.is_grad_enabled():
+            return _nu_map(g.contiguous(), op_x, op_y), None, None
+        return _BlockedReflectance.apply(g, op_x, op_y), None, None
+
+
+def blocked_reflectance(f: torch.Tensor, lam: float | torch.Tensor) -> torch.Tensor | None:
+    r""":math:`\nu = (f - \mu_x) + (f - \mu_y)` of ``f`` ``(B, 1, H, W)`` without materialising :math:`\mu_x,
+    \mu_y` (one full-size pass and two buffers less), or None where it does not apply.
+
+    It applies to a float ``lam``, or a one-element tensor that does not require grad, when both lengths have a
+    blocked form. Equals the reference (eq. 7 by :func:`~illuminv_torch.linalg.solve_tridiagonal` along both
+    axes) up to rounding, gradients included.
+    """
+    if isinstance(lam, torch.Tensor):
+        if lam.numel() != 1 or (torch.is_grad_enabled() and lam.requires_grad):
+            return None
+        lam = float(lam.detach().reshape(()))
+    op_x = blocked_operator(f.shape[-1], float(lam), f.dtype, f.device, -1)
+    op_y = blocked_operator(f.shape[-2], float(lam), f.dtype, f.device, -2)
+    if op_x is None or op_y is None:
+        return None
+    return _BlockedReflectance.apply(f, op_x, op_y)

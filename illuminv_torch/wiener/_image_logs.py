@@ -1,4 +1,4 @@
-r"""The layer's per-pixel front end: grey, log grey (eq. 2) and the projected log-chromaticity (eq. 13) at once.
+r"""Fast path of the layer's per-pixel front end: grey, :math:`f` (eq. 2) and :math:`I'` (eq. 13) in one pass.
 
 For an RGB batch :math:`x` and per-image projection weights :math:`a` (:func:`~illuminv_torch.chromaticity.
 projection.projection_weights`) it returns
@@ -7,20 +7,17 @@ projection.projection_weights`) it returns
     g = w^\top x, \qquad f = \log(g + \epsilon), \qquad I' = a^\top \log\max(x, \epsilon_\chi),
 
 with :math:`w` the Rec. 601 weights: the grey image feeds the brightness mask, :math:`f` the Wiener stage and
-:math:`I'` the fusion. The same values as :func:`~illuminv_torch.wiener.log_image` and
-:func:`~illuminv_torch.chromaticity.shadow_free` (up to rounding).
-
-Speed: the three are where the image's gradient comes from. Computed by those functions, autograd builds the
-input gradient from seven full-size three-channel temporaries (the backward of the grey GEMM, of the clamp
-(a comparison and a ``where``), of the log (a division), of the projection GEMM, of the mask's area average,
-and their sums), ~50 ms for (8, 3, 480, 640) on 2 CPU cores where a pass over it costs ~1.3 ms. Here the
-backward writes it into ONE buffer in five in-place passes,
+:math:`I'` the fusion. Its references are :func:`~illuminv_torch._color.to_grey`,
+:func:`~illuminv_torch.wiener.log_image` (bit for bit) and :func:`~illuminv_torch.chromaticity.shadow_free`
+(``tests/test_image_logs.py`` checks them, gradients included). What it buys is the backward: the input
+gradient is written into one buffer in five in-place passes,
 
 .. math::
     \partial L / \partial x_c = [x_c > \epsilon_\chi]\, a_c\, \bar I' / x_c + w_c\, \bigl(\bar g + \bar f / (g + \epsilon)\bigr),
 
-(bars: incoming gradients), the mask taking its gradient through :math:`g` (one plane). Under
-``create_graph=True`` the same formula is built from differentiable operations (double backward works).
+(bars: incoming gradients) instead of autograd's seven full-size three-channel temporaries, the mask taking its
+gradient through :math:`g` (one plane). Under ``create_graph=True`` the same formula is built from differentiable
+operations (double backward works). Fast path; see docs/performance.md, Wiener stage.
 """
 
 from __future__ import annotations
@@ -28,7 +25,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from .._color import grey_weights
+from .._color import grey_weights, to_grey
 
 __all__ = ["image_logs"]
 
@@ -51,8 +48,7 @@ class _ImageLogs(torch.autograd.Function):
     @staticmethod
     def forward(ctx, x, weights, eps, chroma_eps):  # type: ignore[override]
         b, c, h, w = x.shape
-        flat = x.view(b, c, h * w)
-        grey = torch.bmm(grey_weights(x.dtype, x.device).view(1, 1, 3).expand(b, 1, 3), flat).view(b, 1, h, w)
+        grey = to_grey(x)
         f = torch.add(grey, eps).log_()
         log_rho = x.clamp_min(chroma_eps).log_()
         sf = torch.bmm(weights.view(b, 1, 3), log_rho.view(b, c, h * w)).view(b, 1, h, w)

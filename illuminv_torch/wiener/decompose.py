@@ -17,11 +17,20 @@ from torch import nn
 
 from .._checks import check_image, check_positive, check_solver, check_wiener_parameter, compute_dtype
 from .._color import to_grey
+from ._blocked import blocked_reflectance
 from .settings import Solver
 from .spectral_path import solve_axis_spectral
 from .tridiagonal_path import solve_axis_tridiagonal
 
-__all__ = ["WienerReflectance", "WienerResult", "decompose_log", "log_image", "wiener_decompose", "wiener_reflectance"]
+__all__ = [
+    "WienerReflectance",
+    "WienerResult",
+    "decompose_log",
+    "log_image",
+    "reflectance_log",
+    "wiener_decompose",
+    "wiener_reflectance",
+]
 
 
 class WienerResult(NamedTuple):
@@ -126,6 +135,39 @@ def decompose_log(
     return mu_x.contiguous(), mu_y.contiguous(), nu
 
 
+def reflectance_log(
+    f: torch.Tensor, lam: float | torch.Tensor, gamma: float | torch.Tensor = 2.0, solver: Solver = "auto"
+) -> torch.Tensor:
+    r""":math:`\nu` alone of a log image :math:`f`: ``decompose_log(f, lam, gamma, solver)[2]``.
+
+    Where the blocked tridiagonal operator applies (a :math:`\lambda` shared by the batch, CPU, :math:`\gamma =
+    2`) :math:`\mu_x, \mu_y` are not materialised (:func:`~illuminv_torch.wiener._blocked.blocked_reflectance`,
+    a fast path; see docs/performance.md, Wiener stage).
+
+    Args:
+        f: log image, shape :math:`(B, 1, H, W)`.
+        lam: :math:`\lambda > 0`, a float or a :math:`()`, :math:`(1,)` or :math:`(B,)` tensor.
+        gamma: :math:`\gamma > 0`, a float or a tensor.
+        solver: ``"auto"``, ``"tridiagonal"`` or ``"spectral"``, see :func:`wiener_decompose`.
+
+    Returns:
+        :math:`\nu`, shape :math:`(B, 1, H, W)`.
+
+    Raises:
+        ValueError: see :func:`decompose_log`.
+
+    Example:
+        >>> f = torch.rand(1, 1, 16, 40, dtype=torch.float64)
+        >>> torch.allclose(reflectance_log(f, 0.5), decompose_log(f, 0.5)[2])
+        True
+    """
+    if _resolve_solver(solver, gamma, f.device) == "tridiagonal":
+        nu = blocked_reflectance(f, lam)
+        if nu is not None:
+            return nu
+    return decompose_log(f, lam, gamma, solver)[2]
+
+
 def wiener_decompose(
     image: torch.Tensor,
     lam: float | torch.Tensor = 0.5,
@@ -218,7 +260,10 @@ def wiener_reflectance(
         >>> wiener_reflectance(torch.rand(2, 3, 32, 48)).shape
         torch.Size([2, 1, 32, 48])
     """
-    return wiener_decompose(image, lam, gamma, eps, linearize, solver).nu
+    image = check_image(image, "image", channels=(1, 3))
+    check_wiener_parameter(lam, "lam", image.shape[0])
+    check_wiener_parameter(gamma, "gamma", image.shape[0])
+    return reflectance_log(log_image(image, eps, linearize), lam, gamma, solver).to(image.dtype)
 
 
 class WienerReflectance(nn.Module):
@@ -259,8 +304,9 @@ class WienerReflectance(nn.Module):
         self.return_all = return_all
 
     def forward(self, image: torch.Tensor) -> torch.Tensor | WienerResult:
-        result = wiener_decompose(image, self.lam, self.gamma, self.eps, self.linearize, self.solver)
-        return result if self.return_all else result.nu
+        if self.return_all:
+            return wiener_decompose(image, self.lam, self.gamma, self.eps, self.linearize, self.solver)
+        return wiener_reflectance(image, self.lam, self.gamma, self.eps, self.linearize, self.solver)
 
     def extra_repr(self) -> str:
         return f"lam={self.lam}, gamma={self.gamma}, eps={self.eps:.4g}, linearize={self.linearize}, solver={self.solver!r}"

@@ -18,7 +18,7 @@ import math
 
 import torch
 
-__all__ = ["wiener_gain", "solve_axis_spectral"]
+__all__ = ["solve_axis_spectral", "wiener_gain"]
 
 
 def wiener_gain(n: int, lam: torch.Tensor | float, gamma: torch.Tensor | float, like: torch.Tensor) -> torch.Tensor:
