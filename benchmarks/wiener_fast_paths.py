@@ -2,6 +2,7 @@
 """What each fast path of the Wiener stage buys over its reference, on the same input, in one process.
 
     OMP_NUM_THREADS=2 python benchmarks/wiener_fast_paths.py [--repeats 9] [--only blocked sweep ...]
+    python benchmarks/wiener_fast_paths.py --threads 1 --clock cpu    # the work done, robust to a loaded machine
 
 Each case runs a workload (the cases of ``benchmarks/run.py``: batch 8, 480x640 float32, value checks off) with
 the fast path and with the fast path switched off (its reference called instead, by patching the dispatch),
@@ -121,12 +122,12 @@ def cases():
     }
 
 
-def measure(fn, changes, repeats):
+def measure(fn, changes, repeats, clock=time.perf_counter):
     def timed(reference):
         with patched(*changes) if reference else contextlib.nullcontext():
-            t0 = time.perf_counter()
+            t0 = clock()
             fn()
-            return time.perf_counter() - t0
+            return clock() - t0
 
     timed(False), timed(True)
     fast, ref, saved = [], [], []
@@ -141,17 +142,20 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=9)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--only", nargs="+", choices=("blocked", "nu", "lambda", "sweep", "front", "mix"))
+    p.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                   help="cpu: the calling thread's CPU time (with --threads 1, the work done)")
     args = p.parse_args(argv)
+    clock = time.thread_time if args.clock == "cpu" else time.perf_counter
     torch.set_num_threads(args.threads)
     il.set_checks(False)
-    print(f"# torch {torch.__version__}, {args.threads} threads, {args.repeats} paired calls per case\n")
+    print(f"# torch {torch.__version__}, {args.threads} threads, {args.clock} clock, {args.repeats} paired calls per case\n")
     print("| fast path: workload | reference ms (fastest) | fast ms (fastest) | saved (median of pairs) |")
     print("|---|---:|---:|---:|")
     for key, rows in cases().items():
         if args.only and key not in args.only:
             continue
         for label, fn, changes in rows:
-            ref, fast, saved = measure(fn, changes, args.repeats)
+            ref, fast, saved = measure(fn, changes, args.repeats, clock)
             print(f"| {label} | {ref * 1e3:.1f} | {fast * 1e3:.1f} | {saved:.0%} |", flush=True)
     return 0
 
