@@ -75,10 +75,11 @@ def log_image(image: torch.Tensor, eps: float = 1.0 / 255.0, linearize: bool = F
     x = image.to(compute_dtype(image.dtype))
     if linearize:
         x = kornia.color.rgb_to_linear_rgb(x) if x.shape[1] == 3 else _srgb_to_linear(x)
-    grey = to_grey(x) + eps
+    grey = to_grey(x)
     if torch.is_grad_enabled() and grey.requires_grad:
-        return torch.log(grey)
-    return grey.log_()  # no graph: the log in place, no second buffer
+        return torch.log(grey + eps)
+    # no graph: the offset and the log in place on the grey plane (a copy for grey input, which is x itself)
+    return (grey + eps if grey is x else grey.add_(eps)).log_()
 
 
 def _srgb_to_linear(x: torch.Tensor) -> torch.Tensor:
