@@ -282,15 +282,15 @@ def test_determinism_bit_for_bit(x: torch.Tensor, dtype: torch.dtype) -> None:
 @given(
     x=images(channels=(1, 3), lo=0.05, hi=0.45),
     k=st.floats(0.2, 2.0),
-    method=st.sampled_from(["tridiagonal", "spectral"]),
+    solver=st.sampled_from(["tridiagonal", "spectral"]),
 )
-def test_global_scale_leaves_nu_unchanged(x: torch.Tensor, k: float, method: str) -> None:
+def test_global_scale_leaves_nu_unchanged(x: torch.Tensor, k: float, solver: str) -> None:
     """nu = (f - mu_x) + (f - mu_y) with f = log(grey + eps): a scale k adds log k to f and to both mu."""
     _count("scale_nu")
-    if method == "spectral" and max(x.shape[-2:]) > 4:
-        method = "tridiagonal"  # the spectral path is slower; its invariance is the same
-    a = iv.wiener_decompose(x, eps=1e-12, method=method).nu
-    b = iv.wiener_decompose(x * k, eps=1e-12, method=method).nu
+    if solver == "spectral" and max(x.shape[-2:]) > 4:
+        solver = "tridiagonal"  # the spectral path is slower; its invariance is the same
+    a = iv.wiener_decompose(x, eps=1e-12, solver=solver).nu
+    b = iv.wiener_decompose(x * k, eps=1e-12, solver=solver).nu
     torch.testing.assert_close(a, b, rtol=0, atol=1e-7)
 
 

@@ -21,7 +21,7 @@ from illuminv_torch import IlluminationInvariant, shadow_free
 from illuminv_torch.data import read_image
 from illuminv_torch.fusion import forward_differences, reintegrate, remove_shadow_edges, shadow_edge_weight
 from illuminv_torch.wiener import lambda_for_cutoff, log_image
-from illuminv_torch.wiener.decompose import decompose_log
+from illuminv_torch.wiener.decompose import reflectance_log
 
 
 def _lsqr_reference(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
@@ -197,7 +197,7 @@ class TestLayerShadowRemoval:
         image, angle, _, _ = _step_scene()
         res = IlluminationInvariant(output="all", angle=angle, shadow_removal=1.0)(image)
         f = remove_shadow_edges(res.f, res.shadow_free, shadow_free(image, angle - 90))
-        nu = decompose_log(f, lambda_for_cutoff(2.3, image.shape[-1], 2.0), 2.0, "auto", nu_only=True)[2]
+        nu = reflectance_log(f, lambda_for_cutoff(2.3, image.shape[-1], 2.0), 2.0, "auto")
         torch.testing.assert_close(res.nu, nu, atol=1e-10, rtol=0)
         torch.testing.assert_close(IlluminationInvariant(angle=angle, shadow_removal=1.0)(image), res.fused)
         plain = IlluminationInvariant(output="all", angle=angle)(image)  # default: off
