@@ -39,6 +39,7 @@ from .angle.prior import DEFAULT_PRIOR, AnglePrior
 from .angle.settings import AngleSearch, Histogram
 from .fusion.settings import FusionSettings
 from .layer import LEARNABLE, IlluminationInvariant
+from .wiener.settings import wiener_settings
 
 __all__ = [
     "FUSION_KEYS",
@@ -185,7 +186,7 @@ LAYER_KEYS: dict[str, Callable[[str, object], object]] = {
     "gamma": _number(0),
     "eps": _number(0, 1),
     "linearize": _boolean,
-    "method": _choice("auto", "tridiagonal", "spectral"),
+    "solver": _choice("auto", "tridiagonal", "spectral"),
     "chromaticity": _choice("band_ratio", "geometric_mean"),
     "fixed_angle": _angle,
     "tracking": _choice("off", "streams", "sequence"),
@@ -411,8 +412,10 @@ def layer_kwargs(section: Mapping[str, Any] | None, where: str = "layer") -> dic
         where: the section's name in error messages.
 
     Returns:
-        The keyword arguments, with a ``lam`` rule resolved to a number and the angle keys gathered into
-        ``search`` and ``histogram`` (see the module docstring).
+        The keyword arguments, with a ``lam`` rule resolved to a number and the flat keys gathered into the
+        settings objects: the Wiener keys (``lam``, ``cutoff``, ``gamma``, ``eps``, ``linearize``, ``solver``) into
+        ``wiener`` (:class:`~illuminv_torch.wiener.WienerSettings`), the angle keys into ``search`` and
+        ``histogram``, the fusion keys into ``fusion`` (see the module docstring).
 
     Raises:
         ConfigError: a key is unknown, or a value has the wrong type or is out of range; the message names
@@ -436,7 +439,7 @@ def layer_kwargs(section: Mapping[str, Any] | None, where: str = "layer") -> dic
         out["search"] = AngleSearch(**search)
     if "estimator" in out:
         out["histogram"] = Histogram(estimator=out.pop("estimator"))
-    return nest_fusion(out)
+    return wiener_settings(nest_fusion(out))
 
 
 #: The flat keys of the fusion settings (YAML, command line) and their :class:`~illuminv_torch.fusion.FusionSettings`

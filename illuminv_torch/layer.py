@@ -17,7 +17,6 @@ from torch import nn
 
 from ._checks import check_fixed_angle, check_image, check_trust, checks_disabled, compute_dtype
 from ._chunks import chunk_sizes
-from ._image_logs import image_logs
 from .angle.histogram import achromatic_images
 from .angle.search import TRUSTED_CONFIDENCE, invariant_angle
 from .angle.settings import AngleSearch, Histogram
@@ -29,8 +28,8 @@ from .fusion.mask import brightness_mask
 from .fusion.settings import FusionSettings
 from .fusion.shadow_edges import remove_shadow_edges
 from .fusion.trust import trust_fuse
-from .wiener.cutoff import lambda_for_cutoff
-from .wiener.decompose import _log_image, decompose_log
+from .wiener import DEFAULT_CUTOFF, WienerSettings, decompose_log, lambda_for_cutoff, log_image, reflectance_log
+from .wiener._image_logs import image_logs
 
 __all__ = ["DEFAULT_CUTOFF", "LEARNABLE", "IlluminationInvariant", "InvariantResult"]
 
@@ -46,11 +45,6 @@ LEARNABLE: dict[str, float] = {
     "mask_sigma": 1e-3,
     "fusion_weights": 0.0,
 }
-
-#: Default Wiener cut-off in cycles per image width: the :math:`\lambda = 0.002` chosen at 320 px on Gardens Point
-#: queries 0-99, whose optima at 160 and 640 px follow the same cut-off (``docs/results.md``, "How the defaults
-#: were chosen"). Keypoints want more high-pass; :func:`illuminv_torch.to_uint8` adds it (its ``highpass``).
-DEFAULT_CUTOFF: float = 2.3
 
 
 class InvariantResult(NamedTuple):
@@ -135,7 +129,8 @@ class IlluminationInvariant(nn.Module):
     :math:`\nu` on no tuning table (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`); the
     gradient-domain ``fusion.shadow_removal`` is off by default (it lost on the tuning splits: in day/night
     retrieval :math:`I'` exists on the day side only). Deviation from eq. 14, by measurement; the paper's mix is the preset below. The
-    paper's layer is ``lam=0.5, fusion=FusionSettings(normalize=True), search=AngleSearch(prior=None)``
+    paper's layer is ``wiener=WienerSettings(lam=0.5), fusion=FusionSettings(normalize=True),
+    search=AngleSearch(prior=None)``
     (``configs/paper.yaml``): :math:`I'' = \hat\nu (1 - M) + \hat I' M` (eq. 14) with :math:`\hat\cdot` a
     per-image standardisation (:func:`~illuminv_torch.fusion.fuse`; the paper is silent on the scales).
 
@@ -160,14 +155,9 @@ class IlluminationInvariant(nn.Module):
     :math:`\nu`. A fixed angle is always trusted on chromatic images.
 
     Args:
-        lam: :math:`\lambda` of eq. 7 in pixels (paper: 0.5); ``None`` (default) derives it from ``cutoff``
-            and the image width.
-        cutoff: Wiener cut-off in cycles per image width (default :data:`DEFAULT_CUTOFF`); used when
-            ``lam`` is ``None``.
-        gamma: :math:`\gamma` of eq. 4 (paper: 2).
-        eps: offset inside the log of the Wiener stage (default 1/255).
-        linearize: undo the sRGB curve before the Wiener stage.
-        method: Wiener solver, ``"auto"``, ``"tridiagonal"`` or ``"spectral"``.
+        wiener: the :class:`~illuminv_torch.wiener.WienerSettings` of :math:`f` and :math:`\nu` (eq. 2-7):
+            ``lam`` in pixels (paper: 0.5) or, by default, ``cutoff`` in cycles per image width
+            (:data:`DEFAULT_CUTOFF`), ``gamma``, ``eps``, ``linearize`` and the ``solver``.
         chromaticity: ``"band_ratio"`` (eq. 11) or ``"geometric_mean"`` (Finlayson 2009).
         fixed_angle: a fixed angle in degrees, or ``None`` to search it.
         tracking: ``"off"``, ``"streams"`` or ``"sequence"`` (ignored with a ``fixed_angle``).
@@ -205,11 +195,7 @@ class IlluminationInvariant(nn.Module):
 
     def __init__(
         self,
-        lam: float | None = None,
-        gamma: float = 2.0,
-        eps: float = 1.0 / 255.0,
-        linearize: bool = False,
-        method: Literal["auto", "tridiagonal", "spectral"] = "auto",
+        wiener: WienerSettings = WienerSettings(),  # noqa: B008 (frozen, so one shared default is safe)
         chromaticity: Literal["band_ratio", "geometric_mean"] = "band_ratio",
         fixed_angle: float | None = None,
         tracking: Tracking = "off",
@@ -218,7 +204,6 @@ class IlluminationInvariant(nn.Module):
         fusion: FusionSettings = FusionSettings(),  # noqa: B008 - frozen dataclass, immutable
         output: Output = "fused",
         learnable: bool | Iterable[str] = False,
-        cutoff: float = DEFAULT_CUTOFF,
     ) -> None:
         super().__init__()
         if output not in ("fused", "nu", "shadow_free", "all"):
@@ -233,13 +218,11 @@ class IlluminationInvariant(nn.Module):
             raise TypeError(f"histogram must be a Histogram, got {type(histogram).__name__}")
         if not isinstance(fusion, FusionSettings):
             raise TypeError(f"fusion must be a FusionSettings, got {type(fusion).__name__}")
-        scale = (("lam", lam),) if lam is not None else (("cutoff", cutoff),)
-        for name, value in (*scale, ("gamma", gamma), ("eps", eps)):
-            if not (isinstance(value, (int, float)) and 0 < value < float("inf")):
-                raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-        self.learnable = _learnable_names(learnable, scale_free=lam is None)
+        if not isinstance(wiener, WienerSettings):
+            raise TypeError(f"wiener must be a WienerSettings, got {type(wiener).__name__}")
+        self.learnable = _learnable_names(learnable, scale_free=wiener.lam is None)
         self.fusion = fusion
-        self.eps, self.linearize, self.method = float(eps), bool(linearize), method
+        self.wiener = wiener
         self.chromaticity, self.search, self.histogram = chromaticity, search, histogram
         self.output = output
         self.fixed_angle = None if fixed_angle is None else check_fixed_angle(fixed_angle)
@@ -250,9 +233,9 @@ class IlluminationInvariant(nn.Module):
             else None
         )
         self._values: dict[str, Any] = {
-            "lam": None if lam is None else float(lam),
-            "cutoff": float(cutoff),
-            "gamma": float(gamma),
+            "lam": None if wiener.lam is None else float(wiener.lam),
+            "cutoff": float(wiener.cutoff),
+            "gamma": float(wiener.gamma),
             "mask_sigma": fusion.mask_sigma,
             "fusion_weights": fusion.resolved_weights,
         }
@@ -370,10 +353,10 @@ class IlluminationInvariant(nn.Module):
             lam = lambda_for_cutoff(cutoff, w, gamma)
         if isinstance(lam, torch.Tensor):
             lam = lam.to(dtype).reshape(())
-        if self.output == "nu" or x.shape[1] == 1 or self.linearize:
-            f = _log_image(x, self.eps, self.linearize)
+        if self.output == "nu" or x.shape[1] == 1 or self.wiener.linearize:
+            f = log_image(x, self.wiener.eps, self.wiener.linearize)
             if self.output == "nu":
-                return decompose_log(f, lam, gamma, self.method, nu_only=True)[2].to(image.dtype)
+                return reflectance_log(f, lam, gamma, self.wiener.solver).to(image.dtype)
             if x.shape[1] == 1:
                 achromatic = torch.ones(b, dtype=torch.bool, device=x.device)
                 angle, entropy = x.new_zeros(b), x.new_zeros(b, 0)
@@ -386,7 +369,7 @@ class IlluminationInvariant(nn.Module):
             # RGB: the angle first, then grey, f and I' in one pass with one fused backward (see image_logs)
             angle, entropy, achromatic = self._angle(x) if found is None else found
             weights = projection_weights(angle, self.chromaticity, keep=~achromatic)
-            mask_input, f, sf = image_logs(x, weights, self.eps, DEFAULT_EPS)
+            mask_input, f, sf = image_logs(x, weights, self.wiener.eps, DEFAULT_EPS)
         if self.output == "shadow_free":
             return sf.to(image.dtype)
         keep = (~achromatic).to(dtype)
@@ -397,7 +380,10 @@ class IlluminationInvariant(nn.Module):
         if self.fusion.shadow_removal > 0 and x.shape[1] == 3 and min(h, w) >= 2:
             light = shadow_free(x, angle - 90.0, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
             f_nu = remove_shadow_edges(f, sf, light, t * self.fusion.shadow_removal)
-        mu_x, mu_y, nu = decompose_log(f_nu, lam, gamma, self.method, nu_only=self.output != "all")
+        if self.output == "all":
+            mu_x, mu_y, nu = decompose_log(f_nu, lam, gamma, self.wiener.solver)
+        else:
+            nu = reflectance_log(f_nu, lam, gamma, self.wiener.solver)
         weights = self.value("fusion_weights")
         if self.fusion.trust:
             if self.output == "fused":

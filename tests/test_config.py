@@ -21,6 +21,7 @@ from illuminv_torch.config import (
 from illuminv_torch.evaluation.lambda_rule import resolution_aware_lambda
 from illuminv_torch.fusion import FusionSettings
 from illuminv_torch.layer import IlluminationInvariant
+from illuminv_torch.wiener import WienerSettings
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -29,7 +30,9 @@ def test_paper_preset_is_the_papers_layer():
     layer = layer_from_config(CONFIGS / "paper.yaml")
     x = torch.rand(2, 3, 24, 32)
     # lambda in pixels, eq. 14 (standardised terms), the paper's plain entropy search (no sRGB angle prior)
-    reference = IlluminationInvariant(lam=0.5, search=AngleSearch(prior=None), fusion=FusionSettings(normalize=True))
+    reference = IlluminationInvariant(
+        wiener=WienerSettings(lam=0.5), search=AngleSearch(prior=None), fusion=FusionSettings(normalize=True)
+    )
     assert layer.value("lam") == 0.5 and layer.value("gamma") == 2.0 and layer.fixed_angle is None
     assert layer.search.prior is None
     assert not layer.fusion.trust and layer.fusion.normalize is True
@@ -45,7 +48,7 @@ def test_resolution_aware_preset_uses_the_lambda_rule():
 
 def test_lambda_rule_follows_gamma():
     kwargs = layer_kwargs({"lam": {"rule": "resolution_aware", "width": 640}, "gamma": 1.0})
-    assert kwargs["lam"] == pytest.approx(0.5 * 320 / 640)
+    assert kwargs["wiener"].lam == pytest.approx(0.5 * 320 / 640)
 
 
 def test_robot_tracking_preset_asks_for_stream_tracking():
@@ -67,7 +70,7 @@ def test_train_preset_is_valid_and_learnable():
     }
     assert options["train_frames"] == [0, 100] and options["eval_frames"] == [100, 200]
     by_name = {s["name"]: s for s in setups}
-    assert by_name["cnn_paper"]["layer"]["lam"] == 0.5 and "learnable" not in by_name["cnn_paper"]["layer"]
+    assert by_name["cnn_paper"]["layer"]["wiener"].lam == 0.5 and "learnable" not in by_name["cnn_paper"]["layer"]
     assert by_name["cnn_learnable"]["layer"]["learnable"] == ["lam", "gamma", "mask_sigma", "fusion_weights"]
     assert by_name["effnet_rgb_offshelf"]["train"] is False
 
@@ -176,7 +179,7 @@ def test_setup_layer_file_is_resolved_next_to_the_config(tmp_path):
     (tmp_path / "mine.yaml").write_text("layer:\n  lam: 3.0\n")
     (tmp_path / "train.yaml").write_text("setups:\n  - {name: a, layer: mine.yaml}\n")
     (entry,) = setup_entries(load_config(tmp_path / "train.yaml"))
-    assert entry["layer"] == {"lam": 3.0}
+    assert entry["layer"] == {"wiener": WienerSettings(lam=3.0)}
 
 
 def test_file_errors(tmp_path):

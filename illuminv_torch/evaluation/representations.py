@@ -60,7 +60,8 @@ from ..config import nest_fusion
 from ..fusion.settings import FusionSettings
 from ..layer import IlluminationInvariant
 from ..output.uint8 import to_uint8 as to_uint8_batch
-from ..wiener.decompose import log_image, wiener_decompose
+from ..wiener import WienerSettings, log_image, wiener_decompose
+from ..wiener.settings import wiener_settings
 from .uint8 import to_uint8
 
 __all__ = [
@@ -118,8 +119,9 @@ def representation_keys(name: str) -> dict[str, float | None]:
     """The keyword arguments a registered representation takes, with their defaults (``None``: no default).
 
     A representation computed by the layer (``fused``, ``shadow_free``) takes the layer's numeric settings
-    (:class:`~illuminv_torch.layer.IlluminationInvariant`: ``lam``, ``gamma``, ``eps``, ``fixed_angle``,
-    ``mask_sigma``).
+    (:class:`~illuminv_torch.layer.IlluminationInvariant`: the numbers of its
+    :class:`~illuminv_torch.wiener.WienerSettings`, ``lam``, ``cutoff``, ``gamma``, ``eps``, then ``fixed_angle``,
+    then those of its :class:`~illuminv_torch.fusion.FusionSettings`, ``mask_sigma``, ``shadow_removal``).
 
     Args:
         name: a registered name, without arguments.
@@ -129,11 +131,13 @@ def representation_keys(name: str) -> dict[str, float | None]:
     """
     params = list(inspect.signature(_REGISTRY[name][0]).parameters.values())[1:]
     if any(p.kind is p.VAR_KEYWORD for p in params):
+        numeric = ("float", "float | None")
+        settings = {"wiener": WienerSettings, "fusion": FusionSettings}  # their numeric fields, given flat (lam=0.5)
         layer: dict[str, float | None] = {}
         for p in inspect.signature(IlluminationInvariant).parameters.values():
-            if p.name == "fusion":  # the numeric fields of FusionSettings, given flat (mask_sigma=0.2)
-                layer |= {f.name: f.default for f in dataclasses.fields(FusionSettings) if f.type == "float"}
-            elif str(p.annotation) in ("float", "float | None"):
+            if p.name in settings:
+                layer |= {f.name: f.default for f in dataclasses.fields(settings[p.name]) if str(f.type) in numeric}
+            elif str(p.annotation) in numeric:
                 layer[p.name] = None if p.default is p.empty else p.default
         keys = {p.name: (None if p.default is p.empty else p.default) for p in params if p.kind is not p.VAR_KEYWORD}
         # fusion_weight=w: w_I' of the layer's fusion_weights (1, w), one number on the command line (see _layer)
@@ -279,7 +283,7 @@ def _layer(batch: torch.Tensor, output: str, **kwargs: float) -> torch.Tensor:
         kwargs["normalize"] = bool(kwargs["normalize"])
     if "fusion_weight" in kwargs:  # one number on the command line: w_I' of the fusion, w_nu = 1
         kwargs["fusion_weights"] = (1.0, kwargs.pop("fusion_weight"))
-    return IlluminationInvariant(output=output, **nest_fusion(kwargs))(_as_rgb(batch))
+    return IlluminationInvariant(output=output, **wiener_settings(nest_fusion(kwargs)))(_as_rgb(batch))
 
 
 register_representation("shadow_free", "I', entropy-minimising shadow-free invariant (paper eq. 13)")(
