@@ -166,25 +166,13 @@ def _public_callables() -> dict[str, object]:
     return found
 
 
-_OVER_TEN_BEFORE_17 = (
-    "AngleTracker.__init__",
-    "IlluminationInvariant.__init__",
-    "entropy_curve",
-    "estimate_camera_angle",
-    "invariant_angle",
-)
-"""The public functions and methods with more than 10 parameters before issue #17's parameter objects
-(``Histogram``, ``AngleSearch``, ``WienerSettings``, ``FusionSettings``). The lead empties this tuple when the
-angle, wiener and fusion branches land."""
-
-
 def test_no_public_function_takes_more_than_ten_parameters():
     over = sorted(
         name
         for name, fn in _public_callables().items()
         if len([p for p in inspect.signature(fn).parameters if p not in ("self", "cls")]) > 10
     )
-    assert over == sorted(_OVER_TEN_BEFORE_17)
+    assert over == [], f"public functions with more than 10 parameters (group them in a settings object): {over}"
 
 
 def _imported_names(module_name: str, path: Path) -> list[tuple[str, str]]:
@@ -205,61 +193,6 @@ def _imported_names(module_name: str, path: Path) -> list[tuple[str, str]]:
     return out
 
 
-_PRIVATE_IMPORTS_BEFORE_17 = (
-    ("illuminv_torch.angle.entropy", "illuminv_torch.chromaticity.log_chromaticity._check_eps"),
-    ("illuminv_torch.angle.entropy", "illuminv_torch.chromaticity.log_chromaticity._check_kind"),
-    ("illuminv_torch.angle.entropy", "illuminv_torch.chromaticity.log_chromaticity._check_thresholds"),
-    ("illuminv_torch.angle.entropy", "illuminv_torch.chromaticity.log_chromaticity._log_chromaticity"),
-    ("illuminv_torch.angle.entropy", "illuminv_torch.chromaticity.log_chromaticity._mask_and_achromatic"),
-    ("illuminv_torch.angle.search", "illuminv_torch.angle.entropy._angle_grid"),
-    ("illuminv_torch.angle.search", "illuminv_torch.angle.entropy._check_histogram_args"),
-    ("illuminv_torch.angle.search", "illuminv_torch.angle.entropy._check_method"),
-    ("illuminv_torch.angle.search", "illuminv_torch.angle.entropy._chroma_points"),
-    ("illuminv_torch.angle.search", "illuminv_torch.angle.entropy._histogram"),
-    ("illuminv_torch.angle.search", "illuminv_torch.angle.entropy._pixel_entropy"),
-    ("illuminv_torch.angle.search", "illuminv_torch.angle.entropy._subsample"),
-    ("illuminv_torch.angle.search", "illuminv_torch.angle.entropy._sweep_entropy"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.entropy._achromatic"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.entropy._check_histogram_args"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.entropy._check_method"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.entropy._chroma_points"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.entropy._histogram"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.entropy._subsample"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._Options"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._check_chroma_pool"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._check_prior"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._check_search_args"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._coarse_grid"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._coarse_sweep"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._confidence"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._fallback"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._fine_entropy"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._full"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._hard_argmin"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._offsets"),
-    ("illuminv_torch.angle.tracking", "illuminv_torch.angle.search._window"),
-    ("illuminv_torch.chromaticity.projection", "illuminv_torch.chromaticity.log_chromaticity._check_eps"),
-    ("illuminv_torch.chromaticity.projection", "illuminv_torch.chromaticity.log_chromaticity._check_kind"),
-    ("illuminv_torch.fusion.shadow_edges", "illuminv_torch.fusion.mask._blur_small"),
-    ("illuminv_torch.fusion.shadow_edges", "illuminv_torch.fusion.poisson._reintegrate"),
-    ("illuminv_torch.fusion.trust", "illuminv_torch.fusion.fuse._check_fusion_inputs"),
-    ("illuminv_torch.fusion.trust", "illuminv_torch.fusion.fuse._standardized"),
-    ("illuminv_torch.layer", "illuminv_torch.angle.entropy._achromatic"),
-    ("illuminv_torch.layer", "illuminv_torch.angle.search._check_prior"),
-    ("illuminv_torch.layer", "illuminv_torch.chromaticity.projection._shadow_free_image"),
-    ("illuminv_torch.layer", "illuminv_torch.fusion.fuse._fuse"),
-    ("illuminv_torch.layer", "illuminv_torch.fusion.mask._brightness_mask"),
-    ("illuminv_torch.layer", "illuminv_torch.fusion.shadow_edges._remove_shadow_edges"),
-    ("illuminv_torch.layer", "illuminv_torch.fusion.trust._trust_fuse"),
-    ("illuminv_torch.layer", "illuminv_torch.wiener.decompose._log_image"),
-    ("illuminv_torch.wiener.decompose", "illuminv_torch.wiener.tridiagonal_path._BlockedNu"),
-    ("illuminv_torch.wiener.decompose", "illuminv_torch.wiener.tridiagonal_path._nu_map"),
-)
-"""``(importing module, imported private name)`` before issue #17: the angle, wiener and fusion branches make
-each name public in its module or move it to the module that uses it; the lead empties this tuple when they
-land."""
-
-
 def test_no_module_imports_a_private_name_of_another_module():
     """A name with a leading underscore is private to its module: no ``from illuminv_torch.x import _name``
     (a private module such as ``illuminv_torch._checks`` is fine; its public names are the package's own)."""
@@ -270,22 +203,7 @@ def test_no_module_imports_a_private_name_of_another_module():
         for source, name in _imported_names(importer, path)
         if name.startswith("_") and not name.startswith("__") and f"{source}.{name}" not in modules
     )
-    assert private == sorted(_PRIVATE_IMPORTS_BEFORE_17)
-
-
-_TWINS_BEFORE_17 = (
-    "illuminv_torch.chromaticity.log_chromaticity._chromaticity_mask",
-    "illuminv_torch.chromaticity.log_chromaticity._log_chromaticity",
-    "illuminv_torch.chromaticity.projection._shadow_free_image",
-    "illuminv_torch.fusion.fuse._fuse",
-    "illuminv_torch.fusion.mask._brightness_mask",
-    "illuminv_torch.fusion.poisson._reintegrate",
-    "illuminv_torch.fusion.shadow_edges._remove_shadow_edges",
-    "illuminv_torch.fusion.trust._trust_fuse",
-    "illuminv_torch.wiener.decompose._log_image",
-)
-"""The private twins of public functions before issue #17 (an unchecked copy beside the checked function); the
-fusion and wiener branches remove them and the lead empties this tuple when they land."""
+    assert private == [], f"private names imported across modules: {private}"
 
 
 def test_no_public_function_has_a_private_twin():
@@ -301,4 +219,4 @@ def test_no_public_function_has_a_private_twin():
         and not node.name.startswith("__")
         and (node.name[1:] in public or node.name.removesuffix("_image")[1:] in public)
     )
-    assert twins == sorted(_TWINS_BEFORE_17)
+    assert twins == [], f"unchecked private twins of public functions: {twins}"
