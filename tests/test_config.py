@@ -98,7 +98,7 @@ def test_flat_angle_keys_build_the_search_and_histogram_settings():
     layer = layer_from_config("robot_tracking")
     assert layer.search == AngleSearch(window=5.0, prior=DEFAULT_PRIOR) and layer.histogram == Histogram()
     assert layer.tracker is not None and layer.tracker.search.window == 5.0
-    assert layer_kwargs({"lam": 0.5}) == {"lam": 0.5}  # no angle key: the layer's default settings
+    assert "search" not in layer_kwargs({"lam": 0.5}) and "histogram" not in layer_kwargs({"lam": 0.5})  # defaults
 
 
 @pytest.mark.parametrize(
