@@ -337,70 +337,123 @@ class IlluminationInvariant(nn.Module):
         out: torch.Tensor | None = None,
         trust: torch.Tensor | None = None,
     ) -> torch.Tensor | InvariantResult:
-        """The layer on one chunk; ``found`` = ``(angle, entropy, achromatic)`` when searched for the batch;
-        ``out``: where :math:`I''` goes (``output="fused"`` without a graph, in the compute dtype);
-        ``trust``: the caller's per-image trust in :math:`I'`."""
-        dtype = compute_dtype(image.dtype)
-        x = image.to(dtype)
-        b, _, h, w = x.shape
-        lam, gamma = self.value("lam"), self.value("gamma")
-        if isinstance(gamma, torch.Tensor):
-            gamma = gamma.to(dtype).reshape(())
-        if lam is None:  # scale-free: lambda from the cut-off in cycles per image width
-            cutoff = self.value("cutoff")
-            if isinstance(cutoff, torch.Tensor):
-                cutoff = cutoff.to(dtype).reshape(())
-            lam = lambda_for_cutoff(cutoff, w, gamma)
-        if isinstance(lam, torch.Tensor):
-            lam = lam.to(dtype).reshape(())
-        if self.output == "nu" or x.shape[1] == 1 or self.wiener.linearize:
-            f = log_image(x, self.wiener.eps, self.wiener.linearize)
-            if self.output == "nu":
-                return reflectance_log(f, lam, gamma, self.wiener.solver).to(image.dtype)
-            if x.shape[1] == 1:
-                achromatic = torch.ones(b, dtype=torch.bool, device=x.device)
-                angle, entropy = x.new_zeros(b), x.new_zeros(b, 0)
-                sf = x.new_zeros(b, 1, h, w)
-            else:
-                angle, entropy, achromatic = self._angle(x) if found is None else found
-                sf = shadow_free(x, angle, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
-            mask_input = x
-        else:
-            # RGB: the angle first, then grey, f and I' in one pass with one fused backward (see image_logs)
-            angle, entropy, achromatic = self._angle(x) if found is None else found
-            weights = projection_weights(angle, self.chromaticity, keep=~achromatic)
-            mask_input, f, sf = image_logs(x, weights, self.wiener.eps, DEFAULT_EPS)
+        """The layer on one chunk, in the order of Section III-C: :math:`\theta`, :math:`f` and :math:`I'`,
+        :math:`\nu`, :math:`M`, :math:`I''`.
+
+        ``found`` = ``(angle, entropy, achromatic)`` when searched for the whole batch; ``out``: where
+        :math:`I''` goes (``output="fused"`` without a graph, in the compute dtype); ``trust``: the caller's
+        per-image trust in :math:`I'`.
+        """
+        x = image.to(compute_dtype(image.dtype))
+        # Sec. III-B: the invariant angle theta, and the images without a (trusted) chromaticity
+        angle, entropy, achromatic = self._invariant_angle(x, found)
+        # eq. 2 and eq. 13: the log image f and the shadow-free I' (plus the grey image that M blurs)
+        grey, f, sf = self._log_images(x, angle, achromatic)
         if self.output == "shadow_free":
             return sf.to(image.dtype)
-        keep = (~achromatic).to(dtype)
-        t = keep if trust is None else keep * trust.to(dtype)
-        # nu of the log image with its shadow edges reintegrated away (t = 0: f itself, see shadow_edges; an image
-        # under 2 px a side has no gradient field to reintegrate)
-        f_nu = f
-        if self.fusion.shadow_removal > 0 and x.shape[1] == 3 and min(h, w) >= 2:
-            light = shadow_free(x, angle - 90.0, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
-            f_nu = remove_shadow_edges(f, sf, light, t * self.fusion.shadow_removal)
-        if self.output == "all":
-            mu_x, mu_y, nu = decompose_log(f_nu, lam, gamma, self.wiener.solver)
-        else:
-            nu = reflectance_log(f_nu, lam, gamma, self.wiener.solver)
-        weights = self.value("fusion_weights")
-        if self.fusion.trust:
-            if self.output == "fused":
-                mask = brightness_mask(mask_input, self._mask_sigma(), keep=~achromatic)
-                return trust_fuse(nu, sf, mask, t, weights, out=out).to(image.dtype)
-            mask = brightness_mask(mask_input, self._mask_sigma())
-            fused = trust_fuse(nu, sf, mask, t, weights)
-        elif self.output == "fused":
-            # achromatic images: M = 0 (nu alone), folded into the small mask instead of a full-size pass
-            mask = brightness_mask(mask_input, self._mask_sigma(), keep=~achromatic)
-            return fuse(nu, sf, mask, weights, self.fusion.normalize, out=out).to(image.dtype)
-        else:
-            mask = brightness_mask(mask_input, self._mask_sigma())
-            fused = fuse(nu, sf, mask, weights=weights, normalize=self.fusion.normalize, achromatic=achromatic)
+        t = (~achromatic).to(x.dtype) if trust is None else (~achromatic).to(x.dtype) * trust.to(x.dtype)
+        # Sec. III-A, eq. 7: nu = (f - mu_x) + (f - mu_y)
+        mu_x, mu_y, nu = self._reflectance(x, f, sf, angle, achromatic, t)
+        if self.output == "nu":
+            return nu.to(image.dtype)
+        # eq. 14: I'' from nu, I' and the brightness mask M (for I'' alone, M = 0 on achromatic images is folded
+        # into the small mask instead of a full-size pass)
+        mask = brightness_mask(grey, self._mask_sigma(), keep=~achromatic if self.output == "fused" else None)
+        fused = self._fuse(nu, sf, mask, t, achromatic, out)
+        if self.output == "fused":
+            return fused.to(image.dtype)
+        b, _, h, w = x.shape
         chroma = x.new_zeros(b, 2, h, w) if x.shape[1] == 1 else log_chromaticity(x, self.chromaticity)
         fields = (f, mu_x, mu_y, nu, chroma, sf, mask, fused, angle, entropy)
         return InvariantResult(*(t.to(image.dtype) for t in fields), achromatic)
+
+    def _invariant_angle(
+        self, x: torch.Tensor, found: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(angle, entropy, achromatic)``: searched (or ``found`` for the batch); grey input and ``output="nu"``
+        need none (angle 0, an empty curve, every image achromatic)."""
+        if found is not None:
+            return found
+        if x.shape[1] == 1 or self.output == "nu":
+            b = x.shape[0]
+            return x.new_zeros(b), x.new_zeros(b, 0), torch.ones(b, dtype=torch.bool, device=x.device)
+        return self._angle(x)
+
+    def _log_images(
+        self, x: torch.Tensor, angle: torch.Tensor, achromatic: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(grey or the image M is computed from, f (eq. 2), I' (eq. 13))``; I' is zero for achromatic images.
+
+        RGB: one pass for the three with one fused backward (``wiener/_image_logs.py``); grey input,
+        ``linearize`` and ``output="nu"``: :func:`~illuminv_torch.wiener.log_image` and
+        :func:`~illuminv_torch.chromaticity.shadow_free` on their own.
+        """
+        b, c, h, w = x.shape
+        if c == 3 and not self.wiener.linearize and self.output != "nu":
+            weights = projection_weights(angle, self.chromaticity, keep=~achromatic)
+            return image_logs(x, weights, self.wiener.eps, DEFAULT_EPS)
+        f = log_image(x, self.wiener.eps, self.wiener.linearize)
+        if self.output == "nu":  # I' is not used: a zero view, no full-size pass
+            return x, f, x.new_zeros(1, 1, 1, 1).expand(b, 1, h, w)
+        if c == 1:
+            return x, f, x.new_zeros(b, 1, h, w)
+        return x, f, shadow_free(x, angle, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
+
+    def _reflectance(
+        self,
+        x: torch.Tensor,
+        f: torch.Tensor,
+        sf: torch.Tensor,
+        angle: torch.Tensor,
+        achromatic: torch.Tensor,
+        t: torch.Tensor,
+    ) -> tuple[torch.Tensor | None, torch.Tensor | None, torch.Tensor]:
+        """``(mu_x, mu_y, nu)`` of eq. 7 (``mu`` only for ``output="all"``), with the layer's lambda and gamma.
+
+        With ``shadow_removal`` (not for ``output="nu"``), nu is that of the log image with its shadow edges
+        reintegrated away (:func:`~illuminv_torch.fusion.remove_shadow_edges`, gated by the trust ``t``; an image
+        under 2 px a side has no gradient field to reintegrate).
+        """
+        lam, gamma = self._wiener_parameters(x.shape[-1], x.dtype)
+        h, w = x.shape[-2:]
+        if self.fusion.shadow_removal > 0 and self.output != "nu" and x.shape[1] == 3 and min(h, w) >= 2:
+            light = shadow_free(x, angle - 90.0, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
+            f = remove_shadow_edges(f, sf, light, t * self.fusion.shadow_removal)
+        if self.output == "all":
+            return decompose_log(f, lam, gamma, self.wiener.solver)
+        return None, None, reflectance_log(f, lam, gamma, self.wiener.solver)
+
+    def _wiener_parameters(
+        self, width: int, dtype: torch.dtype
+    ) -> tuple[float | torch.Tensor, float | torch.Tensor]:
+        """``(lambda, gamma)`` of eq. 4 and 7: learnable ones as 0-d tensors of ``dtype``; with ``lam=None``,
+        lambda follows from the cut-off in cycles per image width (:func:`~illuminv_torch.wiener.lambda_for_cutoff`)."""
+
+        def scalar(value: float | torch.Tensor | None) -> float | torch.Tensor | None:
+            return value.to(dtype).reshape(()) if isinstance(value, torch.Tensor) else value
+
+        gamma = scalar(self.value("gamma"))
+        lam = scalar(self.value("lam"))
+        if lam is None:
+            lam = scalar(lambda_for_cutoff(scalar(self.value("cutoff")), width, gamma))
+        return lam, gamma
+
+    def _fuse(
+        self,
+        nu: torch.Tensor,
+        sf: torch.Tensor,
+        mask: torch.Tensor,
+        t: torch.Tensor,
+        achromatic: torch.Tensor,
+        out: torch.Tensor | None,
+    ) -> torch.Tensor:
+        """:math:`I''`: the trust fusion (default, :func:`~illuminv_torch.fusion.trust_fuse`) or eq. 14 on
+        standardised terms (the paper preset, :func:`~illuminv_torch.fusion.fuse`)."""
+        weights = self.value("fusion_weights")
+        if self.fusion.trust:
+            return trust_fuse(nu, sf, mask, t, weights, out=out)
+        flags = None if self.output == "fused" else achromatic  # for I'' alone M is already 0 there
+        return fuse(nu, sf, mask, weights, self.fusion.normalize, flags, out=out)
 
     def _mask_sigma(self) -> float | torch.Tensor:
         sigma = self.value("mask_sigma")
