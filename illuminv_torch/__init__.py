@@ -19,9 +19,26 @@ and the ``illuminv --help`` command line do not pay for importing torch until a 
 names above, the layer's stages, a configuration given as a mapping) imports torch and kornia only. OpenCV,
 Matplotlib and PyYAML are imported when an application is used (:mod:`~illuminv_torch.evaluation`,
 :mod:`~illuminv_torch.data`, :mod:`~illuminv_torch.training`, :mod:`~illuminv_torch.transform`, the command
-line), a YAML file or preset is read with :func:`load_config`, or an OpenCV baseline is used
-(:mod:`~illuminv_torch.baselines`, ``Frontend("clahe")``); SciPy only by the tests. ``tests/test_package.py``
+line), a YAML file or preset is read with :func:`load_config`, or the OpenCV CLAHE is called
+(:func:`~illuminv_torch.baselines.clahe_opencv`, ``Frontend("clahe")``); SciPy only by the tests. ``tests/test_package.py``
 checks it.
+
+Where each equation of the paper lives (one reference each; the fast paths beside them are private modules,
+each tested equal to its reference, see ``docs/performance.md``):
+
+* eq. 2, the log image :math:`f`: :func:`illuminv_torch.wiener.log_image` (``wiener/decompose.py``);
+* eq. 3-6, the discretised energy (eq. 5-6 print a sign typo; eq. 7 is the one): ``wiener/operator.py``;
+* eq. 7, :math:`(\\lambda I + D^\\top D)\\mu = \\lambda f` along rows and columns:
+  ``wiener/tridiagonal_path.py`` (``solve_axis_reference``, through :func:`illuminv_torch.solve_tridiagonal`);
+* eq. 4, the gain :math:`\\lambda / (\\lambda + \\omega^\\gamma)` for any :math:`\\gamma`: ``wiener/spectral_path.py``;
+* :math:`\\nu = (f - \\mu_x) + (f - \\mu_y)`: :func:`illuminv_torch.wiener.decompose_log` (``wiener/decompose.py``);
+* eq. 11-12, the log-chromaticity :math:`\\chi'`: :func:`log_chromaticity` (``chromaticity/log_chromaticity.py``);
+* eq. 13, the shadow-free :math:`I'`: :func:`shadow_free` (``chromaticity/projection.py``);
+* Sec. III-B, the entropy-minimising angle: :func:`invariant_angle` (``angle/search.py``; the histograms and
+  entropies in ``angle/histogram.py``, tracking in ``angle/tracking.py``);
+* eq. 14, :math:`I'' = \\nu (1 - M) + I' M`: :func:`fuse` (``fusion/fuse.py``), the mask :math:`M` in
+  ``fusion/mask.py``;
+* Sec. III-C, the whole pipeline in order: ``IlluminationInvariant._forward`` (``layer.py``).
 """
 
 from __future__ import annotations

@@ -51,7 +51,7 @@ def test_help_does_not_import_torch(argv):
 HEAVY = ("cv2", "matplotlib", "yaml", "scipy")
 """Modules the core must not import: only the applications (cli, data, evaluation, training, transform) use them."""
 
-CORE_SUBPACKAGES = ("angle", "chromaticity", "config", "frontend", "fusion", "layer", "linalg", "output", "wiener")
+CORE_SUBPACKAGES = ("angle", "baselines", "chromaticity", "config", "frontend", "fusion", "layer", "linalg", "output", "wiener")
 
 
 def test_the_core_loads_no_heavy_module():

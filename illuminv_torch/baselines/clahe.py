@@ -8,7 +8,6 @@ method is scale-free.
 
 from __future__ import annotations
 
-import cv2
 import kornia
 import numpy as np
 import torch
@@ -36,6 +35,8 @@ def clahe_opencv(image: torch.Tensor, clip: float = 2.0, tiles: int = 8) -> torc
     Returns:
         :math:`(B, 1, H, W)` float32.
     """
+    import cv2  # OpenCV only when this baseline is used: the core stays light (tests/test_package.py)
+
     grey = _grey(image)
     clahe = cv2.createCLAHE(clipLimit=clip, tileGridSize=(int(tiles), int(tiles)))
     codes = (grey.detach().float().cpu().clamp(0, 1) * 255.0 + 0.5).to(torch.uint8).numpy()
