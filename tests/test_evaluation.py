@@ -18,7 +18,6 @@ from illuminv_torch.evaluation import (
     describe,
     descriptors,
     evaluate_matching,
-    evaluate_vpr,
     get_representation,
     keypoints,
     lambda_rule,
@@ -33,6 +32,7 @@ from illuminv_torch.evaluation import (
     represent,
     representations,
     resolution_aware_lambda,
+    score_vpr,
     sift_match,
     to_uint8,
     wiener_cutoff,
@@ -113,11 +113,11 @@ def test_descriptors_are_zncc() -> None:
     assert torch.allclose(describe(rep, "thumbnail"), describe(3.0 * rep - 1.0, "thumbnail"), atol=1e-5)
 
 
-def test_evaluate_vpr_and_separation_on_synthetic_places() -> None:
+def test_score_vpr_and_separation_on_synthetic_places() -> None:
     g = torch.Generator().manual_seed(0)
     places = torch.rand(6, 3, 32, 64, generator=g)
     query = (0.5 * places + 0.2).clamp(0, 1)  # darker copies of the same places
-    res = evaluate_vpr(query, places, torch.arange(6), "raw")
+    res = score_vpr(represent("raw", query), represent("raw", places), torch.arange(6), "raw")
     assert res.recall[1] == 1.0 and res.pr.auc == pytest.approx(1.0)
     sep = place_separation(
         {"a": torch.stack([places[0], query[0]]), "b": torch.stack([places[1], query[1]])}, "raw"

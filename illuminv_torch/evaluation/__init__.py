@@ -33,7 +33,7 @@ from .representations import (
 )
 from .separation import SeparationResult, place_separation
 from .uint8 import to_uint8
-from .vpr import VPRResult, evaluate_vpr, score_vpr
+from .vpr import VPRResult, score_vpr
 
 __all__ = [
     "DESCRIPTORS",
@@ -52,7 +52,6 @@ __all__ = [
     "describe",
     "describe_representation",
     "evaluate_matching",
-    "evaluate_vpr",
     "get_representation",
     "hog_descriptor",
     "markdown_table",

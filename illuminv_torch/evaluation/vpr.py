@@ -9,9 +9,8 @@ import torch
 
 from .descriptors import describe
 from .metrics import PrecisionRecall, positives_from_ground_truth, precision_recall, recall_at_k
-from .representations import represent
 
-__all__ = ["VPRResult", "evaluate_vpr", "score_vpr"]
+__all__ = ["VPRResult", "score_vpr"]
 
 
 @dataclass(frozen=True)
@@ -54,45 +53,6 @@ class VPRResult:
         return out
 
 
-def evaluate_vpr(
-    query_images: torch.Tensor,
-    reference_images: torch.Tensor,
-    ground_truth: torch.Tensor,
-    representation: str,
-    descriptor: str = "thumbnail",
-    tolerance: int = 2,
-    ks: Sequence[int] = (1, 5, 10),
-) -> VPRResult:
-    """Score one representation and descriptor.
-
-    Args:
-        query_images: query RGB images in ``[0, 1]``.
-        reference_images: reference RGB images (any size; descriptors are fixed-size thumbnails).
-        ground_truth: reference index of each query.
-        representation: representation spec (see :mod:`illuminv_torch.evaluation.representations`).
-        descriptor: descriptor name (see :mod:`illuminv_torch.evaluation.descriptors`).
-        tolerance: frames either side accepted by the tolerant metrics.
-        ks: the K of Recall@K.
-
-    Returns:
-        The result.
-
-    Shape:
-        - query_images: :math:`(N_q, 3, H, W)`
-        - reference_images: :math:`(N_r, 3, H', W')`
-        - ground_truth: :math:`(N_q,)`.
-    """
-    return score_vpr(
-        represent(representation, query_images),
-        represent(representation, reference_images),
-        ground_truth,
-        representation,
-        descriptor,
-        tolerance,
-        ks,
-    )
-
-
 def score_vpr(
     query_rep: torch.Tensor,
     reference_rep: torch.Tensor,
@@ -102,7 +62,8 @@ def score_vpr(
     tolerance: int = 2,
     ks: Sequence[int] = (1, 5, 10),
 ) -> VPRResult:
-    """Score already computed representations (so that several descriptors can share one computation).
+    """Score the representations of queries and references: ``score_vpr(represent(spec, queries),
+    represent(spec, references), ground_truth, spec)`` (computed once, several descriptors can share them).
 
     Args:
         query_rep: query representation, :math:`(N_q, 1, H, W)`.
