@@ -30,7 +30,9 @@ Maker = Callable[[torch.Tensor], Callable[[], torch.Tensor]]
 def _wiener(x: torch.Tensor):
     import illuminv_torch as il
 
-    return lambda: il.wiener_reflectance(x)
+    module = il.WienerReflectance()
+
+    return lambda: module(x)
 
 
 def _wiener_all(x: torch.Tensor):
@@ -147,7 +149,7 @@ STAGES: dict[str, tuple[Maker, str | None, str]] = {
     "wiener": (
         _wiener,
         "wiener",
-        "wiener_reflectance(x) (= WienerReflectance()): grey, log, eq. 7 along rows and columns, nu",
+        "WienerReflectance()(x): grey, log, eq. 7 along rows and columns, nu",
     ),
     "wiener_all": (_wiener_all, "wiener", "wiener_decompose(x): the same with f, mu_x, mu_y and nu all returned"),
     "chromaticity": (_chromaticity, "chromaticity", "log_chromaticity(x) * chromaticity_mask(x)"),

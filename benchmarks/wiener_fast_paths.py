@@ -94,8 +94,8 @@ def cases():
              ((tridiagonal, "solve_blocked", _none), (decompose, "blocked_reflectance", _none))),
         ],
         "nu": [
-            ("nu-only blocked map (blocked_reflectance) vs decompose_log: wiener_reflectance forward",
-             forward(lambda t: il.wiener_reflectance(t, lam=0.002), x), ((decompose, "blocked_reflectance", _none),)),
+            ("nu-only blocked map (blocked_reflectance) vs decompose_log: WienerReflectance forward",
+             forward(lambda t: il.WienerReflectance(lam=0.002)(t), x), ((decompose, "blocked_reflectance", _none),)),
             ("nu-only blocked map vs decompose_log: layer output='nu' forward",
              forward(il.IlluminationInvariant(output="nu"), x), ((decompose, "blocked_reflectance", _none),)),
         ],
@@ -106,8 +106,8 @@ def cases():
                else blocked.solve_blocked(f, lam, dim)),)),
         ],
         "sweep": [
-            ("cached sweep (_sweep.py) vs solve_tridiagonal: wiener_reflectance fwd+bwd, 479x641",
-             forward_backward(lambda t: il.wiener_reflectance(t, lam=0.002), odd), reference_solve),
+            ("cached sweep (_sweep.py) vs solve_tridiagonal: WienerReflectance fwd+bwd, 479x641",
+             forward_backward(lambda t: il.WienerReflectance(lam=0.002)(t), odd), reference_solve),
         ],
         "front": [
             ("fused front end (_image_logs.py) vs to_grey + log_image + shadow-free: layer default fwd+bwd",

@@ -79,7 +79,6 @@ if TYPE_CHECKING:  # static analysers and IDEs see the eager imports; at run tim
         WienerSettings,
         log_image,
         wiener_decompose,
-        wiener_reflectance,
     )
 
 __version__ = "0.1.0"
@@ -121,7 +120,6 @@ _EXPORTS: dict[str, str] = {
     "solve_tridiagonal": "linalg",
     "to_uint8": "output",
     "wiener_decompose": "wiener",
-    "wiener_reflectance": "wiener",
 }
 """Each public name and the subpackage (relative to ``illuminv_torch``) that defines it."""
 
@@ -167,7 +165,6 @@ __all__ = [
     "solve_tridiagonal",
     "to_uint8",
     "wiener_decompose",
-    "wiener_reflectance",
 ]
 
 

@@ -11,6 +11,7 @@ import os
 import threading
 from collections import Counter
 
+import pytest
 from hypothesis import HealthCheck, settings
 
 _SCALE = float(os.environ.get("ILLUMINV_HYPOTHESIS_SCALE", "1"))
@@ -45,3 +46,15 @@ class CaseCounter:
         if log:
             with open(log, "a", encoding="utf-8") as handle:
                 handle.writelines(f"{self.module}::{name} {n}\n" for name, n in sorted(self.cases.items()))
+
+
+def report_at_module_end(counter: CaseCounter):  # noqa: ANN201 (a pytest fixture)
+    """An autouse, module-scoped fixture that calls ``counter.report()`` after the module's last test; bind it to a
+    module-level name (``_report_cases = report_at_module_end(CASES)``) for pytest to collect it."""
+
+    @pytest.fixture(scope="module", autouse=True)
+    def _report_cases():  # noqa: ANN202
+        yield
+        counter.report()
+
+    return _report_cases

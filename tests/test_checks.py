@@ -225,7 +225,7 @@ EMPTY_CALLS = {
     ),
     "IlluminationInvariant grey input": (lambda e: il.IlluminationInvariant()(e[:, :1]), (0, 1, 16, 20)),
     "WienerReflectance": (lambda e: il.WienerReflectance()(e), (0, 1, 16, 20)),
-    "wiener_reflectance spectral": (lambda e: il.wiener_reflectance(e, gamma=1.5), (0, 1, 16, 20)),
+    "WienerReflectance spectral": (lambda e: il.WienerReflectance(gamma=1.5)(e), (0, 1, 16, 20)),
     "wiener_decompose": (lambda e: il.wiener_decompose(e).mu_y, (0, 1, 16, 20)),
     "log_image": (lambda e: il.log_image(e), (0, 1, 16, 20)),
     "log_chromaticity": (lambda e: il.log_chromaticity(e), (0, 2, 16, 20)),

@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from case_budget import CaseCounter, budget
+from case_budget import CaseCounter, budget, report_at_module_end
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -37,14 +37,7 @@ def _settings(n: int) -> settings:
     return budget(n)
 
 
-def _count(name: str) -> None:
-    CASES.count(name)
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _report_cases() -> Iterator[None]:
-    yield
-    CASES.report()
+_report_cases = report_at_module_end(CASES)
 
 
 def _encoded_seeds() -> list[tuple[str, bytes]]:
@@ -99,7 +92,7 @@ def image_files(draw: st.DrawFn) -> tuple[str, bytes]:
 @_settings(2000)
 @given(case=image_files(), resize=st.sampled_from([None, 4, (3, 5)]))
 def test_read_image_returns_an_image_or_raises_dataset_error(case: tuple[str, bytes], resize: object) -> None:
-    _count("read_image")
+    CASES.count("read_image")
     suffix, data = case
     path = Path(_TMP.name) / f"f{next(_COUNTER)}{suffix}"
     path.write_bytes(data)
@@ -206,7 +199,7 @@ def _no_demo() -> Iterator[None]:
 @_settings(400)
 @given(argv=argvs())
 def test_cli_argv_never_tracebacks(_no_demo: None, argv: list[str]) -> None:
-    _count("cli_argv")
+    CASES.count("cli_argv")
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:

@@ -28,7 +28,7 @@ def test_every_public_name_resolves():
     for name in il.__all__:
         assert getattr(il, name) is not None, name
     assert set(il.__all__) <= set(dir(il))
-    assert il.wiener.wiener_reflectance is il.wiener_reflectance  # subpackages resolve too
+    assert il.wiener.WienerReflectance is il.WienerReflectance  # subpackages resolve too
 
 
 def test_an_unknown_name_is_an_attribute_error():

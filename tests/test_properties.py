@@ -10,11 +10,10 @@ counted per test and, when ``ILLUMINV_CASE_LOG`` names a file, appended to it (`
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 
 import pytest
 import torch
-from case_budget import CaseCounter, budget
+from case_budget import CaseCounter, budget, report_at_module_end
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -30,14 +29,7 @@ def _settings(n: int) -> settings:
     return budget(n, HealthCheck.filter_too_much)
 
 
-def _count(name: str) -> None:
-    CASES.count(name)
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _report_cases() -> Iterator[None]:
-    yield
-    CASES.report()
+_report_cases = report_at_module_end(CASES)
 
 
 # ------------------------------------------------------------------ strategies
@@ -116,7 +108,7 @@ def _loss(out: object) -> torch.Tensor:
 def test_layer_outputs_and_gradients_are_finite(
     device: str, x: torch.Tensor, dtype: torch.dtype, output: str
 ) -> None:
-    _count("finite_layer_outputs")
+    CASES.count("finite_layer_outputs")
     xx = _cast(x, dtype, device).requires_grad_(True)
     out = IlluminationInvariant(output=output, fixed_angle=120.0)(xx)
     assert out.dtype == dtype and out.shape == (x.shape[0], 1, *x.shape[2:])
@@ -133,7 +125,7 @@ def test_layer_outputs_and_gradients_are_finite(
 def test_layer_all_outputs_and_gradients_are_finite(
     device: str, x: torch.Tensor, dtype: torch.dtype, learn: bool
 ) -> None:
-    _count("finite_layer_all")
+    CASES.count("finite_layer_all")
     layer = IlluminationInvariant(output="all", fixed_angle=37.0, learnable=learn).to(device)
     xx = _cast(x, dtype, device).requires_grad_(True)
     out = layer(xx)
@@ -149,14 +141,14 @@ def test_layer_all_outputs_and_gradients_are_finite(
 def test_wiener_outputs_and_gradients_are_finite(
     device: str, x: torch.Tensor, dtype: torch.dtype, lam: float
 ) -> None:
-    _count("finite_wiener")
+    CASES.count("finite_wiener")
     xx = _cast(x, dtype, device).requires_grad_(True)
     res = iv.wiener_decompose(xx, lam=lam)
     assert all(t.dtype == dtype for t in res)
     assert _finite_tree(tuple(res))
     (grad,) = torch.autograd.grad(_loss(tuple(res)), xx)
     assert bool(torch.isfinite(grad).all())
-    nu = iv.wiener_reflectance(xx, lam=lam)  # the nu-only map
+    nu = iv.WienerReflectance(lam=lam)(xx)  # the nu-only map
     assert nu.dtype == dtype and _finite_tree(nu)
     (grad,) = torch.autograd.grad(_loss(nu), xx)
     assert bool(torch.isfinite(grad).all())
@@ -173,7 +165,7 @@ def test_wiener_outputs_and_gradients_are_finite(
 def test_chromaticity_and_shadow_free_are_finite(
     device: str, x: torch.Tensor, dtype: torch.dtype, angle: float, kind: str
 ) -> None:
-    _count("finite_chromaticity")
+    CASES.count("finite_chromaticity")
     xx = _cast(x, dtype, device).requires_grad_(True)
     chi = iv.log_chromaticity(xx, chromaticity=kind)
     sf = iv.shadow_free(xx, angle, chromaticity=kind)
@@ -194,7 +186,7 @@ def test_chromaticity_and_shadow_free_are_finite(
 def test_entropy_curve_and_gradients_are_finite(
     device: str, x: torch.Tensor, dtype: torch.dtype, estimator: str, method: str
 ) -> None:
-    _count("finite_entropy")
+    CASES.count("finite_entropy")
     if method == "pixels":
         estimator = "fixed"
     xx = _cast(x, dtype, device).requires_grad_(True)
@@ -213,7 +205,7 @@ def test_entropy_curve_and_gradients_are_finite(
 def test_invariant_angle_is_finite_and_in_range(
     device: str, x: torch.Tensor, dtype: torch.dtype, soft: bool
 ) -> None:
-    _count("finite_angle")
+    CASES.count("finite_angle")
     xx = _cast(x, dtype, device).requires_grad_(soft)
     search = iv.AngleSearch(step=3.0, coarse_step=15.0, refine=6.0, soft=soft)
     found = iv.invariant_angle(xx, search=search, histogram=iv.Histogram(bins=8, fine_bins=16))
@@ -232,7 +224,7 @@ def test_invariant_angle_is_finite_and_in_range(
 @_settings(200)
 @given(x=images(channels=(1, 3), max_side=6, max_batch=2), sigma=st.sampled_from([1e-3, 0.1, 5.0]))
 def test_brightness_mask_and_fuse_are_finite(x: torch.Tensor, sigma: float) -> None:
-    _count("finite_mask_fuse")
+    CASES.count("finite_mask_fuse")
     xx = x.float().requires_grad_(True)
     m = iv.brightness_mask(xx, sigma)
     assert bool(((m >= 0) & (m <= 1)).all())
@@ -249,7 +241,7 @@ def test_brightness_mask_and_fuse_are_finite(x: torch.Tensor, sigma: float) -> N
 @_settings(300)
 @given(x=images(channels=(1, 3), max_side=6), output=st.sampled_from(["nu", "shadow_free", "fused"]))
 def test_batch_consistency(x: torch.Tensor, output: str) -> None:
-    _count("batch_consistency")
+    CASES.count("batch_consistency")
     layer = IlluminationInvariant(output=output, fixed_angle=120.0)
     whole = layer(x)
     for i in range(x.shape[0]):
@@ -259,7 +251,7 @@ def test_batch_consistency(x: torch.Tensor, output: str) -> None:
 @_settings(200)
 @given(x=images(max_side=6))
 def test_angle_search_batch_consistency(x: torch.Tensor) -> None:
-    _count("angle_batch_consistency")
+    CASES.count("angle_batch_consistency")
     kw = {
         "search": iv.AngleSearch(step=3.0, coarse_step=15.0, refine=6.0),
         "histogram": iv.Histogram(bins=8, fine_bins=16),
@@ -272,7 +264,7 @@ def test_angle_search_batch_consistency(x: torch.Tensor) -> None:
 @_settings(200)
 @given(x=images(channels=(1, 3), max_side=6), dtype=st.sampled_from(DTYPES))
 def test_determinism_bit_for_bit(x: torch.Tensor, dtype: torch.dtype) -> None:
-    _count("determinism")
+    CASES.count("determinism")
     xx = x.to(dtype)
     layer = IlluminationInvariant(output="all", fixed_angle=75.0)
     a, b = layer(xx), layer(xx.clone())
@@ -291,7 +283,7 @@ def test_determinism_bit_for_bit(x: torch.Tensor, dtype: torch.dtype) -> None:
 )
 def test_global_scale_leaves_nu_unchanged(x: torch.Tensor, k: float, solver: str) -> None:
     """nu = (f - mu_x) + (f - mu_y) with f = log(grey + eps): a scale k adds log k to f and to both mu."""
-    _count("scale_nu")
+    CASES.count("scale_nu")
     if solver == "spectral" and max(x.shape[-2:]) > 4:
         solver = "tridiagonal"  # the spectral path is slower; its invariance is the same
     a = iv.wiener_decompose(x, eps=1e-12, solver=solver).nu
@@ -308,7 +300,7 @@ def test_global_scale_leaves_nu_unchanged(x: torch.Tensor, k: float, solver: str
 )
 def test_global_scale_leaves_shadow_free_unchanged(x: torch.Tensor, k: float, angle: float, kind: str) -> None:
     """Log-chromaticity ratios are scale-free (away from the eps floor of 1e-3 and from saturation)."""
-    _count("scale_shadow_free")
+    CASES.count("scale_shadow_free")
     torch.testing.assert_close(
         iv.shadow_free(x, angle, chromaticity=kind), iv.shadow_free(x * k, angle, chromaticity=kind), rtol=0, atol=1e-9
     )
@@ -325,7 +317,7 @@ def test_channel_gain_shifts_shadow_free_by_a_constant(
     x: torch.Tensor, gains: list[float], angle: float, kind: str
 ) -> None:
     """A per-channel gain (a change of illuminant colour) adds a constant to the log-chromaticity, hence to I'."""
-    _count("gain_shadow_free")
+    CASES.count("gain_shadow_free")
     g = torch.tensor(gains, dtype=x.dtype).view(1, 3, 1, 1)
     diff = iv.shadow_free(x * g, angle, chromaticity=kind) - iv.shadow_free(x, angle, chromaticity=kind)
     spread = diff.flatten(1).amax(dim=1) - diff.flatten(1).amin(dim=1)
@@ -337,7 +329,7 @@ def test_channel_gain_shifts_shadow_free_by_a_constant(
     x=images(channels=(1, 3)), lam=st.sampled_from([0.05, 0.5, 5.0]), gamma=st.sampled_from([2.0, 2.0, 2.0, 1.0])
 )
 def test_transposing_the_image_transposes_nu(x: torch.Tensor, lam: float, gamma: float) -> None:
-    _count("transpose_nu")
+    CASES.count("transpose_nu")
     a = iv.wiener_decompose(x, lam=lam, gamma=gamma).nu
     b = iv.wiener_decompose(x.transpose(-1, -2).contiguous(), lam=lam, gamma=gamma).nu
     torch.testing.assert_close(b, a.transpose(-1, -2), rtol=1e-9, atol=1e-9)

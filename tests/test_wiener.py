@@ -11,7 +11,7 @@ import scipy.fft
 import scipy.linalg
 import torch
 
-from illuminv_torch import WienerReflectance, log_image, wiener_decompose, wiener_reflectance
+from illuminv_torch import WienerReflectance, log_image, wiener_decompose
 
 SOLVERS = ["tridiagonal", "spectral"]
 
@@ -278,7 +278,6 @@ class TestWienerReflectance:
     def test_module_equals_functional(self):
         img = torch.rand(2, 3, 10, 12)
         module = WienerReflectance(lam=0.8, gamma=1.5)
-        assert torch.equal(module(img), wiener_reflectance(img, lam=0.8, gamma=1.5))
         torch.testing.assert_close(module(img), wiener_decompose(img, lam=0.8, gamma=1.5).nu)
         assert isinstance(WienerReflectance(return_all=True)(img), tuple)
         assert "lam=0.8" in repr(module)
@@ -286,7 +285,7 @@ class TestWienerReflectance:
     def test_auto_method_is_tridiagonal_on_cpu(self):
         img = torch.rand(1, 3, 9, 9, dtype=torch.float64)
         a = WienerReflectance()(img)
-        assert torch.equal(a, wiener_reflectance(img, solver="tridiagonal"))
+        assert torch.equal(a, WienerReflectance(solver="tridiagonal")(img))
 
     @pytest.mark.parametrize("solver", SOLVERS)
     @pytest.mark.parametrize("dtype,rtol", [(torch.float32, 1e-5), (torch.float64, 1e-10)])
@@ -294,7 +293,7 @@ class TestWienerReflectance:
     def test_nu_against_scipy(self, solver, dtype, rtol, hw):
         # nu alone (the blocked nu-only map on the CPU) against nu from LAPACK banded solves
         img = torch.rand(2, 3, *hw, dtype=dtype)
-        nu = wiener_reflectance(img, solver=solver)
+        nu = WienerReflectance(solver=solver)(img)
         assert nu.shape == (2, 1, *hw) and nu.dtype == dtype
         f = log_image(img.double())
         for b in range(2):
@@ -307,16 +306,16 @@ class TestWienerReflectance:
         img = _load_rgb(root / "day_right" / "Image050.jpg")
         f = log_image(img.double())[0, 0].numpy()
         mu_x, mu_y = _scipy_mu(f, 0.5)
-        assert _rel_err(wiener_reflectance(img)[0, 0], 2 * f - mu_x - mu_y) <= 1e-5
+        assert _rel_err(WienerReflectance()(img)[0, 0], 2 * f - mu_x - mu_y) <= 1e-5
 
     def test_per_image_lambda_gradcheck_and_batch_consistency(self):
         img = torch.rand(3, 3, 7, 9, dtype=torch.float64, requires_grad=True)
         lam = torch.tensor([0.3, 0.5, 2.0], dtype=torch.float64, requires_grad=True)
-        assert torch.autograd.gradcheck(lambda i, l: wiener_reflectance(i, lam=l), (img, lam))
-        assert torch.autograd.gradcheck(lambda i: wiener_reflectance(i), (img,))
-        full = wiener_reflectance(img.detach())
+        assert torch.autograd.gradcheck(lambda i, l: WienerReflectance(lam=l)(i), (img, lam))
+        assert torch.autograd.gradcheck(lambda i: WienerReflectance()(i), (img,))
+        full = WienerReflectance()(img.detach())
         for b in range(3):
-            torch.testing.assert_close(full[b : b + 1], wiener_reflectance(img.detach()[b : b + 1]))
+            torch.testing.assert_close(full[b : b + 1], WienerReflectance()(img.detach()[b : b + 1]))
 
     @pytest.mark.parametrize("hw", [(7, 9), (64, 96)])
     def test_rgb_backward_equals_the_reference_solve(self, hw):
@@ -327,27 +326,27 @@ class TestWienerReflectance:
         img = torch.rand(2, 3, *hw, dtype=torch.float64) * 0.9 + 0.05
         cot = torch.randn(2, 1, *hw, dtype=torch.float64)
         a = img.clone().requires_grad_()
-        (ga,) = torch.autograd.grad(wiener_reflectance(a), a, cot)
+        (ga,) = torch.autograd.grad(WienerReflectance()(a), a, cot)
         b = img.clone().requires_grad_()
         f = log_image(b)
         reference = (f - solve_axis_reference(f, 0.5, -1)) + (f - solve_axis_reference(f, 0.5, -2))
         (gb,) = torch.autograd.grad(reference, b, cot)
         torch.testing.assert_close(ga, gb, rtol=1e-10, atol=1e-12)
-        torch.testing.assert_close(wiener_reflectance(a).detach(), reference.detach(), rtol=1e-10, atol=1e-12)
+        torch.testing.assert_close(WienerReflectance()(a).detach(), reference.detach(), rtol=1e-10, atol=1e-12)
         c = (img[:, :, :7, :9]).clone().requires_grad_()
-        assert torch.autograd.gradgradcheck(lambda i: wiener_reflectance(i), (c,))
+        assert torch.autograd.gradgradcheck(lambda i: WienerReflectance()(i), (c,))
         d = (torch.rand(1, 3, 40, 48, dtype=torch.float64) * 0.9 + 0.05).requires_grad_()  # blocked both ways
-        assert torch.autograd.gradgradcheck(lambda i: wiener_reflectance(i), (d,), fast_mode=True)
+        assert torch.autograd.gradgradcheck(lambda i: WienerReflectance()(i), (d,), fast_mode=True)
 
     def test_half_precision_and_errors(self):
         img = torch.rand(1, 3, 12, 16)
-        out = wiener_reflectance(img.half())
+        out = WienerReflectance()(img.half())
         assert out.dtype == torch.float16
-        torch.testing.assert_close(out.float(), wiener_reflectance(img.half().float()), atol=1e-3, rtol=0)
+        torch.testing.assert_close(out.float(), WienerReflectance()(img.half().float()), atol=1e-3, rtol=0)
         with pytest.raises(ValueError, match="lam must be finite and > 0"):
-            wiener_reflectance(img, lam=0.0)
+            WienerReflectance(lam=0.0)(img)
         with pytest.raises(ValueError, match="image has values outside"):
-            wiener_reflectance(img + 1.0)
+            WienerReflectance()(img + 1.0)
 
 
 class TestLogImage:
@@ -568,7 +567,7 @@ class TestWienerSettings:
         assert layer.value("lam") == 0.5 and layer.value("gamma") == 1.5
         img = torch.rand(2, 3, 16, 20, dtype=torch.float64)
         nu = IlluminationInvariant(WienerSettings(lam=0.5, solver="spectral"), output="nu")(img)
-        torch.testing.assert_close(nu, wiener_reflectance(img, lam=0.5, solver="tridiagonal"))
+        torch.testing.assert_close(nu, WienerReflectance(lam=0.5, solver="tridiagonal")(img))
         with pytest.raises(TypeError, match="^wiener must be a WienerSettings, got dict$"):
             IlluminationInvariant(wiener={"lam": 0.5})  # type: ignore[arg-type]
 

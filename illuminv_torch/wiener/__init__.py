@@ -8,7 +8,6 @@ from .decompose import (
     log_image,
     reflectance_log,
     wiener_decompose,
-    wiener_reflectance,
 )
 from .settings import WienerSettings
 
@@ -23,5 +22,4 @@ __all__ = [
     "reflectance_log",
     "wiener_cutoff",
     "wiener_decompose",
-    "wiener_reflectance",
 ]

@@ -29,7 +29,6 @@ __all__ = [
     "log_image",
     "reflectance_log",
     "wiener_decompose",
-    "wiener_reflectance",
 ]
 
 
@@ -229,46 +228,10 @@ def wiener_decompose(
     return result
 
 
-def wiener_reflectance(
-    image: torch.Tensor,
-    lam: float | torch.Tensor = 0.5,
-    gamma: float | torch.Tensor = 2.0,
-    eps: float = 1.0 / 255.0,
-    linearize: bool = False,
-    solver: Solver = "auto",
-) -> torch.Tensor:
-    r"""The reflectance :math:`\nu = (f - \mu_x) + (f - \mu_y)` alone (Sec. III-C), see :func:`wiener_decompose`.
-
-    Args:
-        image: RGB :math:`(B, 3, H, W)` or grey :math:`(B, 1, H, W)` in :math:`[0, 1]`.
-        lam: :math:`\lambda > 0` (paper: 0.5), a float or a per-image :math:`(B,)` tensor, may require grad.
-        gamma: :math:`\gamma > 0` (paper: 2), a float or a :math:`(B,)` tensor.
-        eps: offset inside the log, see :func:`log_image`.
-        linearize: undo the sRGB curve before the grey conversion, see :func:`log_image`.
-        solver: ``"auto"``, ``"tridiagonal"`` or ``"spectral"``, see :func:`wiener_decompose`.
-
-    Returns:
-        :math:`\nu`, shape :math:`(B, 1, H, W)`, in the input dtype.
-
-    Raises:
-        TypeError, ValueError: see :func:`wiener_decompose`.
-
-    Shape:
-        - Input: :math:`(B, 3, H, W)` or :math:`(B, 1, H, W)`.
-        - Output: :math:`(B, 1, H, W)`.
-
-    Example:
-        >>> wiener_reflectance(torch.rand(2, 3, 32, 48)).shape
-        torch.Size([2, 1, 32, 48])
-    """
-    image = check_image(image, "image", channels=(1, 3))
-    check_wiener_parameter(lam, "lam", image.shape[0])
-    check_wiener_parameter(gamma, "gamma", image.shape[0])
-    return reflectance_log(log_image(image, eps, linearize), lam, gamma, solver).to(image.dtype)
-
-
 class WienerReflectance(nn.Module):
-    r"""Module form of :func:`wiener_reflectance` (:math:`\nu`), or of :func:`wiener_decompose` (``return_all``).
+    r"""The reflectance :math:`\nu = (f - \mu_x) + (f - \mu_y)` (Sec. III-C) of an image: module form of
+    :func:`wiener_decompose`, returning :math:`\nu` alone (through the :math:`\nu`-only fast path of
+    :func:`reflectance_log`) or, with ``return_all``, the whole :class:`WienerResult`.
 
     Args:
         lam: :math:`\lambda` of eq. 7 (paper: 0.5).
@@ -307,7 +270,11 @@ class WienerReflectance(nn.Module):
     def forward(self, image: torch.Tensor) -> torch.Tensor | WienerResult:
         if self.return_all:
             return wiener_decompose(image, self.lam, self.gamma, self.eps, self.linearize, self.solver)
-        return wiener_reflectance(image, self.lam, self.gamma, self.eps, self.linearize, self.solver)
+        image = check_image(image, "image", channels=(1, 3))
+        check_wiener_parameter(self.lam, "lam", image.shape[0])
+        check_wiener_parameter(self.gamma, "gamma", image.shape[0])
+        f = log_image(image, self.eps, self.linearize)
+        return reflectance_log(f, self.lam, self.gamma, self.solver).to(image.dtype)
 
     def extra_repr(self) -> str:
         return f"lam={self.lam}, gamma={self.gamma}, eps={self.eps:.4g}, linearize={self.linearize}, solver={self.solver!r}"
