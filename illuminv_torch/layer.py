@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ._checks import check_fixed_angle, check_image, check_trust, checks_disabled, compute_dtype
+from ._checks import check_chromaticity, check_fixed_angle, check_image, check_trust, checks_disabled, compute_dtype
 from ._chunks import chunk_sizes
 from .angle.histogram import achromatic_images
 from .angle.search import TRUSTED_CONFIDENCE, invariant_angle
@@ -210,8 +210,7 @@ class IlluminationInvariant(nn.Module):
             raise ValueError(f"output must be 'fused', 'nu', 'shadow_free' or 'all', got {output!r}")
         if tracking not in ("off", "streams", "sequence"):
             raise ValueError(f"tracking must be 'off', 'streams' or 'sequence', got {tracking!r}")
-        if chromaticity not in ("band_ratio", "geometric_mean"):
-            raise ValueError(f"chromaticity must be 'band_ratio' or 'geometric_mean', got {chromaticity!r}")
+        check_chromaticity(chromaticity)
         if not isinstance(search, AngleSearch):
             raise TypeError(f"search must be an AngleSearch, got {type(search).__name__}")
         if not isinstance(histogram, Histogram):

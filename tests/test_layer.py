@@ -355,7 +355,7 @@ class TestIlluminationInvariant:
             IlluminationInvariant(histogram=64)  # type: ignore[arg-type]
         with pytest.raises(ValueError, match=r"unknown learnable parameter\(s\) \['sigma'\]"):
             IlluminationInvariant(learnable=["sigma"])
-        with pytest.raises(ValueError, match="chromaticity must be 'band_ratio' or 'geometric_mean'"):
+        with pytest.raises(ValueError, match=r"chromaticity must be one of \('band_ratio', 'geometric_mean'\), got"):
             IlluminationInvariant(chromaticity="rgb")
         with pytest.raises(ValueError, match="image must have 1 or 3 channels"):
             IlluminationInvariant()(torch.rand(1, 4, 8, 8))

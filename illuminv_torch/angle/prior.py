@@ -56,8 +56,8 @@ class AnglePrior:
 
     Attributes:
         angle: the prior's band-ratio angle in degrees (stored reduced to ``[0, 180)``); default
-            :data:`SRGB_PRIOR_ANGLE`. A search on ``kind="geometric_mean"`` chromaticity converts it to that
-            convention (:func:`prior_for_kind`).
+            :data:`SRGB_PRIOR_ANGLE`. A search on ``chromaticity="geometric_mean"`` chromaticity converts it to that
+            convention (:func:`prior_for_chromaticity`).
         strength: the penalty at 90 deg from ``angle`` in nats, ``>= 0``; default :data:`DEFAULT_PRIOR_STRENGTH`.
             0 gives the plain entropy search.
 
@@ -96,8 +96,8 @@ DEFAULT_PRIOR = AnglePrior()
 Pass ``prior=None`` for linear or raw-sensor input, whose angle is the sensor's own."""
 
 
-def prior_for_kind(prior: AnglePrior | None, kind: str) -> AnglePrior | None:
-    """The prior in the angle convention of the chromaticity ``kind``.
+def prior_for_chromaticity(prior: AnglePrior | None, chromaticity: str) -> AnglePrior | None:
+    """The prior in the angle convention of the log-chromaticity ``chromaticity``.
 
     :attr:`AnglePrior.angle` is a band-ratio angle (``chi = (log R/B, log G/B)``, the library's default). The
     projection ``cos theta chi_1 + sin theta chi_2`` is the linear functional ``M^T d(theta)`` of ``log rho``
@@ -105,7 +105,7 @@ def prior_for_kind(prior: AnglePrior | None, kind: str) -> AnglePrior | None:
     ``chi = U log rho`` (:data:`~illuminv_torch.chromaticity.GEOMETRIC_MEAN_BASIS`) has the direction
     ``U M^T d(theta)``, whose angle is returned (e.g. 119.3 -> 154.0 deg).
     """
-    if prior is None or kind == "band_ratio":
+    if prior is None or chromaticity == "band_ratio":
         return prior
     from ..chromaticity.log_chromaticity import GEOMETRIC_MEAN_BASIS
 

@@ -38,7 +38,7 @@ from .histogram import (
     pixel_entropy,
     sweep_entropy,
 )
-from .prior import AnglePrior, penalised, prior_for_kind
+from .prior import AnglePrior, penalised, prior_for_chromaticity
 from .settings import AngleSearch, Histogram
 
 __all__ = [
@@ -273,7 +273,7 @@ def window_search(
         half_width: the window's half-width in degrees.
         search: the search settings (``step``, ``soft``, ``temperature``).
         histogram: the entropy settings.
-        prior: the prior in the chromaticity's convention (:func:`~illuminv_torch.angle.prior.prior_for_kind`),
+        prior: the prior in the chromaticity's convention (:func:`~illuminv_torch.angle.prior.prior_for_chromaticity`),
             or ``None``.
 
     Returns:
@@ -367,7 +367,7 @@ def invariant_angle(
     if angles is not None and center is not None:
         raise ValueError("give either angles or center (a window search), not both")
     check_chromaticity(chromaticity)
-    prior = prior_for_kind(search.prior, chromaticity)
+    prior = prior_for_chromaticity(search.prior, chromaticity)
     # no autocast inside: the histograms and projections keep the input's compute dtype (bf16 would move the angle)
     with torch.autocast(image.device.type, enabled=False):
         points = chroma_points(image, chromaticity, histogram, histogram.chroma_pool)

@@ -22,7 +22,7 @@ from torch import nn
 
 from .._checks import check_chromaticity, check_fixed_angle, check_image
 from .histogram import ChromaHistogram, ChromaPoints, achromatic_images, chroma_points, histogram_from_points
-from .prior import AnglePrior, prior_for_kind
+from .prior import AnglePrior, prior_for_chromaticity
 from .search import (
     AngleEstimate,
     coarse_grid,
@@ -105,7 +105,7 @@ class AngleTracker(nn.Module):
             raise ValueError(f"mode must be one of {TRACKING_MODES}, got {mode!r}")
         check_chromaticity(chromaticity)
         self.mode, self.chromaticity, self.search, self.histogram = mode, chromaticity, search, histogram
-        self.prior = prior_for_kind(search.prior, chromaticity)  # in the chromaticity's angle convention
+        self.prior = prior_for_chromaticity(search.prior, chromaticity)  # in the chromaticity's angle convention
         self.fixed_angle = None if fixed_angle is None else check_fixed_angle(fixed_angle)
         self.register_buffer("angle", torch.zeros(0, dtype=torch.float64))
         self.register_buffer("tracked", torch.zeros(0, dtype=torch.bool))
@@ -291,7 +291,7 @@ def estimate_camera_angle(
     """
     frames = check_image(frames, "frames")
     check_chromaticity(chromaticity)
-    prior = prior_for_kind(search.prior, chromaticity)
+    prior = prior_for_chromaticity(search.prior, chromaticity)
     points = chroma_points(frames, chromaticity, histogram, histogram.chroma_pool)
     chi = points.chi
     hist = histogram_from_points(points, histogram)
