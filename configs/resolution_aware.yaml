@@ -1,6 +1,6 @@
 # The paper's layer with lambda scaled for the working resolution: the Wiener cut-off of lambda = 0.5 at a
 # 320-pixel width is kept fixed in cycles per image width, lambda(w) = 0.5 * (320 / w) ** gamma
-# (illuminv_torch.evaluation.lambda_rule.resolution_aware_lambda). Set width to your working width (112: the training recipe, configs/train.yaml).
+# (illuminv_torch.wiener.cutoff.resolution_aware_lambda). Set width to your working width (112: the training recipe, configs/train.yaml).
 # The layer's default does the same by itself with a cut-off in cycles per image width (IlluminationInvariant(cutoff=...)).
 layer:
   lam:

@@ -6,7 +6,7 @@ A configuration is a mapping (a YAML file, or a ``dict``) with up to three secti
   keys ``window``, ``soft_angle`` and ``prior`` become its :class:`~illuminv_torch.angle.AngleSearch` (``window``,
   ``soft``, ``prior``) and ``estimator`` its :class:`~illuminv_torch.angle.Histogram`. ``lam`` may be
   a number or a rule, ``{rule: resolution_aware, width: W}`` (optional ``reference_width``,
-  ``reference_lambda``), resolved by :func:`~illuminv_torch.evaluation.lambda_rule.resolution_aware_lambda`.
+  ``reference_lambda``), resolved by :func:`~illuminv_torch.wiener.cutoff.resolution_aware_lambda`.
 * ``training`` — the recipe of :mod:`illuminv_torch.training.train` (see :data:`TRAINING_DEFAULTS`).
 * ``setups`` — the list of compared models (see :func:`setup_entries`).
 
@@ -431,7 +431,7 @@ def layer_kwargs(section: Mapping[str, Any] | None, where: str = "layer") -> dic
             raise _unknown(str(key), LAYER_KEYS, where)
         out[key] = LAYER_KEYS[key](f"{where}.{key}", value)
     if isinstance(out.get("lam"), dict):
-        from .evaluation.lambda_rule import resolution_aware_lambda
+        from .wiener.cutoff import resolution_aware_lambda
 
         out["lam"] = resolution_aware_lambda(**out["lam"], gamma=out.get("gamma", 2.0))
     search = {name: out.pop(key) for key, name in _SEARCH_KEYS.items() if key in out}

@@ -18,7 +18,7 @@ from illuminv_torch.config import (
     setup_entries,
     training_options,
 )
-from illuminv_torch.evaluation.lambda_rule import resolution_aware_lambda
+from illuminv_torch.wiener.cutoff import resolution_aware_lambda
 from illuminv_torch.fusion import FusionSettings
 from illuminv_torch.layer import IlluminationInvariant
 from illuminv_torch.wiener import WienerSettings

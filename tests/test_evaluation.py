@@ -20,7 +20,6 @@ from illuminv_torch.evaluation import (
     evaluate_matching,
     get_representation,
     keypoints,
-    lambda_rule,
     matching,
     metrics,
     parse_representation,
@@ -229,13 +228,13 @@ class TestDescribe:
 class TestWienerCutoff:
     def test_error_messages(self) -> None:
         with pytest.raises(ValueError, match="lam and gamma must be positive"):
-            lambda_rule.wiener_cutoff(-1.0)
+            wiener_cutoff(-1.0)
 
 
 class TestResolutionAwareLambda:
     def test_error_messages(self) -> None:
         with pytest.raises(ValueError, match="width, reference_width and reference_lambda must be positive"):
-            lambda_rule.resolution_aware_lambda(0)
+            resolution_aware_lambda(0)
 
 
 class TestSiftFeatures:

@@ -76,6 +76,7 @@ import torch
 x = torch.rand(1, 3, 24, 32)
 il.to_uint8(il.IlluminationInvariant()(x)), il.Frontend("default")(x), il.FrontendTransform("rgb")(x[0])
 il.layer_from_config({{"layer": {{"lam": 0.5}}}}), il.available_presets()
+il.layer_from_config({{"layer": {{"lam": {{"rule": "resolution_aware", "width": 112}}}}}})  # a lambda rule
 record("use")
 print(json.dumps(loaded))
 """

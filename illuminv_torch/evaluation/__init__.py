@@ -2,7 +2,7 @@
 
 from .descriptors import DESCRIPTORS, describe, hog_descriptor, patch_normalised_descriptor, thumbnail_descriptor
 from .keypoints import MatchResult, PairScore, evaluate_matching, split_matching_spec
-from .lambda_rule import resolution_aware_lambda, wiener_cutoff
+from ..wiener.cutoff import resolution_aware_lambda, wiener_cutoff
 from .matching import (
     Features,
     Matches,

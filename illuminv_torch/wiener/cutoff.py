@@ -13,6 +13,10 @@ resolution. Given the cut-off :math:`c` in cycles per image width instead, an im
 
 the inverse of the relation above, so the same :math:`c` keeps the same band of the scene at 160 px and at
 1920 px. Both image axes use the width (the same physical scale along rows and columns).
+
+:func:`resolution_aware_lambda` keeps a :math:`\lambda` given at one width in the small-angle form,
+:math:`\lambda(w) = \lambda_\mathrm{ref} (w_\mathrm{ref} / w)^\gamma` (exact for :math:`\omega \ll 2`): the rule of
+the ``resolution_aware`` preset, for a :math:`\lambda` chosen in pixels at a known width.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ import math
 
 import torch
 
-__all__ = ["DEFAULT_CUTOFF", "lambda_for_cutoff", "wiener_cutoff"]
+__all__ = ["DEFAULT_CUTOFF", "lambda_for_cutoff", "resolution_aware_lambda", "wiener_cutoff"]
 
 #: Default Wiener cut-off in cycles per image width: the :math:`\lambda = 0.002` chosen at 320 px on Gardens Point
 #: queries 0-99, whose optima at 160 and 640 px follow the same cut-off (``docs/results.md``, "How the defaults
@@ -70,3 +74,31 @@ def lambda_for_cutoff(
     if not (cutoff > 0 and gamma > 0):
         raise ValueError(f"cutoff and gamma must be positive, got {cutoff}, {gamma}")
     return (2.0 * math.sin(math.pi * min(cutoff / width, 0.5))) ** gamma
+
+
+def resolution_aware_lambda(
+    width: int, reference_width: int = 320, reference_lambda: float = 0.5, gamma: float = 2.0
+) -> float:
+    r""":math:`\lambda` for images ``width`` pixels wide that keeps the cut-off of ``reference_lambda`` at
+    ``reference_width`` fixed in cycles per image width: :math:`\lambda_\mathrm{ref} (w_\mathrm{ref}/w)^\gamma`.
+
+    The defaults are the paper's :math:`\lambda = 0.5` taken at a 320-pixel working width. For whole-image
+    place recognition (64 x 32 ZNCC thumbnails, Gardens Point night vs day) the measured optimum is far lower,
+    ``reference_lambda=0.002`` at 320 px (a cut at ~2.3 cycles per image width), and the optimum moved with
+    the width as this rule predicts; see ``docs/results.md``.
+
+    Args:
+        width: working image width in pixels.
+        reference_width: the width at which ``reference_lambda`` applies.
+        reference_lambda: :math:`\lambda` at ``reference_width``.
+        gamma: the filter exponent :math:`\gamma` (the paper's 2).
+
+    Returns:
+        :math:`\lambda` for ``width``.
+    """
+    if width <= 0 or reference_width <= 0 or reference_lambda <= 0:
+        raise ValueError(
+            f"width, reference_width and reference_lambda must be positive, "
+            f"got {width}, {reference_width}, {reference_lambda}"
+        )
+    return reference_lambda * (reference_width / width) ** gamma
