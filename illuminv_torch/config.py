@@ -39,19 +39,19 @@ from .angle.prior import DEFAULT_PRIOR, AnglePrior
 from .angle.settings import AngleSearch, Histogram
 from .fusion.settings import FusionSettings
 from .layer import LEARNABLE, IlluminationInvariant
-from .wiener.settings import wiener_settings
+from .wiener.settings import WienerSettings
 
 __all__ = [
-    "FUSION_KEYS",
     "PRESETS",
     "SECTIONS",
+    "SETTINGS_KEYS",
     "TRAINING_DEFAULTS",
     "ConfigError",
     "available_presets",
     "layer_from_config",
     "layer_kwargs",
     "load_config",
-    "nest_fusion",
+    "nest_settings",
     "setup_entries",
     "training_options",
 ]
@@ -434,44 +434,52 @@ def layer_kwargs(section: Mapping[str, Any] | None, where: str = "layer") -> dic
         from .wiener.cutoff import resolution_aware_lambda
 
         out["lam"] = resolution_aware_lambda(**out["lam"], gamma=out.get("gamma", 2.0))
-    search = {name: out.pop(key) for key, name in _SEARCH_KEYS.items() if key in out}
-    if search:
-        out["search"] = AngleSearch(**search)
-    if "estimator" in out:
-        out["histogram"] = Histogram(estimator=out.pop("estimator"))
-    return wiener_settings(nest_fusion(out))
+    return nest_settings(out)
 
 
-#: The flat keys of the fusion settings (YAML, command line) and their :class:`~illuminv_torch.fusion.FusionSettings`
-#: fields.
-FUSION_KEYS: dict[str, str] = {
-    "mask_sigma": "mask_sigma",
-    "fusion_weights": "weights",
-    "normalize": "normalize",
-    "shadow_removal": "shadow_removal",
+#: The layer's settings objects (its parameter, the class) and the flat keys (YAML, representation specs) that
+#: fill their fields (flat key: field name).
+SETTINGS_KEYS: dict[str, tuple[type, dict[str, str]]] = {
+    "wiener": (
+        WienerSettings,
+        {key: key for key in ("lam", "cutoff", "gamma", "eps", "linearize", "solver")},
+    ),
+    "search": (AngleSearch, {"window": "window", "soft_angle": "soft", "prior": "prior"}),
+    "histogram": (Histogram, {"estimator": "estimator"}),
+    "fusion": (
+        FusionSettings,
+        {
+            "mask_sigma": "mask_sigma",
+            "fusion_weights": "weights",
+            "normalize": "normalize",
+            "shadow_removal": "shadow_removal",
+        },
+    ),
 }
 
 
-def nest_fusion(kwargs: Mapping[str, Any]) -> dict[str, Any]:
-    """Layer keyword arguments with the flat fusion keys (:data:`FUSION_KEYS`) gathered into ``fusion=``.
+def nest_settings(kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """Layer keyword arguments with the flat keys of :data:`SETTINGS_KEYS` gathered into the settings objects.
 
     Args:
-        kwargs: keyword arguments of :class:`~illuminv_torch.layer.IlluminationInvariant`, with flat fusion keys.
+        kwargs: keyword arguments of :class:`~illuminv_torch.layer.IlluminationInvariant` in which the stages'
+            settings may be given flat, as YAML presets and representation specs give them.
 
     Returns:
-        A new mapping: the other keys as given, and ``fusion`` a :class:`~illuminv_torch.fusion.FusionSettings`
-        when any fusion key was present (which raises ``ValueError`` for a bad value).
+        A new dict: the other keys as given, and ``wiener``, ``search``, ``histogram``, ``fusion`` built from
+        the flat keys given for them (a bad value raises the settings class's ``ValueError``/``TypeError``);
+        a settings object none of whose keys is given is left to the layer's default.
+
+    Example:
+        >>> nest_settings({"lam": 0.5, "mask_sigma": 0.2, "output": "nu"})["fusion"].mask_sigma
+        0.2
     """
-    out = {k: v for k, v in kwargs.items() if k not in FUSION_KEYS}
-    fields = {FUSION_KEYS[k]: v for k, v in kwargs.items() if k in FUSION_KEYS}
-    if fields:
-        out["fusion"] = FusionSettings(**fields)
+    out = dict(kwargs)
+    for parameter, (settings, keys) in SETTINGS_KEYS.items():
+        fields = {field: out.pop(key) for key, field in keys.items() if key in out}
+        if fields:
+            out[parameter] = settings(**fields)
     return out
-
-
-#: The flat ``layer`` keys that :func:`layer_kwargs` gathers into the layer's ``search``
-#: (:class:`~illuminv_torch.angle.AngleSearch` field names).
-_SEARCH_KEYS = {"window": "window", "soft_angle": "soft", "prior": "prior"}
 
 
 def layer_from_config(source: str | Path | Mapping[str, Any]) -> IlluminationInvariant:

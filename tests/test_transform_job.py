@@ -393,3 +393,22 @@ def test_preset_settings_are_json_with_the_angle_prior_as_a_mapping():
     assert prior == {"angle": DEFAULT_PRIOR.angle, "strength": DEFAULT_PRIOR.strength}
     with pytest.raises(TypeError, match=r"^Object of type object is not JSON serializable$"):
         _plain(object())
+
+
+
+@pytest.mark.parametrize(
+    "spec, settings",
+    [
+        ("fused:mask_sigma=0.2", {"fusion": {"mask_sigma": 0.2}}),
+        ("fused:fusion_weight=0.5,lam=0.01", {"fusion": {"weights": (1.0, 0.5)}, "wiener": {"lam": 0.01}}),
+    ],
+)
+def test_a_layer_spec_with_settings_of_every_stage_is_the_layer_with_those_settings(spec: str, settings: dict) -> None:
+    """A representation spec's flat numbers reach the layer's settings objects, as in ``illuminv eval-*``."""
+    from illuminv_torch import FusionSettings, WienerSettings
+    from illuminv_torch.transform.functions import TransformFunction
+
+    classes = {"fusion": FusionSettings, "wiener": WienerSettings}
+    expected = IlluminationInvariant(**{name: classes[name](**fields) for name, fields in settings.items()})
+    x = torch.rand(2, 3, 24, 32)
+    torch.testing.assert_close(TransformFunction(spec).images(x), expected(x), rtol=0, atol=0)

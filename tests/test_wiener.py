@@ -553,12 +553,12 @@ class TestWienerSettings:
             WienerSettings(**kwargs)
 
     def test_flat_keys(self):
+        from illuminv_torch.config import nest_settings
         from illuminv_torch.wiener import WienerSettings
-        from illuminv_torch.wiener.settings import wiener_settings
 
-        out = wiener_settings({"lam": 0.5, "solver": "spectral", "output": "nu"})
+        out = nest_settings({"lam": 0.5, "solver": "spectral", "output": "nu"})
         assert out == {"output": "nu", "wiener": WienerSettings(lam=0.5, solver="spectral")}
-        assert wiener_settings({"output": "nu"}) == {"output": "nu"}
+        assert nest_settings({"output": "nu"}) == {"output": "nu"}
 
     def test_the_layer_takes_it(self):
         from illuminv_torch import IlluminationInvariant, WienerSettings

@@ -47,6 +47,7 @@ import difflib
 import functools
 import inspect
 from collections.abc import Callable
+from typing import Any
 
 import cv2
 import numpy as np
@@ -56,12 +57,11 @@ from .._checks import check_representation_batch, checks_disabled
 from .._color import to_grey
 from ..baselines import ciconv_w, clahe_kornia, clahe_opencv, multiscale_retinex
 from ..chromaticity.projection import maddern_alpha, maddern_invariant
-from ..config import nest_fusion
+from ..config import nest_settings
 from ..fusion.settings import FusionSettings
 from ..layer import IlluminationInvariant
 from ..output.uint8 import to_uint8 as to_uint8_batch
 from ..wiener import WienerSettings, log_image, wiener_decompose
-from ..wiener.settings import wiener_settings
 from .uint8 import to_uint8
 
 __all__ = [
@@ -71,6 +71,7 @@ __all__ = [
     "describe_representation",
     "get_representation",
     "keys_text",
+    "layer_keywords",
     "parse_representation",
     "register_representation",
     "represent",
@@ -278,12 +279,29 @@ def _nu_clahe(
     return torch.from_numpy(out).to(nu.device)
 
 
-def _layer(batch: torch.Tensor, output: str, **kwargs: float) -> torch.Tensor:
-    if "normalize" in kwargs:  # a number on the command line: 0 or 1, eq. 14 without / with standardisation
+def layer_keywords(spec_keywords: dict[str, float]) -> dict[str, Any]:
+    """The layer's keyword arguments from the numbers of a layer representation spec (``fused:lam=0.5,...``).
+
+    ``normalize`` is 0 or 1 (eq. 14 without / with standardisation), ``fusion_weight`` the one number
+    :math:`w_{I'}` of the fusion weights :math:`(1, w_{I'})`; the flat keys go into the layer's settings objects
+    (:func:`~illuminv_torch.config.nest_settings`).
+
+    Args:
+        spec_keywords: the keywords of :func:`parse_representation`.
+
+    Returns:
+        Keyword arguments of :class:`~illuminv_torch.layer.IlluminationInvariant`.
+    """
+    kwargs: dict[str, Any] = dict(spec_keywords)
+    if "normalize" in kwargs:
         kwargs["normalize"] = bool(kwargs["normalize"])
-    if "fusion_weight" in kwargs:  # one number on the command line: w_I' of the fusion, w_nu = 1
+    if "fusion_weight" in kwargs:
         kwargs["fusion_weights"] = (1.0, kwargs.pop("fusion_weight"))
-    return IlluminationInvariant(output=output, **wiener_settings(nest_fusion(kwargs)))(_as_rgb(batch))
+    return nest_settings(kwargs)
+
+
+def _layer(batch: torch.Tensor, output: str, **kwargs: float) -> torch.Tensor:
+    return IlluminationInvariant(output=output, **layer_keywords(kwargs))(_as_rgb(batch))
 
 
 register_representation("shadow_free", "I', entropy-minimising shadow-free invariant (paper eq. 13)")(

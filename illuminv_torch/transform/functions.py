@@ -22,9 +22,8 @@ import torch
 from .._checks import checks_disabled
 from ..config import ConfigError, layer_kwargs, load_config
 from ..data.errors import DatasetError
-from ..evaluation.representations import get_representation, parse_representation
+from ..evaluation.representations import get_representation, layer_keywords, parse_representation
 from ..layer import IlluminationInvariant
-from ..wiener.settings import wiener_settings
 
 __all__ = ["BatchFunction", "TransformFunction"]
 
@@ -68,7 +67,7 @@ class TransformFunction:
             self.settings: dict[str, Any] = {"representation": None, "config": json.loads(json.dumps(kwargs, default=_plain))}
         else:
             name, kwargs = parse_representation(representation)
-            self._layer_kwargs = {"output": name, **kwargs} if name in _LAYER_REPRESENTATIONS else None
+            self._layer_kwargs = {"output": name, **layer_keywords(kwargs)} if name in _LAYER_REPRESENTATIONS else None
             self._spec = representation
             self.settings = {"representation": representation.strip(), "config": None}
         self.images = self._function(sequence=False)
@@ -78,7 +77,7 @@ class TransformFunction:
             return BatchFunction(get_representation(self._spec))
         kwargs = dict(self._layer_kwargs)
         kwargs["tracking"] = "sequence" if sequence and kwargs.get("fixed_angle") is None else "off"
-        return BatchFunction(IlluminationInvariant(**wiener_settings(kwargs)))
+        return BatchFunction(IlluminationInvariant(**kwargs))
 
     def sequence(self, state: dict[str, list[Any]] | None = None) -> BatchFunction:
         """A fresh function for one sequence (its own tracked angle), resumed from ``state`` if given.

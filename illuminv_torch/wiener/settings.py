@@ -2,20 +2,15 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Literal
 
 from .._checks import check_eps, check_positive, check_solver
 from .cutoff import DEFAULT_CUTOFF
 
-__all__ = ["WIENER_KEYS", "Solver", "WienerSettings", "wiener_settings"]
+__all__ = ["Solver", "WienerSettings"]
 
 Solver = Literal["auto", "tridiagonal", "spectral"]
-
-#: The flat keys (YAML, representation specs) that make up a :class:`WienerSettings`.
-WIENER_KEYS: tuple[str, ...] = ("lam", "cutoff", "gamma", "eps", "linearize", "solver")
-
 
 @dataclass(frozen=True)
 class WienerSettings:
@@ -59,26 +54,3 @@ class WienerSettings:
         if not isinstance(self.linearize, bool):
             raise TypeError(f"linearize must be True or False, got {self.linearize!r}")
         check_solver(self.solver, self.gamma)
-
-
-def wiener_settings(options: Mapping[str, Any]) -> dict[str, Any]:
-    """Layer keyword arguments from flat ones: the :data:`WIENER_KEYS` among ``options`` become ``wiener=``.
-
-    Args:
-        options: keyword arguments of :class:`~illuminv_torch.layer.IlluminationInvariant` in which the Wiener
-            settings may be given flat (``{"lam": 0.5, "output": "nu"}``), as YAML presets and representation
-            specs give them.
-
-    Returns:
-        A new dict: the other keys as they are, plus ``wiener`` (a :class:`WienerSettings`) when a Wiener key was
-        given.
-
-    Example:
-        >>> wiener_settings({"lam": 0.5, "output": "nu"})["wiener"].lam
-        0.5
-    """
-    rest = {k: v for k, v in options.items() if k not in WIENER_KEYS}
-    given = {k: v for k, v in options.items() if k in WIENER_KEYS}
-    if given:
-        rest["wiener"] = WienerSettings(**given)
-    return rest
