@@ -15,17 +15,20 @@ __all__ = ["CHUNK_BYTES", "chunk_sizes"]
 CHUNK_BYTES = 32 * 2**20
 
 
-def chunk_sizes(batch: int, bytes_per_item: int) -> list[int]:
-    """Balanced batch sizes, in order, whose items take at most :data:`CHUNK_BYTES` together (at least one each).
+def chunk_sizes(batch: int, bytes_per_item: int, limit: int | None = None) -> list[int]:
+    """Balanced batch sizes, in order, whose items take at most ``limit`` bytes together (at least one each).
 
     Args:
         batch: the batch size ``B >= 0``.
         bytes_per_item: the bytes of the largest temporary per batch element.
+        limit: the bytes a chunk may take, ``None`` for :data:`CHUNK_BYTES` (a smaller limit keeps a stage's
+            temporaries in the CPU cache, e.g. the angle search's fine stage).
 
     Returns:
         Sizes summing to ``batch``, differing by at most one; ``[batch]`` when it fits at once (``[0]`` for an
         empty batch, so that it runs once and returns an empty result).
     """
-    n = max(1, math.ceil(batch / max(1, CHUNK_BYTES // max(1, bytes_per_item))))
+    limit = CHUNK_BYTES if limit is None else limit
+    n = max(1, math.ceil(batch / max(1, limit // max(1, bytes_per_item))))
     base, extra = divmod(batch, n)
     return [base + (i < extra) for i in range(n)]

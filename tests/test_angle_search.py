@@ -96,13 +96,13 @@ class TestAngleSearch:
         assert (s.step, s.coarse_step, s.refine, s.window, s.soft, s.temperature) == (
             0.5,
             2.0,
-            4.0,
+            3.0,
             3.0,
             False,
             0.01,
         )
         assert s.prior is DEFAULT_PRIOR and s.fallback_angle == 120.0
-        assert full_sweep_size(s) == 107 and full_sweep_size(AngleSearch(step=1.0, coarse_step=3.0)) == 60 + 9
+        assert full_sweep_size(s) == 103 and full_sweep_size(AngleSearch(step=1.0, coarse_step=3.0)) == 60 + 7
 
     def test_frozen_and_soft_is_a_bool(self) -> None:
         s = AngleSearch(soft=1)  # type: ignore[arg-type]
@@ -309,7 +309,7 @@ class TestInvariantAngle:
         assert out.angle.shape == (2,) and out.angle.dtype == torch.float32
         assert out.entropy.shape == (2, 90) and out.angles.shape == (90,)
         assert bool(((out.angle >= 0) & (out.angle < 180)).all())
-        assert full_sweep_size() == 90 + 17
+        assert full_sweep_size() == 90 + 13
 
     def test_window_and_given_angles(self) -> None:
         scene = make_scene(4)
@@ -482,17 +482,62 @@ class TestAcceptance:
 
 
 def test_large_batches_run_the_fine_stage_in_chunks(monkeypatch) -> None:
-    # the per-pixel stage splits the batch so that its (B, A, N) index tensor stays within CHUNK_BYTES:
+    # the per-pixel stage splits the batch so that its (B, A, N) index tensor stays within _FINE_CHUNK_BYTES:
     # same angles and curves as in one pass
-    import illuminv_torch._chunks as chunks_module
+    import illuminv_torch.angle.histogram as histogram_module
 
     x = torch.cat([make_scene(s).image for s in range(5)])
     ref = invariant_angle(x)
     window_search = AngleSearch(window=2.0)
     ref_window = invariant_angle(x, center=ref.angle, search=window_search)
-    monkeypatch.setattr(chunks_module, "CHUNK_BYTES", 1)  # one image per chunk
+    monkeypatch.setattr(histogram_module, "_FINE_CHUNK_BYTES", 1)  # one image per chunk
+    assert histogram_module.chunk_sizes(5, 13 * 100, histogram_module._FINE_CHUNK_BYTES) == [1] * 5
     out = invariant_angle(x)
     torch.testing.assert_close(out.angle, ref.angle, rtol=0, atol=0)
     torch.testing.assert_close(out.entropy, ref.entropy, rtol=0, atol=0)
     window = invariant_angle(x, center=ref.angle, search=window_search)
     torch.testing.assert_close(window.entropy, ref_window.entropy, rtol=0, atol=0)
+
+
+def test_pixel_entropy_matches_a_numpy_reference() -> None:
+    # the per-pixel "fixed" entropy against its definition written out in NumPy: every used point (weight 1,
+    # inside the histogram's square) votes 1 - t and t into the 1-D bins floor(u), floor(u) + 1 of
+    # u = half + (cos, sin) . (chi - centre) / width; points of weight 0 or outside the square are dropped
+    import math
+
+    from illuminv_torch.angle.histogram import ChromaHistogram, ChromaPoints, pixel_entropy
+
+    g = torch.Generator().manual_seed(3)
+    b, n, bins = 2, 300, 16
+    chi = torch.randn(b, 2, n, generator=g, dtype=torch.float64) * 0.3
+    weight = (torch.rand(b, n, generator=g) > 0.3).to(torch.float64)
+    center = torch.tensor([[0.05, -0.02], [0.0, 0.1]], dtype=torch.float64)
+    half_width = torch.tensor([0.5, 0.7], dtype=torch.float64)  # some points lie outside the square
+    grid = torch.tensor([[10.0, 47.5, 133.0], [0.0, 90.0, 171.25]], dtype=torch.float64)
+    hist = ChromaHistogram(None, center, half_width, weight.sum(dim=1))  # type: ignore[arg-type]
+    got = pixel_entropy(ChromaPoints(chi, weight, torch.zeros(b, dtype=torch.bool)), hist, grid, bins)
+    half = math.ceil(bins / math.sqrt(2.0)) + 1
+    for i in range(b):
+        width = 2.0 * float(half_width[i]) / bins
+        dev = chi[i].numpy().T - center[i].numpy()
+        used = (weight[i].numpy() > 0) & (np.abs(dev) <= float(half_width[i])).all(axis=1)
+        for j, theta in enumerate(np.deg2rad(grid[i].numpy())):
+            u = half + dev[used] @ np.array([np.cos(theta), np.sin(theta)]) / width
+            votes = np.zeros(2 * half + 2)
+            np.add.at(votes, np.floor(u).astype(int), 1.0 - (u - np.floor(u)))
+            np.add.at(votes, np.floor(u).astype(int) + 1, u - np.floor(u))
+            p = votes[votes > 0] / votes.sum()
+            assert abs(float(got[i, j]) - (-(p * np.log(p)).sum() + np.log(width))) < 1e-9
+
+
+def test_refine_center_is_the_coarse_parabola() -> None:
+    # the fine window of a full sweep is centred on the vertex of the parabola through the coarse minimum and
+    # its neighbours: exact for a parabolic curve; the grid minimum itself at the first or last coarse angle
+    from illuminv_torch.angle.search import coarse_grid, refine_center, window_grid
+
+    coarse = coarse_grid(2.0, torch.float64, torch.device("cpu"))
+    curve = torch.stack([(coarse - 37.3) ** 2, (coarse - 121.9) ** 2, (coarse - 0.4) ** 2])
+    torch.testing.assert_close(refine_center(curve, coarse), torch.tensor([37.3, 121.9, 0.0], dtype=torch.float64))
+    grid = window_grid(refine_center(curve, coarse), 3.0, 0.5)
+    assert grid.shape == (3, 13)
+    torch.testing.assert_close(grid[:, 6], torch.tensor([37.5, 122.0, 0.0], dtype=torch.float64))

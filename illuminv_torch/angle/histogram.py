@@ -85,6 +85,9 @@ _FINLAYSON_MAX_BINS = 512  # Scott's rule gives ~N^(1/3) bins: 512 covers images
 _MIN_HALF_WIDTH = 1e-3  # floor of the histogram half-width (log units), for images of (almost) one colour
 #: The largest step :func:`subsample_step` takes for the sake of speed alone (one sample per 4 x 4 pixels).
 _SPEED_STEP = 4
+#: Bytes of the per-pixel stage's ``(B, A, N)`` index tensor per chunk of the batch (:func:`pixel_entropy`):
+#: small enough that its temporaries stay in the CPU's L2 cache (docs/performance.md, "Angle search").
+_FINE_CHUNK_BYTES = 4 * 2**20
 
 
 class ChromaHistogram(NamedTuple):
@@ -596,11 +599,12 @@ def pixel_entropy(points: ChromaPoints, hist: ChromaHistogram, grid: torch.Tenso
     """Differential entropy of the per-pixel projections (the ``"fixed"`` estimator), ``(B, A)``.
 
     1-D linear binning of every point's ``I'`` with bins of ``2 half_width / bins`` over the projection of
-    the histogram's square (points beyond it are dropped); cost ``pixels x angles``. Large batches run in
-    chunks (:func:`~illuminv_torch._chunks.chunk_sizes`) so that the ``(B, A, N)`` index tensor stays small.
+    the histogram's square (points beyond it are dropped); cost ``pixels x angles``. The point weights are the
+    0/1 mask of :class:`ChromaPoints`. Large batches run in chunks (:func:`~illuminv_torch._chunks.chunk_sizes`)
+    so that the ``(B, A, N)`` temporaries stay small.
 
     Args:
-        points: the points and weights.
+        points: the points and their 0/1 weights.
         hist: their histogram, or its frame (``mass`` may be ``None``).
         grid: angles in degrees, ``(A,)`` or ``(B, A)``, in the points' dtype.
         bins: 1-D bins across the histogram's width (:attr:`~illuminv_torch.angle.Histogram.fine_bins`).
@@ -610,7 +614,7 @@ def pixel_entropy(points: ChromaPoints, hist: ChromaHistogram, grid: torch.Tenso
     """
     chi, weight = points.chi, points.weight
     b, a, n = chi.shape[0], grid.shape[-1], chi.shape[-1]
-    sizes = chunk_sizes(b, a * n * 8)  # the int64 bin indices are the largest temporary
+    sizes = chunk_sizes(b, a * n * 8, _FINE_CHUNK_BYTES)  # the int64 bin indices are the largest temporary
     if len(sizes) > 1:
         parts, start = [], 0
         for size in sizes:
@@ -627,24 +631,25 @@ def pixel_entropy(points: ChromaPoints, hist: ChromaHistogram, grid: torch.Tenso
     theta = torch.nan_to_num(torch.deg2rad(grid), nan=0.0, posinf=0.0, neginf=0.0)
     if theta.ndim == 1:
         theta = theta.unsqueeze(0).expand(b, -1)
-    direction = torch.stack([torch.cos(theta), torch.sin(theta)], dim=-1)  # (B, A, 2)
-    dev = chi - center.unsqueeze(-1)
-    inside = (dev.abs() <= half_width.view(b, 1, 1)).all(dim=1, keepdim=True)  # (B, 1, N)
-    w = weight.unsqueeze(1) * inside
-    dev = torch.where(inside, dev, torch.zeros_like(dev)) * (bins / (2.0 * half_width)).view(b, 1, 1)
-    # |direction . dev| <= sqrt(2) bins / 2 <= half - 1, so q lies in [1, 2 half - 1] and bins i0, i0 + 1 exist.
     # q = half + direction . dev as ONE product with a constant third coordinate (a broadcast baddbmm input
-    # would first be copied into the (B, A, N) output).
-    direction = torch.cat([direction, torch.full_like(direction[..., :1], float(half))], dim=-1)
+    # would first be copied into the (B, A, N) output)
+    direction = torch.stack([torch.cos(theta), torch.sin(theta), torch.full_like(theta, float(half))], dim=-1)
+    dev = chi - center.unsqueeze(-1)
+    used = (dev.abs() <= half_width.view(b, 1, 1)).all(dim=1, keepdim=True) & (weight.unsqueeze(1) > 0)
+    dev = torch.where(used, dev, torch.zeros_like(dev)) * (bins / (2.0 * half_width)).view(b, 1, 1)
     dev = torch.cat([dev, torch.ones_like(dev[:, :1])], dim=1)
+    # |direction . dev| <= sqrt(2) bins / 2 <= half - 1, so q lies in [1, 2 half - 1] and bins i0, i0 + 1 exist;
+    # an unused point has dev = 0, so q = half exactly: its fraction is 0 and it adds 1 to bin `half` of the
+    # counts, taken off below (exact: integers). The lower vote 1 - frac(q) of a point is its count minus its
+    # upper vote, so two scatters at the same index i0 (q > 0: truncation is the floor) give both votes:
+    # no weight, `1 - frac` or `i0 + 1` pass over the (B, A, N) tensors (docs/performance.md).
     q = torch.bmm(direction, dev)  # (B, A, N)
-    # q > 0, so truncation is the floor and frac(q) = q - floor(q) with gradient 1; both votes are scattered at
-    # the same index i0, into two histograms, the upper one shifted by one bin after (docs/performance.md)
     i0 = q.detach().long()
-    src_hi = w * torch.frac(q)
-    lower = torch.zeros(b, grid.shape[-1], k, dtype=chi.dtype, device=chi.device).scatter_add(2, i0, w - src_hi)
-    upper = torch.zeros_like(lower).scatter_add(2, i0, src_hi)
-    out = lower + F.pad(upper[..., :-1], (1, 0))
+    upper = torch.zeros(b, a, k, dtype=chi.dtype, device=chi.device).scatter_add(2, i0, torch.frac(q))
+    count = torch.zeros_like(upper).scatter_add(2, i0, torch.ones_like(q))
+    unused = (n - used.sum(dim=(1, 2))).to(chi.dtype).view(b, 1, 1)
+    count = count - F.pad(unused, (half, k - half - 1))
+    out = count - upper + F.pad(upper[..., :-1], (1, 0))
     prob = out / _safe_total(out.sum(dim=-1, keepdim=True))
     cell = 2.0 * half_width / bins
     return -_xlogx(prob).sum(dim=-1) + cell.log().unsqueeze(1)

@@ -7,10 +7,14 @@ projection direction of eq. 13 that removes illumination; the search space is ``
 
 Full sweep (no ``angles``, no ``center``): a coarse sweep of ``[0, 180)`` every ``coarse_step`` degrees
 (default 2) on the 2-D histogram, then a fine sweep every ``step`` degrees (default 0.5) over ``+- refine``
-degrees (default 4) around the coarse minimum with the per-pixel entropy (the ``"finlayson"`` baseline stays on
+degrees (default 3) around the coarse minimum with the per-pixel entropy (the ``"finlayson"`` baseline stays on
 the histogram), and a parabolic fit through the fine minimum and its two neighbours (a sub-step estimate, moved
-by at most half a step): 90 + 17 = 107 angles instead of 360 for the same 0.5 deg grid. A window search
-(``center``) is the fine stage alone, over ``+- window``.
+by at most half a step): 90 + 13 = 103 angles instead of 360 for the same 0.5 deg grid. The fine window is
+centred on the parabolic minimum of the coarse curve (:func:`refine_center`, snapped to the ``step`` lattice),
+not on its grid minimum: +- 3 deg around it returned the angle of the former +- 4 deg window around the grid
+minimum on 99 % of the images measured in ``docs/performance.md`` ("Angle search"), with 13 fine angles
+instead of 17. A window search (``center``) is the fine stage alone, over
+``+- window``.
 
 With a ``prior`` (:class:`~illuminv_torch.angle.prior.AnglePrior`, by default the sRGB prior
 :data:`~illuminv_torch.angle.prior.DEFAULT_PRIOR`), every stage minimises the penalised curve
@@ -55,6 +59,8 @@ __all__ = [
     "full_sweep_size",
     "hard_argmin",
     "invariant_angle",
+    "refine_center",
+    "window_grid",
     "window_offsets",
     "window_search",
     "with_fallback",
@@ -121,7 +127,7 @@ class SearchResult(NamedTuple):
 
 def full_sweep_size(search: AngleSearch = AngleSearch()) -> int:
     """Number of angles one full sweep evaluates: ``180 / coarse_step`` coarse plus ``2 refine / step + 1`` fine
-    (107 with the defaults).
+    (103 with the defaults).
 
     Args:
         search: the search settings (``step``, ``coarse_step``, ``refine``).
@@ -131,7 +137,7 @@ def full_sweep_size(search: AngleSearch = AngleSearch()) -> int:
 
     Example:
         >>> full_sweep_size()
-        107
+        103
     """
     cpu = torch.device("cpu")
     return (
@@ -150,6 +156,21 @@ def window_offsets(half_width: float, step: float, dtype: torch.dtype, device: t
     """Offsets ``k step`` of a window search, ``|k step| <= half_width`` (``2 floor(half_width / step) + 1``)."""
     n = math.floor(half_width / step + 1e-9)
     return torch.arange(-n, n + 1, dtype=dtype, device=device) * step
+
+
+def window_grid(center: torch.Tensor, half_width: float, step: float) -> torch.Tensor:
+    """``(B, A)`` angles of the windows ``center +- half_width`` every ``step`` degrees, each centre snapped to the
+    lattice of multiples of ``step`` (as are the default coarse angles), so that every search samples the same
+    angles and windowed and full searches agree where their windows overlap."""
+    snapped = torch.round(center.detach() / step) * step
+    return snapped.unsqueeze(-1) + window_offsets(half_width, step, center.dtype, center.device)
+
+
+def refine_center(entropy: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
+    """``(B,)`` centre of the fine window of a full sweep: the parabolic minimum (:func:`hard_argmin`) of the
+    coarse curve ``entropy`` ``(B, A)`` on its uniform grid ``(A,)`` of ``[0, 180)``; the grid minimum where it
+    is the first or last angle."""
+    return hard_argmin(entropy.detach(), grid, 180.0 / grid.numel())[0]
 
 
 def confidence(
@@ -261,10 +282,7 @@ def window_search(
     histogram: Histogram,
     prior: AnglePrior | None,
 ) -> SearchResult:
-    """Fine search every ``search.step`` degrees over ``center +- half_width`` (per image).
-
-    The centre is snapped to the lattice of multiples of ``step`` (as are the default coarse angles), so every
-    search samples the same angles and windowed and full searches agree where their windows overlap.
+    """Fine search every ``search.step`` degrees over ``center +- half_width`` (per image, :func:`window_grid`).
 
     Args:
         points: the search's points.
@@ -279,11 +297,9 @@ def window_search(
     Returns:
         The :class:`SearchResult` of the window.
     """
-    chi, step = points.chi, search.step
-    snapped = torch.round(center.detach().to(chi.dtype) / step) * step
-    grid = snapped.unsqueeze(-1) + window_offsets(half_width, step, chi.dtype, chi.device)
+    grid = window_grid(center.to(points.chi.dtype), half_width, search.step)
     entropy = penalised(fine_entropy(points, hist, grid, histogram), grid, prior)
-    return _argmin(entropy, grid, step, search)
+    return _argmin(entropy, grid, search.step, search)
 
 
 def full_search(
@@ -294,7 +310,8 @@ def full_search(
     prior: AnglePrior | None,
     refine: float,
 ) -> tuple[SearchResult, SearchResult]:
-    """Coarse sweep on the histogram, then the fine window of ``+- refine`` around its minimum.
+    """Coarse sweep on the histogram, then the fine window of ``+- refine`` around its minimum
+    (:func:`refine_center`).
 
     Args:
         points: the search's points.
@@ -309,8 +326,7 @@ def full_search(
     """
     coarse, coarse_h = coarse_sweep(hist, search.coarse_step, histogram.estimator)
     coarse_h = penalised(coarse_h, coarse, prior)
-    start = coarse.gather(0, coarse_h.argmin(dim=-1))
-    fine = window_search(points, hist, start, refine, search, histogram, prior)
+    fine = window_search(points, hist, refine_center(coarse_h, coarse), refine, search, histogram, prior)
     return SearchResult(fine.angle, coarse_h, coarse, fine.index, coarse.numel() + fine.evaluated), fine
 
 

@@ -65,14 +65,16 @@ DEFAULT_STEP = 0.5
 """Resolution of the fine sweep and of windowed searches, degrees (refined further by a parabolic fit)."""
 DEFAULT_COARSE_STEP = 2.0
 """Spacing of the coarse full sweep, degrees."""
-DEFAULT_REFINE = 4.0
-"""Half-width of the fine sweep of a full search around the coarse minimum, degrees (twice the coarse step)."""
+DEFAULT_REFINE = 3.0
+"""Half-width of the fine sweep of a full search around the coarse curve's parabolic minimum, degrees (13 angles
+at the default step; the choice against the former +- 4 deg around the grid minimum: ``docs/performance.md``,
+"Angle search")."""
 DEFAULT_WINDOW = 3.0
 """Half-width of a windowed search around ``center`` and of the tracker's window, degrees (13 angles at the
 default step)."""
 DEFAULT_TEMPERATURE = 0.01
 """Temperature of the soft argmin, nats of entropy: ``softmax(-H / T)`` weights the candidate angles. Small
-against the rise of the curve over a +- 4 deg window (0.4-0.9 nats on the synthetic scenes), so the weight sits
+against the rise of the curve over the fine window (0.4-0.9 nats over +- 4 deg on the synthetic scenes), so the weight sits
 on the few angles next to the minimum while the result stays a smooth function of the image."""
 DEFAULT_FALLBACK_ANGLE = 120.0
 """Angle returned for achromatic images, where no direction is better than another: close to the closed-form
@@ -153,7 +155,7 @@ class AngleSearch:
         coarse_step: spacing of the coarse sweep of ``[0, 180)`` in degrees, at most 90 (default
             :data:`DEFAULT_COARSE_STEP` = 2).
         refine: half-width of the fine sweep around the coarse minimum of a full search in degrees (default
-            :data:`DEFAULT_REFINE` = 4).
+            :data:`DEFAULT_REFINE` = 3).
         window: half-width of a windowed search around a ``center`` and of the tracker's window in degrees
             (default :data:`DEFAULT_WINDOW` = 3); the tracker's full sweeps refine over ``+- window`` too.
         soft: return the differentiable soft argmin of the (fine) curve, the ``softmax(-H / temperature)``-

@@ -31,6 +31,8 @@ from .search import (
     fine_entropy,
     full_search,
     hard_argmin,
+    refine_center,
+    window_grid,
     window_offsets,
     window_search,
     with_fallback,
@@ -201,11 +203,10 @@ class AngleTracker(nn.Module):
         prev = self.angle[streams].to(chi.dtype)
         tracked = self.tracked[streams]
         n = streams.numel()
-        offsets = window_offsets(search.window, search.step, chi.dtype, chi.device)
-        a = offsets.numel()
+        grid = window_grid(prev, search.window, search.step)
+        a = grid.shape[-1]
         angle = prev.clone()
         entropy = chi.new_zeros(n, a)
-        grid = torch.round(prev / search.step).unsqueeze(-1) * search.step + offsets
         need_full = ~tracked
         if bool(tracked.any()):
             found = window_search(points, hist, prev, search.window, search, self.histogram, self.prior)
@@ -299,8 +300,7 @@ def estimate_camera_angle(
     coarse, coarse_h = coarse_sweep(hist, search.coarse_step, histogram.estimator)
     n_valid = valid.sum()
     coarse_h = _pooled(coarse_h, valid, coarse, prior)
-    start = coarse.gather(0, coarse_h.argmin(dim=-1))
-    grid = start + window_offsets(search.refine, search.step, chi.dtype, chi.device)
+    grid = window_grid(refine_center(coarse_h, coarse), search.refine, search.step)[0]
     fine_h = _pooled(fine_entropy(points, hist, grid, histogram), valid, grid, prior)
     angle = hard_argmin(fine_h, grid.unsqueeze(0), search.step)[0]
     none = points.achromatic.all().reshape(1)
