@@ -19,6 +19,7 @@ from illuminv_torch.chromaticity import (
     maddern_alpha,
     maddern_angle,
     maddern_invariant,
+    mask_and_achromatic,
     projection_weights,
     shadow_free,
 )
@@ -268,6 +269,21 @@ class TestChromaticPixels:
             == is_achromatic(x, dark=0.05, saturated=0.95).tolist()
             == [False, True, True, False]
         )
+
+    def test_mask_and_achromatic_in_one_pass(self) -> None:
+        # the angle search's one-pass pair: the mask and the achromatic rule, also for NaN / Inf pixels (rejected)
+        x = torch.rand(5, 3, 8, 10)
+        x[1] = x[1, :1]  # grey
+        x[2] *= 0.01  # too dark
+        x[3, :, :, :9] = 0.5  # all but 8 of 80 pixels grey: 10 % chromatic
+        x[4, 0, 0, :3] = torch.tensor([float("nan"), float("inf"), -float("inf")])
+        from illuminv_torch._checks import checks_disabled
+
+        with checks_disabled():  # NaN / Inf reach these functions only with the value checks off
+            kept, achromatic = mask_and_achromatic(x, 0.05, 0.95)
+            assert torch.equal(kept, chromaticity_mask(x, 0.05, 0.95)[:, 0] > 0) and not kept[4, 0, :3].any()
+            assert achromatic.tolist() == is_achromatic(x, dark=0.05, saturated=0.95).tolist()
+        assert achromatic.tolist() == [False, True, True, False, False]
 
     def test_smoke_device_dtype(self, device, dtype) -> None:
         kept, chromatic = chromatic_pixels(torch.rand(2, 3, 5, 6, device=device, dtype=dtype))

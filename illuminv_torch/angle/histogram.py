@@ -54,9 +54,9 @@ from .._chunks import chunk_sizes
 from ..chromaticity.log_chromaticity import (
     DEFAULT_DARK,
     DEFAULT_SATURATED,
-    chromaticity_mask,
     is_achromatic,
     log_chromaticity,
+    mask_and_achromatic,
 )
 from .settings import ESTIMATORS, Histogram
 
@@ -115,9 +115,11 @@ class ChromaPoints(NamedTuple):
     """The chromaticity points of a batch that the angle stage works on (see :func:`chroma_points`).
 
     Attributes:
-        chi: ``(B, 2, N)`` log-chromaticity of the (subsampled) pixels, in the compute dtype.
+        chi: ``(B, 2, N)`` log-chromaticity of the (subsampled) pixels, in the compute dtype; 0 where the weight
+            is 0.
         weight: ``(B, N)`` mask weight of each point: 1 where
-            :func:`~illuminv_torch.chromaticity.chromaticity_mask` keeps it and its chromaticity is finite, else 0.
+            :func:`~illuminv_torch.chromaticity.chromaticity_mask` keeps it (its chromaticity is then finite),
+            else 0.
         achromatic: ``(B,)`` bool, :func:`~illuminv_torch.chromaticity.is_achromatic` (default tolerances) on
             the same pixels.
     """
@@ -259,8 +261,10 @@ def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, 
     """The :class:`ChromaPoints` of an already checked batch: :func:`subsample`, log-chromaticity, mask.
 
     ``achromatic`` is :func:`~illuminv_torch.chromaticity.is_achromatic` with its default tolerances, on the
-    same pixels. With the value checks off, a NaN pixel is masked out and its chromaticity zeroed here, so that
-    it cannot reach the histogram indices (an out-of-bounds scatter: a crash on CPU, a device assert on CUDA).
+    same pixels (mask and achromatic test from one pass, :func:`~illuminv_torch.chromaticity.mask_and_achromatic`).
+    The chromaticity of every point the mask rejects is zeroed: its weight is 0 anyway, and with the value checks
+    off a NaN or Inf pixel (which every mask comparison rejects) then cannot reach the histogram indices (an
+    out-of-bounds scatter: a crash on CPU, a device assert on CUDA).
 
     Args:
         image: RGB batch, already checked.
@@ -272,15 +276,12 @@ def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, 
         The points, their weights and the achromatic flags.
     """
     x = subsample(image, histogram.max_pixels, pool, histogram.dark, histogram.saturated)
-    dark, saturated = histogram.dark, histogram.saturated
     with checks_disabled():
         chi = log_chromaticity(x, chromaticity, histogram.eps).flatten(2)
-        kept = chromaticity_mask(x, dark, saturated).flatten(1) > 0
-        gray = is_achromatic(x, dark=dark, saturated=saturated)
-    finite = torch.isfinite(chi).all(dim=1)
-    w = (kept & finite).to(x.dtype)
-    chi = torch.where(finite.unsqueeze(1), chi, torch.zeros_like(chi))
-    return ChromaPoints(chi, w, gray)
+        kept, gray = mask_and_achromatic(x, histogram.dark, histogram.saturated)
+    kept = kept.flatten(1)
+    chi = torch.where(kept.unsqueeze(1), chi, torch.zeros_like(chi))
+    return ChromaPoints(chi, kept.to(x.dtype), gray)
 
 
 def histogram_from_points(points: ChromaPoints, histogram: Histogram, mass: bool = True) -> ChromaHistogram:
@@ -310,15 +311,17 @@ def histogram_from_points(points: ChromaPoints, histogram: Histogram, mass: bool
     u = (dev * (bins / (2.0 * half_width)).view(b, 1, 1) + (bins - 1) / 2.0).clamp(-1.0, float(bins))
     i0 = u.detach().floor()
     f = u - i0
-    i0 = i0.long() + 1
+    i0 = i0.long()
     pad = bins + 3
-    base = i0[:, 0] * pad + i0[:, 1]
+    base = i0[:, 0] * pad + i0[:, 1] + (pad + 1)  # the lower-left of the four cells of each point
     wx1 = f[:, 0] * w
     wx0 = w - wx1
     fy = f[:, 1]
+    w01, w11 = wx0 * fy, wx1 * fy
+    # the four votes at the same index into the grid shifted by 0, 1, pad and pad + 1 cells (no index passes)
     cells = torch.zeros(b, pad * pad, dtype=chi.dtype, device=chi.device)
-    cells = cells.scatter_add(1, base, wx0 - wx0 * fy).scatter_add(1, base + 1, wx0 * fy)
-    cells = cells.scatter_add(1, base + pad, wx1 - wx1 * fy).scatter_add(1, base + pad + 1, wx1 * fy)
+    for shift, vote in ((0, wx0 - w01), (1, w01), (pad, wx1 - w11), (pad + 1, w11)):
+        cells[:, shift:].scatter_add_(1, base, vote)
     return ChromaHistogram(cells.view(b, pad, pad)[:, 1 : bins + 1, 1 : bins + 1], center, half_width, count)
 
 
@@ -537,9 +540,10 @@ def sweep_entropy(hist: ChromaHistogram, n_angles: int) -> torch.Tensor:
             return _fixed_entropy(proj.clamp_min(0.0), hist)
         base = n_angles // 4 + 1  # the grid angles 0 .. 45 deg
         op = _radon_operator(g, n_angles, mass.device, mass.dtype, base)
-        flipped = mass.flip(1)
-        views = torch.stack((mass, mass.transpose(1, 2), flipped, flipped.transpose(1, 2)))  # (4, B, G, G)
-        proj = op @ views.reshape(4 * b, g * g).T  # (base * K, 4 B)
+        m, flipped = mass[0], mass[0].flip(0)
+        # the four views as the columns of one row-major (G^2, 4) operand (a transposed one is copied first)
+        views = torch.stack((m, m.T, flipped, flipped.T), dim=-1).reshape(g * g, 4)
+        proj = op @ views  # (base * K, 4)
         view, angle = _symmetric_sources(n_angles, mass.device)
         proj = proj.view(base, op.shape[0] // base, 4, b).permute(2, 0, 3, 1)[view, angle]  # (n_angles, B, K)
     return _fixed_entropy(proj.transpose(0, 1).clamp_min(0.0), hist)

@@ -12,6 +12,7 @@ from .log_chromaticity import (
     chromaticity_mask,
     is_achromatic,
     log_chromaticity,
+    mask_and_achromatic,
 )
 from .projection import (
     invariant_angle_from_wavelengths,
@@ -38,6 +39,7 @@ __all__ = [
     "maddern_alpha",
     "maddern_angle",
     "maddern_invariant",
+    "mask_and_achromatic",
     "projection_weights",
     "shadow_free",
 ]

@@ -41,6 +41,7 @@ __all__ = [
     "chromaticity_mask",
     "is_achromatic",
     "log_chromaticity",
+    "mask_and_achromatic",
 ]
 
 DEFAULT_EPS = 1e-3
@@ -220,5 +221,36 @@ def is_achromatic(
         [True, False]
     """
     check_achromatic_args(tol, min_fraction)
-    chromatic = chromatic_pixels(image, dark, saturated, tol)[1]
+    return _too_few(chromatic_pixels(image, dark, saturated, tol)[1], min_fraction)
+
+
+def mask_and_achromatic(
+    image: torch.Tensor, dark: float = DEFAULT_DARK, saturated: float = DEFAULT_SATURATED
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`chromaticity_mask` (as booleans) and :func:`is_achromatic` (default ``tol`` and ``min_fraction``)
+    from one min/max pass over the channels (:func:`chromatic_pixels`).
+
+    Args:
+        image: RGB image batch with values in ``[0, 1]``.
+        dark: see :func:`chromaticity_mask`.
+        saturated: see :func:`chromaticity_mask`.
+
+    Returns:
+        ``(kept, achromatic)``: the pixels the mask keeps and the achromatic images (not differentiable).
+
+    Shape:
+        - image: :math:`(B, 3, H, W)`
+        - output: :math:`(B, H, W)` and :math:`(B,)`
+
+    Example:
+        >>> kept, achromatic = mask_and_achromatic(torch.full((2, 3, 4, 4), 0.5))
+        >>> bool(kept.all()), achromatic.tolist()
+        (True, [True, True])
+    """
+    kept, chromatic = chromatic_pixels(image, dark, saturated)
+    return kept, _too_few(chromatic, DEFAULT_MIN_CHROMATIC_FRACTION)
+
+
+def _too_few(chromatic: torch.Tensor, min_fraction: float) -> torch.Tensor:
+    """``(B,)``: fewer than ``min_fraction`` of each image's pixels are chromatic (the rule of :func:`is_achromatic`)."""
     return chromatic.flatten(1).to(torch.float32).mean(dim=1) < min_fraction
