@@ -96,13 +96,13 @@ class TestAngleSearch:
         assert (s.step, s.coarse_step, s.refine, s.window, s.soft, s.temperature) == (
             0.5,
             2.0,
-            3.0,
+            3.5,
             3.0,
             False,
             0.01,
         )
         assert s.prior is DEFAULT_PRIOR and s.fallback_angle == 120.0
-        assert full_sweep_size(s) == 103 and full_sweep_size(AngleSearch(step=1.0, coarse_step=3.0)) == 60 + 7
+        assert full_sweep_size(s) == 105 and full_sweep_size(AngleSearch(step=1.0, coarse_step=3.0)) == 60 + 7
 
     def test_frozen_and_soft_is_a_bool(self) -> None:
         s = AngleSearch(soft=1)  # type: ignore[arg-type]
@@ -309,7 +309,7 @@ class TestInvariantAngle:
         assert out.angle.shape == (2,) and out.angle.dtype == torch.float32
         assert out.entropy.shape == (2, 90) and out.angles.shape == (90,)
         assert bool(((out.angle >= 0) & (out.angle < 180)).all())
-        assert full_sweep_size() == 90 + 13
+        assert full_sweep_size() == 90 + 15
 
     def test_window_and_given_angles(self) -> None:
         scene = make_scene(4)

@@ -7,13 +7,13 @@ projection direction of eq. 13 that removes illumination; the search space is ``
 
 Full sweep (no ``angles``, no ``center``): a coarse sweep of ``[0, 180)`` every ``coarse_step`` degrees
 (default 2) on the 2-D histogram, then a fine sweep every ``step`` degrees (default 0.5) over ``+- refine``
-degrees (default 3) around the coarse minimum with the per-pixel entropy (the ``"finlayson"`` baseline stays on
+degrees (default 3.5) around the coarse minimum with the per-pixel entropy (the ``"finlayson"`` baseline stays on
 the histogram), and a parabolic fit through the fine minimum and its two neighbours (a sub-step estimate, moved
-by at most half a step): 90 + 13 = 103 angles instead of 360 for the same 0.5 deg grid. The fine window is
+by at most half a step): 90 + 15 = 105 angles instead of 360 for the same 0.5 deg grid. The fine window is
 centred on the parabolic minimum of the coarse curve (:func:`refine_center`, snapped to the ``step`` lattice),
-not on its grid minimum: +- 3 deg around it returned the angle of the former +- 4 deg window around the grid
-minimum on 99 % of the images measured in ``docs/performance.md`` ("Angle search"), with 13 fine angles
-instead of 17. A window search (``center``) is the fine stage alone, over
+not on its grid minimum: +- 3.5 deg around it returned the angle of the former +- 4 deg window around the
+grid minimum on 1075 of 1079 images (``benchmarks/refine_window.py``, ``docs/performance.md``, "Angle
+search") with 15 fine angles instead of 17. A window search (``center``) is the fine stage alone, over
 ``+- window``.
 
 With a ``prior`` (:class:`~illuminv_torch.angle.prior.AnglePrior`, by default the sRGB prior
@@ -127,7 +127,7 @@ class SearchResult(NamedTuple):
 
 def full_sweep_size(search: AngleSearch = AngleSearch()) -> int:
     """Number of angles one full sweep evaluates: ``180 / coarse_step`` coarse plus ``2 refine / step + 1`` fine
-    (103 with the defaults).
+    (105 with the defaults).
 
     Args:
         search: the search settings (``step``, ``coarse_step``, ``refine``).
@@ -137,7 +137,7 @@ def full_sweep_size(search: AngleSearch = AngleSearch()) -> int:
 
     Example:
         >>> full_sweep_size()
-        103
+        105
     """
     cpu = torch.device("cpu")
     return (

@@ -65,10 +65,10 @@ DEFAULT_STEP = 0.5
 """Resolution of the fine sweep and of windowed searches, degrees (refined further by a parabolic fit)."""
 DEFAULT_COARSE_STEP = 2.0
 """Spacing of the coarse full sweep, degrees."""
-DEFAULT_REFINE = 3.0
-"""Half-width of the fine sweep of a full search around the coarse curve's parabolic minimum, degrees (13 angles
-at the default step; the choice against the former +- 4 deg around the grid minimum: ``docs/performance.md``,
-"Angle search")."""
+DEFAULT_REFINE = 3.5
+"""Half-width of the fine sweep of a full search around the coarse curve's parabolic minimum, degrees (15 angles
+at the default step; the choice against the former +- 4 deg around the grid minimum, ``python
+benchmarks/refine_window.py``: ``docs/performance.md``, "Angle search")."""
 DEFAULT_WINDOW = 3.0
 """Half-width of a windowed search around ``center`` and of the tracker's window, degrees (13 angles at the
 default step)."""
@@ -155,7 +155,7 @@ class AngleSearch:
         coarse_step: spacing of the coarse sweep of ``[0, 180)`` in degrees, at most 90 (default
             :data:`DEFAULT_COARSE_STEP` = 2).
         refine: half-width of the fine sweep around the coarse minimum of a full search in degrees (default
-            :data:`DEFAULT_REFINE` = 3).
+            :data:`DEFAULT_REFINE` = 3.5).
         window: half-width of a windowed search around a ``center`` and of the tracker's window in degrees
             (default :data:`DEFAULT_WINDOW` = 3); the tracker's full sweeps refine over ``+- window`` too.
         soft: return the differentiable soft argmin of the (fine) curve, the ``softmax(-H / temperature)``-
