@@ -81,7 +81,7 @@ def main() -> None:
     nu, sf, m = torch.randn(b, 1, h, w), torch.randn(b, 1, h, w) + 3.0, torch.rand(b, 1, h, w)
     angle = torch.full((b,), 120.0)
     sigma_px = 0.1 * min(h, w)
-    s = mask_mod._downsample_factor(sigma_px)
+    s = mask_mod.downsample_factor(sigma_px)
 
     def mask_with(area: bool, gemm_up: bool) -> Callable[[torch.Tensor], torch.Tensor]:
         def run(t: torch.Tensor) -> torch.Tensor:
@@ -136,7 +136,7 @@ def main() -> None:
             _grad(logs_separate, x, g1), _grad(logs_fused, x, g1)),
         "shadow_edge_weight fwd: GEMM blur of the 3 maps": (
             _no_grad(lambda: gaussian_blur(maps.reshape(-1, 1, h, w), sigma_edges)),
-            _no_grad(lambda: edges_mod._smoothed(maps, sigma_edges))),
+            _no_grad(lambda: mask_mod.gaussian_blur_gemm(maps, sigma_edges))),
         "shadow_edge_weight fwd: dilation by shifted maxima": (
             _no_grad(lambda: F.max_pool2d(weight_map, 2 * radius + 1, 1, radius)),
             _no_grad(lambda: edges_mod._dilate(weight_map, radius))),

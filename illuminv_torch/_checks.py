@@ -444,6 +444,17 @@ def check_shadow_edge_inputs(
     for name, value in values.items():
         check_positive(value, name)
     return f, shadow_free, light
+def check_shadow_field_args(angle: object, batch: int, sigma: float, bins: int, eps: float) -> None:
+    """The checks of :func:`~illuminv_torch.fusion.shadow_field`: ``angle`` a ``(batch,)`` tensor, ``sigma`` and
+    ``eps`` finite and > 0, ``bins`` an integer >= 2."""
+    if not isinstance(angle, torch.Tensor) or angle.shape != (batch,):
+        raise ValueError(f"angle must be a ({batch},) tensor of degrees, got {getattr(angle, 'shape', angle)!r}")
+    check_positive(sigma, "sigma")
+    check_eps(eps)
+    if isinstance(bins, bool) or not isinstance(bins, int) or bins < 2:
+        raise ValueError(f"bins must be an integer >= 2, got {bins!r}")
+
+
 # --- wiener ---
 
 

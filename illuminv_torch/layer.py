@@ -27,6 +27,7 @@ from .fusion.fuse import fuse
 from .fusion.mask import brightness_mask
 from .fusion.settings import FusionSettings
 from .fusion.shadow_edges import remove_shadow_edges
+from .fusion.shadow_field import compensate_shadows
 from .fusion.trust import trust_fuse
 from .wiener import DEFAULT_CUTOFF, WienerSettings, decompose_log, lambda_for_cutoff, log_image, reflectance_log
 from .wiener._image_logs import image_logs
@@ -51,7 +52,9 @@ class InvariantResult(NamedTuple):
     """Everything the layer computes (``output="all"``); images are :math:`(B, C, H, W)`.
 
     Attributes:
-        f: log grey image, :math:`(B, 1, H, W)`.
+        f: the log grey image the Wiener stage ran on, :math:`(B, 1, H, W)`: eq. 2, or with the layer's shadow
+            compensation or removal (``fusion.shadow_compensation``, ``fusion.shadow_removal``) the compensated
+            :math:`\tilde f`, so that :math:`\nu = (f - \mu_x) + (f - \mu_y)` holds for the fields.
         mu_x: illuminance along rows (eq. 7), :math:`(B, 1, H, W)`.
         mu_y: illuminance along columns (eq. 7), :math:`(B, 1, H, W)`.
         nu: reflectance :math:`\\nu`, :math:`(B, 1, H, W)`.
@@ -351,8 +354,10 @@ class IlluminationInvariant(nn.Module):
         if self.output == "shadow_free":
             return sf.to(image.dtype)
         t = (~achromatic).to(x.dtype) if trust is None else (~achromatic).to(x.dtype) * trust.to(x.dtype)
+        # not in the paper: the cast shadows lifted from f, and the trust of I' times the shadow evidence
+        f, t = self._shadows(x, f, sf, angle, achromatic, t)
         # Sec. III-A, eq. 7: nu = (f - mu_x) + (f - mu_y)
-        mu_x, mu_y, nu = self._reflectance(x, f, sf, angle, achromatic, t)
+        mu_x, mu_y, nu = self._reflectance(x, f)
         if self.output == "nu":
             return nu.to(image.dtype)
         # eq. 14: I'' from nu, I' and the brightness mask M (for I'' alone, M = 0 on achromatic images is folded
@@ -398,7 +403,7 @@ class IlluminationInvariant(nn.Module):
             return x, f, x.new_zeros(b, 1, h, w)
         return x, f, shadow_free(x, angle, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
 
-    def _reflectance(
+    def _shadows(
         self,
         x: torch.Tensor,
         f: torch.Tensor,
@@ -406,18 +411,32 @@ class IlluminationInvariant(nn.Module):
         angle: torch.Tensor,
         achromatic: torch.Tensor,
         t: torch.Tensor,
-    ) -> tuple[torch.Tensor | None, torch.Tensor | None, torch.Tensor]:
-        """``(mu_x, mu_y, nu)`` of eq. 7 (``mu`` only for ``output="all"``), with the layer's lambda and gamma.
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(f, t)``: the log image with its cast shadows compensated and the trust of I' for the fusion.
 
-        With ``shadow_removal`` (not for ``output="nu"``), nu is that of the log image with its shadow edges
-        reintegrated away (:func:`~illuminv_torch.fusion.remove_shadow_edges`, gated by the trust ``t``; an image
-        under 2 px a side has no gradient field to reintegrate).
+        With ``fusion.shadow_compensation`` (default for the trust fusion), f becomes
+        :func:`~illuminv_torch.fusion.compensate_shadows`'s :math:`\tilde f` and the trust of I' becomes
+        :math:`t g` (I' only with shadow evidence); with ``fusion.shadow_removal`` the shadow edges are then
+        reintegrated away (:func:`~illuminv_torch.fusion.remove_shadow_edges`). Neither for ``output="nu"``,
+        grey input or images under 2 px a side (no gradient field to reintegrate).
         """
-        lam, gamma = self._wiener_parameters(x.shape[-1], x.dtype)
         h, w = x.shape[-2:]
-        if self.fusion.shadow_removal > 0 and self.output != "nu" and x.shape[1] == 3 and min(h, w) >= 2:
+        if self.output == "nu" or x.shape[1] != 3 or min(h, w) < 2:
+            return f, t
+        compensation = self.fusion.resolved_shadow_compensation
+        if compensation > 0:
+            f, t = compensate_shadows(f, x, angle, t * compensation, self.chromaticity, self.wiener.eps)
+            t = t / compensation
+        if self.fusion.shadow_removal > 0:
             light = shadow_free(x, angle - 90.0, self.chromaticity, DEFAULT_EPS, keep=~achromatic)
             f = remove_shadow_edges(f, sf, light, t * self.fusion.shadow_removal)
+        return f, t
+
+    def _reflectance(
+        self, x: torch.Tensor, f: torch.Tensor
+    ) -> tuple[torch.Tensor | None, torch.Tensor | None, torch.Tensor]:
+        """``(mu_x, mu_y, nu)`` of eq. 7 (``mu`` only for ``output="all"``), with the layer's lambda and gamma."""
+        lam, gamma = self._wiener_parameters(x.shape[-1], x.dtype)
         if self.output == "all":
             return decompose_log(f, lam, gamma, self.wiener.solver)
         return None, None, reflectance_log(f, lam, gamma, self.wiener.solver)

@@ -21,6 +21,7 @@ from test_real_shadows import INPUTS, PAIRS, effect_size
 
 from illuminv_torch import FusionSettings, IlluminationInvariant, shadow_free
 from illuminv_torch.data import read_image
+from illuminv_torch.fusion.mask import gaussian_blur_gemm
 from illuminv_torch.fusion import (
     forward_differences,
     gaussian_blur,
@@ -264,7 +265,7 @@ class TestShadowEdgeFastPaths:
     def test_gemm_blur_equals_the_separable_convolution(self, sigma):
         maps = torch.randn(2, 3, 13, 17, dtype=torch.float64)
         ref = gaussian_blur(maps.reshape(6, 1, 13, 17), sigma).reshape(2, 3, 13, 17)
-        torch.testing.assert_close(self.edges._smoothed(maps, sigma), ref, rtol=0, atol=1e-13)
+        torch.testing.assert_close(gaussian_blur_gemm(maps, sigma), ref, rtol=0, atol=1e-13)
 
     @pytest.mark.parametrize("radius", [1, 4, 20])  # 20: wider than the 9 x 12 image
     def test_dilation_equals_max_pool(self, radius):

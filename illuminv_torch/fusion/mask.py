@@ -28,11 +28,18 @@ import math
 import torch
 import torch.nn.functional as F
 
+from .._cache import tensor_cache
 from .._checks import check_image, check_sigma, compute_dtype
 from .._color import to_grey
 from ._resample import BilinearUp, grey_area_down, small_size
 
-__all__ = ["brightness_mask", "gaussian_blur", "gaussian_blur_large"]
+__all__ = [
+    "brightness_mask",
+    "downsample_factor",
+    "gaussian_blur",
+    "gaussian_blur_gemm",
+    "gaussian_blur_large",
+]
 
 _TARGET_SIGMA_PX = 3.0
 
@@ -54,10 +61,23 @@ def _pad_symmetric(x: torch.Tensor, radius: int, dim: int) -> torch.Tensor:
     return out
 
 
-def _downsample_factor(sigma: float) -> int:
-    """``floor(sigma / 3 px)``, at least 1. The factor is discrete, so the mask is discontinuous in ``sigma`` where
-    it switches; a ``sigma`` within 1e-3 below a multiple of 3 px counts as that multiple, so that round values
-    (e.g. 6 px) sit safely inside a branch rather than on the switch (where a finite-difference check fails)."""
+def downsample_factor(sigma: float) -> int:
+    r"""The area-averaging factor :math:`s` for a blur of ``sigma`` pixels: ``floor(sigma / 3 px)``, at least 1.
+
+    The factor is discrete, so the mask is discontinuous in ``sigma`` where it switches; a ``sigma`` within 1e-3
+    below a multiple of 3 px counts as that multiple, so that round values (e.g. 6 px) sit safely inside a branch
+    rather than on the switch (where a finite-difference check fails).
+
+    Args:
+        sigma: the Gaussian :math:`\sigma` in pixels of the full image.
+
+    Returns:
+        :math:`s \ge 1`.
+
+    Example:
+        >>> downsample_factor(2.0), downsample_factor(6.0), downsample_factor(9.6)
+        (1, 2, 3)
+    """
     return max(1, int(sigma / _TARGET_SIGMA_PX + 1e-3))
 
 
@@ -99,6 +119,38 @@ def gaussian_blur(x: torch.Tensor, sigma_px: float) -> torch.Tensor:
     return _blur_small(x, float(sigma_px), 1)
 
 
+@tensor_cache(maxsize=16)
+def _blur_matrix(n: int, sigma_px: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """``(n, n)`` matrix ``G`` with ``x @ G`` the 1-D :func:`gaussian_blur` (same kernel, half-sample symmetric
+    borders) along the last axis."""
+    eye = torch.eye(n, dtype=torch.float64).view(n, 1, 1, n)
+    return gaussian_blur(eye, sigma_px).view(n, n).t().contiguous().to(dtype=dtype, device=device)
+
+
+def gaussian_blur_gemm(maps: torch.Tensor, sigma_px: float) -> torch.Tensor:
+    r""":func:`gaussian_blur` of :math:`(B, C, H, W)` maps (rows and columns), as two matrix products with cached
+    blur matrices: faster than the convolution for many small maps (fast path, tested equal; see
+    docs/performance.md, Fusion and chromaticity).
+
+    Args:
+        maps: input, shape :math:`(B, C, H, W)`.
+        sigma_px: :math:`\sigma > 0` in pixels (floored at 0.5 px, as :func:`gaussian_blur`).
+
+    Returns:
+        The blurred maps, shape :math:`(B, C, H, W)`.
+
+    Example:
+        >>> x = torch.rand(2, 3, 9, 11, dtype=torch.float64)
+        >>> ref = torch.cat([gaussian_blur(x[:, i : i + 1], 1.5) for i in range(3)], 1)
+        >>> torch.allclose(gaussian_blur_gemm(x, 1.5), ref)
+        True
+    """
+    h, w = maps.shape[-2:]
+    g_h = _blur_matrix(h, float(sigma_px), maps.dtype, maps.device)
+    g_w = _blur_matrix(w, float(sigma_px), maps.dtype, maps.device)
+    return torch.matmul(g_h.t(), torch.matmul(maps, g_w))
+
+
 def gaussian_blur_large(x: torch.Tensor, sigma_px: float | torch.Tensor) -> torch.Tensor:
     r"""Gaussian blur of a :math:`(B, 1, H, W)` tensor with a (large) :math:`\sigma` in pixels, via downsampling.
 
@@ -120,10 +172,10 @@ def gaussian_blur_large(x: torch.Tensor, sigma_px: float | torch.Tensor) -> torc
     h, w = x.shape[-2:]
     if isinstance(sigma_px, torch.Tensor):
         sigma = sigma_px.to(x.dtype)
-        s = _downsample_factor(float(sigma.detach()))  # a tensor sigma is read once (a host sync on CUDA)
+        s = downsample_factor(float(sigma.detach()))  # a tensor sigma is read once (a host sync on CUDA)
     else:
         sigma = float(sigma_px)
-        s = _downsample_factor(sigma)
+        s = downsample_factor(sigma)
     small = F.interpolate(x, size=small_size(h, w, s), mode="area") if s > 1 else x
     small = _blur_small(small, sigma, s)
     if s == 1:
@@ -164,10 +216,10 @@ def brightness_mask(
     h, w = x.shape[-2:]
     if isinstance(sigma, torch.Tensor):
         sigma_px = sigma.to(x.dtype) * min(h, w)
-        s = _downsample_factor(float(sigma_px.detach()))  # the factor is discrete: read once (sync on CUDA)
+        s = downsample_factor(float(sigma_px.detach()))  # the factor is discrete: read once (sync on CUDA)
     else:
         sigma_px = float(sigma) * min(h, w)  # a float sigma never becomes a tensor: no host-device copy
-        s = _downsample_factor(sigma_px)
+        s = downsample_factor(sigma_px)
     small = _blur_small(grey_area_down(x, s) if s > 1 else to_grey(x), sigma_px, s).clamp(0.0, 1.0)
     if keep is not None:
         small = small * keep.to(small.dtype).view(-1, 1, 1, 1)

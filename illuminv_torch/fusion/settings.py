@@ -33,22 +33,36 @@ class FusionSettings:
             0.17 -> 0.11, TILDE tuning correct matches 552 -> 39; ``docs/results.md``), because on urban scenes
             most strong edges of :math:`f` are weak in :math:`I'` too; on the labelled shadow photos it removes
             the shadow band (effect size 0.60 -> 0.21 on ``88.png``).
+        shadow_compensation: weight in :math:`[0, 1]` of the shadow compensation before the Wiener stage
+            (:func:`~illuminv_torch.fusion.compensate_shadows`): :math:`\nu` is then the reflectance of
+            :math:`\tilde f = f - w\, t\, g\, u`, the log image with the plateaus of its cast shadows lifted,
+            where :math:`g` is the image's shadow evidence (brightness that varies with the illuminant's colour
+            within its materials) and :math:`t` the trust; the trust fusion then mixes in :math:`I'` with
+            :math:`t g` (no :math:`I'` without that evidence). ``None`` (default): 1 for the trust fusion, 0
+            for eq. 14 (the paper preset), see :attr:`resolved_shadow_compensation`. Chosen on the tuning
+            splits (``docs/results.md``, "Shadow compensation"): it leaves every Gardens Point and TILDE
+            tuning table as :math:`\nu` has it and takes the shadow band of the labelled photos from 0.45-1.09
+            to 0.01-0.32 where the evidence is on.
 
     Raises:
         ValueError: ``mask_sigma`` not finite and > 0, ``weights`` not two numbers >= 0, ``normalize`` not
-            ``"output"``, ``True`` or ``False``, or ``shadow_removal`` outside ``[0, 1]``.
+            ``"output"``, ``True`` or ``False``, or ``shadow_removal`` or ``shadow_compensation`` outside
+            ``[0, 1]``.
 
     Example:
         >>> FusionSettings(normalize=True).resolved_weights
         (1.0, 1.0)
         >>> FusionSettings().resolved_weights
         (1.0, 0.25)
+        >>> FusionSettings().resolved_shadow_compensation, FusionSettings(normalize=True).resolved_shadow_compensation
+        (1.0, 0.0)
     """
 
     mask_sigma: float = 0.1
     weights: tuple[float, float] | None = None
     normalize: bool | Literal["output"] = "output"
     shadow_removal: float = 0.0
+    shadow_compensation: float | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.normalize, str) and self.normalize != "output":
@@ -61,6 +75,11 @@ class FusionSettings:
             object.__setattr__(self, "weights", weights)
         if not (isinstance(self.shadow_removal, (int, float)) and 0 <= self.shadow_removal <= 1):
             raise ValueError(f"shadow_removal must be a number in [0, 1], got {self.shadow_removal!r}")
+        compensation = self.shadow_compensation
+        if compensation is not None:
+            if isinstance(compensation, bool) or not (isinstance(compensation, (int, float)) and 0 <= compensation <= 1):
+                raise ValueError(f"shadow_compensation must be a number in [0, 1] or None, got {compensation!r}")
+            object.__setattr__(self, "shadow_compensation", float(compensation))
         object.__setattr__(self, "mask_sigma", float(self.mask_sigma))
         object.__setattr__(self, "shadow_removal", float(self.shadow_removal))
         if not isinstance(self.normalize, str):
@@ -77,3 +96,11 @@ class FusionSettings:
         if self.weights is not None:
             return self.weights
         return (1.0, DEFAULT_SHADOW_FREE_WEIGHT) if self.trust else (1.0, 1.0)
+
+    @property
+    def resolved_shadow_compensation(self) -> float:
+        """The weight of the shadow compensation: ``shadow_compensation``, or 1 for the trust fusion and 0 for
+        eq. 14 (the paper preset) when it is ``None``."""
+        if self.shadow_compensation is not None:
+            return self.shadow_compensation
+        return 1.0 if self.trust else 0.0

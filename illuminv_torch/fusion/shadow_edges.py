@@ -53,9 +53,8 @@ import math
 
 import torch
 
-from .._cache import tensor_cache
 from .._checks import check_shadow_edge_inputs, check_trust
-from .mask import gaussian_blur
+from .mask import gaussian_blur_gemm
 from .poisson import forward_differences, reintegrate
 
 __all__ = [
@@ -80,24 +79,6 @@ DEFAULT_EDGE_LIGHT: float = 0.3
 #: doc) the weight falls, to 0 at twice it, so a chromatic edge of nearly constant brightness is no shadow edge
 _LIGHT_MAX = 1.5
 _GRADIENT_FLOOR = 1e-4  # log units per pixel: the mean gradient of a (nearly) flat image
-
-
-@tensor_cache(maxsize=16)
-def _blur_matrix(n: int, sigma_px: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    """``(n, n)`` matrix ``G`` with ``x @ G`` the 1-D :func:`~illuminv_torch.fusion.mask.gaussian_blur` (same
-    kernel, half-sample symmetric borders) along the last axis."""
-    eye = torch.eye(n, dtype=torch.float64).view(n, 1, 1, n)
-    return gaussian_blur(eye, sigma_px).view(n, n).t().contiguous().to(dtype=dtype, device=device)
-
-
-def _smoothed(maps: torch.Tensor, sigma_px: float) -> torch.Tensor:
-    """:func:`~illuminv_torch.fusion.mask.gaussian_blur` of ``(B, C, H, W)`` maps (rows and columns), as two
-    matrix products with cached blur matrices (fast path, tested equal; see docs/performance.md, Fusion and
-    chromaticity)."""
-    h, w = maps.shape[-2:]
-    g_h = _blur_matrix(h, sigma_px, maps.dtype, maps.device)
-    g_w = _blur_matrix(w, sigma_px, maps.dtype, maps.device)
-    return torch.matmul(g_h.t(), torch.matmul(maps, g_w))
 
 
 def _dilate(x: torch.Tensor, radius: int) -> torch.Tensor:
@@ -153,7 +134,7 @@ def shadow_edge_weight(
     f, shadow_free, light = check_shadow_edge_inputs(f, shadow_free, light, values)
     sigma_px = max(sigma * min(f.shape[-2:]), 0.5)
     (fx, ix, lx), (fy, iy, ly) = (
-        g.unbind(1) for g in forward_differences(_smoothed(torch.cat([f, shadow_free, light], dim=1), sigma_px))
+        g.unbind(1) for g in forward_differences(gaussian_blur_gemm(torch.cat([f, shadow_free, light], dim=1), sigma_px))
     )
     floor = _GRADIENT_FLOOR**2
     f2 = fx.square() + fy.square() + floor
