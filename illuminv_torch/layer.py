@@ -54,7 +54,7 @@ class InvariantResult(NamedTuple):
     Attributes:
         f: the log grey image the Wiener stage ran on, :math:`(B, 1, H, W)`: eq. 2, or with the layer's shadow
             compensation or removal (``fusion.shadow_compensation``, ``fusion.shadow_removal``) the compensated
-            :math:`\tilde f`, so that :math:`\nu = (f - \mu_x) + (f - \mu_y)` holds for the fields.
+            :math:`\\tilde f`, so that :math:`\\nu = (f - \\mu_x) + (f - \\mu_y)` holds for the fields.
         mu_x: illuminance along rows (eq. 7), :math:`(B, 1, H, W)`.
         mu_y: illuminance along columns (eq. 7), :math:`(B, 1, H, W)`.
         nu: reflectance :math:`\\nu`, :math:`(B, 1, H, W)`.

@@ -273,6 +273,7 @@ def make_bench_scene(
     width: int = 96,
     texture: float | None = None,
     camera_seed: int | None = None,
+    materials: int = 6,
 ) -> BenchScene:
     """One bench scene: stripes of six materials crossed by a wavy shadow band (layout of tests.synthetic).
 
@@ -285,14 +286,15 @@ def make_bench_scene(
         width: image width in pixels.
         texture: albedo texture in log units (default: uniform in 2-10 % per scene).
         camera_seed: draw the camera from this seed instead of ``seed`` (frames of one camera).
+        materials: the number of material stripes (default 6; 1-2 for a lawn or a pavement).
     """
     rng = np.random.default_rng(seed)
     q = sensors(rng, family)
     if camera_seed is not None:
         q = sensors(np.random.default_rng(camera_seed), family)
     sun, sky = _lights(rng)
-    refl = _materials(rng, 6)
-    labels, s, shading = _layout(rng, height, width, 6, 0.0)
+    refl = _materials(rng, materials)
+    labels, s, shading = _layout(rng, height, width, materials, 0.0)
     tex = rng.uniform(0.02, 0.10) if texture is None else texture
     sky_lum = rng.uniform(0.25, 0.6)
     # sky scaled so that shadow / lit luminance (green channel of a flat grey) is sky_lum
