@@ -12,6 +12,7 @@ layer:
   gamma: 2.0
   mask_sigma: 0.1
   fusion_weights: [1.0, 1.0]
+  shadow_compensation: 0           # as measured in docs/training.md (before the default compensation existed)
   learnable: [lam, gamma, mask_sigma, fusion_weights]
 training:
   data: real

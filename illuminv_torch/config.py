@@ -109,6 +109,15 @@ def _boolean(key: str, value: object) -> bool:
     return value
 
 
+def _optional(check):
+    """``check``, or ``None`` kept as it is (the setting's own default)."""
+
+    def optional(key: str, value: object) -> object:
+        return None if value is None else check(key, value)
+
+    return optional
+
+
 def _angle(key: str, value: object) -> float | None:
     if value is None:
         return None
@@ -198,6 +207,7 @@ LAYER_KEYS: dict[str, Callable[[str, object], object]] = {
     "fusion_weights": _fusion_weights,
     "normalize": _boolean,
     "shadow_removal": _number(0, 1, lo_open=False),
+    "shadow_compensation": _optional(_number(0, 1, lo_open=False)),
     "output": _choice("fused", "nu", "shadow_free", "all"),
     "learnable": _learnable,
 }
@@ -453,6 +463,7 @@ SETTINGS_KEYS: dict[str, tuple[type, dict[str, str]]] = {
             "fusion_weights": "weights",
             "normalize": "normalize",
             "shadow_removal": "shadow_removal",
+            "shadow_compensation": "shadow_compensation",
         },
     ),
 }

@@ -66,6 +66,9 @@ class InvariantResult(NamedTuple):
         entropy: the entropy curve searched last, :math:`(B, A)` (``A = 0`` for a fixed angle).
         achromatic: :math:`(B,)` bool, images without chromaticity or whose angle is not trusted
             (confidence below :data:`~illuminv_torch.angle.TRUSTED_CONFIDENCE`); fused falls back to :math:`\\nu`.
+        trust: :math:`(B,)`, the trust :math:`t` of :math:`I'` the fusion used: 0 for achromatic images, the
+            caller's ``trust``, and with the shadow compensation times the image's shadow evidence
+            (:func:`~illuminv_torch.fusion.compensate_shadows`).
     """
 
     f: torch.Tensor
@@ -79,6 +82,7 @@ class InvariantResult(NamedTuple):
     angle: torch.Tensor
     entropy: torch.Tensor
     achromatic: torch.Tensor
+    trust: torch.Tensor
 
 
 def _concat(parts: list[Any]) -> Any:
@@ -369,7 +373,7 @@ class IlluminationInvariant(nn.Module):
         b, _, h, w = x.shape
         chroma = x.new_zeros(b, 2, h, w) if x.shape[1] == 1 else log_chromaticity(x, self.chromaticity)
         fields = (f, mu_x, mu_y, nu, chroma, sf, mask, fused, angle, entropy)
-        return InvariantResult(*(t.to(image.dtype) for t in fields), achromatic)
+        return InvariantResult(*(v.to(image.dtype) for v in fields), achromatic, t.to(image.dtype))
 
     def _invariant_angle(
         self, x: torch.Tensor, found: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None

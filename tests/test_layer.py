@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
+from bench import make_bench_scene
 from synthetic import make_scene, make_sequence
 
 from illuminv_torch import AngleSearch, FusionSettings, IlluminationInvariant, WienerSettings, invariant_angle, wiener_decompose
@@ -49,16 +50,24 @@ class TestIlluminationInvariant:
 
     def test_default_fields_compose_as_trust_fusion(self):
         # the default: lambda from the cut-off in cycles per image width, I' added in log units, output standardised
+        # six materials, no shadow evidence (tests/test_shadow_field.py): nu of the plain log image, no I'
         img = make_scene(0).image.double()
         res = IlluminationInvariant(output="all")(img)
         lam = (2 * np.sin(np.pi * DEFAULT_CUTOFF / img.shape[-1])) ** 2
         assert torch.allclose(res.nu, wiener_decompose(img, lam=lam).nu, atol=1e-10)
+        assert float(res.trust[0]) == 0.0
+        assert torch.allclose(res.fused, standardize(res.nu), atol=1e-10)
+        # one shadowed surface: I' enters with the trust the layer used (1 for the trusted angle, times the evidence)
+        img = make_bench_scene(9100, "narrow", 75, height=96, width=128, materials=1).image.double()
+        res = IlluminationInvariant(output="all")(img)
+        assert float(res.trust[0]) > 0.5
+        assert torch.allclose(res.nu, 2 * res.f - res.mu_x - res.mu_y, atol=1e-10)
         sf = shadow_free(img, res.angle)
-        mixed = res.nu + DEFAULT_SHADOW_FREE_WEIGHT * brightness_mask(img, 0.1) * (sf - sf.mean())
+        mixed = res.nu + DEFAULT_SHADOW_FREE_WEIGHT * res.trust[0] * brightness_mask(img, 0.1) * (sf - sf.mean())
         assert torch.allclose(res.fused, standardize(mixed), atol=1e-8)
-        assert (
-            abs(float(res.fused.mean())) < 1e-9 and abs(float(res.fused.std(unbiased=False)) - 1) < 1e-3
-        )  # std floor 0.01
+        spread = float(mixed.std(unbiased=False))
+        assert abs(float(res.fused.mean())) < 1e-9
+        assert float(res.fused.std(unbiased=False)) == pytest.approx(spread / np.sqrt(spread**2 + 1e-4))  # floor 0.01
 
     def test_cutoff_is_scale_free(self):
         # the same scene at two widths: the default nu of the larger, area-averaged down, matches the smaller's
@@ -75,7 +84,10 @@ class TestIlluminationInvariant:
         )
 
     def test_trust_zero_gives_nu_alone(self):
-        img = torch.cat([make_scene(s).image.double() for s in range(2)])
+        # one shadowed surface each (shadow evidence on, so I' enters where the trust is 1)
+        img = torch.cat(
+            [make_bench_scene(9100 + s, "measured+ccm", 75, height=96, width=128, materials=1).image.double() for s in range(2)]
+        )
         nu = IlluminationInvariant(output="nu")(img)
         layer = IlluminationInvariant(fusion=FusionSettings(weights=(1.0, 0.25)))
         out = layer(img, trust=torch.tensor([0.0, 1.0], dtype=torch.float64))
@@ -179,7 +191,8 @@ class TestIlluminationInvariant:
 
     def test_gradients_reach_every_learnable_parameter(self):
         layer = IlluminationInvariant(learnable=True)
-        layer(make_scene(1).image).square().mean().backward()
+        # one shadowed surface: the shadow evidence is on, so I' (and with it M and w_I') enters the output
+        layer(make_bench_scene(9100, "narrow", 75, height=96, width=128, materials=1).image).square().mean().backward()
         for name, p in layer.named_parameters():
             assert p.grad is not None and torch.isfinite(p.grad).all() and p.grad.abs().sum() > 0, name
 

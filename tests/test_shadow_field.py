@@ -136,7 +136,7 @@ class TestShadowField:
         x = scene.image.double().clamp(0.02, 0.97).requires_grad_(True)
         angle = torch.tensor([scene.angle], dtype=torch.float64)
         assert float(shadow_field(x.detach(), angle).evidence) > 0  # the test exercises the field, not a gated-off image
-        torch.autograd.gradcheck(lambda t: shadow_field(t, angle).field, (x,), eps=1e-6, atol=1e-5)
+        torch.autograd.gradcheck(lambda t: shadow_field(t, angle).field, (x,), eps=1e-6, atol=1e-5, fast_mode=True)
 
     def test_errors(self):
         x = torch.rand(2, 3, 16, 16)

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import torch
 
+from illuminv_torch.fusion import FusionSettings
 from illuminv_torch.config import ConfigError, load_config, training_options
 from illuminv_torch.layer import IlluminationInvariant
 from illuminv_torch.training import (
@@ -148,7 +149,8 @@ def test_short_training_lowers_the_loss_and_moves_the_layer():
     options = _synthetic_options(steps=40)
     train, _ = synthetic_data(options)
     torch.manual_seed(0)
-    frontend = Frontend("layer", {"learnable": True, "fixed_angle": 45.0}, channels=1)
+    # the recipes' layer: no shadow compensation (without shadow evidence I' and so M would get no gradient)
+    frontend = Frontend("layer", {"learnable": True, "fixed_angle": 45.0, "fusion": FusionSettings(shadow_compensation=0.0)}, channels=1)
     model = PlaceNet(frontend, "small_cnn", options["embedding_dim"], options["size"])
     before = {n: float(frontend.layer.value(n).detach().flatten()[0]) for n in ("cutoff", "gamma", "mask_sigma")}
     loss_before = _full_loss(model, train)
