@@ -133,7 +133,11 @@ class IlluminationInvariant(nn.Module):
     :math:`I'' = \mathrm{std}(w_\nu \nu + w_{I'} t M (I' - \overline{I'}))` with :math:`t` the per-image
     trust in :math:`I'`; each output image has zero mean and unit variance (for networks; keypoint pipelines
     use :func:`illuminv_torch.to_uint8`). The default :math:`w_{I'}` is 0.25, the largest weight that lost to
-    :math:`\nu` on no tuning table (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`); the
+    :math:`\nu` on no tuning table (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`). Not in the
+    paper, on by default with the trust fusion: the shadow compensation
+    (:func:`~illuminv_torch.fusion.compensate_shadows`) lifts the plateaus of cast shadows from :math:`f` before
+    the Wiener stage where the image shows shadow evidence :math:`g`, and :math:`t` becomes :math:`t g` (no
+    :math:`I'` without that evidence; ``fusion=FusionSettings(shadow_compensation=0)`` turns it off). The
     gradient-domain ``fusion.shadow_removal`` is off by default (it lost on the tuning splits: in day/night
     retrieval :math:`I'` exists on the day side only). Deviation from eq. 14, by measurement; the paper's mix is the preset below. The
     paper's layer is ``wiener=WienerSettings(lam=0.5), fusion=FusionSettings(normalize=True),
@@ -175,8 +179,8 @@ class IlluminationInvariant(nn.Module):
         histogram: the :class:`~illuminv_torch.angle.Histogram` settings of the entropy (estimator, bins,
             subsampling); also the pixels on which achromatic images are detected.
         fusion: the :class:`~illuminv_torch.fusion.FusionSettings` of the brightness mask and the fusion
-            (``mask_sigma``, ``weights``, ``normalize``, ``shadow_removal``; default: the trust fusion with
-            :math:`w_{I'}` = 0.25, no shadow removal).
+            (``mask_sigma``, ``weights``, ``normalize``, ``shadow_removal``, ``shadow_compensation``; default: the
+            trust fusion with :math:`w_{I'}` = 0.25 and the shadow compensation, no shadow removal).
         output: ``"fused"`` (:math:`I''`, default), ``"nu"``, ``"shadow_free"`` or ``"all"``
             (an :class:`InvariantResult`).
         learnable: ``True`` or a subset of :data:`LEARNABLE` to make ``nn.Parameter`` (``"cutoff"`` with
