@@ -43,16 +43,19 @@ labelled shadow photos of ``tests/data/shadow_pairs.json`` :math:`1/\beta` gave 
 What it does not do: the field is smooth (:math:`\sigma`), so a shadow's plateau is removed but its sharp outline
 stays in :math:`\nu` as a thin edge; a dark material that is bluer than the other materials of its
 :math:`I'` bin is brightened where the evidence is on. Images without the evidence (overcast, urban, night
-frames: all of the Gardens Point and TILDE tuning frames but a few) are left exactly as they are.
+frames: all 130 TILDE frames and 196 of the 200 Gardens Point day_right frames, ``docs/shadow_evidence.py``) are
+left exactly as they are.
 
 Where the paper is silent (it has no shadow compensation; its eq. 14 fuses :math:`\nu` and :math:`I'` directly),
 the constants were chosen on the 6 labelled shadow photos other than the demo's ``27`` and ``88``, with the
 evidence of the Gardens Point and TILDE tuning frames beside them, and checked on the tuning splits
 (``docs/results.md``, "Shadow compensation").
 
-The statistics are computed on the image area-averaged by an integer :math:`s` to about 64 pixels on its shorter
-side (at least :math:`\lfloor \sigma / 3\,\mathrm{px} \rfloor`; the residual blur is then about 1.3 px there), so
-their cost does not grow with the image, and :math:`u` is upsampled bilinearly.
+The statistics are computed on the image block-averaged by an integer :math:`s` to 32-63 pixels on its shorter side
+(at least :math:`\lfloor \sigma / 3\,\mathrm{px} \rfloor`; the residual blur is then 0.5-0.7 px there, the blocks
+themselves being most of the smoothing), so their cost does not grow with the image, and :math:`u` is upsampled
+bilinearly, only for the images whose evidence is above 0 (docs/performance.md, "Shadow compensation"). On a 64-px
+grid the bands of the labelled photos differ by at most 0.03.
 """
 
 from __future__ import annotations
