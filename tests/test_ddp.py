@@ -16,7 +16,7 @@ from illuminv_torch.training import load_data, multi_similarity_loss
 from illuminv_torch.training.train import build_model
 
 CONFIG = {
-    "layer": {"fixed_angle": 45.0, "learnable": ["cutoff", "gamma", "mask_sigma", "fusion_weights"]},
+    "layer": {"fixed_angle": 45.0, "shadow_compensation": 0, "learnable": ["cutoff", "gamma", "mask_sigma", "fusion_weights"]},
     "training": {
         "data": "synthetic",
         "size": [24, 32],

@@ -21,7 +21,6 @@ from test_real_shadows import INPUTS, PAIRS, effect_size
 
 from illuminv_torch import FusionSettings, IlluminationInvariant, shadow_free
 from illuminv_torch.data import read_image
-from illuminv_torch.fusion.mask import gaussian_blur_gemm
 from illuminv_torch.fusion import (
     forward_differences,
     gaussian_blur,
@@ -29,8 +28,13 @@ from illuminv_torch.fusion import (
     remove_shadow_edges,
     shadow_edge_weight,
 )
+from illuminv_torch.fusion.mask import gaussian_blur_gemm
 from illuminv_torch.wiener import lambda_for_cutoff, log_image
 from illuminv_torch.wiener.decompose import reflectance_log
+
+# the removal on its own (the default shadow compensation off), and the layer with neither
+REMOVAL = FusionSettings(shadow_removal=1.0, shadow_compensation=0.0)
+PLAIN = FusionSettings(shadow_compensation=0.0)
 
 
 def _lsqr_reference(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
@@ -204,20 +208,21 @@ class TestShadowEdges:
 class TestLayerShadowRemoval:
     def test_module_equals_functional_pipeline(self):
         image, angle, _, _ = _step_scene()
-        res = IlluminationInvariant(output="all", fixed_angle=angle, fusion=FusionSettings(shadow_removal=1.0))(image)
-        f = remove_shadow_edges(res.f, res.shadow_free, shadow_free(image, angle - 90))
+        res = IlluminationInvariant(output="all", fixed_angle=angle, fusion=REMOVAL)(image)
+        f = remove_shadow_edges(log_image(image), res.shadow_free, shadow_free(image, angle - 90))
+        torch.testing.assert_close(res.f, f, atol=1e-12, rtol=0)  # the fields hold the f the Wiener stage ran on
         nu = reflectance_log(f, lambda_for_cutoff(2.3, image.shape[-1], 2.0), 2.0, "auto")
         torch.testing.assert_close(res.nu, nu, atol=1e-10, rtol=0)
         torch.testing.assert_close(
-            IlluminationInvariant(fixed_angle=angle, fusion=FusionSettings(shadow_removal=1.0))(image), res.fused
+            IlluminationInvariant(fixed_angle=angle, fusion=REMOVAL)(image), res.fused
         )
-        plain = IlluminationInvariant(output="all", fixed_angle=angle)(image)  # default: off
+        plain = IlluminationInvariant(output="all", fixed_angle=angle, fusion=PLAIN)(image)  # removal: off by default
         torch.testing.assert_close(plain.nu, IlluminationInvariant(output="nu")(image))
 
     def test_achromatic_images_are_untouched(self):
         grey = torch.rand(2, 1, 20, 30).expand(2, 3, 20, 30)
         torch.testing.assert_close(
-            IlluminationInvariant(fusion=FusionSettings(shadow_removal=1.0))(grey), IlluminationInvariant()(grey)
+            IlluminationInvariant(fusion=REMOVAL)(grey), IlluminationInvariant()(grey)
         )
 
     @pytest.mark.parametrize("value", [0.0, 0.5, 1.0])
@@ -226,14 +231,14 @@ class TestLayerShadowRemoval:
         x = torch.full((1, 3, *hw), value, dtype=torch.float64)
         x[..., 0] = x[..., 0] * 0.5  # a colour edge where the image is wide enough
         x.requires_grad_()
-        out = IlluminationInvariant(fixed_angle=120.0, fusion=FusionSettings(shadow_removal=1.0))(x)
+        out = IlluminationInvariant(fixed_angle=120.0, fusion=REMOVAL)(x)
         out.sum().backward()
         assert torch.isfinite(out).all() and torch.isfinite(x.grad).all()
 
     def test_gradcheck_through_the_layer(self):
         image, angle, _, _ = _step_scene()
         x = image[..., 20:28, 28:36].clone().requires_grad_()  # the shadow and the material edge cross here
-        layer = IlluminationInvariant(fixed_angle=angle, fusion=FusionSettings(shadow_removal=1.0))
+        layer = IlluminationInvariant(fixed_angle=angle, fusion=REMOVAL)
         with torch.no_grad():
             plain = IlluminationInvariant(fixed_angle=angle)(x)
             assert float((layer(x) - plain).abs().max()) > 0.5  # the removal acts
@@ -249,8 +254,8 @@ def test_real_photo_shadow_band_is_removed(shared_data):
     # 88.png: labelled before any output was looked at; not used to choose the constants (module doc)
     pair = json.loads(PAIRS.read_text())["88.png"]
     x = read_image(shared_data / INPUTS / "88.png")[None]
-    plain = IlluminationInvariant(fixed_angle=120.0)(x)[0, 0].numpy()
-    removed = IlluminationInvariant(fixed_angle=120.0, fusion=FusionSettings(shadow_removal=1.0))(x)[0, 0].numpy()
+    plain = IlluminationInvariant(fixed_angle=120.0, fusion=PLAIN)(x)[0, 0].numpy()
+    removed = IlluminationInvariant(fixed_angle=120.0, fusion=REMOVAL)(x)[0, 0].numpy()
     assert effect_size(plain, pair["lit"], pair["shadow"]) > 0.55
     assert effect_size(removed, pair["lit"], pair["shadow"]) < 0.35
 

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 import torch
 
-from illuminv_torch.fusion import FusionSettings
 from illuminv_torch.config import ConfigError, load_config, training_options
+from illuminv_torch.fusion import FusionSettings
 from illuminv_torch.layer import IlluminationInvariant
 from illuminv_torch.training import (
     CameraLayer,

@@ -29,7 +29,7 @@ shadowed pixels lack,
 .. math:: u = \min\big(0,\ \beta\, (L - L_{\mathrm{lit}}(I'))\big),
 
 with :math:`L_{\mathrm{lit}}(I')` the :data:`DEFAULT_LIT_QUANTILE` quantile of :math:`L` in each bin (the sunlit
-end of the material), interpolated linearly in :math:`I'` between the bins' mean :math:`I'` (no contours at bin
+end of the material), interpolated linearly in :math:`I'` between the bins' median :math:`I'` (no contours at bin
 borders), and the compensated log image is :math:`\tilde f = f - t\, g\, u`, with :math:`t` the per-image trust
 in :math:`I'` (0 for achromatic images: :math:`\tilde f = f`). The layer's :math:`\nu` is then the Wiener
 reflectance of :math:`\tilde f`, and the trust fusion mixes in :math:`I'` only with that evidence (:math:`t g`).
@@ -64,7 +64,6 @@ import math
 from typing import NamedTuple
 
 import torch
-import torch.nn.functional as F
 
 from .._checks import check_image, check_shadow_field_args, check_trust, compute_dtype
 from .._color import to_grey
@@ -132,8 +131,8 @@ def _bin_sums(values: torch.Tensor, index: torch.Tensor, bins: int) -> torch.Ten
 
 def _lit_reference(light: torch.Tensor, index: torch.Tensor, weight: torch.Tensor, bins: int, q: float) -> torch.Tensor:
     """Per image and bin, the ``q`` quantile of ``light`` over the bin's exposed pixels ``(B, bins)`` (linear
-    interpolation between order statistics; a bin without pixels gets the image's quantile)."""
-    b, n = light.shape
+    interpolation between order statistics; a bin without pixels gets the largest of the others)."""
+    n = light.shape[1]
     span = (light.amax(1, keepdim=True) - light.amin(1, keepdim=True)).detach() + 1.0
     left_out = weight <= 0  # sorted past every bin
     key = (index + bins * left_out).to(light.dtype) * span + (light - light.amin(1, keepdim=True)).detach()
@@ -151,11 +150,17 @@ def _lit_reference(light: torch.Tensor, index: torch.Tensor, weight: torch.Tenso
     return torch.where(filled, ref, torch.where(torch.isfinite(fallback), fallback, torch.zeros_like(fallback)))
 
 
+def _bucket(x: torch.Tensor, edges: torch.Tensor) -> torch.Tensor:
+    """Per row, the number of ``edges`` ``(B, K)`` below each value of ``x`` ``(B, N)``: ``torch.searchsorted``
+    for a few edges, as a comparison count (no gradient; exportable to ONNX, which has no searchsorted)."""
+    return (x.detach().unsqueeze(-1) > edges.detach().unsqueeze(1)).sum(-1)
+
+
 def _interpolate(x: torch.Tensor, knots: torch.Tensor, values: torch.Tensor) -> torch.Tensor:
     """The piecewise-linear function through ``(knots, values)`` ``(B, K)``, knots ascending, at ``x`` ``(B, N)``
     (constant beyond the end knots)."""
     k = knots.shape[1]
-    right = torch.searchsorted(knots.detach().contiguous(), x.detach().contiguous()).clamp(1, k - 1)
+    right = _bucket(x, knots).clamp(1, k - 1)
     left = right - 1
     x0, x1 = knots.gather(1, left), knots.gather(1, right)
     y0, y1 = values.gather(1, left), values.gather(1, right)
@@ -225,8 +230,10 @@ def _small_field(
     f, sf, light = maps.unbind(1)
     exposed = (small.amin(1) > _EXPOSED[0]) & (small.amax(1) < _EXPOSED[1])
     weight = exposed.reshape(b, hs * ws).to(f.dtype)
-    edges = torch.quantile(sf.detach(), torch.linspace(0, 1, bins + 1, dtype=f.dtype, device=f.device)[1:-1], dim=1)
-    index = torch.searchsorted(edges.t().contiguous(), sf.detach().contiguous()).clamp(0, bins - 1)
+    # the quantiles of I' at j / (2 bins): odd j the bins' medians (the knots of L_lit), even j their edges
+    levels = torch.arange(1, 2 * bins, dtype=f.dtype, device=f.device) / (2 * bins)
+    quantiles = torch.quantile(sf, levels, dim=1).t()
+    index = _bucket(sf, quantiles[:, 1::2]).clamp(0, bins - 1)
     counts = _bin_sums(weight, index, bins).clamp_min(1.0)
     centred = [v - (_bin_sums(v * weight, index, bins) / counts).gather(1, index) for v in (f, light)]
     df, dl = centred[0] * weight, centred[1] * weight
@@ -236,9 +243,7 @@ def _small_field(
     r2 = slope * beta
     evidence = _ramp(slope, EVIDENCE_SLOPE) * _ramp(r2, EVIDENCE_R2)
     ref = _lit_reference(light, index, weight, bins, DEFAULT_LIT_QUANTILE)
-    knots = _bin_sums(sf * weight, index, bins) / counts  # the bins' mean I' (ascending: quantile bins)
-    knots = torch.cummax(knots, 1).values + torch.arange(bins, dtype=f.dtype, device=f.device) * 1e-9
-    lit = _interpolate(sf, knots, ref)
+    lit = _interpolate(sf, quantiles[:, 0::2], ref)
     field = (beta.clamp_min(0.0)[:, None] * (light - lit)).clamp(max=0.0).reshape(b, 1, hs, ws)
     return field, evidence, slope, r2
 
@@ -284,23 +289,25 @@ def compensate_shadows(
         )
     b = f.shape[0]
     check_shadow_field_args(angle, b, DEFAULT_FIELD_SIGMA, DEFAULT_FIELD_BINS, eps)
-    index = None  # the images with t > 0 (the others are not computed)
     if trust is not None:
         check_trust(trust, b)
-        index = torch.nonzero(trust > 0).flatten()
-        if index.numel() == 0:
-            return f, f.new_zeros(b)
-        if index.numel() == b:
-            index = None
-    parts = (image, angle) if index is None else (image[index], angle[index])
-    x = parts[0].to(compute_dtype(image.dtype))
-    small, evidence, _, _ = _small_field(x, parts[1], chromaticity, DEFAULT_FIELD_SIGMA, DEFAULT_FIELD_BINS, eps)
+    x = image.to(compute_dtype(image.dtype))
+    if torch.compiler.is_compiling():  # torch.compile / torch.export: every image, no data-dependent shapes
+        small, evidence, _, _ = _small_field(x, angle, chromaticity, DEFAULT_FIELD_SIGMA, DEFAULT_FIELD_BINS, eps)
+        gain = evidence.to(f.dtype) * (1.0 if trust is None else trust.to(f.dtype))
+        return f - _upsample(small, f.shape[-2:]).to(f.dtype) * gain.view(-1, 1, 1, 1), gain
+    # eager: nothing is computed for the images with t = 0 and nothing upsampled for those with t g = 0
+    rows = torch.arange(b, device=f.device) if trust is None else torch.nonzero(trust > 0).flatten()
+    if rows.numel() == 0:
+        return f, f.new_zeros(b)
+    whole = rows.numel() == b
+    parts = (x, angle) if whole else (x[rows], angle[rows])
+    small, evidence, _, _ = _small_field(*parts, chromaticity, DEFAULT_FIELD_SIGMA, DEFAULT_FIELD_BINS, eps)
     gain = evidence.to(f.dtype)
     if trust is not None:
-        gain = gain * (trust if index is None else trust[index]).to(f.dtype)
-    rows = torch.arange(b, device=f.device) if index is None else index
-    on = torch.nonzero(gain > 0).flatten()  # only these are upsampled and corrected (a host sync)
+        gain = gain * trust[rows].to(f.dtype)
     gains = f.new_zeros(b).index_add(0, rows, gain)
+    on = torch.nonzero(gain > 0).flatten()  # a host sync on CUDA
     if on.numel() == 0:
         return f, gains
     correction = _upsample(small[on], f.shape[-2:]).to(f.dtype) * gain[on].view(-1, 1, 1, 1)
