@@ -40,13 +40,36 @@ def test_compile_fixed_angle_matches_eager():
 
 
 
+def test_cached_builder_runs_eagerly_once_under_compile():
+    """A ``tensor_cache`` builder called inside a compiled function runs eagerly and is cached: built once for two
+    compiled calls (a traced builder was rebuilt in every call, the angle search's sparse ``coalesce`` 0.45 s of a
+    0.47 s call), and what it caches is a real tensor, which a later eager call gets back."""
+    from illuminv_torch._cache import tensor_cache
+
+    torch._dynamo.reset()
+    builds = []
+
+    @tensor_cache(maxsize=2)
+    def operator(n: int) -> torch.Tensor:
+        builds.append(n)
+        return torch.arange(float(n))
+
+    compiled = torch.compile(lambda x: x * operator(x.shape[-1]), backend="eager")
+    x = torch.ones(2, 5)
+    for _ in range(2):
+        torch.testing.assert_close(compiled(x), torch.arange(5.0).expand(2, 5))
+    assert builds == [5]
+    assert type(operator(5)) is torch.Tensor and builds == [5]
+
+
 # The angle sweep's sparse Radon operator is built with torch.sparse_coo_tensor, which dynamo does not trace: it
 # breaks the graph there (runs that part eagerly) and says so once; the result is still checked against eager.
 @pytest.mark.filterwarnings("ignore:Dynamo does not know how to trace the builtin:UserWarning")
 def test_compile_default_layer_matches_eager():
     """``torch.compile(IlluminationInvariant())`` with default settings (searched angle, scale-free Wiener, trust
-    fusion) equals eager; the compiled Wiener stage takes the spectral path (FFTs trace, the blocked GEMMs'
-    cached operators are built on the host), which is eq. 7 exactly, so only rounding differs."""
+    fusion) equals eager up to the rounding of inductor's fused kernels (measured 2e-6 here): the compiled layer
+    runs the same paths, the blocked Wiener solve included (its cached operators are built eagerly,
+    ``illuminv_torch._cache``)."""
     if shutil.which("c++") is None and shutil.which("g++") is None and shutil.which("clang++") is None:
         pytest.skip("torch.compile's default backend (inductor) needs a C++ compiler on the CPU; none on PATH")
     torch._dynamo.reset()
@@ -60,7 +83,7 @@ def test_compile_default_layer_matches_eager():
         expected = layer(x)
         found = compiled(x)
     assert torch.isfinite(found).all()
-    torch.testing.assert_close(found, expected, rtol=1e-4, atol=1e-4)
+    torch.testing.assert_close(found, expected, rtol=1e-5, atol=1e-5)
 
 
 def test_export_fixed_angle_inference_path():

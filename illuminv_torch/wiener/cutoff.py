@@ -73,6 +73,14 @@ def lambda_for_cutoff(
         return (2.0 * torch.sin(math.pi * kappa)) ** gamma
     if not (cutoff > 0 and gamma > 0):
         raise ValueError(f"cutoff and gamma must be positive, got {cutoff}, {gamma}")
+    return _float_lambda(cutoff, width, gamma)
+
+
+@torch.compiler.disable
+def _float_lambda(cutoff: float, width: int, gamma: float) -> float:
+    """The float case of :func:`lambda_for_cutoff`, run eagerly under ``torch.compile``: with dynamic shapes the
+    width is symbolic there, and inductor's C++ code cannot evaluate ``math.sin`` of a symbolic size (torch 2.13:
+    "'math' was not declared in this scope" when the layer meets a second input size)."""
     return (2.0 * math.sin(math.pi * min(cutoff / width, 0.5))) ** gamma
 
 
