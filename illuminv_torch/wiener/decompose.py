@@ -19,7 +19,7 @@ from .._checks import check_eps, check_image, check_solver, check_wiener_paramet
 from .._color import to_grey
 from ._blocked import blocked_reflectance
 from .settings import Solver
-from .spectral_path import solve_axis_spectral
+from .spectral_path import solve_axis_spectral, spectral_reflectance
 from .tridiagonal_path import solve_axis_tridiagonal
 
 __all__ = [
@@ -92,9 +92,11 @@ def _resolve_solver(solver: str, gamma: float | torch.Tensor, device: torch.devi
     if solver != "auto":
         return solver
     # Measured (benchmarks/run.py, docs/performance.md): on the CPU the tridiagonal path beats the FFT path; on
-    # CUDA the FFT path is kept (benchmarks/cuda_check.py); torch.compile traces FFTs, not loops.
+    # CUDA the FFT path is kept (benchmarks/cuda_check.py). torch.compile keeps the tridiagonal path (its cached
+    # operators are built eagerly, see illuminv_torch._cache); torch.export takes the FFT path, since it would
+    # trace the operator builders (torch.linalg.inv, which ONNX lacks).
     gamma_is_two = not isinstance(gamma, torch.Tensor) and float(gamma) == 2.0
-    if gamma_is_two and device.type == "cpu" and not torch.compiler.is_compiling():
+    if gamma_is_two and device.type == "cpu" and not torch.compiler.is_exporting():
         return "tridiagonal"
     return "spectral"
 
@@ -142,7 +144,8 @@ def reflectance_log(
 
     Where the blocked tridiagonal operator applies (a :math:`\lambda` shared by the batch, CPU, :math:`\gamma =
     2`) :math:`\mu_x, \mu_y` are not materialised (:func:`~illuminv_torch.wiener._blocked.blocked_reflectance`,
-    a fast path; see docs/performance.md, Wiener stage).
+    a fast path; see docs/performance.md, Wiener stage); on the spectral path neither
+    (:func:`~illuminv_torch.wiener.spectral_path.spectral_reflectance`).
 
     Args:
         f: log image, shape :math:`(B, 1, H, W)`.
@@ -161,10 +164,11 @@ def reflectance_log(
         >>> torch.allclose(reflectance_log(f, 0.5), decompose_log(f, 0.5)[2])
         True
     """
-    if _resolve_solver(solver, gamma, f.device) == "tridiagonal":
-        nu = blocked_reflectance(f, lam)
-        if nu is not None:
-            return nu
+    if _resolve_solver(solver, gamma, f.device) == "spectral":
+        return spectral_reflectance(f, lam, gamma)
+    nu = blocked_reflectance(f, lam)
+    if nu is not None:
+        return nu
     return decompose_log(f, lam, gamma, solver)[2]
 
 

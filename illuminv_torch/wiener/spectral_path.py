@@ -2,14 +2,27 @@ r"""The Wiener filter of eq. 4 applied exactly in the cosine (DCT-II) basis alon
 
 The Neumann second difference :math:`D^\top D` of eq. 7 is diagonalised by the DCT-II, with eigenvalues
 :math:`\omega_k^2 = 4 \sin^2(\pi k / 2n)`, :math:`k = 0, \dots, n-1`. Solving eq. 7 is therefore multiplying
-each cosine coefficient by :math:`\lambda / (\lambda + \omega_k^2)`, which is eq. 4 with :math:`\gamma = 2`; a
-general :math:`\gamma` gives eq. 4's power-law filter :math:`\lambda / (\lambda + \omega_k^\gamma)`, whose
+each cosine coefficient by :math:`g_k = \lambda / (\lambda + \omega_k^2)`, which is eq. 4 with :math:`\gamma = 2`;
+a general :math:`\gamma` gives eq. 4's power-law filter :math:`\lambda / (\lambda + \omega_k^\gamma)`, whose
 :math:`k = 0` gain is exactly 1 (so a constant added to :math:`f` passes unchanged into :math:`\mu`).
 
-The DCT is computed as a real FFT of the half-sample symmetric extension ``[f, flip(f)]`` of length
-:math:`2n`: the Neumann problem is the :math:`2n`-periodic problem on that extension, whose DFT eigenvalues at
-bins :math:`0 \dots n` are the :math:`\omega_k^2` above. ``torch.fft`` gives gradients with respect to the
-image, :math:`\lambda` and :math:`\gamma`.
+The DCT is one real FFT of length :math:`n` (Makhoul, 1980): the reordered signal
+:math:`v = (f_0, f_2, f_4, \dots, f_5, f_3, f_1)` (even samples ascending, then odd ones descending) has the DFT
+:math:`V_k`, and :math:`Z_k = e^{-i\pi k/2n} V_k` holds two cosine coefficients per real-FFT bin,
+:math:`\mathrm{Re}\,Z_k = X_k` and :math:`\mathrm{Im}\,Z_k = -X_{n-k}` (:math:`k = 0, \dots, \lfloor n/2
+\rfloor`; :math:`X_n = 0`). The filter scales them by the gain pair :math:`(g_k, g_{n-k})`
+(:func:`filter_coefficients`), and :math:`\mu` is the inverse real FFT of :math:`e^{i\pi k/2n} Z'_k`, reordered
+back. Compared with the real FFT of the length-:math:`2n` symmetric extension ``[f, flip(f)]`` (this module's
+earlier form) the FFTs are half as long and the two full-size copies of the extension are gone; the reordering
+is one ``index_select``, the filter three passes over the half spectrum.
+
+The backward is written out (:class:`_SpectralSolve`): the map :math:`f \mapsto \mu` is symmetric, so the image
+gradient is the same filter applied to the incoming gradient, and the gradient of gain :math:`g_k` is the sum
+over rows of :math:`X_k(f)\,X_k(\bar\mu) / \lVert c_k \rVert^2` (:math:`c_k` the :math:`k`-th cosine, whose
+squared norm is :math:`n` for :math:`k = 0` and :math:`n/2` otherwise) -- the product of the two spectra
+:math:`Z`. :math:`\lambda` and :math:`\gamma` reach the gains through :func:`dct_gain` and
+:func:`filter_coefficients`, small differentiable tensor operations on :math:`n` values. Under
+``create_graph=True`` the backward is built from differentiable operations, so double backward works.
 """
 
 from __future__ import annotations
@@ -18,31 +31,211 @@ import math
 
 import torch
 
-__all__ = ["solve_axis_spectral", "wiener_gain"]
+__all__ = ["dct_gain", "filter_coefficients", "solve_axis_spectral", "spectral_reflectance"]
 
 
-def wiener_gain(n: int, lam: torch.Tensor | float, gamma: torch.Tensor | float, like: torch.Tensor) -> torch.Tensor:
-    r"""Gain :math:`\lambda / (\lambda + \omega_k^\gamma)` on the :math:`n + 1` real-FFT bins of length :math:`2n`.
+def dct_gain(n: int, lam: torch.Tensor | float, gamma: torch.Tensor | float, like: torch.Tensor) -> torch.Tensor:
+    r"""Gain :math:`g_k = \lambda / (\lambda + \omega_k^\gamma)` of the cosine coefficients :math:`k = 0, \dots,
+    n-1` (:math:`g_0 = 1`).
 
     Args:
         n: signal length.
-        lam: :math:`\lambda`, a float or a tensor of shape :math:`(B,)`.
-        gamma: :math:`\gamma`, a float or a tensor of shape :math:`(B,)`.
+        lam: :math:`\lambda`, a float or a tensor of shape :math:`()`, :math:`(1,)` or :math:`(B,)`.
+        gamma: :math:`\gamma`, a float or a tensor of the same shapes.
         like: a tensor whose dtype and device the gain takes.
 
     Returns:
-        The gain, shape :math:`(n + 1,)` for floats or :math:`(B, 1, 1, n + 1)` for per-image tensors.
+        The gain, shape :math:`(n,)` for floats and one-element tensors or :math:`(B, n)` for per-image tensors.
     """
-    k = torch.arange(1, n + 1, dtype=like.dtype, device=like.device)
+    k = torch.arange(1, n, dtype=like.dtype, device=like.device)
     log_omega = torch.log(2.0 * torch.sin(k * (math.pi / (2 * n))))  # omega_k > 0 for k >= 1
-    if isinstance(lam, torch.Tensor):
-        lam = lam.to(like.dtype).reshape(-1, 1, 1, 1)
-    if isinstance(gamma, torch.Tensor):
-        gamma = gamma.to(like.dtype).reshape(-1, 1, 1, 1)
-    power = torch.exp(gamma * log_omega)  # omega^gamma, written so that d/dgamma stays finite
+    power = torch.exp(_per_image(gamma, like) * log_omega)  # omega^gamma, written so that d/dgamma stays finite
+    lam = _per_image(lam, like)
     gain = lam / (lam + power)
-    one = torch.ones_like(gain[..., :1])  # k = 0: omega = 0, gain 1 (unit DC gain)
+    one = gain.new_ones(*gain.shape[:-1], 1)  # k = 0: omega = 0, gain 1 (unit DC gain)
     return torch.cat([one, gain], dim=-1)
+
+
+def _per_image(value: torch.Tensor | float, like: torch.Tensor) -> torch.Tensor | float:
+    """A float as is; a one-element tensor as a 0-d tensor; a per-image tensor as a ``(B, 1)`` column."""
+    if not isinstance(value, torch.Tensor):
+        return value
+    value = value.to(like.dtype)
+    return value.reshape(()) if value.numel() == 1 else value.reshape(-1, 1)
+
+
+def filter_coefficients(gain: torch.Tensor) -> torch.Tensor:
+    r"""The gain pairs :math:`(g_k, g_{n-k})` of the real-FFT bins :math:`k = 0, \dots, \lfloor n/2 \rfloor` of the
+    reordered signal (:math:`g_n = 0`), which scale :math:`(\mathrm{Re}\,Z_k, \mathrm{Im}\,Z_k)` (module doc).
+
+    Args:
+        gain: :math:`g_k`, shape :math:`(..., n)`.
+
+    Returns:
+        Shape :math:`(..., n // 2 + 1, 2)`.
+    """
+    m = gain.shape[-1] // 2 + 1
+    mirrored = torch.cat([gain.new_zeros(*gain.shape[:-1], 1), gain[..., 1:].flip(-1)], dim=-1)  # g_{n-k}
+    return torch.stack([gain[..., :m], mirrored[..., :m]], dim=-1)
+
+
+def _twiddle(n: int, like: torch.Tensor, sign: float, dim: int) -> torch.Tensor:
+    r""":math:`e^{\pm i \pi k / 2n}`, :math:`k = 0, \dots, \lfloor n/2 \rfloor` (``sign``: :math:`\pm 1`), in the complex
+    dtype of ``like``, shaped ``(m,)`` for rows and ``(m, 1)`` for columns (built in that shape from real values:
+    the ONNX exporter has no ``unsqueeze`` or ``conj`` of complex tensors)."""
+    angle = torch.arange(n // 2 + 1, dtype=like.dtype, device=like.device) * (sign * math.pi / (2 * n))
+    angle = angle if dim == -1 else angle.unsqueeze(-1)
+    return torch.polar(torch.ones_like(angle), angle)
+
+
+def _order(n: int, device: torch.device) -> torch.Tensor:
+    """Makhoul's order: the even indices ascending, then the odd ones descending."""
+    return torch.cat([torch.arange(0, n, 2, device=device), torch.arange(1, n, 2, device=device).flip(0)])
+
+
+def _permute(x: torch.Tensor, index: torch.Tensor, dim: int) -> torch.Tensor:
+    """``x`` with its samples along ``dim`` taken in the order ``index``: one ``index_select`` on a 2-D (rows) or
+    3-D (columns) view, which copies whole rows; a new contiguous tensor."""
+    if dim == -1:
+        return x.reshape(-1, x.shape[-1]).index_select(1, index).view(x.shape)
+    return x.reshape(-1, *x.shape[-2:]).index_select(1, index).view(x.shape)
+
+
+def _cosine_spectrum(x: torch.Tensor, dim: int) -> torch.Tensor:
+    r""":math:`Z = e^{-i\pi k/2n}\,\mathrm{rfft}(v)` along ``dim`` (``v``: ``x`` reordered), a new complex tensor
+    whose real and imaginary parts are the cosine coefficients :math:`X_k` and :math:`-X_{n-k}`."""
+    n = x.shape[dim]
+    spectrum = torch.fft.rfft(_permute(x, _order(n, x.device), dim), dim=dim)
+    return spectrum.mul_(_twiddle(n, x, -1.0, dim))
+
+
+def _coefficient_shape(coef: torch.Tensor, dim: int) -> torch.Tensor:
+    """The ``(..., m, 2)`` gain pairs shaped to scale ``view_as_real`` of a ``(B, 1, H, m)`` (rows) or
+    ``(B, 1, m, W)`` (columns) spectrum."""
+    m = coef.shape[-2]
+    shape = (m, 2) if dim == -1 else (m, 1, 2)
+    return coef.reshape((*shape,) if coef.dim() == 2 else (-1, 1, *((1,) if dim == -1 else ()), *shape))
+
+
+def _invert(z: torch.Tensor, coef: torch.Tensor, n: int, dim: int) -> torch.Tensor:
+    """``mu`` from the cosine spectrum ``z`` (overwritten): scale by ``coef``, twiddle back, inverse FFT, reorder
+    (a new contiguous tensor)."""
+    torch.view_as_real(z).mul_(_coefficient_shape(coef, dim))
+    z.mul_(_twiddle(n, coef, 1.0, dim))
+    return _permute(torch.fft.irfft(z, n=n, dim=dim), torch.argsort(_order(n, z.device)), dim)
+
+
+def _coefficient_gradient(z: torch.Tensor, z_grad: torch.Tensor, n: int, shared: bool, dim: int) -> torch.Tensor:
+    """The gradient of the gain pairs, ``(m, 2)`` (``shared``) or ``(B, m, 2)``, from the cosine spectra of the
+    input and of the incoming gradient along ``dim``: ``X_k(f) X_k(grad) / |c_k|^2`` summed over rows."""
+    product = torch.view_as_real(z) * torch.view_as_real(z_grad)
+    rows = (1, 2) if dim == -1 else (1, 3)
+    grad = product.sum((0, *rows) if shared else rows)
+    norm = torch.full((z.shape[dim], 1), 2.0 / n, dtype=grad.dtype, device=grad.device)
+    # |c_0|^2 = n, |c_k|^2 = n / 2; for an even n the bin k = n/2 holds X_{n/2} twice, (X, -X), and its two gains
+    # are the one g_{n/2}, so each entry of that pair gets half of it
+    norm[0] = 1.0 / n
+    if n % 2 == 0:
+        norm[-1] = 1.0 / n
+    return grad * norm
+
+
+class _SpectralSolve(torch.autograd.Function):
+    """``mu`` of ``x`` along ``dim`` for the gain pairs ``coef``; differentiable in ``x`` and ``coef`` (module doc)."""
+
+    @staticmethod
+    def forward(ctx, x, coef, dim):  # type: ignore[override]
+        ctx.dim = dim
+        ctx.save_for_backward(x, coef)
+        return _invert(_cosine_spectrum(x, dim), coef, x.shape[dim], dim)
+
+    @staticmethod
+    def backward(ctx, grad):  # type: ignore[override]
+        x, coef = ctx.saved_tensors
+        dim = ctx.dim
+        n = x.shape[dim]
+        shared = coef.dim() == 2
+        if torch.is_grad_enabled():  # create_graph=True: differentiable pieces
+            grad_x = _SpectralSolve.apply(grad, coef, dim) if ctx.needs_input_grad[0] else None
+            grad_coef = None
+            if ctx.needs_input_grad[1]:
+                z, z_grad = _differentiable_spectrum(x, dim), _differentiable_spectrum(grad, dim)
+                grad_coef = _coefficient_gradient(z, z_grad, n, shared, dim)
+            return grad_x, grad_coef, None
+        z_grad = _cosine_spectrum(grad, dim)
+        grad_coef = None
+        if ctx.needs_input_grad[1]:
+            grad_coef = _coefficient_gradient(_cosine_spectrum(x, dim), z_grad, n, shared, dim)
+        grad_x = _invert(z_grad, coef, n, dim) if ctx.needs_input_grad[0] else None
+        return grad_x, grad_coef, None
+
+
+def _differentiable_spectrum(x: torch.Tensor, dim: int) -> torch.Tensor:
+    """:func:`_cosine_spectrum` with out-of-place operations (recorded by autograd under ``create_graph``)."""
+    n = x.shape[dim]
+    spectrum = torch.fft.rfft(_permute(x, _order(n, x.device), dim), dim=dim)
+    return spectrum * _twiddle(n, x, -1.0, dim)
+
+
+class _SpectralReflectance(torch.autograd.Function):
+    r"""``nu = 2 f - M_x f - M_y f`` (Sec. III-C) for the gain pairs ``coef_x`` (rows) and ``coef_y`` (columns);
+    the map is symmetric, so the image gradient is the same map, and the gain gradients are those of
+    :class:`_SpectralSolve` with the sign of :math:`-\mu`."""
+
+    @staticmethod
+    def forward(ctx, f, coef_x, coef_y):  # type: ignore[override]
+        ctx.save_for_backward(f, coef_x, coef_y)
+        h, w = f.shape[-2:]
+        # one axis after the other (both spectra alive at once measured slower): 2 f - M_x f, then - M_y f
+        nu = _invert(_cosine_spectrum(f, -1), coef_x, w, -1).lerp_(f, 2.0)
+        return nu.sub_(_invert(_cosine_spectrum(f, -2), coef_y, h, -2))
+
+    @staticmethod
+    def backward(ctx, grad):  # type: ignore[override]
+        f, coef_x, coef_y = ctx.saved_tensors
+        h, w = f.shape[-2:]
+        if torch.is_grad_enabled():  # create_graph=True: differentiable pieces
+            grad_f = _SpectralReflectance.apply(grad, coef_x, coef_y) if ctx.needs_input_grad[0] else None
+            grads = [
+                -_coefficient_gradient(
+                    _differentiable_spectrum(f, dim), _differentiable_spectrum(grad, dim), n, coef.dim() == 2, dim
+                )
+                if ctx.needs_input_grad[i]
+                else None
+                for i, (coef, n, dim) in enumerate(((coef_x, w, -1), (coef_y, h, -2)), start=1)
+            ]
+            return grad_f, *grads
+        grads: list[torch.Tensor | None] = [None, None]
+        grad_f = None
+        for i, (coef, n, dim) in enumerate(((coef_x, w, -1), (coef_y, h, -2))):
+            z = _cosine_spectrum(grad, dim)
+            if ctx.needs_input_grad[i + 1]:
+                grads[i] = -_coefficient_gradient(_cosine_spectrum(f, dim), z, n, coef.dim() == 2, dim)
+            if ctx.needs_input_grad[0]:  # the same map as the forward: 2 g - M_x g - M_y g
+                mu = _invert(z, coef, n, dim)
+                grad_f = mu.lerp_(grad, 2.0) if grad_f is None else grad_f.sub_(mu)
+        return grad_f, *grads
+
+
+def spectral_reflectance(f: torch.Tensor, lam: torch.Tensor | float, gamma: torch.Tensor | float) -> torch.Tensor:
+    r""":math:`\nu = (f - \mu_x) + (f - \mu_y)` of eq. 4 along rows and columns without materialising
+    :math:`\mu_x, \mu_y` (equal to ``2 f - solve_axis_spectral(f, ..., -1) - solve_axis_spectral(f, ..., -2)``
+    up to rounding, gradients included).
+
+    Args:
+        f: log image, shape :math:`(B, 1, H, W)`.
+        lam: :math:`\lambda > 0`, a float or a :math:`()`, :math:`(1,)` or :math:`(B,)` tensor.
+        gamma: :math:`\gamma > 0`, a float or a tensor of the same shapes.
+
+    Returns:
+        :math:`\nu`, shape :math:`(B, 1, H, W)`, contiguous.
+    """
+    if f.numel() == 0:  # an empty batch: MKL's FFT refuses empty input, and nu is empty too
+        return f.clone()
+    h, w = f.shape[-2:]
+    coef_x = filter_coefficients(dct_gain(w, lam, gamma, f))
+    coef_y = filter_coefficients(dct_gain(h, lam, gamma, f))
+    return _SpectralReflectance.apply(f.contiguous(), coef_x, coef_y)
 
 
 def solve_axis_spectral(
@@ -52,17 +245,14 @@ def solve_axis_spectral(
 
     Args:
         f: log image, shape :math:`(B, 1, H, W)`.
-        lam: :math:`\lambda > 0`, a float or a :math:`(B,)` tensor.
-        gamma: :math:`\gamma > 0`, a float or a :math:`(B,)` tensor.
+        lam: :math:`\lambda > 0`, a float or a :math:`()`, :math:`(1,)` or :math:`(B,)` tensor.
+        gamma: :math:`\gamma > 0`, a float or a tensor of the same shapes.
         dim: ``-1`` or ``-2``.
 
     Returns:
-        :math:`\mu`, shape :math:`(B, 1, H, W)`.
+        :math:`\mu`, shape :math:`(B, 1, H, W)`, contiguous.
     """
     if f.numel() == 0:  # an empty batch: MKL's FFT refuses empty input, and mu is empty too
         return f.clone()
-    x = f if dim == -1 else f.transpose(-1, -2)
-    n = x.shape[-1]
-    spectrum = torch.fft.rfft(torch.cat([x, x.flip(-1)], dim=-1), dim=-1)
-    mu = torch.fft.irfft(spectrum * wiener_gain(n, lam, gamma, x), n=2 * n, dim=-1)[..., :n]
-    return mu if dim == -1 else mu.transpose(-1, -2)
+    coef = filter_coefficients(dct_gain(f.shape[dim], lam, gamma, f))
+    return _SpectralSolve.apply(f, coef, dim)
