@@ -3,7 +3,7 @@
 
 One command::
 
-    python benchmarks/run.py --quick      # the acceptance configuration (+ the scaling points it needs), ~2 min
+    python benchmarks/run.py --quick      # the acceptance configuration (+ the scaling points it needs), ~3 min
     python benchmarks/run.py              # the full grid: 3 sizes x 3 batches x 1-2 threads x float32/64, < 15 min
 
 Times forward (under ``torch.no_grad``, i.e. inference) and forward + backward (a fixed random cotangent
@@ -27,6 +27,10 @@ free, so RSS follows the live tensor bytes) and, per measurement, after a warm-u
 writing ``5`` to ``/proc/self/clear_refs`` (which resets the peak RSS ``VmHWM`` to the current RSS): the peak
 extra memory is ``VmHWM`` after the call minus ``VmRSS`` before it, with the input already allocated, so the
 outputs count as extra. It is reported in MB and as a multiple of the input tensor's bytes.
+
+``--quick`` also times ``torch.compile(IlluminationInvariant())`` (default settings) on the acceptance
+configuration: its compilation (the first call's wall time) is printed apart from its steady-state forward, which
+is printed beside the eager layer's from the same rounds (``--no-compile`` leaves it out).
 
 Results: a markdown report on stdout and a JSON file in ``benchmarks/results/`` (git-ignored).
 """
@@ -282,7 +286,8 @@ def config_key(c: dict) -> str:
 
 
 def plan(args) -> list[dict]:
-    all_stages = [s for s in stage_defs.STAGES if s not in stage_defs.FORWARD_ONLY or args.compile]
+    compiled = (args.quick and not args.no_compile) or args.compile  # --quick: the acceptance configuration only
+    all_stages = [s for s in stage_defs.STAGES if s not in stage_defs.FORWARD_ONLY or compiled]
     if args.stages:
         all_stages = [s for s in all_stages if s in args.stages.split(",") or s == "floor"]
     configs = []
@@ -586,6 +591,34 @@ def speed_table(rows: list[dict]) -> list[dict]:
     return out
 
 
+def compile_report(rows: list[dict]) -> list[dict]:
+    """``torch.compile(IlluminationInvariant())`` beside eager, per configuration timed: the first compiled call's
+    wall time (the compilation, printed apart) and the steady-state forward of both, from the same rounds."""
+    by = {(r["stage"], r["key"]): r for r in rows}
+    out = []
+    for (stage, key), r in by.items():
+        if stage != "layer_compiled":
+            continue
+        eager = by.get(("layer", key), {}).get("fwd_ms")
+        shape = (r["b"], 3, r["h"], r["w"])
+        seconds = [v for (s, dtype, _), v in stage_defs.COMPILE_SECONDS.items() if s == shape and
+                   str(dtype).replace("torch.", "") == r["dtype"]]
+        out.append({"key": key, "compile_s": seconds[0] if seconds else None, "compiled_ms": r["fwd_ms"],
+                    "eager_ms": eager, "compiled_over_eager": _ratio(r["fwd_ms"], eager)})
+    return out
+
+
+def print_compile_report(report: list[dict]) -> None:
+    if not report:
+        return
+    print("\n### torch.compile(IlluminationInvariant()) beside eager (forward, no_grad, same process and rounds)\n")
+    print("| configuration | compilation (first call) s | compiled fwd ms | eager fwd ms | compiled / eager |")
+    print("|---|---:|---:|---:|---:|")
+    for c in report:
+        print(f"| {c['key']} | {_fmt(c['compile_s'], '.1f')} | {_fmt(c['compiled_ms'])} | {_fmt(c['eager_ms'])} | "
+              f"{_fmt(c['compiled_over_eager'])} |")
+
+
 def speed_table_markdown(table: list[dict], info: dict, args) -> str:
     """The speed table as README's speed section shows it (its heading line names the command and setting)."""
     lines = [
@@ -640,8 +673,10 @@ def main(argv=None) -> int:
     p.add_argument("--max-input-mb", type=float, default=420.0,
                    help="skip configurations whose input is larger (1080p batch 32 needs ~10 GB for the layer)")
     p.add_argument("--compile", action="store_true",
-                   help="also time torch.compile(IlluminationInvariant()) (layer_compiled; its compilation takes "
-                        "minutes on 2 loaded cores, so it is opt-in)")
+                   help="also time torch.compile(IlluminationInvariant()) (layer_compiled) in the full grid (one "
+                        "compilation per configuration, 15-30 s each); --quick times it without this flag")
+    p.add_argument("--no-compile", action="store_true",
+                   help="--quick without the layer_compiled stage (its compilation, 15-30 s, is printed apart)")
     p.add_argument("--speed-table", default=None,
                    help="also write the speed table (README's speed section) as markdown to this path")
     p.add_argument("--no-memory", action="store_true")
@@ -711,6 +746,8 @@ def main(argv=None) -> int:
     table = speed_table(rows)
     args.threads_note = f"{sorted({c['threads'] for c in configs})} threads"
     print_speed_table(table, info, args)
+    compiled = compile_report(rows)
+    print_compile_report(compiled)
     ref = reference_ratios(rows)
     print("\nFor reference (not criteria): " + "; ".join(f"{text}: {_fmt(v)}" for text, v in ref))
     fb_peaks = [f"{r['stage']} {r['peak_fb_mb']:.0f} MB" for r in rows
@@ -726,7 +763,7 @@ def main(argv=None) -> int:
     out_path.write_text(json.dumps({
         "machine": info, "args": vars(args), "configs": configs, "timing": timing, "memory_bytes": memory,
         "baselines": baselines, "rows": rows, "scaling": sc, "acceptance": acc, "reference": ref,
-        "speed_table": table,
+        "speed_table": table, "compile": compiled,
         "elapsed_s": elapsed,
     }, indent=1, default=str))
     print(f"JSON: {out_path}")

@@ -14,8 +14,8 @@ returns the stage's main output tensor (what the fwd+bwd timing back-propagates 
   layer_learnable: ``IlluminationInvariant(learnable=True)`` (every parameter an ``nn.Parameter``; its fwd+bwd
   also differentiates them; a learnable gamma takes the spectral Wiener path); layer_learnable_cutoff: the
   learnable cut-off alone (gamma = 2: the blocked exact solve with a tensor lambda); layer_compiled: ``torch.compile(IlluminationInvariant())`` with default settings,
-  compiled once per input shape and dtype (the compilation is not timed; forward only, see
-  :data:`FORWARD_ONLY`).
+  compiled once per input shape and dtype (the compilation is not in the timed calls; its wall time, the first
+  call, is kept in :data:`COMPILE_SECONDS`; forward only, see :data:`FORWARD_ONLY`).
 """
 
 from __future__ import annotations
@@ -125,17 +125,24 @@ def _layer_learnable_cutoff(x: torch.Tensor):
 
 
 _COMPILED: dict = {}
+#: (shape, dtype, device) -> seconds of the first compiled call (the compilation), for the report
+COMPILE_SECONDS: dict = {}
 
 
 def _layer_compiled(x: torch.Tensor):
+    import time
+
     from illuminv_torch import IlluminationInvariant
 
     key = (x.dtype, x.device)
     if key not in _COMPILED:  # one compiled module per dtype/device: later rounds reuse its compiled graphs
         _COMPILED[key] = torch.compile(IlluminationInvariant().to(device=x.device, dtype=x.dtype))
     module = _COMPILED[key]
+    shape_key = (tuple(x.shape), x.dtype, x.device)
+    start = time.perf_counter()
     with torch.no_grad():
         module(x)  # compile for this shape outside the timed calls
+    COMPILE_SECONDS.setdefault(shape_key, time.perf_counter() - start)  # later rounds: already compiled
     return lambda: module(x)
 
 
