@@ -114,7 +114,9 @@ def _coefficient_shape(coef: torch.Tensor, dim: int) -> torch.Tensor:
     ``(B, 1, m, W)`` (columns) spectrum."""
     m = coef.shape[-2]
     shape = (m, 2) if dim == -1 else (m, 1, 2)
-    return coef.reshape((*shape,) if coef.dim() == 2 else (-1, 1, *((1,) if dim == -1 else ()), *shape))
+    if coef.dim() == 2:  # shared by the batch
+        return coef.reshape(shape)
+    return coef.reshape(-1, 1, 1, *shape) if dim == -1 else coef.reshape(-1, 1, *shape)
 
 
 def _invert(z: torch.Tensor, coef: torch.Tensor, n: int, dim: int) -> torch.Tensor:
