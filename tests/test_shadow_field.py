@@ -1,8 +1,8 @@
 """The shadow compensation (illuminv_torch/fusion/shadow_field.py) against rendered scenes with a known shadow, a
 scene without one, the labelled real shadow photos, and the layer's own identities.
 
-The rendered scenes are the realistic bench of issue 11 (tests/bench.py: spectral sensors of three families with and
-without a JPEG engine, CIE daylight or Planckian sun and sky, textured materials, shot and read noise, sRGB, 8-bit,
+The rendered scenes are the realistic bench of issue 11 (tests/bench.py: spectral sensors of three families with
+and without a JPEG engine, CIE daylight or Planckian sun and sky, textured materials, shot and read noise, sRGB, 8-bit,
 JPEG 75 with 4:2:0 chroma); its known lit and shadowed pixels give each material's log-intensity step.
 """
 
@@ -53,7 +53,9 @@ def _unshadowed_scene(seed: int) -> torch.Tensor:
     colour = rng.uniform(0.15, 0.6, 3)
     linear = np.clip(albedo[..., None] * colour * rng.uniform(0.6, 0.9) + rng.normal(0, 0.004, (h, w, 3)), 0, 1)
     srgb = np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)
-    ok, buf = cv2.imencode(".jpg", np.round(srgb * 255).astype(np.uint8)[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 75])
+    ok, buf = cv2.imencode(
+        ".jpg", np.round(srgb * 255).astype(np.uint8)[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 75]
+    )
     assert ok
     rgb = cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1]
     return torch.from_numpy(np.ascontiguousarray(rgb.transpose(2, 0, 1)))[None].float() / 255.0
@@ -61,8 +63,8 @@ def _unshadowed_scene(seed: int) -> torch.Tensor:
 
 class TestShadowField:
     def test_lifts_the_shadow_of_one_surface(self):
-        """One textured surface under a cast shadow (a lawn, a pavement), 4 scenes of each of the 6 sensor families:
-        the log-intensity step between its known lit and shadowed pixels falls to a third or less in at least 80 %
+        """One textured surface under a cast shadow (a lawn, a pavement), 4 scenes of each of the 6 sensor
+        families: the log-intensity step between its known lit and shadowed pixels falls to a third or less in at least 80 %
         of the 24 scenes, and grows in none."""
         ratios, evidence = {}, []
         for family in SENSOR_FAMILIES:
@@ -78,8 +80,8 @@ class TestShadowField:
 
     @pytest.mark.parametrize("family", ["narrow", "broad+ccm", "measured+ccm"])
     def test_never_deepens_a_shadow_among_many_materials(self, family):
-        """Six materials (the bench's scenes): the evidence is mostly off there (a limit of the method: materials of
-        one shadow-free chroma differ along the light too), and where it is on the steps do not grow."""
+        """Six materials (the bench's scenes): the evidence is mostly off there (a limit of the method: materials
+        of one shadow-free chroma differ along the light too), and where it is on the steps do not grow."""
         for k in range(4):
             scene = make_bench_scene(9200 + k, family, 75)
             f, f2, gain = _compensated(scene)
@@ -100,6 +102,15 @@ class TestShadowField:
             assert float((f2 - f).abs().max()) <= 0.01, seed
             if float(gain) == 0.0:
                 assert torch.equal(f2, f)
+
+    @pytest.mark.parametrize("size", [(3, 3), (8, 11), (2, 60)])
+    def test_tiny_images_get_no_evidence(self, size):
+        """A few pixels per bin fit any slope (random 3 x 3 images measured evidence 1 without the floor)."""
+        torch.manual_seed(0)
+        x = torch.rand(16, 3, *size)
+        assert float(shadow_field(x, torch.full((16,), 120.0)).evidence.max()) == 0.0
+        f = log_image(x)
+        assert torch.equal(compensate_shadows(f, x, torch.full((16,), 120.0))[0], f)
 
     def test_field_is_a_brightening_of_the_shadowed_side(self):
         scene = make_bench_scene(9100, "narrow", None, height=96, width=128, materials=1)
@@ -135,7 +146,9 @@ class TestShadowField:
         scene = make_bench_scene(9100, "narrow", None, height=24, width=32, materials=1)
         x = scene.image.double().clamp(0.02, 0.97).requires_grad_(True)
         angle = torch.tensor([scene.angle], dtype=torch.float64)
-        assert float(shadow_field(x.detach(), angle).evidence) > 0  # the test exercises the field, not a gated-off image
+        assert (
+            float(shadow_field(x.detach(), angle).evidence) > 0
+        )  # the test exercises the field, not a gated-off image
         torch.autograd.gradcheck(lambda t: shadow_field(t, angle).field, (x,), eps=1e-6, atol=1e-5, fast_mode=True)
 
     def test_errors(self):
@@ -163,13 +176,17 @@ class TestLayerShadowCompensation:
         assert FusionSettings(normalize=True, shadow_compensation=0.5).resolved_shadow_compensation == 0.5
         with pytest.raises(ValueError, match=r"shadow_compensation must be a number in \[0, 1\] or None, got 2"):
             FusionSettings(shadow_compensation=2)
-        with pytest.raises(ValueError, match=r"shadow_compensation must be a number in \[0, 1\] or None, got True"):
+        with pytest.raises(
+            ValueError, match=r"shadow_compensation must be a number in \[0, 1\] or None, got True"
+        ):
             FusionSettings(shadow_compensation=True)
 
     def test_fields_keep_the_wiener_identity_on_a_shadowed_surface(self):
         scene = make_bench_scene(9100, "narrow", 75, height=96, width=128, materials=1)
         layer = IlluminationInvariant(fixed_angle=scene.angle, output="all")
-        plain = IlluminationInvariant(fixed_angle=scene.angle, output="all", fusion=FusionSettings(shadow_compensation=0))
+        plain = IlluminationInvariant(
+            fixed_angle=scene.angle, output="all", fusion=FusionSettings(shadow_compensation=0)
+        )
         r, p = layer(scene.image), plain(scene.image)
         torch.testing.assert_close(r.nu, 2 * r.f - r.mu_x - r.mu_y, rtol=0, atol=1e-5)
         assert float((r.f - p.f).max()) > 0.2  # the shadowed pixels were lifted
@@ -182,7 +199,9 @@ class TestLayerShadowCompensation:
         assert torch.equal(a, b)
         scene = make_bench_scene(9100, "narrow", 75, height=96, width=128, materials=1)
         nu = IlluminationInvariant(output="nu")(scene.image)
-        torch.testing.assert_close(nu, IlluminationInvariant(output="all", fusion=FusionSettings(shadow_compensation=0))(scene.image).nu)
+        torch.testing.assert_close(
+            nu, IlluminationInvariant(output="all", fusion=FusionSettings(shadow_compensation=0))(scene.image).nu
+        )
 
     def test_demo_shadow_photos_lose_their_band(self):
         """The demo's two shadow photos at its 320-px width: the default I'' has no shadow band (effect <= 0.5, the

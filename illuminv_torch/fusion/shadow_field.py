@@ -1,4 +1,5 @@
-r"""Shadow compensation from the illuminant coordinate of the log-chromaticity (the layer's default, not the paper's).
+r"""Shadow compensation from the illuminant coordinate of the log-chromaticity (the layer's default; not in the
+paper).
 
 The shadow-free invariant :math:`I'` (eq. 13) projects the log-chromaticity :math:`\chi'` orthogonally to the
 illumination direction :math:`e`; the coordinate it discards, :math:`L = \chi' \cdot e` (the projection at
@@ -53,7 +54,8 @@ evidence of the Gardens Point and TILDE tuning frames beside them, and checked o
 
 The statistics are computed on the image block-averaged by an integer :math:`s` to 32-63 pixels on its shorter side
 (at least :math:`\lfloor \sigma / 3\,\mathrm{px} \rfloor`; the residual blur is then 0.5-0.7 px there, the blocks
-themselves being most of the smoothing), so their cost does not grow with the image, and :math:`u` is upsampled
+themselves being most of the smoothing), so their cost does not grow with the image (an image whose grid has
+under 16 pixels per bin, e.g. under about 12 x 12 pixels, gets no evidence), and :math:`u` is upsampled
 bilinearly, only for the images whose evidence is above 0 (docs/performance.md, "Shadow compensation"). On a 64-px
 grid the bands of the labelled photos differ by at most 0.03.
 """
@@ -96,6 +98,7 @@ EVIDENCE_R2: tuple[float, float] = (0.4, 0.6)
 _EXPOSED = (2.0 / 255.0, 253.0 / 255.0)  # blocks with a channel outside are left out (black, clipped)
 _VAR_FLOOR = 1e-8  # (log units)^2: a flat image has no within-bin variance
 _GRID = 32  # the statistics run on the image area-averaged to about this many pixels on its shorter side
+_MIN_PER_BIN = 16  # grid pixels per bin below which the regression means nothing: no evidence (tiny images)
 
 
 class ShadowField(NamedTuple):
@@ -129,7 +132,9 @@ def _bin_sums(values: torch.Tensor, index: torch.Tensor, bins: int) -> torch.Ten
     return values.new_zeros(values.shape[0], bins).scatter_add(1, index, values)
 
 
-def _lit_reference(light: torch.Tensor, index: torch.Tensor, weight: torch.Tensor, bins: int, q: float) -> torch.Tensor:
+def _lit_reference(
+    light: torch.Tensor, index: torch.Tensor, weight: torch.Tensor, bins: int, q: float
+) -> torch.Tensor:
     """Per image and bin, the ``q`` quantile of ``light`` over the bin's exposed pixels ``(B, bins)`` (linear
     interpolation between order statistics; a bin without pixels gets the largest of the others)."""
     n = light.shape[1]
@@ -202,7 +207,9 @@ def shadow_field(
     """
     image = check_image(image, "image", channels=(3,))
     check_shadow_field_args(angle, image.shape[0], sigma, bins, eps)
-    small, evidence, slope, r2 = _small_field(image.to(compute_dtype(image.dtype)), angle, chromaticity, sigma, bins, eps)
+    small, evidence, slope, r2 = _small_field(
+        image.to(compute_dtype(image.dtype)), angle, chromaticity, sigma, bins, eps
+    )
     return ShadowField(_upsample(small, image.shape[-2:]), evidence, slope, r2)
 
 
@@ -222,7 +229,9 @@ def _small_field(
     small = _area_down(x, s) if s > 1 else x
     angle = angle.to(x.dtype)
     logs = torch.log(small.clamp_min(DEFAULT_EPS))
-    weights = torch.stack([projection_weights(angle, chromaticity), projection_weights(angle - 90.0, chromaticity)], 1)
+    weights = torch.stack(
+        [projection_weights(angle, chromaticity), projection_weights(angle - 90.0, chromaticity)], 1
+    )
     maps = torch.cat([torch.log(to_grey(small) + eps), torch.einsum("bkc,bchw->bkhw", weights, logs)], 1)
     hs, ws = maps.shape[-2:]
     sigma_small = math.sqrt(max(sigma_px**2 - (s * s - 1) / 12.0, 0.25)) / s  # the area average is a box of s
@@ -242,6 +251,8 @@ def _small_field(
     slope, beta = cov / var_f, cov / var_l
     r2 = slope * beta
     evidence = _ramp(slope, EVIDENCE_SLOPE) * _ramp(r2, EVIDENCE_R2)
+    if hs * ws < _MIN_PER_BIN * bins:  # a few pixels per bin fit any slope: no evidence from a tiny image
+        evidence = torch.zeros_like(evidence)
     ref = _lit_reference(light, index, weight, bins, DEFAULT_LIT_QUANTILE)
     lit = _interpolate(sf, quantiles[:, 0::2], ref)
     field = (beta.clamp_min(0.0)[:, None] * (light - lit)).clamp(max=0.0).reshape(b, 1, hs, ws)
