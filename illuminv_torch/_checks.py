@@ -444,6 +444,8 @@ def check_shadow_edge_inputs(
     for name, value in values.items():
         check_positive(value, name)
     return f, shadow_free, light
+
+
 def check_shadow_field_args(angle: object, batch: int, sigma: float, bins: int, eps: float) -> None:
     """The checks of :func:`~illuminv_torch.fusion.shadow_field`: ``angle`` a ``(batch,)`` tensor, ``sigma`` and
     ``eps`` finite and > 0, ``bins`` an integer >= 2."""

@@ -420,7 +420,7 @@ class IlluminationInvariant(nn.Module):
         achromatic: torch.Tensor,
         t: torch.Tensor,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(f, t)``: the log image with its cast shadows compensated and the trust of I' for the fusion.
+        r"""``(f, t)``: the log image with its cast shadows compensated and the trust of I' for the fusion.
 
         With ``fusion.shadow_compensation`` (default for the trust fusion), f becomes
         :func:`~illuminv_torch.fusion.compensate_shadows`'s :math:`\tilde f` and the trust of I' becomes

@@ -133,17 +133,18 @@ def _bin_sums(values: torch.Tensor, index: torch.Tensor, bins: int) -> torch.Ten
 
 
 def _lit_reference(
-    light: torch.Tensor, index: torch.Tensor, weight: torch.Tensor, bins: int, q: float
+    light: torch.Tensor, index: torch.Tensor, weight: torch.Tensor, counts: torch.Tensor, q: float
 ) -> torch.Tensor:
-    """Per image and bin, the ``q`` quantile of ``light`` over the bin's exposed pixels ``(B, bins)`` (linear
-    interpolation between order statistics; a bin without pixels gets the largest of the others)."""
+    """Per image and bin, the ``q`` quantile of ``light`` over the bin's exposed pixels ``(B, bins)``, given their
+    ``counts`` ``(B, bins)`` (linear interpolation between order statistics; a bin without pixels gets the largest
+    of the others)."""
+    bins = counts.shape[1]
     n = light.shape[1]
     span = (light.amax(1, keepdim=True) - light.amin(1, keepdim=True)).detach() + 1.0
     left_out = weight <= 0  # sorted past every bin
     key = (index + bins * left_out).to(light.dtype) * span + (light - light.amin(1, keepdim=True)).detach()
     order = torch.argsort(key, dim=1)
     ordered = light.gather(1, order)
-    counts = _bin_sums(weight, index, bins)
     start = torch.cumsum(counts, 1) - counts
     pos = start + q * (counts - 1.0).clamp_min(0.0)
     lo = pos.floor().clamp(0, n - 1)
@@ -243,8 +244,10 @@ def _small_field(
     levels = torch.arange(1, 2 * bins, dtype=f.dtype, device=f.device) / (2 * bins)
     quantiles = torch.quantile(sf, levels, dim=1).t()
     index = _bucket(sf, quantiles[:, 1::2]).clamp(0, bins - 1)
-    counts = _bin_sums(weight, index, bins).clamp_min(1.0)
-    centred = [v - (_bin_sums(v * weight, index, bins) / counts).gather(1, index) for v in (f, light)]
+    counts = _bin_sums(weight, index, bins)
+    centred = [
+        v - (_bin_sums(v * weight, index, bins) / counts.clamp_min(1.0)).gather(1, index) for v in (f, light)
+    ]
     df, dl = centred[0] * weight, centred[1] * weight
     cov = (df * dl).sum(1)
     var_f, var_l = (df * df).sum(1).clamp_min(_VAR_FLOOR), (dl * dl).sum(1).clamp_min(_VAR_FLOOR)
@@ -253,7 +256,7 @@ def _small_field(
     evidence = _ramp(slope, EVIDENCE_SLOPE) * _ramp(r2, EVIDENCE_R2)
     if hs * ws < _MIN_PER_BIN * bins:  # a few pixels per bin fit any slope: no evidence from a tiny image
         evidence = torch.zeros_like(evidence)
-    ref = _lit_reference(light, index, weight, bins, DEFAULT_LIT_QUANTILE)
+    ref = _lit_reference(light, index, weight, counts, DEFAULT_LIT_QUANTILE)
     lit = _interpolate(sf, quantiles[:, 0::2], ref)
     field = (beta.clamp_min(0.0)[:, None] * (light - lit)).clamp(max=0.0).reshape(b, 1, hs, ws)
     return field, evidence, slope, r2
