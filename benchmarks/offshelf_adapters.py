@@ -1,0 +1,108 @@
+#!/usr/bin/env python
+"""How a single-channel front end is handed to a frozen EfficientNet-Lite0: per-image standardisation against a
+local contrast normalisation (issue #13, the off-the-shelf comparison; tuning split only).
+
+    OMP_NUM_THREADS=1 python benchmarks/offshelf_adapters.py --root ../shared/data
+
+Every front end of ``--frontends`` is computed once per image (``Frontend(kind)`` without its scaling, i.e. the raw
+channel), then brought to the backbone's input by each adapter of ``--adapters``:
+
+* ``standard``: per-image zero mean and unit variance (what :class:`~illuminv_torch.frontend.Frontend` does);
+* ``u8``: :func:`illuminv_torch.to_uint8` (a high-pass at ``hp`` cycles per width, a robust min-max and CLAHE
+  with clip limit ``clip``; ``hp=0`` no high-pass, ``local=0`` the min-max alone), then standardised;
+  options as ``u8:clip=2,hp=40``.
+
+The adapters are applied to every front end alike (the layer's ``default`` and the baselines ``clahe`` and
+``ciconv_w``), so that a gain that comes from the adapter shows up for the baselines too. Benchmarks and metrics
+are those of :mod:`illuminv_torch.training.offshelf` on its tuning split (Gardens Point frames 0-99, Nordland's
+first half every ``--nordland-step``-th frame, TILDE's odd frames); the held-out split is not loaded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from illuminv_torch import to_uint8
+from illuminv_torch.evaluation import markdown_table
+from illuminv_torch.frontend import Frontend, standardize_images
+from illuminv_torch.training.model import EFFICIENTNET_LITE, EfficientNetLite
+from illuminv_torch.training.offshelf import descriptors, load_benchmarks, recall_pair, tilde_d_prime
+
+
+def adapt(x: torch.Tensor, adapter: str) -> torch.Tensor:
+    """The backbone's 3-channel input from a raw single-channel output ``x`` (N, 1, H, W)."""
+    name, _, args = adapter.partition(":")
+    options = {k: float(v) for k, v in (item.split("=") for item in args.split(",") if item)}
+    if name == "standard":
+        out = standardize_images(x)
+    elif name == "u8":
+        hp = options.get("hp", 40.0)
+        parts = [
+            to_uint8(x[i : i + 25], local=options.get("local", 1.0) > 0, clip=options.get("clip", 3.0),
+                     highpass=hp if hp > 0 else None)
+            for i in range(0, len(x), 25)
+        ]
+        out = standardize_images(torch.cat(parts).float() / 255.0)
+    else:
+        raise SystemExit(f"unknown adapter {adapter!r}: standard or u8[:clip=..,hp=..,local=..]")
+    return out.expand(-1, 3, -1, -1).contiguous()
+
+
+def raw_outputs(kind: str, images: torch.Tensor) -> torch.Tensor:
+    """The front end's single channel before any scaling (no gradient)."""
+    frontend = Frontend(kind).eval()
+    if frontend.representation is None and frontend.invariant is None:
+        raise SystemExit(f"{kind!r} has no single-channel module or representation (rgb and grey are not adapted)")
+    with torch.no_grad():
+        parts = []
+        for i in range(0, len(images), 25):
+            x = images[i : i + 25]
+            if frontend.representation is not None:
+                parts.append(frontend.representation(x))
+            else:
+                parts.append(frontend.invariant(x))
+        return torch.cat(parts)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--root", type=Path, default=Path("../shared/data"))
+    p.add_argument("--frontends", nargs="+", default=["default", "clahe", "ciconv_w"])
+    p.add_argument("--adapters", nargs="+", default=["standard", "u8:clip=3,hp=40", "u8:clip=2,hp=40",
+                                                     "u8:clip=3,hp=0", "u8:local=0"])
+    p.add_argument("--nordland-step", type=int, default=4)
+    p.add_argument("--threads", type=int, default=1)
+    args = p.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    began = time.monotonic()
+    data = load_benchmarks(args.root, "tuning", nordland_step=args.nordland_step)
+    net = EfficientNetLite(EFFICIENTNET_LITE["efficientnet_lite0"])
+    sets = {"gp": data.gardens_point, "nordland": data.nordland, "tilde": data.tilde}
+    rows = []
+    for kind in args.frontends:
+        raw = {key: {name: raw_outputs(kind, batch) for name, batch in images.items()} for key, images in sets.items()}
+        for adapter in args.adapters:
+            d = {key: {name: descriptors(net, adapt(x, adapter)) for name, x in part.items()}
+                 for key, part in raw.items()}
+            row = {"frontend": kind, "adapter": adapter}
+            for ref, tag in (("day_right", "dr"), ("day_left", "dl")):
+                recall = recall_pair(d["gp"][ref], d["gp"]["night_right"])
+                row[f"GP {tag} R@1"], row[f"GP {tag} R@5"] = recall[1], recall[5]
+            recall = recall_pair(d["nordland"]["summer"], d["nordland"]["winter"])
+            row["Nordland R@1"], row["Nordland R@5"] = recall[1], recall[5]
+            row["TILDE d'"] = tilde_d_prime(d["tilde"])
+            rows.append(row)
+            print(f"  {kind} / {adapter}: {time.monotonic() - began:.0f} s", file=sys.stderr, flush=True)
+    print(f"EfficientNet-Lite0 + GeM + L2, {data.description}; torch {torch.__version__}, {args.threads} thread(s), "
+          f"{time.monotonic() - began:.0f} s\n")
+    print(markdown_table(rows, list(rows[0])), end="")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
