@@ -227,6 +227,7 @@ TRAINING_DEFAULTS: dict[str, Any] = {
     "tilde_tiles": [2, 2],
     "tilde_train_frames": "all",
     "eval_nordland": False,
+    "nordland_half": "second",
     "nordland_step": 2,
     "eval_tilde": False,
     "synthetic_places": 24,
@@ -308,8 +309,9 @@ TRAINING_KEYS: dict[str, Callable[[str, object], object]] = {
     "eval_query": _choice("day_left", "day_right", "night_right"),
     "tilde_cameras": _names,
     "tilde_tiles": _pair(1),
-    "tilde_train_frames": _choice("all", "odd"),
+    "tilde_train_frames": _choice("all", "odd", "even"),
     "eval_nordland": _boolean,
+    "nordland_half": _choice("first", "second"),
     "nordland_step": _number(0, integer=True),
     "eval_tilde": _boolean,
     "synthetic_places": _number(3, integer=True, lo_open=False),
@@ -533,10 +535,10 @@ def training_options(config: Mapping[str, Any]) -> dict[str, Any]:
         if key not in TRAINING_KEYS:
             raise _unknown(str(key), TRAINING_KEYS, "training")
         out[key] = TRAINING_KEYS[key](f"training.{key}", value)
-    if out["eval_tilde"] and out["tilde_train_frames"] != "odd":
+    if out["eval_tilde"] and out["tilde_train_frames"] == "all":
         raise ConfigError(
-            "training.eval_tilde needs training.tilde_train_frames: odd (TILDE is evaluated on the even "
-            "frames, which training must not see)"
+            "training.eval_tilde needs training.tilde_train_frames: odd or even (TILDE is evaluated on the "
+            "other frames, which training must not see)"
         )
     return out
 

@@ -78,6 +78,11 @@ class EvalSplit:
     query_camera: int
 
 
+# ``training.tilde_train_frames`` -> the first frame of the every-2nd-frame subset trained on (``all``: every
+# frame); TILDE's :math:`d'` evaluation takes the other parity (:func:`load_tilde`).
+_TILDE_PARITY: dict[str, int] = {"odd": 1, "even": 0}
+
+
 def _resize(images: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     return F.interpolate(images, size=size, mode="area").clamp_(0.0, 1.0)
 
@@ -129,8 +134,9 @@ def load_data(options: dict[str, Any]) -> tuple[PlaceSet, EvalSplit]:
     rows, cols = options["tilde_tiles"]
     for cam_name, seq in tilde_cameras(root / "webcam_tilde", options["tilde_cameras"]).items():
         cameras.append(f"tilde/{cam_name}")
-        if options["tilde_train_frames"] == "odd":
-            seq = seq.subset(range(1, len(seq), 2))
+        parity = _TILDE_PARITY.get(options["tilde_train_frames"])
+        if parity is not None:
+            seq = seq.subset(range(parity, len(seq), 2))
         frames = seq.load((rows * cache[0], cols * cache[1]))
         for r in range(rows):
             for c in range(cols):
@@ -173,18 +179,20 @@ class TildeSplit:
     """Held-out TILDE frames for place separation: each fixed camera is one place.
 
     Attributes:
-        images: camera index (into the training :attr:`PlaceSet.cameras`) -> its even-numbered frames,
-            whole, resized to the training cache size, RGB :math:`(N_c, 3, H, W)`.
+        images: camera index (into the training :attr:`PlaceSet.cameras`) -> its frames of the parity not
+            trained on (even-numbered for ``tilde_train_frames: odd``, odd-numbered for ``even``), whole,
+            resized to the training cache size, RGB :math:`(N_c, 3, H, W)`.
     """
 
     images: dict[int, torch.Tensor]
 
 
 def load_nordland(options: dict[str, Any], train: PlaceSet) -> EvalSplit:
-    """Nordland summer (references) -> winter (queries), the second half of the route, every
+    """Nordland summer (references) -> winter (queries), one half of the route (``training.nordland_half``:
+    ``second``, the held-out half, by default; ``first``, the project's tuning half), every
     ``training.nordland_step``-th frame.
 
-    No Nordland frame is ever trained on (the first half is the project's tuning half). The 64 x 32 thumbnails
+    No Nordland frame is ever trained on. The 64 x 32 thumbnails
     are resized to the training cache size (``size + 2 * pad``). The two seasons are appended to
     ``train.cameras`` (``nordland/summer``, ``nordland/winter``), so that a per-camera layer estimates their
     angles from these frames (an unsupervised, per-camera quantity).
@@ -201,13 +209,14 @@ def load_nordland(options: dict[str, Any], train: PlaceSet) -> EvalSplit:
     pairs = nordland(Path(options["data_root"]) / "nordland_64x32")
     half = len(pairs.query) // 2
     step = options["nordland_step"]
-    pick = list(range(half, len(pairs.query), step))
+    first, stop = (0, half) if options["nordland_half"] == "first" else (half, len(pairs.query))
+    pick = list(range(first, stop, step))
     split_cams = []
     for season in ("summer", "winter"):
         train.cameras.append(f"nordland/{season}")
         split_cams.append(len(train.cameras) - 1)
     return EvalSplit(
-        f"summer->winter frames {half}-{len(pairs.query) - 1} every {step}",
+        f"summer->winter frames {first}-{stop - 1} every {step}",
         pairs.reference.subset(pick).load(cache),
         pairs.query.subset(pick).load(cache),
         torch.arange(len(pick)),
@@ -217,21 +226,33 @@ def load_nordland(options: dict[str, Any], train: PlaceSet) -> EvalSplit:
 
 
 def load_tilde(options: dict[str, Any], train: PlaceSet) -> TildeSplit:
-    """The even-numbered frames of the training TILDE cameras, whole, for :math:`d'` (see :class:`TildeSplit`).
+    """The frames of the training TILDE cameras that training does not see, whole, for :math:`d'`: the
+    even-numbered ones for ``tilde_train_frames: odd``, the odd-numbered ones for ``even`` (see
+    :class:`TildeSplit`).
 
     Args:
-        options: validated training options (``tilde_train_frames: odd``, so that these frames are unseen).
+        options: validated training options (``tilde_train_frames`` ``odd`` or ``even``, so that these frames
+            are unseen).
         train: the training set (its cameras ``tilde/<name>``).
 
     Returns:
         The split.
+
+    Raises:
+        ValueError: ``tilde_train_frames`` is ``all``.
     """
+    if options["tilde_train_frames"] not in _TILDE_PARITY:
+        raise ValueError(
+            f"load_tilde needs training.tilde_train_frames odd or even, got {options['tilde_train_frames']!r} "
+            "(then every TILDE frame is a training image)"
+        )
     h, w = options["size"]
     cache = (h + 2 * options["pad"], w + 2 * options["pad"])
     root = Path(options["data_root"]) / "webcam_tilde"
+    held = 1 - _TILDE_PARITY[options["tilde_train_frames"]]
     return TildeSplit(
         {
-            train.cameras.index(f"tilde/{name}"): seq.subset(range(0, len(seq), 2)).load(cache)
+            train.cameras.index(f"tilde/{name}"): seq.subset(range(held, len(seq), 2)).load(cache)
             for name, seq in tilde_cameras(root, options["tilde_cameras"]).items()
         }
     )
