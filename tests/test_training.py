@@ -26,6 +26,7 @@ from illuminv_torch.training import (
     sample_batch,
     synthetic_data,
 )
+from illuminv_torch.training.data import load_nordland, load_tilde
 from illuminv_torch.training.distributed import DistInfo
 from illuminv_torch.training.train import apply_overrides, main, run, train_model
 from illuminv_torch.wiener import WienerSettings
@@ -264,10 +265,17 @@ def test_seed_summary_is_the_mean_and_sample_std():
     assert b == {"setup": "b", "seeds": 1, "R@1": "0.400", "R@5": "0.600", "R@1_tol2": "0.700", "learned": ""}
 
 
-def test_tilde_evaluation_needs_the_odd_training_frames(capsys):
-    message = "training.eval_tilde needs training.tilde_train_frames: odd (TILDE is evaluated on the even frames, "
-    with pytest.raises(ConfigError, match=re.escape(message + "which training must not see)")):
+def test_tilde_evaluation_needs_the_odd_or_even_training_frames(capsys):
+    message = "training.eval_tilde needs training.tilde_train_frames: odd or even (TILDE is evaluated on the other "
+    with pytest.raises(ConfigError, match=re.escape(message + "frames, which training must not see)")):
         training_options(load_config({"training": {"eval_tilde": True}}))
+    for parity in ("odd", "even"):
+        assert training_options(load_config({"training": {"eval_tilde": True, "tilde_train_frames": parity}}))
+    with pytest.raises(ValueError, match=r"load_tilde needs training.tilde_train_frames odd or even, got 'all' "
+                       r"\(then every TILDE frame is a training image\)"):  # fmt: skip
+        load_tilde(training_options(load_config({})), synthetic_data(training_options(load_config({})))[0])
+    with pytest.raises(ConfigError, match="training.nordland_half"):
+        training_options(load_config({"training": {"nordland_half": "third"}}))
     with pytest.raises(SystemExit):
         main(["--config", "configs/train_frontends.yaml", "--seeds", "0,x"])
     assert "--seeds must be comma-separated integers >= 0, e.g. 0,1,2; got '0,x'" in capsys.readouterr().err
@@ -277,7 +285,6 @@ def test_trained_frontend_comparison_reduced(shared_data, tmp_path):
     """configs/train_frontends.yaml at a CI size (one seed, 2 steps, 4 places): every front end trains and is
     evaluated on the three held-out sets; no TILDE or Nordland evaluation frame is a training image."""
     from illuminv_torch.data import ImageSequence, nordland, tilde_cameras
-    from illuminv_torch.training.data import load_nordland, load_tilde
 
     config = apply_overrides(
         load_config("configs/train_frontends.yaml"),
@@ -312,6 +319,58 @@ def test_trained_frontend_comparison_reduced(shared_data, tmp_path):
     assert rows[2]["ciconv_sigma"] != 1.0  # CIConv's scale is learned (it starts at sigma = 1 px)
     assert "lam" in rows[3] and "ciconv_sigma" not in rows[3]
     assert json.loads((tmp_path / "out.json").read_text())["summary"] is None  # one seed: no mean/std table
+
+
+def test_trained_frontend_tuning_fold(shared_data, tmp_path):
+    """configs/train_frontends_tuning.yaml is the recipe of configs/train_frontends.yaml on the mirror fold: the
+    same training keys except the folds, the recipe's layer among its candidates, and (at a CI size) training on
+    Gardens Point 100-... and the even TILDE frames, evaluation on GP 0-..., the odd TILDE frames and the first
+    half of Nordland; the candidate layers train and are evaluated."""
+    from illuminv_torch.config import setup_entries
+    from illuminv_torch.data import ImageSequence, gardens_point_root, nordland, tilde_cameras
+
+    tuning, heldout = load_config("configs/train_frontends_tuning.yaml"), load_config("configs/train_frontends.yaml")
+    a, b = training_options(tuning), training_options(heldout)
+    folds = {"train_frames", "eval_frames", "tilde_train_frames", "nordland_half", "output"}
+    assert {k for k in a if a[k] != b[k]} == folds
+    assert a["train_frames"] == b["eval_frames"] and a["eval_frames"] == b["train_frames"]
+    assert (a["tilde_train_frames"], b["tilde_train_frames"]) == ("even", "odd")
+    assert (a["nordland_half"], b["nordland_half"]) == ("first", "second")
+    candidates = [s["layer"] for s in setup_entries(tuning) if s["frontend"] == "layer"]
+    assert [s["layer"] for s in setup_entries(heldout) if s["frontend"] == "layer"][0] in candidates
+
+    config = apply_overrides(
+        tuning,
+        [
+            f"training.data_root={shared_data}", "training.size=[32, 48]", "training.pad=4",
+            "training.train_frames=[100, 103]", "training.eval_frames=[0, 4]", "training.tilde_tiles=[1, 1]",
+            "training.tilde_cameras=[chamonix, courbevoie]", "training.nordland_step=120", "training.steps=2",
+            "training.places_per_batch={gardens_point: 2, tilde: 2}", "training.embedding_dim=8",
+            "training.angle_frames=2", f"training.output={tmp_path / 'out.json'}",
+        ],
+    )  # fmt: skip
+    options = training_options(config)
+    train, evaluation = load_data(options)
+    route, tilde = load_nordland(options, train), load_tilde(options, train)
+    gp = gardens_point_root(shared_data / "gardens_point")
+    day_left = ImageSequence.from_folder(gp / "day_left")
+    assert torch.equal(train.images[train.camera == 0], day_left.subset(range(100, 103)).load((40, 56)))
+    day_right = ImageSequence.from_folder(gp / "day_right")
+    assert torch.equal(evaluation.reference, day_right.subset(range(0, 4)).load((40, 56)))
+    camera = train.cameras.index("tilde/chamonix")
+    seq = tilde_cameras(shared_data / "webcam_tilde", ["chamonix"])["chamonix"]
+    even = seq.subset(range(0, len(seq), 2)).load((40, 56))
+    assert torch.equal(train.images[train.camera == camera], even)  # training: the even frames
+    assert torch.equal(tilde.images[camera], seq.subset(range(1, len(seq), 2)).load((40, 56)))  # d': the odd ones
+    pairs = nordland(shared_data / "nordland_64x32")
+    first_half = range(0, len(pairs.query) // 2, 120)
+    assert route.query.shape[0] == len(first_half)
+    last = ImageSequence(pairs.query.name, (pairs.query.paths[first_half[-1]],)).load((40, 56))[0]
+    assert torch.equal(route.query[-1], last)
+    rows = run(config, SINGLE, ["effnet_layer_default", "effnet_layer_default_shadows"], seeds=[0])
+    for row in rows:
+        assert 0.0 <= row["R@1"] <= row["R@5"] <= 1.0 and math.isfinite(row["TILDE d'"])
+        assert row["lam"] is None and row["cutoff"] != 2.3  # the scale-free cut-off is learned (it starts at 2.3)
 
 
 # ---------------------------------------------------------------- error cases, one class per function
