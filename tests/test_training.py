@@ -266,8 +266,8 @@ def test_seed_summary_is_the_mean_and_sample_std():
 
 
 def test_tilde_evaluation_needs_the_odd_or_even_training_frames(capsys):
-    message = "training.eval_tilde needs training.tilde_train_frames: odd or even (TILDE is evaluated on the other "
-    with pytest.raises(ConfigError, match=re.escape(message + "frames, which training must not see)")):
+    message = "training.eval_tilde needs training.tilde_train_frames: odd or even (TILDE is evaluated on the "
+    with pytest.raises(ConfigError, match=re.escape(message + "other frames, which training must not see)")):
         training_options(load_config({"training": {"eval_tilde": True}}))
     for parity in ("odd", "even"):
         assert training_options(load_config({"training": {"eval_tilde": True, "tilde_train_frames": parity}}))
@@ -329,7 +329,8 @@ def test_trained_frontend_tuning_fold(shared_data, tmp_path):
     from illuminv_torch.config import setup_entries
     from illuminv_torch.data import ImageSequence, gardens_point_root, nordland, tilde_cameras
 
-    tuning, heldout = load_config("configs/train_frontends_tuning.yaml"), load_config("configs/train_frontends.yaml")
+    tuning = load_config("configs/train_frontends_tuning.yaml")
+    heldout = load_config("configs/train_frontends.yaml")
     a, b = training_options(tuning), training_options(heldout)
     folds = {"train_frames", "eval_frames", "tilde_train_frames", "nordland_half", "output"}
     assert {k for k in a if a[k] != b[k]} == folds
@@ -337,7 +338,7 @@ def test_trained_frontend_tuning_fold(shared_data, tmp_path):
     assert (a["tilde_train_frames"], b["tilde_train_frames"]) == ("even", "odd")
     assert (a["nordland_half"], b["nordland_half"]) == ("first", "second")
     candidates = [s["layer"] for s in setup_entries(tuning) if s["frontend"] == "layer"]
-    assert [s["layer"] for s in setup_entries(heldout) if s["frontend"] == "layer"][0] in candidates
+    assert next(s["layer"] for s in setup_entries(heldout) if s["frontend"] == "layer") in candidates
 
     config = apply_overrides(
         tuning,
@@ -356,7 +357,7 @@ def test_trained_frontend_tuning_fold(shared_data, tmp_path):
     day_left = ImageSequence.from_folder(gp / "day_left")
     assert torch.equal(train.images[train.camera == 0], day_left.subset(range(100, 103)).load((40, 56)))
     day_right = ImageSequence.from_folder(gp / "day_right")
-    assert torch.equal(evaluation.reference, day_right.subset(range(0, 4)).load((40, 56)))
+    assert torch.equal(evaluation.reference, day_right.subset(range(4)).load((40, 56)))
     camera = train.cameras.index("tilde/chamonix")
     seq = tilde_cameras(shared_data / "webcam_tilde", ["chamonix"])["chamonix"]
     even = seq.subset(range(0, len(seq), 2)).load((40, 56))
