@@ -7,7 +7,8 @@
 # EVEN-numbered TILDE frames; evaluate day_right -> night_right on frames 0-99, Nordland summer -> winter on the
 # FIRST half of the route (every 2nd frame) and TILDE d' on the ODD-numbered frames. None of these is a
 # held-out frame of configs/train_frontends.yaml (whose training frames are GP 0-99 and TILDE odd).
-# Setups: CLAHE (the reference) and three candidate learnable layers, one fixed angle per camera each:
+# Setups: RGB, CLAHE, CIConv-W (the references) and three candidate learnable layers, one fixed angle per camera
+# each:
 #   layer_recipe   (a) the recipe's layer: lam 0.5 px, gamma 2, trust fusion with weights (1, 1), no shadow
 #                      compensation; learnable lam, gamma, mask_sigma, fusion_weights
 #   layer_default  (b) the default layer made learnable: scale-free cut-off (lam None), trust fusion with the
@@ -49,7 +50,9 @@ training:
   log_every: 50
   output: runs/train_frontends_tuning.json
 setups:
+  - {name: effnet_rgb, backbone: efficientnet_lite0, frontend: rgb}
   - {name: effnet_clahe, backbone: efficientnet_lite0, frontend: clahe}
+  - {name: effnet_ciconv_w, backbone: efficientnet_lite0, frontend: ciconv_w}
   - name: effnet_layer_recipe
     backbone: efficientnet_lite0
     frontend: layer

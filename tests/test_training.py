@@ -281,21 +281,27 @@ def test_tilde_evaluation_needs_the_odd_or_even_training_frames(capsys):
     assert "--seeds must be comma-separated integers >= 0, e.g. 0,1,2; got '0,x'" in capsys.readouterr().err
 
 
+def _ci_size(config: dict, root: Path, tmp_path: Path, train_frames: list[int], eval_frames: list[int]) -> dict:
+    """A front-end comparison configuration at a CI size: 2 steps, 32 x 48 crops, two TILDE cameras of one tile,
+    two places per source and batch, every 120th Nordland frame, its output under ``tmp_path``."""
+    return apply_overrides(
+        config,
+        [
+            f"training.data_root={root}", "training.size=[32, 48]", "training.pad=4",
+            f"training.train_frames={train_frames}", f"training.eval_frames={eval_frames}",
+            "training.tilde_tiles=[1, 1]", "training.tilde_cameras=[chamonix, courbevoie]",
+            "training.nordland_step=120", "training.steps=2", "training.places_per_batch={gardens_point: 2, tilde: 2}",
+            "training.embedding_dim=8", "training.angle_frames=2", f"training.output={tmp_path / 'out.json'}",
+        ],
+    )  # fmt: skip
+
+
 def test_trained_frontend_comparison_reduced(shared_data, tmp_path):
     """configs/train_frontends.yaml at a CI size (one seed, 2 steps, 4 places): every front end trains and is
     evaluated on the three held-out sets; no TILDE or Nordland evaluation frame is a training image."""
     from illuminv_torch.data import ImageSequence, nordland, tilde_cameras
 
-    config = apply_overrides(
-        load_config("configs/train_frontends.yaml"),
-        [
-            f"training.data_root={shared_data}", "training.size=[32, 48]", "training.pad=4",
-            "training.train_frames=[0, 4]", "training.eval_frames=[100, 104]", "training.tilde_tiles=[1, 1]",
-            "training.tilde_cameras=[chamonix, courbevoie]", "training.nordland_step=120", "training.steps=2",
-            "training.places_per_batch={gardens_point: 2, tilde: 2}", "training.embedding_dim=8",
-            "training.angle_frames=2", f"training.output={tmp_path / 'out.json'}",
-        ],
-    )  # fmt: skip
+    config = _ci_size(load_config("configs/train_frontends.yaml"), shared_data, tmp_path, [0, 4], [100, 104])
     options = training_options(config)
     train, _ = load_data(options)
     route, tilde = load_nordland(options, train), load_tilde(options, train)
@@ -340,16 +346,7 @@ def test_trained_frontend_tuning_fold(shared_data, tmp_path):
     candidates = [s["layer"] for s in setup_entries(tuning) if s["frontend"] == "layer"]
     assert next(s["layer"] for s in setup_entries(heldout) if s["frontend"] == "layer") in candidates
 
-    config = apply_overrides(
-        tuning,
-        [
-            f"training.data_root={shared_data}", "training.size=[32, 48]", "training.pad=4",
-            "training.train_frames=[100, 103]", "training.eval_frames=[0, 4]", "training.tilde_tiles=[1, 1]",
-            "training.tilde_cameras=[chamonix, courbevoie]", "training.nordland_step=120", "training.steps=2",
-            "training.places_per_batch={gardens_point: 2, tilde: 2}", "training.embedding_dim=8",
-            "training.angle_frames=2", f"training.output={tmp_path / 'out.json'}",
-        ],
-    )  # fmt: skip
+    config = _ci_size(tuning, shared_data, tmp_path, [100, 103], [0, 4])
     options = training_options(config)
     train, evaluation = load_data(options)
     route, tilde = load_nordland(options, train), load_tilde(options, train)
