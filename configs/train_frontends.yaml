@@ -3,7 +3,8 @@
 # One backbone and head for every row: EfficientNet-Lite0 (ImageNet, frozen, stride 16) + GeM + linear 128-d
 # head, trained with the multi-similarity loss; only the front end differs: RGB, OpenCV CLAHE (fixed),
 # CIConv-W (its log2 scale learnable, lr layer_lr) and the learnable layer of the `layer` section (the
-# recipe's: initialised at the paper's values, one fixed angle per camera).
+# recipe's: initialised at the paper's values, one fixed angle per camera; kept after the tuning fold
+# configs/train_frontends_tuning.yaml, where it beat the default layer made learnable, docs/training.md).
 # Train: Gardens Point day_left + day_right frames 0-99 and the ODD-numbered frames of the three TILDE webcams
 # (2 x 2 tiles). Evaluate, never trained on: day_right -> night_right frames 100-199 (Recall@K), Nordland
 # summer -> winter second half every 2nd frame (Recall@K) and the EVEN-numbered TILDE frames (d').
