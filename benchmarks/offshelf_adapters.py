@@ -31,7 +31,7 @@ from illuminv_torch import to_uint8
 from illuminv_torch.evaluation import markdown_table
 from illuminv_torch.frontend import Frontend, standardize_images
 from illuminv_torch.training.model import EFFICIENTNET_LITE, EfficientNetLite
-from illuminv_torch.training.offshelf import descriptors, load_benchmarks, recall_pair, tilde_d_prime
+from illuminv_torch.training.offshelf import benchmark_metrics, descriptors, load_benchmarks
 
 
 def adapt(x: torch.Tensor, adapter: str) -> torch.Tensor:
@@ -54,19 +54,10 @@ def adapt(x: torch.Tensor, adapter: str) -> torch.Tensor:
 
 
 def raw_outputs(kind: str, images: torch.Tensor) -> torch.Tensor:
-    """The front end's single channel before any scaling (no gradient)."""
+    """The front end's single channel before any scaling (:meth:`~illuminv_torch.frontend.Frontend.channel`)."""
     frontend = Frontend(kind).eval()
-    if frontend.representation is None and frontend.invariant is None:
-        raise SystemExit(f"{kind!r} has no single-channel module or representation (rgb and grey are not adapted)")
     with torch.no_grad():
-        parts = []
-        for i in range(0, len(images), 25):
-            x = images[i : i + 25]
-            if frontend.representation is not None:
-                parts.append(frontend.representation(x))
-            else:
-                parts.append(frontend.invariant(x))
-        return torch.cat(parts)
+        return torch.cat([frontend.channel(images[i : i + 25]) for i in range(0, len(images), 25)])
 
 
 def main(argv=None) -> int:
@@ -85,21 +76,15 @@ def main(argv=None) -> int:
     sets = {"gp": data.gardens_point, "nordland": data.nordland, "tilde": data.tilde}
     rows = []
     for kind in args.frontends:
-        raw = {key: {name: raw_outputs(kind, batch) for name, batch in images.items()} for key, images in sets.items()}
+        raw = {key: {name: raw_outputs(kind, batch) for name, batch in part.items()} for key, part in sets.items()}
         for adapter in args.adapters:
             d = {key: {name: descriptors(net, adapt(x, adapter)) for name, x in part.items()}
                  for key, part in raw.items()}
-            row = {"frontend": kind, "adapter": adapter}
-            for ref, tag in (("day_right", "dr"), ("day_left", "dl")):
-                recall = recall_pair(d["gp"][ref], d["gp"]["night_right"])
-                row[f"GP {tag} R@1"], row[f"GP {tag} R@5"] = recall[1], recall[5]
-            recall = recall_pair(d["nordland"]["summer"], d["nordland"]["winter"])
-            row["Nordland R@1"], row["Nordland R@5"] = recall[1], recall[5]
-            row["TILDE d'"] = tilde_d_prime(d["tilde"])
-            rows.append(row)
+            metrics = benchmark_metrics(d["gp"], d["nordland"], d["tilde"])
+            rows.append({"frontend": kind, "adapter": adapter, **metrics})
             print(f"  {kind} / {adapter}: {time.monotonic() - began:.0f} s", file=sys.stderr, flush=True)
-    print(f"EfficientNet-Lite0 + GeM + L2, {data.description}; torch {torch.__version__}, {args.threads} thread(s), "
-          f"{time.monotonic() - began:.0f} s\n")
+    print(f"EfficientNet-Lite0 + GeM + L2, {data.description}; torch {torch.__version__}, "
+          f"{args.threads} thread(s), {time.monotonic() - began:.0f} s\n")
     print(markdown_table(rows, list(rows[0])), end="")
     return 0
 

@@ -17,6 +17,7 @@ from illuminv_torch.baselines import CIConvW
 from illuminv_torch.evaluation import available_representations, represent
 from illuminv_torch.frontend import (
     FRONTENDS,
+    LUMA,
     Frontend,
     FrontendTransform,
     available_frontends,
@@ -125,6 +126,19 @@ class TestFrontend:
         per_camera = Frontend("layer", {"fixed_angle": 45.0}, angles=[30.0, 60.0])
         with pytest.raises(ValueError, match="a per-camera layer needs the camera index of every image"):
             per_camera(torch.rand(2, 3, 6, 6))
+
+    def test_channel_is_the_output_before_its_scaling(self) -> None:
+        """``Frontend.channel`` is the single channel the frontend standardises per image and repeats."""
+        x = _scene(3, h=24, w=32)
+        for kind in ("grey", "clahe", "default"):
+            channel = Frontend(kind).channel(x)
+            assert channel.shape == (2, 1, 24, 32), kind
+            expected = (channel - channel.mean((2, 3), keepdim=True)) / channel.std((2, 3), keepdim=True)
+            torch.testing.assert_close(Frontend(kind)(x), expected.expand(-1, 3, -1, -1), atol=1e-5, rtol=1e-5)
+        luma = (x * torch.tensor(LUMA).view(1, 3, 1, 1)).sum(1, keepdim=True)
+        torch.testing.assert_close(Frontend("grey").channel(x), luma)
+        with pytest.raises(ValueError, match="the rgb frontend has no single channel; call the frontend itself"):
+            Frontend("rgb").channel(x)
 
     def test_on_each_device_and_dtype(self, device: torch.device, dtype: torch.dtype) -> None:
         """The front ends compute in float32 on the input's device, whatever its floating dtype."""

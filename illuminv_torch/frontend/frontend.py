@@ -238,9 +238,11 @@ class Frontend(nn.Module):
         """Whether the frontend has learnable parameters (else its output can be cached)."""
         return any(p.requires_grad for p in self.parameters())
 
-    def forward(self, images: torch.Tensor, camera: torch.Tensor | None = None) -> torch.Tensor:
+    def channel(self, images: torch.Tensor, camera: torch.Tensor | None = None) -> torch.Tensor:
+        """The single-channel front end's output before its scaling, :math:`(B, 1, H, W)` float32, in its own
+        units (not for ``rgb``); :meth:`forward` scales and repeats it."""
         if self.kind == "rgb":
-            return (images.float() - self.mean) / self.std
+            raise ValueError("the rgb frontend has no single channel; call the frontend itself")
         with torch.autocast(images.device.type, enabled=False):
             x = images.float()
             if self.representation is not None:
@@ -253,5 +255,11 @@ class Frontend(nn.Module):
                 out = self.invariant(x, camera)
             else:
                 out = self.invariant(x)
-            out = SCALINGS[self.scaling](out.float())
+            return out.float()
+
+    def forward(self, images: torch.Tensor, camera: torch.Tensor | None = None) -> torch.Tensor:
+        if self.kind == "rgb":
+            return (images.float() - self.mean) / self.std
+        with torch.autocast(images.device.type, enabled=False):
+            out = SCALINGS[self.scaling](self.channel(images, camera))
         return out.expand(-1, self.channels, -1, -1) if self.channels > 1 else out

@@ -52,6 +52,7 @@ __all__ = [
     "OFFSHELF_BACKBONES",
     "OFFSHELF_FRONTENDS",
     "Benchmarks",
+    "benchmark_metrics",
     "descriptors",
     "frontend_outputs",
     "load_benchmarks",
@@ -213,6 +214,30 @@ def tilde_d_prime(descs: dict[str, torch.Tensor]) -> float:
     return d_prime(*within_between(d @ d.T, labels))
 
 
+def benchmark_metrics(
+    gardens_point: dict[str, torch.Tensor], nordland: dict[str, torch.Tensor], tilde: dict[str, torch.Tensor]
+) -> dict[str, float | None]:
+    """The :data:`METRICS` of one front end and backbone from its descriptors (``None`` where a benchmark is
+    empty).
+
+    Args:
+        gardens_point: ``day_right``, ``day_left`` and ``night_right`` descriptors (frame ``i`` the same place).
+        nordland: ``summer`` and ``winter`` descriptors, or empty.
+        tilde: camera name -> descriptors of its frames, or empty.
+
+    Returns:
+        Gardens Point Recall@1/5 for both references, Nordland Recall@1/5 and TILDE :math:`d'`.
+    """
+    out: dict[str, float | None] = {}
+    for ref, tag in zip(GARDENS_POINT_REFERENCES, ("dr", "dl"), strict=True):
+        recall = recall_pair(gardens_point[ref], gardens_point["night_right"])
+        out[f"GP {tag} R@1"], out[f"GP {tag} R@5"] = recall[1], recall[5]
+    recall = recall_pair(nordland["summer"], nordland["winter"]) if nordland else {}
+    out["Nordland R@1"], out["Nordland R@5"] = recall.get(1), recall.get(5)
+    out["TILDE d'"] = tilde_d_prime(tilde) if tilde else None
+    return out
+
+
 def offshelf_rows(
     frontends: Sequence[str], backbones: Sequence[str], data: Benchmarks, scaling: str = "standard"
 ) -> list[dict[str, object]]:
@@ -246,13 +271,8 @@ def offshelf_rows(
         print(f"  {kind}: {time.monotonic() - began:.0f} s", file=sys.stderr, flush=True)
         for b in backbones:
             row = rows[b, kind]
-            gp, route, cams = row.pop("gp"), row.pop("nordland", {}), row.pop("tilde", {})
-            for ref, tag in zip(GARDENS_POINT_REFERENCES, ("dr", "dl"), strict=True):
-                recall = recall_pair(gp[ref], gp["night_right"])  # type: ignore[index]
-                row[f"GP {tag} R@1"], row[f"GP {tag} R@5"] = recall[1], recall[5]
-            recall = recall_pair(route["summer"], route["winter"]) if route else {}  # type: ignore[index]
-            row["Nordland R@1"], row["Nordland R@5"] = recall.get(1), recall.get(5)
-            row["TILDE d'"] = tilde_d_prime(cams) if cams else None  # type: ignore[arg-type]
+            descs = (row.pop("gp"), row.pop("nordland", {}), row.pop("tilde", {}))
+            row.update(benchmark_metrics(*descs))  # type: ignore[arg-type]
             row["seconds"] = round(float(row["seconds"]), 1)  # type: ignore[arg-type]
     return [{k: row[k] for k in ("backbone", "frontend", *METRICS, "seconds")} for row in rows.values()]
 
