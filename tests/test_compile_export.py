@@ -7,6 +7,7 @@ sparse CSR Radon operator ("Sparse CSR tensors do not have strides"); see docs/t
 from __future__ import annotations
 
 import shutil
+import threading
 import warnings
 
 import onnxruntime
@@ -62,6 +63,31 @@ def test_cached_builder_runs_eagerly_once_under_compile():
     assert type(operator(5)) is torch.Tensor and builds == [5]
 
 
+def test_static_sizes_specialises_the_image_size_under_compile():
+    """``static_sizes`` gives the sizes as ints; under ``torch.compile(dynamic=True)`` a function that uses it gets
+    one static graph per image size (dynamo guards on the values), while the batch size stays symbolic."""
+    from illuminv_torch._shapes import static_sizes
+
+    assert static_sizes(torch.zeros(2, 1, 5, 7)) == (5, 7)
+    torch._dynamo.reset()
+    graphs: list[list[object]] = []
+
+    def backend(gm, example_inputs):
+        graphs.append([tuple(e.shape) if isinstance(e, torch.Tensor) else e for e in example_inputs])
+        return gm
+
+    @torch.compile(backend=backend, dynamic=True)
+    def scaled(x):
+        h, w = static_sizes(x)
+        return x * (0.5 * min(h, w))
+
+    for b, h, w in ((2, 4, 6), (3, 4, 6), (2, 5, 8)):
+        torch.testing.assert_close(scaled(torch.ones(b, 1, h, w)), torch.full((b, 1, h, w), 0.5 * min(h, w)))
+    assert len(graphs) == 2  # a new batch size reuses the graph, a new image size compiles a new one
+    image_sizes = [shape[-2:] for inputs in graphs for shape in inputs if isinstance(shape, tuple)]
+    assert image_sizes == [(4, 6), (5, 8)]  # constants in the graphs, not symbols
+
+
 # The angle sweep's sparse Radon operator is built with torch.sparse_coo_tensor, which dynamo does not trace: it
 # breaks the graph there (runs that part eagerly) and says so once; the result is still checked against eager.
 @pytest.mark.filterwarnings("ignore:Dynamo does not know how to trace the builtin:UserWarning")
@@ -69,21 +95,35 @@ def test_compile_default_layer_matches_eager():
     """``torch.compile(IlluminationInvariant())`` with default settings (searched angle, scale-free Wiener, trust
     fusion) equals eager up to the rounding of inductor's fused kernels (measured 2e-6 here): the compiled layer
     runs the same paths, the blocked Wiener solve included (its cached operators are built eagerly,
-    ``illuminv_torch._cache``)."""
+    ``illuminv_torch._cache``).
+
+    A second input size recompiles with the default ``dynamic=None``, i.e. with symbolic sizes; before
+    ``illuminv_torch._shapes.static_sizes`` that recompilation ran for more than 200 s at these sizes (inductor's
+    range analysis of the size arithmetic), now 47 s here. The watchdog turns a hang into a failure."""
     if shutil.which("c++") is None and shutil.which("g++") is None and shutil.which("clang++") is None:
         pytest.skip("torch.compile's default backend (inductor) needs a C++ compiler on the CPU; none on PATH")
     torch._dynamo.reset()
     layer = IlluminationInvariant()
     compiled = torch.compile(layer)
     g = torch.Generator().manual_seed(1)
-    low = torch.rand(2, 3, 3, 4, generator=g)
-    x = (0.7 * torch.nn.functional.interpolate(low, size=(24, 32), mode="bilinear") + 0.25 * torch.rand(
-        2, 3, 24, 32, generator=g)).clamp(0.0, 1.0)
-    with torch.no_grad():
-        expected = layer(x)
-        found = compiled(x)
-    assert torch.isfinite(found).all()
-    torch.testing.assert_close(found, expected, rtol=1e-5, atol=1e-5)
+    results: dict[tuple[int, int], tuple[torch.Tensor, torch.Tensor]] = {}
+
+    def run() -> None:
+        for size in ((24, 32), (40, 48)):
+            low = torch.rand(2, 3, 3, 4, generator=g)
+            x = (0.7 * torch.nn.functional.interpolate(low, size=size, mode="bilinear") + 0.25 * torch.rand(
+                2, 3, *size, generator=g)).clamp(0.0, 1.0)
+            with torch.no_grad():
+                results[size] = (compiled(x), layer(x))
+
+    worker = threading.Thread(target=run, daemon=True)
+    worker.start()
+    worker.join(timeout=400.0)
+    assert not worker.is_alive(), "torch.compile with default settings took > 400 s for two input sizes"
+    assert list(results) == [(24, 32), (40, 48)]
+    for found, expected in results.values():
+        assert torch.isfinite(found).all()
+        torch.testing.assert_close(found, expected, rtol=1e-5, atol=1e-5)
 
 
 def test_export_fixed_angle_inference_path():

@@ -31,6 +31,7 @@ import torch.nn.functional as F
 from .._cache import tensor_cache
 from .._checks import check_image, check_sigma, compute_dtype
 from .._color import to_grey
+from .._shapes import static_sizes
 from ._resample import BilinearUp, grey_area_down, small_size
 
 __all__ = [
@@ -213,7 +214,7 @@ def brightness_mask(
     image = check_image(image, "image", channels=(1, 3))
     sigma = check_sigma(sigma)
     x = image.to(compute_dtype(image.dtype))
-    h, w = x.shape[-2:]
+    h, w = static_sizes(x)
     if isinstance(sigma, torch.Tensor):
         sigma_px = sigma.to(x.dtype) * min(h, w)
         s = downsample_factor(float(sigma_px.detach()))  # the factor is discrete: read once (sync on CUDA)

@@ -34,6 +34,7 @@ from typing import NamedTuple
 import torch
 
 from .._cache import tensor_cache
+from .._shapes import static_sizes
 from .operator import wiener_matrix
 
 __all__ = ["BlockedOperator", "apply_blocked", "blocked_operator", "blocked_reflectance", "solve_blocked"]
@@ -136,6 +137,7 @@ def _cast(a: torch.Tensor, dtype: torch.dtype, device: torch.device) -> torch.Te
 
 def apply_blocked(op: BlockedOperator, x: torch.Tensor, dim: int) -> torch.Tensor:
     """``lam A^{-1}`` applied along ``dim`` (-1 or -2) of ``x`` (``(..., H, W)``); returns a new contiguous tensor."""
+    static_sizes(x)  # the operator is built for one size: no symbolic H, W under torch.compile
     k = op.block
     nb = op.n // k
     if dim == -1:
@@ -248,6 +250,7 @@ def _nu_map(g: torch.Tensor, op_x: BlockedOperator, op_y: BlockedOperator) -> to
     The map ``f -> nu`` of eq. 7 and Sec. III-C; it is symmetric, so it is also its own adjoint. Three passes:
     the row solve, ``lerp_(t, g, 2) = 2 g - t`` in place, and the column solve accumulated with ``alpha = -1``.
     """
+    static_sizes(g)  # the operators are built for one size: no symbolic H, W under torch.compile
     t = apply_blocked(op_x, g, -1).lerp_(g, 2.0)
     return _accumulate_columns(op_y, t, g, alpha=-1.0)
 

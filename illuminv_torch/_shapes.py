@@ -1,0 +1,21 @@
+"""Image sizes that the layer's constants depend on, static under ``torch.compile``.
+
+The Wiener operators, the mask's blur and the angle search's subsample are built for one image size. Under
+``torch.compile`` with its default ``dynamic=None``, a second input size makes dynamo trace the sizes as symbols,
+and inductor's range analysis of the float and floor-division arithmetic on them ran for more than 7 minutes
+(torch 2.13; docs/performance.md, "torch.compile"). :func:`static_sizes` specialises them instead
+(``operator.index`` of a symbolic size makes dynamo guard on its value), so every input size gets its own
+static graph, as with ``dynamic=False``, while the batch size stays dynamic. Outside a compiler it returns the
+sizes unchanged.
+"""
+
+from __future__ import annotations
+
+import operator
+
+import torch
+
+
+def static_sizes(x: torch.Tensor) -> tuple[int, int]:
+    """``(H, W)`` of ``x`` ``(..., H, W)`` as Python ints, specialised under ``torch.compile`` (module docstring)."""
+    return operator.index(x.shape[-2]), operator.index(x.shape[-1])
