@@ -29,7 +29,9 @@ light, 0.5 % texture, 1/8-level noise; truth in closed form). Columns:
   :data:`~illuminv_torch.angle.SRGB_PRIOR_ANGLE` (the per-image share of a search that returned the prior's angle);
 * ``camera 1 deg``: share of cameras whose :func:`~illuminv_torch.angle.estimate_camera_angle` from 10 frames is
   within 1 deg of the camera's pooled truth (``--cameras`` cameras per row), with the default prior; ``camera
-  no prior``: the same with ``prior=None``.
+  no prior``: the same with ``prior=None``; ``camera oracle``: the same for an ideal calibration that knows the
+  lit and shadowed pixels of every material in the 10 frames (the pooled truth's formula on the delivered images,
+  :func:`bench.pooled_angle`: what the noise allows any calibration).
 """
 
 from __future__ import annotations
@@ -48,7 +50,9 @@ from bench import (
     SENSOR_FAMILIES,
     angle_error,
     camera_frames,
+    camera_scenes,
     make_bench_scene,
+    pooled_angle,
     shadow_steps,
     true_angle_from_steps,
 )
@@ -123,11 +127,13 @@ def bench_row(
         clean_err.append(float(angle_error(float(invariant_angle(clean).angle[0]), sc.angle)))
         img = _hwc(sc.image)
         oracle.append(float(angle_error(true_angle_from_steps(img, sc.labels, sc.lit, sc.shadow), sc.angle)))
-    cam, cam_plain = [], []
+    cam, cam_plain, cam_oracle = [], [], []
     for k in range(cameras):
-        frames, truth = camera_frames(HELD_OUT + k, family, 10, jpeg, *size)
+        shots = camera_scenes(HELD_OUT + k, family, 10, jpeg, *size)
+        frames, truth = torch.cat([s.image for s in shots]), pooled_angle(shots)
         cam.append(float(angle_error(float(estimate_camera_angle(frames).angle), truth)))
         cam_plain.append(float(angle_error(float(estimate_camera_angle(frames, search=PLAIN).angle), truth)))
+        cam_oracle.append(float(angle_error(pooled_angle(shots, delivered=True), truth)))
     first, trust = m.columns()
     truths_ = np.array(truths)
     centre = float(np.degrees(np.angle(np.exp(2j * np.radians(truths_)).mean())) / 2.0 % 180.0)
@@ -143,6 +149,7 @@ def bench_row(
         **trust,
         "camera 1 deg": np.mean(np.array(cam) < 1.0) if cam else float("nan"),
         "camera no prior": np.mean(np.array(cam_plain) < 1.0) if cam else float("nan"),
+        "camera oracle": np.mean(np.array(cam_oracle) < 1.0) if cam else float("nan"),
     }
 
 
@@ -166,6 +173,7 @@ def easy_row(scenes: int) -> dict[str, object]:
         **trust,
         "camera 1 deg": nan,
         "camera no prior": nan,
+        "camera oracle": nan,
     }
 
 

@@ -231,21 +231,39 @@ def true_angle_from_steps(clean: np.ndarray, labels: np.ndarray, lit: np.ndarray
     return _smallest_direction(_step_scatter(clean, labels, lit, shadow))
 
 
-def camera_frames(
+def camera_scenes(
     camera_seed: int, family: str, frames: int = 10, jpeg: int | None = None, height: int = 64, width: int = 96
-) -> tuple[torch.Tensor, float]:
-    """``frames`` scenes (lights, materials, layout, noise all differ) taken by ONE camera of ``family``.
-
-    Returns:
-        ``(frames (T, 3, H, W), true camera angle)``: the truth pools the shadow steps of every frame's
-        materials (the scatter of :func:`true_angle_from_steps` summed over the frames).
-    """
-    scenes = [
+) -> list[BenchScene]:
+    """``frames`` scenes (lights, materials, layout, noise all differ) taken by ONE camera of ``family``."""
+    return [
         make_bench_scene(1_000_003 * (camera_seed + 1) + t, family, jpeg, height, width, camera_seed=camera_seed)
         for t in range(frames)
     ]
-    scatter = sum(_step_scatter(s.clean, s.labels, s.lit, s.shadow) for s in scenes)
-    return torch.cat([s.image for s in scenes]), _smallest_direction(scatter)
+
+
+def pooled_angle(scenes: list[BenchScene], delivered: bool = False) -> float:
+    """The angle that removes the shadow steps of all ``scenes``' materials best (the scatters of
+    :func:`true_angle_from_steps` summed over the scenes), degrees in ``[0, 180)``.
+
+    ``delivered=False``: on the noise-free images, the camera's truth. ``delivered=True``: the same formula on
+    the images as delivered (noise, 8 bits, JPEG), i.e. what an ideal calibration that knows every frame's lit
+    and shadowed pixels gets (the bench's camera label oracle).
+    """
+    images = [s.image[0].permute(1, 2, 0).numpy().astype(np.float64) if delivered else s.clean for s in scenes]
+    return _smallest_direction(sum(_step_scatter(i, s.labels, s.lit, s.shadow) for i, s in zip(images, scenes)))
+
+
+def camera_frames(
+    camera_seed: int, family: str, frames: int = 10, jpeg: int | None = None, height: int = 64, width: int = 96
+) -> tuple[torch.Tensor, float]:
+    """The images of :func:`camera_scenes` and the camera's truth.
+
+    Returns:
+        ``(frames (T, 3, H, W), true camera angle)``: the truth pools the shadow steps of every frame's
+        materials (:func:`pooled_angle`).
+    """
+    scenes = camera_scenes(camera_seed, family, frames, jpeg, height, width)
+    return torch.cat([s.image for s in scenes]), pooled_angle(scenes)
 
 
 def shadow_steps(

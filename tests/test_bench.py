@@ -10,6 +10,8 @@ JPEGs are), and I' at the found angle removes most of the log-intensity step of 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -19,7 +21,10 @@ from bench import (
     RAW_FAMILIES,
     SENSOR_FAMILIES,
     angle_error,
+    camera_frames,
+    camera_scenes,
     make_bench_scene,
+    pooled_angle,
     sensors,
     shadow_steps,
     srgb_encode,
@@ -93,6 +98,23 @@ def test_bench_images_are_8_bit_and_the_truth_removes_the_clean_steps() -> None:
     q = sensors(np.random.default_rng(1), "measured")
     assert q.shape == (31, 3) and (q >= 0).all()
     np.testing.assert_allclose(srgb_encode(np.array([0.0, 0.0031308, 1.0])), [0.0, 0.04045, 1.0], atol=1e-4)
+
+
+def test_pooled_camera_truth_and_its_oracle() -> None:
+    """The camera's truth pools its frames' step scatters: one frame's pooled angle is that frame's truth; the
+    camera oracle on images that equal the noise-free ones is the truth itself; ``camera_frames`` delivers the
+    frames of ``camera_scenes`` and that truth."""
+    shots = camera_scenes(7, "narrow", frames=3)
+    assert pooled_angle(shots[:1]) == pytest.approx(shots[0].angle, abs=1e-9)
+    clean = [
+        dataclasses.replace(s, image=torch.from_numpy(s.clean.transpose(2, 0, 1)[None].astype(np.float32)))
+        for s in shots
+    ]
+    assert float(angle_error(pooled_angle(clean, delivered=True), pooled_angle(shots))) < 0.05  # float32 rounding
+    frames, truth = camera_frames(7, "narrow", frames=3)
+    assert torch.equal(frames, torch.cat([s.image for s in shots])) and truth == pooled_angle(shots)
+    # the delivered images are noisy, 8-bit: the oracle moves, within a few degrees for a lossless raw camera
+    assert 0.0 < float(angle_error(pooled_angle(shots, delivered=True), truth)) < 5.0
 
 
 def test_the_noise_leaves_an_ideal_estimator_close_to_the_truth(measured) -> None:
