@@ -99,7 +99,7 @@ def test_compile_default_layer_matches_eager():
 
     A second input size recompiles with the default ``dynamic=None``, i.e. with symbolic sizes; before
     ``illuminv_torch._shapes.static_sizes`` that recompilation ran for more than 200 s at these sizes (inductor's
-    range analysis of the size arithmetic), now 47 s here. The watchdog turns a hang into a failure."""
+    range analysis of the size arithmetic), now 20 s here (2 threads). The watchdog turns a hang into a failure."""
     if shutil.which("c++") is None and shutil.which("g++") is None and shutil.which("clang++") is None:
         pytest.skip("torch.compile's default backend (inductor) needs a C++ compiler on the CPU; none on PATH")
     torch._dynamo.reset()

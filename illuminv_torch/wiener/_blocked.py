@@ -250,7 +250,6 @@ def _nu_map(g: torch.Tensor, op_x: BlockedOperator, op_y: BlockedOperator) -> to
     The map ``f -> nu`` of eq. 7 and Sec. III-C; it is symmetric, so it is also its own adjoint. Three passes:
     the row solve, ``lerp_(t, g, 2) = 2 g - t`` in place, and the column solve accumulated with ``alpha = -1``.
     """
-    static_sizes(g)  # the operators are built for one size: no symbolic H, W under torch.compile
     t = apply_blocked(op_x, g, -1).lerp_(g, 2.0)
     return _accumulate_columns(op_y, t, g, alpha=-1.0)
 
