@@ -77,11 +77,18 @@ def planck_wien(peaks: np.ndarray, temperature: float) -> np.ndarray:
     return lam**-5 * np.exp(-C2_NM_K / (temperature * lam)) / ref
 
 
-def _layout(rng: np.random.Generator, height: int, width: int, n_materials: int, shadow_offset: float):
+def _layout(
+    rng: np.random.Generator,
+    height: int,
+    width: int,
+    n_materials: int,
+    shadow_offset: float,
+    penumbra: float = 0.2,
+):
     """Wavy vertical material stripes, a wavy horizontal shadow band with soft edges, achromatic shading.
 
     Returns ``(labels, s, shading)``: ``s`` in [0, 1] is the shadow weight, 1 in the core of the band (skylight
-    only), 0 in the sun, a smoothstep across penumbrae 20 % of the height wide.
+    only), 0 in the sun, a smoothstep across penumbrae ``penumbra`` of the height wide (default 20 %).
     """
     yy, xx = np.mgrid[0:height, 0:width].astype(np.float64)
     xw = xx + 0.06 * width * np.sin(2 * np.pi * yy / height * rng.uniform(0.5, 2.0) + rng.uniform(0, 2 * np.pi))
@@ -90,7 +97,7 @@ def _layout(rng: np.random.Generator, height: int, width: int, n_materials: int,
     band = rng.uniform(0.4, 0.5) * height
     wave_f, wave_p = rng.uniform(0.5, 2.0), rng.uniform(0, 2 * np.pi)
     yw = yy + 0.06 * height * np.sin(2 * np.pi * xx / width * wave_f + wave_p)
-    pen = 0.2 * height
+    pen = penumbra * height
     t = np.clip(np.minimum(yw - y0, y0 + band - yw) / pen, 0.0, 1.0)
     s = t * t * (3.0 - 2.0 * t)
     shading = 0.8 + 0.2 * np.sin(
