@@ -12,6 +12,10 @@ channel), then brought to the backbone's input by each adapter of ``--adapters``
   with clip limit ``clip``; ``hp=0`` no high-pass, ``local=0`` the min-max alone), then standardised;
   options as ``u8:clip=2,hp=40``.
 
+A front end ``stack:FIELD,FIELD,FIELD`` gives the backbone three different channels instead of one repeated: the
+named fields of the default layer's :class:`~illuminv_torch.layer.InvariantResult` (e.g.
+``stack:fused,nu,shadow_free``; ``f`` is the log grey image), each scaled by the adapter on its own.
+
 The adapters are applied to every front end alike (the layer's ``default`` and the baselines ``clahe`` and
 ``ciconv_w``), so that a gain that comes from the adapter shows up for the baselines too. Benchmarks and metrics
 are those of :mod:`illuminv_torch.training.offshelf` on its tuning split (Gardens Point frames 0-99, Nordland's
@@ -27,7 +31,7 @@ from pathlib import Path
 
 import torch
 
-from illuminv_torch import to_uint8
+from illuminv_torch import IlluminationInvariant, to_uint8
 from illuminv_torch.evaluation import markdown_table
 from illuminv_torch.frontend import Frontend, standardize_images
 from illuminv_torch.training.model import EFFICIENTNET_LITE, EfficientNetLite
@@ -50,11 +54,18 @@ def adapt(x: torch.Tensor, adapter: str) -> torch.Tensor:
         out = standardize_images(torch.cat(parts).float() / 255.0)
     else:
         raise SystemExit(f"unknown adapter {adapter!r}: standard or u8[:clip=..,hp=..,local=..]")
-    return out.expand(-1, 3, -1, -1).contiguous()
+    return out.expand(-1, 3, -1, -1).contiguous()  # a stack's three channels stay as they are
 
 
 def raw_outputs(kind: str, images: torch.Tensor) -> torch.Tensor:
-    """The front end's single channel before any scaling (:meth:`~illuminv_torch.frontend.Frontend.channel`)."""
+    """The front end's single channel before any scaling (:meth:`~illuminv_torch.frontend.Frontend.channel`), or
+    for ``stack:...`` the named fields of the default layer's ``output="all"`` (module docstring)."""
+    name, _, fields = kind.partition(":")
+    if name == "stack":
+        layer = IlluminationInvariant(output="all").eval()
+        with torch.no_grad():
+            parts = [layer(images[i : i + 25]) for i in range(0, len(images), 25)]
+        return torch.cat([torch.cat([getattr(r, f) for f in fields.split(",")], 1) for r in parts])
     frontend = Frontend(kind).eval()
     with torch.no_grad():
         return torch.cat([frontend.channel(images[i : i + 25]) for i in range(0, len(images), 25)])
