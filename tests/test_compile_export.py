@@ -88,6 +88,33 @@ def test_static_sizes_specialises_the_image_size_under_compile():
     assert image_sizes == [(4, 6), (5, 8)]  # constants in the graphs, not symbols
 
 
+@pytest.mark.filterwarnings("ignore:Dynamo does not know how to trace the builtin:UserWarning")
+def test_compiled_tracked_layer_compiles_once_not_per_frame():
+    """The tracked layer (the robot preset's ``tracking``) under ``torch.compile``: the tracker's counters and
+    streams are Python state that changes every frame. Traced, each new value was a guard and each frame a
+    recompilation (6 frames: 29 -> 47 graphs with this counting backend); the tracker now runs eagerly inside
+    the compiled layer, so after the first frame no graph is added, and every frame equals the eager layer's."""
+    torch._dynamo.reset()
+    graphs: list[int] = []
+
+    def backend(gm, example_inputs):
+        graphs.append(len(example_inputs))
+        return gm.forward
+
+    compiled_layer, eager_layer = (IlluminationInvariant(tracking="streams") for _ in range(2))
+    compiled = torch.compile(compiled_layer, backend=backend)
+    g = torch.Generator().manual_seed(0)
+    counts = []
+    with torch.no_grad():
+        for _ in range(6):
+            x = torch.rand(2, 3, 32, 48, generator=g)
+            assert torch.equal(compiled(x), eager_layer(x))
+            counts.append(len(graphs))
+    assert counts[0] > 0 and counts[1:] == [counts[0]] * 5
+    assert compiled_layer.tracker.frames == eager_layer.tracker.frames == 12
+    assert torch.equal(compiled_layer.tracker.angle, eager_layer.tracker.angle)
+
+
 # The angle sweep's sparse Radon operator is built with torch.sparse_coo_tensor, which dynamo does not trace: it
 # breaks the graph there (runs that part eagerly) and says so once; the result is still checked against eager.
 @pytest.mark.filterwarnings("ignore:Dynamo does not know how to trace the builtin:UserWarning")

@@ -158,6 +158,10 @@ class AngleTracker(nn.Module):
                 setattr(self, name, torch.empty(saved.shape, dtype=current.dtype, device=current.device))
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
+    # The tracker is stateful bookkeeping in Python (its counters, the streams' state, data-dependent full sweeps):
+    # traced by torch.compile, every new counter value became a guard and every frame a recompilation (6 frames:
+    # 29 -> 47 graphs). Under torch.compile it therefore runs eagerly, and the layer around it compiles.
+    @torch.compiler.disable
     def forward(self, image: torch.Tensor) -> AngleEstimate:
         """Track the angle of a batch of frames (see the class docstring for the two batch semantics)."""
         image = check_image(image)
