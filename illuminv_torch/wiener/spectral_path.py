@@ -14,7 +14,9 @@ The DCT is one real FFT of length :math:`n` (Makhoul, 1980): the reordered signa
 (:func:`filter_coefficients`), and :math:`\mu` is the inverse real FFT of :math:`e^{i\pi k/2n} Z'_k`, reordered
 back. Compared with the real FFT of the length-:math:`2n` symmetric extension ``[f, flip(f)]`` (this module's
 earlier form) the FFTs are half as long and the two full-size copies of the extension are gone; the reordering
-is one ``index_select``, the filter three passes over the half spectrum.
+is one ``index_select``, the filter three passes over the half spectrum. :math:`\nu` is formed in the doubly
+ordered plane (:func:`_plane_order`: every row and every column in Makhoul's order at once), so its two axes'
+solves share one reordering in and one out.
 
 The backward is written out (:class:`_SpectralSolve`): the map :math:`f \mapsto \mu` is symmetric, so the image
 gradient is the same filter applied to the incoming gradient, and the gradient of gain :math:`g_k` is the sum
@@ -30,6 +32,8 @@ from __future__ import annotations
 import math
 
 import torch
+
+from .._cache import tensor_cache
 
 __all__ = ["dct_gain", "filter_coefficients", "solve_axis_spectral", "spectral_reflectance"]
 
@@ -104,9 +108,13 @@ def _permute(x: torch.Tensor, index: torch.Tensor, dim: int) -> torch.Tensor:
 def _cosine_spectrum(x: torch.Tensor, dim: int) -> torch.Tensor:
     r""":math:`Z = e^{-i\pi k/2n}\,\mathrm{rfft}(v)` along ``dim`` (``v``: ``x`` reordered), a new complex tensor
     whose real and imaginary parts are the cosine coefficients :math:`X_k` and :math:`-X_{n-k}`."""
-    n = x.shape[dim]
-    spectrum = torch.fft.rfft(_permute(x, _order(n, x.device), dim), dim=dim)
-    return spectrum.mul_(_twiddle(n, x, -1.0, dim))
+    return _ordered_spectrum(_permute(x, _order(x.shape[dim], x.device), dim), dim)
+
+
+def _ordered_spectrum(v: torch.Tensor, dim: int) -> torch.Tensor:
+    """:func:`_cosine_spectrum` of a signal already in Makhoul's order along ``dim``."""
+    n = v.shape[dim]
+    return torch.fft.rfft(v, dim=dim).mul_(_twiddle(n, v, -1.0, dim))
 
 
 def _coefficient_shape(coef: torch.Tensor, dim: int) -> torch.Tensor:
@@ -122,9 +130,14 @@ def _coefficient_shape(coef: torch.Tensor, dim: int) -> torch.Tensor:
 def _invert(z: torch.Tensor, coef: torch.Tensor, n: int, dim: int) -> torch.Tensor:
     """``mu`` from the cosine spectrum ``z`` (overwritten): scale by ``coef``, twiddle back, inverse FFT, reorder
     (a new contiguous tensor)."""
+    return _permute(_invert_ordered(z, coef, n, dim), torch.argsort(_order(n, z.device)), dim)
+
+
+def _invert_ordered(z: torch.Tensor, coef: torch.Tensor, n: int, dim: int) -> torch.Tensor:
+    """:func:`_invert` without the final reordering: ``mu`` in Makhoul's order along ``dim``."""
     torch.view_as_real(z).mul_(_coefficient_shape(coef, dim))
     z.mul_(_twiddle(n, coef, 1.0, dim))
-    return _permute(torch.fft.irfft(z, n=n, dim=dim), torch.argsort(_order(n, z.device)), dim)
+    return torch.fft.irfft(z, n=n, dim=dim)
 
 
 def _coefficient_gradient(z: torch.Tensor, z_grad: torch.Tensor, n: int, shared: bool, dim: int) -> torch.Tensor:
@@ -179,6 +192,33 @@ def _differentiable_spectrum(x: torch.Tensor, dim: int) -> torch.Tensor:
     return spectrum * _twiddle(n, x, -1.0, dim)
 
 
+@tensor_cache(maxsize=32)
+def _plane_order(h: int, w: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(order, inverse)``: flat ``(h w,)`` indices of Makhoul's order along both axes of an ``h x w`` plane and back.
+
+    In the doubly ordered plane every row is a row of the image in Makhoul's order along the row and every column
+    a column in Makhoul's order along the column (rows and columns themselves permuted, which the per-axis
+    transforms do not see), so both axes' solves run on it and :math:`\nu` is formed there: one gather in and
+    one out instead of a reordering before and after each axis's solve.
+    """
+    order = (_order(h, device)[:, None] * w + _order(w, device)[None, :]).reshape(-1)
+    return order, torch.argsort(order)
+
+
+def _plane_gather(x: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """``x`` ``(B, 1, h, w)`` with each plane's samples taken in the flat order ``index``, a new contiguous tensor."""
+    h, w = x.shape[-2:]
+    return x.reshape(-1, h * w).index_select(1, index).view(x.shape)
+
+
+def _ordered_reflectance(v: torch.Tensor, coef_x: torch.Tensor, coef_y: torch.Tensor) -> torch.Tensor:
+    """``2 v - M_x v - M_y v`` of a doubly ordered plane ``v`` (:func:`_plane_order`), in that order."""
+    h, w = v.shape[-2:]
+    # one axis after the other (both spectra alive at once measured slower): 2 v - M_x v, then - M_y v
+    nu = _invert_ordered(_ordered_spectrum(v, -1), coef_x, w, -1).lerp_(v, 2.0)
+    return nu.sub_(_invert_ordered(_ordered_spectrum(v, -2), coef_y, h, -2))
+
+
 class _SpectralReflectance(torch.autograd.Function):
     r"""``nu = 2 f - M_x f - M_y f`` (Sec. III-C) for the gain pairs ``coef_x`` (rows) and ``coef_y`` (columns);
     the map is symmetric, so the image gradient is the same map, and the gain gradients are those of
@@ -187,10 +227,8 @@ class _SpectralReflectance(torch.autograd.Function):
     @staticmethod
     def forward(ctx, f, coef_x, coef_y):  # type: ignore[override]
         ctx.save_for_backward(f, coef_x, coef_y)
-        h, w = f.shape[-2:]
-        # one axis after the other (both spectra alive at once measured slower): 2 f - M_x f, then - M_y f
-        nu = _invert(_cosine_spectrum(f, -1), coef_x, w, -1).lerp_(f, 2.0)
-        return nu.sub_(_invert(_cosine_spectrum(f, -2), coef_y, h, -2))
+        order, inverse = _plane_order(*f.shape[-2:], f.device)
+        return _plane_gather(_ordered_reflectance(_plane_gather(f, order), coef_x, coef_y), inverse)
 
     @staticmethod
     def backward(ctx, grad):  # type: ignore[override]
@@ -207,15 +245,19 @@ class _SpectralReflectance(torch.autograd.Function):
                 for i, (coef, n, dim) in enumerate(((coef_x, w, -1), (coef_y, h, -2)), start=1)
             ]
             return grad_f, *grads
+        # in the doubly ordered plane (the gain gradients sum over rows, whose order they do not see)
+        order, inverse = _plane_order(h, w, f.device)
+        v, v_grad = _plane_gather(f, order), _plane_gather(grad.contiguous(), order)
         grads: list[torch.Tensor | None] = [None, None]
-        grad_f = None
+        grad_v = None
         for i, (coef, n, dim) in enumerate(((coef_x, w, -1), (coef_y, h, -2))):
-            z = _cosine_spectrum(grad, dim)
+            z = _ordered_spectrum(v_grad, dim)
             if ctx.needs_input_grad[i + 1]:
-                grads[i] = -_coefficient_gradient(_cosine_spectrum(f, dim), z, n, coef.dim() == 2, dim)
+                grads[i] = -_coefficient_gradient(_ordered_spectrum(v, dim), z, n, coef.dim() == 2, dim)
             if ctx.needs_input_grad[0]:  # the same map as the forward: 2 g - M_x g - M_y g
-                mu = _invert(z, coef, n, dim)
-                grad_f = mu.lerp_(grad, 2.0) if grad_f is None else grad_f.sub_(mu)
+                mu = _invert_ordered(z, coef, n, dim)
+                grad_v = mu.lerp_(v_grad, 2.0) if grad_v is None else grad_v.sub_(mu)
+        grad_f = None if grad_v is None else _plane_gather(grad_v, inverse)
         return grad_f, *grads
 
 
