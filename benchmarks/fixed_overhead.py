@@ -2,7 +2,7 @@
 """The layer's fixed cost per call, which does not shrink with the image (issue 14's batch-1 goals).
 
     python benchmarks/fixed_overhead.py                 # eager, 2 threads
-    python benchmarks/fixed_overhead.py --compile       # also torch.compile(IlluminationInvariant(), dynamic=False)
+    python benchmarks/fixed_overhead.py --compile       # also both layers under torch.compile(layer, dynamic=False)
 
 For the default layer and the tracked layer (``tracking="streams"``, one frame of a stream after a first call),
 the fastest of ``--calls`` calls on a 16 x 16, a 64 x 96 and a 480 x 640 frame (batch 1, value checks off),
@@ -10,8 +10,7 @@ the number of ATen operators one eager call dispatches (a ``TorchDispatchMode`` 
 batch-1 goals in milliseconds: the goal times the floor ``x * 1.0001`` of a 480 x 640 frame, measured in the
 same run. A 16 x 16 or 64 x 96 call does next to no arithmetic: the faster of the two is what the Python code
 and the operator dispatch cost per call, a floor under any frame size for this implementation. Where it is above
-a goal's budget, no kernel work on the pixels can reach that goal. (The tracked layer is not compiled: its
-tracker's frame count changes every call, so dynamo recompiles until its cache limit and then runs eagerly.)
+a goal's budget, no kernel work on the pixels can reach that goal.
 """
 
 from __future__ import annotations
@@ -93,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     small: dict[str, float] = {}
     for name, layer in layers.items():
         variants = [(name, layer)]
-        if args.compile and name == "default":
+        if args.compile:
             variants.append((f"{name}, torch.compile", torch.compile(layer, dynamic=False)))
         for label, fn in variants:
             times = [fastest_ms(fn, make_input(1, h, w, torch.float32), args.calls) for h, w in SIZES]

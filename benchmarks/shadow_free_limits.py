@@ -57,7 +57,7 @@ from illuminv_torch.angle import AnglePrior, AngleSearch, invariant_angle
 
 HELD_OUT = 10_000
 
-#: (column, ablation, with the default prior)
+#: (column, ablation, AngleSearch keyword arguments: ``{}`` the default prior, ``prior=None`` the entropy alone)
 VARIANTS: tuple[tuple[str, Ablation, dict], ...] = (
     ("bench, default prior", Ablation(), {}),
     ("bench", Ablation(), {"prior": None}),
