@@ -32,7 +32,7 @@ training:
   eval_tilde: true
   angle: camera
   angle_frames: 16
-  steps: 100
+  steps: 200
   places_per_batch: {gardens_point: 10, tilde: 6}
   images_per_place: 2
   negative_ignore: 2
