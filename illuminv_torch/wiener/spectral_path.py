@@ -247,12 +247,13 @@ class _SpectralReflectance(torch.autograd.Function):
             return grad_f, *grads
         # in the doubly ordered plane (the gain gradients sum over rows, whose order they do not see)
         order, inverse = _plane_order(h, w, f.device)
-        v, v_grad = _plane_gather(f, order), _plane_gather(grad.contiguous(), order)
+        v_grad = _plane_gather(grad, order)
+        v = _plane_gather(f, order) if ctx.needs_input_grad[1] or ctx.needs_input_grad[2] else None  # gains only
         grads: list[torch.Tensor | None] = [None, None]
         grad_v = None
         for i, (coef, n, dim) in enumerate(((coef_x, w, -1), (coef_y, h, -2))):
             z = _ordered_spectrum(v_grad, dim)
-            if ctx.needs_input_grad[i + 1]:
+            if v is not None and ctx.needs_input_grad[i + 1]:
                 grads[i] = -_coefficient_gradient(_ordered_spectrum(v, dim), z, n, coef.dim() == 2, dim)
             if ctx.needs_input_grad[0]:  # the same map as the forward: 2 g - M_x g - M_y g
                 mu = _invert_ordered(z, coef, n, dim)
