@@ -15,8 +15,13 @@
 #                      default weights (1, 0.25), shadow compensation off; learnable cutoff, gamma, mask_sigma,
 #                      fusion_weights
 #   layer_default_shadows (c) (b) with the default shadow compensation (weight 1)
+#   layer_recipe_nu (d, session 10) (a) with output nu: the Wiener reflectance alone on both sides (the night
+#                      queries are grey, so the fused day references and the nu-only night queries differ);
+#                      learnable lam, gamma
 # Decision rule (written before the run, docs/training.md): the candidate with the highest mean GP R@1 over
-# seeds 0, 1, 2 whose mean TILDE d' is not below (a)'s; ties -> (a).
+# seeds 0, 1, 2 whose mean TILDE d' is not below (a)'s; ties -> (a). (d) against (a) at 200 steps (session 10,
+# written before its run): (d) replaces (a) if its mean GP R@1 is higher than (a)'s 0.303 and its mean NL R@1 and
+# TILDE d' are not below (a)'s 0.086 and 3.23.
 training:
   data: real
   data_root: ../shared/data
@@ -75,3 +80,11 @@ setups:
     layer:
       shadow_compensation: 1
       learnable: [cutoff, gamma, mask_sigma, fusion_weights]
+  - name: effnet_layer_recipe_nu
+    backbone: efficientnet_lite0
+    frontend: layer
+    layer:
+      lam: 0.5
+      gamma: 2.0
+      output: nu
+      learnable: [lam, gamma]
