@@ -84,7 +84,7 @@ def entropy_sweep(chi: np.ndarray, angles: np.ndarray = ANGLES) -> np.ndarray:
     half = SPAN * math.sqrt(float(centred.var(axis=1).sum()) + (1e-3 / SPAN) ** 2)
     width = 2.0 * half / BINS  # one bin width for every angle (the "fixed" estimator)
     # the projection of the +-half square onto any direction fits in +-half * sqrt 2
-    n_bins = int(math.ceil(2.0 * half * math.sqrt(2.0) / width))
+    n_bins = math.ceil(2.0 * half * math.sqrt(2.0) / width)
     edges_range = (-n_bins * width / 2.0, n_bins * width / 2.0)
     out = np.empty(len(angles))
     for k, theta in enumerate(np.deg2rad(angles)):

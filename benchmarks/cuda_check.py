@@ -97,7 +97,7 @@ def main(argv: list[str]) -> int:
                 limit = tol if solver == "tridiagonal" else (1e-4 if dtype == torch.float32 else 1e-9)
                 ok = max(errs) <= limit
                 failures += not ok
-                print(f"wiener {solver:11s} {str(dtype):13s} {shape}: max rel err {max(errs):.2e} {'ok' if ok else 'FAIL'}")
+                print(f"wiener {solver:11s} {dtype!s:13s} {shape}: max rel err {max(errs):.2e} {'ok' if ok else 'FAIL'}")
         x = torch.rand(2, 3, 64, 96, generator=g, dtype=dtype)
         cot = torch.randn(2, 1, 64, 96, generator=g, dtype=dtype)
         xc = x.clone().requires_grad_()
@@ -136,15 +136,15 @@ def main(argv: list[str]) -> int:
     il.set_checks(False)
     x = torch.rand(8, 3, 480, 640, device=dev)
     stages = {
-        "wiener (tridiagonal)": lambda: il.wiener_decompose(x, solver="tridiagonal"),
-        "wiener (spectral)": lambda: il.wiener_decompose(x, solver="spectral"),
-        "brightness_mask": lambda: brightness_mask(x),
+        "wiener (tridiagonal)": lambda x=x: il.wiener_decompose(x, solver="tridiagonal"),
+        "wiener (spectral)": lambda x=x: il.wiener_decompose(x, solver="spectral"),
+        "brightness_mask": lambda x=x: brightness_mask(x),
     }
     if invariant_angle is not None:
-        stages["invariant_angle"] = lambda: invariant_angle(x)
+        stages["invariant_angle"] = lambda x=x: invariant_angle(x)
     if layer_cls is not None:
         layer_gpu = layer_cls().to(dev)
-        stages["layer"] = lambda: layer_gpu(x)
+        stages["layer"] = lambda x=x: layer_gpu(x)
     for name, fn in stages.items():
         fn()
         syncs = _count_syncs(fn)
@@ -154,15 +154,15 @@ def main(argv: list[str]) -> int:
     print("\n| stage | shape | ms | x floor |\n|---|---|---:|---:|")
     for shape in ((8, 3, 480, 640), (32, 3, 480, 640), (8, 3, 1080, 1920)):
         x = torch.rand(shape, device=dev)
-        floor = _time_cuda(lambda: x * 1.0001)
+        floor = _time_cuda(lambda x=x: x * 1.0001)
         timed = {"floor": floor}
-        timed["wiener tridiagonal"] = _time_cuda(lambda: il.wiener_decompose(x, solver="tridiagonal"))
-        timed["wiener spectral"] = _time_cuda(lambda: il.wiener_decompose(x, solver="spectral"))
-        timed["brightness_mask"] = _time_cuda(lambda: brightness_mask(x))
+        timed["wiener tridiagonal"] = _time_cuda(lambda x=x: il.wiener_decompose(x, solver="tridiagonal"))
+        timed["wiener spectral"] = _time_cuda(lambda x=x: il.wiener_decompose(x, solver="spectral"))
+        timed["brightness_mask"] = _time_cuda(lambda x=x: brightness_mask(x))
         if invariant_angle is not None:
-            timed["invariant_angle"] = _time_cuda(lambda: invariant_angle(x))
+            timed["invariant_angle"] = _time_cuda(lambda x=x: invariant_angle(x))
         if layer_cls is not None:
-            timed["layer"] = _time_cuda(lambda: layer_gpu(x))
+            timed["layer"] = _time_cuda(lambda x=x: layer_gpu(x))
         for name, ms in timed.items():
             print(f"| {name} | {tuple(shape)} | {ms:.3f} | {ms / floor:.1f} |")
     il.set_checks(True)

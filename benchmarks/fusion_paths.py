@@ -25,10 +25,10 @@ from collections.abc import Callable
 
 import torch
 import torch.nn.functional as F
+from illuminv_torch._image_logs import image_logs
 
 from illuminv_torch._checks import checks_disabled
 from illuminv_torch._color import channel_mix, to_grey
-from illuminv_torch._image_logs import image_logs
 from illuminv_torch.chromaticity import log_chromaticity, projection_weights, shadow_free
 from illuminv_torch.fusion import fuse, gaussian_blur, shadow_edge_weight, standardize
 from illuminv_torch.fusion._resample import BilinearUp, grey_area_down, small_size

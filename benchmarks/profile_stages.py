@@ -27,7 +27,7 @@ from torch.profiler import ProfilerActivity, profile, record_function
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from run import make_input  # noqa: E402
+from run import make_input
 
 CASES = {
     "b8": (8, 480, 640, {}, False),
@@ -81,7 +81,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(args.threads)
     il.set_checks(False)
     _wrap_stages()
-    b, h, w, kwargs, tracked = CASES[args.case]
+    b, h, w, kwargs, _tracked = CASES[args.case]
     x = make_input(b, h, w, torch.float32)
     layer = il.IlluminationInvariant(**kwargs)
     if args.backward:

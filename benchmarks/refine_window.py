@@ -32,13 +32,13 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
-from bench import JPEG_QUALITIES, SENSOR_FAMILIES, angle_error, make_bench_scene  # noqa: E402
+from bench import JPEG_QUALITIES, SENSOR_FAMILIES, angle_error, make_bench_scene
 
-from illuminv_torch.angle import AngleSearch, Histogram  # noqa: E402
-from illuminv_torch.angle.histogram import chroma_points, histogram_from_points, pixel_entropy  # noqa: E402
-from illuminv_torch.angle.prior import penalised, prior_for_chromaticity  # noqa: E402
-from illuminv_torch.angle.search import coarse_sweep, hard_argmin, refine_center  # noqa: E402
-from illuminv_torch.data import read_image  # noqa: E402
+from illuminv_torch.angle import AngleSearch, Histogram
+from illuminv_torch.angle.histogram import chroma_points, histogram_from_points, pixel_entropy
+from illuminv_torch.angle.prior import penalised, prior_for_chromaticity
+from illuminv_torch.angle.search import coarse_sweep, hard_argmin, refine_center
+from illuminv_torch.data import read_image
 
 STEP = 0.5
 SPAN = 13  # the per-pixel curve is computed over +- SPAN steps around the coarse grid minimum
@@ -71,8 +71,8 @@ def _curves(image: torch.Tensor, search: AngleSearch) -> tuple[float, float, np.
 
 def _rule(start: float, center: float, fine: np.ndarray, width: float) -> float:
     """The angle of the window +- ``width`` around ``center`` (snapped) on the precomputed curve."""
-    n = int(round(width / STEP))
-    shift = int(round(((round(center / STEP) * STEP - start + 90.0) % 180.0 - 90.0) / STEP))  # on the half-circle
+    n = round(width / STEP)
+    shift = round(((round(center / STEP) * STEP - start + 90.0) % 180.0 - 90.0) / STEP)  # on the half-circle
     lo = SPAN + shift - n
     window = torch.from_numpy(fine[lo : lo + 2 * n + 1]).view(1, -1)
     grid = (start + (torch.arange(lo, lo + 2 * n + 1) - SPAN) * STEP).view(1, -1).to(window.dtype)
@@ -112,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
             found = np.array([_rule(s, c if centred else s, f, width) for _, s, c, f, _ in rows])
             diff = angle_error(found, former)
             within = (angle_error(found[bench], truth[bench]) <= 2).mean()
-            print(f"| +- {width:g} deg around the {label} | {2 * int(round(width / STEP)) + 1} | "
+            print(f"| +- {width:g} deg around the {label} | {2 * round(width / STEP) + 1} | "
                   f"{int((diff > 0.01).sum())} | {int((diff > 0.5).sum())} | {diff.max():.2f} deg | {within:.4f} |")
     return 0
 

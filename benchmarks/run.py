@@ -59,8 +59,8 @@ HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
-import baseline_numpy  # noqa: E402
-import stages as stage_defs  # noqa: E402
+import baseline_numpy
+import stages as stage_defs
 
 SIZES = [(240, 320), (480, 640), (1080, 1920)]
 BATCHES = [1, 8, 32]
@@ -92,7 +92,7 @@ def machine_info() -> dict:
         "opencv": cv2.__version__,
         "platform": platform.platform(),
         "torch_parallel": torch.__config__.parallel_info().splitlines()[:4],
-        "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "date_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
 
 
@@ -310,8 +310,8 @@ def plan(args) -> list[dict]:
                 for b in BATCHES:
                     for t in THREADS:
                         # peak memory does not depend on the thread count: measured once, at 2 threads, float32
-                        c = dict(h=h, w=w, b=b, threads=t, dtype=dname, stages=all_stages, fb=True,
-                                 memory=(t == 2 and dname == "float32"), role="grid")
+                        c = {"h": h, "w": w, "b": b, "threads": t, "dtype": dname, "stages": all_stages,
+                             "fb": True, "memory": t == 2 and dname == "float32", "role": "grid"}
                         configs.append(c)
     for c in configs:
         c["key"] = config_key(c)
@@ -480,7 +480,7 @@ def print_scaling(sc: dict) -> None:
     for stage, s in sc.items():
         bs, bb = s["by_size_ms"], s["by_batch_ms"]
 
-        def ns_px(key, px):
+        def ns_px(key, px, bs=bs):
             return bs[key] * 1e6 / (8 * px) if key in bs else None
 
         print(f"| {stage} | {_fmt(bs.get('240x320'))} | {_fmt(bs.get('480x640'))} | {_fmt(bs.get('1080x1920'))} | "
@@ -622,10 +622,12 @@ def print_compile_report(report: list[dict]) -> None:
 def speed_table_markdown(table: list[dict], info: dict, args) -> str:
     """The speed table as README's speed section shows it (its heading line names the command and setting)."""
     lines = [
-        f"`python benchmarks/run.py --quick` ({info['cpu']}, {info['logical_cpus']} logical CPUs, "
-        f"{args.threads_note}, torch {info['torch']}, float32, value checks {args.checks}, min of >= "
-        f"{args.repeats} runs in each of {args.rounds} alternating rounds, {info['date_utc']}; floor = one "
-        "elementwise pass `x * 1.0001` over the same input in the same rounds):",
+        (
+            f"`python benchmarks/run.py --quick` ({info['cpu']}, {info['logical_cpus']} logical CPUs, "
+            f"{args.threads_note}, torch {info['torch']}, float32, value checks {args.checks}, min of >= "
+            f"{args.repeats} runs in each of {args.rounds} alternating rounds, {info['date_utc']}; floor = one "
+            "elementwise pass `x * 1.0001` over the same input in the same rounds):"
+        ),
         "",
         "| case | measured | ms per image | floor ms (batch) | goal | result |",
         "|---|---:|---:|---:|---:|---|",
@@ -716,8 +718,8 @@ def main(argv=None) -> int:
     if not args.no_memory:
         for threads in sorted({c["threads"] for c in configs if c["memory"]}):
             # fwd+bwd peaks only for the acceptance configuration (the full grid measures forward peaks)
-            mem_cfgs = [dict(h=c["h"], w=c["w"], b=c["b"], dtype=c["dtype"], key=c["key"], stages=c["stages"],
-                             fb=c["fb"] and c["key"] == config_key(ACCEPT))
+            mem_cfgs = [{"h": c["h"], "w": c["w"], "b": c["b"], "dtype": c["dtype"], "key": c["key"],
+                         "stages": c["stages"], "fb": c["fb"] and c["key"] == config_key(ACCEPT)}
                         for c in configs if c["memory"] and not c["skip"] and c["threads"] == threads]
             memory.update(measure_memory(mem_cfgs, args.checks == "on", threads))
 
@@ -758,7 +760,7 @@ def main(argv=None) -> int:
     print(f"\n(total benchmark time {elapsed:.0f} s)")
 
     out_path = Path(args.output) if args.output else HERE / "results" / (
-        _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ") + ("-quick" if args.quick else "-full") + ".json")
+        _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ") + ("-quick" if args.quick else "-full") + ".json")
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(json.dumps({
         "machine": info, "args": vars(args), "configs": configs, "timing": timing, "memory_bytes": memory,

@@ -23,14 +23,14 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from run import make_input  # noqa: E402
+from run import make_input
 
-import illuminv_torch as il  # noqa: E402
-import illuminv_torch.layer as layer_module  # noqa: E402
-import illuminv_torch.wiener._blocked as blocked  # noqa: E402
-import illuminv_torch.wiener.decompose as decompose  # noqa: E402
-import illuminv_torch.wiener.tridiagonal_path as tridiagonal  # noqa: E402
-from illuminv_torch import _color  # noqa: E402
+import illuminv_torch as il
+import illuminv_torch.layer as layer_module
+import illuminv_torch.wiener._blocked as blocked
+import illuminv_torch.wiener.tridiagonal_path as tridiagonal
+from illuminv_torch import _color
+from illuminv_torch.wiener import decompose
 
 
 @contextlib.contextmanager

@@ -15,7 +15,14 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ._checks import check_chromaticity, check_fixed_angle, check_image, check_trust, checks_disabled, compute_dtype
+from ._checks import (
+    check_chromaticity,
+    check_fixed_angle,
+    check_image,
+    check_trust,
+    checks_disabled,
+    compute_dtype,
+)
 from ._chunks import chunk_sizes
 from .angle.histogram import achromatic_images
 from .angle.search import TRUSTED_CONFIDENCE, invariant_angle

@@ -48,12 +48,12 @@ class CaseCounter:
                 handle.writelines(f"{self.module}::{name} {n}\n" for name, n in sorted(self.cases.items()))
 
 
-def report_at_module_end(counter: CaseCounter):  # noqa: ANN201 (a pytest fixture)
+def report_at_module_end(counter: CaseCounter):
     """An autouse, module-scoped fixture that calls ``counter.report()`` after the module's last test; bind it to a
     module-level name (``_report_cases = report_at_module_end(CASES)``) for pytest to collect it."""
 
     @pytest.fixture(scope="module", autouse=True)
-    def _report_cases():  # noqa: ANN202
+    def _report_cases():
         yield
         counter.report()
 

@@ -225,7 +225,7 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
 
 def test_module_entry_point() -> None:
     result = subprocess.run(
-        [sys.executable, "-m", "illuminv_torch", "--help"], capture_output=True, text=True, timeout=60
+        [sys.executable, "-m", "illuminv_torch", "--help"], capture_output=True, text=True, timeout=60, check=False
     )
     assert result.returncode == 0 and "transform" in result.stdout and "eval-vpr" in result.stdout
 

@@ -18,10 +18,10 @@ from illuminv_torch.config import (
     setup_entries,
     training_options,
 )
-from illuminv_torch.wiener.cutoff import resolution_aware_lambda
 from illuminv_torch.fusion import FusionSettings
 from illuminv_torch.layer import IlluminationInvariant
 from illuminv_torch.wiener import WienerSettings
+from illuminv_torch.wiener.cutoff import resolution_aware_lambda
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 

@@ -12,7 +12,14 @@ import torch
 from bench import make_bench_scene
 from synthetic import make_scene, make_sequence
 
-from illuminv_torch import AngleSearch, FusionSettings, IlluminationInvariant, WienerSettings, invariant_angle, wiener_decompose
+from illuminv_torch import (
+    AngleSearch,
+    FusionSettings,
+    IlluminationInvariant,
+    WienerSettings,
+    invariant_angle,
+    wiener_decompose,
+)
 from illuminv_torch.chromaticity import shadow_free
 from illuminv_torch.fusion import DEFAULT_SHADOW_FREE_WEIGHT, brightness_mask, fuse, standardize
 from illuminv_torch.layer import DEFAULT_CUTOFF

@@ -10,7 +10,6 @@ counted per test and, when ``ILLUMINV_CASE_LOG`` names a file, appended to it (`
 
 from __future__ import annotations
 
-
 import pytest
 import torch
 from case_budget import CaseCounter, budget, report_at_module_end

@@ -96,7 +96,7 @@ def test_solve_gradcheck_image_lambda_gamma(dim, hw):
     f = torch.randn(2, 1, *hw, generator=g, dtype=torch.float64, requires_grad=True)
     lam = torch.tensor([0.3, 1.1], dtype=torch.float64, requires_grad=True)  # per image
     gamma = torch.tensor(1.7, dtype=torch.float64, requires_grad=True)  # shared, as the layer's learnable gamma
-    fn = lambda x, lm, gm: solve_axis_spectral(x, lm, gm, dim)  # noqa: E731
+    fn = lambda x, lm, gm: solve_axis_spectral(x, lm, gm, dim)
     assert torch.autograd.gradcheck(fn, (f, lam, gamma))
     assert torch.autograd.gradgradcheck(fn, (f, lam, gamma), fast_mode=True)
     shared_lam = torch.tensor(0.4, dtype=torch.float64, requires_grad=True)

@@ -9,14 +9,14 @@ from .sequence import ImageSequence
 from .tilde import TILDE_NIGHT_FRAMES, tilde_cameras, tilde_night_day_split, tilde_root
 
 __all__ = [
-    "DatasetError",
     "GARDENS_POINT_TRAVERSES",
     "IMAGE_SUFFIXES",
-    "ImageSequence",
     "NORDLAND_SEASONS",
+    "TILDE_NIGHT_FRAMES",
+    "DatasetError",
+    "ImageSequence",
     "PlaceRecognitionPairs",
     "Resize",
-    "TILDE_NIGHT_FRAMES",
     "gardens_point",
     "gardens_point_root",
     "list_images",

@@ -12,7 +12,7 @@ from pathlib import Path
 from .errors import DatasetError
 from .sequence import ImageSequence
 
-__all__ = ["TILDE_NIGHT_FRAMES", "tilde_cameras", "tilde_root", "tilde_night_day_split"]
+__all__ = ["TILDE_NIGHT_FRAMES", "tilde_cameras", "tilde_night_day_split", "tilde_root"]
 
 TILDE_NIGHT_FRAMES: dict[str, tuple[str, ...]] = {
     "frankfurt": ("20131005_002412", "20131113_182415", "20130920_192409", "20130930_205414", "20130809_032409"),

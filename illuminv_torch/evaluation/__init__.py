@@ -1,8 +1,8 @@
 """Evaluation: representations, global descriptors, place-recognition metrics, keypoint matching, reports."""
 
+from ..wiener.cutoff import resolution_aware_lambda, wiener_cutoff
 from .descriptors import DESCRIPTORS, describe, hog_descriptor, patch_normalised_descriptor, thumbnail_descriptor
 from .keypoints import MatchResult, PairScore, evaluate_matching, split_matching_spec
-from ..wiener.cutoff import resolution_aware_lambda, wiener_cutoff
 from .matching import (
     Features,
     Matches,
@@ -37,8 +37,8 @@ from .vpr import VPRResult, score_vpr
 
 __all__ = [
     "DESCRIPTORS",
-    "Features",
     "MADDERN_ALPHA",
+    "Features",
     "MatchResult",
     "Matches",
     "PairScore",

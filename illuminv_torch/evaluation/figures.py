@@ -32,7 +32,7 @@ __all__ = [
 _DPI = 100  # report figures are sized in pixels: figsize = pixels / _DPI
 
 
-def _pyplot():  # noqa: ANN202 - matplotlib.pyplot module
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
@@ -173,9 +173,9 @@ def draw_matches(
     canvas[: image_b.shape[0], image_a.shape[1] :] = image_b[..., None]
     order = np.argsort(~score.good, kind="stable")[:max_lines]
     for k in order:
-        pa = tuple(int(round(v)) for v in score.matches.points_a[k])
+        pa = tuple(round(v) for v in score.matches.points_a[k])
         pb = score.matches.points_b[k]
-        pb = (int(round(pb[0])) + image_a.shape[1], int(round(pb[1])))
+        pb = (round(pb[0]) + image_a.shape[1], round(pb[1]))
         colour = (0, 200, 0) if score.good[k] else (220, 0, 0)
         cv2.line(canvas, pa, pb, colour, 1, cv2.LINE_AA)
         cv2.circle(canvas, pa, 2, colour, -1)

@@ -28,7 +28,7 @@ import torch
 
 from .._checks import check_finite, checks_enabled
 
-__all__ = ["solve_tridiagonal", "Factorization", "factorize", "substitute"]
+__all__ = ["Factorization", "factorize", "solve_tridiagonal", "substitute"]
 
 
 class Factorization(NamedTuple):
