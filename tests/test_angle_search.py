@@ -498,7 +498,8 @@ def test_large_batches_run_the_fine_stage_in_chunks(monkeypatch) -> None:
     window = invariant_angle(x, center=ref.angle, search=window_search)
     # the window's per-pixel stage is bit-identical on some CPUs only: its batched products may take other kernels
     # for another batch size (seen on an AVX2 AMD EPYC: 4.8e-7 on entropies of ~5 nats), so a float32 rounding
-    # tolerance; a chunk mixing up images or angles would differ by whole nats
+    # tolerance; a chunk mixing up images or angles would differ by >= 2.4e-3 (the closest neighbouring values of
+    # these curves, across angles; 1.1e-2 across images)
     torch.testing.assert_close(window.entropy, ref_window.entropy, rtol=1e-6, atol=1e-6)
     torch.testing.assert_close(window.angle, ref_window.angle, rtol=0, atol=1e-4)
 
