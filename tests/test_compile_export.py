@@ -126,7 +126,10 @@ def test_compile_default_layer_matches_eager():
 
     A second input size recompiles with the default ``dynamic=None``, i.e. with symbolic sizes; before
     ``illuminv_torch._shapes.static_sizes`` that recompilation ran for more than 200 s at these sizes (inductor's
-    range analysis of the size arithmetic), now 20 s here (2 threads). The watchdog turns a hang into a failure."""
+    range analysis of the size arithmetic), now 20 s on the project's Intel Xeon host (2 threads, inductor's cache
+    warm) and 308 s on its AMD EPYC 2.0 GHz host with an empty cache and the other core busy (session 10; 118 s there
+    with a warm cache). The watchdog turns a hang into a failure; at 600 s it leaves that slow host a margin of 1.9x
+    (at 400 s, 1.3x), and the hang it guards against did not finish in 12 minutes on the faster host."""
     if shutil.which("c++") is None and shutil.which("g++") is None and shutil.which("clang++") is None:
         pytest.skip("torch.compile's default backend (inductor) needs a C++ compiler on the CPU; none on PATH")
     torch._dynamo.reset()
@@ -145,8 +148,8 @@ def test_compile_default_layer_matches_eager():
 
     worker = threading.Thread(target=run, daemon=True)
     worker.start()
-    worker.join(timeout=400.0)
-    assert not worker.is_alive(), "torch.compile with default settings took > 400 s for two input sizes"
+    worker.join(timeout=600.0)
+    assert not worker.is_alive(), "torch.compile with default settings took > 600 s for two input sizes"
     assert list(results) == [(24, 32), (40, 48)]
     for found, expected in results.values():
         assert torch.isfinite(found).all()
