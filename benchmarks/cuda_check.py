@@ -136,15 +136,15 @@ def main(argv: list[str]) -> int:
     il.set_checks(False)
     x = torch.rand(8, 3, 480, 640, device=dev)
     stages = {
-        "wiener (tridiagonal)": lambda x=x: il.wiener_decompose(x, solver="tridiagonal"),
-        "wiener (spectral)": lambda x=x: il.wiener_decompose(x, solver="spectral"),
-        "brightness_mask": lambda x=x: brightness_mask(x),
+        "wiener (tridiagonal)": lambda: il.wiener_decompose(x, solver="tridiagonal"),
+        "wiener (spectral)": lambda: il.wiener_decompose(x, solver="spectral"),
+        "brightness_mask": lambda: brightness_mask(x),
     }
     if invariant_angle is not None:
-        stages["invariant_angle"] = lambda x=x: invariant_angle(x)
+        stages["invariant_angle"] = lambda: invariant_angle(x)
     if layer_cls is not None:
         layer_gpu = layer_cls().to(dev)
-        stages["layer"] = lambda x=x: layer_gpu(x)
+        stages["layer"] = lambda: layer_gpu(x)
     for name, fn in stages.items():
         fn()
         syncs = _count_syncs(fn)
