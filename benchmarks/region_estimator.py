@@ -117,7 +117,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--families", nargs="+", default=list(SENSOR_FAMILIES), choices=SENSOR_FAMILIES)
     parser.add_argument("--jpeg", type=int, nargs="+", default=[0, 75], help="0: lossless 8-bit")
     args = parser.parse_args(argv)
-    print(f"<!-- python benchmarks/region_estimator.py --scenes {args.scenes} --size {args.size[0]} {args.size[1]} -->")
+    print(
+        f"<!-- python benchmarks/region_estimator.py --scenes {args.scenes} --size {args.size[0]} {args.size[1]} -->"
+    )
     print("| sensors | JPEG | search | label oracle | known materials | regions | n |")
     print("|---|---|---|---|---|---|---|")
     for family in args.families:
