@@ -19,7 +19,18 @@ delivered). Columns, share within 2 deg of the truth / median error (deg):
   the regions' summed unit-step scatter, as in :func:`bench.true_angle_from_steps`; ``n`` is the median number of
   regions used (the scenes have six materials).
 
-Measured outcome and why it was not adopted: docs/shadow_free.md, "What limits the rows".
+Measured outcome and why it was not adopted per image: docs/shadow_free.md, "What limits the rows".
+
+    PYTHONPATH=. python benchmarks/region_estimator.py --calibration 12 --size 64 96             # tuning cameras
+    PYTHONPATH=. python benchmarks/region_estimator.py --calibration 12 --size 64 96 --held-out  # held out
+
+``--calibration N`` instead measures the camera calibration of 10 frames (:func:`bench.camera_scenes`, cameras 0
+to N-1, or 10000 on with ``--held-out``), every row: the share of cameras within 1 deg of the camera's pooled
+truth / median error (deg) of :func:`~illuminv_torch.angle.estimate_camera_angle` with ``regions=False`` (the
+entropy of the frames, the sRGB prior), with ``regions=True`` (refined by
+:mod:`illuminv_torch.angle.regions`, the library version of the ``regions`` estimator above pooled over the
+frames), and of the camera label oracle (:func:`bench.pooled_angle` on the delivered frames); ``steps``: the
+median number of region steps.
 """
 
 from __future__ import annotations
@@ -30,13 +41,24 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import torch
 from scipy import ndimage
 
 sys.path[:0] = [str(Path(__file__).resolve().parents[1]), str(Path(__file__).resolve().parents[1] / "tests")]
 
-from bench import SENSOR_FAMILIES, _smallest_direction, angle_error, make_bench_scene, true_angle_from_steps
+from bench import (
+    SENSOR_FAMILIES,
+    _smallest_direction,
+    angle_error,
+    camera_scenes,
+    make_bench_scene,
+    pooled_angle,
+    true_angle_from_steps,
+)
 
-from illuminv_torch.angle import invariant_angle
+from illuminv_torch.angle import estimate_camera_angle, invariant_angle
+
+HELD_OUT = 10_000
 
 
 def block_logs(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -105,9 +127,38 @@ def self_labelled(image: np.ndarray, start: float, rounds: int = 2) -> tuple[flo
     return angle, used
 
 
-def _cell(errors: list[float]) -> str:
+def _cell(errors: list[float], within: float = 2.0, digits: int = 1) -> str:
     e = np.array(errors)
-    return f"{np.mean(e <= 2.0):.2f} / {np.nanmedian(e):.1f}"
+    return f"{np.mean(e <= within):.2f} / {np.nanmedian(e):.{digits}f}"
+
+
+def calibration_table(
+    cameras: int, size: tuple[int, int], families: list[str], jpegs: list[int], first: int
+) -> str:
+    """The ``--calibration`` table (module docstring)."""
+    lines = [
+        "| sensors | JPEG | entropy (regions=False) | regions=True | camera oracle | steps |",
+        "|---|---|---|---|---|---|",
+    ]
+    for family in families:
+        for quality in jpegs:
+            errors: dict[str, list[float]] = {"entropy": [], "regions": [], "oracle": []}
+            steps = []
+            for k in range(first, first + cameras):
+                shots = camera_scenes(k, family, 10, quality or None, *size)
+                frames, truth = torch.cat([s.image for s in shots]), pooled_angle(shots)
+                found = estimate_camera_angle(frames)
+                steps.append(found.steps)
+                angles = {
+                    "entropy": float(estimate_camera_angle(frames, regions=False).angle),
+                    "regions": float(found.angle),
+                    "oracle": pooled_angle(shots, delivered=True),
+                }
+                for key, angle in angles.items():
+                    errors[key].append(float(angle_error(angle, truth)))
+            cells = " | ".join(_cell(errors[k], 1.0, 2) for k in ("entropy", "regions", "oracle"))
+            lines.append(f"| {family} | {quality or 'none (8-bit)'} | {cells} | {np.median(steps):.0f} |")
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -116,7 +167,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--size", type=int, nargs=2, default=(240, 320), metavar=("H", "W"))
     parser.add_argument("--families", nargs="+", default=list(SENSOR_FAMILIES), choices=SENSOR_FAMILIES)
     parser.add_argument("--jpeg", type=int, nargs="+", default=[0, 75], help="0: lossless 8-bit")
+    parser.add_argument("--calibration", type=int, metavar="N", help="the calibration table of N cameras per row")
+    parser.add_argument("--held-out", action="store_true", help="with --calibration: the held-out cameras")
     args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    if args.calibration:
+        first = HELD_OUT if args.held_out else 0
+        print(
+            f"<!-- python benchmarks/region_estimator.py --calibration {args.calibration} --size {args.size[0]} "
+            f"{args.size[1]} --jpeg {' '.join(map(str, args.jpeg))}{' --held-out' if args.held_out else ''} -->"
+        )
+        print(calibration_table(args.calibration, tuple(args.size), args.families, args.jpeg, first))
+        return 0
     print(
         f"<!-- python benchmarks/region_estimator.py --scenes {args.scenes} --size {args.size[0]} {args.size[1]} -->"
     )

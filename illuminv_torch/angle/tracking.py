@@ -23,6 +23,7 @@ from torch import nn
 from .._checks import check_chromaticity, check_fixed_angle, check_image
 from .histogram import ChromaHistogram, ChromaPoints, achromatic_images, chroma_points, histogram_from_points
 from .prior import AnglePrior, prior_for_chromaticity
+from .regions import region_angle
 from .search import (
     AngleEstimate,
     coarse_grid,
@@ -253,11 +254,14 @@ class CameraAngle(NamedTuple):
         angle: 0-d, the camera's invariant angle in degrees in ``[0, 180)``.
         confidence: 0-d in ``[0, 1]`` (semantics of :class:`~illuminv_torch.angle.AngleEstimate`).
         frames: the number of chromatic frames that voted.
+        steps: the number of region shadow steps that set the angle (:mod:`illuminv_torch.angle.regions`); 0
+            when the angle is the entropy's minimum.
     """
 
     angle: torch.Tensor
     confidence: torch.Tensor
     frames: int
+    steps: int = 0
 
 
 def estimate_camera_angle(
@@ -265,8 +269,9 @@ def estimate_camera_angle(
     chromaticity: str = "band_ratio",
     search: AngleSearch = AngleSearch(),
     histogram: Histogram = Histogram(),
+    regions: bool = True,
 ) -> CameraAngle:
-    """One invariant angle for a camera, from many of its frames: the minimum of the mean entropy.
+    """One invariant angle for a camera, from many of its frames: the mean entropy, refined by the shadows.
 
     The angle is a property of the camera (eq. 12: ``e`` depends on the sensors only), so the entropy curves of
     all chromatic frames are averaged (achromatic frames are left out), the prior's penalty is added once to
@@ -277,6 +282,17 @@ def estimate_camera_angle(
     preset with ``illuminv calibrate``). The confidence is that of
     :class:`~illuminv_torch.angle.AngleEstimate` computed on the penalised mean coarse curve.
 
+    With ``regions`` (default) that minimum is then refined by :func:`~illuminv_torch.angle.regions.region_angle`:
+    the frames' self-labelled regions (one surface across its shadow) each give a unit shadow step, and the
+    angle is the direction that removes all of them best. Where at least
+    :data:`~illuminv_torch.angle.regions.MIN_REGION_STEPS` steps are found it replaces the entropy's angle and
+    the confidence is the steps' consistency; otherwise (no shadows, tiny or few frames) the entropy's angle
+    and confidence stay. On the bench's tuning cameras (64 x 96) it took the share of calibrations within 1 deg
+    from 14 % to 37 % over the raw rows and from 11 % to 14 % over the ``+ccm`` rows, but from 25 % to 0-8 % on
+    ``measured+ccm`` (docs/shadow_free.md, "Calibration from the shadows", with the held-out figures). The
+    refinement runs on the CPU without gradient; the prior is not added to it (it only chooses where the first
+    round starts: a prior in the steps' fit lowered the tuning mean).
+
     Args:
         frames: frames of one camera, ``(T, 3, H, W)`` in ``[0, 1]``.
         chromaticity: ``"band_ratio"`` (default) or ``"geometric_mean"``.
@@ -284,11 +300,12 @@ def estimate_camera_angle(
             ``prior`` and ``fallback_angle``, returned when every frame is achromatic or there is no frame; the
             angle is the hard minimum: ``soft``, ``temperature`` and ``window`` are not used).
         histogram: the :class:`~illuminv_torch.angle.Histogram` settings of the entropy.
+        regions: refine the entropy's angle with the frames' region shadow steps (see above).
 
     Returns:
         A :class:`CameraAngle`: the angle in degrees in ``[0, 180)`` and the confidence (0-d tensors of the
-        dtype of ``frames``; ``fallback_angle`` and 0 when every frame is achromatic) and the number of chromatic
-        frames used.
+        dtype of ``frames``; ``fallback_angle`` and 0 when every frame is achromatic), the number of chromatic
+        frames used and the number of region steps that set the angle (0: the entropy's angle).
 
     Shape:
         - frames: :math:`(T, 3, H, W)`
@@ -310,4 +327,9 @@ def estimate_camera_angle(
     none = points.achromatic.all().reshape(1)
     angle = with_fallback(angle, none, search.fallback_angle)
     conf = confidence(coarse_h / n_valid.clamp_min(1.0), coarse, angle, none)
-    return CameraAngle(angle.reshape(()).to(frames.dtype), conf.reshape(()).to(frames.dtype), int(n_valid.item()))
+    angle, conf, steps = angle.reshape(()).to(frames.dtype), conf.reshape(()).to(frames.dtype), 0
+    if regions and not bool(none):
+        found = region_angle(frames[~points.achromatic], float(angle), chromaticity)
+        if found.angle is not None:
+            angle, conf, steps = angle.new_tensor(found.angle), conf.new_tensor(found.consistency), found.steps
+    return CameraAngle(angle, conf, int(n_valid.item()), steps)
