@@ -137,7 +137,7 @@ def calibration_table(
 ) -> str:
     """The ``--calibration`` table (module docstring)."""
     lines = [
-        "| sensors | JPEG | entropy (regions=False) | regions=True | camera oracle | steps |",
+        "| sensors | JPEG | entropy (default) | regions=True | camera oracle | steps |",
         "|---|---|---|---|---|---|",
     ]
     for family in families:
@@ -147,7 +147,7 @@ def calibration_table(
             for k in range(first, first + cameras):
                 shots = camera_scenes(k, family, 10, quality or None, *size)
                 frames, truth = torch.cat([s.image for s in shots]), pooled_angle(shots)
-                found = estimate_camera_angle(frames)
+                found = estimate_camera_angle(frames, regions=True)
                 steps.append(found.steps)
                 angles = {
                     "entropy": float(estimate_camera_angle(frames, regions=False).angle),

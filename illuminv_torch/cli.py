@@ -673,6 +673,11 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="plain entropy search, without the sRGB angle prior (for linear or raw-sensor frames)",
     )
+    c.add_argument(
+        "--regions",
+        action="store_true",
+        help="refine the angle with the shadow steps of the frames' self-labelled regions (raw or linear cameras)",
+    )
     c.set_defaults(func=_calibrate)
     return parser
 

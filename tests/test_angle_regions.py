@@ -82,10 +82,10 @@ class TestCalibrationOnTheBench:
         for camera in range(20_000, 20_006):
             shots = camera_scenes(camera, family, 10, None, 64, 96)
             frames, truth = torch.cat([s.image for s in shots]), pooled_angle(shots)
-            found = estimate_camera_angle(frames)
+            found = estimate_camera_angle(frames, regions=True)
             assert found.steps >= MIN_REGION_STEPS
             regions.append(float(angle_error(float(found.angle), truth)))
-            entropy.append(float(angle_error(float(estimate_camera_angle(frames, regions=False).angle), truth)))
+            entropy.append(float(angle_error(float(estimate_camera_angle(frames).angle), truth)))
         assert np.median(regions) < np.median(entropy)
         assert np.median(regions) < 2.5
 
@@ -96,7 +96,7 @@ class TestCalibrationOnTheBench:
         frames[:, :, :, :32] = torch.tensor([0.6, 0.4, 0.3])[:, None, None]
         frames[:, :, :, 32:] = torch.tensor([0.3, 0.5, 0.4])[:, None, None]
         frames = frames + 0.01 * torch.rand(frames.shape, generator=torch.Generator().manual_seed(0))
-        refined, plain = estimate_camera_angle(frames), estimate_camera_angle(frames, regions=False)
+        refined, plain = estimate_camera_angle(frames, regions=True), estimate_camera_angle(frames)
         assert refined.steps == 0
         torch.testing.assert_close(refined.angle, plain.angle, rtol=0, atol=0)
         torch.testing.assert_close(refined.confidence, plain.confidence, rtol=0, atol=0)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import cv2
@@ -78,18 +79,26 @@ class TestRunCalibrate:
 
     def test_the_prior_and_no_prior(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         """``calibrate`` searches with the sRGB prior (the frames are JPEG-engine sRGB here); ``--no-prior`` is the
-        plain entropy search of :func:`estimate_camera_angle` with ``AngleSearch(prior=None)``."""
+        plain entropy search of :func:`estimate_camera_angle` with ``AngleSearch(prior=None)``; ``--regions``
+        its ``regions=True``."""
         from illuminv_torch.angle import AngleSearch, estimate_camera_angle
         from illuminv_torch.data import read_image
 
         video, _ = camera_frames(4, "measured+ccm", frames=4, jpeg=95)
         paths = _write_frames(tmp_path / "cam", video.numpy())
         frames = torch.stack([read_image(p) for p in paths])
-        for flag, search in (([], AngleSearch()), (["--no-prior"], AngleSearch(prior=None))):
+        runs = (
+            ([], AngleSearch(), False),
+            (["--no-prior"], AngleSearch(prior=None), False),
+            (["--no-prior", "--regions"], AngleSearch(prior=None), True),
+        )
+        for flag, search, regions in runs:
             out = tmp_path / "camera.yaml"
             assert main(["calibrate", *paths, "-o", str(out), *flag]) == 0
             capsys.readouterr()
-            expected = float(estimate_camera_angle(frames, search=search).angle)
+            found = estimate_camera_angle(frames, search=search, regions=regions)
+            expected = float(found.angle)
+            assert f"; {found.steps} shadow steps;" in out.read_text().splitlines()[0]
             assert yaml.safe_load(out.read_text())["layer"]["fixed_angle"] == pytest.approx(expected, abs=0.006)
 
 
@@ -101,7 +110,7 @@ class TestCalibratePreset:
         text, angle, confidence = calibrate_preset(video.to(dtype))
         assert yaml.safe_load(text) == {"layer": {"fixed_angle": pytest.approx(angle, abs=0.006)}}
         assert float(angle_error(angle, truth)) < 6.0 and 0.0 <= confidence <= 1.0
-        assert text.startswith("# illuminv calibrate: 4 frames, 4 chromatic; confidence ")
+        assert re.match(r"# illuminv calibrate: 4 frames, 4 chromatic; \d+ shadow steps; confidence ", text)
 
     def test_rejects_all_achromatic_frames(self) -> None:
         from illuminv_torch.data import DatasetError

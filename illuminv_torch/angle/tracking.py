@@ -269,9 +269,9 @@ def estimate_camera_angle(
     chromaticity: str = "band_ratio",
     search: AngleSearch = AngleSearch(),
     histogram: Histogram = Histogram(),
-    regions: bool = True,
+    regions: bool = False,
 ) -> CameraAngle:
-    """One invariant angle for a camera, from many of its frames: the mean entropy, refined by the shadows.
+    """One invariant angle for a camera, from many of its frames: the minimum of the mean entropy.
 
     The angle is a property of the camera (eq. 12: ``e`` depends on the sensors only), so the entropy curves of
     all chromatic frames are averaged (achromatic frames are left out), the prior's penalty is added once to
@@ -282,16 +282,17 @@ def estimate_camera_angle(
     preset with ``illuminv calibrate``). The confidence is that of
     :class:`~illuminv_torch.angle.AngleEstimate` computed on the penalised mean coarse curve.
 
-    With ``regions`` (default) that minimum is then refined by :func:`~illuminv_torch.angle.regions.region_angle`:
-    the frames' self-labelled regions (one surface across its shadow) each give a unit shadow step, and the
-    angle is the direction that removes all of them best. Where at least
-    :data:`~illuminv_torch.angle.regions.MIN_REGION_STEPS` steps are found it replaces the entropy's angle and
-    the confidence is the steps' consistency; otherwise (no shadows, tiny or few frames) the entropy's angle
-    and confidence stay. On the bench's tuning cameras (64 x 96) it took the share of calibrations within 1 deg
-    from 14 % to 37 % over the raw rows and from 11 % to 14 % over the ``+ccm`` rows, but from 25 % to 0-8 % on
-    ``measured+ccm`` (docs/shadow_free.md, "Calibration from the shadows", with the held-out figures). The
-    refinement runs on the CPU without gradient; the prior is not added to it (it only chooses where the first
-    round starts: a prior in the steps' fit lowered the tuning mean).
+    With ``regions=True`` that minimum is then refined by
+    :func:`~illuminv_torch.angle.regions.region_angle`: the frames' self-labelled regions (one surface across its
+    shadow) each give a unit shadow step, and the angle is the direction that removes all of them best. Where at
+    least :data:`~illuminv_torch.angle.regions.MIN_REGION_STEPS` steps are found it replaces the entropy's angle
+    and the confidence is the steps' consistency; otherwise (no shadows, tiny or few frames) the entropy's angle
+    and confidence stay. It is for raw or linear cameras and off by default. On the bench's held-out cameras
+    (10 frames each) it took the share within 1 deg of the truth from 13 % to 30 % (64 x 96) and from 10 % to
+    54 % (240 x 320) over the raw rows. Over the ``+ccm`` rows, which are what a JPEG engine delivers, it
+    lowered it from 24 % to 10 % and from 29 % to 18 % (docs/shadow_free.md, "Calibration from the shadows").
+    The refinement runs on the CPU without gradient. The prior is not added to it; it only chooses where the
+    first round starts.
 
     Args:
         frames: frames of one camera, ``(T, 3, H, W)`` in ``[0, 1]``.
@@ -300,7 +301,7 @@ def estimate_camera_angle(
             ``prior`` and ``fallback_angle``, returned when every frame is achromatic or there is no frame; the
             angle is the hard minimum: ``soft``, ``temperature`` and ``window`` are not used).
         histogram: the :class:`~illuminv_torch.angle.Histogram` settings of the entropy.
-        regions: refine the entropy's angle with the frames' region shadow steps (see above).
+        regions: refine the entropy's angle with the frames' region shadow steps (see above; default off).
 
     Returns:
         A :class:`CameraAngle`: the angle in degrees in ``[0, 180)`` and the confidence (0-d tensors of the
