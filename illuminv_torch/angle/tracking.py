@@ -23,7 +23,6 @@ from torch import nn
 from .._checks import check_chromaticity, check_fixed_angle, check_image
 from .histogram import ChromaHistogram, ChromaPoints, achromatic_images, chroma_points, histogram_from_points
 from .prior import AnglePrior, prior_for_chromaticity
-from .regions import region_angle
 from .search import (
     AngleEstimate,
     coarse_grid,
@@ -330,6 +329,8 @@ def estimate_camera_angle(
     conf = confidence(coarse_h / n_valid.clamp_min(1.0), coarse, angle, none)
     angle, conf, steps = angle.reshape(()).to(frames.dtype), conf.reshape(()).to(frames.dtype), 0
     if regions and not bool(none):
+        from .regions import region_angle  # OpenCV, which the core does not load until it is asked for
+
         found = region_angle(frames[~points.achromatic], float(angle), chromaticity)
         if found.angle is not None:
             angle, conf, steps = angle.new_tensor(found.angle), conf.new_tensor(found.consistency), found.steps
