@@ -30,7 +30,9 @@ truth / median error (deg) of :func:`~illuminv_torch.angle.estimate_camera_angle
 entropy of the frames, the sRGB prior), with ``regions=True`` (refined by
 :mod:`illuminv_torch.angle.regions`, the library version of the ``regions`` estimator above pooled over the
 frames), and of the camera label oracle (:func:`bench.pooled_angle` on the delivered frames); ``steps``: the
-median number of region steps.
+median number of region steps. ``--prior-weights W...`` adds the variant tried and not kept: the sRGB prior as
+``W`` pseudo-steps per frame, orthogonal to :data:`~illuminv_torch.angle.SRGB_PRIOR_ANGLE`, in the regions' fit
+(0: the regions as they are).
 """
 
 from __future__ import annotations
@@ -56,7 +58,8 @@ from bench import (
     true_angle_from_steps,
 )
 
-from illuminv_torch.angle import estimate_camera_angle, invariant_angle
+from illuminv_torch.angle import SRGB_PRIOR_ANGLE, estimate_camera_angle, invariant_angle
+from illuminv_torch.angle import regions as library
 
 HELD_OUT = 10_000
 
@@ -132,32 +135,57 @@ def _cell(errors: list[float], within: float = 2.0, digits: int = 1) -> str:
     return f"{np.mean(e <= within):.2f} / {np.nanmedian(e):.{digits}f}"
 
 
+def prior_steps_angle(frames: torch.Tensor, start: float, weight: float) -> float:
+    """:func:`~illuminv_torch.angle.regions.region_angle` with ``weight`` pseudo-steps per frame orthogonal to
+    the sRGB prior's angle added to every round's scatter (``start`` where too few steps are found)."""
+    chi, f = library._block_logs(frames, "band_ratio")
+    q = math.radians(SRGB_PRIOR_ANGLE + 90.0)
+    pseudo = weight * chi.shape[0] * np.outer([math.cos(q), math.sin(q)], [math.cos(q), math.sin(q)])
+    angle = start
+    for _ in range(library.ROUNDS):
+        steps = [u for t in range(chi.shape[0]) for u in library.frame_steps(chi[t], f[t], angle)]
+        if len(steps) < library.MIN_REGION_STEPS:
+            return start
+        units = np.stack(steps)
+        angle = _smallest_direction(units.T @ units + pseudo)
+    return angle
+
+
 def calibration_table(
-    cameras: int, size: tuple[int, int], families: list[str], jpegs: list[int], first: int
+    cameras: int, size: tuple[int, int], families: list[str], jpegs: list[int], first: int, weights: list[float]
 ) -> str:
     """The ``--calibration`` table (module docstring)."""
     lines = [
-        "| sensors | JPEG | entropy (default) | regions=True | camera oracle | steps |",
-        "|---|---|---|---|---|---|",
+        "| sensors | JPEG | entropy (default) | regions=True | camera oracle | steps |"
+        + "".join(f" prior {w:g} |" for w in weights),
+        "|---|---|---|---|---|---|" + "---|" * len(weights),
     ]
     for family in families:
         for quality in jpegs:
-            errors: dict[str, list[float]] = {"entropy": [], "regions": [], "oracle": []}
+            errors: dict[object, list[float]] = {
+                "entropy": [],
+                "regions": [],
+                "oracle": [],
+                **{w: [] for w in weights},
+            }
             steps = []
             for k in range(first, first + cameras):
                 shots = camera_scenes(k, family, 10, quality or None, *size)
                 frames, truth = torch.cat([s.image for s in shots]), pooled_angle(shots)
                 found = estimate_camera_angle(frames, regions=True)
                 steps.append(found.steps)
+                entropy = float(estimate_camera_angle(frames).angle)
                 angles = {
-                    "entropy": float(estimate_camera_angle(frames, regions=False).angle),
+                    "entropy": entropy,
                     "regions": float(found.angle),
                     "oracle": pooled_angle(shots, delivered=True),
+                    **{w: prior_steps_angle(frames, entropy, w) for w in weights},
                 }
                 for key, angle in angles.items():
                     errors[key].append(float(angle_error(angle, truth)))
             cells = " | ".join(_cell(errors[k], 1.0, 2) for k in ("entropy", "regions", "oracle"))
-            lines.append(f"| {family} | {quality or 'none (8-bit)'} | {cells} | {np.median(steps):.0f} |")
+            extra = "".join(f" {_cell(errors[w], 1.0, 2)} |" for w in weights)
+            lines.append(f"| {family} | {quality or 'none (8-bit)'} | {cells} | {np.median(steps):.0f} |{extra}")
     return "\n".join(lines)
 
 
@@ -169,15 +197,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jpeg", type=int, nargs="+", default=[0, 75], help="0: lossless 8-bit")
     parser.add_argument("--calibration", type=int, metavar="N", help="the calibration table of N cameras per row")
     parser.add_argument("--held-out", action="store_true", help="with --calibration: the held-out cameras")
+    parser.add_argument(
+        "--prior-weights", type=float, nargs="*", default=[], help="with --calibration (docstring)"
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     if args.calibration:
         first = HELD_OUT if args.held_out else 0
         print(
             f"<!-- python benchmarks/region_estimator.py --calibration {args.calibration} --size {args.size[0]} "
-            f"{args.size[1]} --jpeg {' '.join(map(str, args.jpeg))}{' --held-out' if args.held_out else ''} -->"
+            f"{args.size[1]} --jpeg {' '.join(map(str, args.jpeg))}{' --held-out' if args.held_out else ''}"
+            + "".join(
+                f" --prior-weights {' '.join(f'{w:g}' for w in args.prior_weights)}"
+                for _ in args.prior_weights[:1]
+            )
+            + " -->"
         )
-        print(calibration_table(args.calibration, tuple(args.size), args.families, args.jpeg, first))
+        print(
+            calibration_table(
+                args.calibration, tuple(args.size), args.families, args.jpeg, first, args.prior_weights
+            )
+        )
         return 0
     print(
         f"<!-- python benchmarks/region_estimator.py --scenes {args.scenes} --size {args.size[0]} {args.size[1]} -->"
