@@ -11,13 +11,12 @@ delivered). Columns, share within 2 deg of the truth / median error (deg):
 * ``search``: :func:`~illuminv_torch.angle.invariant_angle` with its defaults (the sRGB prior);
 * ``label oracle``: the truth's formula on the delivered image with the bench's labels (what the noise allows);
 * ``known materials``: the bench's material labels, but lit and shadowed pixels found by the estimator below
-  (two-means on the smoothed log intensity inside each eroded material);
-* ``regions``: nothing known. Starting from ``search``'s angle, twice: ``I'`` of the 2 x 2 block means, smoothed
-  (sigma 2 blocks); regions = connected components of the pixels whose ``I'`` gradient (Sobel) is below its 60th
-  percentile, eroded once, at least 20 blocks; in each, lit and shadowed blocks by two-means on the log
-  intensity (sigma 1), kept if the two means differ by at least 0.25; the angle is the smallest eigenvector of
-  the regions' summed unit-step scatter, as in :func:`bench.true_angle_from_steps`; ``n`` is the median number of
-  regions used (the scenes have six materials).
+  (its step 3 inside each material, eroded twice);
+* ``regions``: nothing known: :func:`~illuminv_torch.angle.regions.region_angle` on the one image, from
+  ``search``'s angle (its module docstring has the method: regions of nearly constant ``I'``, lit and shadowed
+  blocks by two-means on the log intensity, the smallest eigenvector of the regions' unit-step scatter, two
+  rounds); ``search``'s angle where it finds fewer than 3 steps; ``n`` is the median number of steps (the
+  scenes have six materials).
 
 Measured outcome and why it was not adopted per image: docs/shadow_free.md, "What limits the rows".
 
@@ -64,70 +63,16 @@ from illuminv_torch.angle import regions as library
 HELD_OUT = 10_000
 
 
-def block_logs(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(chi (h, w, 2), f (h, w))`` of the 2 x 2 block means of an ``(H, W, 3)`` image: band-ratio
-    chromaticity ``(log R - log B, log G - log B)`` and mean channel log, logs floored at half an 8-bit level."""
-    h, w = image.shape[0] // 2 * 2, image.shape[1] // 2 * 2
-    blocks = image[:h, :w].reshape(h // 2, 2, w // 2, 2, 3).mean((1, 3))
-    logs = np.log(np.clip(blocks, 0.5 / 255.0, None))
-    return logs[..., :2] - logs[..., 2:], logs.mean(-1)
-
-
-def _smooth(chi: np.ndarray, sigma: float) -> np.ndarray:
-    return np.stack([ndimage.gaussian_filter(chi[..., k], sigma) for k in range(2)], -1)
-
-
-def unit_step(chi: np.ndarray, f: np.ndarray, region: np.ndarray, min_gap: float) -> np.ndarray | None:
-    """The unit shadow step of one region: two-means on ``f`` splits it into lit and shadowed blocks; ``None``
-    where a side is empty or the two means of ``f`` differ by less than ``min_gap`` (no shadow in it)."""
-    values = f[region]
-    threshold = 0.5 * (values.min() + values.max())
-    for _ in range(10):
-        high, low = values[values >= threshold], values[values < threshold]
-        if high.size == 0 or low.size == 0:
-            return None
-        threshold = 0.5 * (high.mean() + low.mean())
-    lit, dark = region & (f >= threshold), region & (f < threshold)
-    if lit.sum() < 4 or dark.sum() < 4 or f[lit].mean() - f[dark].mean() < min_gap:
-        return None
-    step = chi[dark].mean(0) - chi[lit].mean(0)
-    return step / max(float(np.linalg.norm(step)), 1e-9)
-
-
-def angle_from_regions(chi: np.ndarray, f: np.ndarray, regions: list[np.ndarray], min_gap: float = 0.25):
-    """``(angle or None, regions used)``: the smallest eigenvector of the regions' unit-step scatter."""
-    steps = [u for u in (unit_step(chi, f, r, min_gap) for r in regions) if u is not None]
-    if not steps:
-        return None, 0
-    units = np.array(steps)
-    return _smallest_direction(units.T @ units), len(steps)
-
-
-def known_materials(image: np.ndarray, labels: np.ndarray) -> float:
-    """The bench's material labels, lit and shadowed blocks found by :func:`unit_step`."""
-    chi, f = block_logs(image)
-    labels = labels[::2, ::2][: f.shape[0], : f.shape[1]]
+def known_materials(scene) -> float:  # type: ignore[no-untyped-def]
+    """The bench's material labels (each eroded twice), lit and shadowed blocks found as the library finds them
+    (:mod:`illuminv_torch.angle.regions`, step 3); ``nan`` where fewer than ``MIN_REGION_STEPS`` steps."""
+    chi, f = (a[0] for a in library._block_logs(scene.image, "band_ratio"))
+    labels = scene.labels[::2, ::2][: f.shape[0], : f.shape[1]]
+    chi_s = np.stack([library._blur(c, library.STEP_SIGMA) for c in chi])
+    f_s = library._blur(f, library.STEP_SIGMA)
     regions = [ndimage.binary_erosion(labels == m, iterations=2) for m in np.unique(labels)]
-    angle, _ = angle_from_regions(_smooth(chi, 1.0), ndimage.gaussian_filter(f, 1.0), regions)
-    return math.nan if angle is None else angle
-
-
-def self_labelled(image: np.ndarray, start: float, rounds: int = 2) -> tuple[float, int]:
-    """The ``regions`` estimator of the module docstring, from the angle ``start``."""
-    chi, f = block_logs(image)
-    chi_s, f_s, chi_seg = _smooth(chi, 1.0), ndimage.gaussian_filter(f, 1.0), _smooth(chi, 2.0)
-    angle, used = start, 0
-    for _ in range(rounds):
-        t = math.radians(angle)
-        ip = chi_seg[..., 0] * math.cos(t) + chi_seg[..., 1] * math.sin(t)
-        grad = np.hypot(ndimage.sobel(ip, 0), ndimage.sobel(ip, 1))
-        components, n = ndimage.label(grad < np.quantile(grad, 0.6))
-        regions = [ndimage.binary_erosion(components == c) for c in range(1, n + 1)]
-        found, used = angle_from_regions(chi_s, f_s, [r for r in regions if r.sum() >= 20])
-        if found is None:
-            return start, 0
-        angle = found
-    return angle, used
+    steps = [u for u in (library._unit_step(chi_s, f_s, r) for r in regions) if u is not None]
+    return library.steps_angle(steps)[0] if len(steps) >= library.MIN_REGION_STEPS else math.nan
 
 
 def _cell(errors: list[float], within: float = 2.0, digits: int = 1) -> str:
@@ -232,10 +177,11 @@ def main(argv: list[str] | None = None) -> int:
                 scene = make_bench_scene(seed, family, quality or None, *args.size)
                 image = scene.image[0].permute(1, 2, 0).numpy().astype(np.float64)
                 search = float(invariant_angle(scene.image).angle[0])
-                regions, n = self_labelled(image, search)
-                used.append(n)
+                found = library.region_angle(scene.image, search)
+                regions = search if found.angle is None else found.angle
+                used.append(found.steps)
                 oracle = true_angle_from_steps(image, scene.labels, scene.lit, scene.shadow)
-                angles = {"search": search, "oracle": oracle, "known": known_materials(image, scene.labels)}
+                angles = {"search": search, "oracle": oracle, "known": known_materials(scene)}
                 for key, angle in {**angles, "regions": regions}.items():
                     errors[key].append(float(angle_error(angle, scene.angle)))
             cells = " | ".join(_cell(errors[k]) for k in ("search", "oracle", "known", "regions"))

@@ -165,7 +165,8 @@ def region_angle(frames: torch.Tensor, start: float, chromaticity: str = "band_r
     """The invariant angle of a camera from the shadow steps of self-labelled regions of its frames.
 
     See the module docstring for the method. The frames should be chromatic (the caller leaves achromatic ones
-    out); frames smaller than 2 x 2 blocks of :data:`MIN_REGION_BLOCKS` give no steps.
+    out). Frames under 4 pixels on a side, or no frames, give no angle; small frames have few regions of
+    :data:`MIN_REGION_BLOCKS` blocks.
 
     Args:
         frames: ``(T, 3, H, W)`` RGB frames of one camera in ``[0, 1]``, already checked (any device, dtype).
