@@ -23,6 +23,25 @@ except in the first column (the default, sRGB prior). Each column takes ingredie
 shading``; ``no chroma texture`` (achromatic texture only); ``no texture`` (neither texture); ``hard shadows``
 (penumbrae 1 % of the height instead of 20 %); ``all out`` (linear, no shading, no texture, hard shadows).
 
+``--cameras N`` instead prints **the camera's truth** for ``N`` held-out cameras of each family (camera seeds from
+10000 on, 20 frames each, ``tests/bench.py``'s :func:`bench.camera_scenes`), the limit of the calibration
+target (within 1 deg from 10 frames):
+
+* ``truth split``: the distance between the camera's truth from its frames 0-9 and from its frames 10-19
+  (:func:`bench.pooled_angle` on the noise-free images): how far the "camera angle" moves with the scenes it is
+  measured on (median; share of cameras above 1 deg);
+* ``oracle, logs`` / ``oracle, linear``: the share of cameras within 1 deg (and the median error) of two ideal
+  calibrations that know every pixel's material and whether it is lit or shadowed, on the 10 delivered frames
+  (noise, 8 bits, JPEG): the bench's camera label oracle (mean of each region's channel logs), and the same with
+  each region's mean taken on the linear values (the sRGB curve undone, averaged, re-encoded) before the log, so
+  that the noise's curvature bias through the log leaves it.
+
+``--step-floor N`` instead prints **the shadow step any angle leaves** on ``N`` held-out scenes per row (family
+and JPEG quality, the delivered images): the 90th percentile over the row's materials of ``|I' shadow step| /
+|log-intensity step|`` (:func:`bench.shadow_steps`) at the true angle (the bench's ``step p90 @truth``) and at
+each scene's own best angle, the one on a 0.25 deg grid that minimises the largest step of that scene's
+materials (an estimator that knew the ideal angle of every image could not leave much less).
+
 ``--tried`` instead prints two ideas measured on the tuning seeds and not adopted (the delivered images, 64 x 96,
 every row): a flat-bottomed prior (:class:`FlatPrior`: no penalty within ``width`` deg of the sRGB angle; share
 within 2 deg, means over the ``+ccm`` and the raw rows, scenes 0-39) and a split-half doubt (the larger of the
@@ -49,9 +68,13 @@ from bench import (
     Ablation,
     _smallest_direction,
     angle_error,
+    camera_scenes,
     make_bench_scene,
     material_steps,
+    pooled_angle,
+    srgb_encode,
 )
+from kornia.color import rgb_to_linear_rgb
 
 from illuminv_torch.angle import AnglePrior, AngleSearch, invariant_angle
 
@@ -155,6 +178,93 @@ def truth_definitions(steps: np.ndarray, truth: float) -> tuple[float, float, fl
     )
 
 
+def _linear_mean_scatter(scene) -> np.ndarray:
+    """The unit-step scatter of :func:`bench.true_angle_from_steps` on ``scene``'s delivered image, each region's
+    mean taken on the linear values and re-encoded before the log (``oracle, linear`` of the module docstring)."""
+    linear = rgb_to_linear_rgb(scene.image.double())[0].permute(1, 2, 0).numpy()
+    units = []
+    for m in np.unique(scene.labels):
+        a, b = (scene.labels == m) & scene.lit, (scene.labels == m) & scene.shadow
+        if a.sum() < 4 or b.sum() < 4:
+            continue
+        lit, dark = (np.log(np.clip(srgb_encode(linear[r].mean(0)), 1e-6, None)) for r in (a, b))
+        step = np.array([dark[0] - dark[2] - lit[0] + lit[2], dark[1] - dark[2] - lit[1] + lit[2]])
+        units.append(step / max(float(np.linalg.norm(step)), 1e-6))
+    u = np.array(units).reshape(-1, 2)
+    return u.T @ u
+
+
+def camera_truth(cameras: int, size: tuple[int, int]) -> str:
+    """The ``--cameras`` table (module docstring)."""
+    rows = [
+        (
+            "| sensors | JPEG | cameras | truth split: median, > 1 deg | oracle, logs: within 1 deg, median "
+            "| oracle, linear: within 1 deg, median |"
+        ),
+        "|---|---|---|---|---|---|",
+    ]
+    for family in SENSOR_FAMILIES:
+        split = []
+        for k in range(cameras):
+            shots = camera_scenes(HELD_OUT + k, family, 20, None, *size)
+            split.append(float(angle_error(pooled_angle(shots[:10]), pooled_angle(shots[10:]))))
+        for jpeg in JPEG_QUALITIES:
+            logs, linear = [], []
+            for k in range(cameras):
+                shots = camera_scenes(HELD_OUT + k, family, 10, jpeg, *size)
+                truth = pooled_angle(shots)
+                logs.append(float(angle_error(pooled_angle(shots, delivered=True), truth)))
+                pooled = _smallest_direction(sum(_linear_mean_scatter(s) for s in shots))
+                linear.append(float(angle_error(pooled, truth)))
+            first = f"{np.median(split):.2f}, {np.mean(np.asarray(split) > 1.0):.2f}" if jpeg is None else "(same)"
+            cells = [f"{np.mean(np.asarray(e) < 1.0):.2f}, {np.median(e):.2f}" for e in (logs, linear)]
+            jpeg_name = "none (8-bit)" if jpeg is None else f"q{jpeg} 4:2:0"
+            rows.append(f"| {family} | {jpeg_name} | {cameras} | {first} | {cells[0]} | {cells[1]} |")
+            print(rows[-1], flush=True)
+    h, w = size
+    command = f"<!-- python benchmarks/shadow_free_limits.py --cameras {cameras} --size {h} {w} -->"
+    return "\n".join([command, "", *rows])
+
+
+def _step_curves(scene, theta: np.ndarray) -> np.ndarray:
+    """``(M, A)``: :func:`bench.shadow_steps` of ``scene``'s delivered image at every angle of ``theta`` (radians),
+    in closed form (the I' step is linear in ``(cos theta, sin theta)``)."""
+    logs = np.log(np.clip(scene.image[0].permute(1, 2, 0).numpy().astype(np.float64), 1e-3, None))
+    chi = np.stack([logs[..., 0] - logs[..., 2], logs[..., 1] - logs[..., 2]], -1)
+    f = logs.mean(-1)
+    rows = []
+    for m in np.unique(scene.labels):
+        a, b = (scene.labels == m) & scene.lit, (scene.labels == m) & scene.shadow
+        if a.sum() < 4 or b.sum() < 4:
+            continue
+        d = chi[b].mean(0) - chi[a].mean(0)
+        rows.append(
+            np.abs(d[0] * np.cos(theta) + d[1] * np.sin(theta)) / max(abs(f[b].mean() - f[a].mean()), 1e-6)
+        )
+    return np.array(rows).reshape(-1, theta.size)
+
+
+def step_floor(scenes: int, size: tuple[int, int]) -> str:
+    """The ``--step-floor`` table (module docstring)."""
+    theta = np.radians(np.arange(0.0, 180.0, 0.25))
+    rows = ["| sensors | JPEG | scenes | step p90 @truth | step p90 @best angle |", "|---|---|---|---|---|"]
+    for family in SENSOR_FAMILIES:
+        for jpeg in JPEG_QUALITIES:
+            at_truth, at_best = [], []
+            for seed in range(HELD_OUT, HELD_OUT + scenes):
+                scene = make_bench_scene(seed, family, jpeg, *size)
+                curves = _step_curves(scene, theta)
+                truth = int(np.argmin(angle_error(np.degrees(theta), scene.angle)))
+                at_truth += list(curves[:, truth])
+                at_best += list(curves[:, int(np.argmin(curves.max(0)))])
+            jpeg_name = "none (8-bit)" if jpeg is None else f"q{jpeg} 4:2:0"
+            p90 = [np.percentile(v, 90) for v in (at_truth, at_best)]
+            rows.append(f"| {family} | {jpeg_name} | {scenes} | {p90[0]:.2f} | {p90[1]:.2f} |")
+            print(rows[-1], flush=True)
+    command = f"<!-- python benchmarks/shadow_free_limits.py --step-floor {scenes} --size {size[0]} {size[1]} -->"
+    return "\n".join([command, "", *rows])
+
+
 def _clean(scene) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(scene.clean.transpose(2, 0, 1))[None].astype(np.float32))
 
@@ -170,10 +280,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--size", type=int, nargs=2, default=(64, 96), metavar=("H", "W"))
     parser.add_argument("--out", type=Path, help="also write the tables (markdown) here")
     parser.add_argument("--tried", action="store_true", help="the two ideas tried and not adopted (module doc)")
+    parser.add_argument("--cameras", type=int, help="the camera's truth for this many cameras (module doc)")
+    parser.add_argument("--step-floor", type=int, help="the step any angle leaves, this many scenes (module doc)")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     if args.tried:
         print(tried())
+        return 0
+    if args.cameras is not None or args.step_floor is not None:
+        if args.cameras is not None:
+            text = camera_truth(args.cameras, tuple(args.size)) + "\n"
+        else:
+            text = step_floor(args.step_floor, tuple(args.size)) + "\n"
+        print(text)
+        if args.out is not None:
+            args.out.write_text(text)
         return 0
     h, w = args.size
     seeds = range(HELD_OUT, HELD_OUT + args.scenes)
