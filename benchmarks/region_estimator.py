@@ -31,7 +31,13 @@ entropy of the frames, the sRGB prior), with ``regions=True`` (refined by
 frames), and of the camera label oracle (:func:`bench.pooled_angle` on the delivered frames); ``steps``: the
 median number of region steps. ``--prior-weights W...`` adds the variant tried and not kept: the sRGB prior as
 ``W`` pseudo-steps per frame, orthogonal to :data:`~illuminv_torch.angle.SRGB_PRIOR_ANGLE`, in the regions' fit
-(0: the regions as they are).
+(0: the regions as they are). ``--variants NAME...`` adds the two variants of session 12, tried against a rule
+written before they were run and not kept (``regions=True`` with one piece of
+:mod:`illuminv_torch.angle.regions` replaced): ``outer``, only the outer half of each side of a region's
+two-means split (the lit blocks above the median of the lit side, the shadowed ones below that of the shadowed
+side: away from the penumbrae); ``robust``, the direction fitted by iteratively reweighted least squares
+(Cauchy weights ``1 / (1 + (r / sin 3 deg)^2)`` of each unit step's residual ``r = |u . d|``, 10 iterations from
+the least-squares fit) instead of least squares.
 """
 
 from __future__ import annotations
@@ -96,15 +102,64 @@ def prior_steps_angle(frames: torch.Tensor, start: float, weight: float) -> floa
     return angle
 
 
+def outer_unit_step(chi: np.ndarray, f: np.ndarray, region: np.ndarray) -> np.ndarray | None:
+    """``library._unit_step`` on the outer half of each side of the two-means split (``outer``, module doc)."""
+    threshold = library._two_means_split(f[region])
+    if threshold is None:
+        return None
+    lit, dark = region & (f >= threshold), region & (f < threshold)
+    if lit.sum() < 4 or dark.sum() < 4 or f[lit].mean() - f[dark].mean() < library.MIN_SHADOW_GAP:
+        return None
+    lit, dark = lit & (f >= np.median(f[lit])), dark & (f <= np.median(f[dark]))
+    step = chi[:, dark].mean(axis=1) - chi[:, lit].mean(axis=1)
+    norm = float(np.linalg.norm(step))
+    return step / norm if norm > 0.0 else None
+
+
+def robust_steps_angle(steps: list[np.ndarray]) -> tuple[float, float]:
+    """``library.steps_angle`` fitted by iteratively reweighted least squares (``robust``, module doc)."""
+    units = np.stack(steps)
+    scale, weights = math.sin(math.radians(3.0)), np.ones(len(units))
+    for _ in range(10):
+        values, vectors = np.linalg.eigh((units * weights[:, None]).T @ units)
+        weights = 1.0 / (1.0 + (np.abs(units @ vectors[:, 0]) / scale) ** 2)
+    v = vectors[:, 0]
+    consistency = 1.0 - float(values[0]) / float(values[1]) if values[1] > 0 else 0.0
+    return float(np.rad2deg(np.arctan2(v[1], v[0])) % 180.0), min(max(consistency, 0.0), 1.0)
+
+
+#: ``--variants``: the attribute of :mod:`illuminv_torch.angle.regions` each replaces, and its replacement
+VARIANTS = {"outer": ("_unit_step", outer_unit_step), "robust": ("steps_angle", robust_steps_angle)}
+
+
+def variant_angle(frames: torch.Tensor, variant: str) -> float:
+    """``estimate_camera_angle(frames, regions=True)`` with the piece of ``variant`` replaced."""
+    name, replacement = VARIANTS[variant]
+    original = getattr(library, name)
+    setattr(library, name, replacement)
+    try:
+        return float(estimate_camera_angle(frames, regions=True).angle)
+    finally:
+        setattr(library, name, original)
+
+
 def calibration_table(
-    cameras: int, size: tuple[int, int], families: list[str], jpegs: list[int], first: int, weights: list[float]
+    cameras: int,
+    size: tuple[int, int],
+    families: list[str],
+    jpegs: list[int],
+    first: int,
+    weights: list[float],
+    variants: list[str],
 ) -> str:
     """The ``--calibration`` table (module docstring)."""
     lines = [
         "| sensors | JPEG | entropy (default) | regions=True | camera oracle | steps |"
-        + "".join(f" prior {w:g} |" for w in weights),
-        "|---|---|---|---|---|---|" + "---|" * len(weights),
+        + "".join(f" prior {w:g} |" for w in weights)
+        + "".join(f" {v} |" for v in variants),
+        "|---|---|---|---|---|---|" + "---|" * (len(weights) + len(variants)),
     ]
+    means: dict[object, dict[bool, list[float]]] = {}
     for family in families:
         for quality in jpegs:
             errors: dict[object, list[float]] = {
@@ -112,6 +167,7 @@ def calibration_table(
                 "regions": [],
                 "oracle": [],
                 **{w: [] for w in weights},
+                **{v: [] for v in variants},
             }
             steps = []
             for k in range(first, first + cameras):
@@ -125,12 +181,23 @@ def calibration_table(
                     "regions": float(found.angle),
                     "oracle": pooled_angle(shots, delivered=True),
                     **{w: prior_steps_angle(frames, entropy, w) for w in weights},
+                    **{v: variant_angle(frames, v) for v in variants},
                 }
                 for key, angle in angles.items():
                     errors[key].append(float(angle_error(angle, truth)))
             cells = " | ".join(_cell(errors[k], 1.0, 2) for k in ("entropy", "regions", "oracle"))
-            extra = "".join(f" {_cell(errors[w], 1.0, 2)} |" for w in weights)
+            extra = "".join(f" {_cell(errors[k], 1.0, 2)} |" for k in [*weights, *variants])
             lines.append(f"| {family} | {quality or 'none (8-bit)'} | {cells} | {np.median(steps):.0f} |{extra}")
+            for key, e in errors.items():
+                means.setdefault(key, {True: [], False: []})[family.endswith("+ccm")].append(
+                    np.mean(np.array(e) < 1.0)
+                )
+    summary = []
+    for key, m in means.items():
+        if m[False] and m[True]:
+            name = key if isinstance(key, str) else f"prior {key:g}"
+            summary.append(f"{name} raw {np.mean(m[False]):.3f}, +ccm {np.mean(m[True]):.3f}")
+    lines += ["", "Mean share within 1 deg over the rows: " + "; ".join(summary)]
     return "\n".join(lines)
 
 
@@ -145,6 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--prior-weights", type=float, nargs="*", default=[], help="with --calibration (docstring)"
     )
+    parser.add_argument("--variants", nargs="*", default=[], choices=sorted(VARIANTS), help="with --calibration")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     if args.calibration:
@@ -156,11 +224,18 @@ def main(argv: list[str] | None = None) -> int:
                 f" --prior-weights {' '.join(f'{w:g}' for w in args.prior_weights)}"
                 for _ in args.prior_weights[:1]
             )
+            + "".join(f" --variants {' '.join(args.variants)}" for _ in args.variants[:1])
             + " -->"
         )
         print(
             calibration_table(
-                args.calibration, tuple(args.size), args.families, args.jpeg, first, args.prior_weights
+                args.calibration,
+                tuple(args.size),
+                args.families,
+                args.jpeg,
+                first,
+                args.prior_weights,
+                args.variants,
             )
         )
         return 0
