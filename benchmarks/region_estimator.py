@@ -67,6 +67,8 @@ from illuminv_torch.angle import SRGB_PRIOR_ANGLE, estimate_camera_angle, invari
 from illuminv_torch.angle import regions as library
 
 HELD_OUT = 10_000
+#: the library's pieces that ``--variants`` replaces (kept here, since the variants call them)
+_LIBRARY_UNIT_STEP, _LIBRARY_STEPS_ANGLE = library._unit_step, library.steps_angle
 
 
 def known_materials(scene) -> float:  # type: ignore[no-untyped-def]
@@ -104,12 +106,10 @@ def prior_steps_angle(frames: torch.Tensor, start: float, weight: float) -> floa
 
 def outer_unit_step(chi: np.ndarray, f: np.ndarray, region: np.ndarray) -> np.ndarray | None:
     """``library._unit_step`` on the outer half of each side of the two-means split (``outer``, module doc)."""
+    if _LIBRARY_UNIT_STEP(chi, f, region) is None:  # the library's split and its checks
+        return None
     threshold = library._two_means_split(f[region])
-    if threshold is None:
-        return None
     lit, dark = region & (f >= threshold), region & (f < threshold)
-    if lit.sum() < 4 or dark.sum() < 4 or f[lit].mean() - f[dark].mean() < library.MIN_SHADOW_GAP:
-        return None
     lit, dark = lit & (f >= np.median(f[lit])), dark & (f <= np.median(f[dark]))
     step = chi[:, dark].mean(axis=1) - chi[:, lit].mean(axis=1)
     norm = float(np.linalg.norm(step))
@@ -117,15 +117,15 @@ def outer_unit_step(chi: np.ndarray, f: np.ndarray, region: np.ndarray) -> np.nd
 
 
 def robust_steps_angle(steps: list[np.ndarray]) -> tuple[float, float]:
-    """``library.steps_angle`` fitted by iteratively reweighted least squares (``robust``, module doc)."""
+    """``library.steps_angle`` fitted by iteratively reweighted least squares (``robust``, module doc): each
+    round the library's fit of the steps scaled by the square roots of their weights."""
     units = np.stack(steps)
     scale, weights = math.sin(math.radians(3.0)), np.ones(len(units))
     for _ in range(10):
-        values, vectors = np.linalg.eigh((units * weights[:, None]).T @ units)
-        weights = 1.0 / (1.0 + (np.abs(units @ vectors[:, 0]) / scale) ** 2)
-    v = vectors[:, 0]
-    consistency = 1.0 - float(values[0]) / float(values[1]) if values[1] > 0 else 0.0
-    return float(np.rad2deg(np.arctan2(v[1], v[0])) % 180.0), min(max(consistency, 0.0), 1.0)
+        angle, consistency = _LIBRARY_STEPS_ANGLE(list(units * np.sqrt(weights)[:, None]))
+        t = math.radians(angle)
+        weights = 1.0 / (1.0 + (np.abs(units @ np.array([math.cos(t), math.sin(t)])) / scale) ** 2)
+    return angle, consistency
 
 
 #: ``--variants``: the attribute of :mod:`illuminv_torch.angle.regions` each replaces, and its replacement
