@@ -69,6 +69,7 @@ from bench import (
     _smallest_direction,
     angle_error,
     camera_scenes,
+    lit_and_shadowed,
     make_bench_scene,
     material_steps,
     pooled_angle,
@@ -183,10 +184,7 @@ def _linear_mean_scatter(scene) -> np.ndarray:
     mean taken on the linear values and re-encoded before the log (``oracle, linear`` of the module docstring)."""
     linear = rgb_to_linear_rgb(scene.image.double())[0].permute(1, 2, 0).numpy()
     units = []
-    for m in np.unique(scene.labels):
-        a, b = (scene.labels == m) & scene.lit, (scene.labels == m) & scene.shadow
-        if a.sum() < 4 or b.sum() < 4:
-            continue
+    for a, b in lit_and_shadowed(scene.labels, scene.lit, scene.shadow):
         lit, dark = (np.log(np.clip(srgb_encode(linear[r].mean(0)), 1e-6, None)) for r in (a, b))
         step = np.array([dark[0] - dark[2] - lit[0] + lit[2], dark[1] - dark[2] - lit[1] + lit[2]])
         units.append(step / max(float(np.linalg.norm(step)), 1e-6))
@@ -233,10 +231,7 @@ def _step_curves(scene, theta: np.ndarray) -> np.ndarray:
     chi = np.stack([logs[..., 0] - logs[..., 2], logs[..., 1] - logs[..., 2]], -1)
     f = logs.mean(-1)
     rows = []
-    for m in np.unique(scene.labels):
-        a, b = (scene.labels == m) & scene.lit, (scene.labels == m) & scene.shadow
-        if a.sum() < 4 or b.sum() < 4:
-            continue
+    for a, b in lit_and_shadowed(scene.labels, scene.lit, scene.shadow):
         d = chi[b].mean(0) - chi[a].mean(0)
         rows.append(
             np.abs(d[0] * np.cos(theta) + d[1] * np.sin(theta)) / max(abs(f[b].mean() - f[a].mean()), 1e-6)

@@ -39,6 +39,7 @@ log-intensity step); the acceptance reads it at the 90th percentile of the mater
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cache, lru_cache
 
@@ -202,16 +203,23 @@ def _jpeg(img8: np.ndarray, quality: int) -> np.ndarray:
     return cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1]
 
 
+def lit_and_shadowed(
+    labels: np.ndarray, lit: np.ndarray, shadow: np.ndarray
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """``(lit pixels, shadowed pixels)`` boolean masks of each material with at least 4 of both, in label order."""
+    for m in np.unique(labels):
+        a, b = (labels == m) & lit, (labels == m) & shadow
+        if a.sum() >= 4 and b.sum() >= 4:
+            yield a, b
+
+
 def material_steps(clean: np.ndarray, labels: np.ndarray, lit: np.ndarray, shadow: np.ndarray) -> np.ndarray:
     """``(M, 2)``: per material with at least 4 lit and 4 shadowed pixels, its shadow step ``delta_m`` in
     ``chi'`` (mean of the shadowed pixels minus mean of the lit ones; module docstring)."""
     logs = np.log(np.clip(clean, 1e-6, None))
     chi = np.stack([logs[..., 0] - logs[..., 2], logs[..., 1] - logs[..., 2]], -1)
     steps = []
-    for m in np.unique(labels):
-        a, b = (labels == m) & lit, (labels == m) & shadow
-        if a.sum() < 4 or b.sum() < 4:
-            continue
+    for a, b in lit_and_shadowed(labels, lit, shadow):
         steps.append(chi[b].mean(0) - chi[a].mean(0))
     return np.array(steps).reshape(-1, 2)
 
@@ -282,10 +290,7 @@ def shadow_steps(
     ip = math.cos(t) * (logs[..., 0] - logs[..., 2]) + math.sin(t) * (logs[..., 1] - logs[..., 2])
     f = logs.mean(-1)
     out = []
-    for m in np.unique(labels):
-        a, b = (labels == m) & lit, (labels == m) & shadow
-        if a.sum() < 4 or b.sum() < 4:
-            continue
+    for a, b in lit_and_shadowed(labels, lit, shadow):
         out.append(abs(ip[b].mean() - ip[a].mean()) / max(abs(f[b].mean() - f[a].mean()), 1e-6))
     return np.array(out)
 
