@@ -18,10 +18,17 @@
 #   layer_recipe_nu (d, session 10) (a) with output nu: the Wiener reflectance alone on both sides (the night
 #                      queries are grey, so the fused day references and the nu-only night queries differ);
 #                      learnable lam, gamma
+#   layer_recipe_lam025, layer_recipe_lam1 (e, f; session 13) (a) with the initial lam 0.25 px resp. 1 px (every
+#                      other key of (a)): in 200 steps (a)'s lam moved only from 0.5 to 0.44-0.48 and (d)'s to
+#                      0.39-0.44, so whether the recipe's starting value sits at the tuning optimum is open
 # Decision rule (written before the run, docs/training.md): the candidate with the highest mean GP R@1 over
 # seeds 0, 1, 2 whose mean TILDE d' is not below (a)'s; ties -> (a). (d) against (a) at 200 steps (session 10,
 # written before its run): (d) replaces (a) if its mean GP R@1 is higher than (a)'s 0.303 and its mean NL R@1 and
 # TILDE d' are not below (a)'s 0.086 and 3.23.
+# (e), (f) against (a) (session 13, written before their runs; (a) is rerun beside them on the current code): the
+# candidate with the higher mean GP R@1 replaces (a) in configs/train_frontends.yaml if that mean is higher than
+# the rerun (a)'s and its mean NL R@1 and TILDE d' are not below (a)'s; then the held-out comparison is run once
+# more and reported whatever it shows.
 training:
   data: real
   data_root: ../shared/data
@@ -88,3 +95,23 @@ setups:
       gamma: 2.0
       output: nu
       learnable: [lam, gamma]
+  - name: effnet_layer_recipe_lam025
+    backbone: efficientnet_lite0
+    frontend: layer
+    layer:
+      lam: 0.25
+      gamma: 2.0
+      mask_sigma: 0.1
+      fusion_weights: [1.0, 1.0]
+      shadow_compensation: 0
+      learnable: [lam, gamma, mask_sigma, fusion_weights]
+  - name: effnet_layer_recipe_lam1
+    backbone: efficientnet_lite0
+    frontend: layer
+    layer:
+      lam: 1.0
+      gamma: 2.0
+      mask_sigma: 0.1
+      fusion_weights: [1.0, 1.0]
+      shadow_compensation: 0
+      learnable: [lam, gamma, mask_sigma, fusion_weights]
