@@ -28,7 +28,8 @@
 # (e), (f) against (a) (session 13, written before their runs; (a) is rerun beside them on the current code): the
 # candidate with the higher mean GP R@1 replaces (a) in configs/train_frontends.yaml if that mean is higher than
 # the rerun (a)'s and its mean NL R@1 and TILDE d' are not below (a)'s; then the held-out comparison is run once
-# more and reported whatever it shows.
+# more and reported whatever it shows. Outcome (session 13, docs/training.md): GP R@1 (a) 0.290, (e) 0.283, (f) 0.280;
+# (a) stays.
 training:
   data: real
   data_root: ../shared/data
