@@ -5,6 +5,7 @@
     python benchmarks/profile_stages.py --case b32-224 --rows 20 # batch 32, 224x224
     python benchmarks/profile_stages.py --case learnable --backward
     python benchmarks/profile_stages.py --case learnable --cpu --threads 1   # CPU time per stage (loaded machine)
+    python benchmarks/profile_stages.py --case b8 --limits --threads 1     # each stage against its lower bound
 
 Cases: ``b8`` (8, 480x640), ``b1`` (1, 480x640), ``b1-tracked`` (one tracked frame), ``b32-224`` (32, 224x224),
 ``learnable`` (``IlluminationInvariant(learnable=True)`` on (8, 480x640)). The layer's stage functions (angle
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import math
 import sys
 import time
 from pathlib import Path
@@ -27,7 +29,7 @@ from torch.profiler import ProfilerActivity, profile, record_function
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from run import make_input
+from run import FLOOR_GOALS, make_input
 
 CASES = {
     "b8": (8, 480, 640, {}, False),
@@ -38,8 +40,22 @@ CASES = {
 }
 
 #: attributes of illuminv_torch.layer that are the layer's stages
-STAGE_FUNCTIONS = ("invariant_angle", "image_logs", "projection_weights", "decompose_log", "reflectance_log",
-                   "brightness_mask", "trust_fuse", "fuse")
+STAGE_FUNCTIONS = ("invariant_angle", "image_logs", "projection_weights", "compensate_shadows", "decompose_log",
+                   "reflectance_log", "brightness_mask", "trust_fuse", "fuse")
+
+#: ``--limits``: the fewest full-size single-plane passes (reads + writes) each stage of the default layer needs,
+#: and its full-size logarithms per pixel (docs/performance.md, "Where issue 14's goals stand"):
+#: the logs read the 3 channels and write the grey image, f and I' (log(grey + eps) and 3 channel logs); the
+#: shadow compensation reads f, the image and I' and writes f~; the Wiener solve reads f and writes nu; the mask
+#: reads the grey image (its blur runs on a reduced image); the trust fusion reads nu and I' twice (their
+#: statistics first) and writes I''. The angle search's traffic follows its sampled rows (``_angle_limits``).
+STAGE_LIMITS = {
+    "image_logs": (6, 4),
+    "compensate_shadows": (6, 0),
+    "reflectance_log": (2, 0),
+    "brightness_mask": (1, 0),
+    "trust_fuse": (5, 0),
+}
 
 
 #: per-stage thread CPU seconds of the current call (``--cpu``)
@@ -75,6 +91,8 @@ def main(argv=None) -> int:
     p.add_argument("--backward", action="store_true", help="profile forward + backward instead of no-grad forward")
     p.add_argument("--cpu", action="store_true",
                    help="instead of the profiler: thread CPU time per stage (with --threads 1, the work done)")
+    p.add_argument("--limits", action="store_true",
+                   help="--cpu, and each stage beside its traffic and compute lower bounds measured in the same run")
     args = p.parse_args(argv)
     import illuminv_torch as il
 
@@ -105,7 +123,7 @@ def main(argv=None) -> int:
     for _ in range(2):
         call()
         floor()
-    if args.cpu:  # thread CPU time per stage, the fastest of --calls calls (robust on a loaded machine)
+    if args.cpu or args.limits:  # thread CPU time per stage, the fastest of --calls calls (robust on a loaded machine)
         best: dict[str, float] = {}
         for _ in range(args.calls):
             CPU_SECONDS.clear()
@@ -123,6 +141,8 @@ def main(argv=None) -> int:
         print("|---|---:|---:|")
         for name, sec in sorted(best.items(), key=lambda kv: -kv[1]):
             print(f"| {name} | {sec * 1e3:.2f} | {sec / best['layer']:.0%} |")
+        if args.limits:
+            _print_limits(best, x, layer, args)
         return 0
     with profile(activities=[ProfilerActivity.CPU]) as prof:
         for _ in range(args.calls):
@@ -147,6 +167,85 @@ def main(argv=None) -> int:
     for e in sorted(ops, key=lambda e: -e.self_cpu_time_total)[: args.rows]:
         print(f"| {e.key} | {e.self_cpu_time_total / 1e3 / args.calls:.3f} | {e.count / args.calls:g} |")
     return 0
+
+
+def _fastest(fn, calls: int) -> float:
+    """The least thread CPU seconds of ``calls`` calls of ``fn`` (after one warm-up call)."""
+    fn()
+    best = math.inf
+    for _ in range(calls):
+        t0 = time.thread_time()
+        fn()
+        best = min(best, time.thread_time() - t0)
+    return best
+
+
+def _angle_limits(x: torch.Tensor, layer, plane: float, flop_rate: float, tracked: bool) -> tuple[float, float]:
+    """``(traffic, compute)`` lower bounds of the angle search (``tracked``: of a tracked frame), in seconds.
+
+    Traffic: the rows its subsample reads (3 channels, ``pool`` rows of every ``s``-th). Compute: its two products
+    at the measured GEMM rate, the coarse sweep's sparse Radon operator (``180 / coarse_step`` angles, 2 entries
+    per histogram cell, a multiply and an add each) and the fine window's projections (3 multiply-adds per sample
+    and angle); a tracked frame has the tracking window only (``2 window / step + 1`` angles). Everything else it
+    does (histograms, entropies, sorting) is not counted.
+    """
+    from illuminv_torch.angle.histogram import subsample_step
+    from illuminv_torch.angle.search import full_sweep_size
+
+    b, _, h, w = x.shape
+    hist, search = layer.histogram, layer.search
+    s = subsample_step(h * w, hist.max_pixels)
+    pool = hist.chroma_pool
+    traffic = 3 * min(1.0, pool / s) * plane
+    samples = (h // s) * (w // s) if s > 1 else (h // pool) * (w // pool)
+    if tracked:
+        coarse, fine = 0, round(2 * search.window / search.step) + 1
+    else:
+        coarse = round(180 / search.coarse_step)
+        fine = full_sweep_size(search) - coarse
+    flops = b * (coarse * hist.bins**2 * 2 * 2 + fine * samples * 6)
+    return traffic, flops / flop_rate
+
+
+def _print_limits(best: dict[str, float], x: torch.Tensor, layer, args) -> None:
+    """Each stage's thread CPU time beside its lower bounds (``STAGE_LIMITS``, ``_angle_limits``), all measured in
+    this run on this machine: a full-size single-plane pass (the floor over 6: it reads and writes 3 planes), one
+    ``torch.log`` per pixel (a full-size plane, out of place into a preallocated buffer) and the GEMM rate (a
+    1024 x 1024 float32 ``torch.mm``)."""
+    b, _, h, w = x.shape
+    floor = best["floor x*1.0001"]
+    plane = floor / 6
+    src = x[:, :1].contiguous()
+    buf = torch.empty_like(src)
+    log_pixel = _fastest(lambda: torch.log(src, out=buf), args.calls)
+    m = torch.rand(1024, 1024)
+    flop_rate = 2 * 1024**3 / _fastest(lambda: torch.mm(m, m), args.calls)
+    print(f"\n# lower bounds: one plane pass {plane * 1e3:.3f} ms (floor / 6), one log per pixel "
+          f"{log_pixel * 1e3:.3f} ms ({log_pixel / plane:.1f} plane passes), GEMM {flop_rate / 1e9:.1f} GFLOP/s; "
+          f"torch {torch.__version__}, {torch.get_num_threads()} thread(s)\n")
+    print("| stage | CPU ms | traffic bound ms (passes) | compute bound ms | bound ms | CPU / bound |")
+    print("|---|---:|---:|---:|---:|---:|")
+    rows = {name: (passes * plane, logs * log_pixel, f"{passes:g}") for name, (passes, logs) in STAGE_LIMITS.items()}
+    for name in ("invariant_angle", "tracker"):
+        if name in best:
+            traffic, compute = _angle_limits(x, layer, plane, flop_rate, tracked=name == "tracker")
+            rows[name] = (traffic, compute, f"{traffic / plane:.2g}")
+    total_bound = staged = 0.0
+    for name, (traffic, compute, passes) in rows.items():
+        if name not in best:
+            continue
+        bound = max(traffic, compute)
+        total_bound += bound
+        staged += best[name]
+        print(f"| {name} | {best[name] * 1e3:.2f} | {traffic * 1e3:.2f} ({passes}) | {compute * 1e3:.2f} | "
+              f"{bound * 1e3:.2f} | {best[name] / bound:.1f} |")
+    rest = best["layer"] - staged
+    print(f"| everything else | {rest * 1e3:.2f} | 0 | 0 | 0 | – |")
+    print(f"| **layer** | {best['layer'] * 1e3:.2f} | | | {total_bound * 1e3:.2f} | {best['layer'] / total_bound:.1f} |")
+    goal = next((g for _, stage, size, g in FLOOR_GOALS if size == (h, w, b) and (stage == "layer_tracking")
+                 == (args.case == "b1-tracked")), None)
+    print(f"\nlayer {best['layer'] / floor:.1f}x floor; sum of the stages' bounds {total_bound / floor:.1f}x floor"
+          + (f"; issue 14's goal {goal:g}x floor" if goal is not None else ""))
 
 
 if __name__ == "__main__":

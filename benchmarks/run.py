@@ -67,6 +67,13 @@ BATCHES = [1, 8, 32]
 THREADS = [1, 2]
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
 ACCEPT = {"h": 480, "w": 640, "b": 8, "threads": 2, "dtype": "float32"}
+#: issue 14's x floor goals: (case, stage, (h, w, batch), the layer's largest time over the floor)
+FLOOR_GOALS = (
+    ("batch 8, 480×640, full sweep", "layer", (480, 640, 8), 12.0),
+    ("batch 1, 480×640, full sweep", "layer", (480, 640, 1), 15.0),
+    ("batch 1, 480×640, tracked angle", "layer_tracking", (480, 640, 1), 8.0),
+    ("batch 32, 224×224", "layer", (224, 224, 32), 15.0),
+)
 
 
 # --------------------------------------------------------------------------------------------- helpers
@@ -558,12 +565,7 @@ def speed_table(rows: list[dict]) -> list[dict]:
         out.append({"case": case, "value": value, "unit": unit, "floor_ms": floor, "per_image_ms": per_image,
                     "target": None if goal is None else f"{op} {goal:g}", "pass": ok})
 
-    for case, stage, (h, w, b), goal in (
-        ("batch 8, 480×640, full sweep", "layer", (480, 640, 8), 12.0),
-        ("batch 1, 480×640, full sweep", "layer", (480, 640, 1), 15.0),
-        ("batch 1, 480×640, tracked angle", "layer_tracking", (480, 640, 1), 8.0),
-        ("batch 32, 224×224", "layer", (224, 224, 32), 15.0),
-    ):
+    for case, stage, (h, w, b), goal in FLOOR_GOALS:
         r = row(stage, h, w, b)
         add(case, r.get("x_floor"), "× floor", floor_ms(h, w, b), "<=", goal, r.get("fwd_ms_per_image"))
     a = {r["stage"]: r for r in rows if r["key"] == config_key(ACCEPT)}
