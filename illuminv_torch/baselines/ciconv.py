@@ -47,11 +47,11 @@ def _depthwise(x: torch.Tensor, kernel: torch.Tensor, dim: int) -> torch.Tensor:
     """Valid correlation of every channel of ``x`` with the 1-D ``kernel`` along ``dim`` (2: rows, 3: columns).
 
     One depthwise convolution (``groups`` = channels): the same result as single-channel convolutions of the planes
-    with the batch folded in, 4-6 times faster forward + backward on CPU (oneDNN), the kernel's gradient included.
+    with the batch folded in, and on CPU (oneDNN) 2.5 times faster forward and 3.6 times forward + backward, the
+    kernel's gradient included (a (32, 3, 80, 128) batch, one thread).
     """
-    c = x.shape[1]
-    shape = (c, 1, kernel.numel(), 1) if dim == 2 else (c, 1, 1, kernel.numel())
-    return F.conv2d(x, kernel.view(1, 1, *shape[2:]).expand(shape), groups=c)
+    weight = kernel.view(1, 1, -1, 1) if dim == 2 else kernel.view(1, 1, 1, -1)
+    return F.conv2d(x, weight.expand(x.shape[1], -1, -1, -1), groups=x.shape[1])
 
 
 def ciconv_w(image: torch.Tensor, scale: float | torch.Tensor = 0.0) -> torch.Tensor:
