@@ -99,7 +99,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(args.threads)
     il.set_checks(False)
     _wrap_stages()
-    b, h, w, kwargs, _tracked = CASES[args.case]
+    b, h, w, kwargs, tracked = CASES[args.case]
     x = make_input(b, h, w, torch.float32)
     layer = il.IlluminationInvariant(**kwargs)
     if args.backward:
@@ -142,7 +142,7 @@ def main(argv=None) -> int:
         for name, sec in sorted(best.items(), key=lambda kv: -kv[1]):
             print(f"| {name} | {sec * 1e3:.2f} | {sec / best['layer']:.0%} |")
         if args.limits:
-            _print_limits(best, x, layer, args)
+            _print_limits(best, x, layer, tracked, args.calls)
         return 0
     with profile(activities=[ProfilerActivity.CPU]) as prof:
         for _ in range(args.calls):
@@ -207,7 +207,7 @@ def _angle_limits(x: torch.Tensor, layer, plane: float, flop_rate: float, tracke
     return traffic, flops / flop_rate
 
 
-def _print_limits(best: dict[str, float], x: torch.Tensor, layer, args) -> None:
+def _print_limits(best: dict[str, float], x: torch.Tensor, layer, tracked: bool, calls: int) -> None:
     """Each stage's thread CPU time beside its lower bounds (``STAGE_LIMITS``, ``_angle_limits``), all measured in
     this run on this machine: a full-size single-plane pass (the floor over 6: it reads and writes 3 planes), one
     ``torch.log`` per pixel (a full-size plane, out of place into a preallocated buffer) and the GEMM rate (a
@@ -217,9 +217,9 @@ def _print_limits(best: dict[str, float], x: torch.Tensor, layer, args) -> None:
     plane = floor / 6
     src = x[:, :1].contiguous()
     buf = torch.empty_like(src)
-    log_pixel = _fastest(lambda: torch.log(src, out=buf), args.calls)
+    log_pixel = _fastest(lambda: torch.log(src, out=buf), calls)
     m = torch.rand(1024, 1024)
-    flop_rate = 2 * 1024**3 / _fastest(lambda: torch.mm(m, m), args.calls)
+    flop_rate = 2 * 1024**3 / _fastest(lambda: torch.mm(m, m), calls)
     print(f"\n# lower bounds: one plane pass {plane * 1e3:.3f} ms (floor / 6), one log per pixel "
           f"{log_pixel * 1e3:.3f} ms ({log_pixel / plane:.1f} plane passes), GEMM {flop_rate / 1e9:.1f} GFLOP/s; "
           f"torch {torch.__version__}, {torch.get_num_threads()} thread(s)\n")
@@ -242,8 +242,8 @@ def _print_limits(best: dict[str, float], x: torch.Tensor, layer, args) -> None:
     rest = best["layer"] - staged
     print(f"| everything else | {rest * 1e3:.2f} | 0 | 0 | 0 | – |")
     print(f"| **layer** | {best['layer'] * 1e3:.2f} | | | {total_bound * 1e3:.2f} | {best['layer'] / total_bound:.1f} |")
-    goal = next((g for _, stage, size, g in FLOOR_GOALS if size == (h, w, b) and (stage == "layer_tracking")
-                 == (args.case == "b1-tracked")), None)
+    goal = next((g for _, stage, size, g in FLOOR_GOALS
+                 if size == (h, w, b) and (stage == "layer_tracking") == tracked), None)
     print(f"\nlayer {best['layer'] / floor:.1f}x floor; sum of the stages' bounds {total_bound / floor:.1f}x floor"
           + (f"; issue 14's goal {goal:g}x floor" if goal is not None else ""))
 
