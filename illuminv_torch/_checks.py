@@ -432,19 +432,6 @@ def check_sigma(sigma: float | torch.Tensor) -> float | torch.Tensor:
     return sigma
 
 
-def check_shadow_edge_inputs(
-    f: torch.Tensor, shadow_free: torch.Tensor, light: torch.Tensor, values: dict[str, float]
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """The checks of the shadow-edge functions (:mod:`illuminv_torch.fusion.shadow_edges`): three
-    ``(B, 1, H, W)`` maps of one shape (``f`` at least 2 x 2) and each of ``values`` finite and > 0."""
-    f = check_image(f, "f", channels=(1,), min_size=(2, 2), value_range=None)
-    shadow_free = check_image(shadow_free, "shadow_free", channels=(1,), value_range=None)
-    light = check_image(light, "light", channels=(1,), value_range=None)
-    check_same_shape("f, shadow_free and light", f, shadow_free, light)
-    for name, value in values.items():
-        check_positive(value, name)
-    return f, shadow_free, light
-
 
 def check_shadow_field_args(angle: object, batch: int, sigma: float, bins: int, eps: float) -> None:
     """The checks of :func:`~illuminv_torch.fusion.shadow_field`: ``angle`` a ``(batch,)`` tensor, ``sigma`` and

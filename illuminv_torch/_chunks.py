@@ -9,8 +9,11 @@ behind it are in docs/performance.md, Wiener stage.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
-__all__ = ["CHUNK_BYTES", "chunk_sizes"]
+import torch
+
+__all__ = ["CHUNK_BYTES", "chunk_sizes", "in_chunks"]
 
 CHUNK_BYTES = 32 * 2**20
 
@@ -32,3 +35,22 @@ def chunk_sizes(batch: int, bytes_per_item: int, limit: int | None = None) -> li
     n = max(1, math.ceil(batch / max(1, limit // max(1, bytes_per_item))))
     base, extra = divmod(batch, n)
     return [base + (i < extra) for i in range(n)]
+
+
+def in_chunks(fn: Callable[..., torch.Tensor], bytes_per_item: int, **batch: torch.Tensor) -> torch.Tensor:
+    """``fn(**batch)`` computed on balanced chunks of the batch (:func:`chunk_sizes`) and concatenated.
+
+    Args:
+        fn: a function of batched tensors returning one batched tensor.
+        bytes_per_item: the bytes of ``fn``'s largest temporary per batch element.
+        batch: ``fn``'s arguments, each with the batch as its first dimension.
+
+    Returns:
+        ``fn(**batch)``: called once when the batch fits in one chunk, else chunk by chunk.
+    """
+    first = next(iter(batch.values()))
+    sizes = chunk_sizes(first.shape[0], bytes_per_item)
+    if len(sizes) == 1:
+        return fn(**batch)
+    parts = zip(*(t.split(sizes) for t in batch.values()))
+    return torch.cat([fn(**dict(zip(batch, part))) for part in parts])

@@ -25,14 +25,6 @@ class FusionSettings:
             ``"output"`` (default) — the trust fusion (:func:`~illuminv_torch.fusion.trust_fuse`): mix in log
             units, standardise :math:`I''`; ``True`` — eq. 14 on per-image standardised :math:`\nu, I'` (the
             paper preset, :func:`~illuminv_torch.fusion.fuse`); ``False`` — eq. 14 on the terms as they are.
-        shadow_removal: weight in :math:`[0, 1]` of the gradient-domain shadow removal before the Wiener stage
-            (:func:`~illuminv_torch.fusion.remove_shadow_edges`, Finlayson et al. 2006): :math:`\nu` is then the
-            reflectance of :math:`\tilde f = f - R(t\, s\, \nabla f)`, the log image with the edges that
-            :math:`I'` lacks reintegrated away, gated per image by the trust :math:`t` (0 for achromatic images
-            and untrusted angles). Default 0 (off): on the tuning splits it lost (Gardens Point thumbnail R@1
-            0.17 -> 0.11, TILDE tuning correct matches 552 -> 39; ``docs/results.md``), because on urban scenes
-            most strong edges of :math:`f` are weak in :math:`I'` too; on the labelled shadow photos it removes
-            the shadow band (effect size 0.60 -> 0.21 on ``88.png``).
         shadow_compensation: weight in :math:`[0, 1]` of the shadow compensation before the Wiener stage
             (:func:`~illuminv_torch.fusion.compensate_shadows`): :math:`\nu` is then the reflectance of
             :math:`\tilde f = f - w\, t\, g\, u`, the log image with the plateaus of its cast shadows lifted,
@@ -46,8 +38,7 @@ class FusionSettings:
 
     Raises:
         ValueError: ``mask_sigma`` not finite and > 0, ``weights`` not two numbers >= 0, ``normalize`` not
-            ``"output"``, ``True`` or ``False``, or ``shadow_removal`` or ``shadow_compensation`` outside
-            ``[0, 1]``.
+            ``"output"``, ``True`` or ``False``, or ``shadow_compensation`` outside ``[0, 1]``.
 
     Example:
         >>> FusionSettings(normalize=True).resolved_weights
@@ -61,7 +52,6 @@ class FusionSettings:
     mask_sigma: float = 0.1
     weights: tuple[float, float] | None = None
     normalize: bool | Literal["output"] = "output"
-    shadow_removal: float = 0.0
     shadow_compensation: float | None = None
 
     def __post_init__(self) -> None:
@@ -73,15 +63,12 @@ class FusionSettings:
             if len(weights) != 2 or min(weights) < 0:
                 raise ValueError(f"fusion_weights must be two numbers >= 0, got {self.weights!r}")
             object.__setattr__(self, "weights", weights)
-        if not (isinstance(self.shadow_removal, (int, float)) and 0 <= self.shadow_removal <= 1):
-            raise ValueError(f"shadow_removal must be a number in [0, 1], got {self.shadow_removal!r}")
         compensation = self.shadow_compensation
         if compensation is not None:
             if isinstance(compensation, bool) or not (isinstance(compensation, (int, float)) and 0 <= compensation <= 1):
                 raise ValueError(f"shadow_compensation must be a number in [0, 1] or None, got {compensation!r}")
             object.__setattr__(self, "shadow_compensation", float(compensation))
         object.__setattr__(self, "mask_sigma", float(self.mask_sigma))
-        object.__setattr__(self, "shadow_removal", float(self.shadow_removal))
         if not isinstance(self.normalize, str):
             object.__setattr__(self, "normalize", bool(self.normalize))
 

@@ -4,14 +4,9 @@ r"""Eq. 7 along one image axis: the banded solve :math:`(\lambda I + D^\top D)\,
 The reference, :func:`solve_axis_reference`, is the paper's equation as written: the tridiagonal matrix of
 :mod:`~illuminv_torch.wiener.operator` solved by :func:`~illuminv_torch.linalg.solve_tridiagonal` (the Thomas
 algorithm; its adjoint gives :math:`\partial \mu / \partial f` and :math:`\partial \mu / \partial \lambda`).
-:func:`solve_axis_tridiagonal` computes the same with two fast paths where they apply (each tested equal to
-the reference):
-
-* :mod:`~illuminv_torch.wiener._blocked` — a :math:`\lambda` shared by the batch (a float, or a one-element
-  tensor such as the layer's learnable cut-off) and a length with a blocked form: the exact map
-  :math:`\lambda A^{-1}` as a few GEMMs;
-* :mod:`~illuminv_torch.wiener._sweep` — a float :math:`\lambda` on any other length: the sweep with the
-  factorisation cached per length.
+:func:`solve_axis_tridiagonal` computes the same by the one fast path, :mod:`~illuminv_torch.wiener._blocked`,
+where it applies (a :math:`\lambda` shared by the batch and a length with a blocked form: the exact map
+:math:`\lambda A^{-1}` as a few GEMMs; tested equal to the reference), and by the reference elsewhere.
 """
 
 from __future__ import annotations
@@ -20,7 +15,6 @@ import torch
 
 from ..linalg import solve_tridiagonal
 from ._blocked import solve_blocked
-from ._sweep import solve_sweep
 from .operator import wiener_diagonal
 
 __all__ = ["solve_axis_reference", "solve_axis_tridiagonal"]
@@ -47,7 +41,7 @@ def solve_axis_reference(f: torch.Tensor, lam: float | torch.Tensor, dim: int) -
 
 
 def solve_axis_tridiagonal(f: torch.Tensor, lam: float | torch.Tensor, dim: int) -> torch.Tensor:
-    r"""Eq. 7 along ``dim``: :func:`solve_axis_reference`, by a fast path where one applies.
+    r"""Eq. 7 along ``dim``: :func:`solve_axis_reference`, by the blocked fast path where it applies.
 
     Args:
         f: log image, shape :math:`(B, 1, H, W)`.
@@ -63,8 +57,4 @@ def solve_axis_tridiagonal(f: torch.Tensor, lam: float | torch.Tensor, dim: int)
         True
     """
     mu = solve_blocked(f, lam, dim)
-    if mu is not None:
-        return mu
-    if not isinstance(lam, torch.Tensor):
-        return solve_sweep(f, lam, dim)
-    return solve_axis_reference(f, lam, dim)
+    return solve_axis_reference(f, lam, dim) if mu is None else mu

@@ -1,0 +1,56 @@
+"""Learnable settings of a stage: named values, each an ``nn.Parameter`` kept above a bound by a softplus."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+__all__ = ["LearnableValues"]
+
+
+def _inverse_softplus(y: float) -> float:
+    return y + math.log(-math.expm1(-y)) if y < 20.0 else y
+
+
+class LearnableValues(nn.Module):
+    r"""A stage's named values; those in ``learnable`` are parameters :math:`v = b + \mathrm{softplus}(r)`.
+
+    The raw parameter ``raw_<name>`` starts where :math:`v` equals the given value (at least :math:`b + 10^{-6}`),
+    so a learnable stage computes what the fixed one does until it is trained.
+
+    Args:
+        values: each name's value (a float, a tuple of floats, or ``None`` for an unused value).
+        bounds: each learnable name's lower bound :math:`b`.
+        learnable: the names to learn, registered in this order (DistributedDataParallel matches gradients across
+            processes by registration order).
+    """
+
+    def __init__(self, values: Mapping[str, Any], bounds: Mapping[str, float], learnable: tuple[str, ...]) -> None:
+        super().__init__()
+        self._values = dict(values)
+        self._bounds = {name: bounds[name] for name in learnable}
+        for name in learnable:
+            value = torch.as_tensor(self._values[name], dtype=torch.float32)
+            raw = [_inverse_softplus(max(float(v) - self._bounds[name], 1e-6)) for v in value.reshape(-1)]
+            self.register_parameter(f"raw_{name}", nn.Parameter(torch.tensor(raw).reshape(value.shape)))
+
+    @property
+    def learnable(self) -> tuple[str, ...]:
+        """The names whose values are parameters, in registration order."""
+        return tuple(self._bounds)
+
+    def value(self, name: str) -> Any:
+        """The current value of ``name``: a tensor :math:`b + \\mathrm{softplus}(r)` if learnable, else as given."""
+        if name in self._bounds:
+            return self._bounds[name] + F.softplus(getattr(self, f"raw_{name}"))
+        return self._values[name]
+
+    def scalar(self, name: str, dtype: torch.dtype) -> Any:
+        """:meth:`value` with a learnable one as a 0-d tensor of ``dtype`` (fixed values are returned as they are)."""
+        value = self.value(name)
+        return value.to(dtype).reshape(()) if isinstance(value, torch.Tensor) else value

@@ -1,0 +1,69 @@
+r"""The layer's first stage: the Wiener reflectance :math:`\nu` of a log image (Sec. III-A, eq. 2-7)."""
+
+from __future__ import annotations
+
+import torch
+
+from .._learnable import LearnableValues
+from .cutoff import lambda_for_cutoff
+from .decompose import decompose_log, reflectance_log
+from .settings import WienerSettings
+
+__all__ = ["Reflectance"]
+
+#: The learnable values of the stage, with the lower bound each is kept above.
+LEARNABLE_REFLECTANCE: dict[str, float] = {"lam": 1e-4, "cutoff": 0.1, "gamma": 0.1}
+
+
+class Reflectance(LearnableValues):
+    r""":math:`\nu = (f - \mu_x) + (f - \mu_y)` of a log image :math:`f`, with :math:`\mu` the solution of eq. 7,
+
+    .. math::
+        (\lambda I + D^\top D)\,\mu = \lambda f
+
+    along every row (:math:`\mu_x`) and every column (:math:`\mu_y`), or of eq. 4 for :math:`\gamma \ne 2`.
+    :math:`\lambda` is ``settings.lam`` in pixels or, with ``lam=None``, follows from the cut-off in cycles per
+    image width (:func:`~illuminv_torch.wiener.lambda_for_cutoff`), so that one setting serves every resolution.
+
+    Args:
+        settings: the :class:`~illuminv_torch.wiener.WienerSettings` (``lam`` or ``cutoff``, ``gamma``,
+            ``solver``; ``eps`` and ``linearize`` belong to :math:`f`, computed before this stage).
+        learnable: the names of :data:`LEARNABLE_REFLECTANCE` to learn (``"cutoff"`` with ``lam=None``,
+            ``"lam"`` with ``lam`` in pixels); a learnable :math:`\gamma` takes the spectral path (eq. 4).
+
+    Shape:
+        - Input: :math:`f`, :math:`(B, 1, H, W)`.
+        - Output: :math:`\nu`, :math:`(B, 1, H, W)`.
+
+    Example:
+        >>> stage = Reflectance(WienerSettings(lam=0.5))
+        >>> stage(torch.zeros(1, 1, 8, 8)).abs().max().item()
+        0.0
+    """
+
+    def __init__(self, settings: WienerSettings = WienerSettings(), learnable: tuple[str, ...] = ()) -> None:
+        values = {
+            "lam": None if settings.lam is None else float(settings.lam),
+            "cutoff": float(settings.cutoff),
+            "gamma": float(settings.gamma),
+        }
+        super().__init__(values, LEARNABLE_REFLECTANCE, learnable)
+        self.settings = settings
+
+    def lam_gamma(self, width: int, dtype: torch.dtype) -> tuple[float | torch.Tensor, float | torch.Tensor]:
+        """``(lambda, gamma)`` for an image ``width`` pixels wide (learnable ones as 0-d tensors of ``dtype``)."""
+        gamma = self.scalar("gamma", dtype)
+        lam = self.scalar("lam", dtype)
+        if lam is None:
+            lam = lambda_for_cutoff(self.scalar("cutoff", dtype), width, gamma)
+            lam = lam.to(dtype).reshape(()) if isinstance(lam, torch.Tensor) else lam
+        return lam, gamma
+
+    def forward(self, f: torch.Tensor) -> torch.Tensor:
+        lam, gamma = self.lam_gamma(f.shape[-1], f.dtype)
+        return reflectance_log(f, lam, gamma, self.settings.solver)
+
+    def decompose(self, f: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        r"""``(mu_x, mu_y, nu)`` of :math:`f`, the illuminances as well as :math:`\nu`."""
+        lam, gamma = self.lam_gamma(f.shape[-1], f.dtype)
+        return decompose_log(f, lam, gamma, self.settings.solver)
