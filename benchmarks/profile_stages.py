@@ -193,7 +193,7 @@ def _angle_limits(x: torch.Tensor, layer, plane: float, flop_rate: float, tracke
     from illuminv_torch.angle.search import full_sweep_size
 
     b, _, h, w = x.shape
-    hist, search = layer.histogram, layer.search
+    hist, search = layer.angle.histogram, layer.angle.search
     s = subsample_step(h * w, hist.max_pixels)
     pool = hist.chroma_pool
     traffic = 3 * min(1.0, pool / s) * plane

@@ -34,7 +34,7 @@ def chunk_sizes(batch: int, bytes_per_item: int, limit: int | None = None) -> li
     limit = CHUNK_BYTES if limit is None else limit
     n = max(1, math.ceil(batch / max(1, limit // max(1, bytes_per_item))))
     base, extra = divmod(batch, n)
-    return [base + (i < extra) for i in range(n)]
+    return [base + 1] * extra + [base] * (n - extra)
 
 
 def in_chunks(fn: Callable[..., torch.Tensor], bytes_per_item: int, **batch: torch.Tensor) -> torch.Tensor:

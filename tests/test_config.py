@@ -34,8 +34,8 @@ def test_paper_preset_is_the_papers_layer():
         wiener=WienerSettings(lam=0.5), search=AngleSearch(prior=None), fusion=FusionSettings(normalize=True)
     )
     assert layer.value("lam") == 0.5 and layer.value("gamma") == 2.0 and layer.fixed_angle is None
-    assert layer.search.prior is None
-    assert not layer.fusion.trust and layer.fusion.normalize is True
+    assert layer.angle.search.prior is None
+    assert not layer.fusion.settings.trust and layer.fusion.settings.normalize is True
     torch.testing.assert_close(layer(x), reference(x))
     assert not torch.allclose(layer(x), IlluminationInvariant()(x), atol=1e-2)  # not the default layer
 
@@ -63,10 +63,10 @@ def test_train_preset_is_valid_and_learnable():
     layer = layer_from_config(CONFIGS / "train.yaml")
     assert set(layer.learnable) == {"lam", "gamma", "mask_sigma", "fusion_weights"}
     assert {n for n, _ in layer.named_parameters()} == {
-        "raw_lam",
-        "raw_gamma",
-        "raw_mask_sigma",
-        "raw_fusion_weights",
+        "reflectance.raw_lam",
+        "reflectance.raw_gamma",
+        "fusion.raw_mask_sigma",
+        "fusion.raw_fusion_weights",
     }
     assert options["train_frames"] == [0, 100] and options["eval_frames"] == [100, 200]
     by_name = {s["name"]: s for s in setups}
@@ -96,7 +96,7 @@ def test_flat_angle_keys_build_the_search_and_histogram_settings():
         "histogram": Histogram(estimator="finlayson"),
     }
     layer = layer_from_config("robot_tracking")
-    assert layer.search == AngleSearch(window=5.0, prior=DEFAULT_PRIOR) and layer.histogram == Histogram()
+    assert layer.angle.search == AngleSearch(window=5.0, prior=DEFAULT_PRIOR) and layer.angle.histogram == Histogram()
     assert layer.tracker is not None and layer.tracker.search.window == 5.0
     assert "search" not in layer_kwargs({"lam": 0.5}) and "histogram" not in layer_kwargs({"lam": 0.5})  # defaults
 

@@ -98,7 +98,7 @@ def test_learnable_layer_moved_and_loss_fell(ddp_run):
     initial = build_model(setup, options, None)  # the same seed: the model every rank started from
     trained = build_model(setup, options, None)
     trained.load_state_dict(states[0]["state_dict"])
-    for name in ("raw_cutoff", "raw_gamma", "raw_mask_sigma", "raw_fusion_weights"):
+    for name in ("reflectance.raw_cutoff", "reflectance.raw_gamma", "fusion.raw_mask_sigma", "fusion.raw_fusion_weights"):
         key = f"frontend.invariant.{name}"
         assert not torch.equal(initial.state_dict()[key], trained.state_dict()[key]), name
     # 40 steps of 8-place batches: per-batch losses swing 0.05-0.6, and float32 rounding differences (~1e-6

@@ -22,6 +22,7 @@ from illuminv_torch import (
 )
 from illuminv_torch.chromaticity import shadow_free
 from illuminv_torch.fusion import DEFAULT_SHADOW_FREE_WEIGHT, brightness_mask, fuse, standardize
+from illuminv_torch._chunks import chunk_sizes
 from illuminv_torch.layer import DEFAULT_CUTOFF
 
 
@@ -187,7 +188,7 @@ class TestIlluminationInvariant:
             learnable=True, search=soft, fixed_angle=angle, fusion=FusionSettings(mask_sigma=0.2)
         ).double()
         names = [n for n, _ in layer.named_parameters()]
-        assert sorted(names) == ["raw_cutoff", "raw_fusion_weights", "raw_gamma", "raw_mask_sigma"]
+        assert sorted(names) == ["fusion.raw_fusion_weights", "fusion.raw_mask_sigma", "reflectance.raw_cutoff", "reflectance.raw_gamma"]
         img = (0.15 + 0.7 * torch.rand(1, 3, 6, 7, dtype=torch.float64)).requires_grad_()
         params = tuple(p.detach().clone().requires_grad_() for p in layer.parameters())
 
@@ -213,7 +214,7 @@ class TestIlluminationInvariant:
         assert torch.isfinite(layer(torch.rand(1, 3, 16, 16))).all()
         layer = IlluminationInvariant(learnable=["cutoff"])
         with torch.no_grad():
-            layer.raw_cutoff.fill_(-1e4)
+            layer.reflectance.raw_cutoff.fill_(-1e4)
         assert float(layer.value("cutoff").detach()) >= np.float32(0.1)
         assert torch.isfinite(layer(torch.rand(1, 3, 16, 16))).all()
 
@@ -278,9 +279,8 @@ class TestIlluminationInvariant:
         "kwargs",
         [
             {},
-            {"output": "all"},
-            {"tracking": "sequence", "output": "all"},
-            {"tracking": "streams", "output": "all"},
+            {"tracking": "sequence"},
+            {"tracking": "streams"},
             {"learnable": True},
             {"output": "nu"},
             {"search": AngleSearch(soft=True), "learnable": ["fusion_weights"]},
@@ -299,8 +299,11 @@ class TestIlluminationInvariant:
         per_image = 3 * img.shape[-2] * img.shape[-1] * 8
         monkeypatch.setattr(chunks_module, "CHUNK_BYTES", 2 * per_image)  # 5 images -> chunks of 2, 2, 1
         chunked = IlluminationInvariant(**kwargs).double()
-        assert chunked._chunk_sizes(img) == [2, 2, 1]
+        stage = "_nu" if kwargs.get("output") == "nu" else "_section_iii"
+        sizes, full_resolution = [], getattr(chunked, stage)
+        setattr(chunked, stage, lambda **batch: sizes.append(batch["x"].shape[0]) or full_resolution(**batch))
         out = chunked(img)
+        assert sizes == [2, 2, 1]
         for a, b in zip(out if isinstance(out, tuple) else (out,), ref if isinstance(ref, tuple) else (ref,)):
             torch.testing.assert_close(a, b, rtol=0, atol=1e-12)
         if not kwargs:  # inference: the chunks write I'' straight into the output
@@ -314,28 +317,18 @@ class TestIlluminationInvariant:
             assert chunked.tracker.frames == 5 and torch.equal(chunked.tracker.angle, one.tracker.angle)
             assert chunked.tracker.angles_evaluated == one.tracker.angles_evaluated
 
-    def test_chunked_grey_batch_equals_one_pass(self, monkeypatch):
-        import illuminv_torch._chunks as chunks_module
-
-        grey = torch.rand(3, 1, 20, 24, dtype=torch.float64)
-        ref = IlluminationInvariant(output="all").double()(grey)
-        monkeypatch.setattr(chunks_module, "CHUNK_BYTES", 3 * 20 * 24 * 8)  # one image per chunk
-        out = IlluminationInvariant(output="all").double()(grey)
-        for a, b in zip(out, ref):
-            torch.testing.assert_close(a, b, rtol=0, atol=1e-12)
-
     def test_chunk_sizes(self, monkeypatch):
         import illuminv_torch._chunks as chunks_module
 
         # 3 x 480 x 640 float32 is 3.7 MB: 32 MiB holds 9 images, so 8 run as one and 32 as 4 x 8
-        layer = IlluminationInvariant()
-        assert layer._chunk_sizes(torch.empty(8, 3, 480, 640)) == [8]
-        assert layer._chunk_sizes(torch.empty(32, 3, 480, 640)) == [8, 8, 8, 8]
-        assert layer._chunk_sizes(torch.empty(3, 3, 1080, 1920)) == [1, 1, 1]  # one image is never split
-        assert layer._chunk_sizes(torch.empty(32, 3, 480, 640, dtype=torch.float16)) == [8, 8, 8, 8]  # float32
-        assert layer._chunk_sizes(torch.empty(8, 3, 480, 640, dtype=torch.float64)) == [4, 4]
+        plane = 3 * 480 * 640
+        assert chunk_sizes(8, plane * 4) == [8]
+        assert chunk_sizes(32, plane * 4) == [8, 8, 8, 8]
+        assert chunk_sizes(3, 3 * 1080 * 1920 * 4) == [1, 1, 1]  # one image is never split
+        assert chunk_sizes(8, plane * 8) == [4, 4]
+        assert chunk_sizes(0, plane * 4) == [0]
         monkeypatch.setattr(chunks_module, "CHUNK_BYTES", 1)
-        assert layer._chunk_sizes(torch.empty(3, 3, 4, 4)) == [1, 1, 1]
+        assert chunk_sizes(3, 48) == [1, 1, 1]
 
     def test_achromatic_is_decided_on_the_search_pixels(self):
         from illuminv_torch.chromaticity import is_achromatic
@@ -400,12 +393,12 @@ class TestDefaultLayerArguments:
             IlluminationInvariant()(x, trust=torch.tensor([0.5, -0.1]))
 
     def test_trust_is_sliced_with_the_chunks(self, monkeypatch):
-        import illuminv_torch.layer as layer_module
+        import illuminv_torch._chunks as chunks_module
 
         img = torch.cat([make_scene(s).image for s in range(3)])
         trust = torch.tensor([1.0, 0.0, 0.5])
         whole = IlluminationInvariant()(img, trust=trust)
-        monkeypatch.setattr(layer_module, "chunk_sizes", lambda b, per: [1] * b)
+        monkeypatch.setattr(chunks_module, "chunk_sizes", lambda b, per: [1] * b)
         chunked = IlluminationInvariant()(img, trust=trust)
         assert torch.allclose(chunked, whole, atol=1e-5)
 

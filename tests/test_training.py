@@ -126,7 +126,7 @@ def test_camera_layer_applies_each_camera_angle_and_shares_parameters():
         alone = IlluminationInvariant(fixed_angle=angle)(x[camera == c])
         torch.testing.assert_close(out[camera == c], alone)
     out.square().mean().backward()
-    assert layer.layer.raw_cutoff.grad is not None and layer.layers[1].raw_cutoff is layer.layer.raw_cutoff
+    assert layer.layer.reflectance.raw_cutoff.grad is not None and layer.layers[1].reflectance.raw_cutoff is layer.layer.reflectance.raw_cutoff
 
 
 def test_camera_angle_is_a_circular_mean():
@@ -233,7 +233,7 @@ def test_pretrained_backbone_is_frozen_and_passes_gradients_to_the_layer():
     assert emb.shape == (4, 8)
     torch.testing.assert_close(emb.norm(dim=1), torch.ones(4))
     emb[:, 0].sum().backward()
-    assert frontend.layer.raw_cutoff.grad is not None and frontend.layer.raw_cutoff.grad != 0
+    assert frontend.layer.reflectance.raw_cutoff.grad is not None and frontend.layer.reflectance.raw_cutoff.grad != 0
 
 
 def test_layer_values_report_the_ciconv_scale_and_the_layer_values():

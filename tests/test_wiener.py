@@ -510,8 +510,8 @@ class TestBlockedTensorLambda:
         fixed = IlluminationInvariant(WienerSettings(cutoff=float(learn.value("cutoff").detach())), output="nu")
         torch.testing.assert_close(learn(x), fixed(x), rtol=1e-5, atol=1e-5)
         learn(x).square().mean().backward()
-        assert learn.raw_cutoff.grad is not None and torch.isfinite(learn.raw_cutoff.grad).all()
-        assert float(learn.raw_cutoff.grad.abs()) > 0
+        assert learn.reflectance.raw_cutoff.grad is not None and torch.isfinite(learn.reflectance.raw_cutoff.grad).all()
+        assert float(learn.reflectance.raw_cutoff.grad.abs()) > 0
 
 
 class TestWienerSettings:

@@ -126,9 +126,8 @@ class CameraLayer(nn.Module):
         super().__init__()
         self.layers = nn.ModuleList(IlluminationInvariant(**{**layer_kwargs, "fixed_angle": a}) for a in angles)
         first = self.layers[0]
-        for layer in self.layers[1:]:
-            for name in first.learnable:
-                setattr(layer, f"raw_{name}", getattr(first, f"raw_{name}"))
+        for layer in self.layers[1:]:  # one Wiener and one fusion stage: the learnable values are shared
+            layer.reflectance, layer.fusion = first.reflectance, first.fusion
 
     @property
     def layer(self) -> IlluminationInvariant:
