@@ -28,24 +28,12 @@ import contextlib
 import math
 import threading
 from collections.abc import Iterator, Sequence
-from pathlib import Path
-from typing import TYPE_CHECKING
 
 import torch
 
-if TYPE_CHECKING:
-    import numpy as np
-
-    from .transform.inputs import FrameSequence, ImageInput
-
 __all__ = [
     "VALUE_TOLERANCE",
-    "check_collisions",
     "check_image",
-    "check_representation_batch",
-    "check_representations",
-    "check_similarity",
-    "check_u8",
     "checks_disabled",
     "checks_enabled",
     "compute_dtype",
@@ -192,115 +180,6 @@ def check_image(
     return image
 
 
-# --- applications ---
-# The validators of the evaluation, the transform job and the command line. They import what they need when they
-# run, so that this module (part of the core) stays light.
-
-
-def check_representation_batch(batch: torch.Tensor) -> torch.Tensor:
-    """Check the input of an evaluation representation and return it as ``float32``.
-
-    Args:
-        batch: :math:`(B, 3, H, W)` RGB or :math:`(B, 1, H, W)` grey (the values are not read).
-
-    Returns:
-        ``batch.float()``.
-
-    Raises:
-        ValueError: not 4-D, or neither 1 nor 3 channels.
-    """
-    if batch.ndim != 4 or batch.shape[1] not in (1, 3):
-        raise ValueError(f"a representation takes a (B, 3, H, W) or (B, 1, H, W) batch, got {tuple(batch.shape)}")
-    return batch.float()
-
-
-def check_similarity(similarity: torch.Tensor, positives: torch.Tensor) -> None:
-    """Check a query-by-reference similarity matrix and its boolean ground truth (place-recognition metrics).
-
-    Raises:
-        ValueError: the two are not 2-D or not of the same shape.
-    """
-    if similarity.ndim != 2 or similarity.shape != positives.shape:
-        raise ValueError(
-            f"similarity {tuple(similarity.shape)} and positives {tuple(positives.shape)} "
-            "must be the same 2-D shape"
-        )
-
-
-def check_u8(image: np.ndarray, name: str) -> None:
-    """Check an 8-bit grey image for OpenCV's keypoint detectors.
-
-    Args:
-        image: the image.
-        name: the argument's name, used in the message.
-
-    Raises:
-        ValueError: not a 2-D ``uint8`` NumPy array.
-    """
-    import numpy as np
-
-    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 2:
-        raise ValueError(
-            f"{name} must be a 2-D uint8 array (convert with to_uint8), got {getattr(image, 'dtype', type(image))}"
-        )
-
-
-def check_collisions(images: Sequence[ImageInput], sequences: Sequence[FrameSequence]) -> None:
-    """Refuse two inputs of a transform job that would write one file (frames are ``<index>.png`` inside their
-    sequence's folder).
-
-    Raises:
-        DatasetError: two images, two sequences, or a sequence's folder and an image named like a frame would
-            write the same output.
-    """
-    from .data.errors import DatasetError
-    from .transform.inputs import frame_name
-
-    owners: dict[Path, Path] = {}
-    for item in images:
-        if item.output in owners:
-            raise DatasetError(
-                f"two inputs would write the same output {item.output}: {owners[item.output]} and {item.path}"
-            )
-        owners[item.output] = item.path
-    folders: dict[Path, Path] = {}
-    for seq in sequences:
-        if seq.output in folders:
-            raise DatasetError(
-                f"two inputs would write the same output {seq.output / frame_name(0)}: "
-                f"{folders[seq.output]} and {seq.source}"
-            )
-        folders[seq.output] = seq.source
-    for item in images:
-        if item.output.parent in folders and item.output.name[:-4].isdigit():
-            raise DatasetError(
-                f"two inputs would write the same output folder {item.output.parent}: the frames of "
-                f"{folders[item.output.parent]} and the image {item.path}"
-            )
-
-
-def check_representations(specs: Sequence[str]) -> None:
-    """Run every representation spec of a command on a tiny image, so that an unknown or unusable one fails
-    before any work (the command line's ``-r`` / ``--representations``).
-
-    Args:
-        specs: representation specs (``"fused"``, ``"nu:lam=4"``), or matching specs ``"detect+describe"``.
-
-    Raises:
-        CommandError: a spec is unknown, malformed or unusable (the message names it and why); the command line
-            reports it as a usage error.
-    """
-    from .cli import CommandError
-    from .evaluation import represent, split_matching_spec
-
-    ramp = torch.linspace(0.1, 0.9, 24 * 32).view(1, 1, 24, 32)
-    probe = torch.cat([ramp, ramp.flip(-1), ramp.flip(-2)], dim=1)
-    for spec in specs:
-        for part in dict.fromkeys(split_matching_spec(spec)):
-            try:
-                represent(part, probe)
-            except (ValueError, TypeError, ImportError, AttributeError) as exc:
-                raise CommandError(f"representation {part!r} is not usable: {exc}") from exc
 # --- angle ---
 
 

@@ -4,16 +4,14 @@ The invariant angle is a property of the camera (eq. 12: ``e`` depends on the se
 once from several frames of that camera and fixed afterwards
 (:func:`~illuminv_torch.angle.estimate_camera_angle`: the minimum of the mean entropy of the chromatic frames
 plus the sRGB angle prior, :data:`~illuminv_torch.angle.DEFAULT_PRIOR`). For linear or raw-sensor frames pass
-``--no-prior``, and ``--regions`` to refine the angle with the shadow steps of the frames' self-labelled regions
-(:mod:`illuminv_torch.angle.regions`; it helps raw cameras on the bench and not JPEG-engine ones). The preset
-written is a YAML layer section that :meth:`~illuminv_torch.layer.IlluminationInvariant.from_config` loads::
+``--no-prior``. The preset written is a YAML layer section that
+:meth:`~illuminv_torch.layer.IlluminationInvariant.from_config` loads::
 
-    # illuminv calibrate: 10 frames, 10 chromatic; 0 shadow steps; confidence 0.93
+    # illuminv calibrate: 10 frames, 10 chromatic; confidence 0.93
     layer:
       fixed_angle: 118.25
 
-The frame counts, the number of region shadow steps that set the angle (0: the entropy's angle, always without
-``--regions``) and the confidence (:class:`~illuminv_torch.angle.CameraAngle`) are in the comment line; a
+The frame counts and the confidence (:class:`~illuminv_torch.angle.CameraAngle`) are in the comment line; a
 preset holds layer keys only. The file is written atomically (temporary file, then ``os.replace``).
 
 Errors (exit code 2, ``illuminv calibrate: error: ...``): no frames, a file that is not an image, frames of
@@ -34,17 +32,13 @@ from .evaluation.outputs import write_text
 __all__ = ["calibrate_preset", "run_calibrate"]
 
 
-def calibrate_preset(
-    frames: torch.Tensor, prior: AnglePrior | None = DEFAULT_PRIOR, regions: bool = False
-) -> tuple[str, float, float]:
+def calibrate_preset(frames: torch.Tensor, prior: AnglePrior | None = DEFAULT_PRIOR) -> tuple[str, float, float]:
     """The preset text, angle and confidence for ``frames`` of one camera.
 
     Args:
         frames: ``(T, 3, H, W)`` RGB frames in ``[0, 1]``.
         prior: the angle prior of the search (default :data:`~illuminv_torch.angle.DEFAULT_PRIOR`, sRGB frames),
             or ``None``.
-        regions: refine the angle with the frames' region shadow steps (``estimate_camera_angle``'s
-            ``regions``; default off).
 
     Returns:
         ``(yaml_text, angle, confidence)``.
@@ -52,7 +46,7 @@ def calibrate_preset(
     Raises:
         DatasetError: every frame is achromatic (no angle can be estimated).
     """
-    found = estimate_camera_angle(frames, search=AngleSearch(prior=prior), regions=regions)
+    found = estimate_camera_angle(frames, search=AngleSearch(prior=prior))
     if found.frames == 0:
         raise DatasetError(
             f"all {frames.shape[0]} frames are achromatic (grey, black, white or saturated): "
@@ -60,8 +54,7 @@ def calibrate_preset(
         )
     angle, confidence = float(found.angle), float(found.confidence)
     text = (
-        f"# illuminv calibrate: {frames.shape[0]} frames, {found.frames} chromatic; {found.steps} shadow steps; "
-        f"confidence {confidence:.2f}\n"
+        f"# illuminv calibrate: {frames.shape[0]} frames, {found.frames} chromatic; confidence {confidence:.2f}\n"
         f"layer:\n  fixed_angle: {angle:.2f}\n"
     )
     return text, angle, confidence
@@ -81,7 +74,7 @@ def _read_frames(paths: list[Path]) -> torch.Tensor:
 def run_calibrate(args: argparse.Namespace) -> int:
     """The ``calibrate`` subcommand: read the frames, estimate the angle, write the preset atomically."""
     frames = _read_frames([Path(p) for p in args.frames])
-    text, angle, confidence = calibrate_preset(frames, None if args.no_prior else DEFAULT_PRIOR, args.regions)
+    text, angle, confidence = calibrate_preset(frames, None if args.no_prior else DEFAULT_PRIOR)
     write_text(args.out, text)
     print(f"angle {angle:.2f} deg, confidence {confidence:.2f} -> {args.out}")
     return 0

@@ -153,7 +153,6 @@ def _existing_out(out: Path) -> None:
 
 def _transform(args: argparse.Namespace) -> int:
     """Plan the job (every check before anything is written), create the output folder, run, summarise."""
-    from ._checks import check_representations
     from .evaluation.progress import plural, progress
     from .transform import JobOptions, TransformFunction, TransformJob
 
@@ -229,7 +228,6 @@ def _settings(args: argparse.Namespace) -> dict[str, object]:
 
 
 def _eval_vpr(args: argparse.Namespace) -> int:
-    from ._checks import check_representations
     from .data import DatasetError
     from .evaluation import markdown_table, represent, score_vpr
     from .evaluation.figures import plot_pr_curves, plot_similarity
@@ -376,7 +374,6 @@ def _match_sets(
 def _eval_match(args: argparse.Namespace) -> int:
     import torch
 
-    from ._checks import check_representations
     from .data import DatasetError
     from .evaluation import evaluate_matching, markdown_table
     from .evaluation.figures import draw_matches
@@ -462,7 +459,6 @@ def _eval_match(args: argparse.Namespace) -> int:
 
 
 def _eval_shadow(args: argparse.Namespace) -> int:
-    from ._checks import check_representations
     from .evaluation import markdown_table
     from .evaluation.outputs import write_csv, write_json
     from .evaluation.shadow_band import shadow_band_table
@@ -503,7 +499,6 @@ def _representations(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from ._checks import check_representations
     from .evaluation.demo import DEMO_REPRESENTATIONS, run_demo
 
     representations = args.representations or list(DEMO_REPRESENTATIONS)
@@ -673,13 +668,33 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="plain entropy search, without the sRGB angle prior (for linear or raw-sensor frames)",
     )
-    c.add_argument(
-        "--regions",
-        action="store_true",
-        help="refine the angle with the shadow steps of the frames' self-labelled regions (raw or linear cameras)",
-    )
     c.set_defaults(func=_calibrate)
     return parser
+
+
+def check_representations(specs: Sequence[str]) -> None:
+    """Run every representation spec of a command on a tiny image, so that an unknown or unusable one fails
+    before any work (the command line's ``-r`` / ``--representations``).
+
+    Args:
+        specs: representation specs (``"fused"``, ``"nu:lam=4"``), or matching specs ``"detect+describe"``.
+
+    Raises:
+        CommandError: a spec is unknown, malformed or unusable (the message names it and why); the command line
+            reports it as a usage error.
+    """
+    import torch
+
+    from .evaluation import represent, split_matching_spec
+
+    ramp = torch.linspace(0.1, 0.9, 24 * 32).view(1, 1, 24, 32)
+    probe = torch.cat([ramp, ramp.flip(-1), ramp.flip(-2)], dim=1)
+    for spec in specs:
+        for part in dict.fromkeys(split_matching_spec(spec)):
+            try:
+                represent(part, probe)
+            except (ValueError, TypeError, ImportError, AttributeError) as exc:
+                raise CommandError(f"representation {part!r} is not usable: {exc}") from exc
 
 
 def main(argv: Sequence[str] | None = None) -> int:

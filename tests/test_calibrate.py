@@ -79,26 +79,21 @@ class TestRunCalibrate:
 
     def test_the_prior_and_no_prior(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         """``calibrate`` searches with the sRGB prior (the frames are JPEG-engine sRGB here); ``--no-prior`` is the
-        plain entropy search of :func:`estimate_camera_angle` with ``AngleSearch(prior=None)``; ``--regions``
-        its ``regions=True``."""
+        plain entropy search of :func:`estimate_camera_angle` with ``AngleSearch(prior=None)``."""
         from illuminv_torch.angle import AngleSearch, estimate_camera_angle
         from illuminv_torch.data import read_image
 
         video, _ = camera_frames(4, "measured+ccm", frames=4, jpeg=95)
         paths = _write_frames(tmp_path / "cam", video.numpy())
         frames = torch.stack([read_image(p) for p in paths])
-        runs = (
-            ([], AngleSearch(), False),
-            (["--no-prior"], AngleSearch(prior=None), False),
-            (["--no-prior", "--regions"], AngleSearch(prior=None), True),
-        )
-        for flag, search, regions in runs:
+        runs = (([], AngleSearch()), (["--no-prior"], AngleSearch(prior=None)))
+        for flag, search in runs:
             out = tmp_path / "camera.yaml"
             assert main(["calibrate", *paths, "-o", str(out), *flag]) == 0
             capsys.readouterr()
-            found = estimate_camera_angle(frames, search=search, regions=regions)
+            found = estimate_camera_angle(frames, search=search)
             expected = float(found.angle)
-            assert f"; {found.steps} shadow steps;" in out.read_text().splitlines()[0]
+            assert f"{found.frames} chromatic; confidence" in out.read_text().splitlines()[0]
             assert yaml.safe_load(out.read_text())["layer"]["fixed_angle"] == pytest.approx(expected, abs=0.006)
 
 

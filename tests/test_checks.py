@@ -10,16 +10,10 @@ import pytest
 import torch
 
 import illuminv_torch as il
-from illuminv_torch._checks import (
-    VALUE_TOLERANCE,
-    check_collisions,
-    check_finite,
-    check_image,
-    check_representation_batch,
-    check_representations,
-    check_similarity,
-    check_u8,
-)
+from illuminv_torch._checks import VALUE_TOLERANCE, check_finite, check_image
+from illuminv_torch.cli import check_representations
+from illuminv_torch.evaluation.checks import check_representation_batch, check_similarity, check_u8
+from illuminv_torch.transform.inputs import check_collisions
 
 
 class TestValueCheckSwitches:

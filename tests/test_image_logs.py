@@ -6,9 +6,9 @@ import pytest
 import torch
 
 from illuminv_torch import log_image, shadow_free
+from illuminv_torch.chromaticity._image_logs import image_logs
 from illuminv_torch.chromaticity.projection import projection_weights
 from illuminv_torch.fusion.mask import brightness_mask
-from illuminv_torch.chromaticity._image_logs import image_logs
 
 
 def _inputs(dtype: torch.dtype = torch.float64) -> tuple[torch.Tensor, torch.Tensor]:

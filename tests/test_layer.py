@@ -20,9 +20,9 @@ from illuminv_torch import (
     invariant_angle,
     wiener_decompose,
 )
+from illuminv_torch._chunks import chunk_sizes
 from illuminv_torch.chromaticity import shadow_free
 from illuminv_torch.fusion import DEFAULT_SHADOW_FREE_WEIGHT, brightness_mask, fuse, standardize
-from illuminv_torch._chunks import chunk_sizes
 from illuminv_torch.layer import DEFAULT_CUTOFF
 
 

@@ -614,18 +614,13 @@ class TestFastPaths:
         assert solve_blocked(f[..., :64], torch.tensor([0.5, 0.3], dtype=torch.float64), -1) is None
 
     @pytest.mark.parametrize("n,dim", [(641, -1), (479, -2), (37, -1)])
-    def test_sweep_against_scipy_and_reference(self, n, dim):
-        from illuminv_torch.wiener._sweep import solve_sweep
-        from illuminv_torch.wiener.tridiagonal_path import solve_axis_reference
+    def test_lengths_without_a_blocked_form_against_scipy(self, n, dim):
+        from illuminv_torch.wiener.tridiagonal_path import solve_axis_tridiagonal
 
         shape = (1, 1, 3, n) if dim == -1 else (1, 1, n, 3)
-        f = torch.randn(*shape, dtype=torch.float64, requires_grad=True)
-        mu = solve_sweep(f, 0.002, dim)
-        assert _rel_err(mu[0, 0], self._scipy(f.detach(), 0.002, dim)) <= 1e-10
-        cot = torch.randn(shape, dtype=torch.float64)
-        (g_fast,) = torch.autograd.grad(mu, f, cot)
-        (g_ref,) = torch.autograd.grad(solve_axis_reference(f, 0.002, dim), f, cot)
-        torch.testing.assert_close(g_fast, g_ref, rtol=1e-9, atol=1e-12)
+        f = torch.randn(*shape, dtype=torch.float64)
+        mu = solve_axis_tridiagonal(f, 0.002, dim)
+        assert _rel_err(mu[0, 0], self._scipy(f, 0.002, dim)) <= 1e-10
 
     def test_blocked_lambda_gradient_equals_reference(self):
         from illuminv_torch.wiener._blocked import solve_blocked

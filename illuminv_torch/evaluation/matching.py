@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .._checks import check_u8
+from .checks import check_u8
 
 __all__ = [
     "Features",

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import torch
 
-from .._checks import check_similarity
+from .checks import check_similarity
 
 __all__ = [
     "PrecisionRecall",

@@ -53,7 +53,7 @@ import cv2
 import numpy as np
 import torch
 
-from .._checks import check_representation_batch, checks_disabled
+from .._checks import checks_disabled
 from .._color import to_grey
 from ..baselines import ciconv_w, clahe_kornia, clahe_opencv, multiscale_retinex
 from ..chromaticity.projection import maddern_alpha, maddern_invariant
@@ -62,6 +62,7 @@ from ..fusion.settings import FusionSettings
 from ..layer import IlluminationInvariant
 from ..output.uint8 import to_uint8 as to_uint8_batch
 from ..wiener import WienerSettings, log_image, wiener_decompose
+from .checks import check_representation_batch
 from .uint8 import to_uint8
 
 __all__ = [

@@ -55,7 +55,7 @@ class Fusion(LearnableValues):
 
     def __init__(
         self,
-        settings: FusionSettings = FusionSettings(),
+        settings: FusionSettings = FusionSettings(),  # noqa: B008 (frozen settings)
         chromaticity: str = "band_ratio",
         eps: float = 1.0 / 255.0,
         learnable: tuple[str, ...] = (),

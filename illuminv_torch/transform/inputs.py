@@ -26,7 +26,6 @@ from pathlib import Path
 
 import cv2
 
-from .._checks import check_collisions
 from ..data.errors import DatasetError
 from ..data.io import IMAGE_SUFFIXES
 
@@ -138,3 +137,34 @@ def list_inputs(inputs: Sequence[str | Path], sequence: bool = False) -> Inputs:
             images += [ImageInput(f, prefix / f"{f.stem}.png") for f in stills]
     check_collisions(images, sequences)
     return Inputs(tuple(images), tuple(sequences))
+
+
+def check_collisions(images: Sequence[ImageInput], sequences: Sequence[FrameSequence]) -> None:
+    """Refuse two inputs of a transform job that would write one file (frames are ``<index>.png`` inside their
+    sequence's folder).
+
+    Raises:
+        DatasetError: two images, two sequences, or a sequence's folder and an image named like a frame would
+            write the same output.
+    """
+    owners: dict[Path, Path] = {}
+    for item in images:
+        if item.output in owners:
+            raise DatasetError(
+                f"two inputs would write the same output {item.output}: {owners[item.output]} and {item.path}"
+            )
+        owners[item.output] = item.path
+    folders: dict[Path, Path] = {}
+    for seq in sequences:
+        if seq.output in folders:
+            raise DatasetError(
+                f"two inputs would write the same output {seq.output / frame_name(0)}: "
+                f"{folders[seq.output]} and {seq.source}"
+            )
+        folders[seq.output] = seq.source
+    for item in images:
+        if item.output.parent in folders and item.output.name[:-4].isdigit():
+            raise DatasetError(
+                f"two inputs would write the same output folder {item.output.parent}: the frames of "
+                f"{folders[item.output.parent]} and the image {item.path}"
+            )

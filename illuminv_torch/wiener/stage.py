@@ -41,7 +41,9 @@ class Reflectance(LearnableValues):
         0.0
     """
 
-    def __init__(self, settings: WienerSettings = WienerSettings(), learnable: tuple[str, ...] = ()) -> None:
+    def __init__(
+        self, settings: WienerSettings = WienerSettings(), learnable: tuple[str, ...] = ()  # noqa: B008 (frozen)
+    ) -> None:
         values = {
             "lam": None if settings.lam is None else float(settings.lam),
             "cutoff": float(settings.cutoff),
