@@ -295,26 +295,6 @@ def shadow_steps(
     return np.array(out)
 
 
-@dataclass(frozen=True)
-class Ablation:
-    """Realistic ingredients of a bench scene that can be taken out one by one, to see which of them an
-    estimator's error comes from (``benchmarks/shadow_free_limits.py``); the defaults are the bench. Every random
-    draw of a scene is made whatever the switches, so a seed gives the same camera, lights and layout.
-
-    Attributes:
-        srgb: apply the sRGB curve; ``False``: linear values, clean and delivered (a raw camera's output).
-        shading: the achromatic shading ``0.8 + 0.2 sin(...)``; ``False``: none.
-        chroma_texture: the per-pixel spectral tilt (a third of the albedo texture); ``False``: achromatic
-            texture only. (``texture=0`` of :func:`make_bench_scene` removes both textures.)
-        penumbra: width of the penumbrae, a fraction of the image height (the bench: 0.2).
-    """
-
-    srgb: bool = True
-    shading: bool = True
-    chroma_texture: bool = True
-    penumbra: float = 0.2
-
-
 def make_bench_scene(
     seed: int,
     family: str,
@@ -324,7 +304,6 @@ def make_bench_scene(
     texture: float | None = None,
     camera_seed: int | None = None,
     materials: int = 6,
-    ablation: Ablation = Ablation(),
 ) -> BenchScene:
     """One bench scene: stripes of six materials crossed by a wavy shadow band (layout of tests.synthetic).
 
@@ -338,7 +317,6 @@ def make_bench_scene(
         texture: albedo texture in log units (default: uniform in 2-10 % per scene).
         camera_seed: draw the camera from this seed instead of ``seed`` (frames of one camera).
         materials: the number of material stripes (default 6; 1-2 for a lawn or a pavement).
-        ablation: ingredients taken out (:class:`Ablation`; default: none).
     """
     rng = np.random.default_rng(seed)
     q = sensors(rng, family)
@@ -346,9 +324,7 @@ def make_bench_scene(
         q = sensors(np.random.default_rng(camera_seed), family)
     sun, sky = _lights(rng)
     refl = _materials(rng, materials)
-    labels, s, shading = _layout(rng, height, width, materials, 0.0, ablation.penumbra)
-    if not ablation.shading:
-        shading = np.ones_like(shading)
+    labels, s, shading = _layout(rng, height, width, materials, 0.0, 0.2)
     tex = rng.uniform(0.02, 0.10) if texture is None else texture
     sky_lum = rng.uniform(0.25, 0.6)
     # sky scaled so that shadow / lit luminance (green channel of a flat grey) is sky_lum
@@ -363,8 +339,6 @@ def make_bench_scene(
         * tilt
         / np.linalg.norm(tilt)
     )
-    if not ablation.chroma_texture:
-        chroma_tex = np.ones_like(chroma_tex)
     # rho_k = sum_lambda E(lambda) S(lambda) Q_k(lambda) per pixel: light is (H, W, 1, 31) x material (31, 3)
     per_material = refl[:, :, None] * q[None]  # (6, 31, 3)
     rho = np.einsum("hwl,hwlk->hwk", light.reshape(height, width, -1), per_material[labels])
@@ -375,13 +349,12 @@ def make_bench_scene(
         gains = _daylight(6500.0) @ q / ((sun + k_sky * sky) @ q)
         ccm = np.diag(gains / gains.min()) @ colour_correction(q)  # gains >= 1, as a camera's
     rho = rho / (rho @ ccm).max() * rng.uniform(0.5, 1.0)
-    encode = srgb_encode if ablation.srgb else (lambda x: np.clip(x, 0.0, 1.0))
-    clean = encode(rho @ ccm)
+    clean = srgb_encode(rho @ ccm)
     full_well = rng.uniform(1500, 6000)
     read = rng.uniform(0.5, 1.5) / 255.0
     noisy = rho + np.sqrt(np.clip(rho, 0, None) / full_well) * rng.standard_normal(rho.shape)
     noisy = noisy + read * rng.standard_normal(rho.shape)
-    img8 = np.clip(np.round(encode(noisy @ ccm) * 255.0), 0, 255).astype(np.uint8)
+    img8 = np.clip(np.round(srgb_encode(noisy @ ccm) * 255.0), 0, 255).astype(np.uint8)
     if jpeg is not None:
         img8 = _jpeg(np.ascontiguousarray(img8), jpeg)
     image = torch.from_numpy(np.ascontiguousarray(img8.transpose(2, 0, 1))[None].astype(np.float32) / 255.0)

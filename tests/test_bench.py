@@ -20,12 +20,10 @@ from bench import (
     JPEG_QUALITIES,
     RAW_FAMILIES,
     SENSOR_FAMILIES,
-    Ablation,
     angle_error,
     camera_frames,
     camera_scenes,
     make_bench_scene,
-    material_steps,
     pooled_angle,
     sensors,
     shadow_steps,
@@ -100,35 +98,6 @@ def test_bench_images_are_8_bit_and_the_truth_removes_the_clean_steps() -> None:
     q = sensors(np.random.default_rng(1), "measured")
     assert q.shape == (31, 3) and (q >= 0).all()
     np.testing.assert_allclose(srgb_encode(np.array([0.0, 0.0031308, 1.0])), [0.0, 0.04045, 1.0], atol=1e-4)
-
-
-def test_ablation_switches_take_out_what_they_name() -> None:
-    """``Ablation`` (benchmarks/shadow_free_limits.py): the same draws, one ingredient out. Linear: the clean image
-    is the bench's clean image through the inverse sRGB curve (IEC 61966-2-1); no shading and no texture: every
-    material's lit core is one colour; hard shadows: penumbra pixels (neither lit nor core shadow) drop from
-    about 40 % of the image to under 5 %; ``material_steps`` are the core-shadow minus lit means of ``chi'``."""
-    bench = make_bench_scene(20_200, "broad", None)
-    linear = make_bench_scene(20_200, "broad", None, ablation=Ablation(srgb=False))
-    decoded = np.where(bench.clean <= 0.04045, bench.clean / 12.92, ((bench.clean + 0.055) / 1.055) ** 2.4)
-    np.testing.assert_allclose(linear.clean, decoded, atol=1e-12)
-    assert np.array_equal(linear.labels, bench.labels) and np.array_equal(linear.lit, bench.lit)
-    codes = linear.image * 255.0
-    assert torch.equal(codes, codes.round())  # still an 8-bit camera
-    flat = make_bench_scene(20_200, "broad", None, texture=0.0, ablation=Ablation(shading=False))
-    textured = make_bench_scene(20_200, "broad", None, ablation=Ablation(shading=False))
-    for m in range(6):
-        lit = (flat.labels == m) & flat.lit
-        assert flat.clean[lit].std(0).max() < 1e-12 < textured.clean[lit].std(0).max()
-    soft = 1.0 - np.mean(bench.lit | bench.shadow)
-    hard = make_bench_scene(20_200, "broad", None, ablation=Ablation(penumbra=0.01))
-    assert soft > 0.3 and 1.0 - np.mean(hard.lit | hard.shadow) < 0.05
-    steps = material_steps(flat.clean, flat.labels, flat.lit, flat.shadow)
-    assert steps.shape == (6, 2)  # every material has lit and core-shadow pixels in this scene
-    logs = np.log(flat.clean)
-    for m in range(6):  # one lit and one shadowed pixel of a flat material carry its whole step
-        lit_px = logs[(flat.labels == m) & flat.lit][0]
-        shadow_px = logs[(flat.labels == m) & flat.shadow][0]
-        np.testing.assert_allclose(steps[m], (shadow_px[:2] - shadow_px[2]) - (lit_px[:2] - lit_px[2]), atol=1e-12)
 
 
 def test_pooled_camera_truth_and_its_oracle() -> None:
