@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""One-shot CUDA check for a session that has a GPU: correctness against the CPU, host syncs, and timing.
+"""One-shot CUDA check for a machine with a GPU: correctness against the CPU, host syncs, and timing.
 
     python benchmarks/cuda_check.py            # ~1-2 minutes on one GPU; exits 1 on a correctness failure
     python benchmarks/cuda_check.py --cpu      # dry run of the script itself on the CPU (no sync counting)

@@ -1,14 +1,14 @@
 #!/usr/bin/env python
-"""The layer's fixed cost per call, which does not shrink with the image (issue 14's batch-1 goals).
+"""The layer's fixed cost per call, which does not shrink with the image (the speed table's batch-1 goals).
 
     python benchmarks/fixed_overhead.py                 # eager, 2 threads
     python benchmarks/fixed_overhead.py --compile       # also both layers under torch.compile(layer, dynamic=False)
 
 For the default layer and the tracked layer (``tracking="streams"``, one frame of a stream after a first call),
 the fastest of ``--calls`` calls on a 16 x 16, a 64 x 96 and a 480 x 640 frame (batch 1, value checks off),
-the number of ATen operators one eager call dispatches (a ``TorchDispatchMode`` counter), and issue 14's
-batch-1 goals in milliseconds: the goal times the floor ``x * 1.0001`` of a 480 x 640 frame, measured in the
-same run. A 16 x 16 or 64 x 96 call does next to no arithmetic: the faster of the two is what the Python code
+the number of ATen operators one eager call dispatches (a ``TorchDispatchMode`` counter), and the speed table's
+batch-1 goals in milliseconds: the goal times the floor ``x * 1.0001`` of a 480 x 640 frame, measured in the same
+run. A 16 x 16 or 64 x 96 call does next to no arithmetic: the faster of the two is what the Python code
 and the operator dispatch cost per call, a floor under any frame size for this implementation. Where it is above
 a goal's budget, no kernel work on the pixels can reach that goal.
 """
@@ -26,13 +26,17 @@ from torch.utils._python_dispatch import TorchDispatchMode
 
 sys.path[:0] = [str(Path(__file__).resolve().parents[1]), str(Path(__file__).resolve().parent)]
 
-from run import make_input
+from run import FLOOR_GOALS, make_input
 
 import illuminv_torch as il
 
 SIZES = ((16, 16), (64, 96), (480, 640))
-#: issue 14's batch-1 goals, x the floor of one 480 x 640 frame
-GOALS = (("batch 1, 480×640, full sweep", "default", 15.0), ("batch 1, 480×640, tracked angle", "tracked", 8.0))
+#: the speed table's batch-1 goals, x the floor of one 480 x 640 frame: (case, layer, goal)
+GOALS = tuple(
+    (case, "tracked" if stage == "layer_tracking" else "default", goal)
+    for case, stage, size, goal in FLOOR_GOALS
+    if size == (480, 640, 1)
+)
 
 
 class _CountOps(TorchDispatchMode):

@@ -44,7 +44,7 @@ STAGE_FUNCTIONS = ("invariant_angle", "image_logs", "projection_weights", "compe
                    "reflectance_log", "brightness_mask", "trust_fuse", "fuse")
 
 #: ``--limits``: the fewest full-size single-plane passes (reads + writes) each stage of the default layer needs,
-#: and its full-size logarithms per pixel (docs/performance.md, "Where issue 14's goals stand"):
+#: and its full-size logarithms per pixel (docs/performance.md, "The ×floor goals"):
 #: the logs read the 3 channels and write the grey image, f and I' (log(grey + eps) and 3 channel logs); the
 #: shadow compensation reads f, the image and I' and writes f~; the Wiener solve reads f and writes nu; the mask
 #: reads the grey image (its blur runs on a reduced image); the trust fusion reads nu and I' twice (their
@@ -245,7 +245,7 @@ def _print_limits(best: dict[str, float], x: torch.Tensor, layer, tracked: bool,
     goal = next((g for _, stage, size, g in FLOOR_GOALS
                  if size == (h, w, b) and (stage == "layer_tracking") == tracked), None)
     print(f"\nlayer {best['layer'] / floor:.1f}x floor; sum of the stages' bounds {total_bound / floor:.1f}x floor"
-          + (f"; issue 14's goal {goal:g}x floor" if goal is not None else ""))
+          + (f"; goal {goal:g}x floor" if goal is not None else ""))
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""The shadow-free invariant on the realistic image bench (issue 11): one row per sensor family and JPEG quality.
+"""The shadow-free invariant on the realistic image bench: one row per sensor family and JPEG quality.
 
     PYTHONPATH=. python benchmarks/shadow_free_bench.py --scenes 30 --out docs/shadow_free_bench.md
     PYTHONPATH=. python benchmarks/shadow_free_bench.py --tune-prior 0 0.02 0.05 0.1 0.2 0.5
@@ -15,7 +15,7 @@ light, 0.5 % texture, 1/8-level noise; truth in closed form). Columns:
 * ``within 2`` / ``median``: share of images whose :func:`~illuminv_torch.angle.invariant_angle` (defaults: the
   sRGB angle prior, 2 x 2 chroma blocks) is within 2 deg of the truth, and the median error; ``no prior``: the
   share within 2 deg with ``prior=None`` (the plain entropy search), and its median error; ``old search``: the
-  share for the per-pixel plain search of main before issue 11 (``chroma_pool=1, prior=None``);
+  share for the per-pixel plain search of the paper (``chroma_pool=1, prior=None``);
 * ``step p90``: the I' shadow step over the log-intensity step at the found angle, 90th percentile of all
   materials of the row; ``step p90 @truth``: the same at the true angle (what any angle allows on the image);
 * ``noise-free``: share within 2 deg on the noise-free sRGB image (what the entropy criterion allows without
