@@ -1,4 +1,4 @@
-# The trained front-end comparison (issue 13):
+# The trained front-end comparison (docs/training.md):
 #   python -m illuminv_torch.training.train --config configs/train_frontends.yaml --seeds 0,1,2
 # One backbone and head for every row: EfficientNet-Lite0 (ImageNet, frozen, stride 16) + GeM + linear 128-d
 # head, trained with the multi-similarity loss; only the front end differs: RGB, OpenCV CLAHE (fixed),

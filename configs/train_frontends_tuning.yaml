@@ -1,4 +1,4 @@
-# TUNING fold of the trained front-end comparison (issue 13): the mirror of configs/train_frontends.yaml, used
+# TUNING fold of the trained front-end comparison (docs/training.md): the mirror of configs/train_frontends.yaml, used
 # to choose the recipe's learnable layer without looking at the held-out numbers.
 #   OMP_NUM_THREADS=1 nice -n 19 python -m illuminv_torch.training.train \
 #       --config configs/train_frontends_tuning.yaml --seeds 0,1,2
@@ -15,20 +15,20 @@
 #                      default weights (1, 0.25), shadow compensation off; learnable cutoff, gamma, mask_sigma,
 #                      fusion_weights
 #   layer_default_shadows (c) (b) with the default shadow compensation (weight 1)
-#   layer_recipe_nu (d, session 10) (a) with output nu: the Wiener reflectance alone on both sides (the night
+#   layer_recipe_nu (d) (a) with output nu: the Wiener reflectance alone on both sides (the night
 #                      queries are grey, so the fused day references and the nu-only night queries differ);
 #                      learnable lam, gamma
-#   layer_recipe_lam025, layer_recipe_lam1 (e, f; session 13) (a) with the initial lam 0.25 px resp. 1 px (every
+#   layer_recipe_lam025, layer_recipe_lam1 (e, f) (a) with the initial lam 0.25 px resp. 1 px (every
 #                      other key of (a)): in 200 steps (a)'s lam moved only from 0.5 to 0.44-0.48 and (d)'s to
 #                      0.39-0.44, so whether the recipe's starting value sits at the tuning optimum is open
 # Decision rule (written before the run, docs/training.md): the candidate with the highest mean GP R@1 over
-# seeds 0, 1, 2 whose mean TILDE d' is not below (a)'s; ties -> (a). (d) against (a) at 200 steps (session 10,
-# written before its run): (d) replaces (a) if its mean GP R@1 is higher than (a)'s 0.303 and its mean NL R@1 and
+# seeds 0, 1, 2 whose mean TILDE d' is not below (a)'s; ties -> (a). (d) against (a) at 200 steps (written
+# before its run): (d) replaces (a) if its mean GP R@1 is higher than (a)'s 0.303 and its mean NL R@1 and
 # TILDE d' are not below (a)'s 0.086 and 3.23.
-# (e), (f) against (a) (session 13, written before their runs; (a) is rerun beside them on the current code): the
+# (e), (f) against (a) (written before their runs; (a) is rerun beside them on the current code): the
 # candidate with the higher mean GP R@1 replaces (a) in configs/train_frontends.yaml if that mean is higher than
 # the rerun (a)'s and its mean NL R@1 and TILDE d' are not below (a)'s; then the held-out comparison is run once
-# more and reported whatever it shows. Outcome (session 13, docs/training.md): GP R@1 (a) 0.290, (e) 0.283, (f) 0.280;
+# more and reported whatever it shows. Outcome (docs/training.md): GP R@1 (a) 0.290, (e) 0.283, (f) 0.280;
 # (a) stays.
 training:
   data: real
