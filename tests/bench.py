@@ -1,4 +1,4 @@
-"""A realistic, seeded image bench for the shadow-free invariant I' (issue 11): what a real camera delivers.
+"""A realistic, seeded image bench for the shadow-free invariant I': what a real camera delivers.
 
 Image formation (Shakeri & Zhang 2016, eq. 8-10, without the narrow-band and Wien shortcuts), in float64
 NumPy, independent of the package, on a 400-700 nm grid every 10 nm:

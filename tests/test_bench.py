@@ -1,8 +1,8 @@
-"""The realistic image bench (tests/bench.py, issue 11): its physics, and the angle search on it.
+"""The realistic image bench (tests/bench.py): its physics, and the angle search on it.
 
 432 scenes (3 raw sensor families and the same with a JPEG engine's colour correction, ``+ccm``, x 3 JPEG
-settings x 24 seeds, 64 x 96). The issue's acceptance (>= 90 % within 2 deg, step < 10 % at p90) is NOT met; it
-is measured and reported by ``benchmarks/shadow_free_bench.py`` (``docs/shadow_free.md``). These tests pin what
+settings x 24 seeds, 64 x 96). The acceptance targets (>= 90 % within 2 deg, step < 10 % at p90) are NOT met; they
+are measured and reported by ``benchmarks/shadow_free_bench.py`` (``docs/shadow_free.md``). These tests pin what
 holds: the bench's truth is what it claims to be, the search on 2 x 2 chroma blocks is not worse than the
 per-pixel search, the sRGB angle prior (the default) beats the plain entropy search on the ``+ccm`` images (what
 JPEGs are), and I' at the found angle removes most of the log-intensity step of the raw families' shadows.
@@ -126,7 +126,7 @@ def test_the_noise_leaves_an_ideal_estimator_close_to_the_truth(measured) -> Non
 
 
 def test_block_search_is_not_worse_than_the_per_pixel_search(measured) -> None:
-    """Both without the prior, on the raw families (the comparison of the last session)."""
+    """Both without the prior, on the raw families."""
     raw = [m for (family, _), m in measured.items() if family in RAW_FAMILIES]
     assert sum(int((m["plain"] < 2.0).sum()) for m in raw) >= sum(int((m["old"] < 2.0).sum()) for m in raw)
     plain, old = (np.median(np.concatenate([m[key] for m in raw])) for key in ("plain", "old"))
