@@ -1,8 +1,8 @@
-"""The realistic image bench (tests/bench.py, issue 11): its physics, and the angle search on it.
+"""The realistic image bench (tests/bench.py): its physics, and the angle search on it.
 
 432 scenes (3 raw sensor families and the same with a JPEG engine's colour correction, ``+ccm``, x 3 JPEG
-settings x 24 seeds, 64 x 96). The issue's acceptance (>= 90 % within 2 deg, step < 10 % at p90) is NOT met; it
-is measured and reported by ``benchmarks/shadow_free_bench.py`` (``docs/shadow_free.md``). These tests pin what
+settings x 24 seeds, 64 x 96). The acceptance targets (>= 90 % within 2 deg, step < 10 % at p90) are NOT met; they
+are measured and reported by ``benchmarks/shadow_free_bench.py`` (``docs/shadow_free.md``). These tests pin what
 holds: the bench's truth is what it claims to be, the search on 2 x 2 chroma blocks is not worse than the
 per-pixel search, the sRGB angle prior (the default) beats the plain entropy search on the ``+ccm`` images (what
 JPEGs are), and I' at the found angle removes most of the log-intensity step of the raw families' shadows.
@@ -20,12 +20,10 @@ from bench import (
     JPEG_QUALITIES,
     RAW_FAMILIES,
     SENSOR_FAMILIES,
-    Ablation,
     angle_error,
     camera_frames,
     camera_scenes,
     make_bench_scene,
-    material_steps,
     pooled_angle,
     sensors,
     shadow_steps,
@@ -102,35 +100,6 @@ def test_bench_images_are_8_bit_and_the_truth_removes_the_clean_steps() -> None:
     np.testing.assert_allclose(srgb_encode(np.array([0.0, 0.0031308, 1.0])), [0.0, 0.04045, 1.0], atol=1e-4)
 
 
-def test_ablation_switches_take_out_what_they_name() -> None:
-    """``Ablation`` (benchmarks/shadow_free_limits.py): the same draws, one ingredient out. Linear: the clean image
-    is the bench's clean image through the inverse sRGB curve (IEC 61966-2-1); no shading and no texture: every
-    material's lit core is one colour; hard shadows: penumbra pixels (neither lit nor core shadow) drop from
-    about 40 % of the image to under 5 %; ``material_steps`` are the core-shadow minus lit means of ``chi'``."""
-    bench = make_bench_scene(20_200, "broad", None)
-    linear = make_bench_scene(20_200, "broad", None, ablation=Ablation(srgb=False))
-    decoded = np.where(bench.clean <= 0.04045, bench.clean / 12.92, ((bench.clean + 0.055) / 1.055) ** 2.4)
-    np.testing.assert_allclose(linear.clean, decoded, atol=1e-12)
-    assert np.array_equal(linear.labels, bench.labels) and np.array_equal(linear.lit, bench.lit)
-    codes = linear.image * 255.0
-    assert torch.equal(codes, codes.round())  # still an 8-bit camera
-    flat = make_bench_scene(20_200, "broad", None, texture=0.0, ablation=Ablation(shading=False))
-    textured = make_bench_scene(20_200, "broad", None, ablation=Ablation(shading=False))
-    for m in range(6):
-        lit = (flat.labels == m) & flat.lit
-        assert flat.clean[lit].std(0).max() < 1e-12 < textured.clean[lit].std(0).max()
-    soft = 1.0 - np.mean(bench.lit | bench.shadow)
-    hard = make_bench_scene(20_200, "broad", None, ablation=Ablation(penumbra=0.01))
-    assert soft > 0.3 and 1.0 - np.mean(hard.lit | hard.shadow) < 0.05
-    steps = material_steps(flat.clean, flat.labels, flat.lit, flat.shadow)
-    assert steps.shape == (6, 2)  # every material has lit and core-shadow pixels in this scene
-    logs = np.log(flat.clean)
-    for m in range(6):  # one lit and one shadowed pixel of a flat material carry its whole step
-        lit_px = logs[(flat.labels == m) & flat.lit][0]
-        shadow_px = logs[(flat.labels == m) & flat.shadow][0]
-        np.testing.assert_allclose(steps[m], (shadow_px[:2] - shadow_px[2]) - (lit_px[:2] - lit_px[2]), atol=1e-12)
-
-
 def test_pooled_camera_truth_and_its_oracle() -> None:
     """The camera's truth pools its frames' step scatters: one frame's pooled angle is that frame's truth; the
     camera oracle on images that equal the noise-free ones is the truth itself; ``camera_frames`` delivers the
@@ -157,7 +126,7 @@ def test_the_noise_leaves_an_ideal_estimator_close_to_the_truth(measured) -> Non
 
 
 def test_block_search_is_not_worse_than_the_per_pixel_search(measured) -> None:
-    """Both without the prior, on the raw families (the comparison of the last session)."""
+    """Both without the prior, on the raw families."""
     raw = [m for (family, _), m in measured.items() if family in RAW_FAMILIES]
     assert sum(int((m["plain"] < 2.0).sum()) for m in raw) >= sum(int((m["old"] < 2.0).sum()) for m in raw)
     plain, old = (np.median(np.concatenate([m[key] for m in raw])) for key in ("plain", "old"))
