@@ -67,7 +67,8 @@ if TYPE_CHECKING:  # static analysers and IDEs see the eager imports; at run tim
         maddern_invariant,
         shadow_free,
     )
-    from .config import ConfigError, available_presets, layer_from_config, load_config
+    from .config import ConfigError, available_presets, load_config
+    from .layer import layer_from_config
     from .frontend import Frontend, FrontendTransform
     from .fusion import FusionSettings, brightness_mask, fuse
     from .layer import IlluminationInvariant, InvariantResult
@@ -109,7 +110,7 @@ _EXPORTS: dict[str, str] = {
     "invariant_angle": "angle",
     "invariant_angle_from_wavelengths": "chromaticity",
     "is_achromatic": "chromaticity",
-    "layer_from_config": "config",
+    "layer_from_config": "layer",
     "load_config": "config",
     "log_image": "wiener",
     "log_chromaticity": "chromaticity",

@@ -10,7 +10,15 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["LearnableValues"]
+__all__ = ["LEARNABLE", "LEARNABLE_FUSION", "LEARNABLE_REFLECTANCE", "LearnableValues"]
+
+#: The learnable values of the Wiener stage (:class:`~illuminv_torch.wiener.Reflectance`), with the lower bound
+#: each is kept above.
+LEARNABLE_REFLECTANCE: dict[str, float] = {"lam": 1e-4, "cutoff": 0.1, "gamma": 0.1}
+#: The learnable values of the fusion stage (:class:`~illuminv_torch.fusion.Fusion`).
+LEARNABLE_FUSION: dict[str, float] = {"mask_sigma": 1e-3, "fusion_weights": 0.0}
+#: Names accepted by the layer's ``learnable=``, with their lower bounds.
+LEARNABLE: dict[str, float] = {**LEARNABLE_REFLECTANCE, **LEARNABLE_FUSION}
 
 
 def _inverse_softplus(y: float) -> float:

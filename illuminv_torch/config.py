@@ -16,12 +16,12 @@ Presets ship inside the package and are loaded by name from any folder (:func:`a
 to a YAML file works as well. The YAML files themselves are the repository's top-level ``configs/*.yaml``;
 ``illuminv_torch/configs/`` holds symbolic links to them, which a wheel build replaces by the files' contents,
 so an installed package carries the presets and the repository keeps one copy of each.
-:func:`layer_from_config` builds the layer from any of them; the command line calls it with the name or path
-the user gave and reports a :class:`ConfigError` as a usage error.
+:func:`layer_kwargs` turns a loaded ``layer`` section into the layer's keyword arguments
+(:meth:`~illuminv_torch.layer.IlluminationInvariant.from_config` builds the layer from them); the command line
+reports a :class:`ConfigError` as a usage error.
 
 Example:
-    >>> layer = layer_from_config({"layer": {"lam": 0.5, "fixed_angle": 40.0}})
-    >>> layer.value("lam")
+    >>> layer_kwargs({"lam": 0.5, "fixed_angle": 40.0})["wiener"].lam
     0.5
 """
 
@@ -38,7 +38,7 @@ from typing import Any
 from .angle.prior import DEFAULT_PRIOR, AnglePrior
 from .angle.settings import AngleSearch, Histogram
 from .fusion.settings import FusionSettings
-from .layer import LEARNABLE, IlluminationInvariant
+from ._learnable import LEARNABLE
 from .wiener.settings import WienerSettings
 
 __all__ = [
@@ -48,7 +48,6 @@ __all__ = [
     "TRAINING_DEFAULTS",
     "ConfigError",
     "available_presets",
-    "layer_from_config",
     "layer_kwargs",
     "load_config",
     "nest_settings",
@@ -491,24 +490,6 @@ def nest_settings(kwargs: Mapping[str, Any]) -> dict[str, Any]:
         if fields:
             out[parameter] = settings(**fields)
     return out
-
-
-def layer_from_config(source: str | Path | Mapping[str, Any]) -> IlluminationInvariant:
-    """Build the layer described by a configuration's ``layer`` section.
-
-    This is the function behind ``IlluminationInvariant.from_config`` and the command line's ``--config``.
-
-    Args:
-        source: a preset name (e.g. ``"robot_tracking"``), a YAML path or a mapping (a full configuration, or a
-            bare layer section).
-
-    Returns:
-        The layer.
-
-    Raises:
-        ConfigError: see :func:`load_config` and :func:`layer_kwargs`.
-    """
-    return IlluminationInvariant(**layer_kwargs(load_config(source).get("layer")))
 
 
 def training_options(config: Mapping[str, Any]) -> dict[str, Any]:

@@ -8,7 +8,8 @@ Shakeri & Zhang (IROS 2016), Section III-C, as four stage modules: :class:`~illu
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
+from pathlib import Path
 from typing import Any, Literal, NamedTuple
 
 import torch
@@ -21,17 +22,15 @@ from .angle.stage import InvariantAngle, Tracking
 from .chromaticity.log_chromaticity import log_chromaticity
 from .chromaticity.stage import ShadowFree
 from .fusion.settings import FusionSettings
-from .fusion.stage import LEARNABLE_FUSION, Fusion
+from ._learnable import LEARNABLE, LEARNABLE_FUSION, LEARNABLE_REFLECTANCE
+from .config import layer_kwargs, load_config
+from .fusion.stage import Fusion
 from .wiener import DEFAULT_CUTOFF, WienerSettings, log_image
-from .wiener.stage import LEARNABLE_REFLECTANCE, Reflectance
+from .wiener.stage import Reflectance
 
-__all__ = ["DEFAULT_CUTOFF", "LEARNABLE", "IlluminationInvariant", "InvariantResult"]
+__all__ = ["DEFAULT_CUTOFF", "LEARNABLE", "IlluminationInvariant", "InvariantResult", "layer_from_config"]
 
 Output = Literal["fused", "nu", "shadow_free", "all"]
-
-#: Names accepted by ``learnable=``, with the lower bound each learnable value is kept above.
-#: ``"cutoff"`` is learnable when the layer uses it (``lam=None``), ``"lam"`` when it is given in pixels.
-LEARNABLE: dict[str, float] = {**LEARNABLE_REFLECTANCE, **LEARNABLE_FUSION}
 
 _SETTINGS = {"wiener": WienerSettings, "search": AngleSearch, "histogram": Histogram, "fusion": FusionSettings}
 
@@ -180,12 +179,10 @@ class IlluminationInvariant(nn.Module):
     def from_config(cls, source: Any) -> IlluminationInvariant:
         """Build a layer from a preset name (``"paper"``, ``"robot_tracking"``, ...), a YAML path or a mapping.
 
-        Unknown or out-of-range keys raise :class:`~illuminv_torch.config.ConfigError` naming the key; see
-        :func:`illuminv_torch.config.layer_from_config`.
+        Unknown or out-of-range keys raise :class:`~illuminv_torch.config.ConfigError` naming the key (see
+        :func:`~illuminv_torch.config.load_config` and :func:`~illuminv_torch.config.layer_kwargs`).
         """
-        from .config import layer_from_config  # config imports this module
-
-        return layer_from_config(source)
+        return cls(**layer_kwargs(load_config(source).get("layer")))
 
     @property
     def wiener(self) -> WienerSettings:
@@ -272,6 +269,21 @@ class IlluminationInvariant(nn.Module):
             f"{scale}, normalize={self.fusion.settings.normalize!r}, gamma={float(self.wiener.gamma)}, {angle}, "
             f"mask_sigma={self.fusion.settings.mask_sigma}, output={self.output!r}{learn}"
         )
+
+
+def layer_from_config(source: str | Path | Mapping[str, Any]) -> IlluminationInvariant:
+    """The layer of a configuration's ``layer`` section: :meth:`IlluminationInvariant.from_config`, the function
+    behind the command line's ``--config``.
+
+    Args:
+        source: a preset name (e.g. ``"robot_tracking"``), a YAML path or a mapping (a full configuration, or a
+            bare layer section).
+
+    Example:
+        >>> layer_from_config("paper").value("lam")
+        0.5
+    """
+    return IlluminationInvariant.from_config(source)
 
 
 def _chunk_bytes(x: torch.Tensor) -> int:

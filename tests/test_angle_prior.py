@@ -186,10 +186,10 @@ def test_layer_and_presets_pass_the_prior() -> None:
     assert torch.equal(IlluminationInvariant(output="all")(image).angle, invariant_angle(image).angle)
     plain = IlluminationInvariant(output="all", search=AngleSearch(prior=None))(image).angle
     assert torch.equal(plain, invariant_angle(image, search=AngleSearch(prior=None)).angle)
-    assert layer_from_config("paper").search.prior is None  # the paper's plain entropy search
-    assert layer_from_config({"layer": {"prior": "srgb"}}).search.prior == DEFAULT_PRIOR
+    assert layer_from_config("paper").angle.search.prior is None  # the paper's plain entropy search
+    assert layer_from_config({"layer": {"prior": "srgb"}}).angle.search.prior == DEFAULT_PRIOR
     weak = layer_from_config({"layer": {"prior": {"strength": 2}}})
-    assert weak.search.prior == AnglePrior(SRGB_PRIOR_ANGLE, 2.0)
+    assert weak.angle.search.prior == AnglePrior(SRGB_PRIOR_ANGLE, 2.0)
     tracked = layer_from_config({"layer": {"tracking": "streams", "prior": {"angle": 100, "strength": 1}}})
     assert tracked.tracker is not None and tracked.tracker.prior == AnglePrior(100.0, 1.0)
     with pytest.raises(ConfigError, match="layer.prior must be null, 'srgb' or a mapping with angle and strength"):

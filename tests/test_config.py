@@ -8,11 +8,11 @@ import pytest
 import torch
 
 from illuminv_torch.angle import AngleSearch
+from illuminv_torch.layer import layer_from_config
 from illuminv_torch.config import (
     PRESETS,
     ConfigError,
     available_presets,
-    layer_from_config,
     layer_kwargs,
     load_config,
     setup_entries,

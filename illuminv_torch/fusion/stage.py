@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-from .._learnable import LearnableValues
+from .._learnable import LEARNABLE_FUSION, LearnableValues
 from .fuse import fuse
 from .mask import brightness_mask
 from .settings import FusionSettings
@@ -13,9 +13,6 @@ from .shadow_field import compensate_shadows
 from .trust import trust_fuse
 
 __all__ = ["Fusion"]
-
-#: The learnable values of the stage, with the lower bound each is kept above.
-LEARNABLE_FUSION: dict[str, float] = {"mask_sigma": 1e-3, "fusion_weights": 0.0}
 
 
 class Fusion(LearnableValues):

@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import torch
 
-from .._learnable import LearnableValues
+from .._learnable import LEARNABLE_REFLECTANCE, LearnableValues
 from .cutoff import lambda_for_cutoff
 from .decompose import decompose_log, reflectance_log
 from .settings import WienerSettings
 
 __all__ = ["Reflectance"]
-
-#: The learnable values of the stage, with the lower bound each is kept above.
-LEARNABLE_REFLECTANCE: dict[str, float] = {"lam": 1e-4, "cutoff": 0.1, "gamma": 0.1}
 
 
 class Reflectance(LearnableValues):
