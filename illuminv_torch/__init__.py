@@ -68,10 +68,9 @@ if TYPE_CHECKING:  # static analysers and IDEs see the eager imports; at run tim
         shadow_free,
     )
     from .config import ConfigError, available_presets, load_config
-    from .layer import layer_from_config
     from .frontend import Frontend, FrontendTransform
     from .fusion import FusionSettings, brightness_mask, fuse
-    from .layer import IlluminationInvariant, InvariantResult
+    from .layer import IlluminationInvariant, InvariantResult, layer_from_config
     from .linalg import solve_tridiagonal
     from .output import to_uint8
     from .wiener import (

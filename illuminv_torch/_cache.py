@@ -5,8 +5,8 @@ cached builder creates is a fake tensor, and caching it would hand that fake ten
 :func:`tensor_cache` therefore builds without caching under ``torch.export``. Under ``torch.compile`` the
 builder is not traced at all: it runs eagerly through ``torch.compiler.disable`` (real tensors, cached as in
 eager mode), so the compiled graph receives the cached operator as an input instead of rebuilding it on every
-call (a traced builder re-ran its host-side construction, e.g. the angle search's sparse ``coalesce``, in every
-compiled call: 0.45 s of a 0.47 s call at ``(2, 3, 24, 32)``; docs/performance.md, "torch.compile").
+call (a traced builder would re-run its host-side construction, e.g. the angle search's sparse ``coalesce``, in
+every compiled call; docs/performance.md, "torch.compile").
 """
 
 from __future__ import annotations

@@ -43,12 +43,9 @@ __all__ = [
 VALUE_TOLERANCE: float = 0.5
 """How far outside ``[0, 1]`` an image may reach and still be accepted (then clamped to ``[0, 1]``).
 
-Measured by ``python benchmarks/resample_overshoot.py`` on 33 real photos (Gardens Point, TILDE webcams,
-shadow images): bicubic resizes (torch, OpenCV) overshoot by up to 0.23 at saturated edges, Lanczos-4 (OpenCV)
-by up to 0.36, antialiased bicubic downscaling by up to 0.08 (medians 0.03-0.09 per image); area resizing by
-float32 rounding only (1.0000001). 0.5 covers the largest measured overshoot with margin and stays far below
-the maximum of any 0-255 image that is not black (it exceeds 1.5 unless its brightest pixel is 0 or 1), so
-such input is still refused.
+Bicubic and Lanczos resizes of real photos overshoot ``[0, 1]`` at saturated edges by less than this
+(``docs/results.md``, "Resampling overshoot"), while any 0-255 image that is not black exceeds 1.5 unless its
+brightest pixel is 0 or 1, so such input is still refused.
 """
 
 _VALUE_CHECKS = True

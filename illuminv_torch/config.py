@@ -35,10 +35,10 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from ._learnable import LEARNABLE
 from .angle.prior import DEFAULT_PRIOR, AnglePrior
 from .angle.settings import AngleSearch, Histogram
 from .fusion.settings import FusionSettings
-from ._learnable import LEARNABLE
 from .wiener.settings import WienerSettings
 
 __all__ = [

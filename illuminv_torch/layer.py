@@ -17,13 +17,13 @@ from torch import nn
 
 from ._checks import check_image, check_trust, checks_disabled, compute_dtype
 from ._chunks import in_chunks
+from ._learnable import LEARNABLE, LEARNABLE_FUSION, LEARNABLE_REFLECTANCE
 from .angle.settings import AngleSearch, Histogram
 from .angle.stage import InvariantAngle, Tracking
 from .chromaticity.log_chromaticity import log_chromaticity
 from .chromaticity.stage import ShadowFree
-from .fusion.settings import FusionSettings
-from ._learnable import LEARNABLE, LEARNABLE_FUSION, LEARNABLE_REFLECTANCE
 from .config import layer_kwargs, load_config
+from .fusion.settings import FusionSettings
 from .fusion.stage import Fusion
 from .wiener import DEFAULT_CUTOFF, WienerSettings, log_image
 from .wiener.stage import Reflectance

@@ -8,7 +8,6 @@ import pytest
 import torch
 
 from illuminv_torch.angle import AngleSearch
-from illuminv_torch.layer import layer_from_config
 from illuminv_torch.config import (
     PRESETS,
     ConfigError,
@@ -19,7 +18,7 @@ from illuminv_torch.config import (
     training_options,
 )
 from illuminv_torch.fusion import FusionSettings
-from illuminv_torch.layer import IlluminationInvariant
+from illuminv_torch.layer import IlluminationInvariant, layer_from_config
 from illuminv_torch.wiener import WienerSettings
 from illuminv_torch.wiener.cutoff import resolution_aware_lambda
 

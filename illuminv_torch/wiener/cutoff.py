@@ -27,8 +27,7 @@ import torch
 
 __all__ = ["DEFAULT_CUTOFF", "lambda_for_cutoff", "resolution_aware_lambda", "wiener_cutoff"]
 
-#: Default Wiener cut-off in cycles per image width: the :math:`\lambda = 0.002` chosen at 320 px on Gardens Point
-#: queries 0-99, whose optima at 160 and 640 px follow the same cut-off (``docs/results.md``, "How the defaults
+#: Default Wiener cut-off in cycles per image width (how it was chosen: ``docs/results.md``, "How the defaults
 #: were chosen"). Keypoints want more high-pass; :func:`illuminv_torch.to_uint8` adds it (its ``highpass``).
 DEFAULT_CUTOFF: float = 2.3
 
@@ -90,10 +89,8 @@ def resolution_aware_lambda(
     r""":math:`\lambda` for images ``width`` pixels wide that keeps the cut-off of ``reference_lambda`` at
     ``reference_width`` fixed in cycles per image width: :math:`\lambda_\mathrm{ref} (w_\mathrm{ref}/w)^\gamma`.
 
-    The defaults are the paper's :math:`\lambda = 0.5` taken at a 320-pixel working width. For whole-image
-    place recognition (64 x 32 ZNCC thumbnails, Gardens Point night vs day) the measured optimum is far lower,
-    ``reference_lambda=0.002`` at 320 px (a cut at ~2.3 cycles per image width), and the optimum moved with
-    the width as this rule predicts; see ``docs/results.md``.
+    The defaults are the paper's :math:`\lambda = 0.5` taken at a 320-pixel working width (the layer's own
+    default is a cut-off per image width instead, :data:`DEFAULT_CUTOFF`; ``docs/results.md``).
 
     Args:
         width: working image width in pixels.
