@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import copy
 import pickle
+import re
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -12,6 +14,7 @@ import torch
 from bench import make_bench_scene
 from synthetic import make_scene, make_sequence
 
+import illuminv_torch as il
 from illuminv_torch import (
     AngleSearch,
     FusionSettings,
@@ -423,3 +426,54 @@ class TestAutocast:
         with torch.autocast("cpu", dtype=torch.bfloat16):
             under = invariant_angle(x)
         assert torch.equal(under.angle, invariant_angle(x).angle)
+
+
+class TestStageModules:
+    def test_learnable_layer_gives_every_parameter_a_finite_nonzero_gradient(self):
+        # the fusion's mask sigma and weights act where the shadow compensation finds shadow evidence: a real
+        # shadow photo (the shipped sample) beside a shadow-free texture
+        from illuminv_torch.data import read_image
+
+        photo = read_image(Path(il.__file__).parent / "sample_data" / "shadow" / "27.jpg")
+        photo = torch.nn.functional.interpolate(photo[None], size=(120, 160), mode="area")
+        x = torch.cat([photo, torch.rand(1, 3, 120, 160)]).double()
+        layer = IlluminationInvariant(learnable=True).double()
+        y = layer(x)
+        weight = torch.linspace(-1, 1, y.numel(), dtype=y.dtype).view_as(y)
+        names = [n for n, _ in layer.named_parameters()]
+        grads = torch.autograd.grad((y * weight).sum(), list(layer.parameters()))
+        assert names == [
+            "reflectance.raw_cutoff",
+            "reflectance.raw_gamma",
+            "fusion.raw_mask_sigma",
+            "fusion.raw_fusion_weights",
+        ]
+        for name, grad in zip(names, grads):
+            assert torch.isfinite(grad).all(), name
+            assert float(grad.abs().min()) > 0, name
+
+    @pytest.mark.parametrize(
+        "keyword,value,fix",
+        [
+            ("lam", 0.5, "wiener=WienerSettings(lam=0.5)"),
+            ("mask_sigma", 0.2, "fusion=FusionSettings(mask_sigma=0.2)"),
+            ("window", 5.0, "search=AngleSearch(window=5.0)"),
+            ("estimator", "fixed", "histogram=Histogram(estimator='fixed')"),
+        ],
+    )
+    def test_a_settings_keyword_names_its_settings_object(self, keyword, value, fix):
+        with pytest.raises(TypeError, match=re.escape(fix)):
+            IlluminationInvariant(**{keyword: value})
+
+    def test_an_unknown_keyword_is_a_plain_type_error(self):
+        with pytest.raises(TypeError, match="unexpected keyword argument.*lamda"):
+            IlluminationInvariant(lamda=0.5)
+
+    def test_forward_all_equals_the_single_outputs(self):
+        x = torch.cat([make_scene(s).image for s in range(2)]).double()
+        res = IlluminationInvariant().double().forward_all(x)
+        torch.testing.assert_close(res.fused, IlluminationInvariant().double()(x), rtol=0, atol=1e-12)
+        torch.testing.assert_close(
+            res.shadow_free, IlluminationInvariant(output="shadow_free").double()(x), rtol=0, atol=1e-12
+        )
+        torch.testing.assert_close(res.nu, res.f * 2 - res.mu_x - res.mu_y, rtol=0, atol=1e-12)
