@@ -105,7 +105,7 @@ class TestCalibratePreset:
         text, angle, confidence = calibrate_preset(video.to(dtype))
         assert yaml.safe_load(text) == {"layer": {"fixed_angle": pytest.approx(angle, abs=0.006)}}
         assert float(angle_error(angle, truth)) < 6.0 and 0.0 <= confidence <= 1.0
-        assert re.match(r"# illuminv calibrate: 4 frames, 4 chromatic; \d+ shadow steps; confidence ", text)
+        assert re.match(r"# illuminv calibrate: 4 frames, 4 chromatic; confidence ", text)
 
     def test_rejects_all_achromatic_frames(self) -> None:
         from illuminv_torch.data import DatasetError

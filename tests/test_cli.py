@@ -293,7 +293,7 @@ def test_representations_lists_names_and_keys(tmp_path: Path) -> None:
     nu = lines[2 * names.index("nu") + 1].strip()
     assert nu == (
         "takes lam, cutoff (default 2.3), gamma (default 2), eps (default 0.00392157), fixed_angle, "
-        "mask_sigma (default 0.1), shadow_removal (default 0), shadow_compensation, fusion_weight"
+        "mask_sigma (default 0.1), shadow_compensation, fusion_weight"
     )
 
 

@@ -172,7 +172,7 @@ def test_representation_keys_come_from_the_signatures():
 
     # nu and fused are the default layer's outputs: lam None means "from the scale-free cut-off"
     layer_keys = {"lam": None, "cutoff": 2.3, "gamma": 2.0, "eps": 1.0 / 255.0, "fixed_angle": None}
-    layer_keys |= {"mask_sigma": 0.1, "shadow_removal": 0.0, "shadow_compensation": None, "fusion_weight": None}
+    layer_keys |= {"mask_sigma": 0.1, "shadow_compensation": None, "fusion_weight": None}
     assert representation_keys("nu") == layer_keys
     assert representation_keys("raw") == {}
     assert set(representation_keys("fused")) == set(layer_keys)
@@ -185,7 +185,7 @@ def test_an_unknown_representation_key_lists_the_valid_ones():
         ValueError,
         match=r"^representation 'nu' has no argument 'lambda'; did you mean 'lam'\? it takes lam, cutoff \(default 2.3\), "
         r"gamma \(default 2\), eps \(default 0.00392157\), fixed_angle, mask_sigma \(default 0.1\), "
-        r"shadow_removal \(default 0\), shadow_compensation, fusion_weight$",
+        r"shadow_compensation, fusion_weight$",
     ):
         get_representation("nu:lambda=0.002")
     with pytest.raises(ValueError, match=r"^representation 'raw' has no argument 'lam'; it takes no arguments$"):

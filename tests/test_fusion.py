@@ -340,7 +340,7 @@ class TestFuseExtras:
 class TestFusionSettings:
     def test_defaults(self):
         s = FusionSettings()
-        assert (s.mask_sigma, s.weights, s.normalize, s.shadow_removal) == (0.1, None, "output", 0.0)
+        assert (s.mask_sigma, s.weights, s.normalize, s.shadow_compensation) == (0.1, None, "output", None)
         assert s.trust and s.resolved_weights == (1.0, DEFAULT_SHADOW_FREE_WEIGHT)
         assert FusionSettings(normalize=True).resolved_weights == (1.0, 1.0)
         assert FusionSettings(weights=[2, 0.5]).weights == (2.0, 0.5)  # a list becomes a tuple of floats
@@ -358,8 +358,8 @@ class TestFusionSettings:
             ("weights", (1.0, -1.0), r"fusion_weights must be two numbers >= 0, got \(1.0, -1.0\)"),
             ("weights", (1.0,), r"fusion_weights must be two numbers >= 0, got \(1.0,\)"),
             ("normalize", "inputs", "normalize must be 'output', True or False, got 'inputs'"),
-            ("shadow_removal", 2, r"shadow_removal must be a number in \[0, 1\], got 2"),
-            ("shadow_removal", -0.1, r"shadow_removal must be a number in \[0, 1\], got -0.1"),
+            ("shadow_compensation", 2, r"shadow_compensation must be a number in \[0, 1\] or None, got 2"),
+            ("shadow_compensation", -0.1, r"shadow_compensation must be a number in \[0, 1\] or None, got -0.1"),
         ],
     )
     def test_bad_field(self, field, value, message):

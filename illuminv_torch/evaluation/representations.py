@@ -28,7 +28,7 @@ Registered names (``available_representations()``):
 * ``mu`` — the Wiener illumination estimate :math:`(\mu_x + \mu_y) / 2` (the paper describes keypoints on it).
 * ``shadow_free`` — :math:`I'`, the entropy-minimising shadow-free invariant (paper eq. 13).
 * ``fused`` — :math:`I''` of the default layer ``IlluminationInvariant()`` (scale-free, trust fusion);
-  keywords are the layer's numeric ones (e.g. ``shadow_removal=1``, ``fixed_angle=120``) and ``fusion_weight=w``,
+  keywords are the layer's numeric ones (e.g. ``shadow_compensation=0``, ``fixed_angle=120``) and ``fusion_weight=w``,
   which sets :math:`w_{I'}` (``fusion_weights=(1, w)``).
 * ``fused_u8`` — ``illuminv_torch.to_uint8(IlluminationInvariant()(x)) / 255``, the default 8-bit output for
   keypoints (keywords ``clip`` and ``highpass`` of :func:`~illuminv_torch.to_uint8`, ``highpass=0`` for none;
@@ -123,7 +123,7 @@ def representation_keys(name: str) -> dict[str, float | None]:
     A representation computed by the layer (``fused``, ``shadow_free``) takes the layer's numeric settings
     (:class:`~illuminv_torch.layer.IlluminationInvariant`: the numbers of its
     :class:`~illuminv_torch.wiener.WienerSettings`, ``lam``, ``cutoff``, ``gamma``, ``eps``, then ``fixed_angle``,
-    then those of its :class:`~illuminv_torch.fusion.FusionSettings`, ``mask_sigma``, ``shadow_removal``).
+    then those of its :class:`~illuminv_torch.fusion.FusionSettings`, ``mask_sigma``, ``shadow_compensation``).
 
     Args:
         name: a registered name, without arguments.
