@@ -23,22 +23,28 @@ line), a YAML file or preset is read with :func:`load_config`, or the OpenCV CLA
 (:func:`~illuminv_torch.baselines.clahe_opencv`, ``Frontend("clahe")``); SciPy only by the tests. ``tests/test_package.py``
 checks it.
 
-Where each equation of the paper lives (one reference each; the fast paths beside them are private modules,
-each tested equal to its reference, see ``docs/performance.md``):
+Where each equation of the paper lives (one reference each; a fast path beside it is a private module, tested
+equal to its reference). The layer is four stage modules, called in this order by
+``IlluminationInvariant.forward`` (``layer.py``):
 
-* eq. 2, the log image :math:`f`: :func:`illuminv_torch.wiener.log_image` (``wiener/decompose.py``);
-* eq. 3-6, the discretised energy (eq. 5-6 print a sign typo; eq. 7 is the one): ``wiener/operator.py``;
-* eq. 7, :math:`(\\lambda I + D^\\top D)\\mu = \\lambda f` along rows and columns:
-  ``wiener/tridiagonal_path.py`` (``solve_axis_reference``, through :func:`illuminv_torch.solve_tridiagonal`);
-* eq. 4, the gain :math:`\\lambda / (\\lambda + \\omega^\\gamma)` for any :math:`\\gamma`: ``wiener/spectral_path.py``;
-* :math:`\\nu = (f - \\mu_x) + (f - \\mu_y)`: :func:`illuminv_torch.wiener.decompose_log` (``wiener/decompose.py``);
-* eq. 11-12, the log-chromaticity :math:`\\chi'`: :func:`log_chromaticity` (``chromaticity/log_chromaticity.py``);
-* eq. 13, the shadow-free :math:`I'`: :func:`shadow_free` (``chromaticity/projection.py``);
-* Sec. III-B, the entropy-minimising angle: :func:`invariant_angle` (``angle/search.py``; the histograms and
-  entropies in ``angle/histogram.py``, tracking in ``angle/tracking.py``);
-* eq. 14, :math:`I'' = \\nu (1 - M) + I' M`: :func:`fuse` (``fusion/fuse.py``), the mask :math:`M` in
-  ``fusion/mask.py``;
-* Sec. III-C, the whole pipeline in order: ``IlluminationInvariant._forward`` (``layer.py``).
+* Sec. III-B, the entropy-minimising angle: :class:`~illuminv_torch.angle.InvariantAngle` (``angle/stage.py``),
+  with the search :func:`invariant_angle` (``angle/search.py``), its histograms and entropies
+  (``angle/histogram.py``), the sRGB prior (``angle/prior.py``) and tracking (``angle/tracking.py``);
+* eq. 11-13, the log-chromaticity :math:`\\chi'` and the shadow-free :math:`I'`:
+  :class:`~illuminv_torch.chromaticity.ShadowFree` (``chromaticity/stage.py``), with :func:`log_chromaticity`
+  (``chromaticity/log_chromaticity.py``) and :func:`shadow_free` (``chromaticity/projection.py``); its fast path
+  reads grey, :math:`f` and :math:`I'` in one pass (``chromaticity/_image_logs.py``);
+* eq. 2-7, the Wiener reflectance: :class:`~illuminv_torch.wiener.Reflectance` (``wiener/stage.py``), with
+  :math:`f` (eq. 2, :func:`illuminv_torch.wiener.log_image`, ``wiener/decompose.py``), the discretised energy of
+  eq. 3-6 (eq. 5-6 print a sign typo; eq. 7 is the one) in ``wiener/operator.py``, eq. 7
+  :math:`(\\lambda I + D^\\top D)\\mu = \\lambda f` along rows and columns in ``wiener/tridiagonal_path.py``
+  (``solve_axis_reference``, through :func:`illuminv_torch.solve_tridiagonal`; fast path ``wiener/_blocked.py``),
+  eq. 4's gain :math:`\\lambda / (\\lambda + \\omega^\\gamma)` for any :math:`\\gamma` in
+  ``wiener/spectral_path.py``, and :math:`\\nu = (f - \\mu_x) + (f - \\mu_y)` in
+  :func:`illuminv_torch.wiener.decompose_log`;
+* eq. 14 and the trust fusion: :class:`~illuminv_torch.fusion.Fusion` (``fusion/stage.py``), with the mask
+  :math:`M` (``fusion/mask.py``), eq. 14 (:func:`fuse`, ``fusion/fuse.py``), the trust fusion
+  (``fusion/trust.py``) and the shadow compensation (``fusion/shadow_field.py``).
 """
 
 from __future__ import annotations

@@ -22,6 +22,7 @@ from .projection import (
     projection_weights,
     shadow_free,
 )
+from .stage import ShadowFree
 
 __all__ = [
     "CHROMATICITY_KINDS",
@@ -31,6 +32,7 @@ __all__ = [
     "DEFAULT_MIN_CHROMATIC_FRACTION",
     "DEFAULT_SATURATED",
     "GEOMETRIC_MEAN_BASIS",
+    "ShadowFree",
     "chromatic_pixels",
     "chromaticity_mask",
     "invariant_angle_from_wavelengths",

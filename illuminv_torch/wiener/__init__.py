@@ -10,9 +10,11 @@ from .decompose import (
     wiener_decompose,
 )
 from .settings import WienerSettings
+from .stage import Reflectance
 
 __all__ = [
     "DEFAULT_CUTOFF",
+    "Reflectance",
     "WienerReflectance",
     "WienerResult",
     "WienerSettings",
