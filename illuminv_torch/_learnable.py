@@ -57,8 +57,3 @@ class LearnableValues(nn.Module):
         if name in self._bounds:
             return self._bounds[name] + F.softplus(getattr(self, f"raw_{name}"))
         return self._values[name]
-
-    def scalar(self, name: str, dtype: torch.dtype) -> Any:
-        """:meth:`value` with a learnable one as a 0-d tensor of ``dtype`` (fixed values are returned as they are)."""
-        value = self.value(name)
-        return value.to(dtype).reshape(()) if isinstance(value, torch.Tensor) else value

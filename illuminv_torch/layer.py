@@ -214,13 +214,12 @@ class IlluminationInvariant(nn.Module):
         if self.output == "all":
             return self.forward_all(image, trust)
         x, t = self._prepare(image, trust)
+        per_image = 3 * x.shape[-2] * x.shape[-1] * x.element_size()  # the largest temporaries: three planes
         with checks_disabled(), torch.autocast(x.device.type, enabled=False):
             if self.output == "nu":
-                return in_chunks(self._nu, _chunk_bytes(x), x=x).to(image.dtype)
+                return in_chunks(self._nu, per_image, x=x).to(image.dtype)
             angle, _, untrusted = self.angle(x)  # Sec. III-B, once for the whole batch (a subsample)
-            return in_chunks(self._section_iii, _chunk_bytes(x), x=x, angle=angle, untrusted=untrusted, t=t).to(
-                image.dtype
-            )
+            return in_chunks(self._section_iii, per_image, x=x, angle=angle, untrusted=untrusted, t=t).to(image.dtype)
 
     def _nu(self, x: torch.Tensor) -> torch.Tensor:
         return self.reflectance(log_image(x, self.wiener.eps, self.wiener.linearize))  # eq. 2 and eq. 7
@@ -285,7 +284,3 @@ def layer_from_config(source: str | Path | Mapping[str, Any]) -> IlluminationInv
     """
     return IlluminationInvariant.from_config(source)
 
-
-def _chunk_bytes(x: torch.Tensor) -> int:
-    """Bytes of the largest per-image temporary of the full-resolution work (three planes of ``x``)."""
-    return 3 * x.shape[-2] * x.shape[-1] * x.element_size()

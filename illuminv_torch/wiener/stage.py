@@ -51,11 +51,16 @@ class Reflectance(LearnableValues):
 
     def lam_gamma(self, width: int, dtype: torch.dtype) -> tuple[float | torch.Tensor, float | torch.Tensor]:
         """``(lambda, gamma)`` for an image ``width`` pixels wide (learnable ones as 0-d tensors of ``dtype``)."""
-        gamma = self.scalar("gamma", dtype)
-        lam = self.scalar("lam", dtype)
+        gamma, lam = self.value("gamma"), self.value("lam")
+        if isinstance(gamma, torch.Tensor):
+            gamma = gamma.to(dtype).reshape(())
         if lam is None:
-            lam = lambda_for_cutoff(self.scalar("cutoff", dtype), width, gamma)
-            lam = lam.to(dtype).reshape(()) if isinstance(lam, torch.Tensor) else lam
+            cutoff = self.value("cutoff")
+            if isinstance(cutoff, torch.Tensor):
+                cutoff = cutoff.to(dtype).reshape(())
+            lam = lambda_for_cutoff(cutoff, width, gamma)
+        if isinstance(lam, torch.Tensor):
+            lam = lam.to(dtype).reshape(())
         return lam, gamma
 
     def forward(self, f: torch.Tensor) -> torch.Tensor:
