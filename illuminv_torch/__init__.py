@@ -64,15 +64,8 @@ if TYPE_CHECKING:  # static analysers and IDEs see the eager imports; at run tim
         estimate_camera_angle,
         invariant_angle,
     )
-    from .chromaticity import (
-        chromaticity_mask,
-        invariant_angle_from_wavelengths,
-        is_achromatic,
-        log_chromaticity,
-        maddern_alpha,
-        maddern_invariant,
-        shadow_free,
-    )
+    from .baselines import invariant_angle_from_wavelengths, maddern_alpha, maddern_invariant
+    from .chromaticity import chromaticity_mask, is_achromatic, log_chromaticity, shadow_free
     from .config import ConfigError, available_presets, load_config
     from .frontend import Frontend, FrontendTransform
     from .fusion import FusionSettings, brightness_mask, fuse
@@ -113,14 +106,14 @@ _EXPORTS: dict[str, str] = {
     "estimate_camera_angle": "angle",
     "fuse": "fusion",
     "invariant_angle": "angle",
-    "invariant_angle_from_wavelengths": "chromaticity",
+    "invariant_angle_from_wavelengths": "baselines",
     "is_achromatic": "chromaticity",
     "layer_from_config": "layer",
     "load_config": "config",
     "log_image": "wiener",
     "log_chromaticity": "chromaticity",
-    "maddern_alpha": "chromaticity",
-    "maddern_invariant": "chromaticity",
+    "maddern_alpha": "baselines",
+    "maddern_invariant": "baselines",
     "set_checks": "_checks",
     "shadow_free": "chromaticity",
     "solve_tridiagonal": "linalg",

@@ -177,6 +177,24 @@ def check_image(
     return image
 
 
+def check_per_image(value: float | torch.Tensor, name: str, batch: int, like: torch.Tensor) -> torch.Tensor:
+    """A float, 0-d, (1,) or (B,) value as a (B,) tensor of ``like``'s dtype and device."""
+    if isinstance(value, torch.Tensor):
+        if value.ndim > 1 or (value.ndim == 1 and value.shape[0] not in (1, batch)):
+            raise ValueError(
+                f"{name} must be a float or a tensor of shape (B,) = ({batch},), got {tuple(value.shape)}"
+            )
+        if not value.dtype.is_floating_point:
+            value = value.to(like.dtype)
+        check_finite(value, name)
+        return value.to(device=like.device, dtype=like.dtype).reshape(-1).expand(batch)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(f"{name} must be a float or a torch.Tensor, got {type(value).__name__}")
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value}")
+    return torch.full((batch,), float(value), dtype=like.dtype, device=like.device)
+
+
 # --- angle ---
 
 

@@ -9,16 +9,18 @@ import pytest
 import torch
 from synthetic import make_scene, true_angle
 
+from illuminv_torch.baselines import (
+    invariant_angle_from_wavelengths,
+    maddern_alpha,
+    maddern_angle,
+    maddern_invariant,
+)
 from illuminv_torch.chromaticity import (
     GEOMETRIC_MEAN_BASIS,
     chromatic_pixels,
     chromaticity_mask,
-    invariant_angle_from_wavelengths,
     is_achromatic,
     log_chromaticity,
-    maddern_alpha,
-    maddern_angle,
-    maddern_invariant,
     mask_and_achromatic,
     projection_weights,
     shadow_free,

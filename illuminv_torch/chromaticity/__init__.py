@@ -15,10 +15,6 @@ from .log_chromaticity import (
     mask_and_achromatic,
 )
 from .projection import (
-    invariant_angle_from_wavelengths,
-    maddern_alpha,
-    maddern_angle,
-    maddern_invariant,
     projection_weights,
     shadow_free,
 )
@@ -35,12 +31,8 @@ __all__ = [
     "ShadowFree",
     "chromatic_pixels",
     "chromaticity_mask",
-    "invariant_angle_from_wavelengths",
     "is_achromatic",
     "log_chromaticity",
-    "maddern_alpha",
-    "maddern_angle",
-    "maddern_invariant",
     "mask_and_achromatic",
     "projection_weights",
     "shadow_free",

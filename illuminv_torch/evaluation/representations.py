@@ -56,7 +56,7 @@ import torch
 from .._checks import checks_disabled
 from .._color import to_grey
 from ..baselines import ciconv_w, clahe_kornia, clahe_opencv, multiscale_retinex
-from ..chromaticity.projection import maddern_alpha, maddern_invariant
+from ..baselines.maddern import maddern_alpha, maddern_invariant
 from ..config import nest_settings
 from ..fusion.settings import FusionSettings
 from ..layer import IlluminationInvariant
