@@ -191,7 +191,7 @@ def test_layer_and_presets_pass_the_prior() -> None:
     weak = layer_from_config({"layer": {"prior": {"strength": 2}}})
     assert weak.search.prior == AnglePrior(SRGB_PRIOR_ANGLE, 2.0)
     tracked = layer_from_config({"layer": {"tracking": "streams", "prior": {"angle": 100, "strength": 1}}})
-    assert tracked.tracker is not None and tracked.tracker.prior == AnglePrior(100.0, 1.0)
+    assert tracked.tracker is not None and tracked.tracker.search.prior == AnglePrior(100.0, 1.0)
     with pytest.raises(ConfigError, match="layer.prior must be null, 'srgb' or a mapping with angle and strength"):
         layer_from_config({"layer": {"prior": 3}})
     with pytest.raises(ConfigError, match="unknown key 'angel' in layer.prior"):

@@ -263,8 +263,9 @@ class TestEntropyCurve:
         from illuminv_torch.angle.histogram import sweep_entropy
 
         hist = chroma_histogram(_small(b=3, h=12, w=12), histogram=Histogram(bins=32))
-        dense = entropy_from_histogram(hist, torch.arange(45, dtype=torch.float64) * 4.0)
-        torch.testing.assert_close(sweep_entropy(hist, 45), dense)
+        grid, curve = sweep_entropy(hist, 4.0)
+        torch.testing.assert_close(grid, torch.arange(45, dtype=torch.float64) * 4.0, rtol=0, atol=0)
+        torch.testing.assert_close(curve, entropy_from_histogram(hist, grid))
 
     @pytest.mark.parametrize("n_angles", [90, 92, 6])
     def test_symmetric_sparse_sweep_matches_dense(self, n_angles: int) -> None:
@@ -273,10 +274,10 @@ class TestEntropyCurve:
 
         hist = chroma_histogram(_small(b=1, h=12, w=12), histogram=Histogram(bins=32))  # batch 1: quarter operator
         grid = torch.arange(n_angles, dtype=torch.float64) * (180.0 / n_angles)
-        torch.testing.assert_close(sweep_entropy(hist, n_angles), entropy_from_histogram(hist, grid))
+        torch.testing.assert_close(sweep_entropy(hist, 180.0 / n_angles)[1], entropy_from_histogram(hist, grid))
         hist32 = chroma_histogram(_small(b=1, h=16, w=20).float())  # the default 128 bins, float32
         expected = entropy_from_histogram(hist32, grid.float())
-        torch.testing.assert_close(sweep_entropy(hist32, n_angles), expected, rtol=1e-5, atol=1e-5)
+        torch.testing.assert_close(sweep_entropy(hist32, 180.0 / n_angles)[1], expected, rtol=1e-5, atol=1e-5)
 
     def test_entropy_from_histogram_matches_curve(self) -> None:
         x = _small(b=2, h=9, w=9)
@@ -515,17 +516,17 @@ def test_pixel_entropy_matches_a_numpy_reference() -> None:
     g = torch.Generator().manual_seed(3)
     b, n, bins = 2, 300, 16
     chi = torch.randn(b, 2, n, generator=g, dtype=torch.float64) * 0.3
-    weight = (torch.rand(b, n, generator=g) > 0.3).to(torch.float64)
+    weight = (torch.rand(b, 1, n, generator=g) > 0.3).to(torch.float64)
     center = torch.tensor([[0.05, -0.02], [0.0, 0.1]], dtype=torch.float64)
     half_width = torch.tensor([0.5, 0.7], dtype=torch.float64)  # some points lie outside the square
     grid = torch.tensor([[10.0, 47.5, 133.0], [0.0, 90.0, 171.25]], dtype=torch.float64)
-    hist = ChromaHistogram(None, center, half_width, weight.sum(dim=1))  # type: ignore[arg-type]
+    hist = ChromaHistogram(None, center, half_width, weight.sum(dim=(1, 2)))  # type: ignore[arg-type]
     got = pixel_entropy(ChromaPoints(chi, weight, torch.zeros(b, dtype=torch.bool)), hist, grid, bins)
     half = math.ceil(bins / math.sqrt(2.0)) + 1
     for i in range(b):
         width = 2.0 * float(half_width[i]) / bins
         dev = chi[i].numpy().T - center[i].numpy()
-        used = (weight[i].numpy() > 0) & (np.abs(dev) <= float(half_width[i])).all(axis=1)
+        used = (weight[i, 0].numpy() > 0) & (np.abs(dev) <= float(half_width[i])).all(axis=1)
         for j, theta in enumerate(np.deg2rad(grid[i].numpy())):
             u = half + dev[used] @ np.array([np.cos(theta), np.sin(theta)]) / width
             votes = np.zeros(2 * half + 2)
@@ -538,11 +539,12 @@ def test_pixel_entropy_matches_a_numpy_reference() -> None:
 def test_refine_center_is_the_coarse_parabola() -> None:
     # the fine window of a full sweep is centred on the vertex of the parabola through the coarse minimum and
     # its neighbours: exact for a parabolic curve; the grid minimum itself at the first or last coarse angle
-    from illuminv_torch.angle.search import coarse_grid, refine_center, window_grid
+    from illuminv_torch.angle.search import hard_argmin, window_grid
 
-    coarse = coarse_grid(2.0, torch.float64, torch.device("cpu"))
+    coarse = torch.arange(90, dtype=torch.float64) * 2.0
     curve = torch.stack([(coarse - 37.3) ** 2, (coarse - 121.9) ** 2, (coarse - 0.4) ** 2])
-    torch.testing.assert_close(refine_center(curve, coarse), torch.tensor([37.3, 121.9, 0.0], dtype=torch.float64))
-    grid = window_grid(refine_center(curve, coarse), 3.0, 0.5)
+    center = hard_argmin(curve, coarse, 2.0)[0]
+    torch.testing.assert_close(center, torch.tensor([37.3, 121.9, 0.0], dtype=torch.float64))
+    grid = window_grid(center, 3.0, 0.5)
     assert grid.shape == (3, 13)
     torch.testing.assert_close(grid[:, 6], torch.tensor([37.5, 122.0, 0.0], dtype=torch.float64))

@@ -79,16 +79,18 @@ class AnglePrior:
         object.__setattr__(self, "angle", float(self.angle) % 180.0)
         object.__setattr__(self, "strength", float(self.strength))
 
-    def penalty(self, angles: torch.Tensor) -> torch.Tensor:
-        """The penalty in nats at ``angles`` (degrees, any shape), differentiable w.r.t. them.
+    def penalty(self, angles: torch.Tensor, chromaticity: str = "band_ratio") -> torch.Tensor:
+        r"""The penalty :math:`s \sin^2(\theta - \theta_p)` in nats at ``angles``, differentiable w.r.t. them.
 
         Args:
-            angles: candidate angles in degrees.
+            angles: candidate angles in degrees, any shape.
+            chromaticity: the convention of ``angles`` (:func:`prior_for_chromaticity`); default ``"band_ratio"``.
 
         Returns:
-            ``strength * sin^2(angles - angle)`` in the dtype of ``angles``.
+            The penalty in the dtype of ``angles``.
         """
-        return self.strength * torch.sin(torch.deg2rad(angles - self.angle)).square()
+        angle = self.angle if chromaticity == "band_ratio" else prior_for_chromaticity(self, chromaticity).angle
+        return self.strength * torch.sin(torch.deg2rad(angles - angle)).square()
 
 
 DEFAULT_PRIOR = AnglePrior()
@@ -114,11 +116,3 @@ def prior_for_chromaticity(prior: AnglePrior | None, chromaticity: str) -> Angle
     u = GEOMETRIC_MEAN_BASIS.tolist()
     x, y = (sum(a * b for a, b in zip(row, w)) for row in u)
     return AnglePrior(math.degrees(math.atan2(y, x)), prior.strength)
-
-
-def penalised(entropy: torch.Tensor, angles: torch.Tensor, prior: AnglePrior | None) -> torch.Tensor:
-    """``entropy + prior.penalty(angles)`` (``(B, A)`` curve, ``(A,)``/``(B, A)`` degrees); ``entropy`` itself
-    when ``prior`` is ``None``."""
-    if prior is None:
-        return entropy
-    return entropy + prior.penalty(angles.to(entropy.dtype))

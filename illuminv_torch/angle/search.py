@@ -1,28 +1,16 @@
-"""Entropy-minimising search of the invariant angle (Shakeri & Zhang 2016, Sec. III-B; Finlayson et al. 2009).
+r"""Entropy-minimising search of the invariant angle (Shakeri & Zhang 2016, Sec. III-B; Finlayson et al. 2009).
 
 Angles are in degrees in the convention of :mod:`illuminv_torch.chromaticity.projection`: ``theta`` is the
-projection direction of eq. 13 that removes illumination; the search space is ``[0, 180)``. The settings are an
+projection direction of eq. 13 that removes illumination; the search space is ``[0, 180)``. The search minimises
+
+.. math:: \theta^* = \arg\min_\theta \; H(I'(\theta)) + \mathrm{prior}(\theta)
+
+in two stages: a coarse sweep of ``[0, 180)`` every ``coarse_step`` degrees on the 2-D histogram
+(:func:`coarse_sweep`), then a fine window of ``+- refine`` degrees every ``step`` degrees around the coarse
+curve's parabolic minimum, on the per-pixel entropy (:func:`fine_search`), refined by a parabola through the
+fine minimum and its neighbours (:func:`hard_argmin`). The settings are an
 :class:`~illuminv_torch.angle.AngleSearch` (how the curve is searched) and a
 :class:`~illuminv_torch.angle.Histogram` (how the entropy is estimated, :mod:`illuminv_torch.angle.histogram`).
-
-Full sweep (no ``angles``, no ``center``): a coarse sweep of ``[0, 180)`` every ``coarse_step`` degrees
-(default 2) on the 2-D histogram, then a fine sweep every ``step`` degrees (default 0.5) over ``+- refine``
-degrees (default 3.5) around the coarse minimum with the per-pixel entropy (the ``"finlayson"`` baseline stays on
-the histogram), and a parabolic fit through the fine minimum and its two neighbours (a sub-step estimate, moved
-by at most half a step): 90 + 15 = 105 angles instead of 360 for the same 0.5 deg grid. The fine window is
-centred on the parabolic minimum of the coarse curve (:func:`refine_center`, snapped to the ``step`` lattice),
-not on its grid minimum: +- 3.5 deg around it returned the angle of the former +- 4 deg window around the
-grid minimum on 1075 of 1079 images (``benchmarks/refine_window.py``, ``docs/performance.md``, "Angle
-search") with 15 fine angles instead of 17. A window search (``center``) is the fine stage alone, over
-``+- window``.
-
-With a ``prior`` (:class:`~illuminv_torch.angle.prior.AnglePrior`, by default the sRGB prior
-:data:`~illuminv_torch.angle.prior.DEFAULT_PRIOR`), every stage minimises the penalised curve
-``H(theta) + prior.penalty(theta)`` instead of the entropy ``H``: the coarse sweep, the fine window, the parabola,
-the soft argmin and the confidence. ``prior=None`` is the plain entropy search of the paper.
-
-The stages (:func:`coarse_sweep`, :func:`window_search`, :func:`full_search`, :func:`hard_argmin`,
-:func:`confidence`) are public for :mod:`illuminv_torch.angle.tracking`, which runs them per video stream.
 """
 
 from __future__ import annotations
@@ -42,7 +30,6 @@ from .histogram import (
     pixel_entropy,
     sweep_entropy,
 )
-from .prior import AnglePrior, penalised, prior_for_chromaticity
 from .settings import AngleSearch, Histogram
 
 __all__ = [
@@ -50,20 +37,13 @@ __all__ = [
     "CONFIDENCE_SCALE",
     "TRUSTED_CONFIDENCE",
     "AngleEstimate",
-    "SearchResult",
-    "coarse_grid",
     "coarse_sweep",
     "confidence",
-    "fine_entropy",
-    "full_search",
+    "fine_search",
     "full_sweep_size",
     "hard_argmin",
     "invariant_angle",
-    "refine_center",
     "window_grid",
-    "window_offsets",
-    "window_search",
-    "with_fallback",
 ]
 
 CONFIDENCE_EXCLUSION = 10.0
@@ -88,16 +68,12 @@ class AngleEstimate(NamedTuple):
         angles: the ``A`` angles of ``entropy``: ``(A,)`` when shared by the batch (given ``angles``, coarse
             sweep), ``(B, A)`` when per image (a window around a per-image ``center``).
         achromatic: ``(B,)`` bool, the images that carry no chromaticity
-            (:func:`~illuminv_torch.chromaticity.is_achromatic` with its default tolerances, decided on the
-            pixels the search used, i.e. after ``max_pixels`` subsampling) and got the fallback angle.
-        confidence: ``(B,)`` in ``[0, 1]``, how clearly the minimum beats its rival:
-            ``clamp((H_rival - H_min) / CONFIDENCE_SCALE, 0, 1)`` with ``H_min`` the lowest value of the
-            searched curve (``entropy``, penalised by the prior if one is given: a far minimum that the prior
-            outweighs is no rival) and ``H_rival`` the lowest value at least
-            :data:`CONFIDENCE_EXCLUSION` (10) degrees away from the returned angle; where no searched angle is
-            that far (a window search), the lower of the curve's two end points. 0 for achromatic images, 1 for
-            a fixed angle on a chromatic image. Not differentiable (computed without gradient). The layer
-            trusts an ``I'`` only from ``confidence >= TRUSTED_CONFIDENCE`` (0.5).
+            (:func:`~illuminv_torch.chromaticity.is_achromatic` on the pixels the search used) and got the
+            fallback angle.
+        confidence: ``(B,)`` in ``[0, 1]``, how clearly the minimum beats its rival,
+            ``clamp((H_rival - H_min) / CONFIDENCE_SCALE, 0, 1)`` on the searched curve (see :func:`confidence`);
+            0 for achromatic images, 1 for a fixed angle on a chromatic image. Not differentiable. The layer
+            trusts an ``I'`` only from ``confidence >= TRUSTED_CONFIDENCE``.
     """
 
     angle: torch.Tensor
@@ -107,30 +83,14 @@ class AngleEstimate(NamedTuple):
     confidence: torch.Tensor
 
 
-class SearchResult(NamedTuple):
-    """One search stage (:func:`window_search`, :func:`full_search`).
-
-    Attributes:
-        angle: ``(B,)`` the angle found (hard, or soft with ``AngleSearch.soft``), not reduced by a fallback.
-        entropy: ``(B, A)`` the penalised curve searched.
-        angles: its angles, ``(A,)`` or ``(B, A)``.
-        index: ``(B,)`` the grid index of the curve's minimum.
-        evaluated: the number of angles whose entropy was computed per image.
-    """
-
-    angle: torch.Tensor
-    entropy: torch.Tensor
-    angles: torch.Tensor
-    index: torch.Tensor
-    evaluated: int
-
-
-def full_sweep_size(search: AngleSearch = AngleSearch()) -> int:
-    """Number of angles one full sweep evaluates: ``180 / coarse_step`` coarse plus ``2 refine / step + 1`` fine
-    (105 with the defaults).
+def full_sweep_size(search: AngleSearch = AngleSearch(), half_width: float | None = None) -> int:
+    """Number of angles one full sweep evaluates: ``round(180 / coarse_step)`` coarse plus
+    ``2 floor(half_width / step) + 1`` fine.
 
     Args:
         search: the search settings (``step``, ``coarse_step``, ``refine``).
+        half_width: the fine window's half-width in degrees (default ``search.refine``; a tracker's is
+            ``search.window``).
 
     Returns:
         The number of angles whose entropy a full sweep computes.
@@ -139,67 +99,63 @@ def full_sweep_size(search: AngleSearch = AngleSearch()) -> int:
         >>> full_sweep_size()
         105
     """
-    cpu = torch.device("cpu")
-    return (
-        coarse_grid(search.coarse_step, torch.float64, cpu).numel()
-        + window_offsets(search.refine, search.step, torch.float64, cpu).numel()
-    )
-
-
-def coarse_grid(coarse_step: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    """The coarse sweep's angles: ``n = round(180 / coarse_step)`` angles ``k 180 / n`` in ``[0, 180)``."""
-    n = max(round(180.0 / coarse_step), 1)
-    return torch.arange(n, dtype=dtype, device=device) * (180.0 / n)
-
-
-def window_offsets(half_width: float, step: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    """Offsets ``k step`` of a window search, ``|k step| <= half_width`` (``2 floor(half_width / step) + 1``)."""
-    n = math.floor(half_width / step + 1e-9)
-    return torch.arange(-n, n + 1, dtype=dtype, device=device) * step
+    half_width = search.refine if half_width is None else half_width
+    return max(round(180.0 / search.coarse_step), 1) + 2 * math.floor(half_width / search.step + 1e-9) + 1
 
 
 def window_grid(center: torch.Tensor, half_width: float, step: float) -> torch.Tensor:
-    """``(B, A)`` angles of the windows ``center +- half_width`` every ``step`` degrees, each centre snapped to the
-    lattice of multiples of ``step`` (as are the default coarse angles), so that every search samples the same
-    angles and windowed and full searches agree where their windows overlap."""
-    snapped = torch.round(center.detach() / step) * step
-    return snapped.unsqueeze(-1) + window_offsets(half_width, step, center.dtype, center.device)
-
-
-def refine_center(entropy: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
-    """``(B,)`` centre of the fine window of a full sweep: the parabolic minimum (:func:`hard_argmin`) of the
-    coarse curve ``entropy`` ``(B, A)`` on its uniform grid ``(A,)`` of ``[0, 180)``; the grid minimum where it
-    is the first or last angle."""
-    return hard_argmin(entropy.detach(), grid, 180.0 / grid.numel())[0]
-
-
-def confidence(
-    entropy: torch.Tensor, grid: torch.Tensor, angle: torch.Tensor, achromatic: torch.Tensor
-) -> torch.Tensor:
-    """``(B,)`` confidence of :class:`AngleEstimate` from a ``(B, A)`` curve on an ``(A,)``/``(B, A)`` grid.
+    """``(B, A)`` angles ``c + k step``, ``|k step| <= half_width``, around each centre ``c`` snapped to the lattice
+    of multiples of ``step`` (as are the default coarse angles), so that windowed and full searches sample the same
+    angles.
 
     Args:
-        entropy: the (penalised) curve searched.
-        grid: its angles in degrees.
-        angle: ``(B,)`` the angle returned.
-        achromatic: ``(B,)`` bool, the images that get confidence 0.
+        center: ``(B,)`` centres in degrees.
+        half_width: the window's half-width in degrees.
+        step: the spacing in degrees.
 
     Returns:
-        The confidence in ``[0, 1]``, without gradient.
+        The ``A = 2 floor(half_width / step) + 1`` angles of each window, in the dtype of ``center``.
+
+    Example:
+        >>> window_grid(torch.tensor([10.2]), 1.0, 0.5)
+        tensor([[ 9.0000,  9.5000, 10.0000, 10.5000, 11.0000]])
     """
-    with torch.no_grad():
-        h = entropy.detach()
-        g = grid.detach().expand_as(h)
-        d = torch.remainder(g - angle.detach().unsqueeze(-1).to(g.dtype), 180.0)
-        d = torch.minimum(d, 180.0 - d)
-        far = d >= CONFIDENCE_EXCLUSION
-        inf = torch.full_like(h, float("inf"))
-        rival = torch.where(far, h, inf).amin(dim=-1)
-        edges = torch.minimum(h[..., 0], h[..., -1])
-        rival = torch.where(far.any(dim=-1), rival, edges)
-        conf = ((rival - h.amin(dim=-1)) / CONFIDENCE_SCALE).clamp(0.0, 1.0)
-        conf = torch.nan_to_num(conf, nan=0.0)
-        return torch.where(achromatic, torch.zeros_like(conf), conf)
+    n = math.floor(half_width / step + 1e-9)
+    offsets = torch.arange(-n, n + 1, dtype=center.dtype, device=center.device) * step
+    return (torch.round(center / step) * step).unsqueeze(-1) + offsets
+
+
+def hard_argmin(entropy: torch.Tensor, grid: torch.Tensor, step: float | None) -> tuple[torch.Tensor, torch.Tensor]:
+    r"""Grid argmin of a curve, refined by the parabola through its neighbours on a uniform grid.
+
+    With :math:`h_-, h_0, h_+` the curve at the minimum and its neighbours, the angle moves by
+    :math:`\delta \cdot \mathrm{step}` with :math:`\delta = \frac{1}{2} (h_- - h_+) / (h_- - 2 h_0 + h_+)`, clamped
+    to ``[-1/2, 1/2]``; not at the first or last angle, nor where the curvature is not positive.
+
+    Args:
+        entropy: ``(B, A)`` curve.
+        grid: its angles, ``(A,)`` or ``(B, A)``.
+        step: the grid's spacing in degrees, or ``None`` (no refinement).
+
+    Returns:
+        ``(angle (B,), index (B,))``, the angle reduced to ``[0, 180)`` and the grid index of the minimum.
+
+    Example:
+        >>> grid = torch.arange(0.0, 180.0, 2.0)
+        >>> hard_argmin(((grid - 37.3) ** 2)[None], grid, 2.0)[0]
+        tensor([37.3000])
+    """
+    idx = entropy.argmin(dim=-1, keepdim=True)
+    best = grid.expand_as(entropy).gather(-1, idx)
+    a = entropy.shape[-1]
+    if step is not None and a >= 3:
+        neighbours = (idx + torch.arange(-1, 2, device=idx.device)).clamp(0, a - 1)
+        hm, h0, hp = entropy.gather(-1, neighbours).split(1, dim=-1)
+        curv = hm - 2.0 * h0 + hp
+        interior = (idx > 0) & (idx < a - 1) & (curv > 0)
+        delta = torch.where(interior, 0.5 * (hm - hp) / curv, 0.0)
+        best = best + delta.clamp(-0.5, 0.5) * step
+    return torch.remainder(best, 180.0).view(-1), idx.view(-1)
 
 
 def _circular_soft_argmin(entropy: torch.Tensor, grid: torch.Tensor, temperature: float) -> torch.Tensor:
@@ -211,128 +167,90 @@ def _circular_soft_argmin(entropy: torch.Tensor, grid: torch.Tensor, temperature
     return torch.remainder(torch.rad2deg(torch.atan2(s, c)) / 2.0, 180.0)
 
 
-def hard_argmin(
-    entropy: torch.Tensor, grid: torch.Tensor, step: float | None
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Grid argmin, refined by a parabola through its neighbours when the grid is uniform (``step`` given).
+def confidence(entropy: torch.Tensor, grid: torch.Tensor, angle: torch.Tensor, achromatic: torch.Tensor) -> torch.Tensor:
+    """How clearly the minimum of a searched curve beats its rival, without gradient.
+
+    ``clamp((H_rival - H_min) / CONFIDENCE_SCALE, 0, 1)`` with ``H_min`` the curve's lowest value and ``H_rival``
+    its lowest value at least :data:`CONFIDENCE_EXCLUSION` degrees (on the half-circle) from ``angle``; where no
+    angle is that far (a window), the lower of the curve's two end points.
 
     Args:
-        entropy: ``(B, A)`` curve.
-        grid: its angles, ``(A,)``, ``(1, A)`` or ``(B, A)``.
-        step: the grid's spacing in degrees, or ``None`` (no refinement).
+        entropy: ``(B, A)`` the (penalised) curve searched.
+        grid: its angles in degrees, ``(A,)`` or ``(B, A)``.
+        angle: ``(B,)`` the angle returned.
+        achromatic: ``(B,)`` bool, the images that get confidence 0.
 
     Returns:
-        ``(angle (B,), index (B,))``, the angle reduced to ``[0, 180)``.
+        ``(B,)`` the confidence in ``[0, 1]``.
     """
-    idx = entropy.argmin(dim=-1)
-    g = grid.expand_as(entropy)
-    best = g.gather(-1, idx.unsqueeze(-1)).squeeze(-1)
-    a = entropy.shape[-1]
-    if step is None or a < 3:
-        return torch.remainder(best, 180.0), idx
-    im = (idx - 1).clamp(0, a - 1)
-    ip = (idx + 1).clamp(0, a - 1)
-    hm = entropy.gather(-1, im.unsqueeze(-1)).squeeze(-1)
-    h0 = entropy.gather(-1, idx.unsqueeze(-1)).squeeze(-1)
-    hp = entropy.gather(-1, ip.unsqueeze(-1)).squeeze(-1)
-    curv = hm - 2.0 * h0 + hp
-    interior = (idx > 0) & (idx < a - 1) & (curv > 0)
-    delta = torch.where(interior, 0.5 * (hm - hp) / torch.where(interior, curv, torch.ones_like(curv)), 0.0)
-    return torch.remainder(best + delta.clamp(-0.5, 0.5) * step, 180.0), idx
-
-
-def fine_entropy(
-    points: ChromaPoints, hist: ChromaHistogram, grid: torch.Tensor, histogram: Histogram
-) -> torch.Tensor:
-    """The fine-stage entropy ``(B, A)`` on ``grid``: per pixel for ``"fixed"``, on the 2-D histogram for
-    ``"finlayson"`` (not penalised: see :func:`~illuminv_torch.angle.prior.penalised`)."""
-    if histogram.estimator == "fixed":
-        return pixel_entropy(points, hist, grid, histogram.fine_bins)
-    return entropy_from_histogram(hist, grid, histogram.estimator)
-
-
-def coarse_sweep(hist: ChromaHistogram, coarse_step: float, estimator: str) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(grid (A,), entropy (B, A))`` of the coarse sweep (no gradient: it only picks the fine window; not
-    penalised).
-
-    The ``"fixed"`` estimator uses the cached sparse Radon operator for the shared grid
-    (:func:`~illuminv_torch.angle.histogram.sweep_entropy`: one sparse matrix product per batch).
-    """
-    coarse = coarse_grid(coarse_step, hist.mass.dtype, hist.mass.device)
     with torch.no_grad():
-        if estimator == "fixed":
-            return coarse, sweep_entropy(hist, coarse.numel())
-        return coarse, entropy_from_histogram(hist, coarse, estimator)
+        d = torch.remainder(grid - angle.unsqueeze(-1).to(grid.dtype), 180.0)
+        far = torch.minimum(d, 180.0 - d) >= CONFIDENCE_EXCLUSION
+        rival = torch.where(far.any(dim=-1), torch.where(far, entropy, math.inf).amin(dim=-1),
+                            torch.minimum(entropy[..., 0], entropy[..., -1]))
+        conf = torch.nan_to_num(((rival - entropy.amin(dim=-1)) / CONFIDENCE_SCALE).clamp(0.0, 1.0), nan=0.0)
+        return torch.where(achromatic, 0.0, conf)
 
 
-def _argmin(entropy: torch.Tensor, grid: torch.Tensor, step: float | None, search: AngleSearch) -> SearchResult:
-    """The hard (or, with ``search.soft``, soft) argmin of a penalised curve."""
-    angle, idx = hard_argmin(entropy.detach(), grid.detach(), step)
-    if search.soft:
-        angle = _circular_soft_argmin(entropy, grid, search.temperature)
-    return SearchResult(angle, entropy, grid, idx, grid.shape[-1])
-
-
-def window_search(
+def fine_search(
     points: ChromaPoints,
     hist: ChromaHistogram,
-    center: torch.Tensor,
-    half_width: float,
+    grid: torch.Tensor,
+    step: float | None,
     search: AngleSearch,
     histogram: Histogram,
-    prior: AnglePrior | None,
-) -> SearchResult:
-    """Fine search every ``search.step`` degrees over ``center +- half_width`` (per image, :func:`window_grid`).
+    chromaticity: str,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The minimum of the (penalised) entropy on ``grid``: per pixel for ``"fixed"``, on the 2-D histogram for
+    ``"finlayson"``; the hard minimum (:func:`hard_argmin`) or, with ``search.soft``, the soft argmin.
 
     Args:
         points: the search's points.
         hist: their histogram (or its frame, for the ``"fixed"`` estimator).
-        center: ``(B,)`` window centres in degrees.
-        half_width: the window's half-width in degrees.
-        search: the search settings (``step``, ``soft``, ``temperature``).
+        grid: ``(A,)`` or ``(B, A)`` angles in degrees, in the points' dtype.
+        step: the grid's spacing (parabolic refinement), or ``None``.
+        search: the search settings (``soft``, ``temperature``, ``prior``).
         histogram: the entropy settings.
-        prior: the prior in the chromaticity's convention (:func:`~illuminv_torch.angle.prior.prior_for_chromaticity`),
-            or ``None``.
+        chromaticity: the chromaticity's convention, for the prior.
 
     Returns:
-        The :class:`SearchResult` of the window.
+        ``(angle (B,), entropy (B, A), index (B,))``: the angle, the penalised curve and the grid index of its
+        minimum.
     """
-    grid = window_grid(center.to(points.chi.dtype), half_width, search.step)
-    entropy = penalised(fine_entropy(points, hist, grid, histogram), grid, prior)
-    return _argmin(entropy, grid, search.step, search)
+    if histogram.estimator == "fixed":
+        entropy = pixel_entropy(points, hist, grid, histogram.fine_bins)
+    else:
+        entropy = entropy_from_histogram(hist, grid, histogram.estimator)
+    if search.prior is not None:
+        entropy = entropy + search.prior.penalty(grid, chromaticity)
+    with torch.no_grad():
+        angle, index = hard_argmin(entropy, grid, step)
+    if search.soft:
+        angle = _circular_soft_argmin(entropy, grid, search.temperature)
+    return angle, entropy, index
 
 
-def full_search(
-    points: ChromaPoints,
-    hist: ChromaHistogram,
-    search: AngleSearch,
-    histogram: Histogram,
-    prior: AnglePrior | None,
-    refine: float,
-) -> tuple[SearchResult, SearchResult]:
-    """Coarse sweep on the histogram, then the fine window of ``+- refine`` around its minimum
-    (:func:`refine_center`).
+def coarse_sweep(
+    hist: ChromaHistogram, search: AngleSearch, estimator: str, chromaticity: str, half_width: float
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The coarse stage of a full search: the penalised curve on ``[0, 180)`` every ``search.coarse_step``
+    degrees (no gradient) and the fine window of ``+- half_width`` around its parabolic minimum.
 
     Args:
-        points: the search's points.
-        hist: their histogram (with its mass).
-        search: the search settings.
-        histogram: the entropy settings.
-        prior: the prior in the chromaticity's convention, or ``None``.
-        refine: the fine window's half-width in degrees (``search.refine``; the tracker's ``search.window``).
+        hist: histograms with their mass.
+        search: the search settings (``coarse_step``, ``step``, ``prior``).
+        estimator: the entropy estimator.
+        chromaticity: the chromaticity's convention, for the prior.
+        half_width: the fine window's half-width in degrees.
 
     Returns:
-        ``(result, fine)``: the result carries the coarse curve and the total count; ``fine`` the fine window.
+        ``(grid (A,), entropy (B, A), window (B, A'))``.
     """
-    coarse, coarse_h = coarse_sweep(hist, search.coarse_step, histogram.estimator)
-    coarse_h = penalised(coarse_h, coarse, prior)
-    fine = window_search(points, hist, refine_center(coarse_h, coarse), refine, search, histogram, prior)
-    return SearchResult(fine.angle, coarse_h, coarse, fine.index, coarse.numel() + fine.evaluated), fine
-
-
-def with_fallback(angle: torch.Tensor, achromatic: torch.Tensor, fallback_angle: float) -> torch.Tensor:
-    """``fallback_angle`` (reduced to [0, 180)) where ``achromatic``; gradients flow only through the others."""
-    return torch.where(achromatic, torch.full_like(angle, float(fallback_angle) % 180.0), angle)
+    grid, entropy = sweep_entropy(hist, search.coarse_step, estimator)
+    if search.prior is not None:
+        entropy = entropy + search.prior.penalty(grid, chromaticity)
+    center = hard_argmin(entropy, grid, 180.0 / grid.numel())[0]
+    return grid, entropy, window_grid(center, half_width, search.step)
 
 
 def invariant_angle(
@@ -343,20 +261,16 @@ def invariant_angle(
     search: AngleSearch = AngleSearch(),
     histogram: Histogram = Histogram(),
 ) -> AngleEstimate:
-    """The projection angle of eq. 13 that minimises the entropy of the shadow-free image, per image.
+    r"""The projection angle of eq. 13 that minimises the entropy of the shadow-free image, per image.
+
+    .. math:: \theta^* = \arg\min_\theta \; H(I'(\theta)) + \mathrm{prior}(\theta)
 
     Three modes: explicit ``angles`` (searched as given); a window ``center +- search.window`` every
-    ``search.step`` degrees (tracking, Sec. III-B: "only around the detected angle from the previous image"); or,
-    by default, the full coarse-to-fine sweep of ``[0, 180)`` described in :mod:`illuminv_torch.angle.search`.
-    The hard estimate is the grid minimum, refined by a parabola on uniform grids (window, full sweep).
-    ``search.soft`` returns instead the soft argmin of the (fine) curve: the ``softmax(-H / temperature)``-
-    weighted circular mean of the angles on the doubled-angle circle (179 and 1 deg average to 0 deg),
-    differentiable w.r.t. the image (and given angles). Achromatic images
-    (:func:`~illuminv_torch.chromaticity.is_achromatic` with default tolerances), whose entropy carries no
-    direction, get ``search.fallback_angle``; the result is always finite. No host sync besides the input
-    checks. The ``search.prior`` (default: the sRGB prior, :data:`~illuminv_torch.angle.prior.DEFAULT_PRIOR`) is
-    added to the curve of every stage (module docstring); ``AngleSearch(prior=None)`` searches the entropy alone
-    (the paper; for linear or raw-sensor input, whose angle is the sensor's own).
+    ``search.step`` degrees (tracking, Sec. III-B); or, by default, the coarse-to-fine sweep of ``[0, 180)``
+    (module docstring). ``search.soft`` returns the soft argmin of the (fine) curve, the
+    ``softmax(-H / temperature)``-weighted circular mean of the angles (179 and 1 deg average to 0 deg),
+    differentiable w.r.t. the image. Achromatic images get ``search.fallback_angle``. ``search.prior`` (default:
+    the sRGB prior) is added to every curve; ``AngleSearch(prior=None)`` searches the entropy alone (the paper).
 
     Args:
         image: RGB image batch with values in ``[0, 1]``.
@@ -383,27 +297,26 @@ def invariant_angle(
     if angles is not None and center is not None:
         raise ValueError("give either angles or center (a window search), not both")
     check_chromaticity(chromaticity)
-    prior = prior_for_chromaticity(search.prior, chromaticity)
     # no autocast inside: the histograms and projections keep the input's compute dtype (bf16 would move the angle)
     with torch.autocast(image.device.type, enabled=False):
         points = chroma_points(image, chromaticity, histogram, histogram.chroma_pool)
         chi = points.chi
         hist = histogram_from_points(points, histogram)
+        step = search.step
         if angles is not None:
-            grid = check_angles(angles, chi.shape[0], chi)
-            entropy = penalised(fine_entropy(points, hist, grid, histogram), grid, prior)
-            found = _argmin(entropy, grid, None, search)
+            grid, step = check_angles(angles, chi.shape[0], chi), None
         elif center is not None:
             centers = center if isinstance(center, torch.Tensor) else torch.tensor(float(center))
             if centers.ndim > 1 or (centers.ndim == 1 and centers.shape[0] not in (1, chi.shape[0])):
                 raise ValueError(f"center must be a float or a (B,) tensor, got shape {tuple(centers.shape)}")
             check_finite(centers, "center")
-            centers = centers.to(device=chi.device, dtype=chi.dtype).reshape(-1).expand(chi.shape[0])
-            found = window_search(points, hist, centers, search.window, search, histogram, prior)
+            centers = centers.detach().to(device=chi.device, dtype=chi.dtype).reshape(-1).expand(chi.shape[0])
+            grid = window_grid(centers, search.window, step)
         else:
-            found = full_search(points, hist, search, histogram, prior, search.refine)[0]
-        angle = with_fallback(found.angle, points.achromatic, search.fallback_angle)
-        conf = confidence(found.entropy, found.angles, angle, points.achromatic).to(image.dtype)
-    return AngleEstimate(
-        angle.to(image.dtype), found.entropy.to(image.dtype), found.angles, points.achromatic, conf
-    )
+            coarse, coarse_h, grid = coarse_sweep(hist, search, histogram.estimator, chromaticity, search.refine)
+        angle, entropy, _ = fine_search(points, hist, grid, step, search, histogram, chromaticity)
+        if angles is None and center is None:  # a full search reports its coarse curve
+            entropy, grid = coarse_h, coarse
+        angle = torch.where(points.achromatic, float(search.fallback_angle) % 180.0, angle)
+        conf = confidence(entropy, grid, angle, points.achromatic).to(image.dtype)
+    return AngleEstimate(angle.to(image.dtype), entropy.to(image.dtype), grid, points.achromatic, conf)

@@ -15,6 +15,7 @@ prior) to every curve they minimise, as :func:`~illuminv_torch.angle.invariant_a
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, NamedTuple
 
 import torch
@@ -22,20 +23,15 @@ from torch import nn
 
 from .._checks import check_chromaticity, check_fixed_angle, check_image
 from .histogram import ChromaHistogram, ChromaPoints, achromatic_images, chroma_points, histogram_from_points
-from .prior import AnglePrior, prior_for_chromaticity
 from .search import (
     AngleEstimate,
-    coarse_grid,
     coarse_sweep,
     confidence,
-    fine_entropy,
-    full_search,
+    fine_search,
+    full_sweep_size,
     hard_argmin,
-    refine_center,
+    sweep_entropy,
     window_grid,
-    window_offsets,
-    window_search,
-    with_fallback,
 )
 from .settings import AngleSearch, Histogram
 
@@ -107,7 +103,6 @@ class AngleTracker(nn.Module):
             raise ValueError(f"mode must be one of {TRACKING_MODES}, got {mode!r}")
         check_chromaticity(chromaticity)
         self.mode, self.chromaticity, self.search, self.histogram = mode, chromaticity, search, histogram
-        self.prior = prior_for_chromaticity(search.prior, chromaticity)  # in the chromaticity's angle convention
         self.fixed_angle = None if fixed_angle is None else check_fixed_angle(fixed_angle)
         self.register_buffer("angle", torch.zeros(0, dtype=torch.float64))
         self.register_buffer("tracked", torch.zeros(0, dtype=torch.bool))
@@ -118,11 +113,7 @@ class AngleTracker(nn.Module):
     @property
     def full_sweep_cost(self) -> int:
         """Angles one full sweep of this tracker evaluates (coarse sweep + fine window; 103 by default)."""
-        search, cpu = self.search, torch.device("cpu")
-        return (
-            coarse_grid(search.coarse_step, torch.float64, cpu).numel()
-            + window_offsets(search.window, search.step, torch.float64, cpu).numel()
-        )
+        return full_sweep_size(self.search, self.search.window)
 
     def reset(self) -> None:
         """Forget every stream's angle and zero the counters (the next call runs full sweeps)."""
@@ -203,47 +194,33 @@ class AngleTracker(nn.Module):
         self, points: ChromaPoints, hist: ChromaHistogram, streams: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """One frame per stream: windowed search where tracked, full sweep where needed; update the state."""
-        search, chi, gray = self.search, points.chi, points.achromatic
-        prev = self.angle[streams].to(chi.dtype)
+        search, histogram, gray = self.search, self.histogram, points.achromatic
+        prev = self.angle[streams].to(points.chi.dtype)
         tracked = self.tracked[streams]
-        n = streams.numel()
         grid = window_grid(prev, search.window, search.step)
-        a = grid.shape[-1]
-        angle = prev.clone()
-        entropy = chi.new_zeros(n, a)
-        need_full = ~tracked
+        n, a = grid.shape
+        angle, entropy, need_full = prev.clone(), grid.new_zeros(n, a), ~tracked
         if bool(tracked.any()):
-            found = window_search(points, hist, prev, search.window, search, self.histogram, self.prior)
-            self.angles_evaluated += n * found.evaluated
-            angle, entropy, grid = found.angle, found.entropy, found.angles
-            need_full = need_full | (found.index == 0) | (found.index == a - 1)
+            angle, entropy, index = fine_search(points, hist, grid, search.step, search, histogram, self.chromaticity)
+            self.angles_evaluated += n * a
+            need_full = need_full | (index == 0) | (index == a - 1)
         full_idx = (need_full & ~gray).nonzero().squeeze(-1)
         if full_idx.numel() > 0:
             sub, frame = points.select(full_idx), hist.select(full_idx)
             if frame.mass is None:
-                frame = histogram_from_points(sub, self.histogram)
-            fine = full_search(sub, frame, search, self.histogram, self.prior, search.window)[1]
+                frame = histogram_from_points(sub, histogram)
+            window = coarse_sweep(frame, search, histogram.estimator, self.chromaticity, search.window)[2]
+            found = fine_search(sub, frame, window, search.step, search, histogram, self.chromaticity)
             self.angles_evaluated += full_idx.numel() * self.full_sweep_cost
             self.full_sweeps += full_idx.numel()
-            angle = angle.index_copy(0, full_idx, fine.angle)
-            entropy = entropy.index_copy(0, full_idx, fine.entropy)
-            grid = grid.index_copy(0, full_idx, fine.angles)
-        current = torch.where(tracked, prev, torch.full_like(prev, search.fallback_angle % 180.0))
+            angle = angle.index_copy(0, full_idx, found[0])
+            entropy = entropy.index_copy(0, full_idx, found[1])
+            grid = grid.index_copy(0, full_idx, window)
+        current = torch.where(tracked, prev, search.fallback_angle % 180.0)
         angle = torch.where(gray, current, angle)
-        self.angle = self.angle.index_copy(
-            0, streams, torch.where(gray, prev, angle.detach()).to(self.angle.dtype)
-        )
+        self.angle = self.angle.index_copy(0, streams, torch.where(gray, prev, angle.detach()).to(self.angle.dtype))
         self.tracked = self.tracked.index_copy(0, streams, tracked | ~gray)
         return angle, entropy, grid
-
-
-def _pooled(
-    entropy: torch.Tensor, valid: torch.Tensor, grid: torch.Tensor, prior: AnglePrior | None
-) -> torch.Tensor:
-    """``(1, A)`` sum of the valid frames' curves plus the prior's penalty once per valid frame, i.e. the
-    frame count times the penalised mean curve (``valid`` ``(T, 1)`` of 0/1)."""
-    total = (entropy * valid).sum(dim=0, keepdim=True)
-    return total if prior is None else total + valid.sum() * prior.penalty(grid.to(total.dtype))
 
 
 class CameraAngle(NamedTuple):
@@ -313,19 +290,24 @@ def estimate_camera_angle(
     """
     frames = check_image(frames, "frames")
     check_chromaticity(chromaticity)
-    prior = prior_for_chromaticity(search.prior, chromaticity)
     points = chroma_points(frames, chromaticity, histogram, histogram.chroma_pool)
-    chi = points.chi
     hist = histogram_from_points(points, histogram)
-    valid = (~points.achromatic).to(chi.dtype).unsqueeze(-1)
-    coarse, coarse_h = coarse_sweep(hist, search.coarse_step, histogram.estimator)
+    valid = (~points.achromatic).to(points.chi.dtype).unsqueeze(-1)  # (T, 1)
     n_valid = valid.sum()
-    coarse_h = _pooled(coarse_h, valid, coarse, prior)
-    grid = window_grid(refine_center(coarse_h, coarse), search.refine, search.step)[0]
-    fine_h = _pooled(fine_entropy(points, hist, grid, histogram), valid, grid, prior)
-    angle = hard_argmin(fine_h, grid.unsqueeze(0), search.step)[0]
+
+    def pooled(entropy: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
+        # the valid frames' curves summed, plus the prior's penalty once per valid frame
+        total = (entropy * valid).sum(dim=0, keepdim=True)
+        return total if search.prior is None else total + n_valid * search.prior.penalty(grid, chromaticity)
+
+    coarse, coarse_h = sweep_entropy(hist, search.coarse_step, histogram.estimator)
+    coarse_h = pooled(coarse_h, coarse)
+    grid = window_grid(hard_argmin(coarse_h, coarse, 180.0 / coarse.numel())[0], search.refine, search.step)
+    # the frames' own curves on the shared window, pooled like the coarse ones
+    fine = fine_search(points, hist, grid[0], None, replace(search, prior=None, soft=False), histogram, chromaticity)
+    angle = hard_argmin(pooled(fine[1], grid[0]), grid, search.step)[0]
     none = points.achromatic.all().reshape(1)
-    angle = with_fallback(angle, none, search.fallback_angle)
+    angle = torch.where(none, search.fallback_angle % 180.0, angle)
     conf = confidence(coarse_h / n_valid.clamp_min(1.0), coarse, angle, none)
     angle, conf, steps = angle.reshape(()).to(frames.dtype), conf.reshape(()).to(frames.dtype), 0
     if regions and not bool(none):

@@ -220,20 +220,25 @@ def is_achromatic(
         >>> is_achromatic(torch.stack([torch.full((3, 4, 4), 0.5), torch.rand(3, 4, 4)])).tolist()
         [True, False]
     """
-    check_achromatic_args(tol, min_fraction)
-    return _too_few(chromatic_pixels(image, dark, saturated, tol)[1], min_fraction)
+    return mask_and_achromatic(image, dark, saturated, tol, min_fraction)[1]
 
 
 def mask_and_achromatic(
-    image: torch.Tensor, dark: float = DEFAULT_DARK, saturated: float = DEFAULT_SATURATED
+    image: torch.Tensor,
+    dark: float = DEFAULT_DARK,
+    saturated: float = DEFAULT_SATURATED,
+    tol: float = DEFAULT_ACHROMATIC_TOL,
+    min_fraction: float = DEFAULT_MIN_CHROMATIC_FRACTION,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """:func:`chromaticity_mask` (as booleans) and :func:`is_achromatic` (default ``tol`` and ``min_fraction``)
-    from one min/max pass over the channels (:func:`chromatic_pixels`).
+    """:func:`chromaticity_mask` (as booleans) and :func:`is_achromatic` from one min/max pass over the channels
+    (:func:`chromatic_pixels`).
 
     Args:
         image: RGB image batch with values in ``[0, 1]``.
         dark: see :func:`chromaticity_mask`.
         saturated: see :func:`chromaticity_mask`.
+        tol: see :func:`is_achromatic`.
+        min_fraction: see :func:`is_achromatic`.
 
     Returns:
         ``(kept, achromatic)``: the pixels the mask keeps and the achromatic images (not differentiable).
@@ -247,10 +252,6 @@ def mask_and_achromatic(
         >>> bool(kept.all()), achromatic.tolist()
         (True, [True, True])
     """
-    kept, chromatic = chromatic_pixels(image, dark, saturated)
-    return kept, _too_few(chromatic, DEFAULT_MIN_CHROMATIC_FRACTION)
-
-
-def _too_few(chromatic: torch.Tensor, min_fraction: float) -> torch.Tensor:
-    """``(B,)``: fewer than ``min_fraction`` of each image's pixels are chromatic (the rule of :func:`is_achromatic`)."""
-    return chromatic.flatten(1).to(torch.float32).mean(dim=1) < min_fraction
+    check_achromatic_args(tol, min_fraction)
+    kept, chromatic = chromatic_pixels(image, dark, saturated, tol)
+    return kept, chromatic.mean(dim=(1, 2), dtype=torch.float32) < min_fraction
