@@ -241,12 +241,12 @@ def histogram_from_points(points: ChromaPoints, histogram: Histogram, mass: bool
     u = (dev * (bins / (2.0 * half_width)) + (bins - 1) / 2.0).clamp(-1.0, float(bins))
     i0 = u.floor()
     f = u - i0
-    i0 = i0.long()
+    (ix, iy), (fx, fy) = i0.long().split(1, dim=1), f.split(1, dim=1)
     pad = bins + 3
-    base = i0[:, :1] * pad + i0[:, 1:] + (pad + 1)  # (B, 1, N): the first of the point's four cells
-    wx1 = f[:, :1] * w
+    base = ix * pad + iy + (pad + 1)  # (B, 1, N): the first of the point's four cells
+    wx1 = fx * w
     wx = torch.cat([w - wx1, wx1], dim=1)  # (B, 2, N): the weights of the two rows
-    wy1 = wx * f[:, 1:]
+    wy1 = wx * fy
     votes = torch.stack([wx - wy1, wy1], dim=2)  # (B, 2, 2, N): cells +0, +1, +pad, +pad+1
     index = torch.cat([base, base + 1, base + pad, base + (pad + 1)], dim=1)
     cells = chi.new_zeros(b, pad * pad).scatter_add_(1, index.flatten(1), votes.flatten(1))
@@ -308,7 +308,7 @@ def _entropy(counts: torch.Tensor, cell: torch.Tensor | None = None) -> torch.Te
     normal, so ``p log p`` has a finite gradient at ``p = 0``.
     """
     total = counts.sum(dim=-1, keepdim=True)
-    p = counts / torch.where(total > 0, total, 1.0)
+    p = counts / (total + (total == 0))
     plogp = (p * p.clamp_min(torch.finfo(p.dtype).tiny).log()).sum(dim=-1)
     return -plogp if cell is None else cell.log().unsqueeze(1) - plogp
 
@@ -447,7 +447,8 @@ def sweep_entropy(hist: ChromaHistogram, step: float, estimator: str = "fixed") 
         else:
             base = n // 4 + 1  # the grid angles 0 .. 45 deg
             op = _radon_operator(g, n, mass.device, mass.dtype, base)
-            m, flipped = mass[0], mass[0].flip(0)
+            m = mass[0]
+            flipped = m.flip(0)
             # the four views as the columns of one row-major (G^2, 4) operand (a transposed one is copied first)
             proj = op @ torch.stack((m, m.T, flipped, flipped.T), dim=-1).reshape(g * g, 4)  # (base * K, 4)
             view, angle = _symmetric_sources(n, mass.device)

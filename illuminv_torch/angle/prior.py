@@ -1,32 +1,19 @@
-"""A prior on the invariant angle: what colour science says the angle of an sRGB image is (issue 11).
+r"""A prior on the invariant angle: the angle colour science gives to sRGB images.
 
-The invariant direction ``e`` of eq. 12 depends on the camera's sensors only. An image that went through a
-camera's JPEG engine (or any colour-managed sRGB image) has been white-balanced (a diagonal gain: it shifts the
-log-chromaticity by a constant and leaves the direction alone) and colour-corrected to the sRGB primaries, so
-its effective sensors are close to the sRGB colour-matching functions whatever the camera was: the CIE 1931
-2-deg observer through the XYZ -> linear-sRGB matrix of IEC 61966-2-1. The invariant angle of such images is
-then nearly a constant of the standard, :data:`SRGB_PRIOR_ANGLE`.
+The invariant direction ``e`` of eq. 12 depends on the camera's sensors only. An sRGB image (a camera's JPEG
+engine, any colour-managed image) has been white-balanced (a diagonal gain, which shifts the log-chromaticity and
+leaves the direction alone) and colour-corrected to the sRGB primaries, so its effective sensors are close to the
+sRGB colour-matching functions (the CIE 1931 2-deg observer through the XYZ -> linear-sRGB matrix of
+IEC 61966-2-1), and its invariant angle is nearly a constant of the standard, :data:`SRGB_PRIOR_ANGLE`: the
+direction that best removes the shadow steps of reflectance spectra under daylight and skylight seen through
+those sensors (derived in ``tests/bench.py:srgb_invariant_angle``, checked by ``tests/test_angle_prior.py``).
 
-Derivation of :data:`SRGB_PRIOR_ANGLE` (recomputed from colour-science data, independently of the entropy
-search, by ``tests/test_angle_prior.py`` through ``tests/bench.py:srgb_invariant_angle``): sensors = the sRGB
-colour-matching functions; reflectances = the 18 chromatic ColorChecker patches (BabelColor average) and 200
-random smooth spectra of the bench; sun = CIE daylight 4500-6500 K or Planckian 5000-6500 K, sky = CIE daylight
-or Planckian 9000-20000 K; lit = sun + sky, shadow = sky alone at 25-60 % of the lit luminance; white balance
-of the lit light to D65; five exposure levels; the sRGB curve. For every material the shadow step ``delta`` of
-the band-ratio chromaticity between its shadowed and lit colour is formed, and the angle is the direction that
-removes all steps best: the smallest eigenvector of ``sum delta delta^T / |delta|^2`` (the truth of the bench),
-119.3 deg. Variants of the recipe (no white balance, ColorChecker only, daylight only, other exposures) stay
-within 118.8-120.7 deg; the true angles of the bench's scenes with a colour-correction matrix (``tests/bench.py``,
-``"+ccm"``) centre at 117-119 deg, those of the raw sensor families at 115-117 deg (``docs/shadow_free.md``).
+The prior is a penalty in nats added to the entropy curve, smooth and 180-periodic:
 
-What a scene-independent prior cannot do: the angle that removes a given scene's shadow scatters around that
-centre by several degrees (median 4-6 deg on the bench's scenes, 11-17 deg at the 90th percentile), because
-broadband sensors and the sRGB curve make the materials' shadow steps non-parallel. The prior pulls the
-entropy search away from the far, wrong minima (the textures of grass) and leaves the near ones to the data.
+.. math:: \mathrm{prior}(\theta) = s \sin^2(\theta - \theta_p)
 
-The prior is a penalty in nats added to the entropy curve, ``strength * sin^2(theta - angle)``: 0 at the prior
-angle, ``strength`` at 90 deg from it, smooth and 180-periodic, so the hard and soft argmin, the tracker and the
-calibration all minimise ``H(theta) + penalty(theta)`` and stay differentiable.
+so the hard and soft argmin, the tracker and the calibration all minimise ``H(theta) + prior(theta)`` and stay
+differentiable. It pulls the search away from far, wrong minima and leaves the near ones to the data.
 """
 
 from __future__ import annotations
@@ -41,12 +28,8 @@ __all__ = ["DEFAULT_PRIOR", "DEFAULT_PRIOR_STRENGTH", "SRGB_PRIOR_ANGLE", "Angle
 SRGB_PRIOR_ANGLE = 119.3
 """Degrees: the invariant band-ratio angle of sRGB images, derived from colour science (module docstring)."""
 DEFAULT_PRIOR_STRENGTH = 16.0
-"""Nats at 90 deg from the prior angle (``16 sin^2(theta - angle)``: 0.12 nats at 5 deg, 0.48 at 10 deg, so the
-search stays within about 10-15 deg of the sRGB angle unless the entropy insists). Chosen on the bench's tuning
-seeds (scenes 0-39, cameras 0-7: ``python benchmarks/shadow_free_bench.py --tune-prior 0 0.5 1 2 4 8 1000``, then
-``8 12 16 32``) as the strength with the largest share of images within 2 deg over the ``+ccm`` rows (0.12 without
-a prior, 0.22 at 8, 0.24 at 12, 0.25 at 16, 0.23 at 32, 0.19 at 1000); the raw rows peaked at 16 too (0.16 ->
-0.28). Held-out numbers: ``docs/shadow_free.md``."""
+"""Nats at 90 deg from the prior angle (``16 sin^2(theta - angle)``: 0.12 nats at 5 deg, 0.48 at 10 deg);
+chosen on the tuning seeds of the synthetic bench (``docs/shadow_free.md``)."""
 
 
 @dataclass(frozen=True)

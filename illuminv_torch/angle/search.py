@@ -146,7 +146,7 @@ def hard_argmin(entropy: torch.Tensor, grid: torch.Tensor, step: float | None) -
         tensor([37.3000])
     """
     idx = entropy.argmin(dim=-1, keepdim=True)
-    best = grid.expand_as(entropy).gather(-1, idx)
+    best = grid[idx] if grid.ndim == 1 else grid.gather(-1, idx)
     a = entropy.shape[-1]
     if step is not None and a >= 3:
         neighbours = (idx + torch.arange(-1, 2, device=idx.device)).clamp(0, a - 1)

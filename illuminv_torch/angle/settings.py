@@ -45,21 +45,19 @@ ESTIMATORS = ("fixed", "finlayson")
 """The entropy estimators (see :mod:`illuminv_torch.angle.histogram`)."""
 DEFAULT_ESTIMATOR = "fixed"
 DEFAULT_BINS = 128
-"""Cells per axis of the 2-D chromaticity histogram (128 x 128; 64 loses too much angular resolution)."""
+"""Cells per axis of the 2-D chromaticity histogram (128 x 128)."""
 DEFAULT_SPAN = 2.0
 """Half-width of the 2-D histogram in units of the total standard deviation of the masked chromaticity."""
 DEFAULT_FINE_BINS = 512
 """1-D bins across the histogram's width for the per-pixel (``method="pixels"``) entropy."""
 DEFAULT_MAX_PIXELS = 16384
 """Images with more pixels are subsampled on a regular grid before the histogram
-(see :func:`~illuminv_torch.angle.histogram.subsample`)."""
+(see :func:`~illuminv_torch.angle.histogram.chroma_points`)."""
 DEFAULT_CHROMA_POOL = 2
-"""Side of the pixel blocks whose mean colour the angle search uses (:func:`invariant_angle
-<illuminv_torch.angle.invariant_angle>`, the tracker, the calibration): 2, the chroma resolution of JPEG's
-4:2:0 subsampling (finer chroma does not exist in such a file, only its noise and block artefacts), which also
-halves the chromatic noise of any 8-bit image. On the realistic bench of ``tests/bench.py`` (tuning seeds)
-it raised the share of angles within 2 deg of the truth on 8-bit images (see ``docs/shadow_free.md``);
-1 is the per-pixel search of the paper."""
+"""Side of the pixel blocks whose mean colour the angle search uses (the search, the tracker, the calibration):
+2, the chroma resolution of JPEG's 4:2:0 subsampling (finer chroma does not exist in such a file, only its noise
+and block artefacts), which also halves the chromatic noise of any 8-bit image; chosen on the tuning seeds of
+the bench (``docs/shadow_free.md``). 1 is the per-pixel search of the paper."""
 
 DEFAULT_STEP = 0.5
 """Resolution of the fine sweep and of windowed searches, degrees (refined further by a parabolic fit)."""
@@ -67,15 +65,14 @@ DEFAULT_COARSE_STEP = 2.0
 """Spacing of the coarse full sweep, degrees."""
 DEFAULT_REFINE = 3.5
 """Half-width of the fine sweep of a full search around the coarse curve's parabolic minimum, degrees (15 angles
-at the default step; the choice against the former +- 4 deg around the grid minimum, ``python
-benchmarks/refine_window.py``: ``docs/performance.md``, "Angle search")."""
+at the default step; ``docs/performance.md``, "Angle search")."""
 DEFAULT_WINDOW = 3.0
 """Half-width of a windowed search around ``center`` and of the tracker's window, degrees (13 angles at the
 default step)."""
 DEFAULT_TEMPERATURE = 0.01
 """Temperature of the soft argmin, nats of entropy: ``softmax(-H / T)`` weights the candidate angles. Small
-against the rise of the curve over the fine window (0.4-0.9 nats over +- 4 deg on the synthetic scenes), so the weight sits
-on the few angles next to the minimum while the result stays a smooth function of the image."""
+against the rise of the curve over the fine window, so the weight sits on the few angles next to the minimum
+while the result stays a smooth function of the image."""
 DEFAULT_FALLBACK_ANGLE = 120.0
 """Angle returned for achromatic images, where no direction is better than another: close to the closed-form
 angle of typical narrow-band cameras (122.4 deg for peaks 610/540/450 nm, band ratios)."""
@@ -96,7 +93,7 @@ class Histogram:
         fine_bins: 1-D bins across the histogram's width of the per-pixel entropy (the fine stage of a search,
             ``entropy_curve(method="pixels")``), an int ``>= 4`` (default :data:`DEFAULT_FINE_BINS` = 512).
         max_pixels: images with more pixels are subsampled on a regular grid
-            (:func:`~illuminv_torch.angle.histogram.subsample`), an int ``>= 1`` or ``None`` for every pixel
+            (:func:`~illuminv_torch.angle.histogram.chroma_points`), an int ``>= 1`` or ``None`` for every pixel
             (default :data:`DEFAULT_MAX_PIXELS` = 16384).
         chroma_pool: 2 (default, :data:`DEFAULT_CHROMA_POOL`): the search uses the mean colours of 2 x 2 blocks
             (the chroma resolution of 4:2:0 JPEG); 1: single pixels. The entropy curve and histogram functions

@@ -150,8 +150,8 @@ class AngleTracker(nn.Module):
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     # The tracker is stateful bookkeeping in Python (its counters, the streams' state, data-dependent full sweeps):
-    # traced by torch.compile, every new counter value became a guard and every frame a recompilation (6 frames:
-    # 29 -> 47 graphs). Under torch.compile it therefore runs eagerly, and the layer around it compiles.
+    # traced by torch.compile, every new counter value would be a guard and every frame a recompilation. Under
+    # torch.compile it therefore runs eagerly, and the layer around it compiles.
     @torch.compiler.disable
     def forward(self, image: torch.Tensor) -> AngleEstimate:
         """Track the angle of a batch of frames (see the class docstring for the two batch semantics)."""
@@ -199,7 +199,7 @@ class AngleTracker(nn.Module):
         tracked = self.tracked[streams]
         grid = window_grid(prev, search.window, search.step)
         n, a = grid.shape
-        angle, entropy, need_full = prev.clone(), grid.new_zeros(n, a), ~tracked
+        angle, entropy, need_full = prev, grid.new_zeros(n, a), ~tracked
         if bool(tracked.any()):
             angle, entropy, index = fine_search(points, hist, grid, search.step, search, histogram, self.chromaticity)
             self.angles_evaluated += n * a
@@ -263,12 +263,9 @@ def estimate_camera_angle(
     shadow) each give a unit shadow step, and the angle is the direction that removes all of them best. Where at
     least :data:`~illuminv_torch.angle.regions.MIN_REGION_STEPS` steps are found it replaces the entropy's angle
     and the confidence is the steps' consistency; otherwise (no shadows, tiny or few frames) the entropy's angle
-    and confidence stay. It is for raw or linear cameras and off by default. On the bench's held-out cameras
-    (10 frames each) it took the share within 1 deg of the truth from 13 % to 30 % (64 x 96) and from 10 % to
-    54 % (240 x 320) over the raw rows. Over the ``+ccm`` rows, which are what a JPEG engine delivers, it
-    lowered it from 24 % to 10 % and from 29 % to 18 % (docs/shadow_free.md, "Calibration from the shadows").
-    The refinement runs on the CPU without gradient. The prior is not added to it; it only chooses where the
-    first round starts.
+    and confidence stay. It is for raw or linear cameras and off by default (its measurements:
+    ``docs/shadow_free.md``, "Calibration from the shadows"). The refinement runs on the CPU without gradient.
+    The prior is not added to it; it only chooses where the first round starts.
 
     Args:
         frames: frames of one camera, ``(T, 3, H, W)`` in ``[0, 1]``.

@@ -181,7 +181,7 @@ def chromatic_pixels(
     check_thresholds(dark, saturated)
     check_achromatic_args(tol, 1.0)
     x = image.detach()
-    lo, hi = x.amin(dim=1), x.amax(dim=1)  # (torch.aminmax along dim 1 is slower on the CPU)
+    lo, hi = x.amin(dim=1), x.amax(dim=1)
     kept = (lo >= dark) & (hi <= saturated)
     return kept, kept & (hi - lo > tol)
 
