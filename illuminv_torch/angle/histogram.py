@@ -196,11 +196,15 @@ def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, 
     if pool == 1 or min(h, w) < 2:
         x = x[:, :, ::s, ::s] if s > 1 else x
     else:
-        blocks = x.unfold(2, 2, 2 if s == 1 else s).unfold(3, 2, 2 if s == 1 else s)  # (B, 3, H', W', 2, 2)
+        step = 2 if s == 1 else s
+        blocks = x.unfold(2, 2, step).unfold(3, 2, step)  # (B, 3, H', W', 2, 2)
+        # the four pixels of every block copied once into one contiguous (4, B, 3, H', W') tensor, then reduced one
+        # dimension at a time (docs/performance.md, "Angle search")
+        blocks = blocks.permute(4, 5, 0, 1, 2, 3).reshape(4, *blocks.shape[:4])
         with torch.no_grad():
-            keep = (blocks.amin(dim=(1, 4, 5)) >= histogram.dark) & (blocks.amax(dim=(1, 4, 5)) <= histogram.saturated)
-        top, bottom = blocks.unbind(-2)
-        (x00, x01), (x10, x11) = top.unbind(-1), bottom.unbind(-1)
+            lo, hi = blocks.amin(dim=0).amin(dim=1), blocks.amax(dim=0).amax(dim=1)
+            keep = (lo >= histogram.dark) & (hi <= histogram.saturated)
+        x00, x01, x10, x11 = blocks.unbind(0)
         x = torch.where(keep.unsqueeze(1), (x00 + x01 + x10 + x11) * 0.25, 0.0)
     x = x.contiguous()  # the sums over the points below then run in one order whatever the input's layout
     with checks_disabled():
