@@ -202,10 +202,10 @@ def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, 
         # dimension at a time (docs/performance.md, "Angle search")
         blocks = blocks.permute(4, 5, 0, 1, 2, 3).reshape(4, *blocks.shape[:4])
         with torch.no_grad():
-            lo, hi = blocks.amin(dim=0).amin(dim=1), blocks.amax(dim=0).amax(dim=1)
+            lo, hi = blocks.amin(dim=0).amin(dim=1, keepdim=True), blocks.amax(dim=0).amax(dim=1, keepdim=True)
             keep = (lo >= histogram.dark) & (hi <= histogram.saturated)
         x00, x01, x10, x11 = blocks.unbind(0)
-        x = torch.where(keep.unsqueeze(1), (x00 + x01 + x10 + x11) * 0.25, 0.0)
+        x = torch.where(keep, (x00 + x01 + x10 + x11) * 0.25, 0.0)
     x = x.contiguous()  # the sums over the points below then run in one order whatever the input's layout
     with checks_disabled():
         chi = log_chromaticity(x, chromaticity, histogram.eps)
@@ -456,7 +456,7 @@ def sweep_entropy(hist: ChromaHistogram, step: float, estimator: str = "fixed") 
             # the four views as the columns of one row-major (G^2, 4) operand (a transposed one is copied first)
             proj = op @ torch.stack((m, m.T, flipped, flipped.T), dim=-1).reshape(g * g, 4)  # (base * K, 4)
             view, angle = _symmetric_sources(n, mass.device)
-            proj = proj.view(base, op.shape[0] // base, 4).permute(2, 0, 1)[view, angle].unsqueeze(0)  # (1, n, K)
+            proj = proj.view(base, op.shape[0] // base, 4)[angle, :, view].unsqueeze(0)  # (1, n, K)
         return grid, _entropy(proj.clamp_min(0.0), 2.0 * hist.half_width / g)
 
 

@@ -22,7 +22,14 @@ import torch
 from torch import nn
 
 from .._checks import check_chromaticity, check_fixed_angle, check_image
-from .histogram import ChromaHistogram, ChromaPoints, achromatic_images, chroma_points, histogram_from_points
+from .histogram import (
+    ChromaHistogram,
+    ChromaPoints,
+    achromatic_images,
+    chroma_points,
+    histogram_from_points,
+    sweep_entropy,
+)
 from .search import (
     AngleEstimate,
     coarse_sweep,
@@ -30,7 +37,6 @@ from .search import (
     fine_search,
     full_sweep_size,
     hard_argmin,
-    sweep_entropy,
     window_grid,
 )
 from .settings import AngleSearch, Histogram
