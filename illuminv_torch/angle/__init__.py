@@ -32,6 +32,7 @@ from .settings import (
     AngleSearch,
     Histogram,
 )
+from .stage import InvariantAngle
 from .tracking import TRACKING_MODES, AngleTracker, CameraAngle, estimate_camera_angle
 
 __all__ = [
@@ -63,6 +64,7 @@ __all__ = [
     "CameraAngle",
     "ChromaHistogram",
     "Histogram",
+    "InvariantAngle",
     "chroma_histogram",
     "entropy_curve",
     "entropy_from_histogram",

@@ -236,14 +236,11 @@ class CameraAngle(NamedTuple):
         angle: 0-d, the camera's invariant angle in degrees in ``[0, 180)``.
         confidence: 0-d in ``[0, 1]`` (semantics of :class:`~illuminv_torch.angle.AngleEstimate`).
         frames: the number of chromatic frames that voted.
-        steps: the number of region shadow steps that set the angle (:mod:`illuminv_torch.angle.regions`); 0
-            when the angle is the entropy's minimum.
     """
 
     angle: torch.Tensor
     confidence: torch.Tensor
     frames: int
-    steps: int = 0
 
 
 def estimate_camera_angle(
@@ -251,7 +248,6 @@ def estimate_camera_angle(
     chromaticity: str = "band_ratio",
     search: AngleSearch = AngleSearch(),
     histogram: Histogram = Histogram(),
-    regions: bool = False,
 ) -> CameraAngle:
     """One invariant angle for a camera, from many of its frames: the minimum of the mean entropy.
 
@@ -264,14 +260,6 @@ def estimate_camera_angle(
     preset with ``illuminv calibrate``). The confidence is that of
     :class:`~illuminv_torch.angle.AngleEstimate` computed on the penalised mean coarse curve.
 
-    With ``regions=True`` that minimum is then refined by
-    :func:`~illuminv_torch.angle.regions.region_angle`: the frames' self-labelled regions (one surface across its
-    shadow) each give a unit shadow step, and the angle is the direction that removes all of them best. Where at
-    least :data:`~illuminv_torch.angle.regions.MIN_REGION_STEPS` steps are found it replaces the entropy's angle
-    and the confidence is the steps' consistency; otherwise (no shadows, tiny or few frames) the entropy's angle
-    and confidence stay. It is for raw or linear cameras and off by default (its measurements:
-    ``docs/shadow_free.md``, "Calibration from the shadows"). The refinement runs on the CPU without gradient.
-    The prior is not added to it; it only chooses where the first round starts.
 
     Args:
         frames: frames of one camera, ``(T, 3, H, W)`` in ``[0, 1]``.
@@ -280,12 +268,11 @@ def estimate_camera_angle(
             ``prior`` and ``fallback_angle``, returned when every frame is achromatic or there is no frame; the
             angle is the hard minimum: ``soft``, ``temperature`` and ``window`` are not used).
         histogram: the :class:`~illuminv_torch.angle.Histogram` settings of the entropy.
-        regions: refine the entropy's angle with the frames' region shadow steps (see above; default off).
 
     Returns:
         A :class:`CameraAngle`: the angle in degrees in ``[0, 180)`` and the confidence (0-d tensors of the
-        dtype of ``frames``; ``fallback_angle`` and 0 when every frame is achromatic), the number of chromatic
-        frames used and the number of region steps that set the angle (0: the entropy's angle).
+        dtype of ``frames``; ``fallback_angle`` and 0 when every frame is achromatic) and the number of chromatic
+        frames used.
 
     Shape:
         - frames: :math:`(T, 3, H, W)`
@@ -312,11 +299,4 @@ def estimate_camera_angle(
     none = points.achromatic.all().reshape(1)
     angle = torch.where(none, search.fallback_angle % 180.0, angle)
     conf = confidence(coarse_h / n_valid.clamp_min(1.0), coarse, angle, none)
-    angle, conf, steps = angle.reshape(()).to(frames.dtype), conf.reshape(()).to(frames.dtype), 0
-    if regions and not bool(none):
-        from .regions import region_angle  # OpenCV, which the core does not load until it is asked for
-
-        found = region_angle(frames[~points.achromatic], float(angle), chromaticity)
-        if found.angle is not None:
-            angle, conf, steps = angle.new_tensor(found.angle), conf.new_tensor(found.consistency), found.steps
-    return CameraAngle(angle, conf, int(n_valid.item()), steps)
+    return CameraAngle(angle.reshape(()).to(frames.dtype), conf.reshape(()).to(frames.dtype), int(n_valid.item()))
