@@ -225,12 +225,13 @@ class IlluminationInvariant(nn.Module):
         return self.reflectance(log_image(x, self.wiener.eps, self.wiener.linearize))  # eq. 2 and eq. 7
 
     def _section_iii(self, x: torch.Tensor, angle: torch.Tensor, untrusted: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-        grey, f, sf = self.shadow_free(x, angle, ~untrusted)  # eq. 2 and eq. 11-13
+        keep = ~untrusted
+        grey, f, sf = self.shadow_free(x, angle, keep)  # eq. 2 and eq. 11-13
         if self.output == "shadow_free":
             return sf
-        f, t = self.fusion.compensate(f, x, angle, t * ~untrusted)  # not in the paper: cast shadows lifted from f
+        f, t = self.fusion.compensate(f, x, angle, t * keep)  # not in the paper: cast shadows lifted from f
         nu = self.reflectance(f)  # eq. 7: nu = (f - mu_x) + (f - mu_y)
-        return self.fusion(nu, sf, self.fusion.mask(grey, keep=~untrusted), t)  # eq. 14 / the trust fusion
+        return self.fusion(nu, sf, self.fusion.mask(grey, keep=keep), t)  # eq. 14 / the trust fusion
 
     def forward_all(self, image: torch.Tensor, trust: torch.Tensor | None = None) -> InvariantResult:
         """Every intermediate of the layer on ``image`` as an :class:`InvariantResult` (no chunking)."""
