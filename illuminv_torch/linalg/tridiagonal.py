@@ -1,64 +1,29 @@
 r"""Batched, differentiable tridiagonal solves.
 
-The solver is the Thomas algorithm (Gaussian elimination without pivoting, specialised to three bands),
-vectorised across every system of the batch and sequential along the system's length ``n``.
+The Thomas algorithm (Gaussian elimination without pivoting, specialised to three bands), vectorised across every
+system of the batch and sequential along the length ``n``: the work buffer is laid out ``(n, *systems)``, so one
+step is one in-place ``addcmul`` over a contiguous slab. Without pivoting it is stable for diagonally dominant
+matrices (the Wiener operator :math:`\lambda I + D^\top D` is strictly so for :math:`\lambda > 0`); a zero or
+non-finite pivot raises.
 
-Why Thomas and not cyclic reduction: on the CPU, one step of the sequential sweep is a single in-place
-``add``/``addcmul`` over a contiguous slab that holds that row of *every* system (the work buffer is laid out
-``(n, *systems)``), so the sweep reads and writes each value once and stays inside the cache. Cyclic reduction
-needs ``log2 n`` levels of strided gathers and about twice the memory traffic for the same ``O(n)`` work; with
-thousands of systems per call (every row of every image) the per-step dispatch cost of Thomas is amortised and
-the memory traffic decides. The factorisation (pivots ``m_i`` and the multipliers) depends only on the
-coefficients, so it is computed once per call and, for a constant matrix such as the Wiener operator, once per
-shape (see :mod:`illuminv_torch.wiener._sweep`), leaving two sweeps of one fused operation per row.
-Thomas without pivoting is stable for diagonally dominant matrices (the Wiener operator
-:math:`\lambda I + D^\top D` is strictly so for :math:`\lambda > 0`); a zero or non-finite pivot raises.
-
-The backward pass is the adjoint: for :math:`x = A^{-1} b`, the gradient :math:`h = A^{-\top} g` is one more
-tridiagonal solve with the lower and upper bands swapped, and
-:math:`\partial L/\partial A_{ij} = -h_i x_j` on the three bands. Because the backward itself calls the
-differentiable solve, double backward works as well.
+The backward is the adjoint: for :math:`x = A^{-1} b`, :math:`h = A^{-\top} g` is one more solve with the bands
+swapped, and :math:`\partial L/\partial A_{ij} = -h_i x_j` on the three bands. The backward calls the
+differentiable solve, so double backward works.
 """
 
 from __future__ import annotations
-
-from typing import NamedTuple
 
 import torch
 
 from .._checks import check_finite, checks_enabled
 
-__all__ = ["Factorization", "factorize", "solve_tridiagonal", "substitute"]
+__all__ = ["solve_tridiagonal"]
 
 
-class Factorization(NamedTuple):
-    """LU factors of a batch of tridiagonal matrices, laid out with the system axis first.
-
-    ``scale[i] = 1 / m_i`` (times an optional constant folded in by the caller), ``q[i] = -a_i / m_i`` (forward
-    multipliers, ``q[0]`` unused) and ``negcp[i] = -c_i / m_i`` (back-substitution multipliers, ``negcp[n-1]``
-    unused), each of shape ``(n, *coefficient_batch)``. ``q_list``/``negcp_list`` hold the same multipliers as
-    Python floats when the matrix is shared by all systems, which lets each sweep step use a scalar ``alpha``.
-    """
-
-    scale: torch.Tensor
-    q: torch.Tensor
-    negcp: torch.Tensor
-    q_list: list[float] | None = None
-    negcp_list: list[float] | None = None
-
-
-def factorize(lower: torch.Tensor, diag: torch.Tensor, upper: torch.Tensor, check: bool = True) -> Factorization:
-    """Factorise tridiagonal matrices given with the system axis FIRST: ``diag (n, *c)``, bands ``(n-1, *c)``.
-
-    Args:
-        lower: sub-diagonal ``a_1..a_{n-1}`` (``A[i, i-1]``), shape ``(n-1, *c)``.
-        diag: main diagonal ``b_0..b_{n-1}``, shape ``(n, *c)``.
-        upper: super-diagonal ``c_0..c_{n-2}`` (``A[i, i+1]``), shape ``(n-1, *c)``.
-        check: raise on a zero or non-finite pivot.
-
-    Returns:
-        The :class:`Factorization`.
-    """
+def _factorize(
+    lower: torch.Tensor, diag: torch.Tensor, upper: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(1 / m, -a_i / m_i, -c_i / m_i)`` (pivots ``m``) of bands given with the system axis first; raises if singular."""
     n = diag.shape[0]
     pivots = [diag[0]]
     ratios = []
@@ -67,39 +32,28 @@ def factorize(lower: torch.Tensor, diag: torch.Tensor, upper: torch.Tensor, chec
         ratios.append(ratio)
         pivots.append(diag[i + 1] - lower[i] * ratio)
     m = torch.stack(pivots)
-    if check and checks_enabled() and not bool(torch.isfinite(1.0 / m).all()):
+    if checks_enabled() and not bool(torch.isfinite(1.0 / m).all()):
         raise ValueError("solve_tridiagonal: the matrix is singular (a zero or non-finite pivot in elimination)")
     scale = 1.0 / m
     zero = torch.zeros_like(diag[:1])
     q = torch.cat([zero, -lower * scale[1:]]) if n > 1 else zero
     negcp = torch.cat([-torch.stack(ratios), zero]) if n > 1 else zero
-    return Factorization(scale, q, negcp)
+    return scale, q, negcp
 
 
-def substitute(fact: Factorization, rhs: torch.Tensor) -> torch.Tensor:
-    """Solve with a factorisation: ``rhs (*S, n)`` -> ``x (*S, n)``.
-
-    The result is a view of a buffer laid out ``(n, *S)``; the factor tensors broadcast against that layout.
-    """
+def _substitute(scale: torch.Tensor, q: torch.Tensor, negcp: torch.Tensor, rhs: torch.Tensor) -> torch.Tensor:
+    """Forward and back substitution of ``rhs (*S, n)``; a view of a buffer laid out ``(n, *S)``."""
     n = rhs.shape[-1]
     src = rhs.movedim(-1, 0)
-    expand = (n,) + (1,) * (src.ndim - fact.scale.ndim) + tuple(fact.scale.shape[1:])
-    scale = fact.scale.reshape(expand) if fact.scale.ndim != src.ndim else fact.scale
+    expand = (n,) + (1,) * (src.ndim - scale.ndim) + tuple(scale.shape[1:])
+    if scale.ndim != src.ndim:
+        scale, q, negcp = scale.reshape(expand), q.reshape(expand), negcp.reshape(expand)
     work = torch.empty(torch.broadcast_shapes(src.shape, scale.shape), dtype=rhs.dtype, device=rhs.device)
     torch.mul(src, scale, out=work)
-    if fact.q_list is not None and fact.negcp_list is not None:
-        q_list, negcp_list = fact.q_list, fact.negcp_list
-        for i in range(1, n):
-            work[i].add_(work[i - 1], alpha=q_list[i])
-        for i in range(n - 2, -1, -1):
-            work[i].add_(work[i + 1], alpha=negcp_list[i])
-    else:
-        q = fact.q.reshape(expand) if fact.q.ndim != src.ndim else fact.q
-        negcp = fact.negcp.reshape(expand) if fact.negcp.ndim != src.ndim else fact.negcp
-        for i in range(1, n):
-            work[i].addcmul_(q[i], work[i - 1])
-        for i in range(n - 2, -1, -1):
-            work[i].addcmul_(negcp[i], work[i + 1])
+    for i in range(1, n):
+        work[i].addcmul_(q[i], work[i - 1])
+    for i in range(n - 2, -1, -1):
+        work[i].addcmul_(negcp[i], work[i + 1])
     return work.movedim(0, -1)
 
 
@@ -110,8 +64,7 @@ class _TridiagonalSolve(torch.autograd.Function):
     def forward(ctx, lower, diag, upper, rhs):  # type: ignore[override]
         batch = torch.broadcast_shapes(lower.shape[:-1], diag.shape[:-1], upper.shape[:-1])
         coef = [t.expand(*batch, t.shape[-1]).movedim(-1, 0) for t in (lower, diag, upper)]
-        fact = factorize(coef[0], coef[1], coef[2])
-        x = substitute(fact, rhs)
+        x = _substitute(*_factorize(*coef), rhs)
         ctx.save_for_backward(lower, diag, upper, x)
         ctx.rhs_shape = rhs.shape
         return x
@@ -140,11 +93,8 @@ def solve_tridiagonal(
     .. math::
         a_i x_{i-1} + b_i x_i + c_i x_{i+1} = r_i, \qquad i = 0, \dots, n-1.
 
-    All leading dimensions broadcast against each other, numpy-style. Several right-hand sides for the same
-    matrix are expressed by broadcasting: give the coefficients size-1 (or missing) leading dimensions where
-    ``rhs`` has many, e.g. ``diag (n,)`` with ``rhs (B, H, n)`` solves ``B * H`` systems that share one matrix
-    without copying it. The solve is differentiable with respect to all four inputs through an adjoint backward
-    (one transposed solve), float32 and float64, on any device.
+    Leading dimensions broadcast (``diag (n,)`` with ``rhs (B, H, n)`` solves ``B * H`` systems sharing one
+    matrix). Differentiable in all four inputs (adjoint backward); float32 and float64, any device.
 
     Args:
         lower: sub-diagonal :math:`a_1 \dots a_{n-1}` (``A[i, i-1]``), shape :math:`(*, n-1)`.

@@ -1,10 +1,9 @@
 r"""Wiener reflectance :math:`\nu` (Shakeri & Zhang, IROS 2016, Section III-A).
 
-The log image :math:`f = \log(\mathrm{grey}(I) + \epsilon)` is split into illuminance :math:`\mu` and
-reflectance :math:`\nu = f - \mu` (eq. 2) by the Wiener filter of eq. 4, solved in the spatial domain along
-every row (:math:`\mu_x`) and every column (:math:`\mu_y`) by eq. 7 (:mod:`~illuminv_torch.wiener.tridiagonal_path`)
-or in the cosine basis by eq. 4 (:mod:`~illuminv_torch.wiener.spectral_path`), and the two 1-D reflectances are
-summed (Section III-C): :math:`\nu = (f - \mu_x) + (f - \mu_y)`.
+The log image :math:`f = \log(\mathrm{grey}(I) + \epsilon)` is split into illuminance :math:`\mu` and reflectance
+:math:`\nu = f - \mu` (eq. 2) by the Wiener filter, solved along every row (:math:`\mu_x`) and every column
+(:math:`\mu_y`) by eq. 7 (:mod:`~illuminv_torch.wiener.tridiagonal_path`) or eq. 4 in the cosine basis
+(:mod:`~illuminv_torch.wiener.spectral_path`); Section III-C sums the two: :math:`\nu = (f - \mu_x) + (f - \mu_y)`.
 """
 
 from __future__ import annotations
@@ -33,14 +32,8 @@ __all__ = [
 
 
 class WienerResult(NamedTuple):
-    """Output of :func:`wiener_decompose`; every field has shape :math:`(B, 1, H, W)`.
-
-    Attributes:
-        f: the log image :math:`f = \\log(\\mathrm{grey} + \\epsilon)`.
-        mu_x: illuminance estimated along rows (eq. 7 on each row).
-        mu_y: illuminance estimated along columns (eq. 7 on each column).
-        nu: reflectance :math:`\\nu = (f - \\mu_x) + (f - \\mu_y)`.
-    """
+    r"""Output of :func:`wiener_decompose`: ``f``, ``mu_x`` (eq. 7 on rows), ``mu_y`` (on columns) and
+    :math:`\nu = (f - \mu_x) + (f - \mu_y)`, each :math:`(B, 1, H, W)`."""
 
     f: torch.Tensor
     mu_x: torch.Tensor
@@ -49,15 +42,12 @@ class WienerResult(NamedTuple):
 
 
 def log_image(image: torch.Tensor, eps: float = 1.0 / 255.0, linearize: bool = False) -> torch.Tensor:
-    r"""The log grey image :math:`f` of eq. 2 (grey: Rec. 601 luma weights 0.299, 0.587, 0.114).
+    r"""The log grey image :math:`f = \log(g + \epsilon)` of eq. 2 (grey :math:`g`: Rec. 601 weights).
 
     Args:
         image: RGB :math:`(B, 3, H, W)` or grey :math:`(B, 1, H, W)` in :math:`[0, 1]`.
-        eps: added before the log, :math:`f = \log(g + \epsilon)`. The default, one 8-bit step (1/255), bounds
-            :math:`f` below by :math:`\log \epsilon \approx -5.5` and keeps the quantisation noise of black
-            pixels from being amplified; it must be positive so that black input stays finite.
-        linearize: undo the sRGB transfer curve (``kornia.color.rgb_to_linear_rgb``) before the grey
-            conversion, so that :math:`g` is proportional to scene radiance, as eq. 1 assumes.
+        eps: :math:`\epsilon > 0`; the default, one 8-bit step, bounds :math:`f` below by :math:`\log\epsilon`.
+        linearize: undo the sRGB transfer curve before the grey conversion (eq. 1 assumes linear radiance).
 
     Returns:
         :math:`f`, shape :math:`(B, 1, H, W)`, in the compute dtype (float32 for half inputs).
@@ -73,17 +63,15 @@ def log_image(image: torch.Tensor, eps: float = 1.0 / 255.0, linearize: bool = F
     check_eps(eps)
     x = image.to(compute_dtype(image.dtype))
     if linearize:
-        x = kornia.color.rgb_to_linear_rgb(x) if x.shape[1] == 3 else _srgb_to_linear(x)
+        x = (
+            kornia.color.rgb_to_linear_rgb(x)
+            if x.shape[1] == 3
+            else torch.where(x > 0.04045, ((x + 0.055) / 1.055) ** 2.4, x / 12.92)  # one channel
+        )
     grey = to_grey(x)
     if torch.is_grad_enabled() and grey.requires_grad:
         return torch.log(grey + eps)
-    # no graph: the offset and the log in place on the grey plane (a copy for grey input, which is x itself)
-    return (grey + eps if grey is x else grey.add_(eps)).log_()
-
-
-def _srgb_to_linear(x: torch.Tensor) -> torch.Tensor:
-    """The sRGB decoding curve for one channel (kornia's conversion expects three)."""
-    return torch.where(x > 0.04045, ((x + 0.055) / 1.055) ** 2.4, x / 12.92)
+    return (grey + eps if grey is x else grey.add_(eps)).log_()  # no graph: in place (a copy for grey input)
 
 
 def _resolve_solver(solver: str, gamma: float | torch.Tensor, device: torch.device) -> str:
@@ -91,10 +79,7 @@ def _resolve_solver(solver: str, gamma: float | torch.Tensor, device: torch.devi
     check_solver(solver, gamma)
     if solver != "auto":
         return solver
-    # Measured (benchmarks/run.py, docs/performance.md): on the CPU the tridiagonal path beats the FFT path; on
-    # CUDA the FFT path is kept (benchmarks/cuda_check.py). torch.compile keeps the tridiagonal path (its cached
-    # operators are built eagerly, see illuminv_torch._cache); torch.export takes the FFT path, since it would
-    # trace the operator builders (torch.linalg.inv, which ONNX lacks).
+    # torch.export takes the spectral path: the tridiagonal operators are built with torch.linalg.inv (no ONNX op)
     gamma_is_two = not isinstance(gamma, torch.Tensor) and float(gamma) == 2.0
     if gamma_is_two and device.type == "cpu" and not torch.compiler.is_exporting():
         return "tridiagonal"
@@ -104,9 +89,7 @@ def _resolve_solver(solver: str, gamma: float | torch.Tensor, device: torch.devi
 def decompose_log(
     f: torch.Tensor, lam: float | torch.Tensor, gamma: float | torch.Tensor = 2.0, solver: Solver = "auto"
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    r"""``(mu_x, mu_y, nu)`` of a log image :math:`f` (eq. 4/7 along rows and columns, Sec. III-C).
-
-    The part of :func:`wiener_decompose` after the log (the layer computes :math:`f` first, for its other uses).
+    r"""``(mu_x, mu_y, nu)`` of a log image :math:`f`: :func:`wiener_decompose` after the log.
 
     Args:
         f: log image, shape :math:`(B, 1, H, W)`.
@@ -131,8 +114,7 @@ def decompose_log(
     else:
         mu_x = solve_axis_spectral(f, lam, gamma, dim=-1)
         mu_y = solve_axis_spectral(f, lam, gamma, dim=-2)
-    # nu = (f - mu_x) + (f - mu_y) in two passes: lerp(t, f, 2) = t + 2 (f - t) = 2f - t, in place on the sum
-    # (its backward needs no saved tensor, so the in-place op is autograd-safe)
+    # nu = lerp(mu_x + mu_y, f, 2) = 2f - mu_x - mu_y, in place (lerp's backward saves no tensor)
     nu = torch.add(mu_x, mu_y).lerp_(f, 2.0)
     return mu_x.contiguous(), mu_y.contiguous(), nu
 
@@ -142,10 +124,8 @@ def reflectance_log(
 ) -> torch.Tensor:
     r""":math:`\nu` alone of a log image :math:`f`: ``decompose_log(f, lam, gamma, solver)[2]``.
 
-    Where the blocked tridiagonal operator applies (a :math:`\lambda` shared by the batch, CPU, :math:`\gamma =
-    2`) :math:`\mu_x, \mu_y` are not materialised (:func:`~illuminv_torch.wiener._blocked.blocked_reflectance`,
-    a fast path; see docs/performance.md, Wiener stage); on the spectral path neither
-    (:func:`~illuminv_torch.wiener.spectral_path.spectral_reflectance`).
+    :math:`\mu_x, \mu_y` are not materialised where the blocked operator
+    (:func:`~illuminv_torch.wiener._blocked.blocked_reflectance`) or the spectral path applies.
 
     Args:
         f: log image, shape :math:`(B, 1, H, W)`.
@@ -190,24 +170,22 @@ def wiener_decompose(
     with :math:`D` the :math:`(n-1) \times n` forward difference (Neumann ends), and return
     :math:`\nu = (f - \mu_x) + (f - \mu_y)`. In the frequency domain this is eq. 4,
     :math:`\mu = \mathcal{F}^{-1}[\lambda / (\lambda + \omega^\gamma)\, \mathcal{F} f]` with
-    :math:`\omega_k = 2 \sin(\pi k / 2n)`; :math:`\gamma = 2` is eq. 7 exactly.
-
-    The filter has unit DC gain, so :math:`\nu(kI) = \nu(I)` for a global intensity scale :math:`k` (exactly
-    when :math:`\epsilon \ll kI`).
+    :math:`\omega_k = 2 \sin(\pi k / 2n)`; :math:`\gamma = 2` is eq. 7 exactly. The filter has unit DC gain, so
+    :math:`\nu(kI) = \nu(I)` for a global scale :math:`k` (when :math:`\epsilon \ll kI`).
 
     Args:
         image: RGB :math:`(B, 3, H, W)` or grey :math:`(B, 1, H, W)` in :math:`[0, 1]`.
-        lam: :math:`\lambda > 0` (paper: 0.5), a float or a per-image :math:`(B,)` tensor, may require grad.
-            It is a squared cut-off frequency in cycles per pixel, so it depends on the resolution.
+        lam: :math:`\lambda > 0` (paper: 0.5; a squared cut-off frequency in cycles per pixel), a float or a
+            per-image :math:`(B,)` tensor, may require grad.
         gamma: :math:`\gamma > 0` (paper: 2), a float or a :math:`(B,)` tensor; :math:`\gamma \ne 2` or a
             tensor needs the spectral path.
         eps: offset inside the log, see :func:`log_image`.
         linearize: undo the sRGB curve before the grey conversion, see :func:`log_image`.
-        solver: ``"tridiagonal"`` (batched banded solves of eq. 7), ``"spectral"`` (exact DCT-domain eq. 4)
-            or ``"auto"``: tridiagonal on the CPU for :math:`\gamma = 2`, spectral otherwise.
+        solver: ``"tridiagonal"`` (banded solves of eq. 7), ``"spectral"`` (exact DCT-domain eq. 4) or
+            ``"auto"``: tridiagonal on the CPU for :math:`\gamma = 2`, spectral otherwise.
 
     Returns:
-        :class:`WienerResult` ``(f, mu_x, mu_y, nu)``, each :math:`(B, 1, H, W)` in the input dtype.
+        :class:`WienerResult` ``(f, mu_x, mu_y, nu)`` in the input dtype.
 
     Raises:
         TypeError, ValueError: a bad image (see :func:`log_image`); ``lam``, ``gamma``, ``eps`` not finite and
@@ -233,9 +211,7 @@ def wiener_decompose(
 
 
 class WienerReflectance(nn.Module):
-    r"""The reflectance :math:`\nu = (f - \mu_x) + (f - \mu_y)` (Sec. III-C) of an image: module form of
-    :func:`wiener_decompose`, returning :math:`\nu` alone (through the :math:`\nu`-only fast path of
-    :func:`reflectance_log`) or, with ``return_all``, the whole :class:`WienerResult`.
+    r"""Module form of :func:`wiener_decompose`: :math:`\nu` alone, or with ``return_all`` the :class:`WienerResult`.
 
     Args:
         lam: :math:`\lambda` of eq. 7 (paper: 0.5).

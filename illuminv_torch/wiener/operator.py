@@ -1,10 +1,9 @@
 r"""The matrix of eq. 7, :math:`\lambda I + D^\top D`, along one image axis of length :math:`n`.
 
-:math:`D` is the :math:`(n-1) \times n` forward difference, so :math:`D^\top D` is the Neumann second
-difference: off-diagonals :math:`-1`, diagonal :math:`[\lambda+1, \lambda+2, \dots, \lambda+2, \lambda+1]` (for
-:math:`n = 1`, :math:`D` is empty and the matrix is :math:`\lambda`). Eq. 5-6 print :math:`+\partial^2/\partial
-x^2`; the discretisation of eq. 7 is :math:`\lambda I - \partial^2/\partial x^2`, a sign typo in eq. 5-6 — eq. 7
-is the one implemented.
+:math:`D` is the :math:`(n-1) \times n` forward difference, so the diagonal is
+:math:`[\lambda+1, \lambda+2, \dots, \lambda+2, \lambda+1]` and the off-diagonals :math:`-1` (:math:`n = 1`:
+:math:`\lambda`). Eq. 5-6 print :math:`+\partial^2/\partial x^2`; eq. 7 discretises :math:`\lambda I -
+\partial^2/\partial x^2`, a sign typo in eq. 5-6 — eq. 7 is the one implemented.
 """
 
 from __future__ import annotations

@@ -1,30 +1,18 @@
 r"""The Wiener filter of eq. 4 applied exactly in the cosine (DCT-II) basis along one image axis.
 
-The Neumann second difference :math:`D^\top D` of eq. 7 is diagonalised by the DCT-II, with eigenvalues
-:math:`\omega_k^2 = 4 \sin^2(\pi k / 2n)`, :math:`k = 0, \dots, n-1`. Solving eq. 7 is therefore multiplying
-each cosine coefficient by :math:`g_k = \lambda / (\lambda + \omega_k^2)`, which is eq. 4 with :math:`\gamma = 2`;
-a general :math:`\gamma` gives eq. 4's power-law filter :math:`\lambda / (\lambda + \omega_k^\gamma)`, whose
-:math:`k = 0` gain is exactly 1 (so a constant added to :math:`f` passes unchanged into :math:`\mu`).
+The DCT-II diagonalises the Neumann second difference :math:`D^\top D` of eq. 7 (eigenvalues
+:math:`\omega_k^2 = 4 \sin^2(\pi k / 2n)`), so eq. 7 scales each cosine coefficient by
+:math:`g_k = \lambda / (\lambda + \omega_k^2)`; a general :math:`\gamma` gives eq. 4's
+:math:`\lambda / (\lambda + \omega_k^\gamma)`, with :math:`g_0 = 1`.
 
-The DCT is one real FFT of length :math:`n` (Makhoul, 1980): the reordered signal
-:math:`v = (f_0, f_2, f_4, \dots, f_5, f_3, f_1)` (even samples ascending, then odd ones descending) has the DFT
-:math:`V_k`, and :math:`Z_k = e^{-i\pi k/2n} V_k` holds two cosine coefficients per real-FFT bin,
-:math:`\mathrm{Re}\,Z_k = X_k` and :math:`\mathrm{Im}\,Z_k = -X_{n-k}` (:math:`k = 0, \dots, \lfloor n/2
-\rfloor`; :math:`X_n = 0`). The filter scales them by the gain pair :math:`(g_k, g_{n-k})`
-(:func:`filter_coefficients`), and :math:`\mu` is the inverse real FFT of :math:`e^{i\pi k/2n} Z'_k`, reordered
-back. Compared with the real FFT of the length-:math:`2n` symmetric extension ``[f, flip(f)]`` (this module's
-earlier form) the FFTs are half as long and the two full-size copies of the extension are gone; the reordering
-is one ``index_select``, the filter three passes over the half spectrum. :math:`\nu` is formed in the doubly
-ordered plane (:func:`_plane_order`: every row and every column in Makhoul's order at once), so its two axes'
-solves share one reordering in and one out.
+The DCT is one real FFT of length :math:`n` (Makhoul, 1980): for :math:`v = (f_0, f_2, f_4, \dots, f_3, f_1)`
+(even samples ascending, odd ones descending), :math:`Z_k = e^{-i\pi k/2n}\,\mathrm{rfft}(v)_k` holds
+:math:`\mathrm{Re}\,Z_k = X_k` and :math:`\mathrm{Im}\,Z_k = -X_{n-k}`; the filter scales them by
+:math:`(g_k, g_{n-k})` and :math:`\mu` is the inverse real FFT of :math:`e^{i\pi k/2n} Z'_k`, reordered back.
 
-The backward is written out (:class:`_SpectralSolve`): the map :math:`f \mapsto \mu` is symmetric, so the image
-gradient is the same filter applied to the incoming gradient, and the gradient of gain :math:`g_k` is the sum
-over rows of :math:`X_k(f)\,X_k(\bar\mu) / \lVert c_k \rVert^2` (:math:`c_k` the :math:`k`-th cosine, whose
-squared norm is :math:`n` for :math:`k = 0` and :math:`n/2` otherwise) -- the product of the two spectra
-:math:`Z`. :math:`\lambda` and :math:`\gamma` reach the gains through :func:`dct_gain` and
-:func:`filter_coefficients`, small differentiable tensor operations on :math:`n` values. Under
-``create_graph=True`` the backward is built from differentiable operations, so double backward works.
+The map :math:`f \mapsto \mu` is symmetric, so the image gradient is the same filter; the gradient of :math:`g_k`
+is :math:`\sum_\text{rows} X_k(f)\,X_k(\bar\mu) / \lVert c_k \rVert^2` (:math:`\lVert c_0 \rVert^2 = n`, else
+:math:`n/2`).
 """
 
 from __future__ import annotations
@@ -39,8 +27,7 @@ __all__ = ["dct_gain", "filter_coefficients", "solve_axis_spectral", "spectral_r
 
 
 def dct_gain(n: int, lam: torch.Tensor | float, gamma: torch.Tensor | float, like: torch.Tensor) -> torch.Tensor:
-    r"""Gain :math:`g_k = \lambda / (\lambda + \omega_k^\gamma)` of the cosine coefficients :math:`k = 0, \dots,
-    n-1` (:math:`g_0 = 1`).
+    r"""Gain :math:`g_k = \lambda / (\lambda + \omega_k^\gamma)`, :math:`k = 0, \dots, n-1` (:math:`g_0 = 1`).
 
     Args:
         n: signal length.
@@ -69,8 +56,7 @@ def _per_image(value: torch.Tensor | float, like: torch.Tensor) -> torch.Tensor 
 
 
 def filter_coefficients(gain: torch.Tensor) -> torch.Tensor:
-    r"""The gain pairs :math:`(g_k, g_{n-k})` of the real-FFT bins :math:`k = 0, \dots, \lfloor n/2 \rfloor` of the
-    reordered signal (:math:`g_n = 0`), which scale :math:`(\mathrm{Re}\,Z_k, \mathrm{Im}\,Z_k)` (module doc).
+    r"""The gain pairs :math:`(g_k, g_{n-k})`, :math:`k = 0, \dots, \lfloor n/2 \rfloor` (:math:`g_n = 0`).
 
     Args:
         gain: :math:`g_k`, shape :math:`(..., n)`.
@@ -84,9 +70,8 @@ def filter_coefficients(gain: torch.Tensor) -> torch.Tensor:
 
 
 def _twiddle(n: int, like: torch.Tensor, sign: float, dim: int) -> torch.Tensor:
-    r""":math:`e^{\pm i \pi k / 2n}`, :math:`k = 0, \dots, \lfloor n/2 \rfloor` (``sign``: :math:`\pm 1`), in the complex
-    dtype of ``like``, shaped ``(m,)`` for rows and ``(m, 1)`` for columns (built in that shape from real values:
-    the ONNX exporter has no ``unsqueeze`` or ``conj`` of complex tensors)."""
+    """``exp(sign i pi k / 2n)``, ``(m,)`` for rows, ``(m, 1)`` for columns (built from real values: ONNX lacks
+    ``unsqueeze`` and ``conj`` of complex tensors)."""
     angle = torch.arange(n // 2 + 1, dtype=like.dtype, device=like.device) * (sign * math.pi / (2 * n))
     angle = angle if dim == -1 else angle.unsqueeze(-1)
     return torch.polar(torch.ones_like(angle), angle)
@@ -98,16 +83,14 @@ def _order(n: int, device: torch.device) -> torch.Tensor:
 
 
 def _permute(x: torch.Tensor, index: torch.Tensor, dim: int) -> torch.Tensor:
-    """``x`` with its samples along ``dim`` taken in the order ``index``: one ``index_select`` on a 2-D (rows) or
-    3-D (columns) view, which copies whole rows; a new contiguous tensor."""
+    """``x`` with its samples along ``dim`` taken in the order ``index`` (a new contiguous tensor)."""
     if dim == -1:
         return x.reshape(-1, x.shape[-1]).index_select(1, index).view(x.shape)
     return x.reshape(-1, *x.shape[-2:]).index_select(1, index).view(x.shape)
 
 
 def _cosine_spectrum(x: torch.Tensor, dim: int) -> torch.Tensor:
-    r""":math:`Z = e^{-i\pi k/2n}\,\mathrm{rfft}(v)` along ``dim`` (``v``: ``x`` reordered), a new complex tensor
-    whose real and imaginary parts are the cosine coefficients :math:`X_k` and :math:`-X_{n-k}`."""
+    """``Z = exp(-i pi k / 2n) rfft(v)`` along ``dim`` (``v``: ``x`` in Makhoul's order)."""
     return _ordered_spectrum(_permute(x, _order(x.shape[dim], x.device), dim), dim)
 
 
@@ -118,8 +101,7 @@ def _ordered_spectrum(v: torch.Tensor, dim: int) -> torch.Tensor:
 
 
 def _coefficient_shape(coef: torch.Tensor, dim: int) -> torch.Tensor:
-    """The ``(..., m, 2)`` gain pairs shaped to scale ``view_as_real`` of a ``(B, 1, H, m)`` (rows) or
-    ``(B, 1, m, W)`` (columns) spectrum."""
+    """The gain pairs shaped to scale ``view_as_real`` of a rows or columns spectrum."""
     m = coef.shape[-2]
     shape = (m, 2) if dim == -1 else (m, 1, 2)
     if coef.dim() == 2:  # shared by the batch
@@ -128,8 +110,7 @@ def _coefficient_shape(coef: torch.Tensor, dim: int) -> torch.Tensor:
 
 
 def _invert(z: torch.Tensor, coef: torch.Tensor, n: int, dim: int) -> torch.Tensor:
-    """``mu`` from the cosine spectrum ``z`` (overwritten): scale by ``coef``, twiddle back, inverse FFT, reorder
-    (a new contiguous tensor)."""
+    """``mu`` from the cosine spectrum ``z`` (overwritten)."""
     return _permute(_invert_ordered(z, coef, n, dim), torch.argsort(_order(n, z.device)), dim)
 
 
@@ -141,8 +122,7 @@ def _invert_ordered(z: torch.Tensor, coef: torch.Tensor, n: int, dim: int) -> to
 
 
 def _coefficient_gradient(z: torch.Tensor, z_grad: torch.Tensor, n: int, shared: bool, dim: int) -> torch.Tensor:
-    """The gradient of the gain pairs, ``(m, 2)`` (``shared``) or ``(B, m, 2)``, from the cosine spectra of the
-    input and of the incoming gradient along ``dim``: ``X_k(f) X_k(grad) / |c_k|^2`` summed over rows."""
+    """Gradient of the gain pairs, ``(m, 2)`` or ``(B, m, 2)``: ``X_k(f) X_k(grad) / |c_k|^2`` summed over rows."""
     product = torch.view_as_real(z) * torch.view_as_real(z_grad)
     rows = (1, 2) if dim == -1 else (1, 3)
     grad = product.sum((0, *rows) if shared else rows)
@@ -156,7 +136,7 @@ def _coefficient_gradient(z: torch.Tensor, z_grad: torch.Tensor, n: int, shared:
 
 
 class _SpectralSolve(torch.autograd.Function):
-    """``mu`` of ``x`` along ``dim`` for the gain pairs ``coef``; differentiable in ``x`` and ``coef`` (module doc)."""
+    """``mu`` of ``x`` along ``dim`` for the gain pairs ``coef``; differentiable in ``x`` and ``coef``."""
 
     @staticmethod
     def forward(ctx, x, coef, dim):  # type: ignore[override]
@@ -194,19 +174,13 @@ def _differentiable_spectrum(x: torch.Tensor, dim: int) -> torch.Tensor:
 
 @tensor_cache(maxsize=32)
 def _plane_order(h: int, w: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(order, inverse)``: flat ``(h w,)`` indices of Makhoul's order along both axes of an ``h x w`` plane and back.
-
-    In the doubly ordered plane every row is a row of the image in Makhoul's order along the row and every column
-    a column in Makhoul's order along the column (rows and columns themselves permuted, which the per-axis
-    transforms do not see), so both axes' solves run on it and :math:`\nu` is formed there: one gather in and
-    one out instead of a reordering before and after each axis's solve.
-    """
+    """Flat indices of Makhoul's order along both axes of an ``h x w`` plane, and their inverse."""
     order = (_order(h, device)[:, None] * w + _order(w, device)[None, :]).reshape(-1)
     return order, torch.argsort(order)
 
 
 def _plane_gather(x: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
-    """``x`` ``(B, 1, h, w)`` with each plane's samples taken in the flat order ``index``, a new contiguous tensor."""
+    """``x`` ``(B, 1, h, w)`` with each plane's samples taken in the flat order ``index``."""
     h, w = x.shape[-2:]
     return x.reshape(-1, h * w).index_select(1, index).view(x.shape)
 
@@ -214,15 +188,13 @@ def _plane_gather(x: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
 def _ordered_reflectance(v: torch.Tensor, coef_x: torch.Tensor, coef_y: torch.Tensor) -> torch.Tensor:
     """``2 v - M_x v - M_y v`` of a doubly ordered plane ``v`` (:func:`_plane_order`), in that order."""
     h, w = v.shape[-2:]
-    # one axis after the other (both spectra alive at once measured slower): 2 v - M_x v, then - M_y v
+    # one axis after the other: 2 v - M_x v, then - M_y v
     nu = _invert_ordered(_ordered_spectrum(v, -1), coef_x, w, -1).lerp_(v, 2.0)
     return nu.sub_(_invert_ordered(_ordered_spectrum(v, -2), coef_y, h, -2))
 
 
 class _SpectralReflectance(torch.autograd.Function):
-    r"""``nu = 2 f - M_x f - M_y f`` (Sec. III-C) for the gain pairs ``coef_x`` (rows) and ``coef_y`` (columns);
-    the map is symmetric, so the image gradient is the same map, and the gain gradients are those of
-    :class:`_SpectralSolve` with the sign of :math:`-\mu`."""
+    """``nu = 2 f - M_x f - M_y f`` for the gain pairs ``coef_x`` (rows), ``coef_y`` (columns); symmetric backward."""
 
     @staticmethod
     def forward(ctx, f, coef_x, coef_y):  # type: ignore[override]
@@ -263,9 +235,7 @@ class _SpectralReflectance(torch.autograd.Function):
 
 
 def spectral_reflectance(f: torch.Tensor, lam: torch.Tensor | float, gamma: torch.Tensor | float) -> torch.Tensor:
-    r""":math:`\nu = (f - \mu_x) + (f - \mu_y)` of eq. 4 along rows and columns without materialising
-    :math:`\mu_x, \mu_y` (equal to ``2 f - solve_axis_spectral(f, ..., -1) - solve_axis_spectral(f, ..., -2)``
-    up to rounding, gradients included).
+    r""":math:`\nu = (f - \mu_x) + (f - \mu_y)` of eq. 4 along rows and columns, :math:`\mu` not materialised.
 
     Args:
         f: log image, shape :math:`(B, 1, H, W)`.

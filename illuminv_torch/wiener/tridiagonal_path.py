@@ -1,12 +1,8 @@
-r"""Eq. 7 along one image axis: the banded solve :math:`(\lambda I + D^\top D)\,\mu = \lambda f` of every row
-(:math:`\mu_x`) or every column (:math:`\mu_y`).
+r"""Eq. 7 along one image axis: :math:`(\lambda I + D^\top D)\,\mu = \lambda f` for every row or every column.
 
-The reference, :func:`solve_axis_reference`, is the paper's equation as written: the tridiagonal matrix of
-:mod:`~illuminv_torch.wiener.operator` solved by :func:`~illuminv_torch.linalg.solve_tridiagonal` (the Thomas
-algorithm; its adjoint gives :math:`\partial \mu / \partial f` and :math:`\partial \mu / \partial \lambda`).
-:func:`solve_axis_tridiagonal` computes the same by the one fast path, :mod:`~illuminv_torch.wiener._blocked`,
-where it applies (a :math:`\lambda` shared by the batch and a length with a blocked form: the exact map
-:math:`\lambda A^{-1}` as a few GEMMs; tested equal to the reference), and by the reference elsewhere.
+The reference, :func:`solve_axis_reference`, solves the matrix of :mod:`~illuminv_torch.wiener.operator` with
+:func:`~illuminv_torch.linalg.solve_tridiagonal`; :func:`solve_axis_tridiagonal` uses the blocked fast path
+(:mod:`~illuminv_torch.wiener._blocked`) where it applies.
 """
 
 from __future__ import annotations
