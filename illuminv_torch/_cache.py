@@ -1,12 +1,7 @@
-"""A cache for operators built once per shape/dtype/device (factorisations, interpolation matrices, ...).
+"""A cache for operators built once per shape, dtype and device.
 
-``functools.lru_cache`` alone is wrong for tensors under tracing: while ``torch.export`` traces, every tensor a
-cached builder creates is a fake tensor, and caching it would hand that fake tensor to every later eager call.
-:func:`tensor_cache` therefore builds without caching under ``torch.export``. Under ``torch.compile`` the
-builder is not traced at all: it runs eagerly through ``torch.compiler.disable`` (real tensors, cached as in
-eager mode), so the compiled graph receives the cached operator as an input instead of rebuilding it on every
-call (a traced builder would re-run its host-side construction, e.g. the angle search's sparse ``coalesce``, in
-every compiled call; docs/performance.md, "torch.compile").
+Under ``torch.export`` a builder makes fake tensors, which must not be cached, so it runs uncached; under
+``torch.compile`` it runs eagerly (``torch.compiler.disable``), so the graph receives the cached operator.
 """
 
 from __future__ import annotations

@@ -1,25 +1,14 @@
 """Input contract shared by every public entry point.
 
-One place decides what an image is, so that every function and module rejects bad input with the same words:
+* an image is a 4-D tensor ``(B, C, H, W)``, ``C`` 3 (RGB) or 1 (grey) where allowed; ``B = 0`` is valid;
+* float32 and float64 are computed as given, float16 and bfloat16 in float32 and cast back; integer and bool
+  tensors are refused with a hint (``image.float() / 255``);
+* values must be finite and in ``[0, 1]`` up to :data:`VALUE_TOLERANCE` (resampling overshoot, clamped in a
+  copy); 0-255 input gets a hint to divide by 255. The value checks read the data (a host sync on CUDA): they
+  are off while ``torch.compile`` traces, globally with :func:`set_checks` and, in the calling thread, inside
+  :func:`checks_disabled`; with them off nothing is clamped.
 
-* an image is a 4-D tensor ``(B, C, H, W)``; ``C`` is 3 (RGB) or 1 (grey) where the stage allows grey;
-* ``float32`` and ``float64`` are computed as given; ``float16`` and ``bfloat16`` are computed in ``float32`` and
-  the result is cast back to the input dtype; integer and bool tensors are rejected with a message that says
-  how to convert them (``image.float() / 255``);
-* values must be finite and lie in ``[0, 1]`` up to :data:`VALUE_TOLERANCE`: resampling and augmentation of a
-  ``[0, 1]`` image overshoot a little (float32 rounding gives 1.0000001, bicubic and Lanczos resizes ring past
-  0 and 1 at edges), so values within the tolerance are accepted and clamped to ``[0, 1]`` (a copy; the
-  caller's tensor is not modified), while input on another scale (0-255) is refused with a hint to divide by
-  255. These value checks read the data (a host sync on CUDA), so they can be switched off globally with
-  :func:`set_checks` or locally with :func:`checks_disabled`, as kornia does; they are skipped automatically
-  while ``torch.compile`` traces. With the checks off nothing is clamped: the input is used as given.
-  :func:`checks_disabled` acts on the calling thread only, so a pipeline can skip the checks in one thread
-  while another keeps them;
-* an empty batch (``B = 0``) is valid: every entry point returns an empty batch of the right shape;
-* the messages name the fix: a channels-last tensor gets ``image.permute(0, 3, 1, 2)``, a NumPy array gets
-  ``torch.from_numpy``, 8-bit values get ``image / 255``.
-
-Nothing is written before the checks pass, so a rejected call leaves no partial output behind.
+A rejected call leaves no partial output.
 """
 
 from __future__ import annotations
@@ -41,12 +30,7 @@ __all__ = [
 ]
 
 VALUE_TOLERANCE: float = 0.5
-"""How far outside ``[0, 1]`` an image may reach and still be accepted (then clamped to ``[0, 1]``).
-
-Bicubic and Lanczos resizes of real photos overshoot ``[0, 1]`` at saturated edges by less than this
-(``docs/results.md``, "Resampling overshoot"), while any 0-255 image that is not black exceeds 1.5 unless its
-brightest pixel is 0 or 1, so such input is still refused.
-"""
+"""How far outside ``[0, 1]`` an image may reach and still be accepted (then clamped to ``[0, 1]``)."""
 
 _VALUE_CHECKS = True
 _LOCAL = threading.local()  # per-thread depth of checks_disabled() blocks
@@ -55,13 +39,10 @@ _LOW_PRECISION = (torch.float16, torch.bfloat16)
 
 
 def set_checks(enabled: bool) -> None:
-    """Switch the value checks (range and finiteness) on or off for the whole process.
-
-    Shape and dtype checks always run; they cost nothing and never sync.
+    """Switch the value checks (range and finiteness) on or off for the whole process; shape and dtype always run.
 
     Args:
-        enabled: ``True`` (the default state) reads every input once to reject NaN/Inf and values outside
-            ``[0, 1]``; ``False`` skips that read, for CUDA hot paths where a host sync matters.
+        enabled: ``True`` (the default) reads every input once; ``False`` skips that read (no host sync).
     """
     global _VALUE_CHECKS
     _VALUE_CHECKS = bool(enabled)
@@ -76,10 +57,7 @@ def checks_enabled() -> bool:
 
 @contextlib.contextmanager
 def checks_disabled() -> Iterator[None]:
-    """Context manager that disables the value checks inside its block, in the calling thread only.
-
-    The layer uses it after checking its input once, so that the stages it calls do not read the data again.
-    """
+    """Context manager that disables the value checks inside its block, in the calling thread only."""
     _LOCAL.disabled = getattr(_LOCAL, "disabled", 0) + 1
     try:
         yield
@@ -195,23 +173,8 @@ def check_per_image(value: float | torch.Tensor, name: str, batch: int, like: to
     return torch.full((batch,), float(value), dtype=like.dtype, device=like.device)
 
 
-# --- angle ---
-
-
 def check_angles(angles: torch.Tensor | float, batch: int, like: torch.Tensor) -> torch.Tensor:
-    """Candidate angles (degrees) as an ``(A,)`` or ``(B, A)`` tensor on ``like``'s device, in its dtype.
-
-    Args:
-        angles: a number, or an ``(A,)`` / ``(B, A)`` tensor with ``A >= 1``.
-        batch: ``B``, the batch size a per-image grid must have.
-        like: a tensor of the wanted device and dtype.
-
-    Returns:
-        The angles as a tensor (``(1,)`` for a number).
-
-    Raises:
-        ValueError: another shape, or NaN/Inf angles (the latter only while the value checks run).
-    """
+    """Candidate angles (degrees; a number is ``(1,)``) as an ``(A,)`` or ``(B, A)`` tensor like ``like``."""
     a = angles if isinstance(angles, torch.Tensor) else torch.tensor(angles)
     if not a.dtype.is_floating_point:
         a = a.to(like.dtype)
@@ -228,17 +191,11 @@ def check_angles(angles: torch.Tensor | float, batch: int, like: torch.Tensor) -
 
 
 def check_fixed_angle(value: object) -> float:
-    """A fixed (calibrated) invariant angle in degrees, reduced to ``[0, 180)``.
-
-    Raises:
-        ValueError: not a finite number (bools are refused too).
-    """
+    """A fixed invariant angle in degrees (a finite number, not a bool), reduced to ``[0, 180)``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ValueError(f"fixed_angle must be a finite number of degrees or None, got {value!r}")
     return float(value) % 180.0
-# --- fusion ---
-# Validators of the chromaticity, fusion, output and baselines stages (one per rule). Those that read tensor
-# values (a host sync on CUDA) run only while checks_enabled().
+
 
 CHROMATICITY_KINDS: tuple[str, ...] = ("band_ratio", "geometric_mean")
 """The log-chromaticity spaces (:mod:`illuminv_torch.chromaticity.log_chromaticity`)."""
@@ -283,7 +240,7 @@ def check_same_shape(names: str, *tensors: torch.Tensor) -> None:
 
 
 def check_weights(weights: object) -> tuple[float, float] | torch.Tensor:
-    """The fusion weights ``(w_nu, w_shadow_free)`` as a ``(2,)`` tensor or a tuple (an iterable is read once)."""
+    """The fusion weights ``(w_nu, w_shadow_free)`` as a ``(2,)`` tensor or a tuple."""
     if not isinstance(weights, torch.Tensor):
         weights = tuple(weights)  # type: ignore[call-overload]
     shape = tuple(weights.shape) if isinstance(weights, torch.Tensor) else (len(weights),)
@@ -295,8 +252,7 @@ def check_weights(weights: object) -> tuple[float, float] | torch.Tensor:
 def check_fusion_inputs(
     nu: torch.Tensor, shadow_free: torch.Tensor, mask: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """The image checks of the fusions (eq. 14 and the trust fusion); returns the inputs (the mask clamped
-    within the resampling tolerance, see :func:`check_image`)."""
+    """The image checks of the fusions; returns the inputs (the mask clamped as by :func:`check_image`)."""
     nu = check_image(nu, "nu", channels=(1,), value_range=None)
     shadow_free = check_image(shadow_free, "shadow_free", channels=(1,), value_range=None)
     mask = check_image(mask, "mask", channels=(1,))
@@ -305,8 +261,7 @@ def check_fusion_inputs(
 
 
 def check_trust(trust: object, batch: int) -> None:
-    """Raise ``ValueError`` unless ``trust`` is a ``(batch,)`` tensor with values in ``[0, 1]`` (the values are
-    read only while :func:`checks_enabled`)."""
+    """Raise ``ValueError`` unless ``trust`` is a ``(batch,)`` tensor with values in ``[0, 1]``."""
     if not isinstance(trust, torch.Tensor) or trust.shape != (batch,):
         raise ValueError(f"trust must be a ({batch},) tensor, got {getattr(trust, 'shape', trust)!r}")
     if checks_enabled() and not bool(((trust >= 0) & (trust <= 1)).all()):
@@ -314,8 +269,7 @@ def check_trust(trust: object, batch: int) -> None:
 
 
 def check_sigma(sigma: float | torch.Tensor) -> float | torch.Tensor:
-    """A blur's ``sigma``, a finite number > 0 or a one-element tensor (returned 0-d; its value is read only
-    while :func:`checks_enabled`)."""
+    """A blur's ``sigma``: a finite number > 0, or a one-element tensor (returned 0-d)."""
     if isinstance(sigma, torch.Tensor):
         if sigma.numel() != 1:
             raise ValueError(f"sigma must be a float or a one-element tensor, got shape {tuple(sigma.shape)}")
@@ -326,10 +280,8 @@ def check_sigma(sigma: float | torch.Tensor) -> float | torch.Tensor:
     return sigma
 
 
-
 def check_shadow_field_args(angle: object, batch: int, sigma: float, bins: int, eps: float) -> None:
-    """The checks of :func:`~illuminv_torch.fusion.shadow_field`: ``angle`` a ``(batch,)`` tensor, ``sigma`` and
-    ``eps`` finite and > 0, ``bins`` an integer >= 2."""
+    """``angle`` a ``(batch,)`` tensor, ``sigma`` and ``eps`` finite and > 0, ``bins`` an integer >= 2."""
     if not isinstance(angle, torch.Tensor) or angle.shape != (batch,):
         raise ValueError(f"angle must be a ({batch},) tensor of degrees, got {getattr(angle, 'shape', angle)!r}")
     check_positive(sigma, "sigma")
@@ -338,12 +290,8 @@ def check_shadow_field_args(angle: object, batch: int, sigma: float, bins: int, 
         raise ValueError(f"bins must be an integer >= 2, got {bins!r}")
 
 
-# --- wiener ---
-
-
 def check_wiener_parameter(value: float | torch.Tensor, name: str, batch: int) -> None:
-    """Check ``lam`` or ``gamma`` of a Wiener function: a finite number > 0, or a 0-d, ``(1,)`` or ``(B,)``
-    floating tensor of such values (the values are read only ``if checks_enabled()``: a host sync on CUDA)."""
+    """``lam`` or ``gamma``: a finite number > 0, or a 0-d, ``(1,)`` or ``(B,)`` floating tensor of such values."""
     if not isinstance(value, torch.Tensor):
         check_positive(value, name)
         return
@@ -356,7 +304,7 @@ def check_wiener_parameter(value: float | torch.Tensor, name: str, batch: int) -
 
 
 def check_solver(solver: object, gamma: float | torch.Tensor) -> None:
-    """Check the Wiener ``solver`` name, and that ``"tridiagonal"`` (eq. 7) is asked for with :math:`\\gamma = 2`."""
+    """A known Wiener ``solver``; ``"tridiagonal"`` (eq. 7) only with gamma = 2."""
     if solver not in ("auto", "tridiagonal", "spectral"):
         raise ValueError(f"solver must be 'auto', 'tridiagonal' or 'spectral', got {solver!r}")
     if solver == "tridiagonal" and (isinstance(gamma, torch.Tensor) or float(gamma) != 2.0):

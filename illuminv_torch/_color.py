@@ -1,5 +1,4 @@
-"""The one grey conversion every stage uses (:func:`to_grey`), and the per-image channel combination it is computed
-with (:func:`channel_mix`)."""
+"""The grey conversion every stage uses (:func:`to_grey`) and the per-image channel combination (:func:`channel_mix`)."""
 
 from __future__ import annotations
 
@@ -15,7 +14,7 @@ GREY_WEIGHTS = (0.299, 0.587, 0.114)
 
 @tensor_cache(maxsize=16)
 def grey_weights(dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    """:data:`GREY_WEIGHTS` as a ``(3,)`` tensor, cached: building it per call would be a host-to-device copy."""
+    """:data:`GREY_WEIGHTS` as a ``(3,)`` tensor, cached (no host-to-device copy per call)."""
     return torch.tensor(GREY_WEIGHTS, dtype=dtype, device=device)
 
 
@@ -43,20 +42,12 @@ def channel_mix(x: torch.Tensor, weights: torch.Tensor, offset: float = 0.0) -> 
     Returns:
         The combination, shape :math:`(B, 1, H, W)`.
     """
-    # A non-contiguous input (channels_last, a slice, an expanded grey) is copied once: the GEMM then computes
-    # the same sums in the same order whatever the layout, so the layer's fused front end and the public
-    # functions give bit-identical results.
+    # contiguous: the same sums in the same order whatever the layout (bit-identical to the fused front end)
     return _ChannelMix.apply(x.contiguous(), weights, offset)
 
 
 class _ChannelMix(torch.autograd.Function):
-    """:func:`channel_mix` of a contiguous input: one batched GEMM, with a hand-written backward.
-
-    The forward is ``offset + w_b @ x_b.view(C, H*W)``; the map is affine, so the input gradient is one broadcast
-    product ``g * w``, and the weights' gradient (only when they require it) one GEMM of the gradient with the
-    saved input. Both are plain differentiable operations on saved tensors, so double backward works. Fast path
-    (against the broadcast sum ``(x * w).sum(1)``); see docs/performance.md, Wiener stage.
-    """
+    """``offset + w_b @ x_b.view(C, H*W)`` as one batched GEMM; backward ``g * w`` and ``g @ x^T`` (differentiable)."""
 
     @staticmethod
     def forward(ctx, x, weights, offset):  # type: ignore[override]
@@ -66,7 +57,7 @@ class _ChannelMix(torch.autograd.Function):
         ctx.save_for_backward(x if weights.requires_grad else None, weights)
         out = torch.bmm(wb, x.view(b, c, h * w))
         if offset != 0.0:
-            out.add_(offset)  # in place: baddbmm with a broadcast offset first copies it into the output (slower)
+            out.add_(offset)
         return out.view(b, 1, h, w)
 
     @staticmethod

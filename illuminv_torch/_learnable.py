@@ -12,8 +12,7 @@ from torch import nn
 
 __all__ = ["LEARNABLE", "LEARNABLE_FUSION", "LEARNABLE_REFLECTANCE", "LearnableValues"]
 
-#: The learnable values of the Wiener stage (:class:`~illuminv_torch.wiener.Reflectance`), with the lower bound
-#: each is kept above.
+#: The learnable values of the Wiener stage (:class:`~illuminv_torch.wiener.Reflectance`) and their lower bounds.
 LEARNABLE_REFLECTANCE: dict[str, float] = {"lam": 1e-4, "cutoff": 0.1, "gamma": 0.1}
 #: The learnable values of the fusion stage (:class:`~illuminv_torch.fusion.Fusion`).
 LEARNABLE_FUSION: dict[str, float] = {"mask_sigma": 1e-3, "fusion_weights": 0.0}
@@ -26,16 +25,13 @@ def _inverse_softplus(y: float) -> float:
 
 
 class LearnableValues(nn.Module):
-    r"""A stage's named values; those in ``learnable`` are parameters :math:`v = b + \mathrm{softplus}(r)`.
-
-    The raw parameter ``raw_<name>`` starts where :math:`v` equals the given value (at least :math:`b + 10^{-6}`),
-    so a learnable stage computes what the fixed one does until it is trained.
+    r"""A stage's named values; those in ``learnable`` are parameters :math:`v = b + \mathrm{softplus}(r)`, whose
+    ``raw_<name>`` starts where :math:`v` is the given value (at least :math:`b + 10^{-6}`).
 
     Args:
         values: each name's value (a float, a tuple of floats, or ``None`` for an unused value).
         bounds: each learnable name's lower bound :math:`b`.
-        learnable: the names to learn, registered in this order (DistributedDataParallel matches gradients across
-            processes by registration order).
+        learnable: the names to learn, registered in this order (DistributedDataParallel relies on it).
     """
 
     def __init__(self, values: Mapping[str, Any], bounds: Mapping[str, float], learnable: tuple[str, ...]) -> None:

@@ -1,23 +1,14 @@
-r"""Fast path of the layer's per-pixel front end: grey, :math:`f` (eq. 2) and :math:`I'` (eq. 13) in one pass.
-
-For an RGB batch :math:`x` and per-image projection weights :math:`a` (:func:`~illuminv_torch.chromaticity.
-projection.projection_weights`) it returns
+r"""The layer's per-pixel front end in one pass: grey, :math:`f` (eq. 2) and :math:`I'` (eq. 13).
 
 .. math::
     g = w^\top x, \qquad f = \log(g + \epsilon), \qquad I' = a^\top \log\max(x, \epsilon_\chi),
 
-with :math:`w` the Rec. 601 weights: the grey image feeds the brightness mask, :math:`f` the Wiener stage and
-:math:`I'` the fusion. Its references are :func:`~illuminv_torch._color.to_grey`,
-:func:`~illuminv_torch.wiener.log_image` (bit for bit) and :func:`~illuminv_torch.chromaticity.shadow_free`
-(``tests/test_image_logs.py`` checks them, gradients included). What it buys is the backward: the input
-gradient is written into one buffer in five in-place passes,
+(:math:`w`: Rec. 601 weights; :math:`a`: :func:`~illuminv_torch.chromaticity.projection.projection_weights`),
+equal to :func:`~illuminv_torch._color.to_grey`, :func:`~illuminv_torch.wiener.log_image` and
+:func:`~illuminv_torch.chromaticity.shadow_free`. The backward writes the input gradient in place,
 
 .. math::
-    \partial L / \partial x_c = [x_c > \epsilon_\chi]\, a_c\, \bar I' / x_c + w_c\, \bigl(\bar g + \bar f / (g + \epsilon)\bigr),
-
-(bars: incoming gradients) instead of autograd's seven full-size three-channel temporaries, the mask taking its
-gradient through :math:`g` (one plane). Under ``create_graph=True`` the same formula is built from differentiable
-operations (double backward works). Fast path; see docs/performance.md, Wiener stage.
+    \partial L / \partial x_c = [x_c > \epsilon_\chi]\, a_c\, \bar I' / x_c + w_c\, \bigl(\bar g + \bar f / (g + \epsilon)\bigr).
 """
 
 from __future__ import annotations
@@ -33,14 +24,8 @@ __all__ = ["image_logs"]
 def image_logs(
     x: torch.Tensor, weights: torch.Tensor, eps: float, chroma_eps: float
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``(grey, f, shadow_free)``, each ``(B, 1, H, W)``, of a checked contiguous RGB batch (see the module doc).
-
-    Args:
-        x: ``(B, 3, H, W)`` in ``[0, 1]``, contiguous, in its compute dtype.
-        weights: ``(B, 3)`` projection weights, may require grad.
-        eps: the offset inside the log of ``f``.
-        chroma_eps: the floor of every channel before the log of :math:`I'`.
-    """
+    """``(grey, f, shadow_free)``, each ``(B, 1, H, W)``, of a checked RGB batch ``x`` in its compute dtype and
+    ``(B, 3)`` projection ``weights``; ``eps`` inside the log of ``f``, ``chroma_eps`` the floor of the channels."""
     return _ImageLogs.apply(x.contiguous(), weights.to(x.dtype), float(eps), float(chroma_eps))
 
 

@@ -1,19 +1,11 @@
 """Projection of log-chromaticity onto the illumination-invariant direction (Shakeri & Zhang 2016, eq. 13).
 
-Angle convention (used by every function of this package): ``theta`` is in **degrees** and is the direction of
-the projection that **removes** illumination, ``I' = chi' . (cos theta, sin theta)`` (eq. 13, ``e_perp`` at
-angle ``theta`` from the ``chi_1`` axis). The illumination direction ``e`` of eq. 12 is ``theta +- 90 deg``.
-``theta`` and ``theta + 180`` give ``I'`` and ``-I'``, so the search space is ``[0, 180)``.
-
-For ``chromaticity="band_ratio"`` and narrow-band sensors peaking at ``lambda_R, lambda_G, lambda_B``, Wien's
-approximation (eq. 10) gives ``chi' = s + (c2 / T) e`` with
-``e = (1/lambda_B - 1/lambda_R, 1/lambda_B - 1/lambda_G)`` (both components positive; a warmer light, smaller
-``T``, moves ``chi'`` along ``+e``; this is minus the ``(1/lambda_R - 1/lambda_B, 1/lambda_G - 1/lambda_B)``
-often quoted, the same line). So ``e`` points into the first quadrant and the invariant ``theta`` lies in
-``(90, 180)``; for typical cameras about 120-130 deg.
-
-The fixed-direction invariant of Maddern et al. (ICRA-W 2014) is the same projection at a fixed angle
-(:mod:`illuminv_torch.baselines.maddern`).
+Angle convention (every function of this package): ``theta`` is in **degrees** and is the direction of the
+projection that **removes** illumination, ``I' = chi' . (cos theta, sin theta)`` (eq. 13, ``e_perp`` at ``theta``
+from the ``chi_1`` axis); the illumination direction ``e`` of eq. 12 is ``theta +- 90 deg``. ``theta + 180``
+gives ``-I'``, so the search space is ``[0, 180)``. For band ratios and narrow-band sensors, Wien's approximation
+(eq. 10) gives ``chi' = s + (c2 / T) e`` with ``e = (1/lambda_B - 1/lambda_R, 1/lambda_B - 1/lambda_G)`` in the
+first quadrant (minus the often quoted form, the same line), so ``theta`` lies in ``(90, 180)``.
 """
 
 from __future__ import annotations
@@ -37,27 +29,18 @@ def shadow_free(
 ) -> torch.Tensor:
     r"""The 1-D shadow-free image :math:`I' = \chi' \cdot (\cos\theta, \sin\theta)` (eq. 13).
 
-    ``theta`` is the projection direction that removes illumination (module convention; the illumination
-    direction ``e`` is ``theta +- 90 deg``). The result is the log-domain invariant ``I'``; the paper's
-    ``I = exp(I')`` is ``shadow_free(...).exp()``. Differentiable with respect to the image (or chromaticity)
-    and the angle.
-
-    A log-chromaticity input is projected as eq. 13 reads. An RGB input takes the same projection as one
-    per-image combination of the channel logs, ``I' = a . log max(rho, eps)`` with ``a`` =
-    :func:`projection_weights` (the 2-channel :math:`\chi'` is never built; equal to projecting
-    :func:`log_chromaticity` up to rounding, tested). Fast path; see docs/performance.md, Fusion and
-    chromaticity.
+    ``theta``: the module's convention. The result is the log-domain ``I'`` (the paper's ``I`` is its ``exp``),
+    differentiable in the input and the angle. An RGB input is projected as ``I' = a . log max(rho, eps)`` with
+    ``a`` = :func:`projection_weights` (:math:`\chi'` is never built).
 
     Args:
-        image_or_chroma: an RGB image batch in ``[0, 1]`` (3 channels; converted with
-            :func:`log_chromaticity` of ``chromaticity`` and ``eps``) or a log-chromaticity batch (2 channels,
-            any finite values; ``chromaticity`` and ``eps`` are then unused).
+        image_or_chroma: an RGB batch in ``[0, 1]`` (3 channels) or a log-chromaticity batch (2 channels, any
+            finite values; ``chromaticity`` and ``eps`` are then unused).
         angle: ``theta`` in degrees: a float for the whole batch or a tensor of shape ``(B,)``.
         chromaticity: chromaticity of a 3-channel input, ``"band_ratio"`` (eq. 11, default) or
             ``"geometric_mean"``.
         eps: floor before the logarithm, see :func:`log_chromaticity`.
-        keep: optional ``(B,)`` bool (RGB input); ``I'`` is 0 for the images where it is false (the layer's
-            achromatic images), at no extra pass.
+        keep: optional ``(B,)`` bool (RGB input); ``I'`` is 0 where it is false (the layer's achromatic images).
 
     Returns:
         ``I'`` in the dtype of the input.
@@ -68,6 +51,7 @@ def shadow_free(
         - output: :math:`(B, 1, H, W)`
 
     Example:
+        >>> from illuminv_torch.chromaticity import log_chromaticity
         >>> x = torch.rand(2, 3, 4, 5, dtype=torch.float64)
         >>> torch.allclose(shadow_free(x, 120.0), shadow_free(log_chromaticity(x), 120.0))
         True
@@ -99,18 +83,13 @@ def projection_weights(
 ) -> torch.Tensor:
     r"""``(B, 3)`` weights ``a`` with :math:`I' = a \cdot \log\rho` (eq. 13 as one channel combination).
 
-    :math:`I' = \chi' \cdot d` with :math:`d = (\cos\theta, \sin\theta)` is linear in
-    :math:`\log\rho = \log\max(\rho, \epsilon)`: for band ratios
-    :math:`I' = d_1 \log R + d_2 \log G - (d_1 + d_2) \log B`, for the geometric mean
-    :math:`I' = (d^\top U) \log\rho`. So :math:`I'` is one per-image channel combination of the logs (one
-    GEMM, :func:`~illuminv_torch._color.channel_mix`) and the 2-channel :math:`\chi'` is never built.
-    ``keep`` (``(B,)`` bool) zeroes the weights of the images where it is false (the layer's achromatic
-    images), so their :math:`I'` is 0 at no extra pass.
+    With :math:`d = (\cos\theta, \sin\theta)`: band ratios give
+    :math:`I' = d_1 \log R + d_2 \log G - (d_1 + d_2) \log B`, the geometric mean :math:`I' = (d^\top U) \log\rho`.
 
     Args:
         angle: ``(B,)`` angles in degrees.
         chromaticity: ``"band_ratio"`` (default) or ``"geometric_mean"``.
-        keep: optional ``(B,)`` bool.
+        keep: optional ``(B,)`` bool; zeroes the weights where it is false.
 
     Returns:
         The weights, in the dtype of ``angle``.
