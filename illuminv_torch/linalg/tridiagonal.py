@@ -124,16 +124,10 @@ def solve_tridiagonal(
             raise TypeError(f"solve_tridiagonal: {name} must be float32 or float64, got {t.dtype}")
         if t.ndim == 0:
             raise ValueError(f"solve_tridiagonal: {name} must have at least one dimension")
-    if len({t.dtype for t in named.values()}) > 1:
-        raise TypeError(
-            "solve_tridiagonal: all inputs must share one dtype, got "
-            + ", ".join(f"{k}={v.dtype}" for k, v in named.items())
-        )
-    if len({t.device for t in named.values()}) > 1:
-        raise TypeError(
-            "solve_tridiagonal: all inputs must be on one device, got "
-            + ", ".join(f"{k}={v.device}" for k, v in named.items())
-        )
+    for attr, rule in (("dtype", "share one dtype"), ("device", "be on one device")):
+        if len({getattr(t, attr) for t in named.values()}) > 1:
+            got = ", ".join(f"{k}={getattr(v, attr)}" for k, v in named.items())
+            raise TypeError(f"solve_tridiagonal: all inputs must {rule}, got {got}")
     n = diag.shape[-1]
     if n == 0:
         raise ValueError("solve_tridiagonal: diag is empty (n = 0)")
@@ -148,11 +142,10 @@ def solve_tridiagonal(
             f"solve_tridiagonal: rhs must have n = {n} entries in its last dimension, got shape {tuple(rhs.shape)}"
         )
     try:
-        torch.broadcast_shapes(*(t.shape[:-1] for t in named.values()))
+        batch = torch.broadcast_shapes(*(t.shape[:-1] for t in named.values()))
     except RuntimeError as err:
         shapes = ", ".join(f"{k}={tuple(v.shape)}" for k, v in named.items())
         raise ValueError(f"solve_tridiagonal: batch dimensions do not broadcast: {shapes}") from err
     for name, t in named.items():
         check_finite(t, f"solve_tridiagonal: {name}")
-    batch = torch.broadcast_shapes(*(t.shape[:-1] for t in named.values()))
     return _TridiagonalSolve.apply(lower, diag, upper, rhs.expand(*batch, n))

@@ -39,7 +39,11 @@ class BlockedOperator(NamedTuple):
 
 
 def _choose_block(n: int, dim: int, dtype: torch.dtype) -> int | None:
-    """The divisor ``K`` of ``n`` in ``[8, 64]`` (two blocks or more) of least cost model, or None."""
+    """The divisor ``K`` of ``n`` in ``[8, 64]`` (two blocks or more) of least modelled cost, or None.
+
+    Cost per sample (docs/performance.md): the local GEMM ``2K`` along rows, ``K`` along columns, the coupling
+    ``8n / K^2``; halved when ``K`` is a multiple of the SIMD width.
+    """
     simd = 64 // torch.empty((), dtype=dtype).element_size()
     best, best_cost = None, float("inf")
     for k in range(_BLOCK_MIN, min(_BLOCK_MAX, n // 2) + 1):

@@ -20,14 +20,14 @@ DEFAULT_CUTOFF: float = 2.3
 
 
 def wiener_cutoff(lam: float, gamma: float = 2.0) -> float:
-    """Half-gain frequency of the Wiener low-pass in cycles per pixel (0.5 when it lies beyond Nyquist).
+    """Half-gain frequency :math:`\\kappa_c` of the Wiener low-pass in cycles per pixel (0.5 beyond Nyquist).
 
-    Args:
-        lam: :math:`\\lambda > 0`.
-        gamma: :math:`\\gamma > 0`.
+    Raises:
+        ValueError: ``lam`` or ``gamma`` not > 0.
 
-    Returns:
-        :math:`\\kappa_c` in cycles per pixel.
+    Example:
+        >>> round(wiener_cutoff(0.5), 3)
+        0.115
     """
     if lam <= 0 or gamma <= 0:
         raise ValueError(f"lam and gamma must be positive, got {lam}, {gamma}")
@@ -75,14 +75,12 @@ def resolution_aware_lambda(
     r""":math:`\lambda_\mathrm{ref} (w_\mathrm{ref}/w)^\gamma`: the cut-off of ``reference_lambda`` at
     ``reference_width`` kept in cycles per image width (small-angle form; the ``resolution_aware`` preset).
 
-    Args:
-        width: working image width in pixels.
-        reference_width: the width at which ``reference_lambda`` applies.
-        reference_lambda: :math:`\lambda` at ``reference_width``.
-        gamma: the filter exponent :math:`\gamma` (the paper's 2).
+    Raises:
+        ValueError: a width or ``reference_lambda`` not > 0.
 
-    Returns:
-        :math:`\lambda` for ``width``.
+    Example:
+        >>> resolution_aware_lambda(640)
+        0.125
     """
     if width <= 0 or reference_width <= 0 or reference_lambda <= 0:
         raise ValueError(

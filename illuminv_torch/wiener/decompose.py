@@ -93,9 +93,7 @@ def decompose_log(
 
     Args:
         f: log image, shape :math:`(B, 1, H, W)`.
-        lam: :math:`\lambda > 0`, a float or a :math:`()`, :math:`(1,)` or :math:`(B,)` tensor.
-        gamma: :math:`\gamma > 0`, a float or a tensor (a tensor, or :math:`\gamma \ne 2`, needs the spectral path).
-        solver: ``"auto"``, ``"tridiagonal"`` or ``"spectral"``, see :func:`wiener_decompose`.
+        lam, gamma, solver: as in :func:`wiener_decompose` (a tensor ``lam`` may also be :math:`()` or :math:`(1,)`).
 
     Returns:
         ``(mu_x, mu_y, nu)``, each contiguous, shape :math:`(B, 1, H, W)`.
@@ -128,10 +126,7 @@ def reflectance_log(
     (:func:`~illuminv_torch.wiener._blocked.blocked_reflectance`) or the spectral path applies.
 
     Args:
-        f: log image, shape :math:`(B, 1, H, W)`.
-        lam: :math:`\lambda > 0`, a float or a :math:`()`, :math:`(1,)` or :math:`(B,)` tensor.
-        gamma: :math:`\gamma > 0`, a float or a tensor.
-        solver: ``"auto"``, ``"tridiagonal"`` or ``"spectral"``, see :func:`wiener_decompose`.
+        f, lam, gamma, solver: as in :func:`decompose_log`.
 
     Returns:
         :math:`\nu`, shape :math:`(B, 1, H, W)`.
@@ -214,11 +209,7 @@ class WienerReflectance(nn.Module):
     r"""Module form of :func:`wiener_decompose`: :math:`\nu` alone, or with ``return_all`` the :class:`WienerResult`.
 
     Args:
-        lam: :math:`\lambda` of eq. 7 (paper: 0.5).
-        gamma: :math:`\gamma` of eq. 4 (paper: 2).
-        eps: offset inside the log.
-        linearize: undo the sRGB curve first.
-        solver: Wiener solver, see :func:`wiener_decompose`.
+        lam, gamma, eps, linearize, solver: as in :func:`wiener_decompose`.
         return_all: return the :class:`WienerResult` instead of :math:`\nu` alone.
 
     Shape:

@@ -14,15 +14,7 @@ __all__ = ["wiener_diagonal", "wiener_matrix"]
 
 
 def wiener_diagonal(n: int, lam: float | torch.Tensor) -> list[float] | torch.Tensor:
-    r"""Main diagonal of :math:`\lambda I + D^\top D` (the off-diagonals are :math:`-1`).
-
-    Args:
-        n: system length.
-        lam: :math:`\lambda`, a float or a tensor of any shape.
-
-    Returns:
-        ``n`` floats for a float ``lam``; else a tensor of shape ``lam.shape + (n,)``.
-    """
+    r"""Main diagonal of :math:`\lambda I + D^\top D`: ``n`` floats, or a ``lam.shape + (n,)`` tensor."""
     if isinstance(lam, torch.Tensor):
         dtd = torch.full((n,), 2.0, dtype=lam.dtype, device=lam.device)
         dtd[0] = dtd[-1] = 1.0

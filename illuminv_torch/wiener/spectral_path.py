@@ -27,17 +27,8 @@ __all__ = ["dct_gain", "filter_coefficients", "solve_axis_spectral", "spectral_r
 
 
 def dct_gain(n: int, lam: torch.Tensor | float, gamma: torch.Tensor | float, like: torch.Tensor) -> torch.Tensor:
-    r"""Gain :math:`g_k = \lambda / (\lambda + \omega_k^\gamma)`, :math:`k = 0, \dots, n-1` (:math:`g_0 = 1`).
-
-    Args:
-        n: signal length.
-        lam: :math:`\lambda`, a float or a tensor of shape :math:`()`, :math:`(1,)` or :math:`(B,)`.
-        gamma: :math:`\gamma`, a float or a tensor of the same shapes.
-        like: a tensor whose dtype and device the gain takes.
-
-    Returns:
-        The gain, shape :math:`(n,)` for floats and one-element tensors or :math:`(B, n)` for per-image tensors.
-    """
+    r"""Gain :math:`g_k = \lambda / (\lambda + \omega_k^\gamma)`, :math:`k < n`, in ``like``'s dtype and device:
+    :math:`(n,)`, or :math:`(B, n)` for a per-image ``lam`` or ``gamma``."""
     k = torch.arange(1, n, dtype=like.dtype, device=like.device)
     log_omega = torch.log(2.0 * torch.sin(k * (math.pi / (2 * n))))  # omega_k > 0 for k >= 1
     power = torch.exp(_per_image(gamma, like) * log_omega)  # omega^gamma, written so that d/dgamma stays finite
@@ -56,14 +47,8 @@ def _per_image(value: torch.Tensor | float, like: torch.Tensor) -> torch.Tensor 
 
 
 def filter_coefficients(gain: torch.Tensor) -> torch.Tensor:
-    r"""The gain pairs :math:`(g_k, g_{n-k})`, :math:`k = 0, \dots, \lfloor n/2 \rfloor` (:math:`g_n = 0`).
-
-    Args:
-        gain: :math:`g_k`, shape :math:`(..., n)`.
-
-    Returns:
-        Shape :math:`(..., n // 2 + 1, 2)`.
-    """
+    r"""The gain pairs :math:`(g_k, g_{n-k})`, :math:`k \le n/2` (:math:`g_n = 0`): :math:`(..., n)` to
+    :math:`(..., n/2 + 1, 2)`."""
     m = gain.shape[-1] // 2 + 1
     mirrored = torch.cat([gain.new_zeros(*gain.shape[:-1], 1), gain[..., 1:].flip(-1)], dim=-1)  # g_{n-k}
     return torch.stack([gain[..., :m], mirrored[..., :m]], dim=-1)
@@ -90,7 +75,7 @@ def _permute(x: torch.Tensor, index: torch.Tensor, dim: int) -> torch.Tensor:
 
 
 def _cosine_spectrum(x: torch.Tensor, dim: int) -> torch.Tensor:
-    """``Z = exp(-i pi k / 2n) rfft(v)`` along ``dim`` (``v``: ``x`` in Makhoul's order)."""
+    """``Z = exp(-i pi k / 2n) rfft(v)`` along ``dim`` (``v``: ``x`` in Makhoul's order); differentiable."""
     return _ordered_spectrum(_permute(x, _order(x.shape[dim], x.device), dim), dim)
 
 
@@ -154,7 +139,7 @@ class _SpectralSolve(torch.autograd.Function):
             grad_x = _SpectralSolve.apply(grad, coef, dim) if ctx.needs_input_grad[0] else None
             grad_coef = None
             if ctx.needs_input_grad[1]:
-                z, z_grad = _differentiable_spectrum(x, dim), _differentiable_spectrum(grad, dim)
+                z, z_grad = _cosine_spectrum(x, dim), _cosine_spectrum(grad, dim)
                 grad_coef = _coefficient_gradient(z, z_grad, n, shared, dim)
             return grad_x, grad_coef, None
         z_grad = _cosine_spectrum(grad, dim)
@@ -163,13 +148,6 @@ class _SpectralSolve(torch.autograd.Function):
             grad_coef = _coefficient_gradient(_cosine_spectrum(x, dim), z_grad, n, shared, dim)
         grad_x = _invert(z_grad, coef, n, dim) if ctx.needs_input_grad[0] else None
         return grad_x, grad_coef, None
-
-
-def _differentiable_spectrum(x: torch.Tensor, dim: int) -> torch.Tensor:
-    """:func:`_cosine_spectrum` with out-of-place operations (recorded by autograd under ``create_graph``)."""
-    n = x.shape[dim]
-    spectrum = torch.fft.rfft(_permute(x, _order(n, x.device), dim), dim=dim)
-    return spectrum * _twiddle(n, x, -1.0, dim)
 
 
 @tensor_cache(maxsize=32)
@@ -210,7 +188,7 @@ class _SpectralReflectance(torch.autograd.Function):
             grad_f = _SpectralReflectance.apply(grad, coef_x, coef_y) if ctx.needs_input_grad[0] else None
             grads = [
                 -_coefficient_gradient(
-                    _differentiable_spectrum(f, dim), _differentiable_spectrum(grad, dim), n, coef.dim() == 2, dim
+                    _cosine_spectrum(f, dim), _cosine_spectrum(grad, dim), n, coef.dim() == 2, dim
                 )
                 if ctx.needs_input_grad[i]
                 else None
@@ -244,6 +222,12 @@ def spectral_reflectance(f: torch.Tensor, lam: torch.Tensor | float, gamma: torc
 
     Returns:
         :math:`\nu`, shape :math:`(B, 1, H, W)`, contiguous.
+
+    Example:
+        >>> f = torch.rand(1, 1, 6, 9, dtype=torch.float64)
+        >>> nu = 2 * f - solve_axis_spectral(f, 0.5, 2.0, -1) - solve_axis_spectral(f, 0.5, 2.0, -2)
+        >>> torch.allclose(spectral_reflectance(f, 0.5, 2.0), nu)
+        True
     """
     if f.numel() == 0:  # an empty batch: MKL's FFT refuses empty input, and nu is empty too
         return f.clone()
@@ -256,16 +240,12 @@ def spectral_reflectance(f: torch.Tensor, lam: torch.Tensor | float, gamma: torc
 def solve_axis_spectral(
     f: torch.Tensor, lam: torch.Tensor | float, gamma: torch.Tensor | float, dim: int
 ) -> torch.Tensor:
-    r"""Apply eq. 4 along ``dim`` (``-1``: rows, :math:`\mu_x`; ``-2``: columns, :math:`\mu_y`).
+    r""":math:`\mu` of eq. 4 along ``dim`` (``-1``: rows, :math:`\mu_x`; ``-2``: columns, :math:`\mu_y`), contiguous;
+    ``f``, ``lam``, ``gamma`` as in :func:`spectral_reflectance`.
 
-    Args:
-        f: log image, shape :math:`(B, 1, H, W)`.
-        lam: :math:`\lambda > 0`, a float or a :math:`()`, :math:`(1,)` or :math:`(B,)` tensor.
-        gamma: :math:`\gamma > 0`, a float or a tensor of the same shapes.
-        dim: ``-1`` or ``-2``.
-
-    Returns:
-        :math:`\mu`, shape :math:`(B, 1, H, W)`, contiguous.
+    Example:
+        >>> solve_axis_spectral(torch.ones(1, 1, 4, 6), 0.5, 2.0, -1).allclose(torch.ones(1, 1, 4, 6))
+        True
     """
     if f.numel() == 0:  # an empty batch: MKL's FFT refuses empty input, and mu is empty too
         return f.clone()

@@ -37,15 +37,7 @@ def solve_axis_reference(f: torch.Tensor, lam: float | torch.Tensor, dim: int) -
 
 
 def solve_axis_tridiagonal(f: torch.Tensor, lam: float | torch.Tensor, dim: int) -> torch.Tensor:
-    r"""Eq. 7 along ``dim``: :func:`solve_axis_reference`, by the blocked fast path where it applies.
-
-    Args:
-        f: log image, shape :math:`(B, 1, H, W)`.
-        lam: :math:`\lambda > 0`, a float or a tensor of shape :math:`()`, :math:`(1,)` or :math:`(B,)`.
-        dim: ``-1`` (rows, :math:`\mu_x`) or ``-2`` (columns, :math:`\mu_y`).
-
-    Returns:
-        :math:`\mu`, shape :math:`(B, 1, H, W)`.
+    r"""Eq. 7 along ``dim``: :func:`solve_axis_reference` (same arguments), by the blocked fast path where it applies.
 
     Example:
         >>> f = torch.rand(2, 1, 8, 48, dtype=torch.float64)
