@@ -185,8 +185,7 @@ def check_angles(angles: torch.Tensor | float, batch: int, like: torch.Tensor) -
         raise ValueError(
             f"angles must have shape (A,) or (B, A) with B = {batch} and A >= 1, got {tuple(a.shape)}"
         )
-    if checks_enabled():
-        check_finite(a, "angles")
+    check_finite(a, "angles")
     return a
 
 
@@ -232,13 +231,6 @@ def check_achromatic_args(tol: float, min_fraction: float) -> None:
         raise ValueError(f"min_fraction must be in (0, 1], got {min_fraction}")
 
 
-def check_same_shape(names: str, *tensors: torch.Tensor) -> None:
-    """Raise ``ValueError`` unless every tensor has the shape of the first (``names``: e.g. ``"f, g and h"``)."""
-    if any(t.shape != tensors[0].shape for t in tensors[1:]):
-        shapes = ", ".join(str(tuple(t.shape)) for t in tensors)
-        raise ValueError(f"{names} must have the same shape, got {shapes}")
-
-
 def check_weights(weights: object) -> tuple[float, float] | torch.Tensor:
     """The fusion weights ``(w_nu, w_shadow_free)`` as a ``(2,)`` tensor or a tuple."""
     if not isinstance(weights, torch.Tensor):
@@ -256,7 +248,9 @@ def check_fusion_inputs(
     nu = check_image(nu, "nu", channels=(1,), value_range=None)
     shadow_free = check_image(shadow_free, "shadow_free", channels=(1,), value_range=None)
     mask = check_image(mask, "mask", channels=(1,))
-    check_same_shape("nu, shadow_free and mask", nu, shadow_free, mask)
+    if not nu.shape == shadow_free.shape == mask.shape:
+        shapes = ", ".join(str(tuple(t.shape)) for t in (nu, shadow_free, mask))
+        raise ValueError(f"nu, shadow_free and mask must have the same shape, got {shapes}")
     return nu, shadow_free, mask
 
 

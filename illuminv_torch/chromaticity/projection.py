@@ -92,11 +92,7 @@ def projection_weights(
         keep: optional ``(B,)`` bool; zeroes the weights where it is false.
 
     Returns:
-        The weights, in the dtype of ``angle``.
-
-    Shape:
-        - angle: :math:`(B,)`
-        - output: :math:`(B, 3)`
+        The ``(B, 3)`` weights, in the dtype of ``angle``.
 
     Example:
         >>> projection_weights(torch.tensor([0.0]))

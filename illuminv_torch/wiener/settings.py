@@ -21,11 +21,7 @@ class WienerSettings:
             the image width (:func:`~illuminv_torch.wiener.lambda_for_cutoff`).
         cutoff: Wiener cut-off in cycles per image width (default
             :data:`~illuminv_torch.wiener.cutoff.DEFAULT_CUTOFF`); used when ``lam`` is ``None``.
-        gamma: :math:`\gamma` of eq. 4 (paper: 2).
-        eps: offset inside the log of :math:`f` (default 1/255, see :func:`~illuminv_torch.wiener.log_image`).
-        linearize: undo the sRGB curve before the grey conversion.
-        solver: ``"auto"``, ``"tridiagonal"`` (eq. 7, :math:`\gamma = 2`) or ``"spectral"`` (eq. 4 by the DCT),
-            see :func:`~illuminv_torch.wiener.wiener_decompose`.
+        gamma, eps, linearize, solver: as in :func:`~illuminv_torch.wiener.wiener_decompose`.
 
     Raises:
         ValueError: ``lam`` (when given), ``cutoff``, ``gamma`` or ``eps`` not a finite number > 0; an unknown
