@@ -185,7 +185,8 @@ def check_angles(angles: torch.Tensor | float, batch: int, like: torch.Tensor) -
         raise ValueError(
             f"angles must have shape (A,) or (B, A) with B = {batch} and A >= 1, got {tuple(a.shape)}"
         )
-    check_finite(a, "angles")
+    if checks_enabled():
+        check_finite(a, "angles")
     return a
 
 
