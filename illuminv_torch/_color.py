@@ -31,17 +31,8 @@ def to_grey(x: torch.Tensor) -> torch.Tensor:
 
 
 def channel_mix(x: torch.Tensor, weights: torch.Tensor, offset: float = 0.0) -> torch.Tensor:
-    r"""``offset + sum_c weights[b, c] * x[b, c]``: a ``(B, C, H, W)`` tensor -> ``(B, 1, H, W)``.
-
-    Args:
-        x: input, shape :math:`(B, C, H, W)`.
-        weights: :math:`(C,)` (shared) or :math:`(B, C)` (per image), same dtype and device as ``x``;
-            may require grad.
-        offset: a constant added to the result.
-
-    Returns:
-        The combination, shape :math:`(B, 1, H, W)`.
-    """
+    """``offset + sum_c weights[b, c] * x[b, c]``: ``(B, C, H, W)`` -> ``(B, 1, H, W)``; ``weights`` ``(C,)`` or
+    ``(B, C)`` in ``x``'s dtype and device, may require grad."""
     # contiguous: the same sums in the same order whatever the layout (bit-identical to the fused front end)
     return _ChannelMix.apply(x.contiguous(), weights, offset)
 

@@ -213,22 +213,8 @@ class _SpectralReflectance(torch.autograd.Function):
 
 
 def spectral_reflectance(f: torch.Tensor, lam: torch.Tensor | float, gamma: torch.Tensor | float) -> torch.Tensor:
-    r""":math:`\nu = (f - \mu_x) + (f - \mu_y)` of eq. 4 along rows and columns, :math:`\mu` not materialised.
-
-    Args:
-        f: log image, shape :math:`(B, 1, H, W)`.
-        lam: :math:`\lambda > 0`, a float or a :math:`()`, :math:`(1,)` or :math:`(B,)` tensor.
-        gamma: :math:`\gamma > 0`, a float or a tensor of the same shapes.
-
-    Returns:
-        :math:`\nu`, shape :math:`(B, 1, H, W)`, contiguous.
-
-    Example:
-        >>> f = torch.rand(1, 1, 6, 9, dtype=torch.float64)
-        >>> nu = 2 * f - solve_axis_spectral(f, 0.5, 2.0, -1) - solve_axis_spectral(f, 0.5, 2.0, -2)
-        >>> torch.allclose(spectral_reflectance(f, 0.5, 2.0), nu)
-        True
-    """
+    r""":math:`\nu = (f - \mu_x) + (f - \mu_y)` of eq. 4 of ``f`` ``(B, 1, H, W)``, :math:`\mu` not materialised;
+    ``lam``, ``gamma`` floats or :math:`()`, :math:`(1,)`, :math:`(B,)` tensors."""
     if f.numel() == 0:  # an empty batch: MKL's FFT refuses empty input, and nu is empty too
         return f.clone()
     h, w = f.shape[-2:]
@@ -241,12 +227,7 @@ def solve_axis_spectral(
     f: torch.Tensor, lam: torch.Tensor | float, gamma: torch.Tensor | float, dim: int
 ) -> torch.Tensor:
     r""":math:`\mu` of eq. 4 along ``dim`` (``-1``: rows, :math:`\mu_x`; ``-2``: columns, :math:`\mu_y`), contiguous;
-    ``f``, ``lam``, ``gamma`` as in :func:`spectral_reflectance`.
-
-    Example:
-        >>> solve_axis_spectral(torch.ones(1, 1, 4, 6), 0.5, 2.0, -1).allclose(torch.ones(1, 1, 4, 6))
-        True
-    """
+    ``f``, ``lam``, ``gamma`` as in :func:`spectral_reflectance`."""
     if f.numel() == 0:  # an empty batch: MKL's FFT refuses empty input, and mu is empty too
         return f.clone()
     coef = filter_coefficients(dct_gain(f.shape[dim], lam, gamma, f))

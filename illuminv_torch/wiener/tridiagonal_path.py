@@ -17,17 +17,9 @@ __all__ = ["solve_axis_reference", "solve_axis_tridiagonal"]
 
 
 def solve_axis_reference(f: torch.Tensor, lam: float | torch.Tensor, dim: int) -> torch.Tensor:
-    r"""Solve eq. 7, :math:`(\lambda I + D^\top D)\,\mu = \lambda f`, along ``dim`` with
-    :func:`~illuminv_torch.linalg.solve_tridiagonal`.
-
-    Args:
-        f: log image, shape :math:`(B, 1, H, W)`.
-        lam: :math:`\lambda > 0`, a float or a tensor of shape :math:`()`, :math:`(1,)` or :math:`(B,)`.
-        dim: ``-1`` (rows, :math:`\mu_x`) or ``-2`` (columns, :math:`\mu_y`).
-
-    Returns:
-        :math:`\mu`, shape :math:`(B, 1, H, W)` (a strided view for ``dim=-2``).
-    """
+    r""":math:`\mu` of eq. 7, :math:`(\lambda I + D^\top D)\,\mu = \lambda f`, along ``dim`` (``-1``: rows, ``-2``:
+    columns; a strided view) of ``f`` ``(B, 1, H, W)``; ``lam`` a float or a :math:`()`, :math:`(1,)`, :math:`(B,)`
+    tensor."""
     x = f if dim == -1 else f.transpose(-1, -2)
     n = x.shape[-1]
     lam_b = torch.as_tensor(lam, dtype=x.dtype, device=x.device).reshape(-1, 1, 1)  # against (B, 1, rows)
