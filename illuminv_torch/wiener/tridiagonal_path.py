@@ -1,12 +1,8 @@
-r"""Eq. 7 along one image axis: the banded solve :math:`(\lambda I + D^\top D)\,\mu = \lambda f` of every row
-(:math:`\mu_x`) or every column (:math:`\mu_y`).
+r"""Eq. 7 along one image axis: :math:`(\lambda I + D^\top D)\,\mu = \lambda f` for every row or every column.
 
-The reference, :func:`solve_axis_reference`, is the paper's equation as written: the tridiagonal matrix of
-:mod:`~illuminv_torch.wiener.operator` solved by :func:`~illuminv_torch.linalg.solve_tridiagonal` (the Thomas
-algorithm; its adjoint gives :math:`\partial \mu / \partial f` and :math:`\partial \mu / \partial \lambda`).
-:func:`solve_axis_tridiagonal` computes the same by the one fast path, :mod:`~illuminv_torch.wiener._blocked`,
-where it applies (a :math:`\lambda` shared by the batch and a length with a blocked form: the exact map
-:math:`\lambda A^{-1}` as a few GEMMs; tested equal to the reference), and by the reference elsewhere.
+The reference, :func:`solve_axis_reference`, solves the matrix of :mod:`~illuminv_torch.wiener.operator` with
+:func:`~illuminv_torch.linalg.solve_tridiagonal`; :func:`solve_axis_tridiagonal` uses the blocked fast path
+(:mod:`~illuminv_torch.wiener._blocked`) where it applies.
 """
 
 from __future__ import annotations
@@ -21,17 +17,9 @@ __all__ = ["solve_axis_reference", "solve_axis_tridiagonal"]
 
 
 def solve_axis_reference(f: torch.Tensor, lam: float | torch.Tensor, dim: int) -> torch.Tensor:
-    r"""Solve eq. 7, :math:`(\lambda I + D^\top D)\,\mu = \lambda f`, along ``dim`` with
-    :func:`~illuminv_torch.linalg.solve_tridiagonal`.
-
-    Args:
-        f: log image, shape :math:`(B, 1, H, W)`.
-        lam: :math:`\lambda > 0`, a float or a tensor of shape :math:`()`, :math:`(1,)` or :math:`(B,)`.
-        dim: ``-1`` (rows, :math:`\mu_x`) or ``-2`` (columns, :math:`\mu_y`).
-
-    Returns:
-        :math:`\mu`, shape :math:`(B, 1, H, W)` (a strided view for ``dim=-2``).
-    """
+    r""":math:`\mu` of eq. 7, :math:`(\lambda I + D^\top D)\,\mu = \lambda f`, along ``dim`` (``-1``: rows, ``-2``:
+    columns; a strided view) of ``f`` ``(B, 1, H, W)``; ``lam`` a float or a :math:`()`, :math:`(1,)`, :math:`(B,)`
+    tensor."""
     x = f if dim == -1 else f.transpose(-1, -2)
     n = x.shape[-1]
     lam_b = torch.as_tensor(lam, dtype=x.dtype, device=x.device).reshape(-1, 1, 1)  # against (B, 1, rows)
@@ -41,15 +29,7 @@ def solve_axis_reference(f: torch.Tensor, lam: float | torch.Tensor, dim: int) -
 
 
 def solve_axis_tridiagonal(f: torch.Tensor, lam: float | torch.Tensor, dim: int) -> torch.Tensor:
-    r"""Eq. 7 along ``dim``: :func:`solve_axis_reference`, by the blocked fast path where it applies.
-
-    Args:
-        f: log image, shape :math:`(B, 1, H, W)`.
-        lam: :math:`\lambda > 0`, a float or a tensor of shape :math:`()`, :math:`(1,)` or :math:`(B,)`.
-        dim: ``-1`` (rows, :math:`\mu_x`) or ``-2`` (columns, :math:`\mu_y`).
-
-    Returns:
-        :math:`\mu`, shape :math:`(B, 1, H, W)`.
+    r"""Eq. 7 along ``dim``: :func:`solve_axis_reference` (same arguments), by the blocked fast path where it applies.
 
     Example:
         >>> f = torch.rand(2, 1, 8, 48, dtype=torch.float64)
