@@ -177,7 +177,7 @@ def _transform(args: argparse.Namespace) -> int:
     t = result.tally
     if result.rank == 0:
         print(
-            f"wrote {plural(t.written, 'image')} to {args.out} ({t.already_done} already done, "
+            f"{t.status}: wrote {plural(t.written, 'image')} to {args.out} ({t.already_done} already done, "
             f"{len(t.failures)} failed, of {t.inputs} inputs) in {result.seconds:.1f} s, "
             f"{result.images_per_second:.1f} images/s; report {result.report}"
         )
@@ -535,15 +535,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    def resize_opts(p: argparse.ArgumentParser, width: int | None) -> None:
+    def resize_opts(p: argparse.ArgumentParser, width: int | None, size_help: str) -> None:
         g = p.add_mutually_exclusive_group()
+        default = f"default {width}" if width else "default: each image at its own size"
         g.add_argument(
             "--width",
             type=_int_at_least(1),
             default=width,
-            help=f"working width, keeps the aspect ratio (default {width})",
+            help=f"scale each image to this width, keeping its aspect ratio ({default})",
         )
-        g.add_argument("--size", type=_size, help="exact working size HxW")
+        g.add_argument("--size", type=_size, metavar="HxW", help=size_help)
 
     def dataset_opts(p: argparse.ArgumentParser, choices: Sequence[str]) -> None:
         p.add_argument("--dataset", required=True, choices=choices)
@@ -560,14 +561,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="images, videos or folders -> invariant images (8-bit PNG) on disk, resumable",
         description="Write one 8-bit PNG per input image (OUT/<stem>.png; several inputs mirror their folders "
         "below their common folder) and per video frame (OUT/<video stem>/<index>.png), streaming, with the "
-        "invariant angle tracked across the frames of a video (or of a folder with --sequence). Every output is "
-        "written atomically (temporary file, then rename). Resume: rerunning the same command after a crash "
-        "finishes the job and skips completed outputs; an output folder of other settings, or with files of "
-        "these names but no report, is refused unless --overwrite. Broken inputs are recorded in "
-        "OUT/transform_report.json and the job goes on. Exit status: 0 all written, 3 some inputs failed (see "
-        "the report), 2 bad input or refused output folder or --strict stop, 1 a write failed, 130 Ctrl-C. "
-        "Under torchrun (torchrun --nproc_per_node N --no-python illuminv transform ...) the ranks share the "
-        "inputs and write the same bytes as one process.",
+        "invariant angle tracked across the frames of a video (or of a folder with --sequence). Each image keeps "
+        "its own size (--width W: its own aspect ratio at width W). Every output is written atomically "
+        "(temporary file, then rename). A file that does not decode completely (truncated, corrupt, not an "
+        "image) is a failure: nothing is written for it, it is listed with its reason in "
+        "OUT/transform_report.json, and the job goes on. The report's status: finished (exit 0), finished with "
+        "failures (exit 3), stopped (--strict, exit 2), interrupted (Ctrl-C, exit 130), running (in progress, or "
+        "killed); always with counts. Resume: rerunning the same command after a crash or Ctrl-C finishes the "
+        "job and skips completed outputs; an output folder of other settings, or with files of these names but "
+        "no report, is refused unless --overwrite. Other exit statuses: 2 bad input or refused output folder, "
+        "1 a write failed. Under torchrun (torchrun --nproc_per_node N --no-python illuminv transform ...) the "
+        "ranks share the inputs and write the same bytes as one process.",
     )
     t.add_argument("inputs", nargs="+", help="image files, video files and/or folders of them")
     t.add_argument("-o", "--out", type=Path, required=True, help="output folder")
@@ -591,7 +595,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument(
         "--overwrite", action="store_true", help="recompute and replace outputs of other settings or origin"
     )
-    resize_opts(t, None)
+    resize_opts(t, None, "exact size HxW; refused if it would change an input's aspect ratio (beyond rounding)")
     t.set_defaults(func=_transform)
 
     v = sub.add_parser("eval-vpr", help="place recognition (Recall@K, PR/AUC) or TILDE place separation (d')")
@@ -601,7 +605,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument(
         "--tolerance", type=_int_at_least(0), default=2, help="frames either side for the tolerant metrics"
     )
-    resize_opts(v, 320)
+    resize_opts(v, 320, "exact working size HxW (stretches images of another aspect ratio)")
     v.set_defaults(func=_eval_vpr)
 
     m = sub.add_parser("eval-match", help="SIFT matching: correct matches (TILDE) or RANSAC inliers")
@@ -634,7 +638,7 @@ def build_parser() -> argparse.ArgumentParser:
         "that measures the RANSAC inlier floor; 0: the true place)",
     )
     m.add_argument("--step", type=_int_at_least(1), default=10, help="traverses: match every STEP-th query")
-    resize_opts(m, 640)
+    resize_opts(m, 640, "exact working size HxW (stretches images of another aspect ratio)")
     m.set_defaults(func=_eval_match)
 
     e = sub.add_parser(

@@ -58,8 +58,8 @@ def test_missing_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
 
 
 def test_unreadable_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """Issue 16 changed the contract: a broken file no longer stops the job (it wrote nothing before); it is a
-    reported failure with exit status 3, and ``--strict`` keeps the old stop with exit status 2."""
+    """A broken file does not stop the job: it is a reported failure with exit status 3; ``--strict`` stops at
+    it with exit status 2."""
     _img(tmp_path / "in" / "a.png")
     (tmp_path / "in" / "b.png").write_bytes(b"\x89PNG broken")
     assert main(["transform", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "-r", "raw"]) == 3
@@ -72,16 +72,12 @@ def test_unreadable_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     assert "cannot read image file" in err and "b.png" in err
 
 
-def test_mixed_sizes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_mixed_sizes_in_one_folder_keep_their_own_size(tmp_path: Path) -> None:
     _img(tmp_path / "in" / "a.png", 24, 32)
     _img(tmp_path / "in" / "b.png", 30, 32)
-    err = _error(capsys, ["transform", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "-r", "raw"])
-    assert "mixed image sizes" in err and "--size" in err and "--width" in err
-    assert not (tmp_path / "out").exists()
-    assert (
-        main(["transform", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "-r", "raw", "--size", "16x20"]) == 0
-    )
-    assert cv2.imread(str(tmp_path / "out" / "b.png"), cv2.IMREAD_UNCHANGED).shape == (16, 20)
+    assert main(["transform", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "-r", "raw"]) == 0
+    assert cv2.imread(str(tmp_path / "out" / "a.png"), cv2.IMREAD_UNCHANGED).shape == (24, 32)
+    assert cv2.imread(str(tmp_path / "out" / "b.png"), cv2.IMREAD_UNCHANGED).shape == (30, 32)
 
 
 def test_unknown_representation_and_usage(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -268,7 +264,7 @@ def test_presets_by_name_and_helpful_errors_from_another_folder(tmp_path: Path) 
         "20131107_112408.png",
         "transform_report.json",
     ]
-    assert run.stdout.startswith(f"wrote 2 images to {Path('out')} (0 already done, 0 failed, of 2 inputs)")
+    assert run.stdout.startswith(f"finished: wrote 2 images to {Path('out')} (0 already done, 0 failed, of 2 inputs)")
 
     run = _illuminv(["transform", frames[0], "-o", "out2", "--config", "paper.yaml"], tmp_path)
     assert run.returncode == 2 and not (tmp_path / "out2").exists()
@@ -313,7 +309,7 @@ class TestTransformCommand:
     def test_two_inputs_that_would_write_one_file(
         self, tmp_path: Path, capsys: pytest.CaptureFixture[str]
     ) -> None:
-        # two folders a/ b/ are mirrored now (issue 15); one folder can still clash
+        # two folders a/ b/ are mirrored; one folder can still clash
         _img(tmp_path / "a" / "x.png", 8, 10)
         _img(tmp_path / "a" / "x.jpg", 8, 10)
         err = _error(capsys, ["transform", str(tmp_path / "a"), "-o", str(tmp_path / "o")])
@@ -322,11 +318,12 @@ class TestTransformCommand:
     def test_error_messages(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         _img(tmp_path / "m" / "a.png", 8, 10)
         _img(tmp_path / "m" / "b.png", 12, 10)
-        err = _error(capsys, ["transform", str(tmp_path / "m"), "-o", str(tmp_path / "o"), "-r", "raw"])
+        argv = ["transform", str(tmp_path / "m"), "-o", str(tmp_path / "o"), "-r", "raw", "--size", "16x20"]
+        err = _error(capsys, argv)
         assert (
-            "illuminv transform: error: mixed image sizes: a.png is 10x8 but b.png is 10x12 (W x H); "
-            "pass --width W to scale all to one width (images of one aspect ratio) or --size HxW to resize all to "
-            "one size" in err
+            "illuminv transform: error: --size 16x20 would distort b.png: it is 12x10 (H x W), another aspect ratio; "
+            "pass --width 20 to scale each image to that width keeping its aspect ratio, or neither --width nor "
+            "--size to keep every image at its own size" in err
         )
         (tmp_path / "all.yaml").write_text("layer:\n  output: all\n")
         err = _error(

@@ -1,4 +1,4 @@
-"""``illuminv transform`` as a dataset-scale job, through ``subprocess`` on real files (issue 16).
+"""``illuminv transform`` as a dataset-scale job, through ``subprocess`` on real files.
 
 Broken inputs reported, ``kill -9`` then resume byte-identical, changed settings refused, torchrun shards
 identical to one process, videos as tracked sequences, flat memory, several input folders mirrored.
@@ -106,8 +106,8 @@ def test_a_corrupt_file_is_reported_and_every_readable_input_written(tmp_path: P
     outputs = sorted(p.name for p in (tmp_path / "out").glob("*.png"))
     assert outputs == [p.with_suffix(".png").name for p in paths]
     report = _report(tmp_path / "out")
-    assert report["status"] == "failed"
-    assert report["counts"] == {"inputs": 121, "written": 120, "already_done": 0, "failed": 1}
+    assert report["status"] == "finished with failures"
+    assert report["counts"] == {"total": 121, "inputs": 121, "written": 120, "already_done": 0, "failed": 1}
     assert [f["input"] for f in report["failures"]] == [str(tmp_path / "in" / "img0060b.jpg")]
     assert "cannot read image file (not an image, or corrupt)" in report["failures"][0]["reason"]
     assert report["settings"]["representation"] == "raw" and report["versions"]["torch"] == torch.__version__
@@ -174,7 +174,7 @@ def test_kill_9_at_any_moment_then_rerun_is_complete_and_byte_identical(tmp_path
             continue
         assert (out / name).stat().st_ino == inode and (out / name).stat().st_mtime_ns == mtime
     report = _report(out)
-    assert report["status"] == "complete" and report["counts"]["inputs"] == 64
+    assert report["status"] == "finished" and report["counts"]["inputs"] == report["counts"]["total"] == 64
     assert report["counts"]["already_done"] >= len([k for k in kept if not k.startswith("clip/")])
 
 
@@ -236,7 +236,8 @@ def test_torchrun_two_ranks_write_what_one_process_writes(tmp_path: Path) -> Non
     assert "exitcode  : 3" in two.stderr, two.stderr[-3000:]  # both ranks: finished with a failed input
     assert _files(tmp_path / "two") == _files(tmp_path / "one")
     a, b = _report(tmp_path / "one"), _report(tmp_path / "two")
-    assert a["counts"] == b["counts"] == {"inputs": 22, "written": 21, "already_done": 0, "failed": 1}
+    counts = {"total": 22, "inputs": 22, "written": 21, "already_done": 0, "failed": 1}
+    assert a["counts"] == b["counts"] == counts
     assert a["failures"] == b["failures"] and b["run"]["ranks"] == 2
     assert two.stdout.count("wrote 21 images") == 1  # the summary of the merged job, from rank 0
 
@@ -338,20 +339,32 @@ def test_several_input_folders_are_mirrored_and_clashes_refused(tmp_path: Path) 
     assert done.returncode == 2 and "two inputs would write the same output a/000000.png" in done.stderr
 
 
-def test_mixed_sizes_name_width_and_size(tmp_path: Path) -> None:
+def test_mixed_sizes_keep_their_own_size_and_aspect_ratio_and_a_distorting_size_is_refused(tmp_path: Path) -> None:
     _images(tmp_path / "day", 1, 48, 64)
     _images(tmp_path / "night", 1, 30, 40)
-    done = _run(tmp_path / "day", tmp_path / "night", "-o", tmp_path / "out", "-r", "raw")
+    _images(tmp_path / "tall", 1, 50, 20)
+    inputs = [tmp_path / "day", tmp_path / "night", tmp_path / "tall"]
+
+    def shapes(out: Path) -> list[tuple[int, ...]]:
+        return [cv2.imread(str(out / f / "img0000.png"), cv2.IMREAD_UNCHANGED).shape for f in ("day", "night", "tall")]
+
+    done = _run(*inputs, "-o", tmp_path / "own", "-r", "raw")
+    assert done.returncode == 0, done.stderr
+    assert shapes(tmp_path / "own") == [(48, 64), (30, 40), (50, 20)]  # each at its own size
+    done = _run(*inputs, "-o", tmp_path / "w32", "-r", "raw", "--width", "32")
+    assert done.returncode == 0, done.stderr
+    assert shapes(tmp_path / "w32") == [(24, 32), (24, 32), (80, 32)]  # width 32, each its own aspect ratio
+    done = _run(*inputs, "-o", tmp_path / "s", "-r", "raw", "--size", "24x32")
     assert done.returncode == 2
-    assert "mixed image sizes: img0000.png is 64x48 but img0000.png is 40x30" in done.stderr
-    assert (
-        "(W x H); pass --width W to scale all to one width (images of one aspect ratio) or --size HxW to resize "
-        "all to one size" in done.stderr
-    )
-    assert not (tmp_path / "out").exists()
-    done = _run(tmp_path / "day", tmp_path / "night", "-o", tmp_path / "out", "-r", "raw", "--width", "32")
-    assert done.returncode == 0, done.stderr  # one aspect ratio: --width is enough
-    assert cv2.imread(str(tmp_path / "out" / "night" / "img0000.png"), cv2.IMREAD_UNCHANGED).shape == (24, 32)
+    assert "error: --size 24x32 would distort img0000.png: it is 50x20 (H x W), another aspect ratio" in done.stderr
+    assert "pass --width 32 to scale each image to that width keeping its aspect ratio" in done.stderr
+    assert not (tmp_path / "s").exists()  # refused before anything is written
+    # a size of the images' aspect ratio within rounding one side (64x48 -> 25x33: 33 * 48 / 64 = 24.75) is taken
+    done = _run(tmp_path / "day", tmp_path / "night", "-o", tmp_path / "s", "-r", "raw", "--size", "25x33")
+    assert done.returncode == 0, done.stderr
+    assert cv2.imread(str(tmp_path / "s" / "night" / "img0000.png"), cv2.IMREAD_UNCHANGED).shape == (25, 33)
+    done = _run(tmp_path / "day", "-o", tmp_path / "s2", "-r", "raw", "--size", "26x33")  # 26 vs 24.75: refused
+    assert done.returncode == 2 and "--size 26x33 would distort img0000.png: it is 48x64 (H x W)" in done.stderr
 
 
 def test_an_image_the_layer_cannot_transform_is_a_failure_and_its_batch_goes_on(tmp_path: Path) -> None:
@@ -412,3 +425,93 @@ def test_a_layer_spec_with_settings_of_every_stage_is_the_layer_with_those_setti
     expected = IlluminationInvariant(**{name: classes[name](**fields) for name, fields in settings.items()})
     x = torch.rand(2, 3, 24, 32)
     torch.testing.assert_close(TransformFunction(spec).images(x), expected(x), rtol=0, atol=0)
+
+
+def _photos(shared_data: Path, folder: Path) -> dict[str, tuple[int, int]]:
+    """Seven real photos of six sizes (crops and resizes of TILDE webcam and Gardens Point frames), a JPEG cut
+    at 40 % of its bytes and a text file named ``.png``, written into ``folder``; returns each photo's (H, W)."""
+    tilde = shared_data / "webcam_tilde" / "data" / "webcam"
+    gp = shared_data / "gardens_point" / "PR_bench" / "GardensPointWalking"
+    cham = cv2.imread(str(min((tilde / "chamonix").glob("*.png"))))
+    courb = cv2.imread(str(min((tilde / "courbevoie").glob("*.png"))))
+    frank = cv2.imread(str(min((tilde / "frankfurt").glob("*.png"))))
+    photos = {
+        "chamonix.png": cham,  # 704 x 547, as stored
+        "courbevoie.png": courb,  # 640 x 471
+        "frankfurt.png": cv2.resize(frank, (512, 313), interpolation=cv2.INTER_AREA),
+        "gp_day.jpg": cv2.resize(cv2.imread(str(gp / "day_right" / "Image010.jpg")), (480, 270)),
+        "gp_night.jpg": cv2.resize(cv2.imread(str(gp / "night_right" / "Image010.jpg")), (480, 270)),
+        "portrait.png": np.ascontiguousarray(cham[100:500, 200:500]),  # 300 wide, 400 high
+        "square.jpg": np.ascontiguousarray(courb[100:356, 200:456]),
+    }
+    folder.mkdir(parents=True)
+    for name, image in photos.items():
+        assert cv2.imwrite(str(folder / name), image)
+    whole = (folder / "gp_day.jpg").read_bytes()
+    (folder / "truncated.jpg").write_bytes(whole[: len(whole) * 2 // 5])
+    (folder / "notes.png").write_text("not an image, only a text file named .png\n")
+    return {name: image.shape[:2] for name, image in photos.items()}
+
+
+def test_a_folder_of_real_photos_of_six_sizes_with_two_broken_files(shared_data: Path, tmp_path: Path) -> None:
+    """``illuminv transform IN -o OUT``, no flags: every photo at its own size through the default layer, the
+    truncated JPEG and the text file failed with their reasons and nothing written for them, exit 3."""
+    from illuminv_torch.data.io import read_image
+
+    shapes = _photos(shared_data, tmp_path / "in")
+    assert len(set(shapes.values())) == 6
+    done = _run(tmp_path / "in", "-o", tmp_path / "out", spawn=True)
+    assert done.returncode == 3, done.stderr[-2000:]
+    written = sorted(p.name for p in (tmp_path / "out").iterdir() if p.name != "transform_report.json")
+    assert written == sorted(Path(name).with_suffix(".png").name for name in shapes)  # nothing for the broken two
+    layer = IlluminationInvariant()
+    for name, shape in shapes.items():
+        out = cv2.imread(str(tmp_path / "out" / Path(name).with_suffix(".png")), cv2.IMREAD_UNCHANGED)
+        assert out.shape == shape, name  # its own size, so its own aspect ratio
+        with torch.no_grad():
+            expected = to_uint8(layer(read_image(tmp_path / "in" / name)[None])[0]).astype(int)
+        assert np.abs(out.astype(int) - expected).max() <= 1, name  # the default layer's output of that photo
+    report = _report(tmp_path / "out")
+    assert report["status"] == "finished with failures"
+    assert report["counts"] == {"total": 9, "inputs": 9, "written": 7, "already_done": 0, "failed": 2}
+    reasons = {Path(f["input"]).name: f["reason"] for f in report["failures"]}
+    assert sorted(reasons) == ["notes.png", "truncated.jpg"]
+    assert reasons["truncated.jpg"].startswith("image file does not decode completely (truncated or corrupt: ")
+    assert reasons["notes.png"].startswith("cannot read image file (not an image, or corrupt): ")
+    assert "finished with failures: wrote 7 images" in done.stdout and "2 failed, of 9 inputs" in done.stdout
+
+
+def test_ctrl_c_writes_an_interrupted_report_with_counts_and_a_rerun_resumes_byte_identical(tmp_path: Path) -> None:
+    """SIGINT to the job's process group (what Ctrl-C in a terminal sends: the job and its decoding workers)."""
+    _images(tmp_path / "in", 40)
+    args = ["-r", "fused", "--batch-size", "3", "--workers", "1"]
+    assert _run(tmp_path / "in", "-o", tmp_path / "ref", *args).returncode == 0
+    reference = _files(tmp_path / "ref")
+    out = tmp_path / "out"
+    job = subprocess.Popen(
+        [*CLI, str(tmp_path / "in"), "-o", str(out), *args],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 120
+    while job.poll() is None and time.monotonic() < deadline and len(list(out.glob("*.png"))) < 6:
+        time.sleep(0.005)
+    os.killpg(job.pid, signal.SIGINT)
+    _, stderr = job.communicate(timeout=60)
+    assert job.returncode == 130, stderr[-2000:]
+    assert "illuminv transform: interrupted after " in stderr and "rerun the same command to resume" in stderr
+    report = _report(out)
+    counts, on_disk = report["counts"], len(list(out.glob("*.png")))
+    assert report["status"] == "interrupted" and counts["total"] == 40 and counts["failed"] == 0
+    assert 6 <= on_disk < 40, "the job finished before it could be interrupted: nothing was tested"
+    # the interrupt may land between an output's rename and its count: at most that one output is uncounted
+    assert counts["inputs"] == counts["written"] and on_disk - 1 <= counts["written"] <= on_disk
+    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
+    done = _run(tmp_path / "in", "-o", out, *args, spawn=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert _files(out) == reference
+    again = _report(out)
+    assert again["status"] == "finished" and again["counts"]["already_done"] == on_disk  # none rewritten

@@ -7,6 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from PIL import Image
 
 from .errors import DatasetError
 
@@ -70,6 +71,8 @@ def read_image(path: str | Path, resize: Resize = None) -> torch.Tensor:
 
     Grey files are replicated to three channels; 16-bit files are scaled by their own maximum code
     (65535); an alpha channel is dropped. Downscaling uses area averaging, upscaling bilinear interpolation.
+    A JPEG or PNG file whose compressed data ends early (a truncated download or copy) is refused: OpenCV
+    would return it padded with grey below the cut, with only a warning on stderr.
 
     Args:
         path: the file.
@@ -82,11 +85,12 @@ def read_image(path: str | Path, resize: Resize = None) -> torch.Tensor:
         - Output: :math:`(3, H, W)`.
 
     Raises:
-        DatasetError: the file is missing or cannot be decoded as an image.
+        DatasetError: the file is missing, cannot be decoded as an image, or is a truncated JPEG or PNG.
     """
     path = Path(path)
     if not path.is_file():
         raise DatasetError(f"image file not found: {path}")
+    _check_complete(path)
     try:
         array = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     except cv2.error:  # OpenCV raises (not returns None) for some corrupt headers, e.g. absurd BMP sizes
@@ -94,6 +98,24 @@ def read_image(path: str | Path, resize: Resize = None) -> torch.Tensor:
     if array is None or array.size == 0:
         raise DatasetError(f"cannot read image file (not an image, or corrupt): {path}")
     return image_from_array(array, resize, path)
+
+
+def _check_complete(path: Path) -> None:
+    """Refuse a JPEG or PNG file whose pixels do not decode completely (Pillow's full decode raises on data
+    that ends early); other formats, and files whose header Pillow does not read, are left to OpenCV."""
+    try:
+        image = Image.open(path)
+    except (OSError, SyntaxError, ValueError, Image.DecompressionBombError):
+        return
+    with image:
+        if image.format not in ("JPEG", "PNG"):
+            return
+        try:
+            image.load()
+        except (OSError, SyntaxError, ValueError) as exc:
+            raise DatasetError(
+                f"image file does not decode completely (truncated or corrupt: {exc}): {path}"
+            ) from exc
 
 
 def image_from_array(array: np.ndarray, resize: Resize = None, source: str | Path = "array") -> torch.Tensor:

@@ -4,12 +4,16 @@ The contract (``illuminv transform IN... -o OUT``):
 
 * **Streaming**: inputs are listed (no pixels read), decoded by ``--workers N`` DataLoader processes, batched
   (``--batch-size``), transformed and written as they come; memory does not grow with the number of files.
-* **Failures**: an input that cannot be decoded or transformed is recorded (input, frame, reason) and the job
-  goes on; ``OUT/transform_report.json`` holds the counts, the failures, the settings and the versions.
-  ``--strict`` stops at the first failure.
-* **Exit status**: 0 every input written (or already done); 3 (:data:`EXIT_FAILED_INPUTS`) the job finished but
-  some inputs failed (see the report); 2 bad input or usage, refused output folder, or ``--strict`` stopped;
-  1 an output could not be written (disk full); 130 interrupted (Ctrl-C).
+* **Sizes**: each image keeps its own size; ``--width W`` scales each to width ``W`` keeping its aspect ratio;
+  an exact ``--size HxW`` that would change an input's aspect ratio (beyond rounding one side) is refused.
+* **Failures**: an input that does not decode completely (truncated JPEG or PNG, corrupt, not an image) or
+  cannot be transformed is recorded (input, frame, reason), nothing is written for it, and the job goes on;
+  ``OUT/transform_report.json`` holds the status, the counts, the failures, the settings and the versions
+  (:mod:`.report`). ``--strict`` stops at the first failure.
+* **Exit status**: 0 every input written (or already done; status ``finished``); 3 (:data:`EXIT_FAILED_INPUTS`)
+  the job went through every input but some failed (``finished with failures``); 2 bad input or usage, refused
+  output folder, or ``--strict`` stopped (``stopped``); 1 an output could not be written (disk full); 130
+  Ctrl-C (``interrupted``, the report written with the counts so far before exiting).
 * **Crash-safe, resumable**: outputs are written atomically (temporary file, then rename); after a crash or
   ``kill -9`` the same command finishes the job without recomputing completed outputs, with byte-identical
   results and no temporary file left. An output folder whose report holds other settings (representation,

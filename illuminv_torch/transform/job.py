@@ -1,9 +1,10 @@
 """A ``transform`` job: plan (list, check, shard), then stream inputs through the layer to 8-bit PNGs.
 
-Planning reads no pixels: inputs are listed (:mod:`~illuminv_torch.transform.inputs`), image sizes come from
-file headers (Pillow) and video headers (OpenCV), and every check that can refuse the job runs before the
-output folder is touched: missing inputs, clashing outputs, mixed sizes, and an output folder that holds the
-outputs of other settings (representation or preset, resize, ``every``, ``sequence``, or other inputs: the
+Planning reads no pixels: inputs are listed (:mod:`~illuminv_torch.transform.inputs`), and every check that
+can refuse the job runs before the output folder is touched: missing inputs, clashing outputs, an exact
+``--size`` that would change an input's aspect ratio (sizes from file headers (Pillow) and video headers
+(OpenCV); each image keeps its own size by default, ``--width`` keeps its aspect ratio), and an output folder
+that holds the outputs of other settings (representation or preset, resize, ``every``, ``sequence``, or other inputs: the
 absolute paths given), or files this job would replace without a report of an earlier job (``--overwrite``
 allows both). Resuming means running the same command: the batch size is not a setting, but a resumed
 job is byte-identical to an uninterrupted one only with the same ``--batch-size``.
@@ -20,9 +21,11 @@ position, the tracked angle, done count, failures), written after each batch; a 
 the last recorded batch boundary with that angle (at most the one batch in flight when the job was killed is
 computed again, and rewritten with the same bytes).
 
-A file that cannot be decoded, or that the layer cannot transform, is recorded as a failure and the job goes
-on (``strict=True`` stops at the first one). Under ``strict`` with several ranks, the rank that met the failure
-stops; the others finish their share.
+A file that cannot be decoded completely (truncated, corrupt, not an image), or that the layer cannot
+transform, is recorded as a failure, nothing is written for it, and the job goes on (``strict=True`` stops at
+the first one). Under ``strict`` with several ranks, the rank that met the failure stops; the others finish
+their share. Ctrl-C (``KeyboardInterrupt``) writes the report with the status ``interrupted`` and this rank's
+counts (no collective call: the other ranks may be gone) before it is raised again.
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ import torch
 from PIL import Image
 
 from ..data.errors import DatasetError
-from ..data.io import Resize, resized_shape
+from ..data.io import Resize
 from ..evaluation.outputs import write_json, write_png
 from ..evaluation.uint8 import to_uint8
 from .decode import Decoded, ImageBatches, SequenceFrames, loader
@@ -100,29 +103,34 @@ class JobResult:
         return (self.tally.written + len(self.tally.failures)) / max(self.seconds, 1e-9)
 
 
-def _header_size(path: Path, resize: Resize) -> tuple[int, int] | None:
-    """The working ``(H, W)`` of an image file from its header; ``None`` when Pillow cannot tell (the decoder
-    decides later)."""
+def _header_shape(path: Path) -> tuple[int, int] | None:
+    """An image file's ``(H, W)`` from its header; ``None`` when Pillow cannot tell (the decoder decides
+    later)."""
     try:
         with Image.open(path) as image:
             width, height = image.size
     except Exception:  # noqa: BLE001 - an unreadable header only means "size unknown here"
         return None
-    return resized_shape(height, width, resize)
+    return height, width
 
 
 @dataclass
 class _Plan:
-    """A rank's share: image batches (indices into the job's images) and sequences, with size examples."""
+    """A rank's share: image batches (indices into the job's images) and sequences, with what ``--size``
+    would distort and the files this job would replace without a report."""
 
     batches: list[list[int]] = field(default_factory=list)
     sequences: list[FrameSequence] = field(default_factory=list)
-    sizes: dict[tuple[int, int], tuple[int, str]] = field(default_factory=dict)
+    distorted: list[tuple[int, str, tuple[int, int]]] = field(default_factory=list)
     taken: list[str] = field(default_factory=list)
 
-    def size(self, order: int, shape: tuple[int, int] | None, source: Path) -> None:
-        if shape is not None and (shape not in self.sizes or order < self.sizes[shape][0]):
-            self.sizes[shape] = (order, str(source))
+    def check_size(self, order: int, source: Path, shape: tuple[int, int] | None, size: tuple[int, int]) -> None:
+        """Record ``source`` (of ``shape``, from its header; ``None``: unknown, the decoder decides) when the
+        exact ``size`` changes its aspect ratio by more than rounding one side: ``(h, w)`` scaled to
+        ``(H, W)`` keeps it when ``H`` is within one pixel of ``h W / w`` or ``W`` within one of ``w H / h``,
+        that is ``|H w - W h| < max(h, w)``."""
+        if shape is not None and abs(size[0] * shape[1] - size[1] * shape[0]) >= max(shape):
+            self.distorted.append((order, str(source), shape))
 
 
 class TransformJob:
@@ -169,33 +177,32 @@ class TransformJob:
                 plan.batches.append(batches[k])
                 for i in batches[k]:
                     item = self.inputs.images[i]
-                    plan.size(i, _header_size(item.path, opts.resize), item.path)
+                    if isinstance(opts.resize, tuple):
+                        plan.check_size(i, item.path, _header_shape(item.path), opts.resize)
                     if guard and (out / item.output).exists():
                         plan.taken.append(str(out / item.output))
                 continue
             seq = self.inputs.sequences[k]
             plan.sequences.append(seq)
-            if seq.is_video:
-                info = video_info(seq.source)
-                shape = None if info is None else resized_shape(info[1], info[2], opts.resize)
-                plan.size(n + k, shape, seq.source)
-            for frame in seq.frames[:: opts.every]:
-                plan.size(n + k, _header_size(frame, opts.resize), frame)
+            if isinstance(opts.resize, tuple):
+                if seq.is_video:
+                    info = video_info(seq.source)
+                    plan.check_size(n + k, seq.source, None if info is None else info[1:], opts.resize)
+                for frame in seq.frames[:: opts.every]:
+                    plan.check_size(n + k, frame, _header_shape(frame), opts.resize)
             for name in (SEQUENCE_STATE, frame_name(0)):
                 if guard and (out / seq.output / name).exists():
                     plan.taken.append(str(out / seq.output / name))
-        parts = self.ranks.gather((plan.sizes, plan.taken))
-        sizes: dict[tuple[int, int], tuple[int, str]] = {}
-        for part, _ in parts:
-            for shape, example in part.items():
-                sizes[shape] = min(sizes.get(shape, example), example)
-        if len(sizes) > 1:
-            (a, (_, pa)), (b, (_, pb)) = sorted(sizes.items(), key=lambda kv: kv[1])[:2]
-            after = ", after resizing" if opts.resize is not None else ""
+        parts = self.ranks.gather((plan.distorted, plan.taken))
+        distorted = sorted(d for part, _ in parts for d in part)
+        if distorted:
+            _, source, (h, w) = distorted[0]
+            height, width = opts.resize
+            more = f" (and {len(distorted) - 1} more inputs)" if len(distorted) > 1 else ""
             raise DatasetError(
-                f"mixed image sizes: {Path(pa).name} is {a[1]}x{a[0]} but {Path(pb).name} is {b[1]}x{b[0]} "
-                f"(W x H{after}); pass --width W to scale all to one width (images of one aspect ratio) "
-                "or --size HxW to resize all to one size"
+                f"--size {height}x{width} would distort {Path(source).name}{more}: it is {h}x{w} (H x W), "
+                f"another aspect ratio; pass --width {width} to scale each image to that width keeping its "
+                "aspect ratio, or neither --width nor --size to keep every image at its own size"
             )
         taken = sorted(t for _, part in parts for t in part)
         if taken:
@@ -242,29 +249,49 @@ class TransformJob:
             The merged result of all ranks.
         """
         out, log = self.options.out, log or sys.stderr
+        tally = Tally(total=self._total())
+        start = time.monotonic()
         try:
             self.ranks.barrier()  # every rank has read the earlier report before rank 0 replaces it
             if self.rank == 0:
                 self._remove_stale_temporaries()
-                write_report(out, self.settings, self._run_info())
+                write_report(out, self.settings, self._run_info(), tally, status="running")
             self.ranks.barrier()
             start = time.monotonic()
-            tally = Tally()
             steps = self._steps(tally, log)
             total = sum(len(b) for b in self._plan.batches) + sum(self._frames(s) for s in self._plan.sequences)
             desc = f"transform {self.function.label}"
-            for _ in progress(steps, total, desc) if self.rank == 0 else steps:
-                pass
+            try:
+                for _ in progress(steps, total, desc) if self.rank == 0 else steps:
+                    pass
+            except KeyboardInterrupt:
+                tally.interrupted = True
+                if self.rank == 0:
+                    result = JobResult(tally, time.monotonic() - start, self.rank, out / REPORT_NAME)
+                    write_report(out, self.settings, self._timed_info(result), tally)
+                    print(
+                        f"illuminv transform: interrupted after {tally.inputs} of {tally.total} inputs "
+                        f"({tally.written} written now); rerun the same command to resume; report {result.report}",
+                        file=log,
+                        flush=True,
+                    )
+                raise
             merged = Tally.merge(self.ranks.gather(tally))
-            seconds = time.monotonic() - start
-            result = JobResult(merged, seconds, self.rank, out / REPORT_NAME)
+            result = JobResult(merged, time.monotonic() - start, self.rank, out / REPORT_NAME)
             if self.rank == 0:
-                info = {**self._run_info(), "seconds": round(seconds, 3)}
-                info["images_per_second"] = round(result.images_per_second, 2)
-                write_report(out, self.settings, info, merged)
+                write_report(out, self.settings, self._timed_info(result), merged)
             return result
         finally:
             self.ranks.close()
+
+    def _timed_info(self, result: JobResult) -> dict[str, Any]:
+        info = {**self._run_info(), "seconds": round(result.seconds, 3)}
+        return info | {"images_per_second": round(result.images_per_second, 2)}
+
+    def _total(self) -> int:
+        """The inputs of the whole job (all ranks): images, and frames kept of each sequence (of a video, from
+        its header, which may be approximate)."""
+        return len(self.inputs.images) + sum(self._frames(s) for s in self.inputs.sequences)
 
     def _remove_stale_temporaries(self) -> None:
         """Delete what a killed run left of its atomic writes (``.<name>.<random>.tmp`` next to the outputs;
