@@ -139,8 +139,8 @@ def check_image(
 
     Raises:
         TypeError: not a tensor (a NumPy array gets a ``torch.from_numpy`` hint), or an integer/bool/complex dtype.
-        ValueError: wrong ndim, channel count (a channels-last tensor gets a ``permute`` hint), too small,
-            non-finite values, or values outside ``value_range`` by more than :data:`VALUE_TOLERANCE` (0-255
+        ValueError: wrong ndim, channel count (a channels-last tensor gets a ``permute`` hint, an RGBA one an
+            ``image[:, :3]`` hint), too small, non-finite values (counted, the first one located), or values outside ``value_range`` by more than :data:`VALUE_TOLERANCE` (0-255
             values get a "divide by 255" hint).
     """
     if not isinstance(image, torch.Tensor):
@@ -162,6 +162,8 @@ def check_image(
         allowed = " or ".join(str(k) for k in channels)
         last = image.shape[-1] in channels
         hint = "; it looks channels-last (B, H, W, C): use image.permute(0, 3, 1, 2)" if last else ""
+        if c == 4 and 3 in channels and not last:
+            hint = f"; a 4th channel is usually alpha (RGBA): drop it with {name}[:, :3]"
         raise ValueError(f"{name} must have {allowed} channels, got {c} (shape {tuple(image.shape)}){hint}")
     if h < min_size[0] or w < min_size[1]:
         raise ValueError(f"{name} must be at least {min_size[0]}x{min_size[1]} pixels (H x W), got {h}x{w}")
@@ -175,7 +177,12 @@ def check_image(
         # or the max); see docs/performance.md, Core and applications.
         low, high = (float(v) for v in torch.stack(torch.aminmax(image)).tolist())
         if not (math.isfinite(low) and math.isfinite(high)):
-            raise _non_finite(name)
+            bad = ~torch.isfinite(image)
+            first = tuple(int(i) for i in bad.nonzero()[0].tolist())
+            raise ValueError(
+                f"{name} contains non-finite values (NaN or Inf): {int(bad.sum())} of {image.numel()}, the first at "
+                f"(b, c, y, x) = {first}"
+            )
         if value_range is not None:
             lo, hi = value_range
             if low < lo - VALUE_TOLERANCE or high > hi + VALUE_TOLERANCE:

@@ -145,8 +145,29 @@ class TestCheckImage:
         with pytest.raises(ValueError, match=r"divide by 255 \(image / 255\)"):
             check_image(x * 255)
         x[1, 2, 3, 3] = float("nan")
-        with pytest.raises(ValueError, match=r"^image contains non-finite values \(NaN or Inf\)$"):
+        with pytest.raises(
+            ValueError,
+            match=r"^image contains non-finite values \(NaN or Inf\): 1 of 96, the first at \(b, c, y, x\) = \(1, 2, 3, 3\)$",
+        ):
             check_image(x)
+
+    def test_non_finite_values_are_counted_and_the_first_one_located(self):
+        x = torch.rand(2, 3, 5, 7)
+        for index, value in (((1, 0, 4, 6), float("inf")), ((0, 2, 3, 1), float("nan")), ((1, 1, 0, 0), -float("inf"))):
+            x[index] = value
+        # first in row-major (b, c, y, x) order: batch 0 before batch 1, whatever the kind or the order of writing
+        with pytest.raises(ValueError, match=r": 3 of 210, the first at \(b, c, y, x\) = \(0, 2, 3, 1\)$"):
+            check_image(x, "frames")
+        with pytest.raises(ValueError, match=r"^frames contains non-finite values \(NaN or Inf\)"):
+            check_image(x, "frames")
+
+    def test_rgba_names_the_alpha_channel_and_the_fix(self):
+        rgba = torch.rand(2, 4, 6, 6)
+        with pytest.raises(ValueError, match=r"got 4 \(shape \(2, 4, 6, 6\)\); a 4th channel is usually alpha \(RGBA\): "):
+            check_image(rgba)
+        with pytest.raises(ValueError, match=r"drop it with image\[:, :3\]$"):
+            il.IlluminationInvariant()(rgba)
+        assert check_image(rgba[:, :3]).shape == (2, 3, 6, 6)  # the fix it names is accepted
 
 
 class TestCheckFinite:
