@@ -1,4 +1,5 @@
-"""The ``illuminv`` command line: ``transform``, ``eval-vpr``, ``eval-match``, ``demo`` and ``calibrate``.
+"""The ``illuminv`` command line: ``transform``, ``eval-vpr``, ``eval-match``, ``eval-shadow``, ``representations``,
+``demo`` and ``calibrate``.
 
 Every subcommand checks its inputs (folders, files, sizes, representation names) before it creates or writes
 anything, writes each output file atomically (temporary file, then ``os.replace``), and reports a bad input
@@ -73,6 +74,11 @@ MATCH_COLUMNS = (
 DESCRIPTOR_NAMES: tuple[str, ...] = ("thumbnail", "patchnorm", "hog")
 """The ``--descriptors`` choices: the keys of :data:`illuminv_torch.evaluation.DESCRIPTORS` (a test keeps them
 equal), spelled out so that the parser needs no torch import."""
+
+
+DEMO_DEFAULTS: tuple[str, ...] = ("raw", "stretch", "clahe", "nu", "nu_clahe", "fused", "fused_u8", "paper")
+"""What ``illuminv demo`` compares without ``--representations``: :data:`illuminv_torch.evaluation.demo.
+DEMO_REPRESENTATIONS` (a test keeps them equal), spelled out so that the parser needs no torch import."""
 
 
 class CommandError(Exception):
@@ -547,7 +553,13 @@ def build_parser() -> argparse.ArgumentParser:
         g.add_argument("--size", type=_size, metavar="HxW", help=size_help)
 
     def dataset_opts(p: argparse.ArgumentParser, choices: Sequence[str]) -> None:
-        p.add_argument("--dataset", required=True, choices=choices)
+        p.add_argument(
+            "--dataset",
+            required=True,
+            choices=choices,
+            help="gardens_point, nordland or tilde under --root; folders: --reference and --query folders whose "
+            "files of one name show one place; csv: --pairs",
+        )
         p.add_argument("--root", type=Path, help="dataset folder (gardens_point, nordland, tilde)")
         p.add_argument("--reference", help="reference traverse name (gardens_point, nordland) or folder (folders)")
         p.add_argument("--query", help="query traverse name or folder")
@@ -598,19 +610,57 @@ def build_parser() -> argparse.ArgumentParser:
     resize_opts(t, None, "exact size HxW; refused if it would change an input's aspect ratio (beyond rounding)")
     t.set_defaults(func=_transform)
 
-    v = sub.add_parser("eval-vpr", help="place recognition (Recall@K, PR/AUC) or TILDE place separation (d')")
+    v = sub.add_parser(
+        "eval-vpr",
+        help="place recognition (Recall@K, PR/AUC) or TILDE place separation (d')",
+        description="Score each representation at night-to-day (or any query-to-reference) place recognition: "
+        "every query's whole-image descriptor (--descriptors) is compared with every reference's by ZNCC; writes "
+        "OUT/vpr.csv (Recall@1/5/10 exact and within --tolerance frames, PR AUC, recall at 100% precision), "
+        "OUT/metrics.json, a similarity matrix per representation and PR curves. With --dataset tilde (no "
+        "ground-truth pairs) it writes OUT/separation.csv instead: d', how far apart the within-camera and "
+        "between-camera similarities are.",
+    )
     dataset_opts(v, ("gardens_point", "nordland", "folders", "csv", "tilde"))
-    v.add_argument("--representations", nargs="+", default=["raw", "stretch", "clahe", "nu", "fused"])
-    v.add_argument("--descriptors", nargs="+", default=["thumbnail"], choices=DESCRIPTOR_NAMES)
     v.add_argument(
-        "--tolerance", type=_int_at_least(0), default=2, help="frames either side for the tolerant metrics"
+        "--representations",
+        nargs="+",
+        default=["raw", "stretch", "clahe", "nu", "fused"],
+        metavar="SPEC",
+        help="representation specs to compare ('illuminv representations' lists them; "
+        "default raw stretch clahe nu fused)",
+    )
+    v.add_argument(
+        "--descriptors",
+        nargs="+",
+        default=["thumbnail"],
+        choices=DESCRIPTOR_NAMES,
+        help="whole-image descriptors (default thumbnail)",
+    )
+    v.add_argument(
+        "--tolerance", type=_int_at_least(0), default=2, help="frames either side for the tolerant metrics (default 2)"
     )
     resize_opts(v, 320, "exact working size HxW (stretches images of another aspect ratio)")
     v.set_defaults(func=_eval_vpr)
 
-    m = sub.add_parser("eval-match", help="SIFT matching: correct matches (TILDE) or RANSAC inliers")
+    m = sub.add_parser(
+        "eval-match",
+        help="SIFT matching: correct matches (TILDE) or RANSAC inliers",
+        description="Detect and match SIFT keypoints on each representation (Lowe --ratio) between image pairs "
+        "and count the good matches: on TILDE (fixed webcams) a match is correct when its two points are within "
+        "--tolerance pixels (each night frame against --max-day daytime frames of its camera); on traverses "
+        "(gardens_point, nordland, folders, csv) a good match is a RANSAC inlier of --geometry. Writes "
+        "OUT/matches.csv (totals and the median per pair), OUT/matches_per_pair.csv, OUT/metrics.json and one "
+        "match drawing per representation.",
+    )
     dataset_opts(m, ("tilde", "gardens_point", "nordland", "folders", "csv"))
-    m.add_argument("--representations", nargs="+", default=["raw", "stretch", "clahe", "nu", "nu+mu", "fused"])
+    m.add_argument(
+        "--representations",
+        nargs="+",
+        default=["raw", "stretch", "clahe", "nu", "nu+mu", "fused"],
+        metavar="SPEC",
+        help="representation specs to compare; detect+describe (e.g. nu+mu) detects on one and describes on the "
+        "other (default raw stretch clahe nu nu+mu fused)",
+    )
     m.add_argument(
         "--geometry",
         choices=("identity", "fundamental", "homography"),
@@ -620,9 +670,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--tolerance",
         type=_finite_float(0.0, open_low=True),
         default=3.0,
-        help="pixel tolerance (correct match / RANSAC)",
+        help="pixel tolerance (correct match / RANSAC; default 3)",
     )
-    m.add_argument("--ratio", type=_finite_float(0.0, 1.0, open_low=True), default=0.8, help="Lowe ratio")
+    m.add_argument(
+        "--ratio", type=_finite_float(0.0, 1.0, open_low=True), default=0.8, help="Lowe ratio (default 0.8)"
+    )
     m.add_argument("--max-day", type=_int_at_least(0), default=4, help="TILDE: daytime frames per camera (0: all)")
     m.add_argument(
         "--day-offset",
@@ -642,25 +694,47 @@ def build_parser() -> argparse.ArgumentParser:
     m.set_defaults(func=_eval_match)
 
     e = sub.add_parser(
-        "eval-shadow", help="shadow band left in each representation: effect size on labelled shadow photos"
+        "eval-shadow",
+        help="shadow band left in each representation: effect size on labelled shadow photos",
+        description="Measure how much of a cast shadow each representation leaves: on photos with labelled lit "
+        "and shadowed points of one surface (--pairs), the effect size |mean lit - mean shadow| / pooled std "
+        "(0.5 or less: no visible band). Writes OUT/shadow_band.csv and OUT/metrics.json and prints the table.",
     )
     e.add_argument("--root", type=Path, nargs="+", required=True, help="folders of shadow photos")
     e.add_argument("--pairs", type=Path, required=True, help="JSON labels (tests/data/shadow_pairs.json)")
-    e.add_argument("--representations", nargs="+", default=["nu", "shadow_free", "fused", "paper"])
+    e.add_argument(
+        "--representations",
+        nargs="+",
+        default=["nu", "shadow_free", "fused", "paper"],
+        metavar="SPEC",
+        help="representation specs to measure (default nu shadow_free fused paper)",
+    )
     e.add_argument("--width", type=_int_at_least(1), help="resize every photo to this width (default: as stored)")
     e.add_argument("--out", type=Path, required=True, help="output folder")
     e.set_defaults(func=_eval_shadow)
 
     r = sub.add_parser(
-        "representations", help="list the representation names and the key=value arguments each takes"
+        "representations",
+        help="list the representation names and the key=value arguments each takes",
+        description="List every representation name that -r/--representation(s) accept, what it computes, and "
+        "the key=value arguments it takes (name:key=value,...).",
     )
     r.set_defaults(func=_representations)
 
-    d = sub.add_parser("demo", help="run on the bundled sample and write a Markdown report with figures")
+    d = sub.add_parser(
+        "demo",
+        help="run on the bundled sample and write a Markdown report with figures",
+        description="Compare representations on the bundled sample (100 Gardens Point places by day and by "
+        "night, TILDE webcam frames, two shadow photos): night-to-day place recognition, TILDE place separation "
+        "and SIFT matches; writes OUT/report.md with its figures and OUT/metrics.json.",
+    )
     d.add_argument("--out", type=Path, required=True, help="output folder")
     d.add_argument("--sample", type=Path, help="sample folder (default: the bundled sample_data)")
     d.add_argument(
-        "--representations", nargs="+", help="representation specs (default: raw, CLAHE, nu at two lambdas, fused)"
+        "--representations",
+        nargs="+",
+        metavar="SPEC",
+        help=f"representation specs to compare (default {' '.join(DEMO_DEFAULTS)})",
     )
     d.set_defaults(func=_demo)
 

@@ -226,6 +226,39 @@ def test_module_entry_point() -> None:
     assert result.returncode == 0 and "transform" in result.stdout and "eval-vpr" in result.stdout
 
 
+def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    (action,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return dict(action.choices)
+
+
+def test_every_subcommand_has_a_description_and_every_option_help() -> None:
+    """Walks the parser: a subcommand without a description, an option without help text, or a help text that
+    prints argparse's ``(default None)`` fails."""
+    parser = cli.build_parser()
+    commands = _subcommands(parser)
+    assert sorted(commands) == ["calibrate", "demo", "eval-match", "eval-shadow", "eval-vpr", "representations", "transform"]
+    missing = []
+    for name, sub in commands.items():
+        if not (sub.description or "").strip():
+            missing.append(f"{name}: no description")
+        for action in sub._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            text = action.help or ""
+            label = f"{name} {'/'.join(action.option_strings) or action.dest}"
+            if not text.strip() or action.help == argparse.SUPPRESS:
+                missing.append(f"{label}: no help")
+        if "default None" in " ".join(sub.format_help().split()):
+            missing.append(f"{name}: --help says default None")
+    assert not missing, missing
+
+
+def test_demo_help_names_the_representations_the_demo_runs() -> None:
+    assert cli.DEMO_DEFAULTS == DEMO_REPRESENTATIONS
+    text = " ".join(_subcommands(cli.build_parser())["demo"].format_help().split())
+    assert f"(default {' '.join(DEMO_REPRESENTATIONS)})" in text
+
+
 def test_transform_with_a_config_preset(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     for name in ("a", "b"):
         _img(tmp_path / "in" / f"{name}.png")
