@@ -198,21 +198,42 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
     )  # fmt: skip
     assert run.returncode == 0, run.stderr[-2000:]
     assert "\r" not in run.stderr  # plain progress lines in a log, no redraws
-    assert re.search(r"^demo: \d+ images in \d", run.stderr, re.MULTILINE)
+    assert re.search(r"^demo: \d+ images done$", run.stderr, re.MULTILINE)
     assert run.stdout.strip() == f"wrote {Path('demo') / 'report.md'}"
     report = (tmp_path / "demo" / "report.md").read_text()
+    metrics = json.loads((tmp_path / "demo" / "metrics.json").read_text())
+    # one duration: the report's, also in metrics.json; the progress lines end without one
+    assert re.findall(r"\d+\.\d s\b", report) == [f"{metrics['seconds']:.1f} s"]
+    assert not re.search(r"\d+\.\d s$", run.stderr, re.MULTILINE)
     assert str(tmp_path) not in report and str(SAMPLE.parents[1]) not in report  # relative paths only
     table = report.index("| representation | GP R@1")
     for defined in ("**GP R@1**", "**GP AUC**", "**TILDE d'**", "**TILDE correct matches**", "Read this first"):
         assert report.index(defined) < table, defined
     images = [re.search(r"\]\(([^()]+)\)$", line)[1] for line in report.splitlines() if line.startswith("![")]
-    assert len(images) == 4 + 1 + len(DEMO_REPRESENTATIONS)
+    # day|night of Gardens Point and of TILDE, the shadow photo, the similarity matrices, raw / CLAHE / default
+    # matches of one pair
+    assert images == [
+        "day_night_gardens_point.png",
+        "day_night_tilde.png",
+        "shadow.png",
+        "gp_similarity.png",
+        "tilde_matches_raw.png",
+        "tilde_matches_clahe.png",
+        "tilde_matches_fused.png",
+    ]
     assert all((tmp_path / "demo" / name).exists() for name in images)
     for name in images:  # legible at a Markdown viewer's width: no strip wider than 1000 px
         height, width = cv2.imread(str(tmp_path / "demo" / name)).shape[:2]
         assert 600 <= width <= 1000 and height >= 300, (name, width, height)
-    metrics = json.loads((tmp_path / "demo" / "metrics.json").read_text())
     rows = {r["representation"]: r for r in metrics["results"]}
+    # the match figures' pair is named, and it is the default's median pair of the table
+    pair = re.fullmatch(r"pair (\d+) of (\d+): (\w+) night (\w+) vs day (\w+)", metrics["match_pair"])
+    assert pair and int(pair[1]) <= int(pair[2]) and f"The {metrics['match_pair']}, for each" in report
+    night, day = (SAMPLE / "tilde" / pair[3] / f"{pair[i]}.jpg" for i in (4, 5))
+    assert night.is_file() and day.is_file()
+    counts = metrics["match_pair_counts"]  # the default's correct matches per pair, in pair order
+    assert len(counts) == int(pair[2]) and sum(counts) == rows["fused"]["TILDE correct matches"]
+    assert counts[int(pair[1]) - 1] == sorted(counts)[(len(counts) - 1) // 2] == rows["fused"]["median per pair"]
     assert next(iter(rows)) == "raw"
     r1 = {name: rows[name]["GP R@1"] for name in ("raw", "nu", "fused", "paper")}
     assert r1["nu"] > 2 * r1["raw"] and r1["fused"] > 2 * r1["raw"] and r1["paper"] <= r1["raw"], r1

@@ -1,19 +1,22 @@
-"""The ``illuminv demo`` report: before/after images and a headline table on the bundled sample.
+"""The ``illuminv demo`` report: the default layer next to raw and CLAHE, by day and by night, and a headline table.
 
 The sample (``illuminv_torch/sample_data``, see its ``ATTRIBUTION.md``) holds the 100 held-out Gardens Point
 places (Image100-199) of ``day_right`` and ``night_right`` (320 px wide), 6 Frankfurt and 3 Courbevoie TILDE
 webcam frames including night (480 px wide) and 2 shadow photos. The demo computes, per representation,
 Recall@1/5 and the precision-recall AUC of night -> day place recognition (thumbnail ZNCC), the TILDE place
-separation :math:`d'` and the correct SIFT matches of TILDE night vs day frames, and writes ``report.md``,
-``metrics.json`` and PNG figures laid out for a Markdown viewer: one grid of panels per input image (each
-representation named in words, its code name in small print, :math:`I'` included), the similarity matrices on
-one colour scale with the true places outlined, and one titled, counted match drawing per representation.
-Every metric is defined in the report next to the table; paths in it are relative.
+separation :math:`d'` and the correct SIFT matches of TILDE night vs day frames (total and median per pair),
+and writes ``report.md``, ``metrics.json`` and PNG figures laid out for a Markdown viewer. The figures show
+:data:`FIGURE_REPRESENTATIONS` (the default layer's :math:`I''` next to the grey image and CLAHE): one
+Gardens Point place and one TILDE camera, each representation by day and by night side by side; the shadow
+photo; the similarity matrices on one colour scale with the true places outlined; and the SIFT matches of each
+on one named night/day pair, the median pair of :data:`KEYPOINT_REPRESENTATION` (one parameter of
+:func:`run_demo`), whose count is the table's median per pair. Every metric is defined in the report next to
+the table; paths in it are relative; the report gives one duration (also in ``metrics.json``).
 
 Sample size: with 100 places one place is 0.01 of Recall@1. On this sample the Recall@1 column agrees in
 direction with the full-data results of ``docs/results.md`` (the default layer's :math:`\\nu` and :math:`I''`
 find about three times as many places as raw, the paper's layer no more than raw); with 8 or 40 frames it did
-not. The report says so, with the full-data numbers, before its table.
+not. The report says so before its table.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from ..data import (
     tilde_night_day_split,
 )
 from .figures import draw_matches, image_grid, similarity_grid
-from .keypoints import evaluate_matching
+from .keypoints import MatchResult, PairScore, evaluate_matching
 from .outputs import safe_name, write_json, write_text
 from .progress import progress
 from .report import markdown_table
@@ -51,8 +54,12 @@ __all__ = ["DEMO_REPRESENTATIONS", "display_name", "run_demo"]
 DEMO_REPRESENTATIONS: tuple[str, ...] = ("raw", "stretch", "clahe", "nu", "nu_clahe", "fused", "fused_u8", "paper")
 """The representations the demo compares by default."""
 
-SHOWN_ALWAYS: tuple[str, ...] = ("shadow_free",)
-"""Representations the before/after figures show even when not compared in the table (:math:`I'`)."""
+FIGURE_REPRESENTATIONS: tuple[str, ...] = ("raw", "clahe", "fused")
+"""What the figures show: the default layer's output next to the grey image and CLAHE (computed for the figures
+when the table does not compare them)."""
+
+KEYPOINT_REPRESENTATION = "fused"
+"""The representation whose per-pair SIFT matches pick the pair that the match figures draw (its median pair)."""
 
 _NAMES: dict[str, str] = {
     "raw": "Grey image (luma)",
@@ -108,13 +115,22 @@ def _shown(sample: Path) -> str:
         return sample.name
 
 
-def run_demo(sample: str | Path, out: str | Path, representations: Sequence[str] = DEMO_REPRESENTATIONS) -> Path:
+def run_demo(
+    sample: str | Path,
+    out: str | Path,
+    representations: Sequence[str] = DEMO_REPRESENTATIONS,
+    shown: Sequence[str] = FIGURE_REPRESENTATIONS,
+    keypoints: str = KEYPOINT_REPRESENTATION,
+) -> Path:
     """Run the demo on ``sample`` and write the report into ``out``.
 
     Args:
         sample: the sample folder (with ``gardens_point/``, ``tilde/`` and ``shadow/``).
         out: output folder (created; existing files of the same names are replaced atomically).
-        representations: representation specs to compare; the first is the baseline of the ratios.
+        representations: representation specs to compare in the table; the first is the baseline of the ratios.
+        shown: the representations the figures show, each by day and by night side by side.
+        keypoints: the representation whose median TILDE night/day pair (by correct SIFT matches) the match
+            figures draw, for each of ``shown``.
 
     Returns:
         The path of ``report.md``.
@@ -138,53 +154,27 @@ def run_demo(sample: str | Path, out: str | Path, representations: Sequence[str]
         ) from None
     shadow = read_image(shadow_paths[0], 320)[None]
 
-    night_cam = next((n for n, s in cams.items() if tilde_night_day_split(n, s)[0]), None)
-    if night_cam is None:
+    if not any(tilde_night_day_split(n, s)[0] for n, s in cams.items()):
         raise DatasetError(f"no TILDE camera in {sample / 'tilde'} has a listed night frame")
-    night_index = tilde_night_day_split(night_cam, cams[night_cam])[0][0]
     place = len(gp.query) // 4  # a place away from the start of the traverse
-    scenes = {
-        "gp_day": (f"Gardens Point by day ({gp.reference.paths[place].stem})", day[place]),
-        "gp_night": (f"Gardens Point by night, same place ({gp.query.paths[place].stem})", night[place]),
-        "tilde_night": (
-            f"TILDE webcam {night_cam} at night ({cams[night_cam].paths[night_index].stem})",
-            cam_images[night_cam][night_index],
-        ),
-        "shadow": (f"Photo with a hard shadow ({shadow_paths[0].stem})", shadow[0]),
-    }
-    panels: dict[str, list[np.ndarray]] = {label: [_rgb8(image)] for label, (_, image) in scenes.items()}
-    shown = [*representations, *(s for s in SHOWN_ALWAYS if s not in representations)]
-
+    computed = [*representations, *(s for s in (*shown, keypoints) if s not in representations)]
     per_spec = len(day) + len(night) + sum(len(x) for x in cam_images.values())
+    reps: dict[str, dict[str, torch.Tensor]] = {}
     rows: list[dict[str, object]] = []
-    similarities, match_results = [], []
-    for spec in progress(shown, len(shown) * per_spec, "demo", count=lambda _: per_spec):
+    similarities, matches = {}, {}
+    for spec in progress(computed, len(computed) * per_spec, "demo", count=lambda _: per_spec, timed=False):
         rep_night, rep_day = represent(spec, night), represent(spec, day)
         cam_reps = {n: represent(spec, x) for n, x in cam_images.items()}
-        for label, rep in (
-            ("gp_day", rep_day[place]),
-            ("gp_night", rep_night[place]),
-            ("tilde_night", cam_reps[night_cam][night_index]),
-            ("shadow", represent(spec, shadow)[0]),
-        ):
-            panels[label].append(to_uint8(rep))
+        reps[spec] = {"gp_day": rep_day[place], "gp_night": rep_night[place], "shadow": represent(spec, shadow)[0]}
+        reps[spec] |= {f"tilde_{n}_{i}": r for n, x in cam_reps.items() for i, r in enumerate(x)}
+        res = score_vpr(rep_night, rep_day, gp.ground_truth, spec, "thumbnail", 0)
+        similarities[spec] = res
+        matches[spec] = _tilde_matches(spec, cams, cam_images, cam_reps)
         if spec not in representations:
             continue
-        res = score_vpr(rep_night, rep_day, gp.ground_truth, spec, "thumbnail", 0)
-        similarities.append(res)
         sep = place_separation(cam_reps, spec, precomputed=True)
-        matches = {}
-        for name, seq in cams.items():
-            nights, days = tilde_night_day_split(name, seq)
-            if nights and days:
-                pre = {spec: (cam_reps[name], cam_reps[name])}
-                pairs = [(i, j) for i in nights for j in days]
-                matches[name] = evaluate_matching(
-                    cam_images[name], cam_images[name], pairs, spec, "identity", 3.0, precomputed=pre
-                )
-        match_results.append(matches)
-        good = sum(p.num_good for mr in matches.values() for p in mr.pairs)
-        total = sum(len(p.matches) for mr in matches.values() for p in mr.pairs)
+        goods = [p.num_good for _, _, p in matches[spec]]
+        total = sum(len(p.matches) for _, _, p in matches[spec])
         rows.append(
             {
                 "representation": spec,
@@ -192,59 +182,127 @@ def run_demo(sample: str | Path, out: str | Path, representations: Sequence[str]
                 "GP R@5": res.recall[5],
                 "GP AUC": res.pr.auc,
                 "TILDE d'": sep.d_prime,
-                "TILDE correct matches": good,
-                "correct fraction": good / total if total else 0.0,
+                "TILDE correct matches": sum(goods),
+                "median per pair": _lower_median(goods),
+                "correct fraction": sum(goods) / total if total else 0.0,
             }
         )
 
-    grids = []
-    for label, (caption, _) in scenes.items():
-        path = out / f"before_after_{label}.png"
-        titles = ["Input (RGB)"] + [display_name(s) for s in shown]
-        notes = ["input"] + [
-            f"{s}  (blank: no colour in a grey image)" if s in _NEEDS_COLOUR and not p.any() else s
-            for s, p in zip(shown, panels[label][1:], strict=True)
-        ]
-        image_grid(panels[label], titles, notes, path, title=caption)
-        grids.append((caption, path.name))
+    k, cam, pair = _median_pair(matches[keypoints])
+    a, b = (cams[cam].paths[i].stem for i in pair)
+    n_pairs = len(matches[keypoints])
+    named = f"pair {k + 1} of {n_pairs}: {cam} night {a} vs day {b}"
+    figures = [
+        _day_night(
+            [day[place], night[place]],
+            [reps[s]["gp_day"] for s in shown],
+            [reps[s]["gp_night"] for s in shown],
+            shown,
+            out / "day_night_gardens_point.png",
+            f"Gardens Point {gp.reference.paths[place].stem}: day (left), night (right)",
+        ),
+        _day_night(
+            [cam_images[cam][pair[1]], cam_images[cam][pair[0]]],
+            [reps[s][f"tilde_{cam}_{pair[1]}"] for s in shown],
+            [reps[s][f"tilde_{cam}_{pair[0]}"] for s in shown],
+            shown,
+            out / "day_night_tilde.png",
+            f"TILDE {cam}: day {b} (left), night {a} (right)",
+        ),
+    ]
+    image_grid(
+        [_rgb8(shadow[0]), *(to_uint8(reps[s]["shadow"]) for s in shown)],
+        ["Input (RGB)", *(display_name(s) for s in shown)],
+        ["input", *shown],
+        out / "shadow.png",
+        columns=2,
+        title=f"A photo with a hard shadow ({shadow_paths[0].stem})",
+    )
+    figures.append(("A photo with a hard shadow", "shadow.png"))
     similarity_grid(
-        [r.similarity for r in similarities],
-        [f"{display_name(r.representation)}\nR@1 = {r.recall[1]:.2f}" for r in similarities],
+        [similarities[s].similarity for s in shown],
+        [f"{display_name(s)}\nR@1 = {similarities[s].recall[1]:.2f}" for s in shown],
         gp.ground_truth,
         out / "gp_similarity.png",
+        columns=len(shown),
         title=f"Night query x day reference similarity, {len(gp.query)} Gardens Point places "
         "(the true place lies between the red lines)",
     )
-    match_files = _match_drawings(match_results, representations, cams, out)
-
-    lines = _report(sample, gp, cams, rows, representations, grids, match_files, time.monotonic() - start)
-    write_json(out / "metrics.json", {"command": "demo", "sample": _shown(sample), "results": rows})
+    match_files = []
+    for spec in shown:
+        _, mr, score = matches[spec][k]
+        name = f"tilde_matches_{safe_name(spec)}.png"
+        draw_matches(
+            mr.images_a[pair[0]],
+            mr.images_b[pair[1]],
+            score,
+            out / name,
+            title=f"{display_name(spec)}: TILDE {named}",
+        )
+        match_files.append((spec, name))
+    seconds = time.monotonic() - start
+    facts = {"shown": shown, "keypoints": keypoints, "named": named, "n_pairs": n_pairs}
+    lines = _report(sample, gp, cams, rows, representations, figures, match_files, facts, seconds)
+    write_json(
+        out / "metrics.json",
+        {
+            "command": "demo",
+            "sample": _shown(sample),
+            "seconds": round(seconds, 1),
+            "match_pair": named,
+            "match_pair_counts": [p.num_good for _, _, p in matches[keypoints]],
+            "results": rows,
+        },
+    )
     return write_text(out / "report.md", "\n".join(lines) + "\n")
 
 
-def _match_drawings(match_results: list, representations: Sequence[str], cams: dict, out: Path) -> list[str]:
-    """One titled drawing per representation, all of the same night/day pair (the baseline's best), so that
-    the drawings compare; returns the file names."""
-    first = next((mr for mr in match_results[0].values()), None)
-    if first is None:
-        return []
-    cam = next(iter(match_results[0]))
-    best = max(range(len(first.pairs)), key=lambda k: first.pairs[k].num_good)
-    files = []
-    for spec, matches in zip(representations, match_results, strict=True):
-        mr = matches[cam]
-        pair = mr.pairs[best]
-        a, b = (cams[cam].paths[i].stem for i in pair.pair)
-        name = f"tilde_matches_{safe_name(spec)}.png"
-        draw_matches(
-            mr.images_a[pair.pair[0]],
-            mr.images_b[pair.pair[1]],
-            pair,
-            out / name,
-            title=f"{display_name(spec)}: TILDE {cam}, night {a} (left) vs day {b} (right)",
-        )
-        files.append(name)
-    return files
+def _tilde_matches(
+    spec: str, cams: dict, cam_images: dict[str, torch.Tensor], cam_reps: dict[str, torch.Tensor]
+) -> list[tuple[str, MatchResult, PairScore]]:
+    """``(camera, its result, pair)`` for every night x day pair of every TILDE camera, in camera then pair
+    order."""
+    found = []
+    for name, seq in cams.items():
+        nights, days = tilde_night_day_split(name, seq)
+        if nights and days:
+            pre = {spec: (cam_reps[name], cam_reps[name])}
+            pairs = [(i, j) for i in nights for j in days]
+            mr = evaluate_matching(cam_images[name], cam_images[name], pairs, spec, "identity", 3.0, precomputed=pre)
+            found += [(name, mr, p) for p in mr.pairs]
+    return found
+
+
+def _lower_median(values: Sequence[int]) -> int:
+    """The middle value, the lower of the two middle ones for an even count (a count some pair has)."""
+    return sorted(values)[(len(values) - 1) // 2] if values else 0
+
+
+def _median_pair(matches: list[tuple[str, MatchResult, PairScore]]) -> tuple[int, str, tuple[int, int]]:
+    """``(k, camera, (night, day))``: the ``k``-th pair, whose correct matches are the :func:`_lower_median`
+    of all pairs (the first such pair in camera then pair order)."""
+    goods = [p.num_good for _, _, p in matches]
+    k = goods.index(_lower_median(goods))
+    return k, matches[k][0], matches[k][2].pair
+
+
+def _day_night(
+    inputs: list[torch.Tensor],
+    days: list[torch.Tensor],
+    nights: list[torch.Tensor],
+    shown: Sequence[str],
+    path: Path,
+    title: str,
+) -> tuple[str, str]:
+    """One figure: the input and each representation in ``shown``, by day (left) and by night (right)."""
+    panels = [_rgb8(inputs[0]), _rgb8(inputs[1])]
+    titles, notes = ["Input by day (RGB)", "Input by night (RGB)"], ["input", "input"]
+    for spec, d, n in zip(shown, days, nights, strict=True):
+        panels += [to_uint8(d), to_uint8(n)]
+        titles += [f"{display_name(spec)}, day", f"{display_name(spec)}, night"]
+        notes += [spec, spec]
+    image_grid(panels, titles, notes, path, columns=2, title=title)
+    return title, path.name
 
 
 def _report(
@@ -253,26 +311,32 @@ def _report(
     cams: dict,
     rows: list[dict[str, object]],
     representations: Sequence[str],
-    grids: list[tuple[str, str]],
-    match_files: list[str],
+    figures: list[tuple[str, str]],
+    match_files: list[tuple[str, str]],
+    facts: dict,
     seconds: float,
 ) -> list[str]:
     n = len(gp.query)
     base = rows[0]
     frames = sum(len(s) for s in cams.values())
+    shown = ", ".join(f"{display_name(s)} (`{s}`)" for s in facts["shown"])
     lines = [
         "# illuminv demo report",
         "",
         f"Sample: `{_shown(sample)}` (sources and licences in its ATTRIBUTION.md). Ran in {seconds:.1f} s.",
+        "",
+        (
+            f"The figures show {shown}: each by day and by night side by side, then their night/day SIFT matches "
+            f"on one TILDE pair, {facts['named']}, the median of the {facts['n_pairs']} pairs by "
+            f"`{facts['keypoints']}`'s correct matches (the table's median per pair)."
+        ),
         "",
         "## Headline table",
         "",
         (
             f"**Read this first.** The sample is small: {n} Gardens Point places, so one place is "
             f"{1 / n:.3f} of R@1 and a difference of one or two places is noise; {frames} TILDE webcam frames. "
-            "For conclusions use the full data (docs/results.md in the repository, Gardens Point day_right -> "
-            "night_right, 100 held-out queries, thumbnail R@1: raw 0.05, CLAHE 0.06, the paper's layer 0.05, "
-            "ν of the default layer 0.15, I″ of the default layer 0.16). "
+            "For conclusions use the full-data results (README and docs/results.md in the repository). "
             + (
                 "On this bundled sample the Gardens Point R@1 column agrees with those in direction: the default "
                 "layer's ν and I″ find about three times as many places as raw, the paper's layer no more than "
@@ -303,8 +367,9 @@ def _report(
         ),
         (
             "* **TILDE correct matches**: SIFT keypoints matched (Lowe ratio test 0.8) between the night and the "
-            "day frames of one fixed webcam whose positions agree within 3 px, summed over all night x day "
-            "pairs; **correct fraction**: those / all matches."
+            "day frames of one fixed webcam whose positions agree within 3 px, summed over all "
+            f"{facts['n_pairs']} night x day pairs; **median per pair**: the middle pair's count (the lower of "
+            "the two middle ones for an even number of pairs); **correct fraction**: correct / all matches."
         ),
         "",
         markdown_table(rows, list(rows[0])),
@@ -317,16 +382,15 @@ def _report(
         )
         + ".",
         "",
-        "## Before / after",
+        "## By day and by night",
         "",
         (
-            "Each panel is one representation of the same input, converted to 8 bits for display (each "
-            "panel's 0.5th..99.5th percentile stretched to black..white); its code name (for `-r` / "
-            "`--representations`) is in small print."
+            "Each panel is converted to 8 bits for display (each panel's 0.5th..99.5th percentile stretched to "
+            "black..white); its code name (for `-r` / `--representations`) is in small print."
         ),
         "",
     ]
-    for caption, name in grids:
+    for caption, name in figures:
         lines += [f"![{caption}]({name})", ""]
     lines += [
         "## Similarity matrices (night queries x day references)",
@@ -342,10 +406,10 @@ def _report(
         "",
         "## TILDE night vs day matches",
         "",
-        "The same night/day pair for every representation; green: correct within 3 px, red: wrong.",
+        f"The {facts['named']}, for each representation; green: correct within 3 px, red: wrong.",
         "",
     ]
-    lines += [f"![{display_name(s)}]({f})" for s, f in zip(representations, match_files, strict=False)]
+    lines += [f"![{display_name(s)}]({f})" for s, f in match_files]
     return lines
 
 

@@ -38,6 +38,7 @@ def progress(
     *,
     count: Callable[[T], int] | None = None,
     unit: str = "image",
+    timed: bool = True,
 ) -> Iterator[T]:
     """Yield ``items`` while reporting how many ``unit``\\ s are done out of ``total``.
 
@@ -48,6 +49,8 @@ def progress(
         stream: where to write; ``None`` means ``sys.stderr``. A bar is drawn only if ``stream.isatty()``.
         count: how many units one item holds (``len`` for a batch of paths); ``None``: one per item.
         unit: the singular noun of what is counted.
+        timed: end with the elapsed time (``False``: the caller reports its own, single duration; the lines
+            while it runs still give the rate and the time left).
 
     Yields:
         The items, unchanged.
@@ -55,16 +58,17 @@ def progress(
     out = stream if stream is not None else sys.stderr
     per_item = count if count is not None else (lambda _item: 1)
     if out.isatty():
-        yield from _bar(items, total, desc, out, per_item, unit)
+        yield from _bar(items, total, desc, out, per_item, unit, timed)
     else:
-        yield from _lines(items, total, desc, out, per_item, unit)
+        yield from _lines(items, total, desc, out, per_item, unit, timed)
 
 
 def _bar(
-    items: Iterable[T], total: int, desc: str, out: TextIO, per_item: Callable[[T], int], unit: str
+    items: Iterable[T], total: int, desc: str, out: TextIO, per_item: Callable[[T], int], unit: str, timed: bool
 ) -> Iterator[T]:
     noun = unit if total == 1 else f"{unit}s"
-    fmt = "{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} " + noun + " [{elapsed}<{remaining}, {rate_fmt}]"
+    left = "{elapsed}<{remaining}" if timed else "{remaining} left"
+    fmt = "{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} " + noun + " [" + left + ", {rate_fmt}]"
     with tqdm(total=total, desc=desc, file=out, unit=f" {unit}", bar_format=fmt, dynamic_ncols=True) as bar:
         for item in items:
             yield item
@@ -72,7 +76,7 @@ def _bar(
 
 
 def _lines(
-    items: Iterable[T], total: int, desc: str, out: TextIO, per_item: Callable[[T], int], unit: str
+    items: Iterable[T], total: int, desc: str, out: TextIO, per_item: Callable[[T], int], unit: str, timed: bool
 ) -> Iterator[T]:
     start = last = time.monotonic()
     done = 0
@@ -92,7 +96,8 @@ def _lines(
                 last = now
     finally:
         if done == total:
-            out.write(f"{desc}: {plural(total, unit)} in {time.monotonic() - start:.1f} s\n")
+            took = f" in {time.monotonic() - start:.1f} s" if timed else " done"
+            out.write(f"{desc}: {plural(total, unit)}{took}\n")
         else:
             out.write(f"{desc}: stopped after {done}/{plural(total, unit)}\n")
         out.flush()
