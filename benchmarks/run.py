@@ -545,7 +545,7 @@ def reference_ratios(rows: list[dict]) -> list[tuple[str, float | None]]:
 
 
 def speed_table(rows: list[dict]) -> list[dict]:
-    """The cases of the speed table (README's speed section, issue #14): each a value, the floor beside it and
+    """The cases of the speed table (the speed table of docs/performance.md): each a value, the floor beside it and
     its goal; ``x floor`` = the case's time over one elementwise pass ``x * 1.0001`` on the same input, timed in
     the same rounds."""
     by = {(r["stage"], r["h"], r["w"], r["b"]): r for r in rows if r["threads"] == 2 and r["dtype"] == "float32"}
@@ -622,7 +622,7 @@ def print_compile_report(report: list[dict]) -> None:
 
 
 def speed_table_markdown(table: list[dict], info: dict, args) -> str:
-    """The speed table as README's speed section shows it (its heading line names the command and setting)."""
+    """The speed table as docs/performance.md shows it (its heading line names the command and setting)."""
     lines = [
         (
             f"`python benchmarks/run.py --quick` ({info['cpu']}, {info['logical_cpus']} logical CPUs, "
@@ -645,7 +645,7 @@ def speed_table_markdown(table: list[dict], info: dict, args) -> str:
 
 def print_speed_table(table: list[dict], info: dict, args) -> None:
     text = speed_table_markdown(table, info, args)
-    print("\n### Speed table (README's speed section)\n")
+    print("\n### Speed table (docs/performance.md, Summary)\n")
     print(text)
     if args.speed_table:
         Path(args.speed_table).write_text(text)
@@ -682,7 +682,7 @@ def main(argv=None) -> int:
     p.add_argument("--no-compile", action="store_true",
                    help="--quick without the layer_compiled stage (its compilation, 15-30 s, is printed apart)")
     p.add_argument("--speed-table", default=None,
-                   help="also write the speed table (README's speed section) as markdown to this path")
+                   help="also write the speed table (docs/performance.md, Summary) as markdown to this path")
     p.add_argument("--no-memory", action="store_true")
     p.add_argument("--no-baseline", action="store_true")
     p.add_argument("--output", default=None, help="JSON path (default benchmarks/results/<utc>-<mode>.json)")

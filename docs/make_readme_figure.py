@@ -1,8 +1,11 @@
-"""Make README's picture: a day and a night frame of one place and their Wiener reflectance nu.
+"""Make README's picture: one place by day and by night, and the default layer's output of each.
 
-    python docs/make_readme_figure.py            # writes docs/images/day_night_nu.png from the shipped sample
+    python docs/make_readme_figure.py            # writes docs/images/day_night_default.png from the shipped sample
 
-Uses only the sample shipped in the package (Gardens Point Walking, Image050 day_right / night_right).
+Uses only the sample shipped in the package (Gardens Point Walking, day_right and night_right of one place).
+The output panels are what ``illuminv transform`` writes for these frames: ``IlluminationInvariant()`` (the
+default layer, its fused output I'') converted to 8 bits by the robust min-max of ``illuminv_torch.evaluation.
+to_uint8``.
 """
 
 from __future__ import annotations
@@ -10,45 +13,31 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 
 import illuminv_torch as il
+from illuminv_torch.data import read_image
+from illuminv_torch.evaluation import to_uint8
+from illuminv_torch.evaluation.figures import image_grid
 
 SAMPLE = Path(il.__file__).parent / "sample_data" / "gardens_point"
 
 
-def _load(path: Path) -> torch.Tensor:
-    rgb = cv2.cvtColor(cv2.imread(str(path), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
-    return torch.from_numpy(rgb).permute(2, 0, 1)[None].float() / 255
-
-
-def _to_uint8(x: torch.Tensor) -> np.ndarray:
-    """Robust min-max to 0-255 (1st-99th percentile) of a (1, 1, H, W) tensor."""
-    a = x[0, 0].numpy()
-    lo, hi = np.percentile(a, [1, 99])
-    return np.clip((a - lo) / max(hi - lo, 1e-6) * 255, 0, 255).astype(np.uint8)
-
-
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--frame", default="Image150.jpg")
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "images" / "day_night_nu.png")
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--frame", default="Image150.jpg", help="the place (a file name in the sample)")
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "images" / "day_night_default.png")
     args = parser.parse_args()
-    day, night = _load(SAMPLE / "day_right" / args.frame), _load(SAMPLE / "night_right" / args.frame)
-    h, w = night.shape[-2:]
-    day = torch.nn.functional.interpolate(day, size=(h, w), mode="area")
-    rows = []
-    for name, img in (("day", day), ("night", night)):
-        nu = il.wiener_decompose(img).nu
-        rgb = cv2.cvtColor((img[0].permute(1, 2, 0).numpy() * 255).astype(np.uint8), cv2.COLOR_RGB2BGR)
-        nu_bgr = cv2.cvtColor(_to_uint8(nu), cv2.COLOR_GRAY2BGR)
-        for tile, label in ((rgb, f"{name}: input"), (nu_bgr, f"{name}: nu (lambda=0.5)")):
-            cv2.putText(tile, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 255, 255), 2, cv2.LINE_AA)
-        rows.append(np.concatenate([rgb, nu_bgr], axis=1))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(args.out), np.concatenate(rows, axis=0))
+    day, night = (read_image(SAMPLE / side / args.frame) for side in ("day_right", "night_right"))
+    with torch.no_grad():
+        default = il.IlluminationInvariant()(torch.stack([day, night]))
+    panels = [(x.permute(1, 2, 0).numpy() * 255 + 0.5).astype(np.uint8) for x in (day, night)]
+    panels += [to_uint8(default[0]), to_uint8(default[1])]
+    titles = ["Day (input)", "Night (input)", "Day: default output", "Night: default output"]
+    notes = ["RGB", "RGB", "IlluminationInvariant()", "IlluminationInvariant()"]
+    title = f"Gardens Point Walking, {Path(args.frame).stem}: the same place by day and by night"
+    image_grid(panels, titles, notes, args.out, columns=2, title=title)
     print(f"wrote {args.out}")
 
 
