@@ -88,6 +88,25 @@ def _files(folder: Path) -> dict[str, bytes]:
     }
 
 
+def _signal_after(inputs: Path, out: Path, args: list[str], outputs: int, sig: int) -> subprocess.Popen[str]:
+    """Start ``illuminv transform INPUTS -o OUT ARGS`` in its own process group and send ``sig`` to the group
+    (the job and its decoding workers, as a terminal's Ctrl-C does) once ``outputs`` PNGs exist below ``out``."""
+    job = subprocess.Popen(
+        [*CLI, str(inputs), "-o", str(out), *args],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 120
+    while job.poll() is None and time.monotonic() < deadline and len(list(out.rglob("*.png"))) < outputs:
+        time.sleep(0.005)
+    if job.poll() is None:
+        os.killpg(job.pid, sig)
+    return job
+
+
 def _report(folder: Path) -> dict:
     return json.loads((folder / "transform_report.json").read_text())
 
@@ -145,20 +164,7 @@ def test_kill_9_at_any_moment_then_rerun_is_complete_and_byte_identical(tmp_path
     out = tmp_path / "out"
     kept: dict[str, tuple[int, int]] = {}
     for kill_after in (5, 48):  # among the images, inside the video
-        job = subprocess.Popen(
-            [*CLI, str(tmp_path / "in"), "-o", str(out), *args],
-            env=ENV,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
-        )
-        deadline = time.monotonic() + 120
-        while job.poll() is None and time.monotonic() < deadline:
-            if len(list(out.rglob("*.png"))) >= kill_after:
-                os.killpg(job.pid, signal.SIGKILL)
-                break
-            time.sleep(0.005)
-        job.wait(timeout=30)
+        _signal_after(tmp_path / "in", out, args, kill_after, signal.SIGKILL).communicate(timeout=30)
         for p in out.rglob("*.png"):
             stat = p.stat()
             kept.setdefault(str(p.relative_to(out)), (stat.st_ino, stat.st_mtime_ns))
@@ -488,18 +494,7 @@ def test_ctrl_c_writes_an_interrupted_report_with_counts_and_a_rerun_resumes_byt
     assert _run(tmp_path / "in", "-o", tmp_path / "ref", *args).returncode == 0
     reference = _files(tmp_path / "ref")
     out = tmp_path / "out"
-    job = subprocess.Popen(
-        [*CLI, str(tmp_path / "in"), "-o", str(out), *args],
-        env=ENV,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-    deadline = time.monotonic() + 120
-    while job.poll() is None and time.monotonic() < deadline and len(list(out.glob("*.png"))) < 6:
-        time.sleep(0.005)
-    os.killpg(job.pid, signal.SIGINT)
+    job = _signal_after(tmp_path / "in", out, args, 6, signal.SIGINT)
     _, stderr = job.communicate(timeout=60)
     assert job.returncode == 130, stderr[-2000:]
     assert "illuminv transform: interrupted after " in stderr and "rerun the same command to resume" in stderr
