@@ -65,3 +65,14 @@ def test_an_error_starts_on_its_own_line(stream):
     out.write("illuminv transform: error: boom\n")
     lines = out.getvalue().replace("\r", "\n").splitlines()
     assert lines[-1] == "illuminv transform: error: boom" and "transform" in lines[-2]
+
+
+def test_untimed_progress_leaves_the_duration_to_the_caller():
+    """``timed=False`` (the demo, whose report gives its one duration): no elapsed time at the end."""
+    log = io.StringIO()
+    assert list(progress(["a", "b"], 2, "demo", log, timed=False)) == ["a", "b"]
+    assert log.getvalue() == "demo: 2 images done\n"
+    out = _Terminal()
+    list(progress(["a", "b"], 2, "demo", out, timed=False))
+    last = out.getvalue().rstrip("\n").split("\r")[-1]
+    assert "2/2 images" in last and "00:00 left" in last and "<" not in last

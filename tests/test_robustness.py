@@ -425,7 +425,10 @@ def test_cli_rejects_a_truncated_png(tmp_path: Path, capsys: pytest.CaptureFixtu
     (tmp_path / "in").mkdir()
     (tmp_path / "in" / "t.png").write_bytes(full[: len(full) // 2])
     assert _transform(tmp_path / "in", tmp_path / "out") == 3
-    assert "cannot read image file" in capsys.readouterr().err
+    assert "image file does not decode completely (truncated or corrupt: image file is truncated)" in (
+        capsys.readouterr().err
+    )
+    assert not (tmp_path / "out" / "t.png").exists()
 
 
 def test_cli_empty_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -463,7 +466,8 @@ def test_cli_help_documents_the_overwrite_policy(capsys: pytest.CaptureFixture[s
     assert exc.value.code == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "written atomically" in text and "skips completed outputs" in text and "--overwrite" in text
-    assert "Exit status: 0 all written, 3 some inputs failed" in text and "130 Ctrl-C" in text
+    assert "finished (exit 0), finished with failures (exit 3), stopped (--strict, exit 2)" in text
+    assert "interrupted (Ctrl-C, exit 130)" in text
 
 
 def test_cli_output_folder_that_cannot_be_created(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
