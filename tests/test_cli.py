@@ -463,6 +463,10 @@ class TestDemoCommand:
         _img(sample / "shadow" / "s.PNG", 8, 10)  # any listed suffix, in any case, is read: the demo gets further
         err = _error(capsys, argv)
         assert "illuminv demo: error: no TILDE camera in " in err and " has a listed night frame" in err
+        (sample / "tilde" / "frankfurt" / "20131107_112408.png").unlink()  # its one day frame
+        _img(sample / "tilde" / "frankfurt" / "20131005_002412.png", 8, 10)  # a listed night frame
+        err = _error(capsys, argv)
+        assert "no TILDE camera in " in err and " has both a listed night frame and a day frame" in err
 
 
 class TestNumericFlags:

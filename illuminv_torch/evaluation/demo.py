@@ -154,8 +154,11 @@ def run_demo(
         ) from None
     shadow = read_image(shadow_paths[0], 320)[None]
 
-    if not any(tilde_night_day_split(n, s)[0] for n, s in cams.items()):
+    splits = [tilde_night_day_split(n, s) for n, s in cams.items()]
+    if not any(nights for nights, _ in splits):
         raise DatasetError(f"no TILDE camera in {sample / 'tilde'} has a listed night frame")
+    if not any(nights and days for nights, days in splits):
+        raise DatasetError(f"no TILDE camera in {sample / 'tilde'} has both a listed night frame and a day frame")
     place = len(gp.query) // 4  # a place away from the start of the traverse
     computed = [*representations, *(s for s in (*shown, keypoints) if s not in representations)]
     per_spec = len(day) + len(night) + sum(len(x) for x in cam_images.values())
