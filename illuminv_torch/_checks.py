@@ -140,8 +140,9 @@ def check_image(
     Raises:
         TypeError: not a tensor (a NumPy array gets a ``torch.from_numpy`` hint), or an integer/bool/complex dtype.
         ValueError: wrong ndim, channel count (a channels-last tensor gets a ``permute`` hint, an RGBA one an
-            ``image[:, :3]`` hint), too small, non-finite values (counted, the first one located), or values outside ``value_range`` by more than :data:`VALUE_TOLERANCE` (0-255
-            values get a "divide by 255" hint).
+            ``image[:, :3]`` hint), too small, non-finite values (counted, the first one located), or values
+            outside ``value_range`` by more than :data:`VALUE_TOLERANCE` (0-255 values get a "divide by 255"
+            hint).
     """
     if not isinstance(image, torch.Tensor):
         if type(image).__module__ == "numpy":
