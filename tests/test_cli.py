@@ -58,8 +58,8 @@ def test_missing_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
 
 
 def test_unreadable_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """Issue 16 changed the contract: a broken file no longer stops the job (it wrote nothing before); it is a
-    reported failure with exit status 3, and ``--strict`` keeps the old stop with exit status 2."""
+    """A broken file does not stop the job: it is a reported failure with exit status 3; ``--strict`` stops at
+    it with exit status 2."""
     _img(tmp_path / "in" / "a.png")
     (tmp_path / "in" / "b.png").write_bytes(b"\x89PNG broken")
     assert main(["transform", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "-r", "raw"]) == 3
@@ -72,16 +72,12 @@ def test_unreadable_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     assert "cannot read image file" in err and "b.png" in err
 
 
-def test_mixed_sizes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_mixed_sizes_in_one_folder_keep_their_own_size(tmp_path: Path) -> None:
     _img(tmp_path / "in" / "a.png", 24, 32)
     _img(tmp_path / "in" / "b.png", 30, 32)
-    err = _error(capsys, ["transform", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "-r", "raw"])
-    assert "mixed image sizes" in err and "--size" in err and "--width" in err
-    assert not (tmp_path / "out").exists()
-    assert (
-        main(["transform", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "-r", "raw", "--size", "16x20"]) == 0
-    )
-    assert cv2.imread(str(tmp_path / "out" / "b.png"), cv2.IMREAD_UNCHANGED).shape == (16, 20)
+    assert main(["transform", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "-r", "raw"]) == 0
+    assert cv2.imread(str(tmp_path / "out" / "a.png"), cv2.IMREAD_UNCHANGED).shape == (24, 32)
+    assert cv2.imread(str(tmp_path / "out" / "b.png"), cv2.IMREAD_UNCHANGED).shape == (30, 32)
 
 
 def test_unknown_representation_and_usage(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -202,21 +198,42 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
     )  # fmt: skip
     assert run.returncode == 0, run.stderr[-2000:]
     assert "\r" not in run.stderr  # plain progress lines in a log, no redraws
-    assert re.search(r"^demo: \d+ images in \d", run.stderr, re.MULTILINE)
+    assert re.search(r"^demo: \d+ images done$", run.stderr, re.MULTILINE)
     assert run.stdout.strip() == f"wrote {Path('demo') / 'report.md'}"
     report = (tmp_path / "demo" / "report.md").read_text()
+    metrics = json.loads((tmp_path / "demo" / "metrics.json").read_text())
+    # one duration: the report's, also in metrics.json; the progress lines end without one
+    assert re.findall(r"\d+\.\d s\b", report) == [f"{metrics['seconds']:.1f} s"]
+    assert not re.search(r"\d+\.\d s$", run.stderr, re.MULTILINE)
     assert str(tmp_path) not in report and str(SAMPLE.parents[1]) not in report  # relative paths only
     table = report.index("| representation | GP R@1")
     for defined in ("**GP R@1**", "**GP AUC**", "**TILDE d'**", "**TILDE correct matches**", "Read this first"):
         assert report.index(defined) < table, defined
     images = [re.search(r"\]\(([^()]+)\)$", line)[1] for line in report.splitlines() if line.startswith("![")]
-    assert len(images) == 4 + 1 + len(DEMO_REPRESENTATIONS)
+    # day|night of Gardens Point and of TILDE, the shadow photo, the similarity matrices, raw / CLAHE / default
+    # matches of one pair
+    assert images == [
+        "day_night_gardens_point.png",
+        "day_night_tilde.png",
+        "shadow.png",
+        "gp_similarity.png",
+        "tilde_matches_raw.png",
+        "tilde_matches_clahe.png",
+        "tilde_matches_fused.png",
+    ]
     assert all((tmp_path / "demo" / name).exists() for name in images)
     for name in images:  # legible at a Markdown viewer's width: no strip wider than 1000 px
         height, width = cv2.imread(str(tmp_path / "demo" / name)).shape[:2]
         assert 600 <= width <= 1000 and height >= 300, (name, width, height)
-    metrics = json.loads((tmp_path / "demo" / "metrics.json").read_text())
     rows = {r["representation"]: r for r in metrics["results"]}
+    # the match figures' pair is named, and it is the default's median pair of the table
+    pair = re.fullmatch(r"pair (\d+) of (\d+): (\w+) night (\w+) vs day (\w+)", metrics["match_pair"])
+    assert pair and int(pair[1]) <= int(pair[2]) and f"The {metrics['match_pair']}, for each" in report
+    night, day = (SAMPLE / "tilde" / pair[3] / f"{pair[i]}.jpg" for i in (4, 5))
+    assert night.is_file() and day.is_file()
+    counts = metrics["match_pair_counts"]  # the default's correct matches per pair, in pair order
+    assert len(counts) == int(pair[2]) and sum(counts) == rows["fused"]["TILDE correct matches"]
+    assert counts[int(pair[1]) - 1] == sorted(counts)[(len(counts) - 1) // 2] == rows["fused"]["median per pair"]
     assert next(iter(rows)) == "raw"
     r1 = {name: rows[name]["GP R@1"] for name in ("raw", "nu", "fused", "paper")}
     assert r1["nu"] > 2 * r1["raw"] and r1["fused"] > 2 * r1["raw"] and r1["paper"] <= r1["raw"], r1
@@ -228,6 +245,39 @@ def test_module_entry_point() -> None:
         [sys.executable, "-m", "illuminv_torch", "--help"], capture_output=True, text=True, timeout=60, check=False
     )
     assert result.returncode == 0 and "transform" in result.stdout and "eval-vpr" in result.stdout
+
+
+def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    (action,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return dict(action.choices)
+
+
+def test_every_subcommand_has_a_description_and_every_option_help() -> None:
+    """Walks the parser: a subcommand without a description, an option without help text, or a help text that
+    prints argparse's ``(default None)`` fails."""
+    parser = cli.build_parser()
+    commands = _subcommands(parser)
+    assert sorted(commands) == ["calibrate", "demo", "eval-match", "eval-shadow", "eval-vpr", "representations", "transform"]
+    missing = []
+    for name, sub in commands.items():
+        if not (sub.description or "").strip():
+            missing.append(f"{name}: no description")
+        for action in sub._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            text = action.help or ""
+            label = f"{name} {'/'.join(action.option_strings) or action.dest}"
+            if not text.strip() or action.help == argparse.SUPPRESS:
+                missing.append(f"{label}: no help")
+        if "default None" in " ".join(sub.format_help().split()):
+            missing.append(f"{name}: --help says default None")
+    assert not missing, missing
+
+
+def test_demo_help_names_the_representations_the_demo_runs() -> None:
+    assert cli.DEMO_DEFAULTS == DEMO_REPRESENTATIONS
+    text = " ".join(_subcommands(cli.build_parser())["demo"].format_help().split())
+    assert f"(default {' '.join(DEMO_REPRESENTATIONS)})" in text
 
 
 def test_transform_with_a_config_preset(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -268,7 +318,7 @@ def test_presets_by_name_and_helpful_errors_from_another_folder(tmp_path: Path) 
         "20131107_112408.png",
         "transform_report.json",
     ]
-    assert run.stdout.startswith(f"wrote 2 images to {Path('out')} (0 already done, 0 failed, of 2 inputs)")
+    assert run.stdout.startswith(f"finished: wrote 2 images to {Path('out')} (0 already done, 0 failed, of 2 inputs)")
 
     run = _illuminv(["transform", frames[0], "-o", "out2", "--config", "paper.yaml"], tmp_path)
     assert run.returncode == 2 and not (tmp_path / "out2").exists()
@@ -313,7 +363,7 @@ class TestTransformCommand:
     def test_two_inputs_that_would_write_one_file(
         self, tmp_path: Path, capsys: pytest.CaptureFixture[str]
     ) -> None:
-        # two folders a/ b/ are mirrored now (issue 15); one folder can still clash
+        # two folders a/ b/ are mirrored; one folder can still clash
         _img(tmp_path / "a" / "x.png", 8, 10)
         _img(tmp_path / "a" / "x.jpg", 8, 10)
         err = _error(capsys, ["transform", str(tmp_path / "a"), "-o", str(tmp_path / "o")])
@@ -322,11 +372,12 @@ class TestTransformCommand:
     def test_error_messages(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         _img(tmp_path / "m" / "a.png", 8, 10)
         _img(tmp_path / "m" / "b.png", 12, 10)
-        err = _error(capsys, ["transform", str(tmp_path / "m"), "-o", str(tmp_path / "o"), "-r", "raw"])
+        argv = ["transform", str(tmp_path / "m"), "-o", str(tmp_path / "o"), "-r", "raw", "--size", "16x20"]
+        err = _error(capsys, argv)
         assert (
-            "illuminv transform: error: mixed image sizes: a.png is 10x8 but b.png is 10x12 (W x H); "
-            "pass --width W to scale all to one width (images of one aspect ratio) or --size HxW to resize all to "
-            "one size" in err
+            "illuminv transform: error: --size 16x20 would distort b.png: it is 12x10 (H x W), another aspect ratio; "
+            "pass --width 20 to scale each image to that width keeping its aspect ratio, or neither --width nor "
+            "--size to keep every image at its own size" in err
         )
         (tmp_path / "all.yaml").write_text("layer:\n  output: all\n")
         err = _error(
@@ -412,6 +463,10 @@ class TestDemoCommand:
         _img(sample / "shadow" / "s.PNG", 8, 10)  # any listed suffix, in any case, is read: the demo gets further
         err = _error(capsys, argv)
         assert "illuminv demo: error: no TILDE camera in " in err and " has a listed night frame" in err
+        (sample / "tilde" / "frankfurt" / "20131107_112408.png").unlink()  # its one day frame
+        _img(sample / "tilde" / "frankfurt" / "20131005_002412.png", 8, 10)  # a listed night frame
+        err = _error(capsys, argv)
+        assert "no TILDE camera in " in err and " has both a listed night frame and a day frame" in err
 
 
 class TestNumericFlags:
