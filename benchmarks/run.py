@@ -67,7 +67,7 @@ BATCHES = [1, 8, 32]
 THREADS = [1, 2]
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
 ACCEPT = {"h": 480, "w": 640, "b": 8, "threads": 2, "dtype": "float32"}
-#: issue 14's x floor goals: (case, stage, (h, w, batch), the layer's largest time over the floor)
+#: the speed table's x floor goals: (case, stage, (h, w, batch), the layer's largest time over the floor)
 FLOOR_GOALS = (
     ("batch 8, 480×640, full sweep", "layer", (480, 640, 8), 12.0),
     ("batch 1, 480×640, full sweep", "layer", (480, 640, 1), 15.0),
