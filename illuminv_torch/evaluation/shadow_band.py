@@ -8,8 +8,8 @@ of a representation :math:`r` is
     d = \frac{|\overline{r}_{\mathrm{lit}} - \overline{r}_{\mathrm{shadow}}|}
     {\sqrt{(\mathrm{var}_{\mathrm{lit}} + \mathrm{var}_{\mathrm{shadow}}) / 2}},
 
-as in ``tests/test_real_shadows.py`` (issue 11): about 0 when the shadow is gone, 2-8 in the log intensity of these
-photos. The issue's criterion is :math:`d \le 0.5`. The labels are looked up by file stem, so a re-encoded copy
+as in ``tests/test_real_shadows.py``: about 0 when the shadow is gone, 2-8 in the log intensity of these
+photos; :math:`d \le 0.5` counts as removed. The labels are looked up by file stem, so a re-encoded copy
 (the demo's ``sample_data/shadow/27.jpg``) uses the labels of ``27.png``, scaled to the size read.
 """
 
