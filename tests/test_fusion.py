@@ -22,7 +22,7 @@ from illuminv_torch.fusion import (
     standardize,
     trust_fuse,
 )
-from illuminv_torch.fusion._resample import BilinearUp, grey_area_down
+from illuminv_torch.fusion._resample import BilinearUp
 
 
 def _grey_np(x: torch.Tensor) -> np.ndarray:
@@ -258,13 +258,6 @@ class TestTrustFuse:
 class TestBrightnessMaskFastPaths:
     """The resampling fast paths of :func:`brightness_mask` against the operations they replace."""
 
-    @pytest.mark.parametrize("hw", [(32, 48), (30, 50)])  # s divides the size / partial windows (the fallback)
-    def test_grey_area_down_equals_grey_of_the_area_average(self, hw):
-        x = torch.rand(2, 3, *hw, dtype=torch.float64)
-        small = F.interpolate(x, size=(-(-hw[0] // 4), -(-hw[1] // 4)), mode="area")
-        expected = 0.299 * small[:, :1] + 0.587 * small[:, 1:2] + 0.114 * small[:, 2:]
-        torch.testing.assert_close(grey_area_down(x, 4), expected, rtol=0, atol=1e-14)
-
     def test_bilinear_up_equals_interpolate_forward_and_backward(self):
         small = torch.rand(2, 1, 6, 9, dtype=torch.float64, requires_grad=True)
         ref = F.interpolate(small, size=(24, 40), mode="bilinear", align_corners=False)
@@ -277,10 +270,13 @@ class TestBrightnessMaskFastPaths:
         tiny = torch.rand(1, 1, 3, 4, dtype=torch.float64, requires_grad=True)
         assert torch.autograd.gradgradcheck(lambda t: BilinearUp.apply(t, (6, 7), False), (tiny,))
 
-    def test_mask_equals_the_blur_of_the_grey_image(self):
-        x = torch.rand(2, 3, 64, 96, dtype=torch.float64)
+    @pytest.mark.parametrize("hw", [(64, 96), (62, 90)])  # s = 4 divides the size / partial windows
+    def test_mask_equals_the_blur_of_the_grey_image(self, hw):
+        """The RGB image area-averaged before its grey conversion (a GEMV when s divides the size) equals the
+        large blur of the grey image."""
+        x = torch.rand(2, 3, *hw, dtype=torch.float64)
         grey = 0.299 * x[:, :1] + 0.587 * x[:, 1:2] + 0.114 * x[:, 2:]
-        expected = gaussian_blur_large(grey, 0.2 * 64).clamp(0.0, 1.0)
+        expected = gaussian_blur_large(grey, 0.2 * hw[0]).clamp(0.0, 1.0)
         torch.testing.assert_close(brightness_mask(x, 0.2), expected, rtol=0, atol=1e-12)
 
     def test_keep_zeroes_the_mask_of_dropped_images(self):

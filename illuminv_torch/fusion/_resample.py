@@ -1,11 +1,10 @@
-r"""Fast paths of the brightness mask's resampling (:mod:`illuminv_torch.fusion.mask`), each equal to the
-reference it replaces up to rounding (tested in ``tests/test_fusion.py``). See docs/performance.md, Fusion and
-chromaticity.
+r"""Bilinear upsampling as matrix products (the resampling of :mod:`illuminv_torch.fusion.mask` and
+:mod:`illuminv_torch.fusion.shadow_field`).
 
-* :func:`grey_area_down` — ``to_grey(F.interpolate(x, mode="area"))``: the area average first, as a GEMV of the
-  RGB image (both maps are linear), then the grey of the small image;
-* :class:`BilinearUp` — ``F.interpolate(mode="bilinear", align_corners=False)`` as two GEMMs with the
-  interpolation matrices, forward and backward (instead of PyTorch's CPU scatter loop backward).
+:class:`BilinearUp` is ``F.interpolate(mode="bilinear", align_corners=False)`` computed as
+:math:`U_H\, X\, U_W^\top` with the 1-D interpolation matrices :math:`U` of :func:`interpolation_matrix`, in the
+forward and (as the adjoint :math:`U_H^\top G\, U_W`) in the backward, in place of PyTorch's single-threaded CPU
+scatter loop backward; equal to ``F.interpolate`` up to rounding.
 """
 
 from __future__ import annotations
@@ -13,33 +12,15 @@ from __future__ import annotations
 import math
 
 import torch
-import torch.nn.functional as F
 
 from .._cache import tensor_cache
-from .._color import to_grey
 
-__all__ = ["BilinearUp", "grey_area_down", "interpolation_matrix", "small_size"]
+__all__ = ["BilinearUp", "interpolation_matrix", "small_size"]
 
 
 def small_size(h: int, w: int, s: int) -> tuple[int, int]:
     """The size of an ``(h, w)`` image area-averaged by the factor ``s`` (partial windows at the far borders)."""
     return math.ceil(h / s), math.ceil(w / s)
-
-
-def grey_area_down(x: torch.Tensor, s: int) -> torch.Tensor:
-    """``to_grey(F.interpolate(x, size=small_size(h, w, s), mode="area"))`` of an RGB or grey batch.
-
-    When ``s`` divides H and W the area average is separable: the first (full-size) stage is a GEMV of the
-    ``(B*C*H*W/s, s)`` view with ``1/s`` weights (one read of the input), then the grey conversion and the
-    second stage run on the ``s``-times smaller tensor. Same windows and weights; only the summation order
-    differs.
-    """
-    b, c, h, w = x.shape
-    if h % s or w % s or not x.is_contiguous():
-        return to_grey(F.interpolate(x, size=small_size(h, w, s), mode="area"))
-    weights = torch.full((s, 1), 1.0 / s, dtype=x.dtype, device=x.device)
-    rows = to_grey(torch.mm(x.view(-1, s), weights).view(b, c, h, w // s))  # (B, 1, H, w)
-    return rows.view(b, 1, h // s, s, w // s).mean(dim=-2)
 
 
 @tensor_cache(maxsize=32)
@@ -78,7 +59,7 @@ class BilinearUp(torch.autograd.Function):
         ctx.small_size = (h, w)
         u_h = interpolation_matrix(h, big_h, small.dtype, small.device)  # (H, h)
         u_w = interpolation_matrix(w, big_w, small.dtype, small.device)  # (W, w)
-        out = torch.matmul(u_h, torch.matmul(small, u_w.t()))
+        out = _sandwich(u_h, small, u_w.t())
         return out.clamp_(0.0, 1.0) if clamp else out
 
     @staticmethod
@@ -86,4 +67,11 @@ class BilinearUp(torch.autograd.Function):
         (h, w), (big_h, big_w) = ctx.small_size, grad.shape[-2:]
         u_h = interpolation_matrix(h, big_h, grad.dtype, grad.device)  # (H, h)
         u_w = interpolation_matrix(w, big_w, grad.dtype, grad.device)  # (W, w)
-        return torch.matmul(u_h.t(), torch.matmul(grad, u_w)), None, None
+        return _sandwich(u_h.t(), grad, u_w), None, None
+
+
+def _sandwich(left: torch.Tensor, x: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
+    """``left @ x @ right`` for a ``(..., h, w)`` batch ``x``: one GEMM of all rows, one batched GEMM."""
+    (h, w), out_h = x.shape[-2:], left.shape[0]
+    rows = torch.mm(x.reshape(-1, w), right).view(-1, h, right.shape[1])
+    return torch.bmm(left.expand(rows.shape[0], out_h, h), rows).view(*x.shape[:-2], out_h, right.shape[1])

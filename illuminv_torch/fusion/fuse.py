@@ -70,7 +70,7 @@ def fuse(
     r"""Fuse :math:`\nu` and :math:`I'` with the brightness mask :math:`M` (eq. 14).
 
     :math:`I'' = a (1 - M) + b M` with :math:`a = w_\nu \hat\nu`, :math:`b = w_{I'} \hat I'`, evaluated as
-    ``torch.lerp(a, b, M)`` (the same formula in one pass; see docs/performance.md, Fusion and chromaticity).
+    ``torch.lerp(a, b, M)`` (the same formula in one pass).
 
     Args:
         nu: reflectance :math:`\nu`, shape :math:`(B, 1, H, W)`.
@@ -97,10 +97,7 @@ def fuse(
     """
     nu, shadow_free, mask = check_fusion_inputs(nu, shadow_free, mask)
     weights = check_weights(weights)
-    if isinstance(weights, torch.Tensor):
-        w_nu, w_sf = weights.to(nu.dtype).unbind()
-    else:
-        w_nu, w_sf = (float(v) for v in weights)  # floats: no tensor, no host-device copy
+    w_nu, w_sf = weights.to(nu.dtype).unbind() if isinstance(weights, torch.Tensor) else map(float, weights)
     if normalize:
         a, b = standardize(nu, w_nu), standardize(shadow_free, w_sf)
     else:

@@ -1,24 +1,19 @@
-r"""The smooth brightness mask :math:`M` of eq. 14.
+r"""The smooth brightness mask :math:`M` of eq. 14 and the Gaussian blurs it is built with.
 
 The paper builds :math:`M` "from the original image with a large Gaussian filter" so that dim regions, where
-the chromaticity of :math:`I'` carries no information, are represented by :math:`\nu`. It gives no
-:math:`\sigma`. Here :math:`M = G_\sigma * \mathrm{grey}(I)` with :math:`\sigma` given *relative to the image*
-(a fraction of the shorter side, default 0.1), so the mask looks the same at every resolution.
+the chromaticity of :math:`I'` carries no information, are represented by :math:`\nu`; it gives no :math:`\sigma`.
+Here :math:`M = G_\sigma * \mathrm{grey}(I)` with :math:`\sigma` a fraction of the shorter image side (default 0.1),
+so the mask looks the same at every resolution.
 
-A Gaussian of tens of pixels is applied by blurring a downsampled copy: the grey image is area-averaged by an
-integer factor :math:`s` chosen so that the residual blur is about 3 px, blurred there with a separable
-Gaussian of :math:`\sigma_s = \sqrt{\sigma^2 - (s^2 - 1)/12}\,/\,s` (the area average already contributes a box of
-variance :math:`(s^2 - 1)/12`), and upsampled bilinearly. Borders are half-sample symmetric (OpenCV's ``BORDER_REFLECT``). The cost is a few
-operations per *pixel of the small image*, whatever :math:`\sigma`; the result differs from a full-resolution
-Gaussian (``cv2.GaussianBlur`` with ``BORDER_REFLECT``) by at most about 1 % of the dynamic range (tested: < 1.5 % on noise, less on photos).
-:math:`\sigma` may be a tensor that requires grad (the kernel is built from it).
+A Gaussian of tens of pixels is applied to a downsampled copy: the image is area-averaged by the integer
+:math:`s = \lfloor \sigma / 3\,\mathrm{px} \rfloor` (:func:`downsample_factor`), blurred there with the residual
 
-:math:`\sigma` as a tensor is read once per call to choose the (discrete) factor and radius, which is a host sync
-on CUDA; a float :math:`\sigma` causes no host-device traffic at all.
+.. math:: \sigma_s = \sqrt{\sigma^2 - (s^2 - 1)/12}\,/\,s
 
-The fast paths (the RGB image area-averaged before its grey conversion, the GEMM backward of the
-upsampling) are in :mod:`illuminv_torch.fusion._resample`, tested equal to the reference. Fast path; see
-docs/performance.md, Fusion and chromaticity.
+(the area average is a box of variance :math:`(s^2 - 1)/12`), and upsampled bilinearly, so the cost per pixel does
+not grow with :math:`\sigma`. Borders are half-sample symmetric (OpenCV's ``BORDER_REFLECT``). The result is
+within about 1 % of the dynamic range of a full-resolution Gaussian. :math:`\sigma` may be a tensor that requires
+grad (its value is read once for the discrete factor and radius, a host sync on CUDA).
 """
 
 from __future__ import annotations
@@ -32,7 +27,7 @@ from .._cache import tensor_cache
 from .._checks import check_image, check_sigma, compute_dtype
 from .._color import to_grey
 from .._shapes import static_sizes
-from ._resample import BilinearUp, grey_area_down, small_size
+from ._resample import BilinearUp, _sandwich, small_size
 
 __all__ = [
     "brightness_mask",
@@ -45,29 +40,11 @@ __all__ = [
 _TARGET_SIGMA_PX = 3.0
 
 
-def _gaussian_kernel(sigma: float | torch.Tensor, radius: int, like: torch.Tensor) -> torch.Tensor:
-    x = torch.arange(-radius, radius + 1, dtype=like.dtype, device=like.device)
-    w = torch.exp(-0.5 * (x / sigma) ** 2)
-    return w / w.sum()
-
-
-def _pad_symmetric(x: torch.Tensor, radius: int, dim: int) -> torch.Tensor:
-    """Half-sample symmetric padding (``cba|abcd|dcb``, OpenCV's BORDER_REFLECT); replicate past one period."""
-    n = x.shape[dim]
-    r = min(radius, n)
-    out = torch.cat([x.narrow(dim, 0, r).flip(dim), x, x.narrow(dim, n - r, r).flip(dim)], dim)
-    if radius > r:
-        extra = radius - r
-        out = F.pad(out, (extra, extra, 0, 0) if dim == -1 else (0, 0, extra, extra), mode="replicate")
-    return out
-
-
 def downsample_factor(sigma: float) -> int:
     r"""The area-averaging factor :math:`s` for a blur of ``sigma`` pixels: ``floor(sigma / 3 px)``, at least 1.
 
     The factor is discrete, so the mask is discontinuous in ``sigma`` where it switches; a ``sigma`` within 1e-3
-    below a multiple of 3 px counts as that multiple, so that round values (e.g. 6 px) sit safely inside a branch
-    rather than on the switch (where a finite-difference check fails).
+    below a multiple of 3 px counts as that multiple (round values sit inside a branch, not on the switch).
 
     Args:
         sigma: the Gaussian :math:`\sigma` in pixels of the full image.
@@ -82,28 +59,48 @@ def downsample_factor(sigma: float) -> int:
     return max(1, int(sigma / _TARGET_SIGMA_PX + 1e-3))
 
 
-def _blur_small(small: torch.Tensor, sigma: float | torch.Tensor, s: int) -> torch.Tensor:
-    """The residual separable Gaussian on the image already area-averaged by ``s``.
+def _kernel(
+    sigma: float | torch.Tensor, radius: int, dtype: torch.dtype, device: torch.device
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The normalised Gaussian of ``sigma`` and ``radius`` as a row and a column conv2d weight."""
+    x = torch.arange(-radius, radius + 1, dtype=dtype, device=device)
+    weight = torch.exp(-0.5 * (x / sigma) ** 2)
+    weight = weight / weight.sum()
+    return weight.view(1, 1, 1, -1), weight.view(1, 1, -1, 1)
 
-    ``sigma`` (pixels of the full image) is a Python float (no tensor is made from it: no host-device traffic
-    on CUDA) or a 0-d tensor that may require grad (its value is read once for the kernel radius).
-    """
+
+_cached_kernel = tensor_cache(maxsize=32)(_kernel)
+
+
+@tensor_cache(maxsize=32)
+def _pad_index(n: int, radius: int, device: torch.device) -> torch.Tensor:
+    """The source index of each of the ``n + 2 radius`` samples of the half-sample symmetric padding
+    (``cba|abcd|dcb``), the edge sample replicated past one period."""
+    p = torch.arange(-radius, n + radius, device=device)
+    return torch.where(p < 0, -1 - p, torch.where(p >= n, 2 * n - 1 - p, p)).clamp(0, n - 1)
+
+
+def _blur(x: torch.Tensor, sigma: float | torch.Tensor, s: int) -> torch.Tensor:
+    r"""The separable Gaussian of :math:`\sigma_s` (``sigma`` in pixels of the image before the area average by
+    ``s``) of a :math:`(B, 1, h, w)` tensor; a tensor ``sigma`` keeps its gradient."""
     if isinstance(sigma, torch.Tensor):
         sigma_s = torch.sqrt(torch.clamp(sigma**2 - (s * s - 1) / 12.0, min=0.25)) / s
         radius = max(1, math.ceil(3.0 * float(sigma_s.detach())))
+        row, column = _kernel(sigma_s, radius, x.dtype, x.device)
     else:
         sigma_s = math.sqrt(max(sigma**2 - (s * s - 1) / 12.0, 0.25)) / s
         radius = max(1, math.ceil(3.0 * sigma_s))
-    kernel = _gaussian_kernel(sigma_s, radius, small)
-    small = F.conv2d(_pad_symmetric(small, radius, -1), kernel.view(1, 1, 1, -1))
-    return F.conv2d(_pad_symmetric(small, radius, -2), kernel.view(1, 1, -1, 1))
+        row, column = _cached_kernel(sigma_s, radius, x.dtype, x.device)
+    x = F.conv2d(x.index_select(-1, _pad_index(x.shape[-1], radius, x.device)), row)
+    return F.conv2d(x.index_select(-2, _pad_index(x.shape[-2], radius, x.device)), column)
 
 
 def gaussian_blur(x: torch.Tensor, sigma_px: float) -> torch.Tensor:
     r"""Separable Gaussian blur of a :math:`(N, 1, H, W)` tensor at full resolution (a small :math:`\sigma`).
 
-    The kernel has radius :math:`\lceil 3\sigma \rceil` and weights summing to 1; borders are half-sample
-    symmetric (OpenCV's ``BORDER_REFLECT``). :math:`\sigma` is floored at 0.5 px.
+    :math:`y = G_\sigma * x` with the kernel :math:`G_\sigma(k) \propto e^{-k^2 / 2\sigma^2}`,
+    :math:`|k| \le \lceil 3\sigma \rceil`, weights summing to 1; borders are half-sample symmetric (OpenCV's
+    ``BORDER_REFLECT``). :math:`\sigma` is floored at 0.5 px.
 
     Args:
         x: input, shape :math:`(N, 1, H, W)`.
@@ -117,21 +114,19 @@ def gaussian_blur(x: torch.Tensor, sigma_px: float) -> torch.Tensor:
         >>> torch.allclose(gaussian_blur(x, 1.5), x)
         True
     """
-    return _blur_small(x, float(sigma_px), 1)
+    return _blur(x, float(sigma_px), 1)
 
 
 @tensor_cache(maxsize=16)
 def _blur_matrix(n: int, sigma_px: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    """``(n, n)`` matrix ``G`` with ``x @ G`` the 1-D :func:`gaussian_blur` (same kernel, half-sample symmetric
-    borders) along the last axis."""
+    """``(n, n)`` matrix ``G`` with ``x @ G`` the 1-D :func:`gaussian_blur` along the last axis."""
     eye = torch.eye(n, dtype=torch.float64).view(n, 1, 1, n)
     return gaussian_blur(eye, sigma_px).view(n, n).t().contiguous().to(dtype=dtype, device=device)
 
 
 def gaussian_blur_gemm(maps: torch.Tensor, sigma_px: float) -> torch.Tensor:
-    r""":func:`gaussian_blur` of :math:`(B, C, H, W)` maps (rows and columns), as two matrix products with cached
-    blur matrices: faster than the convolution for many small maps (fast path, tested equal; see
-    docs/performance.md, Fusion and chromaticity).
+    r""":func:`gaussian_blur` of :math:`(B, C, H, W)` maps as two matrix products with cached blur matrices,
+    :math:`Y = G_H^\top X G_W` (faster than the convolution for many small maps).
 
     Args:
         maps: input, shape :math:`(B, C, H, W)`.
@@ -149,7 +144,7 @@ def gaussian_blur_gemm(maps: torch.Tensor, sigma_px: float) -> torch.Tensor:
     h, w = maps.shape[-2:]
     g_h = _blur_matrix(h, float(sigma_px), maps.dtype, maps.device)
     g_w = _blur_matrix(w, float(sigma_px), maps.dtype, maps.device)
-    return torch.matmul(g_h.t(), torch.matmul(maps, g_w))
+    return _sandwich(g_h.t(), maps, g_w)
 
 
 def gaussian_blur_large(x: torch.Tensor, sigma_px: float | torch.Tensor) -> torch.Tensor:
@@ -173,32 +168,29 @@ def gaussian_blur_large(x: torch.Tensor, sigma_px: float | torch.Tensor) -> torc
     h, w = x.shape[-2:]
     if isinstance(sigma_px, torch.Tensor):
         sigma = sigma_px.to(x.dtype)
-        s = downsample_factor(float(sigma.detach()))  # a tensor sigma is read once (a host sync on CUDA)
+        s = downsample_factor(float(sigma.detach()))
     else:
         sigma = float(sigma_px)
         s = downsample_factor(sigma)
-    small = F.interpolate(x, size=small_size(h, w, s), mode="area") if s > 1 else x
-    small = _blur_small(small, sigma, s)
     if s == 1:
-        return small
-    return BilinearUp.apply(small, (h, w), False)
+        return _blur(x, sigma, 1)
+    return BilinearUp.apply(_blur(F.interpolate(x, size=small_size(h, w, s), mode="area"), sigma, s), (h, w), False)
 
 
 def brightness_mask(
     image: torch.Tensor, sigma: float | torch.Tensor = 0.1, *, keep: torch.Tensor | None = None
 ) -> torch.Tensor:
-    r"""Smooth brightness mask :math:`M = G_\sigma * \mathrm{grey}(I)` in :math:`[0, 1]` (eq. 14).
+    r"""Smooth brightness mask :math:`M = [G_\sigma * \mathrm{grey}(I)]_0^1` (eq. 14).
 
-    Computed as :func:`gaussian_blur_large` of the grey image, clamped to :math:`[0, 1]`; the RGB image is
-    area-averaged before its grey conversion (both maps are linear; equal up to rounding, see
-    :mod:`~illuminv_torch.fusion._resample`) and the clamp is applied to the small blurred image.
+    :func:`gaussian_blur_large` of the grey image with :math:`\sigma` relative to the shorter side, clamped to
+    :math:`[0, 1]`. The RGB image is area-averaged before its grey conversion (both maps are linear; when
+    :math:`s` divides the size, the first stage is one matrix-vector product of the full image).
 
     Args:
         image: RGB :math:`(B, 3, H, W)` or grey :math:`(B, 1, H, W)` in :math:`[0, 1]`.
-        sigma: Gaussian :math:`\sigma` as a fraction of the shorter image side (default 0.1: 36 px at 360 px),
-            a float or a one-element tensor (learnable). Must be > 0.
-        keep: optional ``(B,)`` bool; the mask of the images where it is false is 0 (applied on the small
-            image, no full-size pass; the layer's achromatic images, whose :math:`I''` is then :math:`\nu`).
+        sigma: Gaussian :math:`\sigma` as a fraction of the shorter image side (default 0.1), a float or a
+            one-element tensor (learnable). Must be > 0.
+        keep: optional ``(B,)`` bool; the mask of the images where it is false is 0.
 
     Returns:
         :math:`M`, shape :math:`(B, 1, H, W)`, high where the neighbourhood is bright.
@@ -214,6 +206,7 @@ def brightness_mask(
     image = check_image(image, "image", channels=(1, 3))
     sigma = check_sigma(sigma)
     x = image.to(compute_dtype(image.dtype))
+    b, c = x.shape[:2]
     h, w = static_sizes(x)
     if isinstance(sigma, torch.Tensor):
         sigma_px = sigma.to(x.dtype) * min(h, w)
@@ -221,8 +214,15 @@ def brightness_mask(
     else:
         sigma_px = float(sigma) * min(h, w)  # a float sigma never becomes a tensor: no host-device copy
         s = downsample_factor(sigma_px)
-    small = _blur_small(grey_area_down(x, s) if s > 1 else to_grey(x), sigma_px, s).clamp(0.0, 1.0)
+    if s == 1:
+        small = to_grey(x)
+    elif h % s or w % s or not x.is_contiguous():
+        small = to_grey(F.interpolate(x, size=small_size(h, w, s), mode="area"))
+    else:  # the area average along W as one GEMV of the full image, the grey and H on the s-times smaller one
+        box = torch.full((s, 1), 1.0 / s, dtype=x.dtype, device=x.device)
+        small = to_grey(torch.mm(x.view(-1, s), box).view(b, c, h, w // s)).view(b, 1, h // s, s, w // s).mean(-2)
+    small = _blur(small, sigma_px, s).clamp(0.0, 1.0)
     if keep is not None:
-        small = small * keep.to(small.dtype).view(-1, 1, 1, 1)
+        small = torch.where(keep.view(-1, 1, 1, 1), small, 0.0)
     mask = BilinearUp.apply(small, (h, w), True) if s > 1 else small
     return mask.to(image.dtype)

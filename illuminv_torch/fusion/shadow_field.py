@@ -2,62 +2,36 @@ r"""Shadow compensation from the illuminant coordinate of the log-chromaticity (
 paper).
 
 The shadow-free invariant :math:`I'` (eq. 13) projects the log-chromaticity :math:`\chi'` orthogonally to the
-illumination direction :math:`e`; the coordinate it discards, :math:`L = \chi' \cdot e` (the projection at
-:math:`\theta - 90°`), is the one a shadow moves. Inside one material (one value of :math:`I'`), a cast shadow
-changes the log intensity :math:`f` by :math:`\Delta f` and :math:`L` by :math:`\Delta L = c\, \Delta f` with one
-:math:`c` for the whole image (the sun and sky spectra; eq. 10), whereas the achromatic texture, shading and
-albedo of the surface change :math:`f` alone. So, per image, on copies of :math:`f, I', L` blurred by
-:math:`\sigma` (a fraction of the shorter side, :data:`DEFAULT_FIELD_SIGMA`), with the pixels grouped into
-:data:`DEFAULT_FIELD_BINS` quantile bins :math:`k` of :math:`I'` (materials of one shadow-free chroma) and the
-within-bin covariances pooled over the bins,
+illumination direction; the coordinate it discards, :math:`L = \chi' \cdot e` (the projection at
+:math:`\theta - 90°`), is the one a shadow moves. Inside one material (one value of :math:`I'`) a cast shadow
+changes the log intensity :math:`f` by :math:`\Delta f` and :math:`L` by :math:`c\, \Delta f` with one :math:`c` per
+image (the sun and sky spectra; eq. 10), whereas texture, shading and albedo change :math:`f` alone. On copies of
+:math:`f, I', L` blurred by :math:`\sigma` (:data:`DEFAULT_FIELD_SIGMA` of the shorter side), with the exposed
+pixels grouped into :data:`DEFAULT_FIELD_BINS` quantile bins :math:`k` of :math:`I'` and the within-bin
+covariances pooled over the bins,
 
 .. math::
     a = \frac{\sum_k \mathrm{cov}_k(f, L)}{\sum_k \mathrm{var}_k(f)}, \qquad
-    \beta = \frac{\sum_k \mathrm{cov}_k(f, L)}{\sum_k \mathrm{var}_k(L)}, \qquad R^2 = a\, \beta,
+    \beta = \frac{\sum_k \mathrm{cov}_k(f, L)}{\sum_k \mathrm{var}_k(L)}, \qquad R^2 = a\, \beta .
 
-:math:`a` the change of :math:`L` per unit of :math:`f` within a material, :math:`R^2` the share of the
-within-material variation of :math:`f` that :math:`L` explains, and :math:`\beta` the change of :math:`f` per unit
-of :math:`L` (the least-squares prediction of :math:`f` from :math:`L`). The **evidence** that the image holds
-cast shadows is
+The **evidence** of cast shadows (:data:`EVIDENCE_SLOPE` :math:`= (a_0, a_1)`, :data:`EVIDENCE_R2`
+:math:`= (r_0, r_1)`) and the **illumination field** (the brightness the shadowed pixels lack) are
 
-.. math:: g = \big[(a - a_0)/(a_1 - a_0)\big]_0^1 \, \big[(R^2 - r_0)/(r_1 - r_0)\big]_0^1
+.. math::
+    g = \big[\tfrac{a - a_0}{a_1 - a_0}\big]_0^1 \big[\tfrac{R^2 - r_0}{r_1 - r_0}\big]_0^1, \qquad
+    u = \min\big(0,\ \beta\, (L - L_{\mathrm{lit}}(I'))\big),
 
-(:data:`EVIDENCE_SLOPE` :math:`= (a_0, a_1)`, :data:`EVIDENCE_R2` :math:`= (r_0, r_1)`): brightness that
-varies with the illuminant's colour, in the sense of a shadow (the darker side bluer, :math:`a > 0`), and
-explaining much of the within-material variation. The **illumination field** is the brightness that the
-shadowed pixels lack,
+with :math:`L_{\mathrm{lit}}` the :data:`DEFAULT_LIT_QUANTILE` quantile of :math:`L` in each bin (the sunlit end
+of the material; an empty bin takes the largest of the others), interpolated linearly in :math:`I'` between the
+bins' median :math:`I'`. The compensated log image is :math:`\tilde f = f - t\, g\, u` with :math:`t` the
+per-image trust in :math:`I'`. :math:`\beta` (the least-squares prediction of :math:`f` from :math:`L`) rather
+than :math:`1/a` because the blurred within-material variance of :math:`f` still holds achromatic albedo.
 
-.. math:: u = \min\big(0,\ \beta\, (L - L_{\mathrm{lit}}(I'))\big),
-
-with :math:`L_{\mathrm{lit}}(I')` the :data:`DEFAULT_LIT_QUANTILE` quantile of :math:`L` in each bin (the sunlit
-end of the material), interpolated linearly in :math:`I'` between the bins' median :math:`I'` (no contours at bin
-borders), and the compensated log image is :math:`\tilde f = f - t\, g\, u`, with :math:`t` the per-image trust
-in :math:`I'` (0 for achromatic images: :math:`\tilde f = f`). The layer's :math:`\nu` is then the Wiener
-reflectance of :math:`\tilde f`, and the trust fusion mixes in :math:`I'` only with that evidence (:math:`t g`).
-
-Why :math:`\beta` and not :math:`1/a`: after the blur, the within-material variance of :math:`f` still holds the
-surfaces' achromatic albedo (it dilutes :math:`a`), while :math:`L` varies little but for the light; on the
-labelled shadow photos of ``tests/data/shadow_pairs.json`` :math:`1/\beta` gave :math:`c` = 0.82 / 0.35 / 0.41 /
-0.36 against 0.85 / 0.35 / 0.46 / 0.35 measured between the labelled lit and shadowed patches (``27``, ``28``,
-``70-5``, ``88``), :math:`a` gave 0.53 / 0.25 / 0.33 / 0.33 (an over-correction by up to 1.6x).
-
-What it does not do: the field is smooth (:math:`\sigma`), so a shadow's plateau is removed but its sharp outline
-stays in :math:`\nu` as a thin edge; a dark material that is bluer than the other materials of its
-:math:`I'` bin is brightened where the evidence is on. Images without the evidence (overcast, urban, night
-frames: all 130 TILDE frames and 196 of the 200 Gardens Point day_right frames, ``docs/shadow_evidence.py``) are
-left exactly as they are.
-
-Where the paper is silent (it has no shadow compensation; its eq. 14 fuses :math:`\nu` and :math:`I'` directly),
-the constants were chosen on the 6 labelled shadow photos other than the demo's ``27`` and ``88``, with the
-evidence of the Gardens Point and TILDE tuning frames beside them, and checked on the tuning splits
-(``docs/results.md``, "Shadow compensation").
-
-The statistics are computed on the image block-averaged by an integer :math:`s` to 32-63 pixels on its shorter side
-(at least :math:`\lfloor \sigma / 3\,\mathrm{px} \rfloor`; the residual blur is then 0.5-0.7 px there, the blocks
-themselves being most of the smoothing), so their cost does not grow with the image (an image whose grid has
-under 16 pixels per bin, e.g. under about 12 x 12 pixels, gets no evidence), and :math:`u` is upsampled
-bilinearly, only for the images whose evidence is above 0 (docs/performance.md, "Shadow compensation"). On a 64-px
-grid the bands of the labelled photos differ by at most 0.03.
+The field is smooth, so a shadow's plateau is lifted but its sharp outline stays; images without evidence are
+returned exactly as they are. The statistics run on the image block-averaged by an integer :math:`s` to 32-63
+pixels on its shorter side (at least :math:`\lfloor \sigma / 3\,\mathrm{px} \rfloor`; the Gaussian then blurs
+the remaining :math:`\sqrt{\sigma^2 - (s^2 - 1)/12}\,/\,s` px), so their cost does not grow with the image; a grid
+with under 16 pixels per bin gets no evidence, and :math:`u` is upsampled bilinearly.
 """
 
 from __future__ import annotations
@@ -67,6 +41,7 @@ from typing import NamedTuple
 
 import torch
 
+from .._cache import tensor_cache
 from .._checks import check_image, check_shadow_field_args, check_trust, compute_dtype
 from .._color import to_grey
 from ..chromaticity import DEFAULT_EPS, projection_weights
@@ -84,7 +59,7 @@ __all__ = [
     "shadow_field",
 ]
 
-#: :math:`\sigma` of the blur before the statistics, a fraction of the shorter image side (6.4 px at 320 px).
+#: :math:`\sigma` of the blur before the statistics, a fraction of the shorter image side.
 DEFAULT_FIELD_SIGMA: float = 0.02
 #: the number of quantile bins of :math:`I'` (groups of one shadow-free chroma).
 DEFAULT_FIELD_BINS: int = 8
@@ -98,7 +73,7 @@ EVIDENCE_R2: tuple[float, float] = (0.4, 0.6)
 _EXPOSED = (2.0 / 255.0, 253.0 / 255.0)  # blocks with a channel outside are left out (black, clipped)
 _VAR_FLOOR = 1e-8  # (log units)^2: a flat image has no within-bin variance
 _GRID = 32  # the statistics run on the image area-averaged to about this many pixels on its shorter side
-_MIN_PER_BIN = 16  # grid pixels per bin below which the regression means nothing: no evidence (tiny images)
+_MIN_PER_BIN = 16  # grid pixels per bin below which the regression means nothing: no evidence
 
 
 class ShadowField(NamedTuple):
@@ -112,66 +87,6 @@ class ShadowField(NamedTuple):
     """:math:`a`, the change of :math:`L` per unit of :math:`f` within a material, :math:`(B,)`."""
     r2: torch.Tensor
     """:math:`R^2 = a \\beta`, :math:`(B,)`."""
-
-
-def _area_down(x: torch.Tensor, s: int) -> torch.Tensor:
-    """The mean of every ``s x s`` block of ``x`` ``(B, C, H, W)``, the last ``H mod s`` rows and ``W mod s``
-    columns left out: one read of ``x`` (the rows of a block are summed in place of a strided copy)."""
-    b, c, h, w = x.shape
-    hs, ws = h // s, w // s
-    rows = x[:, :, : hs * s].reshape(b * c, hs, s, w).sum(dim=2)  # a sum, not a mean: no upcast copy
-    return rows[..., : ws * s].reshape(b, c, hs, ws, s).sum(dim=-1) / (s * s)
-
-
-def _ramp(x: torch.Tensor, bounds: tuple[float, float]) -> torch.Tensor:
-    return ((x - bounds[0]) / (bounds[1] - bounds[0])).clamp(0.0, 1.0)
-
-
-def _bin_sums(values: torch.Tensor, index: torch.Tensor, bins: int) -> torch.Tensor:
-    """Per image and bin, the sum of ``values`` ``(B, N)`` over the pixels of each bin ``index`` ``(B, N)``."""
-    return values.new_zeros(values.shape[0], bins).scatter_add(1, index, values)
-
-
-def _lit_reference(
-    light: torch.Tensor, index: torch.Tensor, weight: torch.Tensor, counts: torch.Tensor, q: float
-) -> torch.Tensor:
-    """Per image and bin, the ``q`` quantile of ``light`` over the bin's exposed pixels ``(B, bins)``, given their
-    ``counts`` ``(B, bins)`` (linear interpolation between order statistics; a bin without pixels gets the largest
-    of the others)."""
-    bins = counts.shape[1]
-    n = light.shape[1]
-    span = (light.amax(1, keepdim=True) - light.amin(1, keepdim=True)).detach() + 1.0
-    left_out = weight <= 0  # sorted past every bin
-    key = (index + bins * left_out).to(light.dtype) * span + (light - light.amin(1, keepdim=True)).detach()
-    order = torch.argsort(key, dim=1)
-    ordered = light.gather(1, order)
-    start = torch.cumsum(counts, 1) - counts
-    pos = start + q * (counts - 1.0).clamp_min(0.0)
-    lo = pos.floor().clamp(0, n - 1)
-    hi = (lo + 1.0).minimum((start + counts - 1.0).clamp_min(0.0)).clamp(0, n - 1)
-    frac = (pos - lo).clamp(0.0, 1.0)
-    ref = ordered.gather(1, lo.long()) * (1.0 - frac) + ordered.gather(1, hi.long()) * frac
-    filled = counts > 0
-    fallback = torch.where(filled, ref, torch.full_like(ref, -torch.inf)).amax(1, keepdim=True)
-    return torch.where(filled, ref, torch.where(torch.isfinite(fallback), fallback, torch.zeros_like(fallback)))
-
-
-def _bucket(x: torch.Tensor, edges: torch.Tensor) -> torch.Tensor:
-    """Per row, the number of ``edges`` ``(B, K)`` below each value of ``x`` ``(B, N)``: ``torch.searchsorted``
-    for a few edges, as a comparison count (no gradient; exportable to ONNX, which has no searchsorted)."""
-    return (x.detach().unsqueeze(-1) > edges.detach().unsqueeze(1)).sum(-1)
-
-
-def _interpolate(x: torch.Tensor, knots: torch.Tensor, values: torch.Tensor) -> torch.Tensor:
-    """The piecewise-linear function through ``(knots, values)`` ``(B, K)``, knots ascending, at ``x`` ``(B, N)``
-    (constant beyond the end knots)."""
-    k = knots.shape[1]
-    right = _bucket(x, knots).clamp(1, k - 1)
-    left = right - 1
-    x0, x1 = knots.gather(1, left), knots.gather(1, right)
-    y0, y1 = values.gather(1, left), values.gather(1, right)
-    t = ((x - x0) / (x1 - x0).clamp_min(1e-12)).clamp(0.0, 1.0)
-    return y0 + t * (y1 - y0)
 
 
 def shadow_field(
@@ -214,54 +129,6 @@ def shadow_field(
     return ShadowField(_upsample(small, image.shape[-2:]), evidence, slope, r2)
 
 
-def _upsample(small: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    """The small field at the image's size, bilinearly (the grid covers the image but the at most ``s - 1`` far
-    rows and columns that :func:`_area_down` leaves out, a stretch of under ``s / H``)."""
-    return BilinearUp.apply(small, tuple(size), False) if tuple(size) != small.shape[-2:] else small
-
-
-def _small_field(
-    x: torch.Tensor, angle: torch.Tensor, chromaticity: str, sigma: float, bins: int, eps: float
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``(u on the small grid, g, a, R^2)`` of an RGB batch in the compute dtype (the module docstring)."""
-    b, _, h, w = x.shape
-    sigma_px = max(sigma * min(h, w), 0.5)
-    s = max(downsample_factor(sigma_px), min(h, w) // _GRID)
-    small = _area_down(x, s) if s > 1 else x
-    angle = angle.to(x.dtype)
-    logs = torch.log(small.clamp_min(DEFAULT_EPS))
-    weights = torch.stack(
-        [projection_weights(angle, chromaticity), projection_weights(angle - 90.0, chromaticity)], 1
-    )
-    maps = torch.cat([torch.log(to_grey(small) + eps), torch.einsum("bkc,bchw->bkhw", weights, logs)], 1)
-    hs, ws = maps.shape[-2:]
-    sigma_small = math.sqrt(max(sigma_px**2 - (s * s - 1) / 12.0, 0.25)) / s  # the area average is a box of s
-    maps = gaussian_blur_gemm(maps, sigma_small).reshape(b, 3, hs * ws)
-    f, sf, light = maps.unbind(1)
-    exposed = (small.amin(1) > _EXPOSED[0]) & (small.amax(1) < _EXPOSED[1])
-    weight = exposed.reshape(b, hs * ws).to(f.dtype)
-    # the quantiles of I' at j / (2 bins): odd j the bins' medians (the knots of L_lit), even j their edges
-    levels = torch.arange(1, 2 * bins, dtype=f.dtype, device=f.device) / (2 * bins)
-    quantiles = torch.quantile(sf, levels, dim=1).t()
-    index = _bucket(sf, quantiles[:, 1::2]).clamp(0, bins - 1)
-    counts = _bin_sums(weight, index, bins)
-    centred = [
-        v - (_bin_sums(v * weight, index, bins) / counts.clamp_min(1.0)).gather(1, index) for v in (f, light)
-    ]
-    df, dl = centred[0] * weight, centred[1] * weight
-    cov = (df * dl).sum(1)
-    var_f, var_l = (df * df).sum(1).clamp_min(_VAR_FLOOR), (dl * dl).sum(1).clamp_min(_VAR_FLOOR)
-    slope, beta = cov / var_f, cov / var_l
-    r2 = slope * beta
-    evidence = _ramp(slope, EVIDENCE_SLOPE) * _ramp(r2, EVIDENCE_R2)
-    if hs * ws < _MIN_PER_BIN * bins:  # a few pixels per bin fit any slope: no evidence from a tiny image
-        evidence = torch.zeros_like(evidence)
-    ref = _lit_reference(light, index, weight, counts, DEFAULT_LIT_QUANTILE)
-    lit = _interpolate(sf, quantiles[:, 0::2], ref)
-    field = (beta.clamp_min(0.0)[:, None] * (light - lit)).clamp(max=0.0).reshape(b, 1, hs, ws)
-    return field, evidence, slope, r2
-
-
 def compensate_shadows(
     f: torch.Tensor,
     image: torch.Tensor,
@@ -276,14 +143,13 @@ def compensate_shadows(
         f: the log grey image of ``image`` (eq. 2), :math:`(B, 1, H, W)`.
         image: RGB :math:`(B, 3, H, W)` in :math:`[0, 1]`.
         angle: the invariant angle of each image in degrees, :math:`(B,)`.
-        trust: per-image :math:`t \in [0, 1]`, :math:`(B,)`; ``None``: 1. Images with :math:`t = 0` are returned
-            as they are and nothing is computed for them.
+        trust: per-image :math:`t \in [0, 1]`, :math:`(B,)`; ``None``: 1. Nothing is computed when every
+            :math:`t` is 0, and nothing upsampled when every :math:`t g` is 0 (outside ``torch.compile``).
         chromaticity: ``"band_ratio"`` (default) or ``"geometric_mean"``.
         eps: the offset of :math:`f` (the layer's ``eps``).
 
     Returns:
-        ``(f_tilde, evidence)``: :math:`\tilde f` :math:`(B, 1, H, W)` and :math:`t g` :math:`(B,)` (0 where
-        :math:`t = 0`).
+        ``(f_tilde, evidence)``: :math:`\tilde f` :math:`(B, 1, H, W)` and :math:`t g` :math:`(B,)`.
 
     Shape:
         - f: :math:`(B, 1, H, W)`; image: :math:`(B, 3, H, W)`; angle, trust: :math:`(B,)`.
@@ -301,28 +167,106 @@ def compensate_shadows(
         raise ValueError(
             f"f and image must be of one batch and size, got {tuple(f.shape)} and {tuple(image.shape)}"
         )
-    b = f.shape[0]
-    check_shadow_field_args(angle, b, DEFAULT_FIELD_SIGMA, DEFAULT_FIELD_BINS, eps)
+    check_shadow_field_args(angle, f.shape[0], DEFAULT_FIELD_SIGMA, DEFAULT_FIELD_BINS, eps)
     if trust is not None:
-        check_trust(trust, b)
+        check_trust(trust, f.shape[0])
+    eager = not torch.compiler.is_compiling()  # the skips below are data-dependent (host syncs on CUDA)
+    if trust is not None and eager and not bool(trust.any()):
+        return f, f.new_zeros(f.shape[0])
     x = image.to(compute_dtype(image.dtype))
-    if torch.compiler.is_compiling():  # torch.compile / torch.export: every image, no data-dependent shapes
-        small, evidence, _, _ = _small_field(x, angle, chromaticity, DEFAULT_FIELD_SIGMA, DEFAULT_FIELD_BINS, eps)
-        gain = evidence.to(f.dtype) * (1.0 if trust is None else trust.to(f.dtype))
-        return f - _upsample(small, f.shape[-2:]).to(f.dtype) * gain.view(-1, 1, 1, 1), gain
-    # eager: nothing is computed for the images with t = 0 and nothing upsampled for those with t g = 0
-    rows = torch.arange(b, device=f.device) if trust is None else torch.nonzero(trust > 0).flatten()
-    if rows.numel() == 0:
-        return f, f.new_zeros(b)
-    whole = rows.numel() == b
-    parts = (x, angle) if whole else (x[rows], angle[rows])
-    small, evidence, _, _ = _small_field(*parts, chromaticity, DEFAULT_FIELD_SIGMA, DEFAULT_FIELD_BINS, eps)
-    gain = evidence.to(f.dtype)
-    if trust is not None:
-        gain = gain * trust[rows].to(f.dtype)
-    gains = f.new_zeros(b).index_add(0, rows, gain)
-    on = torch.nonzero(gain > 0).flatten()  # a host sync on CUDA
-    if on.numel() == 0:
-        return f, gains
-    correction = _upsample(small[on], f.shape[-2:]).to(f.dtype) * gain[on].view(-1, 1, 1, 1)
-    return f.index_add(0, rows[on], -correction), gains
+    small, evidence, _, _ = _small_field(x, angle, chromaticity, DEFAULT_FIELD_SIGMA, DEFAULT_FIELD_BINS, eps)
+    gain = evidence.to(f.dtype) if trust is None else evidence.to(f.dtype) * trust.to(f.dtype)
+    if eager and not bool(gain.any()):
+        return f, gain
+    return f - _upsample(small, f.shape[-2:]).to(f.dtype) * gain.view(-1, 1, 1, 1), gain
+
+
+def _upsample(small: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """The small field at the image's size, bilinearly (the grid covers the image but the at most ``s - 1`` far
+    rows and columns that the block average leaves out)."""
+    return BilinearUp.apply(small, tuple(size), False) if tuple(size) != small.shape[-2:] else small
+
+
+@tensor_cache(maxsize=16)
+def _quantile_ranks(
+    n: int, bins: int, dtype: torch.dtype, device: torch.device
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(below, above, weight)``: the order statistics and weights of the ``2 bins - 1`` quantiles at
+    ``j / (2 bins)`` of ``n`` values, as :func:`torch.quantile` interpolates them (linearly)."""
+    ranks = torch.arange(1, 2 * bins, dtype=dtype, device=device) / (2 * bins) * (n - 1)
+    below = ranks.long()
+    return below, ranks.ceil().long(), ranks - below
+
+
+def _small_field(
+    x: torch.Tensor, angle: torch.Tensor, chromaticity: str, sigma: float, bins: int, eps: float
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(u on the small grid, g, a, R^2)`` of an RGB batch in the compute dtype (the module docstring)."""
+    b, _, h, w = x.shape
+    sigma_px = max(sigma * min(h, w), 0.5)
+    s = max(downsample_factor(sigma_px), min(h, w) // _GRID)
+    hs, ws, n = h // s, w // s, (h // s) * (w // s)
+    small = x
+    if s > 1:  # the mean of each s x s block (the far H mod s rows and W mod s columns left out)
+        rows = x[:, :, : hs * s].reshape(b * 3, hs, s, w).sum(dim=2)
+        small = rows[..., : ws * s].reshape(b, 3, hs, ws, s).sum(dim=-1) / (s * s)
+    # f, I' (the projection at theta) and L (at theta - 90), blurred (the block average is a box of s)
+    angle = angle.to(x.dtype)
+    weights = projection_weights(torch.stack([angle, angle - 90.0], 1), chromaticity)
+    logs = torch.log(small.clamp_min(DEFAULT_EPS))
+    maps = torch.cat([torch.log(to_grey(small) + eps), torch.bmm(weights, logs.reshape(b, 3, n)).view(b, 2, hs, ws)], 1)
+    sigma_small = math.sqrt(max(sigma_px**2 - (s * s - 1) / 12.0, 0.25)) / s
+    maps = gaussian_blur_gemm(maps, sigma_small).view(b, 3, n)
+    f, sf, light = maps.unbind(1)
+    lo, hi = torch.aminmax(small, dim=1)
+    exposed = ((lo > _EXPOSED[0]) & (hi < _EXPOSED[1])).view(b, n)
+    weight = exposed.to(f.dtype)
+    # the quantiles of I' at j / (2 bins): odd j the bins' medians (the knots of L_lit), even j their edges
+    below, above, frac = _quantile_ranks(n, bins, f.dtype, f.device)
+    ordered = sf.sort(dim=1).values
+    quantiles = torch.lerp(ordered.index_select(1, below), ordered.index_select(1, above), frac)
+    knots = quantiles[:, 0::2]
+    # per pixel the number of quantiles below it (they ascend): half of it, rounded down, is its bin (the edges
+    # below it), rounded up its segment of the interpolation between the knots (the knots below it)
+    below_pixel = (sf.unsqueeze(-1) > quantiles.unsqueeze(1)).sum(-1)
+    index = below_pixel // 2
+    # the pooled within-bin (co)variances of f and L over the exposed pixels
+    counts = weight.new_zeros(b, bins).scatter_add(1, index, weight)
+    per_bin = counts.clamp_min(1.0)
+    mean_f = (f.new_zeros(b, bins).scatter_add(1, index, f * weight) / per_bin).gather(1, index)
+    mean_l = (light.new_zeros(b, bins).scatter_add(1, index, light * weight) / per_bin).gather(1, index)
+    d_f, d_l = (f - mean_f) * weight, (light - mean_l) * weight
+    cov = (d_f * d_l).sum(1)
+    var_f, var_l = (d_f * d_f).sum(1).clamp_min(_VAR_FLOOR), (d_l * d_l).sum(1).clamp_min(_VAR_FLOOR)
+    slope, beta = cov / var_f, cov / var_l
+    r2 = slope * beta
+    a0, a1 = EVIDENCE_SLOPE
+    r0, r1 = EVIDENCE_R2
+    evidence = ((slope - a0) / (a1 - a0)).clamp(0.0, 1.0) * ((r2 - r0) / (r1 - r0)).clamp(0.0, 1.0)
+    if n < _MIN_PER_BIN * bins:  # a few pixels per bin fit any slope: no evidence from a tiny image
+        evidence = torch.zeros_like(evidence)
+    # L_lit of each bin: its DEFAULT_LIT_QUANTILE quantile of L, from one sort by (bin, L), the left-out last
+    with torch.no_grad():
+        least = light.amin(1, keepdim=True)
+        span = light.amax(1, keepdim=True) - least + 1.0
+        key = torch.where(exposed, index, index + bins).to(light.dtype) * span + (light - least)
+    ordered = light.gather(1, key.argsort(dim=1))
+    end = counts.cumsum(1)
+    start = end - counts
+    pos = start + DEFAULT_LIT_QUANTILE * (counts - 1.0)
+    first = pos.floor().clamp_min(0.0)
+    second = torch.minimum(first + 1.0, end - 1.0).clamp_min(0.0)
+    frac = pos - first
+    ref = ordered.gather(1, first.long()) * (1.0 - frac) + ordered.gather(1, second.long()) * frac
+    empty = counts == 0
+    fallback = ref.masked_fill(empty, -torch.inf).amax(1, keepdim=True).nan_to_num(neginf=0.0)
+    ref = torch.where(empty, fallback, ref)
+    # L_lit(I'): piecewise linear through (knots, ref), constant beyond the end knots
+    right = ((below_pixel + 1) // 2).clamp(1, bins - 1)
+    left = right - 1
+    x0, x1 = knots.gather(1, left), knots.gather(1, right)
+    y0, y1 = ref.gather(1, left), ref.gather(1, right)
+    t = ((sf - x0) / (x1 - x0).clamp_min(1e-12)).clamp(0.0, 1.0)
+    lit = y0 + t * (y1 - y0)
+    field = (beta.clamp_min(0.0).unsqueeze(1) * (light - lit)).clamp(max=0.0).view(b, 1, hs, ws)
+    return field, evidence, slope, r2

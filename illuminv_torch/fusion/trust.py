@@ -7,18 +7,16 @@ with :math:`t \in [0, 1]` a per-image trust in :math:`I'`, :math:`M` the brightn
 :math:`\overline{I'}` the image mean of :math:`I'` and :math:`\mathrm{std}` the per-image standardisation
 (zero mean, unit standard deviation, floor 0.01) of :func:`~illuminv_torch.fusion.standardize`.
 
-Why not eq. 14 as written: :math:`\nu` (a log reflectance) and :math:`I'` (a projected log-chromaticity)
-are both natural-log ratios, i.e. already in one unit. Standardising each before the mix (the paper preset,
-:func:`~illuminv_torch.fusion.fuse`) blows the weaker term up to the stronger one's spread: a night frame's
-:math:`I'`, mostly chromatic noise, then weighs as much as :math:`\nu` (measured: TILDE place separation
-d' 3.71 without, 1.98 with it, ``docs/results.md``). Here :math:`I'` only adds its chromatic edges on top of
-:math:`\nu` where three things hold: the image is bright there (:math:`M`), the image has chromaticity and its
-angle is trusted (:math:`t`; 0 for achromatic images, so :math:`I''` is then :math:`\nu` alone), and the
-weight :math:`w_{I'}` chosen by measurement (:data:`DEFAULT_SHADOW_FREE_WEIGHT`). Only :math:`I'`'s mean is
-removed (its offset is set by the camera and the surfaces, not the scene's layout).
+:math:`\nu` (a log reflectance) and :math:`I'` (a projected log-chromaticity) are both natural-log ratios, in one
+unit already, so they are mixed as they are and only the sum is standardised; standardising each term first (eq. 14
+as :func:`~illuminv_torch.fusion.fuse` computes it) would blow a weak, noisy :math:`I'` up to the spread of
+:math:`\nu`. :math:`I'` adds its chromatic detail where the image is bright (:math:`M`) and where its angle is
+trusted and the image has chromaticity (:math:`t`; 0 for achromatic images, whose :math:`I''` is :math:`\nu`
+alone), with the weight :data:`DEFAULT_SHADOW_FREE_WEIGHT`. Only the mean of :math:`I'` is removed (its offset is
+set by the camera and the surfaces, not by the scene's layout).
 
-Output scale (for networks): each image of :math:`I''` has zero mean and unit standard deviation, the scale
-an instance-normalised first layer expects; keypoint pipelines convert it with :func:`illuminv_torch.to_uint8`.
+Each image of :math:`I''` has zero mean and unit standard deviation, the scale an instance-normalised first layer
+expects; keypoint pipelines convert it with :func:`illuminv_torch.to_uint8`.
 """
 
 from __future__ import annotations
@@ -30,11 +28,8 @@ from .fuse import standardize
 
 __all__ = ["DEFAULT_SHADOW_FREE_WEIGHT", "trust_fuse"]
 
-#: :math:`w_{I'}` of the default fusion, chosen on the tuning splits (``docs/results.md``, "The fusion and the
-#: shadow band", third round): the largest tried weight that loses to :math:`\nu` on no tuning table with the
-#: default angle search (sRGB prior): Gardens Point tuning R@1 ties :math:`\nu` at 0.25 (0.5 loses a query, 1
-#: more); TILDE tuning correct matches 565 vs 563 (``to_uint8``: 980 vs 948 at 0). Without the prior 0.25 lost
-#: the TILDE tuning matches (552 vs 563), so the weight is tied to the angle search it was chosen with.
+#: :math:`w_{I'}` of the default fusion, chosen on the tuning splits with the default angle search
+#: (``docs/results.md``, "The fusion and the shadow band").
 DEFAULT_SHADOW_FREE_WEIGHT: float = 0.25
 
 
@@ -74,10 +69,7 @@ def trust_fuse(
     weights = check_weights(weights)
     if trust is not None:
         check_trust(trust, nu.shape[0])
-    if isinstance(weights, torch.Tensor):
-        w_nu, w_sf = weights.to(nu.dtype).unbind()
-    else:
-        w_nu, w_sf = (float(v) for v in weights)
+    w_nu, w_sf = weights.to(nu.dtype).unbind() if isinstance(weights, torch.Tensor) else map(float, weights)
     gain = mask * w_sf if trust is None else mask * (trust.to(nu.dtype).view(-1, 1, 1, 1) * w_sf)
     detail = shadow_free - shadow_free.mean(dim=(-3, -2, -1), keepdim=True)
     fused = standardize(torch.addcmul(nu * w_nu, gain, detail))
