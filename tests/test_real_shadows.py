@@ -1,4 +1,4 @@
-"""Real shadow photos (DC-ShadowNet's inputs): is the shadow gone from I' at the layer's own angle? (issue 11)
+"""Real shadow photos (DC-ShadowNet's inputs): is the shadow gone from I' at the layer's own angle?
 
 ``tests/data/shadow_pairs.json`` holds, per photo, one lit and one shadowed rectangle of the same surface,
 labelled by eye before any output of the method was looked at: ``{"27.png": {"surface": "grass", "lit":

@@ -1,7 +1,7 @@
 """The shadow compensation (illuminv_torch/fusion/shadow_field.py) against rendered scenes with a known shadow, a
 scene without one, the labelled real shadow photos, and the layer's own identities.
 
-The rendered scenes are the realistic bench of issue 11 (tests/bench.py: spectral sensors of three families with
+The rendered scenes are the realistic bench (tests/bench.py: spectral sensors of three families with
 and without a JPEG engine, CIE daylight or Planckian sun and sky, textured materials, shot and read noise, sRGB, 8-bit,
 JPEG 75 with 4:2:0 chroma); its known lit and shadowed pixels give each material's log-intensity step.
 """
@@ -204,8 +204,8 @@ class TestLayerShadowCompensation:
         )
 
     def test_demo_shadow_photos_lose_their_band(self):
-        """The demo's two shadow photos at its 320-px width: the default I'' has no shadow band (effect <= 0.5, the
-        acceptance of issue 12), where nu alone keeps it (> 0.5)."""
+        """The demo's two shadow photos at its 320-px width: the default I'' has no shadow band (effect <= 0.5), where nu
+        alone keeps it (> 0.5)."""
         pairs = json.loads(PAIRS.read_text())
         fused, nu = IlluminationInvariant(), IlluminationInvariant(output="nu")
         for path in sorted(SAMPLE.glob("*.jpg")):

@@ -223,6 +223,6 @@ def brightness_mask(
         small = to_grey(torch.mm(x.view(-1, s), box).view(b, c, h, w // s)).view(b, 1, h // s, s, w // s).mean(-2)
     small = _blur(small, sigma_px, s).clamp(0.0, 1.0)
     if keep is not None:
-        small = torch.where(keep.view(-1, 1, 1, 1), small, 0.0)
+        small = small * keep.view(-1, 1, 1, 1)
     mask = BilinearUp.apply(small, (h, w), True) if s > 1 else small
     return mask.to(image.dtype)

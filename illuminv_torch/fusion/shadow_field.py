@@ -231,10 +231,11 @@ def _small_field(
     below_pixel = (sf.unsqueeze(-1) > quantiles.unsqueeze(1)).sum(-1)
     index = below_pixel // 2
     # the pooled within-bin (co)variances of f and L over the exposed pixels
-    counts = weight.new_zeros(b, bins).scatter_add(1, index, weight)
+    zeros = weight.new_zeros(b, bins)
+    counts = zeros.scatter_add(1, index, weight)
     per_bin = counts.clamp_min(1.0)
-    mean_f = (f.new_zeros(b, bins).scatter_add(1, index, f * weight) / per_bin).gather(1, index)
-    mean_l = (light.new_zeros(b, bins).scatter_add(1, index, light * weight) / per_bin).gather(1, index)
+    mean_f = (zeros.scatter_add(1, index, f * weight) / per_bin).gather(1, index)
+    mean_l = (zeros.scatter_add(1, index, light * weight) / per_bin).gather(1, index)
     d_f, d_l = (f - mean_f) * weight, (light - mean_l) * weight
     cov = (d_f * d_l).sum(1)
     var_f, var_l = (d_f * d_f).sum(1).clamp_min(_VAR_FLOOR), (d_l * d_l).sum(1).clamp_min(_VAR_FLOOR)
@@ -247,8 +248,8 @@ def _small_field(
         evidence = torch.zeros_like(evidence)
     # L_lit of each bin: its DEFAULT_LIT_QUANTILE quantile of L, from one sort by (bin, L), the left-out last
     with torch.no_grad():
-        least = light.amin(1, keepdim=True)
-        span = light.amax(1, keepdim=True) - least + 1.0
+        least, most = torch.aminmax(light, dim=1, keepdim=True)
+        span = most - least + 1.0
         key = torch.where(exposed, index, index + bins).to(light.dtype) * span + (light - least)
     ordered = light.gather(1, key.argsort(dim=1))
     end = counts.cumsum(1)
