@@ -214,7 +214,8 @@ def _small_field(
     angle = angle.to(x.dtype)
     weights = projection_weights(torch.stack([angle, angle - 90.0], 1), chromaticity)
     logs = torch.log(small.clamp_min(DEFAULT_EPS))
-    maps = torch.cat([torch.log(to_grey(small) + eps), torch.bmm(weights, logs.reshape(b, 3, n)).view(b, 2, hs, ws)], 1)
+    projected = torch.bmm(weights, logs.reshape(b, 3, n)).view(b, 2, hs, ws)
+    maps = torch.cat([torch.log(to_grey(small) + eps), projected], 1)
     sigma_small = math.sqrt(max(sigma_px**2 - (s * s - 1) / 12.0, 0.25)) / s
     maps = gaussian_blur_gemm(maps, sigma_small).view(b, 3, n)
     f, sf, light = maps.unbind(1)
@@ -222,9 +223,9 @@ def _small_field(
     exposed = ((lo > _EXPOSED[0]) & (hi < _EXPOSED[1])).view(b, n)
     weight = exposed.to(f.dtype)
     # the quantiles of I' at j / (2 bins): odd j the bins' medians (the knots of L_lit), even j their edges
-    below, above, frac = _quantile_ranks(n, bins, f.dtype, f.device)
+    below, above, between = _quantile_ranks(n, bins, f.dtype, f.device)
     ordered = sf.sort(dim=1).values
-    quantiles = torch.lerp(ordered.index_select(1, below), ordered.index_select(1, above), frac)
+    quantiles = torch.lerp(ordered.index_select(1, below), ordered.index_select(1, above), between)
     knots = quantiles[:, 0::2]
     # per pixel the number of quantiles below it (they ascend): half of it, rounded down, is its bin (the edges
     # below it), rounded up its segment of the interpolation between the knots (the knots below it)
