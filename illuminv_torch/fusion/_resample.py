@@ -15,7 +15,7 @@ import torch
 
 from .._cache import tensor_cache
 
-__all__ = ["BilinearUp", "interpolation_matrix", "small_size"]
+__all__ = ["BilinearUp", "interpolation_matrix", "small_size", "two_sided_product"]
 
 
 def small_size(h: int, w: int, s: int) -> tuple[int, int]:
@@ -59,7 +59,7 @@ class BilinearUp(torch.autograd.Function):
         ctx.small_size = (h, w)
         u_h = interpolation_matrix(h, big_h, small.dtype, small.device)  # (H, h)
         u_w = interpolation_matrix(w, big_w, small.dtype, small.device)  # (W, w)
-        out = _sandwich(u_h, small, u_w.t())
+        out = two_sided_product(u_h, small, u_w.t())
         return out.clamp_(0.0, 1.0) if clamp else out
 
     @staticmethod
@@ -67,10 +67,10 @@ class BilinearUp(torch.autograd.Function):
         (h, w), (big_h, big_w) = ctx.small_size, grad.shape[-2:]
         u_h = interpolation_matrix(h, big_h, grad.dtype, grad.device)  # (H, h)
         u_w = interpolation_matrix(w, big_w, grad.dtype, grad.device)  # (W, w)
-        return _sandwich(u_h.t(), grad, u_w), None, None
+        return two_sided_product(u_h.t(), grad, u_w), None, None
 
 
-def _sandwich(left: torch.Tensor, x: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
+def two_sided_product(left: torch.Tensor, x: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
     """``left @ x @ right`` for a ``(..., h, w)`` batch ``x``: one GEMM of all rows, one batched GEMM."""
     (h, w), out_h = x.shape[-2:], left.shape[0]
     rows = torch.mm(x.reshape(-1, w), right).view(-1, h, right.shape[1])

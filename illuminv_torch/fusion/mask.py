@@ -27,7 +27,7 @@ from .._cache import tensor_cache
 from .._checks import check_image, check_sigma, compute_dtype
 from .._color import to_grey
 from .._shapes import static_sizes
-from ._resample import BilinearUp, _sandwich, small_size
+from ._resample import BilinearUp, small_size, two_sided_product
 
 __all__ = [
     "brightness_mask",
@@ -144,7 +144,7 @@ def gaussian_blur_gemm(maps: torch.Tensor, sigma_px: float) -> torch.Tensor:
     h, w = maps.shape[-2:]
     g_h = _blur_matrix(h, float(sigma_px), maps.dtype, maps.device)
     g_w = _blur_matrix(w, float(sigma_px), maps.dtype, maps.device)
-    return _sandwich(g_h.t(), maps, g_w)
+    return two_sided_product(g_h.t(), maps, g_w)
 
 
 def gaussian_blur_large(x: torch.Tensor, sigma_px: float | torch.Tensor) -> torch.Tensor:
