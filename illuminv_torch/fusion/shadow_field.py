@@ -144,7 +144,7 @@ def compensate_shadows(
         image: RGB :math:`(B, 3, H, W)` in :math:`[0, 1]`.
         angle: the invariant angle of each image in degrees, :math:`(B,)`.
         trust: per-image :math:`t \in [0, 1]`, :math:`(B,)`; ``None``: 1. Nothing is computed when every
-            :math:`t` is 0, and nothing upsampled when every :math:`t g` is 0 (outside ``torch.compile``).
+            :math:`t` is 0, and only the fields with :math:`t g > 0` are upsampled (outside ``torch.compile``).
         chromaticity: ``"band_ratio"`` (default) or ``"geometric_mean"``.
         eps: the offset of :math:`f` (the layer's ``eps``).
 
@@ -176,9 +176,13 @@ def compensate_shadows(
     x = image.to(compute_dtype(image.dtype))
     small, evidence, _, _ = _small_field(x, angle, chromaticity, DEFAULT_FIELD_SIGMA, DEFAULT_FIELD_BINS, eps)
     gain = evidence.to(f.dtype) if trust is None else evidence.to(f.dtype) * trust.to(f.dtype)
-    if eager and not bool(gain.any()):
+    if not eager:  # torch.compile / torch.export: every image, no data-dependent shapes
+        return f - _upsample(small, f.shape[-2:]).to(f.dtype) * gain.view(-1, 1, 1, 1), gain
+    on = torch.nonzero(gain > 0).flatten()  # only the images with t g > 0 are upsampled
+    if on.numel() == 0:
         return f, gain
-    return f - _upsample(small, f.shape[-2:]).to(f.dtype) * gain.view(-1, 1, 1, 1), gain
+    correction = _upsample(small[on], f.shape[-2:]).to(f.dtype) * gain[on].view(-1, 1, 1, 1)
+    return f.index_add(0, on, -correction), gain
 
 
 def _upsample(small: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
