@@ -5,10 +5,12 @@ from .fuse import fuse, standardize
 from .mask import brightness_mask, gaussian_blur, gaussian_blur_large
 from .settings import FusionSettings
 from .shadow_field import ShadowField, compensate_shadows, shadow_field
+from .stage import Fusion
 from .trust import DEFAULT_SHADOW_FREE_WEIGHT, trust_fuse
 
 __all__ = [
     "DEFAULT_SHADOW_FREE_WEIGHT",
+    "Fusion",
     "FusionSettings",
     "ShadowField",
     "brightness_mask",
