@@ -1,23 +1,15 @@
-"""Chromaticity points, their 2-D soft histogram, its projections and the entropy estimators (Finlayson 2009).
+"""Chromaticity points, their 2-D soft histogram, its projections and the entropy estimators (Sec. III-B).
 
-The paper (Shakeri & Zhang 2016, Sec. III-B) finds the invariant direction of eq. 13 by minimising the Shannon
-entropy of the projected image ``I'(theta)``. An image goes through this module in three steps:
-
-1. **points** (:func:`chroma_points`): at most ``max_pixels`` samples of the image (a regular grid,
-   :func:`subsample_step`; by default the mean colours of 2 x 2 blocks), their log-chromaticity ``chi'``
-   (eq. 11-12), the chromaticity mask and whether the image is achromatic;
-2. **histogram** (:func:`histogram_from_points`): a ``bins x bins`` soft histogram of ``chi'`` per image on a
-   square grid centred on the mean, ``span`` total standard deviations wide (bilinear votes);
-3. **entropy** of the projection onto each angle, with one absolute bin width per image:
-
-   * on the histogram (cost ``bins^2 x angles``, the sweeps): each cell's mass is projected and split linearly
-     between 1-D bins as wide as the cells (:func:`entropy_from_histogram`, :func:`sweep_entropy`);
-   * per pixel (cost ``pixels x angles``, the fine window): every point's ``I'`` is split linearly between 1-D
-     bins ``2 half_width / fine_bins`` wide (:func:`pixel_entropy`).
+The invariant angle minimises the Shannon entropy of the projected image ``I'(theta)`` (eq. 13). An image goes
+through three steps: the **points** :func:`chroma_points` (at most ``max_pixels`` samples, their
+log-chromaticity ``chi'`` of eq. 11-12 and the chromaticity mask); their ``bins x bins`` soft **histogram**
+:func:`histogram_from_points`; the **entropy** of its projection onto each angle, with one absolute bin width
+per image, either on the histogram (cost ``bins^2 x angles``, :func:`entropy_from_histogram`,
+:func:`sweep_entropy`) or per pixel (cost ``pixels x angles``, :func:`pixel_entropy`).
 
 The ``"fixed"`` estimator (default) is the differential entropy :math:`-\\sum_k p_k \\log p_k + \\log h` with one
-bin width :math:`h` for every angle of an image; ``"finlayson"`` is the baseline of Finlayson, Drew & Lu (IJCV
-2009): the middle 90 % of the projected mass, Scott's-rule bins :math:`h = 3.5 \\sigma N^{-1/3}` and the discrete
+bin width :math:`h` for every angle of an image; ``"finlayson"`` is that of Finlayson, Drew & Lu (IJCV 2009):
+the middle 90 % of the projected mass, Scott's-rule bins :math:`h = 3.5 \\sigma N^{-1/3}`, the discrete
 entropy. Both are piecewise linear in the chromaticity and the angle, hence differentiable.
 """
 
@@ -36,21 +28,10 @@ from ..chromaticity.log_chromaticity import log_chromaticity, mask_and_achromati
 from .settings import ESTIMATORS, Histogram
 
 __all__ = [
-    "METHODS",
-    "ChromaHistogram",
-    "ChromaPoints",
-    "achromatic_images",
-    "cell_projections",
-    "chroma_histogram",
-    "chroma_points",
-    "entropy_curve",
-    "entropy_from_histogram",
-    "histogram_from_points",
-    "pixel_entropy",
-    "projection_bins",
-    "subsample_step",
-    "sweep_entropy",
-]
+    "METHODS", "ChromaHistogram", "ChromaPoints", "achromatic_images", "cell_projections", "chroma_histogram",
+    "chroma_points", "entropy_curve", "entropy_from_histogram", "histogram_from_points", "pixel_entropy",
+    "projection_bins", "subsample_step", "sweep_entropy",
+]  # fmt: skip
 
 METHODS = ("histogram", "pixels")
 """The two estimates of :func:`entropy_curve`: on the 2-D histogram, or per pixel."""
@@ -58,18 +39,16 @@ METHODS = ("histogram", "pixels")
 _FINLAYSON_MAX_BINS = 512  # Scott's rule gives ~N^(1/3) bins: 512 covers images of tens of megapixels
 _MIN_HALF_WIDTH = 1e-3  # floor of the histogram half-width (log units), for images of (almost) one colour
 _SPEED_STEP = 4  # the largest step subsample_step takes for the sake of speed alone (one sample per 4 x 4 pixels)
-#: Bytes of the per-pixel stage's ``(B, A, N)`` index tensor per chunk of the batch (:func:`pixel_entropy`).
-_FINE_CHUNK_BYTES = 4 * 2**20
+_FINE_CHUNK_BYTES = 4 * 2**20  # bytes of pixel_entropy's (B, A, N) index tensor per chunk of the batch
 
 
 class ChromaHistogram(NamedTuple):
     """A batch of 2-D soft histograms of log-chromaticity (see :func:`chroma_histogram`).
 
     Attributes:
-        mass: ``(B, bins, bins)`` cell masses; axis 1 is ``chi_1``, axis 2 ``chi_2``; ``None`` for a frame only
-            (:func:`histogram_from_points` with ``mass=False``).
+        mass: ``(B, bins, bins)`` cell masses, axis 1 ``chi_1``, axis 2 ``chi_2``; ``None`` for a frame only.
         center: ``(B, 2)`` chromaticity of the grid's centre (the weighted mean).
-        half_width: ``(B,)`` half the side of the square grid, in log units; a cell is ``2 half_width / bins``.
+        half_width: ``(B,)`` half the side of the square grid in log units; a cell is ``2 half_width / bins``.
         count: ``(B,)`` number of points that carry chromaticity.
     """
 
@@ -87,9 +66,8 @@ class ChromaPoints(NamedTuple):
     """The chromaticity points of a batch that the angle stage works on (see :func:`chroma_points`).
 
     Attributes:
-        chi: ``(B, 2, N)`` log-chromaticity of the samples, in the compute dtype; 0 where the weight is 0.
-        weight: ``(B, 1, N)`` 1 where :func:`~illuminv_torch.chromaticity.chromaticity_mask` keeps the sample,
-            else 0.
+        chi: ``(B, 2, N)`` log-chromaticity of the samples in the compute dtype; 0 where the weight is 0.
+        weight: ``(B, 1, N)`` 1 where :func:`~illuminv_torch.chromaticity.chromaticity_mask` keeps the sample.
         achromatic: ``(B,)`` bool, :func:`~illuminv_torch.chromaticity.is_achromatic` on the same samples.
     """
 
@@ -107,10 +85,10 @@ def chroma_histogram(
 ) -> ChromaHistogram:
     r"""2-D soft histogram of the log-chromaticity of each image, weighted by the chromaticity mask.
 
-    The grid is square, centred on the mean :math:`\bar\chi` of the kept points, with half-width
-    :math:`s \sqrt{\sigma_1^2 + \sigma_2^2}` (``s = span``, floored at 1e-3); each point's weight is split
-    bilinearly between its four nearest cell centres; points beyond the grid are dropped. Single pixels of at
-    most ``histogram.max_pixels`` samples per image are binned. Differentiable w.r.t. the image.
+    The grid is square, centred on the mean :math:`\bar\chi` of the kept single pixels (at most ``max_pixels``
+    per image), half-width :math:`s \sqrt{\sigma_1^2 + \sigma_2^2}` (``s = span``, floored at 1e-3); each point
+    votes bilinearly into its four nearest cells (:func:`histogram_from_points`), points beyond are dropped.
+    Differentiable w.r.t. the image.
 
     Args:
         image: RGB image batch with values in ``[0, 1]``.
@@ -136,15 +114,9 @@ def chroma_histogram(
 def subsample_step(pixels: int, max_pixels: int | None) -> int:
     """The grid step ``s`` of the angle stage's samples for an image of ``pixels`` pixels.
 
-    ``s = 1`` up to ``max_pixels`` pixels; above, the larger of ``ceil(sqrt(pixels / max_pixels))`` (at most
-    ``max_pixels`` samples) and the largest ``s <= 4`` that keeps at least ``max_pixels / 4`` samples.
-
-    Args:
-        pixels: ``H W`` of the image.
-        max_pixels: the sample budget, or ``None`` (``s = 1``).
-
-    Returns:
-        The step ``s >= 1``.
+    ``s = 1`` up to ``max_pixels`` pixels (or for ``None``); above, the larger of
+    ``ceil(sqrt(pixels / max_pixels))`` (at most ``max_pixels`` samples) and the largest ``s <= 4`` that keeps
+    at least ``max_pixels / 4`` samples.
 
     Example:
         >>> subsample_step(480 * 640, 16384), subsample_step(224 * 224, 16384)
@@ -157,15 +129,7 @@ def subsample_step(pixels: int, max_pixels: int | None) -> int:
 
 
 def achromatic_images(image: torch.Tensor, histogram: Histogram = Histogram()) -> torch.Tensor:
-    """``(B,)`` :func:`~illuminv_torch.chromaticity.is_achromatic` on the single pixels an angle search samples.
-
-    Args:
-        image: an already checked RGB batch.
-        histogram: the settings whose ``max_pixels``, ``dark`` and ``saturated`` are used.
-
-    Returns:
-        ``True`` for each achromatic image.
-    """
+    """``(B,)`` bool: :func:`~illuminv_torch.chromaticity.is_achromatic` on the single pixels a search samples."""
     s = subsample_step(image.shape[-2] * image.shape[-1], histogram.max_pixels)
     with checks_disabled():
         x = image.to(compute_dtype(image.dtype))[:, :, ::s, ::s]
@@ -175,20 +139,10 @@ def achromatic_images(image: torch.Tensor, histogram: Histogram = Histogram()) -
 def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, pool: int = 1) -> ChromaPoints:
     """The :class:`ChromaPoints` of an already checked batch.
 
-    The samples are every ``s``-th pixel of every ``s``-th row (:func:`subsample_step`) or, with ``pool=2``, the
-    mean colour of the 2 x 2 block at each of them (every block when ``s = 1``; the chroma resolution of 4:2:0
-    JPEG). A block with a pixel the mask rejects is set to 0, so the mask rejects the block too. The
-    chromaticity of every rejected sample is zeroed (its weight is 0; a NaN or Inf pixel then cannot reach the
-    histogram's indices).
-
-    Args:
-        image: RGB batch, already checked.
-        chromaticity: ``"band_ratio"`` or ``"geometric_mean"`` (already checked).
-        histogram: the settings (``max_pixels``, ``eps``, ``dark``, ``saturated``).
-        pool: 1 (single pixels) or 2 (2 x 2 blocks, :attr:`~illuminv_torch.angle.Histogram.chroma_pool`).
-
-    Returns:
-        The points, their weights and the achromatic flags.
+    The samples are every ``s``-th pixel of every ``s``-th row (:func:`subsample_step`) or, with ``pool=2``
+    (:attr:`~illuminv_torch.angle.Histogram.chroma_pool`), the mean colour of the 2 x 2 block at each of them
+    (every block when ``s = 1``). A block with a pixel the mask rejects is set to 0, so the mask rejects the
+    block too. Rejected samples get chromaticity 0, so a NaN or Inf pixel cannot reach the histogram's indices.
     """
     x = image.to(compute_dtype(image.dtype))
     b, h, w = x.shape[0], x.shape[-2], x.shape[-1]
@@ -198,8 +152,7 @@ def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, 
     else:
         step = 2 if s == 1 else s
         blocks = x.unfold(2, 2, step).unfold(3, 2, step)  # (B, 3, H', W', 2, 2)
-        # the four pixels of every block copied once into one contiguous (4, B, 3, H', W') tensor, then reduced one
-        # dimension at a time (docs/performance.md, "Angle search")
+        # the four pixels of every block copied once into one contiguous (4, B, 3, H', W') tensor
         blocks = blocks.permute(4, 5, 0, 1, 2, 3).reshape(4, *blocks.shape[:4])
         with torch.no_grad():
             lo, hi = blocks.amin(dim=0).amin(dim=1, keepdim=True), blocks.amax(dim=0).amax(dim=1, keepdim=True)
@@ -220,15 +173,8 @@ def histogram_from_points(points: ChromaPoints, histogram: Histogram, mass: bool
     With :math:`u = (\chi - \bar\chi)\, G / (2 w) + (G - 1) / 2` the cell coordinates of a point (cell
     centres at :math:`0 .. G-1`), the point votes :math:`(1 - f_1)(1 - f_2)`, :math:`(1 - f_1) f_2`,
     :math:`f_1 (1 - f_2)` and :math:`f_1 f_2` into the four cells around it, :math:`f = u - \lfloor u \rfloor`.
-
-    Args:
-        points: the points and weights.
-        histogram: the settings (``bins``, ``span``).
-        mass: ``False`` returns the histogram's frame only (``mass`` None: centre, half-width, count), all that
-            the per-pixel entropy needs.
-
-    Returns:
-        The :class:`ChromaHistogram`.
+    ``mass=False`` returns the frame only (centre, half-width, count; ``mass`` None), all that
+    :func:`pixel_entropy` needs.
     """
     chi, w = points.chi, points.weight
     bins, b = histogram.bins, chi.shape[0]
@@ -258,35 +204,22 @@ def histogram_from_points(points: ChromaPoints, histogram: Histogram, mass: bool
 
 
 def projection_bins(bins: int) -> tuple[int, int]:
-    """``(half, K)``: the 1-D bins of the projection of a ``bins x bins`` grid, in cell units.
-
-    ``K = 2 half + 1`` with ``half = ceil((bins - 1) / sqrt 2) + 1`` holds the whole projection of every cell
-    (with its linear vote); bin ``half`` is the grid's centre.
-    """
+    """``(half, K = 2 half + 1)``, ``half = ceil((bins - 1) / sqrt 2) + 1``: the 1-D bins (cell units, centre at
+    ``half``) that hold the projection of every cell of a ``bins x bins`` grid, its linear vote included."""
     half = math.ceil((bins - 1) / math.sqrt(2.0)) + 1
     return half, 2 * half + 1
 
 
 def cell_projections(bins: int, grid: torch.Tensor) -> torch.Tensor:
-    r"""The projection :math:`c_i \cos\theta + c_j \sin\theta` of every cell centre onto each angle (eq. 13).
-
-    Cell centres are :math:`c_i = i - (G - 1)/2` in cell units.
-
-    Args:
-        bins: cells per axis ``G``.
-        grid: angles in degrees, ``(A,)`` or ``(B, A)``.
-
-    Returns:
-        ``(..., A, G^2)`` in the dtype of ``grid``, cell ``(i, j)`` at ``i G + j``.
-    """
+    r"""``(..., A, G^2)``: :math:`c_i \cos\theta + c_j \sin\theta` for cell centres :math:`c_i = i - (G - 1)/2`
+    (cell units, cell ``(i, j)`` at ``i G + j``, ``G = bins``) and angles ``grid`` in degrees (eq. 13)."""
     c = torch.arange(bins, dtype=grid.dtype, device=grid.device) - (bins - 1) / 2.0
     theta = torch.deg2rad(grid).unsqueeze(-1).unsqueeze(-1)  # (..., A, 1, 1)
     return (c.view(bins, 1) * torch.cos(theta) + c.view(1, bins) * torch.sin(theta)).flatten(-2)
 
 
 def _project(mass: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
-    """Radon transform of the 2-D histograms: ``(B, G, G)`` masses, ``(A,)``/``(B, A)`` degrees -> ``(B, A, K)``
-    (:func:`projection_bins`)."""
+    """Radon transform: ``(B, G, G)`` masses, ``(A,)``/``(B, A)`` degrees -> ``(B, A, K)`` 1-D histograms."""
     b, g = mass.shape[0], mass.shape[1]
     half, k = projection_bins(g)
     q = cell_projections(g, grid) + half  # (..., A, G^2)
@@ -304,13 +237,8 @@ def _project(mass: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
 
 
 def _entropy(counts: torch.Tensor, cell: torch.Tensor | None = None) -> torch.Tensor:
-    r"""Entropy in nats of ``(B, A, K)`` 1-D histograms: :math:`-\sum_k p_k \log p_k`, plus :math:`\log h` for
-    bins of width ``cell`` ``(B,)`` (the differential entropy).
-
-    An empty histogram (no chromatic pixel) normalises to zeros with a finite gradient (its total is replaced
-    by 1; a ``1 / tiny`` clamp would overflow the gradient), and ``log`` is floored at the dtype's smallest
-    normal, so ``p log p`` has a finite gradient at ``p = 0``.
-    """
+    r"""Entropy in nats of ``(B, A, K)`` 1-D histograms, :math:`-\sum_k p_k \log p_k` (+ :math:`\log h` for bins
+    of width ``cell`` ``(B,)``); finite gradients for an empty histogram and at ``p = 0``."""
     total = counts.sum(dim=-1, keepdim=True)
     p = counts / (total + (total == 0))
     plogp = (p * p.clamp_min(torch.finfo(p.dtype).tiny).log()).sum(dim=-1)
@@ -351,13 +279,14 @@ def entropy_from_histogram(
 
     Args:
         hist: histograms from :func:`chroma_histogram`.
-        angles: candidate ``theta`` in degrees (see :mod:`illuminv_torch.chromaticity.projection`): shared
-            ``(A,)`` or per image ``(B, A)``.
-        estimator: ``"fixed"`` (default; differential entropy with one bin width per image) or ``"finlayson"``
-            (90 % trimming, Scott's-rule bin width, discrete entropy).
+        angles: candidate ``theta`` in degrees, shared ``(A,)`` or per image ``(B, A)``.
+        estimator: ``"fixed"`` (default) or ``"finlayson"`` (module docstring).
 
     Returns:
         The entropy in nats; constant over the angles for an image whose mask is empty.
+
+    Raises:
+        ValueError: an unknown ``estimator``.
 
     Shape:
         - angles: :math:`(A,)` or :math:`(B, A)`
@@ -377,9 +306,7 @@ def entropy_from_histogram(
 def _radon_operator(
     bins: int, n_angles: int, device: torch.device, dtype: torch.dtype, first: int | None = None
 ) -> torch.Tensor:
-    """The Radon transform of :func:`_project` for the uniform grid ``k * 180 / n_angles`` as a sparse CSR
-    matrix ``(n_angles * K, bins^2)`` (2 non-zeros per cell and angle), built once per setting and cached;
-    ``first``: only the grid's first ``first`` angles (``(first * K, bins^2)``)."""
+    """:func:`_project` on the grid ``k 180 / n_angles`` (its first ``first`` angles), a cached CSR matrix."""
     grid = torch.arange(n_angles if first is None else first, dtype=torch.float64) * (180.0 / n_angles)
     n_angles = grid.numel()
     g = bins
@@ -395,16 +322,14 @@ def _radon_operator(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # "sparse CSR support is in beta state"
         csr = coo.to_sparse_csr()
-        return torch.sparse_csr_tensor(  # int32 indices (docs/performance.md, "Angle search")
+        return torch.sparse_csr_tensor(  # int32 indices
             csr.crow_indices().to(torch.int32), csr.col_indices().to(torch.int32), csr.values(), csr.shape
         ).to(device=device, dtype=dtype)
 
 
 @tensor_cache(maxsize=8)
 def _symmetric_sources(n_angles: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(view, angle)`` indices ``(n_angles,)``: grid angle ``p`` of ``k * 180 / n_angles`` (``n_angles`` even) is
-    the projection at angle ``angle[p] <= 45`` deg of the mass seen in view ``view[p]`` (see
-    :func:`sweep_entropy`)."""
+    """``(view, angle)``: grid angle ``p`` is angle ``angle[p] <= 45`` deg of view ``view[p]`` (sweep_entropy)."""
     half, quarter = n_angles // 2, n_angles // 4
     view, angle = [], []
     for p in range(n_angles):
@@ -420,22 +345,14 @@ def _symmetric_sources(n_angles: int, device: torch.device) -> tuple[torch.Tenso
 
 
 def sweep_entropy(hist: ChromaHistogram, step: float, estimator: str = "fixed") -> tuple[torch.Tensor, torch.Tensor]:
-    r"""The entropy on the uniform grid of ``n = round(180 / step)`` angles ``k 180 / n`` (the coarse sweep), without
-    gradient.
+    r"""``(grid (n,), entropy (B, n))``: the entropy on the ``n = round(180 / step)`` angles ``k 180 / n`` (the
+    coarse sweep), without gradient.
 
-    The ``"fixed"`` estimator applies the cached sparse Radon operator (same values as
-    :func:`entropy_from_histogram`, up to rounding). The cell centres :math:`c_i = i - (G - 1)/2` are symmetric,
-    so the projection onto :math:`90° - \theta`, :math:`180° - \theta` or :math:`90° + \theta` is the projection
-    onto :math:`\theta` of the transposed, flipped or flipped-and-transposed histogram: for an even ``n`` and
-    batch 1 the operator holds the angles up to 45° only and is applied to the four views at once.
-
-    Args:
-        hist: histograms with their mass.
-        step: the grid's nominal spacing in degrees (:attr:`~illuminv_torch.angle.AngleSearch.coarse_step`).
-        estimator: ``"fixed"`` or ``"finlayson"``.
-
-    Returns:
-        ``(grid (n,), entropy (B, n))``, the entropy in nats.
+    ``"fixed"`` applies a cached sparse Radon operator (the values of :func:`entropy_from_histogram` up to
+    rounding). The cell centres are symmetric, so the projection onto :math:`90° - \theta`, :math:`180° - \theta`
+    or :math:`90° + \theta` is that onto :math:`\theta` of the transposed, flipped or flipped-and-transposed
+    histogram: for an even ``n`` and batch 1 the operator holds the angles up to 45° only, applied to the four
+    views at once.
     """
     mass = hist.mass
     b, g = mass.shape[0], mass.shape[1]
@@ -469,8 +386,9 @@ def entropy_curve(
 ) -> torch.Tensor:
     """Shannon entropy of the shadow-free image ``I'(theta)`` (eq. 13) for each image and candidate angle.
 
-    A soft-histogram estimate, differentiable w.r.t. the image and the angles, on single pixels of at most
-    ``histogram.max_pixels`` samples per image that :func:`~illuminv_torch.chromaticity.chromaticity_mask` keeps.
+    A soft-histogram estimate (:mod:`~illuminv_torch.angle.histogram`) on the single pixels, at most
+    ``histogram.max_pixels`` per image, that :func:`~illuminv_torch.chromaticity.chromaticity_mask` keeps;
+    differentiable w.r.t. the image and the angles.
 
     Args:
         image: RGB image batch with values in ``[0, 1]``.
@@ -482,6 +400,9 @@ def entropy_curve(
 
     Returns:
         Entropy in nats, in the dtype of ``image``.
+
+    Raises:
+        ValueError: an unknown ``method``, or ``"pixels"`` with the ``"finlayson"`` estimator.
 
     Shape:
         - image: :math:`(B, 3, H, W)`
@@ -508,22 +429,12 @@ def entropy_curve(
 
 
 def pixel_entropy(points: ChromaPoints, hist: ChromaHistogram, grid: torch.Tensor, bins: int) -> torch.Tensor:
-    r"""Differential entropy of the per-pixel projections (the ``"fixed"`` estimator), ``(B, A)``.
+    r"""``(B, A)`` differential entropy of the per-pixel projections onto ``grid`` (the ``"fixed"`` estimator).
 
-    Each point inside the histogram's square votes :math:`1 - f` and :math:`f` into the 1-D bins
-    :math:`\lfloor q \rfloor` and :math:`\lfloor q \rfloor + 1` of
+    Each point inside the histogram's square (``hist`` may be a frame only) votes :math:`1 - f` and :math:`f`
+    into the 1-D bins :math:`\lfloor q \rfloor` and :math:`\lfloor q \rfloor + 1` of
     :math:`q = (\cos\theta, \sin\theta) \cdot (\chi - \bar\chi) / h + \mathrm{half}`, bins of width
-    :math:`h = 2 w / \mathrm{bins}`; the result is :func:`_entropy` of those votes. Large batches run in chunks
-    (:func:`~illuminv_torch._chunks.chunk_sizes`) so that the ``(B, A, N)`` temporaries stay small.
-
-    Args:
-        points: the points and their 0/1 weights.
-        hist: their histogram, or its frame (``mass`` may be ``None``).
-        grid: angles in degrees, ``(A,)`` or ``(B, A)``, in the points' dtype.
-        bins: 1-D bins across the histogram's width (:attr:`~illuminv_torch.angle.Histogram.fine_bins`).
-
-    Returns:
-        The entropy in nats.
+    :math:`h = 2 w / \mathrm{bins}`. Large batches run in chunks so that the ``(B, A, N)`` temporaries stay small.
     """
     chi = points.chi
     b, a, n = chi.shape[0], grid.shape[-1], chi.shape[-1]

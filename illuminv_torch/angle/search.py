@@ -1,16 +1,15 @@
 r"""Entropy-minimising search of the invariant angle (Shakeri & Zhang 2016, Sec. III-B; Finlayson et al. 2009).
 
-Angles are in degrees in the convention of :mod:`illuminv_torch.chromaticity.projection`: ``theta`` is the
-projection direction of eq. 13 that removes illumination; the search space is ``[0, 180)``. The search minimises
+Angles are in degrees, ``theta`` the projection direction of eq. 13 that removes illumination
+(:mod:`illuminv_torch.chromaticity.projection`), searched in ``[0, 180)``:
 
 .. math:: \theta^* = \arg\min_\theta \; H(I'(\theta)) + \mathrm{prior}(\theta)
 
-in two stages: a coarse sweep of ``[0, 180)`` every ``coarse_step`` degrees on the 2-D histogram
-(:func:`coarse_sweep`), then a fine window of ``+- refine`` degrees every ``step`` degrees around the coarse
-curve's parabolic minimum, on the per-pixel entropy (:func:`fine_search`), refined by a parabola through the
-fine minimum and its neighbours (:func:`hard_argmin`). The settings are an
-:class:`~illuminv_torch.angle.AngleSearch` (how the curve is searched) and a
-:class:`~illuminv_torch.angle.Histogram` (how the entropy is estimated, :mod:`illuminv_torch.angle.histogram`).
+A coarse sweep of ``[0, 180)`` every ``coarse_step`` degrees on the 2-D histogram (:func:`coarse_sweep`), then a
+window of ``+- refine`` degrees every ``step`` degrees around the coarse curve's parabolic minimum on the
+per-pixel entropy (:func:`fine_search`), refined by the parabola through the fine minimum and its neighbours
+(:func:`hard_argmin`). The settings are documented on :class:`~illuminv_torch.angle.AngleSearch` and
+:class:`~illuminv_torch.angle.Histogram`.
 """
 
 from __future__ import annotations
@@ -29,51 +28,35 @@ from .histogram import (
     histogram_from_points,
     pixel_entropy,
     sweep_entropy,
-)
+)  # fmt: skip
 from .settings import AngleSearch, Histogram
 
 __all__ = [
-    "CONFIDENCE_EXCLUSION",
-    "CONFIDENCE_SCALE",
-    "TRUSTED_CONFIDENCE",
-    "AngleEstimate",
-    "coarse_sweep",
-    "confidence",
-    "fine_search",
-    "full_sweep_size",
-    "hard_argmin",
-    "invariant_angle",
-    "window_grid",
-]
+    "CONFIDENCE_EXCLUSION", "CONFIDENCE_SCALE", "TRUSTED_CONFIDENCE", "AngleEstimate", "coarse_sweep", "confidence",
+    "fine_search", "full_sweep_size", "hard_argmin", "invariant_angle", "window_grid",
+]  # fmt: skip
 
 CONFIDENCE_EXCLUSION = 10.0
 """Degrees: the rival of a minimum is the lowest entropy at least this far from it (on the half-circle)."""
 CONFIDENCE_SCALE = 0.05
-"""Nats: the entropy margin of the minimum over its rival at which the confidence reaches 1 (see
-:class:`AngleEstimate`)."""
+"""Nats: the entropy margin of the minimum over its rival at which the confidence reaches 1."""
 TRUSTED_CONFIDENCE = 0.5
-"""The layer mixes ``I'`` into ``I''`` only for images whose :attr:`AngleEstimate.confidence` is at least this
-(an entropy margin of half :data:`CONFIDENCE_SCALE`); below, it treats the image like an achromatic one
-(``I''`` falls back to ``nu``)."""
+"""The layer mixes ``I'`` into ``I''`` only from this :attr:`AngleEstimate.confidence` on; below, it treats the
+image like an achromatic one (``I''`` falls back to ``nu``)."""
 
 
 class AngleEstimate(NamedTuple):
     """Result of :func:`invariant_angle`.
 
     Attributes:
-        angle: ``(B,)`` the invariant angle in degrees in ``[0, 180)`` (module convention).
-        entropy: ``(B, A)`` the curve that was searched last: the given ``angles``, the window around
-            ``center``, or the coarse sweep of a full search; with a prior, the penalised curve
-            ``H + prior.penalty`` (nats) that the search minimised.
-        angles: the ``A`` angles of ``entropy``: ``(A,)`` when shared by the batch (given ``angles``, coarse
-            sweep), ``(B, A)`` when per image (a window around a per-image ``center``).
-        achromatic: ``(B,)`` bool, the images that carry no chromaticity
-            (:func:`~illuminv_torch.chromaticity.is_achromatic` on the pixels the search used) and got the
-            fallback angle.
-        confidence: ``(B,)`` in ``[0, 1]``, how clearly the minimum beats its rival,
-            ``clamp((H_rival - H_min) / CONFIDENCE_SCALE, 0, 1)`` on the searched curve (see :func:`confidence`);
-            0 for achromatic images, 1 for a fixed angle on a chromatic image. Not differentiable. The layer
-            trusts an ``I'`` only from ``confidence >= TRUSTED_CONFIDENCE``.
+        angle: ``(B,)`` the invariant angle in degrees in ``[0, 180)``.
+        entropy: ``(B, A)`` the (penalised, ``H + prior.penalty``, nats) curve reported: on the given ``angles``,
+            the window around ``center``, or the coarse sweep of a full search.
+        angles: the angles of ``entropy``, ``(A,)`` when shared by the batch, ``(B, A)`` when per image.
+        achromatic: ``(B,)`` bool, the images without chromaticity
+            (:func:`~illuminv_torch.chromaticity.is_achromatic` on the searched pixels); they get the fallback angle.
+        confidence: ``(B,)`` in ``[0, 1]``, :func:`confidence` on the searched curve: 0 for achromatic images, 1 for
+            a fixed angle on a chromatic image. Not differentiable.
     """
 
     angle: torch.Tensor
@@ -84,16 +67,8 @@ class AngleEstimate(NamedTuple):
 
 
 def full_sweep_size(search: AngleSearch = AngleSearch(), half_width: float | None = None) -> int:
-    """Number of angles one full sweep evaluates: ``round(180 / coarse_step)`` coarse plus
-    ``2 floor(half_width / step) + 1`` fine.
-
-    Args:
-        search: the search settings (``step``, ``coarse_step``, ``refine``).
-        half_width: the fine window's half-width in degrees (default ``search.refine``; a tracker's is
-            ``search.window``).
-
-    Returns:
-        The number of angles whose entropy a full sweep computes.
+    """Angles one full sweep evaluates: ``round(180 / coarse_step)`` coarse plus ``2 floor(half_width / step) + 1``
+    fine, ``half_width`` the fine window's (default ``search.refine``; a tracker's is ``search.window``).
 
     Example:
         >>> full_sweep_size()
@@ -104,17 +79,8 @@ def full_sweep_size(search: AngleSearch = AngleSearch(), half_width: float | Non
 
 
 def window_grid(center: torch.Tensor, half_width: float, step: float) -> torch.Tensor:
-    """``(B, A)`` angles ``c + k step``, ``|k step| <= half_width``, around each centre ``c`` snapped to the lattice
-    of multiples of ``step`` (as are the default coarse angles), so that windowed and full searches sample the same
-    angles.
-
-    Args:
-        center: ``(B,)`` centres in degrees.
-        half_width: the window's half-width in degrees.
-        step: the spacing in degrees.
-
-    Returns:
-        The ``A = 2 floor(half_width / step) + 1`` angles of each window, in the dtype of ``center``.
+    """``(B, A)`` angles ``c + k step``, ``|k step| <= half_width``, around each centre ``c`` ``(B,)`` snapped to the
+    multiples of ``step`` (as are the default coarse angles), so windowed and full searches sample the same angles.
 
     Example:
         >>> window_grid(torch.tensor([10.2]), 1.0, 0.5)
@@ -138,7 +104,7 @@ def hard_argmin(entropy: torch.Tensor, grid: torch.Tensor, step: float | None) -
         step: the grid's spacing in degrees, or ``None`` (no refinement).
 
     Returns:
-        ``(angle (B,), index (B,))``, the angle reduced to ``[0, 180)`` and the grid index of the minimum.
+        ``(angle (B,), index (B,))``: the angle in ``[0, 180)`` and the grid index of the minimum.
 
     Example:
         >>> grid = torch.arange(0.0, 180.0, 2.0)
@@ -159,7 +125,7 @@ def hard_argmin(entropy: torch.Tensor, grid: torch.Tensor, step: float | None) -
 
 
 def _circular_soft_argmin(entropy: torch.Tensor, grid: torch.Tensor, temperature: float) -> torch.Tensor:
-    """Soft argmin on the half-circle: angle of the softmax(-H/T)-weighted mean of ``(cos 2 theta, sin 2 theta)``."""
+    """Soft argmin on the half-circle: the angle of the softmax(-H/T)-weighted mean of ``(cos 2θ, sin 2θ)``."""
     w = torch.softmax(-entropy / temperature, dim=-1)
     two = torch.deg2rad(2.0 * grid)
     s = (w * torch.sin(two)).sum(dim=-1)
@@ -168,20 +134,11 @@ def _circular_soft_argmin(entropy: torch.Tensor, grid: torch.Tensor, temperature
 
 
 def confidence(entropy: torch.Tensor, grid: torch.Tensor, angle: torch.Tensor, achromatic: torch.Tensor) -> torch.Tensor:
-    """How clearly the minimum of a searched curve beats its rival, without gradient.
+    """``(B,)`` in ``[0, 1]``: how clearly the minimum of a searched curve beats its rival, without gradient.
 
-    ``clamp((H_rival - H_min) / CONFIDENCE_SCALE, 0, 1)`` with ``H_min`` the curve's lowest value and ``H_rival``
-    its lowest value at least :data:`CONFIDENCE_EXCLUSION` degrees (on the half-circle) from ``angle``; where no
-    angle is that far (a window), the lower of the curve's two end points.
-
-    Args:
-        entropy: ``(B, A)`` the (penalised) curve searched.
-        grid: its angles in degrees, ``(A,)`` or ``(B, A)``.
-        angle: ``(B,)`` the angle returned.
-        achromatic: ``(B,)`` bool, the images that get confidence 0.
-
-    Returns:
-        ``(B,)`` the confidence in ``[0, 1]``.
+    ``clamp((H_rival - H_min) / CONFIDENCE_SCALE, 0, 1)``, ``H_min`` the lowest value of ``entropy`` ``(B, A)`` and
+    ``H_rival`` its lowest value at least :data:`CONFIDENCE_EXCLUSION` degrees (on the half-circle) from ``angle``
+    ``(B,)``, or where no angle of ``grid`` is that far (a window), the lower end point; 0 where ``achromatic``.
     """
     with torch.no_grad():
         d = torch.remainder(grid - angle.unsqueeze(-1).to(grid.dtype), 180.0)
@@ -201,21 +158,9 @@ def fine_search(
     histogram: Histogram,
     chromaticity: str,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """The minimum of the (penalised) entropy on ``grid``: per pixel for ``"fixed"``, on the 2-D histogram for
-    ``"finlayson"``; the hard minimum (:func:`hard_argmin`) or, with ``search.soft``, the soft argmin.
-
-    Args:
-        points: the search's points.
-        hist: their histogram (or its frame, for the ``"fixed"`` estimator).
-        grid: ``(A,)`` or ``(B, A)`` angles in degrees, in the points' dtype.
-        step: the grid's spacing (parabolic refinement), or ``None``.
-        search: the search settings (``soft``, ``temperature``, ``prior``).
-        histogram: the entropy settings.
-        chromaticity: the chromaticity's convention, for the prior.
-
-    Returns:
-        ``(angle (B,), entropy (B, A), index (B,))``: the angle, the penalised curve and the grid index of its
-        minimum.
+    """``(angle, entropy, index)``: the minimum of the penalised entropy on ``grid`` (per pixel for ``"fixed"``, on
+    the 2-D histogram for ``"finlayson"``), the curve and the grid index of its hard minimum; the angle is
+    :func:`hard_argmin` (parabola over ``step``, or none for ``None``) or, with ``search.soft``, the soft argmin.
     """
     if histogram.estimator == "fixed":
         entropy = pixel_entropy(points, hist, grid, histogram.fine_bins)
@@ -233,19 +178,9 @@ def fine_search(
 def coarse_sweep(
     hist: ChromaHistogram, search: AngleSearch, estimator: str, chromaticity: str, half_width: float
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """The coarse stage of a full search: the penalised curve on ``[0, 180)`` every ``search.coarse_step``
-    degrees (no gradient) and the fine window of ``+- half_width`` around its parabolic minimum.
-
-    Args:
-        hist: histograms with their mass.
-        search: the search settings (``coarse_step``, ``step``, ``prior``).
-        estimator: the entropy estimator.
-        chromaticity: the chromaticity's convention, for the prior.
-        half_width: the fine window's half-width in degrees.
-
-    Returns:
-        ``(grid (A,), entropy (B, A), window (B, A'))``.
-    """
+    """``(grid (A,), entropy (B, A), window (B, A'))``: the penalised curve on ``[0, 180)`` every
+    ``search.coarse_step`` degrees (no gradient) and the fine window of ``+- half_width`` around its parabolic
+    minimum."""
     grid, entropy = sweep_entropy(hist, search.coarse_step, estimator)
     if search.prior is not None:
         entropy = entropy + search.prior.penalty(grid, chromaticity)
@@ -265,12 +200,10 @@ def invariant_angle(
 
     .. math:: \theta^* = \arg\min_\theta \; H(I'(\theta)) + \mathrm{prior}(\theta)
 
-    Three modes: explicit ``angles`` (searched as given); a window ``center +- search.window`` every
-    ``search.step`` degrees (tracking, Sec. III-B); or, by default, the coarse-to-fine sweep of ``[0, 180)``
-    (module docstring). ``search.soft`` returns the soft argmin of the (fine) curve, the
-    ``softmax(-H / temperature)``-weighted circular mean of the angles (179 and 1 deg average to 0 deg),
-    differentiable w.r.t. the image. Achromatic images get ``search.fallback_angle``. ``search.prior`` (default:
-    the sRGB prior) is added to every curve; ``AngleSearch(prior=None)`` searches the entropy alone (the paper).
+    Three modes: explicit ``angles``; a window ``center +- search.window`` every ``search.step`` degrees
+    (tracking, Sec. III-B); by default the coarse-to-fine sweep of ``[0, 180)`` (module docstring). The soft
+    argmin (``search.soft``) is the circular mean of the angles weighted by ``softmax(-H / temperature)`` (179
+    and 1 deg average to 0 deg), differentiable w.r.t. the image. Achromatic images get ``search.fallback_angle``.
 
     Args:
         image: RGB image batch with values in ``[0, 1]``.
@@ -281,8 +214,10 @@ def invariant_angle(
         histogram: how the entropy is estimated, a :class:`~illuminv_torch.angle.Histogram`.
 
     Returns:
-        An :class:`AngleEstimate` ``(angle, entropy, angles, achromatic, confidence)``; ``angle`` and
-        ``entropy`` in the dtype of ``image``.
+        An :class:`AngleEstimate`, ``angle`` and ``entropy`` in the dtype of ``image``.
+
+    Raises:
+        ValueError: both ``angles`` and ``center``, or a ``center`` of the wrong shape or not finite.
 
     Shape:
         - image: :math:`(B, 3, H, W)`
