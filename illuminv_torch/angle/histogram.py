@@ -285,9 +285,6 @@ def entropy_from_histogram(
     Returns:
         The entropy in nats; constant over the angles for an image whose mask is empty.
 
-    Raises:
-        ValueError: an unknown ``estimator``.
-
     Shape:
         - angles: :math:`(A,)` or :math:`(B, A)`
         - output: :math:`(B, A)`

@@ -1,13 +1,8 @@
-"""Settings of the angle stage, shared by :func:`~illuminv_torch.angle.invariant_angle`,
+"""Settings of the angle stage, each field documented and checked once here: :class:`Histogram` (which
+chromaticity points the entropy sees and how it is estimated) and :class:`AngleSearch` (how the angle is searched
+on the entropy curve). Shared by :func:`~illuminv_torch.angle.invariant_angle`,
 :func:`~illuminv_torch.angle.entropy_curve`, :class:`~illuminv_torch.angle.AngleTracker`,
 :func:`~illuminv_torch.angle.estimate_camera_angle` and the layer.
-
-Two frozen dataclasses, each field documented once here and checked when the object is built:
-
-* :class:`Histogram` — which chromaticity points the entropy sees and how it is estimated (subsampling, 2 x 2
-  chroma pooling, the chromaticity mask, the 2-D histogram and the estimator);
-* :class:`AngleSearch` — how the angle is searched on the entropy curve (coarse sweep, fine window, soft
-  argmin, the angle prior and the fallback angle).
 """
 
 from __future__ import annotations
@@ -24,58 +19,26 @@ from ..chromaticity.log_chromaticity import (
 from .prior import DEFAULT_PRIOR, AnglePrior
 
 __all__ = [
-    "DEFAULT_BINS",
-    "DEFAULT_CHROMA_POOL",
-    "DEFAULT_COARSE_STEP",
-    "DEFAULT_ESTIMATOR",
-    "DEFAULT_FALLBACK_ANGLE",
-    "DEFAULT_FINE_BINS",
-    "DEFAULT_MAX_PIXELS",
-    "DEFAULT_REFINE",
-    "DEFAULT_SPAN",
-    "DEFAULT_STEP",
-    "DEFAULT_TEMPERATURE",
-    "DEFAULT_WINDOW",
-    "ESTIMATORS",
-    "AngleSearch",
-    "Histogram",
-]
+    "DEFAULT_BINS", "DEFAULT_CHROMA_POOL", "DEFAULT_COARSE_STEP", "DEFAULT_ESTIMATOR", "DEFAULT_FALLBACK_ANGLE",
+    "DEFAULT_FINE_BINS", "DEFAULT_MAX_PIXELS", "DEFAULT_REFINE", "DEFAULT_SPAN", "DEFAULT_STEP", "DEFAULT_TEMPERATURE",
+    "DEFAULT_WINDOW", "ESTIMATORS", "AngleSearch", "Histogram",
+]  # fmt: skip
 
 ESTIMATORS = ("fixed", "finlayson")
 """The entropy estimators (see :mod:`illuminv_torch.angle.histogram`)."""
+# the defaults of the fields below (documented on the classes)
 DEFAULT_ESTIMATOR = "fixed"
 DEFAULT_BINS = 128
-"""Cells per axis of the 2-D chromaticity histogram (128 x 128)."""
 DEFAULT_SPAN = 2.0
-"""Half-width of the 2-D histogram in units of the total standard deviation of the masked chromaticity."""
 DEFAULT_FINE_BINS = 512
-"""1-D bins across the histogram's width for the per-pixel (``method="pixels"``) entropy."""
 DEFAULT_MAX_PIXELS = 16384
-"""Images with more pixels are subsampled on a regular grid before the histogram
-(see :func:`~illuminv_torch.angle.histogram.chroma_points`)."""
 DEFAULT_CHROMA_POOL = 2
-"""Side of the pixel blocks whose mean colour the angle search uses (the search, the tracker, the calibration):
-2, the chroma resolution of JPEG's 4:2:0 subsampling (finer chroma does not exist in such a file, only its noise
-and block artefacts), which also halves the chromatic noise of any 8-bit image; chosen on the tuning seeds of
-the bench (``docs/shadow_free.md``). 1 is the per-pixel search of the paper."""
-
 DEFAULT_STEP = 0.5
-"""Resolution of the fine sweep and of windowed searches, degrees (refined further by a parabolic fit)."""
 DEFAULT_COARSE_STEP = 2.0
-"""Spacing of the coarse full sweep, degrees."""
 DEFAULT_REFINE = 3.5
-"""Half-width of the fine sweep of a full search around the coarse curve's parabolic minimum, degrees (15 angles
-at the default step; ``docs/performance.md``, "Angle search")."""
 DEFAULT_WINDOW = 3.0
-"""Half-width of a windowed search around ``center`` and of the tracker's window, degrees (13 angles at the
-default step)."""
 DEFAULT_TEMPERATURE = 0.01
-"""Temperature of the soft argmin, nats of entropy: ``softmax(-H / T)`` weights the candidate angles. Small
-against the rise of the curve over the fine window, so the weight sits on the few angles next to the minimum
-while the result stays a smooth function of the image."""
 DEFAULT_FALLBACK_ANGLE = 120.0
-"""Angle returned for achromatic images, where no direction is better than another: close to the closed-form
-angle of typical narrow-band cameras (122.4 deg for peaks 610/540/450 nm, band ratios)."""
 
 
 def _is_int(value: object) -> bool:
@@ -87,18 +50,18 @@ class Histogram:
     """How the angle stage samples chromaticity points, bins them and estimates the entropy of their projection.
 
     Attributes:
-        bins: cells per axis of the 2-D soft histogram, an int ``>= 4`` (default :data:`DEFAULT_BINS` = 128).
+        bins: cells per axis of the 2-D soft histogram, an int ``>= 4`` (default 128).
         span: half-width of the histogram in total standard deviations of the masked chromaticity, ``> 0``
-            (default :data:`DEFAULT_SPAN` = 2).
+            (default 2).
         fine_bins: 1-D bins across the histogram's width of the per-pixel entropy (the fine stage of a search,
-            ``entropy_curve(method="pixels")``), an int ``>= 4`` (default :data:`DEFAULT_FINE_BINS` = 512).
+            ``entropy_curve(method="pixels")``), an int ``>= 4`` (default 512).
         max_pixels: images with more pixels are subsampled on a regular grid
-            (:func:`~illuminv_torch.angle.histogram.chroma_points`), an int ``>= 1`` or ``None`` for every pixel
-            (default :data:`DEFAULT_MAX_PIXELS` = 16384).
-        chroma_pool: 2 (default, :data:`DEFAULT_CHROMA_POOL`): the search uses the mean colours of 2 x 2 blocks
-            (the chroma resolution of 4:2:0 JPEG); 1: single pixels. The entropy curve and histogram functions
-            (:func:`~illuminv_torch.angle.entropy_curve`, :func:`~illuminv_torch.angle.chroma_histogram`)
-            always use single pixels.
+            (:func:`~illuminv_torch.angle.histogram.subsample_step`), an int ``>= 1`` or ``None`` for every
+            pixel (default 16384).
+        chroma_pool: 2 (default): the search, the tracker and the calibration use the mean colours of 2 x 2
+            blocks, the chroma resolution of JPEG's 4:2:0 subsampling (finer chroma does not exist in such a
+            file, only its noise and block artefacts); 1: single pixels, the search of the paper. The entropy
+            curve and histogram functions always use single pixels.
         estimator: ``"fixed"`` (default; differential entropy with one bin width per image) or ``"finlayson"``
             (Finlayson et al. 2009: 90 % trimming, Scott's-rule bins), see :mod:`illuminv_torch.angle.histogram`.
         eps: floor before the logarithm, ``> 0`` (see :func:`~illuminv_torch.chromaticity.log_chromaticity`).
@@ -147,22 +110,23 @@ class AngleSearch:
     """How the invariant angle is searched on the entropy curve (Sec. III-B, :mod:`illuminv_torch.angle.search`).
 
     Attributes:
-        step: resolution of the fine sweep and of windowed searches in degrees (default :data:`DEFAULT_STEP`
-            = 0.5), at most ``refine`` and ``window``.
-        coarse_step: spacing of the coarse sweep of ``[0, 180)`` in degrees, at most 90 (default
-            :data:`DEFAULT_COARSE_STEP` = 2).
-        refine: half-width of the fine sweep around the coarse minimum of a full search in degrees (default
-            :data:`DEFAULT_REFINE` = 3.5).
+        step: resolution of the fine sweep and of windowed searches in degrees, refined further by a parabola
+            (default 0.5), at most ``refine`` and ``window``.
+        coarse_step: spacing of the coarse sweep of ``[0, 180)`` in degrees, at most 90 (default 2).
+        refine: half-width of the fine sweep around the coarse curve's parabolic minimum in degrees (default 3.5).
         window: half-width of a windowed search around a ``center`` and of the tracker's window in degrees
-            (default :data:`DEFAULT_WINDOW` = 3); the tracker's full sweeps refine over ``+- window`` too.
+            (default 3); the tracker's full sweeps refine over ``+- window`` too.
         soft: return the differentiable soft argmin of the (fine) curve, the ``softmax(-H / temperature)``-
             weighted circular mean of the angles, instead of the hard minimum (default ``False``).
-        temperature: soft-argmin temperature in nats, ``> 0`` (default :data:`DEFAULT_TEMPERATURE`).
+        temperature: soft-argmin temperature in nats of entropy, ``> 0`` (default 0.01): small against the rise
+            of the curve over the fine window, so the weight sits on the few angles next to the minimum while
+            the result stays a smooth function of the image.
         prior: an :class:`~illuminv_torch.angle.AnglePrior` whose penalty is added to every curve the search
             minimises (default :data:`~illuminv_torch.angle.DEFAULT_PRIOR`, the angle of sRGB images), or
             ``None`` for the plain entropy search of the paper (linear or raw-sensor input).
-        fallback_angle: angle in degrees of achromatic images (and of a camera without a chromatic frame);
-            default :data:`DEFAULT_FALLBACK_ANGLE` = 120.
+        fallback_angle: angle in degrees of achromatic images, where no direction is better than another (and of
+            a camera without a chromatic frame); default 120, close to the closed-form angle of typical
+            narrow-band cameras (122.4 deg for peaks 610/540/450 nm, band ratios).
 
     Raises:
         ValueError: a field out of its range (the message names the field).

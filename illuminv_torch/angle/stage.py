@@ -1,4 +1,4 @@
-r"""The layer's angle stage: the invariant angle :math:`\theta` of each image, fixed, searched or tracked (Sec. III-B)."""
+r"""The layer's angle stage: the invariant angle :math:`\theta` of each image, fixed, searched or tracked."""
 
 from __future__ import annotations
 
@@ -21,28 +21,22 @@ Tracking = Literal["off", "streams", "sequence"]
 class InvariantAngle(nn.Module):
     r"""The angle :math:`\theta` that minimises the entropy of :math:`I' = \chi' \cdot (\cos\theta, \sin\theta)`.
 
-    ``fixed_angle`` fixes it (a calibrated camera, :func:`~illuminv_torch.angle.estimate_camera_angle`);
-    otherwise it is searched per image (``tracking="off"``: :func:`~illuminv_torch.angle.invariant_angle`, a
-    full 0-180 deg sweep) or tracked across calls (``"streams"``: batch element ``b`` is stream ``b``;
-    ``"sequence"``: the batch is one time-ordered sequence; :class:`~illuminv_torch.angle.AngleTracker`).
-
-    An image is *untrusted* when it carries no chromaticity (grey input, R = G = B, too few chromatic pixels
-    on the search's subsample, :func:`~illuminv_torch.chromaticity.is_achromatic`) or when its searched angle's
-    confidence is below :data:`~illuminv_torch.angle.TRUSTED_CONFIDENCE` (another angle at least 10 deg away
-    has almost the same entropy); the layer then uses no :math:`I'` for it. A fixed angle is trusted on every
-    chromatic image.
+    Fixed (``fixed_angle``, a calibrated camera), searched per image (``tracking="off"``,
+    :func:`~illuminv_torch.angle.invariant_angle`) or tracked across calls (``"streams"``, ``"sequence"``,
+    :class:`~illuminv_torch.angle.AngleTracker`). An image is *untrusted*, and the layer uses no :math:`I'` for
+    it, when it is achromatic (:func:`~illuminv_torch.chromaticity.is_achromatic` on the search's samples) or its
+    searched angle's confidence is below :data:`~illuminv_torch.angle.TRUSTED_CONFIDENCE`.
 
     Args:
         fixed_angle: degrees, or ``None`` to search.
         tracking: ``"off"``, ``"streams"`` or ``"sequence"`` (ignored with a ``fixed_angle``).
         chromaticity: ``"band_ratio"`` (eq. 11) or ``"geometric_mean"``.
-        search: the :class:`~illuminv_torch.angle.AngleSearch` settings (``window``: the tracking window).
-        histogram: the :class:`~illuminv_torch.angle.Histogram` settings of the entropy (and of the pixels on
-            which achromatic images are detected).
+        search: the :class:`~illuminv_torch.angle.AngleSearch` settings.
+        histogram: the :class:`~illuminv_torch.angle.Histogram` settings.
 
     Returns:
-        ``(angle, entropy, untrusted)``: :math:`(B,)` degrees, the entropy curve searched last :math:`(B, A)`
-        (``A = 0`` for a fixed angle or grey input) and :math:`(B,)` bool.
+        ``(angle, entropy, untrusted)``: :math:`(B,)` degrees, the curve searched last :math:`(B, A)` (``A = 0``
+        for a fixed angle or grey input) and :math:`(B,)` bool.
 
     Example:
         >>> angle, entropy, untrusted = InvariantAngle(fixed_angle=120.0)(torch.rand(2, 3, 16, 16))

@@ -4,13 +4,10 @@
 should not change. In this work, for each input image we use entropy minimization but only around the
 detected angle from the previous image instead of searching along all possible directions."
 
-:class:`AngleTracker` implements this with a window of ``+- window`` degrees (:attr:`AngleSearch.window
-<illuminv_torch.angle.AngleSearch.window>`, default 3, i.e. 13 angles at 0.5 deg, against 103 for its full
-sweep) and falls back to the full sweep on the first frame, after :meth:`AngleTracker.reset`, and whenever the
-windowed minimum sits on the window's edge (the true minimum may lie outside). :func:`estimate_camera_angle`
-pools many frames of one camera into one angle, for a ``fixed_angle`` tracker (a calibrated camera). Both add
-the prior's penalty (:attr:`AngleSearch.prior <illuminv_torch.angle.AngleSearch.prior>`, default the sRGB
-prior) to every curve they minimise, as :func:`~illuminv_torch.angle.invariant_angle` does.
+:class:`AngleTracker` searches a window of ``+- window`` degrees around the previous angle and falls back to the
+full sweep when it has no angle or the windowed minimum sits on the window's edge. :func:`estimate_camera_angle`
+pools many frames of one camera into one angle. Both minimise the penalised curve, as
+:func:`~illuminv_torch.angle.invariant_angle` does.
 """
 
 from __future__ import annotations
@@ -30,15 +27,7 @@ from .histogram import (
     histogram_from_points,
     sweep_entropy,
 )
-from .search import (
-    AngleEstimate,
-    coarse_sweep,
-    confidence,
-    fine_search,
-    full_sweep_size,
-    hard_argmin,
-    window_grid,
-)
+from .search import AngleEstimate, coarse_sweep, confidence, fine_search, full_sweep_size, hard_argmin, window_grid
 from .settings import AngleSearch, Histogram
 
 __all__ = ["TRACKING_MODES", "AngleTracker", "CameraAngle", "estimate_camera_angle"]
@@ -57,35 +46,27 @@ class AngleTracker(nn.Module):
     * ``"sequence"``: the batch is ONE time sequence, frames in order; frame ``t`` tracks from frame ``t - 1``
       and the first frame from the last frame of the previous call.
 
-    A stream runs the full sweep (coarse sweep, then a fine window of ``+- window`` around its minimum) on its
-    first frame, after :meth:`reset`, and when the windowed minimum lies on the window's first or last angle.
-    Achromatic frames (:func:`~illuminv_torch.chromaticity.is_achromatic`) return the stream's current angle
-    (``fallback_angle`` if it has none) and leave the state unchanged. With ``fixed_angle`` (a calibrated camera,
-    see :meth:`calibrate`) nothing is searched and that angle is returned for every frame.
+    A stream runs the full sweep (coarse sweep, fine window of ``+- window``) on its first frame, after
+    :meth:`reset`, and when the windowed minimum lies on the window's first or last angle. Achromatic frames
+    return the stream's current angle (``fallback_angle`` if it has none) and leave the state unchanged. With
+    ``fixed_angle`` (a calibrated camera, :meth:`calibrate`) nothing is searched.
 
-    State: the buffers ``angle`` (S,) and ``tracked`` (S,) bool (so ``state_dict``, ``deepcopy``, pickling and
-    ``.to(device)`` carry them; loading resizes them), and the counters ``angles_evaluated`` (angles whose
-    entropy was computed since construction or :meth:`reset`), ``full_sweeps`` and ``frames`` (kept in the
-    ``state_dict`` as extra state with ``fixed_angle``). Deciding which streams need a full sweep reads one
-    boolean per call back to the host.
+    State: the buffers ``angle`` and ``tracked`` ``(S,)`` (carried by ``state_dict``, ``deepcopy`` and
+    ``.to(device)``) and the counters ``angles_evaluated``, ``full_sweeps`` and ``frames`` since construction or
+    :meth:`reset` (extra state, with ``fixed_angle``). Each call reads one boolean back to the host.
 
     Args:
         mode: ``"streams"`` (default) or ``"sequence"``.
         fixed_angle: a calibrated angle in degrees, or ``None`` (default) to track.
         chromaticity: ``"band_ratio"`` (default) or ``"geometric_mean"``.
-        search: the :class:`~illuminv_torch.angle.AngleSearch` settings: ``window`` is the tracking window
-            (its full sweeps refine over ``+- window`` too; ``refine`` is that of :meth:`calibrate`), ``soft``
-            returns the differentiable soft argmin of the window's curve (the state stores it detached),
-            ``fallback_angle`` is the angle of achromatic frames of a stream without an angle; the ``prior`` is
-            also used by :meth:`calibrate`.
-        histogram: the :class:`~illuminv_torch.angle.Histogram` settings of the entropy.
+        search: the :class:`~illuminv_torch.angle.AngleSearch` settings (``window``: the tracking window, also
+            the half-width of its full sweeps' fine window; a soft angle is stored detached).
+        histogram: the :class:`~illuminv_torch.angle.Histogram` settings.
 
     Shape:
         - input: :math:`(B, 3, H, W)`
-        - output: an :class:`~illuminv_torch.angle.AngleEstimate`: angle :math:`(B,)`, entropy :math:`(B, A)`
-          and angles :math:`(B, A)` of each frame's final fine window (``A = 2 window / step + 1``;
-          ``A = 0`` with ``fixed_angle``), and the confidence :math:`(B,)` of that window (its rival is the
-          lower end point; 1 with ``fixed_angle``, 0 for achromatic frames)
+        - output: an :class:`~illuminv_torch.angle.AngleEstimate` of each frame's final window: angle and
+          confidence :math:`(B,)`, entropy and angles :math:`(B, A)` (``A = 0`` with ``fixed_angle``)
 
     Example:
         >>> tracker = AngleTracker()
@@ -118,7 +99,7 @@ class AngleTracker(nn.Module):
 
     @property
     def full_sweep_cost(self) -> int:
-        """Angles one full sweep of this tracker evaluates (coarse sweep + fine window; 103 by default)."""
+        """Angles one full sweep of this tracker evaluates (:func:`~illuminv_torch.angle.full_sweep_size`)."""
         return full_sweep_size(self.search, self.search.window)
 
     def reset(self) -> None:
@@ -155,12 +136,11 @@ class AngleTracker(nn.Module):
                 setattr(self, name, torch.empty(saved.shape, dtype=current.dtype, device=current.device))
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
-    # The tracker is stateful bookkeeping in Python (its counters, the streams' state, data-dependent full sweeps):
-    # traced by torch.compile, every new counter value would be a guard and every frame a recompilation. Under
-    # torch.compile it therefore runs eagerly, and the layer around it compiles.
+    # stateful Python bookkeeping (counters, data-dependent full sweeps): eager under torch.compile, which would
+    # otherwise guard on every counter value
     @torch.compiler.disable
     def forward(self, image: torch.Tensor) -> AngleEstimate:
-        """Track the angle of a batch of frames (see the class docstring for the two batch semantics)."""
+        """Track the angle of a batch of frames (the class docstring gives the two batch semantics)."""
         image = check_image(image)
         b = image.shape[0]
         if self.fixed_angle is not None:
@@ -170,8 +150,7 @@ class AngleTracker(nn.Module):
             conf = (~gray).to(image.dtype)
             return AngleEstimate(angle, image.new_zeros(b, 0), image.new_zeros(b, 0), gray, conf)
         points = chroma_points(image, self.chromaticity, self.histogram, self.histogram.chroma_pool)
-        # the window search of the "fixed" estimator needs the histogram's frame only; the 2-D mass is built for
-        # the frames that need a full sweep (see _step)
+        # the "fixed" window search needs the histogram's frame only; _step builds the mass for full sweeps
         hist = histogram_from_points(points, self.histogram, mass=self.histogram.estimator != "fixed")
         streams = 1 if self.mode == "sequence" else b
         if self.angle.numel() == 0:
@@ -234,7 +213,7 @@ class CameraAngle(NamedTuple):
 
     Attributes:
         angle: 0-d, the camera's invariant angle in degrees in ``[0, 180)``.
-        confidence: 0-d in ``[0, 1]`` (semantics of :class:`~illuminv_torch.angle.AngleEstimate`).
+        confidence: 0-d in ``[0, 1]``, :func:`~illuminv_torch.angle.search.confidence` of the pooled curve.
         frames: the number of chromatic frames that voted.
     """
 
@@ -252,27 +231,21 @@ def estimate_camera_angle(
     """One invariant angle for a camera, from many of its frames: the minimum of the mean entropy.
 
     The angle is a property of the camera (eq. 12: ``e`` depends on the sensors only), so the entropy curves of
-    all chromatic frames are averaged (achromatic frames are left out), the prior's penalty is added once to
-    the mean (it keeps the weight it has for one image: the frames of one camera share their bias, so more
-    frames do not make the data more right), and the full coarse-to-fine sweep of
-    :func:`~illuminv_torch.angle.invariant_angle` is run on that curve: a frame whose own minimum is ambiguous
-    is outvoted by the others. Use the result as :class:`AngleTracker`'s ``fixed_angle`` (or write it as a
-    preset with ``illuminv calibrate``). The confidence is that of
-    :class:`~illuminv_torch.angle.AngleEstimate` computed on the penalised mean coarse curve.
-
+    the chromatic frames are averaged, the prior's penalty is added once to the mean (the frames of one camera
+    share their bias: more frames do not make the data more right), and the coarse-to-fine sweep of
+    :func:`~illuminv_torch.angle.invariant_angle` is run on that curve. Use the result as
+    :class:`AngleTracker`'s ``fixed_angle`` (or as a preset, ``illuminv calibrate``).
 
     Args:
-        frames: frames of one camera, ``(T, 3, H, W)`` in ``[0, 1]``.
+        frames: frames of one camera in ``[0, 1]``.
         chromaticity: ``"band_ratio"`` (default) or ``"geometric_mean"``.
-        search: the :class:`~illuminv_torch.angle.AngleSearch` settings (``step``, ``coarse_step``, ``refine``,
-            ``prior`` and ``fallback_angle``, returned when every frame is achromatic or there is no frame; the
-            angle is the hard minimum: ``soft``, ``temperature`` and ``window`` are not used).
-        histogram: the :class:`~illuminv_torch.angle.Histogram` settings of the entropy.
+        search: the :class:`~illuminv_torch.angle.AngleSearch` settings (the hard minimum: ``soft``,
+            ``temperature`` and ``window`` are not used).
+        histogram: the :class:`~illuminv_torch.angle.Histogram` settings.
 
     Returns:
-        A :class:`CameraAngle`: the angle in degrees in ``[0, 180)`` and the confidence (0-d tensors of the
-        dtype of ``frames``; ``fallback_angle`` and 0 when every frame is achromatic) and the number of chromatic
-        frames used.
+        A :class:`CameraAngle` in the dtype of ``frames``; ``fallback_angle`` and confidence 0 when no frame is
+        chromatic.
 
     Shape:
         - frames: :math:`(T, 3, H, W)`

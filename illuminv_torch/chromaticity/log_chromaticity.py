@@ -1,16 +1,11 @@
 """Log-chromaticity coordinates (Shakeri & Zhang 2016, eq. 11-12) and the mask of pixels that carry them.
 
-Two 2-D log-chromaticity spaces are provided:
-
-* ``"band_ratio"`` (the paper's eq. 11-12): ``chi' = (log R/B, log G/B)``;
-* ``"geometric_mean"`` (Finlayson, Drew & Lu, IJCV 2009): ``r_k = log(rho_k / (rho_R rho_G rho_B)^(1/3))``,
-  a 3-vector in the plane orthogonal to ``(1, 1, 1)``, expressed in the orthonormal basis
-  :data:`GEOMETRIC_MEAN_BASIS`, ``u1 = (1, -1, 0)/sqrt(2)`` and ``u2 = (1, 1, -2)/sqrt(6)``, i.e.
-  ``chi = (u1 . r, u2 . r)``.
-
-Under the paper's model (narrow-band sensors, Wien's approximation, eq. 9-10) both are a surface term plus
-``(1/T) e`` with a camera-dependent direction ``e``: a change of illuminant colour temperature moves a pixel
-along a straight line of direction ``e`` and a change of intensity or shading does not move it at all.
+Two 2-D spaces: ``"band_ratio"`` (eq. 11-12), ``chi' = (log R/B, log G/B)``; ``"geometric_mean"`` (Finlayson,
+Drew & Lu, IJCV 2009), ``r_k = log(rho_k / (rho_R rho_G rho_B)^(1/3))`` in the orthonormal basis
+:data:`GEOMETRIC_MEAN_BASIS` of the plane orthogonal to ``(1, 1, 1)``. Under the paper's model (narrow-band
+sensors, Wien's approximation, eq. 9-10) both are a surface term plus ``(1/T) e`` with a camera-dependent
+direction ``e``: a change of colour temperature moves a pixel along a line of direction ``e``, a change of
+intensity or shading does not move it.
 """
 
 from __future__ import annotations
@@ -30,35 +25,19 @@ from .._checks import (
 )
 
 __all__ = [
-    "CHROMATICITY_KINDS",
-    "DEFAULT_ACHROMATIC_TOL",
-    "DEFAULT_DARK",
-    "DEFAULT_EPS",
-    "DEFAULT_MIN_CHROMATIC_FRACTION",
-    "DEFAULT_SATURATED",
-    "GEOMETRIC_MEAN_BASIS",
-    "chromatic_pixels",
-    "chromaticity_mask",
-    "is_achromatic",
-    "log_chromaticity",
-    "mask_and_achromatic",
-]
+    "CHROMATICITY_KINDS", "DEFAULT_ACHROMATIC_TOL", "DEFAULT_DARK", "DEFAULT_EPS", "DEFAULT_MIN_CHROMATIC_FRACTION",
+    "DEFAULT_SATURATED", "GEOMETRIC_MEAN_BASIS", "chromatic_pixels", "chromaticity_mask", "is_achromatic",
+    "log_chromaticity", "mask_and_achromatic",
+]  # fmt: skip
 
 DEFAULT_EPS = 1e-3
-"""Floor applied to every channel before the logarithm: ``log(max(rho, eps))``. A black pixel maps to
-``chi = (0, 0)`` (all channels floored alike). 1e-3 is a quarter of one 8-bit level, so it only touches pixels
-that :func:`chromaticity_mask` excludes anyway."""
-
+"""Floor of every channel before the logarithm, a quarter of one 8-bit level: it only touches masked-out pixels."""
 DEFAULT_DARK = 0.02
-"""A pixel whose darkest channel is below this (about 5 of 255) carries no usable chromaticity: one 8-bit level
-of noise is already 20 % of the ratio there."""
-
+"""Below this darkest channel (about 5 of 255) one 8-bit level of noise is 20 % of the ratio: no chromaticity."""
 DEFAULT_SATURATED = 0.98
-"""A pixel whose brightest channel is above this (about 250 of 255) is clipped: its ratios are wrong."""
-
+"""Above this brightest channel (about 250 of 255) a pixel is clipped: its ratios are wrong."""
 DEFAULT_ACHROMATIC_TOL = 0.01
-"""A pixel counts as grey when ``max_k rho_k - min_k rho_k <= tol`` (2.5 levels of 8 bits, above JPEG noise)."""
-
+"""A pixel counts as grey when ``max_k rho_k - min_k rho_k <= tol`` (2.5 levels of 8 bits)."""
 DEFAULT_MIN_CHROMATIC_FRACTION = 0.01
 """An image is achromatic when fewer than this fraction of its pixels are chromatic (masked in and not grey)."""
 
@@ -69,9 +48,8 @@ GEOMETRIC_MEAN_BASIS = torch.tensor(
     ],
     dtype=torch.float64,
 )
-"""The (2, 3) orthonormal basis ``U`` of the plane orthogonal to ``(1, 1, 1)`` used by ``chromaticity="geometric_mean"``:
-rows ``u1 = (1, -1, 0)/sqrt(2)`` and ``u2 = (1, 1, -2)/sqrt(6)``; ``chi = U log(rho)`` (the geometric mean
-drops out because ``U (1, 1, 1) = 0``)."""
+"""The (2, 3) orthonormal basis ``U`` of ``"geometric_mean"``, rows ``u1 = (1, -1, 0)/sqrt(2)`` and
+``u2 = (1, 1, -2)/sqrt(6)``: ``chi = U log(rho)`` (the geometric mean drops out, ``U (1, 1, 1) = 0``)."""
 
 
 def log_chromaticity(
@@ -79,12 +57,9 @@ def log_chromaticity(
 ) -> torch.Tensor:
     r"""Map an RGB image to 2-D log-chromaticity coordinates (eq. 11-12).
 
-    ``chromaticity="band_ratio"`` gives the paper's
-    :math:`\chi' = (\log(\rho_1/\rho_3), \log(\rho_2/\rho_3))`, i.e. ``(log R/B, log G/B)``.
-    ``chromaticity="geometric_mean"`` gives :math:`\chi = U \log\rho` with ``U`` = :data:`GEOMETRIC_MEAN_BASIS`,
-    the log of each channel over the geometric mean of the three, in an orthonormal basis of the plane
-    orthogonal to ``(1, 1, 1)``. Every channel is floored at ``eps`` before the logarithm
-    (``log(max(rho, eps))``), so black pixels give ``(0, 0)`` and the output is always finite.
+    ``"band_ratio"``: :math:`\chi' = (\log(\rho_1/\rho_3), \log(\rho_2/\rho_3))`, i.e. ``(log R/B, log G/B)``;
+    ``"geometric_mean"``: :math:`\chi = U \log\rho`, ``U`` = :data:`GEOMETRIC_MEAN_BASIS`. Every channel is
+    floored at ``eps`` (``log(max(rho, eps))``), so black pixels give ``(0, 0)`` and the output is finite.
 
     Args:
         image: RGB image batch with values in ``[0, 1]``.
@@ -92,8 +67,7 @@ def log_chromaticity(
         eps: floor applied before the logarithm, finite and ``> 0`` (default :data:`DEFAULT_EPS` = 1e-3).
 
     Returns:
-        The log-chromaticity, channel 0 = ``log R/B`` (or ``u1 . log rho``), channel 1 = ``log G/B``
-        (or ``u2 . log rho``), in the dtype of ``image``.
+        The log-chromaticity (``log R/B``, ``log G/B`` or ``u1 . log rho``, ``u2 . log rho``), dtype of ``image``.
 
     Shape:
         - image: :math:`(B, 3, H, W)`
@@ -126,12 +100,11 @@ def chromaticity_mask(
 
     Args:
         image: RGB image batch with values in ``[0, 1]``.
-        dark: a pixel is kept only if ``min_k rho_k >= dark`` (default :data:`DEFAULT_DARK` = 0.02).
-        saturated: a pixel is kept only if ``max_k rho_k <= saturated`` (default :data:`DEFAULT_SATURATED`
-            = 0.98).
+        dark: a pixel is kept only if ``min_k rho_k >= dark`` (default :data:`DEFAULT_DARK`).
+        saturated: a pixel is kept only if ``max_k rho_k <= saturated`` (default :data:`DEFAULT_SATURATED`).
 
     Returns:
-        1.0 where the pixel is kept, 0.0 elsewhere, in the dtype of ``image`` (not differentiable: a mask).
+        1.0 where the pixel is kept, 0.0 elsewhere, in the dtype of ``image`` (a mask, not differentiable).
 
     Shape:
         - image: :math:`(B, 3, H, W)`
@@ -154,23 +127,8 @@ def chromatic_pixels(
     saturated: float = DEFAULT_SATURATED,
     tol: float = DEFAULT_ACHROMATIC_TOL,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """The pixels :func:`chromaticity_mask` keeps and, of those, the chromatic ones, from one min/max pass.
-
-    A kept pixel is *chromatic* when its channels differ by more than ``tol`` (the rule of
-    :func:`is_achromatic`).
-
-    Args:
-        image: RGB image batch with values in ``[0, 1]``.
-        dark: see :func:`chromaticity_mask`.
-        saturated: see :func:`chromaticity_mask`.
-        tol: largest channel spread of a grey pixel, ``>= 0`` (default :data:`DEFAULT_ACHROMATIC_TOL`).
-
-    Returns:
-        ``(kept, chromatic)``, booleans (not differentiable: masks).
-
-    Shape:
-        - image: :math:`(B, 3, H, W)`
-        - output: :math:`(B, H, W)` and :math:`(B, H, W)`
+    """``(kept, chromatic)`` ``(B, H, W)`` bool: the pixels :func:`chromaticity_mask` keeps and, of those, the
+    chromatic ones (channel spread ``> tol``, the rule of :func:`is_achromatic`), from one min/max pass.
 
     Example:
         >>> kept, chromatic = chromatic_pixels(torch.full((2, 3, 4, 4), 0.5))
@@ -195,22 +153,20 @@ def is_achromatic(
 ) -> torch.Tensor:
     """Detect images that carry no chromaticity to search an invariant direction in.
 
-    Rule: a pixel is *chromatic* when :func:`chromaticity_mask` keeps it (thresholds ``dark`` and
-    ``saturated``) and its channels differ, ``max_k rho_k - min_k rho_k > tol``. An image is achromatic when
-    fewer than ``min_fraction`` of its pixels are chromatic. This flags grey frames stored as RGB (R = G = B,
-    e.g. the Gardens Point night traverse), black, white and constant-grey images, and images that are
-    almost entirely too dark or saturated.
+    A pixel is *chromatic* when :func:`chromaticity_mask` keeps it and ``max_k rho_k - min_k rho_k > tol``; an
+    image is achromatic when fewer than ``min_fraction`` of its pixels are. This flags grey frames stored as RGB
+    (R = G = B), black, white and constant-grey images, and images almost entirely too dark or saturated.
 
     Args:
         image: RGB image batch with values in ``[0, 1]``.
-        tol: largest channel spread of a grey pixel (default :data:`DEFAULT_ACHROMATIC_TOL` = 0.01).
+        tol: largest channel spread of a grey pixel, ``>= 0`` (default :data:`DEFAULT_ACHROMATIC_TOL`).
         min_fraction: smallest fraction of chromatic pixels of a chromatic image, in ``(0, 1]``
-            (default :data:`DEFAULT_MIN_CHROMATIC_FRACTION` = 0.01).
+            (default :data:`DEFAULT_MIN_CHROMATIC_FRACTION`).
         dark: see :func:`chromaticity_mask`.
         saturated: see :func:`chromaticity_mask`.
 
     Returns:
-        ``True`` for each achromatic image (computed on the device, no host sync).
+        ``True`` for each achromatic image (on the device, no host sync).
 
     Shape:
         - image: :math:`(B, 3, H, W)`
@@ -230,22 +186,8 @@ def mask_and_achromatic(
     tol: float = DEFAULT_ACHROMATIC_TOL,
     min_fraction: float = DEFAULT_MIN_CHROMATIC_FRACTION,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """:func:`chromaticity_mask` (as booleans) and :func:`is_achromatic` from one min/max pass over the channels
-    (:func:`chromatic_pixels`).
-
-    Args:
-        image: RGB image batch with values in ``[0, 1]``.
-        dark: see :func:`chromaticity_mask`.
-        saturated: see :func:`chromaticity_mask`.
-        tol: see :func:`is_achromatic`.
-        min_fraction: see :func:`is_achromatic`.
-
-    Returns:
-        ``(kept, achromatic)``: the pixels the mask keeps and the achromatic images (not differentiable).
-
-    Shape:
-        - image: :math:`(B, 3, H, W)`
-        - output: :math:`(B, H, W)` and :math:`(B,)`
+    """``(kept, achromatic)``, ``(B, H, W)`` and ``(B,)`` bool: :func:`chromaticity_mask` and :func:`is_achromatic`
+    from one min/max pass over the channels (:func:`chromatic_pixels`).
 
     Example:
         >>> kept, achromatic = mask_and_achromatic(torch.full((2, 3, 4, 4), 0.5))
