@@ -1,16 +1,13 @@
-"""Chromaticity points, their 2-D soft histogram, its projections and the entropy estimators (Sec. III-B).
+r"""Chromaticity points, their 2-D soft histogram, its projections and the entropy estimators (Sec. III-B).
 
-The invariant angle minimises the Shannon entropy of the projected image ``I'(theta)`` (eq. 13). An image goes
-through three steps: the **points** :func:`chroma_points` (at most ``max_pixels`` samples, their
-log-chromaticity ``chi'`` of eq. 11-12 and the chromaticity mask); their ``bins x bins`` soft **histogram**
-:func:`histogram_from_points`; the **entropy** of its projection onto each angle, with one absolute bin width
-per image, either on the histogram (cost ``bins^2 x angles``, :func:`entropy_from_histogram`,
-:func:`sweep_entropy`) or per pixel (cost ``pixels x angles``, :func:`pixel_entropy`).
-
-The ``"fixed"`` estimator (default) is the differential entropy :math:`-\\sum_k p_k \\log p_k + \\log h` with one
-bin width :math:`h` for every angle of an image; ``"finlayson"`` is that of Finlayson, Drew & Lu (IJCV 2009):
-the middle 90 % of the projected mass, Scott's-rule bins :math:`h = 3.5 \\sigma N^{-1/3}`, the discrete
-entropy. Both are piecewise linear in the chromaticity and the angle, hence differentiable.
+The invariant angle minimises the entropy of the projected image ``I'(theta)`` (eq. 13): the points
+(:func:`chroma_points`, log-chromaticity of eq. 11-12 and the mask), their soft histogram
+(:func:`histogram_from_points`), the entropy of its projection with one bin width per image, on the histogram
+(cost ``bins^2 x angles``, :func:`entropy_from_histogram`, :func:`sweep_entropy`) or per pixel
+(cost ``pixels x angles``, :func:`pixel_entropy`). ``"fixed"`` (default) is the differential entropy
+:math:`-\sum_k p_k \log p_k + \log h`; ``"finlayson"`` that of Finlayson, Drew & Lu (IJCV 2009): the middle
+90 % of the projected mass, Scott's-rule bins :math:`h = 3.5 \sigma N^{-1/3}`, the discrete entropy. Both are
+piecewise linear in the chromaticity and the angle, hence differentiable.
 """
 
 from __future__ import annotations
@@ -83,24 +80,11 @@ class ChromaPoints(NamedTuple):
 def chroma_histogram(
     image: torch.Tensor, chromaticity: str = "band_ratio", histogram: Histogram = Histogram()
 ) -> ChromaHistogram:
-    r"""2-D soft histogram of the log-chromaticity of each image, weighted by the chromaticity mask.
+    r"""2-D soft histogram (:class:`ChromaHistogram`, compute dtype) of the masked log-chromaticity of each image.
 
-    The grid is square, centred on the mean :math:`\bar\chi` of the kept single pixels (at most ``max_pixels``
-    per image), half-width :math:`s \sqrt{\sigma_1^2 + \sigma_2^2}` (``s = span``, floored at 1e-3); each point
-    votes bilinearly into its four nearest cells (:func:`histogram_from_points`), points beyond are dropped.
-    Differentiable w.r.t. the image.
-
-    Args:
-        image: RGB image batch with values in ``[0, 1]``.
-        chromaticity: ``"band_ratio"`` (eq. 11, default) or ``"geometric_mean"``.
-        histogram: the :class:`~illuminv_torch.angle.Histogram` settings.
-
-    Returns:
-        A :class:`ChromaHistogram` in the compute dtype (float32 for half-precision input).
-
-    Shape:
-        - image: :math:`(B, 3, H, W)`
-        - mass: :math:`(B, bins, bins)`; center :math:`(B, 2)`; half_width, count :math:`(B,)`
+    The square grid is centred on the mean :math:`\bar\chi` of the kept single pixels (at most ``max_pixels``),
+    half-width :math:`s \sqrt{\sigma_1^2 + \sigma_2^2}` (``s = span``, floored at 1e-3); each point votes
+    bilinearly into its four nearest cells (:func:`histogram_from_points`). Differentiable w.r.t. the image.
 
     Example:
         >>> chroma_histogram(torch.rand(2, 3, 16, 16), histogram=Histogram(bins=32)).mass.shape
@@ -112,11 +96,8 @@ def chroma_histogram(
 
 
 def subsample_step(pixels: int, max_pixels: int | None) -> int:
-    """The grid step ``s`` of the angle stage's samples for an image of ``pixels`` pixels.
-
-    ``s = 1`` up to ``max_pixels`` pixels (or for ``None``); above, the larger of
-    ``ceil(sqrt(pixels / max_pixels))`` (at most ``max_pixels`` samples) and the largest ``s <= 4`` that keeps
-    at least ``max_pixels / 4`` samples.
+    """The grid step ``s`` of the samples of ``pixels`` pixels: 1 up to ``max_pixels`` (or ``None``); above, the
+    larger of ``ceil(sqrt(pixels / max_pixels))`` and the largest ``s <= 4`` keeping ``max_pixels / 4`` samples.
 
     Example:
         >>> subsample_step(480 * 640, 16384), subsample_step(224 * 224, 16384)
@@ -275,20 +256,8 @@ def _finlayson(mass: torch.Tensor, grid: torch.Tensor, proj: torch.Tensor, count
 def entropy_from_histogram(
     hist: ChromaHistogram, angles: torch.Tensor | float, estimator: str = "fixed"
 ) -> torch.Tensor:
-    """Entropy of the projection (eq. 13) of 2-D chromaticity histograms onto each angle.
-
-    Args:
-        hist: histograms from :func:`chroma_histogram`.
-        angles: candidate ``theta`` in degrees, shared ``(A,)`` or per image ``(B, A)``.
-        estimator: ``"fixed"`` (default) or ``"finlayson"`` (module docstring).
-
-    Returns:
-        The entropy in nats; constant over the angles for an image whose mask is empty.
-
-    Shape:
-        - angles: :math:`(A,)` or :math:`(B, A)`
-        - output: :math:`(B, A)`
-    """
+    """``(B, A)`` entropy in nats of the projection (eq. 13) of the histograms onto ``angles`` (degrees, ``(A,)``
+    or ``(B, A)``) with the ``estimator``; constant over the angles for an image whose mask is empty."""
     if estimator not in ESTIMATORS:
         raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
     mass = hist.mass
@@ -383,9 +352,8 @@ def entropy_curve(
 ) -> torch.Tensor:
     """Shannon entropy of the shadow-free image ``I'(theta)`` (eq. 13) for each image and candidate angle.
 
-    A soft-histogram estimate (:mod:`~illuminv_torch.angle.histogram`) on the single pixels, at most
-    ``histogram.max_pixels`` per image, that :func:`~illuminv_torch.chromaticity.chromaticity_mask` keeps;
-    differentiable w.r.t. the image and the angles.
+    A soft-histogram estimate (:mod:`~illuminv_torch.angle.histogram`) on the masked single pixels, at most
+    ``max_pixels`` per image; differentiable w.r.t. the image and the angles.
 
     Args:
         image: RGB image batch with values in ``[0, 1]``.
@@ -402,13 +370,10 @@ def entropy_curve(
         ValueError: an unknown ``method``, or ``"pixels"`` with the ``"finlayson"`` estimator.
 
     Shape:
-        - image: :math:`(B, 3, H, W)`
-        - angles: :math:`(A,)` or :math:`(B, A)`
-        - output: :math:`(B, A)`
+        - image: :math:`(B, 3, H, W)`; angles :math:`(A,)` or :math:`(B, A)`; output :math:`(B, A)`
 
     Example:
-        >>> x = torch.rand(2, 3, 16, 16)
-        >>> entropy_curve(x, torch.arange(0.0, 180.0, 10.0)).shape
+        >>> entropy_curve(torch.rand(2, 3, 16, 16), torch.arange(0.0, 180.0, 10.0)).shape
         torch.Size([2, 18])
     """
     image = check_image(image)

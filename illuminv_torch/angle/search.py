@@ -5,11 +5,9 @@ Angles are in degrees, ``theta`` the projection direction of eq. 13 that removes
 
 .. math:: \theta^* = \arg\min_\theta \; H(I'(\theta)) + \mathrm{prior}(\theta)
 
-A coarse sweep of ``[0, 180)`` every ``coarse_step`` degrees on the 2-D histogram (:func:`coarse_sweep`), then a
-window of ``+- refine`` degrees every ``step`` degrees around the coarse curve's parabolic minimum on the
-per-pixel entropy (:func:`fine_search`), refined by the parabola through the fine minimum and its neighbours
-(:func:`hard_argmin`). The settings are documented on :class:`~illuminv_torch.angle.AngleSearch` and
-:class:`~illuminv_torch.angle.Histogram`.
+A coarse sweep every ``coarse_step`` degrees on the 2-D histogram (:func:`coarse_sweep`), then a window of
+``+- refine`` degrees every ``step`` around the coarse curve's parabolic minimum on the per-pixel entropy
+(:func:`fine_search`), refined by a parabola (:func:`hard_argmin`). Settings: :mod:`~illuminv_torch.angle.settings`.
 """
 
 from __future__ import annotations
@@ -92,19 +90,12 @@ def window_grid(center: torch.Tensor, half_width: float, step: float) -> torch.T
 
 
 def hard_argmin(entropy: torch.Tensor, grid: torch.Tensor, step: float | None) -> tuple[torch.Tensor, torch.Tensor]:
-    r"""Grid argmin of a curve, refined by the parabola through its neighbours on a uniform grid.
+    r"""``(angle, index)`` ``(B,)``: the argmin of the curve ``entropy`` ``(B, A)`` on ``grid`` (``(A,)`` or
+    ``(B, A)``, spacing ``step`` degrees), refined by the parabola through its neighbours, in ``[0, 180)``.
 
-    With :math:`h_-, h_0, h_+` the curve at the minimum and its neighbours, the angle moves by
-    :math:`\delta \cdot \mathrm{step}` with :math:`\delta = \frac{1}{2} (h_- - h_+) / (h_- - 2 h_0 + h_+)`, clamped
-    to ``[-1/2, 1/2]``; not at the first or last angle, nor where the curvature is not positive.
-
-    Args:
-        entropy: ``(B, A)`` curve.
-        grid: its angles, ``(A,)`` or ``(B, A)``.
-        step: the grid's spacing in degrees, or ``None`` (no refinement).
-
-    Returns:
-        ``(angle (B,), index (B,))``: the angle in ``[0, 180)`` and the grid index of the minimum.
+    With :math:`h_-, h_0, h_+` the curve at the minimum and its neighbours the angle moves by
+    :math:`\delta \cdot \mathrm{step}`, :math:`\delta = \frac{1}{2} (h_- - h_+) / (h_- - 2 h_0 + h_+)` clamped to
+    ``[-1/2, 1/2]``; not at the grid's ends, where the curvature is not positive, or for ``step=None``.
 
     Example:
         >>> grid = torch.arange(0.0, 180.0, 2.0)
@@ -200,10 +191,9 @@ def invariant_angle(
 
     .. math:: \theta^* = \arg\min_\theta \; H(I'(\theta)) + \mathrm{prior}(\theta)
 
-    Three modes: explicit ``angles``; a window ``center +- search.window`` every ``search.step`` degrees
-    (tracking, Sec. III-B); by default the coarse-to-fine sweep of ``[0, 180)`` (module docstring). The soft
-    argmin (``search.soft``) is the circular mean of the angles weighted by ``softmax(-H / temperature)`` (179
-    and 1 deg average to 0 deg), differentiable w.r.t. the image. Achromatic images get ``search.fallback_angle``.
+    On the given ``angles``, a window ``center +- search.window`` (tracking, Sec. III-B), or by default the
+    coarse-to-fine sweep of ``[0, 180)``. The soft argmin (``search.soft``) is the circular mean of the angles
+    weighted by ``softmax(-H / temperature)`` (179 and 1 deg average to 0 deg), differentiable w.r.t. the image.
 
     Args:
         image: RGB image batch with values in ``[0, 1]``.
@@ -220,12 +210,10 @@ def invariant_angle(
         ValueError: both ``angles`` and ``center``, or a ``center`` of the wrong shape or not finite.
 
     Shape:
-        - image: :math:`(B, 3, H, W)`
-        - angle: :math:`(B,)`; entropy :math:`(B, A)`; angles :math:`(A,)` or :math:`(B, A)`
+        - image: :math:`(B, 3, H, W)`; angle :math:`(B,)`; entropy :math:`(B, A)`
 
     Example:
-        >>> x = torch.rand(2, 3, 32, 32)
-        >>> invariant_angle(x).angle.shape
+        >>> invariant_angle(torch.rand(2, 3, 32, 32)).angle.shape
         torch.Size([2])
     """
     image = check_image(image)

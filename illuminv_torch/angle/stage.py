@@ -22,17 +22,10 @@ class InvariantAngle(nn.Module):
     r"""The angle :math:`\theta` that minimises the entropy of :math:`I' = \chi' \cdot (\cos\theta, \sin\theta)`.
 
     Fixed (``fixed_angle``, a calibrated camera), searched per image (``tracking="off"``,
-    :func:`~illuminv_torch.angle.invariant_angle`) or tracked across calls (``"streams"``, ``"sequence"``,
-    :class:`~illuminv_torch.angle.AngleTracker`). An image is *untrusted*, and the layer uses no :math:`I'` for
-    it, when it is achromatic (:func:`~illuminv_torch.chromaticity.is_achromatic` on the search's samples) or its
-    searched angle's confidence is below :data:`~illuminv_torch.angle.TRUSTED_CONFIDENCE`.
-
-    Args:
-        fixed_angle: degrees, or ``None`` to search.
-        tracking: ``"off"``, ``"streams"`` or ``"sequence"`` (ignored with a ``fixed_angle``).
-        chromaticity: ``"band_ratio"`` (eq. 11) or ``"geometric_mean"``.
-        search: the :class:`~illuminv_torch.angle.AngleSearch` settings.
-        histogram: the :class:`~illuminv_torch.angle.Histogram` settings.
+    :func:`~illuminv_torch.angle.invariant_angle`) or tracked across calls (``tracking="streams"`` or
+    ``"sequence"``, :class:`~illuminv_torch.angle.AngleTracker`); ``chromaticity``, ``search`` and ``histogram``
+    as there. An image is *untrusted* (the layer uses no :math:`I'` for it) when it is achromatic or its angle's
+    confidence is below :data:`~illuminv_torch.angle.TRUSTED_CONFIDENCE`.
 
     Returns:
         ``(angle, entropy, untrusted)``: :math:`(B,)` degrees, the curve searched last :math:`(B, A)` (``A = 0``

@@ -38,22 +38,14 @@ TRACKING_MODES = ("streams", "sequence")
 class AngleTracker(nn.Module):
     """Invariant angle of a video, searched in a window around the previous frame's angle.
 
-    Two batch semantics (``mode``):
-
-    * ``"streams"`` (default): each batch element is its own stream (e.g. B cameras); call ``i`` tracks element
-      ``b`` from element ``b`` of call ``i - 1``. The batch size is fixed by the first call after construction or
-      :meth:`reset`.
-    * ``"sequence"``: the batch is ONE time sequence, frames in order; frame ``t`` tracks from frame ``t - 1``
-      and the first frame from the last frame of the previous call.
-
-    A stream runs the full sweep (coarse sweep, fine window of ``+- window``) on its first frame, after
-    :meth:`reset`, and when the windowed minimum lies on the window's first or last angle. Achromatic frames
-    return the stream's current angle (``fallback_angle`` if it has none) and leave the state unchanged. With
-    ``fixed_angle`` (a calibrated camera, :meth:`calibrate`) nothing is searched.
-
-    State: the buffers ``angle`` and ``tracked`` ``(S,)`` (carried by ``state_dict``, ``deepcopy`` and
-    ``.to(device)``) and the counters ``angles_evaluated``, ``full_sweeps`` and ``frames`` since construction or
-    :meth:`reset` (extra state, with ``fixed_angle``). Each call reads one boolean back to the host.
+    ``mode="streams"`` (default): batch element ``b`` is stream ``b`` (e.g. B cameras), tracked from element
+    ``b`` of the previous call; the batch size is fixed by the first call after construction or :meth:`reset`.
+    ``"sequence"``: the batch is one time sequence; frame ``t`` tracks from frame ``t - 1``, the first frame from
+    the last one of the previous call. A stream runs the full sweep on its first frame and when the windowed
+    minimum lies on the window's edge; achromatic frames return the stream's angle (``fallback_angle`` if none)
+    and leave the state unchanged; with ``fixed_angle`` (:meth:`calibrate`) nothing is searched. The state (the
+    buffers ``angle``, ``tracked`` and the counters ``angles_evaluated``, ``full_sweeps``, ``frames``) travels
+    with ``state_dict``.
 
     Args:
         mode: ``"streams"`` (default) or ``"sequence"``.
@@ -65,8 +57,8 @@ class AngleTracker(nn.Module):
 
     Shape:
         - input: :math:`(B, 3, H, W)`
-        - output: an :class:`~illuminv_torch.angle.AngleEstimate` of each frame's final window: angle and
-          confidence :math:`(B,)`, entropy and angles :math:`(B, A)` (``A = 0`` with ``fixed_angle``)
+        - output: an :class:`~illuminv_torch.angle.AngleEstimate` of each frame's final window, entropy and
+          angles :math:`(B, A)` (``A = 0`` with ``fixed_angle``)
 
     Example:
         >>> tracker = AngleTracker()
@@ -230,17 +222,15 @@ def estimate_camera_angle(
 ) -> CameraAngle:
     """One invariant angle for a camera, from many of its frames: the minimum of the mean entropy.
 
-    The angle is a property of the camera (eq. 12: ``e`` depends on the sensors only), so the entropy curves of
-    the chromatic frames are averaged, the prior's penalty is added once to the mean (the frames of one camera
-    share their bias: more frames do not make the data more right), and the coarse-to-fine sweep of
-    :func:`~illuminv_torch.angle.invariant_angle` is run on that curve. Use the result as
+    The angle is a property of the camera (eq. 12: ``e`` depends on the sensors only): the curves of the
+    chromatic frames are averaged, the prior's penalty added once (the frames of one camera share their bias),
+    and the coarse-to-fine sweep of :func:`~illuminv_torch.angle.invariant_angle` run on the mean. Use it as
     :class:`AngleTracker`'s ``fixed_angle`` (or as a preset, ``illuminv calibrate``).
 
     Args:
         frames: frames of one camera in ``[0, 1]``.
         chromaticity: ``"band_ratio"`` (default) or ``"geometric_mean"``.
-        search: the :class:`~illuminv_torch.angle.AngleSearch` settings (the hard minimum: ``soft``,
-            ``temperature`` and ``window`` are not used).
+        search: the :class:`~illuminv_torch.angle.AngleSearch` settings (``soft``, ``window`` unused).
         histogram: the :class:`~illuminv_torch.angle.Histogram` settings.
 
     Returns:

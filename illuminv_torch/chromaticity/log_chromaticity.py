@@ -70,12 +70,10 @@ def log_chromaticity(
         The log-chromaticity (``log R/B``, ``log G/B`` or ``u1 . log rho``, ``u2 . log rho``), dtype of ``image``.
 
     Shape:
-        - image: :math:`(B, 3, H, W)`
-        - output: :math:`(B, 2, H, W)`
+        - image: :math:`(B, 3, H, W)`; output :math:`(B, 2, H, W)`
 
     Example:
-        >>> x = torch.rand(2, 3, 4, 5)
-        >>> log_chromaticity(x).shape
+        >>> log_chromaticity(torch.rand(2, 3, 4, 5)).shape
         torch.Size([2, 2, 4, 5])
     """
     image = check_image(image)
@@ -107,8 +105,7 @@ def chromaticity_mask(
         1.0 where the pixel is kept, 0.0 elsewhere, in the dtype of ``image`` (a mask, not differentiable).
 
     Shape:
-        - image: :math:`(B, 3, H, W)`
-        - output: :math:`(B, 1, H, W)`
+        - image: :math:`(B, 3, H, W)`; output :math:`(B, 1, H, W)`
 
     Example:
         >>> chromaticity_mask(torch.tensor([0.5, 0.01, 0.99]).view(1, 3, 1, 1).expand(1, 3, 1, 2)).flatten()
@@ -169,8 +166,7 @@ def is_achromatic(
         ``True`` for each achromatic image (on the device, no host sync).
 
     Shape:
-        - image: :math:`(B, 3, H, W)`
-        - output: :math:`(B,)`, bool
+        - image: :math:`(B, 3, H, W)`; output :math:`(B,)`, bool
 
     Example:
         >>> is_achromatic(torch.stack([torch.full((3, 4, 4), 0.5), torch.rand(3, 4, 4)])).tolist()
