@@ -11,11 +11,7 @@ import math
 from dataclasses import dataclass
 
 from .._checks import check_eps, check_thresholds
-from ..chromaticity.log_chromaticity import (
-    DEFAULT_DARK,
-    DEFAULT_EPS,
-    DEFAULT_SATURATED,
-)
+from ..chromaticity.log_chromaticity import DEFAULT_DARK, DEFAULT_EPS, DEFAULT_SATURATED
 from .prior import DEFAULT_PRIOR, AnglePrior
 
 __all__ = [
