@@ -30,7 +30,7 @@ DEFAULT_PRIOR_STRENGTH = 16.0
 
 @dataclass(frozen=True)
 class AnglePrior:
-    """The penalty ``strength * sin^2(theta - angle)`` (nats) added to the entropy curve before its minimum is taken.
+    """The penalty ``strength * sin^2(theta - angle)`` in nats, added to the entropy curve before its minimum.
 
     Attributes:
         angle: the band-ratio angle in degrees, stored in ``[0, 180)`` (default :data:`SRGB_PRIOR_ANGLE`);

@@ -1,13 +1,10 @@
 r"""Entropy-minimising search of the invariant angle (Shakeri & Zhang 2016, Sec. III-B; Finlayson et al. 2009).
 
 Angles are in degrees, ``theta`` the projection direction of eq. 13 that removes illumination
-(:mod:`illuminv_torch.chromaticity.projection`), searched in ``[0, 180)``:
-
-.. math:: \theta^* = \arg\min_\theta \; H(I'(\theta)) + \mathrm{prior}(\theta)
-
+(:mod:`illuminv_torch.chromaticity.projection`), searched in ``[0, 180)`` (the minimum of :func:`invariant_angle`).
 A coarse sweep every ``coarse_step`` degrees on the 2-D histogram (:func:`coarse_sweep`), then a window of
 ``+- refine`` degrees every ``step`` around the coarse curve's parabolic minimum on the per-pixel entropy
-(:func:`fine_search`), refined by a parabola (:func:`hard_argmin`). Settings: :mod:`~illuminv_torch.angle.settings`.
+(:func:`fine_search`), refined by a parabola (:func:`hard_argmin`); the settings: :mod:`.settings`.
 """
 
 from __future__ import annotations
@@ -30,8 +27,8 @@ from .histogram import (
 from .settings import AngleSearch, Histogram
 
 __all__ = [
-    "CONFIDENCE_EXCLUSION", "CONFIDENCE_SCALE", "TRUSTED_CONFIDENCE", "AngleEstimate", "coarse_sweep", "confidence",
-    "fine_search", "full_sweep_size", "hard_argmin", "invariant_angle", "window_grid",
+    "CONFIDENCE_EXCLUSION", "CONFIDENCE_SCALE", "TRUSTED_CONFIDENCE", "AngleEstimate", "coarse_sweep",
+    "confidence", "fine_search", "full_sweep_size", "hard_argmin", "invariant_angle", "window_grid",
 ]  # fmt: skip
 
 CONFIDENCE_EXCLUSION = 10.0
@@ -52,9 +49,9 @@ class AngleEstimate(NamedTuple):
             the window around ``center``, or the coarse sweep of a full search.
         angles: the angles of ``entropy``, ``(A,)`` when shared by the batch, ``(B, A)`` when per image.
         achromatic: ``(B,)`` bool, the images without chromaticity
-            (:func:`~illuminv_torch.chromaticity.is_achromatic` on the searched pixels); they get the fallback angle.
-        confidence: ``(B,)`` in ``[0, 1]``, :func:`confidence` on the searched curve: 0 for achromatic images, 1 for
-            a fixed angle on a chromatic image. Not differentiable.
+            (:func:`~illuminv_torch.chromaticity.is_achromatic` on the searched pixels), given the fallback angle.
+        confidence: ``(B,)`` in ``[0, 1]``, :func:`confidence` on the searched curve: 0 for achromatic images, 1
+            for a fixed angle on a chromatic image. Not differentiable.
     """
 
     angle: torch.Tensor
@@ -77,8 +74,8 @@ def full_sweep_size(search: AngleSearch = AngleSearch(), half_width: float | Non
 
 
 def window_grid(center: torch.Tensor, half_width: float, step: float) -> torch.Tensor:
-    """``(B, A)`` angles ``c + k step``, ``|k step| <= half_width``, around each centre ``c`` ``(B,)`` snapped to the
-    multiples of ``step`` (as are the default coarse angles), so windowed and full searches sample the same angles.
+    """``(B, A)`` angles ``c + k step``, ``|k step| <= half_width``, around each centre ``c`` ``(B,)`` snapped to
+    the multiples of ``step`` (as are the default coarse angles), so windowed and full searches share angles.
 
     Example:
         >>> window_grid(torch.tensor([10.2]), 1.0, 0.5)

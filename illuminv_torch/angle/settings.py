@@ -1,8 +1,5 @@
-"""Settings of the angle stage, each field documented and checked once here: :class:`Histogram` (which
-chromaticity points the entropy sees and how it is estimated) and :class:`AngleSearch` (how the angle is searched
-on the entropy curve). Shared by :func:`~illuminv_torch.angle.invariant_angle`,
-:func:`~illuminv_torch.angle.entropy_curve`, :class:`~illuminv_torch.angle.AngleTracker`,
-:func:`~illuminv_torch.angle.estimate_camera_angle` and the layer.
+"""Settings of the angle stage, each field documented and checked once here: :class:`Histogram` (how the entropy
+is estimated) and :class:`AngleSearch` (how the angle is searched), shared by every entry point and the layer.
 """
 
 from __future__ import annotations
@@ -16,8 +13,8 @@ from .prior import DEFAULT_PRIOR, AnglePrior
 
 __all__ = [
     "DEFAULT_BINS", "DEFAULT_CHROMA_POOL", "DEFAULT_COARSE_STEP", "DEFAULT_ESTIMATOR", "DEFAULT_FALLBACK_ANGLE",
-    "DEFAULT_FINE_BINS", "DEFAULT_MAX_PIXELS", "DEFAULT_REFINE", "DEFAULT_SPAN", "DEFAULT_STEP", "DEFAULT_TEMPERATURE",
-    "DEFAULT_WINDOW", "ESTIMATORS", "AngleSearch", "Histogram",
+    "DEFAULT_FINE_BINS", "DEFAULT_MAX_PIXELS", "DEFAULT_REFINE", "DEFAULT_SPAN", "DEFAULT_STEP",
+    "DEFAULT_TEMPERATURE", "DEFAULT_WINDOW", "ESTIMATORS", "AngleSearch", "Histogram",
 ]  # fmt: skip
 
 ESTIMATORS = ("fixed", "finlayson")

@@ -4,9 +4,8 @@
 should not change. In this work, for each input image we use entropy minimization but only around the
 detected angle from the previous image instead of searching along all possible directions."
 
-:class:`AngleTracker` searches a window of ``+- window`` degrees around the previous angle and falls back to the
-full sweep when it has no angle or the windowed minimum sits on the window's edge. :func:`estimate_camera_angle`
-pools many frames of one camera into one angle. Both minimise the penalised curve, as
+:class:`AngleTracker` searches a window around the previous angle, :func:`estimate_camera_angle` pools many
+frames of one camera into one angle; both minimise the penalised curve, as
 :func:`~illuminv_torch.angle.invariant_angle` does.
 """
 
@@ -238,8 +237,7 @@ def estimate_camera_angle(
         chromatic.
 
     Shape:
-        - frames: :math:`(T, 3, H, W)`
-        - angle, confidence: :math:`()`
+        - frames: :math:`(T, 3, H, W)`; angle, confidence :math:`()`
     """
     frames = check_image(frames, "frames")
     check_chromaticity(chromaticity)

@@ -25,9 +25,9 @@ from .._checks import (
 )
 
 __all__ = [
-    "CHROMATICITY_KINDS", "DEFAULT_ACHROMATIC_TOL", "DEFAULT_DARK", "DEFAULT_EPS", "DEFAULT_MIN_CHROMATIC_FRACTION",
-    "DEFAULT_SATURATED", "GEOMETRIC_MEAN_BASIS", "chromatic_pixels", "chromaticity_mask", "is_achromatic",
-    "log_chromaticity", "mask_and_achromatic",
+    "CHROMATICITY_KINDS", "DEFAULT_ACHROMATIC_TOL", "DEFAULT_DARK", "DEFAULT_EPS",
+    "DEFAULT_MIN_CHROMATIC_FRACTION", "DEFAULT_SATURATED", "GEOMETRIC_MEAN_BASIS", "chromatic_pixels",
+    "chromaticity_mask", "is_achromatic", "log_chromaticity", "mask_and_achromatic",
 ]  # fmt: skip
 
 DEFAULT_EPS = 1e-3
