@@ -8,9 +8,10 @@ Every front end of ``--frontends`` is computed once per image (``Frontend(kind)`
 channel), then brought to the backbone's input by each adapter of ``--adapters``:
 
 * ``standard``: per-image zero mean and unit variance (what :class:`~illuminv_torch.frontend.Frontend` does);
-* ``u8``: :func:`illuminv_torch.to_uint8` (a high-pass at ``hp`` cycles per width, a robust min-max and CLAHE
-  with clip limit ``clip``; ``hp=0`` no high-pass, ``local=0`` the min-max alone), then standardised;
-  options as ``u8:clip=2,hp=40``.
+* ``u8``: :func:`illuminv_torch.to_uint8` (a high-pass at ``hp`` cycles per width, a robust min-max and the
+  histogram equalisation, ``eq=0`` without it), then kornia's CLAHE with clip limit ``clip`` (``clip=0``: none),
+  then standardised; options as ``u8:clip=2,hp=40,eq=0`` (the local contrast normalisation the earlier
+  ``to_uint8`` applied by default).
 
 A front end ``stack:FIELD,FIELD,FIELD`` gives the backbone three different channels instead of one repeated: the
 named fields of the default layer's :class:`~illuminv_torch.layer.InvariantResult` (e.g.
@@ -29,6 +30,7 @@ import sys
 import time
 from pathlib import Path
 
+import kornia
 import torch
 
 from illuminv_torch import IlluminationInvariant, to_uint8
@@ -45,15 +47,17 @@ def adapt(x: torch.Tensor, adapter: str) -> torch.Tensor:
     if name == "standard":
         out = standardize_images(x)
     elif name == "u8":
-        hp = options.get("hp", 40.0)
+        hp, clip = options.get("hp", 40.0), options.get("clip", 3.0)
         parts = [
-            to_uint8(x[i : i + 25], local=options.get("local", 1.0) > 0, clip=options.get("clip", 3.0),
-                     highpass=hp if hp > 0 else None)
+            to_uint8(x[i : i + 25], equalize=options.get("eq", 0.0) > 0, highpass=hp if hp > 0 else None)
             for i in range(0, len(x), 25)
         ]
-        out = standardize_images(torch.cat(parts).float() / 255.0)
+        out = torch.cat(parts).float() / 255.0
+        if clip > 0:
+            out = kornia.enhance.equalize_clahe(out, clip_limit=clip, grid_size=(8, 8))
+        out = standardize_images(out)
     else:
-        raise SystemExit(f"unknown adapter {adapter!r}: standard or u8[:clip=..,hp=..,local=..]")
+        raise SystemExit(f"unknown adapter {adapter!r}: standard or u8[:clip=..,hp=..,eq=..]")
     return out.expand(-1, 3, -1, -1).contiguous()  # a stack's three channels stay as they are
 
 

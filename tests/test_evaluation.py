@@ -176,7 +176,7 @@ def test_representation_keys_come_from_the_signatures():
     assert representation_keys("nu") == layer_keys
     assert representation_keys("raw") == {}
     assert set(representation_keys("fused")) == set(layer_keys)
-    assert set(representation_keys("fused_u8")) == set(layer_keys) | {"clip", "highpass"}
+    assert set(representation_keys("fused_u8")) == set(layer_keys) | {"equalize", "highpass"}
     assert get_representation("fused:fusion_weight=0.5").keywords == {"fusion_weight": 0.5}
 
 

@@ -1,61 +1,85 @@
-"""illuminv_torch.to_uint8: the 8-bit output stage (robust min-max, optional local CLAHE), one class."""
+"""illuminv_torch.to_uint8: the 8-bit keypoint output (high-pass, robust min-max, histogram equalisation)."""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 import illuminv_torch
 from illuminv_torch import IlluminationInvariant, to_uint8
+from illuminv_torch.evaluation import detect_features, match_features
 from illuminv_torch.evaluation import to_uint8 as to_uint8_array
+
+
+def _texture(h: int, w: int, seed: int, channels: int = 1) -> torch.Tensor:
+    """A smooth random texture in (0, 1): noise at 1/4 resolution, bilinearly upsampled."""
+    g = torch.Generator().manual_seed(seed)
+    small = torch.rand(1, channels, h // 4, w // 4, generator=g, dtype=torch.float64)
+    return F.interpolate(small, size=(h, w), mode="bilinear", align_corners=False)
+
+
+def _torch_path(x: torch.Tensor, **kwargs) -> torch.Tensor:
+    """The torch path (the one CUDA tensors take): a tensor that requires grad never takes the OpenCV path."""
+    return to_uint8(x.clone().requires_grad_(True), **kwargs)
 
 
 class TestToUint8:
     def test_plain_matches_numpy_percentile_min_max(self):
         x = torch.randn(3, 1, 40, 50, dtype=torch.float64) * 7 - 2
-        out = to_uint8(x, local=False)
+        out = to_uint8(x, equalize=False)
         assert out.dtype == torch.uint8 and out.shape == (3, 1, 40, 50)
         for b in range(3):
             a = x[b, 0].numpy()
             lo, hi = np.percentile(a, [0.5, 99.5])
-            expected = np.clip((a - lo) * 255.0 / (hi - lo) + 0.5, 0, 255).astype(np.uint8)
+            expected = np.clip(np.rint((a - lo) * 255.0 / (hi - lo)), 0, 255)
             assert np.abs(out[b, 0].numpy().astype(int) - expected.astype(int)).max() <= 1
-        # invariant to the scale and offset of the representation
-        assert torch.equal(to_uint8(3 * x + 5), to_uint8(x))
+        # invariant to the scale and offset of the representation (up to float rounding at a half code)
+        assert (to_uint8(3 * x + 5, equalize=False).int() - out.int()).abs().max() <= 1
         assert (to_uint8(torch.zeros(2, 1, 4, 4)) == 0).all()
-        assert np.array_equal(to_uint8_array(x[0]), out[0, 0].numpy())  # the evaluation's numpy view
+        assert np.array_equal(to_uint8_array(x[0]), out[0, 0].numpy())  # the evaluation's NumPy view
 
-    def test_local_normalisation_lifts_contrast_in_a_dark_region(self):
-        # a texture of equal log contrast in a bright and a dim half: the global stretch leaves the dim half at a few
-        # grey levels, the local normalisation spreads both halves
-        g = torch.Generator().manual_seed(1)
-        texture = torch.rand(1, 1, 128, 128, generator=g)
+    def test_equalisation_of_known_histograms(self):
+        # codes 0..255 in equal counts (low=0, high=100 keeps them): the cumulative histogram is linear, so the
+        # equalisation is the identity; two levels go to 0 and 255; three levels in counts 1:2:1 go to 0, 170, 255
+        ramp = torch.arange(256, dtype=torch.float64).repeat(8).view(1, 1, 16, 128)
+        assert torch.equal(to_uint8(ramp, low=0, high=100), ramp.to(torch.uint8))
+        two = torch.zeros(1, 1, 10, 10, dtype=torch.float64)
+        two[..., 5:, :] = 1.0
+        assert set(to_uint8(two, low=0, high=100).unique().tolist()) == {0, 255}
+        three = torch.tensor([0.0, 1.0, 1.0, 2.0], dtype=torch.float64).repeat(25).view(1, 1, 10, 10)
+        # equalizeHist: level v -> round(255 (C(v) - C(v0)) / (N - C(v0))), C(v0) = 25, N = 100
+        assert to_uint8(three, low=0, high=100).unique().tolist() == [0, round(255 * 50 / 75), 255]
+        codes = to_uint8(ramp.pow(3), equalize=False, low=0, high=100)
+        assert np.array_equal(to_uint8(ramp.pow(3), low=0, high=100)[0, 0].numpy(), cv2.equalizeHist(codes[0, 0].numpy()))
+
+    def test_equalised_output_hardly_depends_on_an_increasing_map_of_the_input(self):
+        # exactly the same under an affine map; under a nonlinear increasing map the same up to the binning into
+        # 256 codes before the equalisation, while the plain min-max moves by tens of codes
+        x = _texture(64, 80, 3)
+        ref, plain = to_uint8(x, low=0, high=100), to_uint8(x, equalize=False, low=0, high=100)
+        assert torch.equal(to_uint8(5 * x - 2, low=0, high=100), ref)
+        for f in (torch.exp, lambda v: v.pow(0.4)):
+            diff = (to_uint8(f(x), low=0, high=100).float() - ref.float()).abs()
+            assert diff.mean() < 1.0 and diff.max() <= 4
+            assert (to_uint8(f(x), equalize=False, low=0, high=100).float() - plain.float()).abs().mean() > 10
+
+    def test_equalisation_lifts_contrast_in_a_dark_region(self):
+        # a texture in a bright and a dim half: the plain min-max leaves the dim half at a few grey levels, the
+        # equalisation gives it half of the codes
+        texture = torch.rand(1, 1, 128, 128, generator=torch.Generator().manual_seed(1))
         illum = torch.ones(1, 1, 128, 128)
         illum[..., 64:] = 0.05
         image = texture * illum
         dark = slice(64, None)
-        plain = to_uint8(image, local=False)[..., dark].float().std()
-        local = to_uint8(image, highpass=None)[..., dark].float().std()
-        assert local > 3 * plain
-
-    def test_layer_output_round_trip_is_uint8_and_public(self):
-        x = torch.rand(2, 3, 48, 64)
-        out = illuminv_torch.to_uint8(IlluminationInvariant()(x))
-        assert out.dtype == torch.uint8 and out.shape == (2, 1, 48, 64) and int(out.max()) > 200
-
-    def test_errors(self):
-        with pytest.raises(ValueError, match=r"need 0 <= low < high <= 100, got low=50, high=10"):
-            to_uint8(torch.rand(1, 1, 4, 4), low=50, high=10)
-        with pytest.raises(ValueError, match="clip must be > 0, got 0"):
-            to_uint8(torch.rand(1, 1, 4, 4), clip=0)
-        with pytest.raises(ValueError, match="highpass must be > 0 or None, got -1"):
-            to_uint8(torch.rand(1, 1, 4, 4), highpass=-1)
+        plain = to_uint8(image, equalize=False)[..., dark].float().std()
+        equalised = to_uint8(image)[..., dark].float().std()
+        assert equalised > 3 * plain
 
     def test_highpass_removes_a_smooth_illumination_before_the_8_bits(self):
-        # a strong smooth ramp plus a fine texture: after the high-pass the 8-bit image follows the texture
-        g = torch.Generator().manual_seed(2)
-        texture = torch.rand(1, 1, 96, 128, generator=g, dtype=torch.float64)
+        texture = torch.rand(1, 1, 96, 128, generator=torch.Generator().manual_seed(2), dtype=torch.float64)
         ramp = torch.linspace(0, 20, 128, dtype=torch.float64).expand(1, 1, 96, 128)
         image = ramp + texture
 
@@ -63,20 +87,80 @@ class TestToUint8:
             a, b = out.double().flatten(), texture.flatten()
             return float(torch.corrcoef(torch.stack([a, b]))[0, 1])
 
-        assert corr(to_uint8(image, local=False)) < 0.2
-        assert corr(to_uint8(image)) > 0.6  # default high-pass, 40 cycles per width
+        assert corr(to_uint8(image, equalize=False)) < 0.2
+        assert corr(to_uint8(image, equalize=False, highpass=40)) > 0.6
+
+    @pytest.mark.parametrize("highpass", [None, 20.0, 40.0])
+    @pytest.mark.parametrize("equalize", [False, True])
+    def test_opencv_path_equals_torch_path(self, highpass, equalize):
+        # CPU tensors without grad take OpenCV; codes may differ where a x + b is within rounding of a half code
+        x = (_texture(480, 640, 4) + 0.02 * torch.randn(1, 1, 480, 640, dtype=torch.float64)).float()
+        x = torch.cat([x, x.flip(-1) ** 2])
+        fast = to_uint8(x, equalize=equalize, highpass=highpass)
+        ref = _torch_path(x, equalize=equalize, highpass=highpass)
+        diff = (fast.int() - ref.int()).abs()
+        assert (diff > 0).float().mean() <= 1e-4 and int(diff.max()) <= 2
+
+    def test_keypoint_output_is_invariant_to_exposure_gain_and_gamma(self):
+        # one textured scene rendered at two exposures (gain 0.25 and gamma 1.6), 8-bit quantised with noise: the
+        # keypoint output of the layer matches across the two far better than the 8-bit grey images do
+        scene = 0.05 + 0.9 * _texture(240, 320, 5, channels=3)
+        g = torch.Generator().manual_seed(6)
+
+        def render(gain, gamma):
+            linear = gain * scene**gamma + 0.004 * torch.randn(scene.shape, generator=g, dtype=torch.float64)
+            return (linear.clamp(0, 1) * 255).round().float() / 255
+
+        a, b = render(1.0, 1.0), render(0.25, 1.6)
+        ua, ub = (to_uint8(IlluminationInvariant()(v)) for v in (a, b))
+        grey = [(v.mean(1, keepdim=True) * 255).round() for v in (a, b)]
+        assert (ua.float() - ub.float()).abs().mean() < 0.25 * (grey[0] - grey[1]).abs().mean()
+        fa, fb = (detect_features(u[0, 0].numpy(), None, "orb", 2000) for u in (ua, ub))
+        m = match_features(fa, fb)
+        assert (np.linalg.norm(m.points_a - m.points_b, axis=1) < 4).sum() > 100
+
+    def test_layer_output_round_trip_is_uint8_and_public(self):
+        x = torch.rand(2, 3, 48, 64)
+        out = illuminv_torch.to_uint8(IlluminationInvariant()(x))
+        assert out.dtype == torch.uint8 and out.shape == (2, 1, 48, 64) and int(out.max()) > 200
 
     def test_smoke_device_dtype(self, device, dtype):
         x = torch.randn(2, 1, 32, 40, device=device, dtype=dtype)
-        for local in (True, False):
-            out = to_uint8(x, local=local)
+        for equalize in (True, False):
+            out = to_uint8(x, equalize=equalize, highpass=40)
             assert out.shape == (2, 1, 32, 40) and out.dtype == torch.uint8 and out.device == x.device
 
     def test_batch_consistency(self):
         x = torch.randn(3, 1, 32, 40)
-        for local in (True, False):
-            assert torch.equal(to_uint8(x, local=local)[1:2], to_uint8(x[1:2], local=local))
+        for equalize in (True, False):
+            assert torch.equal(to_uint8(x, equalize=equalize)[1:2], to_uint8(x[1:2], equalize=equalize))
+        assert to_uint8(torch.zeros(0, 1, 8, 8)).shape == (0, 1, 8, 8)
 
-    def test_channel_error(self):
-        with pytest.raises(ValueError, match=r"image must have 1 channels, got 3"):
+
+class TestToUint8Errors:
+    def test_multi_channel_names_the_conversion(self):
+        with pytest.raises(ValueError, match=r"to_uint8 takes one channel \(B, 1, H, W\); got 3 channels .*"
+                           r"IlluminationInvariant\(\)\(x\) or kornia.color.rgb_to_grayscale"):
             to_uint8(torch.rand(1, 3, 8, 8))
+
+    def test_shape(self):
+        with pytest.raises(ValueError, match=r"must have shape \(B, C, H, W\), got \(8, 8\)"):
+            to_uint8(torch.rand(8, 8))
+
+    def test_dtype(self):
+        with pytest.raises(TypeError, match="must be a floating-point tensor"):
+            to_uint8(torch.zeros(1, 1, 8, 8, dtype=torch.uint8))
+        with pytest.raises(TypeError, match="must be a torch.Tensor, got a NumPy array"):
+            to_uint8(np.zeros((1, 1, 8, 8), np.float32))
+
+    def test_non_finite(self):
+        x = torch.rand(1, 1, 8, 8)
+        x[0, 0, 3, 3] = float("nan")
+        with pytest.raises(ValueError, match=r"contains non-finite values \(NaN or Inf\)"):
+            to_uint8(x)
+
+    def test_percentiles_and_highpass(self):
+        with pytest.raises(ValueError, match=r"need 0 <= low < high <= 100, got low=50, high=10"):
+            to_uint8(torch.rand(1, 1, 4, 4), low=50, high=10)
+        with pytest.raises(ValueError, match="highpass must be > 0 or None, got -1"):
+            to_uint8(torch.rand(1, 1, 4, 4), highpass=-1)

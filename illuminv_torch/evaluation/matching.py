@@ -1,6 +1,7 @@
-"""SIFT keypoint matching between two 8-bit images, and counting the matches that are geometrically right.
+"""Keypoint matching between two 8-bit images, and counting the matches that are geometrically right.
 
-Matching follows Lowe: OpenCV SIFT, brute-force L2 nearest neighbours, ratio test (0.8). Keypoints may be
+Matching follows Lowe: OpenCV SIFT (or ORB, :data:`DETECTORS`), brute-force nearest neighbours (L2 for
+SIFT, Hamming for the binary descriptors), ratio test (0.8). Keypoints may be
 detected on one image and described on another of the same size (the paper detects on :math:`\\nu` and
 describes on :math:`\\mu`). Two ways to judge matches:
 
@@ -20,9 +21,11 @@ import numpy as np
 from .._checks import check_u8
 
 __all__ = [
+    "DETECTORS",
     "Features",
     "Matches",
     "correct_matches",
+    "detect_features",
     "match_features",
     "ransac_inliers",
     "sift_features",
@@ -52,11 +55,12 @@ class Matches:
 
 @dataclass(frozen=True)
 class Features:
-    """SIFT keypoints and descriptors of one image.
+    """Keypoints and descriptors of one image.
 
     Attributes:
         points: keypoint positions, ``(K, 2)`` as ``(x, y)`` pixels.
-        descriptors: ``(K, 128)`` float32 SIFT descriptors (``K`` may be 0).
+        descriptors: ``(K, D)`` descriptors, float32 (SIFT, ``D = 128``) or uint8 bit strings (ORB,
+            ``D = 32``, matched by Hamming distance); ``K`` may be 0.
     """
 
     points: np.ndarray
@@ -66,13 +70,23 @@ class Features:
         return len(self.points)
 
 
-def sift_features(detect: np.ndarray, describe: np.ndarray | None = None, max_keypoints: int = 0) -> Features:
-    """Detect SIFT keypoints on ``detect`` and compute their descriptors on ``describe``.
+#: The detectors :func:`detect_features` runs: name -> ``max_keypoints -> OpenCV Feature2D``.
+DETECTORS = {
+    "sift": lambda n: cv2.SIFT_create(nfeatures=n),
+    "orb": lambda n: cv2.ORB_create(nfeatures=n or 500),
+}
+
+
+def detect_features(
+    detect: np.ndarray, describe: np.ndarray | None = None, detector: str = "sift", max_keypoints: int = 0
+) -> Features:
+    """Detect keypoints on ``detect`` and compute their descriptors on ``describe``.
 
     Args:
         detect: 8-bit image for detection.
         describe: 8-bit image of the same size for the descriptors (defaults to ``detect``).
-        max_keypoints: keep at most this many keypoints (0: no limit).
+        detector: a key of :data:`DETECTORS` (``"sift"``, ``"orb"``).
+        max_keypoints: keep at most this many keypoints (0: no limit; ORB's own default, 500, for ``"orb"``).
 
     Returns:
         The features.
@@ -82,19 +96,27 @@ def sift_features(detect: np.ndarray, describe: np.ndarray | None = None, max_ke
     check_u8(describe, "describe")
     if describe.shape != detect.shape:
         raise ValueError("the describe image must have the size of its detect image")
-    sift = cv2.SIFT_create(nfeatures=max_keypoints)
-    keypoints = sift.detect(detect, None)
+    if detector not in DETECTORS:
+        raise ValueError(f"detector must be one of {', '.join(DETECTORS)}, got {detector!r}")
+    engine = DETECTORS[detector](max_keypoints)
+    keypoints = engine.detect(detect, None)
     descriptors = None
     if keypoints:
-        keypoints, descriptors = sift.compute(describe, keypoints)
+        keypoints, descriptors = engine.compute(describe, keypoints)
     if descriptors is None or not keypoints:
-        return Features(np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32))
+        empty = np.zeros((0, 128), np.float32) if detector == "sift" else np.zeros((0, 32), np.uint8)
+        return Features(np.zeros((0, 2), np.float32), empty)
     points = np.array([k.pt for k in keypoints], dtype=np.float32).reshape(-1, 2)
     return Features(points, descriptors)
 
 
+def sift_features(detect: np.ndarray, describe: np.ndarray | None = None, max_keypoints: int = 0) -> Features:
+    """:func:`detect_features` with SIFT (arguments as there)."""
+    return detect_features(detect, describe, "sift", max_keypoints)
+
+
 def match_features(a: Features, b: Features, ratio: float = 0.8) -> Matches:
-    """Lowe ratio-test nearest-neighbour matches (L2) from the features of A to those of B.
+    """Lowe ratio-test nearest-neighbour matches from the features of A to those of B (L2; Hamming for uint8).
 
     Args:
         a: features of image A.
@@ -107,7 +129,8 @@ def match_features(a: Features, b: Features, ratio: float = 0.8) -> Matches:
     empty = np.zeros((0, 2), dtype=np.float32)
     if len(a) == 0 or len(b) < 2:
         return Matches(empty, empty, len(a), len(b))
-    knn = cv2.BFMatcher(cv2.NORM_L2).knnMatch(a.descriptors, b.descriptors, k=2)
+    norm = cv2.NORM_HAMMING if a.descriptors.dtype == np.uint8 else cv2.NORM_L2
+    knn = cv2.BFMatcher(norm).knnMatch(a.descriptors, b.descriptors, k=2)
     good = [m[0] for m in knn if len(m) == 2 and m[0].distance < ratio * m[1].distance]
     pa = a.points[[m.queryIdx for m in good]].reshape(-1, 2)
     pb = b.points[[m.trainIdx for m in good]].reshape(-1, 2)

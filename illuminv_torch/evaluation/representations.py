@@ -31,8 +31,8 @@ Registered names (``available_representations()``):
   keywords are the layer's numeric ones (e.g. ``shadow_removal=1``, ``fixed_angle=120``) and ``fusion_weight=w``,
   which sets :math:`w_{I'}` (``fusion_weights=(1, w)``).
 * ``fused_u8`` — ``illuminv_torch.to_uint8(IlluminationInvariant()(x)) / 255``, the default 8-bit output for
-  keypoints (keywords ``clip`` and ``highpass`` of :func:`~illuminv_torch.to_uint8`, ``highpass=0`` for none;
-  the others are the layer's, as for ``fused``).
+  keypoints (keywords ``equalize`` (0 or 1) and ``highpass`` of :func:`~illuminv_torch.to_uint8`, ``highpass=0``
+  for none; the others are the layer's, as for ``fused``).
 * ``paper`` — the paper's literal layer, ``configs/paper.yaml`` (:math:`\lambda = 0.5` px, eq. 14 with
   standardised terms); keywords are the layer's.
 
@@ -312,12 +312,14 @@ register_representation("fused", "I'' of the default layer (scale-free cut-off, 
 )
 
 
-@register_representation("fused_u8", "illuminv_torch.to_uint8 of the default I'' (clip; the layer's keywords)")
+@register_representation(
+    "fused_u8", "illuminv_torch.to_uint8 of the default I'' (equalize, highpass; the layer's keywords)"
+)
 def _fused_u8(
-    batch: torch.Tensor, clip: float | None = None, highpass: float | None = None, **kwargs: float
+    batch: torch.Tensor, equalize: float | None = None, highpass: float | None = None, **kwargs: float
 ) -> torch.Tensor:
     fused = _layer(batch, "fused", **kwargs)
-    options: dict[str, float | None] = {} if clip is None else {"clip": clip}
+    options: dict[str, Any] = {} if equalize is None else {"equalize": equalize > 0}
     if highpass is not None:  # 0 on the command line: no high-pass
         options["highpass"] = highpass if highpass > 0 else None
     return to_uint8_batch(fused, **options).float() / 255.0

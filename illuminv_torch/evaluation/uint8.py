@@ -1,4 +1,4 @@
-"""The evaluation's 8-bit conversion: :func:`illuminv_torch.to_uint8` (plain robust min-max) as a numpy image."""
+"""The evaluation's 8-bit conversion: :func:`illuminv_torch.to_uint8` (plain robust min-max) as a NumPy image."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ __all__ = ["to_uint8"]
 
 
 def to_uint8(image: torch.Tensor, low: float = 0.5, high: float = 99.5) -> np.ndarray:
-    """:func:`illuminv_torch.to_uint8` with ``local=False`` of one image, as the ``(H, W)`` array OpenCV takes.
+    """The plain robust min-max of :func:`illuminv_torch.to_uint8` (no equalisation) of one image, as the
+    ``(H, W)`` array OpenCV takes.
 
     The robust min-max (the ``low``-th percentile to 0, the ``high``-th to 255, clipped) makes the result
     independent of the representation's scale and offset and of a few extreme pixels; a constant image maps to
@@ -28,4 +29,4 @@ def to_uint8(image: torch.Tensor, low: float = 0.5, high: float = 99.5) -> np.nd
     if image.ndim == 3 and image.shape[0] != 1:
         raise ValueError(f"to_uint8 takes a (1, H, W) or (H, W) image, got {tuple(image.shape)}")
     batch = image.reshape(1, 1, *image.shape[-2:])
-    return _to_uint8(batch, local=False, low=low, high=high)[0, 0].cpu().numpy()
+    return _to_uint8(batch, equalize=False, low=low, high=high, highpass=None)[0, 0].cpu().numpy()

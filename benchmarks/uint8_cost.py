@@ -1,0 +1,76 @@
+"""Cost of the 8-bit keypoint output against OpenCV CLAHE, per 480 x 640 image on CPU, paired in one run.
+
+Times ``illuminv_torch.to_uint8(I'')`` (I'' = ``IlluminationInvariant()(x)``, computed once outside the timing)
+and ``cv2.createCLAHE(2, (8, 8)).apply`` on the 8-bit grey of the same image, interleaved call by call (so load
+from other jobs hits both alike), and reports the median of each and their ratio. The image is a TILDE frame
+resized to 480 x 640 when ``--root`` holds the data, otherwise a synthetic textured scene.
+
+    python benchmarks/uint8_cost.py --root ../shared/data --threads 1
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import illuminv_torch as il
+
+
+def test_image(root: Path) -> tuple[torch.Tensor, str]:
+    frame = root / "webcam_tilde" / "data" / "webcam" / "courbevoie" / "20140514_095711.png"
+    if frame.is_file():
+        bgr = cv2.resize(cv2.imread(str(frame)), (640, 480), interpolation=cv2.INTER_AREA)
+        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        return torch.from_numpy(rgb).permute(2, 0, 1)[None].float() / 255.0, frame.name
+    g = torch.Generator().manual_seed(0)
+    texture = torch.rand(1, 3, 60, 80, generator=g)
+    image = torch.nn.functional.interpolate(texture, size=(480, 640), mode="bilinear", align_corners=False)
+    return image * torch.linspace(0.2, 1.0, 640), "synthetic"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--root", type=Path, default=Path("../shared/data"))
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--calls", type=int, default=400, help="timed calls of each")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    cv2.setNumThreads(args.threads)
+    image, source = test_image(args.root)
+    with torch.no_grad():
+        fused = il.IlluminationInvariant()(image)
+    grey = cv2.cvtColor((image[0].permute(1, 2, 0).numpy() * 255 + 0.5).astype(np.uint8), cv2.COLOR_RGB2GRAY)
+    clahe = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8))
+    ours, theirs = [], []
+    for _ in range(20):  # warm-up
+        il.to_uint8(fused)
+        clahe.apply(grey)
+    for _ in range(args.calls):
+        t0 = time.perf_counter()
+        il.to_uint8(fused)
+        t1 = time.perf_counter()
+        clahe.apply(grey)
+        t2 = time.perf_counter()
+        ours.append(t1 - t0)
+        theirs.append(t2 - t1)
+    a, b = float(np.median(ours)) * 1e3, float(np.median(theirs)) * 1e3
+    print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}")
+    print(f"threads: {args.threads} (torch {torch.get_num_threads()}, opencv {cv2.getNumThreads()})")
+    print(f"torch {torch.__version__}, opencv {cv2.__version__}, numpy {np.__version__}")
+    print(f"image: {source}, {tuple(fused.shape)}; {args.calls} interleaved calls, medians")
+    print(f"to_uint8(I''): {a:.3f} ms   cv2 CLAHE: {b:.3f} ms   ratio {a / b:.2f} (goal <= 0.5)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
