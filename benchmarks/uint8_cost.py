@@ -1,8 +1,11 @@
 """Cost of the 8-bit keypoint output against OpenCV CLAHE, per 480 x 640 image on CPU, paired in one run.
 
 Times ``illuminv_torch.to_uint8(I'')`` (I'' = ``IlluminationInvariant()(x)``, computed once outside the timing)
-and ``cv2.createCLAHE(2, (8, 8)).apply`` on the 8-bit grey of the same image, interleaved call by call (so load
-from other jobs hits both alike), and reports the median of each and their ratio. The image is a TILDE frame
+and ``cv2.createCLAHE(2, (8, 8)).apply`` on the 8-bit grey of the same image, interleaved so that load from other
+jobs hits both alike: alternating call by call (each call finds its data evicted by the other's) and in blocks
+of 20 calls (warm caches, as in a loop over frames). Reports the median of each and their ratio, on the wall
+clock and on the process CPU clock (``time.process_time``, all its threads; robust to other jobs on a loaded
+machine). The image is a TILDE frame
 resized to 480 x 640 when ``--root`` holds the data, otherwise a synthetic textured scene.
 
     python benchmarks/uint8_cost.py --root ../shared/data --threads 1
@@ -51,24 +54,36 @@ def main() -> int:
         fused = il.IlluminationInvariant()(image)
     grey = cv2.cvtColor((image[0].permute(1, 2, 0).numpy() * 255 + 0.5).astype(np.uint8), cv2.COLOR_RGB2GRAY)
     clahe = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8))
-    ours, theirs = [], []
+    calls = {"ours": lambda: il.to_uint8(fused), "clahe": lambda: clahe.apply(grey)}
+    times: dict[str, list[float]] = {f"{m} {c} {n}": [] for m in ("alternating", "blocks") for c in ("wall", "cpu")
+                                     for n in calls}
     for _ in range(20):  # warm-up
-        il.to_uint8(fused)
-        clahe.apply(grey)
-    for _ in range(args.calls):
-        t0 = time.perf_counter()
-        il.to_uint8(fused)
-        t1 = time.perf_counter()
-        clahe.apply(grey)
-        t2 = time.perf_counter()
-        ours.append(t1 - t0)
-        theirs.append(t2 - t1)
-    a, b = float(np.median(ours)) * 1e3, float(np.median(theirs)) * 1e3
+        for call in calls.values():
+            call()
+    block = 20
+    for k in range(args.calls):
+        for name, call in calls.items():  # alternating: one call of each in turn (each evicts the other's data)
+            w, c = time.perf_counter(), time.process_time()
+            call()
+            times[f"alternating cpu {name}"].append(time.process_time() - c)
+            times[f"alternating wall {name}"].append(time.perf_counter() - w)
+        if k % block == 0:  # blocks: 20 calls of each in a row, blocks alternating (warm caches, as in a loop)
+            for name, call in calls.items():
+                for _ in range(block):
+                    w, c = time.perf_counter(), time.process_time()
+                    call()
+                    times[f"blocks cpu {name}"].append(time.process_time() - c)
+                    times[f"blocks wall {name}"].append(time.perf_counter() - w)
+    med = {k: float(np.median(v)) * 1e3 for k, v in times.items()}
     print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}")
     print(f"threads: {args.threads} (torch {torch.get_num_threads()}, opencv {cv2.getNumThreads()})")
     print(f"torch {torch.__version__}, opencv {cv2.__version__}, numpy {np.__version__}")
     print(f"image: {source}, {tuple(fused.shape)}; {args.calls} interleaved calls, medians")
-    print(f"to_uint8(I''): {a:.3f} ms   cv2 CLAHE: {b:.3f} ms   ratio {a / b:.2f} (goal <= 0.5)")
+    for mode in ("alternating", "blocks"):
+        for clock in ("wall", "cpu"):
+            a, b = med[f"{mode} {clock} ours"], med[f"{mode} {clock} clahe"]
+            print(f"{mode:11s} {clock:4s} clock: to_uint8(I'') {a:.3f} ms   cv2 CLAHE {b:.3f} ms   "
+                  f"ratio {a / b:.2f} (goal <= 0.5)")
     return 0
 
 

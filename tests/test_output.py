@@ -44,25 +44,43 @@ class TestToUint8:
     def test_equalisation_of_known_histograms(self):
         # codes 0..255 in equal counts (low=0, high=100 keeps them): the cumulative histogram is linear, so the
         # equalisation is the identity; two levels go to 0 and 255; three levels in counts 1:2:1 go to 0, 170, 255
+        full = {"low": 0, "high": 100, "clip": None}
         ramp = torch.arange(256, dtype=torch.float64).repeat(8).view(1, 1, 16, 128)
-        assert torch.equal(to_uint8(ramp, low=0, high=100), ramp.to(torch.uint8))
+        assert torch.equal(to_uint8(ramp, **full), ramp.to(torch.uint8))
+        assert torch.equal(to_uint8(ramp, low=0, high=100, clip=3), ramp.to(torch.uint8))  # nothing to clip
         two = torch.zeros(1, 1, 10, 10, dtype=torch.float64)
         two[..., 5:, :] = 1.0
-        assert set(to_uint8(two, low=0, high=100).unique().tolist()) == {0, 255}
+        assert set(to_uint8(two, **full).unique().tolist()) == {0, 255}
         three = torch.tensor([0.0, 1.0, 1.0, 2.0], dtype=torch.float64).repeat(25).view(1, 1, 10, 10)
         # equalizeHist: level v -> round(255 (C(v) - C(v0)) / (N - C(v0))), C(v0) = 25, N = 100
-        assert to_uint8(three, low=0, high=100).unique().tolist() == [0, round(255 * 50 / 75), 255]
+        assert to_uint8(three, **full).unique().tolist() == [0, round(255 * 50 / 75), 255]
         codes = to_uint8(ramp.pow(3), equalize=False, low=0, high=100)
-        assert np.array_equal(to_uint8(ramp.pow(3), low=0, high=100)[0, 0].numpy(), cv2.equalizeHist(codes[0, 0].numpy()))
+        assert np.array_equal(to_uint8(ramp.pow(3), **full)[0, 0].numpy(), cv2.equalizeHist(codes[0, 0].numpy()))
+
+    def test_contrast_limited_equalisation_closed_form(self):
+        # codes 0 / 128 / 255 in shares 60 % / 1 % / 39 %; the full equalisation puts 128 at 255 * 0.01 / 0.4 = 6;
+        # with clip 4 the bins are cut at 4 / 256 = 1/64 of the pixels (the 1 % bin is under it), the excess
+        # e = (0.6 + 0.39 - 2/64) / 256 goes to every bin, C(0) = 1/64 + e, C(128) = C(0) + 127 e + 0.01 + e
+        x = torch.zeros(1, 1, 100, 100, dtype=torch.float64)
+        x.view(-1)[6000:6100] = 128 / 255
+        x.view(-1)[6100:] = 1.0
+        e = (0.6 + 0.39 - 2 / 64) / 256
+        c0 = 1 / 64 + e
+        c128 = c0 + 128 * e + 0.01
+        assert to_uint8(x, low=0, high=100, clip=None).unique().tolist() == [0, 6, 255]
+        expected = [0, round(255 * (c128 - c0) / (1 - c0)), 255]
+        assert expected == [0, 127, 255]
+        assert to_uint8(x, low=0, high=100, clip=4).unique().tolist() == expected
+        assert _torch_path(x, low=0, high=100, clip=4).unique().tolist() == expected
 
     def test_equalised_output_hardly_depends_on_an_increasing_map_of_the_input(self):
         # exactly the same under an affine map; under a nonlinear increasing map the same up to the binning into
         # 256 codes before the equalisation, while the plain min-max moves by tens of codes
         x = _texture(64, 80, 3)
-        ref, plain = to_uint8(x, low=0, high=100), to_uint8(x, equalize=False, low=0, high=100)
-        assert torch.equal(to_uint8(5 * x - 2, low=0, high=100), ref)
+        ref, plain = to_uint8(x, low=0, high=100, clip=None), to_uint8(x, equalize=False, low=0, high=100)
+        assert torch.equal(to_uint8(5 * x - 2, low=0, high=100, clip=None), ref)
         for f in (torch.exp, lambda v: v.pow(0.4)):
-            diff = (to_uint8(f(x), low=0, high=100).float() - ref.float()).abs()
+            diff = (to_uint8(f(x), low=0, high=100, clip=None).float() - ref.float()).abs()
             assert diff.mean() < 1.0 and diff.max() <= 4
             assert (to_uint8(f(x), equalize=False, low=0, high=100).float() - plain.float()).abs().mean() > 10
 
@@ -91,13 +109,13 @@ class TestToUint8:
         assert corr(to_uint8(image, equalize=False, highpass=40)) > 0.6
 
     @pytest.mark.parametrize("highpass", [None, 20.0, 40.0])
-    @pytest.mark.parametrize("equalize", [False, True])
-    def test_opencv_path_equals_torch_path(self, highpass, equalize):
+    @pytest.mark.parametrize(("equalize", "clip"), [(False, None), (True, None), (True, 3.0)])
+    def test_opencv_path_equals_torch_path(self, highpass, equalize, clip):
         # CPU tensors without grad take OpenCV; codes may differ where a x + b is within rounding of a half code
         x = (_texture(480, 640, 4) + 0.02 * torch.randn(1, 1, 480, 640, dtype=torch.float64)).float()
         x = torch.cat([x, x.flip(-1) ** 2])
-        fast = to_uint8(x, equalize=equalize, highpass=highpass)
-        ref = _torch_path(x, equalize=equalize, highpass=highpass)
+        fast = to_uint8(x, equalize=equalize, clip=clip, highpass=highpass)
+        ref = _torch_path(x, equalize=equalize, clip=clip, highpass=highpass)
         diff = (fast.int() - ref.int()).abs()
         assert (diff > 0).float().mean() <= 1e-4 and int(diff.max()) <= 2
 
@@ -164,3 +182,5 @@ class TestToUint8Errors:
             to_uint8(torch.rand(1, 1, 4, 4), low=50, high=10)
         with pytest.raises(ValueError, match="highpass must be > 0 or None, got -1"):
             to_uint8(torch.rand(1, 1, 4, 4), highpass=-1)
+        with pytest.raises(ValueError, match="clip must be >= 1 or None, got 0.5"):
+            to_uint8(torch.rand(1, 1, 4, 4), clip=0.5)

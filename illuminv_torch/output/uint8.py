@@ -8,11 +8,13 @@ image:
    (:math:`\sigma = 0.187\,w / c`);
 2. a robust min-max to the codes 0..255 (the ``low``-th percentile to 0, the ``high``-th to 255, clipped,
    rounded): independent of the scale and offset and of a few extreme pixels;
-3. (``equalize``) global histogram equalisation of those codes (OpenCV's ``equalizeHist``): the code of a pixel
-   becomes :math:`\mathrm{round}(255\,(C(v) - C(v_0)) / (N - C(v_0)))` with :math:`C` the cumulative histogram,
-   :math:`v_0` the lowest code present and :math:`N` the pixel count; a monotone map, so the output depends only
-   on the order of the values: the same for any increasing function of the input (gain, offset, gamma of
-   :math:`I''`).
+3. (``equalize``) global histogram equalisation of those codes: the code :math:`v` of a pixel becomes
+   :math:`\mathrm{round}(255\,(C(v) - C(v_0)) / (N - C(v_0)))` with :math:`C` the cumulative histogram,
+   :math:`v_0` the lowest code present and :math:`N` the pixel count (OpenCV's ``equalizeHist``). With ``clip``
+   the histogram is first contrast-limited as CLAHE does it in each tile, here once for the whole image: every
+   bin is cut at ``clip`` times the mean bin count :math:`N / 256` and the excess spread evenly over the 256
+   bins (a lower ``clip`` stays closer to the min-max codes, ``None`` is the full equalisation). A monotone map:
+   the output hardly depends on an increasing function of the input (gain, offset, gamma of :math:`I''`).
 
 The defaults (no high-pass, equalisation on) are the keypoint output chosen by leave-one-camera-out on the
 TILDE fixed cameras for SIFT and ORB (``docs/results.md``, "Keypoint output across light";
@@ -20,10 +22,12 @@ TILDE fixed cameras for SIFT and ORB (``docs/results.md``, "Keypoint output acro
 applies to every representation before matching and into image files.
 
 CPU tensors without grad take an OpenCV path (``cv2.GaussianBlur`` on the area-downsampled image,
-``cv2.addWeighted`` to 8 bits, ``cv2.equalizeHist``); CUDA tensors, and tensors that require grad, the torch
-path. Both take the percentiles of the same regular subsample (every :math:`k`-th pixel in raster order, at most
-:data:`PERCENTILE_SAMPLES` of them) and compute the same codes, except where :math:`a x + b` lies within float
-rounding of a half code (tested: at most 1 in 10\ :sup:`4` pixels differ).
+``cv2.addWeighted`` to 8 bits, ``cv2.calcHist`` and ``cv2.LUT``; the percentiles from ``np.sort`` of the
+subsample), measured at 0.44-0.56 x OpenCV's CLAHE per 480 x 640 image (``benchmarks/uint8_cost.py``); CUDA
+tensors, and tensors that require grad, take the torch path. Both take the percentiles of the same regular
+subsample (every :math:`k`-th pixel in raster order, at most :data:`PERCENTILE_SAMPLES` of them) and compute
+the same codes, except where :math:`a x + b` lies within float rounding of a half code (tested: at most 1 in
+10\ :sup:`4` pixels differ, by at most 2 codes).
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ import torch
 from .._checks import check_image
 from ..fusion.mask import downsample_factor, gaussian_blur_large
 
-__all__ = ["DEFAULT_EQUALIZE", "DEFAULT_HIGHPASS", "PERCENTILE_SAMPLES", "to_uint8"]
+__all__ = ["DEFAULT_CLIP", "DEFAULT_EQUALIZE", "DEFAULT_HIGHPASS", "PERCENTILE_SAMPLES", "to_uint8"]
 
 _HALF_GAIN = math.sqrt(math.log(2.0) / 2.0) / math.pi  # a Gaussian of sigma px halves at this / sigma cycles/px
 
@@ -44,6 +48,10 @@ DEFAULT_HIGHPASS: float | None = None
 
 #: Global histogram equalisation of the 8-bit codes, chosen by leave-one-camera-out.
 DEFAULT_EQUALIZE: bool = True
+
+#: Clip limit of the equalisation's histogram in multiples of the mean bin count (``None``: no limit), chosen by
+#: leave-one-camera-out.
+DEFAULT_CLIP: float | None = 3.0
 
 #: The percentiles are those of a regular subsample of at most this many pixels per image.
 PERCENTILE_SAMPLES = 1 << 14
@@ -75,12 +83,29 @@ def _torch_codes(x: torch.Tensor, low: float, high: float, highpass: float | Non
     return torch.stack(codes)
 
 
-def _torch_equalize(codes: torch.Tensor) -> torch.Tensor:
-    """Step 3 in torch, OpenCV's ``equalizeHist`` LUT per image of ``(B, 1, H, W)`` uint8 codes."""
+def _limited_lut(hist, clip: float):
+    """The contrast-limited equalisation's 8-bit LUT of one 256-bin NumPy histogram: bins cut at ``clip`` times the
+    mean bin count, the excess spread evenly, then the cumulative map of step 3 (float64, rounded half to even)."""
+    import numpy as np
+
+    n = float(hist.sum())
+    limit = clip * n / 256.0
+    limited = np.minimum(hist, limit) + np.maximum(hist - limit, 0.0).sum() / 256.0
+    cum = np.cumsum(limited)
+    base = cum[int(np.argmax(hist > 0))]  # C(v0), v0 the lowest code present
+    return np.rint(255.0 * (cum - base) / max(n - base, 1e-12)).clip(0, 255).astype(np.uint8)
+
+
+def _torch_equalize(codes: torch.Tensor, clip: float | None) -> torch.Tensor:
+    """Step 3 in torch per image of ``(B, 1, H, W)`` uint8 codes: the LUT of OpenCV's ``equalizeHist`` or, with
+    ``clip``, of the contrast-limited equalisation."""
     b = codes.shape[0]
     flat = codes.flatten(1).long()
     n = flat.shape[1]
     hist = torch.zeros(b, 256, dtype=torch.long, device=codes.device).scatter_add_(1, flat, torch.ones_like(flat))
+    if clip is not None:  # 256 numbers per image: the LUT is built on the host
+        lut = torch.stack([torch.from_numpy(_limited_lut(h.double().numpy(), clip)) for h in hist.cpu()])
+        return lut.to(codes.device).gather(1, flat).view_as(codes)
     cum = hist.cumsum(1)
     first = (hist > 0).long().argmax(1, keepdim=True)  # the lowest code present
     base = cum.gather(1, first)
@@ -90,7 +115,7 @@ def _torch_equalize(codes: torch.Tensor) -> torch.Tensor:
     return lut.to(torch.uint8).gather(1, flat).view_as(codes)
 
 
-def _cv_image(x, low: float, high: float, highpass: float | None, equalize: bool):
+def _cv_image(x, low: float, high: float, highpass: float | None, equalize: bool, clip: float | None):
     """Steps 1-3 of one ``(H, W)`` float32 NumPy image with OpenCV (the CPU path)."""
     import cv2
     import numpy as np
@@ -107,25 +132,26 @@ def _cv_image(x, low: float, high: float, highpass: float | None, equalize: bool
         if s > 1:
             blur = cv2.resize(blur, (w, h), interpolation=cv2.INTER_LINEAR)
     step = _step(x.size)
-    sample = x.ravel()[::step].astype(np.float64)
-    if highpass is not None:
-        sample -= blur.ravel()[::step]
+    sample = np.sort(x.ravel()[::step] - blur.ravel()[::step] if highpass is not None else x.ravel()[::step])
     m = sample.size
-    pos = [low / 100.0 * (m - 1), high / 100.0 * (m - 1)]
-    ranks = sorted({math.floor(p) for p in pos} | {math.ceil(p) for p in pos})
-    part = np.partition(sample, ranks)
 
-    def percentile(p: float) -> float:
+    def percentile(q: float) -> float:  # torch.quantile's linear interpolation between order statistics
+        p = q / 100.0 * (m - 1)
         f, c = math.floor(p), math.ceil(p)
-        t, vf, vc = p - f, float(part[f]), float(part[c])
+        t, vf, vc = p - f, float(sample[f]), float(sample[c])
         return vf + (vc - vf) * t if t < 0.5 else vc - (vc - vf) * (1.0 - t)
 
-    a, b = _scale(percentile(pos[0]), percentile(pos[1]))
+    a, b = _scale(percentile(low), percentile(high))
     if highpass is None:
         codes = cv2.addWeighted(x, a, x, 0.0, b, dtype=cv2.CV_8U)
     else:
         codes = cv2.addWeighted(x, a, blur, -a, b, dtype=cv2.CV_8U)
-    return cv2.equalizeHist(codes) if equalize else codes
+    if not equalize:
+        return codes
+    if clip is None:
+        return cv2.equalizeHist(codes)
+    hist = cv2.calcHist([codes], [0], None, [256], [0, 256]).ravel().astype(np.float64)
+    return cv2.LUT(codes, _limited_lut(hist, clip))
 
 
 def _cv_path_exact(image: torch.Tensor, highpass: float | None) -> bool:
@@ -142,6 +168,7 @@ def _cv_path_exact(image: torch.Tensor, highpass: float | None) -> bool:
 def to_uint8(
     image: torch.Tensor,
     equalize: bool = DEFAULT_EQUALIZE,
+    clip: float | None = DEFAULT_CLIP,
     low: float = 0.5,
     high: float = 99.5,
     highpass: float | None = DEFAULT_HIGHPASS,
@@ -155,7 +182,9 @@ def to_uint8(
 
     Args:
         image: float :math:`(B, 1, H, W)` of any scale (e.g. ``IlluminationInvariant()(x)``); finite.
-        equalize: apply the global histogram equalisation (OpenCV's ``equalizeHist``) to the codes.
+        equalize: apply the global histogram equalisation to the codes.
+        clip: with ``equalize``, cut the histogram at ``clip`` times its mean bin count first (>= 1; ``None``: no
+            limit, OpenCV's ``equalizeHist``).
         low: percentile (0..100) mapped to 0.
         high: percentile (0..100) mapped to 255.
         highpass: first subtract a Gaussian blur that halves at ``highpass`` cycles per image width (> 0;
@@ -183,13 +212,17 @@ def to_uint8(
         raise ValueError(f"need 0 <= low < high <= 100, got low={low}, high={high}")
     if highpass is not None and not highpass > 0:
         raise ValueError(f"highpass must be > 0 or None, got {highpass}")
+    if clip is not None and not clip >= 1:
+        raise ValueError(f"clip must be >= 1 or None, got {clip}")
     if image.shape[0] == 0:
         return torch.zeros(image.shape, dtype=torch.uint8, device=image.device)
     if _cv_path_exact(image, highpass):
         import numpy as np
 
         x = image.float().contiguous().numpy()
-        out = np.stack([_cv_image(x[i, 0], low, high, highpass, equalize) for i in range(x.shape[0])])
+        if x.shape[0] == 1:
+            return torch.from_numpy(_cv_image(x[0, 0], low, high, highpass, equalize, clip))[None, None]
+        out = np.stack([_cv_image(x[i, 0], low, high, highpass, equalize, clip) for i in range(x.shape[0])])
         return torch.from_numpy(out[:, None])
     codes = _torch_codes(image.detach().float(), low, high, highpass)
-    return _torch_equalize(codes) if equalize else codes
+    return _torch_equalize(codes, clip) if equalize else codes
