@@ -9,7 +9,8 @@ Recognition* (IROS 2016), stage by stage:
 * :mod:`illuminv_torch.angle` — the entropy-minimising angle search and its tracking (Section III-B);
 * :mod:`illuminv_torch.fusion` — the brightness mask and eq. 14;
 * :class:`IlluminationInvariant` — the whole layer;
-* :func:`to_uint8` — its 8-bit output for keypoint pipelines (:mod:`illuminv_torch.output`);
+* :func:`keypoint_image` — the 8-bit keypoint image of an RGB batch for SIFT / ORB, and :func:`to_uint8` — the
+  8-bit output of any single-channel output (:mod:`illuminv_torch.output`);
 * :mod:`illuminv_torch.baselines` — CLAHE, multi-scale retinex and CIConv's W, from their papers;
 * :class:`Frontend` and :class:`FrontendTransform` — every front end (RGB, CLAHE, CIConv-W, the layer) as the
   input of a pretrained backbone, and as a data-pipeline transform (:mod:`illuminv_torch.frontend`).
@@ -72,7 +73,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the eager imports; at run tim
     from .fusion import FusionSettings, brightness_mask, fuse
     from .layer import IlluminationInvariant, InvariantResult
     from .linalg import solve_tridiagonal
-    from .output import to_uint8
+    from .output import keypoint_image, to_uint8
     from .wiener import (
         WienerReflectance,
         WienerResult,
@@ -109,6 +110,7 @@ _EXPORTS: dict[str, str] = {
     "invariant_angle": "angle",
     "invariant_angle_from_wavelengths": "chromaticity",
     "is_achromatic": "chromaticity",
+    "keypoint_image": "output",
     "layer_from_config": "config",
     "load_config": "config",
     "log_image": "wiener",
@@ -154,6 +156,7 @@ __all__ = [
     "invariant_angle",
     "invariant_angle_from_wavelengths",
     "is_achromatic",
+    "keypoint_image",
     "layer_from_config",
     "load_config",
     "log_chromaticity",

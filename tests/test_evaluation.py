@@ -245,6 +245,22 @@ class TestSiftFeatures:
             matching.sift_features(np.zeros((8, 8), np.uint8), np.zeros((8, 9), np.uint8))
 
 
+class TestDetectFeatures:
+    def test_orb_matches_of_a_known_shift_by_hamming_distance(self) -> None:
+        a = _texture()
+        shift = np.float32([[1, 0, 7], [0, 1, -4]])
+        b = cv2.warpAffine(a, shift, (a.shape[1], a.shape[0]), borderMode=cv2.BORDER_REFLECT)
+        fa, fb = (matching.detect_features(v, None, "orb", 500) for v in (a, b))
+        assert fa.descriptors.dtype == np.uint8 and fa.descriptors.shape[1] == 32 and len(fa) <= 500
+        m = matching.match_features(fa, fb)
+        assert len(m) > 50 and correct_matches(m, np.vstack([shift, [0, 0, 1]]), 3.0).mean() > 0.9
+
+    def test_error_messages(self) -> None:
+        with pytest.raises(ValueError, match="detector must be one of sift, orb, got 'surf'"):
+            matching.detect_features(np.zeros((8, 8), np.uint8), detector="surf")
+        assert len(matching.detect_features(np.zeros((40, 40), np.uint8), detector="orb")) == 0
+
+
 class TestRansacInliers:
     def test_error_messages(self) -> None:
         m = matching.Matches(np.zeros((8, 2)), np.zeros((8, 2)), 8, 8)

@@ -9,7 +9,7 @@ import torch
 import torch.nn.functional as F
 
 import illuminv_torch
-from illuminv_torch import IlluminationInvariant, to_uint8
+from illuminv_torch import IlluminationInvariant, keypoint_image, to_uint8
 from illuminv_torch.evaluation import detect_features, match_features
 from illuminv_torch.evaluation import to_uint8 as to_uint8_array
 
@@ -119,7 +119,8 @@ class TestToUint8:
         diff = (fast.int() - ref.int()).abs()
         assert (diff > 0).float().mean() <= 1e-4 and int(diff.max()) <= 2
 
-    def test_keypoint_output_is_invariant_to_exposure_gain_and_gamma(self):
+    @pytest.mark.parametrize("output", ["keypoint_image", "to_uint8"])
+    def test_keypoint_output_is_invariant_to_exposure_gain_and_gamma(self, output):
         # one textured scene rendered at two exposures (gain 0.25 and gamma 1.6), 8-bit quantised with noise: the
         # keypoint output of the layer matches across the two far better than the 8-bit grey images do
         scene = 0.05 + 0.9 * _texture(240, 320, 5, channels=3)
@@ -130,7 +131,8 @@ class TestToUint8:
             return (linear.clamp(0, 1) * 255).round().float() / 255
 
         a, b = render(1.0, 1.0), render(0.25, 1.6)
-        ua, ub = (to_uint8(IlluminationInvariant()(v)) for v in (a, b))
+        make = keypoint_image if output == "keypoint_image" else lambda v: to_uint8(IlluminationInvariant()(v))
+        ua, ub = (make(v) for v in (a, b))
         grey = [(v.mean(1, keepdim=True) * 255).round() for v in (a, b)]
         assert (ua.float() - ub.float()).abs().mean() < 0.25 * (grey[0] - grey[1]).abs().mean()
         fa, fb = (detect_features(u[0, 0].numpy(), None, "orb", 2000) for u in (ua, ub))
@@ -153,6 +155,32 @@ class TestToUint8:
         for equalize in (True, False):
             assert torch.equal(to_uint8(x, equalize=equalize)[1:2], to_uint8(x[1:2], equalize=equalize))
         assert to_uint8(torch.zeros(0, 1, 8, 8)).shape == (0, 1, 8, 8)
+
+
+class TestKeypointImage:
+    def test_is_the_8_bit_nu_at_the_keypoint_cutoff(self):
+        x = torch.rand(2, 3, 48, 64, generator=torch.Generator().manual_seed(7))
+        out = keypoint_image(x)
+        assert out.dtype == torch.uint8 and out.shape == (2, 1, 48, 64)
+        nu = IlluminationInvariant(illuminv_torch.WienerSettings(cutoff=5.5), output="nu")(x)
+        assert torch.equal(out, to_uint8(nu))
+        assert torch.equal(keypoint_image(x)[1:], keypoint_image(x[1:]))  # batch consistency
+
+    def test_smoke_device_dtype(self, device, dtype):
+        out = keypoint_image(torch.rand(1, 3, 32, 40, device=device, dtype=dtype))
+        assert out.shape == (1, 1, 32, 40) and out.dtype == torch.uint8 and out.device.type == device.type
+
+    def test_errors(self):
+        with pytest.raises(ValueError, match=r"image must have 1 or 3 channels, got 2"):
+            keypoint_image(torch.rand(1, 2, 8, 8))
+        with pytest.raises(ValueError, match=r"outside \[0, 1\]"):
+            keypoint_image(torch.full((1, 3, 8, 8), 2.0))
+        with pytest.raises(TypeError, match="must be a floating-point tensor"):
+            keypoint_image(torch.zeros(1, 3, 8, 8, dtype=torch.uint8))
+        x = torch.rand(1, 3, 8, 8)
+        x[0, 1, 2, 2] = float("inf")
+        with pytest.raises(ValueError, match=r"contains non-finite values"):
+            keypoint_image(x)
 
 
 class TestToUint8Errors:
@@ -184,3 +212,27 @@ class TestToUint8Errors:
             to_uint8(torch.rand(1, 1, 4, 4), highpass=-1)
         with pytest.raises(ValueError, match="clip must be >= 1 or None, got 0.5"):
             to_uint8(torch.rand(1, 1, 4, 4), clip=0.5)
+
+
+class TestKeypointOutputOnTilde:
+    # the night frame of courbevoie (street lamps) against its evening frame, at 640 px: the keypoint image gets
+    # more correct matches (< 4 px, fixed camera) than OpenCV CLAHE on the grey image (61 vs 30 SIFT, 127 vs 25 ORB
+    # in docs/keypoints_loco.json; the pair of that camera with the widest margin, so that the test is robust)
+    PAIR = ("20140604_025707", "20140609_185705")
+
+    def test_more_correct_sift_and_orb_matches_than_clahe(self, shared_data, one_thread):
+        from illuminv_torch.data import read_image
+
+        folder = shared_data / "webcam_tilde" / "data" / "webcam" / "courbevoie"
+        rgb = torch.stack([read_image(folder / f"{stem}.png", 640) for stem in self.PAIR])
+        ours = keypoint_image(rgb)[:, 0].numpy()
+        grey = (rgb.mul(torch.tensor([0.299, 0.587, 0.114]).view(1, 3, 1, 1)).sum(1) * 255 + 0.5).to(torch.uint8)
+        clahe = [cv2.createCLAHE(2.0, (8, 8)).apply(g) for g in grey.numpy()]
+
+        def correct(images, detector, keep):
+            fa, fb = (detect_features(u, None, detector, keep) for u in images)
+            m = match_features(fa, fb, 0.8)
+            return int((np.linalg.norm(m.points_a - m.points_b, axis=1) < 4).sum())
+
+        for detector, keep in (("sift", 4000), ("orb", 2000)):
+            assert correct(ours, detector, keep) > correct(clahe, detector, keep), detector

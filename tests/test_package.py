@@ -49,16 +49,18 @@ def test_help_does_not_import_torch(argv):
 
 
 HEAVY = ("cv2", "matplotlib", "yaml", "scipy")
-"""Modules the core must not import: only the applications (cli, data, evaluation, training, transform) use them."""
+"""Modules the core must not import: only the applications (cli, data, evaluation, training, transform) use them,
+and the 8-bit output's CPU path (OpenCV, the faster tool there), loaded on its first call."""
 
 CORE_SUBPACKAGES = ("angle", "baselines", "chromaticity", "config", "frontend", "fusion", "layer", "linalg", "output", "wiener")
 
 
 def test_the_core_loads_no_heavy_module():
     """In a clean interpreter: ``import illuminv_torch``, then each public name and core subpackage in turn, then
-    the default layer, front end and a mapping config in use; after each step, which of :data:`HEAVY` it loaded
-    (a module loaded once stays loaded, so each one is charged to the first step that loaded it)."""
-    steps = ["import"] + list(il.__all__) + [f"illuminv_torch.{name}" for name in CORE_SUBPACKAGES] + ["use"]
+    the default layer, front end and a mapping config in use, then the 8-bit output; after each step, which of
+    :data:`HEAVY` it loaded (a module loaded once stays loaded, so each one is charged to the first step that
+    loaded it)."""
+    steps = ["import"] + list(il.__all__) + [f"illuminv_torch.{name}" for name in CORE_SUBPACKAGES] + ["use", "uint8"]
     code = f"""
 import importlib, json, sys
 HEAVY = {HEAVY!r}
@@ -69,20 +71,22 @@ def record(step):
     seen.update(now)
 import illuminv_torch as il
 record("import")
-for step in {steps[1:-1]!r}:
+for step in {steps[1:-2]!r}:
     importlib.import_module(step) if "." in step else getattr(il, step)
     record(step)
 import torch
 x = torch.rand(1, 3, 24, 32)
-il.to_uint8(il.IlluminationInvariant()(x)), il.Frontend("default")(x), il.FrontendTransform("rgb")(x[0])
+il.IlluminationInvariant()(x), il.Frontend("default")(x), il.FrontendTransform("rgb")(x[0])
 il.layer_from_config({{"layer": {{"lam": 0.5}}}}), il.available_presets()
 il.layer_from_config({{"layer": {{"lam": {{"rule": "resolution_aware", "width": 112}}}}}})  # a lambda rule
 record("use")
+il.to_uint8(il.IlluminationInvariant()(x)), il.keypoint_image(x)
+record("uint8")
 print(json.dumps(loaded))
 """
     loaded = json.loads(_child(code).strip().splitlines()[-1])
     assert list(loaded) == steps
-    assert {step: mods for step, mods in loaded.items() if mods} == {}
+    assert {step: mods for step, mods in loaded.items() if mods} == {"uint8": ["cv2"]}
 
 
 def test_descriptor_choices_match_the_registry():

@@ -16,10 +16,11 @@ image:
    bins (a lower ``clip`` stays closer to the min-max codes, ``None`` is the full equalisation). A monotone map:
    the output hardly depends on an increasing function of the input (gain, offset, gamma of :math:`I''`).
 
-The defaults (no high-pass, equalisation on) are the keypoint output chosen by leave-one-camera-out on the
-TILDE fixed cameras for SIFT and ORB (``docs/results.md``, "Keypoint output across light";
-``benchmarks/keypoints_loco.py``). ``equalize=False, highpass=None`` is the plain conversion the evaluation
-applies to every representation before matching and into image files.
+The defaults (no high-pass, contrast-limited equalisation with clip 3) are the 8-bit stage of the keypoint output
+chosen by leave-one-camera-out on the TILDE fixed cameras for SIFT and ORB, whose input is :math:`\nu` at a keypoint
+cut-off (:func:`~illuminv_torch.keypoint_image`; ``docs/results.md``, "Keypoint output across light";
+``benchmarks/keypoints_loco.py``). ``equalize=False`` is the plain conversion the evaluation applies to every
+representation before matching and into image files.
 
 CPU tensors without grad take an OpenCV path (``cv2.GaussianBlur`` on the area-downsampled image,
 ``cv2.addWeighted`` to 8 bits, ``cv2.calcHist`` and ``cv2.LUT``; the percentiles from ``np.sort`` of the
@@ -43,14 +44,15 @@ __all__ = ["DEFAULT_CLIP", "DEFAULT_EQUALIZE", "DEFAULT_HIGHPASS", "PERCENTILE_S
 
 _HALF_GAIN = math.sqrt(math.log(2.0) / 2.0) / math.pi  # a Gaussian of sigma px halves at this / sigma cycles/px
 
-#: High-pass of the keypoint output in cycles per image width (``None``: none), chosen by leave-one-camera-out.
+#: High-pass in cycles per image width (``None``: none); leave-one-camera-out chose none (5, 10, 20, 40 tried).
 DEFAULT_HIGHPASS: float | None = None
 
-#: Global histogram equalisation of the 8-bit codes, chosen by leave-one-camera-out.
+#: Global histogram equalisation of the 8-bit codes, chosen by leave-one-camera-out (against the min-max alone
+#: at the 0.5th, 2nd and 5th percentiles).
 DEFAULT_EQUALIZE: bool = True
 
 #: Clip limit of the equalisation's histogram in multiples of the mean bin count (``None``: no limit), chosen by
-#: leave-one-camera-out.
+#: leave-one-camera-out (2, 3, 4 and no limit tried).
 DEFAULT_CLIP: float | None = 3.0
 
 #: The percentiles are those of a regular subsample of at most this many pixels per image.
