@@ -94,7 +94,7 @@ def test_representation_registry() -> None:
         assert represent(name, x, batch_size=2).shape == (3, 1, 24, 32), name
 
 
-@pytest.mark.parametrize("name", ["shadow_free", "fused"])
+@pytest.mark.parametrize("name", ["shadow_free", "fused", "keypoint"])
 def test_layer_representations(name: str) -> None:
     x = torch.rand(2, 3, 24, 32) * 0.9 + 0.05
     out = represent(name, x)

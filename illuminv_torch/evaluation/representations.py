@@ -33,6 +33,8 @@ Registered names (``available_representations()``):
 * ``fused_u8`` — ``illuminv_torch.to_uint8(IlluminationInvariant()(x)) / 255``, the default 8-bit output for
   keypoints (keywords ``equalize`` (0 or 1) and ``highpass`` of :func:`~illuminv_torch.to_uint8`, ``highpass=0``
   for none; the others are the layer's, as for ``fused``).
+* ``keypoint`` — :func:`illuminv_torch.keypoint_image` / 255, the keypoint image for SIFT / ORB (:math:`\nu` at
+  ``cutoff`` 5.5 cycles per width through :func:`~illuminv_torch.to_uint8`, equalisation clip ``clip`` 3).
 * ``paper`` — the paper's literal layer, ``configs/paper.yaml`` (:math:`\lambda = 0.5` px, eq. 14 with
   standardised terms); keywords are the layer's.
 
@@ -60,6 +62,7 @@ from ..chromaticity.projection import maddern_alpha, maddern_invariant
 from ..config import nest_settings
 from ..fusion.settings import FusionSettings
 from ..layer import IlluminationInvariant
+from ..output import DEFAULT_CLIP, KEYPOINT_CUTOFF, keypoint_image
 from ..output.uint8 import to_uint8 as to_uint8_batch
 from ..wiener import WienerSettings, log_image, wiener_decompose
 from .uint8 import to_uint8
@@ -323,6 +326,11 @@ def _fused_u8(
     if highpass is not None:  # 0 on the command line: no high-pass
         options["highpass"] = highpass if highpass > 0 else None
     return to_uint8_batch(fused, **options).float() / 255.0
+
+
+@register_representation("keypoint", "illuminv_torch.keypoint_image: nu at 5.5 cycles per width, equalised 8 bits")
+def _keypoint(batch: torch.Tensor, cutoff: float = KEYPOINT_CUTOFF, clip: float = DEFAULT_CLIP) -> torch.Tensor:
+    return keypoint_image(_as_rgb(batch), cutoff=cutoff, clip=clip).float() / 255.0
 
 
 @register_representation("paper", "the paper's literal layer (configs/paper.yaml: lam = 0.5 px, eq. 14)")
