@@ -94,7 +94,7 @@ def test_representation_registry() -> None:
         assert represent(name, x, batch_size=2).shape == (3, 1, 24, 32), name
 
 
-@pytest.mark.parametrize("name", ["shadow_free", "fused"])
+@pytest.mark.parametrize("name", ["shadow_free", "fused", "keypoint"])
 def test_layer_representations(name: str) -> None:
     x = torch.rand(2, 3, 24, 32) * 0.9 + 0.05
     out = represent(name, x)
@@ -176,7 +176,7 @@ def test_representation_keys_come_from_the_signatures():
     assert representation_keys("nu") == layer_keys
     assert representation_keys("raw") == {}
     assert set(representation_keys("fused")) == set(layer_keys)
-    assert set(representation_keys("fused_u8")) == set(layer_keys) | {"clip", "highpass"}
+    assert set(representation_keys("fused_u8")) == set(layer_keys) | {"equalize", "highpass"}
     assert get_representation("fused:fusion_weight=0.5").keywords == {"fusion_weight": 0.5}
 
 
@@ -243,6 +243,22 @@ class TestSiftFeatures:
             matching.sift_features(np.zeros((8, 8), dtype=np.float32))
         with pytest.raises(ValueError, match="the describe image must have the size of its detect image"):
             matching.sift_features(np.zeros((8, 8), np.uint8), np.zeros((8, 9), np.uint8))
+
+
+class TestDetectFeatures:
+    def test_orb_matches_of_a_known_shift_by_hamming_distance(self) -> None:
+        a = _texture()
+        shift = np.float32([[1, 0, 7], [0, 1, -4]])
+        b = cv2.warpAffine(a, shift, (a.shape[1], a.shape[0]), borderMode=cv2.BORDER_REFLECT)
+        fa, fb = (matching.detect_features(v, None, "orb", 500) for v in (a, b))
+        assert fa.descriptors.dtype == np.uint8 and fa.descriptors.shape[1] == 32 and len(fa) <= 500
+        m = matching.match_features(fa, fb)
+        assert len(m) > 50 and correct_matches(m, np.vstack([shift, [0, 0, 1]]), 3.0).mean() > 0.9
+
+    def test_error_messages(self) -> None:
+        with pytest.raises(ValueError, match="detector must be one of sift, orb, got 'surf'"):
+            matching.detect_features(np.zeros((8, 8), np.uint8), detector="surf")
+        assert len(matching.detect_features(np.zeros((40, 40), np.uint8), detector="orb")) == 0
 
 
 class TestRansacInliers:

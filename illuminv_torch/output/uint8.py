@@ -1,95 +1,230 @@
 r"""The 8-bit output stage for keypoint pipelines: :func:`to_uint8`.
 
 A representation such as :math:`I''` is a float image of free scale (log units, or standardised). SIFT,
-ORB and image files need 8 bits. With ``local=True`` (default) :func:`to_uint8` is a local contrast
-normalisation in three steps, all relative to the image size:
+ORB and image files need 8 bits. :func:`to_uint8` maps each image in up to three steps, all relative to the
+image:
 
-1. a high-pass: subtract a Gaussian blur that halves at :data:`DEFAULT_HIGHPASS` cycles per image width
-   (:math:`\sigma = 0.187\,w / 40`, 3 px at 640 px). The layer's :math:`\nu` keeps everything above
-   2.3 cycles per width, the band whole-image place recognition needs; keypoint detectors and descriptors
-   work at a few pixels and match better without the coarser bands (measured: correct SIFT matches night vs
-   day on the TILDE tuning frames 763 without, 977 with; ``docs/results.md``, "8-bit output");
-2. a robust min-max to :math:`[0, 1]` (the 0.5th percentile to 0, the 99.5th to 1, clipped: independent of the
-   scale and offset and of a few extreme pixels);
-3. CLAHE (``kornia.enhance.equalize_clahe``, 8 x 8 tiles, clip limit :data:`DEFAULT_CLIP`), then rounding.
+1. (``highpass``) subtract a Gaussian blur that halves at ``highpass`` cycles per image width
+   (:math:`\sigma = 0.187\,w / c`);
+2. a robust min-max to the codes 0..255 (the ``low``-th percentile to 0, the ``high``-th to 255, clipped,
+   rounded): independent of the scale and offset and of a few extreme pixels;
+3. (``equalize``) global histogram equalisation of those codes: the code :math:`v` of a pixel becomes
+   :math:`\mathrm{round}(255\,(C(v) - C(v_0)) / (N - C(v_0)))` with :math:`C` the cumulative histogram,
+   :math:`v_0` the lowest code present and :math:`N` the pixel count (OpenCV's ``equalizeHist``). With ``clip``
+   the histogram is first contrast-limited as CLAHE does it in each tile, here once for the whole image: every
+   bin is cut at ``clip`` times the mean bin count :math:`N / 256` and the excess spread evenly over the 256
+   bins (a lower ``clip`` stays closer to the min-max codes, ``None`` is the full equalisation). A monotone map:
+   the output hardly depends on an increasing function of the input (gain, offset, gamma of :math:`I''`).
 
-``local=False`` is step 2 alone: the plain conversion the evaluation applies to every representation before
-SIFT and into image files. The defaults were chosen on the TILDE tuning frames (``--day-offset 1``).
+The defaults (no high-pass, contrast-limited equalisation with clip 3) are the 8-bit stage of the keypoint output
+chosen by leave-one-camera-out on the TILDE fixed cameras for SIFT and ORB, whose input is :math:`\nu` at a keypoint
+cut-off (:func:`~illuminv_torch.keypoint_image`; ``docs/results.md``, "Keypoint output across light";
+``benchmarks/keypoints_loco.py``). ``equalize=False`` is the plain conversion the evaluation applies to every
+representation before matching and into image files.
+
+CPU tensors without grad take an OpenCV path (``cv2.GaussianBlur`` on the area-downsampled image,
+``cv2.addWeighted`` to 8 bits, ``cv2.calcHist`` and ``cv2.LUT``; the percentiles from ``np.sort`` of the
+subsample), measured at 0.44-0.56 x OpenCV's CLAHE per 480 x 640 image (``benchmarks/uint8_cost.py``); CUDA
+tensors, and tensors that require grad, take the torch path. Both take the percentiles of the same regular
+subsample (every :math:`k`-th pixel in raster order, at most :data:`PERCENTILE_SAMPLES` of them) and compute
+the same codes, except where :math:`a x + b` lies within float rounding of a half code (tested: at most 1 in
+10\ :sup:`4` pixels differ, by at most 2 codes).
 """
 
 from __future__ import annotations
 
 import math
 
-import kornia
 import torch
 
 from .._checks import check_image
-from ..fusion.mask import gaussian_blur_large
+from ..fusion.mask import downsample_factor, gaussian_blur_large
 
-__all__ = ["DEFAULT_CLIP", "DEFAULT_HIGHPASS", "to_uint8"]
+__all__ = ["DEFAULT_CLIP", "DEFAULT_EQUALIZE", "DEFAULT_HIGHPASS", "PERCENTILE_SAMPLES", "to_uint8"]
 
 _HALF_GAIN = math.sqrt(math.log(2.0) / 2.0) / math.pi  # a Gaussian of sigma px halves at this / sigma cycles/px
 
-#: CLAHE clip limit of the local contrast normalisation, chosen on the tuning split (2 and 4 matched less).
-DEFAULT_CLIP: float = 3.0
+#: High-pass in cycles per image width (``None``: none); leave-one-camera-out chose none (5, 10, 20, 40 tried).
+DEFAULT_HIGHPASS: float | None = None
 
-#: High-pass of the local contrast normalisation in cycles per image width, chosen on the tuning split (10, 20,
-#: 40, 60, 90 tried).
-DEFAULT_HIGHPASS: float = 40.0
+#: Global histogram equalisation of the 8-bit codes, chosen by leave-one-camera-out (against the min-max alone
+#: at the 0.5th, 2nd and 5th percentiles).
+DEFAULT_EQUALIZE: bool = True
 
-#: Images with a side below this (16 px: 2 px per tile) skip the local normalisation (too few pixels per tile).
-_MIN_LOCAL_SIDE = 16
-_QUANTILE_SAMPLES = 1 << 20  # torch.quantile's input limit is 16M; a regular subsample of 1M is plenty
+#: Clip limit of the equalisation's histogram in multiples of the mean bin count (``None``: no limit), chosen by
+#: leave-one-camera-out (2, 3, 4 and no limit tried).
+DEFAULT_CLIP: float | None = 3.0
+
+#: The percentiles are those of a regular subsample of at most this many pixels per image.
+PERCENTILE_SAMPLES = 1 << 14
 
 
-def _percentiles(values: torch.Tensor, low: float, high: float) -> tuple[torch.Tensor, torch.Tensor]:
-    step = max(1, values.shape[1] // _QUANTILE_SAMPLES)
-    q = torch.tensor([low / 100.0, high / 100.0], dtype=values.dtype, device=values.device)
-    lo, hi = torch.quantile(values[:, ::step], q, dim=1)
-    return lo.view(-1, 1, 1, 1), hi.view(-1, 1, 1, 1)
+def _step(n: int) -> int:
+    return max(1, -(-n // PERCENTILE_SAMPLES))
+
+
+def _scale(lo: float, hi: float) -> tuple[float, float]:
+    """``(a, b)`` with ``a * lo + b = 0`` and ``a * hi + b = 255``; ``(0, 0)`` for a constant image."""
+    if not hi - lo > 1e-12:
+        return 0.0, 0.0
+    a = 255.0 / (hi - lo)
+    return a, -lo * a
+
+
+def _torch_codes(x: torch.Tensor, low: float, high: float, highpass: float | None) -> torch.Tensor:
+    """Steps 1-2 in torch: the ``(B, 1, H, W)`` uint8 codes."""
+    if highpass is not None:
+        x = x - gaussian_blur_large(x, _HALF_GAIN * x.shape[-1] / highpass)
+    flat = x.flatten(1)
+    q = torch.tensor([low / 100.0, high / 100.0], dtype=torch.float64, device=x.device)
+    lo, hi = torch.quantile(flat[:, :: _step(flat.shape[1])].double(), q, dim=1).cpu().tolist()
+    codes = []
+    for i in range(x.shape[0]):
+        a, b = _scale(lo[i], hi[i])
+        codes.append(torch.round(x[i] * a + b).clamp_(0, 255).to(torch.uint8))
+    return torch.stack(codes)
+
+
+def _limited_lut(hist, clip: float):
+    """The contrast-limited equalisation's 8-bit LUT of one 256-bin NumPy histogram: bins cut at ``clip`` times the
+    mean bin count, the excess spread evenly, then the cumulative map of step 3 (float64, rounded half to even)."""
+    import numpy as np
+
+    n = float(hist.sum())
+    limit = clip * n / 256.0
+    limited = np.minimum(hist, limit) + np.maximum(hist - limit, 0.0).sum() / 256.0
+    cum = np.cumsum(limited)
+    base = cum[int(np.argmax(hist > 0))]  # C(v0), v0 the lowest code present
+    return np.rint(255.0 * (cum - base) / max(n - base, 1e-12)).clip(0, 255).astype(np.uint8)
+
+
+def _torch_equalize(codes: torch.Tensor, clip: float | None) -> torch.Tensor:
+    """Step 3 in torch per image of ``(B, 1, H, W)`` uint8 codes: the LUT of OpenCV's ``equalizeHist`` or, with
+    ``clip``, of the contrast-limited equalisation."""
+    b = codes.shape[0]
+    flat = codes.flatten(1).long()
+    n = flat.shape[1]
+    hist = torch.zeros(b, 256, dtype=torch.long, device=codes.device).scatter_add_(1, flat, torch.ones_like(flat))
+    if clip is not None:  # 256 numbers per image: the LUT is built on the host
+        lut = torch.stack([torch.from_numpy(_limited_lut(h.double().numpy(), clip)) for h in hist.cpu()])
+        return lut.to(codes.device).gather(1, flat).view_as(codes)
+    cum = hist.cumsum(1)
+    first = (hist > 0).long().argmax(1, keepdim=True)  # the lowest code present
+    base = cum.gather(1, first)
+    scale = (255.0 / (n - base).clamp_min(1).float()).float()
+    lut = torch.round((cum - base).float() * scale).clamp_(0, 255)
+    lut = torch.where(base == n, first.float().expand(-1, 256), lut)  # a constant image keeps its code
+    return lut.to(torch.uint8).gather(1, flat).view_as(codes)
+
+
+def _cv_image(x, low: float, high: float, highpass: float | None, equalize: bool, clip: float | None):
+    """Steps 1-3 of one ``(H, W)`` float32 NumPy image with OpenCV (the CPU path)."""
+    import cv2
+    import numpy as np
+
+    blur = x
+    if highpass is not None:
+        sigma = _HALF_GAIN * x.shape[-1] / highpass
+        s = downsample_factor(sigma)
+        h, w = x.shape
+        small = cv2.resize(x, (w // s, h // s), interpolation=cv2.INTER_AREA) if s > 1 else x
+        sigma_s = math.sqrt(max(sigma**2 - (s * s - 1) / 12.0, 0.25)) / s  # gaussian_blur_large's residual
+        radius = max(1, math.ceil(3.0 * sigma_s))
+        blur = cv2.GaussianBlur(small, (2 * radius + 1, 2 * radius + 1), sigma_s, borderType=cv2.BORDER_REFLECT)
+        if s > 1:
+            blur = cv2.resize(blur, (w, h), interpolation=cv2.INTER_LINEAR)
+    step = _step(x.size)
+    sample = np.sort(x.ravel()[::step] - blur.ravel()[::step] if highpass is not None else x.ravel()[::step])
+    m = sample.size
+
+    def percentile(q: float) -> float:  # torch.quantile's linear interpolation between order statistics
+        p = q / 100.0 * (m - 1)
+        f, c = math.floor(p), math.ceil(p)
+        t, vf, vc = p - f, float(sample[f]), float(sample[c])
+        return vf + (vc - vf) * t if t < 0.5 else vc - (vc - vf) * (1.0 - t)
+
+    a, b = _scale(percentile(low), percentile(high))
+    if highpass is None:
+        codes = cv2.addWeighted(x, a, x, 0.0, b, dtype=cv2.CV_8U)
+    else:
+        codes = cv2.addWeighted(x, a, blur, -a, b, dtype=cv2.CV_8U)
+    if not equalize:
+        return codes
+    if clip is None:
+        return cv2.equalizeHist(codes)
+    hist = cv2.calcHist([codes], [0], None, [256], [0, 256]).ravel().astype(np.float64)
+    return cv2.LUT(codes, _limited_lut(hist, clip))
+
+
+def _cv_path_exact(image: torch.Tensor, highpass: float | None) -> bool:
+    """Whether the OpenCV path computes the torch path's codes: a CPU tensor without grad whose sides the
+    high-pass's area factor divides (OpenCV's and torch's area averages differ on partial windows)."""
+    if image.device.type != "cpu" or image.requires_grad:
+        return False
+    if highpass is None:
+        return True
+    s = downsample_factor(_HALF_GAIN * image.shape[-1] / highpass)
+    return image.shape[-2] % s == 0 and image.shape[-1] % s == 0
 
 
 def to_uint8(
     image: torch.Tensor,
-    local: bool = True,
-    clip: float = DEFAULT_CLIP,
+    equalize: bool = DEFAULT_EQUALIZE,
+    clip: float | None = DEFAULT_CLIP,
     low: float = 0.5,
     high: float = 99.5,
     highpass: float | None = DEFAULT_HIGHPASS,
 ) -> torch.Tensor:
-    """8-bit images of a single-channel batch: (``local``) high-pass, robust min-max, (``local``) CLAHE.
+    r"""8-bit images of a single-channel batch: (``highpass``) high-pass, robust min-max, (``equalize``)
+    global histogram equalisation.
+
+    The keypoint output of the layer: ``to_uint8(IlluminationInvariant()(x))`` is what SIFT and ORB take
+    (:math:`u = \mathrm{eq}(\mathrm{round}(a x + b))`, :math:`a x + b` mapping the ``low``-th percentile of
+    the (high-passed) image to 0 and the ``high``-th to 255, clipped).
 
     Args:
         image: float :math:`(B, 1, H, W)` of any scale (e.g. ``IlluminationInvariant()(x)``); finite.
-        local: apply the local contrast normalisation (the high-pass and CLAHE with 8 x 8 tiles, clip limit
-            ``clip``; CLAHE is skipped for images with a side under 16 px).
-        clip: CLAHE clip limit (> 0).
+        equalize: apply the global histogram equalisation to the codes.
+        clip: with ``equalize``, cut the histogram at ``clip`` times its mean bin count first (>= 1; ``None``: no
+            limit, OpenCV's ``equalizeHist``).
         low: percentile (0..100) mapped to 0.
         high: percentile (0..100) mapped to 255.
-        highpass: with ``local``, first subtract a Gaussian blur that halves at ``highpass`` cycles per image
-            width (> 0; ``None``: no high-pass).
+        highpass: first subtract a Gaussian blur that halves at ``highpass`` cycles per image width (> 0;
+            ``None``: no high-pass).
 
     Returns:
         ``torch.uint8`` :math:`(B, 1, H, W)` on the input's device; a constant image gives all zeros.
+
+    Raises:
+        ValueError: not one channel (the message names the conversion to make first), not 4-D, non-finite
+            values, or a bad ``low`` / ``high`` / ``highpass``.
+        TypeError: not a floating-point tensor.
 
     Example:
         >>> to_uint8(torch.randn(2, 1, 32, 48)).dtype
         torch.uint8
     """
+    if isinstance(image, torch.Tensor) and image.ndim == 4 and image.shape[1] != 1:
+        raise ValueError(
+            f"to_uint8 takes one channel (B, 1, H, W); got {image.shape[1]} channels (shape {tuple(image.shape)}): "
+            "convert first, e.g. IlluminationInvariant()(x) or kornia.color.rgb_to_grayscale(x)"
+        )
     image = check_image(image, "image", channels=(1,), value_range=None)
     if not 0 <= low < high <= 100:
         raise ValueError(f"need 0 <= low < high <= 100, got low={low}, high={high}")
-    if not clip > 0:
-        raise ValueError(f"clip must be > 0, got {clip}")
     if highpass is not None and not highpass > 0:
         raise ValueError(f"highpass must be > 0 or None, got {highpass}")
-    x = image.detach().float()
-    if local and highpass is not None:
-        x = x - gaussian_blur_large(x, _HALF_GAIN * x.shape[-1] / highpass)
-    lo, hi = _percentiles(x.flatten(1), low, high)
-    span = hi - lo
-    unit = ((x - lo) / span.clamp_min(1e-12)).clamp(0.0, 1.0) * (span > 1e-12)
-    if local and min(x.shape[-2:]) >= _MIN_LOCAL_SIDE:
-        unit = kornia.enhance.equalize_clahe(unit, clip_limit=float(clip), grid_size=(8, 8))
-    return (unit * 255.0 + 0.5).clamp(0, 255).to(torch.uint8)
+    if clip is not None and not clip >= 1:
+        raise ValueError(f"clip must be >= 1 or None, got {clip}")
+    if image.shape[0] == 0:
+        return torch.zeros(image.shape, dtype=torch.uint8, device=image.device)
+    if _cv_path_exact(image, highpass):
+        import numpy as np
+
+        x = image.float().contiguous().numpy()
+        if x.shape[0] == 1:
+            return torch.from_numpy(_cv_image(x[0, 0], low, high, highpass, equalize, clip))[None, None]
+        out = np.stack([_cv_image(x[i, 0], low, high, highpass, equalize, clip) for i in range(x.shape[0])])
+        return torch.from_numpy(out[:, None])
+    codes = _torch_codes(image.detach().float(), low, high, highpass)
+    return _torch_equalize(codes, clip) if equalize else codes
