@@ -23,7 +23,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
-REPRESENTATIONS = ["raw", "clahe", "ciconv_w", "fused", "fused_u8"]
+REPRESENTATIONS = ["raw", "clahe", "ciconv_w", "fused", "keypoint"]
 
 ENTRIES: list[dict] = [
     {

@@ -76,7 +76,7 @@ DESCRIPTOR_NAMES: tuple[str, ...] = ("thumbnail", "patchnorm", "hog")
 equal), spelled out so that the parser needs no torch import."""
 
 
-DEMO_DEFAULTS: tuple[str, ...] = ("raw", "stretch", "clahe", "nu", "nu_clahe", "fused", "fused_u8", "paper")
+DEMO_DEFAULTS: tuple[str, ...] = ("raw", "stretch", "clahe", "nu", "nu_clahe", "fused", "keypoint", "paper")
 """What ``illuminv demo`` compares without ``--representations``: :data:`illuminv_torch.evaluation.demo.
 DEMO_REPRESENTATIONS` (a test keeps them equal), spelled out so that the parser needs no torch import."""
 

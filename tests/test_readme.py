@@ -115,3 +115,20 @@ def test_results_file_entries_say_what_and_how(entry):
     record = RESULTS[entry]
     assert record["command"].startswith("illuminv ") and record["what"] and record["results"]
     assert {"commit", "torch", "python"} <= set(record["versions"])
+
+
+def test_readme_keypoint_table_is_the_leave_one_camera_out_file():
+    loco = json.loads((ROOT / "docs" / "keypoints_loco.json").read_text())
+    lines = README.split("<!-- keypoint table:", 1)[1].splitlines()[1:]
+    start = next(i for i, ln in enumerate(lines) if ln.startswith("|"))
+    table = lines[start:]
+    table = table[: next(i for i, ln in enumerate(table) if not ln.startswith("|"))][2:]
+    expected = {(r["camera"], r["detector"].upper()): r for r in loco["table"]}
+    assert len(table) == len(expected) == 6
+    for line in table:
+        cells = [c.strip().replace("**", "") for c in line.strip("|").split("|")]
+        record = expected[(cells[0].split(" ")[0], cells[1])]
+        for cell, key in zip(cells[2:], ("raw", "clahe", "nu", "I''", "chosen")):
+            count = record[key]["correct"]
+            assert cell == (f"{count}" if key == "clahe" else f"{count} ({record[key]['x_clahe']:.2f}×)"), (cells, key)
+    assert loco["default"] == "nu_c5_ceq3" and all(f["choice"] == loco["default"] for f in loco["folds"].values())

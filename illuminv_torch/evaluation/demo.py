@@ -51,14 +51,14 @@ from .vpr import score_vpr
 
 __all__ = ["DEMO_REPRESENTATIONS", "display_name", "run_demo"]
 
-DEMO_REPRESENTATIONS: tuple[str, ...] = ("raw", "stretch", "clahe", "nu", "nu_clahe", "fused", "fused_u8", "paper")
+DEMO_REPRESENTATIONS: tuple[str, ...] = ("raw", "stretch", "clahe", "nu", "nu_clahe", "fused", "keypoint", "paper")
 """The representations the demo compares by default."""
 
 FIGURE_REPRESENTATIONS: tuple[str, ...] = ("raw", "clahe", "fused")
 """What the figures show: the default layer's output next to the grey image and CLAHE (computed for the figures
 when the table does not compare them)."""
 
-KEYPOINT_REPRESENTATION = "fused"
+KEYPOINT_REPRESENTATION = "keypoint"
 """The representation whose per-pair SIFT matches pick the pair that the match figures draw (its median pair)."""
 
 _NAMES: dict[str, str] = {
@@ -73,6 +73,7 @@ _NAMES: dict[str, str] = {
     "shadow_free": "Shadow-free invariant I′",
     "fused": "Fused I″ (default layer)",
     "fused_u8": "8-bit output to_uint8(I″)",
+    "keypoint": "Keypoint output keypoint_image",
     "paper": "The paper's layer I″ (λ = 0.5, eq. 14)",
     "clahe_kornia": "CLAHE (kornia, differentiable)",
     "msr": "Multi-scale retinex",
