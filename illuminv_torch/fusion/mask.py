@@ -1,19 +1,13 @@
-r"""The smooth brightness mask :math:`M` of eq. 14 and the Gaussian blurs it is built with.
+r"""The brightness mask :math:`M` of eq. 14 and the Gaussian blurs it is built with.
 
-The paper builds :math:`M` "from the original image with a large Gaussian filter" so that dim regions, where
-the chromaticity of :math:`I'` carries no information, are represented by :math:`\nu`; it gives no :math:`\sigma`.
-Here :math:`M = G_\sigma * \mathrm{grey}(I)` with :math:`\sigma` a fraction of the shorter image side (default 0.1),
-so the mask looks the same at every resolution.
-
-A Gaussian of tens of pixels is applied to a downsampled copy: the image is area-averaged by the integer
-:math:`s = \lfloor \sigma / 3\,\mathrm{px} \rfloor` (:func:`downsample_factor`), blurred there with the residual
+:math:`M = [G_\sigma * \mathrm{grey}(I)]_0^1` with :math:`\sigma` a fraction of the shorter image side (the paper
+says only "a large Gaussian filter"). A large Gaussian is applied to the image area-averaged by
+:math:`s = \lfloor \sigma / 3\,\mathrm{px} \rfloor`, with the residual
 
 .. math:: \sigma_s = \sqrt{\sigma^2 - (s^2 - 1)/12}\,/\,s
 
-(the area average is a box of variance :math:`(s^2 - 1)/12`), and upsampled bilinearly, so the cost per pixel does
-not grow with :math:`\sigma`. Borders are half-sample symmetric (OpenCV's ``BORDER_REFLECT``). The result is
-within about 1 % of the dynamic range of a full-resolution Gaussian. :math:`\sigma` may be a tensor that requires
-grad (its value is read once for the discrete factor and radius, a host sync on CUDA).
+(the area average is a box of variance :math:`(s^2 - 1)/12`), then upsampled bilinearly. Borders are half-sample
+symmetric (OpenCV's ``BORDER_REFLECT``).
 """
 
 from __future__ import annotations
@@ -41,10 +35,7 @@ _TARGET_SIGMA_PX = 3.0
 
 
 def downsample_factor(sigma: float) -> int:
-    r"""The area-averaging factor :math:`s` for a blur of ``sigma`` pixels: ``floor(sigma / 3 px)``, at least 1.
-
-    The factor is discrete, so the mask is discontinuous in ``sigma`` where it switches; a ``sigma`` within 1e-3
-    below a multiple of 3 px counts as that multiple (round values sit inside a branch, not on the switch).
+    r"""The area-averaging factor :math:`s = \max(1, \lfloor \sigma / 3\,\mathrm{px} + 10^{-3} \rfloor)`.
 
     Args:
         sigma: the Gaussian :math:`\sigma` in pixels of the full image.
@@ -74,15 +65,13 @@ _cached_kernel = tensor_cache(maxsize=32)(_kernel)
 
 @tensor_cache(maxsize=32)
 def _pad_index(n: int, radius: int, device: torch.device) -> torch.Tensor:
-    """The source index of each of the ``n + 2 radius`` samples of the half-sample symmetric padding
-    (``cba|abcd|dcb``), the edge sample replicated past one period."""
+    """The source indices of the half-sample symmetric padding (``cba|abcd|dcb``) of ``n`` samples by ``radius``."""
     p = torch.arange(-radius, n + radius, device=device)
     return torch.where(p < 0, -1 - p, torch.where(p >= n, 2 * n - 1 - p, p)).clamp(0, n - 1)
 
 
 def _blur(x: torch.Tensor, sigma: float | torch.Tensor, s: int) -> torch.Tensor:
-    r"""The separable Gaussian of :math:`\sigma_s` (``sigma`` in pixels of the image before the area average by
-    ``s``) of a :math:`(B, 1, h, w)` tensor; a tensor ``sigma`` keeps its gradient."""
+    r"""The separable Gaussian of :math:`\sigma_s` (``sigma`` in pixels before the area average by ``s``)."""
     if isinstance(sigma, torch.Tensor):
         sigma_s = torch.sqrt(torch.clamp(sigma**2 - (s * s - 1) / 12.0, min=0.25)) / s
         radius = max(1, math.ceil(3.0 * float(sigma_s.detach())))
@@ -98,9 +87,8 @@ def _blur(x: torch.Tensor, sigma: float | torch.Tensor, s: int) -> torch.Tensor:
 def gaussian_blur(x: torch.Tensor, sigma_px: float) -> torch.Tensor:
     r"""Separable Gaussian blur of a :math:`(N, 1, H, W)` tensor at full resolution (a small :math:`\sigma`).
 
-    :math:`y = G_\sigma * x` with the kernel :math:`G_\sigma(k) \propto e^{-k^2 / 2\sigma^2}`,
-    :math:`|k| \le \lceil 3\sigma \rceil`, weights summing to 1; borders are half-sample symmetric (OpenCV's
-    ``BORDER_REFLECT``). :math:`\sigma` is floored at 0.5 px.
+    :math:`y = G_\sigma * x`, :math:`G_\sigma(k) \propto e^{-k^2 / 2\sigma^2}` for
+    :math:`|k| \le \lceil 3\sigma \rceil`, weights summing to 1, half-sample symmetric borders.
 
     Args:
         x: input, shape :math:`(N, 1, H, W)`.
@@ -125,12 +113,11 @@ def _blur_matrix(n: int, sigma_px: float, dtype: torch.dtype, device: torch.devi
 
 
 def gaussian_blur_gemm(maps: torch.Tensor, sigma_px: float) -> torch.Tensor:
-    r""":func:`gaussian_blur` of :math:`(B, C, H, W)` maps as two matrix products with cached blur matrices,
-    :math:`Y = G_H^\top X G_W` (faster than the convolution for many small maps).
+    r""":func:`gaussian_blur` of :math:`(B, C, H, W)` maps as :math:`Y = G_H^\top X G_W` with cached blur matrices.
 
     Args:
         maps: input, shape :math:`(B, C, H, W)`.
-        sigma_px: :math:`\sigma > 0` in pixels (floored at 0.5 px, as :func:`gaussian_blur`).
+        sigma_px: :math:`\sigma > 0` in pixels.
 
     Returns:
         The blurred maps, shape :math:`(B, C, H, W)`.
@@ -148,10 +135,7 @@ def gaussian_blur_gemm(maps: torch.Tensor, sigma_px: float) -> torch.Tensor:
 
 
 def gaussian_blur_large(x: torch.Tensor, sigma_px: float | torch.Tensor) -> torch.Tensor:
-    r"""Gaussian blur of a :math:`(B, 1, H, W)` tensor with a (large) :math:`\sigma` in pixels, via downsampling.
-
-    Area-average by :math:`s = \lfloor \sigma / 3 \rfloor`, blur with the residual
-    :math:`\sigma_s = \sqrt{\sigma^2 - (s^2 - 1)/12}\,/\,s`, upsample bilinearly (see the module doc).
+    r"""Gaussian blur with a large :math:`\sigma`: area average by :math:`s`, blur by :math:`\sigma_s`, upsample.
 
     Args:
         x: input, shape :math:`(B, 1, H, W)`.
@@ -182,22 +166,14 @@ def brightness_mask(
 ) -> torch.Tensor:
     r"""Smooth brightness mask :math:`M = [G_\sigma * \mathrm{grey}(I)]_0^1` (eq. 14).
 
-    :func:`gaussian_blur_large` of the grey image with :math:`\sigma` relative to the shorter side, clamped to
-    :math:`[0, 1]`. The RGB image is area-averaged before its grey conversion (both maps are linear; when
-    :math:`s` divides the size, the first stage is one matrix-vector product of the full image).
-
     Args:
         image: RGB :math:`(B, 3, H, W)` or grey :math:`(B, 1, H, W)` in :math:`[0, 1]`.
-        sigma: Gaussian :math:`\sigma` as a fraction of the shorter image side (default 0.1), a float or a
-            one-element tensor (learnable). Must be > 0.
+        sigma: :math:`\sigma > 0` as a fraction of the shorter image side (a float or a one-element tensor, may
+            require grad); see :class:`~illuminv_torch.fusion.FusionSettings`.
         keep: optional ``(B,)`` bool; the mask of the images where it is false is 0.
 
     Returns:
-        :math:`M`, shape :math:`(B, 1, H, W)`, high where the neighbourhood is bright.
-
-    Shape:
-        - Input: :math:`(B, 3, H, W)` or :math:`(B, 1, H, W)`.
-        - Output: :math:`(B, 1, H, W)`.
+        :math:`M`, :math:`(B, 1, H, W)`.
 
     Example:
         >>> brightness_mask(torch.rand(2, 3, 64, 80)).shape

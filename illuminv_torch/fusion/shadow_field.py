@@ -1,37 +1,29 @@
-r"""Shadow compensation from the illuminant coordinate of the log-chromaticity (the layer's default; not in the
-paper).
+r"""Shadow compensation from the illuminant coordinate of the log-chromaticity (not in the paper).
 
-The shadow-free invariant :math:`I'` (eq. 13) projects the log-chromaticity :math:`\chi'` orthogonally to the
-illumination direction; the coordinate it discards, :math:`L = \chi' \cdot e` (the projection at
-:math:`\theta - 90°`), is the one a shadow moves. Inside one material (one value of :math:`I'`) a cast shadow
-changes the log intensity :math:`f` by :math:`\Delta f` and :math:`L` by :math:`c\, \Delta f` with one :math:`c` per
-image (the sun and sky spectra; eq. 10), whereas texture, shading and albedo change :math:`f` alone. On copies of
-:math:`f, I', L` blurred by :math:`\sigma` (:data:`DEFAULT_FIELD_SIGMA` of the shorter side), with the exposed
-pixels grouped into :data:`DEFAULT_FIELD_BINS` quantile bins :math:`k` of :math:`I'` and the within-bin
-covariances pooled over the bins,
+:math:`I'` (eq. 13) projects the log-chromaticity :math:`\chi'` at :math:`\theta`; :math:`L` projects it at
+:math:`\theta - 90°`, the coordinate a shadow moves. Within one material a cast shadow changes the log intensity
+:math:`f` by :math:`\Delta f` and :math:`L` by :math:`c\,\Delta f` (one :math:`c` per image, eq. 10); texture,
+shading and albedo change :math:`f` alone. On :math:`f, I', L` blurred by :math:`\sigma`, over the exposed pixels
+grouped into quantile bins :math:`k` of :math:`I'`, with pooled within-bin (co)variances,
 
 .. math::
     a = \frac{\sum_k \mathrm{cov}_k(f, L)}{\sum_k \mathrm{var}_k(f)}, \qquad
     \beta = \frac{\sum_k \mathrm{cov}_k(f, L)}{\sum_k \mathrm{var}_k(L)}, \qquad R^2 = a\, \beta .
 
-The **evidence** of cast shadows (:data:`EVIDENCE_SLOPE` :math:`= (a_0, a_1)`, :data:`EVIDENCE_R2`
-:math:`= (r_0, r_1)`) and the **illumination field** (the brightness the shadowed pixels lack) are
+The shadow **evidence** :math:`g` and the illumination **field** :math:`u` are
 
 .. math::
     g = \big[\tfrac{a - a_0}{a_1 - a_0}\big]_0^1 \big[\tfrac{R^2 - r_0}{r_1 - r_0}\big]_0^1, \qquad
     u = \min\big(0,\ \beta\, (L - L_{\mathrm{lit}}(I'))\big),
 
-with :math:`L_{\mathrm{lit}}` the :data:`DEFAULT_LIT_QUANTILE` quantile of :math:`L` in each bin (the sunlit end
-of the material; an empty bin takes the largest of the others), interpolated linearly in :math:`I'` between the
-bins' median :math:`I'`. The compensated log image is :math:`\tilde f = f - t\, g\, u` with :math:`t` the
-per-image trust in :math:`I'`. :math:`\beta` (the least-squares prediction of :math:`f` from :math:`L`) rather
-than :math:`1/a` because the blurred within-material variance of :math:`f` still holds achromatic albedo.
+with :math:`(a_0, a_1)` = :data:`EVIDENCE_SLOPE`, :math:`(r_0, r_1)` = :data:`EVIDENCE_R2` and
+:math:`L_{\mathrm{lit}}` the :data:`DEFAULT_LIT_QUANTILE` quantile of :math:`L` per bin (an empty bin takes the
+largest of the others), linear in :math:`I'` between the bins' medians. The compensated log image is
 
-The field is smooth, so a shadow's plateau is lifted but its sharp outline stays; images without evidence are
-returned exactly as they are. The statistics run on the image block-averaged by an integer :math:`s` to 32-63
-pixels on its shorter side (at least :math:`\lfloor \sigma / 3\,\mathrm{px} \rfloor`; the Gaussian then blurs
-the remaining :math:`\sqrt{\sigma^2 - (s^2 - 1)/12}\,/\,s` px), so their cost does not grow with the image; a grid
-with under 16 pixels per bin gets no evidence, and :math:`u` is upsampled bilinearly.
+.. math:: \tilde f = f - t\, g\, u
+
+with :math:`t` the per-image trust in :math:`I'`. The statistics run on the image block-averaged to 32-63 pixels
+on its shorter side; a grid with under 16 pixels per bin gets :math:`g = 0`.
 """
 
 from __future__ import annotations
@@ -97,23 +89,18 @@ def shadow_field(
     bins: int = DEFAULT_FIELD_BINS,
     eps: float = 1.0 / 255.0,
 ) -> ShadowField:
-    r"""The illumination field :math:`u` and the shadow evidence :math:`g` of each image (module docstring).
+    r"""The illumination field :math:`u` and the shadow evidence :math:`g` of each image (see the module doc).
 
     Args:
         image: RGB :math:`(B, 3, H, W)` in :math:`[0, 1]`.
-        angle: the invariant angle :math:`\theta` of each image in degrees, :math:`(B,)` (:math:`I'` at
-            :math:`\theta`, :math:`L` at :math:`\theta - 90°`).
+        angle: the invariant angle :math:`\theta` of each image in degrees, :math:`(B,)`.
         chromaticity: ``"band_ratio"`` (eq. 11, default) or ``"geometric_mean"``.
         sigma: the blur :math:`\sigma` as a fraction of the shorter side (default :data:`DEFAULT_FIELD_SIGMA`).
         bins: the number of quantile bins of :math:`I'`, at least 2 (default :data:`DEFAULT_FIELD_BINS`).
-        eps: the offset of the log grey image :math:`f = \log(g + \epsilon)` (eq. 2; the layer's ``eps``).
+        eps: the offset of the log grey image :math:`f = \log(\mathrm{grey} + \epsilon)` (eq. 2).
 
     Returns:
         A :class:`ShadowField` ``(field, evidence, slope, r2)``.
-
-    Shape:
-        - image: :math:`(B, 3, H, W)`; angle: :math:`(B,)`.
-        - field: :math:`(B, 1, H, W)`; evidence, slope, r2: :math:`(B,)`.
 
     Example:
         >>> x = torch.rand(2, 3, 32, 48)
@@ -137,22 +124,18 @@ def compensate_shadows(
     chromaticity: str = "band_ratio",
     eps: float = 1.0 / 255.0,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    r""":math:`\tilde f = f - t\, g\, u`: the log image with the plateaus of its cast shadows lifted (module doc).
+    r""":math:`\tilde f = f - t\, g\, u`: the log image with the plateaus of its cast shadows lifted.
 
     Args:
         f: the log grey image of ``image`` (eq. 2), :math:`(B, 1, H, W)`.
         image: RGB :math:`(B, 3, H, W)` in :math:`[0, 1]`.
         angle: the invariant angle of each image in degrees, :math:`(B,)`.
-        trust: per-image :math:`t \in [0, 1]`, :math:`(B,)`; ``None``: 1. Nothing is computed when every
-            :math:`t` is 0, and only the fields with :math:`t g > 0` are upsampled (outside ``torch.compile``).
+        trust: per-image :math:`t \in [0, 1]`, :math:`(B,)`; ``None``: 1.
         chromaticity: ``"band_ratio"`` (default) or ``"geometric_mean"``.
-        eps: the offset of :math:`f` (the layer's ``eps``).
+        eps: the offset of :math:`f`.
 
     Returns:
         ``(f_tilde, evidence)``: :math:`\tilde f` :math:`(B, 1, H, W)` and :math:`t g` :math:`(B,)`.
-
-    Shape:
-        - f: :math:`(B, 1, H, W)`; image: :math:`(B, 3, H, W)`; angle, trust: :math:`(B,)`.
 
     Example:
         >>> x = torch.rand(2, 3, 32, 48)
@@ -186,8 +169,7 @@ def compensate_shadows(
 
 
 def _upsample(small: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    """The small field at the image's size, bilinearly (the grid covers the image but the at most ``s - 1`` far
-    rows and columns that the block average leaves out)."""
+    """The small field bilinearly upsampled to ``size``."""
     return BilinearUp.apply(small, tuple(size), False) if tuple(size) != small.shape[-2:] else small
 
 
@@ -195,8 +177,7 @@ def _upsample(small: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
 def _quantile_ranks(
     n: int, bins: int, dtype: torch.dtype, device: torch.device
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``(below, above, weight)``: the order statistics and weights of the ``2 bins - 1`` quantiles at
-    ``j / (2 bins)`` of ``n`` values, as :func:`torch.quantile` interpolates them (linearly)."""
+    """``(below, above, weight)`` of the quantiles at ``j / (2 bins)`` of ``n`` values, as :func:`torch.quantile`."""
     ranks = torch.arange(1, 2 * bins, dtype=dtype, device=device) / (2 * bins) * (n - 1)
     below = ranks.long()
     return below, ranks.ceil().long(), ranks - below
@@ -205,7 +186,7 @@ def _quantile_ranks(
 def _small_field(
     x: torch.Tensor, angle: torch.Tensor, chromaticity: str, sigma: float, bins: int, eps: float
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``(u on the small grid, g, a, R^2)`` of an RGB batch in the compute dtype (the module docstring)."""
+    """``(u on the small grid, g, a, R^2)`` of an RGB batch in the compute dtype."""
     b, _, h, w = x.shape
     sigma_px = max(sigma * min(h, w), 0.5)
     s = max(downsample_factor(sigma_px), min(h, w) // _GRID)
