@@ -1,11 +1,5 @@
-r"""Bilinear upsampling as matrix products (the resampling of :mod:`illuminv_torch.fusion.mask` and
-:mod:`illuminv_torch.fusion.shadow_field`).
-
-:class:`BilinearUp` is ``F.interpolate(mode="bilinear", align_corners=False)`` computed as
-:math:`U_H\, X\, U_W^\top` with the 1-D interpolation matrices :math:`U` of :func:`interpolation_matrix`, in the
-forward and (as the adjoint :math:`U_H^\top G\, U_W`) in the backward, in place of PyTorch's single-threaded CPU
-scatter loop backward; equal to ``F.interpolate`` up to rounding.
-"""
+r"""Bilinear upsampling (``F.interpolate(mode="bilinear", align_corners=False)``) as matrix products
+:math:`U_H\, X\, U_W^\top`, with the adjoint :math:`U_H^\top G\, U_W` as its backward."""
 
 from __future__ import annotations
 
@@ -25,9 +19,7 @@ def small_size(h: int, w: int, s: int) -> tuple[int, int]:
 
 @tensor_cache(maxsize=32)
 def interpolation_matrix(n_in: int, n_out: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    """``(n_out, n_in)`` matrix of 1-D linear interpolation, exactly as ``F.interpolate(mode="bilinear",
-    align_corners=False)`` computes it for an output size (source ``(i + 0.5) n_in / n_out - 0.5``, clamped at 0,
-    upper neighbour clamped at ``n_in - 1``)."""
+    """``(n_out, n_in)`` 1-D linear interpolation matrix, source ``max((i + 0.5) n_in / n_out - 0.5, 0)``."""
     scale = n_in / n_out
     m = torch.zeros(n_out, n_in, dtype=torch.float64)
     for i in range(n_out):
@@ -41,17 +33,8 @@ def interpolation_matrix(n_in: int, n_out: int, dtype: torch.dtype, device: torc
 
 
 class BilinearUp(torch.autograd.Function):
-    """``F.interpolate(small, size, mode="bilinear", align_corners=False)`` as two GEMMs; with ``clamp``, clamped
-    to ``[0, 1]`` in place.
-
-    Both directions are matrix products with the 1-D interpolation matrices (exactly PyTorch's weights, see
-    :func:`interpolation_matrix`): forward ``U_h small U_w^T`` (equal to ``F.interpolate`` up to rounding),
-    backward the adjoint ``U_h^T g U_w``, written with matmuls of the incoming gradient so that it is
-    differentiable (double backward) and multi-threaded; PyTorch's own CPU backward of ``upsample_bilinear2d``
-    is a single scatter loop. Bilinear interpolation is a convex combination, so the output of a mask in
-    ``[0, 1]`` is in ``[0, 1]`` in exact arithmetic; the in-place clamp only removes a rounding excess (at most
-    one ulp) and the derivative is that of the interpolation alone.
-    """
+    """``F.interpolate(small, size, mode="bilinear", align_corners=False)`` as two GEMMs (clamped to ``[0, 1]``
+    in place with ``clamp``; the derivative is that of the interpolation alone)."""
 
     @staticmethod
     def forward(ctx, small, size, clamp=True):  # type: ignore[override]

@@ -1,19 +1,8 @@
-r"""Fusion of the reflectance and the shadow-free invariant, eq. 14.
+r"""Fusion of the reflectance and the shadow-free invariant, eq. 14:
+:math:`I'' = \nu\,(1 - M) + I'\,M`.
 
-.. math::
-    I''(x, y) = \nu(x, y)\,(1 - M(x, y)) + I'(x, y)\,M(x, y).
-
-The paper is silent on the scales of :math:`\nu` (a log reflectance, zero mean by construction, spread about
-0.1-1) and :math:`I'` (a projected log-chromaticity with an arbitrary offset set by the surfaces and the
-camera). Mixed as they are, the offset of :math:`I'` would dominate wherever :math:`M` is large and the fused
-image would mostly show the mask. So each is standardised per image first (zero mean, unit standard deviation
-over the image, :math:`\sigma` floored at 0.01 so that a flat image gives about 0 with gradients bounded by 100
-— a smaller floor lets the gradient of a nearly flat image reach 1e6, past float16's range), which makes
-the two terms commensurate and the result independent of the arbitrary offset of :math:`I'`. Optional weights
-:math:`w_\nu, w_{I'}` scale the two terms (learnable in :class:`~illuminv_torch.IlluminationInvariant`).
-
-Achromatic images (no chromaticity, e.g. R = G = B night frames) have no :math:`I'` to fuse: for them the
-output is the standardised :math:`\nu` alone, never a mix with a meaningless zero :math:`I'`.
+The paper is silent on the scales of :math:`\nu` (a zero-mean log reflectance) and :math:`I'` (a log-chromaticity
+with an arbitrary offset); here each is standardised per image first (see :func:`standardize`).
 """
 
 from __future__ import annotations
@@ -32,13 +21,11 @@ _STD_FLOOR = 1e-2
 def standardize(x: torch.Tensor, weight: float | torch.Tensor = 1.0) -> torch.Tensor:
     r"""``weight`` times the per-image standardised ``x``: zero mean, unit standard deviation, std floor 0.01.
 
-    :math:`\hat x = w\,(x - \bar x) / \sqrt{\mathrm{var}(x) + 0.01^2}` over each image, with the population
-    variance computed from the centred copy (two passes: no :math:`E[x^2] - E[x]^2` cancellation for the large
-    offset of :math:`I'`). Without an autograd graph the centred copy is scaled in place (no second buffer).
+    :math:`\hat x = w\,(x - \bar x) / \sqrt{\mathrm{var}(x) + 0.01^2}` over each image (population variance).
 
     Args:
         x: input, :math:`(B, C, H, W)`.
-        weight: a float or a 0-d tensor multiplying the result (a fusion weight, may require grad).
+        weight: :math:`w`, a float or a 0-d tensor (may require grad).
 
     Returns:
         The standardised tensor, same shape as ``x``.
@@ -69,26 +56,19 @@ def fuse(
 ) -> torch.Tensor:
     r"""Fuse :math:`\nu` and :math:`I'` with the brightness mask :math:`M` (eq. 14).
 
-    :math:`I'' = a (1 - M) + b M` with :math:`a = w_\nu \hat\nu`, :math:`b = w_{I'} \hat I'`, evaluated as
-    ``torch.lerp(a, b, M)`` (the same formula in one pass).
+    :math:`I'' = a (1 - M) + b M` with :math:`a = w_\nu \hat\nu`, :math:`b = w_{I'} \hat I'`.
 
     Args:
-        nu: reflectance :math:`\nu`, shape :math:`(B, 1, H, W)`.
-        shadow_free: shadow-free invariant :math:`I'`, shape :math:`(B, 1, H, W)`.
-        mask: :math:`M` in :math:`[0, 1]`, shape :math:`(B, 1, H, W)`.
-        weights: :math:`(w_\nu, w_{I'})` multiplying the two terms, a pair of floats or a ``(2,)`` tensor.
-        normalize: standardise :math:`\nu` and :math:`I'` per image before mixing (default, see module doc);
-            ``False`` mixes them as given (the paper's literal eq. 14).
-        achromatic: optional ``(B,)`` bool; where true the output is the (standardised) :math:`w_\nu \nu`.
-        out: optional :math:`(B, 1, H, W)` tensor that receives :math:`I''` (no autograd graph only; the layer
-            writes each chunk into its output this way).
+        nu: reflectance :math:`\nu`, :math:`(B, 1, H, W)`.
+        shadow_free: shadow-free invariant :math:`I'`, :math:`(B, 1, H, W)`.
+        mask: :math:`M` in :math:`[0, 1]`, :math:`(B, 1, H, W)`.
+        weights: :math:`(w_\nu, w_{I'})`, floats or a ``(2,)`` tensor.
+        normalize: standardise :math:`\nu` and :math:`I'` per image (:func:`standardize`); ``False``: as given.
+        achromatic: optional ``(B,)`` bool; where true the output is :math:`a` alone.
+        out: optional :math:`(B, 1, H, W)` tensor that receives :math:`I''` (no autograd graph only).
 
     Returns:
-        :math:`I''`, shape :math:`(B, 1, H, W)`.
-
-    Shape:
-        - nu, shadow_free, mask: :math:`(B, 1, H, W)`.
-        - Output: :math:`(B, 1, H, W)`.
+        :math:`I''`, :math:`(B, 1, H, W)`.
 
     Example:
         >>> nu, sf, m = torch.randn(2, 1, 8, 8), torch.randn(2, 1, 8, 8), torch.rand(2, 1, 8, 8)

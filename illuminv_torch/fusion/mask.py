@@ -35,13 +35,8 @@ _TARGET_SIGMA_PX = 3.0
 
 
 def downsample_factor(sigma: float) -> int:
-    r"""The area-averaging factor :math:`s = \max(1, \lfloor \sigma / 3\,\mathrm{px} + 10^{-3} \rfloor)`.
-
-    Args:
-        sigma: the Gaussian :math:`\sigma` in pixels of the full image.
-
-    Returns:
-        :math:`s \ge 1`.
+    r"""The area-averaging factor :math:`s = \max(1, \lfloor \sigma / 3\,\mathrm{px} + 10^{-3} \rfloor)` of a blur of
+    ``sigma`` pixels.
 
     Example:
         >>> downsample_factor(2.0), downsample_factor(6.0), downsample_factor(9.6)
@@ -85,10 +80,8 @@ def _blur(x: torch.Tensor, sigma: float | torch.Tensor, s: int) -> torch.Tensor:
 
 
 def gaussian_blur(x: torch.Tensor, sigma_px: float) -> torch.Tensor:
-    r"""Separable Gaussian blur of a :math:`(N, 1, H, W)` tensor at full resolution (a small :math:`\sigma`).
-
-    :math:`y = G_\sigma * x`, :math:`G_\sigma(k) \propto e^{-k^2 / 2\sigma^2}` for
-    :math:`|k| \le \lceil 3\sigma \rceil`, weights summing to 1, half-sample symmetric borders.
+    r"""Separable Gaussian blur :math:`y = G_\sigma * x` at full resolution, :math:`G_\sigma(k) \propto
+    e^{-k^2 / 2\sigma^2}` for :math:`|k| \le \lceil 3\sigma \rceil`, weights summing to 1.
 
     Args:
         x: input, shape :math:`(N, 1, H, W)`.
@@ -114,13 +107,6 @@ def _blur_matrix(n: int, sigma_px: float, dtype: torch.dtype, device: torch.devi
 
 def gaussian_blur_gemm(maps: torch.Tensor, sigma_px: float) -> torch.Tensor:
     r""":func:`gaussian_blur` of :math:`(B, C, H, W)` maps as :math:`Y = G_H^\top X G_W` with cached blur matrices.
-
-    Args:
-        maps: input, shape :math:`(B, C, H, W)`.
-        sigma_px: :math:`\sigma > 0` in pixels.
-
-    Returns:
-        The blurred maps, shape :math:`(B, C, H, W)`.
 
     Example:
         >>> x = torch.rand(2, 3, 9, 11, dtype=torch.float64)

@@ -1,4 +1,4 @@
-"""The fusion settings of :class:`~illuminv_torch.IlluminationInvariant`: one frozen, validated object."""
+"""The fusion settings of :class:`~illuminv_torch.IlluminationInvariant`."""
 
 from __future__ import annotations
 
@@ -13,28 +13,21 @@ __all__ = ["FusionSettings"]
 
 @dataclass(frozen=True)
 class FusionSettings:
-    r"""How the layer builds :math:`M` and fuses :math:`\nu` with :math:`I'` (eq. 14), validated on creation.
+    r"""How the layer builds :math:`M` and fuses :math:`\nu` with :math:`I'` (each setting documented here once).
 
     Args:
         mask_sigma: :math:`\sigma` of the brightness mask :math:`M` as a fraction of the shorter image side
             (default 0.1; :func:`~illuminv_torch.fusion.brightness_mask`).
         weights: :math:`(w_\nu, w_{I'})`, two numbers >= 0; ``None`` (default): ``(1, 0.25)`` for the trust
-            fusion (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`, chosen on the tuning splits),
-            ``(1, 1)`` for eq. 14 (see :attr:`resolved_weights`).
-        normalize: where the scales of :math:`\nu` and :math:`I'` are equalised, chosen by measurement:
-            ``"output"`` (default) — the trust fusion (:func:`~illuminv_torch.fusion.trust_fuse`): mix in log
-            units, standardise :math:`I''`; ``True`` — eq. 14 on per-image standardised :math:`\nu, I'` (the
-            paper preset, :func:`~illuminv_torch.fusion.fuse`); ``False`` — eq. 14 on the terms as they are.
-        shadow_compensation: weight in :math:`[0, 1]` of the shadow compensation before the Wiener stage
-            (:func:`~illuminv_torch.fusion.compensate_shadows`): :math:`\nu` is then the reflectance of
-            :math:`\tilde f = f - w\, t\, g\, u`, the log image with the plateaus of its cast shadows lifted,
-            where :math:`g` is the image's shadow evidence (brightness that varies with the illuminant's colour
-            within its materials) and :math:`t` the trust; the trust fusion then mixes in :math:`I'` with
-            :math:`t g` (no :math:`I'` without that evidence). ``None`` (default): 1 for the trust fusion, 0
-            for eq. 14 (the paper preset), see :attr:`resolved_shadow_compensation`. Chosen on the tuning
-            splits (``docs/results.md``, "Shadow compensation"): it leaves every Gardens Point and TILDE
-            tuning table as :math:`\nu` has it and takes the shadow band of the labelled photos from 0.45-1.09
-            to 0.01-0.32 where the evidence is on.
+            fusion (:data:`~illuminv_torch.fusion.DEFAULT_SHADOW_FREE_WEIGHT`), ``(1, 1)`` for eq. 14.
+        normalize: ``"output"`` (default): the trust fusion (:func:`~illuminv_torch.fusion.trust_fuse`);
+            ``True``: eq. 14 on per-image standardised :math:`\nu, I'` (the paper preset,
+            :func:`~illuminv_torch.fusion.fuse`); ``False``: eq. 14 on the terms as they are.
+        shadow_compensation: weight :math:`w \in [0, 1]` of the shadow compensation before the Wiener stage:
+            :math:`\nu` is the reflectance of :math:`\tilde f = f - w\, t\, g\, u`
+            (:func:`~illuminv_torch.fusion.compensate_shadows`), and the trust fusion mixes in :math:`I'` with
+            :math:`t g`. ``None`` (default): 1 for the trust fusion, 0 for eq. 14. Defaults chosen on the tuning
+            splits (``docs/results.md``).
 
     Raises:
         ValueError: ``mask_sigma`` not finite and > 0, ``weights`` not two numbers >= 0, ``normalize`` not
@@ -86,8 +79,7 @@ class FusionSettings:
 
     @property
     def resolved_shadow_compensation(self) -> float:
-        """The weight of the shadow compensation: ``shadow_compensation``, or 1 for the trust fusion and 0 for
-        eq. 14 (the paper preset) when it is ``None``."""
+        """``shadow_compensation``, or the default of the chosen fusion when it is ``None``."""
         if self.shadow_compensation is not None:
             return self.shadow_compensation
         return 1.0 if self.trust else 0.0

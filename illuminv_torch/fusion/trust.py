@@ -3,20 +3,9 @@ r"""Trust-weighted fusion of :math:`\nu` and :math:`I'` in log units (the layer'
 .. math::
     I'' = \mathrm{std}\!\left(w_\nu\,\nu + w_{I'}\, t\, M \odot (I' - \overline{I'})\right)
 
-with :math:`t \in [0, 1]` a per-image trust in :math:`I'`, :math:`M` the brightness mask of eq. 14,
-:math:`\overline{I'}` the image mean of :math:`I'` and :math:`\mathrm{std}` the per-image standardisation
-(zero mean, unit standard deviation, floor 0.01) of :func:`~illuminv_torch.fusion.standardize`.
-
-:math:`\nu` (a log reflectance) and :math:`I'` (a projected log-chromaticity) are both natural-log ratios, in one
-unit already, so they are mixed as they are and only the sum is standardised; standardising each term first (eq. 14
-as :func:`~illuminv_torch.fusion.fuse` computes it) would blow a weak, noisy :math:`I'` up to the spread of
-:math:`\nu`. :math:`I'` adds its chromatic detail where the image is bright (:math:`M`) and where its angle is
-trusted and the image has chromaticity (:math:`t`; 0 for achromatic images, whose :math:`I''` is :math:`\nu`
-alone), with the weight :data:`DEFAULT_SHADOW_FREE_WEIGHT`. Only the mean of :math:`I'` is removed (its offset is
-set by the camera and the surfaces, not by the scene's layout).
-
-Each image of :math:`I''` has zero mean and unit standard deviation, the scale an instance-normalised first layer
-expects; keypoint pipelines convert it with :func:`illuminv_torch.to_uint8`.
+with :math:`t \in [0, 1]` the per-image trust in :math:`I'` (0 for achromatic images), :math:`M` the brightness
+mask, :math:`\overline{I'}` the image mean of :math:`I'` and :math:`\mathrm{std}` the per-image standardisation of
+:func:`~illuminv_torch.fusion.standardize`. Both terms are natural-log ratios, so only the sum is standardised.
 """
 
 from __future__ import annotations
@@ -48,17 +37,12 @@ def trust_fuse(
         nu: reflectance :math:`\nu`, :math:`(B, 1, H, W)`.
         shadow_free: shadow-free invariant :math:`I'`, :math:`(B, 1, H, W)`.
         mask: brightness mask :math:`M` in :math:`[0, 1]`, :math:`(B, 1, H, W)`.
-        trust: per-image trust :math:`t` in :math:`[0, 1]` of :math:`I'`, :math:`(B,)` (for example an angle
-            estimate's confidence, 0 for achromatic images); ``None`` trusts every image (:math:`t = 1`).
+        trust: per-image trust :math:`t` in :math:`[0, 1]`, :math:`(B,)`; ``None``: :math:`t = 1`.
         weights: :math:`(w_\nu, w_{I'})`, floats or a ``(2,)`` tensor.
         out: optional :math:`(B, 1, H, W)` tensor that receives :math:`I''` (no autograd graph only).
 
     Returns:
-        :math:`I''`, each image standardised, :math:`(B, 1, H, W)`.
-
-    Shape:
-        - nu, shadow_free, mask: :math:`(B, 1, H, W)`; trust: :math:`(B,)`.
-        - Output: :math:`(B, 1, H, W)`.
+        :math:`I''`, :math:`(B, 1, H, W)`.
 
     Example:
         >>> nu, sf, m = torch.randn(2, 1, 8, 8), torch.randn(2, 1, 8, 8), torch.rand(2, 1, 8, 8)
