@@ -1,5 +1,4 @@
-"""Stage 3: brightness mask and fusion (Section III-B, eq. 14), the default trust-weighted fusion, and the shadow
-compensation from the illuminant coordinate of the log-chromaticity."""
+"""Stage 3: the brightness mask and fusion (eq. 14), the trust fusion and the shadow compensation."""
 
 from .fuse import fuse, standardize
 from .mask import brightness_mask, gaussian_blur, gaussian_blur_large

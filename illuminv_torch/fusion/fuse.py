@@ -1,9 +1,4 @@
-r"""Fusion of the reflectance and the shadow-free invariant, eq. 14:
-:math:`I'' = \nu\,(1 - M) + I'\,M`.
-
-The paper is silent on the scales of :math:`\nu` (a zero-mean log reflectance) and :math:`I'` (a log-chromaticity
-with an arbitrary offset); here each is standardised per image first (see :func:`standardize`).
-"""
+r"""Fusion of the reflectance and the shadow-free invariant, eq. 14."""
 
 from __future__ import annotations
 
@@ -19,9 +14,7 @@ _STD_FLOOR = 1e-2
 
 
 def standardize(x: torch.Tensor, weight: float | torch.Tensor = 1.0) -> torch.Tensor:
-    r"""``weight`` times the per-image standardised ``x``: zero mean, unit standard deviation, std floor 0.01.
-
-    :math:`\hat x = w\,(x - \bar x) / \sqrt{\mathrm{var}(x) + 0.01^2}` over each image (population variance).
+    r"""Per-image standardisation :math:`\hat x = w\,(x - \bar x) / \sqrt{\mathrm{var}(x) + 0.01^2}`.
 
     Args:
         x: input, :math:`(B, C, H, W)`.
@@ -54,16 +47,17 @@ def fuse(
     *,
     out: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    r"""Fuse :math:`\nu` and :math:`I'` with the brightness mask :math:`M` (eq. 14).
+    r"""Fuse :math:`\nu` and :math:`I'` with the brightness mask :math:`M` (eq. 14): :math:`I'' = a (1 - M) + b M`.
 
-    :math:`I'' = a (1 - M) + b M` with :math:`a = w_\nu \hat\nu`, :math:`b = w_{I'} \hat I'`.
+    :math:`a = w_\nu \hat\nu`, :math:`b = w_{I'} \hat I'` with :math:`\hat x` the :func:`standardize` of :math:`x`
+    (the paper is silent on the scales of :math:`\nu` and of :math:`I'`, whose offset is arbitrary).
 
     Args:
         nu: reflectance :math:`\nu`, :math:`(B, 1, H, W)`.
         shadow_free: shadow-free invariant :math:`I'`, :math:`(B, 1, H, W)`.
         mask: :math:`M` in :math:`[0, 1]`, :math:`(B, 1, H, W)`.
         weights: :math:`(w_\nu, w_{I'})`, floats or a ``(2,)`` tensor.
-        normalize: standardise :math:`\nu` and :math:`I'` per image (:func:`standardize`); ``False``: as given.
+        normalize: standardise :math:`\nu` and :math:`I'` per image; ``False``: :math:`\hat x = x` (literal eq. 14).
         achromatic: optional ``(B,)`` bool; where true the output is :math:`a` alone.
         out: optional :math:`(B, 1, H, W)` tensor that receives :math:`I''` (no autograd graph only).
 

@@ -1,14 +1,5 @@
-r"""The brightness mask :math:`M` of eq. 14 and the Gaussian blurs it is built with.
-
-:math:`M = [G_\sigma * \mathrm{grey}(I)]_0^1` with :math:`\sigma` a fraction of the shorter image side (the paper
-says only "a large Gaussian filter"). A large Gaussian is applied to the image area-averaged by
-:math:`s = \lfloor \sigma / 3\,\mathrm{px} \rfloor`, with the residual
-
-.. math:: \sigma_s = \sqrt{\sigma^2 - (s^2 - 1)/12}\,/\,s
-
-(the area average is a box of variance :math:`(s^2 - 1)/12`), then upsampled bilinearly. Borders are half-sample
-symmetric (OpenCV's ``BORDER_REFLECT``).
-"""
+r"""The brightness mask :math:`M` of eq. 14 and the Gaussian blurs it is built with (half-sample symmetric
+borders, OpenCV's ``BORDER_REFLECT``)."""
 
 from __future__ import annotations
 
@@ -121,7 +112,11 @@ def gaussian_blur_gemm(maps: torch.Tensor, sigma_px: float) -> torch.Tensor:
 
 
 def gaussian_blur_large(x: torch.Tensor, sigma_px: float | torch.Tensor) -> torch.Tensor:
-    r"""Gaussian blur with a large :math:`\sigma`: area average by :math:`s`, blur by :math:`\sigma_s`, upsample.
+    r"""Gaussian blur with a large :math:`\sigma`: area average by :func:`downsample_factor` :math:`s`, blur with
+
+    .. math:: \sigma_s = \sqrt{\sigma^2 - (s^2 - 1)/12}\,/\,s
+
+    (the area average is a box of variance :math:`(s^2 - 1)/12`), upsample bilinearly.
 
     Args:
         x: input, shape :math:`(B, 1, H, W)`.
@@ -150,7 +145,8 @@ def gaussian_blur_large(x: torch.Tensor, sigma_px: float | torch.Tensor) -> torc
 def brightness_mask(
     image: torch.Tensor, sigma: float | torch.Tensor = 0.1, *, keep: torch.Tensor | None = None
 ) -> torch.Tensor:
-    r"""Smooth brightness mask :math:`M = [G_\sigma * \mathrm{grey}(I)]_0^1` (eq. 14).
+    r"""Smooth brightness mask :math:`M = [G_\sigma * \mathrm{grey}(I)]_0^1` (eq. 14; the paper gives no
+    :math:`\sigma`, here a fraction of the shorter image side), with :func:`gaussian_blur_large`.
 
     Args:
         image: RGB :math:`(B, 3, H, W)` or grey :math:`(B, 1, H, W)` in :math:`[0, 1]`.

@@ -34,10 +34,8 @@ class FusionSettings:
             ``"output"``, ``True`` or ``False``, or ``shadow_compensation`` outside ``[0, 1]``.
 
     Example:
-        >>> FusionSettings(normalize=True).resolved_weights
-        (1.0, 1.0)
-        >>> FusionSettings().resolved_weights
-        (1.0, 0.25)
+        >>> FusionSettings().resolved_weights, FusionSettings(normalize=True).resolved_weights
+        ((1.0, 0.25), (1.0, 1.0))
         >>> FusionSettings().resolved_shadow_compensation, FusionSettings(normalize=True).resolved_shadow_compensation
         (1.0, 0.0)
     """

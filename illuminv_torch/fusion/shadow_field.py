@@ -1,10 +1,9 @@
 r"""Shadow compensation from the illuminant coordinate of the log-chromaticity (not in the paper).
 
-:math:`I'` (eq. 13) projects the log-chromaticity :math:`\chi'` at :math:`\theta`; :math:`L` projects it at
-:math:`\theta - 90°`, the coordinate a shadow moves. Within one material a cast shadow changes the log intensity
-:math:`f` by :math:`\Delta f` and :math:`L` by :math:`c\,\Delta f` (one :math:`c` per image, eq. 10); texture,
-shading and albedo change :math:`f` alone. On :math:`f, I', L` blurred by :math:`\sigma`, over the exposed pixels
-grouped into quantile bins :math:`k` of :math:`I'`, with pooled within-bin (co)variances,
+:math:`L` projects the log-chromaticity at :math:`\theta - 90°` (:math:`I'`, eq. 13, at :math:`\theta`). In one
+material a cast shadow changes the log intensity :math:`f` by :math:`\Delta f` and :math:`L` by :math:`c\,\Delta f`
+(eq. 10); texture, shading and albedo change :math:`f` alone. On :math:`f, I', L` blurred by :math:`\sigma`, with
+the exposed pixels in quantile bins :math:`k` of :math:`I'` and pooled within-bin (co)variances,
 
 .. math::
     a = \frac{\sum_k \mathrm{cov}_k(f, L)}{\sum_k \mathrm{var}_k(f)}, \qquad
@@ -18,12 +17,8 @@ The shadow **evidence** :math:`g` and the illumination **field** :math:`u` are
 
 with :math:`(a_0, a_1)` = :data:`EVIDENCE_SLOPE`, :math:`(r_0, r_1)` = :data:`EVIDENCE_R2` and
 :math:`L_{\mathrm{lit}}` the :data:`DEFAULT_LIT_QUANTILE` quantile of :math:`L` per bin (an empty bin takes the
-largest of the others), linear in :math:`I'` between the bins' medians. The compensated log image is
-
-.. math:: \tilde f = f - t\, g\, u
-
-with :math:`t` the per-image trust in :math:`I'`. The statistics run on the image block-averaged to 32-63 pixels
-on its shorter side; a grid with under 16 pixels per bin gets :math:`g = 0`.
+largest of the others), linear in :math:`I'` between the bins' medians. The statistics run on the image
+block-averaged to 32-63 pixels on its shorter side; a grid with under 16 pixels per bin gets :math:`g = 0`.
 """
 
 from __future__ import annotations
@@ -124,7 +119,8 @@ def compensate_shadows(
     chromaticity: str = "band_ratio",
     eps: float = 1.0 / 255.0,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    r""":math:`\tilde f = f - t\, g\, u`: the log image with the plateaus of its cast shadows lifted.
+    r""":math:`\tilde f = f - t\, g\, u`: the log image with the plateaus of its cast shadows lifted, :math:`t` the
+    per-image trust in :math:`I'`.
 
     Args:
         f: the log grey image of ``image`` (eq. 2), :math:`(B, 1, H, W)`.

@@ -1,12 +1,4 @@
-r"""Trust-weighted fusion of :math:`\nu` and :math:`I'` in log units (the layer's default, not the paper's).
-
-.. math::
-    I'' = \mathrm{std}\!\left(w_\nu\,\nu + w_{I'}\, t\, M \odot (I' - \overline{I'})\right)
-
-with :math:`t \in [0, 1]` the per-image trust in :math:`I'` (0 for achromatic images), :math:`M` the brightness
-mask, :math:`\overline{I'}` the image mean of :math:`I'` and :math:`\mathrm{std}` the per-image standardisation of
-:func:`~illuminv_torch.fusion.standardize`. Both terms are natural-log ratios, so only the sum is standardised.
-"""
+r"""Trust-weighted fusion of :math:`\nu` and :math:`I'` in log units (the layer's default, not the paper's)."""
 
 from __future__ import annotations
 
@@ -31,7 +23,12 @@ def trust_fuse(
     *,
     out: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    r"""Fuse :math:`\nu` and :math:`I'` in log units, :math:`I'` weighted by its trust and the brightness.
+    r"""Fuse :math:`\nu` and :math:`I'` in log units, :math:`I'` weighted by its trust and the brightness:
+
+    .. math:: I'' = \mathrm{std}\!\left(w_\nu\,\nu + w_{I'}\, t\, M \odot (I' - \overline{I'})\right)
+
+    with :math:`\overline{I'}` the image mean and :math:`\mathrm{std}` the :func:`~illuminv_torch.fusion.standardize`
+    of the sum (both terms are natural-log ratios, so only the sum is standardised).
 
     Args:
         nu: reflectance :math:`\nu`, :math:`(B, 1, H, W)`.
