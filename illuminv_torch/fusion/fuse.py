@@ -49,8 +49,8 @@ def fuse(
 ) -> torch.Tensor:
     r"""Fuse :math:`\nu` and :math:`I'` with the brightness mask :math:`M` (eq. 14): :math:`I'' = a (1 - M) + b M`.
 
-    :math:`a = w_\nu \hat\nu`, :math:`b = w_{I'} \hat I'` with :math:`\hat x` the :func:`standardize` of :math:`x`
-    (the paper is silent on the scales of :math:`\nu` and of :math:`I'`, whose offset is arbitrary).
+    :math:`a = w_\nu \hat\nu`, :math:`b = w_{I'} \hat I'`, :math:`\hat x` = :func:`standardize` (the paper is silent
+    on the scales of :math:`\nu` and :math:`I'`).
 
     Args:
         nu: reflectance :math:`\nu`, :math:`(B, 1, H, W)`.

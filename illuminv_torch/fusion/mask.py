@@ -113,10 +113,8 @@ def gaussian_blur_gemm(maps: torch.Tensor, sigma_px: float) -> torch.Tensor:
 
 def gaussian_blur_large(x: torch.Tensor, sigma_px: float | torch.Tensor) -> torch.Tensor:
     r"""Gaussian blur with a large :math:`\sigma`: area average by :func:`downsample_factor` :math:`s`, blur with
-
-    .. math:: \sigma_s = \sqrt{\sigma^2 - (s^2 - 1)/12}\,/\,s
-
-    (the area average is a box of variance :math:`(s^2 - 1)/12`), upsample bilinearly.
+    :math:`\sigma_s = \sqrt{\sigma^2 - (s^2 - 1)/12}\,/\,s` (the area average is a box of variance
+    :math:`(s^2 - 1)/12`), upsample bilinearly.
 
     Args:
         x: input, shape :math:`(B, 1, H, W)`.

@@ -23,11 +23,9 @@ class FusionSettings:
         normalize: ``"output"`` (default): the trust fusion (:func:`~illuminv_torch.fusion.trust_fuse`);
             ``True``: eq. 14 on per-image standardised :math:`\nu, I'` (the paper preset,
             :func:`~illuminv_torch.fusion.fuse`); ``False``: eq. 14 on the terms as they are.
-        shadow_compensation: weight :math:`w \in [0, 1]` of the shadow compensation before the Wiener stage:
-            :math:`\nu` is the reflectance of :math:`\tilde f = f - w\, t\, g\, u`
-            (:func:`~illuminv_torch.fusion.compensate_shadows`), and the trust fusion mixes in :math:`I'` with
-            :math:`t g`. ``None`` (default): 1 for the trust fusion, 0 for eq. 14. Defaults chosen on the tuning
-            splits (``docs/results.md``).
+        shadow_compensation: weight :math:`w \in [0, 1]`: :math:`\nu` is the reflectance of
+            :math:`\tilde f = f - w\, t\, g\, u` (:func:`~illuminv_torch.fusion.compensate_shadows`) and the trust
+            fusion mixes in :math:`I'` with :math:`t g`. ``None`` (default): 1 for the trust fusion, 0 for eq. 14.
 
     Raises:
         ValueError: ``mask_sigma`` not finite and > 0, ``weights`` not two numbers >= 0, ``normalize`` not
