@@ -462,11 +462,12 @@ class TestStageModules:
         ],
     )
     def test_a_settings_keyword_names_its_settings_object(self, keyword, value, fix):
-        with pytest.raises(TypeError, match=re.escape(fix)):
+        start = "IlluminationInvariant() takes stage settings as settings objects: pass "
+        with pytest.raises(TypeError, match=re.escape(start + fix)):
             IlluminationInvariant(**{keyword: value})
 
     def test_an_unknown_keyword_is_a_plain_type_error(self):
-        with pytest.raises(TypeError, match="unexpected keyword argument.*lamda"):
+        with pytest.raises(TypeError, match=re.escape("IlluminationInvariant() got unexpected keyword argument(s) lamda")):
             IlluminationInvariant(lamda=0.5)
 
     def test_forward_all_equals_the_single_outputs(self):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import cv2
 import numpy as np
 import pytest
@@ -185,8 +187,11 @@ class TestKeypointImage:
 
 class TestToUint8Errors:
     def test_multi_channel_names_the_conversion(self):
-        with pytest.raises(ValueError, match=r"to_uint8 takes one channel \(B, 1, H, W\); got 3 channels .*"
-                           r"IlluminationInvariant\(\)\(x\) or kornia.color.rgb_to_grayscale"):
+        message = (
+            "to_uint8 takes one channel (B, 1, H, W); got 3 channels (shape (1, 3, 8, 8)): "
+            "convert first, e.g. IlluminationInvariant()(x) or kornia.color.rgb_to_grayscale(x)"
+        )
+        with pytest.raises(ValueError, match=re.escape(message)):
             to_uint8(torch.rand(1, 3, 8, 8))
 
     def test_shape(self):

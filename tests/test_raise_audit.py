@@ -43,6 +43,10 @@ MIN_PART = 4
 """Literal parts shorter than this (``": "``, ``", got "``) are ignored when all parts must be found."""
 
 ALLOWLIST: dict[str, str] = {
+    "illuminv_torch/transform/job.py::<bare raise>": (
+        "re-raises the KeyboardInterrupt after the interrupted report is written; the command line turns it into "
+        "exit 130 (tests/test_transform_job.py checks the report and the exit code)"
+    ),
     # "<path from the repo root>::<the raised expression; for a literal message, the start of its fragment>"
     "illuminv_torch/cli.py::ValueError": (
         "bare ValueError for control flow in _size/_interval parsing; caught at once and re-raised as an "

@@ -192,4 +192,4 @@ def mask_and_achromatic(
     """
     check_achromatic_args(tol, min_fraction)
     kept, chromatic = chromatic_pixels(image, dark, saturated, tol)
-    return kept, chromatic.mean(dim=(1, 2), dtype=torch.float32) < min_fraction
+    return kept, chromatic.to(torch.float32).mean(dim=(1, 2)) < min_fraction  # a float mean: ONNX has no bool one
