@@ -56,7 +56,7 @@ def test_readme_code_example_runs(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     namespace: dict = {}
     exec(compile(_python_block(README), "README.md", "exec"), namespace)  # noqa: S102 - our own README
-    assert capsys.readouterr().out == "I'' (8, 1, 480, 640) torch.float32, 8-bit (8, 1, 480, 640) torch.uint8\n"
+    assert capsys.readouterr().out == "I'' (8, 1, 480, 640) torch.float32, keypoint image (8, 1, 480, 640) torch.uint8\n"
     assert namespace["paper"].wiener.lam == 0.5  # the paper's lambda, in pixels
     assert list(tmp_path.iterdir()) == []  # and wrote nothing
 
@@ -100,7 +100,7 @@ COLUMNS = {
 def test_readme_numbers_are_the_results_file():
     rows = _results_table()
     assert [re.findall(r"\(`(\w+)`\)$", r["representation"]) for r in rows] == [
-        ["raw"], ["clahe"], ["ciconv_w"], ["fused"], ["fused_u8"]
+        ["raw"], ["clahe"], ["ciconv_w"], ["fused"], ["keypoint"]
     ]  # fmt: skip
     assert set(rows[0]) == {"representation", *COLUMNS}
     for row in rows:
