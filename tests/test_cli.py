@@ -231,9 +231,10 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
     assert pair and int(pair[1]) <= int(pair[2]) and f"The {metrics['match_pair']}, for each" in report
     night, day = (SAMPLE / "tilde" / pair[3] / f"{pair[i]}.jpg" for i in (4, 5))
     assert night.is_file() and day.is_file()
-    counts = metrics["match_pair_counts"]  # the default's correct matches per pair, in pair order
-    assert len(counts) == int(pair[2]) and sum(counts) == rows["fused"]["TILDE correct matches"]
-    assert counts[int(pair[1]) - 1] == sorted(counts)[(len(counts) - 1) // 2] == rows["fused"]["median per pair"]
+    counts = metrics["match_pair_counts"]  # the keypoint output's correct matches per pair, in pair order
+    keypoints = rows["keypoint"]
+    assert len(counts) == int(pair[2]) and sum(counts) == keypoints["TILDE correct matches"]
+    assert counts[int(pair[1]) - 1] == sorted(counts)[(len(counts) - 1) // 2] == keypoints["median per pair"]
     assert next(iter(rows)) == "raw"
     r1 = {name: rows[name]["GP R@1"] for name in ("raw", "nu", "fused", "paper")}
     assert r1["nu"] > 2 * r1["raw"] and r1["fused"] > 2 * r1["raw"] and r1["paper"] <= r1["raw"], r1
