@@ -219,7 +219,7 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
         "gp_similarity.png",
         "tilde_matches_raw.png",
         "tilde_matches_clahe.png",
-        "tilde_matches_fused.png",
+        "tilde_matches_keypoint.png",
     ]
     assert all((tmp_path / "demo" / name).exists() for name in images)
     for name in images:  # legible at a Markdown viewer's width: no strip wider than 1000 px

@@ -61,6 +61,9 @@ when the table does not compare them)."""
 KEYPOINT_REPRESENTATION = "keypoint"
 """The representation whose per-pair SIFT matches pick the pair that the match figures draw (its median pair)."""
 
+MATCH_REPRESENTATIONS: tuple[str, ...] = ("raw", "clahe", KEYPOINT_REPRESENTATION)
+"""What the match figures draw: the keypoint output next to the grey image and CLAHE."""
+
 _NAMES: dict[str, str] = {
     "raw": "Grey image (luma)",
     "stretch": "Contrast stretch",
@@ -122,6 +125,7 @@ def run_demo(
     representations: Sequence[str] = DEMO_REPRESENTATIONS,
     shown: Sequence[str] = FIGURE_REPRESENTATIONS,
     keypoints: str = KEYPOINT_REPRESENTATION,
+    matched: Sequence[str] = MATCH_REPRESENTATIONS,
 ) -> Path:
     """Run the demo on ``sample`` and write the report into ``out``.
 
@@ -131,7 +135,8 @@ def run_demo(
         representations: representation specs to compare in the table; the first is the baseline of the ratios.
         shown: the representations the figures show, each by day and by night side by side.
         keypoints: the representation whose median TILDE night/day pair (by correct SIFT matches) the match
-            figures draw, for each of ``shown``.
+            figures draw.
+        matched: the representations whose matches on that pair are drawn.
 
     Returns:
         The path of ``report.md``.
@@ -161,7 +166,7 @@ def run_demo(
     if not any(nights and days for nights, days in splits):
         raise DatasetError(f"no TILDE camera in {sample / 'tilde'} has both a listed night frame and a day frame")
     place = len(gp.query) // 4  # a place away from the start of the traverse
-    computed = [*representations, *(s for s in (*shown, keypoints) if s not in representations)]
+    computed = [*representations, *dict.fromkeys(s for s in (*shown, keypoints, *matched) if s not in representations)]
     per_spec = len(day) + len(night) + sum(len(x) for x in cam_images.values())
     reps: dict[str, dict[str, torch.Tensor]] = {}
     rows: list[dict[str, object]] = []
@@ -233,7 +238,7 @@ def run_demo(
         "(the true place lies between the red lines)",
     )
     match_files = []
-    for spec in shown:
+    for spec in matched:
         _, mr, score = matches[spec][k]
         name = f"tilde_matches_{safe_name(spec)}.png"
         draw_matches(
@@ -245,7 +250,7 @@ def run_demo(
         )
         match_files.append((spec, name))
     seconds = time.monotonic() - start
-    facts = {"shown": shown, "keypoints": keypoints, "named": named, "n_pairs": n_pairs}
+    facts = {"shown": shown, "keypoints": keypoints, "matched": matched, "named": named, "n_pairs": n_pairs}
     lines = _report(sample, gp, cams, rows, representations, figures, match_files, facts, seconds)
     write_json(
         out / "metrics.json",
@@ -330,9 +335,9 @@ def _report(
         f"Sample: `{_shown(sample)}` (sources and licences in its ATTRIBUTION.md). Ran in {seconds:.1f} s.",
         "",
         (
-            f"The figures show {shown}: each by day and by night side by side, then their night/day SIFT matches "
-            f"on one TILDE pair, {facts['named']}, the median of the {facts['n_pairs']} pairs by "
-            f"`{facts['keypoints']}`'s correct matches (the table's median per pair)."
+            f"The figures show {shown}: each by day and by night side by side; then the night/day SIFT matches of "
+            f"{', '.join(f'`{s}`' for s in facts['matched'])} on one TILDE pair, {facts['named']}, the median of the "
+            f"{facts['n_pairs']} pairs by `{facts['keypoints']}`'s correct matches (the table's median per pair)."
         ),
         "",
         "## Headline table",
