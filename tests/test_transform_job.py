@@ -488,10 +488,14 @@ def test_a_folder_of_real_photos_of_six_sizes_with_two_broken_files(shared_data:
 
 
 def test_ctrl_c_writes_an_interrupted_report_with_counts_and_a_rerun_resumes_byte_identical(tmp_path: Path) -> None:
-    """SIGINT to the job's process group (what Ctrl-C in a terminal sends: the job and its decoding workers)."""
-    _images(tmp_path / "in", 40)
-    args = ["-r", "fused", "--batch-size", "3", "--workers", "1"]
-    assert _run(tmp_path / "in", "-o", tmp_path / "ref", *args).returncode == 0
+    """SIGINT to the job's process group (what Ctrl-C in a terminal sends: the job and its decoding workers).
+
+    The frames are 192 x 256 and go one per batch, so that the 34 outputs after the sixth take far longer than
+    the 5 ms between two looks at the output folder, on an idle machine too."""
+    _images(tmp_path / "in", 40, h=192, w=256)
+    args = ["-r", "fused", "--batch-size", "1", "--workers", "1"]
+    # the reference runs in a process like the job's: at this size the thread count decides the last bit
+    assert _run(tmp_path / "in", "-o", tmp_path / "ref", *args, spawn=True).returncode == 0
     reference = _files(tmp_path / "ref")
     out = tmp_path / "out"
     job = _signal_after(tmp_path / "in", out, args, 6, signal.SIGINT)
