@@ -29,6 +29,17 @@ from illuminv_torch.evaluation import to_uint8
 
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "CUDA_VISIBLE_DEVICES": ""}
 CLI = [sys.executable, "-m", "illuminv_torch", "transform"]
+# The same command with Python's Ctrl-C handler installed first: a process started with SIGINT ignored (as some
+# test runners' workers are, and children inherit it) would otherwise never see the interrupt it is sent.
+INTERRUPTIBLE_CLI = [
+    sys.executable,
+    "-c",
+    (
+        "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        "sys.argv[0] = 'illuminv'; runpy.run_module('illuminv_torch', run_name='__main__')"
+    ),
+    "transform",
+]
 
 
 def _scene(seed: int, h: int = 48, w: int = 64) -> np.ndarray:
@@ -92,7 +103,7 @@ def _signal_after(inputs: Path, out: Path, args: list[str], outputs: int, sig: i
     """Start ``illuminv transform INPUTS -o OUT ARGS`` in its own process group and send ``sig`` to the group
     (the job and its decoding workers, as a terminal's Ctrl-C does) once ``outputs`` PNGs exist below ``out``."""
     job = subprocess.Popen(
-        [*CLI, str(inputs), "-o", str(out), *args],
+        [*INTERRUPTIBLE_CLI, str(inputs), "-o", str(out), *args],
         env=ENV,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
