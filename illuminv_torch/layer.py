@@ -22,7 +22,7 @@ from .angle.settings import AngleSearch, Histogram
 from .angle.stage import InvariantAngle, Tracking
 from .chromaticity.log_chromaticity import log_chromaticity
 from .chromaticity.stage import ShadowFree
-from .config import layer_kwargs, load_config
+from .config import SETTINGS_KEYS, layer_kwargs, load_config
 from .fusion.settings import FusionSettings
 from .fusion.stage import Fusion
 from .wiener import DEFAULT_CUTOFF, WienerSettings, log_image
@@ -32,7 +32,7 @@ __all__ = ["DEFAULT_CUTOFF", "LEARNABLE", "IlluminationInvariant", "InvariantRes
 
 Output = Literal["fused", "nu", "shadow_free", "all"]
 
-_SETTINGS = {"wiener": WienerSettings, "search": AngleSearch, "histogram": Histogram, "fusion": FusionSettings}
+_SETTINGS = {parameter: settings for parameter, (settings, _) in SETTINGS_KEYS.items()}  # parameter: its class
 
 
 class InvariantResult(NamedTuple):

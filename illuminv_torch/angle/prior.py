@@ -80,7 +80,11 @@ def prior_for_chromaticity(prior: AnglePrior | None, chromaticity: str) -> Angle
     The band-ratio projection ``cos theta chi_1 + sin theta chi_2`` is the functional ``M^T d(theta)`` of
     ``log rho``, ``M = [[1, 0, -1], [0, 1, -1]]``; in the ``"geometric_mean"`` coordinates ``chi = U log rho``
     (:data:`~illuminv_torch.chromaticity.GEOMETRIC_MEAN_BASIS`) it has the direction ``U M^T d(theta)``, whose
-    angle is returned (119.3 -> 154.0 deg).
+    angle is returned.
+
+    Example:
+        >>> round(prior_for_chromaticity(AnglePrior(119.3), "geometric_mean").angle, 1)
+        154.0
     """
     if prior is None or chromaticity == "band_ratio":
         return prior

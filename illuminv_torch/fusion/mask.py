@@ -36,6 +36,12 @@ def downsample_factor(sigma: float) -> int:
     return max(1, int(sigma / _TARGET_SIGMA_PX + 1e-3))
 
 
+def residual_sigma(sigma: float, s: int) -> float:
+    r"""The Gaussian :math:`\sigma_s = \sqrt{\max(\sigma^2 - (s^2 - 1)/12,\ 1/4)}\,/\,s` that, after an area average
+    by ``s``, completes a blur of ``sigma`` pixels (the average is a box of variance :math:`(s^2 - 1)/12`)."""
+    return math.sqrt(max(sigma**2 - (s * s - 1) / 12.0, 0.25)) / s
+
+
 def _kernel(
     sigma: float | torch.Tensor, radius: int, dtype: torch.dtype, device: torch.device
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -63,7 +69,7 @@ def _blur(x: torch.Tensor, sigma: float | torch.Tensor, s: int) -> torch.Tensor:
         radius = max(1, math.ceil(3.0 * float(sigma_s.detach())))
         row, column = _kernel(sigma_s, radius, x.dtype, x.device)
     else:
-        sigma_s = math.sqrt(max(sigma**2 - (s * s - 1) / 12.0, 0.25)) / s
+        sigma_s = residual_sigma(sigma, s)
         radius = max(1, math.ceil(3.0 * sigma_s))
         row, column = _cached_kernel(sigma_s, radius, x.dtype, x.device)
     x = F.conv2d(x.index_select(-1, _pad_index(x.shape[-1], radius, x.device)), row)

@@ -60,14 +60,13 @@ class Fusion(LearnableValues):
         values = {"mask_sigma": settings.mask_sigma, "fusion_weights": settings.resolved_weights}
         super().__init__(values, LEARNABLE_FUSION, learnable)
         self.settings, self.chromaticity, self.eps = settings, chromaticity, eps
-        self._trust, self._compensation = settings.trust, settings.resolved_shadow_compensation
 
     def compensate(
         self, f: torch.Tensor, x: torch.Tensor, angle: torch.Tensor, trust: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         r"""``(f, trust)``: :math:`\tilde f` with the cast shadows lifted and the trust :math:`t g`, or both as
         given (compensation off, grey input, or images under 2 px a side)."""
-        weight = self._compensation
+        weight = self.settings.resolved_shadow_compensation
         if weight == 0 or x.shape[1] != 3 or min(x.shape[-2:]) < 2:
             return f, trust
         f, trust = compensate_shadows(f, x, angle, trust * weight, self.chromaticity, self.eps)
@@ -87,6 +86,6 @@ class Fusion(LearnableValues):
         untrusted: torch.Tensor | None = None,
     ) -> torch.Tensor:
         weights = self.value("fusion_weights")
-        if self._trust:
+        if self.settings.trust:
             return trust_fuse(nu, shadow_free, mask, trust, weights)
         return fuse(nu, shadow_free, mask, weights, self.settings.normalize, untrusted)

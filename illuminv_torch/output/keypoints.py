@@ -3,8 +3,7 @@ r"""The keypoint image of an RGB batch: :func:`keypoint_image`, what SIFT and OR
 :math:`\nu` of the layer at a keypoint cut-off (:data:`KEYPOINT_CUTOFF` cycles per image width, above the
 layer's 2.3 for place recognition) and the 8-bit stage :func:`~illuminv_torch.to_uint8` with its defaults (robust
 min-max, contrast-limited global histogram equalisation, clip 3). Chosen by leave-one-camera-out on the TILDE
-fixed cameras (every fold picked it), SIFT and ORB together: correct matches 1.05-1.19 x OpenCV CLAHE for SIFT
-and 1.15-1.54 x for ORB on the held-out cameras (``docs/results.md``, "Keypoint output across light";
+fixed cameras, SIFT and ORB together (its held-out table: ``docs/results.md``, "Keypoint output across light";
 ``benchmarks/keypoints_loco.py``).
 """
 
@@ -19,8 +18,8 @@ from .uint8 import DEFAULT_CLIP, to_uint8
 
 __all__ = ["KEYPOINT_CUTOFF", "keypoint_image"]
 
-#: Wiener cut-off of the keypoint image in cycles per image width, chosen by leave-one-camera-out (the layer's
-#: default 2.3 and 1 matched less; the high-passes of :func:`~illuminv_torch.to_uint8` at 5-40 did too).
+#: Wiener cut-off of the keypoint image in cycles per image width, chosen by leave-one-camera-out (the candidates
+#: and their numbers: ``docs/results.md``, "Keypoint output across light").
 KEYPOINT_CUTOFF: float = 5.5
 
 

@@ -24,7 +24,7 @@ representation before matching and into image files.
 
 CPU tensors without grad take an OpenCV path (``cv2.GaussianBlur`` on the area-downsampled image,
 ``cv2.addWeighted`` to 8 bits, ``cv2.calcHist`` and ``cv2.LUT``; the percentiles from ``np.sort`` of the
-subsample), measured at 0.44-0.56 x OpenCV's CLAHE per 480 x 640 image (``benchmarks/uint8_cost.py``); CUDA
+subsample; its cost against OpenCV's CLAHE: ``benchmarks/uint8_cost.py``); CUDA
 tensors, and tensors that require grad, take the torch path. Both take the percentiles of the same regular
 subsample (every :math:`k`-th pixel in raster order, at most :data:`PERCENTILE_SAMPLES` of them) and compute
 the same codes, except where :math:`a x + b` lies within float rounding of a half code (tested: at most 1 in
@@ -38,13 +38,13 @@ import math
 import torch
 
 from .._checks import check_image
-from ..fusion.mask import downsample_factor, gaussian_blur_large
+from ..fusion.mask import downsample_factor, gaussian_blur_large, residual_sigma
 
 __all__ = ["DEFAULT_CLIP", "DEFAULT_EQUALIZE", "DEFAULT_HIGHPASS", "PERCENTILE_SAMPLES", "to_uint8"]
 
 _HALF_GAIN = math.sqrt(math.log(2.0) / 2.0) / math.pi  # a Gaussian of sigma px halves at this / sigma cycles/px
 
-#: High-pass in cycles per image width (``None``: none); leave-one-camera-out chose none (5, 10, 20, 40 tried).
+#: High-pass in cycles per image width (``None``: none, as leave-one-camera-out chose).
 DEFAULT_HIGHPASS: float | None = None
 
 #: Global histogram equalisation of the 8-bit codes, chosen by leave-one-camera-out (against the min-max alone
@@ -52,7 +52,7 @@ DEFAULT_HIGHPASS: float | None = None
 DEFAULT_EQUALIZE: bool = True
 
 #: Clip limit of the equalisation's histogram in multiples of the mean bin count (``None``: no limit), chosen by
-#: leave-one-camera-out (2, 3, 4 and no limit tried).
+#: leave-one-camera-out.
 DEFAULT_CLIP: float | None = 3.0
 
 #: The percentiles are those of a regular subsample of at most this many pixels per image.
@@ -128,7 +128,7 @@ def _cv_image(x, low: float, high: float, highpass: float | None, equalize: bool
         s = downsample_factor(sigma)
         h, w = x.shape
         small = cv2.resize(x, (w // s, h // s), interpolation=cv2.INTER_AREA) if s > 1 else x
-        sigma_s = math.sqrt(max(sigma**2 - (s * s - 1) / 12.0, 0.25)) / s  # gaussian_blur_large's residual
+        sigma_s = residual_sigma(sigma, s)  # the blur gaussian_blur_large applies after the area average
         radius = max(1, math.ceil(3.0 * sigma_s))
         blur = cv2.GaussianBlur(small, (2 * radius + 1, 2 * radius + 1), sigma_s, borderType=cv2.BORDER_REFLECT)
         if s > 1:
