@@ -39,9 +39,15 @@ CASES = {
     "learnable": (8, 480, 640, {"learnable": True}, False),
 }
 
-#: attributes of illuminv_torch.layer that are the layer's stages
-STAGE_FUNCTIONS = ("invariant_angle", "image_logs", "projection_weights", "compensate_shadows", "decompose_log",
-                   "reflectance_log", "brightness_mask", "trust_fuse", "fuse")
+#: the layer's stages: region name -> (stage module class path, method)
+STAGE_METHODS = {
+    "invariant_angle": ("illuminv_torch.angle.stage:InvariantAngle", "forward"),
+    "image_logs": ("illuminv_torch.chromaticity.stage:ShadowFree", "forward"),
+    "compensate_shadows": ("illuminv_torch.fusion.stage:Fusion", "compensate"),
+    "reflectance_log": ("illuminv_torch.wiener.stage:Reflectance", "forward"),
+    "brightness_mask": ("illuminv_torch.fusion.stage:Fusion", "mask"),
+    "trust_fuse": ("illuminv_torch.fusion.stage:Fusion", "forward"),
+}
 
 #: ``--limits``: the fewest full-size single-plane passes (reads + writes) each stage of the default layer needs,
 #: and its full-size logarithms per pixel (docs/performance.md, "The ×floor goals"):
@@ -63,7 +69,7 @@ CPU_SECONDS: dict[str, float] = {}
 
 
 def _wrap_stages() -> None:
-    import illuminv_torch.layer as layer_mod
+    import importlib
 
     def wrap(name, fn):
         @functools.wraps(fn)
@@ -76,10 +82,13 @@ def _wrap_stages() -> None:
 
         return inner
 
-    for name in STAGE_FUNCTIONS:
-        setattr(layer_mod, name, wrap(name, getattr(layer_mod, name)))
-    tracker_call = layer_mod.AngleTracker.__call__
-    layer_mod.AngleTracker.__call__ = wrap("tracker", tracker_call)
+    for name, (path, method) in STAGE_METHODS.items():
+        module, cls_name = path.split(":")
+        cls = getattr(importlib.import_module(module), cls_name)
+        setattr(cls, method, wrap(name, getattr(cls, method)))
+    from illuminv_torch.angle.tracking import AngleTracker
+
+    AngleTracker.__call__ = wrap("tracker", AngleTracker.__call__)
 
 
 def main(argv=None) -> int:

@@ -1,7 +1,9 @@
-"""A cache for operators built once per shape, dtype and device.
+"""A cache for operators built once per shape, dtype and device, and eager calls under ``torch.compile``.
 
 Under ``torch.export`` a builder makes fake tensors, which must not be cached, so it runs uncached; under
-``torch.compile`` it runs eagerly (``torch.compiler.disable``), so the graph receives the cached operator.
+``torch.compile`` it runs eagerly (``torch.compiler.disable``), so the graph receives the cached operator. The
+``torch.compiler.disable`` wrappers are made on the first compiled call: making one imports ``torch._dynamo``
+(about 1.5 s), which an eager process never needs.
 """
 
 from __future__ import annotations
@@ -12,10 +14,25 @@ from typing import ParamSpec, TypeVar
 
 import torch
 
-__all__ = ["tensor_cache"]
+__all__ = ["eager_under_compile", "tensor_cache"]
 
 P = ParamSpec("P")
 R = TypeVar("R")
+
+
+def eager_under_compile(fn: Callable[P, R]) -> Callable[P, R]:
+    """``fn``, run eagerly (``torch.compiler.disable``) when called under ``torch.compile``."""
+    disabled: list[Callable[P, R]] = []
+
+    @functools.wraps(fn)
+    def call(*args: P.args, **kwargs: P.kwargs) -> R:
+        if not torch.compiler.is_compiling():
+            return fn(*args, **kwargs)
+        if not disabled:
+            disabled.append(torch.compiler.disable(fn, recursive=True))
+        return disabled[0](*args, **kwargs)
+
+    return call
 
 
 def tensor_cache(maxsize: int) -> Callable[[Callable[P, R]], Callable[P, R]]:
@@ -23,15 +40,13 @@ def tensor_cache(maxsize: int) -> Callable[[Callable[P, R]], Callable[P, R]]:
 
     def decorate(build: Callable[P, R]) -> Callable[P, R]:
         cached = functools.lru_cache(maxsize=maxsize)(build)
-        eager = torch.compiler.disable(cached, recursive=True)
+        eager = eager_under_compile(cached)
 
         @functools.wraps(build)
         def get(*args: P.args, **kwargs: P.kwargs) -> R:
             if torch.compiler.is_exporting():
                 return build(*args, **kwargs)
-            if torch.compiler.is_compiling():
-                return eager(*args, **kwargs)
-            return cached(*args, **kwargs)
+            return eager(*args, **kwargs)
 
         return get
 

@@ -17,6 +17,7 @@ from typing import Any, NamedTuple
 import torch
 from torch import nn
 
+from .._cache import eager_under_compile
 from .._checks import check_chromaticity, check_fixed_angle, check_image
 from .histogram import (
     ChromaHistogram,
@@ -129,7 +130,7 @@ class AngleTracker(nn.Module):
 
     # stateful Python bookkeeping (counters, data-dependent full sweeps): eager under torch.compile, which would
     # otherwise guard on every counter value
-    @torch.compiler.disable
+    @eager_under_compile
     def forward(self, image: torch.Tensor) -> AngleEstimate:
         """Track the angle of a batch of frames (the class docstring gives the two batch semantics)."""
         image = check_image(image)

@@ -13,6 +13,8 @@ import math
 
 import torch
 
+from .._cache import eager_under_compile
+
 __all__ = ["DEFAULT_CUTOFF", "lambda_for_cutoff", "resolution_aware_lambda", "wiener_cutoff"]
 
 #: Default Wiener cut-off in cycles per image width (chosen in docs/results.md, "How the defaults were chosen").
@@ -62,7 +64,7 @@ def lambda_for_cutoff(
     return _float_lambda(cutoff, width, gamma)
 
 
-@torch.compiler.disable
+@eager_under_compile
 def _float_lambda(cutoff: float, width: int, gamma: float) -> float:
     """The float case of :func:`lambda_for_cutoff`, eager under ``torch.compile`` (inductor cannot ``math.sin`` a
     symbolic width)."""

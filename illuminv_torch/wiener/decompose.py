@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import kornia
 import torch
 from torch import nn
 
@@ -63,11 +62,7 @@ def log_image(image: torch.Tensor, eps: float = 1.0 / 255.0, linearize: bool = F
     check_eps(eps)
     x = image.to(compute_dtype(image.dtype))
     if linearize:
-        x = (
-            kornia.color.rgb_to_linear_rgb(x)
-            if x.shape[1] == 3
-            else torch.where(x > 0.04045, ((x + 0.055) / 1.055) ** 2.4, x / 12.92)  # one channel
-        )
+        x = torch.where(x > 0.04045, ((x + 0.055) / 1.055) ** 2.4, x / 12.92)  # kornia's rgb_to_linear_rgb
     grey = to_grey(x)
     if torch.is_grad_enabled() and grey.requires_grad:
         return torch.log(grey + eps)
