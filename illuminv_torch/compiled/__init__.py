@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import importlib.util
 import os
 import threading
 from collections.abc import Iterator
@@ -27,10 +26,14 @@ _LOCAL = threading.local()  # per-thread depth of disabled() blocks
 
 @functools.cache
 def available() -> bool:
-    """Whether numba is installed and ``ILLUMINV_COMPILED`` is not ``0`` (read once per process)."""
+    """Whether ``ILLUMINV_COMPILED`` is not ``0`` and numba imports (decided once per process)."""
     if os.environ.get("ILLUMINV_COMPILED", "1").strip() == "0":
         return False
-    return importlib.util.find_spec("numba") is not None
+    try:
+        import numba  # noqa: F401
+    except (ImportError, OSError):  # not installed, or its LLVM library does not load here
+        return False
+    return True
 
 
 def enabled() -> bool:
@@ -50,10 +53,10 @@ def disabled() -> Iterator[None]:
 
 def usable(*tensors: torch.Tensor) -> bool:
     """Whether a compiled kernel may replace the torch code for these tensors (see the module doc)."""
-    if not enabled() or torch.compiler.is_compiling() or torch.compiler.is_exporting():
+    if torch.compiler.is_compiling() or torch.compiler.is_exporting():
         return False
     grad = torch.is_grad_enabled()
     return all(
         t.device.type == "cpu" and t.dtype in (torch.float32, torch.float64) and not (grad and t.requires_grad)
         for t in tensors
-    )
+    ) and enabled()
