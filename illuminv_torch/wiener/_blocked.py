@@ -16,6 +16,7 @@ from typing import NamedTuple
 
 import torch
 
+from .. import compiled
 from .._cache import tensor_cache
 from .._shapes import static_sizes
 from .operator import wiener_matrix
@@ -218,11 +219,16 @@ class _BlockedReflectance(torch.autograd.Function):
 
 def blocked_reflectance(f: torch.Tensor, lam: float | torch.Tensor) -> torch.Tensor | None:
     r""":math:`\nu = (f - \mu_x) + (f - \mu_y)` of ``f`` ``(B, 1, H, W)`` without materialising :math:`\mu`, or
-    None unless ``lam`` is a float or a one-element tensor without grad and both lengths have a blocked form."""
+    None unless ``lam`` is a float or a one-element tensor without grad and both lengths have a blocked form
+    (any lengths when the compiled kernel, :func:`~illuminv_torch.compiled.wiener.reflectance`, is usable)."""
     if isinstance(lam, torch.Tensor):
         if lam.numel() != 1 or (torch.is_grad_enabled() and lam.requires_grad):
             return None
         lam = float(lam.detach().reshape(()))
+    if compiled.usable(f):
+        from ..compiled import wiener as compiled_wiener  # lazy: numba is imported only when used
+
+        return compiled_wiener.reflectance(f, lam)
     op_x = blocked_operator(f.shape[-1], float(lam), f.dtype, f.device, -1)
     op_y = blocked_operator(f.shape[-2], float(lam), f.dtype, f.device, -2)
     if op_x is None or op_y is None:
