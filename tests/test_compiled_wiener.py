@@ -61,7 +61,7 @@ def _samples(dtype: torch.dtype) -> dict[str, torch.Tensor]:
 
 @pytest.fixture(params=[1, 2], ids=["1thread", "2threads"])
 def threads(request: pytest.FixtureRequest) -> Iterator[int]:
-    """One and two threads: with fewer images than threads the kernel splits rows and column strips instead."""
+    """One and two threads (the images split over the threads)."""
     old = torch.get_num_threads()
     torch.set_num_threads(request.param)
     yield request.param
@@ -148,7 +148,7 @@ class TestReflectance:
         f = _textures(3, 37, 53, torch.float64)["rgb"]
         whole = compiled_wiener.reflectance(f, 0.5)
         for b in range(3):
-            assert _rel(whole[b : b + 1], compiled_wiener.reflectance(f[b : b + 1], 0.5)) <= 1e-14
+            assert torch.equal(whole[b : b + 1], compiled_wiener.reflectance(f[b : b + 1], 0.5))
 
     def test_non_contiguous_input(self) -> None:
         f = _textures(2, 53, 37, torch.float64)["rgb"].transpose(-1, -2)

@@ -8,10 +8,11 @@ r"""Compiled Wiener reflectance: :math:`\nu = (f - \mu_x) + (f - \mu_y)` by exac
 .. math::
     z_i = f_i + r_{i-1} z_{i-1}, \qquad x_i = r_i (z_i + x_{i+1}), \qquad \mu = \lambda x.
 
-Two passes over the image: the row solves, eight rows at a time (independent recurrences interleaved), write
-:math:`f - \mu_x`; the column solves, in strips of columns whose :math:`z` stays in the L2 cache (the inner loop
-runs across the contiguous columns), add :math:`f - \mu_y`. The arithmetic is float64 for float32 images too, so
-the result is the exact one rounded once more than the output (the stored :math:`f - \mu_x`).
+One image at a time (the images split over the threads), two passes over it: the column forward sweep writes
+:math:`z` (the inner loop runs across the contiguous columns); then, from the bottom up, eight rows at a time, the
+row solves (eight independent recurrences interleaved) and the column back sweep, which writes
+:math:`\nu = 2 f - \lambda (x_x + x_y)` directly. The arithmetic is float64 for float32 images too: the result is
+the exact one rounded to the output dtype.
 """
 
 from __future__ import annotations
@@ -28,7 +29,6 @@ from ._threads import split
 __all__ = ["reciprocal_pivots", "reflectance"]
 
 _BAND = 8  # rows whose recurrences are interleaved (written out in _row_band)
-_STRIP_BYTES = 256 * 1024  # the float64 z of one column strip: kept well inside a 1 MiB L2 cache
 
 
 @functools.lru_cache(maxsize=64)
@@ -107,72 +107,26 @@ def _row_single(fr, buf, r):  # pragma: no cover (compiled)
         buf[j] = x
 
 
-# Mirrors solve_axis_reference(f, lam, dim=-2), first half: z of eq. 7 down columns [c0, c0 + m) of fb (H, W).
+# Mirrors solve_axis_reference(f, lam, dim=-2), first half: z of eq. 7 down every column of fb (H, W).
 @numba.njit(cache=True, nogil=True)
-def _column_forward(fb, z, r, c0, m):  # pragma: no cover (compiled)
-    f0 = fb[0][c0 : c0 + m]
-    for j in range(m):
-        z[0, j] = f0[j]
+def _column_forward(fb, z, r):  # pragma: no cover (compiled)
+    f0, z0 = fb[0], z[0]
+    for j in range(fb.shape[1]):
+        z0[j] = f0[j]
     for i in range(1, fb.shape[0]):
-        rp, zi, zp, fi = r[i - 1], z[i], z[i - 1], fb[i][c0 : c0 + m]
-        for j in range(m):
+        rp, zi, zp, fi = r[i - 1], z[i], z[i - 1], fb[i]
+        for j in range(fb.shape[1]):
             zi[j] = fi[j] + rp * zp[j]
 
 
-# Mirrors decompose_log's nu = lerp(mu_x + mu_y, f, 2) for row i, columns [c0, c0 + m): x <- mu_y / lam of row i
-# (x holding row i + 1's, zero below the last) and oi = base + f - lam x, base = f - mu_x.
+# Mirrors decompose_log's nu = lerp(mu_x + mu_y, f, 2) for row i: x <- mu_y / lam of row i (x holding row i + 1's,
+# zero below the last) and oi = 2 f - lam (xr + x), xr = mu_x / lam of row i.
 @numba.njit(cache=True, nogil=True)
-def _column_back_row(fi, zi, x, base, oi, ri, lam, m):  # pragma: no cover (compiled)
-    for j in range(m):
+def _column_back_row(fi, zi, x, xr, oi, ri, lam):  # pragma: no cover (compiled)
+    for j in range(fi.shape[0]):
         xj = ri * (zi[j] + x[j])
         x[j] = xj
-        oi[j] = base[j] + (fi[j] - lam * xj)
-
-
-# Mirrors f - solve_axis_tridiagonal(f, lam, dim=-1) for the row items [start, stop) of f (N, H, W): an image has
-# H // 8 bands of eight rows, then H % 8 single rows; out = f - mu_x.
-@numba.njit(cache=True, nogil=True)
-def _rows(start, stop, f, out, r, lam):  # pragma: no cover (compiled)
-    h, w = f.shape[1], f.shape[2]
-    bands = h // _BAND
-    items = bands + h % _BAND
-    buf = np.empty((_BAND, w))
-    for item in range(start, stop):
-        b, t = divmod(item, items)
-        i0, m = (t * _BAND, _BAND) if t < bands else (bands * _BAND + t - bands, 1)
-        _row_items(f[b], i0, m, buf, r)
-        for k in range(m):
-            fi, oi, bk = f[b, i0 + k], out[b, i0 + k], buf[k]
-            for j in range(w):
-                oi[j] = fi[j] - lam * bk[j]
-
-
-@numba.njit(cache=True, nogil=True)
-def _row_items(fb, i0, m, buf, r):  # pragma: no cover (compiled)
-    if m == _BAND:
-        _row_band(fb, i0, buf, r)
-    else:
-        _row_single(fb[i0], buf[0], r)
-
-
-# Mirrors nu = (f - mu_x) + (f - solve_axis_tridiagonal(f, lam, dim=-2)) for the column strips [start, stop) of
-# f (N, H, W), each `width` columns wide (the last of an image narrower); out holds f - mu_x and receives nu.
-@numba.njit(cache=True, nogil=True)
-def _columns(start, stop, f, out, r, lam, width):  # pragma: no cover (compiled)
-    h, w = f.shape[1], f.shape[2]
-    strips = (w + width - 1) // width
-    z = np.empty((h, width))
-    x = np.empty(width)
-    for item in range(start, stop):
-        b, s = divmod(item, strips)
-        c0 = s * width
-        m = min(width, w - c0)
-        fb, ob = f[b], out[b]
-        _column_forward(fb, z, r, c0, m)
-        x[:] = 0.0
-        for i in range(h - 1, -1, -1):
-            oi = ob[i][c0 : c0 + m]
-            _column_back_row(fb[i][c0 : c0 + m], z[i], x, oi, oi, r[i], lam, m)
+        oi[j] = (fi[j] + fi[j]) - lam * (xr[j] + xj)
 
 
 # Mirrors reflectance_log(f, lam) for the images [start, stop) of f (N, H, W), one image at a time: the column
@@ -184,26 +138,24 @@ def _images(start, stop, f, out, rx, ry, lam):  # pragma: no cover (compiled)
     z = np.empty((h, w))
     x = np.empty(w)
     buf = np.empty((_BAND, w))
-    base = np.empty(w)
     for b in range(start, stop):
         fb, ob = f[b], out[b]
-        _column_forward(fb, z, ry, 0, w)
+        _column_forward(fb, z, ry)
         x[:] = 0.0
-        # the H % 8 single rows at the bottom first, then the bands
-        items = bands + h % _BAND
-        for t in range(items - 1, -1, -1):
-            i0, m = (t * _BAND, _BAND) if t < bands else (bands * _BAND + t - bands, 1)
-            _row_items(fb, i0, m, buf, rx)
+        # the H % 8 single rows at the bottom first, then the bands of eight
+        for t in range(bands + h % _BAND - 1, -1, -1):
+            if t < bands:
+                i0, m = t * _BAND, _BAND
+                _row_band(fb, i0, buf, rx)
+            else:
+                i0, m = bands * _BAND + t - bands, 1
+                _row_single(fb[i0], buf[0], rx)
             for k in range(m - 1, -1, -1):
-                i = i0 + k
-                fi, bk = fb[i], buf[k]
-                for j in range(w):
-                    base[j] = fi[j] - lam * bk[j]
-                _column_back_row(fi, z[i], x, base, ob[i], ry[i], lam, w)
+                _column_back_row(fb[i0 + k], z[i0 + k], x, buf[k], ob[i0 + k], ry[i0 + k], lam)
 
 
 def reflectance(f: torch.Tensor, lam: float) -> torch.Tensor:
-    r""":math:`\nu = (f - \mu_x) + (f - \mu_y)` of eq. 7 (:math:`\gamma = 2`) by the compiled kernels.
+    r""":math:`\nu = (f - \mu_x) + (f - \mu_y)` of eq. 7 (:math:`\gamma = 2`) by the compiled kernel.
 
     Args:
         f: log image, float32 or float64 CPU tensor without grad, shape :math:`(B, C, H, W)`.
@@ -230,12 +182,5 @@ def reflectance(f: torch.Tensor, lam: float) -> torch.Tensor:
         return out
     fa = f.detach().contiguous().reshape(n, h, w).numpy()
     oa = out.view(n, h, w).numpy()
-    rx, ry = reciprocal_pivots(w, lam), reciprocal_pivots(h, lam)
-    if n >= torch.get_num_threads():
-        split(_images, n, fa, oa, rx, ry, lam, cost=h)
-        return out
-    # fewer images than threads: the row solves, then the column strips, each split over the threads
-    split(_rows, n * (h // _BAND + h % _BAND), fa, oa, rx, lam, cost=_BAND)
-    width = max(_BAND, min(w, _STRIP_BYTES // (8 * h)) // _BAND * _BAND)
-    split(_columns, n * -(-w // width), fa, oa, ry, lam, width, cost=max(1, h * width // w))
+    split(_images, n, fa, oa, reciprocal_pivots(w, lam), reciprocal_pivots(h, lam), lam, cost=h)
     return out
