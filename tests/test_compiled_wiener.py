@@ -150,6 +150,15 @@ class TestReflectance:
         for b in range(3):
             assert torch.equal(whole[b : b + 1], compiled_wiener.reflectance(f[b : b + 1], 0.5))
 
+    @pytest.mark.parametrize("lam", [0.0, -0.5, float("nan"), float("inf")])
+    def test_bad_lambda(self, lam: float) -> None:
+        with pytest.raises(ValueError, match="lam must be a finite number > 0"):
+            compiled_wiener.reflectance(torch.zeros(1, 1, 4, 4), lam)
+
+    def test_bad_shape(self) -> None:
+        with pytest.raises(ValueError, match=r"f must have shape \(\.\.\., H, W\)"):
+            compiled_wiener.reflectance(torch.zeros(5), 0.5)
+
     def test_non_contiguous_input(self) -> None:
         f = _textures(2, 53, 37, torch.float64)["rgb"].transpose(-1, -2)
         assert _rel(compiled_wiener.reflectance(f, 0.5), _torch_nu(f.contiguous(), 0.5)) <= TOL[torch.float64]

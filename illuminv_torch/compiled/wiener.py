@@ -18,6 +18,7 @@ the exact one rounded to the output dtype.
 from __future__ import annotations
 
 import functools
+import math
 
 import numba
 import numpy as np
@@ -158,11 +159,15 @@ def reflectance(f: torch.Tensor, lam: float) -> torch.Tensor:
     r""":math:`\nu = (f - \mu_x) + (f - \mu_y)` of eq. 7 (:math:`\gamma = 2`) by the compiled kernel.
 
     Args:
-        f: log image, float32 or float64 CPU tensor without grad, shape :math:`(B, C, H, W)`.
+        f: log image, float32 or float64 CPU tensor without grad, shape :math:`(B, C, H, W)` (or any
+            :math:`(..., H, W)`).
         lam: :math:`\lambda > 0`, shared by the batch.
 
     Returns:
         :math:`\nu`, a new contiguous tensor of the shape and dtype of ``f``.
+
+    Raises:
+        ValueError: ``lam`` not a finite number > 0, or ``f`` with fewer than two dimensions.
 
     Shape:
         - Input: :math:`(B, C, H, W)`.
@@ -175,6 +180,10 @@ def reflectance(f: torch.Tensor, lam: float) -> torch.Tensor:
         True
     """
     lam = float(lam)
+    if not (math.isfinite(lam) and lam > 0.0):
+        raise ValueError(f"lam must be a finite number > 0, got {lam}")
+    if f.dim() < 2:
+        raise ValueError(f"f must have shape (..., H, W), got {tuple(f.shape)}")
     h, w = f.shape[-2:]
     out = torch.empty(f.shape, dtype=f.dtype)
     n = f.numel() // max(h * w, 1)
