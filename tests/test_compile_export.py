@@ -14,6 +14,7 @@ import onnxruntime
 import pytest
 import torch
 
+from illuminv_torch import compiled as compiled_backend
 from illuminv_torch.layer import IlluminationInvariant
 from illuminv_torch.wiener import WienerSettings
 
@@ -108,7 +109,9 @@ def test_compiled_tracked_layer_compiles_once_not_per_frame():
     with torch.no_grad():
         for _ in range(6):
             x = torch.rand(2, 3, 32, 48, generator=g)
-            assert torch.equal(compiled(x), eager_layer(x))
+            with compiled_backend.disabled():  # the eager torch path: what the traced graph computes
+                expected = eager_layer(x)
+            assert torch.equal(compiled(x), expected)
             counts.append(len(graphs))
     assert counts[0] > 0 and counts[1:] == [counts[0]] * 5
     assert compiled_layer.tracker.frames == eager_layer.tracker.frames == 12
