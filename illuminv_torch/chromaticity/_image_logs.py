@@ -16,6 +16,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from .. import compiled
 from .._color import grey_weights, to_grey
 
 __all__ = ["image_logs"]
@@ -26,6 +27,10 @@ def image_logs(
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``(grey, f, shadow_free)``, each ``(B, 1, H, W)``, of a checked RGB batch ``x`` in its compute dtype and
     ``(B, 3)`` projection ``weights``; ``eps`` inside the log of ``f``, ``chroma_eps`` the floor of the channels."""
+    if compiled.usable(x, weights):
+        from ..compiled import logs as compiled_logs
+
+        return compiled_logs.image_logs(x, weights, eps, chroma_eps)
     return _ImageLogs.apply(x.contiguous(), weights.to(x.dtype), float(eps), float(chroma_eps))
 
 

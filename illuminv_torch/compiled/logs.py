@@ -1,0 +1,76 @@
+r"""The per-pixel front end as one compiled pass: grey, :math:`f` (eq. 2) and :math:`I'` (eq. 13).
+
+.. math::
+    g = w^\top x, \qquad f = \log(g + \epsilon), \qquad I' = a^\top \log\max(x, \epsilon_\chi),
+
+the no-grad CPU path of :func:`~illuminv_torch.chromaticity._image_logs.image_logs` (tested equal to it).
+"""
+
+from __future__ import annotations
+
+import numba
+import torch
+
+from .._color import grey_weights
+from ._math import log
+from ._threads import split
+
+__all__ = ["image_logs"]
+
+
+@numba.njit(cache=True, nogil=True)
+def _image_logs_rows(start, stop, x, grey_w, weights, eps, chroma_eps, grey, f, sf):
+    # mirrors chromaticity._image_logs._ImageLogs.forward: the channel sums in bmm's order, no FMA
+    height, width = x.shape[2], x.shape[3]
+    w0, w1, w2 = grey_w[0], grey_w[1], grey_w[2]
+    for row in range(start, stop):
+        b, y = row // height, row % height
+        a0, a1, a2 = weights[b, 0], weights[b, 1], weights[b, 2]
+        for j in range(width):
+            red, green, blue = x[b, 0, y, j], x[b, 1, y, j], x[b, 2, y, j]
+            g = (w0 * red + w1 * green) + w2 * blue
+            grey[b, 0, y, j] = g
+            f[b, 0, y, j] = log(g + eps)
+            # clamp_min: numba's max keeps a NaN first argument, as torch
+            red, green, blue = max(red, chroma_eps), max(green, chroma_eps), max(blue, chroma_eps)
+            sf[b, 0, y, j] = (a0 * log(red) + a1 * log(green)) + a2 * log(blue)
+
+
+def image_logs(
+    x: torch.Tensor, weights: torch.Tensor, eps: float, chroma_eps: float
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    r"""Grey, log grey and projected log-chromaticity of an RGB batch in one pass over it.
+
+    .. math::
+        g = w^\top x, \qquad f = \log(g + \epsilon), \qquad I' = a^\top \log\max(x, \epsilon_\chi)
+
+    (:math:`w`: Rec. 601 weights). The rows of all images are split over ``torch.get_num_threads()`` threads.
+
+    Args:
+        x: RGB batch, a float32 or float64 CPU tensor.
+        weights: the per-image projection :math:`a`.
+        eps: :math:`\epsilon` inside the log of :math:`f`.
+        chroma_eps: :math:`\epsilon_\chi`, the floor of the channels before their log.
+
+    Returns:
+        ``(grey, f, shadow_free)`` in the dtype of ``x``.
+
+    Shape:
+        - x: :math:`(B, 3, H, W)`; weights: :math:`(B, 3)`.
+        - Outputs: :math:`(B, 1, H, W)` each.
+
+    Example:
+        >>> grey, f, sf = image_logs(torch.ones(1, 3, 2, 2), torch.tensor([[1.0, 0.0, -1.0]]), 1 / 255, 1e-3)
+        >>> sf.abs().max().item(), round(f.max().item(), 6)
+        (0.0, 0.003914)
+    """
+    x = x.detach().contiguous()
+    weights = weights.detach().to(x.dtype).contiguous()
+    b, _, h, w = x.shape
+    grey, f, sf = (torch.empty(b, 1, h, w, dtype=x.dtype) for _ in range(3))
+    scalar = x.numpy().dtype.type  # eps and chroma_eps in x's dtype, as torch casts them
+    split(
+        _image_logs_rows, b * h, x.numpy(), grey_weights(x.dtype, x.device).numpy(), weights.numpy(),
+        scalar(eps), scalar(chroma_eps), grey.numpy(), f.numpy(), sf.numpy(),
+    )  # fmt: skip
+    return grey, f, sf
