@@ -21,6 +21,7 @@ from illuminv_torch.chromaticity.stage import ShadowFree
 from illuminv_torch.compiled import logs
 from illuminv_torch.compiled._math import log
 from illuminv_torch.data import read_image
+from illuminv_torch.wiener import log_image
 
 SAMPLE = Path(__file__).resolve().parents[1] / "illuminv_torch" / "sample_data"
 EPS = 1.0 / 255.0
@@ -123,17 +124,22 @@ def _weights(b: int, dtype: torch.dtype, chromaticity: str = "band_ratio") -> to
     return projection_weights(angle, chromaticity, keep=keep)
 
 
+def _assert_close(out: tuple[torch.Tensor, ...], reference: tuple[torch.Tensor, ...], label: str) -> None:
+    """Equal within the contract: 1e-6 (float32) / 1e-12 (float64) relative to max(1, |reference|), NaN where NaN."""
+    for i, (a, r) in enumerate(zip(out, reference, strict=True)):
+        assert a.shape == r.shape and a.dtype == r.dtype, (label, i)
+        if r.numel():
+            difference = ((a - r).abs() / r.abs().clamp_min(1.0)).nan_to_num(0.0).max().item()
+            print(f"{label} {r.dtype} {tuple(r.shape)} output {i}: max difference {difference:.3g}")
+            assert difference <= TOLERANCE[r.dtype], (label, i, difference)
+            assert torch.equal(a.isnan(), r.isnan())
+
+
 def _assert_equal_to_torch(x: torch.Tensor, weights: torch.Tensor, label: str) -> None:
     out = logs.image_logs(x, weights, EPS, DEFAULT_EPS)
     with compiled.disabled():
         reference = _image_logs.image_logs(x, weights, EPS, DEFAULT_EPS)
-    for name, a, r in zip(("grey", "f", "shadow_free"), out, reference):
-        assert a.shape == r.shape and a.dtype == r.dtype, name
-        if r.numel():
-            difference = ((a - r).abs() / r.abs().clamp_min(1.0)).max().item()
-            print(f"{label} {x.dtype} {tuple(x.shape)} {name}: max difference {difference:.3g}")
-            assert difference <= TOLERANCE[x.dtype], (name, difference)
-            assert torch.equal(a.isnan(), r.isnan())
+    _assert_close(out, reference, label)
 
 
 class TestImageLogs:
@@ -158,11 +164,7 @@ class TestImageLogs:
         x = torch.rand(1, 3, 4, 5, dtype=dtype)
         x[0, 0, 0, :4] = torch.tensor([float("nan"), float("inf"), -0.5, -1.0])
         x[0, :, 1, 0] = -2.0  # a negative grey: f is NaN
-        out = logs.image_logs(x, _weights(1, dtype), EPS, DEFAULT_EPS)
-        with compiled.disabled():
-            reference = _image_logs.image_logs(x, _weights(1, dtype), EPS, DEFAULT_EPS)
-        for a, r in zip(out, reference):
-            torch.testing.assert_close(a, r, rtol=TOLERANCE[dtype], atol=TOLERANCE[dtype], equal_nan=True)
+        _assert_equal_to_torch(x, _weights(1, dtype), "non-finite")
 
     def test_independent_of_the_thread_count(self) -> None:
         x, weights = torch.rand(3, 3, 200, 70), _weights(3, torch.float32)
@@ -182,6 +184,32 @@ class TestImageLogs:
         for b in range(3):
             part = logs.image_logs(x[b : b + 1], weights[b : b + 1], EPS, DEFAULT_EPS)
             assert all(torch.equal(a[b : b + 1], p) for a, p in zip(full, part))
+
+
+class TestLogImage:
+    @pytest.mark.parametrize("channels", [1, 3])
+    @pytest.mark.parametrize("kind", ["texture", "floors"])
+    @pytest.mark.parametrize("shape", [(3, 37, 53), (1, 1, 1), (3, 2, 3), (3, 480, 640), (0, 5, 7)], ids=str)
+    def test_equals_the_torch_path(
+        self, dtype: torch.dtype, channels: int, kind: str, shape: tuple[int, int, int]
+    ) -> None:
+        x = _inputs(kind, *shape)[:, :channels].contiguous().to(dtype)
+        with compiled.disabled():
+            reference = log_image(x)
+        _assert_close((log_image(x),), (reference,), f"log_image {kind}")
+
+    def test_equals_the_torch_path_on_the_sample_images_and_linearized(self, dtype: torch.dtype) -> None:
+        x = _images().to(dtype)
+        for linearize in (False, True):
+            with compiled.disabled():
+                reference = log_image(x, linearize=linearize)
+            _assert_close((log_image(x, linearize=linearize),), (reference,), f"log_image linearize={linearize}")
+
+    def test_the_same_f_as_image_logs(self, dtype: torch.dtype) -> None:
+        # the layer's "nu" output (log_image) and its fused path (image_logs) read the same f, bit for bit
+        x = torch.cat([_inputs("texture", 2, 31, 47), _inputs("floors", 1, 31, 47)]).to(dtype)
+        f = logs.image_logs(x, _weights(3, dtype), EPS, DEFAULT_EPS)[1]
+        assert torch.equal(logs.log_image(x, EPS), f)
 
 
 class TestDispatch:
@@ -205,6 +233,21 @@ class TestDispatch:
         for a, r in zip(stage, reference):
             torch.testing.assert_close(a, r, rtol=1e-6, atol=1e-6)
         assert out[0].shape == (2, 1, 6, 7)
+
+    def test_log_image_takes_the_kernel_without_a_graph(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        calls = []
+        kernel = logs.log_image
+        monkeypatch.setattr(logs, "log_image", lambda *args: calls.append(args) or kernel(*args))
+        x = torch.rand(2, 3, 6, 7, dtype=torch.float64)
+        log_image(x)
+        assert len(calls) == 1
+        xx = x.clone().requires_grad_()
+        (grad,) = torch.autograd.grad(log_image(xx).sum(), xx)  # the torch path: differentiable
+        assert len(calls) == 1
+        expected = torch.tensor([0.299, 0.587, 0.114], dtype=torch.float64).view(1, 3, 1, 1) / (
+            (0.299 * x[:, :1] + 0.587 * x[:, 1:2] + 0.114 * x[:, 2:]) + EPS
+        )
+        torch.testing.assert_close(grad, expected, rtol=1e-12, atol=1e-12)
 
     def test_requires_grad_takes_the_autograd_path(self, monkeypatch: pytest.MonkeyPatch) -> None:
         monkeypatch.setattr(logs, "image_logs", lambda *args: pytest.fail("the kernel ran on a graph"))
@@ -232,6 +275,8 @@ class TestDispatch:
             "with torch.no_grad():\n"
             "    ShadowFree()(x, torch.tensor([30.0]), torch.tensor([True]))\n"
             "assert not compiled.usable(x)\n"
+            "from illuminv_torch.wiener import log_image\n"
+            "log_image(x)\n"
             "assert 'illuminv_torch.compiled.logs' not in sys.modules and 'numba' not in sys.modules\n"
         )
         root = Path(__file__).resolve().parents[1]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from illuminv_torch import log_image, shadow_free
+from illuminv_torch import compiled, log_image, shadow_free
 from illuminv_torch.chromaticity._image_logs import image_logs
 from illuminv_torch.chromaticity.projection import projection_weights
 from illuminv_torch.fusion.mask import brightness_mask
@@ -38,8 +38,9 @@ class TestImageLogs:
     @pytest.mark.parametrize("kind", ["band_ratio", "geometric_mean"])
     def test_equals_the_public_functions(self, kind: str) -> None:
         x, angle = _inputs(torch.float32)
-        grey, f, sf = image_logs(x, projection_weights(angle, kind), 1 / 255, 1e-3)
-        torch.testing.assert_close(f, log_image(x), rtol=0, atol=0)  # the same GEMM and log: bit for bit
+        with compiled.disabled():  # the torch paths (the compiled ones are tested in test_compiled_logs.py)
+            grey, f, sf = image_logs(x, projection_weights(angle, kind), 1 / 255, 1e-3)
+            torch.testing.assert_close(f, log_image(x), rtol=0, atol=0)  # the same GEMM and log: bit for bit
         torch.testing.assert_close(sf, shadow_free(x, angle, chromaticity=kind), rtol=0, atol=0)
         torch.testing.assert_close(brightness_mask(grey, 0.3), brightness_mask(x, 0.3), rtol=1e-6, atol=1e-6)
         expected_grey = 0.299 * x[:, :1] + 0.587 * x[:, 1:2] + 0.114 * x[:, 2:]

@@ -3,7 +3,9 @@ r"""The per-pixel front end as one compiled pass: grey, :math:`f` (eq. 2) and :m
 .. math::
     g = w^\top x, \qquad f = \log(g + \epsilon), \qquad I' = a^\top \log\max(x, \epsilon_\chi),
 
-the no-grad CPU path of :func:`~illuminv_torch.chromaticity._image_logs.image_logs` (tested equal to it).
+the no-grad CPU paths of :func:`~illuminv_torch.chromaticity._image_logs.image_logs` (all three) and of
+:func:`~illuminv_torch.wiener.log_image` (:math:`f` alone), tested equal to them. Both read :math:`f` with the same
+log (:func:`~illuminv_torch.compiled._math.log`), so every path of the layer sees the same :math:`f`.
 """
 
 from __future__ import annotations
@@ -15,12 +17,18 @@ from .._color import grey_weights
 from ._math import log
 from ._threads import split
 
-__all__ = ["image_logs"]
+__all__ = ["image_logs", "log_image"]
+
+
+@numba.njit(cache=True, nogil=True)
+def _mix(w0, w1, w2, c0, c1, c2):
+    # mirrors _color.channel_mix: torch.bmm sums the three products in this order, without FMA
+    return (w0 * c0 + w1 * c1) + w2 * c2
 
 
 @numba.njit(cache=True, nogil=True)
 def _image_logs_rows(start, stop, x, grey_w, weights, eps, chroma_eps, grey, f, sf):
-    # mirrors chromaticity._image_logs._ImageLogs.forward: the channel sums in bmm's order, no FMA
+    # mirrors chromaticity._image_logs._ImageLogs.forward
     height, width = x.shape[2], x.shape[3]
     w0, w1, w2 = grey_w[0], grey_w[1], grey_w[2]
     for row in range(start, stop):
@@ -28,12 +36,28 @@ def _image_logs_rows(start, stop, x, grey_w, weights, eps, chroma_eps, grey, f, 
         a0, a1, a2 = weights[b, 0], weights[b, 1], weights[b, 2]
         for j in range(width):
             red, green, blue = x[b, 0, y, j], x[b, 1, y, j], x[b, 2, y, j]
-            g = (w0 * red + w1 * green) + w2 * blue
+            g = _mix(w0, w1, w2, red, green, blue)
             grey[b, 0, y, j] = g
             f[b, 0, y, j] = log(g + eps)
             # clamp_min: numba's max keeps a NaN first argument, as torch
             red, green, blue = max(red, chroma_eps), max(green, chroma_eps), max(blue, chroma_eps)
-            sf[b, 0, y, j] = (a0 * log(red) + a1 * log(green)) + a2 * log(blue)
+            sf[b, 0, y, j] = _mix(a0, a1, a2, log(red), log(green), log(blue))
+
+
+@numba.njit(cache=True, nogil=True)
+def _log_image_rows(start, stop, x, grey_w, eps, f):
+    # mirrors wiener.decompose.log_image after its checks and sRGB curve: log(to_grey(x) + eps)
+    height, width = x.shape[2], x.shape[3]
+    w0, w1, w2 = grey_w[0], grey_w[1], grey_w[2]
+    rgb = x.shape[1] == 3
+    for row in range(start, stop):
+        b, y = row // height, row % height
+        if rgb:
+            for j in range(width):
+                f[b, 0, y, j] = log(_mix(w0, w1, w2, x[b, 0, y, j], x[b, 1, y, j], x[b, 2, y, j]) + eps)
+        else:
+            for j in range(width):
+                f[b, 0, y, j] = log(x[b, 0, y, j] + eps)
 
 
 def image_logs(
@@ -74,3 +98,34 @@ def image_logs(
         scalar(eps), scalar(chroma_eps), grey.numpy(), f.numpy(), sf.numpy(),
     )  # fmt: skip
     return grey, f, sf
+
+
+def log_image(x: torch.Tensor, eps: float) -> torch.Tensor:
+    r"""The log grey image of an RGB or grey batch in one pass over it.
+
+    .. math::
+        f = \log(w^\top x + \epsilon) \ \text{(RGB)}, \qquad f = \log(x + \epsilon) \ \text{(grey)}
+
+    (:math:`w`: Rec. 601 weights). The rows of all images are split over ``torch.get_num_threads()`` threads.
+
+    Args:
+        x: RGB or grey batch, a float32 or float64 CPU tensor.
+        eps: :math:`\epsilon` inside the log.
+
+    Returns:
+        :math:`f` in the dtype of ``x``.
+
+    Shape:
+        - x: :math:`(B, 3, H, W)` or :math:`(B, 1, H, W)`.
+        - Output: :math:`(B, 1, H, W)`.
+
+    Example:
+        >>> log_image(torch.zeros(1, 1, 2, 2), 1.0).abs().max().item()
+        0.0
+    """
+    x = x.detach().contiguous()
+    b, _, h, w = x.shape
+    f = torch.empty(b, 1, h, w, dtype=x.dtype)
+    grey_w = grey_weights(x.dtype, x.device).numpy()
+    split(_log_image_rows, b * h, x.numpy(), grey_w, x.numpy().dtype.type(eps), f.numpy())
+    return f

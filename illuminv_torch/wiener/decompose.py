@@ -13,6 +13,7 @@ from typing import NamedTuple
 import torch
 from torch import nn
 
+from .. import compiled
 from .._checks import check_eps, check_image, check_solver, check_wiener_parameter, compute_dtype
 from .._color import to_grey
 from ._blocked import blocked_reflectance
@@ -63,6 +64,10 @@ def log_image(image: torch.Tensor, eps: float = 1.0 / 255.0, linearize: bool = F
     x = image.to(compute_dtype(image.dtype))
     if linearize:
         x = torch.where(x > 0.04045, ((x + 0.055) / 1.055) ** 2.4, x / 12.92)  # kornia's rgb_to_linear_rgb
+    if compiled.usable(x):
+        from ..compiled import logs as compiled_logs
+
+        return compiled_logs.log_image(x, eps)
     grey = to_grey(x)
     if torch.is_grad_enabled() and grey.requires_grad:
         return torch.log(grey + eps)
