@@ -8,8 +8,8 @@ calling it runs 8 elements per AVX2 instruction. With :math:`x = 2^e m`, :math:`
 .. math::
     \log x = e \log 2 + z + z^2 \bigl(z P(z) - \tfrac12\bigr),
 
-:math:`P` a degree-8 polynomial. Error: under 1 ulp (0.82 ulp measured) for every positive float32, subnormals
-included; :math:`\log 0 = -\infty`, :math:`\log(x < 0) = \mathrm{NaN}`, :math:`\log\infty = \infty`,
+:math:`P` a degree-8 polynomial. Error: under 1 ulp for every positive float32, subnormals included
+(``tests/test_compiled_logs.py`` measures it); :math:`\log 0 = -\infty`, :math:`\log(x < 0) = \mathrm{NaN}`, :math:`\log\infty = \infty`,
 :math:`\log\mathrm{NaN} = \mathrm{NaN}`, as ``torch.log``. The kernels call it on values floored at
 :math:`\epsilon = 1/255` and :data:`~illuminv_torch.chromaticity.DEFAULT_EPS`, inside that domain. A float64 is
 passed to ``np.log`` (float64 is not the compiled backend's speed target).
@@ -118,9 +118,10 @@ def log(x: float) -> float:
     return np.log(x)
 
 
-# fastmath "contract": the polynomial's multiply-adds as FMA (0.8 ns instead of 1.2 ns an element, 0.82 instead
-# of 0.89 ulp); the flag stays on this function's operations when it is inlined into a kernel
-@overload(log, jit_options={"fastmath": {"contract"}, "nogil": True})
+# fastmath "contract" (and no other flag): the polynomial's multiply-adds may become FMA where the CPU has it,
+# fewer instructions and one rounding a step; the flag stays on this function's operations when it is inlined
+# into a kernel, so the kernel's own sums keep torch's rounding
+@overload(log, jit_options={"fastmath": {"contract"}})
 def _log_overload(x):
     if x == types.float32:
         return _log32
