@@ -186,6 +186,15 @@ class TestImageLogs:
             assert all(torch.equal(a[b : b + 1], p) for a, p in zip(full, part))
 
 
+    def test_shape_errors(self) -> None:
+        with pytest.raises(ValueError, match="B, 3, H, W"):
+            logs.image_logs(torch.rand(2, 1, 4, 4), torch.rand(2, 3), EPS, DEFAULT_EPS)
+        with pytest.raises(ValueError, match="weights"):
+            logs.image_logs(torch.rand(2, 3, 4, 4), torch.rand(1, 3), EPS, DEFAULT_EPS)
+        with pytest.raises(ValueError, match="B, 1, H, W"):
+            logs.log_image(torch.rand(2, 2, 4, 4), EPS)
+
+
 class TestLogImage:
     @pytest.mark.parametrize("channels", [1, 3])
     @pytest.mark.parametrize("kind", ["texture", "floors"])

@@ -79,6 +79,9 @@ def image_logs(
     Returns:
         ``(grey, f, shadow_free)`` in the dtype of ``x``.
 
+    Raises:
+        ValueError: ``x`` not :math:`(B, 3, H, W)` or ``weights`` not :math:`(B, 3)`.
+
     Shape:
         - x: :math:`(B, 3, H, W)`; weights: :math:`(B, 3)`.
         - Outputs: :math:`(B, 1, H, W)` each.
@@ -88,6 +91,8 @@ def image_logs(
         >>> sf.abs().max().item(), round(f.max().item(), 6)
         (0.0, 0.003914)
     """
+    if x.ndim != 4 or x.shape[1] != 3 or weights.shape != (x.shape[0], 3):
+        raise ValueError(f"expected x (B, 3, H, W) and weights (B, 3), got {tuple(x.shape)} and {tuple(weights.shape)}")
     x = x.detach().contiguous()
     weights = weights.detach().to(x.dtype).contiguous()
     b, _, h, w = x.shape
@@ -115,6 +120,9 @@ def log_image(x: torch.Tensor, eps: float) -> torch.Tensor:
     Returns:
         :math:`f` in the dtype of ``x``.
 
+    Raises:
+        ValueError: ``x`` not :math:`(B, 1, H, W)` or :math:`(B, 3, H, W)`.
+
     Shape:
         - x: :math:`(B, 3, H, W)` or :math:`(B, 1, H, W)`.
         - Output: :math:`(B, 1, H, W)`.
@@ -123,6 +131,8 @@ def log_image(x: torch.Tensor, eps: float) -> torch.Tensor:
         >>> log_image(torch.zeros(1, 1, 2, 2), 1.0).abs().max().item()
         0.0
     """
+    if x.ndim != 4 or x.shape[1] not in (1, 3):
+        raise ValueError(f"expected x (B, 1, H, W) or (B, 3, H, W), got {tuple(x.shape)}")
     x = x.detach().contiguous()
     b, _, h, w = x.shape
     f = torch.empty(b, 1, h, w, dtype=x.dtype)
