@@ -230,15 +230,16 @@ class TestDispatch:
         weights = _weights(2, torch.float32).requires_grad_()
         with torch.no_grad():
             out = _image_logs.image_logs(x, weights, EPS, DEFAULT_EPS)
-        assert len(calls) == 1
+        on = int(compiled.available())  # 0 in a run with ILLUMINV_COMPILED=0
+        assert len(calls) == on
         with compiled.disabled():
             _image_logs.image_logs(x, weights, EPS, DEFAULT_EPS)
-        assert len(calls) == 1  # the torch path inside disabled()
+        assert len(calls) == on  # the torch path inside disabled()
         with compiled.disabled(), torch.no_grad():
             reference = ShadowFree()(x, torch.tensor([0.0, 179.0]), torch.tensor([True, False]))
         with torch.no_grad():
             stage = ShadowFree()(x, torch.tensor([0.0, 179.0]), torch.tensor([True, False]))
-        assert len(calls) == 2  # the stage goes through the dispatch
+        assert len(calls) == 2 * on  # the stage goes through the dispatch
         for a, r in zip(stage, reference):
             torch.testing.assert_close(a, r, rtol=1e-6, atol=1e-6)
         assert out[0].shape == (2, 1, 6, 7)
@@ -249,10 +250,11 @@ class TestDispatch:
         monkeypatch.setattr(logs, "log_image", lambda *args: calls.append(args) or kernel(*args))
         x = torch.rand(2, 3, 6, 7, dtype=torch.float64)
         log_image(x)
-        assert len(calls) == 1
+        on = int(compiled.available())  # 0 in a run with ILLUMINV_COMPILED=0
+        assert len(calls) == on
         xx = x.clone().requires_grad_()
         (grad,) = torch.autograd.grad(log_image(xx).sum(), xx)  # the torch path: differentiable
-        assert len(calls) == 1
+        assert len(calls) == on
         expected = torch.tensor([0.299, 0.587, 0.114], dtype=torch.float64).view(1, 3, 1, 1) / (
             (0.299 * x[:, :1] + 0.587 * x[:, 1:2] + 0.114 * x[:, 2:]) + EPS
         )
