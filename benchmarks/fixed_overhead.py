@@ -7,8 +7,8 @@
 For the default layer and the tracked layer (``tracking="streams"``, one frame of a stream after a first call),
 the fastest of ``--calls`` calls on a 16 x 16, a 64 x 96 and a 480 x 640 frame (batch 1, value checks off),
 the number of ATen operators one eager call dispatches (a ``TorchDispatchMode`` counter), and the speed table's
-batch-1 goals in milliseconds: the goal times the floor ``x * 1.0001`` of a 480 x 640 frame, measured in the same
-run. A 16 x 16 or 64 x 96 call does next to no arithmetic: the faster of the two is what the Python code
+batch-1 goals in milliseconds: the goal times OpenCV CLAHE on one 480 x 640 frame (``stages.py``'s ``clahe``, on
+as many OpenCV threads as torch's), measured in the same run; the floor ``x * 1.0001`` of that frame for scale. A 16 x 16 or 64 x 96 call does next to no arithmetic: the faster of the two is what the Python code
 and the operator dispatch cost per call, a floor under any frame size for this implementation. Where it is above
 a goal's budget, no kernel work on the pixels can reach that goal.
 """
@@ -21,21 +21,23 @@ import sys
 import time
 from pathlib import Path
 
+import cv2
 import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 
 sys.path[:0] = [str(Path(__file__).resolve().parents[1]), str(Path(__file__).resolve().parent)]
 
-from run import FLOOR_GOALS, make_input
+import stages
+from run import CLAHE_GOALS, make_input
 
 import illuminv_torch as il
 
 SIZES = ((16, 16), (64, 96), (480, 640))
-#: the speed table's batch-1 goals, x the floor of one 480 x 640 frame: (case, layer, goal)
+#: the speed table's batch-1 goals of the layer, x OpenCV CLAHE on one 480 x 640 frame: (case, layer, goal)
 GOALS = tuple(
     (case, "tracked" if stage == "layer_tracking" else "default", goal)
-    for case, stage, size, goal in FLOOR_GOALS
-    if size == (480, 640, 1)
+    for case, stage, size, goal in CLAHE_GOALS
+    if size == (480, 640, 1) and stage in ("layer", "layer_tracking")
 )
 
 
@@ -80,13 +82,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--compile", action="store_true", help="also time torch.compile(layer, dynamic=False)")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
+    cv2.setNumThreads(args.threads)
     il.set_checks(False)
     layers = {"default": il.IlluminationInvariant(), "tracked": il.IlluminationInvariant(tracking="streams")}
     frame = make_input(1, 480, 640, torch.float32)
     floor = fastest_ms(lambda z: z * 1.0001, frame, max(400, 10 * args.calls))  # its minimum needs many calls
+    clahe_call = stages.STAGES["clahe"][0](frame)
+    clahe = fastest_ms(lambda _: clahe_call(), frame, max(100, 2 * args.calls))
     print(
         f"{platform.processor() or platform.machine()}, {args.threads} threads, torch {torch.__version__}, "
-        f"batch 1, fastest of {args.calls} calls; floor x * 1.0001 of a 480×640 frame: {floor:.3f} ms\n"
+        f"OpenCV {cv2.__version__}, batch 1, fastest of {args.calls} calls; OpenCV CLAHE on a 480×640 frame: "
+        f"{clahe:.3f} ms; floor x * 1.0001 of it: {floor:.3f} ms\n"
     )
     columns = [f"{h}×{w} ms" for h, w in SIZES]
     lines = [
@@ -105,13 +111,13 @@ def main(argv: list[str] | None = None) -> int:
             lines.append(f"| {label} | " + " | ".join(f"{t:.2f}" for t in times) + f" | {ops} |")
     lines += [
         "",
-        "| goal | budget (goal × floor) | eager layer, fastest small frame | fixed cost / budget |",
+        "| goal | budget (goal × CLAHE) | eager layer, fastest small frame | fixed cost / budget |",
         "|---|---:|---:|---:|",
     ]
     for goal, name, factor in GOALS:
-        budget = factor * floor
+        budget = factor * clahe
         lines.append(
-            f"| {goal} ≤ {factor:g} × floor | {budget:.2f} ms | {small[name]:.2f} ms | "
+            f"| {goal} ≤ {factor:g} × CLAHE | {budget:.2f} ms | {small[name]:.2f} ms | "
             f"{small[name] / budget:.2f} |"
         )
     print("\n".join(lines))

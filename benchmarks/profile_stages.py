@@ -24,12 +24,14 @@ import sys
 import time
 from pathlib import Path
 
+import cv2
 import torch
 from torch.profiler import ProfilerActivity, profile, record_function
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from run import FLOOR_GOALS, make_input
+import stages
+from run import CLAHE_GOALS, make_input
 
 CASES = {
     "b8": (8, 480, 640, {}, False),
@@ -50,7 +52,7 @@ STAGE_METHODS = {
 }
 
 #: ``--limits``: the fewest full-size single-plane passes (reads + writes) each stage of the default layer needs,
-#: and its full-size logarithms per pixel (docs/performance.md, "The ×floor goals"):
+#: and its full-size logarithms per pixel (docs/performance.md, "Stage profile and traffic limits"):
 #: the logs read the 3 channels and write the grey image, f and I' (log(grey + eps) and 3 channel logs); the
 #: shadow compensation reads f, the image and I' and writes f~; the Wiener solve reads f and writes nu; the mask
 #: reads the grey image (its blur runs on a reduced image); the trust fusion reads nu and I' twice (their
@@ -106,6 +108,7 @@ def main(argv=None) -> int:
     import illuminv_torch as il
 
     torch.set_num_threads(args.threads)
+    cv2.setNumThreads(args.threads)
     il.set_checks(False)
     _wrap_stages()
     b, h, w, kwargs, tracked = CASES[args.case]
@@ -251,10 +254,12 @@ def _print_limits(best: dict[str, float], x: torch.Tensor, layer, tracked: bool,
     rest = best["layer"] - staged
     print(f"| everything else | {rest * 1e3:.2f} | 0 | 0 | 0 | – |")
     print(f"| **layer** | {best['layer'] * 1e3:.2f} | | | {total_bound * 1e3:.2f} | {best['layer'] / total_bound:.1f} |")
-    goal = next((g for _, stage, size, g in FLOOR_GOALS
-                 if size == (h, w, b) and (stage == "layer_tracking") == tracked), None)
-    print(f"\nlayer {best['layer'] / floor:.1f}x floor; sum of the stages' bounds {total_bound / floor:.1f}x floor"
-          + (f"; goal {goal:g}x floor" if goal is not None else ""))
+    clahe = _fastest(stages.STAGES["clahe"][0](x), calls)  # OpenCV CLAHE on the same batch, thread CPU time
+    goal = next((g for _, stage, size, g in CLAHE_GOALS
+                 if size == (h, w, b) and stage == ("layer_tracking" if tracked else "layer")), None)
+    print(f"\nlayer {best['layer'] / floor:.1f}x floor, {best['layer'] / clahe:.2f}x OpenCV CLAHE on the same batch "
+          f"({clahe * 1e3:.2f} ms); sum of the stages' bounds {total_bound / floor:.1f}x floor, "
+          f"{total_bound / clahe:.2f}x CLAHE" + (f"; goal {goal:g}x CLAHE" if goal is not None else ""))
 
 
 if __name__ == "__main__":

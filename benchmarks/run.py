@@ -3,15 +3,19 @@
 
 One command::
 
-    python benchmarks/run.py --quick      # the acceptance configuration (+ the scaling points it needs), ~3 min
+    python benchmarks/run.py --quick      # the acceptance configuration (+ the scaling points it needs), ~5 min
     python benchmarks/run.py              # the full grid: 3 sizes x 3 batches x 1-2 threads x float32/64, < 15 min
 
 Times forward (under ``torch.no_grad``, i.e. inference) and forward + backward (a fixed random cotangent
 back-propagated with ``torch.autograd.grad`` to the input and the stage's other leaves) of every stage in
-:mod:`stages` (Wiener solve, chromaticity, angle search, tracking, fusion, the whole layer) and of the
-elementwise floor ``x * 1.0001`` on the same input; a NumPy/SciPy/OpenCV implementation of the same method
-(:mod:`baseline_numpy`, one image at a time) is timed on the first image of each size/dtype. Every figure is
-reported as a ratio to the floor (same configuration) and as a speed-up over the NumPy baseline per image.
+:mod:`stages` (Wiener solve, chromaticity, angle search, tracking, fusion, the whole layer, its 8-bit output),
+of OpenCV CLAHE on the 8-bit grey of each image (what users run instead of the layer) and of the elementwise
+floor ``x * 1.0001`` on the same input; a NumPy/SciPy/OpenCV implementation of the same method
+(:mod:`baseline_numpy`, one image at a time) is timed on the first image of each size/dtype. The inputs are real
+frames (Gardens Point ``day_right``, resized: :func:`make_input`). Every figure is reported as a ratio to the
+floor (same configuration) and as a speed-up over the NumPy baseline per image; the speed table's goals are
+ratios to CLAHE per image in the same configuration and rounds (:data:`CLAHE_GOALS`), and a cold start: a fresh
+process's import + construction + first call, with an empty and with a warm numba cache (:func:`cold_start`).
 
 Timing: one warm-up call, then repeated calls until ``--repeats`` runs and ``--min-time`` seconds are done (or
 ``--max-time`` seconds have passed); the **minimum** is reported (the machine is shared; min-of-N is the
@@ -40,6 +44,7 @@ from __future__ import annotations
 import argparse
 import ctypes
 import datetime as _dt
+import functools
 import gc
 import json
 import math
@@ -48,14 +53,16 @@ import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
@@ -67,13 +74,26 @@ BATCHES = [1, 8, 32]
 THREADS = [1, 2]
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
 ACCEPT = {"h": 480, "w": 640, "b": 8, "threads": 2, "dtype": "float32"}
-#: the speed table's x floor goals: (case, stage, (h, w, batch), the layer's largest time over the floor)
-FLOOR_GOALS = (
-    ("batch 8, 480×640, full sweep", "layer", (480, 640, 8), 12.0),
-    ("batch 1, 480×640, full sweep", "layer", (480, 640, 1), 15.0),
-    ("batch 1, 480×640, tracked angle", "layer_tracking", (480, 640, 1), 8.0),
-    ("batch 32, 224×224", "layer", (224, 224, 32), 15.0),
+#: the real frames the timed inputs are made of: the Gardens Point ``day_right`` traverse at full size (960 x 540)
+#: in the shared data folder beside the checkout, else the package's sample of it (320 x 180)
+FRAME_DIRS = (
+    REPO.parent / "shared" / "data" / "gardens_point" / "PR_bench" / "GardensPointWalking" / "day_right",
+    REPO / "illuminv_torch" / "sample_data" / "gardens_point" / "day_right",
 )
+#: the speed table's goals against OpenCV CLAHE (stage ``clahe`` of the same configuration, same rounds):
+#: (case, stage, (h, w, batch), the stage's largest time per image over CLAHE's per image)
+CLAHE_GOALS = (
+    ("default layer, batch 8, 480×640", "layer", (480, 640, 8), 1.5),
+    ("default layer, batch 1, 480×640", "layer", (480, 640, 1), 2.5),
+    ("tracked layer (`tracking=\"streams\"`, a tracked frame), batch 1, 480×640", "layer_tracking", (480, 640, 1),
+     1.5),
+    ("default layer, batch 32, 224×224", "layer", (224, 224, 32), 1.5),
+    ("`il.to_uint8(layer output)`, batch 1, 480×640", "to_uint8", (480, 640, 1), 0.5),
+)
+#: the cold-start goal: a fresh process's import + construction + first call (480 x 640, batch 1), in seconds;
+#: measured this many times (each an empty-cache process, then a warm-cache one), spread over the rounds
+COLD_START_GOAL_S = 0.5
+COLD_START_PAIRS = 3
 
 
 # --------------------------------------------------------------------------------------------- helpers
@@ -86,9 +106,14 @@ def machine_info() -> dict:
                 break
     except OSError:
         pass
-    import cv2
     import scipy
 
+    try:
+        import numba
+
+        numba_version = numba.__version__
+    except ImportError:
+        numba_version = "not installed"
     return {
         "cpu": cpu,
         "logical_cpus": os.cpu_count(),
@@ -97,19 +122,38 @@ def machine_info() -> dict:
         "numpy": np.__version__,
         "scipy": scipy.__version__,
         "opencv": cv2.__version__,
+        "numba": numba_version,
         "platform": platform.platform(),
         "torch_parallel": torch.__config__.parallel_info().splitlines()[:4],
         "date_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
 
 
-def make_input(b: int, h: int, w: int, dtype: torch.dtype, seed: int = 0) -> torch.Tensor:
-    """A deterministic natural-ish RGB batch: smooth coloured regions plus 20 % texture, in [0, 1]."""
-    g = torch.Generator().manual_seed(seed)
-    low = torch.rand(b, 3, max(h // 40, 2), max(w // 40, 2), generator=g)
-    x = F.interpolate(low, size=(h, w), mode="bilinear", align_corners=False)
-    x.mul_(0.8).add_(torch.rand(b, 3, h, w, generator=g), alpha=0.2)
-    return x.clamp_(0.0, 1.0).to(dtype)
+@functools.cache
+def _frame(path: str) -> np.ndarray:
+    bgr = cv2.imread(path, cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise FileNotFoundError(f"cannot read the benchmark frame {path}")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def frame_dir() -> Path:
+    """The folder of the frames :func:`make_input` resizes (the first of :data:`FRAME_DIRS` that exists)."""
+    return next(d for d in FRAME_DIRS if (d / "Image100.jpg").is_file())
+
+
+def make_input(b: int, h: int, w: int, dtype: torch.dtype) -> torch.Tensor:
+    """A batch of real frames: Gardens Point ``day_right`` frames ``Image100``, ``Image101``, ... (one per batch
+    element, cycling after 100), each resized to ``(h, w)`` with OpenCV (``INTER_AREA`` when shrinking,
+    ``INTER_LINEAR`` when enlarging), as RGB in [0, 1]."""
+    folder = frame_dir()
+    images = []
+    for i in range(b):
+        rgb = _frame(str(folder / f"Image{100 + i % 100:03d}.jpg"))
+        shrink = h * w <= rgb.shape[0] * rgb.shape[1]
+        images.append(cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR))
+    x = torch.from_numpy(np.stack(images)).permute(0, 3, 1, 2).to(dtype) / 255.0
+    return x.contiguous()
 
 
 def time_call(fn, repeats: int, min_time: float, max_time: float, warmup: bool = True) -> list[float]:
@@ -287,6 +331,60 @@ def check_baseline(x: torch.Tensor) -> dict:
     return out
 
 
+# --------------------------------------------------------------------------------------------- cold start
+#: a fresh process's first layer call: the clock starts after ``import torch`` (and after loading the input);
+#: argv: input tensor path, the folder holding the ``illuminv_torch`` the parent imports, thread count
+COLD_START_CHILD = """
+import json, sys, time
+import torch
+torch.set_num_threads(int(sys.argv[3]))
+x = torch.load(sys.argv[1])
+sys.path.insert(0, sys.argv[2])
+t0 = time.perf_counter()
+import illuminv_torch as il
+t1 = time.perf_counter()
+layer = il.IlluminationInvariant()
+with torch.no_grad():
+    layer(x)
+t2 = time.perf_counter()
+print(json.dumps({"import_s": t1 - t0, "total_s": t2 - t0, "numba_imported": "numba" in sys.modules}))
+"""
+
+
+def cold_start(pairs: int, threads: int) -> dict:
+    """``pairs`` times: a fresh process's import + construction + first call of the default layer (480 x 640,
+    batch 1, library defaults) with an empty numba cache (a new ``NUMBA_CACHE_DIR``), then a second process
+    with that cache as the first left it (on-disk caches warm). Returns ``{"empty": [...], "warm": [...]}``."""
+    import illuminv_torch as il
+
+    root = str(Path(il.__file__).resolve().parents[1])
+    out: dict = {"empty": [], "warm": []}
+    with tempfile.TemporaryDirectory(prefix="illuminv-cold-") as tmp:
+        frame = Path(tmp) / "frame.pt"
+        torch.save(make_input(1, ACCEPT["h"], ACCEPT["w"], torch.float32), frame)
+        for i in range(pairs):
+            cache = Path(tmp) / f"numba-cache-{i}"
+            cache.mkdir()
+            env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+            for label in ("empty", "warm"):
+                proc = subprocess.run([sys.executable, "-c", COLD_START_CHILD, str(frame), root, str(threads)],
+                                      env=env, capture_output=True, text=True, check=False)
+                if proc.returncode != 0:
+                    print(f"[cold-start process failed: {proc.stderr.strip().splitlines()[-1:]}]", file=sys.stderr)
+                    continue
+                out[label].append(json.loads(proc.stdout.strip().splitlines()[-1]))
+    return out
+
+
+def cold_summary(runs: list[dict]) -> dict:
+    """Minimum and median of the cold-start runs' total and import seconds."""
+    if not runs:
+        return {}
+    total = [r["total_s"] for r in runs]
+    return {"min_s": min(total), "median_s": statistics.median(total), "n": len(total),
+            "import_min_s": min(r["import_s"] for r in runs), "numba_imported": any(r["numba_imported"] for r in runs)}
+
+
 # --------------------------------------------------------------------------------------------- driver
 def config_key(c: dict) -> str:
     return f"{c['h']}x{c['w']}-b{c['b']}-t{c['threads']}-{c['dtype']}"
@@ -294,9 +392,9 @@ def config_key(c: dict) -> str:
 
 def plan(args) -> list[dict]:
     compiled = (args.quick and not args.no_compile) or args.compile  # --quick: the acceptance configuration only
-    all_stages = [s for s in stage_defs.STAGES if s not in stage_defs.FORWARD_ONLY or compiled]
-    if args.stages:
-        all_stages = [s for s in all_stages if s in args.stages.split(",") or s == "floor"]
+    all_stages = [s for s in stage_defs.STAGES if s != "layer_compiled" or compiled]
+    if args.stages:  # the floor and OpenCV CLAHE, the references, are always timed
+        all_stages = [s for s in all_stages if s in args.stages.split(",") or s in ("floor", "clahe")]
     configs = []
     if args.quick:
         a = dict(ACCEPT)
@@ -306,10 +404,10 @@ def plan(args) -> list[dict]:
             if (h, w) != (a["h"], a["w"]):
                 configs.append(dict(a, h=h, w=w, stages=scal, fb=False, memory=False, role="scaling"))
         for b in BATCHES:
-            if b != a["b"]:
-                extra = [s for s in ("layer_tracking",) if s in all_stages and b == 1]  # a robot's single frame
+            if b != a["b"]:  # batch 1, a robot's single frame: the tracked layer, the 8-bit output, CLAHE
+                extra = [s for s in ("layer_tracking", "to_uint8", "clahe") if s in all_stages and b == 1]
                 configs.append(dict(a, b=b, stages=scal + extra, fb=False, memory=False, role="scaling"))
-        small = [s for s in ("floor", "layer") if s in all_stages]
+        small = [s for s in ("floor", "layer", "clahe") if s in all_stages]
         configs.append(dict(a, b=32, h=224, w=224, stages=small, fb=False, memory=False, role="small images"))
     else:
         for dname in DTYPES:
@@ -346,6 +444,7 @@ def run_timing(configs: list[dict], args) -> dict:
             inputs[ikey] = make_input(c["b"], c["h"], c["w"], DTYPES[c["dtype"]])
         x = inputs[ikey]
         torch.set_num_threads(c["threads"])
+        cv2.setNumThreads(c["threads"])  # OpenCV CLAHE on as many threads as the layer
         res = results.setdefault(c["key"], {})
         t_cfg = time.perf_counter()
         for name in c["stages"]:
@@ -544,52 +643,65 @@ def reference_ratios(rows: list[dict]) -> list[tuple[str, float | None]]:
     ]
 
 
-def speed_table(rows: list[dict]) -> list[dict]:
-    """The cases of the speed table (the speed table of docs/performance.md): each a value, the floor beside it and
-    its goal; ``x floor`` = the case's time over one elementwise pass ``x * 1.0001`` on the same input, timed in
-    the same rounds."""
+def speed_table(rows: list[dict], cold: dict | None = None) -> list[dict]:
+    """The cases of the speed table (docs/performance.md, Summary): each a value, its goal and PASS/FAIL.
+
+    The layer's cases are its time per image over OpenCV CLAHE's per image (stage ``clahe``, the same
+    configuration, timed in the same rounds); ``× floor`` (the case's time over one elementwise pass
+    ``x * 1.0001`` on the same input, same rounds) is beside them for information. ``cold`` is
+    :func:`cold_summary` of the empty-cache and the warm-cache cold starts."""
     by = {(r["stage"], r["h"], r["w"], r["b"]): r for r in rows if r["threads"] == 2 and r["dtype"] == "float32"}
 
     def row(stage, h, w, b):
         return by.get((stage, h, w, b), {})
 
-    def floor_ms(h, w, b):
-        return row("floor", h, w, b).get("fwd_ms")
-
     out = []
 
-    def add(case, value, unit, floor, op, goal, per_image=None):
+    def add(case, value, unit, op, goal, size=None, per_image=None, clahe=None, x_floor=None, detail=None):
         ok = None
         if value is not None and math.isfinite(value) and goal is not None:
             ok = value >= goal if op == ">=" else value <= goal
-        out.append({"case": case, "value": value, "unit": unit, "floor_ms": floor, "per_image_ms": per_image,
+        floor = row("floor", *size).get("fwd_ms") if size else None
+        out.append({"case": case, "value": value, "unit": unit, "detail": detail, "per_image_ms": per_image,
+                    "clahe_ms_per_image": clahe, "floor_ms": floor, "x_floor": x_floor,
                     "target": None if goal is None else f"{op} {goal:g}", "pass": ok})
 
-    for case, stage, (h, w, b), goal in FLOOR_GOALS:
-        r = row(stage, h, w, b)
-        add(case, r.get("x_floor"), "× floor", floor_ms(h, w, b), "<=", goal, r.get("fwd_ms_per_image"))
+    for case, stage, size, goal in CLAHE_GOALS:
+        r, clahe = row(stage, *size), row("clahe", *size).get("fwd_ms_per_image")
+        add(case, _ratio(r.get("fwd_ms_per_image"), clahe), "× CLAHE", "<=", goal, size, r.get("fwd_ms_per_image"),
+            clahe, r.get("x_floor"))
     a = {r["stage"]: r for r in rows if r["key"] == config_key(ACCEPT)}
-    f8 = floor_ms(480, 640, 8)
+    acc = (ACCEPT["h"], ACCEPT["w"], ACCEPT["b"])
 
     def get(stage, field):
         return a.get(stage, {}).get(field)
 
     add("learnable layer (`learnable=True`) / default, forward (batch 8, 480×640)",
-        _ratio(get("layer_learnable", "fwd_ms"), get("layer", "fwd_ms")), "ratio", f8, "<=", 1.3,
-        _ratio(get("layer_learnable", "fwd_ms"), 8))
+        _ratio(get("layer_learnable", "fwd_ms"), get("layer", "fwd_ms")), "ratio", "<=", 1.3, acc,
+        get("layer_learnable", "fwd_ms_per_image"), x_floor=get("layer_learnable", "x_floor"))
     add("learnable cut-off alone (`learnable=['cutoff']`) / default, forward (batch 8, 480×640)",
-        _ratio(get("layer_learnable_cutoff", "fwd_ms"), get("layer", "fwd_ms")), "ratio", f8, "<=", 1.3,
-        _ratio(get("layer_learnable_cutoff", "fwd_ms"), 8))
-    add("forward+backward / no-grad forward, default", get("layer", "fb_over_fwd"), "ratio", f8, "<=", 3.0)
-    add("forward+backward / no-grad forward, learnable", get("layer_learnable", "fb_over_fwd"), "ratio", f8,
-        "<=", 3.0)
+        _ratio(get("layer_learnable_cutoff", "fwd_ms"), get("layer", "fwd_ms")), "ratio", "<=", 1.3, acc,
+        get("layer_learnable_cutoff", "fwd_ms_per_image"), x_floor=get("layer_learnable_cutoff", "x_floor"))
+    add("forward+backward / no-grad forward, default", get("layer", "fb_over_fwd"), "ratio", "<=", 3.0, acc)
+    add("forward+backward / no-grad forward, learnable", get("layer_learnable", "fb_over_fwd"), "ratio", "<=", 3.0,
+        acc)
     add("forward+backward / no-grad forward, learnable cut-off alone", get("layer_learnable_cutoff", "fb_over_fwd"),
-        "ratio", f8, "<=", 3.0)
+        "ratio", "<=", 3.0, acc)
     add("× the NumPy/SciPy/OpenCV reference, per image (batch 8, 480×640)", get("layer", "speedup_vs_numpy"),
-        "× faster", f8, ">=", 300.0, get("layer", "fwd_ms_per_image"))
+        "× faster", ">=", 300.0, acc, get("layer", "fwd_ms_per_image"), x_floor=get("layer", "x_floor"))
+    add("Wiener stage (`WienerReflectance()`) × SciPy's banded solver, per image (batch 8, 480×640)",
+        get("wiener", "speedup_vs_numpy"), "× faster", ">=", 10.0, acc, get("wiener", "fwd_ms_per_image"),
+        x_floor=get("wiener", "x_floor"))
+    for label, key, goal in (("on-disk caches warm (a second process)", "warm", COLD_START_GOAL_S),
+                             ("empty caches (a fresh `NUMBA_CACHE_DIR`)", "empty", None)):
+        c = (cold or {}).get(key, {})
+        detail = (f"median {c['median_s']:.2f} s, import {c['import_min_s']:.2f} s, {c['n']} runs"
+                  + (", numba imported" if c["numba_imported"] else "")) if c else None
+        add(f"cold start, {label}: import + construct + first call (480×640, batch 1)", c.get("min_s"), "s", "<=",
+            goal, detail=detail)
     add("`torch.compile(IlluminationInvariant())` / eager, forward (batch 8, 480×640)",
-        _ratio(get("layer_compiled", "fwd_ms"), get("layer", "fwd_ms")), "ratio", f8, None, None,
-        _ratio(get("layer_compiled", "fwd_ms"), 8))
+        _ratio(get("layer_compiled", "fwd_ms"), get("layer", "fwd_ms")), "ratio", None, None, acc,
+        get("layer_compiled", "fwd_ms_per_image"), x_floor=get("layer_compiled", "x_floor"))
     return out
 
 
@@ -626,20 +738,24 @@ def speed_table_markdown(table: list[dict], info: dict, args) -> str:
     lines = [
         (
             f"`python benchmarks/run.py --quick` ({info['cpu']}, {info['logical_cpus']} logical CPUs, "
-            f"{args.threads_note}, torch {info['torch']}, float32, value checks {args.checks}, min of >= "
-            f"{args.repeats} runs in each of {args.rounds} alternating rounds, {info['date_utc']}; floor = one "
-            "elementwise pass `x * 1.0001` over the same input in the same rounds):"
+            f"{args.threads_note}, torch {info['torch']}, OpenCV {info['opencv']}, numba {info['numba']}, float32, "
+            f"value checks {args.checks}, min of >= {args.repeats} runs in each of {args.rounds} alternating rounds, "
+            f"{info['date_utc']}; input: {args.input_note}; CLAHE = `cv2.createCLAHE(2.0, (8, 8)).apply` on the "
+            "8-bit grey of each image, on as many OpenCV threads as the layer's torch threads, in the same rounds; "
+            "floor = one elementwise pass `x * 1.0001` over the same input in the same rounds):"
         ),
         "",
-        "| case | measured | ms per image | floor ms (batch) | goal | result |",
-        "|---|---:|---:|---:|---:|---|",
+        "| case | measured | ms per image | CLAHE ms per image | × floor | floor ms (batch) | goal | result |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
     ]
     for t in table:
         res = "–" if t["target"] is None else ("n/a (not timed)" if t["pass"] is None else
                                                  ("PASS" if t["pass"] else "FAIL"))
         value = "–" if t["value"] is None else f"{t['value']:.2f} {t['unit']}"
-        lines.append(f"| {t['case']} | {value} | {_fmt(t['per_image_ms'])} | {_fmt(t['floor_ms'], '.3f')} | "
-                     f"{t['target'] or '–'} | {res} |")
+        if t["detail"]:
+            value += f" ({t['detail']})"
+        lines.append(f"| {t['case']} | {value} | {_fmt(t['per_image_ms'])} | {_fmt(t['clahe_ms_per_image'], '.3f')} "
+                     f"| {_fmt(t['x_floor'], '.1f')} | {_fmt(t['floor_ms'], '.3f')} | {t['target'] or '–'} | {res} |")
     return "\n".join(lines) + "\n"
 
 
@@ -684,6 +800,8 @@ def main(argv=None) -> int:
     p.add_argument("--speed-table", default=None,
                    help="also write the speed table (docs/performance.md, Summary) as markdown to this path")
     p.add_argument("--no-memory", action="store_true")
+    p.add_argument("--no-cold-start", action="store_true",
+                   help="leave out the cold start (fresh processes' first layer call, empty and warm numba cache)")
     p.add_argument("--no-baseline", action="store_true")
     p.add_argument("--output", default=None, help="JSON path (default benchmarks/results/<utc>-<mode>.json)")
     p.add_argument("--memory-worker", default=None, help=argparse.SUPPRESS)
@@ -703,19 +821,32 @@ def main(argv=None) -> int:
     print(f"# illuminv_torch benchmark ({'quick' if args.quick else 'full'})\n")
     print(f"- CPU: {info['cpu']} ({info['logical_cpus']} logical CPUs)")
     print(f"- torch {info['torch']}, numpy {info['numpy']}, scipy {info['scipy']}, opencv {info['opencv']}, "
-          f"python {info['python']}")
-    print(f"- threads timed: {sorted({c['threads'] for c in configs})}; value checks {args.checks}; "
-          f"min of >= {args.repeats} runs in each of {args.rounds} alternating round(s); {info['date_utc']}")
+          f"numba {info['numba']}, python {info['python']}")
+    print(f"- threads timed: {sorted({c['threads'] for c in configs})} (torch and OpenCV alike); value checks "
+          f"{args.checks}; min of >= {args.repeats} runs in each of {args.rounds} alternating round(s); "
+          f"{info['date_utc']}")
+    folder = frame_dir()
+    fh, fw = _frame(str(folder / "Image100.jpg")).shape[:2]
+    source = "shared data folder" if folder == FRAME_DIRS[0] else "package sample"
+    args.input_note = f"Gardens Point day_right frames Image100, Image101, ... ({source}, {fw}×{fh}) resized"
+    print(f"- input: {args.input_note} ({folder})")
     sys.stdout.flush()
 
     baselines: dict = {}
     timing: dict = {}
+    cold_runs: dict = {"empty": [], "warm": []}
     for r in range(args.rounds):
         if args.rounds > 1:
             print(f"  [round {r + 1} of {args.rounds}]", file=sys.stderr, flush=True)
+        if not args.no_cold_start:  # COLD_START_PAIRS in all, spread over the rounds
+            t0 = time.perf_counter()
+            for k, v in cold_start(-(-COLD_START_PAIRS // args.rounds), ACCEPT["threads"]).items():
+                cold_runs[k] += v
+            print(f"  [cold start: {time.perf_counter() - t0:.1f} s]", file=sys.stderr, flush=True)
         if not args.no_baseline:
             merge_rounds(baselines, run_baselines(configs, args))
         merge_rounds(timing, run_timing(configs, args))
+    cold = {k: cold_summary(v) for k, v in cold_runs.items()}
     memory: dict = {}
     if not args.no_memory:
         for threads in sorted({c["threads"] for c in configs if c["memory"]}):
@@ -747,7 +878,7 @@ def main(argv=None) -> int:
     print_scaling(sc)
     acc = acceptance(rows, sc)
     print_acceptance(acc)
-    table = speed_table(rows)
+    table = speed_table(rows, cold)
     args.threads_note = f"{sorted({c['threads'] for c in configs})} threads"
     print_speed_table(table, info, args)
     compiled = compile_report(rows)
@@ -767,7 +898,7 @@ def main(argv=None) -> int:
     out_path.write_text(json.dumps({
         "machine": info, "args": vars(args), "configs": configs, "timing": timing, "memory_bytes": memory,
         "baselines": baselines, "rows": rows, "scaling": sc, "acceptance": acc, "reference": ref,
-        "speed_table": table, "compile": compiled,
+        "speed_table": table, "compile": compiled, "cold_start": {"runs": cold_runs, "summary": cold},
         "elapsed_s": elapsed,
     }, indent=1, default=str))
     print(f"JSON: {out_path}")

@@ -15,13 +15,19 @@ returns the stage's main output tensor (what the fwd+bwd timing back-propagates 
   also differentiates them; a learnable gamma takes the spectral Wiener path); layer_learnable_cutoff: the
   learnable cut-off alone (gamma = 2: the blocked exact solve with a tensor lambda); layer_compiled: ``torch.compile(IlluminationInvariant())`` with default settings,
   compiled once per input shape and dtype (the compilation is not in the timed calls; its wall time, the first
-  call, is kept in :data:`COMPILE_SECONDS`; forward only, see :data:`FORWARD_ONLY`).
+  call, is kept in :data:`COMPILE_SECONDS`; forward only, see :data:`FORWARD_ONLY`);
+* to_uint8: ``to_uint8(I'')``, the 8-bit keypoint output, on the layer's output computed outside the timing;
+* clahe: what users run instead, OpenCV CLAHE (``cv2.createCLAHE(2.0, (8, 8)).apply``) on the 8-bit grey of
+  each image in turn (the grey made outside the timing, ``cv2.cvtColor(round(255 x), COLOR_RGB2GRAY)``); the
+  speed table's goals are ratios to it.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
+import cv2
+import numpy as np
 import torch
 
 Maker = Callable[[torch.Tensor], Callable[[], torch.Tensor]]
@@ -146,6 +152,26 @@ def _layer_compiled(x: torch.Tensor):
     return lambda: module(x)
 
 
+def _to_uint8(x: torch.Tensor):
+    import illuminv_torch as il
+
+    with torch.no_grad():
+        fused = il.IlluminationInvariant().to(device=x.device, dtype=x.dtype)(x)
+    return lambda: il.to_uint8(fused)
+
+
+def grey_uint8(x: torch.Tensor) -> list[np.ndarray]:
+    """The 8-bit grey (``cv2.COLOR_RGB2GRAY`` of ``round(255 x)``) of each image of a ``(B, 3, H, W)`` batch."""
+    rgb = (x.detach().cpu().double().permute(0, 2, 3, 1).numpy() * 255 + 0.5).astype(np.uint8)
+    return [cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY) for image in rgb]
+
+
+def _clahe(x: torch.Tensor):
+    clahe = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8))
+    greys = grey_uint8(x)
+    return lambda: [clahe.apply(grey) for grey in greys]
+
+
 def _floor(x: torch.Tensor):
     return lambda: x * 1.0001
 
@@ -173,7 +199,10 @@ STAGES: dict[str, tuple[Maker, str | None, str]] = {
         "IlluminationInvariant(learnable=['cutoff'])(x): a learnable Wiener cut-off alone (gamma stays 2)",
     ),
     "layer_compiled": (_layer_compiled, None, "torch.compile(IlluminationInvariant())(x), default settings"),
+    "to_uint8": (_to_uint8, None, "to_uint8(I''): the 8-bit keypoint output of the layer's output"),
+    "clahe": (_clahe, None, "cv2.createCLAHE(2.0, (8, 8)).apply on the 8-bit grey of each image: what users run instead"),
 }
 
-#: stages timed forward only (compiling the backward of the whole layer is not what this benchmark measures)
-FORWARD_ONLY = frozenset({"layer_compiled"})
+#: stages timed forward only: the compiled layer (compiling the backward of the whole layer is not what this
+#: benchmark measures) and the 8-bit outputs (not differentiable); no peak memory is measured for them either
+FORWARD_ONLY = frozenset({"layer_compiled", "to_uint8", "clahe"})

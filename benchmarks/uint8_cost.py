@@ -1,7 +1,8 @@
 """Cost of the 8-bit keypoint output against OpenCV CLAHE, per 480 x 640 image on CPU, paired in one run.
 
 Times ``illuminv_torch.to_uint8(I'')`` (I'' = ``IlluminationInvariant()(x)``, computed once outside the timing)
-and ``cv2.createCLAHE(2, (8, 8)).apply`` on the 8-bit grey of the same image, interleaved so that load from other
+and ``cv2.createCLAHE(2, (8, 8)).apply`` on the 8-bit grey of the same image (the stages ``to_uint8`` and
+``clahe`` of ``stages.py``, which ``run.py``'s speed table times too), interleaved so that load from other
 jobs hits both alike: alternating call by call (each call finds its data evicted by the other's) and in blocks
 of 20 calls (warm caches, as in a loop over frames). Reports the median of each and their ratio, on the wall
 clock and on the process CPU clock (``time.process_time``, all its threads; robust to other jobs on a loaded
@@ -24,9 +25,9 @@ import cv2
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path[:0] = [str(Path(__file__).resolve().parents[1]), str(Path(__file__).resolve().parent)]
 
-import illuminv_torch as il
+import stages
 
 
 def test_image(root: Path) -> tuple[torch.Tensor, str]:
@@ -50,11 +51,7 @@ def main() -> int:
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
     image, source = test_image(args.root)
-    with torch.no_grad():
-        fused = il.IlluminationInvariant()(image)
-    grey = cv2.cvtColor((image[0].permute(1, 2, 0).numpy() * 255 + 0.5).astype(np.uint8), cv2.COLOR_RGB2GRAY)
-    clahe = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8))
-    calls = {"ours": lambda: il.to_uint8(fused), "clahe": lambda: clahe.apply(grey)}
+    calls = {"ours": stages.STAGES["to_uint8"][0](image), "clahe": stages.STAGES["clahe"][0](image)}
     times: dict[str, list[float]] = {f"{m} {c} {n}": [] for m in ("alternating", "blocks") for c in ("wall", "cpu")
                                      for n in calls}
     for _ in range(20):  # warm-up
@@ -78,7 +75,7 @@ def main() -> int:
     print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}")
     print(f"threads: {args.threads} (torch {torch.get_num_threads()}, opencv {cv2.getNumThreads()})")
     print(f"torch {torch.__version__}, opencv {cv2.__version__}, numpy {np.__version__}")
-    print(f"image: {source}, {tuple(fused.shape)}; {args.calls} interleaved calls, medians")
+    print(f"image: {source}, {tuple(image.shape)}; {args.calls} interleaved calls, medians")
     for mode in ("alternating", "blocks"):
         for clock in ("wall", "cpu"):
             a, b = med[f"{mode} {clock} ours"], med[f"{mode} {clock} clahe"]
