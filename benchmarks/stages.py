@@ -160,7 +160,7 @@ def _to_uint8(x: torch.Tensor):
     return lambda: il.to_uint8(fused)
 
 
-def grey_uint8(x: torch.Tensor) -> list[np.ndarray]:
+def _grey_uint8(x: torch.Tensor) -> list[np.ndarray]:
     """The 8-bit grey (``cv2.COLOR_RGB2GRAY`` of ``round(255 x)``) of each image of a ``(B, 3, H, W)`` batch."""
     rgb = (x.detach().cpu().double().permute(0, 2, 3, 1).numpy() * 255 + 0.5).astype(np.uint8)
     return [cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY) for image in rgb]
@@ -168,7 +168,7 @@ def grey_uint8(x: torch.Tensor) -> list[np.ndarray]:
 
 def _clahe(x: torch.Tensor):
     clahe = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8))
-    greys = grey_uint8(x)
+    greys = _grey_uint8(x)
     return lambda: [clahe.apply(grey) for grey in greys]
 
 
