@@ -8,8 +8,9 @@ For the default layer and the tracked layer (``tracking="streams"``, one frame o
 the fastest of ``--calls`` calls on a 16 x 16, a 64 x 96 and a 480 x 640 frame (batch 1, value checks off),
 the number of ATen operators one eager call dispatches (a ``TorchDispatchMode`` counter), and the speed table's
 batch-1 goals in milliseconds: the goal times OpenCV CLAHE on one 480 x 640 frame (``stages.py``'s ``clahe``, on
-as many OpenCV threads as torch's), measured in the same run; the floor ``x * 1.0001`` of that frame for scale. A 16 x 16 or 64 x 96 call does next to no arithmetic: the faster of the two is what the Python code
-and the operator dispatch cost per call, a floor under any frame size for this implementation. Where it is above
+as many OpenCV threads as torch's), measured in the same run; the floor ``x * 1.0001`` of that frame for scale.
+A 16 x 16 or 64 x 96 call does next to no arithmetic: the faster of the two is what the Python code and the
+operator dispatch cost per call, a floor under any frame size for this implementation. Where it is above
 a goal's budget, no kernel work on the pixels can reach that goal.
 """
 

@@ -126,6 +126,7 @@ def machine_info() -> dict:
         "platform": platform.platform(),
         "torch_parallel": torch.__config__.parallel_info().splitlines()[:4],
         "date_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "load_avg_1min_start": os.getloadavg()[0],
     }
 
 
@@ -740,8 +741,10 @@ def speed_table_markdown(table: list[dict], info: dict, args) -> str:
             f"`python benchmarks/run.py --quick` ({info['cpu']}, {info['logical_cpus']} logical CPUs, "
             f"{args.threads_note}, torch {info['torch']}, OpenCV {info['opencv']}, numba {info['numba']}, float32, "
             f"value checks {args.checks}, min of >= {args.repeats} runs in each of {args.rounds} alternating rounds, "
-            f"{info['date_utc']}; input: {args.input_note}; CLAHE = `cv2.createCLAHE(2.0, (8, 8)).apply` on the "
-            "8-bit grey of each image, on as many OpenCV threads as the layer's torch threads, in the same rounds; "
+            f"{info['date_utc']}, 1-min load average {info['load_avg_1min_start']:.1f} at the start and "
+            f"{info['load_avg_1min_end']:.1f} at the end; input: {args.input_note}; CLAHE = "
+            "`cv2.createCLAHE(2.0, (8, 8)).apply` on the 8-bit grey of each image, on as many OpenCV threads as the "
+            "layer's torch threads, in the same rounds; "
             "floor = one elementwise pass `x * 1.0001` over the same input in the same rounds):"
         ),
         "",
@@ -824,7 +827,7 @@ def main(argv=None) -> int:
           f"numba {info['numba']}, python {info['python']}")
     print(f"- threads timed: {sorted({c['threads'] for c in configs})} (torch and OpenCV alike); value checks "
           f"{args.checks}; min of >= {args.repeats} runs in each of {args.rounds} alternating round(s); "
-          f"{info['date_utc']}")
+          f"{info['date_utc']}; 1-min load average {info['load_avg_1min_start']:.1f}")
     folder = frame_dir()
     fh, fw = _frame(str(folder / "Image100.jpg")).shape[:2]
     source = "shared data folder" if folder == FRAME_DIRS[0] else "package sample"
@@ -856,6 +859,7 @@ def main(argv=None) -> int:
                         for c in configs if c["memory"] and not c["skip"] and c["threads"] == threads]
             memory.update(measure_memory(mem_cfgs, args.checks == "on", threads))
 
+    info["load_avg_1min_end"] = os.getloadavg()[0]  # other jobs on the machine: what the minima had to beat
     rows = build_rows(configs, timing, memory, baselines)
     print("\n### Stages (forward = inference under no_grad; times are min of N, ms for the whole batch)\n")
     print_table(rows)

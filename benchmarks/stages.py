@@ -200,7 +200,7 @@ STAGES: dict[str, tuple[Maker, str | None, str]] = {
     ),
     "layer_compiled": (_layer_compiled, None, "torch.compile(IlluminationInvariant())(x), default settings"),
     "to_uint8": (_to_uint8, None, "to_uint8(I''): the 8-bit keypoint output of the layer's output"),
-    "clahe": (_clahe, None, "cv2.createCLAHE(2.0, (8, 8)).apply on the 8-bit grey of each image: what users run instead"),
+    "clahe": (_clahe, None, "cv2.createCLAHE(2.0, (8, 8)).apply on each image's 8-bit grey: what users run instead"),
 }
 
 #: stages timed forward only: the compiled layer (compiling the backward of the whole layer is not what this
