@@ -18,6 +18,7 @@ from typing import NamedTuple
 
 import torch
 
+from .. import compiled
 from .._cache import tensor_cache
 from .._checks import check_angles, check_chromaticity, check_image, checks_disabled, compute_dtype
 from .._chunks import chunk_sizes
@@ -125,6 +126,10 @@ def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, 
     (every block when ``s = 1``). A block with a pixel the mask rejects is set to 0, so the mask rejects the
     block too. Rejected samples get chromaticity 0, so a NaN or Inf pixel cannot reach the histogram's indices.
     """
+    if compiled.usable(image):
+        from ..compiled import angle as compiled_angle
+
+        return compiled_angle.chroma_points(image, chromaticity, histogram, pool)
     x = image.to(compute_dtype(image.dtype))
     b, h, w = x.shape[0], x.shape[-2], x.shape[-1]
     s = subsample_step(h * w, histogram.max_pixels)
@@ -168,6 +173,17 @@ def histogram_from_points(points: ChromaPoints, histogram: Histogram, mass: bool
     frame = (center.view(b, 2), half_width.view(b), count.view(b))
     if not mass:
         return ChromaHistogram(None, *frame)  # type: ignore[arg-type]
+    return ChromaHistogram(_cell_mass(dev, w, half_width, bins), *frame)
+
+
+def _cell_mass(dev: torch.Tensor, w: torch.Tensor, half_width: torch.Tensor, bins: int) -> torch.Tensor:
+    """``(B, bins, bins)``: the bilinear votes of :func:`histogram_from_points` of the points ``dev`` ``(B, 2, N)``
+    from the centre, weights ``w`` ``(B, 1, N)``, in grids of half-width ``half_width`` ``(B, 1, 1)``."""
+    if compiled.usable(dev, w, half_width):
+        from ..compiled import angle as compiled_angle
+
+        return compiled_angle.cell_mass(dev, w, half_width, bins)
+    b = dev.shape[0]
     # cell coordinates, clamped into a padding ring of the (bins + 3)^2 grid that collects what is dropped
     u = (dev * (bins / (2.0 * half_width)) + (bins - 1) / 2.0).clamp(-1.0, float(bins))
     i0 = u.floor()
@@ -180,8 +196,8 @@ def histogram_from_points(points: ChromaPoints, histogram: Histogram, mass: bool
     wy1 = wx * fy
     votes = torch.stack([wx - wy1, wy1], dim=2)  # (B, 2, 2, N): cells +0, +1, +pad, +pad+1
     index = torch.cat([base, base + 1, base + pad, base + (pad + 1)], dim=1)
-    cells = chi.new_zeros(b, pad * pad).scatter_add_(1, index.flatten(1), votes.flatten(1))
-    return ChromaHistogram(cells.view(b, pad, pad)[:, 1 : bins + 1, 1 : bins + 1], *frame)
+    cells = dev.new_zeros(b, pad * pad).scatter_add_(1, index.flatten(1), votes.flatten(1))
+    return cells.view(b, pad, pad)[:, 1 : bins + 1, 1 : bins + 1]
 
 
 def projection_bins(bins: int) -> tuple[int, int]:
@@ -321,26 +337,34 @@ def sweep_entropy(hist: ChromaHistogram, step: float, estimator: str = "fixed") 
     views at once.
     """
     mass = hist.mass
-    b, g = mass.shape[0], mass.shape[1]
+    g = mass.shape[1]
     n = max(round(180.0 / step), 1)
     grid = torch.arange(n, dtype=mass.dtype, device=mass.device) * (180.0 / n)
     # no bf16 sparse-CSR matmul exists; the mass is float32 or float64
     with torch.no_grad(), torch.autocast(mass.device.type, enabled=False):
         if estimator != "fixed":
             return grid, entropy_from_histogram(hist, grid, estimator)
-        if n % 2 or b != 1:
-            op = _radon_operator(g, n, mass.device, mass.dtype)
-            proj = (op @ mass.reshape(b, g * g).T.contiguous()).T.reshape(b, n, op.shape[0] // n)
-        else:
-            base = n // 4 + 1  # the grid angles 0 .. 45 deg
-            op = _radon_operator(g, n, mass.device, mass.dtype, base)
-            m = mass[0]
-            flipped = m.flip(0)
-            # the four views as the columns of one row-major (G^2, 4) operand (a transposed one is copied first)
-            proj = op @ torch.stack((m, m.T, flipped, flipped.T), dim=-1).reshape(g * g, 4)  # (base * K, 4)
-            view, angle = _symmetric_sources(n, mass.device)
-            proj = proj.view(base, op.shape[0] // base, 4)[angle, :, view].unsqueeze(0)  # (1, n, K)
-        return grid, _entropy(proj.clamp_min(0.0), 2.0 * hist.half_width / g)
+        return grid, _entropy(_sweep_projections(mass, n).clamp_min(0.0), 2.0 * hist.half_width / g)
+
+
+def _sweep_projections(mass: torch.Tensor, n: int) -> torch.Tensor:
+    """``(B, n, K)``: :func:`_project` of the ``(B, G, G)`` masses onto the angles ``k 180 / n`` (sweep_entropy)."""
+    if compiled.usable(mass):
+        from ..compiled import angle as compiled_angle
+
+        return compiled_angle.sweep_projections(mass, n)
+    b, g = mass.shape[0], mass.shape[1]
+    if n % 2 or b != 1:
+        op = _radon_operator(g, n, mass.device, mass.dtype)
+        return (op @ mass.reshape(b, g * g).T.contiguous()).T.reshape(b, n, op.shape[0] // n)
+    base = n // 4 + 1  # the grid angles 0 .. 45 deg
+    op = _radon_operator(g, n, mass.device, mass.dtype, base)
+    m = mass[0]
+    flipped = m.flip(0)
+    # the four views as the columns of one row-major (G^2, 4) operand (a transposed one is copied first)
+    proj = op @ torch.stack((m, m.T, flipped, flipped.T), dim=-1).reshape(g * g, 4)  # (base * K, 4)
+    view, angle = _symmetric_sources(n, mass.device)
+    return proj.view(base, op.shape[0] // base, 4)[angle, :, view].unsqueeze(0)  # (1, n, K)
 
 
 def entropy_curve(
@@ -398,6 +422,10 @@ def pixel_entropy(points: ChromaPoints, hist: ChromaHistogram, grid: torch.Tenso
     :math:`q = (\cos\theta, \sin\theta) \cdot (\chi - \bar\chi) / h + \mathrm{half}`, bins of width
     :math:`h = 2 w / \mathrm{bins}`. Large batches run in chunks so that the ``(B, A, N)`` temporaries stay small.
     """
+    if compiled.usable(points.chi, points.weight, hist.center, hist.half_width, grid):
+        from ..compiled import angle as compiled_angle
+
+        return _entropy(compiled_angle.window_histograms(points, hist, grid, bins), 2.0 * hist.half_width / bins)
     chi = points.chi
     b, a, n = chi.shape[0], grid.shape[-1], chi.shape[-1]
     sizes = chunk_sizes(b, a * n * 8, _FINE_CHUNK_BYTES)  # the int64 bin indices are the largest temporary

@@ -1,0 +1,290 @@
+"""Compiled kernels of the angle search (:mod:`illuminv_torch.angle.histogram`), one pass each per image.
+
+The chromaticity points (subsample, 2 x 2 pooling, mask, achromatic flag), their 2-D soft histogram with its
+frame, the coarse sweep's entropies on the histogram and the fine window's per-pixel entropies. Element-wise
+steps run in the input's dtype in the torch code's order (the logarithm and the window's cosines are torch's
+own), the scatters add in the torch code's order and dtype, the sums over points and bins accumulate in float64:
+the values equal the torch functions' to float32 / float64 rounding.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import torch
+
+from ..angle.histogram import ChromaHistogram, ChromaPoints, _symmetric_sources, projection_bins, subsample_step
+from ..angle.settings import Histogram
+from ..chromaticity.log_chromaticity import (
+    DEFAULT_ACHROMATIC_TOL,
+    DEFAULT_MIN_CHROMATIC_FRACTION,
+    GEOMETRIC_MEAN_BASIS,
+)
+from ._threads import split
+
+__all__ = ["cell_mass", "chroma_points", "sweep_projections", "window_histograms"]
+
+_WHOLE = 64  # the split cost of one work item (an image, or a block of its angles): one thread each
+_SWEEP_BLOCK = 16  # angles per work item of the coarse sweep (their 1-D histograms stay in the L1 cache)
+_WINDOW_BLOCK = 8  # angles per work item of the fine window
+
+
+def _consts(dtype: torch.dtype, *values: float) -> np.ndarray:
+    """Python numbers as an array of ``dtype``: the kernels compare and scale in the input's dtype, as torch does."""
+    return np.array(values, dtype=np.float32 if dtype == torch.float32 else np.float64)
+
+
+# mirrors histogram.chroma_points (sampling, 2 x 2 pooling) and chromatic_pixels (one min/max pass)
+@numba.njit(cache=True, nogil=True)
+def _points_kernel(start, stop, x, s, pool, k, clamped, kept, chromatic):  # pragma: no cover - compiled
+    dark, saturated, tol, eps, quarter = k[0], k[1], k[2], k[3], k[4]
+    hp, wp = clamped.shape[2], clamped.shape[3]
+    v = np.empty(3, dtype=clamped.dtype)
+    for row in range(start, stop):
+        b, i = row // hp, row % hp
+        n = 0
+        for j in range(wp):
+            if pool == 1:
+                for c in range(3):
+                    v[c] = x[b, c, i * s, j * s]
+            else:
+                r0, c0 = i * s, j * s
+                keep = True
+                for c in range(3):
+                    for dr in range(2):
+                        for dc in range(2):
+                            p = x[b, c, r0 + dr, c0 + dc]
+                            if not (p >= dark and p <= saturated):
+                                keep = False
+                for c in range(3):
+                    if keep:
+                        v[c] = (((x[b, c, r0, c0] + x[b, c, r0, c0 + 1]) + x[b, c, r0 + 1, c0]) + x[b, c, r0 + 1, c0 + 1]) * quarter
+                    else:
+                        v[c] = 0.0
+            ok = True
+            lo, hi = v[0], v[0]
+            for c in range(3):
+                if not (v[c] >= dark and v[c] <= saturated):
+                    ok = False
+                lo, hi = min(lo, v[c]), max(hi, v[c])
+                # clamp_min keeps a NaN; its logarithm is masked below
+                clamped[b, c, i, j] = v[c] if (v[c] != v[c] or v[c] > eps) else eps
+            kept[b, i * wp + j] = ok
+            if ok and hi - lo > tol:
+                n += 1
+        chromatic[row] = n
+
+
+# mirrors histogram.chroma_points' torch.where(kept, chi, 0) and band ratios chi = log rho_{1,2} - log rho_3
+@numba.njit(cache=True, nogil=True)
+def _chi_kernel(start, stop, log_rho, kept, ratios, chi, weight):  # pragma: no cover - compiled
+    n = kept.shape[1]
+    for b in range(start, stop):
+        for i in range(n):
+            if kept[b, i]:
+                if ratios:
+                    chi[b, 0, i] = log_rho[b, 0, i] - log_rho[b, 2, i]
+                    chi[b, 1, i] = log_rho[b, 1, i] - log_rho[b, 2, i]
+                else:
+                    chi[b, 0, i] = log_rho[b, 0, i]
+                    chi[b, 1, i] = log_rho[b, 1, i]
+                weight[b, 0, i] = 1.0
+            else:
+                chi[b, 0, i] = 0.0
+                chi[b, 1, i] = 0.0
+                weight[b, 0, i] = 0.0
+
+
+def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, pool: int = 1) -> ChromaPoints:
+    """:func:`~illuminv_torch.angle.histogram.chroma_points` of a float32/float64 CPU batch, one pass per image."""
+    b, h, w = image.shape[0], image.shape[-2], image.shape[-1]
+    s = subsample_step(h * w, histogram.max_pixels)
+    if pool == 1 or min(h, w) < 2:
+        pool, hp, wp = 1, -(-h // s), -(-w // s)
+    else:
+        s = 2 if s == 1 else s
+        pool, hp, wp = 2, (h - 2) // s + 1, (w - 2) // s + 1
+    n = hp * wp
+    k = _consts(image.dtype, histogram.dark, histogram.saturated, DEFAULT_ACHROMATIC_TOL, histogram.eps, 0.25)
+    clamped = torch.empty(b, 3, hp, wp, dtype=image.dtype)
+    kept = torch.empty(b, n, dtype=torch.bool)
+    chromatic = np.empty(b * hp, dtype=np.int64)
+    split(_points_kernel, b * hp, image.detach().numpy(), s, pool, k, clamped.numpy(), kept.numpy(), chromatic, cost=1)
+    log_rho = clamped.log_()  # torch's logarithm, as log_chromaticity's
+    if chromaticity != "band_ratio":
+        log_rho = torch.einsum("kc,bchw->bkhw", GEOMETRIC_MEAN_BASIS.to(dtype=image.dtype), log_rho)
+    chi = torch.empty(b, 2, n, dtype=image.dtype)
+    weight = torch.empty(b, 1, n, dtype=image.dtype)
+    ratios = chromaticity == "band_ratio"
+    split(_chi_kernel, b, log_rho.reshape(b, -1, n).numpy(), kept.numpy(), ratios, chi.numpy(), weight.numpy(),
+          cost=max(1, n // 256))  # fmt: skip
+    # mask_and_achromatic: the float32 mean of the chromatic flags
+    counts = torch.from_numpy(chromatic.reshape(b, hp).sum(axis=1)).to(torch.float32)
+    achromatic = counts / float(n) < DEFAULT_MIN_CHROMATIC_FRACTION
+    return ChromaPoints(chi, weight, achromatic)
+
+
+# mirrors histogram._cell_mass: the four scatters of the bilinear votes, corner by corner, points in order
+@numba.njit(cache=True, nogil=True)
+def _mass_kernel(start, stop, dev, w, half_width, k, bins, cells):  # pragma: no cover - compiled
+    one, two, binsf, mid, lo = k[0], k[1], k[2], k[3], k[4]
+    n, pad = dev.shape[2], bins + 3
+    for b in range(start, stop):
+        scale = (one / (two * half_width[b])) * binsf  # bins / (2 w) is reciprocal(2 w) * bins in torch
+        for corner in range(4):
+            for i in range(n):
+                u0 = min(max(dev[b, 0, i] * scale + mid, lo), binsf)
+                u1 = min(max(dev[b, 1, i] * scale + mid, lo), binsf)
+                f0, f1 = np.floor(u0), np.floor(u1)
+                base = int(f0) * pad + int(f1) + pad + 1
+                fx, fy = u0 - f0, u1 - f1
+                wi = w[b, 0, i]
+                wx = fx * wi if corner >= 2 else wi - fx * wi
+                wy1 = wx * fy
+                if corner == 0:
+                    cells[b, base] += wx - wy1
+                elif corner == 1:
+                    cells[b, base + 1] += wy1
+                elif corner == 2:
+                    cells[b, base + pad] += wx - wy1
+                else:
+                    cells[b, base + pad + 1] += wy1
+
+
+def cell_mass(dev: torch.Tensor, w: torch.Tensor, half_width: torch.Tensor, bins: int) -> torch.Tensor:
+    """``histogram._cell_mass`` of float32/float64 CPU points: ``(B, bins, bins)`` bilinear votes."""
+    b, pad = dev.shape[0], bins + 3
+    k = _consts(dev.dtype, 1.0, 2.0, bins, (bins - 1) / 2.0, -1.0)
+    cells = torch.zeros(b, pad * pad, dtype=dev.dtype)
+    split(_mass_kernel, b, dev.detach().contiguous().numpy(), w.detach().contiguous().numpy(),
+          half_width.detach().reshape(b).contiguous().numpy(), k, bins, cells.numpy(), cost=_WHOLE)  # fmt: skip
+    return cells.view(b, pad, pad)[:, 1 : bins + 1, 1 : bins + 1]
+
+
+# mirrors histogram._sweep_projections: the CSR product of _radon_operator adds, per output bin, the products
+# value x mass in the operator's column (cell) order in the mass dtype; at batch 1 with an even n it projects
+# the transposed / flipped views of the mass onto the angles up to 45 deg (histogram._symmetric_sources)
+@numba.njit(cache=True, nogil=True)
+def _sweep_kernel(start, stop, mass, cos, sin, half, view, source, blocks, proj):  # pragma: no cover - compiled
+    g, n, k = mass.shape[1], view.shape[0], proj.shape[2]
+    centre = (g - 1) / 2.0
+    value = np.empty(2, dtype=proj.dtype)
+    for item in range(start, stop):
+        b, first = item // blocks, (item % blocks) * _SWEEP_BLOCK
+        last = min(n, first + _SWEEP_BLOCK)
+        acc = np.zeros((last - first, k), dtype=proj.dtype)
+        for i in range(g):
+            ci = i - centre
+            for j in range(g):
+                cj = j - centre
+                for a in range(first, last):
+                    v = view[a]
+                    if v == 0:
+                        m = mass[b, i, j]
+                    elif v == 1:
+                        m = mass[b, j, i]
+                    elif v == 2:
+                        m = mass[b, g - 1 - i, j]
+                    else:
+                        m = mass[b, g - 1 - j, i]
+                    if m == 0.0:  # adds zeros
+                        continue
+                    t = source[a]
+                    q = (ci * cos[t] + cj * sin[t]) + half
+                    q0 = np.floor(q)
+                    f = q - q0
+                    value[0] = 1.0 - f
+                    value[1] = f
+                    i0 = int(q0)
+                    acc[a - first, i0] += value[0] * m
+                    acc[a - first, i0 + 1] += value[1] * m
+        for a in range(first, last):
+            for t in range(k):
+                proj[b, a, t] = acc[a - first, t]
+
+
+_TRIG: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _sweep_trig(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin of the sweep's angles ``k 180 / n`` as ``_radon_operator`` computes them (float64)."""
+    if n not in _TRIG:
+        theta = torch.deg2rad(torch.arange(n, dtype=torch.float64) * (180.0 / n))
+        _TRIG[n] = (torch.cos(theta).numpy(), torch.sin(theta).numpy())
+    return _TRIG[n]
+
+
+def sweep_projections(mass: torch.Tensor, n: int) -> torch.Tensor:
+    """``histogram._sweep_projections`` of float32/float64 CPU masses: ``(B, n, K)`` 1-D histograms."""
+    b, g = mass.shape[0], mass.shape[1]
+    half, k = projection_bins(g)
+    cos, sin = _sweep_trig(n)
+    if n % 2 or b != 1:
+        view, source = np.zeros(n, dtype=np.int64), np.arange(n, dtype=np.int64)
+        # the layout of the product's transpose, so that the entropy's sums over the bins run in the same order
+        proj = torch.empty(n * k, b, dtype=mass.dtype).T.reshape(b, n, k)
+    else:
+        view, source = (t.numpy() for t in _symmetric_sources(n, mass.device))
+        proj = torch.empty(b, n, k, dtype=mass.dtype)
+    blocks = -(-n // _SWEEP_BLOCK)
+    split(_sweep_kernel, b * blocks, mass.detach().numpy(), cos, sin, float(half), view, source, blocks,
+          proj.numpy(), cost=_WHOLE)  # fmt: skip
+    return proj
+
+
+# mirrors histogram.pixel_entropy's 1-D histograms: q = half + (cos, sin) . dev as bmm rounds it, the scatters
+@numba.njit(cache=True, nogil=True)
+def _window_kernel(start, stop, chi, w, center, half_width, cos, sin, k, blocks, out):  # pragma: no cover
+    one, two, binsf, halff = k[0], k[1], k[2], k[3]
+    n, a_all, nbins = chi.shape[2], cos.shape[1], out.shape[2]
+    d0 = np.empty(n, dtype=chi.dtype)
+    d1 = np.empty(n, dtype=chi.dtype)
+    rounded = np.empty(1, dtype=chi.dtype)
+    for item in range(start, stop):
+        b, first = item // blocks, (item % blocks) * _WINDOW_BLOCK
+        last = min(a_all, first + _WINDOW_BLOCK)
+        rb = b if cos.shape[0] > 1 else 0
+        hw = half_width[b]
+        scale = (one / (two * hw)) * binsf
+        used = 0
+        for i in range(n):  # the points inside the square, in bin units (the others add zeros)
+            e0 = chi[b, 0, i] - center[b, 0]
+            e1 = chi[b, 1, i] - center[b, 1]
+            if abs(e0) <= hw and abs(e1) <= hw and w[b, 0, i] > 0:
+                d0[used] = e0 * scale
+                d1[used] = e1 * scale
+                used += 1
+        upper = np.zeros((last - first, nbins), dtype=chi.dtype)
+        count = np.zeros((last - first, nbins), dtype=chi.dtype)
+        for i in range(used):
+            for a in range(first, last):
+                c, s = cos[rb, a], sin[rb, a]
+                # bmm's rounding: c d0 rounded, s d1 added in one rounding, then the constant
+                rounded[0] = np.float64(c * d0[i]) + np.float64(s) * np.float64(d1[i])
+                q = rounded[0] + halff
+                i0 = int(q)
+                upper[a - first, i0] += q - i0
+                count[a - first, i0] += one
+        for a in range(first, last):
+            up, ct = upper[a - first], count[a - first]
+            out[b, a, 0] = (ct[0] - up[0]) + up[nbins - 1]
+            for t in range(1, nbins):
+                out[b, a, t] = (ct[t] - up[t]) + up[t - 1]
+
+
+def window_histograms(points: ChromaPoints, hist: ChromaHistogram, grid: torch.Tensor, bins: int) -> torch.Tensor:
+    """The ``(B, A, 2 half + 2)`` 1-D histograms whose entropies are ``histogram.pixel_entropy``."""
+    chi, dtype = points.chi.detach().contiguous(), points.chi.dtype
+    b, a = chi.shape[0], grid.shape[-1]
+    half = math.ceil(bins / math.sqrt(2.0)) + 1
+    theta = torch.nan_to_num(torch.deg2rad(grid.detach()), nan=0.0, posinf=0.0, neginf=0.0).reshape(-1, a)
+    cos, sin = torch.cos(theta), torch.sin(theta)
+    k = _consts(dtype, 1.0, 2.0, bins, half)
+    blocks = -(-a // _WINDOW_BLOCK)
+    out = torch.empty(b, a, 2 * half + 2, dtype=dtype)
+    split(_window_kernel, b * blocks, chi.numpy(), points.weight.detach().contiguous().numpy(),
+          hist.center.detach().contiguous().numpy(), hist.half_width.detach().contiguous().numpy(), cos.numpy(),
+          sin.numpy(), k, blocks, out.numpy(), cost=_WHOLE)  # fmt: skip
+    return out
