@@ -337,34 +337,26 @@ def sweep_entropy(hist: ChromaHistogram, step: float, estimator: str = "fixed") 
     views at once.
     """
     mass = hist.mass
-    g = mass.shape[1]
+    b, g = mass.shape[0], mass.shape[1]
     n = max(round(180.0 / step), 1)
     grid = torch.arange(n, dtype=mass.dtype, device=mass.device) * (180.0 / n)
     # no bf16 sparse-CSR matmul exists; the mass is float32 or float64
     with torch.no_grad(), torch.autocast(mass.device.type, enabled=False):
         if estimator != "fixed":
             return grid, entropy_from_histogram(hist, grid, estimator)
-        return grid, _entropy(_sweep_projections(mass, n).clamp_min(0.0), 2.0 * hist.half_width / g)
-
-
-def _sweep_projections(mass: torch.Tensor, n: int) -> torch.Tensor:
-    """``(B, n, K)``: :func:`_project` of the ``(B, G, G)`` masses onto the angles ``k 180 / n`` (sweep_entropy)."""
-    if compiled.usable(mass):
-        from ..compiled import angle as compiled_angle
-
-        return compiled_angle.sweep_projections(mass, n)
-    b, g = mass.shape[0], mass.shape[1]
-    if n % 2 or b != 1:
-        op = _radon_operator(g, n, mass.device, mass.dtype)
-        return (op @ mass.reshape(b, g * g).T.contiguous()).T.reshape(b, n, op.shape[0] // n)
-    base = n // 4 + 1  # the grid angles 0 .. 45 deg
-    op = _radon_operator(g, n, mass.device, mass.dtype, base)
-    m = mass[0]
-    flipped = m.flip(0)
-    # the four views as the columns of one row-major (G^2, 4) operand (a transposed one is copied first)
-    proj = op @ torch.stack((m, m.T, flipped, flipped.T), dim=-1).reshape(g * g, 4)  # (base * K, 4)
-    view, angle = _symmetric_sources(n, mass.device)
-    return proj.view(base, op.shape[0] // base, 4)[angle, :, view].unsqueeze(0)  # (1, n, K)
+        if n % 2 or b != 1:
+            op = _radon_operator(g, n, mass.device, mass.dtype)
+            proj = (op @ mass.reshape(b, g * g).T.contiguous()).T.reshape(b, n, op.shape[0] // n)
+        else:
+            base = n // 4 + 1  # the grid angles 0 .. 45 deg
+            op = _radon_operator(g, n, mass.device, mass.dtype, base)
+            m = mass[0]
+            flipped = m.flip(0)
+            # the four views as the columns of one row-major (G^2, 4) operand (a transposed one is copied first)
+            proj = op @ torch.stack((m, m.T, flipped, flipped.T), dim=-1).reshape(g * g, 4)  # (base * K, 4)
+            view, angle = _symmetric_sources(n, mass.device)
+            proj = proj.view(base, op.shape[0] // base, 4)[angle, :, view].unsqueeze(0)  # (1, n, K)
+        return grid, _entropy(proj.clamp_min(0.0), 2.0 * hist.half_width / g)
 
 
 def entropy_curve(

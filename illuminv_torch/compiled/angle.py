@@ -1,10 +1,9 @@
 """Compiled kernels of the angle search (:mod:`illuminv_torch.angle.histogram`), one pass each per image.
 
-The chromaticity points (subsample, 2 x 2 pooling, mask, achromatic flag), their 2-D soft histogram with its
-frame, the coarse sweep's entropies on the histogram and the fine window's per-pixel entropies. Element-wise
-steps run in the input's dtype in the torch code's order (the logarithm and the window's cosines are torch's
-own), the scatters add in the torch code's order and dtype, the sums over points and bins accumulate in float64:
-the values equal the torch functions' to float32 / float64 rounding.
+The chromaticity points (subsample, 2 x 2 pooling, mask, achromatic flag), the bilinear cell masses of the 2-D
+histogram and the fine window's per-pixel 1-D histograms. Element-wise steps run in the input's dtype in the
+torch code's order (the logarithm, the window's cosines and the entropies are torch's own calls), and the scatters
+add in the torch code's order and dtype: in float32 the outputs are bitwise those of the torch functions.
 """
 
 from __future__ import annotations
@@ -15,7 +14,7 @@ import numba
 import numpy as np
 import torch
 
-from ..angle.histogram import ChromaHistogram, ChromaPoints, _symmetric_sources, projection_bins, subsample_step
+from ..angle.histogram import ChromaHistogram, ChromaPoints, subsample_step
 from ..angle.settings import Histogram
 from ..chromaticity.log_chromaticity import (
     DEFAULT_ACHROMATIC_TOL,
@@ -24,10 +23,9 @@ from ..chromaticity.log_chromaticity import (
 )
 from ._threads import split
 
-__all__ = ["cell_mass", "chroma_points", "sweep_projections", "window_histograms"]
+__all__ = ["cell_mass", "chroma_points", "window_histograms"]
 
 _WHOLE = 64  # the split cost of one work item (an image, or a block of its angles): one thread each
-_SWEEP_BLOCK = 16  # angles per work item of the coarse sweep (their 1-D histograms stay in the L1 cache)
 _WINDOW_BLOCK = 8  # angles per work item of the fine window
 
 
@@ -161,77 +159,6 @@ def cell_mass(dev: torch.Tensor, w: torch.Tensor, half_width: torch.Tensor, bins
     split(_mass_kernel, b, dev.detach().contiguous().numpy(), w.detach().contiguous().numpy(),
           half_width.detach().reshape(b).contiguous().numpy(), k, bins, cells.numpy(), cost=_WHOLE)  # fmt: skip
     return cells.view(b, pad, pad)[:, 1 : bins + 1, 1 : bins + 1]
-
-
-# mirrors histogram._sweep_projections: the CSR product of _radon_operator adds, per output bin, the products
-# value x mass in the operator's column (cell) order in the mass dtype; at batch 1 with an even n it projects
-# the transposed / flipped views of the mass onto the angles up to 45 deg (histogram._symmetric_sources)
-@numba.njit(cache=True, nogil=True)
-def _sweep_kernel(start, stop, mass, cos, sin, half, view, source, blocks, proj):  # pragma: no cover - compiled
-    g, n, k = mass.shape[1], view.shape[0], proj.shape[2]
-    centre = (g - 1) / 2.0
-    value = np.empty(2, dtype=proj.dtype)
-    for item in range(start, stop):
-        b, first = item // blocks, (item % blocks) * _SWEEP_BLOCK
-        last = min(n, first + _SWEEP_BLOCK)
-        acc = np.zeros((last - first, k), dtype=proj.dtype)
-        for i in range(g):
-            ci = i - centre
-            for j in range(g):
-                cj = j - centre
-                for a in range(first, last):
-                    v = view[a]
-                    if v == 0:
-                        m = mass[b, i, j]
-                    elif v == 1:
-                        m = mass[b, j, i]
-                    elif v == 2:
-                        m = mass[b, g - 1 - i, j]
-                    else:
-                        m = mass[b, g - 1 - j, i]
-                    if m == 0.0:  # adds zeros
-                        continue
-                    t = source[a]
-                    q = (ci * cos[t] + cj * sin[t]) + half
-                    q0 = np.floor(q)
-                    f = q - q0
-                    value[0] = 1.0 - f
-                    value[1] = f
-                    i0 = int(q0)
-                    acc[a - first, i0] += value[0] * m
-                    acc[a - first, i0 + 1] += value[1] * m
-        for a in range(first, last):
-            for t in range(k):
-                proj[b, a, t] = acc[a - first, t]
-
-
-_TRIG: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-
-
-def _sweep_trig(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """cos and sin of the sweep's angles ``k 180 / n`` as ``_radon_operator`` computes them (float64)."""
-    if n not in _TRIG:
-        theta = torch.deg2rad(torch.arange(n, dtype=torch.float64) * (180.0 / n))
-        _TRIG[n] = (torch.cos(theta).numpy(), torch.sin(theta).numpy())
-    return _TRIG[n]
-
-
-def sweep_projections(mass: torch.Tensor, n: int) -> torch.Tensor:
-    """``histogram._sweep_projections`` of float32/float64 CPU masses: ``(B, n, K)`` 1-D histograms."""
-    b, g = mass.shape[0], mass.shape[1]
-    half, k = projection_bins(g)
-    cos, sin = _sweep_trig(n)
-    if n % 2 or b != 1:
-        view, source = np.zeros(n, dtype=np.int64), np.arange(n, dtype=np.int64)
-        # the layout of the product's transpose, so that the entropy's sums over the bins run in the same order
-        proj = torch.empty(n * k, b, dtype=mass.dtype).T.reshape(b, n, k)
-    else:
-        view, source = (t.numpy() for t in _symmetric_sources(n, mass.device))
-        proj = torch.empty(b, n, k, dtype=mass.dtype)
-    blocks = -(-n // _SWEEP_BLOCK)
-    split(_sweep_kernel, b * blocks, mass.detach().numpy(), cos, sin, float(half), view, source, blocks,
-          proj.numpy(), cost=_WHOLE)  # fmt: skip
-    return proj
 
 
 # mirrors histogram.pixel_entropy's 1-D histograms: q = half + (cos, sin) . dev as bmm rounds it, the scatters
