@@ -124,31 +124,31 @@ def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, 
     return ChromaPoints(chi, weight, achromatic)
 
 
-# mirrors histogram._cell_mass: the four scatters of the bilinear votes, corner by corner, points in order
+# mirrors histogram._cell_mass: the bilinear votes, then scatter_add_'s order: corner by corner, points in order
 @numba.njit(cache=True, nogil=True)
 def _mass_kernel(start, stop, dev, w, half_width, k, bins, cells):  # pragma: no cover - compiled
     one, two, binsf, mid, lo = k[0], k[1], k[2], k[3], k[4]
     n, pad = dev.shape[2], bins + 3
+    base = np.empty(n, dtype=np.int64)
+    votes = np.empty((4, n), dtype=cells.dtype)
     for b in range(start, stop):
         scale = (one / (two * half_width[b])) * binsf  # bins / (2 w) is reciprocal(2 w) * bins in torch
-        for corner in range(4):
+        for i in range(n):
+            u0 = min(max(dev[b, 0, i] * scale + mid, lo), binsf)
+            u1 = min(max(dev[b, 1, i] * scale + mid, lo), binsf)
+            f0, f1 = np.floor(u0), np.floor(u1)
+            base[i] = int(f0) * pad + int(f1) + pad + 1
+            fx, fy = u0 - f0, u1 - f1
+            wi = w[b, 0, i]
+            wx1 = fx * wi
+            wx0 = wi - wx1
+            votes[0, i] = wx0 - wx0 * fy
+            votes[1, i] = wx0 * fy
+            votes[2, i] = wx1 - wx1 * fy
+            votes[3, i] = wx1 * fy
+        for corner, offset in enumerate((0, 1, pad, pad + 1)):
             for i in range(n):
-                u0 = min(max(dev[b, 0, i] * scale + mid, lo), binsf)
-                u1 = min(max(dev[b, 1, i] * scale + mid, lo), binsf)
-                f0, f1 = np.floor(u0), np.floor(u1)
-                base = int(f0) * pad + int(f1) + pad + 1
-                fx, fy = u0 - f0, u1 - f1
-                wi = w[b, 0, i]
-                wx = fx * wi if corner >= 2 else wi - fx * wi
-                wy1 = wx * fy
-                if corner == 0:
-                    cells[b, base] += wx - wy1
-                elif corner == 1:
-                    cells[b, base + 1] += wy1
-                elif corner == 2:
-                    cells[b, base + pad] += wx - wy1
-                else:
-                    cells[b, base + pad + 1] += wy1
+                cells[b, base[i] + offset] += votes[corner, i]
 
 
 def cell_mass(dev: torch.Tensor, w: torch.Tensor, half_width: torch.Tensor, bins: int) -> torch.Tensor:
