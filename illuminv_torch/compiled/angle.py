@@ -116,7 +116,7 @@ def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, 
     chi = torch.empty(b, 2, n, dtype=image.dtype)
     weight = torch.empty(b, 1, n, dtype=image.dtype)
     ratios = chromaticity == "band_ratio"
-    split(_chi_kernel, b, log_rho.reshape(b, -1, n).numpy(), kept.numpy(), ratios, chi.numpy(), weight.numpy(),
+    split(_chi_kernel, b, log_rho.reshape(b, log_rho.shape[1], n).numpy(), kept.numpy(), ratios, chi.numpy(), weight.numpy(),
           cost=max(1, n // 256))  # fmt: skip
     # mask_and_achromatic: the float32 mean of the chromatic flags
     counts = torch.from_numpy(chromatic.reshape(b, hp).sum(axis=1)).to(torch.float32)
