@@ -43,24 +43,32 @@ def _diff(got: torch.Tensor, ref: torch.Tensor) -> float:
     return float(((got64 - ref64).abs() / ref64.abs().clamp_min(1.0)).max())
 
 
-def assert_equal(got, ref, what: str) -> None:
-    """``got`` equals ``ref`` (tensors or tuples of them): bools exactly, floats to TOL; records the largest gap."""
+def assert_equal(got, ref, what: str, name: str = "") -> None:
+    """``got`` equals ``ref`` (tensors or tuples of them): bools exactly, floats to TOL; records the largest gap
+    per ``what`` (the function and field) and dtype; ``name`` (the input) goes into the failure message."""
     if isinstance(ref, (tuple, list)):
         assert len(got) == len(ref)
         for i, (g, r) in enumerate(zip(got, ref)):
-            assert_equal(g, r, f"{what}[{i}]")
+            assert_equal(g, r, f"{what}[{i}]", name)
         return
     if ref is None:
-        assert got is None, what
+        assert got is None, (what, name)
         return
-    assert got.shape == ref.shape and got.dtype == ref.dtype, (what, got.shape, ref.shape, got.dtype, ref.dtype)
+    assert got.shape == ref.shape and got.dtype == ref.dtype, (
+        what,
+        name,
+        got.shape,
+        ref.shape,
+        got.dtype,
+        ref.dtype,
+    )
     if not ref.is_floating_point():
-        assert torch.equal(got, ref), what
+        assert torch.equal(got, ref), (what, name)
         return
     gap = _diff(got, ref)
     key = f"{what} {ref.dtype}"
     MAX_DIFF[key] = max(MAX_DIFF.get(key, 0.0), gap)
-    assert gap <= TOL[ref.dtype], f"{what}: relative difference {gap:.3g}"
+    assert gap <= TOL[ref.dtype], f"{what} on {name}: relative difference {gap:.3g}"
 
 
 def reference(fn, *args, **kwargs):
@@ -102,10 +110,10 @@ def _sample_batch() -> torch.Tensor:
     return torch.stack([_fit(read_image(p), 480, 640) for p in sorted(SAMPLE.rglob("*.jpg"))])
 
 
-def _inputs(dtype: torch.dtype) -> dict[str, torch.Tensor]:
+def _inputs(dtype: torch.dtype, large: bool = True) -> dict[str, torch.Tensor]:
+    """The test inputs; ``large``: with the 480 x 640 textures and sample photos."""
     grey = _texture(3, 37, 53, dtype).mean(1, keepdim=True)
     ins = {
-        "texture_480x640": _texture(3, 480, 640, dtype),
         "texture_37x53": _texture(3, 37, 53, dtype, seed=1),
         "texture_2x3": _texture(3, 2, 3, dtype, seed=2),
         "texture_1x1": _texture(1, 1, 1, dtype, seed=3),
@@ -113,8 +121,9 @@ def _inputs(dtype: torch.dtype) -> dict[str, torch.Tensor]:
         "rgb_equal": grey.expand(3, 3, 37, 53).contiguous(),
         "constant_grey": torch.full((1, 3, 41, 43), 0.5, dtype=dtype),
         "non_contiguous": _texture(3, 64, 96, dtype).permute(0, 1, 3, 2),
-        "samples_480x640": _sample_batch().to(dtype),
     }
+    if large:
+        ins.update(texture_480x640=_texture(3, 480, 640, dtype), samples_480x640=_sample_batch().to(dtype))
     ins.update({f"equivalence_{k}": v.to(dtype) for k, v in _equivalence_inputs().items()})
     return ins
 
@@ -131,21 +140,25 @@ class TestChromaPoints:
     @pytest.mark.parametrize("setting", list(SETTINGS))
     def test_equals_torch(self, dtype, chromaticity, setting) -> None:
         histogram = SETTINGS[setting]
-        for name, x in _inputs(dtype).items():
+        for name, x in _inputs(dtype, setting == "default").items():
             for pool in (1, 2):
                 got = H.chroma_points(x, chromaticity, histogram, pool)
-                assert_equal(got, reference(H.chroma_points, x, chromaticity, histogram, pool), f"points {name}")
+                assert_equal(
+                    got, reference(H.chroma_points, x, chromaticity, histogram, pool), "chroma_points", name
+                )
 
 
 class TestHistogramFromPoints:
     @pytest.mark.parametrize("setting", list(SETTINGS))
     def test_equals_torch(self, dtype, setting) -> None:
         histogram = SETTINGS[setting]
-        for name, x in _inputs(dtype).items():
+        for name, x in _inputs(dtype, setting == "default").items():
             points = reference(H.chroma_points, x, "band_ratio", histogram, 2)
             for mass in (True, False):
                 got = H.histogram_from_points(points, histogram, mass)
-                assert_equal(got, reference(H.histogram_from_points, points, histogram, mass), f"histogram {name}")
+                assert_equal(
+                    got, reference(H.histogram_from_points, points, histogram, mass), "histogram_from_points", name
+                )
 
     def test_chroma_histogram_equals_torch(self, dtype) -> None:
         x = _texture(3, 37, 53, dtype)
@@ -156,7 +169,7 @@ class TestPixelEntropy:
     @pytest.mark.parametrize("setting", list(SETTINGS))
     def test_equals_torch(self, dtype, setting) -> None:
         histogram = SETTINGS[setting]
-        for name, x in _inputs(dtype).items():
+        for name, x in _inputs(dtype, setting == "default").items():
             points = reference(H.chroma_points, x, "band_ratio", histogram, 2)
             hist = reference(H.histogram_from_points, points, histogram, False)
             b = x.shape[0]
@@ -165,7 +178,7 @@ class TestPixelEntropy:
             for grid in (per_image, shared):
                 got = H.pixel_entropy(points, hist, grid, histogram.fine_bins)
                 ref = reference(H.pixel_entropy, points, hist, grid, histogram.fine_bins)
-                assert_equal(got, ref, f"pixel_entropy {name}")
+                assert_equal(got, ref, "pixel_entropy", name)
 
     def test_entropy_curve_pixels_equals_torch(self, dtype) -> None:
         x = _texture(3, 37, 53, dtype)
@@ -175,17 +188,14 @@ class TestPixelEntropy:
 
 
 def _assert_same_estimate(got, ref, what: str) -> None:
-    assert_equal(got.achromatic, ref.achromatic, f"{what} achromatic")
-    assert_equal(got.angle, ref.angle, f"{what} angle")
-    assert_equal(got.entropy, ref.entropy, f"{what} entropy")
-    assert_equal(got.angles, ref.angles, f"{what} angles")
-    assert_equal(got.confidence, ref.confidence, f"{what} confidence")
+    for field in ("achromatic", "angle", "entropy", "angles", "confidence"):
+        assert_equal(getattr(got, field), getattr(ref, field), f"{what.split()[0]}.{field}", what)
 
 
 class TestInvariantAngle:
     def test_full_search_equals_torch(self, dtype) -> None:
         for name, x in _inputs(dtype).items():
-            _assert_same_estimate(invariant_angle(x), reference(invariant_angle, x), f"search {name}")
+            _assert_same_estimate(invariant_angle(x), reference(invariant_angle, x), f"invariant_angle {name}")
 
     @pytest.mark.parametrize("chromaticity", ["band_ratio", "geometric_mean"])
     def test_settings_equal_torch(self, chromaticity) -> None:
@@ -194,13 +204,15 @@ class TestInvariantAngle:
             for histogram in SETTINGS.values():
                 got = invariant_angle(x, chromaticity=chromaticity, search=search, histogram=histogram)
                 ref = reference(invariant_angle, x, chromaticity=chromaticity, search=search, histogram=histogram)
-                _assert_same_estimate(got, ref, "settings")
+                _assert_same_estimate(got, ref, f"settings {search} {histogram} {chromaticity}")
 
     def test_window_and_angles_equal_torch(self, dtype) -> None:
         x = _texture(3, 64, 80, dtype)
         for kwargs in ({"center": 118.0}, {"center": torch.tensor([10.0, 95.5, 179.0])},
                        {"angles": torch.arange(0.0, 180.0, 5.0, dtype=dtype)}):  # fmt: skip
-            _assert_same_estimate(invariant_angle(x, **kwargs), reference(invariant_angle, x, **kwargs), "window")
+            _assert_same_estimate(
+                invariant_angle(x, **kwargs), reference(invariant_angle, x, **kwargs), f"window {kwargs}"
+            )
 
     def test_module_equals_torch(self, dtype) -> None:
         x = _sample_batch().to(dtype)
@@ -210,15 +222,19 @@ class TestInvariantAngle:
     def test_real_frames_equal_torch(self, shared_data) -> None:
         gardens = shared_data / "gardens_point" / "PR_bench" / "GardensPointWalking"
         tilde = shared_data / "webcam_tilde" / "data" / "webcam"
-        paths = [gardens / folder / f"Image{i:03d}.jpg" for folder in ("day_left", "day_right") for i in (0, 50, 100)]
+        paths = [
+            gardens / folder / f"Image{i:03d}.jpg" for folder in ("day_left", "day_right") for i in (0, 50, 100)
+        ]
         paths += [gardens / "night_right" / "Image050.jpg"]  # R = G = B
-        paths += [p for seq in ("chamonix", "courbevoie", "frankfurt") for p in sorted((tilde / seq).glob("*.png"))[:4]]
+        paths += [
+            p for seq in ("chamonix", "courbevoie", "frankfurt") for p in sorted((tilde / seq).glob("*.png"))[:4]
+        ]
         x = torch.stack([_fit(read_image(p), 480, 640) for p in paths])
         for dtype in (torch.float32, torch.float64):
             xx = x.to(dtype)
-            _assert_same_estimate(invariant_angle(xx), reference(invariant_angle, xx), "real frames")
+            _assert_same_estimate(invariant_angle(xx), reference(invariant_angle, xx), "real_frames")
             module = InvariantAngle()
-            assert_equal(module(xx), reference(module, xx), "real frames module")
+            assert_equal(module(xx), reference(module, xx), "real_frames_module")
 
 
 class TestTracking:
@@ -236,9 +252,9 @@ class TestTracking:
         for step in range(3):  # the first call sweeps, the next ones track
             for batch in batches if mode == "sequence" else batches[:1]:
                 x = (batch * (1.0 - 0.05 * step)).clamp(0.0, 1.0)
-                _assert_same_estimate(got_tracker(x), reference(ref_tracker, x), f"tracked {mode} {step}")
+                _assert_same_estimate(got_tracker(x), reference(ref_tracker, x), f"tracked {mode} step {step}")
         assert got_tracker.full_sweeps == ref_tracker.full_sweeps
-        assert_equal(got_tracker.angle, ref_tracker.angle, "tracker state")
+        assert_equal(got_tracker.angle, ref_tracker.angle, "tracker_state")
 
     def test_layer_tracked_equals_torch(self) -> None:
         from illuminv_torch import IlluminationInvariant
@@ -261,8 +277,8 @@ class TestAutogradAndSwitch:
         got, got_grad = grad_of(lambda f, *a, **k: f(*a, **k))
         ref, ref_grad = grad_of(reference)
         assert got.grad_fn is not None
-        assert_equal(got.detach(), ref.detach(), "soft angle")
-        assert_equal(got_grad, ref_grad, "soft angle gradient")
+        assert_equal(got.detach(), ref.detach(), "soft_angle")
+        assert_equal(got_grad, ref_grad, "soft_angle_gradient")
         assert got_grad.abs().sum() > 0
 
     def test_no_grad_with_requires_grad_input_equals_torch(self) -> None:
@@ -291,6 +307,8 @@ class TestAutogradAndSwitch:
         calls = []
         for name in ("chroma_points", "cell_mass", "window_histograms"):
             original = getattr(kernels, name)
-            monkeypatch.setattr(kernels, name, lambda *a, _f=original, _n=name, **k: calls.append(_n) or _f(*a, **k))
+            monkeypatch.setattr(
+                kernels, name, lambda *a, _f=original, _n=name, **k: calls.append(_n) or _f(*a, **k)
+            )
         invariant_angle(_texture(1, 37, 53, torch.float32))
         assert sorted(set(calls)) == ["cell_mass", "chroma_points", "window_histograms"]

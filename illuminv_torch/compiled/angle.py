@@ -58,7 +58,10 @@ def _points_kernel(start, stop, x, s, pool, k, clamped, kept, chromatic):  # pra
                                 keep = False
                 for c in range(3):
                     if keep:
-                        v[c] = (((x[b, c, r0, c0] + x[b, c, r0, c0 + 1]) + x[b, c, r0 + 1, c0]) + x[b, c, r0 + 1, c0 + 1]) * quarter
+                        v[c] = (
+                            ((x[b, c, r0, c0] + x[b, c, r0, c0 + 1]) + x[b, c, r0 + 1, c0])
+                            + x[b, c, r0 + 1, c0 + 1]
+                        ) * quarter
                     else:
                         v[c] = 0.0
             ok = True
@@ -109,7 +112,18 @@ def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, 
     clamped = torch.empty(b, 3, hp, wp, dtype=image.dtype)
     kept = torch.empty(b, n, dtype=torch.bool)
     chromatic = np.empty(b * hp, dtype=np.int64)
-    split(_points_kernel, b * hp, image.detach().numpy(), s, pool, k, clamped.numpy(), kept.numpy(), chromatic, cost=1)
+    split(
+        _points_kernel,
+        b * hp,
+        image.detach().numpy(),
+        s,
+        pool,
+        k,
+        clamped.numpy(),
+        kept.numpy(),
+        chromatic,
+        cost=1,
+    )
     log_rho = clamped.log_()  # torch's logarithm, as log_chromaticity's
     if chromaticity != "band_ratio":
         log_rho = torch.einsum("kc,bchw->bkhw", GEOMETRIC_MEAN_BASIS.to(dtype=image.dtype), log_rho)
