@@ -78,19 +78,15 @@ def _points_kernel(start, stop, x, s, pool, k, clamped, kept, chromatic):  # pra
         chromatic[row] = n
 
 
-# mirrors histogram.chroma_points' torch.where(kept, chi, 0) and band ratios chi = log rho_{1,2} - log rho_3
+# mirrors histogram.chroma_points' torch.where(kept, chi, 0) of the band ratios chi = log rho_{1,2} - log rho_3
 @numba.njit(cache=True, nogil=True)
-def _chi_kernel(start, stop, log_rho, kept, ratios, chi, weight):  # pragma: no cover - compiled
+def _chi_kernel(start, stop, log_rho, kept, chi, weight):  # pragma: no cover - compiled
     n = kept.shape[1]
     for b in range(start, stop):
         for i in range(n):
             if kept[b, i]:
-                if ratios:
-                    chi[b, 0, i] = log_rho[b, 0, i] - log_rho[b, 2, i]
-                    chi[b, 1, i] = log_rho[b, 1, i] - log_rho[b, 2, i]
-                else:
-                    chi[b, 0, i] = log_rho[b, 0, i]
-                    chi[b, 1, i] = log_rho[b, 1, i]
+                chi[b, 0, i] = log_rho[b, 0, i] - log_rho[b, 2, i]
+                chi[b, 1, i] = log_rho[b, 1, i] - log_rho[b, 2, i]
                 weight[b, 0, i] = 1.0
             else:
                 chi[b, 0, i] = 0.0
@@ -112,29 +108,19 @@ def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, 
     clamped = torch.empty(b, 3, hp, wp, dtype=image.dtype)
     kept = torch.empty(b, n, dtype=torch.bool)
     chromatic = np.empty(b * hp, dtype=np.int64)
-    split(
-        _points_kernel,
-        b * hp,
-        image.detach().numpy(),
-        s,
-        pool,
-        k,
-        clamped.numpy(),
-        kept.numpy(),
-        chromatic,
-        cost=1,
-    )
+    x = image.detach().numpy()
+    split(_points_kernel, b * hp, x, s, pool, k, clamped.numpy(), kept.numpy(), chromatic, cost=1)
     log_rho = clamped.log_()  # torch's logarithm, as log_chromaticity's
-    if chromaticity != "band_ratio":
-        log_rho = torch.einsum("kc,bchw->bkhw", GEOMETRIC_MEAN_BASIS.to(dtype=image.dtype), log_rho)
-    chi = torch.empty(b, 2, n, dtype=image.dtype)
-    weight = torch.empty(b, 1, n, dtype=image.dtype)
-    ratios = chromaticity == "band_ratio"
-    split(_chi_kernel, b, log_rho.reshape(b, log_rho.shape[1], n).numpy(), kept.numpy(), ratios, chi.numpy(), weight.numpy(),
-          cost=max(1, n // 256))  # fmt: skip
     # mask_and_achromatic: the float32 mean of the chromatic flags
     counts = torch.from_numpy(chromatic.reshape(b, hp).sum(axis=1)).to(torch.float32)
     achromatic = counts / float(n) < DEFAULT_MIN_CHROMATIC_FRACTION
+    if chromaticity != "band_ratio":  # torch's product and layout, as log_chromaticity's (the frame's sums follow it)
+        chi = torch.einsum("kc,bchw->bkhw", GEOMETRIC_MEAN_BASIS.to(dtype=image.dtype), log_rho)
+        kept = kept.view(b, 1, n)
+        return ChromaPoints(torch.where(kept, chi.flatten(2), 0.0), kept.to(image.dtype), achromatic)
+    chi = torch.empty(b, 2, n, dtype=image.dtype)
+    weight = torch.empty(b, 1, n, dtype=image.dtype)
+    split(_chi_kernel, b, log_rho.view(b, 3, n).numpy(), kept.numpy(), chi.numpy(), weight.numpy(), cost=max(1, n // 256))
     return ChromaPoints(chi, weight, achromatic)
 
 
