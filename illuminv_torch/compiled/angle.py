@@ -114,13 +114,23 @@ def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, 
     # mask_and_achromatic: the float32 mean of the chromatic flags
     counts = torch.from_numpy(chromatic.reshape(b, hp).sum(axis=1)).to(torch.float32)
     achromatic = counts / float(n) < DEFAULT_MIN_CHROMATIC_FRACTION
-    if chromaticity != "band_ratio":  # torch's product and layout, as log_chromaticity's (the frame's sums follow it)
+    if (
+        chromaticity != "band_ratio"
+    ):  # torch's product and layout, as log_chromaticity's (the frame's sums follow it)
         chi = torch.einsum("kc,bchw->bkhw", GEOMETRIC_MEAN_BASIS.to(dtype=image.dtype), log_rho)
         kept = kept.view(b, 1, n)
         return ChromaPoints(torch.where(kept, chi.flatten(2), 0.0), kept.to(image.dtype), achromatic)
     chi = torch.empty(b, 2, n, dtype=image.dtype)
     weight = torch.empty(b, 1, n, dtype=image.dtype)
-    split(_chi_kernel, b, log_rho.view(b, 3, n).numpy(), kept.numpy(), chi.numpy(), weight.numpy(), cost=max(1, n // 256))
+    split(
+        _chi_kernel,
+        b,
+        log_rho.view(b, 3, n).numpy(),
+        kept.numpy(),
+        chi.numpy(),
+        weight.numpy(),
+        cost=max(1, n // 256),
+    )
     return ChromaPoints(chi, weight, achromatic)
 
 
@@ -166,13 +176,14 @@ def cell_mass(dev: torch.Tensor, w: torch.Tensor, half_width: torch.Tensor, bins
 def _window_kernel(start, stop, chi, w, center, half_width, cos, sin, k, blocks, out):  # pragma: no cover
     one, two, binsf, halff = k[0], k[1], k[2], k[3]
     n, a_all, nbins = chi.shape[2], cos.shape[1], out.shape[2]
+    real = chi.dtype.type
     d0 = np.empty(n, dtype=chi.dtype)
     d1 = np.empty(n, dtype=chi.dtype)
-    rounded = np.empty(1, dtype=chi.dtype)
     for item in range(start, stop):
         b, first = item // blocks, (item % blocks) * _WINDOW_BLOCK
-        last = min(a_all, first + _WINDOW_BLOCK)
+        size = min(a_all, first + _WINDOW_BLOCK) - first
         rb = b if cos.shape[0] > 1 else 0
+        cs, sn = cos[rb, first : first + size].copy(), sin[rb, first : first + size].copy()
         hw = half_width[b]
         scale = (one / (two * hw)) * binsf
         used = 0
@@ -183,22 +194,21 @@ def _window_kernel(start, stop, chi, w, center, half_width, cos, sin, k, blocks,
                 d0[used] = e0 * scale
                 d1[used] = e1 * scale
                 used += 1
-        upper = np.zeros((last - first, nbins), dtype=chi.dtype)
-        count = np.zeros((last - first, nbins), dtype=chi.dtype)
+        upper = np.zeros((size, nbins), dtype=chi.dtype)
+        count = np.zeros((size, nbins), dtype=np.int32)
         for i in range(used):
-            for a in range(first, last):
-                c, s = cos[rb, a], sin[rb, a]
+            e0, e1 = d0[i], np.float64(d1[i])
+            for a in range(size):
                 # bmm's rounding: c d0 rounded, s d1 added in one rounding, then the constant
-                rounded[0] = np.float64(c * d0[i]) + np.float64(s) * np.float64(d1[i])
-                q = rounded[0] + halff
+                q = real(np.float64(cs[a] * e0) + np.float64(sn[a]) * e1) + halff
                 i0 = int(q)
-                upper[a - first, i0] += q - i0
-                count[a - first, i0] += one
-        for a in range(first, last):
-            up, ct = upper[a - first], count[a - first]
-            out[b, a, 0] = (ct[0] - up[0]) + up[nbins - 1]
+                upper[a, i0] += q - real(i0)
+                count[a, i0] += 1
+        for a in range(size):
+            up, ct = upper[a], count[a]
+            out[b, first + a, 0] = (real(ct[0]) - up[0]) + up[nbins - 1]
             for t in range(1, nbins):
-                out[b, a, t] = (ct[t] - up[t]) + up[t - 1]
+                out[b, first + a, t] = (real(ct[t]) - up[t]) + up[t - 1]
 
 
 def window_histograms(points: ChromaPoints, hist: ChromaHistogram, grid: torch.Tensor, bins: int) -> torch.Tensor:
