@@ -34,47 +34,47 @@ def _consts(dtype: torch.dtype, *values: float) -> np.ndarray:
     return np.array(values, dtype=np.float32 if dtype == torch.float32 else np.float64)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _inside(p, dark, saturated):  # pragma: no cover - compiled
+    # chromaticity_mask's test of one value (False for NaN), without a branch
+    return (p >= dark) & (p <= saturated)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _sample(x, b, c, r0, c0, pool, dark, saturated):  # pragma: no cover - compiled
+    # (the sample's channel, whether its pixels pass the mask): one pixel, or the sum of a 2 x 2 block in order
+    if pool == 1:
+        return x[b, c, r0, c0], True
+    p00, p01, p10, p11 = x[b, c, r0, c0], x[b, c, r0, c0 + 1], x[b, c, r0 + 1, c0], x[b, c, r0 + 1, c0 + 1]
+    ok = _inside(p00, dark, saturated) & _inside(p01, dark, saturated)
+    ok = ok & _inside(p10, dark, saturated) & _inside(p11, dark, saturated)
+    return ((p00 + p01) + p10) + p11, ok
+
+
 # mirrors histogram.chroma_points (sampling, 2 x 2 pooling) and chromatic_pixels (one min/max pass)
 @numba.njit(cache=True, nogil=True)
 def _points_kernel(start, stop, x, s, pool, k, clamped, kept, chromatic):  # pragma: no cover - compiled
     dark, saturated, tol, eps, quarter = k[0], k[1], k[2], k[3], k[4]
     hp, wp = clamped.shape[2], clamped.shape[3]
-    v = np.empty(3, dtype=clamped.dtype)
+    zero = quarter - quarter
     for row in range(start, stop):
         b, i = row // hp, row % hp
         n = 0
         for j in range(wp):
-            if pool == 1:
-                for c in range(3):
-                    v[c] = x[b, c, i * s, j * s]
-            else:
-                r0, c0 = i * s, j * s
-                keep = True
-                for c in range(3):
-                    for dr in range(2):
-                        for dc in range(2):
-                            p = x[b, c, r0 + dr, c0 + dc]
-                            if not (p >= dark and p <= saturated):
-                                keep = False
-                for c in range(3):
-                    if keep:
-                        v[c] = (
-                            ((x[b, c, r0, c0] + x[b, c, r0, c0 + 1]) + x[b, c, r0 + 1, c0])
-                            + x[b, c, r0 + 1, c0 + 1]
-                        ) * quarter
-                    else:
-                        v[c] = 0.0
-            ok = True
-            lo, hi = v[0], v[0]
-            for c in range(3):
-                if not (v[c] >= dark and v[c] <= saturated):
-                    ok = False
-                lo, hi = min(lo, v[c]), max(hi, v[c])
-                # clamp_min keeps a NaN; its logarithm is masked below
-                clamped[b, c, i, j] = v[c] if (v[c] != v[c] or v[c] > eps) else eps
+            v0, ok0 = _sample(x, b, 0, i * s, j * s, pool, dark, saturated)
+            v1, ok1 = _sample(x, b, 1, i * s, j * s, pool, dark, saturated)
+            v2, ok2 = _sample(x, b, 2, i * s, j * s, pool, dark, saturated)
+            if pool != 1:  # a block with a rejected pixel is set to 0
+                keep = ok0 & ok1 & ok2
+                v0, v1, v2 = (v0 * quarter, v1 * quarter, v2 * quarter) if keep else (zero, zero, zero)
+            ok = _inside(v0, dark, saturated) & _inside(v1, dark, saturated) & _inside(v2, dark, saturated)
             kept[b, i * wp + j] = ok
-            if ok and hi - lo > tol:
+            if ok and max(v0, max(v1, v2)) - min(v0, min(v1, v2)) > tol:
                 n += 1
+            # clamp_min (whatever a NaN gives, its sample is masked)
+            clamped[b, 0, i, j] = max(eps, v0)
+            clamped[b, 1, i, j] = max(eps, v1)
+            clamped[b, 2, i, j] = max(eps, v2)
         chromatic[row] = n
 
 
@@ -109,7 +109,7 @@ def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, 
     kept = torch.empty(b, n, dtype=torch.bool)
     chromatic = np.empty(b * hp, dtype=np.int64)
     x = image.detach().numpy()
-    split(_points_kernel, b * hp, x, s, pool, k, clamped.numpy(), kept.numpy(), chromatic, cost=1)
+    split(_points_kernel, b * hp, x, s, pool, k, clamped.numpy(), kept.numpy(), chromatic, cost=2)
     log_rho = clamped.log_()  # torch's logarithm, as log_chromaticity's
     # mask_and_achromatic: the float32 mean of the chromatic flags
     counts = torch.from_numpy(chromatic.reshape(b, hp).sum(axis=1)).to(torch.float32)
