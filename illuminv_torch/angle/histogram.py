@@ -18,6 +18,7 @@ from typing import NamedTuple
 
 import torch
 
+from .. import compiled
 from .._cache import tensor_cache
 from .._checks import check_angles, check_chromaticity, check_image, checks_disabled, compute_dtype
 from .._chunks import chunk_sizes
@@ -125,6 +126,10 @@ def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, 
     (every block when ``s = 1``). A block with a pixel the mask rejects is set to 0, so the mask rejects the
     block too. Rejected samples get chromaticity 0, so a NaN or Inf pixel cannot reach the histogram's indices.
     """
+    if compiled.usable(image):
+        from ..compiled import angle as compiled_angle
+
+        return compiled_angle.chroma_points(image, chromaticity, histogram, pool)
     x = image.to(compute_dtype(image.dtype))
     b, h, w = x.shape[0], x.shape[-2], x.shape[-1]
     s = subsample_step(h * w, histogram.max_pixels)
@@ -168,6 +173,17 @@ def histogram_from_points(points: ChromaPoints, histogram: Histogram, mass: bool
     frame = (center.view(b, 2), half_width.view(b), count.view(b))
     if not mass:
         return ChromaHistogram(None, *frame)  # type: ignore[arg-type]
+    return ChromaHistogram(_cell_mass(dev, w, half_width, bins), *frame)
+
+
+def _cell_mass(dev: torch.Tensor, w: torch.Tensor, half_width: torch.Tensor, bins: int) -> torch.Tensor:
+    """``(B, bins, bins)``: the bilinear votes of :func:`histogram_from_points` of the points ``dev`` ``(B, 2, N)``
+    from the centre, weights ``w`` ``(B, 1, N)``, in grids of half-width ``half_width`` ``(B, 1, 1)``."""
+    if compiled.usable(dev, w, half_width):
+        from ..compiled import angle as compiled_angle
+
+        return compiled_angle.cell_mass(dev, w, half_width, bins)
+    b = dev.shape[0]
     # cell coordinates, clamped into a padding ring of the (bins + 3)^2 grid that collects what is dropped
     u = (dev * (bins / (2.0 * half_width)) + (bins - 1) / 2.0).clamp(-1.0, float(bins))
     i0 = u.floor()
@@ -180,8 +196,8 @@ def histogram_from_points(points: ChromaPoints, histogram: Histogram, mass: bool
     wy1 = wx * fy
     votes = torch.stack([wx - wy1, wy1], dim=2)  # (B, 2, 2, N): cells +0, +1, +pad, +pad+1
     index = torch.cat([base, base + 1, base + pad, base + (pad + 1)], dim=1)
-    cells = chi.new_zeros(b, pad * pad).scatter_add_(1, index.flatten(1), votes.flatten(1))
-    return ChromaHistogram(cells.view(b, pad, pad)[:, 1 : bins + 1, 1 : bins + 1], *frame)
+    cells = dev.new_zeros(b, pad * pad).scatter_add_(1, index.flatten(1), votes.flatten(1))
+    return cells.view(b, pad, pad)[:, 1 : bins + 1, 1 : bins + 1]
 
 
 def projection_bins(bins: int) -> tuple[int, int]:
@@ -398,6 +414,10 @@ def pixel_entropy(points: ChromaPoints, hist: ChromaHistogram, grid: torch.Tenso
     :math:`q = (\cos\theta, \sin\theta) \cdot (\chi - \bar\chi) / h + \mathrm{half}`, bins of width
     :math:`h = 2 w / \mathrm{bins}`. Large batches run in chunks so that the ``(B, A, N)`` temporaries stay small.
     """
+    if compiled.usable(points.chi, points.weight, hist.center, hist.half_width, grid):
+        from ..compiled import angle as compiled_angle
+
+        return _entropy(compiled_angle.window_histograms(points, hist, grid, bins), 2.0 * hist.half_width / bins)
     chi = points.chi
     b, a, n = chi.shape[0], grid.shape[-1], chi.shape[-1]
     sizes = chunk_sizes(b, a * n * 8, _FINE_CHUNK_BYTES)  # the int64 bin indices are the largest temporary
