@@ -8,6 +8,7 @@ import math
 import torch
 import torch.nn.functional as F
 
+from .. import compiled
 from .._cache import tensor_cache
 from .._checks import check_image, check_sigma, compute_dtype
 from .._color import to_grey
@@ -62,16 +63,22 @@ def _pad_index(n: int, radius: int, device: torch.device) -> torch.Tensor:
     return torch.where(p < 0, -1 - p, torch.where(p >= n, 2 * n - 1 - p, p)).clamp(0, n - 1)
 
 
-def _blur(x: torch.Tensor, sigma: float | torch.Tensor, s: int) -> torch.Tensor:
-    r"""The separable Gaussian of :math:`\sigma_s` (``sigma`` in pixels before the area average by ``s``)."""
+def _blur_kernel(
+    sigma: float | torch.Tensor, s: int, dtype: torch.dtype, device: torch.device
+) -> tuple[torch.Tensor, torch.Tensor]:
+    r"""The row and column weights of :func:`_blur`: the Gaussian of :math:`\sigma_s`, radius
+    :math:`\max(1, \lceil 3 \sigma_s \rceil)`."""
     if isinstance(sigma, torch.Tensor):
         sigma_s = torch.sqrt(torch.clamp(sigma**2 - (s * s - 1) / 12.0, min=0.25)) / s
-        radius = max(1, math.ceil(3.0 * float(sigma_s.detach())))
-        row, column = _kernel(sigma_s, radius, x.dtype, x.device)
-    else:
-        sigma_s = residual_sigma(sigma, s)
-        radius = max(1, math.ceil(3.0 * sigma_s))
-        row, column = _cached_kernel(sigma_s, radius, x.dtype, x.device)
+        return _kernel(sigma_s, max(1, math.ceil(3.0 * float(sigma_s.detach()))), dtype, device)
+    sigma_s = residual_sigma(sigma, s)
+    return _cached_kernel(sigma_s, max(1, math.ceil(3.0 * sigma_s)), dtype, device)
+
+
+def _blur(x: torch.Tensor, sigma: float | torch.Tensor, s: int) -> torch.Tensor:
+    r"""The separable Gaussian of :math:`\sigma_s` (``sigma`` in pixels before the area average by ``s``)."""
+    row, column = _blur_kernel(sigma, s, x.dtype, x.device)
+    radius = row.shape[-1] // 2
     x = F.conv2d(x.index_select(-1, _pad_index(x.shape[-1], radius, x.device)), row)
     return F.conv2d(x.index_select(-2, _pad_index(x.shape[-2], radius, x.device)), column)
 
@@ -176,6 +183,10 @@ def brightness_mask(
     else:
         sigma_px = float(sigma) * min(h, w)  # a float sigma never becomes a tensor: no host-device copy
         s = downsample_factor(sigma_px)
+    if compiled.usable(x, *[t for t in (sigma,) if isinstance(t, torch.Tensor)]):
+        from ..compiled import fusion as compiled_fusion  # lazy: numba is imported only when used
+
+        return compiled_fusion.brightness_mask(x, sigma_px, s, keep).to(image.dtype)
     if s == 1:
         small = to_grey(x)
     elif h % s or w % s or not x.is_contiguous():

@@ -28,6 +28,7 @@ from typing import NamedTuple
 
 import torch
 
+from .. import compiled
 from .._cache import tensor_cache
 from .._checks import check_image, check_shadow_field_args, check_trust, compute_dtype
 from .._color import to_grey
@@ -157,11 +158,20 @@ def compensate_shadows(
     gain = evidence.to(f.dtype) if trust is None else evidence.to(f.dtype) * trust.to(f.dtype)
     if not eager:  # torch.compile / torch.export: every image, no data-dependent shapes
         return f - _upsample(small, f.shape[-2:]).to(f.dtype) * gain.view(-1, 1, 1, 1), gain
+    return _subtract_field(f, small, gain), gain
+
+
+def _subtract_field(f: torch.Tensor, small: torch.Tensor, gain: torch.Tensor) -> torch.Tensor:
+    """``f - gain u``, the small field ``u`` upsampled to the size of ``f``, for the images with ``gain > 0``."""
+    if f.dtype == small.dtype and compiled.usable(f, small, gain):
+        from ..compiled import fusion as compiled_fusion  # lazy: numba is imported only when used
+
+        return compiled_fusion.subtract_field(f, small, gain)
     on = torch.nonzero(gain > 0).flatten()  # only the images with t g > 0 are upsampled
     if on.numel() == 0:
-        return f, gain
+        return f
     correction = _upsample(small[on], f.shape[-2:]).to(f.dtype) * gain[on].view(-1, 1, 1, 1)
-    return f.index_add(0, on, -correction), gain
+    return f.index_add(0, on, -correction)
 
 
 def _upsample(small: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import torch
 
+from .. import compiled
 from .._checks import check_fusion_inputs, check_trust, check_weights
 from .fuse import standardize
 
@@ -50,6 +51,15 @@ def trust_fuse(
     weights = check_weights(weights)
     if trust is not None:
         check_trust(trust, nu.shape[0])
+    planes = (nu, shadow_free, mask)
+    tensors = [t for t in (trust, weights) if isinstance(t, torch.Tensor)]
+    # contiguous planes of one dtype: the layout in which the kernel reduces in torch's order
+    one_layout = len({t.dtype for t in planes}) == 1 and all(t.is_contiguous() for t in planes)
+    if one_layout and compiled.usable(*planes, *tensors):
+        from ..compiled import fusion as compiled_fusion  # lazy: numba is imported only when used
+
+        fused = compiled_fusion.trust_fuse(nu, shadow_free, mask, trust, weights)
+        return fused if out is None else out.copy_(fused)
     w_nu, w_sf = weights.to(nu.dtype).unbind() if isinstance(weights, torch.Tensor) else map(float, weights)
     gain = mask * w_sf if trust is None else mask * (trust.to(nu.dtype).view(-1, 1, 1, 1) * w_sf)
     detail = shadow_free - shadow_free.mean(dim=(-3, -2, -1), keepdim=True)

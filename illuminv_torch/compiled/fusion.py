@@ -1,0 +1,315 @@
+r"""Compiled CPU kernels of the fusion stage: the trust fusion, the brightness mask and the shadow compensation.
+
+Each function takes and returns torch tensors and computes what its torch counterpart in
+:mod:`illuminv_torch.fusion` computes (that code is the reference): the full-size passes run in numba kernels,
+the small-grid work (the mask's blur weights, the first of the two interpolation products, the shadow
+statistics) in the torch code the reference uses. Sums accumulate in float64.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numba
+import numpy as np
+import torch
+
+from .._color import to_grey
+from ..fusion._resample import interpolation_matrix, small_size
+from ..fusion.fuse import _STD_FLOOR
+from ..fusion.mask import _blur_kernel, _pad_index
+from ._threads import split
+
+__all__ = ["brightness_mask", "subtract_field", "trust_fuse"]
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+# --------------------------------------------------------------------------------------------- trust fusion
+
+
+@_jit
+def _row_sums(start, stop, x, sums):  # pragma: no cover (compiled)
+    # mirrors shadow_free.mean() in fusion.trust.trust_fuse: the float64 sum of each row
+    for r in range(start, stop):
+        acc = 0.0
+        for v in x[r]:
+            acc += v
+        sums[r] = acc
+
+
+@_jit
+def _mix_rows(start, stop, nu, sf, mask, w_nu, coef, mean_sf, rows, out, sums):  # pragma: no cover (compiled)
+    # mirrors torch.addcmul(nu * w_nu, mask * coef, shadow_free - mean) in fusion.trust.trust_fuse, with the
+    # float64 sum of each row of the result (standardize's mean)
+    for r in range(start, stop):
+        b = r // rows
+        c, m = coef[b], mean_sf[b]
+        acc = 0.0
+        for i in range(out.shape[1]):
+            v = nu[r, i] * w_nu + (mask[r, i] * c) * (sf[r, i] - m)
+            out[r, i] = v
+            acc += v
+        sums[r] = acc
+
+
+@_jit
+def _centred_norms(start, stop, x, mean, lanes, norms):  # pragma: no cover (compiled)
+    # mirrors torch.linalg.vector_norm(x - mean) in fusion.fuse.standardize, in ATen's order: one accumulator per
+    # SIMD lane in the dtype of x, the lanes summed in turn, then the tail
+    n = x.shape[1]
+    body = n - n % lanes
+    acc = np.zeros(lanes, x.dtype)
+    for b in range(start, stop):
+        m = mean[b]
+        acc[:] = 0
+        for d in range(0, body, lanes):
+            for k in range(lanes):
+                v = x[b, d + k] - m
+                acc[k] += v * v
+        total = acc[0]
+        for k in range(1, lanes):
+            total = total + acc[k]
+        for d in range(body, n):
+            v = x[b, d] - m
+            total += v * v
+        norms[b] = np.sqrt(total)
+
+
+@_jit
+def _scale_rows(start, stop, out, mean, scale, rows):  # pragma: no cover (compiled)
+    # mirrors (x - mean).mul_(scale) in fusion.fuse.standardize, in place
+    for r in range(start, stop):
+        b = r // rows
+        m, k = mean[b], scale[b]
+        for i in range(out.shape[1]):
+            out[r, i] = (out[r, i] - m) * k
+
+
+def _simd_lanes(dtype: np.dtype) -> int:
+    """The lanes of ATen's vectorised reductions for ``dtype``: 64-byte registers under AVX-512, else 32."""
+    return (64 if torch.backends.cpu.get_cpu_capability().startswith("AVX512") else 32) // dtype.itemsize
+
+
+def trust_fuse(
+    nu: torch.Tensor,
+    shadow_free: torch.Tensor,
+    mask: torch.Tensor,
+    trust: torch.Tensor | None,
+    weights: tuple[float, float] | torch.Tensor,
+) -> torch.Tensor:
+    r""":func:`~illuminv_torch.fusion.trust_fuse` of checked inputs of one dtype in four passes: the means of
+    :math:`I'`, the mixed field with its means, its centred norms, the standardisation in place.
+
+    Example:
+        >>> nu, sf, m = torch.randn(2, 1, 8, 8), torch.randn(2, 1, 8, 8), torch.rand(2, 1, 8, 8)
+        >>> trust_fuse(nu, sf, m, None, (1.0, 0.25)).shape
+        torch.Size([2, 1, 8, 8])
+    """
+    b, _, h, w = nu.shape
+    dtype = nu.dtype
+    out = torch.empty(b, 1, h, w, dtype=dtype)
+    if out.numel() == 0:
+        return out
+    if isinstance(weights, torch.Tensor):
+        w_nu, w_sf = weights.to(dtype).unbind()
+        coef = w_sf.expand(b) if trust is None else trust.to(dtype) * w_sf
+    else:
+        w_nu, w_sf = map(float, weights)
+        coef = torch.full((b,), w_sf, dtype=dtype) if trust is None else trust.to(dtype) * w_sf
+    real = out.numpy().dtype.type
+    n = h * w
+    nu_, sf_, mask_ = (t.contiguous().view(b * h, w).numpy() for t in (nu, shadow_free, mask))
+    sums = np.empty(b * h)
+    split(_row_sums, b * h, sf_, sums)
+    mean_sf = (sums.reshape(b, h).sum(1) / n).astype(real)
+    target = out.view(b * h, w).numpy()
+    coef_ = coef.contiguous().numpy()
+    split(_mix_rows, b * h, nu_, sf_, mask_, real(float(w_nu)), coef_, mean_sf, h, target, sums)
+    mean = (sums.reshape(b, h).sum(1) / n).astype(real)
+    norms = np.empty(b, real)
+    split(_centred_norms, b, out.view(b, n).numpy(), mean, _simd_lanes(norms.dtype), norms, cost=h)
+    scale = real(1.0) / np.sqrt(norms * norms / real(n) + real(_STD_FLOOR**2))
+    split(_scale_rows, b * h, target, mean, scale, h)
+    return out
+
+
+# ------------------------------------------------------------------------------------------------- resampling
+
+
+@functools.lru_cache(maxsize=32)
+def _taps(n_in: int, n_out: int, dtype: torch.dtype) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The two nonzero columns and weights of each row of :func:`interpolation_matrix` (the second weight 0 where
+    the row has one)."""
+    m = interpolation_matrix(n_in, n_out, dtype, torch.device("cpu"))
+    first = (m != 0).to(torch.uint8).argmax(1)
+    second = (first + 1).clamp(max=n_in - 1)
+    rows = torch.arange(n_out)
+    w0 = m[rows, first]
+    w1 = torch.where(second == first, torch.zeros_like(w0), m[rows, second])
+    return first.numpy(), second.numpy(), w0.numpy(), w1.numpy()
+
+
+def _column_product(small: torch.Tensor, big_w: int) -> torch.Tensor:
+    """``small @ U_W^T``: the first product of :class:`~illuminv_torch.fusion._resample.BilinearUp`, one GEMM."""
+    n, h, w = small.shape
+    u_w = interpolation_matrix(w, big_w, small.dtype, small.device)
+    return torch.mm(small.reshape(-1, w), u_w.t()).view(n, h, big_w)
+
+
+@_jit
+def _lerp_rows(start, stop, rows, first, second, w0, w1, out, clamp):  # pragma: no cover (compiled)
+    # mirrors the second product U_H @ rows of fusion._resample.BilinearUp (two taps per output row)
+    big_h = out.shape[1]
+    for r in range(start, stop):
+        b, y = r // big_h, r % big_h
+        a, c = rows[b, first[y]], rows[b, second[y]]
+        p, q = w0[y], w1[y]
+        for i in range(out.shape[2]):
+            v = a[i] * p + c[i] * q
+            if clamp:
+                v = min(max(v, 0.0), 1.0)
+            out[b, y, i] = v
+
+
+@_jit
+def _subtract_lerp_rows(start, stop, f, rows, slot, gain, first, second, w0, w1, out):  # pragma: no cover
+    # mirrors f.index_add(0, on, -BilinearUp(small[on]) * gain[on]) in fusion.shadow_field.compensate_shadows
+    big_h = out.shape[1]
+    for r in range(start, stop):
+        b, y = r // big_h, r % big_h
+        k = slot[b]
+        if k < 0:
+            out[b, y] = f[b, y]
+            continue
+        a, c = rows[k, first[y]], rows[k, second[y]]
+        p, q, g = w0[y], w1[y], gain[b]
+        for i in range(out.shape[2]):
+            out[b, y, i] = f[b, y, i] - (a[i] * p + c[i] * q) * g
+
+
+# ----------------------------------------------------------------------------------------------- the mask
+
+
+@_jit
+def _area_rows(start, stop, x, out):  # pragma: no cover (compiled)
+    # mirrors F.interpolate(mode="area") (adaptive average pooling) in fusion.mask.brightness_mask
+    _, h, w = x.shape
+    oh, ow = out.shape[1], out.shape[2]
+    column = np.empty(w)
+    for r in range(start, stop):
+        c, i = r // oh, r % oh
+        y0, y1 = (i * h) // oh, ((i + 1) * h + oh - 1) // oh
+        column[:] = 0.0
+        for y in range(y0, y1):
+            for k in range(w):
+                column[k] += x[c, y, k]
+        for j in range(ow):
+            x0, x1 = (j * w) // ow, ((j + 1) * w + ow - 1) // ow
+            acc = 0.0
+            for k in range(x0, x1):
+                acc += column[k]
+            out[c, i, j] = acc / ((y1 - y0) * (x1 - x0))
+
+
+@_jit
+def _blur_images(start, stop, x, weight, index_h, index_w, keep, out):  # pragma: no cover (compiled)
+    # mirrors fusion.mask._blur (rows, then columns, half-sample symmetric borders), then .clamp(0, 1) * keep
+    _, h, w = x.shape
+    size = weight.shape[0]
+    rows = np.empty((h, w), x.dtype)
+    for b in range(start, stop):
+        for y in range(h):
+            for i in range(w):
+                acc = 0.0
+                for k in range(size):
+                    acc += weight[k] * x[b, y, index_w[i + k]]
+                rows[y, i] = acc
+        for y in range(h):
+            for i in range(w):
+                acc = 0.0
+                for k in range(size):
+                    acc += weight[k] * rows[index_h[y + k], i]
+                out[b, y, i] = min(max(acc, 0.0), 1.0) * keep[b]
+
+
+def brightness_mask(
+    x: torch.Tensor, sigma_px: float | torch.Tensor, s: int, keep: torch.Tensor | None
+) -> torch.Tensor:
+    r""":func:`~illuminv_torch.fusion.brightness_mask` of a checked image ``x`` in its compute dtype, ``sigma_px``
+    the blur in pixels and ``s`` its area-averaging factor: the area average, the blur, the bilinear upsampling.
+
+    Example:
+        >>> brightness_mask(torch.rand(2, 1, 64, 80), 6.4, 2, None).shape
+        torch.Size([2, 1, 64, 80])
+    """
+    b, c, h, w = x.shape
+    if s == 1:
+        small = to_grey(x)
+    else:
+        small = torch.empty(b, c, *small_size(h, w, s), dtype=x.dtype)
+        if small.numel():
+            oh = small.shape[-2]
+            source = x.contiguous().view(b * c, h, w).numpy()
+            split(_area_rows, b * c * oh, source, small.view(b * c, oh, -1).numpy(), cost=h // oh)
+        small = to_grey(small)
+    sh, sw = small.shape[-2:]
+    row, _ = _blur_kernel(sigma_px, s, x.dtype, x.device)
+    radius = row.shape[-1] // 2
+    factor = np.ones(b, small.numpy().dtype) if keep is None else keep.to(x.dtype).contiguous().numpy()
+    blurred = torch.empty(b, sh, sw, dtype=x.dtype)
+    split(
+        _blur_images,
+        b,
+        small.contiguous().view(b, sh, sw).numpy(),
+        row.contiguous().view(-1).numpy(),
+        _pad_index(sh, radius, x.device).numpy(),
+        _pad_index(sw, radius, x.device).numpy(),
+        factor,
+        blurred.numpy(),
+        cost=sh,
+    )
+    if s == 1:
+        return blurred.view(b, 1, h, w)
+    out = torch.empty(b, 1, h, w, dtype=x.dtype)
+    if b:
+        rows = _column_product(blurred, w)
+        split(_lerp_rows, b * h, rows.numpy(), *_taps(sh, h, x.dtype), out.view(b, h, w).numpy(), True)
+    return out
+
+
+# ---------------------------------------------------------------------------------------- the compensation
+
+
+def subtract_field(f: torch.Tensor, small: torch.Tensor, gain: torch.Tensor) -> torch.Tensor:
+    r""":math:`f - g\,u` of ``fusion.shadow_field._subtract_field``: the small field :math:`u` of the images with
+    :math:`g > 0` bilinearly upsampled to the size of :math:`f` and subtracted in one pass (``f`` itself when no
+    image has :math:`g > 0`).
+
+    Example:
+        >>> f, u = torch.zeros(2, 1, 8, 8), -torch.ones(2, 1, 2, 2)
+        >>> subtract_field(f, u, torch.tensor([0.5, 0.0])).flatten(1).amax(1).tolist()
+        [0.5, 0.0]
+    """
+    on = torch.nonzero(gain > 0).flatten()
+    if on.numel() == 0:
+        return f
+    b, _, h, w = f.shape
+    sh, sw = small.shape[-2:]
+    rows = small[on].view(-1, sh, sw)
+    if (sh, sw) != (h, w):
+        rows = _column_product(rows, w)
+    slot = torch.full((b,), -1, dtype=torch.int64)
+    slot[on] = torch.arange(on.numel())
+    out = torch.empty(b, 1, h, w, dtype=f.dtype)
+    split(
+        _subtract_lerp_rows,
+        b * h,
+        f.contiguous().view(b, h, w).numpy(),
+        rows.contiguous().numpy(),
+        slot.numpy(),
+        gain.contiguous().numpy(),
+        *_taps(sh, h, f.dtype),
+        out.view(b, h, w).numpy(),
+    )
+    return out
