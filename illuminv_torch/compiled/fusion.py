@@ -16,7 +16,7 @@ import torch
 
 from .._color import to_grey
 from ..fusion._resample import interpolation_matrix, small_size
-from ..fusion.fuse import _STD_FLOOR
+from ..fusion.fuse import standardize
 from ..fusion.mask import _blur_kernel, _pad_index
 from ._threads import split
 
@@ -29,66 +29,13 @@ _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
-def _row_sums(start, stop, x, sums):  # pragma: no cover (compiled)
-    # mirrors shadow_free.mean() in fusion.trust.trust_fuse: the float64 sum of each row
-    for r in range(start, stop):
-        acc = 0.0
-        for v in x[r]:
-            acc += v
-        sums[r] = acc
-
-
-@_jit
-def _mix_rows(start, stop, nu, sf, mask, w_nu, coef, mean_sf, rows, out, sums):  # pragma: no cover (compiled)
-    # mirrors torch.addcmul(nu * w_nu, mask * coef, shadow_free - mean) in fusion.trust.trust_fuse, with the
-    # float64 sum of each row of the result (standardize's mean)
+def _mix_rows(start, stop, nu, sf, mask, w_nu, coef, mean_sf, rows, out):  # pragma: no cover (compiled)
+    # mirrors torch.addcmul(nu * w_nu, mask * coef, shadow_free - mean) in fusion.trust.trust_fuse
     for r in range(start, stop):
         b = r // rows
         c, m = coef[b], mean_sf[b]
-        acc = 0.0
         for i in range(out.shape[1]):
-            v = nu[r, i] * w_nu + (mask[r, i] * c) * (sf[r, i] - m)
-            out[r, i] = v
-            acc += v
-        sums[r] = acc
-
-
-@_jit
-def _centred_norms(start, stop, x, mean, lanes, norms):  # pragma: no cover (compiled)
-    # mirrors torch.linalg.vector_norm(x - mean) in fusion.fuse.standardize, in ATen's order: one accumulator per
-    # SIMD lane in the dtype of x, the lanes summed in turn, then the tail
-    n = x.shape[1]
-    body = n - n % lanes
-    acc = np.zeros(lanes, x.dtype)
-    for b in range(start, stop):
-        m = mean[b]
-        acc[:] = 0
-        for d in range(0, body, lanes):
-            for k in range(lanes):
-                v = x[b, d + k] - m
-                acc[k] += v * v
-        total = acc[0]
-        for k in range(1, lanes):
-            total = total + acc[k]
-        for d in range(body, n):
-            v = x[b, d] - m
-            total += v * v
-        norms[b] = np.sqrt(total)
-
-
-@_jit
-def _scale_rows(start, stop, out, mean, scale, rows):  # pragma: no cover (compiled)
-    # mirrors (x - mean).mul_(scale) in fusion.fuse.standardize, in place
-    for r in range(start, stop):
-        b = r // rows
-        m, k = mean[b], scale[b]
-        for i in range(out.shape[1]):
-            out[r, i] = (out[r, i] - m) * k
-
-
-def _simd_lanes(dtype: np.dtype) -> int:
-    """The lanes of ATen's vectorised reductions for ``dtype``: 64-byte registers under AVX-512, else 32."""
-    return (64 if torch.backends.cpu.get_cpu_capability().startswith("AVX512") else 32) // dtype.itemsize
+            out[r, i] = nu[r, i] * w_nu + (mask[r, i] * c) * (sf[r, i] - m)
 
 
 def trust_fuse(
@@ -98,8 +45,8 @@ def trust_fuse(
     trust: torch.Tensor | None,
     weights: tuple[float, float] | torch.Tensor,
 ) -> torch.Tensor:
-    r""":func:`~illuminv_torch.fusion.trust_fuse` of checked inputs of one dtype in four passes: the means of
-    :math:`I'`, the mixed field with its means, its centred norms, the standardisation in place.
+    r""":func:`~illuminv_torch.fusion.trust_fuse` of checked contiguous inputs of one dtype: the mixed field in one
+    pass, then the reference's :func:`~illuminv_torch.fusion.standardize` of it.
 
     Example:
         >>> nu, sf, m = torch.randn(2, 1, 8, 8), torch.randn(2, 1, 8, 8), torch.rand(2, 1, 8, 8)
@@ -108,30 +55,20 @@ def trust_fuse(
     """
     b, _, h, w = nu.shape
     dtype = nu.dtype
-    out = torch.empty(b, 1, h, w, dtype=dtype)
-    if out.numel() == 0:
-        return out
     if isinstance(weights, torch.Tensor):
         w_nu, w_sf = weights.to(dtype).unbind()
         coef = w_sf.expand(b) if trust is None else trust.to(dtype) * w_sf
     else:
         w_nu, w_sf = map(float, weights)
         coef = torch.full((b,), w_sf, dtype=dtype) if trust is None else trust.to(dtype) * w_sf
-    real = out.numpy().dtype.type
-    n = h * w
-    nu_, sf_, mask_ = (t.contiguous().view(b * h, w).numpy() for t in (nu, shadow_free, mask))
-    sums = np.empty(b * h)
-    split(_row_sums, b * h, sf_, sums)
-    mean_sf = (sums.reshape(b, h).sum(1) / n).astype(real)
-    target = out.view(b * h, w).numpy()
-    coef_ = coef.contiguous().numpy()
-    split(_mix_rows, b * h, nu_, sf_, mask_, real(float(w_nu)), coef_, mean_sf, h, target, sums)
-    mean = (sums.reshape(b, h).sum(1) / n).astype(real)
-    norms = np.empty(b, real)
-    split(_centred_norms, b, out.view(b, n).numpy(), mean, _simd_lanes(norms.dtype), norms, cost=h)
-    scale = real(1.0) / np.sqrt(norms * norms / real(n) + real(_STD_FLOOR**2))
-    split(_scale_rows, b * h, target, mean, scale, h)
-    return out
+    mixed = torch.empty(b, 1, h, w, dtype=dtype)
+    if mixed.numel():
+        mean_sf = shadow_free.mean(dim=(-3, -2, -1))
+        planes = (t.view(b * h, w).numpy() for t in (nu, shadow_free, mask))
+        real = mixed.numpy().dtype.type
+        target = mixed.view(b * h, w).numpy()
+        split(_mix_rows, b * h, *planes, real(float(w_nu)), coef.contiguous().numpy(), mean_sf.numpy(), h, target)
+    return standardize(mixed)
 
 
 # ------------------------------------------------------------------------------------------------- resampling
@@ -158,15 +95,22 @@ def _column_product(small: torch.Tensor, big_w: int) -> torch.Tensor:
 
 
 @_jit
+def _two_taps(a, p, c, q):  # pragma: no cover (compiled)
+    # the GEMM's a p + c q: fma(c, q, a p) with a p rounded (float32 data: c q is exact in float64)
+    return np.float64(c) * np.float64(q) + np.float64(a * p)
+
+
+@_jit
 def _lerp_rows(start, stop, rows, first, second, w0, w1, out, clamp):  # pragma: no cover (compiled)
-    # mirrors the second product U_H @ rows of fusion._resample.BilinearUp (two taps per output row)
+    # mirrors the second product U_H @ rows of fusion._resample.BilinearUp (two taps per output row), clamped
+    # to [0, 1] with clamp
     big_h = out.shape[1]
     for r in range(start, stop):
         b, y = r // big_h, r % big_h
         a, c = rows[b, first[y]], rows[b, second[y]]
         p, q = w0[y], w1[y]
         for i in range(out.shape[2]):
-            v = a[i] * p + c[i] * q
+            v = _two_taps(a[i], p, c[i], q)
             if clamp:
                 v = min(max(v, 0.0), 1.0)
             out[b, y, i] = v
@@ -174,8 +118,9 @@ def _lerp_rows(start, stop, rows, first, second, w0, w1, out, clamp):  # pragma:
 
 @_jit
 def _subtract_lerp_rows(start, stop, f, rows, slot, gain, first, second, w0, w1, out):  # pragma: no cover
-    # mirrors f.index_add(0, on, -BilinearUp(small[on]) * gain[on]) in fusion.shadow_field.compensate_shadows
-    big_h = out.shape[1]
+    # mirrors f.index_add(0, on, -BilinearUp(small[on]) * gain[on]) in fusion.shadow_field._subtract_field
+    big_h, big_w = out.shape[1], out.shape[2]
+    up = np.empty(big_w, out.dtype)
     for r in range(start, stop):
         b, y = r // big_h, r % big_h
         k = slot[b]
@@ -184,8 +129,10 @@ def _subtract_lerp_rows(start, stop, f, rows, slot, gain, first, second, w0, w1,
             continue
         a, c = rows[k, first[y]], rows[k, second[y]]
         p, q, g = w0[y], w1[y], gain[b]
-        for i in range(out.shape[2]):
-            out[b, y, i] = f[b, y, i] - (a[i] * p + c[i] * q) * g
+        for i in range(big_w):
+            up[i] = _two_taps(a[i], p, c[i], q)
+        for i in range(big_w):
+            out[b, y, i] = f[b, y, i] - up[i] * g
 
 
 # ----------------------------------------------------------------------------------------------- the mask
