@@ -100,7 +100,8 @@ class TestTrustFuse:
     def test_equals_torch_on_textures_with_tensor_weights(self, dtype):
         g = torch.Generator().manual_seed(1)
         nu, sf = (torch.randn(3, 1, 41, 59, generator=g, dtype=dtype) * 2 + 1 for _ in range(2))
-        mask, trust = torch.rand(3, 1, 41, 59, generator=g, dtype=dtype), torch.tensor([1.0, 0.3, 0.0], dtype=dtype)
+        mask = torch.rand(3, 1, 41, 59, generator=g, dtype=dtype)
+        trust = torch.tensor([1.0, 0.3, 0.0], dtype=dtype)
         weights = torch.tensor([0.7, 0.4], dtype=dtype)
         for t in (trust, None):
             _assert_close(*_twice(lambda t=t: trust_fuse(nu, sf, mask, t, weights)))
@@ -146,10 +147,12 @@ class TestBrightnessMask:
         x = torch.rand(2, 1, 64, 70, dtype=torch.float64)
         grads = []
         for off in (False, True):
-            leaf, sigma = x.clone().requires_grad_(True), torch.tensor(0.1, dtype=torch.float64, requires_grad=True)
+            leaf = x.clone().requires_grad_(True)
+            sigma = torch.tensor(0.1, dtype=torch.float64, requires_grad=True)
             with compiled.disabled() if off else torch.enable_grad():
                 y = brightness_mask(leaf, sigma)
-            grads.append(torch.autograd.grad((y * torch.linspace(-1, 1, y.numel()).view_as(y)).sum(), [leaf, sigma]))
+            weight = torch.linspace(-1, 1, y.numel(), dtype=y.dtype).view_as(y)
+            grads.append(torch.autograd.grad((y * weight).sum(), [leaf, sigma]))
         for a, b in zip(*grads):
             _assert_close(a, b)
 

@@ -1,9 +1,12 @@
-r"""Compiled CPU kernels of the fusion stage: the trust fusion, the brightness mask and the shadow compensation.
+r"""Compiled CPU kernels of the fusion stage: the trust fusion, the brightness mask and the subtraction of the
+shadow field.
 
 Each function takes and returns torch tensors and computes what its torch counterpart in
-:mod:`illuminv_torch.fusion` computes (that code is the reference): the full-size passes run in numba kernels,
-the small-grid work (the mask's blur weights, the first of the two interpolation products, the shadow
-statistics) in the torch code the reference uses. Sums accumulate in float64.
+:mod:`illuminv_torch.fusion` computes (that code is the reference): the full-size passes run in numba kernels, the
+reductions whose order the result depends on (the means and norm of the trust fusion) and the small-grid work (the
+mask's blur weights, the first product of the bilinear upsampling, the shadow statistics) in the reference's torch
+code. The second product of the upsampling is computed in the order of the GEMM it replaces; the mask's area
+average and blur, whose rounding is continuous in the result, accumulate in float64.
 """
 
 from __future__ import annotations
@@ -96,7 +99,8 @@ def _column_product(small: torch.Tensor, big_w: int) -> torch.Tensor:
 
 @_jit
 def _two_taps(a, p, c, q):  # pragma: no cover (compiled)
-    # the GEMM's a p + c q: fma(c, q, a p) with a p rounded (float32 data: c q is exact in float64)
+    # the GEMM's a p + c q, accumulated in turn with a fused multiply-add: fma(c, q, a p) with a p rounded (for
+    # float32 data c q is exact in float64, so the sum rounded to float32 is the fma; float64 data: the plain sum)
     return np.float64(c) * np.float64(q) + np.float64(a * p)
 
 
