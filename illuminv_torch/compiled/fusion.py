@@ -32,9 +32,10 @@ _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
-def _mix_rows(start, stop, nu, sf, mask, w_nu, coef, mean_sf, rows, out):  # pragma: no cover (compiled)
-    # mirrors torch.addcmul(nu * w_nu, mask * coef, shadow_free - mean) in fusion.trust.trust_fuse
-    for r in range(start, stop):
+def _mix_images(start, stop, nu, sf, mask, w_nu, coef, mean_sf, rows, out):  # pragma: no cover (compiled)
+    # mirrors torch.addcmul(nu * w_nu, mask * coef, shadow_free - mean) in fusion.trust.trust_fuse, for the
+    # images [start, stop) of rows rows each
+    for r in range(start * rows, stop * rows):
         b = r // rows
         c, m = coef[b], mean_sf[b]
         for i in range(out.shape[1]):
@@ -70,7 +71,8 @@ def trust_fuse(
         planes = (t.view(b * h, w).numpy() for t in (nu, shadow_free, mask))
         real = mixed.numpy().dtype.type
         target = mixed.view(b * h, w).numpy()
-        split(_mix_rows, b * h, *planes, real(float(w_nu)), coef.contiguous().numpy(), mean_sf.numpy(), h, target)
+        coef_, mean_ = coef.contiguous().numpy(), mean_sf.numpy()
+        split(_mix_images, b, *planes, real(float(w_nu)), coef_, mean_, h, target, cost=h)
     return standardize(mixed)
 
 
@@ -105,11 +107,11 @@ def _two_taps(a, p, c, q):  # pragma: no cover (compiled)
 
 
 @_jit
-def _lerp_rows(start, stop, rows, first, second, w0, w1, out, clamp):  # pragma: no cover (compiled)
+def _lerp_images(start, stop, rows, first, second, w0, w1, out, clamp):  # pragma: no cover (compiled)
     # mirrors the second product U_H @ rows of fusion._resample.BilinearUp (two taps per output row), clamped
-    # to [0, 1] with clamp
+    # to [0, 1] with clamp, for the images [start, stop)
     big_h = out.shape[1]
-    for r in range(start, stop):
+    for r in range(start * big_h, stop * big_h):
         b, y = r // big_h, r % big_h
         a, c = rows[b, first[y]], rows[b, second[y]]
         p, q = w0[y], w1[y]
@@ -121,11 +123,12 @@ def _lerp_rows(start, stop, rows, first, second, w0, w1, out, clamp):  # pragma:
 
 
 @_jit
-def _subtract_lerp_rows(start, stop, f, rows, slot, gain, first, second, w0, w1, out):  # pragma: no cover
-    # mirrors f.index_add(0, on, -BilinearUp(small[on]) * gain[on]) in fusion.shadow_field._subtract_field
+def _subtract_lerp_images(start, stop, f, rows, slot, gain, first, second, w0, w1, out):  # pragma: no cover
+    # mirrors f.index_add(0, on, -BilinearUp(small[on]) * gain[on]) in fusion.shadow_field._subtract_field, for
+    # the images [start, stop)
     big_h, big_w = out.shape[1], out.shape[2]
     up = np.empty(big_w, out.dtype)
-    for r in range(start, stop):
+    for r in range(start * big_h, stop * big_h):
         b, y = r // big_h, r % big_h
         k = slot[b]
         if k < 0:
@@ -225,7 +228,7 @@ def brightness_mask(
     out = torch.empty(b, 1, h, w, dtype=x.dtype)
     if b:
         rows = _column_product(blurred, w)
-        split(_lerp_rows, b * h, rows.numpy(), *_taps(sh, h, x.dtype), out.view(b, h, w).numpy(), True)
+        split(_lerp_images, b, rows.numpy(), *_taps(sh, h, x.dtype), out.view(b, h, w).numpy(), True, cost=h)
     return out
 
 
@@ -254,13 +257,14 @@ def subtract_field(f: torch.Tensor, small: torch.Tensor, gain: torch.Tensor) -> 
     slot[on] = torch.arange(on.numel())
     out = torch.empty(b, 1, h, w, dtype=f.dtype)
     split(
-        _subtract_lerp_rows,
-        b * h,
+        _subtract_lerp_images,
+        b,
         f.contiguous().view(b, h, w).numpy(),
         rows.contiguous().numpy(),
         slot.numpy(),
         gain.contiguous().numpy(),
         *_taps(sh, h, f.dtype),
         out.view(b, h, w).numpy(),
+        cost=h,
     )
     return out
