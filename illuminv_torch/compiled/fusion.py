@@ -146,12 +146,13 @@ def _subtract_lerp_images(start, stop, f, rows, slot, gain, first, second, w0, w
 
 
 @_jit
-def _area_rows(start, stop, x, out):  # pragma: no cover (compiled)
-    # mirrors F.interpolate(mode="area") (adaptive average pooling) in fusion.mask.brightness_mask
+def _area_planes(start, stop, x, out):  # pragma: no cover (compiled)
+    # mirrors F.interpolate(mode="area") (adaptive average pooling) in fusion.mask.brightness_mask, for the
+    # planes [start, stop)
     _, h, w = x.shape
     oh, ow = out.shape[1], out.shape[2]
     column = np.empty(w)
-    for r in range(start, stop):
+    for r in range(start * oh, stop * oh):
         c, i = r // oh, r % oh
         y0, y1 = (i * h) // oh, ((i + 1) * h + oh - 1) // oh
         column[:] = 0.0
@@ -203,9 +204,8 @@ def brightness_mask(
     else:
         small = torch.empty(b, c, *small_size(h, w, s), dtype=x.dtype)
         if small.numel():
-            oh = small.shape[-2]
             source = x.contiguous().view(b * c, h, w).numpy()
-            split(_area_rows, b * c * oh, source, small.view(b * c, oh, -1).numpy(), cost=h // oh)
+            split(_area_planes, b * c, source, small.view(b * c, *small.shape[-2:]).numpy(), cost=h)
         small = to_grey(small)
     sh, sw = small.shape[-2:]
     row, _ = _blur_kernel(sigma_px, s, x.dtype, x.device)
