@@ -53,7 +53,7 @@ def trust_fuse(
         check_trust(trust, nu.shape[0])
     planes = (nu, shadow_free, mask)
     tensors = [t for t in (trust, weights) if isinstance(t, torch.Tensor)]
-    # contiguous planes of one dtype: the layout in which the kernel reduces in torch's order
+    # contiguous planes of one dtype: the layout of the fused field whose mean and norm the kernel leaves to torch
     one_layout = len({t.dtype for t in planes}) == 1 and all(t.is_contiguous() for t in planes)
     if one_layout and compiled.usable(*planes, *tensors):
         from ..compiled import fusion as compiled_fusion  # lazy: numba is imported only when used
