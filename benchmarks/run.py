@@ -97,6 +97,13 @@ COLD_START_PAIRS = 3
 
 
 # --------------------------------------------------------------------------------------------- helpers
+def _compiled_on() -> bool:
+    """Whether the layer runs the compiled kernels in this process (``illuminv_torch.compiled``)."""
+    from illuminv_torch import compiled
+
+    return compiled.available()
+
+
 def machine_info() -> dict:
     cpu = "unknown"
     try:
@@ -123,6 +130,8 @@ def machine_info() -> dict:
         "scipy": scipy.__version__,
         "opencv": cv2.__version__,
         "numba": numba_version,
+        "compiled": _compiled_on(),
+        "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "unset"),
         "platform": platform.platform(),
         "torch_parallel": torch.__config__.parallel_info().splitlines()[:4],
         "date_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
@@ -739,7 +748,8 @@ def speed_table_markdown(table: list[dict], info: dict, args) -> str:
     lines = [
         (
             f"`python benchmarks/run.py --quick` ({info['cpu']}, {info['logical_cpus']} logical CPUs, "
-            f"{args.threads_note}, torch {info['torch']}, OpenCV {info['opencv']}, numba {info['numba']}, float32, "
+            f"{args.threads_note}, torch {info['torch']}, OpenCV {info['opencv']}, numba {info['numba']} "
+            f"(compiled kernels {'on' if info['compiled'] else 'off'}), OMP_WAIT_POLICY {info['omp_wait_policy']}, float32, "
             f"value checks {args.checks}, min of >= {args.repeats} runs in each of {args.rounds} alternating rounds, "
             f"{info['date_utc']}, 1-min load average {info['load_avg_1min_start']:.1f} at the start and "
             f"{info['load_avg_1min_end']:.1f} at the end; input: {args.input_note}; CLAHE = "
@@ -825,6 +835,7 @@ def main(argv=None) -> int:
     print(f"- CPU: {info['cpu']} ({info['logical_cpus']} logical CPUs)")
     print(f"- torch {info['torch']}, numpy {info['numpy']}, scipy {info['scipy']}, opencv {info['opencv']}, "
           f"numba {info['numba']}, python {info['python']}")
+    print(f"- compiled kernels {'on' if info['compiled'] else 'off'}; OMP_WAIT_POLICY {info['omp_wait_policy']}")
     print(f"- threads timed: {sorted({c['threads'] for c in configs})} (torch and OpenCV alike); value checks "
           f"{args.checks}; min of >= {args.repeats} runs in each of {args.rounds} alternating round(s); "
           f"{info['date_utc']}; 1-min load average {info['load_avg_1min_start']:.1f}")

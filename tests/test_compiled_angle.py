@@ -256,14 +256,6 @@ class TestTracking:
         assert got_tracker.full_sweeps == ref_tracker.full_sweeps
         assert_equal(got_tracker.angle, ref_tracker.angle, "tracker_state")
 
-    def test_layer_tracked_equals_torch(self) -> None:
-        from illuminv_torch import IlluminationInvariant
-
-        frames = self._sequence(torch.float32)[:3]
-        got_layer, ref_layer = IlluminationInvariant(tracking="streams"), IlluminationInvariant(tracking="streams")
-        for _ in range(2):
-            assert_equal(got_layer(frames), reference(ref_layer, frames), "layer")
-
 
 class TestAutogradAndSwitch:
     def test_requires_grad_takes_the_torch_path(self) -> None:

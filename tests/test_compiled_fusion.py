@@ -187,19 +187,40 @@ class TestCompensateShadows:
 
 
 class TestLayer:
+    """The whole layer: float64 equal to the torch code; float32 no further from the float64 result than the torch
+    float32 output, plus 1e-6 (the compiled Wiener solve rounds once, the torch GEMMs at every step)."""
+
+    @staticmethod
+    def _assert_layer_close(layer, image: torch.Tensor) -> None:
+        got, ref = _twice(lambda: layer(image))
+        exact = None
+        if image.dtype == torch.float32:
+            with torch.no_grad(), compiled.disabled():
+                exact = layer(image.double())
+        if isinstance(got, torch.Tensor):
+            fields = [(got, ref, exact)]
+        else:
+            fields = list(zip(got, ref, exact if exact is not None else [None] * len(got)))
+        for g, r, e in fields:
+            if not g.is_floating_point():
+                torch.testing.assert_close(g, r)
+            elif e is None:
+                _assert_close(g, r)
+            else:
+                error, torch_error = _worst(g.double(), e.double()), _worst(r.double(), e.double())
+                print(f"{tuple(r.shape)}: {error:.3g} (torch float32 {torch_error:.3g})")
+                assert error <= torch_error + 1e-6, (error, torch_error)
+
     @pytest.mark.parametrize("hw", SIZES, ids=str)
     @pytest.mark.parametrize("b", [0, 1, 3])
     def test_layer_equals_torch(self, dtype, hw, b):
         x = _images(*hw, b, dtype)
         layer = IlluminationInvariant()
         for image in (x, x.mean(1, keepdim=True), x.mean(1, keepdim=True).expand(-1, 3, -1, -1)):
-            _assert_close(*_twice(lambda image=image: layer(image)))
+            self._assert_layer_close(layer, image)
 
     def test_every_output_of_forward_all(self, dtype):
-        x = _images(120, 160, 3, dtype)
-        got, ref = _twice(lambda: IlluminationInvariant(output="all")(x))
-        for a, b in zip(got, ref):
-            _assert_close(a, b) if a.is_floating_point() else torch.testing.assert_close(a, b)
+        self._assert_layer_close(IlluminationInvariant(output="all"), _images(120, 160, 3, dtype))
 
     def test_switched_off_by_the_environment(self):
         code = (

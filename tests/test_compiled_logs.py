@@ -19,7 +19,7 @@ from illuminv_torch.chromaticity.log_chromaticity import DEFAULT_EPS
 from illuminv_torch.chromaticity.projection import projection_weights
 from illuminv_torch.chromaticity.stage import ShadowFree
 from illuminv_torch.compiled import logs
-from illuminv_torch.compiled._math import log
+from illuminv_torch.compiled._math import vector_log as log
 from illuminv_torch.data import read_image
 from illuminv_torch.wiener import log_image
 
@@ -294,3 +294,15 @@ class TestDispatch:
         env = dict(os.environ, ILLUMINV_COMPILED="0", PYTHONPATH=str(root), OMP_NUM_THREADS="1")
         run = subprocess.run([sys.executable, "-c", child], env=env, capture_output=True, text=True, check=False)
         assert run.returncode == 0, run.stderr
+
+
+class TestShapeErrors:
+    def test_image_logs_names_the_shapes(self) -> None:
+        with pytest.raises(ValueError, match=r"expected x \(B, 3, H, W\) and weights \(B, 3\), got \(1, 1, 2, 2\)"):
+            logs.image_logs(torch.zeros(1, 1, 2, 2), torch.zeros(1, 3), 1 / 255, 1e-3)
+        with pytest.raises(ValueError, match=r"expected x \(B, 3, H, W\) and weights \(B, 3\)"):
+            logs.image_logs(torch.zeros(2, 3, 2, 2), torch.zeros(1, 3), 1 / 255, 1e-3)
+
+    def test_log_image_names_the_shape(self) -> None:
+        with pytest.raises(ValueError, match=r"expected x \(B, 1, H, W\) or \(B, 3, H, W\), got \(1, 2, 2, 2\)"):
+            logs.log_image(torch.zeros(1, 2, 2, 2), 1 / 255)

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 import illuminv_torch as il
+from illuminv_torch import compiled
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -48,9 +49,13 @@ def test_help_does_not_import_torch(argv):
     assert "usage: illuminv" in out
 
 
-HEAVY = ("cv2", "matplotlib", "yaml", "scipy")
+HEAVY = ("cv2", "matplotlib", "yaml", "scipy", "numba")
 """Modules the core must not import: only the applications (cli, data, evaluation, training, transform) use them,
-and the 8-bit output's CPU path (OpenCV, the faster tool there), loaded on its first call."""
+and the 8-bit output's CPU path (OpenCV, the faster tool there), loaded on its first call; numba with the first
+compiled kernel (:mod:`illuminv_torch.compiled`), which brings its own imports of SciPy (its BLAS check) and
+PyYAML (its configuration)."""
+
+NUMBA_IMPORTS = {"numba", "scipy", "yaml"}
 
 CORE_SUBPACKAGES = ("angle", "baselines", "chromaticity", "config", "frontend", "fusion", "layer", "linalg", "output", "wiener")
 
@@ -86,7 +91,10 @@ print(json.dumps(loaded))
 """
     loaded = json.loads(_child(code).strip().splitlines()[-1])
     assert list(loaded) == steps
-    assert {step: mods for step, mods in loaded.items() if mods} == {"uint8": ["cv2"]}
+    expected = {"uint8": ["cv2"]}
+    if compiled.available():  # the first layer call runs a kernel: numba and what numba imports
+        expected["use"] = sorted(NUMBA_IMPORTS)
+    assert {step: mods for step, mods in loaded.items() if mods} == expected
 
 
 def test_descriptor_choices_match_the_registry():

@@ -129,7 +129,8 @@ def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, 
     if compiled.usable(image):
         from ..compiled import angle as compiled_angle
 
-        return compiled_angle.chroma_points(image, chromaticity, histogram, pool)
+        step = subsample_step(image.shape[-2] * image.shape[-1], histogram.max_pixels)
+        return ChromaPoints(*compiled_angle.chroma_points(image, chromaticity, histogram, step, pool))
     x = image.to(compute_dtype(image.dtype))
     b, h, w = x.shape[0], x.shape[-2], x.shape[-1]
     s = subsample_step(h * w, histogram.max_pixels)
@@ -173,10 +174,10 @@ def histogram_from_points(points: ChromaPoints, histogram: Histogram, mass: bool
     frame = (center.view(b, 2), half_width.view(b), count.view(b))
     if not mass:
         return ChromaHistogram(None, *frame)  # type: ignore[arg-type]
-    return ChromaHistogram(_cell_mass(dev, w, half_width, bins), *frame)
+    return ChromaHistogram(_scatter_votes(dev, w, half_width, bins), *frame)
 
 
-def _cell_mass(dev: torch.Tensor, w: torch.Tensor, half_width: torch.Tensor, bins: int) -> torch.Tensor:
+def _scatter_votes(dev: torch.Tensor, w: torch.Tensor, half_width: torch.Tensor, bins: int) -> torch.Tensor:
     """``(B, bins, bins)``: the bilinear votes of :func:`histogram_from_points` of the points ``dev`` ``(B, 2, N)``
     from the centre, weights ``w`` ``(B, 1, N)``, in grids of half-width ``half_width`` ``(B, 1, 1)``."""
     if compiled.usable(dev, w, half_width):
@@ -417,7 +418,7 @@ def pixel_entropy(points: ChromaPoints, hist: ChromaHistogram, grid: torch.Tenso
     if compiled.usable(points.chi, points.weight, hist.center, hist.half_width, grid):
         from ..compiled import angle as compiled_angle
 
-        return _entropy(compiled_angle.window_histograms(points, hist, grid, bins), 2.0 * hist.half_width / bins)
+        return _entropy(compiled_angle.window_histograms(points.chi, points.weight, hist.center, hist.half_width, grid, bins), 2.0 * hist.half_width / bins)
     chi = points.chi
     b, a, n = chi.shape[0], grid.shape[-1], chi.shape[-1]
     sizes = chunk_sizes(b, a * n * 8, _FINE_CHUNK_BYTES)  # the int64 bin indices are the largest temporary

@@ -1,7 +1,7 @@
-r"""Elementary functions for the compiled kernels that LLVM vectorises: :func:`log`.
+r"""Elementary functions for the compiled kernels that LLVM vectorises: :func:`vector_log`.
 
 numba compiles ``np.log`` of a float32 to a call of the C library's ``logf`` per element, which LLVM cannot
-vectorise. :func:`log` of a float32 is written out in arithmetic and integer operations instead, so that a loop
+vectorise. :func:`vector_log` of a float32 is written out in arithmetic and integer operations instead, so that a loop
 calling it runs 8 elements per AVX2 instruction. With :math:`x = 2^e m`, :math:`m \in [\sqrt{1/2}, \sqrt 2)`
 (read from the float's bits) and :math:`z = m - 1`,
 
@@ -22,7 +22,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic, overload
 
-__all__ = ["log"]
+__all__ = ["vector_log"]
 
 _F = np.float32
 
@@ -101,7 +101,7 @@ def _log64(x):
     return np.log(x)
 
 
-def log(x: float) -> float:
+def vector_log(x: float) -> float:
     """Natural logarithm of a float32 or float64 scalar, for the compiled kernels (see the module doc).
 
     Args:
@@ -112,7 +112,7 @@ def log(x: float) -> float:
 
     Example:
         >>> import numba, numpy as np
-        >>> float(numba.njit(lambda v: log(v))(np.float32(1.0)))
+        >>> float(numba.njit(lambda v: vector_log(v))(np.float32(1.0)))
         0.0
     """
     return np.log(x)
@@ -121,7 +121,7 @@ def log(x: float) -> float:
 # fastmath "contract" (and no other flag): the polynomial's multiply-adds may become FMA where the CPU has it,
 # fewer instructions and one rounding a step; the flag stays on this function's operations when it is inlined
 # into a kernel, so the kernel's own sums keep torch's rounding
-@overload(log, jit_options={"fastmath": {"contract"}})
+@overload(vector_log, jit_options={"fastmath": {"contract"}})
 def _log_overload(x):
     if x == types.float32:
         return _log32

@@ -14,7 +14,6 @@ import numba
 import numpy as np
 import torch
 
-from ..angle.histogram import ChromaHistogram, ChromaPoints, subsample_step
 from ..angle.settings import Histogram
 from ..chromaticity.log_chromaticity import (
     DEFAULT_ACHROMATIC_TOL,
@@ -94,10 +93,12 @@ def _chi_kernel(start, stop, log_rho, kept, chi, weight):  # pragma: no cover - 
                 weight[b, 0, i] = 0.0
 
 
-def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, pool: int = 1) -> ChromaPoints:
-    """:func:`~illuminv_torch.angle.histogram.chroma_points` of a float32/float64 CPU batch, one pass per image."""
+def chroma_points(
+    image: torch.Tensor, chromaticity: str, histogram: Histogram, s: int, pool: int = 1
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(chi, weight, achromatic)`` of :func:`~illuminv_torch.angle.histogram.chroma_points` for a float32/float64
+    CPU batch and its subsampling step ``s``, one pass per image."""
     b, h, w = image.shape[0], image.shape[-2], image.shape[-1]
-    s = subsample_step(h * w, histogram.max_pixels)
     if pool == 1 or min(h, w) < 2:
         pool, hp, wp = 1, -(-h // s), -(-w // s)
     else:
@@ -119,7 +120,7 @@ def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, 
     ):  # torch's product and layout, as log_chromaticity's (the frame's sums follow it)
         chi = torch.einsum("kc,bchw->bkhw", GEOMETRIC_MEAN_BASIS.to(dtype=image.dtype), log_rho)
         kept = kept.view(b, 1, n)
-        return ChromaPoints(torch.where(kept, chi.flatten(2), 0.0), kept.to(image.dtype), achromatic)
+        return torch.where(kept, chi.flatten(2), 0.0), kept.to(image.dtype), achromatic
     chi = torch.empty(b, 2, n, dtype=image.dtype)
     weight = torch.empty(b, 1, n, dtype=image.dtype)
     split(
@@ -131,10 +132,10 @@ def chroma_points(image: torch.Tensor, chromaticity: str, histogram: Histogram, 
         weight.numpy(),
         cost=max(1, n // 256),
     )
-    return ChromaPoints(chi, weight, achromatic)
+    return chi, weight, achromatic
 
 
-# mirrors histogram._cell_mass: the bilinear votes, then scatter_add_'s order: corner by corner, points in order
+# mirrors histogram._scatter_votes: the bilinear votes, then scatter_add_'s order: corner by corner, points in order
 @numba.njit(cache=True, nogil=True)
 def _mass_kernel(start, stop, dev, w, half_width, k, bins, cells):  # pragma: no cover - compiled
     one, two, binsf, mid, lo = k[0], k[1], k[2], k[3], k[4]
@@ -162,7 +163,7 @@ def _mass_kernel(start, stop, dev, w, half_width, k, bins, cells):  # pragma: no
 
 
 def cell_mass(dev: torch.Tensor, w: torch.Tensor, half_width: torch.Tensor, bins: int) -> torch.Tensor:
-    """``histogram._cell_mass`` of float32/float64 CPU points: ``(B, bins, bins)`` bilinear votes."""
+    """``histogram._scatter_votes`` of float32/float64 CPU points: ``(B, bins, bins)`` bilinear votes."""
     b, pad = dev.shape[0], bins + 3
     k = _consts(dev.dtype, 1.0, 2.0, bins, (bins - 1) / 2.0, -1.0)
     cells = torch.zeros(b, pad * pad, dtype=dev.dtype)
@@ -211,9 +212,12 @@ def _window_kernel(start, stop, chi, w, center, half_width, cos, sin, k, blocks,
                 out[b, first + a, t] = (real(ct[t]) - up[t]) + up[t - 1]
 
 
-def window_histograms(points: ChromaPoints, hist: ChromaHistogram, grid: torch.Tensor, bins: int) -> torch.Tensor:
-    """The ``(B, A, 2 half + 2)`` 1-D histograms whose entropies are ``histogram.pixel_entropy``."""
-    chi, dtype = points.chi.detach().contiguous(), points.chi.dtype
+def window_histograms(
+    chi: torch.Tensor, weight: torch.Tensor, center: torch.Tensor, half_width: torch.Tensor, grid: torch.Tensor, bins: int
+) -> torch.Tensor:
+    """The ``(B, A, 2 half + 2)`` 1-D histograms whose entropies are ``histogram.pixel_entropy``, of the points
+    ``(chi, weight)`` and the histogram frame ``(center, half_width)``."""
+    chi, dtype = chi.detach().contiguous(), chi.dtype
     b, a = chi.shape[0], grid.shape[-1]
     half = math.ceil(bins / math.sqrt(2.0)) + 1
     theta = torch.nan_to_num(torch.deg2rad(grid.detach()), nan=0.0, posinf=0.0, neginf=0.0).reshape(-1, a)
@@ -221,7 +225,7 @@ def window_histograms(points: ChromaPoints, hist: ChromaHistogram, grid: torch.T
     k = _consts(dtype, 1.0, 2.0, bins, half)
     blocks = -(-a // _WINDOW_BLOCK)
     out = torch.empty(b, a, 2 * half + 2, dtype=dtype)
-    split(_window_kernel, b * blocks, chi.numpy(), points.weight.detach().contiguous().numpy(),
-          hist.center.detach().contiguous().numpy(), hist.half_width.detach().contiguous().numpy(), cos.numpy(),
+    split(_window_kernel, b * blocks, chi.numpy(), weight.detach().contiguous().numpy(),
+          center.detach().contiguous().numpy(), half_width.detach().contiguous().numpy(), cos.numpy(),
           sin.numpy(), k, blocks, out.numpy(), cost=_WHOLE)  # fmt: skip
     return out

@@ -20,7 +20,6 @@ import torch
 from .._color import to_grey
 from ..fusion._resample import interpolation_matrix, small_size
 from ..fusion.fuse import standardize
-from ..fusion.mask import _blur_kernel, _pad_index
 from ._threads import split
 
 __all__ = ["brightness_mask", "subtract_field", "trust_fuse"]
@@ -124,7 +123,7 @@ def _lerp_images(start, stop, rows, first, second, w0, w1, out, clamp):  # pragm
 
 @_jit
 def _subtract_lerp_images(start, stop, f, rows, slot, gain, first, second, w0, w1, out):  # pragma: no cover
-    # mirrors f.index_add(0, on, -BilinearUp(small[on]) * gain[on]) in fusion.shadow_field._subtract_field, for
+    # mirrors f.index_add(0, on, -BilinearUp(small[on]) * gain[on]) in fusion.shadow_field._lift_shadows, for
     # the images [start, stop)
     big_h, big_w = out.shape[1], out.shape[2]
     up = np.empty(big_w, out.dtype)
@@ -189,14 +188,22 @@ def _blur_images(start, stop, x, weight, index_h, index_w, keep, out):  # pragma
 
 
 def brightness_mask(
-    x: torch.Tensor, sigma_px: float | torch.Tensor, s: int, keep: torch.Tensor | None
+    x: torch.Tensor,
+    s: int,
+    row: torch.Tensor,
+    pad_h: torch.Tensor,
+    pad_w: torch.Tensor,
+    keep: torch.Tensor | None,
 ) -> torch.Tensor:
-    r""":func:`~illuminv_torch.fusion.brightness_mask` of a checked image ``x`` in its compute dtype, ``sigma_px``
-    the blur in pixels and ``s`` its area-averaging factor: the area average, the blur, the bilinear upsampling.
+    r""":func:`~illuminv_torch.fusion.brightness_mask` of a checked image ``x`` in its compute dtype: the area
+    average by ``s``, the blur by the 1-D kernel ``row`` with the reflect-padding indices ``pad_h``, ``pad_w`` of
+    the averaged image, the bilinear upsampling.
 
     Example:
-        >>> brightness_mask(torch.rand(2, 1, 64, 80), 6.4, 2, None).shape
-        torch.Size([2, 1, 64, 80])
+        >>> row = torch.tensor([0.25, 0.5, 0.25])
+        >>> pad = torch.tensor([0, *range(10), 9])  # 10 samples padded by 1 (cba|abcd|dcb)
+        >>> brightness_mask(torch.rand(2, 1, 20, 20), 2, row, pad, pad, None).shape
+        torch.Size([2, 1, 20, 20])
     """
     b, c, h, w = x.shape
     if s == 1:
@@ -208,8 +215,6 @@ def brightness_mask(
             split(_area_planes, b * c, source, small.view(b * c, *small.shape[-2:]).numpy(), cost=h)
         small = to_grey(small)
     sh, sw = small.shape[-2:]
-    row, _ = _blur_kernel(sigma_px, s, x.dtype, x.device)
-    radius = row.shape[-1] // 2
     factor = np.ones(b, small.numpy().dtype) if keep is None else keep.to(x.dtype).contiguous().numpy()
     blurred = torch.empty(b, sh, sw, dtype=x.dtype)
     split(
@@ -217,8 +222,8 @@ def brightness_mask(
         b,
         small.contiguous().view(b, sh, sw).numpy(),
         row.contiguous().view(-1).numpy(),
-        _pad_index(sh, radius, x.device).numpy(),
-        _pad_index(sw, radius, x.device).numpy(),
+        pad_h.numpy(),
+        pad_w.numpy(),
         factor,
         blurred.numpy(),
         cost=sh,
@@ -236,7 +241,7 @@ def brightness_mask(
 
 
 def subtract_field(f: torch.Tensor, small: torch.Tensor, gain: torch.Tensor) -> torch.Tensor:
-    r""":math:`f - g\,u` of ``fusion.shadow_field._subtract_field``: the small field :math:`u` of the images with
+    r""":math:`f - g\,u` of ``fusion.shadow_field._lift_shadows``: the small field :math:`u` of the images with
     :math:`g > 0` bilinearly upsampled to the size of :math:`f` and subtracted in one pass (``f`` itself when no
     image has :math:`g > 0`).
 

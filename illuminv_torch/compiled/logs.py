@@ -5,7 +5,7 @@ r"""The per-pixel front end as one compiled pass: grey, :math:`f` (eq. 2) and :m
 
 the no-grad CPU paths of :func:`~illuminv_torch.chromaticity._image_logs.image_logs` (all three) and of
 :func:`~illuminv_torch.wiener.log_image` (:math:`f` alone), tested equal to them. Both read :math:`f` with the same
-log (:func:`~illuminv_torch.compiled._math.log`), so every path of the layer sees the same :math:`f`.
+log (:func:`~illuminv_torch.compiled._math.vector_log`), so every path of the layer sees the same :math:`f`.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numba
 import torch
 
 from .._color import grey_weights
-from ._math import log
+from ._math import vector_log
 from ._threads import split
 
 __all__ = ["image_logs", "log_image"]
@@ -38,10 +38,10 @@ def _image_logs_rows(start, stop, x, grey_w, weights, eps, chroma_eps, grey, f, 
             red, green, blue = x[b, 0, y, j], x[b, 1, y, j], x[b, 2, y, j]
             g = _mix(w0, w1, w2, red, green, blue)
             grey[b, 0, y, j] = g
-            f[b, 0, y, j] = log(g + eps)
+            f[b, 0, y, j] = vector_log(g + eps)
             # clamp_min: numba's max keeps a NaN first argument, as torch
             red, green, blue = max(red, chroma_eps), max(green, chroma_eps), max(blue, chroma_eps)
-            sf[b, 0, y, j] = _mix(a0, a1, a2, log(red), log(green), log(blue))
+            sf[b, 0, y, j] = _mix(a0, a1, a2, vector_log(red), vector_log(green), vector_log(blue))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -54,10 +54,10 @@ def _log_image_rows(start, stop, x, grey_w, eps, f):
         b, y = row // height, row % height
         if rgb:
             for j in range(width):
-                f[b, 0, y, j] = log(_mix(w0, w1, w2, x[b, 0, y, j], x[b, 1, y, j], x[b, 2, y, j]) + eps)
+                f[b, 0, y, j] = vector_log(_mix(w0, w1, w2, x[b, 0, y, j], x[b, 1, y, j], x[b, 2, y, j]) + eps)
         else:
             for j in range(width):
-                f[b, 0, y, j] = log(x[b, 0, y, j] + eps)
+                f[b, 0, y, j] = vector_log(x[b, 0, y, j] + eps)
 
 
 def image_logs(

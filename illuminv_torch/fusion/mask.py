@@ -186,7 +186,11 @@ def brightness_mask(
     if compiled.usable(x, *[t for t in (sigma,) if isinstance(t, torch.Tensor)]):
         from ..compiled import fusion as compiled_fusion  # lazy: numba is imported only when used
 
-        return compiled_fusion.brightness_mask(x, sigma_px, s, keep).to(image.dtype)
+        row, _ = _blur_kernel(sigma_px, s, x.dtype, x.device)
+        sh, sw = small_size(h, w, s)
+        radius = row.shape[-1] // 2
+        pads = _pad_index(sh, radius, x.device), _pad_index(sw, radius, x.device)
+        return compiled_fusion.brightness_mask(x, s, row, *pads, keep).to(image.dtype)
     if s == 1:
         small = to_grey(x)
     elif h % s or w % s or not x.is_contiguous():

@@ -158,10 +158,10 @@ def compensate_shadows(
     gain = evidence.to(f.dtype) if trust is None else evidence.to(f.dtype) * trust.to(f.dtype)
     if not eager:  # torch.compile / torch.export: every image, no data-dependent shapes
         return f - _upsample(small, f.shape[-2:]).to(f.dtype) * gain.view(-1, 1, 1, 1), gain
-    return _subtract_field(f, small, gain), gain
+    return _lift_shadows(f, small, gain), gain
 
 
-def _subtract_field(f: torch.Tensor, small: torch.Tensor, gain: torch.Tensor) -> torch.Tensor:
+def _lift_shadows(f: torch.Tensor, small: torch.Tensor, gain: torch.Tensor) -> torch.Tensor:
     """``f - gain u``, the small field ``u`` upsampled to the size of ``f``, for the images with ``gain > 0``."""
     if f.dtype == small.dtype and compiled.usable(f, small, gain):
         from ..compiled import fusion as compiled_fusion  # lazy: numba is imported only when used
