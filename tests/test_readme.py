@@ -132,3 +132,12 @@ def test_readme_keypoint_table_is_the_leave_one_camera_out_file():
             count = record[key]["correct"]
             assert cell == (f"{count}" if key == "clahe" else f"{count} ({record[key]['x_clahe']:.2f}×)"), (cells, key)
     assert loco["default"] == "nu_c5_ceq3" and all(f["choice"] == loco["default"] for f in loco["folds"].values())
+
+
+def test_readme_speed_table_is_the_benchmark_output():
+    """README's speed table is the one ``python benchmarks/run.py --quick --speed-table docs/speed_table.md``
+    wrote, heading line included."""
+    written = (ROOT / "docs" / "speed_table.md").read_text().strip().splitlines()
+    lines = README.split("<!-- speed table:", 1)[1].splitlines()[1:]
+    start = next(i for i, ln in enumerate(lines) if ln.strip())
+    assert lines[start : start + len(written)] == written

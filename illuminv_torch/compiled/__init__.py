@@ -7,9 +7,9 @@ is tracing. Otherwise the stage runs its torch code: the CUDA path, the autograd
 kernels are tested equal to. Kernels are compiled on first use and cached on disk (numba's ``cache=True``); no
 compiler is needed at install or at run time. They release the GIL and split their work over
 ``torch.get_num_threads()`` threads (:func:`~illuminv_torch.compiled._threads.split`). torch's OpenMP threads
-spin for a while after each of its parallel operators and take the cores those threads need: with
-``OMP_WAIT_POLICY=PASSIVE`` in the environment before ``import torch`` (the ``illuminv`` command line sets it)
-they sleep instead (``docs/performance.md``, "Compiled CPU kernels").
+spin for a while after each of its parallel operators and hold the cores those threads need
+(``OMP_WAIT_POLICY=PASSIVE`` before ``import torch`` lets them sleep: ``docs/performance.md``, "Compiled CPU
+kernels", measures both).
 
 Float32 results differ from the torch code's in the last bits: the Wiener kernel solves eq. 7 in float64 and
 rounds once, where the torch code's blocked GEMMs round at every step (``tests/test_compiled_layer.py``).
