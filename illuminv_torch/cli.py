@@ -19,9 +19,7 @@ temporary file behind.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import math
-import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -777,16 +775,6 @@ def check_representations(specs: Sequence[str]) -> None:
                 raise CommandError(f"representation {part!r} is not usable: {exc}") from exc
 
 
-def _passive_openmp() -> None:
-    """Let torch's idle OpenMP threads sleep (``OMP_WAIT_POLICY=PASSIVE``, unless set) when the compiled kernels
-    will run: spinning, they hold the cores the kernels' threads need (docs/performance.md). Read by OpenMP
-    when torch loads, so it only acts before the first ``import torch``."""
-    if "torch" in sys.modules or os.environ.get("ILLUMINV_COMPILED", "1").strip() == "0":
-        return
-    if importlib.util.find_spec("numba") is not None:
-        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``illuminv`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code.
 
@@ -797,7 +785,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = build_parser()
     args = parser.parse_args(argv)
-    _passive_openmp()
     from .data import DatasetError  # after parsing: --help exits above without importing torch
 
     try:
