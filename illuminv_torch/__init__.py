@@ -17,11 +17,12 @@ Recognition* (IROS 2016), stage by stage:
 
 The public names are imported on first use (PEP 562 module ``__getattr__``), so that ``import illuminv_torch``
 and the ``illuminv --help`` command line do not pay for importing torch until a name is needed. The core (the
-names above, the layer's stages, a configuration given as a mapping) imports torch and kornia only. OpenCV,
+names above, the layer's stages, a configuration given as a mapping) imports torch and kornia only, and numba
+with the first compiled kernel (:mod:`~illuminv_torch.compiled`; numba brings SciPy and PyYAML). OpenCV,
 Matplotlib and PyYAML are imported when an application is used (:mod:`~illuminv_torch.evaluation`,
 :mod:`~illuminv_torch.data`, :mod:`~illuminv_torch.training`, :mod:`~illuminv_torch.transform`, the command
 line), a YAML file or preset is read with :func:`load_config`, or the OpenCV CLAHE is called
-(:func:`~illuminv_torch.baselines.clahe_opencv`, ``Frontend("clahe")``); SciPy only by the tests. ``tests/test_package.py``
+(:func:`~illuminv_torch.baselines.clahe_opencv`, ``Frontend("clahe")``); SciPy otherwise only by the tests. ``tests/test_package.py``
 checks it.
 
 Where each equation of the paper lives (one reference each; a fast path beside it is a private module, tested
