@@ -418,7 +418,8 @@ def pixel_entropy(points: ChromaPoints, hist: ChromaHistogram, grid: torch.Tenso
     if compiled.usable(points.chi, points.weight, hist.center, hist.half_width, grid):
         from ..compiled import angle as compiled_angle
 
-        return _entropy(compiled_angle.window_histograms(points.chi, points.weight, hist.center, hist.half_width, grid, bins), 2.0 * hist.half_width / bins)
+        counts = compiled_angle.window_histograms(points.chi, points.weight, hist.center, hist.half_width, grid, bins)
+        return _entropy(counts, 2.0 * hist.half_width / bins)
     chi = points.chi
     b, a, n = chi.shape[0], grid.shape[-1], chi.shape[-1]
     sizes = chunk_sizes(b, a * n * 8, _FINE_CHUNK_BYTES)  # the int64 bin indices are the largest temporary

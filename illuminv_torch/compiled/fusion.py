@@ -45,33 +45,28 @@ def trust_fuse(
     nu: torch.Tensor,
     shadow_free: torch.Tensor,
     mask: torch.Tensor,
-    trust: torch.Tensor | None,
-    weights: tuple[float, float] | torch.Tensor,
+    w_nu: float | torch.Tensor,
+    coef: float | torch.Tensor,
 ) -> torch.Tensor:
-    r""":func:`~illuminv_torch.fusion.trust_fuse` of checked contiguous inputs of one dtype: the mixed field in one
-    pass, then the reference's :func:`~illuminv_torch.fusion.standardize` of it.
+    r""":func:`~illuminv_torch.fusion.trust_fuse` of checked contiguous inputs of one dtype, with the weight
+    ``w_nu`` of :math:`\nu` and the per-image ``coef`` :math:`t\,w_{I'}` (a number or :math:`(B,)`): the mixed
+    field in one pass, then the reference's :func:`~illuminv_torch.fusion.standardize` of it.
 
     Example:
         >>> nu, sf, m = torch.randn(2, 1, 8, 8), torch.randn(2, 1, 8, 8), torch.rand(2, 1, 8, 8)
-        >>> trust_fuse(nu, sf, m, None, (1.0, 0.25)).shape
+        >>> trust_fuse(nu, sf, m, 1.0, 0.25).shape
         torch.Size([2, 1, 8, 8])
     """
     b, _, h, w = nu.shape
     dtype = nu.dtype
-    if isinstance(weights, torch.Tensor):
-        w_nu, w_sf = weights.to(dtype).unbind()
-        coef = w_sf.expand(b) if trust is None else trust.to(dtype) * w_sf
-    else:
-        w_nu, w_sf = map(float, weights)
-        coef = torch.full((b,), w_sf, dtype=dtype) if trust is None else trust.to(dtype) * w_sf
+    coef = torch.as_tensor(coef, dtype=dtype).expand(b).contiguous()
     mixed = torch.empty(b, 1, h, w, dtype=dtype)
     if mixed.numel():
         mean_sf = shadow_free.mean(dim=(-3, -2, -1))
         planes = (t.view(b * h, w).numpy() for t in (nu, shadow_free, mask))
         real = mixed.numpy().dtype.type
         target = mixed.view(b * h, w).numpy()
-        coef_, mean_ = coef.contiguous().numpy(), mean_sf.numpy()
-        split(_mix_images, b, *planes, real(float(w_nu)), coef_, mean_, h, target, cost=h)
+        split(_mix_images, b, *planes, real(float(w_nu)), coef.numpy(), mean_sf.numpy(), h, target, cost=h)
     return standardize(mixed)
 
 
@@ -240,19 +235,16 @@ def brightness_mask(
 # ---------------------------------------------------------------------------------------- the compensation
 
 
-def subtract_field(f: torch.Tensor, small: torch.Tensor, gain: torch.Tensor) -> torch.Tensor:
-    r""":math:`f - g\,u` of ``fusion.shadow_field._lift_shadows``: the small field :math:`u` of the images with
-    :math:`g > 0` bilinearly upsampled to the size of :math:`f` and subtracted in one pass (``f`` itself when no
-    image has :math:`g > 0`).
+def subtract_field(f: torch.Tensor, small: torch.Tensor, gain: torch.Tensor, on: torch.Tensor) -> torch.Tensor:
+    r""":math:`f - g\,u` of ``fusion.shadow_field._lift_shadows``: the small field :math:`u` of the images ``on``
+    (those with :math:`g > 0`, at least one) bilinearly upsampled to the size of :math:`f` and subtracted in one
+    pass.
 
     Example:
         >>> f, u = torch.zeros(2, 1, 8, 8), -torch.ones(2, 1, 2, 2)
-        >>> subtract_field(f, u, torch.tensor([0.5, 0.0])).flatten(1).amax(1).tolist()
+        >>> subtract_field(f, u, torch.tensor([0.5, 0.0]), torch.tensor([0])).flatten(1).amax(1).tolist()
         [0.5, 0.0]
     """
-    on = torch.nonzero(gain > 0).flatten()
-    if on.numel() == 0:
-        return f
     b, _, h, w = f.shape
     sh, sw = small.shape[-2:]
     rows = small[on].view(-1, sh, sw)

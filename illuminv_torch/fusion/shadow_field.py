@@ -163,13 +163,13 @@ def compensate_shadows(
 
 def _lift_shadows(f: torch.Tensor, small: torch.Tensor, gain: torch.Tensor) -> torch.Tensor:
     """``f - gain u``, the small field ``u`` upsampled to the size of ``f``, for the images with ``gain > 0``."""
-    if f.dtype == small.dtype and compiled.usable(f, small, gain):
-        from ..compiled import fusion as compiled_fusion  # lazy: numba is imported only when used
-
-        return compiled_fusion.subtract_field(f, small, gain)
     on = torch.nonzero(gain > 0).flatten()  # only the images with t g > 0 are upsampled
     if on.numel() == 0:
         return f
+    if f.dtype == small.dtype and compiled.usable(f, small, gain):
+        from ..compiled import fusion as compiled_fusion  # lazy: numba is imported only when used
+
+        return compiled_fusion.subtract_field(f, small, gain, on)
     correction = _upsample(small[on], f.shape[-2:]).to(f.dtype) * gain[on].view(-1, 1, 1, 1)
     return f.index_add(0, on, -correction)
 

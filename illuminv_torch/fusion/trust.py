@@ -51,19 +51,20 @@ def trust_fuse(
     weights = check_weights(weights)
     if trust is not None:
         check_trust(trust, nu.shape[0])
+    w_nu, w_sf = weights.to(nu.dtype).unbind() if isinstance(weights, torch.Tensor) else map(float, weights)
+    coef = w_sf if trust is None else trust.to(nu.dtype) * w_sf  # per image: t w_I'
     planes = (nu, shadow_free, mask)
-    tensors = [t for t in (trust, weights) if isinstance(t, torch.Tensor)]
+    tensors = [t for t in (coef, w_nu) if isinstance(t, torch.Tensor)]
     # contiguous planes of one dtype: the layout of the fused field whose mean and norm the kernel leaves to torch
     one_layout = len({t.dtype for t in planes}) == 1 and all(t.is_contiguous() for t in planes)
     if one_layout and compiled.usable(*planes, *tensors):
         from ..compiled import fusion as compiled_fusion  # lazy: numba is imported only when used
 
-        fused = compiled_fusion.trust_fuse(nu, shadow_free, mask, trust, weights)
-        return fused if out is None else out.copy_(fused)
-    w_nu, w_sf = weights.to(nu.dtype).unbind() if isinstance(weights, torch.Tensor) else map(float, weights)
-    gain = mask * w_sf if trust is None else mask * (trust.to(nu.dtype).view(-1, 1, 1, 1) * w_sf)
-    detail = shadow_free - shadow_free.mean(dim=(-3, -2, -1), keepdim=True)
-    fused = standardize(torch.addcmul(nu * w_nu, gain, detail))
+        fused = compiled_fusion.trust_fuse(nu, shadow_free, mask, w_nu, coef)
+    else:
+        gain = mask * coef if trust is None else mask * coef.view(-1, 1, 1, 1)
+        detail = shadow_free - shadow_free.mean(dim=(-3, -2, -1), keepdim=True)
+        fused = standardize(torch.addcmul(nu * w_nu, gain, detail))
     if out is not None and not fused.requires_grad:
         return out.copy_(fused)
     return fused
