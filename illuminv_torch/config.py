@@ -221,6 +221,7 @@ TRAINING_DEFAULTS: dict[str, Any] = {
     "eval_frames": [100, 200],
     "eval_reference": "day_right",
     "eval_query": "night_right",
+    "eval_pairs": None,
     "tilde_cameras": ["chamonix", "courbevoie", "frankfurt"],
     "tilde_tiles": [2, 2],
     "tilde_train_frames": "all",
@@ -239,6 +240,7 @@ TRAINING_DEFAULTS: dict[str, Any] = {
     "grey_prob": 0.0,
     "lr": 1e-3,
     "layer_lr": 1e-2,
+    "backbone_lr": 0.0,
     "weight_decay": 1e-4,
     "embedding_dim": 128,
     "loss_alpha": 2.0,
@@ -283,6 +285,21 @@ def _traverses(key: str, value: object) -> list[str]:
     return names
 
 
+def _eval_pairs(key: str, value: object) -> list[list[str]] | None:
+    """``null`` or a non-empty list of ``[reference, query]`` pairs of different Gardens Point traverses."""
+    if value is None:
+        return None
+    if not (isinstance(value, (list, tuple)) and value):
+        raise ConfigError(f"{key} must be null or a non-empty list of [reference, query] pairs, got {value!r}")
+    out = []
+    for i, pair in enumerate(value):
+        if not (isinstance(pair, (list, tuple)) and len(pair) == 2):
+            raise ConfigError(f"{key}[{i}] must be a [reference, query] pair of traverses, got {pair!r}")
+        names = _traverses(f"{key}[{i}]", pair)
+        out.append(names)
+    return out
+
+
 def _places(key: str, value: object) -> dict[str, int]:
     if not (isinstance(value, Mapping) and value):
         raise ConfigError(f"{key} must map each data source to a number of places, got {value!r}")
@@ -305,6 +322,7 @@ TRAINING_KEYS: dict[str, Callable[[str, object], object]] = {
     "eval_frames": _pair(0, ordered=True),
     "eval_reference": _choice("day_left", "day_right", "night_right"),
     "eval_query": _choice("day_left", "day_right", "night_right"),
+    "eval_pairs": _eval_pairs,
     "tilde_cameras": _names,
     "tilde_tiles": _pair(1),
     "tilde_train_frames": _choice("all", "odd", "even"),
@@ -323,6 +341,7 @@ TRAINING_KEYS: dict[str, Callable[[str, object], object]] = {
     "grey_prob": _number(0, 1, lo_open=False),
     "lr": _number(0, 1),
     "layer_lr": _number(0, 1, lo_open=False),
+    "backbone_lr": _number(0, 1, lo_open=False),
     "weight_decay": _number(0, 1, lo_open=False),
     "embedding_dim": _number(0, integer=True),
     "loss_alpha": _number(0),

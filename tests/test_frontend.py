@@ -266,6 +266,28 @@ def test_offshelf_metrics_on_known_answers():
     assert tilde_d_prime(cams) > 3.0
 
 
+def test_offshelf_paired_rows_against_the_best_baseline():
+    """Each non-baseline front end against the best baseline of its own backbone: the GP ratio of pooled
+    hits (with its interval) and the TILDE d' ratio; baselines are not compared with themselves."""
+    from illuminv_torch.training.offshelf import paired_rows
+
+    def row(backbone: str, frontend: str, hits: list[int], d: float) -> dict:
+        return {"backbone": backbone, "frontend": frontend, "GP pairs R@1": sum(hits) / len(hits), "hits": hits,
+                "TILDE d'": d}  # fmt: skip
+
+    rows = [
+        row("lite0", "rgb", [1, 0, 0, 0, 0, 0], 3.0), row("lite0", "clahe", [1, 1, 0, 0, 0, 0], 2.0),
+        row("lite0", "ciconv_w", [0, 0, 0, 0, 0, 1], 2.5), row("lite0", "default", [1, 1, 1, 0, 0, 0], 2.4),
+        row("lite1", "rgb", [1, 1, 1, 1, 0, 0], 1.0), row("lite1", "default", [1, 1, 0, 0, 0, 0], 2.0),
+    ]  # fmt: skip
+    out = paired_rows(rows)
+    assert [(r["backbone"], r["frontend"], r["GP best baseline"], r["TILDE best baseline"]) for r in out] == [
+        ("lite0", "default", "clahe", "rgb"), ("lite1", "default", "rgb", "rgb"),
+    ]  # fmt: skip
+    assert out[0]["GP ratio"] == 1.5 and out[0]["TILDE ratio"] == 0.8
+    assert out[1]["GP ratio"] == 0.5 and out[1]["TILDE ratio"] == 2.0
+
+
 def test_stride_16_cut_of_every_efficientnet_lite():
     """Lite0/1/2 end at their stride-16 stage: a 64 x 96 input gives a 4 x 6 map with the channels of the
     last stride-16 block of each published architecture (112, 112, 120)."""
@@ -295,6 +317,7 @@ def test_offshelf_command_on_real_data(shared_data: Path, capsys, tmp_path: Path
     for row in saved["rows"]:
         recalls = [row[k] for k in ("GP dr R@1", "GP dl R@1", "Nordland R@1")]
         assert all(0.0 <= r <= 1.0 for r in recalls) and row["TILDE d'"] is not None
+        assert len(row["hits"]) == 16 and row["GP pairs R@1"] == pytest.approx(sum(row["hits"]) / 16)
     with pytest.raises(ValueError, match="split must be 'heldout' or 'tuning', got 'test'"):
         load_benchmarks(shared_data, "test")
     assert main([*args, "--split", "tuning", "--no-nordland", "--no-tilde"]) == 0

@@ -236,6 +236,54 @@ def test_pretrained_backbone_is_frozen_and_passes_gradients_to_the_layer():
     assert frontend.layer.reflectance.raw_cutoff.grad is not None and frontend.layer.reflectance.raw_cutoff.grad != 0
 
 
+@pytest.mark.parametrize("backbone_lr", [0.0, 1e-3])
+def test_fine_tuning_trains_the_backbone_weights_and_keeps_its_batchnorm_statistics(backbone_lr):
+    """``training.backbone_lr > 0`` trains EfficientNet-Lite0's weights (their own AdamW group at that rate);
+    0 leaves them exactly as shipped. BatchNorm's ImageNet running statistics stay in both."""
+    options = _synthetic_options(steps=2, backbone_lr=backbone_lr)
+    train, _ = synthetic_data(options)
+    train.images = train.images.expand(-1, 3, -1, -1).contiguous() if train.images.shape[1] == 1 else train.images
+    model = PlaceNet(Frontend("grey"), "efficientnet_lite0", 8, options["size"], fine_tune=backbone_lr > 0)
+    conv, bn = model.backbone.blocks[3]._project_conv.weight, model.backbone.blocks[3]._bn2
+    before = conv.detach().clone(), bn.running_mean.clone(), bn.running_var.clone()
+    head = model.head.weight.detach().clone()
+    train_model(model, train, options, SINGLE, log=False)
+    assert torch.equal(bn.running_mean, before[1]) and torch.equal(bn.running_var, before[2])
+    assert not torch.equal(model.head.weight, head)  # the head trains in both
+    assert torch.equal(conv, before[0]) == (backbone_lr == 0)
+    assert all(p.requires_grad == (backbone_lr > 0) for p in model.backbone.parameters())
+
+
+def test_eval_pairs_and_backbone_lr_are_checked():
+    pairs = [["day_right", "night_right"], ["night_right", "day_left"]]
+    assert training_options(load_config({"training": {"eval_pairs": pairs}}))["eval_pairs"] == pairs
+    assert training_options(load_config({}))["eval_pairs"] is None
+    with pytest.raises(ConfigError, match=r"training.eval_pairs\[1\] must be a \[reference, query\] pair"):
+        training_options(load_config({"training": {"eval_pairs": [pairs[0], ["day_left"]]}}))
+    with pytest.raises(ConfigError, match=r"training.eval_pairs\[0\] must name Gardens Point traverses"):
+        training_options(load_config({"training": {"eval_pairs": [["day_right", "dusk"]]}}))
+    with pytest.raises(ConfigError, match=r"training.eval_pairs\[0\] needs at least two different traverses"):
+        training_options(load_config({"training": {"eval_pairs": [["day_right", "day_right"]]}}))
+    with pytest.raises(ConfigError, match=r"training.eval_pairs must be null or a non-empty list"):
+        training_options(load_config({"training": {"eval_pairs": []}}))
+    with pytest.raises(ConfigError, match=r"training.backbone_lr"):
+        training_options(load_config({"training": {"backbone_lr": -1.0}}))
+
+
+def test_paired_comparison_against_the_best_other_setup():
+    """Each setup against the setup with the highest mean R@1 among the others, hits averaged over seeds."""
+    from illuminv_torch.training.train import paired_comparison
+
+    hits = {"a": ([1, 1, 1, 0, 0, 0], [1, 1, 0, 0, 0, 0]), "b": ([1, 1, 1, 1, 0, 0], [1, 1, 1, 1, 1, 0])}
+    hits["c"] = ([1, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 1])
+    rows = [{"setup": n, "seed": k, "hits": h[k]} for k in (0, 1) for n, h in hits.items()]
+    out = {r["setup"]: r for r in paired_comparison(rows)}
+    assert out["b"]["best other"] == "a" and out["a"]["best other"] == "b" and out["c"]["best other"] == "b"
+    assert out["b"]["R@1"] == pytest.approx(9 / 12, abs=1e-4) and out["a"]["R@1"] == pytest.approx(5 / 12, abs=1e-4)
+    assert out["b"]["ratio"] == pytest.approx(9 / 5, abs=1e-3) and out["c"]["ratio"] == pytest.approx(2 / 9, abs=1e-3)
+    assert out["b"]["low"] <= out["b"]["ratio"] <= out["b"]["high"]
+
+
 def test_layer_values_report_the_ciconv_scale_and_the_layer_values():
     from illuminv_torch.training.train import _layer_values
 
@@ -282,16 +330,16 @@ def test_tilde_evaluation_needs_the_odd_or_even_training_frames(capsys):
 
 
 def _ci_size(config: dict, root: Path, tmp_path: Path, train_frames: list[int], eval_frames: list[int]) -> dict:
-    """A front-end comparison configuration at a CI size: 2 steps, 32 x 48 crops, two TILDE cameras of one tile,
-    two places per source and batch, every 120th Nordland frame, its output under ``tmp_path``."""
+    """A front-end comparison configuration at the CI size of ``comparison --miniature`` (2 steps, 32 x 48 crops,
+    two TILDE cameras of one tile, two places per source and batch, every 120th Nordland frame), with these
+    frames and its output under ``tmp_path``."""
+    from illuminv_torch.training.comparison import MINIATURE_TRAINING
+
     return apply_overrides(
         config,
         [
-            f"training.data_root={root}", "training.size=[32, 48]", "training.pad=4",
-            f"training.train_frames={train_frames}", f"training.eval_frames={eval_frames}",
-            "training.tilde_tiles=[1, 1]", "training.tilde_cameras=[chamonix, courbevoie]",
-            "training.nordland_step=120", "training.steps=2", "training.places_per_batch={gardens_point: 2, tilde: 2}",
-            "training.embedding_dim=8", "training.angle_frames=2", f"training.output={tmp_path / 'out.json'}",
+            *MINIATURE_TRAINING, f"training.data_root={root}", f"training.train_frames={train_frames}",
+            f"training.eval_frames={eval_frames}", f"training.output={tmp_path / 'out.json'}",
         ],
     )  # fmt: skip
 
@@ -325,6 +373,56 @@ def test_trained_frontend_comparison_reduced(shared_data, tmp_path):
     assert rows[2]["ciconv_sigma"] != 1.0  # CIConv's scale is learned (it starts at sigma = 1 px)
     assert "lam" in rows[3] and "ciconv_sigma" not in rows[3]
     assert json.loads((tmp_path / "out.json").read_text())["summary"] is None  # one seed: no mean/std table
+
+
+def test_fine_tuned_comparison_reduced(shared_data, tmp_path):
+    """configs/train_finetune.yaml at a CI size (one seed, 2 steps): the recipe of configs/train_frontends.yaml
+    with the backbone fine-tuned; the four Gardens Point pairs are the held-out frames of each traverse (loaded
+    here independently), every query's hit is kept, and the paired comparison is written. Its tuning fold
+    differs from it only in the folds."""
+    from illuminv_torch.data import ImageSequence, gardens_point_root
+    from illuminv_torch.training.data import load_gardens_point_pairs
+
+    heldout, tuning = load_config("configs/train_finetune.yaml"), load_config("configs/train_finetune_tuning.yaml")
+    a, b = training_options(tuning), training_options(heldout)
+    assert {k for k in a if a[k] != b[k]} == {"train_frames", "eval_frames", "tilde_train_frames", "nordland_half",
+                                             "output"}  # fmt: skip
+    assert a["train_frames"] == b["eval_frames"] and a["eval_frames"] == b["train_frames"]
+    frozen = training_options(load_config("configs/train_frontends.yaml"))
+    assert {k for k in b if b[k] != frozen[k]} == {"eval_pairs", "backbone_lr", "output"} and b["backbone_lr"] > 0
+    config = _ci_size(heldout, shared_data, tmp_path, [0, 4], [100, 104])
+    options = training_options(config)
+    train, _ = load_data(options)
+    pairs = load_gardens_point_pairs(options, train)
+    gp = gardens_point_root(shared_data / "gardens_point")
+    for split, (ref, query) in zip(pairs, options["eval_pairs"], strict=True):
+        assert torch.equal(split.reference, ImageSequence.from_folder(gp / ref).subset(range(100, 104)).load((40, 56)))
+        assert torch.equal(split.query, ImageSequence.from_folder(gp / query).subset(range(100, 104)).load((40, 56)))
+        assert train.cameras[split.query_camera] == f"gardens_point/{query}"
+    rows = run(apply_overrides(config, ["training.eval_nordland=false"]), SINGLE, ["effnet_rgb", "effnet_clahe"], seeds=[0])
+    for row in rows:
+        assert len(row["hits"]) == 16 and row["GP pairs R@1"] == pytest.approx(sum(row["hits"]) / 16)
+    saved = json.loads((tmp_path / "out.json").read_text())
+    assert [p["best other"] for p in saved["paired"]] == ["effnet_clahe", "effnet_rgb"]
+
+
+def test_the_whole_comparison_in_one_command_miniature(shared_data, tmp_path, capsys):
+    """``python -m illuminv_torch.training.comparison --miniature``: both workers run; the fine-tuned rows of
+    both seeds are merged into one summary and one paired comparison; the off-the-shelf rows are there."""
+    from illuminv_torch.training.comparison import main as comparison
+
+    assert comparison(["--root", str(shared_data), "--out", str(tmp_path), "--seeds", "0,1", "--miniature"]) == 0
+    saved = json.loads((tmp_path / "comparison.json").read_text())
+    rows = saved["finetune"]["rows"]
+    assert [(r["seed"], r["setup"]) for r in rows] == [
+        (s, n) for s in (0, 1) for n in ("effnet_rgb", "effnet_clahe", "effnet_ciconv_w", "effnet_learnable")
+    ]
+    assert all(s["seeds"] == 2 for s in saved["finetune"]["summary"]) and len(saved["finetune"]["paired"]) == 4
+    assert [(r["backbone"][-5:], r["frontend"]) for r in saved["offshelf"]["rows"]][:4] == [
+        ("lite0", "rgb"), ("lite0", "clahe"), ("lite0", "ciconv_w"), ("lite0", "default"),
+    ]  # fmt: skip
+    out = capsys.readouterr().out
+    assert "Against the best of rgb, clahe, ciconv_w per backbone" in out and "whole comparison:" in out
 
 
 def test_trained_frontend_tuning_fold(shared_data, tmp_path):

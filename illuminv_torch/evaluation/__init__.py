@@ -1,6 +1,7 @@
 """Evaluation: representations, global descriptors, place-recognition metrics, keypoint matching, reports."""
 
 from ..wiener.cutoff import resolution_aware_lambda, wiener_cutoff
+from .bootstrap import RatioInterval, paired_ratio_interval
 from .descriptors import DESCRIPTORS, describe, hog_descriptor, patch_normalised_descriptor, thumbnail_descriptor
 from .keypoints import MatchResult, PairScore, evaluate_matching, split_matching_spec
 from .matching import (
@@ -44,6 +45,7 @@ __all__ = [
     "Matches",
     "PairScore",
     "PrecisionRecall",
+    "RatioInterval",
     "Representation",
     "SeparationResult",
     "VPRResult",
@@ -58,6 +60,7 @@ __all__ = [
     "hog_descriptor",
     "markdown_table",
     "match_features",
+    "paired_ratio_interval",
     "parse_representation",
     "patch_normalised_descriptor",
     "place_separation",

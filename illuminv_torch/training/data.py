@@ -26,6 +26,7 @@ __all__ = [
     "PlaceSet",
     "TildeSplit",
     "load_data",
+    "load_gardens_point_pairs",
     "load_nordland",
     "load_tilde",
     "sample_batch",
@@ -114,14 +115,7 @@ def load_data(options: dict[str, Any]) -> tuple[PlaceSet, EvalSplit]:
     images, place, camera, sequence, position, source = [], [], [], [], [], []
 
     def traverse(name: str, frames: range, setting: str) -> torch.Tensor:
-        seq = ImageSequence.from_folder(gp / name)
-        if frames.stop > len(seq):
-            raise ValueError(
-                f"Gardens Point {name} has {len(seq)} frame(s) but training.{setting} "
-                f"{[frames.start, frames.stop]} reaches frame {frames.stop - 1}; "
-                f"its end must be at most {len(seq)}"
-            )
-        return seq.subset(frames).load(cache)
+        return _traverse(gp, name, frames, setting, cache)
 
     for name in options["train_traverses"]:
         cameras.append(f"gardens_point/{name}")
@@ -156,22 +150,62 @@ def load_data(options: dict[str, Any]) -> tuple[PlaceSet, EvalSplit]:
         source,
         cameras,
     )
-    ref_name, query_name = options["eval_reference"], options["eval_query"]
+    return train, _gardens_point_split(gp, train, options["eval_reference"], options["eval_query"], options, cache)
+
+
+def _traverse(gp: Path, name: str, frames: range, setting: str, cache: tuple[int, int]) -> torch.Tensor:
+    """Frames ``frames`` of the Gardens Point traverse ``name`` at the cache size (``setting`` names the option
+    that chose them, for the error)."""
+    seq = ImageSequence.from_folder(gp / name)
+    if frames.stop > len(seq):
+        raise ValueError(
+            f"Gardens Point {name} has {len(seq)} frame(s) but training.{setting} "
+            f"{[frames.start, frames.stop]} reaches frame {frames.stop - 1}; "
+            f"its end must be at most {len(seq)}"
+        )
+    return seq.subset(frames).load(cache)
+
+
+def _gardens_point_split(
+    gp: Path, train: PlaceSet, ref_name: str, query_name: str, options: dict[str, Any], cache: tuple[int, int]
+) -> EvalSplit:
+    """``ref_name`` -> ``query_name`` on ``training.eval_frames``; traverses not trained on are appended to
+    ``train.cameras``."""
+    e0, e1 = options["eval_frames"]
     split_cams = []
     for name in (ref_name, query_name):
         key = f"gardens_point/{name}"
-        if key not in cameras:
-            cameras.append(key)
-        split_cams.append(cameras.index(key))
-    evaluation = EvalSplit(
+        if key not in train.cameras:
+            train.cameras.append(key)
+        split_cams.append(train.cameras.index(key))
+    return EvalSplit(
         f"{ref_name}->{query_name} frames {e0}-{e1 - 1}",
-        traverse(ref_name, range(e0, e1), "eval_frames"),
-        traverse(query_name, range(e0, e1), "eval_frames"),
+        _traverse(gp, ref_name, range(e0, e1), "eval_frames", cache),
+        _traverse(gp, query_name, range(e0, e1), "eval_frames", cache),
         torch.arange(e1 - e0),
         split_cams[0],
         split_cams[1],
     )
-    return train, evaluation
+
+
+def load_gardens_point_pairs(options: dict[str, Any], train: PlaceSet) -> list[EvalSplit]:
+    """One held-apart split per ``[reference, query]`` pair of ``training.eval_pairs``, on ``eval_frames``.
+
+    Together they give many more queries than the single ``eval_reference -> eval_query`` split (four pairs of
+    the three traverses: 400 queries for 100 frames), so that a paired comparison of two setups can resolve
+    a few queries' difference (:func:`~illuminv_torch.evaluation.paired_ratio_interval`).
+
+    Args:
+        options: validated training options with ``eval_pairs`` set.
+        train: the training set (its ``cameras`` list is extended by traverses not trained on).
+
+    Returns:
+        The splits, in the order of ``eval_pairs``; ground truth is frame identity.
+    """
+    h, w = options["size"]
+    cache = (h + 2 * options["pad"], w + 2 * options["pad"])
+    gp = gardens_point_root(Path(options["data_root"]) / "gardens_point")
+    return [_gardens_point_split(gp, train, ref, query, options, cache) for ref, query in options["eval_pairs"]]
 
 
 @dataclass

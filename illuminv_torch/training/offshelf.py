@@ -11,7 +11,10 @@ Benchmarks, each with a held-out split (reported) and a disjoint tuning split (f
 
 * Gardens Point ``day_right`` -> ``night_right`` and ``day_left`` -> ``night_right`` (references ->
   queries; frame identity is the ground truth, exact Recall@1 and Recall@5): held-out frames 100-199 (the
-  frames the training recipe holds out), tuning frames 0-99. Images ``--width`` px wide.
+  frames the training recipe holds out), tuning frames 0-99. Images ``--width`` px wide. ``GP pairs R@1``
+  pools these two with the reverse pairs (night references, day queries): 4 x 100 queries, whose per-query
+  hits give each front end's paired bootstrap interval against the best of :data:`BASELINES`
+  (:func:`paired_rows`).
 * Nordland ``summer`` -> ``winter`` (64 x 32 thumbnails of every 10th frame, upsampled to
   ``--nordland-width`` px so that the stride-16 map is not 4 x 2; exact frame identity, Recall@1/5):
   held-out the second half of the route, tuning the first half, every ``--nordland-step``-th frame of it
@@ -42,13 +45,21 @@ import torch.nn.functional as F
 from torch import nn
 
 from ..data import ImageSequence, gardens_point_root, nordland, tilde_cameras
-from ..evaluation import d_prime, markdown_table, positives_from_ground_truth, recall_at_k, within_between
+from ..evaluation import (
+    d_prime,
+    markdown_table,
+    paired_ratio_interval,
+    positives_from_ground_truth,
+    recall_at_k,
+    within_between,
+)
 from ..evaluation.figures import plot_metric_bars
 from ..evaluation.outputs import write_json
 from ..frontend import SCALINGS, Frontend
 from .model import EFFICIENTNET_LITE, EfficientNetLite, GeM
 
 __all__ = [
+    "BASELINES",
     "OFFSHELF_BACKBONES",
     "OFFSHELF_FRONTENDS",
     "Benchmarks",
@@ -58,6 +69,7 @@ __all__ = [
     "load_benchmarks",
     "main",
     "offshelf_rows",
+    "paired_rows",
     "recall_pair",
     "tilde_d_prime",
 ]
@@ -70,8 +82,10 @@ OFFSHELF_BACKBONES: tuple[str, ...] = tuple(EFFICIENTNET_LITE)
 GARDENS_POINT_REFERENCES: tuple[str, ...] = ("day_right", "day_left")
 #: Metric columns of a row, in table order.
 METRICS: tuple[str, ...] = (
-    "GP dr R@1", "GP dr R@5", "GP dl R@1", "GP dl R@5", "Nordland R@1", "Nordland R@5", "TILDE d'",
+    "GP dr R@1", "GP dr R@5", "GP dl R@1", "GP dl R@5", "GP pairs R@1", "Nordland R@1", "Nordland R@5", "TILDE d'",
 )  # fmt: skip
+#: The field front ends every other one is compared with, paired by query (:func:`paired_rows`).
+BASELINES: tuple[str, ...] = ("rgb", "clahe", "ciconv_w")
 
 
 @dataclass
@@ -216,7 +230,7 @@ def tilde_d_prime(descs: dict[str, torch.Tensor]) -> float:
 
 def benchmark_metrics(
     gardens_point: dict[str, torch.Tensor], nordland: dict[str, torch.Tensor], tilde: dict[str, torch.Tensor]
-) -> dict[str, float | None]:
+) -> dict[str, object]:
     """The :data:`METRICS` of one front end and backbone from its descriptors (``None`` where a benchmark is
     empty).
 
@@ -226,12 +240,19 @@ def benchmark_metrics(
         tilde: camera name -> descriptors of its frames, or empty.
 
     Returns:
-        Gardens Point Recall@1/5 for both references, Nordland Recall@1/5 and TILDE :math:`d'`.
+        Gardens Point Recall@1/5 for both references, the pooled Recall@1 of the four pairs and its per-query
+        ``hits`` (day -> night for both references, then night -> day), Nordland Recall@1/5 and TILDE
+        :math:`d'`.
     """
-    out: dict[str, float | None] = {}
+    out: dict[str, object] = {}
+    night = gardens_point["night_right"]
     for ref, tag in zip(GARDENS_POINT_REFERENCES, ("dr", "dl"), strict=True):
-        recall = recall_pair(gardens_point[ref], gardens_point["night_right"])
+        recall = recall_pair(gardens_point[ref], night)
         out[f"GP {tag} R@1"], out[f"GP {tag} R@5"] = recall[1], recall[5]
+    directions = [(gardens_point[r], night) for r in GARDENS_POINT_REFERENCES]
+    directions += [(night, gardens_point[r]) for r in GARDENS_POINT_REFERENCES]
+    hits = [int(h) for ref, query in directions for h in (query @ ref.T).argmax(dim=1) == torch.arange(len(query))]
+    out["GP pairs R@1"], out["hits"] = sum(hits) / len(hits), hits
     recall = recall_pair(nordland["summer"], nordland["winter"]) if nordland else {}
     out["Nordland R@1"], out["Nordland R@5"] = recall.get(1), recall.get(5)
     out["TILDE d'"] = tilde_d_prime(tilde) if tilde else None
@@ -274,7 +295,44 @@ def offshelf_rows(
             descs = (row.pop("gp"), row.pop("nordland", {}), row.pop("tilde", {}))
             row.update(benchmark_metrics(*descs))  # type: ignore[arg-type]
             row["seconds"] = round(float(row["seconds"]), 1)  # type: ignore[arg-type]
-    return [{k: row[k] for k in ("backbone", "frontend", *METRICS, "seconds")} for row in rows.values()]
+    return [{k: row[k] for k in ("backbone", "frontend", *METRICS, "seconds", "hits")} for row in rows.values()]
+
+
+def paired_rows(rows: Sequence[dict[str, object]], level: float = 0.95) -> list[dict[str, object]]:
+    """Every front end outside :data:`BASELINES` against the best baseline of its backbone, per metric.
+
+    Args:
+        rows: the rows of :func:`offshelf_rows` (with ``hits``; at least one baseline per backbone).
+        level: coverage of the bootstrap interval.
+
+    Returns:
+        One row per backbone and front end: the best baseline in ``GP pairs R@1`` and the ratio to it with its
+        paired bootstrap interval over the queries (:func:`~illuminv_torch.evaluation.paired_ratio_interval`),
+        and the best baseline in TILDE :math:`d'` and the ratio to it (``None`` without TILDE).
+    """
+    out = []
+    for backbone in dict.fromkeys(str(r["backbone"]) for r in rows):
+        group = [r for r in rows if r["backbone"] == backbone]
+        base = [r for r in group if r["frontend"] in BASELINES]
+        if not base:
+            continue
+        best_gp = max(base, key=lambda r: float(r["GP pairs R@1"]))  # type: ignore[arg-type]
+        with_d = [r for r in base if r["TILDE d'"] is not None]
+        best_d = max(with_d, key=lambda r: float(r["TILDE d'"])) if with_d else None  # type: ignore[arg-type]
+        for row in group:
+            if row["frontend"] in BASELINES:
+                continue
+            interval = paired_ratio_interval(row["hits"], best_gp["hits"], level)  # type: ignore[arg-type]
+            entry: dict[str, object] = {
+                "backbone": backbone, "frontend": row["frontend"], "GP best baseline": best_gp["frontend"],
+                "GP ratio": round(interval.ratio, 3), "GP interval": f"[{interval.low:.3f}, {interval.high:.3f}]",
+                "TILDE best baseline": None, "TILDE ratio": None,
+            }  # fmt: skip
+            if best_d is not None and row["TILDE d'"] is not None:
+                entry["TILDE best baseline"] = best_d["frontend"]
+                entry["TILDE ratio"] = round(float(row["TILDE d'"]) / float(best_d["TILDE d'"]), 3)  # type: ignore[arg-type]
+            out.append(entry)
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -337,6 +395,11 @@ def _report(title: str, seconds: float, rows: list[dict[str, object]], figure: P
         plot_metric_bars(rows, "frontend", metrics, figure, title.replace("; ", "\n"), group="backbone")
     print(f"{title}; {seconds:.0f} s")
     print(markdown_table(rows, ["backbone", "frontend", *METRICS, "seconds"]))
+    paired = paired_rows(rows) if all(r.get("hits") for r in rows) else []
+    if paired:
+        print("\nAgainst the best of " + ", ".join(BASELINES) + " per backbone (GP pairs: 95 % paired bootstrap):")
+        columns = ["backbone", "frontend", "GP best baseline", "GP ratio", "GP interval", "TILDE best baseline"]
+        print(markdown_table(paired, [*columns, "TILDE ratio"]))
 
 
 if __name__ == "__main__":

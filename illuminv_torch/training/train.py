@@ -11,7 +11,8 @@ multi-similarity loss on place-balanced batches, and evaluated on the held-apart
 (``training.eval_nordland``) and by :math:`d'` on held-out TILDE frames (``training.eval_tilde``); rank 0
 prints a Markdown table and writes the rows to the JSON file ``training.output``. With ``--seeds 0,1,2`` every
 setup is run once per seed and a mean ± standard deviation table follows. Frontends without learnable
-parameters are computed once and cached.
+parameters are computed once and cached. A pretrained backbone is frozen unless ``training.backbone_lr`` is
+positive, which fine-tunes its weights end to end at that learning rate (BatchNorm statistics kept).
 """
 
 from __future__ import annotations
@@ -32,11 +33,20 @@ from torch.nn.parallel import DistributedDataParallel
 
 from ..baselines import CIConvW
 from ..config import ConfigError, load_config, setup_entries, training_options
-from ..evaluation import markdown_table, positives_from_ground_truth, recall_at_k, score_vpr
-from .data import EvalSplit, PlaceSet, TildeSplit, load_data, load_nordland, load_tilde, sample_batch
+from ..evaluation import markdown_table, paired_ratio_interval, positives_from_ground_truth, recall_at_k, score_vpr
+from .data import (
+    EvalSplit,
+    PlaceSet,
+    TildeSplit,
+    load_data,
+    load_gardens_point_pairs,
+    load_nordland,
+    load_tilde,
+    sample_batch,
+)
 from .distributed import DistInfo, init_distributed, shutdown_distributed
 from .losses import multi_similarity_loss
-from .model import LUMA, Frontend, PlaceNet, camera_angle, crop
+from .model import LUMA, EfficientNetLite, Frontend, PlaceNet, camera_angle, crop
 from .offshelf import tilde_d_prime
 
 __all__ = [
@@ -46,6 +56,8 @@ __all__ = [
     "camera_angles",
     "evaluate",
     "main",
+    "paired_comparison",
+    "query_hits",
     "run",
     "seed_summary",
     "tilde_separation",
@@ -61,6 +73,7 @@ TABLE_COLUMNS = (
     "R@5",
     "R@10",
     "R@1_tol{t}",
+    "GP pairs R@1",
     "NL R@1",
     "NL R@5",
     "TILDE d'",
@@ -73,7 +86,7 @@ TABLE_COLUMNS = (
     "ciconv_sigma",
 )
 #: The metrics averaged over seeds by :func:`seed_summary`.
-SUMMARY_METRICS = ("R@1", "R@5", "R@10", "R@1_tol{t}", "NL R@1", "NL R@5", "TILDE d'")
+SUMMARY_METRICS = ("R@1", "R@5", "R@10", "R@1_tol{t}", "GP pairs R@1", "NL R@1", "NL R@5", "TILDE d'")
 #: The learned values listed per seed by :func:`seed_summary`.
 LEARNED = ("lam", "cutoff", "gamma", "mask_sigma", "fusion_weights", "ciconv_sigma")
 
@@ -145,7 +158,8 @@ def build_model(setup: dict[str, Any], options: dict[str, Any], angles: Sequence
     torch.manual_seed(options["seed"])
     frontend = build_frontend(setup, options, angles)
     dim = options["embedding_dim"] if setup["train"] else 0
-    return PlaceNet(frontend, setup["backbone"], dim, options["size"])
+    fine_tune = setup["train"] and options["backbone_lr"] > 0
+    return PlaceNet(frontend, setup["backbone"], dim, options["size"], fine_tune)
 
 
 def _embed(
@@ -182,6 +196,29 @@ def evaluate(model: PlaceNet, evaluation: EvalSplit, tolerance: int, device: tor
     out = {f"R@{k}": v for k, v in exact.items()}
     out.update({f"R@{k}_tol{tolerance}": v for k, v in tolerant.items()})
     return out
+
+
+def query_hits(model: PlaceNet, evaluations: Sequence[EvalSplit], device: torch.device) -> list[int]:
+    """Top-1 correctness (exact frame) of every query of every split, in split order: the per-query record
+    a paired comparison of two setups resamples (:func:`~illuminv_torch.evaluation.paired_ratio_interval`).
+
+    Args:
+        model: the trained model.
+        evaluations: the held-apart splits (e.g. :func:`~illuminv_torch.training.data.load_gardens_point_pairs`).
+        device: where to run.
+
+    Returns:
+        0 or 1 per query.
+    """
+    model.eval()
+    hits: list[int] = []
+    for split in evaluations:
+        sim = (
+            _embed(model, split.query, split.query_camera, device)
+            @ _embed(model, split.reference, split.reference_camera, device).T
+        )
+        hits += (sim.argmax(dim=1) == split.ground_truth).int().tolist()
+    return hits
 
 
 def tilde_separation(model: PlaceNet, split: TildeSplit, device: torch.device) -> float:
@@ -264,8 +301,17 @@ def train_model(
     """
     device = info.device
     params_layer = [p for p in model.frontend.parameters() if p.requires_grad]
-    params_rest = [p for n, p in model.named_parameters() if p.requires_grad and not n.startswith("frontend.")]
+    pretrained = isinstance(model.backbone, EfficientNetLite)
+    params_backbone = [p for p in model.backbone.parameters() if p.requires_grad] if pretrained else []
+    params_rest = [
+        p for n, p in model.named_parameters()
+        if p.requires_grad and not n.startswith("frontend.") and not (pretrained and n.startswith("backbone."))
+    ]  # fmt: skip
     groups = [{"params": params_rest, "lr": options["lr"], "weight_decay": options["weight_decay"]}]
+    if params_backbone:
+        groups.append(
+            {"params": params_backbone, "lr": options["backbone_lr"], "weight_decay": options["weight_decay"]}
+        )
     if params_layer:
         groups.append({"params": params_layer, "lr": options["layer_lr"], "weight_decay": 0.0})
     optimizer = torch.optim.AdamW(groups)
@@ -376,6 +422,37 @@ def seed_summary(rows: Sequence[dict[str, object]], tolerance: int) -> list[dict
     return out
 
 
+def paired_comparison(rows: Sequence[dict[str, object]], level: float = 0.95) -> list[dict[str, object]]:
+    """Every setup's pooled Gardens Point pairs R@1 against the best other setup's, paired by query.
+
+    Args:
+        rows: the rows of :func:`run`, each with ``hits`` (per-query top-1 correctness on the
+            ``training.eval_pairs`` splits); every setup run with the same seeds.
+        level: the bootstrap interval's coverage.
+
+    Returns:
+        One row per setup: its R@1 (mean over seeds), the best other setup and its R@1, their ratio and its
+        paired percentile bootstrap interval over queries (:func:`~illuminv_torch.evaluation.paired_ratio_interval`,
+        hits averaged over seeds per query).
+    """
+    names = list(dict.fromkeys(str(r["setup"]) for r in rows if r.get("hits") is not None))
+    hits = {n: torch.tensor([r["hits"] for r in rows if r["setup"] == n], dtype=torch.float64) for n in names}
+    recall = {n: float(h.mean()) for n, h in hits.items()}
+    out = []
+    for name in names:
+        others = [n for n in names if n != name]
+        if not others:
+            break
+        best = max(others, key=recall.__getitem__)
+        interval = paired_ratio_interval(hits[name], hits[best], level)
+        out.append({
+            "setup": name, "R@1": round(recall[name], 4), "best other": best, "other R@1": round(recall[best], 4),
+            "ratio": round(interval.ratio, 3), "95% interval": f"[{interval.low:.3f}, {interval.high:.3f}]",
+            "low": interval.low, "high": interval.high,
+        })  # fmt: skip
+    return out
+
+
 def _short(value: object) -> str:
     if isinstance(value, list):
         return "(" + ", ".join(f"{float(v):.2f}" for v in value) + ")"
@@ -418,12 +495,15 @@ def run(
         torch.set_num_threads(options["threads"])
     start = time.perf_counter()
     train, evaluation = load_data(options)
+    pairs = load_gardens_point_pairs(options, train) if options["eval_pairs"] else []
     route = load_nordland(options, train) if options["eval_nordland"] else None
     tilde = load_tilde(options, train) if options["eval_tilde"] else None
-    splits = [evaluation] + ([route] if route is not None else [])
+    splits = [evaluation, *pairs] + ([route] if route is not None else [])
     angles = camera_angles(train, splits, options["angle_frames"]) if options["angle"] == "camera" else None
     if info.main:
         extra = f"; Nordland {route.name} ({len(route.query)} queries)" if route is not None else ""
+        if pairs:
+            extra += f"; {len(pairs)} Gardens Point pairs ({sum(len(p.query) for p in pairs)} queries)"
         if tilde is not None:
             extra += f"; TILDE d' on {sum(len(v) for v in tilde.images.values())} held-out frames"
         print(
@@ -440,7 +520,9 @@ def run(
     for seed in [options["seed"]] if seeds is None else list(seeds):
         seeded = {**options, "seed": int(seed)}
         for setup in setups:
-            rows.append(_run_setup(setup, seeded, info, train, (evaluation, route, tilde), angles, rank_state))
+            rows.append(
+                _run_setup(setup, seeded, info, train, (evaluation, route, tilde, pairs), angles, rank_state)
+            )
     if info.main:
         t = options["tolerance"]
         print(f"\nRecall on {evaluation.name} (reference->query):")
@@ -450,6 +532,10 @@ def run(
             print(f"Mean ± std over seeds {', '.join(map(str, seeds))}:")  # type: ignore[arg-type]
             metrics = [m.format(t=t) for m in SUMMARY_METRICS if any(m.format(t=t) in r for r in summary)]
             print(markdown_table(summary, ["setup", "seeds", *metrics, "learned"]))
+        paired = paired_comparison(rows) if pairs else None
+        if paired is not None:
+            print("GP pairs R@1 of each setup against the best other (mean over seeds), 95 % paired bootstrap:")
+            print(markdown_table(paired, ["setup", "R@1", "best other", "other R@1", "ratio", "95% interval"]))
         output = Path(options["output"])
         output.parent.mkdir(parents=True, exist_ok=True)
         payload = {
@@ -462,6 +548,7 @@ def run(
             "total_s": round(time.perf_counter() - start, 1),
             "rows": rows,
             "summary": summary,
+            "paired": paired,
         }
         output.write_text(json.dumps(payload, indent=2, default=_json_default) + "\n")
         print(f"wrote {output}")
@@ -473,12 +560,12 @@ def _run_setup(
     options: dict[str, Any],
     info: DistInfo,
     train: PlaceSet,
-    splits: tuple[EvalSplit, EvalSplit | None, TildeSplit | None],
+    splits: tuple[EvalSplit, EvalSplit | None, TildeSplit | None, Sequence[EvalSplit]],
     angles: Sequence[float] | None,
     rank_state: str | Path | None,
 ) -> dict[str, object]:
     """Build, train and evaluate one setup with ``options["seed"]``: its result row."""
-    evaluation, route, tilde = splits
+    evaluation, route, tilde, pairs = splits
     t0 = time.perf_counter()
     row: dict[str, object] = {
         "setup": setup["name"],
@@ -503,6 +590,9 @@ def _run_setup(
             metrics.update({"NL R@1": on_route["R@1"], "NL R@5": on_route["R@5"]})
         if tilde is not None:
             metrics["TILDE d'"] = tilde_separation(model, tilde, info.device)
+        if pairs:
+            hits = query_hits(model, pairs, info.device)
+            metrics["GP pairs R@1"], metrics["hits"] = sum(hits) / len(hits), hits
         values = _layer_values(model.frontend)
         if rank_state is not None:
             folder = Path(rank_state)
