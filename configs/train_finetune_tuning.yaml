@@ -39,7 +39,7 @@ training:
   grey_prob: 0.5
   lr: 0.001
   layer_lr: 0.01
-  backbone_lr: 0.0001
+  backbone_lr: 0.00001
   weight_decay: 0.0001
   embedding_dim: 128
   seed: 0

@@ -11,7 +11,8 @@ Two worker processes, one thread each:
 The fine-tuned rows of both are merged into one mean ± std table (:func:`~illuminv_torch.training.train.
 seed_summary`) and one paired comparison of every front end against the best other
 (:func:`~illuminv_torch.training.train.paired_comparison`), written with the off-the-shelf rows to
-``OUT/comparison.json``.
+``OUT/comparison.json``. Each front end's cost per image (its forward pass alone, one thread, after the workers)
+is measured too, and ``--tables FILE`` writes the two summary tables README shows.
 
 Run: ``python -m illuminv_torch.training.comparison --root ../shared/data --out runs/comparison``
 (``--miniature``: a few frames and 2 training steps, the CI version).
@@ -29,13 +30,18 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+import torch
+
+from ..config import load_config, setup_entries, training_options
 from ..evaluation import markdown_table
-from .train import paired_comparison, seed_summary
+from ..frontend import Frontend
+from .train import build_frontend, paired_comparison, seed_summary
 
 __all__ = ["COMPARED_FRONTENDS", "MINIATURE_TRAINING", "main"]
 
 #: The front ends of the off-the-shelf part: the three of the field and the default layer.
 COMPARED_FRONTENDS: tuple[str, ...] = ("rgb", "clahe", "ciconv_w", "default")
+_D = "TILDE d'"
 _CONFIG = Path(__file__).resolve().parents[2] / "configs" / "train_finetune.yaml"
 #: ``--miniature``: the off-the-shelf command's arguments (4 frames per traverse, season and camera, small images).
 _MINIATURE_OFFSHELF = ["--width", "96", "--nordland-width", "64", "--limit", "4"]
@@ -63,6 +69,58 @@ def _offshelf_command(root: Path, out: Path, miniature: bool) -> list[str]:
     return command + ["--frontends", *COMPARED_FRONTENDS] + (_MINIATURE_OFFSHELF if miniature else [])
 
 
+def frontend_cost(
+    frontends: dict[str, Frontend], size: tuple[int, int] = (180, 320), batch: int = 8
+) -> dict[str, float]:
+    """Milliseconds per image of each front end's forward pass (no gradient, one thread, float32), the median
+    of 5 calls after one warm-up, on a batch of random RGB images of ``size`` (Gardens Point at 320 px)."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    images = torch.rand(batch, 3, *size, generator=torch.Generator().manual_seed(0))
+    out = {}
+    try:
+        for kind, frontend in frontends.items():
+            frontend.eval()
+            times = []
+            with torch.no_grad():
+                for _ in range(6):
+                    start = time.perf_counter()
+                    frontend(images)
+                    times.append(time.perf_counter() - start)
+            out[kind] = 1000.0 * sorted(times[1:])[2] / batch
+    finally:
+        torch.set_num_threads(previous)
+    return out
+
+
+def summary_tables(offshelf: dict, paired: Sequence[dict], cost: dict[str, float], rows: Sequence[dict]) -> str:
+    """The two tables README shows: off the shelf (GP pairs R@1 and TILDE d' per backbone, cost per image) and
+    fine-tuned (mean ± std over seeds, ratio to the best other with its interval)."""
+    backbones = list(dict.fromkeys(str(r["backbone"]) for r in offshelf["rows"]))
+    head = ["front end", *(f"{b[-5:].capitalize()} {m}" for b in backbones for m in ("GP R@1", "TILDE d'"))]
+    lines = ["| " + " | ".join([*head, "ms per image"]) + " |", "|" + "---|" * (len(head) + 1)]
+    for kind in dict.fromkeys(str(r["frontend"]) for r in offshelf["rows"]):
+        cells = [kind]
+        for b in backbones:
+            row = next(r for r in offshelf["rows"] if r["backbone"] == b and r["frontend"] == kind)
+            d = row[_D]
+            cells += [f"{row['GP pairs R@1']:.3f}", "" if d is None else f"{d:.2f}"]
+        lines.append("| " + " | ".join([*cells, f"{cost[kind]:.1f}" if kind in cost else ""]) + " |")
+    frontends = {str(r["setup"]): str(r["frontend"]) for r in rows}
+    summary = {str(s["setup"]): s for s in seed_summary(rows, 2)}
+    lines += [
+        "",
+        "| front end (fine-tuned) | GP R@1 | × best other [95 % interval] | NL R@1 | TILDE d' | ms per image |",
+        "|---|---|---|---|---|---|",
+    ]
+    for p in paired:
+        s, kind = summary[str(p["setup"])], frontends[str(p["setup"])]
+        ratio = f"{p['ratio']:.2f} × {frontends[str(p['best other'])]} {p['95% interval']}"
+        ms = f"{cost[kind]:.1f}" if kind in cost else ""
+        lines.append(f"| {kind} | {s['GP pairs R@1']} | {ratio} | {s['NL R@1']} | {s[_D]} | {ms} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: run both parts, print the merged tables, write ``OUT/comparison.json``."""
     parser = argparse.ArgumentParser(
@@ -75,6 +133,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--config", type=Path, default=_CONFIG, help="the fine-tuning configuration")
     parser.add_argument("--seeds", default="0,1,2", help="fine-tuning seeds, comma-separated (0,1,2)")
     parser.add_argument("--miniature", action="store_true", help="a few frames and 2 steps (the CI version)")
+    parser.add_argument("--tables", type=Path, help="also write README's two summary tables to this file")
     args = parser.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
     args.out.mkdir(parents=True, exist_ok=True)
@@ -105,15 +164,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     tolerance = json.loads(first.read_text())["options"]["tolerance"]
     summary, paired = seed_summary(rows, tolerance), paired_comparison(rows)
     seconds = round(time.monotonic() - start, 1)
+    offshelf = json.loads((args.out / "offshelf.json").read_text())
+    config = load_config(args.config)
+    options, setups = training_options(config), {s["frontend"]: s for s in setup_entries(config)}
+    frontends = {k: Frontend(k) for k in COMPARED_FRONTENDS}
+    cost = frontend_cost(frontends | {k: build_frontend(s, options, None) for k, s in setups.items()})
+    tables = summary_tables(offshelf, paired, cost, rows)
     print((args.out / "offshelf.txt").read_text())
     print(f"Fine-tuned end to end, mean ± std over seeds {args.seeds}:")
     print(markdown_table(summary, ["setup", "seeds", "GP pairs R@1", "R@1", "NL R@1", "TILDE d'", "learned"]))
     print("GP pairs R@1 of each front end against the best other (mean over seeds), 95 % paired bootstrap:")
     print(markdown_table(paired, ["setup", "R@1", "best other", "other R@1", "ratio", "95% interval"]))
-    print(f"whole comparison: {seconds:.0f} s wall on 2 worker processes of one thread")
-    offshelf = json.loads((args.out / "offshelf.json").read_text())
-    payload = {"seconds": seconds, "offshelf": offshelf, "finetune": {"rows": rows, "summary": summary,
-                                                                     "paired": paired}}  # fmt: skip
+    print(f"whole comparison: {seconds:.0f} s wall on 2 worker processes of one thread\n")
+    print(tables)
+    if args.tables:
+        args.tables.write_text(tables)
+    payload = {"seconds": seconds, "cost_ms_per_image": cost, "offshelf": offshelf,
+               "finetune": {"rows": rows, "summary": summary, "paired": paired}}  # fmt: skip
     (args.out / "comparison.json").write_text(json.dumps(payload, indent=1) + "\n")
     return 0
 
