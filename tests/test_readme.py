@@ -141,3 +141,12 @@ def test_readme_speed_table_is_the_benchmark_output():
     lines = README.split("<!-- speed table:", 1)[1].splitlines()[1:]
     start = next(i for i, ln in enumerate(lines) if ln.strip())
     assert lines[start : start + len(written)] == written
+
+
+def test_readme_frontend_tables_are_the_comparison_output():
+    """README's two front-end tables are the ones ``python -m illuminv_torch.training.comparison --tables
+    docs/frontend_tables.md`` wrote."""
+    written = (ROOT / "docs" / "frontend_tables.md").read_text().strip().splitlines()
+    lines = README.split("<!-- front-end tables:", 1)[1].splitlines()[1:]
+    start = next(i for i, ln in enumerate(lines) if ln.strip())
+    assert lines[start : start + len(written)] == written
