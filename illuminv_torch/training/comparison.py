@@ -35,7 +35,7 @@ import torch
 from ..config import load_config, setup_entries, training_options
 from ..evaluation import markdown_table
 from ..frontend import Frontend
-from .train import build_frontend, paired_comparison, seed_summary
+from .train import _seed_list, build_frontend, paired_comparison, seed_summary
 
 __all__ = ["COMPARED_FRONTENDS", "MINIATURE_TRAINING", "main"]
 
@@ -93,9 +93,12 @@ def frontend_cost(
     return out
 
 
-def summary_tables(offshelf: dict, paired: Sequence[dict], cost: dict[str, float], rows: Sequence[dict]) -> str:
+def summary_tables(
+    offshelf: dict, summary: Sequence[dict], paired: Sequence[dict], cost: dict[str, float], rows: Sequence[dict]
+) -> str:
     """The two tables README shows: off the shelf (GP pairs R@1 and TILDE d' per backbone, cost per image) and
-    fine-tuned (mean ± std over seeds, ratio to the best other with its interval)."""
+    fine-tuned (the mean ± std of :func:`~illuminv_torch.training.train.seed_summary`, the ratio to the best
+    other with its interval from :func:`~illuminv_torch.training.train.paired_comparison`, cost per image)."""
     backbones = list(dict.fromkeys(str(r["backbone"]) for r in offshelf["rows"]))
     head = ["front end", *(f"{b[-5:].capitalize()} {m}" for b in backbones for m in ("GP R@1", "TILDE d'"))]
     lines = ["| " + " | ".join([*head, "ms per image"]) + " |", "|" + "---|" * (len(head) + 1)]
@@ -107,14 +110,14 @@ def summary_tables(offshelf: dict, paired: Sequence[dict], cost: dict[str, float
             cells += [f"{row['GP pairs R@1']:.3f}", "" if d is None else f"{d:.2f}"]
         lines.append("| " + " | ".join([*cells, f"{cost[kind]:.1f}" if kind in cost else ""]) + " |")
     frontends = {str(r["setup"]): str(r["frontend"]) for r in rows}
-    summary = {str(s["setup"]): s for s in seed_summary(rows, 2)}
+    by_setup = {str(s["setup"]): s for s in summary}
     lines += [
         "",
         "| front end (fine-tuned) | GP R@1 | × best other [95 % interval] | NL R@1 | TILDE d' | ms per image |",
         "|---|---|---|---|---|---|",
     ]
     for p in paired:
-        s, kind = summary[str(p["setup"])], frontends[str(p["setup"])]
+        s, kind = by_setup[str(p["setup"])], frontends[str(p["setup"])]
         ratio = f"{p['ratio']:.2f} × {frontends[str(p['best other'])]} {p['95% interval']}"
         ms = f"{cost[kind]:.1f}" if kind in cost else ""
         lines.append(f"| {kind} | {s['GP pairs R@1']} | {ratio} | {s['NL R@1']} | {s[_D]} | {ms} |")
@@ -131,11 +134,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--root", type=Path, default=Path("../shared/data"), help="the shared data folder")
     parser.add_argument("--out", type=Path, default=Path("runs/comparison"), help="output folder")
     parser.add_argument("--config", type=Path, default=_CONFIG, help="the fine-tuning configuration")
-    parser.add_argument("--seeds", default="0,1,2", help="fine-tuning seeds, comma-separated (0,1,2)")
+    parser.add_argument(
+        "--seeds", type=_seed_list, default=[0, 1, 2], help="fine-tuning seeds, comma-separated (0,1,2)"
+    )
     parser.add_argument("--miniature", action="store_true", help="a few frames and 2 steps (the CI version)")
     parser.add_argument("--tables", type=Path, help="also write README's two summary tables to this file")
     args = parser.parse_args(argv)
-    seeds = [int(s) for s in args.seeds.split(",")]
+    seeds = args.seeds
     args.out.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     start = time.monotonic()
@@ -169,9 +174,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     options, setups = training_options(config), {s["frontend"]: s for s in setup_entries(config)}
     frontends = {k: Frontend(k) for k in COMPARED_FRONTENDS}
     cost = frontend_cost(frontends | {k: build_frontend(s, options, None) for k, s in setups.items()})
-    tables = summary_tables(offshelf, paired, cost, rows)
+    tables = summary_tables(offshelf, summary, paired, cost, rows)
     print((args.out / "offshelf.txt").read_text())
-    print(f"Fine-tuned end to end, mean ± std over seeds {args.seeds}:")
+    print(f"Fine-tuned end to end, mean ± std over seeds {', '.join(map(str, seeds))}:")
     print(markdown_table(summary, ["setup", "seeds", "GP pairs R@1", "R@1", "NL R@1", "TILDE d'", "learned"]))
     print("GP pairs R@1 of each front end against the best other (mean over seeds), 95 % paired bootstrap:")
     print(markdown_table(paired, ["setup", "R@1", "best other", "other R@1", "ratio", "95% interval"]))
