@@ -71,7 +71,7 @@ class TestPairedRatioInterval:
         assert paired_ratio_interval(a, a, resamples=200)[:3] == (1.0, 1.0, 1.0)
 
     def test_exception(self) -> None:
-        with pytest.raises(ValueError, match=r"on the same queries, got 3 and 4"):
+        with pytest.raises(ValueError, match=r"hits and baseline must be on the same queries, got 3 and 4"):
             paired_ratio_interval(np.ones(3), np.ones(4))
         with pytest.raises(ValueError, match=r"hits must be per-query hits, shape \(Q,\) or \(seeds, Q\)"):
             paired_ratio_interval(np.ones((2, 2, 2)), np.ones(2))
@@ -79,7 +79,7 @@ class TestPairedRatioInterval:
             paired_ratio_interval(np.ones(2), np.array([1.0, np.nan]))
         with pytest.raises(ValueError, match=r"hits must hold hits in \[0, 1\]"):
             paired_ratio_interval(np.array([2, 0]), np.ones(2))
-        with pytest.raises(ValueError, match="the baseline has no hit"):
+        with pytest.raises(ValueError, match="the baseline has no hit: the ratio is undefined"):
             paired_ratio_interval(np.ones(3), np.zeros(3))
         with pytest.raises(ValueError, match=r"level must be in \(0, 1\), got 1.5"):
             paired_ratio_interval(np.ones(3), np.ones(3), level=1.5)

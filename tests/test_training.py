@@ -264,7 +264,7 @@ def test_eval_pairs_and_backbone_lr_are_checked():
         training_options(load_config({"training": {"eval_pairs": [["day_right", "dusk"]]}}))
     with pytest.raises(ConfigError, match=r"training.eval_pairs\[0\] needs at least two different traverses"):
         training_options(load_config({"training": {"eval_pairs": [["day_right", "day_right"]]}}))
-    with pytest.raises(ConfigError, match=r"training.eval_pairs must be null or a non-empty list"):
+    with pytest.raises(ConfigError, match=re.escape("must be null or a non-empty list of [reference, query] pairs")):
         training_options(load_config({"training": {"eval_pairs": []}}))
     with pytest.raises(ConfigError, match=r"training.backbone_lr"):
         training_options(load_config({"training": {"backbone_lr": -1.0}}))

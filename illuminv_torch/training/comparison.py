@@ -35,7 +35,7 @@ import torch
 from ..config import load_config, setup_entries, training_options
 from ..evaluation import markdown_table
 from ..frontend import Frontend
-from .train import _seed_list, build_frontend, paired_comparison, seed_summary
+from .train import build_frontend, paired_comparison, seed_list, seed_summary
 
 __all__ = ["COMPARED_FRONTENDS", "MINIATURE_TRAINING", "main"]
 
@@ -135,7 +135,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("runs/comparison"), help="output folder")
     parser.add_argument("--config", type=Path, default=_CONFIG, help="the fine-tuning configuration")
     parser.add_argument(
-        "--seeds", type=_seed_list, default=[0, 1, 2], help="fine-tuning seeds, comma-separated (0,1,2)"
+        "--seeds", type=seed_list, default=[0, 1, 2], help="fine-tuning seeds, comma-separated (0,1,2)"
     )
     parser.add_argument("--miniature", action="store_true", help="a few frames and 2 steps (the CI version)")
     parser.add_argument("--tables", type=Path, help="also write README's two summary tables to this file")

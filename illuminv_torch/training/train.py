@@ -59,6 +59,7 @@ __all__ = [
     "paired_comparison",
     "query_hits",
     "run",
+    "seed_list",
     "seed_summary",
     "tilde_separation",
     "train_model",
@@ -620,8 +621,8 @@ def _json_default(value: object) -> object:
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
-def _seed_list(text: str) -> list[int]:
-    """``--seeds``: comma-separated integers >= 0."""
+def seed_list(text: str) -> list[int]:
+    """``--seeds``: comma-separated integers >= 0 (an ``argparse`` type)."""
     parts = [p.strip() for p in text.split(",") if p.strip()]
     if not parts or not all(p.isdigit() for p in parts):
         raise argparse.ArgumentTypeError(
@@ -650,7 +651,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rank-state", default=None, help="folder for every rank's final state (DDP checks)")
     parser.add_argument(
         "--seeds",
-        type=_seed_list,
+        type=seed_list,
         default=None,
         help="comma-separated seeds: run every setup once per seed, then mean ± std",
     )
