@@ -295,8 +295,7 @@ def _eval_pairs(key: str, value: object) -> list[list[str]] | None:
     for i, pair in enumerate(value):
         if not (isinstance(pair, (list, tuple)) and len(pair) == 2):
             raise ConfigError(f"{key}[{i}] must be a [reference, query] pair of traverses, got {pair!r}")
-        names = _traverses(f"{key}[{i}]", pair)
-        out.append(names)
+        out.append(_traverses(f"{key}[{i}]", pair))
     return out
 
 

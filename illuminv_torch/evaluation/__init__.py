@@ -20,6 +20,7 @@ from .metrics import (
     positives_from_ground_truth,
     precision_recall,
     recall_at_k,
+    top1_hits,
     within_between,
 )
 from .report import markdown_table
@@ -77,6 +78,7 @@ __all__ = [
     "split_matching_spec",
     "thumbnail_descriptor",
     "to_uint8",
+    "top1_hits",
     "wiener_cutoff",
     "within_between",
 ]

@@ -29,6 +29,7 @@ __all__ = [
     "positives_from_ground_truth",
     "precision_recall",
     "recall_at_k",
+    "top1_hits",
     "within_between",
 ]
 
@@ -79,6 +80,24 @@ def recall_at_k(
         kk = min(k, similarity.shape[1])
         out[int(k)] = float(hit[:, :kk].any(1).float().mean()) if hit.shape[0] else float("nan")
     return out
+
+
+def top1_hits(similarity: torch.Tensor, ground_truth: torch.Tensor) -> list[int]:
+    """Per query, 1 if its most similar reference is its ground-truth reference, else 0 (exact Recall@1 per
+    query, the record a paired comparison resamples).
+
+    Args:
+        similarity: query x reference similarities, :math:`(N_q, N_r)`.
+        ground_truth: the reference index of each query, :math:`(N_q,)`.
+
+    Returns:
+        One 0 or 1 per query.
+
+    Example:
+        >>> top1_hits(torch.tensor([[0.9, 0.1], [0.8, 0.2]]), torch.tensor([0, 1]))
+        [1, 0]
+    """
+    return (similarity.argmax(dim=1) == ground_truth).int().tolist()
 
 
 @dataclass(frozen=True)

@@ -150,7 +150,10 @@ def load_data(options: dict[str, Any]) -> tuple[PlaceSet, EvalSplit]:
         source,
         cameras,
     )
-    return train, _gardens_point_split(gp, train, options["eval_reference"], options["eval_query"], options, cache)
+    ref_name, query_name = options["eval_reference"], options["eval_query"]
+    frames = range(e0, e1)
+    images = {name: _traverse(gp, name, frames, "eval_frames", cache) for name in (ref_name, query_name)}
+    return train, _gardens_point_split(train, ref_name, query_name, images, frames)
 
 
 def _traverse(gp: Path, name: str, frames: range, setting: str, cache: tuple[int, int]) -> torch.Tensor:
@@ -167,11 +170,10 @@ def _traverse(gp: Path, name: str, frames: range, setting: str, cache: tuple[int
 
 
 def _gardens_point_split(
-    gp: Path, train: PlaceSet, ref_name: str, query_name: str, options: dict[str, Any], cache: tuple[int, int]
+    train: PlaceSet, ref_name: str, query_name: str, images: dict[str, torch.Tensor], frames: range
 ) -> EvalSplit:
-    """``ref_name`` -> ``query_name`` on ``training.eval_frames``; traverses not trained on are appended to
-    ``train.cameras``."""
-    e0, e1 = options["eval_frames"]
+    """``ref_name`` -> ``query_name`` on ``frames`` of the loaded traverses ``images``; traverses not trained on
+    are appended to ``train.cameras``."""
     split_cams = []
     for name in (ref_name, query_name):
         key = f"gardens_point/{name}"
@@ -179,10 +181,10 @@ def _gardens_point_split(
             train.cameras.append(key)
         split_cams.append(train.cameras.index(key))
     return EvalSplit(
-        f"{ref_name}->{query_name} frames {e0}-{e1 - 1}",
-        _traverse(gp, ref_name, range(e0, e1), "eval_frames", cache),
-        _traverse(gp, query_name, range(e0, e1), "eval_frames", cache),
-        torch.arange(e1 - e0),
+        f"{ref_name}->{query_name} frames {frames.start}-{frames.stop - 1}",
+        images[ref_name],
+        images[query_name],
+        torch.arange(len(frames)),
         split_cams[0],
         split_cams[1],
     )
@@ -200,12 +202,16 @@ def load_gardens_point_pairs(options: dict[str, Any], train: PlaceSet) -> list[E
         train: the training set (its ``cameras`` list is extended by traverses not trained on).
 
     Returns:
-        The splits, in the order of ``eval_pairs``; ground truth is frame identity.
+        The splits, in the order of ``eval_pairs``; ground truth is frame identity. Each traverse is read once,
+        and the splits that use it share its tensor.
     """
     h, w = options["size"]
     cache = (h + 2 * options["pad"], w + 2 * options["pad"])
     gp = gardens_point_root(Path(options["data_root"]) / "gardens_point")
-    return [_gardens_point_split(gp, train, ref, query, options, cache) for ref, query in options["eval_pairs"]]
+    frames = range(*options["eval_frames"])
+    names = dict.fromkeys(name for pair in options["eval_pairs"] for name in pair)
+    images = {name: _traverse(gp, name, frames, "eval_frames", cache) for name in names}
+    return [_gardens_point_split(train, ref, query, images, frames) for ref, query in options["eval_pairs"]]
 
 
 @dataclass

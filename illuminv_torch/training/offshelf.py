@@ -51,6 +51,7 @@ from ..evaluation import (
     paired_ratio_interval,
     positives_from_ground_truth,
     recall_at_k,
+    top1_hits,
     within_between,
 )
 from ..evaluation.figures import plot_metric_bars
@@ -251,7 +252,7 @@ def benchmark_metrics(
         out[f"GP {tag} R@1"], out[f"GP {tag} R@5"] = recall[1], recall[5]
     directions = [(gardens_point[r], night) for r in GARDENS_POINT_REFERENCES]
     directions += [(night, gardens_point[r]) for r in GARDENS_POINT_REFERENCES]
-    hits = [int(h) for ref, query in directions for h in (query @ ref.T).argmax(dim=1) == torch.arange(len(query))]
+    hits = [h for ref, query in directions for h in top1_hits(query @ ref.T, torch.arange(len(query)))]
     out["GP pairs R@1"], out["hits"] = sum(hits) / len(hits), hits
     recall = recall_pair(nordland["summer"], nordland["winter"]) if nordland else {}
     out["Nordland R@1"], out["Nordland R@5"] = recall.get(1), recall.get(5)

@@ -33,7 +33,14 @@ from torch.nn.parallel import DistributedDataParallel
 
 from ..baselines import CIConvW
 from ..config import ConfigError, load_config, setup_entries, training_options
-from ..evaluation import markdown_table, paired_ratio_interval, positives_from_ground_truth, recall_at_k, score_vpr
+from ..evaluation import (
+    markdown_table,
+    paired_ratio_interval,
+    positives_from_ground_truth,
+    recall_at_k,
+    score_vpr,
+    top1_hits,
+)
 from .data import (
     EvalSplit,
     PlaceSet,
@@ -203,6 +210,9 @@ def query_hits(model: PlaceNet, evaluations: Sequence[EvalSplit], device: torch.
     """Top-1 correctness (exact frame) of every query of every split, in split order: the per-query record
     a paired comparison of two setups resamples (:func:`~illuminv_torch.evaluation.paired_ratio_interval`).
 
+    Each camera's images are embedded once: the splits of one camera hold the same frames (as
+    :func:`~illuminv_torch.training.data.load_gardens_point_pairs` builds them).
+
     Args:
         model: the trained model.
         evaluations: the held-apart splits (e.g. :func:`~illuminv_torch.training.data.load_gardens_point_pairs`).
@@ -212,13 +222,17 @@ def query_hits(model: PlaceNet, evaluations: Sequence[EvalSplit], device: torch.
         0 or 1 per query.
     """
     model.eval()
+    embedded: dict[int, torch.Tensor] = {}
+
+    def embed(images: torch.Tensor, camera: int) -> torch.Tensor:
+        if camera not in embedded:
+            embedded[camera] = _embed(model, images, camera, device)
+        return embedded[camera]
+
     hits: list[int] = []
     for split in evaluations:
-        sim = (
-            _embed(model, split.query, split.query_camera, device)
-            @ _embed(model, split.reference, split.reference_camera, device).T
-        )
-        hits += (sim.argmax(dim=1) == split.ground_truth).int().tolist()
+        sim = embed(split.query, split.query_camera) @ embed(split.reference, split.reference_camera).T
+        hits += top1_hits(sim, split.ground_truth)
     return hits
 
 
