@@ -4,7 +4,8 @@ For each camera (chamonix, courbevoie, frankfurt): 8 frames spread over the time
 the file name, every ((n - 1) / 7)-th), at <= 640 px width, all 28 pairs. A correct match is a ratio-test
 (0.8) match whose two keypoints lie < 4 px apart (pixel-aligned fixed cameras). SIFT keeps 4000 keypoints, ORB
 2000 (Hamming). Every candidate 8-bit image is computed from the layer's outputs (nu, I'', mu); the baselines
-are the grey luma and OpenCV CLAHE (clip 2, 8 x 8 tiles) of it.
+are the grey luma and OpenCV CLAHE (clip 2, 8 x 8 tiles) of it, and for reading (never chosen) CLAHE followed by
+each binomial smoothing of the grid.
 
 Choice rule (fixed before any held-out number): for each held-out camera, the candidate with the highest
 mean over the two other cameras and over SIFT and ORB of log(correct matches / CLAHE's); the final default is the
@@ -55,7 +56,7 @@ def pick_frames(stems: list[str], n: int = FRAMES) -> list[int]:
 
 def mm(x: np.ndarray, low: float = 0.5, high: float = 99.5) -> np.ndarray:
     t = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))[None, None]
-    return to_uint8(t, equalize=False, low=low, high=high, highpass=None)[0, 0].numpy()
+    return to_uint8(t, equalize=False, low=low, high=high, highpass=None, smooth=None)[0, 0].numpy()
 
 
 def gauss(x: np.ndarray, cycles: float) -> np.ndarray:
@@ -109,6 +110,16 @@ def clahe(u8: np.ndarray, clip: float = 2.0) -> np.ndarray:
     return cv2.createCLAHE(clipLimit=clip, tileGridSize=(8, 8)).apply(u8)
 
 
+def u8(x: np.ndarray, smooth: int | None = None) -> np.ndarray:
+    """The library's 8-bit stage with its defaults (min-max, contrast-limited equalisation, clip 3), smoothed."""
+    return to_uint8(torch.from_numpy(np.ascontiguousarray(x))[None, None], smooth=smooth)[0, 0].numpy()
+
+
+def binomial(x: np.ndarray, size: int) -> np.ndarray:
+    """The binomial smoothing of ``to_uint8(..., smooth=size)`` applied to an 8-bit image."""
+    return cv2.GaussianBlur(x, (size, size), 0)
+
+
 def before(x: np.ndarray) -> np.ndarray:
     """The earlier default 8-bit output: a high-pass at 40 cycles per width, the min-max, kornia's CLAHE (clip 3)."""
     t = torch.from_numpy(np.ascontiguousarray(x))[None, None]
@@ -144,8 +155,9 @@ REFERENCE: dict[str, Candidate] = {  # not of the layer: for reading the table o
     "raw_eq": same(lambda s: cv2.equalizeHist(s["grey_u8"])),
 }
 #: The grid the default is chosen from: global maps of the layer's outputs (a high-pass, percentiles of the
-#: min-max, histogram equalisation, contrast-limited equalisation ``ceqC`` with clip limit C x the mean bin count),
-#: all within the cost goal (<= 0.5 x OpenCV CLAHE per image).
+#: min-max, histogram equalisation, contrast-limited equalisation ``ceqC`` with clip limit C x the mean bin count,
+#: the binomial smoothing ``_sK`` of ``to_uint8(..., smooth=K)`` after it), all within the cost goal
+#: (<= 0.5 x OpenCV CLAHE per image).
 CANDIDATES: dict[str, Candidate] = {
     "I''": BASELINES["I''"],
     "I''_p2": same(lambda s: mm(s["fused"], 2, 98)),
@@ -170,6 +182,18 @@ CANDIDATES: dict[str, Candidate] = {
     "nu_c1_eq": same(lambda s: cv2.equalizeHist(mm(s["nu_c1"]))),
     "nu_c1_ceq3": same(lambda s: ceq(mm(s["nu_c1"]), 3)),
     "nu_c5_ceq3": same(lambda s: ceq(mm(s["nu_c5"]), 3)),
+    "I''_ceq3_s3": same(lambda s: u8(s["fused"], 3)),
+    "I''_ceq3_s5": same(lambda s: u8(s["fused"], 5)),
+    "nu_c5_ceq3_s3": same(lambda s: u8(s["nu_c5"], 3)),
+    "nu_c5_ceq3_s5": same(lambda s: u8(s["nu_c5"], 5)),
+    "nu_c8_ceq3_s3": same(lambda s: u8(s["nu_c8"], 3)),
+    "nu_c8_ceq3_s5": same(lambda s: u8(s["nu_c8"], 5)),
+}
+#: CLAHE followed by each smoothing of the grid (the share of a smoothed candidate's gain that the smoothing
+#: alone gives a baseline); never chosen.
+SMOOTHED_CLAHE: dict[str, Candidate] = {
+    "clahe_s3": same(lambda s: binomial(clahe(s["grey_u8"]), 3)),
+    "clahe_s5": same(lambda s: binomial(clahe(s["grey_u8"]), 5)),
 }
 #: Local normalisations of I'' tried beside the grid (``--explored``): each costs about one CLAHE or more, over the
 #: cost goal, so none is chosen; ``I''_clahe`` (OpenCV CLAHE, clip 2, on the min-max of I'') is always run, as the
@@ -184,7 +208,7 @@ EXPLORED: dict[str, Candidate] = {
     "I''_tile8": same(lambda s: mm(tile_norm(s["fused"], 8))),
     "I''_rank3": same(lambda s: rank(s["fused"], 3)),
 }
-ROWS = ["raw", "clahe", "nu", "I''", "I''_before", "I''_clahe"]
+ROWS = ["raw", "clahe", "clahe_s3", "clahe_s5", "nu", "I''", "I''_before", "I''_clahe"]
 
 
 def load_camera(root: Path, name: str, width: int) -> tuple[list[str], Image]:
@@ -196,10 +220,11 @@ def load_camera(root: Path, name: str, width: int) -> tuple[list[str], Image]:
         nu = IlluminationInvariant(output="nu")(images)
         fused = IlluminationInvariant()(images)
         extra = {
-            "fused_sr": IlluminationInvariant(fusion=FusionSettings(shadow_removal=1.0))(images),
+            "fused_sr": IlluminationInvariant(fusion=FusionSettings(shadow_compensation=1.0))(images),
             "fused_w": IlluminationInvariant(fusion=FusionSettings(weights=(1.0, 0.5)))(images),
             "nu_c1": IlluminationInvariant(WienerSettings(cutoff=1.0), output="nu")(images),
             "nu_c5": IlluminationInvariant(WienerSettings(cutoff=5.5), output="nu")(images),
+            "nu_c8": IlluminationInvariant(WienerSettings(cutoff=8.0), output="nu")(images),
         }
     mu = represent("mu", images)
     grey = represent("raw", images)
@@ -266,7 +291,7 @@ def main() -> int:
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
     print(f"{platform.processor() or platform.machine()}, torch {torch.__version__}, opencv {cv2.__version__}, 1 thread")
-    cands = {**BASELINES, **CANDIDATES, "I''_clahe": EXPLORED["I''_clahe"]}
+    cands = {**BASELINES, **CANDIDATES, **SMOOTHED_CLAHE, "I''_clahe": EXPLORED["I''_clahe"]}
     if args.explored:
         cands |= {**REFERENCE, **EXPLORED}
     scores, frames = {}, {}

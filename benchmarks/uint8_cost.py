@@ -1,13 +1,13 @@
 """Cost of the 8-bit keypoint output against OpenCV CLAHE, per 480 x 640 image on CPU, paired in one run.
 
-Times ``illuminv_torch.to_uint8(I'')`` (I'' = ``IlluminationInvariant()(x)``, computed once outside the timing)
-and ``cv2.createCLAHE(2, (8, 8)).apply`` on the 8-bit grey of the same image (the stages ``to_uint8`` and
-``clahe`` of ``stages.py``, which ``run.py``'s speed table times too), interleaved so that load from other
-jobs hits both alike: alternating call by call (each call finds its data evicted by the other's) and in blocks
-of 20 calls (warm caches, as in a loop over frames). Reports the median of each and their ratio, on the wall
-clock and on the process CPU clock (``time.process_time``, all its threads; robust to other jobs on a loaded
-machine). The image is a TILDE frame
-resized to 480 x 640 when ``--root`` holds the data, otherwise a synthetic textured scene.
+Times the 8-bit stage of ``illuminv_torch.keypoint_image``, ``to_uint8(nu)`` with its defaults (nu = the layer's
+reflectance at ``KEYPOINT_CUTOFF``, computed once outside the timing), and
+``cv2.createCLAHE(2, (8, 8)).apply`` on the 8-bit grey of the same image (the stage ``clahe`` of ``stages.py``),
+interleaved so that load from other jobs hits both alike: alternating call by call (each call finds its data
+evicted by the other's) and in blocks of 20 calls (warm caches, as in a loop over frames). Reports the median of
+each and their ratio, on the wall clock and on the process CPU clock (``time.process_time``, all its threads;
+robust to other jobs on a loaded machine). The image is a TILDE frame resized to 480 x 640 when ``--root`` holds
+the data, otherwise a synthetic textured scene.
 
     python benchmarks/uint8_cost.py --root ../shared/data --threads 1
 """
@@ -28,6 +28,9 @@ import torch
 sys.path[:0] = [str(Path(__file__).resolve().parents[1]), str(Path(__file__).resolve().parent)]
 
 import stages
+
+import illuminv_torch as il
+from illuminv_torch.output import KEYPOINT_CUTOFF
 
 
 def test_image(root: Path) -> tuple[torch.Tensor, str]:
@@ -51,7 +54,9 @@ def main() -> int:
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
     image, source = test_image(args.root)
-    calls = {"ours": stages.STAGES["to_uint8"][0](image), "clahe": stages.STAGES["clahe"][0](image)}
+    with torch.no_grad():
+        nu = il.IlluminationInvariant(il.WienerSettings(cutoff=KEYPOINT_CUTOFF), output="nu")(image)
+    calls = {"ours": lambda: il.to_uint8(nu), "clahe": stages.STAGES["clahe"][0](image)}
     times: dict[str, list[float]] = {f"{m} {c} {n}": [] for m in ("alternating", "blocks") for c in ("wall", "cpu")
                                      for n in calls}
     for _ in range(20):  # warm-up
@@ -79,7 +84,7 @@ def main() -> int:
     for mode in ("alternating", "blocks"):
         for clock in ("wall", "cpu"):
             a, b = med[f"{mode} {clock} ours"], med[f"{mode} {clock} clahe"]
-            print(f"{mode:11s} {clock:4s} clock: to_uint8(I'') {a:.3f} ms   cv2 CLAHE {b:.3f} ms   "
+            print(f"{mode:11s} {clock:4s} clock: keypoint 8 bits {a:.3f} ms   cv2 CLAHE {b:.3f} ms   "
                   f"ratio {a / b:.2f} (goal <= 0.5)")
     return 0
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
+from scipy.ndimage import correlate1d
 
 import illuminv_torch
 from illuminv_torch import IlluminationInvariant, keypoint_image, to_uint8
@@ -31,7 +32,7 @@ def _torch_path(x: torch.Tensor, **kwargs) -> torch.Tensor:
 class TestToUint8:
     def test_plain_matches_numpy_percentile_min_max(self):
         x = torch.randn(3, 1, 40, 50, dtype=torch.float64) * 7 - 2
-        out = to_uint8(x, equalize=False)
+        out = to_uint8(x, equalize=False, smooth=None)
         assert out.dtype == torch.uint8 and out.shape == (3, 1, 40, 50)
         for b in range(3):
             a = x[b, 0].numpy()
@@ -39,8 +40,8 @@ class TestToUint8:
             expected = np.clip(np.rint((a - lo) * 255.0 / (hi - lo)), 0, 255)
             assert np.abs(out[b, 0].numpy().astype(int) - expected.astype(int)).max() <= 1
         # invariant to the scale and offset of the representation (up to float rounding at a half code)
-        assert (to_uint8(3 * x + 5, equalize=False).int() - out.int()).abs().max() <= 1
-        assert (to_uint8(torch.zeros(2, 1, 4, 4)) == 0).all()
+        assert (to_uint8(3 * x + 5, equalize=False, smooth=None).int() - out.int()).abs().max() <= 1
+        assert (to_uint8(torch.zeros(2, 1, 4, 4), smooth=None) == 0).all()
         assert np.array_equal(to_uint8_array(x[0]), out[0, 0].numpy())  # the evaluation's NumPy view
 
     def test_equalisation_of_known_histograms(self):
@@ -48,16 +49,20 @@ class TestToUint8:
         # equalisation is the identity; two levels go to 0 and 255; three levels in counts 1:2:1 go to 0, 170, 255
         full = {"low": 0, "high": 100, "clip": None}
         ramp = torch.arange(256, dtype=torch.float64).repeat(8).view(1, 1, 16, 128)
-        assert torch.equal(to_uint8(ramp, **full), ramp.to(torch.uint8))
-        assert torch.equal(to_uint8(ramp, low=0, high=100, clip=3), ramp.to(torch.uint8))  # nothing to clip
+        assert torch.equal(to_uint8(ramp, **full, smooth=None), ramp.to(torch.uint8))
+        assert torch.equal(
+            to_uint8(ramp, low=0, high=100, clip=3, smooth=None), ramp.to(torch.uint8)
+        )  # nothing to clip
         two = torch.zeros(1, 1, 10, 10, dtype=torch.float64)
         two[..., 5:, :] = 1.0
-        assert set(to_uint8(two, **full).unique().tolist()) == {0, 255}
+        assert set(to_uint8(two, **full, smooth=None).unique().tolist()) == {0, 255}
         three = torch.tensor([0.0, 1.0, 1.0, 2.0], dtype=torch.float64).repeat(25).view(1, 1, 10, 10)
         # equalizeHist: level v -> round(255 (C(v) - C(v0)) / (N - C(v0))), C(v0) = 25, N = 100
-        assert to_uint8(three, **full).unique().tolist() == [0, round(255 * 50 / 75), 255]
-        codes = to_uint8(ramp.pow(3), equalize=False, low=0, high=100)
-        assert np.array_equal(to_uint8(ramp.pow(3), **full)[0, 0].numpy(), cv2.equalizeHist(codes[0, 0].numpy()))
+        assert to_uint8(three, **full, smooth=None).unique().tolist() == [0, round(255 * 50 / 75), 255]
+        codes = to_uint8(ramp.pow(3), equalize=False, low=0, high=100, smooth=None)
+        assert np.array_equal(
+            to_uint8(ramp.pow(3), **full, smooth=None)[0, 0].numpy(), cv2.equalizeHist(codes[0, 0].numpy())
+        )
 
     def test_contrast_limited_equalisation_closed_form(self):
         # codes 0 / 128 / 255 in shares 60 % / 1 % / 39 %; the full equalisation puts 128 at 255 * 0.01 / 0.4 = 6;
@@ -69,11 +74,11 @@ class TestToUint8:
         e = (0.6 + 0.39 - 2 / 64) / 256
         c0 = 1 / 64 + e
         c128 = c0 + 128 * e + 0.01
-        assert to_uint8(x, low=0, high=100, clip=None).unique().tolist() == [0, 6, 255]
+        assert to_uint8(x, low=0, high=100, clip=None, smooth=None).unique().tolist() == [0, 6, 255]
         expected = [0, round(255 * (c128 - c0) / (1 - c0)), 255]
         assert expected == [0, 127, 255]
-        assert to_uint8(x, low=0, high=100, clip=4).unique().tolist() == expected
-        assert _torch_path(x, low=0, high=100, clip=4).unique().tolist() == expected
+        assert to_uint8(x, low=0, high=100, clip=4, smooth=None).unique().tolist() == expected
+        assert _torch_path(x, low=0, high=100, clip=4, smooth=None).unique().tolist() == expected
 
     def test_equalised_output_hardly_depends_on_an_increasing_map_of_the_input(self):
         # exactly the same under an affine map; under a nonlinear increasing map the same up to the binning into
@@ -94,8 +99,8 @@ class TestToUint8:
         illum[..., 64:] = 0.05
         image = texture * illum
         dark = slice(64, None)
-        plain = to_uint8(image, equalize=False)[..., dark].float().std()
-        equalised = to_uint8(image)[..., dark].float().std()
+        plain = to_uint8(image, equalize=False, smooth=None)[..., dark].float().std()
+        equalised = to_uint8(image, smooth=None)[..., dark].float().std()
         assert equalised > 3 * plain
 
     def test_highpass_removes_a_smooth_illumination_before_the_8_bits(self):
@@ -120,6 +125,59 @@ class TestToUint8:
         ref = _torch_path(x, equalize=equalize, clip=clip, highpass=highpass)
         diff = (fast.int() - ref.int()).abs()
         assert (diff > 0).float().mean() <= 1e-4 and int(diff.max()) <= 2
+
+    def test_equalisation_counts_the_percentile_subsample(self):
+        # 200 x 200 = 40000 pixels: every 3rd pixel in raster order is the subsample. Those pixels hold a ramp of
+        # 256 levels in skewed counts, the others one level: the equalised codes of the subsample pixels are
+        # OpenCV's equalizeHist of the subsample alone (the other pixels do not count)
+        g = torch.Generator().manual_seed(4)
+        flat = torch.full((40000,), 100.0, dtype=torch.float64)
+        flat[::3] = (torch.rand(flat[::3].shape, generator=g, dtype=torch.float64) ** 2 * 255).round()
+        x = flat.view(1, 1, 200, 200)
+        options = {"low": 0, "high": 100, "clip": None, "smooth": None}
+        codes = to_uint8(x, equalize=False, low=0, high=100, smooth=None)[0, 0].flatten().numpy()
+        expected = cv2.equalizeHist(np.ascontiguousarray(codes[::3])[None])[0]
+        for out in (to_uint8(x, **options), _torch_path(x, **options)):
+            assert np.array_equal(out[0, 0].flatten().numpy()[::3], expected)
+
+    @pytest.mark.parametrize(("smooth", "weights"), [(3, [1, 2, 1]), (5, [1, 4, 6, 4, 1])])
+    @pytest.mark.parametrize("shape", [(48, 64), (7, 9), (2, 2), (1, 5), (3, 1), (1, 1)])
+    def test_smooth_is_the_binomial_filter_of_the_codes(self, smooth, weights, shape):
+        # SciPy's correlation in integers, mirrored without repeating the edge ('mirror'), rounded half up; both
+        # paths, and images smaller than the kernel (mirrored again)
+        x = torch.randn((2, 1, *shape), generator=torch.Generator().manual_seed(3))
+        codes = to_uint8(x, smooth=None).numpy().astype(np.int64)
+        total = sum(weights) ** 2
+        rows = correlate1d(codes, weights, axis=-1, mode="mirror")
+        expected = (correlate1d(rows, weights, axis=-2, mode="mirror") + total // 2) // total
+        assert np.array_equal(to_uint8(x, smooth=smooth).numpy(), expected)
+        assert np.array_equal(_torch_path(x, smooth=smooth).numpy(), expected)
+
+    def test_smooth_keeps_constant_and_linear_codes(self):
+        # a binomial kernel is symmetric and sums to one: flat and linear code images pass unchanged (inside the
+        # borders for the ramp, whose mirror folds it back)
+        ramp = torch.arange(64, dtype=torch.float64).repeat(16).view(1, 1, 16, 64)
+        plain = {"equalize": False, "low": 0, "high": 100}
+        for smooth in (3, 5):
+            out = to_uint8(ramp, smooth=smooth, **plain)
+            assert torch.equal(out[..., 2:-2], to_uint8(ramp, **plain)[..., 2:-2])
+            assert (to_uint8(torch.full((1, 1, 9, 9), 0.3), smooth=smooth) == 0).all()
+
+    def test_smooth_removes_code_scale_noise(self):
+        # the equalised codes of a smooth texture with pixel noise, against those of the noiseless texture through
+        # the same smoothing: white noise keeps sum(w^2) of its variance per axis, (6/16)^2 = 0.141 for the
+        # binomial 3 and (70/256)^2 = 0.075 for the binomial 5 (rounding to codes adds a little)
+        clean = _texture(96, 128, 8)
+        noise = 0.01 * torch.randn(clean.shape, generator=torch.Generator().manual_seed(9), dtype=clean.dtype)
+
+        def error(smooth):
+            return float(
+                (to_uint8(clean + noise, smooth=smooth).double() - to_uint8(clean, smooth=smooth)).pow(2).mean()
+            )
+
+        plain = error(None)
+        assert plain > 4.0  # the noise is several codes, as equalised night frames show it
+        assert 0.10 < error(3) / plain < 0.20 and 0.05 < error(5) / plain < 0.12
 
     @pytest.mark.parametrize("output", ["keypoint_image", "to_uint8"])
     def test_keypoint_output_is_invariant_to_exposure_gain_and_gamma(self, output):
@@ -164,8 +222,10 @@ class TestKeypointImage:
         x = torch.rand(2, 3, 48, 64, generator=torch.Generator().manual_seed(7))
         out = keypoint_image(x)
         assert out.dtype == torch.uint8 and out.shape == (2, 1, 48, 64)
-        nu = IlluminationInvariant(illuminv_torch.WienerSettings(cutoff=5.5), output="nu")(x)
-        assert torch.equal(out, to_uint8(nu))
+        nu = IlluminationInvariant(illuminv_torch.WienerSettings(cutoff=8.0), output="nu")(x)
+        assert illuminv_torch.output.KEYPOINT_CUTOFF == 8.0 and illuminv_torch.output.DEFAULT_SMOOTH == 3
+        assert torch.equal(out, to_uint8(nu)) and torch.equal(out, to_uint8(nu, smooth=3))
+        assert torch.equal(keypoint_image(x, smooth=None), to_uint8(nu, smooth=None))
         assert torch.equal(keypoint_image(x)[1:], keypoint_image(x[1:]))  # batch consistency
 
     def test_smoke_device_dtype(self, device, dtype):
@@ -183,6 +243,8 @@ class TestKeypointImage:
         x[0, 1, 2, 2] = float("inf")
         with pytest.raises(ValueError, match=r"contains non-finite values"):
             keypoint_image(x)
+        with pytest.raises(ValueError, match=re.escape("smooth must be 3, 5 or None, got 7")):
+            keypoint_image(torch.rand(1, 3, 8, 8), smooth=7)
 
 
 class TestToUint8Errors:
@@ -217,6 +279,9 @@ class TestToUint8Errors:
             to_uint8(torch.rand(1, 1, 4, 4), highpass=-1)
         with pytest.raises(ValueError, match="clip must be >= 1 or None, got 0.5"):
             to_uint8(torch.rand(1, 1, 4, 4), clip=0.5)
+        for bad in (4, True, 2.5, "5"):
+            with pytest.raises(ValueError, match=re.escape(f"smooth must be 3, 5 or None, got {bad!r}")):
+                to_uint8(torch.rand(1, 1, 4, 4), smooth=bad)
 
 
 class TestKeypointOutputOnTilde:
@@ -241,3 +306,42 @@ class TestKeypointOutputOnTilde:
 
         for detector, keep in (("sift", 4000), ("orb", 2000)):
             assert correct(ours, detector, keep) > correct(clahe, detector, keep), detector
+
+
+class TestKeypointBenchmark:
+    """``benchmarks/keypoints_loco.py`` at a small width: it runs on the current API, and the default it chose (in
+    ``docs/keypoints_loco.json``) is the image :func:`keypoint_image` computes."""
+
+    @pytest.fixture(scope="class")
+    def loco(self):
+        import importlib.util
+        from pathlib import Path
+
+        path = Path(__file__).resolve().parents[1] / "benchmarks" / "keypoints_loco.py"
+        spec = importlib.util.spec_from_file_location("keypoints_loco", path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+
+    def test_scores_a_camera_and_its_default_is_keypoint_image(self, loco, shared_data, one_thread):
+        import json
+        from pathlib import Path
+
+        stems, stack = loco.load_camera(shared_data, "courbevoie", 160)
+        assert len(stems) == loco.FRAMES == 8 and stack["grey_u8"].shape[0] == 8
+        default = json.loads((Path(loco.__file__).parents[1] / "docs" / "keypoints_loco.json").read_text())[
+            "default"
+        ]
+        names = ["clahe", default, "clahe_s3"]
+        cands = {n: {**loco.BASELINES, **loco.CANDIDATES, **loco.SMOOTHED_CLAHE}[n] for n in names}
+        scores = loco.score_camera(stack, cands)
+        for name in names:
+            for det in loco.DETECTORS:
+                assert len(scores[name][det]) == 28 and all(
+                    isinstance(v, int) and v >= 0 for v in scores[name][det]
+                )
+        rgb = loco.tilde_cameras(shared_data / "webcam_tilde", ["courbevoie"])["courbevoie"]
+        rgb = rgb.subset(loco.pick_frames(list(rgb.stems))).load(160)
+        ours = keypoint_image(rgb)[:, 0].numpy()
+        frame = {k: v[3] for k, v in stack.items()}
+        assert all(np.array_equal(u, ours[3]) for u in cands[default](frame))

@@ -34,7 +34,8 @@ Registered names (``available_representations()``):
   keypoints (keywords ``equalize`` (0 or 1) and ``highpass`` of :func:`~illuminv_torch.to_uint8`, ``highpass=0``
   for none; the others are the layer's, as for ``fused``).
 * ``keypoint`` — :func:`illuminv_torch.keypoint_image` / 255, the keypoint image for SIFT / ORB (:math:`\nu` at
-  ``cutoff`` 5.5 cycles per width through :func:`~illuminv_torch.to_uint8`, equalisation clip ``clip`` 3).
+  ``cutoff`` 8 cycles per width through :func:`~illuminv_torch.to_uint8`, equalisation clip ``clip`` 3, binomial
+  smoothing of size ``smooth`` 3; ``smooth=0`` for none).
 * ``paper`` — the paper's literal layer, ``configs/paper.yaml`` (:math:`\lambda = 0.5` px, eq. 14 with
   standardised terms); keywords are the layer's.
 
@@ -62,7 +63,7 @@ from ..baselines.maddern import maddern_alpha, maddern_invariant
 from ..config import nest_settings
 from ..fusion.settings import FusionSettings
 from ..layer import IlluminationInvariant
-from ..output import DEFAULT_CLIP, KEYPOINT_CUTOFF, keypoint_image
+from ..output import DEFAULT_CLIP, DEFAULT_SMOOTH, KEYPOINT_CUTOFF, keypoint_image
 from ..output.uint8 import to_uint8 as to_uint8_batch
 from ..wiener import WienerSettings, log_image, wiener_decompose
 from .checks import check_representation_batch
@@ -329,9 +330,12 @@ def _fused_u8(
     return to_uint8_batch(fused, **options).float() / 255.0
 
 
-@register_representation("keypoint", "illuminv_torch.keypoint_image: nu at 5.5 cycles per width, equalised 8 bits")
-def _keypoint(batch: torch.Tensor, cutoff: float = KEYPOINT_CUTOFF, clip: float = DEFAULT_CLIP) -> torch.Tensor:
-    return keypoint_image(_as_rgb(batch), cutoff=cutoff, clip=clip).float() / 255.0
+@register_representation("keypoint", "illuminv_torch.keypoint_image: nu at 8 cycles per width, equalised, smoothed")
+def _keypoint(
+    batch: torch.Tensor, cutoff: float = KEYPOINT_CUTOFF, clip: float = DEFAULT_CLIP, smooth: float = DEFAULT_SMOOTH
+) -> torch.Tensor:
+    size = int(smooth) if smooth else None  # 0 on the command line: no smoothing
+    return keypoint_image(_as_rgb(batch), cutoff=cutoff, clip=clip, smooth=size).float() / 255.0
 
 
 @register_representation("paper", "the paper's literal layer (configs/paper.yaml: lam = 0.5 px, eq. 14)")

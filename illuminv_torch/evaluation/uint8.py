@@ -29,4 +29,4 @@ def to_uint8(image: torch.Tensor, low: float = 0.5, high: float = 99.5) -> np.nd
     if image.ndim == 3 and image.shape[0] != 1:
         raise ValueError(f"to_uint8 takes a (1, H, W) or (H, W) image, got {tuple(image.shape)}")
     batch = image.reshape(1, 1, *image.shape[-2:])
-    return _to_uint8(batch, equalize=False, low=low, high=high, highpass=None)[0, 0].cpu().numpy()
+    return _to_uint8(batch, equalize=False, low=low, high=high, highpass=None, smooth=None)[0, 0].cpu().numpy()

@@ -2,6 +2,14 @@
 single-channel output); networks take the standardised tensor."""
 
 from .keypoints import KEYPOINT_CUTOFF, keypoint_image
-from .uint8 import DEFAULT_CLIP, DEFAULT_EQUALIZE, DEFAULT_HIGHPASS, to_uint8
+from .uint8 import DEFAULT_CLIP, DEFAULT_EQUALIZE, DEFAULT_HIGHPASS, DEFAULT_SMOOTH, to_uint8
 
-__all__ = ["DEFAULT_CLIP", "DEFAULT_EQUALIZE", "DEFAULT_HIGHPASS", "KEYPOINT_CUTOFF", "keypoint_image", "to_uint8"]
+__all__ = [
+    "DEFAULT_CLIP",
+    "DEFAULT_EQUALIZE",
+    "DEFAULT_HIGHPASS",
+    "DEFAULT_SMOOTH",
+    "KEYPOINT_CUTOFF",
+    "keypoint_image",
+    "to_uint8",
+]

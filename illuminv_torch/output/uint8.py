@@ -1,7 +1,7 @@
 r"""The 8-bit output stage for keypoint pipelines: :func:`to_uint8`.
 
 A representation such as :math:`I''` is a float image of free scale (log units, or standardised). SIFT,
-ORB and image files need 8 bits. :func:`to_uint8` maps each image in up to three steps, all relative to the
+ORB and image files need 8 bits. :func:`to_uint8` maps each image in up to four steps, all relative to the
 image:
 
 1. (``highpass``) subtract a Gaussian blur that halves at ``highpass`` cycles per image width
@@ -10,25 +10,33 @@ image:
    rounded): independent of the scale and offset and of a few extreme pixels;
 3. (``equalize``) global histogram equalisation of those codes: the code :math:`v` of a pixel becomes
    :math:`\mathrm{round}(255\,(C(v) - C(v_0)) / (N - C(v_0)))` with :math:`C` the cumulative histogram,
-   :math:`v_0` the lowest code present and :math:`N` the pixel count (OpenCV's ``equalizeHist``). With ``clip``
+   :math:`v_0` the lowest code present and :math:`N` the pixel count (OpenCV's ``equalizeHist``), the histogram
+   being that of the percentiles' regular subsample (every pixel up to :data:`PERCENTILE_SAMPLES` pixels; a CDF
+   from 16384 pixels is within about 1 % of the image's, a code or two). With ``clip``
    the histogram is first contrast-limited as CLAHE does it in each tile, here once for the whole image: every
    bin is cut at ``clip`` times the mean bin count :math:`N / 256` and the excess spread evenly over the 256
    bins (a lower ``clip`` stays closer to the min-max codes, ``None`` is the full equalisation). A monotone map:
-   the output hardly depends on an increasing function of the input (gain, offset, gamma of :math:`I''`).
+   the output hardly depends on an increasing function of the input (gain, offset, gamma of :math:`I''`);
+4. (``smooth``) a binomial smoothing of the codes, along rows and then columns: ``[1, 2, 1] / 4`` (``smooth=3``,
+   :math:`\sigma = 0.71` px) or ``[1, 4, 6, 4, 1] / 16`` (``smooth=5``, :math:`\sigma = 1` px), mirrored at
+   the borders without repeating the edge pixel, in integers rounded half up (OpenCV's ``GaussianBlur`` of that
+   size with :math:`\sigma = 0`, to the bit). Equalisation stretches the noise of flat regions into
+   code-scale speckle; smoothing it after the last stretch keeps SIFT's and ORB's keypoints on the scene.
 
-The defaults (no high-pass, contrast-limited equalisation with clip 3) are the 8-bit stage of the keypoint output
-chosen by leave-one-camera-out on the TILDE fixed cameras for SIFT and ORB, whose input is :math:`\nu` at a keypoint
-cut-off (:func:`~illuminv_torch.keypoint_image`; ``docs/results.md``, "Keypoint output across light";
-``benchmarks/keypoints_loco.py``). ``equalize=False`` is the plain conversion the evaluation applies to every
-representation before matching and into image files.
+The defaults (no high-pass, contrast-limited equalisation with clip 3, the binomial smoothing of size 3) are the
+8-bit stage of the keypoint output chosen by leave-one-camera-out on the TILDE fixed cameras for SIFT and ORB,
+whose input is :math:`\nu` at a keypoint cut-off (:func:`~illuminv_torch.keypoint_image`; ``docs/results.md``,
+"Keypoint output across light"; ``benchmarks/keypoints_loco.py``). ``equalize=False, smooth=None`` is the plain
+conversion the evaluation applies to every representation before matching and into image files.
 
-CPU tensors without grad take an OpenCV path (``cv2.GaussianBlur`` on the area-downsampled image,
-``cv2.addWeighted`` to 8 bits, ``cv2.calcHist`` and ``cv2.LUT``; the percentiles from ``np.sort`` of the
-subsample; its cost against OpenCV's CLAHE: ``benchmarks/uint8_cost.py``); CUDA
-tensors, and tensors that require grad, take the torch path. Both take the percentiles of the same regular
-subsample (every :math:`k`-th pixel in raster order, at most :data:`PERCENTILE_SAMPLES` of them) and compute
-the same codes, except where :math:`a x + b` lies within float rounding of a half code (tested: at most 1 in
-10\ :sup:`4` pixels differ, by at most 2 codes).
+CPU tensors without grad take an OpenCV path (``cv2.GaussianBlur`` on the area-downsampled image for the
+high-pass, ``cv2.addWeighted`` to 8 bits, ``cv2.calcHist`` and ``cv2.LUT``, ``cv2.GaussianBlur`` of the binomial's
+size for the smoothing; the percentiles from ``np.sort`` of the subsample; its cost against OpenCV's CLAHE:
+``benchmarks/uint8_cost.py``); CUDA tensors, and tensors that require grad, take the torch path. Both take the
+percentiles of the same regular subsample (every :math:`k`-th pixel in raster order, at most
+:data:`PERCENTILE_SAMPLES` of them) and compute the same codes, except where :math:`a x + b` lies within float
+rounding of a half code (tested: at most 1 in 10\ :sup:`4` pixels differ, by at most 2 codes); their smoothings
+are equal to the bit.
 """
 
 from __future__ import annotations
@@ -37,10 +45,18 @@ import math
 
 import torch
 
-from .._checks import check_image
+from .._checks import check_image, check_smooth
 from ..fusion.mask import downsample_factor, gaussian_blur_large, residual_sigma
 
-__all__ = ["DEFAULT_CLIP", "DEFAULT_EQUALIZE", "DEFAULT_HIGHPASS", "PERCENTILE_SAMPLES", "to_uint8"]
+__all__ = [
+    "BINOMIAL_KERNELS",
+    "DEFAULT_CLIP",
+    "DEFAULT_EQUALIZE",
+    "DEFAULT_HIGHPASS",
+    "DEFAULT_SMOOTH",
+    "PERCENTILE_SAMPLES",
+    "to_uint8",
+]
 
 _HALF_GAIN = math.sqrt(math.log(2.0) / 2.0) / math.pi  # a Gaussian of sigma px halves at this / sigma cycles/px
 
@@ -55,8 +71,15 @@ DEFAULT_EQUALIZE: bool = True
 #: leave-one-camera-out.
 DEFAULT_CLIP: float | None = 3.0
 
+#: Size of the binomial smoothing of the codes (``None``: none), chosen by leave-one-camera-out with the keypoint
+#: image's cut-off (against none and the size 5).
+DEFAULT_SMOOTH: int | None = 3
+
 #: The percentiles are those of a regular subsample of at most this many pixels per image.
 PERCENTILE_SAMPLES = 1 << 14
+
+#: The integer weights of the binomial smoothing of step 4, by kernel size (each sums to a power of two).
+BINOMIAL_KERNELS: dict[int, tuple[int, ...]] = {3: (1, 2, 1), 5: (1, 4, 6, 4, 1)}
 
 
 def _step(n: int) -> int:
@@ -85,40 +108,64 @@ def _torch_codes(x: torch.Tensor, low: float, high: float, highpass: float | Non
     return torch.stack(codes)
 
 
-def _limited_lut(hist, clip: float):
-    """The contrast-limited equalisation's 8-bit LUT of one 256-bin NumPy histogram: bins cut at ``clip`` times the
-    mean bin count, the excess spread evenly, then the cumulative map of step 3 (float64, rounded half to even)."""
+def _equalize_lut(hist, clip: float | None):
+    """The 8-bit LUT of step 3 from one 256-bin NumPy histogram. ``clip=None``: OpenCV's ``equalizeHist`` map
+    (float32 as OpenCV computes it; a histogram of one code keeps that code). Otherwise bins cut at ``clip`` times
+    the mean bin count, the excess spread evenly, then the cumulative map (float64, rounded half to even)."""
     import numpy as np
 
     n = float(hist.sum())
+    first = int(np.argmax(hist > 0))  # v0, the lowest code present
+    if clip is None:
+        cum = np.cumsum(hist)
+        if cum[first] == n:
+            return np.full(256, first, dtype=np.uint8)
+        scale = np.float32(255.0) / np.float32(n - cum[first])
+        return np.rint((cum - cum[first]).astype(np.float32) * scale).clip(0, 255).astype(np.uint8)
     limit = clip * n / 256.0
     limited = np.minimum(hist, limit) + np.maximum(hist - limit, 0.0).sum() / 256.0
     cum = np.cumsum(limited)
-    base = cum[int(np.argmax(hist > 0))]  # C(v0), v0 the lowest code present
-    return np.rint(255.0 * (cum - base) / max(n - base, 1e-12)).clip(0, 255).astype(np.uint8)
+    return np.rint(255.0 * (cum - cum[first]) / max(n - cum[first], 1e-12)).clip(0, 255).astype(np.uint8)
 
 
 def _torch_equalize(codes: torch.Tensor, clip: float | None) -> torch.Tensor:
-    """Step 3 in torch per image of ``(B, 1, H, W)`` uint8 codes: the LUT of OpenCV's ``equalizeHist`` or, with
-    ``clip``, of the contrast-limited equalisation."""
-    b = codes.shape[0]
+    """Step 3 in torch per image of ``(B, 1, H, W)`` uint8 codes: the histogram of the percentiles' subsample, its
+    LUT built on the host (256 numbers per image), applied on the codes' device."""
     flat = codes.flatten(1).long()
-    n = flat.shape[1]
-    hist = torch.zeros(b, 256, dtype=torch.long, device=codes.device).scatter_add_(1, flat, torch.ones_like(flat))
-    if clip is not None:  # 256 numbers per image: the LUT is built on the host
-        lut = torch.stack([torch.from_numpy(_limited_lut(h.double().numpy(), clip)) for h in hist.cpu()])
-        return lut.to(codes.device).gather(1, flat).view_as(codes)
-    cum = hist.cumsum(1)
-    first = (hist > 0).long().argmax(1, keepdim=True)  # the lowest code present
-    base = cum.gather(1, first)
-    scale = (255.0 / (n - base).clamp_min(1).float()).float()
-    lut = torch.round((cum - base).float() * scale).clamp_(0, 255)
-    lut = torch.where(base == n, first.float().expand(-1, 256), lut)  # a constant image keeps its code
-    return lut.to(torch.uint8).gather(1, flat).view_as(codes)
+    sample = flat[:, :: _step(flat.shape[1])]
+    hist = torch.zeros(codes.shape[0], 256, dtype=torch.float64, device=codes.device)
+    hist.scatter_add_(1, sample, torch.ones_like(sample, dtype=torch.float64))
+    lut = torch.stack([torch.from_numpy(_equalize_lut(h.numpy(), clip)) for h in hist.cpu()])
+    return lut.to(codes.device).gather(1, flat).view_as(codes)
 
 
-def _cv_image(x, low: float, high: float, highpass: float | None, equalize: bool, clip: float | None):
-    """Steps 1-3 of one ``(H, W)`` float32 NumPy image with OpenCV (the CPU path)."""
+def _mirror_index(n: int, radius: int, device: torch.device) -> torch.Tensor:
+    """The source indices of ``n`` samples padded by ``radius`` on each side, mirrored without repeating the edge
+    sample (``dcb|abcd|cba``, OpenCV's ``BORDER_REFLECT_101``), folded again where ``radius >= n``."""
+    p = torch.arange(-radius, n + radius, device=device)
+    if n == 1:
+        return torch.zeros_like(p)
+    q = p.remainder(2 * (n - 1))
+    return torch.where(q < n, q, 2 * (n - 1) - q)
+
+
+def _torch_smooth(codes: torch.Tensor, size: int) -> torch.Tensor:
+    """Step 4 in torch: the binomial smoothing of ``(B, 1, H, W)`` uint8 codes in int32 (exact on every device)."""
+    weights = BINOMIAL_KERNELS[size]
+    radius = size // 2
+    x = codes.to(torch.int32)
+    for dim in (-1, -2):
+        n = x.shape[dim]
+        x = x.index_select(dim, _mirror_index(n, radius, x.device))
+        x = sum(w * x.narrow(dim, k, n) for k, w in enumerate(weights))
+    total = sum(weights) ** 2
+    return torch.div(x + total // 2, total, rounding_mode="floor").to(torch.uint8)
+
+
+def _cv_image(
+    x, low: float, high: float, highpass: float | None, equalize: bool, clip: float | None, smooth: int | None
+):
+    """Steps 1-4 of one ``(H, W)`` float32 NumPy image with OpenCV (the CPU path)."""
     import cv2
     import numpy as np
 
@@ -148,12 +195,10 @@ def _cv_image(x, low: float, high: float, highpass: float | None, equalize: bool
         codes = cv2.addWeighted(x, a, x, 0.0, b, dtype=cv2.CV_8U)
     else:
         codes = cv2.addWeighted(x, a, blur, -a, b, dtype=cv2.CV_8U)
-    if not equalize:
-        return codes
-    if clip is None:
-        return cv2.equalizeHist(codes)
-    hist = cv2.calcHist([codes], [0], None, [256], [0, 256]).ravel().astype(np.float64)
-    return cv2.LUT(codes, _limited_lut(hist, clip))
+    if equalize:
+        hist = np.bincount(codes.ravel()[::step], minlength=256).astype(np.float64)
+        codes = cv2.LUT(codes, _equalize_lut(hist, clip))
+    return codes if smooth is None else cv2.GaussianBlur(codes, (int(smooth), int(smooth)), 0)
 
 
 def _cv_path_exact(image: torch.Tensor, highpass: float | None) -> bool:
@@ -174,13 +219,15 @@ def to_uint8(
     low: float = 0.5,
     high: float = 99.5,
     highpass: float | None = DEFAULT_HIGHPASS,
+    smooth: int | None = DEFAULT_SMOOTH,
 ) -> torch.Tensor:
     r"""8-bit images of a single-channel batch: (``highpass``) high-pass, robust min-max, (``equalize``)
-    global histogram equalisation.
+    global histogram equalisation, (``smooth``) binomial smoothing.
 
-    The keypoint output of the layer: ``to_uint8(IlluminationInvariant()(x))`` is what SIFT and ORB take
-    (:math:`u = \mathrm{eq}(\mathrm{round}(a x + b))`, :math:`a x + b` mapping the ``low``-th percentile of
-    the (high-passed) image to 0 and the ``high``-th to 255, clipped).
+    :math:`u = B_k * \mathrm{eq}(\mathrm{round}(a x + b))`, :math:`a x + b` mapping the ``low``-th percentile
+    of the (high-passed) image to 0 and the ``high``-th to 255, clipped, and :math:`B_k` the binomial kernel of
+    size ``smooth`` (steps 1-4 of the module). :func:`~illuminv_torch.keypoint_image` is this conversion of
+    :math:`\nu` as SIFT and ORB take it.
 
     Args:
         image: float :math:`(B, 1, H, W)` of any scale (e.g. ``IlluminationInvariant()(x)``); finite.
@@ -191,13 +238,14 @@ def to_uint8(
         high: percentile (0..100) mapped to 255.
         highpass: first subtract a Gaussian blur that halves at ``highpass`` cycles per image width (> 0;
             ``None``: no high-pass).
+        smooth: size of the binomial smoothing of the codes, 3 or 5 (``None``: none).
 
     Returns:
         ``torch.uint8`` :math:`(B, 1, H, W)` on the input's device; a constant image gives all zeros.
 
     Raises:
         ValueError: not one channel (the message names the conversion to make first), not 4-D, non-finite
-            values, or a bad ``low`` / ``high`` / ``highpass``.
+            values, or a bad ``low`` / ``high`` / ``highpass`` / ``clip`` / ``smooth``.
         TypeError: not a floating-point tensor.
 
     Example:
@@ -216,15 +264,15 @@ def to_uint8(
         raise ValueError(f"highpass must be > 0 or None, got {highpass}")
     if clip is not None and not clip >= 1:
         raise ValueError(f"clip must be >= 1 or None, got {clip}")
+    check_smooth(smooth)
     if image.shape[0] == 0:
         return torch.zeros(image.shape, dtype=torch.uint8, device=image.device)
     if _cv_path_exact(image, highpass):
         import numpy as np
 
         x = image.float().contiguous().numpy()
-        if x.shape[0] == 1:
-            return torch.from_numpy(_cv_image(x[0, 0], low, high, highpass, equalize, clip))[None, None]
-        out = np.stack([_cv_image(x[i, 0], low, high, highpass, equalize, clip) for i in range(x.shape[0])])
-        return torch.from_numpy(out[:, None])
+        images = [_cv_image(x[i, 0], low, high, highpass, equalize, clip, smooth) for i in range(x.shape[0])]
+        return torch.from_numpy(images[0][None, None] if len(images) == 1 else np.stack(images)[:, None])
     codes = _torch_codes(image.detach().float(), low, high, highpass)
-    return _torch_equalize(codes, clip) if equalize else codes
+    codes = _torch_equalize(codes, clip) if equalize else codes
+    return codes if smooth is None else _torch_smooth(codes, int(smooth))
