@@ -140,6 +140,15 @@ class TestToUint8:
         for out in (to_uint8(x, **options), _torch_path(x, **options)):
             assert np.array_equal(out[0, 0].flatten().numpy()[::3], expected)
 
+    def test_subsample_equalisation_is_close_to_the_whole_image_one(self):
+        # a 480 x 640 texture with noise (every 19th pixel counted): OpenCV's equalizeHist of all the codes differs
+        # from the subsample's equalisation by at most 3 codes, by less than one on average
+        x = _texture(480, 640, 12) + 0.02 * torch.randn(1, 1, 480, 640, generator=torch.Generator().manual_seed(5))
+        codes = to_uint8(x, equalize=False, smooth=None)[0, 0].numpy()
+        ours = to_uint8(x, clip=None, smooth=None)[0, 0].numpy().astype(int)
+        diff = np.abs(ours - cv2.equalizeHist(codes).astype(int))
+        assert int(diff.max()) <= 3 and float(diff.mean()) < 1.0
+
     @pytest.mark.parametrize(("smooth", "weights"), [(3, [1, 2, 1]), (5, [1, 4, 6, 4, 1])])
     @pytest.mark.parametrize("shape", [(48, 64), (7, 9), (2, 2), (1, 5), (3, 1), (1, 1)])
     def test_smooth_is_the_binomial_filter_of_the_codes(self, smooth, weights, shape):

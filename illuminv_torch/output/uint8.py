@@ -11,8 +11,8 @@ image:
 3. (``equalize``) global histogram equalisation of those codes: the code :math:`v` of a pixel becomes
    :math:`\mathrm{round}(255\,(C(v) - C(v_0)) / (N - C(v_0)))` with :math:`C` the cumulative histogram,
    :math:`v_0` the lowest code present and :math:`N` the pixel count (OpenCV's ``equalizeHist``), the histogram
-   being that of the percentiles' regular subsample (every pixel up to :data:`PERCENTILE_SAMPLES` pixels; a CDF
-   from 16384 pixels is within about 1 % of the image's, a code or two). With ``clip``
+   being that of the percentiles' regular subsample (every pixel up to :data:`PERCENTILE_SAMPLES` pixels; on
+   480 x 640 frames the codes are within 3 of those of the whole image's histogram, 1 on average). With ``clip``
    the histogram is first contrast-limited as CLAHE does it in each tile, here once for the whole image: every
    bin is cut at ``clip`` times the mean bin count :math:`N / 256` and the excess spread evenly over the 256
    bins (a lower ``clip`` stays closer to the min-max codes, ``None`` is the full equalisation). A monotone map:
@@ -30,8 +30,8 @@ whose input is :math:`\nu` at a keypoint cut-off (:func:`~illuminv_torch.keypoin
 conversion the evaluation applies to every representation before matching and into image files.
 
 CPU tensors without grad take an OpenCV path (``cv2.GaussianBlur`` on the area-downsampled image for the
-high-pass, ``cv2.addWeighted`` to 8 bits, ``cv2.calcHist`` and ``cv2.LUT``, ``cv2.GaussianBlur`` of the binomial's
-size for the smoothing; the percentiles from ``np.sort`` of the subsample; its cost against OpenCV's CLAHE:
+high-pass, ``cv2.addWeighted`` to 8 bits, ``np.bincount`` of the subsample and ``cv2.LUT``, ``cv2.GaussianBlur`` of
+the binomial's size for the smoothing; the percentiles from ``np.sort`` of the subsample; its cost against OpenCV's CLAHE:
 ``benchmarks/uint8_cost.py``); CUDA tensors, and tensors that require grad, take the torch path. Both take the
 percentiles of the same regular subsample (every :math:`k`-th pixel in raster order, at most
 :data:`PERCENTILE_SAMPLES` of them) and compute the same codes, except where :math:`a x + b` lies within float
