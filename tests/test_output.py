@@ -294,16 +294,23 @@ class TestToUint8Errors:
 
 
 class TestKeypointOutputOnTilde:
-    # the night frame of courbevoie (street lamps) against its evening frame, at 640 px: the keypoint image gets
-    # more correct matches (< 4 px, fixed camera) than OpenCV CLAHE on the grey image (61 vs 30 SIFT, 127 vs 25 ORB
-    # in docs/keypoints_loco.json; the pair of that camera with the widest margin, so that the test is robust)
-    PAIR = ("20140604_025707", "20140609_185705")
-
-    def test_more_correct_sift_and_orb_matches_than_clahe(self, shared_data, one_thread):
+    # two pairs of real frames at 640 px where the keypoint image gets more correct matches (< 4 px, fixed camera)
+    # than OpenCV CLAHE on the grey image, for SIFT and ORB (docs/keypoints_loco.json): courbevoie's night frame
+    # (street lamps) against its evening frame (133 vs 30 SIFT, 100 vs 25 ORB), and chamonix at 13:15 against 15:20,
+    # two sunlit frames with moved shadows, where the unsmoothed keypoint image lost to CLAHE for SIFT (now 459 vs
+    # 366 SIFT, 148 vs 121 ORB)
+    @pytest.mark.parametrize(
+        ("camera", "pair"),
+        [
+            ("courbevoie", ("20140604_025707", "20140609_185705")),
+            ("chamonix", ("20130607_131500", "20130704_152000")),
+        ],
+    )
+    def test_more_correct_sift_and_orb_matches_than_clahe(self, camera, pair, shared_data, one_thread):
         from illuminv_torch.data import read_image
 
-        folder = shared_data / "webcam_tilde" / "data" / "webcam" / "courbevoie"
-        rgb = torch.stack([read_image(folder / f"{stem}.png", 640) for stem in self.PAIR])
+        folder = shared_data / "webcam_tilde" / "data" / "webcam" / camera
+        rgb = torch.stack([read_image(folder / f"{stem}.png", 640) for stem in pair])
         ours = keypoint_image(rgb)[:, 0].numpy()
         grey = (rgb.mul(torch.tensor([0.299, 0.587, 0.114]).view(1, 3, 1, 1)).sum(1) * 255 + 0.5).to(torch.uint8)
         clahe = [cv2.createCLAHE(2.0, (8, 8)).apply(g) for g in grey.numpy()]
