@@ -226,12 +226,6 @@ def check_eps(eps: object) -> None:
     check_positive(eps, "eps")
 
 
-def check_smooth(smooth: object) -> None:
-    """Raise ``ValueError`` unless ``smooth`` is a size of the 8-bit stage's binomial smoothing: 3, 5 or None."""
-    if smooth is not None and (isinstance(smooth, bool) or smooth not in (3, 5)):
-        raise ValueError(f"smooth must be 3, 5 or None, got {smooth!r}")
-
-
 def check_thresholds(dark: float, saturated: float) -> None:
     """Raise ``ValueError`` unless ``0 <= dark < saturated <= 1`` (the chromaticity mask's thresholds)."""
     if not 0.0 <= dark < saturated <= 1.0:

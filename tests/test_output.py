@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
+import json
 import re
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -15,6 +18,8 @@ import illuminv_torch
 from illuminv_torch import IlluminationInvariant, keypoint_image, to_uint8
 from illuminv_torch.evaluation import detect_features, match_features
 from illuminv_torch.evaluation import to_uint8 as to_uint8_array
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _texture(h: int, w: int, seed: int, channels: int = 1) -> torch.Tensor:
@@ -330,24 +335,15 @@ class TestKeypointBenchmark:
 
     @pytest.fixture(scope="class")
     def loco(self):
-        import importlib.util
-        from pathlib import Path
-
-        path = Path(__file__).resolve().parents[1] / "benchmarks" / "keypoints_loco.py"
-        spec = importlib.util.spec_from_file_location("keypoints_loco", path)
+        spec = importlib.util.spec_from_file_location("keypoints_loco", ROOT / "benchmarks" / "keypoints_loco.py")
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
         return module
 
     def test_scores_a_camera_and_its_default_is_keypoint_image(self, loco, shared_data, one_thread):
-        import json
-        from pathlib import Path
-
         stems, stack = loco.load_camera(shared_data, "courbevoie", 160)
         assert len(stems) == loco.FRAMES == 8 and stack["grey_u8"].shape[0] == 8
-        default = json.loads((Path(loco.__file__).parents[1] / "docs" / "keypoints_loco.json").read_text())[
-            "default"
-        ]
+        default = json.loads((ROOT / "docs" / "keypoints_loco.json").read_text())["default"]
         names = ["clahe", default, "clahe_s3"]
         cands = {n: {**loco.BASELINES, **loco.CANDIDATES, **loco.SMOOTHED_CLAHE}[n] for n in names}
         scores = loco.score_camera(stack, cands)

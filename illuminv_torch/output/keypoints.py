@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import torch
 
-from .._checks import check_image, check_smooth
+from .._checks import check_image
 from ..layer import IlluminationInvariant
 from ..wiener import WienerSettings
-from .uint8 import DEFAULT_CLIP, DEFAULT_SMOOTH, to_uint8
+from .uint8 import DEFAULT_CLIP, DEFAULT_SMOOTH, check_smooth, to_uint8
 
 __all__ = ["KEYPOINT_CUTOFF", "keypoint_image"]
 

@@ -45,7 +45,7 @@ import math
 
 import torch
 
-from .._checks import check_image, check_smooth
+from .._checks import check_image
 from ..fusion.mask import downsample_factor, gaussian_blur_large, residual_sigma
 
 __all__ = [
@@ -80,6 +80,13 @@ PERCENTILE_SAMPLES = 1 << 14
 
 #: The integer weights of the binomial smoothing of step 4, by kernel size (each sums to a power of two).
 BINOMIAL_KERNELS: dict[int, tuple[int, ...]] = {3: (1, 2, 1), 5: (1, 4, 6, 4, 1)}
+
+
+def check_smooth(smooth: object) -> int | None:
+    """``smooth`` as a kernel size of :data:`BINOMIAL_KERNELS` or ``None``; ``ValueError`` for anything else."""
+    if smooth is not None and smooth not in tuple(BINOMIAL_KERNELS):
+        raise ValueError(f"smooth must be 3, 5 or None, got {smooth!r}")
+    return None if smooth is None else int(smooth)
 
 
 def _step(n: int) -> int:
@@ -198,7 +205,7 @@ def _cv_image(
     if equalize:
         hist = np.bincount(codes.ravel()[::step], minlength=256).astype(np.float64)
         codes = cv2.LUT(codes, _equalize_lut(hist, clip))
-    return codes if smooth is None else cv2.GaussianBlur(codes, (int(smooth), int(smooth)), 0)
+    return codes if smooth is None else cv2.GaussianBlur(codes, (smooth, smooth), 0)
 
 
 def _cv_path_exact(image: torch.Tensor, highpass: float | None) -> bool:
@@ -264,7 +271,7 @@ def to_uint8(
         raise ValueError(f"highpass must be > 0 or None, got {highpass}")
     if clip is not None and not clip >= 1:
         raise ValueError(f"clip must be >= 1 or None, got {clip}")
-    check_smooth(smooth)
+    smooth = check_smooth(smooth)
     if image.shape[0] == 0:
         return torch.zeros(image.shape, dtype=torch.uint8, device=image.device)
     if _cv_path_exact(image, highpass):
@@ -275,4 +282,4 @@ def to_uint8(
         return torch.from_numpy(images[0][None, None] if len(images) == 1 else np.stack(images)[:, None])
     codes = _torch_codes(image.detach().float(), low, high, highpass)
     codes = _torch_equalize(codes, clip) if equalize else codes
-    return codes if smooth is None else _torch_smooth(codes, int(smooth))
+    return codes if smooth is None else _torch_smooth(codes, smooth)
